@@ -12,6 +12,12 @@ from taichi_launch.reference.attitude import THETA_SMALL
 
 
 @ti.func
+def quaternion_rate(q, w_I):
+    """dq/dt = 1/2 [0, w_I] (x) q [1/s]; q: vec4, w_I: vec3 rad/s (inertial). Returns vec4."""
+    return 0.5 * quat_mul(ti.math.vec4(0.0, w_I[0], w_I[1], w_I[2]), q)
+
+
+@ti.func
 def attitude_improved(q, w_I, dw_I, dt):
     """Quaternion after one step, midpoint-rate axis-angle scheme (eqs. 5.7-5.11).
 

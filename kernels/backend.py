@@ -15,9 +15,8 @@ import time
 
 import numpy as np
 
+from taichi_launch import system as S
 from taichi_launch.kernels import runtime
-from taichi_launch.reference import simulation as ref
-from taichi_launch.results import HISTORY_COLUMNS
 
 #: History samples per window at most (the history field's length; a window is
 #: window_samples * decimation steps, window_samples <= WINDOW_SAMPLES).
@@ -42,9 +41,9 @@ class Session:
         self.timings: dict[str, float] = {}
 
     def _ensemble(self, sys, n, n_hist):
-        from taichi_launch.kernels.simulation import Ensemble, capacity_for, structure_key
+        from taichi_launch.kernels.simulation import Ensemble, capacity_for
 
-        key = structure_key(sys)
+        key = (S.structure_key(sys), S.STATE_VARS, S.HISTORY)
         e = self._ens
         if e is None or key != self._key or e.n < n or e.n_hist < max(n_hist, 1):
             self._ens = Ensemble(sys, capacity_for(n), capacity_for(n_hist, 16), WINDOW_SAMPLES)
@@ -52,24 +51,26 @@ class Session:
             return self._ens, True
         return e, False
 
-    def run(self, setup, progress=None) -> ref.RawResults:
+    def run(self, setup, progress=None) -> S.RawResults:
         t0 = time.perf_counter()
-        sys = ref.build_system(setup)
-        state = ref.initial_state(setup, sys)
+        sys = S.build_system(setup)
+        state = S.initial_state(setup, sys)
         hm = setup.history_members
         ens, built = self._ensemble(sys, setup.n, hm.size)
         n_active = ens.load(sys, setup.members, state, hm)
         t1 = time.perf_counter()
-        n_total = ref.n_samples(sys)
-        history = np.full((hm.size, n_total, len(HISTORY_COLUMNS)), np.nan)
-        spw = self.window_samples * sys.decimation
+        n_total = S.n_samples(sys)
+        num = sys.num
+        history = np.full((hm.size, n_total, len(S.HISTORY)), np.nan)
+        spw = self.window_samples * num.decimation
         first = None
-        for k0 in range(0, sys.n_steps, spw):
-            n = min(spw, sys.n_steps - k0)
-            s0 = k0 // sys.decimation
+        last = num.n_steps + 1          # steps 0 .. n_steps (the last one only records)
+        for k0 in range(0, last, spw):
+            n = min(spw, last - k0)
+            s0 = k0 // num.decimation
             if hm.size:
                 ens.hist.fill(np.nan)
-            ens.advance(k0, n, s0, sys.decimation, n_active)
+            ens.advance(k0, n, s0, num.decimation, n_active, num.n_steps)
             if hm.size:
                 s1 = min(s0 + self.window_samples, n_total)
                 history[:, s0:s1] = ens.hist.to_numpy()[:hm.size, : s1 - s0]
@@ -77,14 +78,13 @@ class Session:
                 _sync()
                 first = time.perf_counter() - t1
             if progress is not None:
-                progress(k0 + n, sys.n_steps)
+                progress(min(k0 + n, num.n_steps), num.n_steps)
         _sync()
         t2 = time.perf_counter()
         ens.store_state(state)
         self.timings = dict(build=t1 - t0, first_window=first or 0.0, run=t2 - t1,
                             compiled=float(built))
-        with np.errstate(invalid="ignore", divide="ignore"):
-            return ref.finalize(sys, setup.members, state, history, hm)
+        return S.finalize(sys, setup.members, state, history, hm)
 
 
 def run(setup, arch: str = "cpu", progress=None, session: Session | None = None):

@@ -99,13 +99,13 @@ def ecef_from_geodetic(lat: ti.f64, lon: ti.f64, h: ti.f64) -> ti.math.vec3:
 
 
 @ti.func
-def altitude_ned(r_E: ti.math.vec3, model: ti.template()):
-    """(h [m], R_NE) for model "spherical" (|r_E| - R_EQ, radial NED) or "wgs84" (geodetic)."""
+def altitude_ned(r_E: ti.math.vec3, model: ti.template(), radius: ti.f64):
+    """(h [m], R_NE) for model "spherical" (|r_E| - radius, radial NED) or "wgs84" (geodetic)."""
     ti.static_assert(model in ALTITUDE_MODELS, "altitude model must be 'spherical' or 'wgs84'")
     h = 0.0
     R_NE = ti.math.mat3(0.0)
     if ti.static(model == "spherical"):
-        h = ti.sqrt(r_E[0] * r_E[0] + r_E[1] * r_E[1] + r_E[2] * r_E[2]) - R_EQ
+        h = ti.sqrt(r_E[0] * r_E[0] + r_E[1] * r_E[1] + r_E[2] * r_E[2]) - radius
         R_NE = ned_to_ecef_spherical(r_E)
     else:
         lat, lon, h_g = geodetic_from_ecef(r_E)

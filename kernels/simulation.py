@@ -1,70 +1,58 @@
 """The Taichi wiring of all models and the ensemble kernel (twin of reference.simulation).
 
 One :class:`Ensemble` holds the per-member state, parameters and accumulators in fields, the
-shared read-only tables, and the ONE kernel that advances time: ``advance(k0, n)`` runs the
+shared read-only tables, and the ONE kernel that advances time: ``advance(k0, n, ...)`` runs the
 members in parallel (outer loop) over a window of n steps (serial inner loop), in the order of
 design.md "One time step" - the same order as :mod:`taichi_launch.reference.simulation`, whose
-docstrings are the specification. Compile-time options (turbulence variant, altitude model,
-attitude scheme, guidance mode, switches) are ``ti.static``.
+docstrings are the specification. Fields, records and the history layout come from the
+declarations of :mod:`taichi_launch.system` (state variables, outputs, quantities, history
+columns, runtime constants); compile-time options (the System's static fields: turbulence
+variant, altitude model, attitude scheme, guidance mode, switches) are ``ti.static``.
 """
 
 import numpy as np
 import taichi as ti
 
+from taichi_launch import system as S
 from taichi_launch.kernels import (aero, airflow, atmosphere, attitude, dynamics, frames, gravity,
                                    guidance, integrator, mass, quaternion, rng, thrust, turbulence,
                                    wind)
-from taichi_launch.reference import turbulence as np_turbulence
-from taichi_launch.reference.simulation import LIFTOFF_MARGIN_M
-from taichi_launch.results import (BURNOUT, DIVERGED, FLAG_COUNTERS, HISTORY_COLUMNS, IMPACT,
-                                   QUANTITIES, RUNNING)
 from taichi_launch.setup import MEMBER_SCALARS
+from taichi_launch.system import BURNOUT, DIVERGED, IMPACT, LIFTOFF_MARGIN_M, RUNNING
 
 vec3 = ti.math.vec3
-vec4 = ti.math.vec4
 mat3 = ti.math.mat3
 P = {name: i for i, name in enumerate(MEMBER_SCALARS)}
 
-Env = ti.types.struct(theta=ti.f64, h=ti.f64, R_NE=mat3, R_EI=mat3, rho=ti.f64, a=ti.f64,
-                      wind_N=vec3, wind_B=vec3, v_air_B=vec3, atm_flag=ti.i32, wind_flag=ti.i32)
+
+def _ti_dtype(dtype: str):
+    return ti.f64 if dtype == "f64" else ti.i32
 
 
-def _aero_arrays(sys):
-    return (sys.angle_kind.astype(np.int32), sys.mach_tab, sys.n_mach.astype(np.int32),
-            sys.angle_tab, sys.value_tab, sys.n_angle.astype(np.int32),
-            sys.mach_ref.astype(np.int32), sys.angle_ref.astype(np.int32))
+def record_type(fields, sys):
+    """Host-only. A Taichi struct type of declared (name, size, dtype[, unit]) record fields."""
+    members = {}
+    for f in fields:
+        name, size, dtype = f[0], f[1], f[2]
+        dt = _ti_dtype(dtype)
+        if isinstance(size, tuple):
+            members[name] = ti.types.matrix(size[0], size[1], dt)
+        else:
+            k = S.sizes(sys)[size] if isinstance(size, str) else size
+            members[name] = dt if k == 0 else ti.types.vector(k, dt)
+    return ti.types.struct(**members)
 
 
-def constant_names(sys) -> list[str]:
-    """Host-only. Names of the runtime scalars of a System, in their field order."""
-    names = ["dt", "jd_int", "jd_frac", "omega_e", "azimuth", "h_pad", "gate_airspeed",
-             "max_angle", "max_rate", "kp", "kd", "a_ref", "l_ref", "mrp_x", "mrp_y", "mrp_z",
-             "atm_dh", "gravity_turn_start"]
-    names += [f"tank{j}_{p}" for j in range(sys.tank_m0.size) for p in ("radius", "length")]
-    names += [f"thr{j}_{p}" for j in range(sys.thr_isp.size) for p in ("x", "y", "z", "isp")]
-    return names
-
-
-def constant_values(sys) -> np.ndarray:
-    """Host-only. The runtime scalars of a System, in constant_names order."""
-    vals = [sys.dt, sys.jd_int, sys.jd_frac, sys.omega_e, sys.azimuth, sys.h_pad, sys.gate_airspeed,
-            sys.max_angle, sys.max_rate, sys.kp, sys.kd, sys.a_ref, sys.l_ref, *sys.mrp_B, sys.atm_dh,
-            sys.gravity_turn_start if np.isfinite(sys.gravity_turn_start) else 0.0]
-    for j in range(sys.tank_m0.size):
-        vals += [sys.tank_radius[j], sys.tank_length[j]]
-    for j in range(sys.thr_isp.size):
-        vals += [*sys.thr_pos[j], sys.thr_isp[j]]
-    return np.asarray(vals, dtype=np.float64)
-
-
-def structure_key(sys) -> tuple:
-    """Host-only. What is compiled into the kernel: options and array shapes (not values)."""
-    shapes = tuple((f, np.shape(getattr(sys, f))) for f in (
-        "atm_rho", "wind_alt", "mach_tab", "angle_tab", "body_m", "tank_m0", "thr_t", "pitch_t"))
-    return (shapes, sys.turbulence, sys.altitude_model, sys.attitude_scheme,
-            bool(sys.atmosphere_interpolate), sys.guidance, bool(np.isfinite(sys.gravity_turn_start)),
-            bool(sys.aero_on), bool(sys.thrust_on), bool(sys.stop_at_burnout), sys.omega_e != 0.0,
-            tuple(int(x) for x in sys.thr_tank))
+def tables(sys) -> dict[str, tuple[np.ndarray, int]]:
+    """Host-only. The shared read-only tables: name -> (array, vector width or 0)."""
+    veh, g = sys.vehicle, sys.gnc
+    out = {"atm_rho": (sys.atm.rho, 0), "atm_a": (sys.atm.a, 0), "wind_alt": (sys.wind.alt, 0),
+           "wind_tab": (sys.wind.tab, 3), "thr_t": (veh.thr_t, 0), "thr_thrust": (veh.thr_thrust, 0),
+           "thr_n": (veh.thr_n.astype(np.int32), 0), "pitch_t": (g.pitch_t, 0),
+           "pitch_rad": (g.pitch_rad, 0)}
+    for j, a in enumerate(sys.aero.arrays()):
+        out[f"aero{j}"] = (a, 0)
+    return out
 
 
 def capacity_for(n: int, minimum: int = 64) -> int:
@@ -73,84 +61,76 @@ def capacity_for(n: int, minimum: int = 64) -> int:
     return max(minimum, 1 << max(int(n) - 1, 0).bit_length())
 
 
+def _field(dtype, k, shape):
+    return ti.field(dtype, shape=shape) if k == 0 else ti.Vector.field(k, dtype, shape=shape)
+
+
 @ti.data_oriented
 class Ensemble:
-    """Fields and kernel for one Setup (built on the host after runtime.init).
+    """Fields and kernel for one System structure (built on the host after runtime.init).
 
-    sys: the host System of reference.simulation (same static data); state0: its initial
-    State; members: Members; history_members (H,); window: history samples per window.
+    sys: the host System (taichi_launch.system); capacity: members; history_capacity:
+    recorded members; window_samples: history samples per window.
     """
 
     def __init__(self, sys, capacity: int, history_capacity: int, window_samples: int):
         n = int(capacity)
         self.n = n
         self.sys = sys
-        self.n_tanks = sys.tank_m0.size
-        self.n_bodies = sys.body_m.size
-        self.n_thrusters = sys.thr_isp.size
-        self.rotating = sys.omega_e != 0.0
-        self.turbulence_model = sys.turbulence
-        self.altitude_model = sys.altitude_model
-        self.attitude_scheme = sys.attitude_scheme
-        self.atm_interp = bool(sys.atmosphere_interpolate)
-        self.guidance_mode = sys.guidance
-        self.gravity_turn = bool(np.isfinite(sys.gravity_turn_start))
-        self.aero_on, self.thrust_on = bool(sys.aero_on), bool(sys.thrust_on)
-        self.stop_at_burnout = bool(sys.stop_at_burnout)
+        self.key = S.structure_key(sys)
+        veh = sys.vehicle
+        self.n_tanks = veh.tank_m0.size
+        self.n_bodies = veh.body_m.size
+        self.n_thrusters = veh.thr_isp.size
+        self.thr_tank = list(veh.thr_tank)
+        # compile-time switches (the System's static fields)
+        self.rotating = sys.earth.omega_e != 0.0
+        self.opt = {"turbulence": sys.wind.turbulence, "altitude_model": sys.earth.altitude_model,
+                    "scheme": sys.num.attitude_scheme, "atm_interp": sys.atm.interpolate,
+                    "guidance": sys.gnc.mode, "gravity_turn": sys.gnc.gravity_turn,
+                    "aero": sys.aero.on, "thrust": veh.thrust_on,
+                    "stop_at_burnout": sys.num.stop_at_burnout}
+        self.state_vars = S.STATE_VARS
+        self.integrals = tuple(v for v in S.STATE_VARS if v.integral_of is not None)
+        self.history = S.HISTORY
+        # the declarations as tuples of plain constants (what ti.static takes); component -1: scalar
+        self.h_spec = tuple((c.record, c.source, -1 if c.component is None else c.component)
+                            for c in self.history)
+        self.q_spec = tuple((q.source, -1 if q.component is None else q.component)
+                            for q in S.QUANTITY_DECL)
+        self.i_spec = tuple((v.name, v.integral_of) for v in self.integrals)
+        self.Env = record_type(S.ENV_FIELDS, sys)
+        self.Eval = record_type(S.OUTPUTS, sys)
         # runtime scalars (uploaded per setup, so setups of one structure share a kernel)
-        K = {name: j for j, name in enumerate(constant_names(sys))}
-        self.K = K
-        self.k_tank_radius = [K[f"tank{j}_radius"] for j in range(self.n_tanks)]
-        self.k_tank_length = [K[f"tank{j}_length"] for j in range(self.n_tanks)]
-        self.k_thr_pos = [[K[f"thr{j}_{a}"] for a in "xyz"] for j in range(self.n_thrusters)]
-        self.k_thr_isp = [K[f"thr{j}_isp"] for j in range(self.n_thrusters)]
-        self.c = ti.field(ti.f64, shape=len(K))
+        self.K = {name: j for j, name in enumerate(S.runtime_constants(sys))}
+        self.c = ti.field(ti.f64, shape=len(self.K))
+        K = self.K
+        self.k_tank = [(K[f"tank{j}.radius"], K[f"tank{j}.length"]) for j in range(self.n_tanks)]
+        self.k_thr = [[K[f"thr{j}.{c}"] for c in ("x", "y", "z", "isp")] for j in range(self.n_thrusters)]
         # shared read-only tables
-        self.thr_tank = [int(x) for x in sys.thr_tank]
-        self.atm_rho = ti.field(ti.f64, shape=sys.atm_rho.shape)
-        self.atm_a = ti.field(ti.f64, shape=sys.atm_a.shape)
-        self.wind_alt = ti.field(ti.f64, shape=sys.wind_alt.shape)
-        self.wind_tab = ti.Vector.field(3, ti.f64, shape=sys.wind_alt.shape)
-        self.aero = [ti.field(ti.i32 if a.dtype.kind == "i" else ti.f64, shape=a.shape)
-                     for a in _aero_arrays(sys)]
-        self.thr_t = ti.field(ti.f64, shape=sys.thr_t.shape)
-        self.thr_thrust = ti.field(ti.f64, shape=sys.thr_thrust.shape)
-        self.thr_n = ti.field(ti.i32, shape=sys.thr_n.shape)
-        self.pitch_t = ti.field(ti.f64, shape=sys.pitch_t.shape)
-        self.pitch_rad = ti.field(ti.f64, shape=sys.pitch_rad.shape)
-        # per-member parameters
+        self.tab = {}
+        for name, (arr, width) in tables(sys).items():
+            dt = ti.i32 if arr.dtype.kind == "i" else ti.f64
+            shape = arr.shape[:-1] if width else arr.shape
+            self.tab[name] = _field(dt, width, shape)
+        self.aero_tables = [self.tab[f"aero{j}"] for j in range(8)]
+        # per-member parameters and the mass-property workspace
         self.seed = ti.field(ti.u64, shape=n)
         self.par = ti.Vector.field(len(MEMBER_SCALARS), ti.f64, shape=n)
         nb = self.n_bodies + self.n_tanks
         self.m_bodies = ti.field(ti.f64, shape=(n, nb))
         self.p_B = ti.Vector.field(3, ti.f64, shape=(n, nb))
         self.I_bodies = ti.Matrix.field(3, 3, ti.f64, shape=(n, nb))
-        # state
-        nq = len(QUANTITIES)
-        self.r = ti.Vector.field(3, ti.f64, shape=n)
-        self.v = ti.Vector.field(3, ti.f64, shape=n)
-        self.w = ti.Vector.field(3, ti.f64, shape=n)
-        self.q = ti.Vector.field(4, ti.f64, shape=n)
-        self.m_tank = ti.Vector.field(self.n_tanks, ti.f64, shape=n)
-        self.gimbal = ti.Vector.field(2, ti.f64, shape=n)
-        self.turb = ti.Vector.field(np_turbulence.STATE_SIZE, ti.f64, shape=n)
-        self.gust = ti.Vector.field(3, ti.f64, shape=n)
-        self.status = ti.field(ti.i32, shape=n)
-        self.lifted = ti.field(ti.i32, shape=n)
-        self.burning = ti.field(ti.i32, shape=n)
-        self.t_end = ti.field(ti.f64, shape=n)
-        self.peak = ti.Vector.field(nq, ti.f64, shape=n)
-        self.t_peak = ti.Vector.field(nq, ti.f64, shape=n)
-        self.h_peak = ti.Vector.field(nq, ti.f64, shape=n)
-        self.mach_peak = ti.Vector.field(nq, ti.f64, shape=n)
-        self.sumsq = ti.Vector.field(nq, ti.f64, shape=n)
-        self.count = ti.field(ti.i32, shape=n)
-        self.flags = ti.Vector.field(len(FLAG_COUNTERS), ti.i32, shape=n)
+        # declared state: one field per variable, under the variable's name
+        for v in self.state_vars:
+            setattr(self, v.name, _field(_ti_dtype(v.dtype), S.var_size(v, sys), n))
         # decimated histories of the selected members, one window at a time
         self.n_hist = max(int(history_capacity), 1)
         self.window_samples = max(int(window_samples), 1)
         self.hslot = ti.field(ti.i32, shape=n)
-        self.hist = ti.field(ti.f64, shape=(self.n_hist, self.window_samples, len(HISTORY_COLUMNS)))
+        self.hist = ti.field(ti.f64, shape=(self.n_hist, self.window_samples, len(self.history)))
+
+    # ---- host side: upload and download -------------------------------------------------
 
     def load(self, sys, members, state0, history_members) -> int:
         """Host-only. Upload a batch of <= capacity members (parameters, masses, state, history
@@ -165,15 +145,16 @@ class Ensemble:
             out[:m] = arr
             return np.ascontiguousarray(out)
 
+        veh = sys.vehicle
         self.seed.from_numpy(pad(members.seed.astype(np.uint64)))
         self.par.from_numpy(pad(np.stack([getattr(members, k) for k in MEMBER_SCALARS], axis=1), 1.0))
         scale = members.body_mass_scale
-        m_b = np.concatenate([np.broadcast_to(sys.body_m, (m, self.n_bodies)) * scale[:, None],
-                              np.broadcast_to(sys.tank_m0, (m, self.n_tanks))], axis=1)
-        p_b = np.concatenate([np.broadcast_to(sys.body_p, (m, self.n_bodies, 3)),
-                              np.broadcast_to(sys.tank_center, (m, self.n_tanks, 3))], axis=1)
+        m_b = np.concatenate([np.broadcast_to(veh.body_m, (m, self.n_bodies)) * scale[:, None],
+                              np.broadcast_to(veh.tank_m0, (m, self.n_tanks))], axis=1)
+        p_b = np.concatenate([np.broadcast_to(veh.body_p, (m, self.n_bodies, 3)),
+                              np.broadcast_to(veh.tank_center, (m, self.n_tanks, 3))], axis=1)
         I_b = np.zeros((m, self.n_bodies + self.n_tanks, 3, 3))
-        I_b[:, :self.n_bodies] = sys.body_I[None] * scale[:, None, None, None]
+        I_b[:, :self.n_bodies] = veh.body_I[None] * scale[:, None, None, None]
         self.m_bodies.from_numpy(pad(m_b, 1.0))
         self.p_B.from_numpy(pad(p_b))
         self.I_bodies.from_numpy(pad(I_b))
@@ -186,85 +167,66 @@ class Ensemble:
 
     def upload(self, sys) -> None:
         """Host-only. Copy the shared tables and runtime scalars of a System into the fields."""
-        if structure_key(sys) != structure_key(self.sys):
+        if S.structure_key(sys) != self.key:
             raise ValueError("System structure differs from the compiled Ensemble's")
         self.sys = sys
-        self.c.from_numpy(constant_values(sys))
-        self.atm_rho.from_numpy(np.ascontiguousarray(sys.atm_rho))
-        self.atm_a.from_numpy(np.ascontiguousarray(sys.atm_a))
-        self.wind_alt.from_numpy(np.ascontiguousarray(sys.wind_alt))
-        self.wind_tab.from_numpy(np.ascontiguousarray(sys.wind_tab))
-        for f, a in zip(self.aero, _aero_arrays(sys)):
-            f.from_numpy(np.ascontiguousarray(a))
-        self.thr_t.from_numpy(np.ascontiguousarray(sys.thr_t))
-        self.thr_thrust.from_numpy(np.ascontiguousarray(sys.thr_thrust))
-        self.thr_n.from_numpy(sys.thr_n.astype(np.int32))
-        self.pitch_t.from_numpy(np.ascontiguousarray(sys.pitch_t))
-        self.pitch_rad.from_numpy(np.ascontiguousarray(sys.pitch_rad))
+        self.c.from_numpy(np.fromiter(S.runtime_constants(sys).values(), dtype=np.float64))
+        for name, (arr, _) in tables(sys).items():
+            self.tab[name].from_numpy(np.ascontiguousarray(arr))
 
     def load_state(self, s, pad) -> None:
-        """Host-only. Copy a reference State into the fields (padded slots: stopped)."""
-        q_pad = pad(s.q)
-        q_pad[s.q.shape[0]:, 0] = 1.0
-        self.r.from_numpy(pad(s.r_I))
-        self.v.from_numpy(pad(s.v_I))
-        self.w.from_numpy(pad(s.w_I))
-        self.q.from_numpy(q_pad)
-        self.m_tank.from_numpy(pad(s.m_tank))
-        self.gimbal.from_numpy(pad(s.gimbal))
-        self.turb.from_numpy(pad(s.turb))
-        self.gust.from_numpy(pad(s.gust_B))
-        self.status.from_numpy(pad(s.status.astype(np.int32), BURNOUT))
-        self.lifted.from_numpy(pad(s.lifted.astype(np.int32)))
-        self.burning.from_numpy(pad(s.burning.astype(np.int32)))
-        self.t_end.from_numpy(pad(s.t_end))
-        for name in ("peak", "t_peak", "h_peak", "mach_peak", "sumsq"):
-            getattr(self, name).from_numpy(pad(getattr(s, name)))
-        self.count.from_numpy(pad(s.count.astype(np.int32)))
-        self.flags.from_numpy(pad(s.flags.astype(np.int32)))
+        """Host-only. Copy a State into the fields (padded slots: stopped, identity attitude)."""
+        m = s.q.shape[0]
+        for v in self.state_vars:
+            arr = getattr(s, v.name)
+            arr = arr.astype(np.float64 if v.dtype == "f64" else np.int32)
+            if v.name == "status":
+                out = pad(arr, BURNOUT)
+            else:
+                out = pad(arr)
+            if v.name == "q":
+                out[m:, 0] = 1.0
+            getattr(self, v.name).from_numpy(out)
 
     def store_state(self, s) -> None:
-        """Host-only. Copy the fields of the active members back into a reference State."""
+        """Host-only. Copy the fields of the active members back into a State."""
         m = s.q.shape[0]
-        s.r_I, s.v_I, s.w_I, s.q = (self.r.to_numpy()[:m], self.v.to_numpy()[:m],
-                                    self.w.to_numpy()[:m], self.q.to_numpy()[:m])
-        s.m_tank = self.m_tank.to_numpy().reshape(self.n, self.n_tanks)[:m]
-        s.gimbal, s.turb = self.gimbal.to_numpy()[:m], self.turb.to_numpy()[:m]
-        s.gust_B = self.gust.to_numpy()[:m]
-        s.status = self.status.to_numpy()[:m].astype(np.int64)
-        s.lifted = self.lifted.to_numpy()[:m].astype(bool)
-        s.burning = self.burning.to_numpy()[:m].astype(bool)
-        s.t_end = self.t_end.to_numpy()[:m]
-        for name in ("peak", "t_peak", "h_peak", "mach_peak", "sumsq"):
-            setattr(s, name, getattr(self, name).to_numpy()[:m])
-        s.count = self.count.to_numpy()[:m].astype(np.int64)
-        s.flags = self.flags.to_numpy()[:m].astype(np.int64)
+        for v in self.state_vars:
+            k = S.var_size(v, self.sys)
+            arr = getattr(self, v.name).to_numpy()[:m]
+            arr = arr.reshape((m,) if k == 0 else (m, k))
+            setattr(s, v.name, arr.astype(np.float64 if v.dtype == "f64" else np.int64))
 
-    # ---- physics wiring (twins of reference.simulation) ----
+    # ---- physics wiring (twins of reference.simulation) -----------------------------------
+
+    @ti.func
+    def cst(self, name: ti.template()):
+        """The runtime constant ``name`` (a key of system.runtime_constants)."""
+        return self.c[self.K[name]]
 
     @ti.func
     def era(self, t):
         tt = t
         if ti.static(not self.rotating):
             tt = 0.0 * t
-        return frames.earth_rotation_angle(self.c[self.K["jd_int"]], self.c[self.K["jd_frac"]], tt)
+        return frames.earth_rotation_angle(self.cst("earth.jd_int"), self.cst("earth.jd_frac"), tt)
 
     @ti.func
     def environment(self, i, t, r_I, v_I, q):
         theta = self.era(t)
         R_IE_T = frames.r_theta(theta)
         r_E = R_IE_T @ r_I
-        h, R_NE = frames.altitude_ned(r_E, self.altitude_model)
-        rho, a, atm_flag = atmosphere.lookup(self.atm_rho, self.atm_a, h, self.c[self.K["atm_dh"]],
-                                             ti.static(self.atm_interp))
+        h, R_NE = frames.altitude_ned(r_E, self.opt["altitude_model"], self.cst("earth.radius"))
+        rho, a, atm_flag = atmosphere.lookup(self.tab["atm_rho"], self.tab["atm_a"], h,
+                                             self.cst("atm.dh"), ti.static(self.opt["atm_interp"]))
         p = self.par[i]
         k_wind = vec3(p[P["k_n"]], p[P["k_e"]], p[P["k_d"]])
-        wind_N, wind_flag = wind.wind_ned(self.wind_alt, self.wind_tab, h, k_wind)
+        wind_N, wind_flag = wind.wind_ned(self.tab["wind_alt"], self.tab["wind_tab"], h, k_wind)
         R_EI = R_IE_T.transpose()
         wind_B = wind.wind_to_body(wind_N, R_NE, R_EI, q)
-        v_air_B = airflow.relative_airflow(v_I, r_I, wind_B, vec3(0.0), q, self.c[self.K["omega_e"]])
-        return Env(theta=theta, h=h, R_NE=R_NE, R_EI=R_EI, rho=rho, a=a, wind_N=wind_N,
-                   wind_B=wind_B, v_air_B=v_air_B, atm_flag=atm_flag, wind_flag=wind_flag)
+        v_air_B = airflow.relative_airflow(v_I, r_I, wind_B, vec3(0.0), q, self.cst("earth.omega_e"))
+        return self.Env(theta=theta, h=h, R_NE=R_NE, R_EI=R_EI, rho=rho, a=a, wind_N=wind_N,
+                        wind_B=wind_B, v_air_B=v_air_B, atm_flag=atm_flag, wind_flag=wind_flag)
 
     @ti.func
     def mass_properties(self, i):
@@ -272,7 +234,7 @@ class Ensemble:
             mt = self.m_tank[i][j]
             self.m_bodies[i, self.n_bodies + j] = mt
             self.I_bodies[i, self.n_bodies + j] = mass.cylinder_inertia(
-                mt, self.c[self.k_tank_radius[j]], self.c[self.k_tank_length[j]])
+                mt, self.c[self.k_tank[j][0]], self.c[self.k_tank[j][1]])
         return mass.composite(self.m_bodies, self.p_B, self.I_bodies, i)
 
     @ti.func
@@ -281,7 +243,7 @@ class Ensemble:
         M = vec3(0.0)
         total = 0.0
         mdot = ti.Vector([0.0 for _ in range(self.n_tanks)], dt=ti.f64)
-        if ti.static(self.thrust_on):
+        if ti.static(self.opt["thrust"]):
             d_B = thrust.thrust_direction(gimbal[0], gimbal[1])
             p = self.par[i]
             for j in ti.static(range(self.n_thrusters)):
@@ -289,13 +251,14 @@ class Ensemble:
                 empty = 0
                 if m_tank[tank] <= 0.0:
                     empty = 1
-                T = thrust.thrust_magnitude(t, self.thr_t, self.thr_thrust, empty, self.thr_n[j], j)
+                T = thrust.thrust_magnitude(t, self.tab["thr_t"], self.tab["thr_thrust"], empty,
+                                            self.tab["thr_n"][j], j)
                 T = T * p[P["thrust_scale"]]
-                ix = self.k_thr_pos[j]
+                ix = self.k_thr[j]
                 pos = vec3(self.c[ix[0]], self.c[ix[1]], self.c[ix[2]])
                 Fj, Mj = thrust.thrust_loads(T, d_B, pos, r_cm_B)
                 F, M, total = F + Fj, M + Mj, total + T
-                mdot[tank] += thrust.mass_flow(T, self.c[self.k_thr_isp[j]] * p[P["isp_scale"]])
+                mdot[tank] += thrust.mass_flow(T, self.c[ix[3]] * p[P["isp_scale"]])
         return F, M, total, mdot
 
     @ti.func
@@ -306,138 +269,176 @@ class Ensemble:
         F_aero_B = vec3(0.0)
         M_aero_B = vec3(0.0)
         aero_flag = 0
-        if ti.static(self.aero_on):
-            C, aero_flag = aero.coefficients(*self.aero, mach, alpha, beta, alpha_tot)
+        if ti.static(self.opt["aero"]):
+            C, aero_flag = aero.coefficients(*self.aero_tables, mach, alpha, beta, alpha_tot)
             p = self.par[i]
             C[0] *= p[P["cx_scale"]]
             for j in ti.static(range(1, 6)):
                 C[j] *= p[P["cn_scale"]]
-            mrp = vec3(self.c[self.K["mrp_x"]], self.c[self.K["mrp_y"]], self.c[self.K["mrp_z"]])
-            F_aero_B, M_aero_B = aero.aero_loads(C, q_dyn, self.c[self.K["a_ref"]], self.c[self.K["l_ref"]], mrp, r_cm_B)
+            mrp = vec3(self.cst("aero.mrp_x"), self.cst("aero.mrp_y"), self.cst("aero.mrp_z"))
+            F_aero_B, M_aero_B = aero.aero_loads(C, q_dyn, self.cst("aero.a_ref"), self.cst("aero.l_ref"),
+                                                 mrp, r_cm_B)
         F_T_B, M_T_B, T_total, mdot = self.thrust_state(i, t, m_tank, gimbal, r_cm_B)
         F_I = quaternion.rotate_b2i(q, F_aero_B + F_T_B)
         M_I = quaternion.rotate_b2i(q, M_aero_B + M_T_B)
         a_I, dw_I = dynamics.rigid_body_derivatives(F_I, M_I, m, I_B, q, w_I)
-        a_I = a_I + gravity.gravity_accel(r_I)
-        return (a_I, dw_I, V, alpha, beta, alpha_tot, mach, q_dyn, F_aero_B, M_aero_B, aero_flag,
-                T_total, mdot)
+        a_I = a_I + gravity.gravity_accel(r_I, self.cst("earth.mu"), self.cst("earth.j2"),
+                                          self.cst("earth.radius"))
+        return self.Eval(dv=a_I, dw=dw_I, dq=attitude.quaternion_rate(q, w_I), V=V, alpha=alpha,
+                         beta=beta, alpha_tot=alpha_tot, mach=mach, q_dyn=q_dyn,
+                         q_alpha_tot=q_dyn * alpha_tot, F_aero_B=F_aero_B, M_aero_B=M_aero_B,
+                         aero_flag=aero_flag, thrust=T_total, mdot=mdot, mass=m)
 
     @ti.func
     def derivative(self, i, t, r_I, v_I, w_I, q, m_tank, gust_B, gimbal, m, r_cm_B, I_B):
         env = self.environment(i, t, r_I, v_I, q)
-        out = self.evaluate(i, t, r_I, v_I, w_I, q, m_tank, gust_B, gimbal, m, r_cm_B, I_B, env)
-        return out[0], out[1]
+        return self.evaluate(i, t, r_I, v_I, w_I, q, m_tank, gust_B, gimbal, m, r_cm_B, I_B, env)
 
     @ti.func
     def guidance_command(self, i, t, r_I, v_I, w_I, q, gimbal_prev, env):
         gimbal = ti.math.vec2(0.0)
         saturated = 0
-        if ti.static(self.guidance_mode != "off"):
-            pitch = guidance.pitch_command(t, self.pitch_t, self.pitch_rad)
-            if ti.static(self.guidance_mode == "gravity_turn" and self.gravity_turn):
-                if t >= self.c[self.K["gravity_turn_start"]]:
-                    v_E = env.R_EI.transpose() @ (v_I - frames.corotation_velocity(r_I, self.c[self.K["omega_e"]]))
-                    pitch = guidance.velocity_pitch(v_E, env.R_NE, self.c[self.K["azimuth"]])
-            q_cmd = guidance.ned_attitude(pitch, self.c[self.K["azimuth"]], env.R_NE, env.R_EI)
+        if ti.static(self.opt["guidance"] != "off"):
+            pitch = guidance.pitch_command(t, self.tab["pitch_t"], self.tab["pitch_rad"])
+            azimuth = self.cst("earth.azimuth")
+            if ti.static(self.opt["guidance"] == "gravity_turn" and self.opt["gravity_turn"]):
+                if t >= self.cst("gnc.gravity_turn_start"):
+                    v_E = env.R_EI.transpose() @ (v_I - frames.corotation_velocity(r_I, self.cst("earth.omega_e")))
+                    pitch = guidance.velocity_pitch(v_E, env.R_NE, azimuth)
+            q_cmd = guidance.ned_attitude(pitch, azimuth, env.R_NE, env.R_EI)
             e_B = guidance.attitude_error_body(q, q_cmd)
             w_B = quaternion.rotate_i2b(q, w_I)
             p = self.par[i]
-            gimbal, saturated = guidance.tvc_command(e_B, w_B, gimbal_prev, self.c[self.K["kp"]] * p[P["kp_scale"]],
-                                                     self.c[self.K["kd"]] * p[P["kd_scale"]], self.c[self.K["max_angle"]],
-                                                     self.c[self.K["max_rate"]], self.c[self.K["dt"]])
+            gimbal, saturated = guidance.tvc_command(e_B, w_B, gimbal_prev, self.cst("gnc.kp") * p[P["kp_scale"]],
+                                                     self.cst("gnc.kd") * p[P["kd_scale"]],
+                                                     self.cst("gnc.max_angle"), self.cst("gnc.max_rate"),
+                                                     self.cst("num.dt"))
         return gimbal, saturated
 
     @ti.func
     def end_altitude(self, t, r_I):
         r_E = frames.r_theta(self.era(t)) @ r_I
-        h, _ = frames.altitude_ned(r_E, self.altitude_model)
+        h, _ = frames.altitude_ned(r_E, self.opt["altitude_model"], self.cst("earth.radius"))
         return h
 
     @ti.func
-    def record(self, i, k, k0_sample, decimation, t, r_I, v_I, q, w_I, env, out, gust_B, gimbal, m):
+    def record(self, i, k, k0_sample, decimation, t, env, out):
+        """The HISTORY sample of member i at step k: state fields (still at t_k, with the
+        step's gusts and gimbal), environment and outputs of the first stage."""
         slot = self.hslot[i]
         if slot >= 0 and k % decimation == 0:
             s = k // decimation - k0_sample
-            (_a, _dw, V, alpha, beta, alpha_tot, mach, q_dyn, F_aero_B, M_aero_B, _fl, T_total, _md) = out
-            vals = [t, env.theta, r_I[0], r_I[1], r_I[2], v_I[0], v_I[1], v_I[2], q[0], q[1], q[2], q[3],
-                    w_I[0], w_I[1], w_I[2], env.h, mach, q_dyn, V, alpha, beta, alpha_tot,
-                    F_aero_B[0], F_aero_B[1], F_aero_B[2], M_aero_B[0], M_aero_B[1], M_aero_B[2],
-                    gust_B[0], gust_B[1], gust_B[2], env.wind_N[0], env.wind_N[1], env.wind_N[2],
-                    m, gimbal[0], gimbal[1], T_total]
-            for c in ti.static(range(len(HISTORY_COLUMNS))):  # 38 stores, unrolled
-                self.hist[slot, s, c] = vals[c]
+            for c in ti.static(range(len(self.h_spec))):
+                rec, src, comp = ti.static(self.h_spec[c])
+                x = 0.0
+                if ti.static(rec == "time"):
+                    x = t
+                elif ti.static(rec == "state"):
+                    if ti.static(comp < 0):
+                        x = getattr(self, src)[i]
+                    else:
+                        x = getattr(self, src)[i][comp]
+                elif ti.static(rec == "env"):
+                    if ti.static(comp < 0):
+                        x = getattr(env, src)
+                    else:
+                        x = getattr(env, src)[comp]
+                else:
+                    if ti.static(comp < 0):
+                        x = getattr(out, src)
+                    else:
+                        x = getattr(out, src)[comp]
+                self.hist[slot, s, c] = x
 
     @ti.func
-    def step(self, i, k, k0_sample, decimation):
-        dt = self.c[self.K["dt"]]
+    def accumulate(self, i, t, env, out, dt):
+        """The §6.2 peaks/RMS of the declared QUANTITIES and the declared integrals."""
+        if out.V >= self.cst("num.gate_airspeed"):
+            for j in ti.static(range(len(self.q_spec))):
+                src, comp = ti.static(self.q_spec[j])
+                x = 0.0
+                if ti.static(comp < 0):
+                    x = ti.abs(getattr(out, src))
+                else:
+                    x = ti.abs(getattr(out, src)[comp])
+                if x > self.peak[i][j]:
+                    self.peak[i][j] = x
+                    self.t_peak[i][j] = t
+                    self.h_peak[i][j] = env.h
+                    self.mach_peak[i][j] = out.mach
+                self.sumsq[i][j] += x * x
+            self.count[i] += 1
+        for j in ti.static(range(len(self.i_spec))):
+            name, src = ti.static(self.i_spec[j])
+            getattr(self, name)[i] += dt * getattr(out, src)
+
+    @ti.func
+    def step(self, i, k, k0_sample, decimation, n_total):
+        dt = self.cst("num.dt")
         t = k * dt
-        r_I, v_I, w_I, q = self.r[i], self.v[i], self.w[i], self.q[i]
+        r_I, v_I, w_I, q = self.r_I[i], self.v_I[i], self.w_I[i], self.q[i]
         m_tank = self.m_tank[i]
         # 1. environment and turbulence
         env = self.environment(i, t, r_I, v_I, q)
-        if ti.static(self.turbulence_model != "off"):
+        if ti.static(self.opt["turbulence"] != "off"):
             eta = rng.turbulence_normals(self.seed[i], k)
             turb, gust, _ = turbulence.dryden_step(self.turb[i], eta, env.h, ti.abs(env.v_air_B[0]),
-                                                self.par[i][P["k_sigma"]], dt,
-                                                self.turbulence_model)
+                                                self.par[i][P["k_sigma"]], dt, self.opt["turbulence"])
             self.turb[i] = turb
-            self.gust[i] = gust
-        gust_B = self.gust[i]
+            self.gust_B[i] = gust
+        gust_B = self.gust_B[i]
         # 2. guidance and control
         gimbal, saturated = self.guidance_command(i, t, r_I, v_I, w_I, q, self.gimbal[i], env)
         self.gimbal[i] = gimbal
-        # 3. RK4 on [r, v, w] with attitude, masses, gusts, commands held
         m, r_cm_B, I_B = self.mass_properties(i)
         out1 = self.evaluate(i, t, r_I, v_I, w_I, q, m_tank, gust_B, gimbal, m, r_cm_B, I_B, env)
-        k1r, k1v, k1w = v_I, out1[0], out1[1]
-        k2r, k2v, k2w = k1r, k1v, k1w
-        k3r, k3v, k3w = k1r, k1v, k1w
-        k4r, k4v, k4w = k1r, k1v, k1w
-        kr, kv, kw = k1r, k1v, k1w
+        # 6. history (state fields still at t_k), accumulators, flags
+        self.record(i, k, k0_sample, decimation, t, env, out1)
+        self.accumulate(i, t, env, out1, dt)
+        self.flags[i] += ti.Vector([env.atm_flag, env.wind_flag, out1.aero_flag, saturated], dt=ti.i32)
+        if k < n_total:
+            self.integrate(i, t, dt, r_I, v_I, w_I, q, m_tank, gust_B, gimbal, m, r_cm_B, I_B, out1)
+
+    @ti.func
+    def integrate(self, i, t, dt, r_I, v_I, w_I, q, m_tank, gust_B, gimbal, m, r_cm_B, I_B, out1):
+        """Steps 3-5 and 7: RK4, attitude, masses, events (masses, gusts, commands held)."""
+        full = ti.static(self.opt["scheme"] == "rk4")
+        k1r, k1v, k1w, k1q = v_I, out1.dv, out1.dw, out1.dq
+        k2r, k2v, k2w, k2q = k1r, k1v, k1w, k1q
+        k3r, k3v, k3w, k3q = k1r, k1v, k1w, k1q
+        k4r, k4v, k4w, k4q = k1r, k1v, k1w, k1q
+        kr, kv, kw, kq = k1r, k1v, k1w, k1q
         for s in range(1, 4):  # stages 2-4 (4.6-4.8): a runtime loop keeps one inlined copy
             h = dt / 2
             if s == 3:
                 h = dt
             vs = v_I + h * kv
-            kv, kw = self.derivative(i, t + h, r_I + h * kr, vs, w_I + h * kw, q, m_tank, gust_B,
-                                     gimbal, m, r_cm_B, I_B)
-            kr = vs
+            qs = q
+            if ti.static(full):
+                qs = q + h * kq
+            o = self.derivative(i, t + h, r_I + h * kr, vs, w_I + h * kw, qs, m_tank, gust_B,
+                                gimbal, m, r_cm_B, I_B)
+            kr, kv, kw, kq = vs, o.dv, o.dw, o.dq
             if s == 1:
-                k2r, k2v, k2w = kr, kv, kw
+                k2r, k2v, k2w, k2q = kr, kv, kw, kq
             elif s == 2:
-                k3r, k3v, k3w = kr, kv, kw
+                k3r, k3v, k3w, k3q = kr, kv, kw, kq
             else:
-                k4r, k4v, k4w = kr, kv, kw
+                k4r, k4v, k4w, k4q = kr, kv, kw, kq
         r_new = integrator.rk4_combine(r_I, k1r, k2r, k3r, k4r, dt)
         v_new = integrator.rk4_combine(v_I, k1v, k2v, k3v, k4v, dt)
         w_new = integrator.rk4_combine(w_I, k1w, k2w, k3w, k4w, dt)
-        # 4. attitude
         q_new = q
-        if ti.static(self.attitude_scheme == "improved"):
-            q_new = attitude.attitude_improved(q, w_I, out1[1], dt)
+        if ti.static(full):
+            q_new = quaternion.quat_normalize(integrator.rk4_combine(q, k1q, k2q, k3q, k4q, dt))
+        elif ti.static(self.opt["scheme"] == "improved"):
+            q_new = attitude.attitude_improved(q, w_I, out1.dw, dt)
         else:
             q_new = attitude.attitude_previous(q, w_I, dt)
         # 5. masses
-        mdot = out1[12]
         m_new = m_tank
         for j in ti.static(range(self.n_tanks)):
-            m_new[j], _ = mass.tank_update(m_tank[j], mdot[j], dt)
-        # 6. accumulators, flags, history
-        self.record(i, k, k0_sample, decimation, t, r_I, v_I, q, w_I, env, out1, gust_B, gimbal, m)
-        F_aero_B = out1[8]
-        vals = ti.Vector([out1[3], out1[4], out1[7], F_aero_B[1], F_aero_B[2], out1[5],
-                          out1[7] * out1[5]], dt=ti.f64)
-        if out1[2] >= self.c[self.K["gate_airspeed"]]:
-            for j in ti.static(range(len(QUANTITIES))):
-                x = ti.abs(vals[j])
-                if x > self.peak[i][j]:
-                    self.peak[i][j] = x
-                    self.t_peak[i][j] = t
-                    self.h_peak[i][j] = env.h
-                    self.mach_peak[i][j] = out1[6]
-                self.sumsq[i][j] += x * x
-            self.count[i] += 1
-        self.flags[i] += ti.Vector([env.atm_flag, env.wind_flag, out1[10], saturated], dt=ti.i32)
+            m_new[j], _ = mass.tank_update(m_tank[j], out1.mdot[j], dt)
         # 7. events
         finite = 1
         for j in ti.static(range(3)):
@@ -452,32 +453,33 @@ class Ensemble:
         if finite == 0:
             self.status[i] = DIVERGED
         else:
-            self.r[i], self.v[i], self.w[i], self.q[i] = r_new, v_new, w_new, q_new
+            self.r_I[i], self.v_I[i], self.w_I[i], self.q[i] = r_new, v_new, w_new, q_new
             self.m_tank[i] = m_new
-            if out1[11] > 0.0:
+            if out1.thrust > 0.0:
                 self.burning[i] = 1
             h_next = self.end_altitude(t_next, r_new)
-            h_pad = self.c[self.K["h_pad"]]
+            h_pad = self.cst("earth.h_pad")
             if h_next > h_pad + LIFTOFF_MARGIN_M:
                 self.lifted[i] = 1
             if h_next < h_pad and (self.lifted[i] == 1 or h_next < h_pad - LIFTOFF_MARGIN_M):
                 self.status[i] = IMPACT
-            elif ti.static(self.stop_at_burnout and self.thrust_on):
+            elif ti.static(self.opt["stop_at_burnout"] and self.opt["thrust"]):
                 _F, _M, T_next, _md = self.thrust_state(i, t_next, m_new, gimbal, vec3(0.0))
                 if self.burning[i] == 1 and T_next <= 0.0:
                     self.status[i] = BURNOUT
 
     @ti.kernel
     def advance(self, k0: ti.i32, n_steps: ti.i32, k0_sample: ti.i32, decimation: ti.i32,
-                n_active: ti.i32):
-        """Advance every running member over steps k0 .. k0 + n_steps - 1 (parallel over members).
+                n_active: ti.i32, n_total: ti.i32):
+        """Advance every running member over steps k0 .. k0 + n_steps - 1 (parallel over members);
+        step n_total (t = duration) only evaluates and records the outputs.
 
         Only the first n_active slots hold members (the rest is capacity padding); looping over
         them alone keeps the threads' shares of real work equal."""
         for i in range(n_active):
             for k in range(k0, k0 + n_steps):
                 if self.status[i] == RUNNING:
-                    self.step(i, k, k0_sample, decimation)
+                    self.step(i, k, k0_sample, decimation, n_total)
 
 
 __all__ = ["Ensemble"]

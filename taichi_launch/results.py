@@ -12,54 +12,26 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from taichi_launch import system as S
 from taichi_launch.reference import frames
+from taichi_launch.system import (BURNOUT, DIVERGED, FINAL_COLUMNS, FINAL_UNITS, FLAG_COUNTERS,
+                                  IMPACT, QUANTITIES, QUANTITY_UNITS, RUNNING, STATUS, RawResults)
 
-#: The §6.2 quantities accumulated per member: max |x| (with time, altitude, Mach) and RMS.
-QUANTITIES = ("alpha", "beta", "q_dyn", "f_y", "f_z", "alpha_tot", "q_alpha_tot")
-#: Units of QUANTITIES inside (angles rad, pressure Pa, force N, q*alpha_tot Pa rad).
-QUANTITY_UNITS = {"alpha": "rad", "beta": "rad", "q_dyn": "Pa", "f_y": "N", "f_z": "N",
-                  "alpha_tot": "rad", "q_alpha_tot": "Pa rad"}
-#: Member statuses. A member still flying at the end of the run is "ok".
-STATUS = ("ok", "burnout", "impact", "diverged")
-RUNNING, BURNOUT, IMPACT, DIVERGED = 0, 1, 2, 3
-
-#: Flat layout of one history sample (both backends write these, in this order).
-HISTORY_COLUMNS = (
-    "t", "theta_era",
-    "r_x", "r_y", "r_z", "v_x", "v_y", "v_z", "q_w", "q_x", "q_y", "q_z",
-    "w_x", "w_y", "w_z", "altitude", "mach", "q_dyn", "airspeed", "alpha", "beta", "alpha_tot",
-    "fa_x", "fa_y", "fa_z", "ma_x", "ma_y", "ma_z", "gust_u", "gust_v", "gust_w",
-    "wind_n", "wind_e", "wind_d", "mass", "gimbal_pitch", "gimbal_yaw", "thrust",
-)
-HISTORY_INDEX = {name: i for i, name in enumerate(HISTORY_COLUMNS)}
-
-#: Per-member counters of flagged events (steps where a clamp or limit was active).
-FLAG_COUNTERS = ("n_atm_clamp", "n_wind_clamp", "n_aero_clamp", "n_tvc_saturated")
-#: Final-state columns per member.
-FINAL_COLUMNS = ("t_end", "altitude_end", "speed_rel_end", "mach_end", "mass_end")
+__all__ = ["QUANTITIES", "QUANTITY_UNITS", "STATUS", "RUNNING", "BURNOUT", "IMPACT", "DIVERGED",
+           "FLAG_COUNTERS", "FINAL_COLUMNS", "FINAL_UNITS", "RawResults", "Results", "summary_frame",
+           "history_frame", "assemble", "history_columns", "summary_units"]
 
 
-@dataclass
-class RawResults:
-    """What a backend returns, in SI units.
+def history_columns() -> tuple[str, ...]:
+    """The flat layout of one history sample (declared in :data:`system.HISTORY`)."""
+    return S.HISTORY_COLUMNS
 
-    peak, t_peak, h_peak, mach_peak, sumsq: (N, Q) float64 over QUANTITIES; count (N,) steps
-    accumulated; status (N,) int (STATUS index); flags (N, len(FLAG_COUNTERS)) int;
-    final (N, len(FINAL_COLUMNS)); history (H, S, len(HISTORY_COLUMNS)) for the members
-    history_members (H,), S samples each (NaN after a member stopped).
-    """
 
-    peak: np.ndarray
-    t_peak: np.ndarray
-    h_peak: np.ndarray
-    mach_peak: np.ndarray
-    sumsq: np.ndarray
-    count: np.ndarray
-    status: np.ndarray
-    flags: np.ndarray
-    final: np.ndarray
-    history: np.ndarray
-    history_members: np.ndarray
+def __getattr__(name):
+    # HISTORY_COLUMNS / HISTORY_INDEX follow the (extensible) declaration in taichi_launch.system
+    if name in ("HISTORY_COLUMNS", "HISTORY_INDEX", "HISTORY_UNITS"):
+        return getattr(S, name)
+    raise AttributeError(name)
 
 
 @dataclass
@@ -90,18 +62,47 @@ def summary_frame(raw: RawResults, members) -> pd.DataFrame:
         cols[name] = raw.flags[:, j]
     for j, name in enumerate(FINAL_COLUMNS):
         cols[name] = raw.final[:, j]
+    for name, arr in raw.extra.items():
+        arr = np.asarray(arr)
+        if arr.ndim == 1:
+            cols[f"{name}_end"] = arr
+        else:
+            for j in range(arr.shape[1]):
+                cols[f"{name}_{j}_end"] = arr[:, j]
     return pd.DataFrame(cols)
+
+
+def summary_units(columns) -> dict[str, str]:
+    """Units of summary columns (SI; angles rad): peaks, their times/altitudes, RMS, end state,
+    declared end values; '-' for counts, flags, statuses and dimensionless inputs."""
+    units = {}
+    for c in columns:
+        u = "-"
+        for q in QUANTITIES:
+            if c in (f"{q}_max", f"{q}_rms"):
+                u = QUANTITY_UNITS[q]
+            elif c == f"{q}_t_max":
+                u = "s"
+            elif c == f"{q}_h_max":
+                u = "m"
+        if c in FINAL_UNITS:
+            u = FINAL_UNITS[c]
+        for v in S.STATE_VARS:
+            if v.summary and c.startswith(v.name + "_") and c.endswith("_end"):
+                u = v.unit
+        units[c] = u
+    return units
 
 
 def history_frame(raw: RawResults) -> pd.DataFrame:
     """Long-format history: one row per (member, sample), with geodetic lat/lon/height added."""
     if raw.history.size == 0:
-        return pd.DataFrame(columns=["member", *HISTORY_COLUMNS, "lat", "lon", "h_geodetic"])
+        return pd.DataFrame(columns=["member", *S.HISTORY_COLUMNS, "lat", "lon", "h_geodetic"])
     h, s, c = raw.history.shape
     flat = raw.history.reshape(h * s, c)
     keep = np.isfinite(flat[:, 0])
     flat = flat[keep]
-    df = pd.DataFrame(flat, columns=list(HISTORY_COLUMNS))
+    df = pd.DataFrame(flat, columns=list(S.HISTORY_COLUMNS))
     df.insert(0, "member", np.repeat(raw.history_members, s)[keep])
     r_I = flat[:, 2:5]
     r_E = np.einsum("nij,nj->ni", frames.r_theta(flat[:, 1]), r_I)

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from taichi_launch import constants
 from taichi_launch.reference import atmosphere, frames
 
 #: Per-member dispersible scalars (all default to 1.0 except where noted), each an (N,) array.
@@ -25,8 +26,15 @@ MEMBER_SCALARS = ("k_sigma", "k_n", "k_e", "k_d", "thrust_scale", "isp_scale", "
 
 TURBULENCE_MODELS = ("off", "thesis", "milspec")
 ALTITUDE_MODELS = ("spherical", "wgs84")
-ATTITUDE_SCHEMES = ("improved", "previous")
+#: "rk4": the quaternion integrated with r, v, w in every RK4 stage (fourth order, default);
+#: "improved" (eqs. 5.7-5.11) and "previous" (5.3-5.4): the thesis's updates after the RK4 step,
+#: attitude held during the stages (first order in rotation), kept to reproduce the thesis.
+ATTITUDE_SCHEMES = ("rk4", "improved", "previous")
 GUIDANCE_MODES = ("pitch_program", "gravity_turn", "off")
+#: Frames of the initial velocity, angular rate and position (see Setup).
+VELOCITY_FRAMES = ("body", "ned", "ecef", "eci")
+RATE_FRAMES = ("body", "inertial")
+POSITION_FRAMES = ("site", "ecef", "eci")
 
 
 @dataclass(frozen=True)
@@ -100,10 +108,10 @@ def make_members(n: int | None = None, seed=None, **scalars) -> Members:
 class Options:
     """Compile-time switches (``ti.static`` in the kernel; plain branches in numpy)."""
 
-    turbulence: str = "thesis"
+    turbulence: str = "milspec"
     altitude_model: str = "spherical"
-    attitude_scheme: str = "improved"
-    atmosphere_interpolate: bool = False
+    attitude_scheme: str = "rk4"
+    atmosphere_interpolate: bool = True
     guidance: str = "pitch_program"
     aero: bool = True
     thrust: bool = True
@@ -115,6 +123,26 @@ class Options:
                               ("attitude_scheme", ATTITUDE_SCHEMES), ("guidance", GUIDANCE_MODES)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"option {name}={getattr(self, name)!r}: expected one of {allowed}")
+
+
+@dataclass(frozen=True)
+class EarthModel:
+    """Earth and gravity: rotation rate omega_e [rad/s] (0: a non-rotating Earth), radius [m]
+    of the spherical altitude model and the J2 reference, mu [m^3/s^2], J2 [-] (0: point mass)."""
+
+    omega_e: float = constants.OMEGA_E
+    radius: float = constants.R_EQ
+    mu: float = constants.MU_E
+    j2: float = constants.J2
+
+    def __post_init__(self):
+        for name, lo in (("radius", 0.0), ("mu", 0.0)):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > lo):
+                raise ValueError(f"earth.{name} must be a finite number > 0, got {v}")
+        for name in ("omega_e", "j2"):
+            if not np.isfinite(getattr(self, name)):
+                raise ValueError(f"earth.{name} must be finite, got {getattr(self, name)}")
 
 
 @dataclass(frozen=True)
@@ -157,6 +185,15 @@ class Setup:
     gate_airspeed: float = 10.0
     ground_altitude: float | None = None
     history_members: np.ndarray = field(default_factory=lambda: np.arange(0))
+    earth: EarthModel = field(default_factory=EarthModel)
+    yaw: float | None = None
+    roll: float = 0.0
+    q0: np.ndarray | None = None
+    w0: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    w0_frame: str = "body"
+    earth_relative: bool = True
+    r0: np.ndarray | None = None
+    r0_frame: str = "site"
 
     def __post_init__(self):
         if not (self.dt > 0 and np.isfinite(self.dt)):
@@ -165,8 +202,19 @@ class Setup:
             raise ValueError(f"n_steps must be >= 1, got {self.n_steps}")
         if self.decimation < 1:
             raise ValueError(f"decimation must be >= 1, got {self.decimation}")
-        if self.v0_frame not in ("body", "ned"):
-            raise ValueError(f"v0_frame must be 'body' or 'ned', got {self.v0_frame!r}")
+        for name, allowed in (("v0_frame", VELOCITY_FRAMES), ("w0_frame", RATE_FRAMES),
+                              ("r0_frame", POSITION_FRAMES)):
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
+        if (self.r0 is None) != (self.r0_frame == "site"):
+            raise ValueError("give a Cartesian position r0 together with r0_frame 'ecef' or 'eci', "
+                             "or neither (the launch site)")
+        if self.q0 is not None:
+            q0 = np.asarray(self.q0, dtype=np.float64)
+            if q0.shape[-1:] != (4,) or not np.all(np.isfinite(q0)) or np.any(
+                    np.abs(np.linalg.norm(q0, axis=-1) - 1.0) > 1e-9):
+                raise ValueError(f"q0 must be unit quaternion(s) [w, x, y, z] (|q| = 1 within 1e-9), "
+                                 f"got {self.q0}")
         hm = np.asarray(self.history_members, dtype=np.int64)
         if hm.size and (hm.min() < 0 or hm.max() >= self.members.n):
             raise ValueError("history_members must index existing members")
@@ -182,9 +230,8 @@ class Setup:
 
     @property
     def omega_e(self) -> float:
-        from taichi_launch.constants import OMEGA_E
-
-        return OMEGA_E if self.options.earth_rotation else 0.0
+        """Earth rotation rate in use [rad/s] (0 when options.earth_rotation is off)."""
+        return self.earth.omega_e if self.options.earth_rotation else 0.0
 
     def with_members(self, members: Members, history_members=None) -> "Setup":
         """The same setup for other members (a chunk of a campaign)."""

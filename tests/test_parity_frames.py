@@ -84,7 +84,7 @@ def _probe_ecef(lat: ARR1, lon: ARR1, h: ARR1, out: ARR2):
 @ti.kernel
 def _probe_altitude(r_E: ARR2, model: ti.template(), h: ARR1, out: ARR3):
     for i in range(r_E.shape[0]):
-        hi, R_NE = kf.altitude_ned(_vec(r_E, i), model)
+        hi, R_NE = kf.altitude_ned(_vec(r_E, i), model, R_EQ)
         h[i] = hi
         _put_mat(out, i, R_NE)
 

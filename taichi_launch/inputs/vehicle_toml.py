@@ -287,11 +287,10 @@ def load_vehicle(path: str | Path) -> Vehicle:
     v.close()
     bodies = tuple(_body(t, i) for i, t in enumerate(top.tables("body")))
     tanks = tuple(_tank(t, i) for i, t in enumerate(top.tables("tank")))
-    if not tanks:
-        raise top.error("tank", "at least one [[tank]]", found="none")
     thrusters = tuple(_thruster(t, i, tanks) for i, t in enumerate(top.tables("thruster")))
-    if not thrusters:
-        raise top.error("thruster", "at least one [[thruster]]", found="none")
+    if not bodies and not tanks:
+        raise top.error("body", "at least one [[body]] or [[tank]] (the vehicle needs a mass)", found="none")
+    # tanks and thrusters are optional: a vehicle without them is an unpowered body
     for kind, items in (("body", bodies), ("tank", tanks), ("thruster", thrusters)):
         _unique_names(top, kind, items)
     guidance = _guidance(top.table("guidance"), top)

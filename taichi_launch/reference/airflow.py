@@ -13,15 +13,19 @@ from __future__ import annotations
 import numpy as np
 
 from taichi_launch.constants import OMEGA_E, R_EQ
-from taichi_launch.reference.frames import (ALTITUDE_MODELS, corotation_velocity,
+from taichi_launch.reference.frames import (ALTITUDE_MODELS, altitude_ned, corotation_velocity,
                                             earth_rotation_angle, ecef_from_geodetic,
                                             ned_to_ecef_wgs84, r_theta)
-from taichi_launch.reference.quaternion import dcm_to_quat, rotate_i2b
+from taichi_launch.reference.quaternion import dcm_to_quat, quat_to_dcm, rotate_i2b
 
-__all__ = ["relative_airflow", "launch_state"]
+__all__ = ["relative_airflow", "launch_state", "initial_conditions", "euler_from_dcm"]
 
 #: The frames in which :func:`launch_state` accepts the initial velocity.
 V0_FRAMES = ("body", "ned")
+#: The frames of :func:`initial_conditions`: velocity, angular rate, position.
+VELOCITY_FRAMES = ("body", "ned", "ecef", "eci")
+RATE_FRAMES = ("body", "inertial")
+POSITION_FRAMES = ("site", "ecef", "eci")
 
 
 def relative_airflow(v_I, r_I, wind_B, gust_B, q, omega_e=OMEGA_E):
@@ -39,18 +43,29 @@ def relative_airflow(v_I, r_I, wind_B, gust_B, q, omega_e=OMEGA_E):
     return v_B - np.asarray(wind_B, dtype=np.float64) - np.asarray(gust_B, dtype=np.float64)
 
 
-def _body_to_ned(azimuth, elevation):
-    """Body -> NED matrix of the 3-2-1 Euler angles (yaw = azimuth, pitch = elevation, roll = 0).
+def _body_to_ned(azimuth, elevation, roll=0.0):
+    """Body -> NED matrix of the 3-2-1 Euler angles (yaw = azimuth, pitch = elevation, roll).
 
-    ``C_NB = R_z(azimuth) R_y(elevation)``: columns are the body axes in NED components.
+    ``C_NB = R_z(azimuth) R_y(elevation) R_x(roll)``: columns are the body axes in NED components.
     """
     ca, sa = np.cos(azimuth), np.sin(azimuth)
     ce, se = np.cos(elevation), np.sin(elevation)
-    z = np.zeros_like(ca)
-    rows = [ca * ce, -sa, ca * se,
-            sa * ce, ca, sa * se,
-            -se, z, ce]
+    cr, sr = np.cos(roll) + 0.0 * ca, np.sin(roll) + 0.0 * ca
+    rows = [ca * ce, ca * se * sr - sa * cr, ca * se * cr + sa * sr,
+            sa * ce, sa * se * sr + ca * cr, sa * se * cr - ca * sr,
+            -se, ce * sr, ce * cr]
     return np.stack(rows, axis=-1).reshape(ca.shape + (3, 3))
+
+
+def euler_from_dcm(C_NB):
+    """Host-only. 3-2-1 Euler angles (yaw, pitch, roll) [rad] of a body -> NED matrix (N, 3, 3).
+
+    Inverse of ``C_NB = R_z(yaw) R_y(pitch) R_x(roll)``: pitch = asin(-C[2, 0]) in
+    [-pi/2, pi/2], roll = atan2(C[2, 1], C[2, 2]), yaw = atan2(C[1, 0], C[0, 0]) in (-pi, pi].
+    """
+    C = np.asarray(C_NB, dtype=np.float64)
+    pitch = np.arcsin(np.minimum(np.maximum(-C[..., 2, 0], -1.0), 1.0))
+    return np.arctan2(C[..., 1, 0], C[..., 0, 0]), pitch, np.arctan2(C[..., 2, 1], C[..., 2, 2])
 
 
 def _members(name, value, shape):
@@ -62,7 +77,7 @@ def _members(name, value, shape):
 
 
 def launch_state(lat, lon, h, azimuth, elevation, v0, v0_frame, jd_int, jd_frac, model,
-                 omega_e=OMEGA_E):
+                 omega_e=OMEGA_E, radius=R_EQ):
     """Host-only. Initial state ``(r_I, v_I, q, w_I)`` of N members on the launch pad at t = 0.
 
     lat, lon [rad], h [m]: the site; for ``model="wgs84"`` WGS-84 geodetic coordinates, for
@@ -103,10 +118,10 @@ def launch_state(lat, lon, h, azimuth, elevation, v0, v0_frame, jd_int, jd_frac,
     if model == "wgs84":
         r_E = ecef_from_geodetic(a["lat"], a["lon"], a["h"])
     else:
-        if np.any(R_EQ + a["h"] <= 0.0):
-            raise ValueError("launch_state: h must be > -R_EQ in the spherical model")
+        if np.any(radius + a["h"] <= 0.0):
+            raise ValueError("launch_state: h must be > -radius in the spherical model")
         cl = np.cos(a["lat"])
-        r_E = (R_EQ + a["h"])[..., None] * np.stack(
+        r_E = (radius + a["h"])[..., None] * np.stack(
             [cl * np.cos(a["lon"]), cl * np.sin(a["lon"]), np.sin(a["lat"])], axis=-1)
     # the NED frame of the model: geodetic normal (wgs84) or radial (geocentric lat, spherical)
     R_NE = ned_to_ecef_wgs84(a["lat"], a["lon"])
@@ -120,3 +135,51 @@ def launch_state(lat, lon, h, azimuth, elevation, v0, v0_frame, jd_int, jd_frac,
     w_I = np.zeros(shape + (3,))
     w_I[..., 2] = omega_e
     return r_I, v_I, q, w_I
+
+
+def initial_conditions(lat, lon, h, yaw, pitch, roll, q0, v0, v0_frame, w0, w0_frame, earth_relative,
+                       r0, r0_frame, jd_int, jd_frac, model, omega_e=OMEGA_E, radius=R_EQ):
+    """Host-only. Initial state ``(r_I, v_I, q, w_I)`` of N members from a full specification.
+
+    Position: ``r0_frame="site"`` (the pad: lat, lon [rad], h [m] as in :func:`launch_state`) or a
+    Cartesian r0 (N, 3) [m] in ``"ecef"`` or ``"eci"`` (at t = 0).
+    Attitude w.r.t. the local NED frame of the altitude model at that position: 3-2-1 Euler
+    angles yaw, pitch, roll (N,) [rad], or ``q0`` (N, 4) the body -> NED quaternion (then the
+    angles are ignored).
+    Velocity v0 (N, 3) [m/s] in ``v0_frame`` axes ("body", "ned", "ecef", "eci"); angular rate
+    w0 (N, 3) [rad/s] in ``w0_frame`` axes ("body", "inertial" = ECI). With ``earth_relative``
+    (the default of a Setup) both are relative to the rotating Earth, so the Earth's
+    ``omega_e z x r_I`` and ``omega_e z`` are added (a body at rest on the pad co-rotates);
+    otherwise they are inertial.
+    jd_int, jd_frac: epoch; model: altitude model; radius [m]: sphere of the spherical model.
+    Returns r_I (N, 3), v_I (N, 3), q (N, 4) body -> ECI with q_w >= 0, w_I (N, 3).
+    """
+    v0 = np.asarray(v0, dtype=np.float64)
+    n = v0.shape[0]
+    if r0_frame not in POSITION_FRAMES or v0_frame not in VELOCITY_FRAMES or w0_frame not in RATE_FRAMES:
+        raise ValueError(f"initial_conditions: frames r0 {r0_frame!r}, v0 {v0_frame!r}, w0 {w0_frame!r}; "
+                         f"expected {POSITION_FRAMES}, {VELOCITY_FRAMES}, {RATE_FRAMES}")
+    R_EI = np.swapaxes(r_theta(np.full(n, earth_rotation_angle(jd_int, jd_frac, 0.0))), -1, -2)
+    if r0_frame == "site":
+        r_I, _, _, _ = launch_state(lat, lon, h, 0.0, 0.0, v0, "ned", jd_int, jd_frac, model, omega_e,
+                                    radius)
+        R_NE = ned_to_ecef_wgs84(np.broadcast_to(lat, (n,)), np.broadcast_to(lon, (n,)))
+    else:
+        r0 = _members("r0", r0, (n, 3))
+        r_I = r0 if r0_frame == "eci" else np.einsum("nij,nj->ni", R_EI, r0)
+        r_E = np.einsum("nji,nj->ni", R_EI, r_I)
+        R_NE = altitude_ned(r_E, model, radius)[1]
+    R_IN = R_EI @ R_NE
+    if q0 is None:
+        C_NB = _body_to_ned(*(_members(k, v, (n,)) for k, v in (("yaw", yaw), ("pitch", pitch),
+                                                                 ("roll", roll))))
+    else:
+        C_NB = quat_to_dcm(_members("q0", q0, (n, 4)))
+    R_IB = R_IN @ C_NB
+    axes = {"body": R_IB, "ned": R_IN, "ecef": R_EI, "eci": np.broadcast_to(np.eye(3), (n, 3, 3))}
+    v_I = np.einsum("nij,nj->ni", axes[v0_frame], _members("v0", v0, (n, 3)))
+    w_I = np.einsum("nij,nj->ni", axes["body" if w0_frame == "body" else "eci"], _members("w0", w0, (n, 3)))
+    if earth_relative:
+        v_I = v_I + corotation_velocity(r_I, omega_e)
+        w_I = w_I + np.array([0.0, 0.0, omega_e])
+    return r_I, v_I, dcm_to_quat(R_IB), w_I

@@ -1,9 +1,11 @@
 """Attitude propagation and attitude error (thesis §5.1.4-5.1.5, eqs. 5.3-5.11).
 
-The attitude quaternion q (body w.r.t. inertial, [w, x, y, z]) is not part of the RK4
-state; it is advanced once per step after the RK4 update, from the angular velocity w_I
-and angular acceleration dw_I (inertial components, eq. 4.3) at the start of the step.
-Two schemes, selected at compile time by the simulation:
+The attitude quaternion q (body w.r.t. inertial, [w, x, y, z]). By default ("rk4") it is
+part of the RK4 state: ``quaternion_rate`` gives dq/dt in every stage and the simulation
+normalises q once per step (fourth order in rotation). The thesis's two schemes advance it
+once per step after the RK4 update of [r, v, w], from the angular velocity w_I and angular
+acceleration dw_I (inertial components, eq. 4.3) at the start of the step, with the attitude
+held during the stages (first order in rotation; docs/models/attitude.md):
 
 * ``attitude_improved`` (5.7-5.11): midpoint rate, exact axis-angle increment, composed on
   the LEFT (``dq (x) q``) because w is in inertial components;
@@ -21,10 +23,24 @@ from taichi_launch.reference.integrator import check_dt
 from taichi_launch.reference.quaternion import (dcm_to_quat, quat_conj, quat_mul,
                                                 quat_normalize, quat_to_dcm)
 
-__all__ = ["THETA_SMALL", "attitude_improved", "attitude_previous", "attitude_error", "skew"]
+__all__ = ["THETA_SMALL", "quaternion_rate", "attitude_improved", "attitude_previous", "attitude_error",
+           "skew"]
 
 THETA_SMALL = 1e-12
 """rad: below this step rotation angle the first-order increment (5.10) is used."""
+
+
+def quaternion_rate(q, w_I):
+    """Quaternion kinematics dq/dt = 1/2 [0, w_I] (x) q [1/s] (left composition: w_I in inertial
+    components, design.md "One time step"); integrated with r, v, w in every RK4 stage by the
+    default attitude scheme "rk4".
+
+    q: (N, 4) quaternion (need not be exactly unit inside an RK4 step); w_I: (N, 3) rad/s.
+    Returns (N, 4).
+    """
+    w_I = np.asarray(w_I, dtype=np.float64)
+    wq = np.concatenate([np.zeros(w_I.shape[:-1] + (1,)), w_I], axis=-1)
+    return 0.5 * quat_mul(wq, q)
 
 
 def _column(dt):

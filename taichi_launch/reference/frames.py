@@ -223,10 +223,12 @@ def _check_model(model):
         raise ValueError(f"altitude model: expected one of {ALTITUDE_MODELS}, found {model!r}")
 
 
-def altitude_ned(r_E, model):
+def altitude_ned(r_E, model, radius=R_EQ):
     """Altitude [m] and local NED -> ECEF matrix of an ECEF position, for an altitude model.
 
-    r_E: (N, 3) [m]; model: ``"spherical"`` (thesis §5.2.7: ``h = |r_E| - R_EQ`` and the
+    radius [m]: the sphere of the spherical model (default the equatorial radius R_EQ; the
+    wgs84 model ignores it).
+    r_E: (N, 3) [m]; model: ``"spherical"`` (thesis §5.2.7: ``h = |r_E| - radius`` and the
     radial NED of :func:`ned_to_ecef_spherical`) or ``"wgs84"`` (geodetic height and the
     geodetic NED of :func:`ned_to_ecef_wgs84`). Returns h (N,), R_NE (N, 3, 3).
     Raises ValueError for another model.
@@ -235,6 +237,6 @@ def altitude_ned(r_E, model):
     r_E = np.asarray(r_E, dtype=np.float64)
     if model == "spherical":
         x, y, z = r_E[..., 0], r_E[..., 1], r_E[..., 2]
-        return np.sqrt(x * x + y * y + z * z) - R_EQ, ned_to_ecef_spherical(r_E)
+        return np.sqrt(x * x + y * y + z * z) - radius, ned_to_ecef_spherical(r_E)
     lat, lon, h = geodetic_from_ecef(r_E)
     return h, ned_to_ecef_wgs84(lat, lon)

@@ -1,0 +1,549 @@
+"""The backend-neutral system layer: the static System, the data declarations, State, the
+initial state and the finalisation of a run.
+
+Both backends (``reference.simulation`` in numpy, ``kernels.simulation`` in Taichi) import this
+module; neither imports the other. Everything a backend stores per member or shares between
+members is DECLARED here once:
+
+* :data:`STATE_VARS` - per-member state (name, components, dtype, unit, initial value). The numpy
+  :class:`State`, the Taichi fields, their upload/download and the summary's end-state columns
+  come from it. A variable declared with ``integral_of="<output>"`` is integrated by both
+  backends (``x += dt * output`` over each running step) with no code of its own.
+* :data:`OUTPUTS` - the fields of one derivative evaluation (the numpy dict / the Taichi struct
+  ``Eval``), :data:`ENV_FIELDS` - those of the environment record.
+* :data:`QUANTITIES` and :data:`HISTORY` - the §6.2 accumulated quantities and the history
+  columns, each naming the record field (and component) it comes from.
+* :func:`runtime_constants` - the runtime scalars (uploaded, not compiled); :func:`structure_key`
+  - what is compiled (options and array shapes).
+
+Shapes: a leading member axis N on the numpy side; units SI (angles rad).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from taichi_launch.reference import airflow, frames, thrust, turbulence
+
+#: Lift-off is declared once the altitude exceeds the pad by this much [m]; afterwards an
+#: altitude below the pad is ground contact. Below the pad by more than this is contact at any time.
+LIFTOFF_MARGIN_M = 1.0
+
+#: Member statuses. A member still flying at the end of the run is "ok".
+STATUS = ("ok", "burnout", "impact", "diverged")
+RUNNING, BURNOUT, IMPACT, DIVERGED = 0, 1, 2, 3
+
+
+# --------------------------------------------------------------------------- declarations
+@dataclass(frozen=True)
+class Var:
+    """One declared per-member variable.
+
+    size: components (0 = a scalar) or the name of a System size (``"tanks"``, ``"turb"``,
+    ``"quantities"``, ``"flags"``); dtype ``"f64"`` or ``"i32"``; unit: SI unit text;
+    init: initial value (every component); integral_of: an OUTPUTS name whose time integral
+    this variable is (both backends add ``dt * output`` each running step); summary: whether
+    the variable's end value goes into the summary table (``<name>_end`` columns).
+    """
+
+    name: str
+    size: int | str
+    dtype: str
+    unit: str
+    doc: str
+    init: float = 0.0
+    integral_of: str | None = None
+    summary: bool = False
+
+
+#: Per-member state. Order is the field order of both backends.
+STATE_VARS: tuple[Var, ...] = (
+    Var("r_I", 3, "f64", "m", "position, ECI"),
+    Var("v_I", 3, "f64", "m/s", "velocity, ECI (inertial)"),
+    Var("w_I", 3, "f64", "rad/s", "angular velocity, inertial components"),
+    Var("q", 4, "f64", "-", "attitude quaternion body -> ECI [w, x, y, z]", init=np.nan),
+    Var("m_tank", "tanks", "f64", "kg", "propellant mass per tank"),
+    Var("gimbal", 2, "f64", "rad", "TVC gimbal angles [pitch, yaw] held over the step"),
+    Var("turb", "turb", "f64", "-", "Dryden filter states"),
+    Var("gust_B", 3, "f64", "m/s", "turbulence velocity, body axes, held over the step"),
+    Var("status", 0, "i32", "-", "RUNNING or the stop reason (STATUS index)"),
+    Var("lifted", 0, "i32", "-", "1 once the vehicle has left the pad"),
+    Var("burning", 0, "i32", "-", "1 once any thruster has produced thrust"),
+    Var("t_end", 0, "f64", "s", "time of the last completed step"),
+    Var("peak", "quantities", "f64", "-", "max |x| of each QUANTITY", init=-1.0),
+    Var("t_peak", "quantities", "f64", "s", "time of each peak"),
+    Var("h_peak", "quantities", "f64", "m", "altitude of each peak"),
+    Var("mach_peak", "quantities", "f64", "-", "Mach number at each peak"),
+    Var("sumsq", "quantities", "f64", "-", "sum of x^2 over the accumulated steps"),
+    Var("count", 0, "i32", "-", "accumulated steps"),
+    Var("flags", "flags", "i32", "-", "steps with each FLAG_COUNTER active"),
+)
+
+#: Fields of the environment record (numpy dict / Taichi struct Env): (name, shape, dtype).
+ENV_FIELDS = (("theta", 0, "f64"), ("h", 0, "f64"), ("R_NE", (3, 3), "f64"), ("R_EI", (3, 3), "f64"),
+              ("rho", 0, "f64"), ("a", 0, "f64"), ("wind_N", 3, "f64"), ("wind_B", 3, "f64"),
+              ("v_air_B", 3, "f64"), ("atm_flag", 0, "i32"), ("wind_flag", 0, "i32"))
+
+#: Fields of one derivative evaluation (numpy dict / Taichi struct Eval): (name, size, dtype, unit).
+OUTPUTS = (
+    ("dv", 3, "f64", "m/s^2"), ("dw", 3, "f64", "rad/s^2"), ("dq", 4, "f64", "1/s"),
+    ("V", 0, "f64", "m/s"), ("alpha", 0, "f64", "rad"), ("beta", 0, "f64", "rad"),
+    ("alpha_tot", 0, "f64", "rad"), ("mach", 0, "f64", "-"), ("q_dyn", 0, "f64", "Pa"),
+    ("q_alpha_tot", 0, "f64", "Pa rad"), ("F_aero_B", 3, "f64", "N"), ("M_aero_B", 3, "f64", "N m"),
+    ("aero_flag", 0, "i32", "-"), ("thrust", 0, "f64", "N"), ("mdot", "tanks", "f64", "kg/s"),
+    ("mass", 0, "f64", "kg"),
+)
+
+
+@dataclass(frozen=True)
+class Quantity:
+    """A §6.2 accumulated quantity: max |x| with time, altitude, Mach, and RMS."""
+
+    name: str
+    source: str
+    component: int | None
+    unit: str
+
+
+#: The §6.2 quantities accumulated per member (order of the summary columns).
+QUANTITY_DECL = (
+    Quantity("alpha", "alpha", None, "rad"), Quantity("beta", "beta", None, "rad"),
+    Quantity("q_dyn", "q_dyn", None, "Pa"), Quantity("f_y", "F_aero_B", 1, "N"),
+    Quantity("f_z", "F_aero_B", 2, "N"), Quantity("alpha_tot", "alpha_tot", None, "rad"),
+    Quantity("q_alpha_tot", "q_alpha_tot", None, "Pa rad"),
+)
+QUANTITIES = tuple(q.name for q in QUANTITY_DECL)
+QUANTITY_UNITS = {q.name: q.unit for q in QUANTITY_DECL}
+
+#: Per-member counters of flagged events (steps where a clamp or limit was active).
+FLAG_COUNTERS = ("n_atm_clamp", "n_wind_clamp", "n_aero_clamp", "n_tvc_saturated")
+
+
+@dataclass(frozen=True)
+class Column:
+    """One history column: record ("time", "state", "env" or "out"), field, component, unit."""
+
+    name: str
+    record: str
+    source: str
+    component: int | None
+    unit: str
+
+
+def _vec(names, record, source, unit):
+    return tuple(Column(n, record, source, j, unit) for j, n in enumerate(names))
+
+
+#: The history sample, in column order (both backends write exactly these).
+HISTORY: tuple[Column, ...] = (
+    Column("t", "time", "t", None, "s"), Column("theta_era", "env", "theta", None, "rad"),
+    *_vec(("r_x", "r_y", "r_z"), "state", "r_I", "m"),
+    *_vec(("v_x", "v_y", "v_z"), "state", "v_I", "m/s"),
+    *_vec(("q_w", "q_x", "q_y", "q_z"), "state", "q", "-"),
+    *_vec(("w_x", "w_y", "w_z"), "state", "w_I", "rad/s"),
+    Column("altitude", "env", "h", None, "m"), Column("mach", "out", "mach", None, "-"),
+    Column("q_dyn", "out", "q_dyn", None, "Pa"), Column("airspeed", "out", "V", None, "m/s"),
+    Column("alpha", "out", "alpha", None, "rad"), Column("beta", "out", "beta", None, "rad"),
+    Column("alpha_tot", "out", "alpha_tot", None, "rad"),
+    *_vec(("fa_x", "fa_y", "fa_z"), "out", "F_aero_B", "N"),
+    *_vec(("ma_x", "ma_y", "ma_z"), "out", "M_aero_B", "N m"),
+    *_vec(("gust_u", "gust_v", "gust_w"), "state", "gust_B", "m/s"),
+    *_vec(("wind_n", "wind_e", "wind_d"), "env", "wind_N", "m/s"),
+    Column("mass", "out", "mass", None, "kg"),
+    *_vec(("gimbal_pitch", "gimbal_yaw"), "state", "gimbal", "rad"),
+    Column("thrust", "out", "thrust", None, "N"),
+    Column("q_alpha_tot", "out", "q_alpha_tot", None, "Pa rad"),
+)
+HISTORY_COLUMNS = tuple(c.name for c in HISTORY)
+HISTORY_INDEX = {name: i for i, name in enumerate(HISTORY_COLUMNS)}
+HISTORY_UNITS = {c.name: c.unit for c in HISTORY}
+
+#: End-state columns of the summary, with units (computed by :func:`finalize`).
+FINAL_COLUMNS = ("t_end", "altitude_end", "speed_rel_end", "mach_end", "mass_end",
+                 "lat_end", "lon_end", "h_geodetic_end", "v_north_end", "v_east_end", "v_down_end",
+                 "yaw_end", "pitch_end", "roll_end", "p_end", "q_end", "r_end")
+FINAL_UNITS = dict(zip(FINAL_COLUMNS, ("s", "m", "m/s", "-", "kg", "rad", "rad", "m", "m/s", "m/s",
+                                       "m/s", "rad", "rad", "rad", "rad/s", "rad/s", "rad/s")))
+
+
+# --------------------------------------------------------------------------- the static system
+def _static():
+    """A System field that is compiled into the kernel (part of structure_key), not uploaded."""
+    return field(metadata={"static": True})
+
+
+@dataclass(frozen=True)
+class Earth:
+    """Time, Earth and site. Angles rad, lengths m; ``omega_e`` 0 is a non-rotating Earth.
+
+    radius: the sphere of the spherical altitude model and the J2 reference radius [m];
+    mu [m^3/s^2]; j2 [-] (0 gives point-mass gravity); h_pad: ground altitude [m].
+    """
+
+    jd_int: float
+    jd_frac: float
+    omega_e: float
+    radius: float
+    mu: float
+    j2: float
+    azimuth: float
+    h_pad: float
+    altitude_model: str = _static()
+
+
+@dataclass(frozen=True)
+class Atmosphere:
+    """The 1 m atmosphere table: density rho (n,) [kg/m^3], speed of sound a (n,) [m/s], step dh."""
+
+    rho: np.ndarray
+    a: np.ndarray
+    dh: float
+    interpolate: bool = _static()
+
+
+@dataclass(frozen=True)
+class Wind:
+    """Mean wind: altitudes (K,) [m] and NED components (K, 3) [m/s]; turbulence variant."""
+
+    alt: np.ndarray
+    tab: np.ndarray
+    turbulence: str = _static()
+
+
+@dataclass(frozen=True)
+class Aero:
+    """The aero table (inputs.aero_csv.AeroTable), reference area [m^2], length [m], MRP (3,) [m]."""
+
+    table: Any
+    a_ref: float
+    l_ref: float
+    mrp_B: np.ndarray
+    on: bool = _static()
+
+    def arrays(self) -> tuple:
+        """The table arrays in the argument order of ``aero.coefficients`` (both twins)."""
+        t = self.table
+        return (t.angle_kind.astype(np.int32), t.mach_tab, t.n_mach.astype(np.int32), t.angle_tab,
+                t.value_tab, t.n_angle.astype(np.int32), t.mach_ref.astype(np.int32),
+                t.angle_ref.astype(np.int32))
+
+
+@dataclass(frozen=True)
+class Vehicle:
+    """Bodies (B,), tanks (T,), thrusters (J,) with padded thrust curves (J, C).
+
+    A vehicle without tanks carries one empty placeholder tank (m0 = 0, no thruster) so every
+    array keeps a non-zero length; it adds nothing to the mass properties.
+    """
+
+    body_m: np.ndarray
+    body_p: np.ndarray
+    body_I: np.ndarray
+    tank_m0: np.ndarray
+    tank_radius: np.ndarray
+    tank_length: np.ndarray
+    tank_center: np.ndarray
+    thr_pos: np.ndarray
+    thr_isp: np.ndarray
+    thr_t: np.ndarray
+    thr_thrust: np.ndarray
+    thr_n: np.ndarray
+    thr_tank: tuple = _static()
+    thrust_on: bool = _static()
+
+
+@dataclass(frozen=True)
+class Gnc:
+    """Guidance and TVC control: pitch program (P,) [s, rad], gains, limits [rad, rad/s]."""
+
+    pitch_t: np.ndarray
+    pitch_rad: np.ndarray
+    gravity_turn_start: float
+    kp: float
+    kd: float
+    max_angle: float
+    max_rate: float
+    mode: str = _static()
+    gravity_turn: bool = _static()
+
+
+@dataclass(frozen=True)
+class Numerics:
+    """Time step dt [s], steps, history decimation, §6.2 airspeed gate [m/s], attitude scheme."""
+
+    dt: float
+    n_steps: int
+    decimation: int
+    gate_airspeed: float
+    attitude_scheme: str = _static()
+    stop_at_burnout: bool = _static()
+
+
+@dataclass(frozen=True)
+class System:
+    """Static data shared by all members, nested by part (host arrays, built once per setup)."""
+
+    num: Numerics
+    earth: Earth
+    atm: Atmosphere
+    wind: Wind
+    aero: Aero
+    vehicle: Vehicle
+    gnc: Gnc
+
+    @property
+    def parts(self) -> dict[str, Any]:
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
+
+def sizes(sys: System) -> dict[str, int]:
+    """The named sizes of the declarations for a System."""
+    return {"tanks": int(sys.vehicle.tank_m0.size), "turb": turbulence.STATE_SIZE,
+            "quantities": len(QUANTITIES), "flags": len(FLAG_COUNTERS)}
+
+
+def var_size(v, sys: System) -> int:
+    """Components of a declared variable or output (0 for a scalar)."""
+    s = v.size if isinstance(v, Var) else v[1]
+    return sizes(sys)[s] if isinstance(s, str) else s
+
+
+def runtime_constants(sys: System) -> dict[str, float]:
+    """Host-only. The runtime scalars (uploaded per setup, so setups of one structure share a
+    compiled kernel), by name: every non-static float of the System parts, vectors and
+    per-tank/per-thruster values expanded as ``name_j`` / ``name_x``."""
+    out: dict[str, float] = {}
+    for part, obj in sys.parts.items():
+        for f in dataclasses.fields(obj):
+            v = getattr(obj, f.name)
+            if f.metadata.get("static") or not isinstance(v, (int, float, np.floating)):
+                continue
+            out[f"{part}.{f.name}"] = float(v) if np.isfinite(v) else 0.0
+    a = sys.aero
+    for j, c in enumerate("xyz"):
+        out[f"aero.mrp_{c}"] = float(a.mrp_B[j])
+    veh = sys.vehicle
+    for j in range(veh.tank_m0.size):
+        out[f"tank{j}.radius"] = float(veh.tank_radius[j])
+        out[f"tank{j}.length"] = float(veh.tank_length[j])
+    for j in range(veh.thr_isp.size):
+        for k, c in enumerate("xyz"):
+            out[f"thr{j}.{c}"] = float(veh.thr_pos[j, k])
+        out[f"thr{j}.isp"] = float(veh.thr_isp[j])
+    return out
+
+
+def structure_key(sys: System) -> tuple:
+    """Host-only. What is compiled into the kernel: every static field and every array shape."""
+    key = []
+    for part, obj in sys.parts.items():
+        for f in dataclasses.fields(obj):
+            v = getattr(obj, f.name)
+            if f.metadata.get("static"):
+                key.append((part, f.name, v))
+            elif isinstance(v, np.ndarray):
+                key.append((part, f.name, v.shape))
+    key.append(("aero", "table", tuple(a.shape for a in sys.aero.arrays())))
+    key.append(("earth", "rotating", sys.earth.omega_e != 0.0))
+    return tuple(key)
+
+
+def build_system(setup) -> System:
+    """Host-only. The static arrays of a Setup, nested by part, in the layout both backends use."""
+    v, o, e = setup.vehicle, setup.options, setup.earth
+    jd_int, jd_frac = setup.jd
+    tanks = v.tanks
+    if tanks:
+        tank_m0 = np.array([t.mass0_kg for t in tanks])
+        tank_radius = np.array([t.radius_m for t in tanks])
+        tank_length = np.array([t.length_m for t in tanks])
+        tank_center = np.array([t.center_B for t in tanks]).reshape(-1, 3)
+    else:  # an unpowered body: one empty placeholder tank (documented on Vehicle)
+        tank_m0, tank_radius, tank_length = np.zeros(1), np.ones(1), np.ones(1)
+        tank_center = np.zeros((1, 3))
+    n_c = max([len(th.curve_t_s) for th in v.thrusters], default=1)
+    thr_t = np.zeros((len(v.thrusters), n_c))
+    thr_thrust = np.zeros((len(v.thrusters), n_c))
+    for j, th in enumerate(v.thrusters):
+        k = len(th.curve_t_s)
+        t_j, T_j = thrust.check_thrust_table(th.curve_t_s, th.curve_thrust_n)
+        thr_t[j, :k], thr_thrust[j, :k] = t_j, T_j
+        thr_t[j, k:], thr_thrust[j, k:] = t_j[-1], T_j[-1]
+    g = v.guidance
+    return System(
+        num=Numerics(dt=float(setup.dt), n_steps=int(setup.n_steps), decimation=int(setup.decimation),
+                     gate_airspeed=float(setup.gate_airspeed), attitude_scheme=o.attitude_scheme,
+                     stop_at_burnout=bool(o.stop_at_burnout)),
+        earth=Earth(jd_int=jd_int, jd_frac=jd_frac, omega_e=float(setup.omega_e), radius=float(e.radius),
+                    mu=float(e.mu), j2=float(e.j2), azimuth=float(setup.site.azimuth),
+                    h_pad=float(setup.site.h if setup.ground_altitude is None else setup.ground_altitude),
+                    altitude_model=o.altitude_model),
+        atm=Atmosphere(rho=setup.atm.rho, a=setup.atm.a, dh=float(setup.atm.dh),
+                       interpolate=bool(o.atmosphere_interpolate)),
+        wind=Wind(alt=setup.wind.altitude_m, tab=setup.wind.wind_N, turbulence=o.turbulence),
+        aero=Aero(table=v.aero, a_ref=float(v.a_ref_m2), l_ref=float(v.l_ref_m),
+                  mrp_B=np.asarray(v.mrp_B, dtype=np.float64), on=bool(o.aero)),
+        vehicle=Vehicle(
+            body_m=np.array([b.mass_kg for b in v.bodies]).reshape(-1),
+            body_p=np.array([b.com_B for b in v.bodies]).reshape(-1, 3),
+            body_I=np.array([b.inertia_B for b in v.bodies]).reshape(-1, 3, 3),
+            tank_m0=tank_m0, tank_radius=tank_radius, tank_length=tank_length, tank_center=tank_center,
+            thr_pos=np.array([th.position_B for th in v.thrusters]).reshape(-1, 3),
+            thr_isp=np.array([th.isp_s for th in v.thrusters]).reshape(-1),
+            thr_t=thr_t, thr_thrust=thr_thrust,
+            thr_n=np.array([len(th.curve_t_s) for th in v.thrusters], dtype=np.int64).reshape(-1),
+            thr_tank=tuple(int(th.tank_index) for th in v.thrusters),
+            thrust_on=bool(o.thrust) and len(v.thrusters) > 0),
+        gnc=Gnc(pitch_t=np.asarray(g.pitch_t_s, dtype=np.float64),
+                pitch_rad=np.asarray(g.pitch_rad, dtype=np.float64),
+                gravity_turn_start=np.inf if g.gravity_turn_start_s is None else float(g.gravity_turn_start_s),
+                kp=float(v.control.kp), kd=float(v.control.kd), max_angle=float(v.tvc.max_angle_rad),
+                max_rate=float(v.tvc.max_rate_rad_s), mode=o.guidance,
+                gravity_turn=g.gravity_turn_start_s is not None),
+    )
+
+
+# --------------------------------------------------------------------------- state
+class State:
+    """Per-member state (N leading axis): one attribute per :data:`STATE_VARS` entry."""
+
+    def __init__(self, **arrays):
+        for v in STATE_VARS:
+            setattr(self, v.name, arrays[v.name])
+
+    def as_dict(self) -> dict[str, np.ndarray]:
+        return {v.name: getattr(self, v.name) for v in STATE_VARS}
+
+
+def empty_state(n: int, sys: System) -> State:
+    """Host-only. State arrays of n members filled with each variable's declared init value."""
+    arrays = {}
+    for v in STATE_VARS:
+        k = var_size(v, sys)
+        shape = (n,) if k == 0 else (n, k)
+        arrays[v.name] = np.full(shape, v.init, dtype=np.float64 if v.dtype == "f64" else np.int64)
+    return State(**arrays)
+
+
+def initial_state(setup, sys: System) -> State:
+    """Host-only. State at t = 0 from the setup's initial conditions (airflow.initial_conditions)."""
+    n = setup.n
+    state = empty_state(n, sys)
+    e = sys.earth
+    state.r_I, state.v_I, state.q, state.w_I = airflow.initial_conditions(
+        setup.site.lat, setup.site.lon, setup.site.h, setup.site.azimuth if setup.yaw is None else setup.yaw,
+        setup.elevation, setup.roll, setup.q0, np.broadcast_to(setup.v0, (n, 3)), setup.v0_frame,
+        np.broadcast_to(setup.w0, (n, 3)), setup.w0_frame, setup.earth_relative, setup.r0,
+        setup.r0_frame, e.jd_int, e.jd_frac, e.altitude_model, e.omega_e, e.radius)
+    state.m_tank = np.broadcast_to(sys.vehicle.tank_m0, (n, sys.vehicle.tank_m0.size)).copy()
+    state.status[:] = RUNNING
+    return state
+
+
+# --------------------------------------------------------------------------- after the run
+@dataclass
+class RawResults:
+    """What a backend returns, in SI units.
+
+    peak, t_peak, h_peak, mach_peak, sumsq: (N, Q) float64 over QUANTITIES; count (N,) steps
+    accumulated; status (N,) int (STATUS index); flags (N, len(FLAG_COUNTERS)) int;
+    final (N, len(FINAL_COLUMNS)); extra: {name: (N,) or (N, k)} end values of the state
+    variables declared with summary=True; history (H, S, len(HISTORY_COLUMNS)) for the members
+    history_members (H,), S samples each (NaN after a member stopped).
+    """
+
+    peak: np.ndarray
+    t_peak: np.ndarray
+    h_peak: np.ndarray
+    mach_peak: np.ndarray
+    sumsq: np.ndarray
+    count: np.ndarray
+    status: np.ndarray
+    flags: np.ndarray
+    final: np.ndarray
+    history: np.ndarray
+    history_members: np.ndarray
+    extra: dict = field(default_factory=dict)
+
+
+def n_samples(sys: System) -> int:
+    """History samples per member: steps k = 0, d, 2d, ... up to and including n_steps."""
+    return sys.num.n_steps // sys.num.decimation + 1
+
+
+def end_state_columns(sys: System, state: State, members) -> np.ndarray:
+    """Host-only. The FINAL_COLUMNS (N, F) of a finished state: time, altitude, airspeed
+    without gusts, Mach, mass, WGS-84 geodetic position, Earth-relative NED velocity, 3-2-1
+    Euler angles of the body w.r.t. NED of the altitude model, body rates."""
+    from taichi_launch.reference import atmosphere, quaternion, wind as wind_model
+
+    e = sys.earth
+    t = state.t_end
+    theta = frames.earth_rotation_angle(e.jd_int, e.jd_frac, t if e.omega_e != 0.0 else 0.0 * t)
+    R_IE_T = frames.r_theta(np.broadcast_to(theta, t.shape))
+    r_E = np.einsum("nij,nj->ni", R_IE_T, state.r_I)
+    h, R_NE = frames.altitude_ned(r_E, e.altitude_model, e.radius)
+    rho, a, _ = atmosphere.lookup(sys.atm.rho, sys.atm.a, h, sys.atm.dh, sys.atm.interpolate)
+    wind_N, _ = wind_model.wind_ned(sys.wind.alt, sys.wind.tab, h, members.k_wind)
+    R_EI = np.swapaxes(R_IE_T, 1, 2)
+    wind_B = wind_model.wind_to_body(wind_N, R_NE, R_EI, state.q)
+    v_air_B = airflow.relative_airflow(state.v_I, state.r_I, wind_B, np.zeros_like(wind_B), state.q,
+                                       e.omega_e)
+    V = np.linalg.norm(v_air_B, axis=1)
+    veh = sys.vehicle
+    m_b = np.broadcast_to(veh.body_m, (t.size, veh.body_m.size)) * members.body_mass_scale[:, None]
+    m_total = m_b.sum(axis=1) + state.m_tank.sum(axis=1)
+    lat, lon, hg = frames.geodetic_from_ecef(r_E)
+    v_rel_I = state.v_I - frames.corotation_velocity(state.r_I, e.omega_e)
+    R_NI = np.swapaxes(R_EI @ R_NE, 1, 2)
+    v_N = np.einsum("nij,nj->ni", R_NI, v_rel_I)
+    C_NB = R_NI @ quaternion.quat_to_dcm(state.q)
+    yaw, pitch, roll = airflow.euler_from_dcm(C_NB)
+    w_B = quaternion.rotate_i2b(state.q, state.w_I)
+    return np.stack([t, h, V, V / a, m_total, lat, lon, hg, v_N[:, 0], v_N[:, 1], v_N[:, 2],
+                     yaw, pitch, roll, w_B[:, 0], w_B[:, 1], w_B[:, 2]], axis=1)
+
+
+def finalize(sys: System, members, state: State, history, history_members) -> RawResults:
+    """Host-only. The RawResults of a finished run (end-state columns computed here)."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        final = end_state_columns(sys, state, members)
+    peak = np.where(state.count[:, None] > 0, state.peak, np.nan)
+    extra = {v.name: getattr(state, v.name) for v in STATE_VARS if v.summary}
+    return RawResults(peak=peak, t_peak=state.t_peak, h_peak=state.h_peak,
+                      mach_peak=state.mach_peak, sumsq=state.sumsq, count=state.count,
+                      status=state.status, flags=state.flags, final=final,
+                      history=history, history_members=np.asarray(history_members), extra=extra)
+
+
+@contextlib.contextmanager
+def extended(state_vars: tuple = (), history: tuple = ()):
+    """Temporarily extend the declarations (tests and experiments; build backends inside).
+
+    state_vars: extra :class:`Var` entries (e.g. ``integral_of=`` an OUTPUTS name, which both
+    backends then integrate with no code of their own); history: extra :class:`Column` entries.
+    Everything derived from the declarations (State, fields, history layout) follows.
+    """
+    global STATE_VARS, HISTORY, HISTORY_COLUMNS, HISTORY_INDEX, HISTORY_UNITS
+    saved = STATE_VARS, HISTORY, HISTORY_COLUMNS, HISTORY_INDEX, HISTORY_UNITS
+    outputs = {o[0] for o in OUTPUTS}
+    for v in state_vars:
+        if v.integral_of is not None and v.integral_of not in outputs:
+            raise ValueError(f"{v.name}: integral_of={v.integral_of!r}, expected one of {sorted(outputs)}")
+    names = [v.name for v in STATE_VARS + tuple(state_vars)]
+    if len(set(names)) != len(names):
+        raise ValueError("state variable names must be unique")
+    try:
+        STATE_VARS = STATE_VARS + tuple(state_vars)
+        HISTORY = HISTORY + tuple(history)
+        HISTORY_COLUMNS = tuple(c.name for c in HISTORY)
+        HISTORY_INDEX = {name: i for i, name in enumerate(HISTORY_COLUMNS)}
+        HISTORY_UNITS = {c.name: c.unit for c in HISTORY}
+        yield
+    finally:
+        STATE_VARS, HISTORY, HISTORY_COLUMNS, HISTORY_INDEX, HISTORY_UNITS = saved
