@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Bootstrap-and-run: creates .venv (Python 3.11+) with the project and its test extra
 # on first use (again whenever pyproject.toml changes), then runs the command in it.
+#   ./tl                        the usage of taichi-launch
 #   ./tl test [pytest args]     run the test suite
-#   ./tl campaign [args]        any taichi-launch subcommand (campaign, simulate, bench, ...)
+#   ./tl campaign [args]        any taichi-launch subcommand (campaign, simulate, report, ...)
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
 venv="${TL_VENV:-$here/.venv}"
@@ -14,9 +15,8 @@ if [ ! -f "$stamp" ]; then
     "$venv/bin/python" -m pip install -q -e "$here[test]"
     touch "$stamp"
 fi
-cmd=${1:-help}
-shift || true
-case "$cmd" in
-    test) cd "$here" && exec "$venv/bin/python" -m pytest -q "$@" ;;
-    *) exec "$venv/bin/taichi-launch" "$cmd" "$@" ;;
+case "${1:-}" in
+    "") exec "$venv/bin/taichi-launch" ;;        # no command: the usage, exit 0
+    test) shift; cd "$here" && exec "$venv/bin/python" -m pytest -q "$@" ;;
+    *) exec "$venv/bin/taichi-launch" "$@" ;;
 esac

@@ -8,14 +8,15 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 
 from taichi_launch import results as _results
 from taichi_launch.setup import Members, Options, Setup, Site, default_atmosphere, make_members
 
-REPO_DATA = Path(__file__).resolve().parents[1] / "data"
+from taichi_launch import resources as _resources
+
+#: The shipped data folder (installed package data or the checkout's data/, see resources).
+REPO_DATA = _resources.shipped_dir("data")
 DEFAULT_VEHICLE = REPO_DATA / "vehicles" / "reference_launcher.toml"
 DEFAULT_WIND = REPO_DATA / "wind" / "moderate_ned.csv"
 #: Default launch site: Kourou (ELV pad, approx.), northward launch (polar/SSO-like azimuth).

@@ -1,120 +1,264 @@
-"""Command line: ``taichi-launch simulate|campaign|replay|report|bench``."""
+"""The ``taichi-launch`` command: simulate, campaign, report, replay, export, compare, bench.
+
+Conventions: results (tables, the paths written) go to stdout; messages and progress go to
+stderr through ``logging`` (``-q``: warnings and errors only, no progress bar; ``-v``: debug
+messages, Taichi's banner and log). Bad input (a file, a key, an option value) ends with one
+line ``taichi-launch: error: ...`` on stderr and exit status 2; a replay outside its tolerance
+exits 1. Files are SI (angles in rad) with the unit of each CSV column in its header
+(``alpha[rad]``); printed tables use the report's units (deg, kPa, kN), named in their headers.
+"""
 
 from __future__ import annotations
 
 import argparse
+import logging
+import os
 import sys
+import time
 from pathlib import Path
 
-import numpy as np
-
+from taichi_launch import __version__
 from taichi_launch.errors import InputError
 
-REPORTS = Path.cwd() / "reports"
+log = logging.getLogger("taichi_launch")
+
+EPILOG = """examples:
+  taichi-launch campaign                    run the shipped default campaign (1,000 members x 30 s)
+  taichi-launch campaign mc_seed --members 50 --set simulation.duration_s=5
+  taichi-launch campaign --list             the shipped campaigns
+  taichi-launch simulate --duration 60 --seed 1 2 3
+  taichi-launch report reports/default --single-file
+  taichi-launch replay reports/default --member 7 --out reports/replay-7
+  taichi-launch export reports/default --format netcdf
+  taichi-launch compare reports/mc_seed reports/mc_seed_k_sigma
+  taichi-launch help campaign               options of one command
+Outputs go to ./reports/ unless --out is given."""
 
 
-def _add_simulate(sub):
-    p = sub.add_parser("simulate", help="run one trajectory (or a few seeds), write history and figures")
-    p.add_argument("vehicle", nargs="?", default=None, help="vehicle TOML (default: the reference launcher)")
-    p.add_argument("--wind", default=None, help="wind CSV (default: data/wind/moderate_ned.csv); 'none' = calm")
-    p.add_argument("--wind-frame", choices=["NED", "ENU"], default=None)
-    p.add_argument("--duration", type=float, default=120.0, help="simulated time [s] (default 120)")
-    p.add_argument("--dt", type=float, default=1.0 / 60.0, help="time step [s] (default 1/60)")
-    p.add_argument("--seed", type=int, nargs="+", default=[1], help="turbulence seed(s), one member each")
-    p.add_argument("--turbulence", choices=["off", "thesis", "milspec"], default="thesis")
-    p.add_argument("--k-sigma", type=float, default=1.0, help="turbulence intensity scale")
-    p.add_argument("--k-north", type=float, default=1.0, help="north wind scale")
-    p.add_argument("--k-east", type=float, default=1.0, help="east wind scale")
-    p.add_argument("--altitude-model", choices=["spherical", "wgs84"], default="spherical")
-    p.add_argument("--guidance", choices=["pitch_program", "gravity_turn", "off"], default=None)
-    p.add_argument("--v0", type=float, nargs=3, default=[0.0, 0.0, 0.0], metavar=("U", "V", "W"),
-                   help="initial Earth-relative velocity in body axes [m/s] (default at rest)")
-    p.add_argument("--lat", type=float, default=None, help="site geodetic latitude [deg]")
-    p.add_argument("--lon", type=float, default=None, help="site longitude [deg]")
-    p.add_argument("--azimuth", type=float, default=None, help="launch azimuth [deg from north]")
-    p.add_argument("--decimation", type=int, default=6, help="history every N steps (default 6 = 10 Hz)")
-    p.add_argument("--backend", choices=["numpy", "taichi"], default="numpy")
-    p.add_argument("--arch", default="cpu")
-    p.add_argument("--out", default=None, help="output folder (default reports/simulate)")
+def _reports() -> Path:
+    """The default output root: ./reports in the working folder."""
+    return Path.cwd() / "reports"
+
+
+# --------------------------------------------------------------------------- option types
+def _number(kind, lo=None, lo_open=False, what=""):
+    def parse(text):
+        try:
+            v = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {'an integer' if kind is int else 'a number'}"
+                                             f"{what}, found {text!r}") from None
+        if kind is float and v != v:
+            raise argparse.ArgumentTypeError(f"expected a number{what}, found {text!r}")
+        if lo is not None and (v <= lo if lo_open else v < lo):
+            raise argparse.ArgumentTypeError(f"expected a value {'>' if lo_open else '>='} {lo}{what}, "
+                                             f"found {text!r}")
+        return v
+    return parse
+
+
+POSITIVE_S = _number(float, 0.0, True, " [s] > 0")
+POSITIVE_INT = _number(int, 1)
+NONNEG_INT = _number(int, 0)
+NONNEG_FLOAT = _number(float, 0.0)
+FLOAT = _number(float)
+
+
+# --------------------------------------------------------------------------- output folders
+def _fresh_folder(base: Path) -> Path:
+    """base/<YYYYmmdd-HHMMSS>, with -2, -3, ... appended when that folder exists."""
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    out, k = base / stamp, 2
+    while out.exists():
+        out, k = base / f"{stamp}-{k}", k + 1
+    return out
+
+
+def _writable_folder(out: Path, force: bool, option: str = "--out") -> Path:
+    """``out`` created; a non-empty existing folder needs --force (files are then replaced)."""
+    if out.exists() and not out.is_dir():
+        raise InputError("a folder, not a file", column=option, found=str(out))
+    if out.exists() and any(out.iterdir()) and not force:
+        raise InputError("an empty or new folder (pass --force to write over its files)",
+                         column=option, found=str(out))
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+# --------------------------------------------------------------------------- simulate
+def _add_simulate(sub, common):
+    p = sub.add_parser("simulate", parents=[common], help="run one trajectory (or a few seeds) and write "
+                       "its history, summary and figure", description="Run one trajectory per seed "
+                       "(numpy reference by default) and write history.parquet/.csv, summary.parquet/"
+                       ".csv and trajectory.png into a fresh folder reports/simulate/<date-time>/ "
+                       "(or --out DIR). CSV values are SI (angles in rad), each header names its unit.")
+    p.add_argument("vehicle", nargs="?", default=None,
+                   help="vehicle TOML file (default: the shipped reference launcher)")
+    p.add_argument("--wind", default=None, metavar="FILE",
+                   help="mean-wind CSV, altitude [m] and wind [m/s] (default: the shipped "
+                        "moderate_ned.csv); 'none' = calm")
+    p.add_argument("--wind-frame", choices=["NED", "ENU"], default=None,
+                   help="frame of the wind CSV's components (default: read from the file)")
+    p.add_argument("--duration", type=POSITIVE_S, default=120.0, metavar="S",
+                   help="simulated time [s] (default 120)")
+    p.add_argument("--dt", type=POSITIVE_S, default=1.0 / 60.0, metavar="S",
+                   help="time step [s] (default 1/60)")
+    p.add_argument("--seed", type=NONNEG_INT, nargs="+", default=[1], metavar="N",
+                   help="turbulence seed(s) [-], one member each (default 1)")
+    p.add_argument("--turbulence", choices=["off", "thesis", "milspec"], default="thesis",
+                   help="Dryden turbulence variant (default thesis; see docs/models/turbulence.md)")
+    p.add_argument("--k-sigma", type=NONNEG_FLOAT, default=1.0, metavar="X",
+                   help="turbulence intensity scale [-] (default 1)")
+    p.add_argument("--k-north", type=FLOAT, default=1.0, metavar="X",
+                   help="north mean-wind scale [-] (default 1)")
+    p.add_argument("--k-east", type=FLOAT, default=1.0, metavar="X",
+                   help="east mean-wind scale [-] (default 1)")
+    p.add_argument("--altitude-model", choices=["spherical", "wgs84"], default="spherical",
+                   help="altitude above a sphere or the WGS-84 ellipsoid (default spherical)")
+    p.add_argument("--guidance", choices=["pitch_program", "gravity_turn", "off"], default=None,
+                   help="guidance mode (default: the vehicle file's)")
+    p.add_argument("--v0", type=FLOAT, nargs=3, default=[0.0, 0.0, 0.0], metavar=("U", "V", "W"),
+                   help="initial Earth-relative velocity in body axes [m/s] (default 0 0 0, at rest)")
+    p.add_argument("--lat", type=FLOAT, default=None, metavar="DEG",
+                   help="site geodetic latitude [deg] (default 5.236, Kourou)")
+    p.add_argument("--lon", type=FLOAT, default=None, metavar="DEG",
+                   help="site longitude [deg] (default -52.775)")
+    p.add_argument("--azimuth", type=FLOAT, default=None, metavar="DEG",
+                   help="launch azimuth [deg from north] (default 0)")
+    p.add_argument("--decimation", type=POSITIVE_INT, default=6, metavar="N",
+                   help="history sample every N steps [-] (default 6 = 10 Hz at dt = 1/60 s)")
+    p.add_argument("--backend", choices=["numpy", "taichi"], default="numpy",
+                   help="numpy reference (default) or the Taichi kernel")
+    p.add_argument("--arch", default="cpu", help="Taichi arch for --backend taichi: cpu (default), "
+                   "cuda, vulkan, metal")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="output folder (default: a fresh reports/simulate/<date-time>/)")
+    p.add_argument("--force", action="store_true", help="write into a non-empty --out folder")
     p.set_defaults(func=cmd_simulate)
 
 
 def cmd_simulate(args) -> int:
-    from taichi_launch import api, plots
+    """Run the trajectories, write the files, print the summary table (deg, kPa, kN)."""
+    import numpy as np
 
+    from taichi_launch import api, export, plots
+
+    out = _writable_folder(Path(args.out), args.force) if args.out else None
     kw = {}
     for name, key in (("lat", "lat_deg"), ("lon", "lon_deg"), ("azimuth", "azimuth_deg")):
         if getattr(args, name) is not None:
             kw[key] = getattr(args, name)
     wind = api.DEFAULT_WIND if args.wind is None else (None if args.wind.lower() == "none" else args.wind)
+    log.debug("simulate: %d member(s) x %g s on %s", len(args.seed), args.duration, args.backend)
     res = api.simulate(args.vehicle or api.DEFAULT_VEHICLE, wind, wind_frame=args.wind_frame,
                        seed=np.array(args.seed, dtype=np.uint64), duration=args.duration, dt=args.dt,
                        turbulence=args.turbulence, k_sigma=args.k_sigma, k_n=args.k_north,
                        k_e=args.k_east, altitude_model=args.altitude_model, guidance=args.guidance,
                        v0=args.v0, decimation=args.decimation, backend=args.backend, arch=args.arch, **kw)
-    out = Path(args.out) if args.out else REPORTS / "simulate"
-    out.mkdir(parents=True, exist_ok=True)
-    res.history.to_parquet(out / "history.parquet", index=False)
-    res.history.to_csv(out / "history.csv", index=False)
-    res.summary.to_parquet(out / "summary.parquet", index=False)
-    res.summary.to_csv(out / "summary.csv", index=False)
+    if out is None:
+        out = _fresh_folder(_reports() / "simulate")
+        out.mkdir(parents=True)
+    export.write_parquet(res.history, out / "history.parquet")
+    export.write_csv(res.history, out / "history.csv")
+    export.write_parquet(res.summary, out / "summary.parquet")
+    export.write_csv(res.summary, out / "summary.csv")
     fig = plots.trajectory_page(res.history, out / "trajectory.png",
                                 title=f"taichi-launch simulate - seeds {args.seed}, turbulence {args.turbulence}")
-    s = res.summary
-    deg = np.degrees(1.0)
-    print(f"{'member':>6} {'seed':>6} {'status':>9} {'t_end[s]':>8} {'alpha_max[deg]':>14} "
-          f"{'beta_max[deg]':>13} {'q_max[kPa]':>10} {'Mach@qmax':>9} {'Fy_max[kN]':>10}")
-    for _, r in s.iterrows():
-        print(f"{r.member:6d} {int(r.seed):6d} {r.status:>9} {r.t_end:8.2f} {r.alpha_max * deg:14.3f} "
-              f"{r.beta_max * deg:13.3f} {r.q_dyn_max / 1e3:10.2f} {r.q_dyn_mach_max:9.2f} "
-              f"{r.f_y_max / 1e3:10.2f}")
-    print(f"history: {out / 'history.parquet'} (+ .csv); summary: {out / 'summary.csv'}; figure: {fig}")
+    _print_member_table(res.summary)
+    print(f"written to {out}: history.parquet/.csv, summary.parquet/.csv (SI, angles in rad, "
+          f"units in the CSV headers), {fig.name}")
     return 0
 
 
-DEFAULT_CAMPAIGN = Path(__file__).resolve().parents[1] / "campaigns" / "default.toml"
+def _print_member_table(s) -> None:
+    import numpy as np
+
+    deg = np.degrees(1.0)
+    print(f"{'member':>6} {'seed':>6} {'status':>9} {'t_end[s]':>8} {'alpha_max[deg]':>14} "
+          f"{'beta_max[deg]':>13} {'q_max[kPa]':>10} {'Mach@qmax[-]':>12} {'Fy_max[kN]':>10}")
+    for _, r in s.iterrows():
+        print(f"{int(r.member):6d} {int(r.seed):6d} {r.status:>9} {r.t_end:8.2f} {r.alpha_max * deg:14.3f} "
+              f"{r.beta_max * deg:13.3f} {r.q_dyn_max / 1e3:10.2f} {r.q_dyn_mach_max:12.2f} "
+              f"{r.f_y_max / 1e3:10.2f}")
 
 
-def _add_campaign(sub):
-    p = sub.add_parser("campaign", help="run (or resume) a campaign file and build its report")
-    p.add_argument("file", nargs="?", default=None, help="campaign TOML (default: campaigns/default.toml)")
-    p.add_argument("--members", type=int, default=None, help="override the member count")
-    p.add_argument("--chunk-size", type=int, default=None, help="members per saved chunk")
-    p.add_argument("--backend", choices=["taichi", "numpy"], default="taichi")
+# --------------------------------------------------------------------------- campaign
+def _add_campaign(sub, common):
+    p = sub.add_parser("campaign", parents=[common], help="run (or resume) a campaign and build its report",
+                       description="Run a campaign in chunks (each saved atomically), resume it if "
+                       "interrupted, and build its report. A finished folder is not run again: its "
+                       "report is rebuilt. Without --out the folder is reports/<name>/, or "
+                       "reports/<name>-<hash>/ when reports/<name>/ holds other options.")
+    p.add_argument("file", nargs="?", default=None, metavar="CAMPAIGN",
+                   help="a campaign TOML file, or the name of a shipped campaign (default: default; "
+                        "see --list)")
+    p.add_argument("--list", action="store_true", help="list the shipped campaigns and exit")
+    p.add_argument("--members", type=POSITIVE_INT, default=None, metavar="N",
+                   help="override the member count [-] (campaign.members)")
+    p.add_argument("--chunk-size", type=POSITIVE_INT, default=None, metavar="N",
+                   help="members per saved chunk [-] (campaign.chunk_size)")
+    p.add_argument("--backend", choices=["taichi", "numpy"], default="taichi",
+                   help="Taichi kernel (default) or the numpy reference")
     p.add_argument("--arch", default="cpu", help="Taichi arch: cpu (default), cuda, vulkan, metal")
-    p.add_argument("--out", default=None, help="output folder (default reports/<campaign name>)")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="output folder (default reports/<campaign name>/)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="override any campaign key, e.g. --set turbulence.model=milspec (repeatable)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+                   help="override any campaign key in its units, e.g. --set turbulence.model=milspec, "
+                        "--set simulation.duration_s=5 [s] (repeatable)")
+    p.add_argument("--force", action="store_true",
+                   help="delete the output folder's results and start afresh")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar (finished chunks are logged instead)")
     p.set_defaults(func=cmd_campaign)
-    r = sub.add_parser("report", help="rebuild the report of a campaign folder from its saved results")
-    r.add_argument("out", help="campaign output folder")
-    r.set_defaults(func=cmd_report)
-    rp = sub.add_parser("replay", help="re-run one member of a campaign alone on the numpy reference")
-    rp.add_argument("out", help="campaign output folder")
-    rp.add_argument("--member", type=int, required=True)
-    rp.set_defaults(func=cmd_replay)
+
+
+def _list_campaigns() -> int:
+    import tomllib
+
+    from taichi_launch import resources
+
+    for name, path in resources.shipped_campaigns().items():
+        try:
+            c = tomllib.loads(path.read_text()).get("campaign", {})
+        except (OSError, tomllib.TOMLDecodeError):
+            c = {}
+        print(f"{name:24s} {c.get('members', '?'):>6} members  {c.get('description', '')}")
+    print(f"(files in {resources.shipped_dir('campaigns')})")
+    return 0
 
 
 def cmd_campaign(args) -> int:
+    """Run or resume the campaign, print its statistics and the report's path."""
     from taichi_launch import campaign as camp
+    from taichi_launch import resources
     from taichi_launch.campaign_config import load_campaign
 
+    if args.list:
+        return _list_campaigns()
     overrides = list(args.overrides)
     if args.members is not None:
         overrides.append(f"campaign.members={args.members}")
     if args.chunk_size is not None:
         overrides.append(f"campaign.chunk_size={args.chunk_size}")
-    c = load_campaign(args.file or DEFAULT_CAMPAIGN, overrides)
-    out = Path(args.out) if args.out else REPORTS / c.name
-    print(f"campaign {c.name}: {c.n_members} members x {c.config['simulation']['duration_s']:g} s on {args.backend}"
-          f"{'/' + args.arch if args.backend == 'taichi' else ''} -> {out}")
-    try:
-        run = camp.run_campaign(c, out, backend=args.backend, arch=args.arch,
-                                show_progress=not args.no_progress)
-    except camp.CampaignMismatch as exc:
-        print(f"taichi-launch: error: {exc}", file=sys.stderr)
-        return 2
+    c = load_campaign(resources.campaign_file(args.file), overrides)
+    if args.out:
+        out = Path(args.out)
+    elif args.force:
+        out = _reports() / c.name
+    else:
+        out, note = camp.default_out_dir(c, _reports(), args.backend, args.arch)
+        if note:
+            log.warning(note)
+    if args.force:
+        camp.clear_folder(out)
+    else:
+        camp.check_out_dir(c, out, args.backend, args.arch)
+    log.info("campaign %s: %d members x %g s on %s%s -> %s", c.name, c.n_members,
+             c.config["simulation"]["duration_s"], args.backend,
+             "/" + args.arch if args.backend == "taichi" else "", out)
+    show = False if (args.no_progress or not log.isEnabledFor(logging.INFO)) else None
+    run = camp.run_campaign(c, out, backend=args.backend, arch=args.arch, show_progress=show,
+                            force=args.force)
     _print_campaign_summary(run)
     print(f"report: {out / 'report.html'} (and report.md)")
     return 0
@@ -127,61 +271,258 @@ def _print_campaign_summary(run) -> None:
     counts = s["status"].value_counts().to_dict()
     print("status: " + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())))
     table = statistics.to_display(statistics.peak_statistics(s))
+    table.index = [f"{q}_max" for q in table.index]
     cols = ["unit", "n", "mean", "std", "min", "max", "P50", "P99", "P99_lo", "P99_hi"]
     print(table[cols].to_string(float_format=lambda x: f"{x:.4g}"))
-    print(f"wall time in chunks: {run.manifest.get('wall_s_chunks', float('nan')):.1f} s")
+    m = run.manifest
+    if run.already_complete:
+        print(f"complete since an earlier run (created {m.get('created', '?')}; its chunks took "
+              f"{m.get('wall_s_chunks', float('nan')):.1f} s); report rebuilt in {run.wall_s:.1f} s")
+    else:
+        resumed = f", {run.chunks_skipped} chunk(s) found on disk" if run.chunks_skipped else ""
+        print(f"wall time: {run.wall_s:.1f} s this run ({run.chunks_run} chunk(s) simulated{resumed}; "
+              f"all chunks {m.get('wall_s_chunks', float('nan')):.1f} s)")
+
+
+# --------------------------------------------------------------------------- report, replay, export, compare
+def _add_folder_commands(sub, common):
+    r = sub.add_parser("report", parents=[common], help="rebuild the report of a campaign folder",
+                       description="Rebuild report.html and report.md of a complete campaign folder "
+                       "from its saved Parquet files.")
+    r.add_argument("out", metavar="OUT", help="campaign output folder")
+    r.add_argument("--single-file", action="store_true",
+                   help="also write report-single.html: one HTML file with every figure and table "
+                        "embedded (no external reference), to send or archive")
+    r.set_defaults(func=cmd_report)
+
+    rp = sub.add_parser("replay", parents=[common], help="re-run one member of a campaign alone on "
+                        "the numpy reference", description="Re-run one member alone on the numpy "
+                        "reference and compare it with the saved summary (bit for bit for a numpy "
+                        "campaign, 1e-9 relative for a kernel one; exit 1 outside). With --out, "
+                        "write its full history (CSV with units, Parquet), both summary rows and "
+                        "its trajectory figure.")
+    rp.add_argument("out", metavar="OUT", help="campaign output folder")
+    rp.add_argument("--member", type=NONNEG_INT, required=True, metavar="K",
+                    help="member index [-] (0-based, as in summary.parquet)")
+    rp.add_argument("--out", dest="dest", default=None, metavar="DIR",
+                    help="write history.csv/.parquet, summary.csv and trajectory.png here")
+    rp.add_argument("--force", action="store_true", help="write into a non-empty --out folder")
+    rp.set_defaults(func=cmd_replay)
+
+    e = sub.add_parser("export", parents=[common], help="export a campaign's results as CSV or netCDF",
+                       description="Export a complete campaign folder: --format csv writes "
+                       "summary.csv, history.csv (units in the headers) and provenance.json into "
+                       "OUT/export/; --format netcdf writes OUT/<campaign>.nc (xarray Dataset, "
+                       "units on every variable, provenance as global attributes; needs the "
+                       "'netcdf' extra: pip install 'taichi-launch[netcdf]').")
+    e.add_argument("out", metavar="OUT", help="campaign output folder")
+    e.add_argument("--format", choices=["csv", "netcdf"], default="csv",
+                   help="csv (default) or netcdf")
+    e.add_argument("--dest", default=None, metavar="PATH",
+                   help="csv: destination folder (default OUT/export); netcdf: file "
+                        "(default OUT/<campaign>.nc)")
+    e.set_defaults(func=cmd_export)
+
+    c = sub.add_parser("compare", parents=[common], help="compare two campaign folders side by side",
+                       description="Peak statistics of two complete campaigns side by side with "
+                       "their confidence intervals, their boxplots and envelopes overlaid, as "
+                       "compare.html/.md (deg, kPa, kN).")
+    c.add_argument("out_a", metavar="OUT_A", help="first campaign folder")
+    c.add_argument("out_b", metavar="OUT_B", help="second campaign folder")
+    c.add_argument("--out", dest="dest", default=None, metavar="DIR",
+                   help="output folder (default reports/compare-<A>-vs-<B>/; rewritten)")
+    c.add_argument("--single-file", action="store_true",
+                   help="also write compare-single.html with every figure and table embedded")
+    c.set_defaults(func=cmd_compare)
 
 
 def cmd_report(args) -> int:
+    """Rebuild the report (and the one-file copy with --single-file)."""
     from taichi_launch import campaign as camp
+    from taichi_launch import report
 
     html, md = camp.make_report(Path(args.out))
-    print(f"report: {html} (and {md})")
+    print(f"report: {html} (and {md.name})")
+    if args.single_file:
+        print(f"single-file report: {report.single_file_html(html)}")
     return 0
 
 
 def cmd_replay(args) -> int:
+    """Replay one member; with --out write its history, summaries and figure."""
+    import pandas as pd
+
     from taichi_launch import campaign as camp
 
-    saved, new, worst = camp.replay(Path(args.out), args.member)
-    import json
+    dest = _writable_folder(Path(args.dest), args.force) if args.dest else None
+    r = camp.replay_member(Path(args.out), args.member)
+    print(f"member {args.member}: status saved {r.saved['status']}, replayed {r.new['status']}; "
+          f"largest relative difference over the summary columns {r.worst:.3g} "
+          f"(campaign backend {r.backend}, tolerance {r.tolerance:g})")
+    if dest is not None:
+        from taichi_launch import export, plots
 
-    backend = json.loads((Path(args.out) / camp.MANIFEST).read_text())["identity"]["backend"]
-    tol = 0.0 if backend == "numpy" else 1e-9
-    print(f"member {args.member}: status saved {saved['status']}, replayed {new['status']}; "
-          f"largest relative difference over the summary columns {worst:.3g} "
-          f"(campaign backend {backend}, tolerance {tol:g})")
-    return 0 if worst <= tol else 1
+        export.write_parquet(r.history, dest / "history.parquet")
+        export.write_csv(r.history, dest / "history.csv")
+        rows = pd.DataFrame([r.saved, r.new]).reset_index(drop=True)
+        rows.insert(0, "source", ["saved", "replayed"])
+        export.write_csv(rows, dest / "summary.csv")
+        fig = plots.trajectory_page(r.history, dest / "trajectory.png",
+                                    title=f"replay of member {args.member} of {Path(args.out).name}")
+        print(f"written to {dest}: history.parquet/.csv (SI, units in the CSV headers), summary.csv "
+              f"(saved and replayed rows), {fig.name}")
+    return 0 if r.worst <= r.tolerance else 1
 
 
-def _add_bench(sub):
-    p = sub.add_parser("bench", help="measure member-steps/s of the kernel, numpy and a scalar loop")
-    p.add_argument("--members", type=int, nargs="+", default=None, help="member counts (default 100 1000 10000 100000)")
-    p.add_argument("--steps", type=int, default=600, help="steps per run (default 600 = 10 s)")
-    p.add_argument("--repeats", type=int, default=3, help="repetitions (median reported)")
+def cmd_export(args) -> int:
+    """Export a campaign folder."""
+    from taichi_launch import export
+
+    paths = export.export_campaign(Path(args.out), args.format, args.dest)
+    for p in paths:
+        print(f"written: {p}")
+    return 0
+
+
+def cmd_compare(args) -> int:
+    """Compare two campaign folders; print the side-by-side table and the page's path."""
+    from taichi_launch import compare, report
+
+    a, b = Path(args.out_a), Path(args.out_b)
+    dest = Path(args.dest) if args.dest else _reports() / f"compare-{a.name}-vs-{b.name}"
+    res = compare.compare(a, b, dest)
+    print(res.table.set_index("quantity").T.to_string(float_format=lambda x: f"{x:.4g}"))
+    print(f"comparison: {res.html} (and {res.markdown.name})")
+    if args.single_file:
+        print(f"single-file comparison: {report.single_file_html(res.html)}")
+    return 0
+
+
+# --------------------------------------------------------------------------- bench, help
+def _add_bench(sub, common):
+    p = sub.add_parser("bench", parents=[common], help="measure member-steps/s of the kernel, numpy "
+                       "and a scalar loop", description="Benchmark: kernel vs numpy vs a "
+                       "one-member-at-a-time loop on the same physics; CSV to reports/bench/.")
+    p.add_argument("--members", type=POSITIVE_INT, nargs="+", default=None, metavar="N",
+                   help="member counts [-] (default 100 1000 10000 100000)")
+    p.add_argument("--steps", type=POSITIVE_INT, default=600, metavar="S",
+                   help="steps per run [-] (default 600 = 10 s at 60 Hz)")
+    p.add_argument("--repeats", type=POSITIVE_INT, default=3, metavar="R",
+                   help="repetitions [-], the median is reported (default 3)")
     p.add_argument("--quick", action="store_true", help="small sizes only (a smoke run)")
-    p.add_argument("--out", default=None, help="CSV folder (default reports/bench)")
+    p.add_argument("--out", default=None, metavar="DIR", help="CSV folder (default reports/bench)")
     p.set_defaults(func=cmd_bench)
 
 
 def cmd_bench(args) -> int:
+    """Run the benchmark (taichi_launch.bench)."""
     from taichi_launch import bench
 
     return bench.main(args)
 
 
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``taichi-launch`` (all subcommands)."""
+    common = argparse.ArgumentParser(add_help=False)
+    g = common.add_argument_group("output")
+    g.add_argument("-q", "--quiet", dest="verbosity", action="store_const", const=-1,
+                   default=argparse.SUPPRESS, help="warnings and errors only, no progress bar")
+    g.add_argument("-v", "--verbose", dest="verbosity", action="store_const", const=1,
+                   default=argparse.SUPPRESS, help="debug messages, Taichi's banner and log")
+    parser = argparse.ArgumentParser(prog="taichi-launch", parents=[common],
+                                     description="Launcher-ascent 6-DOF simulator for Monte Carlo campaigns of "
+                                     "aerodynamic loads (numpy reference, Taichi ensemble kernel).",
+                                     epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    _add_simulate(sub, common)
+    _add_campaign(sub, common)
+    _add_folder_commands(sub, common)
+    _add_bench(sub, common)
+    h = sub.add_parser("help", help="show the options of a command")
+    h.add_argument("topic", nargs="?", default=None, metavar="COMMAND", help="a command name")
+    h.set_defaults(func=lambda a: _help(parser, sub, a.topic))
+    return parser
+
+
+def _help(parser, sub, topic) -> int:
+    if topic is None:
+        parser.print_help()
+        return 0
+    if topic not in sub.choices:
+        raise InputError(f"a command name ({', '.join(sorted(sub.choices))})", column="help", found=topic)
+    sub.choices[topic].print_help()
+    return 0
+
+
+class _Handler(logging.StreamHandler):
+    """Messages to stderr, through tqdm.write while a progress bar is on screen."""
+
+    def emit(self, record):
+        try:
+            msg = self.format(record)
+            from tqdm import tqdm
+
+            tqdm.write(msg, file=sys.stderr)
+        except Exception:  # noqa: BLE001 - logging must not raise
+            self.handleError(record)
+
+
+def setup_logging(verbosity: int) -> None:
+    """Logging for the CLI (-1 quiet, 0 normal, 1 verbose) and Taichi's banner and log level.
+
+    Taichi prints its banner at import and its log at ti.init; both are silenced (environment
+    ENABLE_TAICHI_HEADER_PRINT and TI_LOG_LEVEL, read by Taichi) unless verbose, or unless the
+    user has set those variables.
+    """
+    level = {-1: logging.WARNING, 0: logging.INFO, 1: logging.DEBUG}[verbosity]
+    root = logging.getLogger("taichi_launch")
+    root.handlers[:] = []
+    handler = _Handler()
+    fmt = "%(levelname)s %(name)s: %(message)s" if verbosity > 0 else "%(message)s"
+    handler.setFormatter(_Formatter(fmt))
+    root.addHandler(handler)
+    root.setLevel(level)
+    root.propagate = False
+    if verbosity <= 0:
+        os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "false")
+        os.environ.setdefault("TI_LOG_LEVEL", "warn")
+
+
+class _Formatter(logging.Formatter):
+    def format(self, record):
+        text = super().format(record)
+        if record.levelno >= logging.WARNING and "%(levelname)" not in self._fmt:
+            text = f"taichi-launch: {record.levelname.lower()}: {text}"
+        return text
+
+
+def fail(exc: BaseException) -> int:
+    """The one error exit: one line on stderr, status 2."""
+    msg = " ".join(str(exc).split()) or type(exc).__name__
+    print(f"taichi-launch: error: {msg}", file=sys.stderr)
+    return 2
+
+
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="taichi-launch", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
-    _add_simulate(sub)
-    _add_campaign(sub)
-    _add_bench(sub)
+    """Entry point of the ``taichi-launch`` script; returns the exit status."""
+    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if not argv:
+        parser.print_help()
+        return 0
     args = parser.parse_args(argv)
+    setup_logging(getattr(args, "verbosity", 0))
+    if getattr(args, "func", None) is None:
+        parser.print_help()
+        return 0
     try:
         return args.func(args)
-    except (InputError, ValueError, FileNotFoundError) as exc:
-        print(f"taichi-launch: error: {exc}", file=sys.stderr)
-        return 2
+    except (InputError, ValueError, FileNotFoundError, NotADirectoryError, IsADirectoryError) as exc:
+        return fail(exc)
+    except KeyboardInterrupt:
+        print("taichi-launch: interrupted (a campaign resumes from its saved chunks)", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

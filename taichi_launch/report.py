@@ -444,3 +444,43 @@ def build_report(summary: pd.DataFrame, history: pd.DataFrame, info: dict, out_d
     title = str(_info_get(info, "name", "campaign", default="campaign report"))
     html_path.write_text(render_html(blocks, title), encoding="utf-8")
     return html_path, md_path
+
+
+# --- one-file report (taichi-launch report OUT --single-file) ---
+
+
+def single_file_html(html_path, dest=None) -> Path:
+    """Host-only. A copy of a written HTML page with every local reference embedded.
+
+    Reads ``html_path`` (e.g. report.html), replaces each ``src="..."`` and ``href="..."`` that
+    names a file relative to the page (figures/*.png, tables/*.csv) by a ``data:`` URI (base64,
+    MIME type from the file name), leaves in-page anchors (``#...``) as they are, and writes
+    ``dest`` (default: ``<stem>-single.html`` next to it). Raises ValueError for a reference
+    to another site (http:, //...) or to a missing file, so the result has no external
+    reference. Returns the written path.
+    """
+    import base64
+    import mimetypes
+    import re
+
+    html_path = Path(html_path)
+    dest = Path(dest) if dest else html_path.with_name(f"{html_path.stem}-single.html")
+    text = html_path.read_text(encoding="utf-8")
+    pattern = re.compile(r'(?P<attr>\b(?:src|href))="(?P<url>[^"]*)"')
+
+    def embed(m):
+        url = html.unescape(m["url"])
+        if url.startswith(("#", "data:")):
+            return m[0]
+        if re.match(r"^[a-zA-Z][a-zA-Z0-9+.-]*:|^//", url):
+            raise ValueError(f"{html_path}: external reference {url!r} cannot be embedded")
+        target = html_path.parent / url
+        if not target.is_file():
+            raise ValueError(f"{html_path}: referenced file {url!r} is missing")
+        mime = mimetypes.guess_type(target.name)[0] or "application/octet-stream"
+        data = base64.b64encode(target.read_bytes()).decode("ascii")
+        extra = f' download="{_e(target.name)}"' if m["attr"] == "href" else ""
+        return f'{m["attr"]}="data:{mime};base64,{data}"{extra}'
+
+    dest.write_text(pattern.sub(embed, text), encoding="utf-8")
+    return dest

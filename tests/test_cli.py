@@ -1,51 +1,152 @@
-"""The command line: simulate writes its files and a readable summary; bad input exits 2."""
+"""The installed `taichi-launch` script, run from a folder outside the checkout: usage, version,
+help with units, simulate's folders and unit headers, one-line errors with exit status 2."""
 
+import argparse
+import re
 import subprocess
 import sys
+from pathlib import Path
 
 import pandas as pd
+import pytest
 
 from conftest import REPO
 
-CLI = [sys.executable, "-m", "taichi_launch.cli"]
+SCRIPT = Path(sys.executable).with_name("taichi-launch")
 
 
-def _run(args, cwd):
-    return subprocess.run(CLI + args, capture_output=True, text=True, timeout=600, cwd=cwd)
+def run_cli(args, cwd, timeout=600):
+    """The installed console script (the venv's), in ``cwd``; returns the CompletedProcess."""
+    assert SCRIPT.is_file(), f"{SCRIPT} missing: install the project (./tl does)"
+    return subprocess.run([str(SCRIPT), *args], capture_output=True, text=True, timeout=timeout, cwd=cwd)
 
 
-def test_simulate_writes_history_summary_and_figure(tmp_path):
-    out = tmp_path / "sim"
-    p = _run(["simulate", "--duration", "2", "--seed", "1", "2", "--turbulence", "milspec",
-              "--out", str(out)], REPO)
+def one_error_line(p) -> str:
+    lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, p.stderr
+    assert lines[0].startswith("taichi-launch: error: "), lines[0]
+    return lines[0]
+
+
+def test_bare_command_prints_usage_and_exits_0(tmp_path):
+    p = run_cli([], tmp_path)
     assert p.returncode == 0, p.stderr
-    assert "q_max[kPa]" in p.stdout and str(out / "history.parquet") in p.stdout
+    assert p.stdout.startswith("usage: taichi-launch")
+    for cmd in ("simulate", "campaign", "report", "replay", "export", "compare", "bench"):
+        assert cmd in p.stdout
+
+
+def test_bare_tl_prints_usage(tmp_path):
+    p = subprocess.run([str(REPO / "tl")], capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.startswith("usage: taichi-launch")
+
+
+def test_version(tmp_path):
+    from taichi_launch import __version__
+
+    p = run_cli(["--version"], tmp_path)
+    assert p.returncode == 0 and p.stdout.strip() == f"taichi-launch {__version__}"
+
+
+def test_help_command_shows_one_commands_options(tmp_path):
+    p = run_cli(["help", "export"], tmp_path)
+    assert p.returncode == 0 and "--format" in p.stdout
+    p = run_cli(["help", "nonsense"], tmp_path)
+    assert p.returncode == 2 and "nonsense" in one_error_line(p)
+
+
+def _options():
+    from taichi_launch import cli
+
+    parser = cli.build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    for name, sp in sub.choices.items():
+        for action in sp._actions:
+            if action.option_strings and not isinstance(action, argparse._HelpAction):
+                yield name, action
+
+
+def test_every_option_has_help_and_numeric_options_name_a_unit():
+    seen = 0
+    for cmd, action in _options():
+        seen += 1
+        assert action.help and len(action.help) > 10, (cmd, action.option_strings)
+        if action.type is not None and action.type is not str:  # a number
+            assert re.search(r"\[[^\]]+\]", action.help), (cmd, action.option_strings, action.help)
+    assert seen > 40
+
+
+def test_simulate_writes_a_fresh_folder_per_run_with_units_in_every_header(tmp_path):
+    p1 = run_cli(["simulate", "--duration", "2", "--seed", "1", "2", "--turbulence", "milspec"], tmp_path)
+    assert p1.returncode == 0, p1.stderr
+    p2 = run_cli(["simulate", "--duration", "1", "-q"], tmp_path)
+    assert p2.returncode == 0, p2.stderr
+    assert p2.stderr == ""                       # -q: no messages
+    runs = sorted((tmp_path / "reports" / "simulate").iterdir())
+    assert len(runs) == 2, runs
+    out = runs[0]
+    assert "q_max[kPa]" in p1.stdout and "alpha_max[deg]" in p1.stdout and str(out) in p1.stdout
     h = pd.read_parquet(out / "history.parquet")
     assert set(h["member"]) == {0, 1}
-    assert {"lat", "lon", "h_geodetic", "q_dyn", "alpha", "gimbal_pitch"} <= set(h.columns)
-    assert len(pd.read_csv(out / "history.csv")) == len(h)
-    s = pd.read_csv(out / "summary.csv")
+    from taichi_launch import export
+
+    assert export.parquet_units(out / "history.parquet")["alpha"] == "rad"
+    for name in ("history.csv", "summary.csv"):
+        header = (out / name).read_text().splitlines()[0].split(",")
+        assert all(re.fullmatch(r"[^\[\]]+\[[^\[\]?]+\]", c) for c in header), header
+    hc, units = export.read_csv(out / "history.csv")
+    assert units["alpha"] == "rad" and units["t"] == "s" and units["q_dyn"] == "Pa"
+    assert len(hc) == len(h)
+    assert abs(hc["alpha"].to_numpy() - h["alpha"].to_numpy()).max() < 1e-12     # radians, as inside
+    s, _ = export.read_csv(out / "summary.csv")
     assert list(s["seed"]) == [1, 2]
     assert (out / "trajectory.png").stat().st_size > 10_000
 
 
-def test_bad_vehicle_file_exits_2_with_the_key(tmp_path):
+def test_simulate_refuses_a_non_empty_out_without_force(tmp_path):
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "notes.txt").write_text("keep me")
+    p = run_cli(["simulate", "--duration", "1", "--out", str(out)], tmp_path)
+    assert p.returncode == 2 and "--force" in one_error_line(p)
+    assert not (out / "history.csv").exists()
+    p = run_cli(["simulate", "--duration", "1", "--out", str(out), "--force"], tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert (out / "history.csv").is_file() and (out / "notes.txt").read_text() == "keep me"
+
+
+def test_bad_vehicle_file_exits_2_with_one_line_naming_file_and_key(tmp_path):
     bad = tmp_path / "v.toml"
     text = (REPO / "data" / "vehicles" / "tiny_test_vehicle.toml").read_text()
     bad.write_text(text.replace("isp_s = 250.0", "isp_s = -3.0").replace(
         '"../aero/tiny.csv"', f'"{REPO / "data" / "aero" / "tiny.csv"}"'))
-    p = _run(["simulate", str(bad), "--duration", "1", "--out", str(tmp_path / "o")], REPO)
+    p = run_cli(["simulate", str(bad), "--duration", "1", "--out", str(tmp_path / "o")], tmp_path)
     assert p.returncode == 2
-    assert "isp_s" in p.stderr and str(bad) in p.stderr
+    line = one_error_line(p)
+    assert "isp_s" in line and str(bad) in line
 
 
-def test_report_command_rebuilds_from_saved_results(tmp_path):
-    out = tmp_path / "c"
-    p = _run(["campaign", str(REPO / "campaigns" / "mc_seed.toml"), "--backend", "numpy",
-              "--members", "6", "--set", "simulation.duration_s=1", "--no-progress",
-              "--out", str(out)], REPO)
+@pytest.mark.parametrize("args, words", [
+    (["simulate", "--duration", "-1"], ["--duration", "> 0"]),
+    (["campaign", "no_such_campaign"], ["no_such_campaign", "mc_seed"]),
+    (["report", "."], ["manifest.json"]),
+    (["replay", ".", "--member", "0"], ["manifest.json"]),
+    (["export", ".", "--format", "csv"], ["manifest.json"]),
+])
+def test_bad_input_exits_2(tmp_path, args, words):
+    p = run_cli(args, tmp_path)
+    assert p.returncode == 2, (p.stdout, p.stderr)
+    text = p.stderr
+    for w in words:
+        assert w in text, text
+    if args[0] != "simulate":                  # argparse's own errors print the usage first
+        one_error_line(p)
+
+
+def test_campaign_list_names_the_shipped_campaigns(tmp_path):
+    p = run_cli(["campaign", "--list"], tmp_path)
     assert p.returncode == 0, p.stderr
-    (out / "report.html").unlink()
-    p = _run(["report", str(out)], REPO)
-    assert p.returncode == 0, p.stderr
-    assert (out / "report.html").is_file() and (out / "report.md").is_file()
+    names = {ln.split()[0] for ln in p.stdout.splitlines() if ln and not ln.startswith("(")}
+    assert names == {f.stem for f in (REPO / "campaigns").glob("*.toml")}
+

@@ -1,0 +1,181 @@
+"""Host-only comparison of two complete campaign folders (``taichi-launch compare A B``).
+
+Writes ``compare.html`` and ``compare.md`` (same blocks, rendered by taichi_launch.report),
+``figures/box_peaks.png`` (the per-member peaks of both campaigns side by side),
+``figures/envelopes.png`` (the time-history envelopes of both overlaid) and
+``tables/compare_peak_statistics.csv`` (both campaigns' statistics.peak_statistics, SI, full
+precision) into the output folder. Statistics use each campaign's members whose status is in
+statistics.DEFAULT_STATUSES; units are the report's (deg, kPa, kN).
+
+    >>> from taichi_launch import compare
+    >>> res = compare.compare("reports/mc_seed", "reports/mc_seed-1a2b3c4d", "reports/cmp")  # doctest: +SKIP
+    >>> res.table                                                                          # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from taichi_launch import plots  # noqa: F401  (selects the Agg backend before pyplot)
+from taichi_launch import report as rp
+from taichi_launch import statistics as st
+
+__all__ = ["Comparison", "compare", "side_by_side", "CI_PROB"]
+
+#: The percentile whose confidence intervals are compared.
+CI_PROB = 0.99
+
+
+@dataclass
+class Comparison:
+    """The written page and the side-by-side table (display units)."""
+
+    html: Path
+    markdown: Path
+    table: pd.DataFrame
+    stats: pd.DataFrame
+
+
+def _load(out_dir: Path):
+    from taichi_launch import campaign as camp
+
+    manifest = camp.read_manifest(out_dir, complete=True)
+    return (manifest, pd.read_parquet(out_dir / "summary.parquet"),
+            pd.read_parquet(out_dir / "history.parquet"))
+
+
+def _labels(dir_a: Path, dir_b: Path, man_a: dict, man_b: dict) -> tuple[str, str]:
+    a, b = man_a.get("campaign", dir_a.name), man_b.get("campaign", dir_b.name)
+    if a == b:
+        a, b = dir_a.name, dir_b.name
+    if a == b:
+        a, b = f"A ({a})", f"B ({b})"
+    return a, b
+
+
+def side_by_side(stats_a: pd.DataFrame, stats_b: pd.DataFrame, label_a: str, label_b: str,
+                 p: float = CI_PROB) -> pd.DataFrame:
+    """One row per quantity: n, mean, std, P50 and P(p) with its CI for both campaigns (display
+    units), the ratio of the P(p) values (B / A) and whether their CIs overlap ("yes", "no", or
+    "n/a" when a bound is missing). Inputs: statistics.peak_statistics tables (SI)."""
+    lab = st.percentile_label(p)
+    da, db = st.to_display(stats_a), st.to_display(stats_b)
+    rows = []
+    for q in da.index:
+        unit = da.loc[q, "unit"]
+        row = {"quantity": f"peak {rp.LABELS.get(q, q)} [{unit}]"}
+        for name, d in ((label_a, da), (label_b, db)):
+            row[f"n {name}"] = int(d.loc[q, "n"])
+            row[f"mean {name}"] = d.loc[q, "mean"]
+            row[f"std {name}"] = d.loc[q, "std"]
+            row[f"P50 {name}"] = d.loc[q, "P50"]
+            row[f"{lab} {name}"] = d.loc[q, lab]
+            row[f"{lab} CI {name}"] = f"[{rp._fmt(d.loc[q, lab + '_lo'])}, {rp._fmt(d.loc[q, lab + '_hi'])}]"
+        a_lo, a_hi, b_lo, b_hi = (da.loc[q, lab + "_lo"], da.loc[q, lab + "_hi"],
+                                  db.loc[q, lab + "_lo"], db.loc[q, lab + "_hi"])
+        if np.isfinite([a_lo, a_hi, b_lo, b_hi]).all():
+            row[f"{lab} CIs overlap"] = "yes" if (a_lo <= b_hi and b_lo <= a_hi) else "no"
+        else:
+            row[f"{lab} CIs overlap"] = "n/a"
+        with np.errstate(invalid="ignore", divide="ignore"):
+            row[f"{lab} ratio B/A"] = float(db.loc[q, lab]) / float(da.loc[q, lab])
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _used(summary: pd.DataFrame) -> pd.DataFrame:
+    mask, _ = st.member_filter(summary)
+    return summary[mask]
+
+
+def _peaks_figure(sa, sb, la, lb, path: Path) -> Path:
+    panels = []
+    for q in st.PEAK_QUANTITIES:
+        unit, factor = st.display_value(q)
+        panels.append((f"peak {rp.LABELS.get(q, q)} [{unit}]",
+                       {la: sa[f"{q}_max"].to_numpy(float) * factor,
+                        lb: sb[f"{q}_max"].to_numpy(float) * factor}))
+    return plots.boxplot_panels(panels, path, f"Member peaks: {la} vs {lb}")
+
+
+def _envelopes_figure(ha, hb, ua, ub, la, lb, path: Path) -> Path | None:
+    import matplotlib.pyplot as plt
+
+    sets = []
+    for h, used, label, color in ((ha, ua, la, "tab:blue"), (hb, ub, lb, "tab:orange")):
+        members = np.intersect1d(h["member"].unique(), used["member"]) if len(h) else []
+        if len(members):
+            sets.append((h, members, label, color))
+    if not sets:
+        return None
+    fig, axes = plots._grid(len(rp.HISTORY_PANELS), 2)
+    for ax, (col, q) in zip(axes, rp.HISTORY_PANELS):
+        unit, factor = st.display_value(q)
+        for h, members, label, color in sets:
+            env = st.history_envelope(h, col, members=members)
+            t = env["t"].to_numpy()
+            ax.fill_between(t, env["P5"] * factor, env["P95"] * factor, color=color, alpha=0.25, lw=0,
+                            label=f"{label} 5–95 %")
+            ax.plot(t, env["P50"] * factor, color=color, lw=1.2, label=f"{label} median")
+            ax.plot(t, env["min"] * factor, color=color, lw=0.6, ls=":")
+            ax.plot(t, env["max"] * factor, color=color, lw=0.6, ls=":")
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel(f"{rp.LABELS.get(q, q)} [{unit}]")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    return plots._finish(fig, path, f"Time-history envelopes: {la} vs {lb}")
+
+
+def compare(dir_a, dir_b, out_dir) -> Comparison:
+    """Compare two complete campaign folders; write the page into ``out_dir``.
+
+    Raises InputError when either folder is not a complete campaign folder.
+    """
+    dir_a, dir_b, out_dir = Path(dir_a), Path(dir_b), Path(out_dir)
+    man_a, sum_a, hist_a = _load(dir_a)
+    man_b, sum_b, hist_b = _load(dir_b)
+    la, lb = _labels(dir_a, dir_b, man_a, man_b)
+    fig_dir, tab_dir = out_dir / "figures", out_dir / "tables"
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    tab_dir.mkdir(parents=True, exist_ok=True)
+    stats_a, stats_b = st.peak_statistics(sum_a), st.peak_statistics(sum_b)
+    table = side_by_side(stats_a, stats_b, la, lb)
+    full = pd.concat([stats_a.assign(campaign=la), stats_b.assign(campaign=lb)]).reset_index()
+    full.to_csv(tab_dir / "compare_peak_statistics.csv", index=False)
+    ua, ub = _used(sum_a), _used(sum_b)
+    lab = st.percentile_label(CI_PROB)
+    blocks = [rp.Heading(f"Comparison: {la} vs {lb}", 1),
+              rp.Text(f"{la}: {dir_a.resolve()} ({man_a['identity']['n_members']} members, backend "
+                      f"{man_a['identity']['backend']}, created {man_a.get('created', '?')}). "
+                      f"{lb}: {dir_b.resolve()} ({man_b['identity']['n_members']} members, backend "
+                      f"{man_b['identity']['backend']}, created {man_b.get('created', '?')})."),
+              rp.Text(f"Statistics over the members with status in {', '.join(st.DEFAULT_STATUSES)} "
+                      f"({len(ua)} of {len(sum_a)} in {la}, {len(ub)} of {len(sum_b)} in {lb})."),
+              rp.Heading("Peak statistics side by side"),
+              rp.Table(f"Member peaks: mean, std (ddof = 1), median and {lab} with its 95 % "
+                       "distribution-free confidence interval", rp._formatted(table),
+                       f"{lab} CIs overlap: 'no' means the two campaigns' {lab} differ at the 95 % "
+                       "level of each interval (a conservative check); n/a: a CI bound does not "
+                       "exist at this member count. Ratio: B / A.",
+                       data=full, csv="compare_peak_statistics.csv"),
+              rp.Heading("Dispersion of the peaks")]
+    box = _peaks_figure(ua, ub, la, lb, fig_dir / "box_peaks.png")
+    blocks.append(rp.Figure(f"figures/{box.name}", f"Member peaks of {la} and {lb} side by side",
+                            "one box per campaign and quantity: box = interquartile range, line = "
+                            "median, whiskers = 1.5 IQR, dots = members beyond."))
+    blocks.append(rp.Heading("Time-history envelopes"))
+    env = _envelopes_figure(hist_a, hist_b, ua, ub, la, lb, fig_dir / "envelopes.png")
+    if env is None:
+        blocks.append(rp.Text("Neither campaign recorded time histories: no envelopes."))
+    else:
+        blocks.append(rp.Figure(f"figures/{env.name}", f"Envelopes of {la} and {lb} overlaid",
+                                "per campaign: band = 5–95 % of the members at each time, line = "
+                                "median, dotted = min and max; members that stopped drop out."))
+    html_path, md_path = out_dir / "compare.html", out_dir / "compare.md"
+    md_path.write_text(rp.render_markdown(blocks), encoding="utf-8")
+    html_path.write_text(rp.render_html(blocks, f"{la} vs {lb}"), encoding="utf-8")
+    return Comparison(html=html_path, markdown=md_path, table=table, stats=full)

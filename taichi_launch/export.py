@@ -1,0 +1,295 @@
+"""Units of the result columns, CSV/Parquet writers that carry them, and campaign exports.
+
+Convention (docs/formats.md): values are SI (angles in rad). Every CSV written by
+taichi-launch (``simulate``, ``replay``, ``export --format csv``) names the unit of each
+column in its header, ``name[unit]``: ``alpha[rad]``, ``q_dyn[Pa]``, ``t[s]``; ``[-]`` marks a
+dimensionless number, a count, an identifier or a text column (``status[-]``). Parquet files
+keep the bare column names (code reads them) and store the units as JSON under the schema
+metadata key ``taichi_launch.units``. netCDF files (``export --format netcdf``, through
+xarray) give each variable ``units`` (UDUNITS spelling, ``"1"`` for dimensionless) and
+``long_name`` attributes, and the campaign's provenance as global attributes.
+
+    >>> from taichi_launch import export
+    >>> export.column_unit("alpha_max"), export.column_unit("alpha_t_max")
+    ('rad', 's')
+    >>> export.unit_header("q_dyn")
+    'q_dyn[Pa]'
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import re
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from taichi_launch.errors import InputError
+from taichi_launch.results import FINAL_COLUMNS, FLAG_COUNTERS, QUANTITIES, QUANTITY_UNITS
+from taichi_launch.setup import MEMBER_SCALARS
+
+__all__ = ["FORMATS", "UNITS_KEY", "column_unit", "unit_header", "split_header", "with_units",
+           "write_csv", "read_csv", "write_parquet", "parquet_units", "campaign_dataset",
+           "export_campaign"]
+
+log = logging.getLogger("taichi_launch.export")
+
+FORMATS = ("csv", "netcdf")
+#: Parquet schema-metadata key holding {column: unit} as JSON.
+UNITS_KEY = b"taichi_launch.units"
+
+#: Units and descriptions of the history columns (results.HISTORY_COLUMNS + geodetic).
+HISTORY_UNITS = {
+    "member": ("-", "member index in the run"),
+    "t": ("s", "time since lift-off command"),
+    "theta_era": ("rad", "Earth rotation angle"),
+    **{f"r_{a}": ("m", f"position, ECI {a}") for a in "xyz"},
+    **{f"v_{a}": ("m/s", f"velocity, ECI {a}") for a in "xyz"},
+    **{f"q_{a}": ("-", f"attitude quaternion body -> ECI, {a} component") for a in "wxyz"},
+    **{f"w_{a}": ("rad/s", f"angular velocity, ECI {a}") for a in "xyz"},
+    "altitude": ("m", "altitude above the reference surface"),
+    "mach": ("-", "Mach number"),
+    "q_dyn": ("Pa", "dynamic pressure"),
+    "airspeed": ("m/s", "airspeed"),
+    "alpha": ("rad", "angle of attack"),
+    "beta": ("rad", "sideslip angle"),
+    "alpha_tot": ("rad", "total angle of attack"),
+    **{f"fa_{a}": ("N", f"aerodynamic force, body {a}") for a in "xyz"},
+    **{f"ma_{a}": ("N m", f"aerodynamic moment about the centre of mass, body {a}") for a in "xyz"},
+    **{f"gust_{a}": ("m/s", f"turbulence gust, body {a}") for a in "uvw"},
+    **{f"wind_{a}": ("m/s", f"mean wind, NED {a}") for a in ("n", "e", "d")},
+    "mass": ("kg", "total mass"),
+    "gimbal_pitch": ("rad", "TVC gimbal angle, pitch"),
+    "gimbal_yaw": ("rad", "TVC gimbal angle, yaw"),
+    "thrust": ("N", "total thrust"),
+    "lat": ("rad", "geodetic latitude (WGS-84)"),
+    "lon": ("rad", "longitude"),
+    "h_geodetic": ("m", "height above the WGS-84 ellipsoid"),
+    "q_alpha_tot": ("Pa rad", "dynamic pressure times total angle of attack"),
+}
+
+_FINAL = {"t_end": ("s", "time at the end of the run or at the member's stop"),
+          "altitude_end": ("m", "altitude at the end"), "speed_rel_end": ("m/s", "airspeed at the end"),
+          "mach_end": ("-", "Mach number at the end"), "mass_end": ("kg", "mass at the end")}
+
+
+def _summary_units() -> dict[str, tuple[str, str]]:
+    out = {"member": ("-", "member index in the campaign"), "seed": ("-", "turbulence seed"),
+           "status": ("-", "ok | burnout | impact | diverged"),
+           "n_steps": ("-", "steps accumulated in the peaks and RMS (airspeed >= gate)")}
+    out.update({k: ("-", f"member parameter {k} (scale factor)") for k in MEMBER_SCALARS})
+    for q in QUANTITIES:
+        u = QUANTITY_UNITS[q]
+        out[f"{q}_max"] = (u, f"max |{q}| over the run")
+        out[f"{q}_t_max"] = ("s", f"time of max |{q}|")
+        out[f"{q}_h_max"] = ("m", f"altitude at max |{q}|")
+        out[f"{q}_mach_max"] = ("-", f"Mach number at max |{q}|")
+        out[f"{q}_rms"] = (u, f"RMS of {q} over the run")
+    out.update({k: ("-", f"steps flagged: {k[2:].replace('_', ' ')}") for k in FLAG_COUNTERS})
+    out.update({k: _FINAL[k] for k in FINAL_COLUMNS if k in _FINAL})
+    return out
+
+
+SUMMARY_UNITS = _summary_units()
+_ALL = {**HISTORY_UNITS, **SUMMARY_UNITS}
+
+
+def _schema_unit(name: str) -> str | None:
+    """The unit the simulation's own column declarations give (taichi_launch.system, when that
+    module declares them), else None."""
+    try:
+        from taichi_launch import system
+    except ImportError:
+        return None
+    for table in ("HISTORY_UNITS", "FINAL_UNITS"):
+        units = getattr(system, table, None)
+        if isinstance(units, dict) and name in units:
+            return units[name]
+    return None
+
+
+def column_unit(name: str) -> str:
+    """The unit of a summary or history column ("-" dimensionless, counts, text).
+
+    Looked up in this module's tables, then in the simulation's column declarations, then
+    derived from the quantity names (``{q}``, ``{q}_max``/``_rms`` in the quantity's unit,
+    ``_t_max`` s, ``_h_max`` m, ``_mach_max`` -). Unknown columns give "?" and a logged
+    warning (a column added to the results without a unit)."""
+    if name in _ALL:
+        return _ALL[name][0]
+    unit = _schema_unit(name)
+    if unit is not None:
+        return unit
+    for q, u in QUANTITY_UNITS.items():
+        derived = {q: u, f"{q}_max": u, f"{q}_rms": u, f"{q}_t_max": "s", f"{q}_h_max": "m",
+                   f"{q}_mach_max": "-"}
+        if name in derived:
+            return derived[name]
+    log.warning("no unit known for column %r (taichi_launch.export); written as [?]", name)
+    return "?"
+
+
+def column_description(name: str) -> str:
+    """A one-line description of a summary or history column (the name when unknown)."""
+    return _ALL.get(name, ("?", name))[1]
+
+
+def unit_header(name: str) -> str:
+    """``name[unit]``, the CSV header of a column."""
+    return f"{name}[{column_unit(name)}]"
+
+
+_HEADER = re.compile(r"^(?P<name>.*)\[(?P<unit>[^\[\]]*)\]$")
+
+
+def split_header(header: str) -> tuple[str, str]:
+    """``"alpha[rad]"`` -> ``("alpha", "rad")``; raises ValueError for a header without a unit."""
+    m = _HEADER.match(header)
+    if not m:
+        raise ValueError(f"CSV header {header!r} has no [unit]")
+    return m["name"], m["unit"]
+
+
+def with_units(df: pd.DataFrame) -> pd.DataFrame:
+    """A copy of ``df`` with every column renamed ``name[unit]``."""
+    return df.rename(columns={c: unit_header(c) for c in df.columns})
+
+
+def write_csv(df: pd.DataFrame, path) -> Path:
+    """Write ``df`` as CSV with ``name[unit]`` headers (values as they are: SI, rad)."""
+    path = Path(path)
+    with_units(df).to_csv(path, index=False)
+    return path
+
+
+def read_csv(path) -> tuple[pd.DataFrame, dict[str, str]]:
+    """Read a CSV written by :func:`write_csv`: (DataFrame with bare names, {name: unit})."""
+    df = pd.read_csv(path)
+    units = dict(split_header(c) for c in df.columns)
+    return df.rename(columns={c: split_header(c)[0] for c in df.columns}), units
+
+
+def write_parquet(df: pd.DataFrame, path) -> Path:
+    """Write ``df`` as Parquet with bare column names and {column: unit} in the schema metadata."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    path = Path(path)
+    table = pa.Table.from_pandas(df, preserve_index=False)
+    meta = dict(table.schema.metadata or {})
+    meta[UNITS_KEY] = json.dumps({c: column_unit(c) for c in df.columns}).encode()
+    pq.write_table(table.replace_schema_metadata(meta), path)
+    return path
+
+
+def parquet_units(path) -> dict[str, str]:
+    """The {column: unit} stored by :func:`write_parquet` ({} for other Parquet files)."""
+    import pyarrow.parquet as pq
+
+    meta = pq.read_schema(path).metadata or {}
+    return json.loads(meta[UNITS_KEY]) if UNITS_KEY in meta else {}
+
+
+def _cf_unit(unit: str) -> str:
+    return "1" if unit == "-" else unit
+
+
+def _history_arrays(history: pd.DataFrame, decimals: int = 9):
+    """Long-format history -> (member ids (H,), times (S,), {column: (H, S) array}); NaN where a
+    member has no sample (it stopped)."""
+    if history is None or len(history) == 0:
+        return np.zeros(0, np.int64), np.zeros(0), {}
+    t = history["t"].round(decimals).to_numpy()
+    members, mi = np.unique(history["member"].to_numpy(), return_inverse=True)
+    times, ti = np.unique(t, return_inverse=True)
+    arrays = {}
+    for col in history.columns:
+        if col in ("member", "t"):
+            continue
+        a = np.full((members.size, times.size), np.nan)
+        a[mi, ti] = history[col].to_numpy(dtype=np.float64)
+        arrays[col] = a
+    return members.astype(np.int64), times, arrays
+
+
+def campaign_dataset(summary: pd.DataFrame, history: pd.DataFrame, manifest: dict,
+                     campaign_toml: str = ""):
+    """An xarray Dataset of a campaign: summary variables over ``member``, histories over
+    (``history_member``, ``time``), ``units`` and ``long_name`` on every variable, provenance
+    (campaign, backend, arch, versions, fingerprint, source, overrides, campaign file as run)
+    as global attributes."""
+    import xarray as xr
+
+    from taichi_launch import __version__
+
+    data = {}
+    for col in summary.columns:
+        if col == "member":
+            continue
+        values = summary[col].to_numpy()
+        if values.dtype == object:
+            values = values.astype(str)
+        data[col] = ("member", values, {"units": _cf_unit(column_unit(col)),
+                                        "long_name": column_description(col)})
+    h_members, times, arrays = _history_arrays(history)
+    for col, arr in arrays.items():
+        name = col if col not in data else f"history_{col}"
+        data[name] = (("history_member", "time"), arr,
+                      {"units": _cf_unit(column_unit(col)), "long_name": column_description(col)})
+    coords = {"member": ("member", summary["member"].to_numpy(np.int64),
+                         {"units": "1", "long_name": "member index in the campaign"}),
+              "history_member": ("history_member", h_members,
+                                 {"units": "1", "long_name": "members whose time histories were recorded"}),
+              "time": ("time", times, {"units": "s", "long_name": "time of the history samples"})}
+    ident = manifest.get("identity", {})
+    attrs = {"title": f"taichi-launch campaign {manifest.get('campaign', '')}",
+             "source": f"taichi-launch {__version__}", "campaign": manifest.get("campaign", ""),
+             "kind": manifest.get("kind", ""), "backend": ident.get("backend", ""),
+             "arch": ident.get("arch", ""), "n_members": int(ident.get("n_members", len(summary))),
+             "chunk_size": int(ident.get("chunk_size", 0)), "fingerprint": ident.get("fingerprint", ""),
+             "created": manifest.get("created", ""), "campaign_file": manifest.get("source", ""),
+             "overrides": json.dumps(manifest.get("overrides", [])),
+             "dispersed": json.dumps(manifest.get("dispersed", [])),
+             "versions": json.dumps(manifest.get("versions", {})),
+             "campaign_toml": campaign_toml,
+             "units_note": "SI; angles in rad; '1' = dimensionless"}
+    return xr.Dataset(data, coords=coords, attrs=attrs)
+
+
+def export_campaign(out_dir, fmt: str, dest=None) -> list[Path]:
+    """Export a complete campaign folder.
+
+    fmt "csv": ``summary.csv`` and ``history.csv`` (``name[unit]`` headers) and
+    ``provenance.json`` (the manifest) in ``dest`` (default ``out_dir/export``). fmt "netcdf":
+    one file ``dest`` (default ``out_dir/<campaign>.nc``), see :func:`campaign_dataset`.
+    Returns the written paths. Raises InputError for an unknown format, a folder that is not a
+    complete campaign, or a missing netCDF backend.
+    """
+    from taichi_launch import campaign as camp
+
+    out_dir = Path(out_dir)
+    if fmt not in FORMATS:
+        raise InputError(f"an export format in {FORMATS}", column="--format", found=fmt)
+    manifest = camp.read_manifest(out_dir, complete=True)
+    summary = pd.read_parquet(out_dir / "summary.parquet")
+    history = pd.read_parquet(out_dir / "history.parquet")
+    if fmt == "csv":
+        dest = Path(dest) if dest else out_dir / "export"
+        dest.mkdir(parents=True, exist_ok=True)
+        (dest / "provenance.json").write_text(json.dumps(manifest, indent=2))
+        return [write_csv(summary, dest / "summary.csv"), write_csv(history, dest / "history.csv"),
+                dest / "provenance.json"]
+    try:
+        import xarray  # noqa: F401
+        import netCDF4  # noqa: F401
+    except ImportError as exc:
+        raise InputError("xarray and netCDF4 installed for --format netcdf "
+                         "(pip install 'taichi-launch[netcdf]')", found=str(exc)) from None
+    dest = Path(dest) if dest else out_dir / f"{manifest.get('campaign', 'campaign')}.nc"
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    toml = (out_dir / "campaign.toml").read_text() if (out_dir / "campaign.toml").exists() else ""
+    ds = campaign_dataset(summary, history, manifest, toml)
+    ds.to_netcdf(dest, engine="netcdf4", format="NETCDF4")
+    return [dest]

@@ -1,0 +1,75 @@
+"""Where the shipped data and campaigns are, installed or in a source checkout.
+
+The repository keeps ``data/`` (vehicles, aero tables, winds) and ``campaigns/`` at its top
+level; a wheel installs them inside the package as ``taichi_launch/data/`` and
+``taichi_launch/campaigns/`` (``pyproject.toml``, ``[tool.setuptools]``). Both layouts keep the
+two folders side by side, so the campaign files' ``../data/...`` paths work in either.
+:func:`shipped_dir` is the one resolver: it looks in the installed package first
+(``importlib.resources``) and then in the source checkout the package was imported from
+(an editable install such as ``./tl``'s ``.venv``, or ``PYTHONPATH=.``).
+
+    >>> from taichi_launch import resources
+    >>> resources.data_file("vehicles", "reference_launcher.toml").name
+    'reference_launcher.toml'
+    >>> "mc_seed" in resources.shipped_campaigns()
+    True
+"""
+
+from __future__ import annotations
+
+import importlib.resources
+from pathlib import Path
+
+from taichi_launch.errors import InputError
+
+__all__ = ["shipped_dir", "data_file", "shipped_campaigns", "campaign_file"]
+
+_KINDS = ("data", "campaigns")
+
+
+def shipped_dir(kind: str) -> Path:
+    """The folder of the shipped ``"data"`` or ``"campaigns"`` as a real path on disk.
+
+    Installed (wheel): ``<site-packages>/taichi_launch/<kind>``. Source checkout or editable
+    install: ``<repository>/<kind>``. Raises RuntimeError when neither exists (a broken
+    install: the package data were not installed).
+    """
+    if kind not in _KINDS:
+        raise ValueError(f"unknown shipped folder {kind!r}; expected one of {_KINDS}")
+    package = Path(str(importlib.resources.files("taichi_launch")))
+    for candidate in (package / kind, package.parent / kind):
+        if candidate.is_dir():
+            return candidate
+    raise RuntimeError(f"the shipped {kind}/ folder is missing: looked in {package / kind} "
+                       f"(installed package) and {package.parent / kind} (source checkout); "
+                       "reinstall taichi-launch")
+
+
+def data_file(*parts: str) -> Path:
+    """A shipped data file, e.g. ``data_file("wind", "moderate_ned.csv")`` (need not exist)."""
+    return shipped_dir("data").joinpath(*parts)
+
+
+def shipped_campaigns() -> dict[str, Path]:
+    """The shipped campaign files by name (file stem), sorted by name."""
+    return {p.stem: p for p in sorted(shipped_dir("campaigns").glob("*.toml"))}
+
+
+def campaign_file(name_or_path: str | Path | None) -> Path:
+    """Resolve the campaign argument of ``taichi-launch campaign``.
+
+    None -> the shipped ``default`` campaign; an existing file -> that file (relative to the
+    working folder); otherwise a shipped campaign name (``mc_seed`` or ``mc_seed.toml``).
+    Raises InputError naming the argument and the shipped names when it is neither.
+    """
+    shipped = shipped_campaigns()
+    if name_or_path is None:
+        return shipped["default"]
+    p = Path(name_or_path).expanduser()
+    if p.is_file():
+        return p.resolve()
+    name = p.name[:-5] if p.name.endswith(".toml") else p.name
+    if p.parent == Path(".") and name in shipped:
+        return shipped[name]
+    raise InputError(f"an existing campaign file or a shipped campaign name ({', '.join(shipped)})",
+                     column="campaign", found=str(name_or_path))
