@@ -78,6 +78,7 @@ _FINAL = {"t_end": ("s", "time at the end of the run or at the member's stop"),
 def _summary_units() -> dict[str, tuple[str, str]]:
     out = {"member": ("-", "member index in the campaign"), "seed": ("-", "turbulence seed"),
            "status": ("-", "ok | burnout | impact | diverged"),
+           "source": ("-", "saved (the campaign's row) or replayed (replay's row)"),
            "n_steps": ("-", "steps accumulated in the peaks and RMS (airspeed >= gate)")}
     out.update({k: ("-", f"member parameter {k} (scale factor)") for k in MEMBER_SCALARS})
     for q in QUANTITIES:
