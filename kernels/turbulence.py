@@ -2,7 +2,8 @@
 
 Same names, arguments, state layout and formulas as the numpy reference (see its module
 docstring and docs/models/turbulence.md). The state is ``state12`` (a 12-vector of f64),
-the variant is a compile-time string ("thesis" | "milspec") passed as ``ti.template()``.
+the variant is a compile-time string ("thesis" | "milspec" | "vonkarman") passed as
+``ti.template()``.
 An unknown variant raises ValueError when the kernel compiles. ``dt > 0`` and
 ``k_sigma >= 0`` are the caller's to check (the numpy reference raises; a kernel cannot).
 """
@@ -10,7 +11,8 @@ An unknown variant raises ValueError when the kernel compiles. ``dt > 0`` and
 import taichi as ti
 
 from taichi_launch.reference.turbulence import (L_RATIO, SIGMA_RATIO, STATE_SIZE, V_MIN,
-                                                VARIANTS)
+                                                VARIANTS, VK_NEWTON, VK_U_POLES, VK_U_WEIGHTS,
+                                                VK_VW_POLES, VK_VW_WEIGHTS)
 
 __all__ = ["STATE_SIZE", "state12", "dryden_params", "dryden_step"]
 
@@ -139,12 +141,59 @@ def _milspec_second_order(y1, y2, e1, eta, L, V, dt):
 
 
 @ti.func
+def _vk_arma(a, poles: ti.template(), weights: ti.template()):
+    """(P vec4, rho vec4, s) of the modal ARMA(4,3) of the sampled von Karman process of one
+    axis, a = V dt / L; poles and weights are compile-time tuples (formulas in the numpy
+    reference's _vk_arma)."""
+    P = ti.Vector([0.0, 0.0, 0.0, 0.0], dt=ti.f64)
+    om = ti.Vector([0.0, 0.0, 0.0, 0.0], dt=ti.f64)
+    w = ti.Vector([0.0, 0.0, 0.0, 0.0], dt=ti.f64)
+    for i in ti.static(range(4)):
+        P[i] = ti.exp(-poles[i] * a)
+        om[i] = -_expm1(-poles[i] * a)
+        w[i] = weights[i] * -_expm1(-2.0 * poles[i] * a)
+    A = om * om
+    B = 2.0 * P
+    g0 = 0.0
+    g1 = 0.0
+    g2 = 0.0
+    g3 = 0.0
+    for i in ti.static(range(4)):
+        j, k, m = ti.static([n for n in range(4) if n != i])
+        g0 += w[i] * A[j] * A[k] * A[m]
+        g1 += w[i] * (B[j] * A[k] * A[m] + A[j] * B[k] * A[m] + A[j] * A[k] * B[m])
+        g2 += w[i] * (B[j] * B[k] * A[m] + B[j] * A[k] * B[m] + A[j] * B[k] * B[m])
+        g3 += w[i] * B[j] * B[k] * B[m]
+    y3 = g2 / g3
+    for _ in ti.static(range(VK_NEWTON)):
+        Q = ((g3 * y3 - g2) * y3 + g1) * y3 - g0
+        dQ = (3.0 * g3 * y3 - 2.0 * g2) * y3 + g1
+        y3 = y3 - Q / dQ
+    p12 = g0 / (g3 * y3)
+    s12 = (g1 / g3 - p12) / y3
+    y2 = 0.5 * (s12 + ti.sqrt(s12 * s12 - 4.0 * p12))
+    y = ti.math.vec3(p12 / y2, y2, y3)
+    root = ti.sqrt(y * y + 2.0 * y)
+    q = 1.0 / (1.0 + y + root)
+    om_q = 2.0 * y / (root + y)
+    s = ti.sqrt(g3 / (8.0 * q[0] * q[1] * q[2]))
+    rho = ti.Vector([0.0, 0.0, 0.0, 0.0], dt=ti.f64)
+    for i in ti.static(range(4)):
+        r = (om_q[0] - om[i]) * (om_q[1] - om[i]) * (om_q[2] - om[i])
+        for j in ti.static(range(4)):
+            if ti.static(j != i):
+                r = r / (om[j] - om[i])
+        rho[i] = r
+    return P, rho, s
+
+
+@ti.func
 def dryden_step(state: state12, eta: ti.math.vec3, h: ti.f64, V: ti.f64, k_sigma: ti.f64,
                 dt: ti.f64, variant: ti.template()):
     """One Dryden update for one member -> (state_new state12, gust_B vec3 m/s, flag ti.i32).
 
     Arguments and units as in the numpy reference; V < 10 m/s (or NaN) gives zero gust and
-    a zero state. variant: "thesis" | "milspec" (compile time).
+    a zero state. variant: "thesis" | "milspec" | "vonkarman" (compile time).
     """
     if ti.static(variant not in VARIANTS):
         raise ValueError(f"dryden_step: variant must be one of {VARIANTS}, got {variant!r}")
@@ -162,7 +211,19 @@ def dryden_step(state: state12, eta: ti.math.vec3, h: ti.f64, V: ti.f64, k_sigma
         e2 = state[4 * axis + 3]
         y = 0.0
         g = 0.0
-        if ti.static(variant == "thesis"):
+        if ti.static(variant == "vonkarman"):
+            poles = ti.static(VK_U_POLES if axis == 0 else VK_VW_POLES)
+            weights = ti.static(VK_U_WEIGHTS if axis == 0 else VK_VW_WEIGHTS)
+            P, rho, s = _vk_arma(V_a * dt / Ls[axis], poles, weights)
+            total = 0.0
+            for i in ti.static(range(4)):
+                mode = P[i] * state[4 * axis + i] + rho[i] * eta[axis]
+                total += mode
+                if active:
+                    state_new[4 * axis + i] = mode
+            if active:
+                gust[axis] = sig[axis] * s * total
+        elif ti.static(variant == "thesis"):
             if ti.static(axis == 0):
                 y = _thesis_first_order(y1, e1, eta[0], sig[0], Ls[0], V_a, dt)
             else:
@@ -174,10 +235,11 @@ def dryden_step(state: state12, eta: ti.math.vec3, h: ti.f64, V: ti.f64, k_sigma
             else:
                 y = _milspec_second_order(y1, y2, e1, eta[axis], Ls[axis], V_a, dt)
             g = sig[axis] * y
-        if active:
-            state_new[4 * axis] = y
-            state_new[4 * axis + 1] = y1
-            state_new[4 * axis + 2] = eta[axis]
-            state_new[4 * axis + 3] = e1
-            gust[axis] = g
+        if ti.static(variant != "vonkarman"):
+            if active:
+                state_new[4 * axis] = y
+                state_new[4 * axis + 1] = y1
+                state_new[4 * axis + 2] = eta[axis]
+                state_new[4 * axis + 3] = e1
+                gust[axis] = g
     return state_new, gust, flag

@@ -24,7 +24,7 @@ from taichi_launch.reference import atmosphere, frames
 MEMBER_SCALARS = ("k_sigma", "k_n", "k_e", "k_d", "thrust_scale", "isp_scale", "cx_scale",
                   "cn_scale", "body_mass_scale", "kp_scale", "kd_scale")
 
-TURBULENCE_MODELS = ("off", "thesis", "milspec")
+TURBULENCE_MODELS = ("off", "thesis", "milspec", "vonkarman")
 ALTITUDE_MODELS = ("spherical", "wgs84")
 #: "rk4": the quaternion integrated with r, v, w in every RK4 stage (fourth order, default);
 #: "improved" (eqs. 5.7-5.11) and "previous" (5.3-5.4): the thesis's updates after the RK4 step,

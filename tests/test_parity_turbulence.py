@@ -1,6 +1,6 @@
 """Parity: the Taichi twins in taichi_launch.kernels.turbulence vs the numpy reference.
 
-dryden_step (both variants) over many steps with random altitudes (negative ones, the
+dryden_step (all three variants) over many steps with random altitudes (negative ones, the
 printed boundaries) and airspeeds crossing 10 m/s; dryden_params; the private expm1.
 Tolerance rel 1e-9 with abs 1e-9 near zero (reached: ~1e-12 after 400 steps).
 """
@@ -70,7 +70,7 @@ def test_expm1(ti_cpu):
     np.testing.assert_allclose(out, np.expm1(x), rtol=2e-15, atol=0.0)
 
 
-@pytest.mark.parametrize("variant", ["thesis", "milspec"])
+@pytest.mark.parametrize("variant", ["thesis", "milspec", "vonkarman"])
 def test_dryden_step_many_steps(ti_cpu, variant):
     rng = np.random.default_rng(2)
     n, steps, dt = 2000, 400, 1.0 / 60.0

@@ -4,7 +4,8 @@ References nobody here wrote: the printed altitude laws (values worked out by ha
 eqs. 5.36-5.38), scipy.signal.lfilter with the printed filter coefficients, the exact
 variance of the printed filters from scipy.linalg.solve_discrete_lyapunov, the MIL-F-8785C
 Dryden spectra (analytic |H(j omega)|^2), their autocovariance by scipy.integrate.quad, and
-scipy.signal.welch.
+scipy.signal.welch; for the von Karman variant the exact MIL-F-8785C / MIL-HDBK-1797 von
+Karman spectra (with their 5/6 and 11/6 powers, not the rational approximation).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import scipy.linalg
 import scipy.signal
 
 from taichi_launch.reference.rng import turbulence_normals
+from taichi_launch.reference import turbulence as rt
 from taichi_launch.reference.turbulence import (STATE_SIZE, _arma21, dryden_params,
                                                 dryden_step)
 
@@ -263,7 +265,7 @@ def test_milspec_u_is_exact_ar1_of_mil_u_process():
 
 # ------------------------------------------------------------------- behaviour and inputs
 
-@pytest.mark.parametrize("variant", ["thesis", "milspec"])
+@pytest.mark.parametrize("variant", ["thesis", "milspec", "vonkarman"])
 def test_suppression_below_10_m_s(variant):
     state = np.random.default_rng(1).standard_normal((5, STATE_SIZE))
     eta = np.ones((5, 3))
@@ -275,7 +277,7 @@ def test_suppression_below_10_m_s(variant):
     assert np.all(g[3:] != 0.0) and np.all(s_new[3:, 0::4] != 0.0)
 
 
-@pytest.mark.parametrize("variant", ["thesis", "milspec"])
+@pytest.mark.parametrize("variant", ["thesis", "milspec", "vonkarman"])
 def test_k_sigma_scales_gusts(variant):
     eta = np.random.default_rng(2).standard_normal((200, 4, 3))
     h = np.array([100.0, 3000.0, 12000.0, 22000.0])
@@ -287,14 +289,14 @@ def test_k_sigma_scales_gusts(variant):
     assert np.all(g0 == 0.0) and np.abs(g1).max() > 0.0
 
 
-@pytest.mark.parametrize("variant", ["thesis", "milspec"])
+@pytest.mark.parametrize("variant", ["thesis", "milspec", "vonkarman"])
 def test_no_turbulence_above_30_km(variant):
     eta = np.random.default_rng(3).standard_normal((50, 2, 3))
     g, _ = run(variant, eta, np.array([30001.0, 60000.0]), np.array([1500.0, 2500.0]))
     assert np.all(g == 0.0)
 
 
-@pytest.mark.parametrize("variant", ["thesis", "milspec"])
+@pytest.mark.parametrize("variant", ["thesis", "milspec", "vonkarman"])
 def test_gusts_pure_function_of_seed_and_step(variant):
     """A member replayed alone (its seed, its h and V) gets exactly its gusts in a batch."""
     rng = np.random.default_rng(4)
@@ -333,3 +335,154 @@ def test_bad_input_raises(kwargs, match):
     args.update(kwargs)
     with pytest.raises(ValueError, match=match):
         dryden_step(**args)
+
+
+# ------------------------------------------------------------------ von Karman variant
+
+def vk_exact_hz(f, L, sigma, V, axis):
+    """One-sided PSD in (m/s)^2/Hz of the exact MIL-F-8785C von Karman forms (MIL-HDBK-1797):
+    Phi_u(omega) = sigma^2 (2 L / (pi V)) / (1 + (1.339 L omega / V)^2)^(5/6),
+    Phi_v,w(omega) = sigma^2 (L / (pi V)) (1 + 8/3 (1.339 L omega / V)^2)
+    / (1 + (1.339 L omega / V)^2)^(11/6), per Hz 2 pi Phi(2 pi f)."""
+    k2 = (1.339 * 2.0 * np.pi * np.asarray(f) * L / V) ** 2
+    if axis == 0:
+        phi = sigma**2 * 2.0 * L / (np.pi * V) / (1.0 + k2) ** (5.0 / 6.0)
+    else:
+        phi = sigma**2 * L / (np.pi * V) * (1.0 + 8.0 / 3.0 * k2) / (1.0 + k2) ** (11.0 / 6.0)
+    return 2.0 * np.pi * phi
+
+
+def vk_exact_aliased_hz(f, L, sigma, V, axis, dt, n_alias=4000):
+    """The exact von Karman PSD of the process sampled every dt: sum_n S(|f + n / dt|)
+    (the tail beyond n_alias adds < 0.1 % below a quarter of Nyquist)."""
+    n = np.arange(1, n_alias + 1)[:, None]
+    fs = 1.0 / dt
+    return (vk_exact_hz(f, L, sigma, V, axis)
+            + vk_exact_hz(n * fs + f, L, sigma, V, axis).sum(axis=0)
+            + vk_exact_hz(n * fs - f, L, sigma, V, axis).sum(axis=0))
+
+
+def _vk_rational(x, zeros, poles, dc):
+    """|H(j x)|^2 of the approximation written from its zeros and poles (x = omega L / V)."""
+    out = np.full_like(np.asarray(x, dtype=float), dc)
+    for z in zeros:
+        out = out * (1.0 + (x / z) ** 2)
+    for p in poles:
+        out = out / (1.0 + (x / p) ** 2)
+    return out
+
+
+VK_FORMS = [(0, rt.VK_U_ZEROS, rt.VK_U_POLES, 2.0 / np.pi),
+            (1, rt.VK_VW_ZEROS, rt.VK_VW_POLES, 1.0 / np.pi)]
+
+
+@pytest.mark.parametrize("axis, zeros, poles, dc", VK_FORMS)
+def test_vonkarman_rational_approximation(axis, zeros, poles, dc):
+    """The fitted forms: stable and minimum phase (real negative poles and zeros), exact DC,
+    unit variance (scipy quad of the spectrum), within -0.7 % / +2.2 % of the exact
+    von Karman spectrum for omega L / V in [1e-3, 100]."""
+    assert all(z > 0 for z in zeros) and all(p > 0 for p in poles) and len(set(poles)) == 4
+    var = scipy.integrate.quad(lambda x: _vk_rational(x, zeros, poles, dc), 0.0, np.inf,
+                               limit=2000, epsabs=1e-13, epsrel=1e-12)[0]
+    assert abs(var - 1.0) < 1e-8
+    x = np.geomspace(1e-3, 100.0, 4000)
+    ratio = _vk_rational(x, zeros, poles, dc) / (vk_exact_hz(x / (2.0 * np.pi), 1.0, 1.0, 1.0, axis)
+                                                 / (2.0 * np.pi))
+    assert ratio.min() > 0.993 and ratio.max() < 1.022, (ratio.min(), ratio.max())
+
+
+def vk_autocovariance(t, zeros, poles, dc):
+    """R(t) / sigma^2 of the rational approximation (L = V = 1) by quad of its cosine transform."""
+    f = lambda x: _vk_rational(x, zeros, poles, dc)  # noqa: E731
+    if t == 0.0:
+        return scipy.integrate.quad(f, 0.0, np.inf, limit=2000, epsabs=1e-13)[0]
+    return scipy.integrate.quad(f, 0.0, np.inf, weight="cos", wvar=t, limlst=200)[0]
+
+
+@pytest.mark.parametrize("a", [1e-4, 1e-3, 0.02, 0.3, 1.5])
+@pytest.mark.parametrize("axis, zeros, poles, dc", VK_FORMS)
+def test_vonkarman_arma_has_sampled_autocovariance(a, axis, zeros, poles, dc):
+    """The modal ARMA(4,3) (P, rho, s of _vk_arma) has the autocovariance of the sampled
+    continuous process at lags 0..5 (quad of the spectrum, independent of the partial
+    fractions used inside), a = V dt / L; invertible MA roots imply rho, s finite."""
+    weights = rt.VK_U_WEIGHTS if axis == 0 else rt.VK_VW_WEIGHTS
+    P, rho, s = (np.asarray(v)[0] for v in rt._vk_arma(np.array([a]), poles, weights))
+    n = int(60.0 / (min(poles) * a)) + 60
+    m = np.arange(n)
+    h = s * (rho[:, None] * P[:, None] ** m).sum(axis=0)        # impulse response of y
+    for lag in range(6):
+        acov = np.dot(h[: n - lag], h[lag:])
+        assert abs(acov - vk_autocovariance(lag * a, zeros, poles, dc)) < 1e-7, (a, lag)
+    assert np.all(np.isfinite(rho)) and np.isfinite(s) and s > 0.0
+
+
+@pytest.mark.parametrize("axis, poles", [(0, rt.VK_U_POLES), (1, rt.VK_VW_POLES)])
+def test_vonkarman_ma_roots_real_and_invertible_over_range(axis, poles):
+    """For a = V dt / L in [1e-7, 2] (V >= 10 m/s, L <= 3000 m at dt = 1/60 s gives a >= 5.6e-5;
+    a = 2 is V dt = 2 L) the stationary variance of the modal ARMA is 1 to 1e-9
+    (s^2 sum_ij rho_i rho_j / (1 - P_i P_j)) and the lag-one autocovariance is
+    sum_i r_i P_i, with the weights r_i and the poles (not through the MA factorisation)."""
+    weights = rt.VK_U_WEIGHTS if axis == 0 else rt.VK_VW_WEIGHTS
+    assert abs(sum(weights) - 1.0) < 1e-12
+    a = np.geomspace(1e-7, 2.0, 400)
+    P, rho, s = rt._vk_arma(a, poles, weights)
+    assert np.all(np.isfinite(rho)) and np.all(s > 0.0)
+    cross = rho[:, :, None] * rho[:, None, :] / (1.0 - P[:, :, None] * P[:, None, :])
+    var = s**2 * cross.sum(axis=(1, 2))
+    lag1 = s**2 * (cross * P[:, :, None]).sum(axis=(1, 2))
+    np.testing.assert_allclose(var, 1.0, rtol=0.0, atol=1e-9)
+    np.testing.assert_allclose(lag1, (np.asarray(weights) * P).sum(axis=1), rtol=0.0, atol=1e-9)
+
+
+# (h m, V m/s): low, mid and high altitude at launcher speeds; tau_u = L_u / V = 0.92, 1.18,
+# 1.05 s (tau_w half of it). 1000 members x 4096 steps: the variance of u (correlation time
+# ~tau_u) to ~0.7 % (one standard error), the Welch bins to ~1.4 %.
+VK_CASES = [(500.0, 300.0), (5000.0, 600.0), (12000.0, 1200.0)]
+VK_MEMBERS = 1000
+VK_STEPS = 4096
+
+
+@pytest.fixture(scope="module")
+def vk_long_run():
+    h = np.repeat([c[0] for c in VK_CASES], VK_MEMBERS)
+    V = np.repeat([c[1] for c in VK_CASES], VK_MEMBERS)
+    rng = np.random.default_rng(20261216)
+    state = np.zeros((h.size, STATE_SIZE))
+    out = np.empty((3, h.size, VK_STEPS), dtype=np.float32)
+    for k in range(BURN + VK_STEPS):
+        state, g, _ = dryden_step(state, rng.standard_normal((h.size, 3)), h, V, 1.0, DT, "vonkarman")
+        if k >= BURN:
+            out[:, :, k - BURN] = g.T
+    return out
+
+
+@pytest.mark.parametrize("case", range(len(VK_CASES)))
+def test_vonkarman_long_run_variance_is_sigma2(vk_long_run, case):
+    sigma = np.array(_params(VK_CASES[case][0])[3:6])
+    x = vk_long_run[:, case * VK_MEMBERS:(case + 1) * VK_MEMBERS, :].astype(np.float64)
+    var = (x * x).mean(axis=(1, 2))
+    np.testing.assert_allclose(var / sigma**2, 1.0, atol=0.02)
+
+
+@pytest.mark.parametrize("case", range(len(VK_CASES)))
+def test_vonkarman_welch_psd_matches_exact_von_karman(vk_long_run, case):
+    """Welch PSD (mean over members, 4-bin bands of 0.23 Hz) against the EXACT von Karman
+    spectra: within 10 % of the sampled (aliased) exact spectrum, sum_n S(f + n/dt), up to a
+    quarter of Nyquist (7.5 Hz); within 10 % of the exact spectrum itself up to 1/8 of Nyquist
+    (3.75 Hz). Between 3.75 and 7.5 Hz the folded f^(-5/3) tail lifts any exactly sampled
+    process above S(f) (the exactly sampled exact von Karman by 13.5 % at 7.5 Hz; this one,
+    whose approximation falls as f^-2 above omega L / V ~ 100, by 8-11 %: docs)."""
+    h, V = VK_CASES[case]
+    p = _params(h)
+    x = vk_long_run[:, case * VK_MEMBERS:(case + 1) * VK_MEMBERS, :]
+    f, P = scipy.signal.welch(x, fs=1.0 / DT, nperseg=NPERSEG, detrend=False, axis=-1)
+    P = P.mean(axis=1, dtype=np.float64)
+    keep = (f > 0.0) & (f <= 0.25 * 0.5 / DT)
+    for axis in range(3):
+        fk = f[keep]
+        aliased = P[axis, keep] / vk_exact_aliased_hz(fk, p[axis], p[3 + axis], V, axis, DT)
+        plain = P[axis, keep] / vk_exact_hz(fk, p[axis], p[3 + axis], V, axis)
+        bands = aliased[: aliased.size // 4 * 4].reshape(-1, 4).mean(axis=1)
+        assert np.all(np.abs(bands - 1.0) < 0.10), (axis, bands)
+        low = plain[: plain.size // 8 * 4].reshape(-1, 4).mean(axis=1)    # f <= 3.75 Hz
+        assert np.all(np.abs(low - 1.0) < 0.10), (axis, low)
