@@ -46,9 +46,12 @@ def record_type(fields, sys):
 def tables(sys) -> dict[str, tuple[np.ndarray, int]]:
     """Host-only. The shared read-only tables: name -> (array, vector width or 0)."""
     veh, g = sys.vehicle, sys.gnc
+    thr_t, thr_thrust, thr_n = veh.thr_t, veh.thr_thrust, veh.thr_n.astype(np.int32)
+    if thr_n.size == 0:   # an unpowered vehicle: one unused row (fields need a positive size)
+        thr_t, thr_thrust, thr_n = np.zeros((1, 1)), np.zeros((1, 1)), np.zeros(1, dtype=np.int32)
     out = {"atm_rho": (sys.atm.rho, 0), "atm_a": (sys.atm.a, 0), "wind_alt": (sys.wind.alt, 0),
-           "wind_tab": (sys.wind.tab, 3), "thr_t": (veh.thr_t, 0), "thr_thrust": (veh.thr_thrust, 0),
-           "thr_n": (veh.thr_n.astype(np.int32), 0), "pitch_t": (g.pitch_t, 0),
+           "wind_tab": (sys.wind.tab, 3), "thr_t": (thr_t, 0), "thr_thrust": (thr_thrust, 0),
+           "thr_n": (thr_n, 0), "pitch_t": (g.pitch_t, 0),
            "pitch_rad": (g.pitch_rad, 0)}
     for j, a in enumerate(sys.aero.arrays()):
         out[f"aero{j}"] = (a, 0)
@@ -206,10 +209,8 @@ class Ensemble:
 
     @ti.func
     def era(self, t):
-        tt = t
-        if ti.static(not self.rotating):
-            tt = 0.0 * t
-        return frames.earth_rotation_angle(self.cst("earth.jd_int"), self.cst("earth.jd_frac"), tt)
+        theta0 = frames.earth_rotation_angle(self.cst("earth.jd_int"), self.cst("earth.jd_frac"), 0.0 * t)
+        return theta0 + self.cst("earth.omega_e") * t
 
     @ti.func
     def environment(self, i, t, r_I, v_I, q):
@@ -262,7 +263,9 @@ class Ensemble:
         return F, M, total, mdot
 
     @ti.func
-    def evaluate(self, i, t, r_I, v_I, w_I, q, m_tank, gust_B, gimbal, m, r_cm_B, I_B, env):
+    def evaluate(self, i, t, r_I, v_I, w_I, q_stage, m_tank, gust_B, gimbal, m, r_cm_B, I_B, env):
+        dq = attitude.quaternion_rate(q_stage, w_I)
+        q = quaternion.quat_normalize(q_stage)
         v_rel_B = env.v_air_B - gust_B
         V, alpha, beta, alpha_tot = aero.aero_angles(v_rel_B)
         mach, q_dyn = aero.mach_qdyn(V, env.rho, env.a)
@@ -284,14 +287,14 @@ class Ensemble:
         a_I, dw_I = dynamics.rigid_body_derivatives(F_I, M_I, m, I_B, q, w_I)
         a_I = a_I + gravity.gravity_accel(r_I, self.cst("earth.mu"), self.cst("earth.j2"),
                                           self.cst("earth.radius"))
-        return self.Eval(dv=a_I, dw=dw_I, dq=attitude.quaternion_rate(q, w_I), V=V, alpha=alpha,
+        return self.Eval(dv=a_I, dw=dw_I, dq=dq, V=V, alpha=alpha,
                          beta=beta, alpha_tot=alpha_tot, mach=mach, q_dyn=q_dyn,
                          q_alpha_tot=q_dyn * alpha_tot, F_aero_B=F_aero_B, M_aero_B=M_aero_B,
                          aero_flag=aero_flag, thrust=T_total, mdot=mdot, mass=m)
 
     @ti.func
     def derivative(self, i, t, r_I, v_I, w_I, q, m_tank, gust_B, gimbal, m, r_cm_B, I_B):
-        env = self.environment(i, t, r_I, v_I, q)
+        env = self.environment(i, t, r_I, v_I, quaternion.quat_normalize(q))
         return self.evaluate(i, t, r_I, v_I, w_I, q, m_tank, gust_B, gimbal, m, r_cm_B, I_B, env)
 
     @ti.func

@@ -11,7 +11,8 @@ from __future__ import annotations
 import numpy as np
 
 from taichi_launch import results as _results
-from taichi_launch.setup import Members, Options, Setup, Site, default_atmosphere, make_members
+from taichi_launch.setup import (EarthModel, Members, Options, Setup, Site, default_atmosphere,
+                                 make_members)
 
 from taichi_launch import resources as _resources
 
@@ -53,8 +54,10 @@ def load_vehicle(vehicle):
 
 def make_setup(vehicle=DEFAULT_VEHICLE, wind=DEFAULT_WIND, *, wind_frame=None, members: Members | None = None,
                seed=None, n_members: int | None = None, duration: float = 120.0, dt: float = 1.0 / 60.0,
-               decimation: int = 6, turbulence: str = "thesis", altitude_model: str = "spherical",
-               attitude_scheme: str = "improved", atmosphere_interpolate: bool = False,
+               decimation: int = 6, turbulence: str = Options.turbulence,
+               altitude_model: str = Options.altitude_model,
+               attitude_scheme: str = Options.attitude_scheme,
+               atmosphere_interpolate: bool = Options.atmosphere_interpolate,
                guidance: str | None = None, aero: bool = True, thrust: bool = True,
                earth_rotation: bool = True, stop_at_burnout: bool = True,
                lat_deg: float = DEFAULT_SITE["lat_deg"], lon_deg: float = DEFAULT_SITE["lon_deg"],
@@ -62,6 +65,11 @@ def make_setup(vehicle=DEFAULT_VEHICLE, wind=DEFAULT_WIND, *, wind_frame=None, m
                epoch: str = DEFAULT_SITE["epoch"], elevation_deg: float = 90.0,
                v0=(0.0, 0.0, 0.0), v0_frame: str = "body", gate_airspeed: float = 10.0,
                ground_m: float | None = None, history_members=None,
+               omega_e: float = EarthModel.omega_e, earth_radius_m: float = EarthModel.radius,
+               mu: float = EarthModel.mu, j2: float = EarthModel.j2,
+               yaw_deg: float | None = None, roll_deg: float = 0.0, q0=None,
+               w0_deg_s=(0.0, 0.0, 0.0), w0_frame: str = "body", earth_relative: bool = True,
+               r0_m=None, r0_frame: str = "site",
                **member_scalars) -> Setup:
     """Build a validated Setup (SI inside; degrees only in these keyword names).
 
@@ -69,6 +77,14 @@ def make_setup(vehicle=DEFAULT_VEHICLE, wind=DEFAULT_WIND, *, wind_frame=None, m
     duration [s] is rounded to a whole number of steps dt [s]. history_members: indices whose
     decimated histories are recorded (default: the first 16 members). ground_m [m]: altitude of
     the ground for contact detection (default: the pad height h_m).
+    Earth: omega_e [rad/s] (0: non-rotating), earth_radius_m (spherical model and J2 radius),
+    mu [m^3/s^2], j2 (0: point-mass gravity).
+    Initial state: position at the site (lat_deg, lon_deg, h_m) or r0_m (3,)/(N, 3) [m] in
+    r0_frame "ecef" | "eci"; attitude yaw_deg (default azimuth_deg), elevation_deg (pitch),
+    roll_deg from the local NED frame, or q0 (4,)/(N, 4) unit quaternion body -> NED; velocity
+    v0 [m/s] in v0_frame "body" | "ned" | "ecef" | "eci"; rates w0_deg_s [deg/s] in w0_frame
+    "body" | "inertial"; earth_relative: v0 and w0 relative to the rotating Earth (default) or
+    inertial. Every initial-state array may carry a leading member axis.
     """
     veh = load_vehicle(vehicle)
     if members is None:
@@ -92,7 +108,13 @@ def make_setup(vehicle=DEFAULT_VEHICLE, wind=DEFAULT_WIND, *, wind_frame=None, m
                  options=options, members=members, dt=dt, n_steps=n_steps, decimation=decimation,
                  v0=np.asarray(v0, dtype=np.float64), v0_frame=v0_frame,
                  elevation=np.radians(elevation_deg), gate_airspeed=gate_airspeed, ground_altitude=ground_m,
-                 history_members=history_members)
+                 history_members=history_members,
+                 earth=EarthModel(omega_e=omega_e, radius=earth_radius_m, mu=mu, j2=j2),
+                 yaw=None if yaw_deg is None else np.radians(yaw_deg), roll=np.radians(roll_deg),
+                 q0=None if q0 is None else np.asarray(q0, dtype=np.float64),
+                 w0=np.radians(np.asarray(w0_deg_s, dtype=np.float64)), w0_frame=w0_frame,
+                 earth_relative=earth_relative, r0=None if r0_m is None else np.asarray(r0_m, dtype=np.float64),
+                 r0_frame=r0_frame)
 
 
 def run(setup: Setup, backend: str = "numpy", arch: str = "cpu", progress=None,

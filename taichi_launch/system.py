@@ -484,7 +484,7 @@ def end_state_columns(sys: System, state: State, members) -> np.ndarray:
 
     e = sys.earth
     t = state.t_end
-    theta = frames.earth_rotation_angle(e.jd_int, e.jd_frac, t if e.omega_e != 0.0 else 0.0 * t)
+    theta = frames.earth_rotation_angle(e.jd_int, e.jd_frac, 0.0 * t) + e.omega_e * t
     R_IE_T = frames.r_theta(np.broadcast_to(theta, t.shape))
     r_E = np.einsum("nij,nj->ni", R_IE_T, state.r_I)
     h, R_NE = frames.altitude_ned(r_E, e.altitude_model, e.radius)

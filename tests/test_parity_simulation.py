@@ -6,7 +6,10 @@ A. reference launcher from rest on the pad, `thesis` turbulence, moderate wind, 
    altitude, improved attitude, TVC on; k_sigma, k_N, k_E dispersed (64 members, 20 s);
 B. tiny vehicle at a high-latitude site, `milspec` turbulence, jet-stream wind, WGS-84 altitude,
    previous attitude scheme, interpolated atmosphere, no stop at burnout; thrust and Isp
-   dispersed so that some members never lift off (ground contact), some burn out and fall back.
+   dispersed so that some members never lift off (ground contact), some burn out and fall back;
+C. the 6-DOF options of issue 9: non-rotating Earth, point-mass gravity, another radius, given
+   attitude (yaw, pitch, dispersed roll) and dispersed body rates, attitude inside RK4;
+D. an unpowered tumbling brick (no tank, no thruster) with aero, given quaternion and rates.
 
 Every per-member summary value and every recorded history sample agrees to 1e-9 relative
 (near zero: 1e-9 of the column's largest magnitude); statuses are identical. Measured: worst
@@ -17,6 +20,7 @@ count do not change the kernel's results (bit-identical).
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -52,14 +56,39 @@ def _setup_b(n=N, duration=20.0):
         history_members=np.arange(0, n, 4), decimation=3)
 
 
+def _setup_c(n=32, duration=8.0):
+    """New 6-DOF options: non-rotating Earth, point-mass gravity, another radius, given yaw,
+    pitch, roll and body rates (inertial), milspec turbulence, the reference launcher."""
+    g = np.random.default_rng(3)
+    return api.make_setup(
+        n_members=n, seed=g.integers(0, 2**63, n, dtype=np.uint64), duration=duration,
+        turbulence="milspec", omega_e=0.0, j2=0.0, earth_radius_m=6371e3, yaw_deg=10.0,
+        elevation_deg=85.0, roll_deg=g.uniform(-30, 30, n), w0_deg_s=g.normal(0, 3, (n, 3)),
+        w0_frame="body", earth_relative=False, v0=(30.0, 0.0, 0.0), k_sigma=g.uniform(0.7, 1.3, n),
+        history_members=np.arange(0, n, 4), decimation=4)
+
+
+def _setup_d(n=16, duration=10.0):
+    """An unpowered tumbling brick (no tank, no thruster) with aero on, dropped at 5 km."""
+    g = np.random.default_rng(4)
+    return api.make_setup(
+        Path(__file__).parent / "data" / "brick.toml", DATA / "wind" / "moderate_ned.csv",
+        n_members=n, seed=g.integers(0, 2**63, n, dtype=np.uint64), duration=duration,
+        h_m=5000.0, ground_m=0.0, w0_deg_s=g.normal(0, 20, (n, 3)), q0=[0.5, 0.5, 0.5, 0.5],
+        v0=(0.0, 50.0, 0.0), v0_frame="ned", history_members=np.arange(0, n, 4), decimation=2)
+
+
+_SETUPS = {"A": _setup_a, "B": _setup_b, "C": _setup_c, "D": _setup_d}
+
+
 @pytest.fixture(scope="module")
 def session(ti_cpu):
     return Session("cpu")
 
 
-@pytest.fixture(scope="module", params=["A", "B"])
+@pytest.fixture(scope="module", params=list(_SETUPS))
 def pair(request, session):
-    setup = _setup_a() if request.param == "A" else _setup_b()
+    setup = _SETUPS[request.param]()
     return (request.param, setup, api.run(setup, backend="numpy"),
             api.run(setup, backend="taichi", session=session))
 

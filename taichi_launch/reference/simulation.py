@@ -51,10 +51,13 @@ def mass_properties(sys: System, members, m_tank):
 
 
 def era(sys: System, t):
-    """Earth rotation angle [rad] at simulation time t (constant when Earth rotation is off)."""
+    """Rotation angle [rad] of the Earth-fixed frame at simulation time t: the ERA of the epoch
+    (eq. 5.16-5.17) plus omega_e t, so the frame turns at the configured rate (constant when
+    omega_e = 0) and a body at rest on the ground stays at rest (the ERA formula's own rate,
+    7.2921151467e-5 rad/s, differs from Omega_E = 7.292115e-5 by 2e-14 relative: 9 um/s at the
+    equator)."""
     e = sys.earth
-    tt = t if e.omega_e != 0.0 else 0.0 * t
-    return frames.earth_rotation_angle(e.jd_int, e.jd_frac, tt)
+    return frames.earth_rotation_angle(e.jd_int, e.jd_frac, 0.0 * t) + e.omega_e * t
 
 
 def environment(sys: System, members, t, r_I, v_I, q):
@@ -106,9 +109,13 @@ def evaluate(sys: System, members, t, r_I, v_I, w_I, q, m_tank, gust_B, gimbal, 
     """Derivatives of [r_I, v_I, w_I, q] and the outputs (order of Fig. 4.1).
 
     mp: (m, r_cm_B, I_B) held over the step; env: a precomputed environment at the same
-    (t, r_I, v_I, q), or None. Returns the OUTPUTS record as a dict (dv, dw (N,3), dq (N,4),
+    (t, r_I, v_I, q), or None. Inside an RK4 step q need not be unit: the rotations use q/|q|
+    (an RK4 stage drifts off the unit sphere by O(dt^2); rotating with the projected q cuts the
+    tumbling-body error about eightfold), the kinematics dq/dt use q itself. Returns the OUTPUTS record as a dict (dv, dw (N,3), dq (N,4),
     V, alpha, ..., q_alpha_tot, F_aero_B, M_aero_B, aero_flag, thrust, mdot, mass) plus env.
     """
+    dq = attitude.quaternion_rate(q, w_I)
+    q = quaternion.quat_normalize(q)     # rotations with the unit quaternion inside RK4 stages
     if env is None:
         env = environment(sys, members, t, r_I, v_I, q)
     m, r_cm_B, I_B = mp
@@ -133,7 +140,7 @@ def evaluate(sys: System, members, t, r_I, v_I, w_I, q, m_tank, gust_B, gimbal, 
     a_I, dw_I = dynamics.rigid_body_derivatives(F_I, M_I, m, I_B, q, w_I)
     e = sys.earth
     a_I = a_I + gravity.gravity_accel(r_I, e.mu, e.j2, e.radius)
-    return dict(dv=a_I, dw=dw_I, dq=attitude.quaternion_rate(q, w_I), env=env, V=V, alpha=alpha,
+    return dict(dv=a_I, dw=dw_I, dq=dq, env=env, V=V, alpha=alpha,
                 beta=beta, alpha_tot=alpha_tot, mach=mach, q_dyn=q_dyn, q_alpha_tot=q_dyn * alpha_tot,
                 F_aero_B=F_aero_B, M_aero_B=M_aero_B, aero_flag=aero_flag, thrust=T_total,
                 mdot=mdot, mass=m)
@@ -234,7 +241,8 @@ def step(sys: System, members, state: State, k: int, integrate: bool = True):
 
     def deriv(tt, x):
         q_s = x[3] if full else state.q
-        o = evaluate(sys, members, tt, x[0], x[1], x[2], q_s, *held)
+        o = evaluate(sys, members, tt, x[0], x[1], x[2], q_s, *held,
+                     env=environment(sys, members, tt, x[0], x[1], quaternion.quat_normalize(q_s)))
         return _derivatives(o, x[1])
 
     k1 = _derivatives(out1, state.v_I)
