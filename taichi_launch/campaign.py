@@ -293,9 +293,6 @@ def run_campaign(campaign, out_dir, backend: str = "taichi", arch: str = "cpu",
         timing = {"members": b - a, "wall_s": wall}
         if session is not None:
             timing.update({k: float(v) for k, v in session.timings.items()})
-            if compiling:
-                log.info("kernel compiled and first window run in %.1f s",
-                         session.timings.get("first_window", float("nan")))
         manifest["chunks"][str(c)] = timing
         atomic_write_bytes(out_dir / MANIFEST, json.dumps(manifest, indent=2).encode())
         progress.end_chunk(wall)
@@ -498,6 +495,7 @@ class Progress:
         """Chunk c (members a..b-1) starts; ``compiling``: its first window compiles the kernel."""
         after_compile = self._chunk is not None and self._compiled_chunk == self._chunk
         self._chunk, self._chunk_base, self._compiling = (c, a, b), self.done, compiling
+        self._chunk_t0 = self.clock()
         if compiling:
             self._compiled_chunk = self._chunk
         elif after_compile:
@@ -509,6 +507,8 @@ class Progress:
     def update(self, members_in_chunk: float) -> None:
         """Members of the running chunk done so far (fractional: steps done / steps)."""
         self.done = self._chunk_base + members_in_chunk
+        if self._compiling:
+            log.info("kernel ready: compiled and first steps run in %.1f s", self.clock() - self._chunk_t0)
         if self._compiling or self._remark:
             self._compiling = self._remark = False
             self._mark = (self.clock(), self.done)

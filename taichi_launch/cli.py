@@ -391,7 +391,10 @@ def cmd_compare(args) -> int:
     a, b = Path(args.out_a), Path(args.out_b)
     dest = Path(args.dest) if args.dest else _reports() / f"compare-{a.name}-vs-{b.name}"
     res = compare.compare(a, b, dest)
-    print(res.table.set_index("quantity").T.to_string(float_format=lambda x: f"{x:.4g}"))
+    t = res.table
+    fmt = {"float_format": lambda x: f"{x:.4g}", "index": False}
+    print(compare.per_campaign(t, res.labels[0], res.labels[1]).to_string(**fmt))
+    print(t[["quantity", *[c for c in t.columns if c.endswith(("overlap", "B/A"))]]].to_string(**fmt))
     print(f"comparison: {res.html} (and {res.markdown.name})")
     if args.single_file:
         print(f"single-file comparison: {report.single_file_html(res.html)}")

@@ -1,7 +1,8 @@
 """Host-only comparison of two complete campaign folders (``taichi-launch compare A B``).
 
 Writes ``compare.html`` and ``compare.md`` (same blocks, rendered by taichi_launch.report),
-``figures/box_peaks.png`` (the per-member peaks of both campaigns side by side),
+``figures/box_angles.png`` and ``figures/box_loads.png`` (the per-member peaks of both
+campaigns side by side),
 ``figures/envelopes.png`` (the time-history envelopes of both overlaid) and
 ``tables/compare_peak_statistics.csv`` (both campaigns' statistics.peak_statistics, SI, full
 precision) into the output folder. Statistics use each campaign's members whose status is in
@@ -24,7 +25,7 @@ from taichi_launch import plots  # noqa: F401  (selects the Agg backend before p
 from taichi_launch import report as rp
 from taichi_launch import statistics as st
 
-__all__ = ["Comparison", "compare", "side_by_side", "CI_PROB"]
+__all__ = ["Comparison", "compare", "side_by_side", "per_campaign", "CI_PROB"]
 
 #: The percentile whose confidence intervals are compared.
 CI_PROB = 0.99
@@ -32,12 +33,14 @@ CI_PROB = 0.99
 
 @dataclass
 class Comparison:
-    """The written page and the side-by-side table (display units)."""
+    """The written page, the side-by-side table (display units), both campaigns' statistics
+    (SI, long format) and the two campaigns' labels."""
 
     html: Path
     markdown: Path
     table: pd.DataFrame
     stats: pd.DataFrame
+    labels: tuple[str, str]
 
 
 def _load(out_dir: Path):
@@ -57,12 +60,19 @@ def _labels(dir_a: Path, dir_b: Path, man_a: dict, man_b: dict) -> tuple[str, st
     return a, b
 
 
+def _overlap(lo_a, hi_a, lo_b, hi_b) -> str:
+    if np.isfinite([lo_a, hi_a, lo_b, hi_b]).all():
+        return "yes" if (lo_a <= hi_b and lo_b <= hi_a) else "no"
+    return "n/a"
+
+
 def side_by_side(stats_a: pd.DataFrame, stats_b: pd.DataFrame, label_a: str, label_b: str,
-                 p: float = CI_PROB) -> pd.DataFrame:
-    """One row per quantity: n, mean, std, P50 and P(p) with its CI for both campaigns (display
-    units), the ratio of the P(p) values (B / A) and whether their CIs overlap ("yes", "no", or
-    "n/a" when a bound is missing). Inputs: statistics.peak_statistics tables (SI)."""
-    lab = st.percentile_label(p)
+                 probs=(0.5, CI_PROB)) -> pd.DataFrame:
+    """One row per quantity: n, mean, std and for each p in ``probs`` the percentile with its CI
+    for both campaigns (display units), whether the two CIs overlap ("yes", "no", or "n/a"
+    when a bound is missing at that member count) and the ratio of the percentiles (B / A).
+    Inputs: statistics.peak_statistics tables (SI) that include ``probs``."""
+    labs = [st.percentile_label(p) for p in probs]
     da, db = st.to_display(stats_a), st.to_display(stats_b)
     rows = []
     for q in da.index:
@@ -72,18 +82,26 @@ def side_by_side(stats_a: pd.DataFrame, stats_b: pd.DataFrame, label_a: str, lab
             row[f"n {name}"] = int(d.loc[q, "n"])
             row[f"mean {name}"] = d.loc[q, "mean"]
             row[f"std {name}"] = d.loc[q, "std"]
-            row[f"P50 {name}"] = d.loc[q, "P50"]
-            row[f"{lab} {name}"] = d.loc[q, lab]
-            row[f"{lab} CI {name}"] = f"[{rp._fmt(d.loc[q, lab + '_lo'])}, {rp._fmt(d.loc[q, lab + '_hi'])}]"
-        a_lo, a_hi, b_lo, b_hi = (da.loc[q, lab + "_lo"], da.loc[q, lab + "_hi"],
-                                  db.loc[q, lab + "_lo"], db.loc[q, lab + "_hi"])
-        if np.isfinite([a_lo, a_hi, b_lo, b_hi]).all():
-            row[f"{lab} CIs overlap"] = "yes" if (a_lo <= b_hi and b_lo <= a_hi) else "no"
-        else:
-            row[f"{lab} CIs overlap"] = "n/a"
-        with np.errstate(invalid="ignore", divide="ignore"):
-            row[f"{lab} ratio B/A"] = float(db.loc[q, lab]) / float(da.loc[q, lab])
+            for lab in labs:
+                row[f"{lab} {name}"] = d.loc[q, lab]
+                row[f"{lab} CI {name}"] = f"[{rp._fmt(d.loc[q, lab + '_lo'])}, {rp._fmt(d.loc[q, lab + '_hi'])}]"
+        for lab in labs:
+            row[f"{lab} CIs overlap"] = _overlap(da.loc[q, lab + "_lo"], da.loc[q, lab + "_hi"],
+                                                 db.loc[q, lab + "_lo"], db.loc[q, lab + "_hi"])
+            with np.errstate(invalid="ignore", divide="ignore"):
+                row[f"{lab} ratio B/A"] = float(db.loc[q, lab]) / float(da.loc[q, lab])
         rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def per_campaign(table: pd.DataFrame, la: str, lb: str) -> pd.DataFrame:
+    """The side-by-side table as rows (quantity, campaign): n, mean, std, P.. and P.. CI."""
+    rows = []
+    for _, r in table.iterrows():
+        for name in (la, lb):
+            cols = [c for c in table.columns if c.endswith(f" {name}")]
+            rows.append({"quantity": r["quantity"], "campaign": name,
+                         **{c[: -len(name) - 1]: r[c] for c in cols}})
     return pd.DataFrame(rows)
 
 
@@ -92,14 +110,18 @@ def _used(summary: pd.DataFrame) -> pd.DataFrame:
     return summary[mask]
 
 
-def _peaks_figure(sa, sb, la, lb, path: Path) -> Path:
-    panels = []
-    for q in st.PEAK_QUANTITIES:
-        unit, factor = st.display_value(q)
-        panels.append((f"peak {rp.LABELS.get(q, q)} [{unit}]",
-                       {la: sa[f"{q}_max"].to_numpy(float) * factor,
-                        lb: sb[f"{q}_max"].to_numpy(float) * factor}))
-    return plots.boxplot_panels(panels, path, f"Member peaks: {la} vs {lb}")
+def _peaks_figures(sa, sb, la, lb, fig_dir: Path) -> list[Path]:
+    out = []
+    for name, group, title in (("box_angles.png", ("alpha", "beta"), "Peak aerodynamic angles"),
+                               ("box_loads.png", ("q_dyn", "f_y"), "Peak aerodynamic loads")):
+        panels = []
+        for q in group:
+            unit, factor = st.display_value(q)
+            panels.append((f"peak {rp.LABELS.get(q, q)} [{unit}]",
+                           {la: sa[f"{q}_max"].to_numpy(float) * factor,
+                            lb: sb[f"{q}_max"].to_numpy(float) * factor}))
+        out.append(plots.boxplot_panels(panels, fig_dir / name, f"{title}: {la} vs {lb}"))
+    return out
 
 
 def _envelopes_figure(ha, hb, ua, ub, la, lb, path: Path) -> Path | None:
@@ -156,17 +178,24 @@ def compare(dir_a, dir_b, out_dir) -> Comparison:
               rp.Text(f"Statistics over the members with status in {', '.join(st.DEFAULT_STATUSES)} "
                       f"({len(ua)} of {len(sum_a)} in {la}, {len(ub)} of {len(sum_b)} in {lb})."),
               rp.Heading("Peak statistics side by side"),
-              rp.Table(f"Member peaks: mean, std (ddof = 1), median and {lab} with its 95 % "
-                       "distribution-free confidence interval", rp._formatted(table),
-                       f"{lab} CIs overlap: 'no' means the two campaigns' {lab} differ at the 95 % "
-                       "level of each interval (a conservative check); n/a: a CI bound does not "
-                       "exist at this member count. Ratio: B / A.",
+              rp.Table(f"Member peaks per campaign: mean, std (ddof = 1), P50 and {lab} with their "
+                       "95 % distribution-free confidence intervals", rp._formatted(per_campaign(table, la, lb)),
+                       "CI: the tightest equal-tailed interval between order statistics with "
+                       "binomial coverage >= 95 % (docs/report.md); n/a: that bound does not exist "
+                       f"at this member count ({lab} needs n >= 368 for an upper bound).",
                        data=full, csv="compare_peak_statistics.csv"),
+              rp.Table(f"Differences: do the confidence intervals overlap, and the ratio {lb} / {la}",
+                       rp._formatted(table[["quantity", *[c for c in table.columns
+                                                         if c.endswith(("CIs overlap", "ratio B/A"))]]]),
+                       "'no': the two campaigns' percentiles differ at the 95 % level of each "
+                       "interval (a conservative check); 'yes': no difference shown; n/a: a CI "
+                       "bound is missing."),
               rp.Heading("Dispersion of the peaks")]
-    box = _peaks_figure(ua, ub, la, lb, fig_dir / "box_peaks.png")
-    blocks.append(rp.Figure(f"figures/{box.name}", f"Member peaks of {la} and {lb} side by side",
-                            "one box per campaign and quantity: box = interquartile range, line = "
-                            "median, whiskers = 1.5 IQR, dots = members beyond."))
+    for box, what in zip(_peaks_figures(ua, ub, la, lb, fig_dir), ("angles", "loads")):
+        blocks.append(rp.Figure(f"figures/{box.name}", f"Peak aerodynamic {what} of {la} and {lb} "
+                                "side by side", "one box per campaign and quantity: box = "
+                                "interquartile range, line = median, whiskers = 1.5 IQR, dots = "
+                                "members beyond."))
     blocks.append(rp.Heading("Time-history envelopes"))
     env = _envelopes_figure(hist_a, hist_b, ua, ub, la, lb, fig_dir / "envelopes.png")
     if env is None:
@@ -178,4 +207,4 @@ def compare(dir_a, dir_b, out_dir) -> Comparison:
     html_path, md_path = out_dir / "compare.html", out_dir / "compare.md"
     md_path.write_text(rp.render_markdown(blocks), encoding="utf-8")
     html_path.write_text(rp.render_html(blocks, f"{la} vs {lb}"), encoding="utf-8")
-    return Comparison(html=html_path, markdown=md_path, table=table, stats=full)
+    return Comparison(html=html_path, markdown=md_path, table=table, stats=full, labels=(la, lb))

@@ -193,7 +193,7 @@ def test_compare_two_campaigns(work, by_file):
     assert p.returncode == 0, p.stderr
     page = (work / "cmp" / "compare.html").read_text()
     assert "mc_seed vs mc_seed_k_sigma" in page and "P99 CI mc_seed_k_sigma" in page
-    for fig in ("box_peaks.png", "envelopes.png"):
+    for fig in ("box_angles.png", "box_loads.png", "envelopes.png"):
         assert (work / "cmp" / "figures" / fig).stat().st_size > 10_000
     stats = pd.read_csv(work / "cmp" / "tables" / "compare_peak_statistics.csv")
     assert set(stats["campaign"]) == {"mc_seed", "mc_seed_k_sigma"}
