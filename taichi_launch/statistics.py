@@ -25,6 +25,15 @@ Definitions used throughout (docs/report.md repeats them):
   (p^n > (1 - conf) / 2) the upper bound is NaN; the remaining bound is then a one-sided bound at
   level 1 - (1 - conf) / 2, and the table's ``note`` says which bound is missing and the member
   count that would provide it.
+* **One-sided upper confidence bound** of x_p at level conf: x_(u) with u the smallest index such
+  that P(x_(u) >= x_p) = P(B <= u - 1) >= conf (B ~ Binomial(n, p)); NaN where even u = n does
+  not reach conf (p^n > 1 - conf), with the member count that would.
+* **Drivers**: Spearman rank correlation r_s of each dispersed input with each peak, and the
+  partial rank correlation coefficient (PRCC): the Pearson correlation of the residuals of the
+  ranked input and of the ranked peak after least-squares regression (with intercept) on the
+  ranks of the other dispersed inputs (Saltelli et al., "Sensitivity Analysis in Practice",
+  2004, §5.2; Marino et al., J. Theor. Biol. 254, 2008). Confidence intervals by Fisher's z:
+  tanh(atanh(r) -/+ z_{(1+conf)/2} / sqrt(n - 3 - k)), k = inputs partialled out (0 for r_s).
 """
 
 from __future__ import annotations
@@ -38,13 +47,17 @@ __all__ = [
     "DEFAULT_STATUSES", "PEAK_QUANTITIES", "DISPLAY_UNITS", "SI_UNITS",
     "percentile_label", "member_filter", "binomial_cdf_sf", "order_statistic_ci",
     "percentile_ci", "peak_statistics", "convergence", "sensitivity_table", "to_display",
-    "display_value", "worst_members", "history_envelope",
+    "display_value", "worst_members", "history_envelope", "upper_bound_index", "upper_bounds",
+    "fisher_ci", "prcc", "drivers", "DEFAULT_LEVELS",
 ]
 
 #: Member statuses used for statistics by default.
 DEFAULT_STATUSES = ("ok", "burnout")
-#: The quantities of the chapter-6 tables and figures.
+#: The quantities of the chapter-6 tables and figures, and q * alpha_tot (the loads index).
 PEAK_QUANTITIES = ("alpha", "beta", "q_dyn", "f_y")
+#: Percentile levels (percent) of the report when a campaign does not set [statistics] levels;
+#: 99.865 is the one-sided 3-sigma level of a normal distribution.
+DEFAULT_LEVELS = (50.0, 90.0, 99.0, 99.865, 99.9)
 #: SI units of the summary quantities.
 SI_UNITS = {"alpha": "rad", "beta": "rad", "alpha_tot": "rad", "q_dyn": "Pa", "f_y": "N",
             "f_z": "N", "q_alpha_tot": "Pa rad"}
@@ -298,3 +311,149 @@ def history_envelope(history: pd.DataFrame, column: str, probs=(0.05, 0.25, 0.5,
         out[percentile_label(p)] = g.quantile(p)
     out.index.name = "t"
     return out.reset_index()
+
+
+def upper_bound_index(n: int, p: float, conf: float = 0.95) -> int | None:
+    """Host-only. 1-based index u of the one-sided upper confidence bound x_(u) of x_p.
+
+    u = min{u in 1..n: P(B <= u - 1) >= conf}, B ~ Binomial(n, p), so P(x_p <= x_(u)) >= conf
+    for a continuous distribution; None when no u <= n reaches conf (p^n > 1 - conf).
+    """
+    if not 0.0 < conf < 1.0:
+        raise ValueError(f"conf must lie in (0, 1), got {conf}")
+    (p,) = _check_probs((p,))
+    if n < 1:
+        return None
+    cdf, _ = binomial_cdf_sf(n, p)
+    ok = np.flatnonzero(cdf[:n] >= conf)          # candidate u - 1 in 0..n-1
+    return int(ok[0]) + 1 if ok.size else None
+
+
+def upper_bounds(summary: pd.DataFrame, quantities=PEAK_QUANTITIES, probs=(0.99, 0.99865),
+                 conf: float = 0.95, statuses=DEFAULT_STATUSES) -> pd.DataFrame:
+    """Host-only. One-sided upper confidence bounds of the peak percentiles (SI units).
+
+    One row per (quantity, p): ``quantity``, ``level`` (percent), ``n``, ``estimate`` (type 7),
+    ``upper`` (x_(u) of :func:`upper_bound_index`, NaN where n is too small), ``u`` (its
+    1-based order-statistic index, 0 where none), ``coverage`` (P(B <= u - 1), the exact
+    confidence of the bound), ``note`` (the n needed where the bound does not exist).
+    """
+    probs = _check_probs(probs)
+    mask, _ = member_filter(summary, statuses)
+    rows = []
+    for q in quantities:
+        x = np.sort(summary.loc[mask, f"{q}_max"].to_numpy(dtype=np.float64))
+        x = x[np.isfinite(x)]
+        for p in probs:
+            u = upper_bound_index(x.size, p, conf) if x.size else None
+            cov = float(binomial_cdf_sf(x.size, p)[0][u - 1]) if u else math.nan
+            note = "" if u else f"needs n >= {math.ceil(math.log(1.0 - conf) / math.log(p))}"
+            rows.append({"quantity": q, "level": round(100.0 * p, 6), "n": int(x.size),
+                         "estimate": float(np.percentile(x, 100.0 * p)) if x.size else math.nan,
+                         "upper": float(x[u - 1]) if u else math.nan, "u": int(u or 0),
+                         "coverage": cov, "note": note})
+    out = pd.DataFrame(rows)
+    out.attrs.update(conf=conf, probs=probs)
+    return out
+
+
+def fisher_ci(r: float, n: int, conf: float = 0.95, k: int = 0) -> tuple[float, float]:
+    """Host-only. Fisher-z confidence interval of a (partial) correlation r from n samples.
+
+    tanh(atanh(r) -/+ z / sqrt(n - 3 - k)), z the (1 + conf) / 2 normal quantile, k the number
+    of variables partialled out. (NaN, NaN) where n - 3 - k < 1 or r is NaN; |r| = 1 gives (r, r).
+    """
+    from scipy.stats import norm
+
+    if not 0.0 < conf < 1.0:
+        raise ValueError(f"conf must lie in (0, 1), got {conf}")
+    dof = n - 3 - k
+    if dof < 1 or not math.isfinite(r):
+        return math.nan, math.nan
+    if abs(r) >= 1.0:
+        return float(r), float(r)
+    half = float(norm.ppf(0.5 * (1.0 + conf))) / math.sqrt(dof)
+    z = math.atanh(r)
+    return math.tanh(z - half), math.tanh(z + half)
+
+
+def _ranks(x: np.ndarray) -> np.ndarray:
+    from scipy.stats import rankdata
+
+    return rankdata(x, axis=0)
+
+
+def prcc(X, y) -> np.ndarray:
+    """Host-only. Partial rank correlation of each column of X (n, k) with y (n,).
+
+    Ranks (average ranks for ties) of all columns and of y; for column j, the residuals of its
+    ranks and of y's ranks after least-squares regression with intercept on the ranks of the
+    other columns; PRCC_j = Pearson correlation of the two residuals. With k = 1 it is the
+    Spearman coefficient. Returns (k,); NaN where a residual is constant.
+    """
+    X = np.asarray(X, dtype=np.float64)
+    X = X[:, None] if X.ndim == 1 else X
+    y = np.asarray(y, dtype=np.float64)
+    R, ry = _ranks(X), _ranks(y)
+    n, k = R.shape
+    out = np.empty(k)
+    for j in range(k):
+        Z = np.column_stack([np.ones(n), np.delete(R, j, axis=1)])
+        beta, *_ = np.linalg.lstsq(Z, np.column_stack([R[:, j], ry]), rcond=None)
+        e = np.column_stack([R[:, j], ry]) - Z @ beta
+        sx, sy = np.sqrt((e * e).sum(axis=0))
+        out[j] = (e[:, 0] @ e[:, 1]) / (sx * sy) if sx > 0 and sy > 0 else math.nan
+    return out
+
+
+def drivers(summary: pd.DataFrame, inputs, quantities=PEAK_QUANTITIES, conf: float = 0.95,
+            statuses=DEFAULT_STATUSES) -> pd.DataFrame:
+    """Host-only. Which dispersed inputs drive which peaks: Spearman and PRCC with Fisher CIs.
+
+    inputs: the dispersed member columns to correlate (the turbulence seed is not a
+    meaningful input and is skipped, as is ``member``; inputs that are constant over the
+    members used are skipped too and listed in ``attrs["skipped"]``). quantities: peaks
+    ``{q}_max``. Members: :func:`member_filter`, then those with every used input and the
+    peak finite. One row per (input, quantity): ``input``, ``quantity``, ``n``, ``spearman``,
+    ``spearman_p`` (two-sided p-value, scipy.stats.spearmanr), ``spearman_lo``/``_hi``,
+    ``prcc``, ``prcc_lo``/``_hi`` (Fisher z with k = number of other inputs).
+    """
+    from scipy.stats import spearmanr
+
+    mask, _ = member_filter(summary, statuses)
+    used = summary[mask]
+    names, skipped = [], []
+    for c in inputs:
+        if c in ("seed", "member"):
+            continue
+        if c not in used.columns:
+            raise ValueError(f"summary has no input column {c!r}")
+        col = used[c].to_numpy(dtype=np.float64)
+        col = col[np.isfinite(col)]
+        if col.size and col.max() > col.min():
+            names.append(c)
+        else:
+            skipped.append(c)
+    rows = []
+    for q in quantities:
+        y = used[f"{q}_max"].to_numpy(dtype=np.float64)
+        X = used[names].to_numpy(dtype=np.float64) if names else np.empty((len(used), 0))
+        ok = np.isfinite(y) & np.isfinite(X).all(axis=1)
+        X, y = X[ok], y[ok]
+        n, k = X.shape
+        partial = prcc(X, y) if n > k + 1 and k else np.full(k, math.nan)
+        for j, c in enumerate(names):
+            if n >= 3 and np.ptp(y) > 0:
+                res = spearmanr(X[:, j], y)
+                r, pval = float(res.statistic), float(res.pvalue)
+            else:
+                r, pval = math.nan, math.nan
+            lo, hi = fisher_ci(r, n, conf)
+            plo, phi = fisher_ci(float(partial[j]), n, conf, k - 1)
+            rows.append({"input": c, "quantity": q, "n": int(n), "spearman": r, "spearman_p": pval,
+                         "spearman_lo": lo, "spearman_hi": hi, "prcc": float(partial[j]),
+                         "prcc_lo": plo, "prcc_hi": phi})
+    out = pd.DataFrame(rows, columns=["input", "quantity", "n", "spearman", "spearman_p", "spearman_lo",
+                                      "spearman_hi", "prcc", "prcc_lo", "prcc_hi"])
+    out.attrs.update(conf=conf, skipped=skipped, inputs=names)
+    return out

@@ -210,3 +210,133 @@ def test_filtering_and_bad_input():
         st.peak_statistics(df, ("alpha",), probs=(1.0,))
     with pytest.raises(ValueError, match="status"):
         st.peak_statistics(df.drop(columns="status"))
+
+
+# ------------------------------------------------------------------ drivers (Spearman, PRCC)
+
+def _prcc_independent(X, y):
+    """PRCC written independently: ranks by argsort-of-argsort (no ties in continuous data),
+    the partial correlation from the inverse of the rank correlation matrix,
+    -P_jy / sqrt(P_jj P_yy) (the precision-matrix form, e.g. pingouin.partial_corr)."""
+    ranks = lambda v: np.argsort(np.argsort(v, axis=0), axis=0).astype(float)  # noqa: E731
+    M = np.column_stack([ranks(X), ranks(y)])
+    P = np.linalg.inv(np.corrcoef(M, rowvar=False))
+    k = X.shape[1]
+    return np.array([-P[j, k] / np.sqrt(P[j, j] * P[k, k]) for j in range(k)])
+
+
+def _driver_summary(n, rng):
+    df = _summary(n, rng)
+    a = rng.uniform(0.7, 1.3, n)               # strong monotone (non-linear) driver
+    b = rng.normal(1.0, 0.1, n)                # weak driver
+    c = rng.uniform(0.0, 1.0, n)               # no effect
+    df["k_sigma"], df["k_n"], df["k_e"] = a, b, c
+    noise = rng.normal(0.0, 1.0, n)
+    df["alpha_max"] = np.exp(3.0 * a) + 2.0 * b + 0.5 * noise
+    df["q_dyn_max"] = 1e4 * (1.0 + 0.3 * noise)  # driven by nothing
+    return df
+
+
+def test_drivers_match_scipy_spearman_and_independent_prcc(rng):
+    df = _driver_summary(3000, rng)
+    out = st.drivers(df, ["seed", "k_sigma", "k_n", "k_e"], quantities=("alpha", "q_dyn"))
+    assert set(out["input"]) == {"k_sigma", "k_n", "k_e"}          # the seed is skipped
+    kept = df[df["status"].isin(["ok", "burnout"])].dropna(subset=["alpha_max"])
+    X = kept[["k_sigma", "k_n", "k_e"]].to_numpy()
+    ref_prcc = _prcc_independent(X, kept["alpha_max"].to_numpy())
+    rows = out[out["quantity"] == "alpha"].set_index("input")
+    for j, c in enumerate(["k_sigma", "k_n", "k_e"]):
+        ref = sps.spearmanr(kept[c], kept["alpha_max"])
+        assert rows.loc[c, "n"] == len(kept)
+        assert rows.loc[c, "spearman"] == pytest.approx(ref.statistic, abs=1e-12)
+        assert rows.loc[c, "spearman_p"] == pytest.approx(ref.pvalue, rel=1e-9, abs=1e-300)
+        assert rows.loc[c, "prcc"] == pytest.approx(ref_prcc[j], abs=1e-10)
+        # Fisher z by hand: atanh, normal quantile from scipy, n - 3 - k
+        for key, r, k in (("spearman", ref.statistic, 0), ("prcc", ref_prcc[j], 2)):
+            h = sps.norm.ppf(0.975) / np.sqrt(len(kept) - 3 - k)
+            assert rows.loc[c, f"{key}_lo"] == pytest.approx(np.tanh(np.arctanh(r) - h), abs=1e-10)
+            assert rows.loc[c, f"{key}_hi"] == pytest.approx(np.tanh(np.arctanh(r) + h), abs=1e-10)
+    # known structure: k_sigma dominant, k_n weaker but clearly positive, k_e none
+    assert rows.loc["k_sigma", "prcc_lo"] > 0.9
+    assert rows.loc["k_n", "prcc_lo"] > 0.1 and rows.loc["k_n", "prcc"] > rows.loc["k_n", "spearman"]
+    assert rows.loc["k_e", "prcc_lo"] < 0.0 < rows.loc["k_e", "prcc_hi"]
+    none = out[out["quantity"] == "q_dyn"]
+    assert np.all((none["prcc_lo"] < 0.0) & (none["prcc_hi"] > 0.0))
+
+
+def test_prcc_of_one_input_is_spearman(rng):
+    x, y = rng.normal(size=200), rng.normal(size=200)
+    y = y + 0.5 * x
+    assert st.prcc(x, y)[0] == pytest.approx(sps.spearmanr(x, y).statistic, abs=1e-12)
+
+
+def test_fisher_ci_coverage_of_known_correlation():
+    """Coverage of the Fisher-z interval for bivariate normal data with rho = 0.6 (Pearson) is
+    about 95 %: 2000 repetitions, binomial standard error 0.5 %."""
+    rng = np.random.default_rng(11)
+    rho, n, hits = 0.6, 50, 0
+    cov = [[1.0, rho], [rho, 1.0]]
+    for _ in range(2000):
+        x = rng.multivariate_normal([0.0, 0.0], cov, n)
+        lo, hi = st.fisher_ci(np.corrcoef(x.T)[0, 1], n)
+        hits += lo <= rho <= hi
+    assert 0.93 < hits / 2000 < 0.97
+
+
+def test_drivers_skip_constant_inputs(rng):
+    df = _driver_summary(200, rng)
+    df["k_d"] = 1.0
+    out = st.drivers(df, ["k_sigma", "k_d"], quantities=("alpha",))
+    assert out["input"].tolist() == ["k_sigma"] and out.attrs["skipped"] == ["k_d"]
+    # one input left: PRCC is Spearman
+    assert out.loc[0, "prcc"] == pytest.approx(out.loc[0, "spearman"], abs=1e-12)
+
+
+# ------------------------------------------------------------------ one-sided upper bounds
+
+@pytest.mark.parametrize("n, p, conf", [(50, 0.9, 0.95), (1000, 0.99, 0.95), (10000, 0.99865, 0.95),
+                                        (5000, 0.999, 0.9), (100, 0.99, 0.95)])
+def test_upper_bound_index_against_scipy_binom(n, p, conf):
+    k = np.arange(1, n + 1)
+    ok = k[sps.binom.cdf(k - 1, n, p) >= conf]
+    ref = int(ok.min()) if ok.size else None
+    assert st.upper_bound_index(n, p, conf) == ref
+    if ref is None:   # no bound: p^n > 1 - conf
+        assert p**n > 1 - conf
+
+
+def test_upper_bound_index_exact_fractions():
+    """Against exact rational binomial sums for a small case."""
+    n, p, conf = 60, Fraction(9, 10), Fraction(95, 100)
+    pmf = [math.comb(n, k) * p**k * (1 - p) ** (n - k) for k in range(n + 1)]
+    u = next(u for u in range(1, n + 1) if sum(pmf[:u]) >= conf)
+    assert st.upper_bound_index(n, 0.9, 0.95) == u
+
+
+def test_upper_bounds_table_and_coverage(rng):
+    df = _summary(3000, rng)
+    out = st.upper_bounds(df, ("alpha", "q_dyn"), probs=(0.99, 0.99865, 0.9999), conf=0.95)
+    kept = df[df["status"].isin(["ok", "burnout"])]
+    for _, row in out.iterrows():
+        x = np.sort(kept[f"{row['quantity']}_max"].dropna().to_numpy())
+        p = row["level"] / 100.0
+        assert row["n"] == x.size and row["estimate"] == pytest.approx(np.percentile(x, 100 * p))
+        k = np.arange(1, x.size + 1)
+        ok = k[sps.binom.cdf(k - 1, x.size, p) >= 0.95]
+        if ok.size:
+            assert row["upper"] == x[ok.min() - 1] and row["coverage"] >= 0.95
+            assert row["coverage"] == pytest.approx(sps.binom.cdf(ok.min() - 1, x.size, p), rel=1e-9)
+        else:
+            assert np.isnan(row["upper"]) and row["note"].startswith("needs n >= ")
+    # P99.99 at 95 % needs n >= 29956 members: absent here
+    assert np.isnan(out.loc[out["level"] == 99.99, "upper"]).all()
+
+
+def test_upper_bound_covers_true_quantile():
+    """Monte Carlo check of the claimed confidence on exponential data (true x_p = -ln(1 - p))."""
+    rng = np.random.default_rng(3)
+    n, p, hits = 400, 0.99, 0
+    u = st.upper_bound_index(n, p, 0.95)
+    for _ in range(3000):
+        hits += np.sort(rng.exponential(size=n))[u - 1] >= -math.log(1 - p)
+    assert hits / 3000 >= 0.94
