@@ -192,7 +192,7 @@ def test_compare_two_campaigns(work, by_file):
     p = run_cli(["compare", str(a), str(by_file), "--out", "cmp", "--single-file"], work)
     assert p.returncode == 0, p.stderr
     page = (work / "cmp" / "compare.html").read_text()
-    assert "mc_seed vs mc_seed_k_sigma" in page and "P99 CI mc_seed_k_sigma" in page
+    assert "mc_seed vs mc_seed_k_sigma" in page and "P99 CIs overlap" in page and "P50 CI" in page
     for fig in ("box_angles.png", "box_loads.png", "envelopes.png"):
         assert (work / "cmp" / "figures" / fig).stat().st_size > 10_000
     stats = pd.read_csv(work / "cmp" / "tables" / "compare_peak_statistics.csv")
