@@ -166,6 +166,20 @@ def _turbulence_seed(v, key, ctx):
     raise ctx.error(key, "\"per_member\" or a non-negative integer (one realisation for all members)", v)
 
 
+def _levels(v, key, ctx):
+    """[statistics] levels: percentile levels in percent, strictly inside (0, 100), distinct."""
+    if (not isinstance(v, list) or not v or not all(_is_number(x) and math.isfinite(x) and 0.0 < x < 100.0
+                                                    for x in v) or len(set(v)) != len(v)):
+        raise ctx.error(key, "a non-empty array of distinct percentile levels in (0, 100), e.g. [50, 99, 99.865]", v)
+    return sorted(float(x) for x in v)
+
+
+def _confidence(v, key, ctx):
+    if not _is_number(v) or not 0.0 < v < 1.0:
+        raise ctx.error(key, "a confidence level strictly between 0 and 1, e.g. 0.95", v)
+    return float(v)
+
+
 def _history_members(v, key, ctx):
     if isinstance(v, int) and not isinstance(v, bool) and v >= 0:
         return v
@@ -215,6 +229,10 @@ SCHEMA: dict[str, dict[str, tuple[Any, Callable]]] = {
     },
     "outputs": {
         "decimation": (6, _integer(1)), "history_members": (None, _history_members),
+    },
+    "statistics": {  # report settings only: not part of the fingerprint
+        "levels": ([50.0, 90.0, 99.0, 99.865, 99.9], _levels),
+        "confidence": (0.95, _confidence),
     },
 }
 SECTIONS = (*SCHEMA, "dispersions")
@@ -531,6 +549,7 @@ class Campaign:
 
         cfg = json.loads(json.dumps(self.config))
         cfg["campaign"].pop("description")
+        cfg.pop("statistics", None)   # report settings: a resumed folder may change them
         cfg["vehicle"]["file"] = "<vehicle>"
         cfg["environment"]["wind_file"] = "<wind>"
         files = {role: _sha256_file(p) for role, p in self.data_files().items()}

@@ -340,3 +340,34 @@ def test_upper_bound_covers_true_quantile():
     for _ in range(3000):
         hits += np.sort(rng.exponential(size=n))[u - 1] >= -math.log(1 - p)
     assert hits / 3000 >= 0.94
+
+
+# ------------------------------------------------------------------ [statistics] in campaign files
+
+def _campaign_with(tmp_path, text):
+    from pathlib import Path
+
+    from taichi_launch import campaign_config
+
+    src = Path(__file__).resolve().parents[1] / "campaigns" / "mc_seed.toml"
+    body = src.read_text().replace('"../data/', f'"{src.parent.parent}/data/')
+    path = tmp_path / "c.toml"
+    path.write_text(body + "\n" + text)
+    return campaign_config.load_campaign(path)
+
+
+def test_statistics_section_defaults_and_fingerprint(tmp_path):
+    a = _campaign_with(tmp_path, "")
+    assert a.config["statistics"] == {"levels": [50.0, 90.0, 99.0, 99.865, 99.9], "confidence": 0.95}
+    b = _campaign_with(tmp_path, "[statistics]\nlevels = [99.9, 50]\nconfidence = 0.9\n")
+    assert b.config["statistics"] == {"levels": [50.0, 99.9], "confidence": 0.9}
+    assert a.fingerprint() == b.fingerprint()     # report settings do not change the run identity
+
+
+@pytest.mark.parametrize("text", ["levels = [0, 50]", "levels = [100]", "levels = []", "levels = [50, 50]",
+                                  "levels = 99", "confidence = 1.0", "confidence = 0", "confidence = 'x'"])
+def test_statistics_section_rejects_bad_values(tmp_path, text):
+    from taichi_launch.errors import InputError
+
+    with pytest.raises(InputError):
+        _campaign_with(tmp_path, f"[statistics]\n{text}\n")
