@@ -199,7 +199,7 @@ def prepare(campaign, out_dir: Path, backend: str, arch: str) -> dict:
     return manifest
 
 
-def _compile_message() -> str:
+def compile_message() -> str:
     """What to say before the first kernel launch, worded after the state of Taichi's cache."""
     try:
         import taichi as ti
@@ -275,7 +275,7 @@ def run_campaign(campaign, out_dir, backend: str = "taichi", arch: str = "cpu",
 
             session = Session(arch, window_samples=_window_samples(setup))
             compiling = True
-            log.info(_compile_message())
+            log.info(compile_message())
         progress.start_chunk(c, a, b, compiling=compiling)
 
         def on_window(k, n_steps, _m=b - a):

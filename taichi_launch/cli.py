@@ -85,6 +85,21 @@ def _writable_folder(out: Path, force: bool, option: str = "--out") -> Path:
     return out
 
 
+ARCHS = ("cpu", "cuda", "vulkan", "metal", "opengl", "gpu")
+
+
+def _init_taichi(arch: str) -> None:
+    """Initialise Taichi (kernels.runtime.init, the one ti.init); an arch this machine lacks is
+    bad input (exit 2), not a traceback."""
+    from taichi_launch.kernels import runtime
+
+    try:
+        runtime.init(arch)
+    except RuntimeError as exc:
+        raise InputError(f"a Taichi arch available on this machine ({exc})", column="--arch",
+                         found=arch) from None
+
+
 # --------------------------------------------------------------------------- simulate
 def _add_simulate(sub, common):
     p = sub.add_parser("simulate", parents=[common], help="run one trajectory (or a few seeds) and write "
@@ -129,8 +144,8 @@ def _add_simulate(sub, common):
                    help="history sample every N steps [-] (default 6 = 10 Hz at dt = 1/60 s)")
     p.add_argument("--backend", choices=["numpy", "taichi"], default="numpy",
                    help="numpy reference (default) or the Taichi kernel")
-    p.add_argument("--arch", default="cpu", help="Taichi arch for --backend taichi: cpu (default), "
-                   "cuda, vulkan, metal")
+    p.add_argument("--arch", choices=ARCHS, default="cpu", help="Taichi arch for --backend taichi: "
+                   "cpu (default), cuda, vulkan, metal, opengl, gpu")
     p.add_argument("--out", default=None, metavar="DIR",
                    help="output folder (default: a fresh reports/simulate/<date-time>/)")
     p.add_argument("--force", action="store_true", help="write into a non-empty --out folder")
@@ -150,6 +165,11 @@ def cmd_simulate(args) -> int:
             kw[key] = getattr(args, name)
     wind = api.DEFAULT_WIND if args.wind is None else (None if args.wind.lower() == "none" else args.wind)
     log.debug("simulate: %d member(s) x %g s on %s", len(args.seed), args.duration, args.backend)
+    if args.backend == "taichi":
+        from taichi_launch.campaign import compile_message
+
+        _init_taichi(args.arch)
+        log.info(compile_message())
     res = api.simulate(args.vehicle or api.DEFAULT_VEHICLE, wind, wind_frame=args.wind_frame,
                        seed=np.array(args.seed, dtype=np.uint64), duration=args.duration, dt=args.dt,
                        turbulence=args.turbulence, k_sigma=args.k_sigma, k_n=args.k_north,
@@ -199,7 +219,8 @@ def _add_campaign(sub, common):
                    help="members per saved chunk [-] (campaign.chunk_size)")
     p.add_argument("--backend", choices=["taichi", "numpy"], default="taichi",
                    help="Taichi kernel (default) or the numpy reference")
-    p.add_argument("--arch", default="cpu", help="Taichi arch: cpu (default), cuda, vulkan, metal")
+    p.add_argument("--arch", choices=ARCHS, default="cpu",
+                   help="Taichi arch: cpu (default), cuda, vulkan, metal, opengl, gpu")
     p.add_argument("--out", default=None, metavar="DIR",
                    help="output folder (default reports/<campaign name>/)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
@@ -249,10 +270,12 @@ def cmd_campaign(args) -> int:
         out, note = camp.default_out_dir(c, _reports(), args.backend, args.arch)
         if note:
             log.warning(note)
+    if not args.force:
+        camp.check_out_dir(c, out, args.backend, args.arch)
+    if args.backend == "taichi":
+        _init_taichi(args.arch)
     if args.force:
         camp.clear_folder(out)
-    else:
-        camp.check_out_dir(c, out, args.backend, args.arch)
     log.info("campaign %s: %d members x %g s on %s%s -> %s", c.name, c.n_members,
              c.config["simulation"]["duration_s"], args.backend,
              "/" + args.arch if args.backend == "taichi" else "", out)
