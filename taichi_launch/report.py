@@ -32,12 +32,13 @@ from taichi_launch.results import FLAG_COUNTERS, STATUS
 from taichi_launch.setup import MEMBER_SCALARS
 
 __all__ = ["build_report", "render_markdown", "render_html", "dispersed_parameters", "KINDS",
-           "SENSITIVITY_QUANTITIES", "HISTORY_PANELS"]
+           "SENSITIVITY_QUANTITIES", "HISTORY_PANELS", "REPORT_QUANTITIES", "read_provenance"]
 
 KINDS = ("sensitivity", "montecarlo")
 #: Quantities of the sensitivity tables per parameter (Table 6.1: k_sigma; 6.2/6.3: k_e, k_n).
 SENSITIVITY_QUANTITIES = {"k_sigma": ("alpha", "q_dyn"), "k_n": ("beta", "f_y", "q_dyn"),
                           "k_e": ("beta", "f_y", "q_dyn"), "k_d": ("beta", "f_y", "q_dyn")}
+# (every peak, q_alpha_tot included, is in the "Peaks per case" table above these)
 #: (history column, quantity whose label and display unit apply) of the time-history figures.
 HISTORY_PANELS = (("alpha", "alpha"), ("beta", "beta"), ("q_dyn", "q_dyn"), ("fa_y", "f_y"))
 #: Printed names of the quantities.
@@ -45,6 +46,12 @@ LABELS = {"alpha": "alpha", "beta": "beta", "q_dyn": "q_dyn", "f_y": "F_y", "f_z
           "alpha_tot": "alpha_tot", "q_alpha_tot": "q alpha_tot"}
 MAX_SCATTER = 2000
 TAIL_MEMBERS = 5
+#: Peaks shown wherever peaks are shown: the chapter-6 four and q * alpha_tot (when present).
+REPORT_QUANTITIES = (*st.PEAK_QUANTITIES, "q_alpha_tot")
+
+
+def _quantities(summary) -> tuple:
+    return tuple(q for q in REPORT_QUANTITIES if f"{q}_max" in summary.columns)
 
 
 # --- blocks: one list, each block renders itself to Markdown and to HTML ---
@@ -187,6 +194,53 @@ def _member_order(summary: pd.DataFrame) -> pd.DataFrame:
     return summary.sort_values("member", kind="stable") if "member" in summary.columns else summary
 
 
+# --- provenance ---
+
+def read_provenance(out_dir) -> dict:
+    """Host-only. Provenance of a campaign folder from its manifest.json and campaign.toml.
+
+    Returns {} when neither exists (a report built from DataFrames alone). Keys: description,
+    vehicle, wind file, turbulence model, duration [s], dt [s], campaign seed, turbulence seed,
+    members, fingerprint, version, git commit, command, created, and ``statistics`` (the
+    [statistics] section: levels, confidence) when the campaign file has it.
+    """
+    import json
+    import tomllib
+
+    out_dir = Path(out_dir)
+    man, cfg = {}, {}
+    if (out_dir / "manifest.json").is_file():
+        man = json.loads((out_dir / "manifest.json").read_text())
+    if (out_dir / "campaign.toml").is_file():
+        with (out_dir / "campaign.toml").open("rb") as fh:
+            cfg = tomllib.load(fh)
+    if not man and not cfg:
+        return {}
+    c, sim = cfg.get("campaign", {}), cfg.get("simulation", {})
+    ident, ver = man.get("identity", {}), man.get("versions", {})
+    prov = {"description": c.get("description", "n/a"), "vehicle": cfg.get("vehicle", {}).get("file", "n/a"),
+            "wind file": cfg.get("environment", {}).get("wind_file", "n/a"),
+            "turbulence model": cfg.get("turbulence", {}).get("model", "n/a"),
+            "duration [s]": sim.get("duration_s", "n/a"), "dt [s]": sim.get("dt_s", "n/a"),
+            "campaign seed": c.get("seed", "n/a"), "turbulence seed": cfg.get("turbulence", {}).get("seed", "n/a"),
+            "members": ident.get("n_members", c.get("members", "n/a")),
+            "fingerprint": ident.get("fingerprint", "n/a"), "version": ver.get("taichi_launch", "n/a"),
+            "git commit": man.get("git_commit", "n/a"),
+            "command": " ".join(man["command"]) if isinstance(man.get("command"), list) else man.get("command", "n/a"),
+            "created": man.get("created", "n/a")}
+    if "statistics" in cfg:
+        prov["statistics"] = cfg["statistics"]
+    return prov
+
+
+def _provenance_block(prov) -> list:
+    if not prov:
+        return [Text("Provenance: no manifest.json or campaign.toml in the report folder.")]
+    rows = [(k, str(v)) for k, v in prov.items() if k != "statistics"]
+    return [Table("Provenance (manifest.json and campaign.toml of this folder)",
+                  pd.DataFrame(rows, columns=["item", "value"]))]
+
+
 # --- header ---
 
 def _header_blocks(summary, info, kind, dispersed, statuses) -> list:
@@ -232,6 +286,17 @@ def _header_blocks(summary, info, kind, dispersed, statuses) -> list:
 def _sensitivity_blocks(summary, history, dispersed, fig_dir) -> list:
     blocks = [Heading("Sensitivity (thesis §6.4, Tables 6.1–6.3)")]
     params = [p for p in dispersed if p != "seed"] or ["member"]
+    qs_all = _quantities(summary)
+    cases = _member_order(summary)
+    peaks = pd.DataFrame({"member": cases["member"].to_numpy() if "member" in cases else np.arange(len(cases)),
+                          **{p: cases[p].to_numpy() for p in params if p in cases},
+                          "status": cases["status"].astype(str).to_numpy()})
+    for q in qs_all:
+        unit, factor = st.display_value(q)
+        peaks[f"{LABELS[q]} max [{unit}]"] = cases[f"{q}_max"].to_numpy(dtype=float) * factor
+    blocks.append(Table("Peaks per case (one row per case: the varied parameters and every peak)",
+                        _formatted(peaks), "A deterministic sensitivity study: each row is one case, not a "
+                        "statistic over members; max |x| over the run.", data=peaks, csv="sensitivity_peaks.csv"))
     for p in params:
         qs = SENSITIVITY_QUANTITIES.get(p, st.PEAK_QUANTITIES)
         fixed = {o: summary[o].mode().iloc[0] for o in params if o not in (p, "member")}
@@ -270,11 +335,11 @@ def _overlay_blocks(history, tab, p, fig_dir) -> list:
 
 # --- Monte Carlo ---
 
-def _mc_blocks(summary, history, dispersed, statuses, conf, fig_dir) -> list:
+def _mc_blocks(summary, history, dispersed, statuses, conf, fig_dir, probs=(0.5, 0.9, 0.99, 0.999)) -> list:
     mask, _ = st.member_filter(summary, statuses)
     used = _member_order(summary[mask])
-    qs = st.PEAK_QUANTITIES
-    stats = st.peak_statistics(summary, qs, conf=conf, statuses=statuses)
+    qs = _quantities(summary)
+    stats = st.peak_statistics(summary, qs, probs=probs, conf=conf, statuses=statuses)
     disp = st.to_display(stats)
     peaks = {q: used[f"{q}_max"].to_numpy(dtype=float) * st.display_value(q)[1] for q in qs}
     blocks = [Heading("Monte Carlo dispersion (thesis §6.5)")]
@@ -282,6 +347,8 @@ def _mc_blocks(summary, history, dispersed, statuses, conf, fig_dir) -> list:
         blocks.append(_input_table(used, [d for d in dispersed if d != "seed"]))
     blocks += _boxplot_blocks(peaks, fig_dir)
     blocks += _stat_tables(disp, conf)
+    blocks += _upper_bound_blocks(summary, qs, probs, conf, statuses)
+    blocks += _driver_blocks(summary, dispersed, qs, conf, statuses, fig_dir)
     blocks += _tail_blocks(summary, dispersed, statuses)
     blocks += _histogram_blocks(peaks, disp, fig_dir)
     blocks += _convergence_blocks(peaks, conf, fig_dir)
@@ -302,7 +369,9 @@ def _boxplot_blocks(peaks, fig_dir) -> list:
     a = plots.boxplot_panels([("peak angle [deg]", {"alpha max": peaks["alpha"], "beta max": peaks["beta"]})],
                              fig_dir / "box_angles.png", "Peak aerodynamic angles")
     b = plots.boxplot_panels([(_unit_label("q_dyn", "peak "), {"q_dyn max": peaks["q_dyn"]}),
-                              (_unit_label("f_y", "peak "), {"F_y max": peaks["f_y"]})],
+                              (_unit_label("f_y", "peak "), {"F_y max": peaks["f_y"]}),
+                              *([(_unit_label("q_alpha_tot", "peak "), {"q alpha_tot max": peaks["q_alpha_tot"]})]
+                                if "q_alpha_tot" in peaks else [])],
                              fig_dir / "box_loads.png", "Peak aerodynamic loads")
     return [Figure(f"figures/{a.name}", "Dispersion of peak aerodynamic angles (as Figs. 6.1/6.3)",
                    "one value per member, max |alpha| and max |beta| over the run. " + read),
@@ -336,10 +405,73 @@ def _stat_tables(disp, conf) -> list:
                   + (f"Missing bounds: {notes}." if notes else ""))]
 
 
+def _upper_bound_blocks(summary, qs, probs, conf, statuses) -> list:
+    ub = st.upper_bounds(summary, qs, probs, conf, statuses)
+    shown = pd.DataFrame({"quantity": [_unit_label(q, "peak ") for q in ub["quantity"]],
+                          "level [%]": ub["level"], "n": ub["n"],
+                          "estimate": [v * st.display_value(q)[1] for v, q in zip(ub["estimate"], ub["quantity"])],
+                          f"upper bound ({100 * conf:g} %)": [v * st.display_value(q)[1]
+                                                              for v, q in zip(ub["upper"], ub["quantity"])],
+                          "order statistic u": ub["u"], "coverage": ub["coverage"], "note": ub["note"]})
+    return [Table(f"One-sided upper {100 * conf:g} % confidence bounds of the peak percentiles",
+                  _formatted(shown), "Upper bound: the order statistic x_(u) with u the smallest index with "
+                  f"P(B <= u - 1) >= {conf:g}, B ~ Binomial(n, p) (distribution-free); coverage: that exact "
+                  "probability. P99.865 is the one-sided 3-sigma level. n/a: needs more members (note).",
+                  data=ub, csv="upper_bounds.csv")]
+
+
+def _driver_blocks(summary, dispersed, qs, conf, statuses, fig_dir) -> list:
+    inputs = [d for d in dispersed if d not in ("seed", "member")]
+    if not inputs:
+        return [Text("Drivers: no dispersed input other than the turbulence seed (the seed is not a "
+                     "meaningful input for a correlation).")]
+    d = st.drivers(summary, inputs, qs, conf, statuses)
+    if d.empty:
+        return [Text("Drivers: every dispersed input is constant over the members used.")]
+    level = f"{100 * conf:g} %"
+    shown = pd.DataFrame({"input": d["input"], "peak": [LABELS.get(q, q) for q in d["quantity"]], "n": d["n"],
+                          "Spearman r_s": d["spearman"],
+                          f"r_s {level} CI": [f"[{_fmt(a)}, {_fmt(b)}]" for a, b in zip(d["spearman_lo"], d["spearman_hi"])],
+                          "p-value": d["spearman_p"], "PRCC": d["prcc"],
+                          f"PRCC {level} CI": [f"[{_fmt(a)}, {_fmt(b)}]" for a, b in zip(d["prcc_lo"], d["prcc_hi"])]})
+    path = _driver_heatmap(d, fig_dir / "drivers.png")
+    return [Heading("Drivers of the peaks", 3),
+            Table("Rank correlations of the dispersed inputs with the peaks", _formatted(shown),
+                  "Spearman r_s (scipy.stats.spearmanr) and partial rank correlation PRCC (ranks; residuals after "
+                  "regression on the other inputs' ranks). CI: Fisher z, tanh(atanh(r) -/+ z/sqrt(n - 3 - k)). "
+                  "The turbulence seed is not an input here.", data=d, csv="drivers.csv"),
+            Figure(f"figures/{path.name}", "PRCC of each dispersed input with each peak",
+                   "colour and number = PRCC (-1 to 1); a cell near 0 means the input does not drive that peak "
+                   "once the other inputs are accounted for; the spread left comes from the turbulence realisation.")]
+
+
+def _driver_heatmap(d, path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    inputs = list(dict.fromkeys(d["input"]))
+    qs = list(dict.fromkeys(d["quantity"]))
+    M = np.array([[d[(d["input"] == i) & (d["quantity"] == q)]["prcc"].iloc[0] for q in qs] for i in inputs])
+    fig, ax = plt.subplots(figsize=(1.6 + 1.3 * len(qs), 1.2 + 0.6 * len(inputs)))
+    im = ax.imshow(M, cmap="RdBu_r", vmin=-1.0, vmax=1.0, aspect="auto")
+    ax.set_xticks(range(len(qs)), [LABELS.get(q, q) for q in qs])
+    ax.set_yticks(range(len(inputs)), inputs)
+    for (r, c), v in np.ndenumerate(M):
+        ax.text(c, r, "n/a" if not np.isfinite(v) else f"{v:.2f}", ha="center", va="center", fontsize=9)
+    fig.colorbar(im, ax=ax, label="PRCC")
+    ax.set_title("PRCC: dispersed inputs x peaks")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
 def _tail_blocks(summary, dispersed, statuses) -> list:
     extra = [d for d in dispersed if d not in ("seed", "member")]
     frames = []
-    for q in st.PEAK_QUANTITIES:
+    for q in _quantities(summary):
         w = st.worst_members(summary, q, TAIL_MEMBERS, statuses, extra)
         unit, factor = st.display_value(q)
         frames.append(pd.DataFrame({"quantity": LABELS[q], "rank": np.arange(1, len(w) + 1),
@@ -414,12 +546,16 @@ def _envelope_blocks(history, used, fig_dir) -> list:
 
 
 def build_report(summary: pd.DataFrame, history: pd.DataFrame, info: dict, out_dir,
-                 statuses=st.DEFAULT_STATUSES, conf: float = 0.95) -> tuple[Path, Path]:
+                 statuses=st.DEFAULT_STATUSES, conf: float | None = None,
+                 levels=None) -> tuple[Path, Path]:
     """Host-only. Write ``out_dir/report.html`` and ``out_dir/report.md`` (same content).
 
     summary/history: the results tables (results.summary_frame / history_frame layouts);
     info: campaign description (module docstring); statuses: member statuses used for statistics;
-    conf: confidence level of the percentile intervals. Figures go to ``out_dir/figures/*.png``,
+    conf: confidence level of the percentile intervals and upper bounds, levels: percentile
+    levels in percent; both default to the [statistics] section of ``out_dir/campaign.toml``,
+    else 0.95 and statistics.DEFAULT_LEVELS. A provenance table is read from
+    ``out_dir/manifest.json`` and ``campaign.toml`` (:func:`read_provenance`). Figures go to ``out_dir/figures/*.png``,
     full-precision tables to ``out_dir/tables/*.csv``. Returns (html_path, md_path).
     """
     kind = _info_get(info, "kind")
@@ -431,11 +567,19 @@ def build_report(summary: pd.DataFrame, history: pd.DataFrame, info: dict, out_d
     tab_dir.mkdir(parents=True, exist_ok=True)
     dispersed = dispersed_parameters(summary, info)
     statuses = tuple(statuses)
+    prov = read_provenance(out_dir)
+    cfg_stats = prov.get("statistics", {})
+    if levels is None:
+        levels = cfg_stats.get("levels", st.DEFAULT_LEVELS)
+    if conf is None:
+        conf = float(cfg_stats.get("confidence", 0.95))
+    probs = tuple(float(v) / 100.0 for v in levels)
     blocks = _header_blocks(summary, info, kind, dispersed, statuses)
+    blocks[1:1] = _provenance_block(prov)
     if kind == "sensitivity":
         blocks += _sensitivity_blocks(summary, history, dispersed, fig_dir)
     else:
-        blocks += _mc_blocks(summary, history, dispersed, statuses, conf, fig_dir)
+        blocks += _mc_blocks(summary, history, dispersed, statuses, conf, fig_dir, probs)
     for b in blocks:
         if isinstance(b, Table) and b.csv:
             b.data.to_csv(tab_dir / b.csv, index=False)

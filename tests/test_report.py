@@ -119,7 +119,7 @@ def test_mc_html_offline_and_images_exist(mc):
     res, html_path, md_path, _ = mc
     imgs = check_offline_html(html_path, md_path)
     assert all(src.startswith("figures/") and src.endswith(".png") for src in imgs)
-    assert len(imgs) == 6  # 2 boxplots, histograms, convergence, scatter, envelopes
+    assert len(imgs) == 7  # 2 boxplots, drivers, histograms, convergence, scatter, envelopes
     assert all((html_path.parent / s).stat().st_size > 1000 for s in imgs)
 
 
@@ -240,3 +240,82 @@ def test_bad_info_is_rejected(tmp_path):
         report.build_report(res.summary, res.history, {"kind": "mc"}, tmp_path)
     with pytest.raises(ValueError, match="k_zz"):
         report.build_report(res.summary, res.history, {"kind": "montecarlo", "dispersed": ["k_zz"]}, tmp_path)
+
+
+def test_mc_q_alpha_tot_upper_bounds_and_drivers_equal_recomputation(mc):
+    res, html_path, _, md = mc
+    kept = res.summary[res.summary["status"].isin(["ok", "burnout"])]
+    basic = md_table(md, "Statistics of the member peaks (Tables 6.4/6.5)").set_index("quantity")
+    x = kept["q_alpha_tot_max"].dropna().to_numpy() * 1e-3 * np.degrees(1.0)
+    row = basic.loc["peak q alpha_tot [kPa deg]"]
+    assert int(row["n"]) == x.size and close(row["mean"], x.mean()) and close(row["max"], x.max())
+    ub = md_table(md, "One-sided upper 95 % confidence bounds of the peak percentiles")
+    for _, r in ub.iterrows():
+        q = next(k for k in (*QS, "q_alpha_tot") if r["quantity"] == f"peak {NAME.get(k, 'q alpha_tot')} "
+                 f"[{UNIT.get(k, ('kPa deg',))[0]}]")
+        f = UNIT[q][1] if q in UNIT else 1e-3 * np.degrees(1.0)
+        v = np.sort(kept[f"{q}_max"].dropna().to_numpy()) * f
+        p, k = float(r["level [%]"]) / 100.0, np.arange(1, v.size + 1)
+        ok = k[sps.binom.cdf(k - 1, v.size, p) >= 0.95]
+        if ok.size:
+            assert close(r["upper bound (95 %)"], v[ok.min() - 1]) and int(r["order statistic u"]) == ok.min()
+        else:
+            assert r["upper bound (95 %)"] == "n/a"
+    assert set(ub["level [%]"]) == {"50", "90", "99", "99.865", "99.9"}
+    drv = md_table(md, "Rank correlations of the dispersed inputs with the peaks")
+    assert set(drv["input"]) == {"k_sigma"}                     # the seed is not an input
+    for _, r in drv.iterrows():
+        q = {v: k for k, v in NAME.items()}.get(r["peak"], "q_alpha_tot")
+        sub = kept.dropna(subset=[f"{q}_max"])
+        ref = sps.spearmanr(sub["k_sigma"], sub[f"{q}_max"]).statistic
+        assert int(r["n"]) == len(sub) and close(r["Spearman r_s"], ref) and close(r["PRCC"], ref)
+    assert (html_path.parent / "figures" / "drivers.png").is_file()
+
+
+def test_provenance_and_statistics_levels_from_folder(tmp_path):
+    import json
+
+    rng = np.random.default_rng(9)
+    n = 400
+    members = make_members(n, seed=rng.integers(0, 2**40, n), k_sigma=rng.uniform(0.7, 1.3, n))
+    res = synthetic(members, n_hist=4, samples=60)
+    (tmp_path / "campaign.toml").write_text(
+        '[campaign]\nname = "prov"\ndescription = "a test campaign"\nseed = 7\n'
+        '[vehicle]\nfile = "/x/vehicle.toml"\n[environment]\nwind_file = "/x/wind.csv"\n'
+        '[turbulence]\nmodel = "vonkarman"\nseed = "per_member"\n[simulation]\nduration_s = 30.0\n'
+        'dt_s = 0.016666666666666666\n[statistics]\nlevels = [50.0, 99.865]\nconfidence = 0.9\n')
+    (tmp_path / "manifest.json").write_text(json.dumps({
+        "campaign": "prov", "identity": {"fingerprint": "abc123", "n_members": n},
+        "versions": {"taichi_launch": "0.9"}, "git_commit": "deadbeef", "command": ["taichi-launch", "campaign", "x"],
+        "created": "2026-12-16T10:00:00+0000"}))
+    info = {"name": "prov", "kind": "montecarlo", "dispersed": ["seed", "k_sigma"]}
+    _, md_path = report.build_report(res.summary, res.history, info, tmp_path)
+    md = md_path.read_text()
+    prov = md_table(md, "Provenance (manifest.json and campaign.toml of this folder)").set_index("item")["value"]
+    assert prov["description"] == "a test campaign" and prov["turbulence model"] == "vonkarman"
+    assert prov["fingerprint"] == "abc123" and prov["git commit"] == "deadbeef"
+    assert prov["command"] == "taichi-launch campaign x" and prov["members"] == str(n)
+    assert prov["wind file"] == "/x/wind.csv" and prov["duration [s]"] == "30.0"
+    pct = md_table(md, "Percentiles of the member peaks with 90 % distribution-free confidence intervals")
+    assert [c for c in pct.columns if not c.endswith("CI")] == ["quantity", "P50", "P99.865"]
+    kept = res.summary[res.summary["status"].isin(["ok", "burnout"])]
+    x = kept["alpha_max"].dropna().to_numpy() * np.degrees(1.0)
+    assert close(pct.loc[0, "P99.865"], np.percentile(x, 99.865))
+    lo, hi = ci_bounds(x, 0.99865, conf=0.9)
+    assert close(pct.loc[0, "P99.865 CI"].strip("[]").split(", ")[0], lo)
+
+
+def test_sensitivity_peaks_per_case_table(tmp_path):
+    k_sigma = np.array([0.7, 1.0, 1.3])
+    members = make_members(3, seed=np.ones(3, dtype=np.uint64), k_sigma=k_sigma)
+    res = synthetic(members, n_hist=3, samples=40, seed=3)
+    info = {"name": "sens", "kind": "sensitivity", "dispersed": ["k_sigma"]}
+    _, md_path = report.build_report(res.summary, res.history, info, tmp_path)
+    tab = md_table(md_path.read_text(), "Peaks per case (one row per case: the varied parameters and every peak)")
+    s = res.summary.sort_values("member")
+    assert tab["k_sigma"].astype(float).tolist() == k_sigma.tolist()
+    for q, col, f in (("alpha", "alpha max [deg]", np.degrees(1.0)), ("q_dyn", "q_dyn max [kPa]", 1e-3),
+                      ("q_alpha_tot", "q alpha_tot max [kPa deg]", 1e-3 * np.degrees(1.0))):
+        for cell, v in zip(tab[col], s[f"{q}_max"] * f):
+            assert cell == "n/a" if np.isnan(v) else close(cell, v)
+    assert "Monte Carlo" not in md_path.read_text()
