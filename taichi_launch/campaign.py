@@ -177,6 +177,21 @@ def check_out_dir(campaign, out_dir: Path, backend: str, arch: str) -> None:
                                "this one afresh", out_dir)
 
 
+def _git_commit() -> str | None:
+    """HEAD of the checkout the package runs from (with "-dirty" for local changes); None outside git."""
+    import subprocess
+
+    here = Path(__file__).resolve().parent
+    try:
+        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True,
+                              timeout=10, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=here,
+                               capture_output=True, text=True, timeout=10, check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return head + ("-dirty" if dirty else "") if head else None
+
+
 def prepare(campaign, out_dir: Path, backend: str, arch: str) -> dict:
     """Create the folder (or check it for a resume, :func:`check_out_dir`). Returns the manifest."""
     check_out_dir(campaign, out_dir, backend, arch)
@@ -189,7 +204,8 @@ def prepare(campaign, out_dir: Path, backend: str, arch: str) -> dict:
     manifest = {"campaign": campaign.name, "kind": campaign.kind, "identity": ident,
                 "versions": _versions(), "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
                 "status": "running", "chunks": {}, "dispersed": list(campaign.dispersed()),
-                "source": str(campaign.source_path), "overrides": list(campaign.overrides)}
+                "source": str(campaign.source_path), "overrides": list(campaign.overrides),
+                "command": list(sys.argv), "git_commit": _git_commit()}
     atomic_write_bytes(out_dir / "campaign.toml", campaign.resolved_toml().encode())
     members = campaign.members()
     df = pd.DataFrame(members.to_dict())

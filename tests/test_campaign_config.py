@@ -56,7 +56,7 @@ def test_all_expected_campaigns_are_shipped():
 def test_shipped_campaign_loads_with_thesis_common_setup(name):
     c = load_campaign(CAMPAIGNS / name)
     cfg = c.config
-    assert cfg["turbulence"]["model"] == "thesis"
+    assert cfg["turbulence"]["model"] == ("milspec" if name.endswith("_milspec.toml") else "thesis")
     assert Path(cfg["vehicle"]["file"]) == VEHICLE.resolve()
     assert Path(cfg["environment"]["wind_file"]) == WIND.resolve()
     assert "moderate" in cfg["campaign"]["description"]
