@@ -226,11 +226,9 @@ class Aero:
     on: bool = _static()
 
     def arrays(self) -> tuple:
-        """The table arrays in the argument order of ``aero.coefficients`` (both twins)."""
-        t = self.table
-        return (t.angle_kind.astype(np.int32), t.mach_tab, t.n_mach.astype(np.int32), t.angle_tab,
-                t.value_tab, t.n_angle.astype(np.int32), t.mach_ref.astype(np.int32),
-                t.angle_ref.astype(np.int32))
+        """The table arrays in the argument order of ``aero.coefficients`` (both twins), the
+        index arrays as int32 (the kernel's field type)."""
+        return tuple(a.astype(np.int32) if a.dtype.kind == "i" else a for a in self.table.arrays())
 
 
 @dataclass(frozen=True)
