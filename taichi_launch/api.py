@@ -14,15 +14,16 @@ from taichi_launch import results as _results
 from taichi_launch.setup import (EarthModel, Members, Options, Setup, Site, default_atmosphere,
                                  make_members)
 
+from taichi_launch import options as _options
 from taichi_launch import resources as _resources
 
 #: The shipped data folder (installed package data or the checkout's data/, see resources).
 REPO_DATA = _resources.shipped_dir("data")
 DEFAULT_VEHICLE = REPO_DATA / "vehicles" / "reference_launcher.toml"
 DEFAULT_WIND = REPO_DATA / "wind" / "moderate_ned.csv"
+_opt = _options.default
 #: Default launch site: Kourou (ELV pad, approx.), northward launch (polar/SSO-like azimuth).
-DEFAULT_SITE = dict(lat_deg=5.236, lon_deg=-52.775, h_m=0.0, azimuth_deg=0.0,
-                    epoch="2026-06-01T12:00:00Z")
+DEFAULT_SITE = {k: _opt(k) for k in ("lat_deg", "lon_deg", "h_m", "azimuth_deg", "epoch")}
 BACKENDS = ("numpy", "taichi")
 
 
@@ -53,23 +54,23 @@ def load_vehicle(vehicle):
 
 
 def make_setup(vehicle=DEFAULT_VEHICLE, wind=DEFAULT_WIND, *, wind_frame=None, members: Members | None = None,
-               seed=None, n_members: int | None = None, duration: float = 120.0, dt: float = 1.0 / 60.0,
-               decimation: int = 6, turbulence: str = Options.turbulence,
-               altitude_model: str = Options.altitude_model,
-               attitude_scheme: str = Options.attitude_scheme,
-               atmosphere_interpolate: bool = Options.atmosphere_interpolate,
+               seed=None, n_members: int | None = None, duration: float = _opt("duration"),
+               dt: float = _opt("dt"), decimation: int = _opt("decimation"),
+               turbulence: str = _opt("turbulence"), altitude_model: str = _opt("altitude_model"),
+               attitude_scheme: str = _opt("attitude_scheme"),
+               atmosphere_interpolate: bool = _opt("atmosphere_interpolate"),
                guidance: str | None = None, aero: bool = True, thrust: bool = True,
                earth_rotation: bool = True, stop_at_burnout: bool = True,
-               lat_deg: float = DEFAULT_SITE["lat_deg"], lon_deg: float = DEFAULT_SITE["lon_deg"],
-               h_m: float = DEFAULT_SITE["h_m"], azimuth_deg: float = DEFAULT_SITE["azimuth_deg"],
-               epoch: str = DEFAULT_SITE["epoch"], elevation_deg: float = 90.0,
-               v0=(0.0, 0.0, 0.0), v0_frame: str = "body", gate_airspeed: float = 10.0,
-               ground_m: float | None = None, history_members=None,
-               omega_e: float = EarthModel.omega_e, earth_radius_m: float = EarthModel.radius,
-               mu: float = EarthModel.mu, j2: float = EarthModel.j2,
-               yaw_deg: float | None = None, roll_deg: float = 0.0, q0=None,
-               w0_deg_s=(0.0, 0.0, 0.0), w0_frame: str = "body", earth_relative: bool = True,
-               r0_m=None, r0_frame: str = "site",
+               lat_deg: float = _opt("lat_deg"), lon_deg: float = _opt("lon_deg"),
+               h_m: float = _opt("h_m"), azimuth_deg: float = _opt("azimuth_deg"),
+               epoch: str = _opt("epoch"), elevation_deg=_opt("elevation_deg"),
+               v0=(0.0, 0.0, 0.0), v0_frame: str = _opt("v0_frame"),
+               gate_airspeed: float = _opt("gate_airspeed"), ground_m: float | None = None,
+               history_members=None, omega_e: float = _opt("omega_e"),
+               earth_radius_m: float = _opt("earth_radius_m"), mu: float = _opt("mu"),
+               j2: float = _opt("j2"), yaw_deg=None, roll_deg=_opt("roll_deg"), q0=None,
+               w0_deg_s=(0.0, 0.0, 0.0), w0_frame: str | None = None,
+               earth_relative: bool = _opt("earth_relative"), r0_m=None, r0_frame: str | None = None,
                **member_scalars) -> Setup:
     """Build a validated Setup (SI inside; degrees only in these keyword names).
 
@@ -86,6 +87,16 @@ def make_setup(vehicle=DEFAULT_VEHICLE, wind=DEFAULT_WIND, *, wind_frame=None, m
     "body" | "inertial"; earth_relative: v0 and w0 relative to the rotating Earth (default) or
     inertial. Every initial-state array may carry a leading member axis.
     """
+    _options.check_keywords(dict(
+        duration=duration, dt=dt, decimation=decimation, turbulence=turbulence,
+        altitude_model=altitude_model, attitude_scheme=attitude_scheme,
+        atmosphere_interpolate=atmosphere_interpolate, guidance=guidance, wind_frame=wind_frame,
+        aero=aero, thrust=thrust, earth_rotation=earth_rotation, stop_at_burnout=stop_at_burnout,
+        lat_deg=lat_deg, lon_deg=lon_deg, h_m=h_m, azimuth_deg=azimuth_deg, epoch=epoch,
+        elevation_deg=elevation_deg, v0=v0, v0_frame=v0_frame, gate_airspeed=gate_airspeed,
+        ground_m=ground_m, omega_e=omega_e, earth_radius_m=earth_radius_m, mu=mu, j2=j2,
+        yaw_deg=yaw_deg, roll_deg=roll_deg, q0=q0, w0_deg_s=w0_deg_s, w0_frame=w0_frame,
+        earth_relative=earth_relative, r0_m=r0_m, r0_frame=r0_frame))
     veh = load_vehicle(vehicle)
     if members is None:
         members = make_members(n_members, seed=seed, **member_scalars)
@@ -112,9 +123,9 @@ def make_setup(vehicle=DEFAULT_VEHICLE, wind=DEFAULT_WIND, *, wind_frame=None, m
                  earth=EarthModel(omega_e=omega_e, radius=earth_radius_m, mu=mu, j2=j2),
                  yaw=None if yaw_deg is None else np.radians(yaw_deg), roll=np.radians(roll_deg),
                  q0=None if q0 is None else np.asarray(q0, dtype=np.float64),
-                 w0=np.radians(np.asarray(w0_deg_s, dtype=np.float64)), w0_frame=w0_frame,
+                 w0=np.radians(np.asarray(w0_deg_s, dtype=np.float64)), w0_frame=w0_frame or "body",
                  earth_relative=earth_relative, r0=None if r0_m is None else np.asarray(r0_m, dtype=np.float64),
-                 r0_frame=r0_frame)
+                 r0_frame=r0_frame or "site")
 
 
 def run(setup: Setup, backend: str = "numpy", arch: str = "cpu", progress=None,

@@ -86,155 +86,11 @@ class _Ctx:
         return InputError(expected, file=self.path, column=key, found=found)
 
 
-def _is_number(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
+from taichi_launch import options as _options  # noqa: E402
+from taichi_launch.options import (SCHEMA, _boolean, _choice, _confidence, _epoch,  # noqa: F401,E402
+                                   _history_members, _integer, _is_number, _levels, _number,
+                                   _path_or_none, _string, _turbulence_seed, _vector3)
 
-
-def _number(lo=None, hi=None, lo_open=False):
-    def check(v, key, ctx):
-        if not _is_number(v) or not math.isfinite(v):
-            raise ctx.error(key, "a finite number", v)
-        bad = (lo is not None and (v <= lo if lo_open else v < lo)) or (hi is not None and v > hi)
-        if bad:
-            lo_txt = "" if lo is None else f"{'>' if lo_open else '>='} {lo}"
-            hi_txt = "" if hi is None else f"<= {hi}"
-            raise ctx.error(key, "a number " + " and ".join(t for t in (lo_txt, hi_txt) if t), v)
-        return float(v)
-    return check
-
-
-def _integer(lo):
-    def check(v, key, ctx):
-        if not isinstance(v, int) or isinstance(v, bool) or v < lo:
-            raise ctx.error(key, f"an integer >= {lo}", v)
-        return int(v)
-    return check
-
-
-def _boolean(v, key, ctx):
-    if not isinstance(v, bool):
-        raise ctx.error(key, "true or false", v)
-    return v
-
-
-def _string(v, key, ctx):
-    if not isinstance(v, str):
-        raise ctx.error(key, "a string", v)
-    return v
-
-
-def _choice(allowed, optional=False):
-    def check(v, key, ctx):
-        if optional and v is None:
-            return None
-        if v not in allowed:
-            raise ctx.error(key, f"one of {list(allowed)}", v)
-        return v
-    return check
-
-
-def _vector3(v, key, ctx):
-    if not isinstance(v, list) or len(v) != 3 or not all(_is_number(x) and math.isfinite(x) for x in v):
-        raise ctx.error(key, "an array of 3 finite numbers", v)
-    return [float(x) for x in v]
-
-
-def _epoch(v, key, ctx):
-    from taichi_launch.reference import frames
-
-    if isinstance(v, _dt.datetime):
-        v = v.isoformat()
-    try:
-        frames.julian_date(v)
-    except ValueError:
-        raise ctx.error(key, "an ISO-8601 UTC date-time with an offset, e.g. '2026-06-01T12:00:00Z'",
-                        v) from None
-    return v
-
-
-def _path_or_none(v, key, ctx):
-    if not isinstance(v, str) or not v.strip():
-        raise ctx.error(key, "a file path (relative to the campaign file) or \"none\"", v)
-    return v
-
-
-def _turbulence_seed(v, key, ctx):
-    if v == "per_member":
-        return v
-    if isinstance(v, int) and not isinstance(v, bool) and v >= 0:
-        return int(v)
-    raise ctx.error(key, "\"per_member\" or a non-negative integer (one realisation for all members)", v)
-
-
-def _levels(v, key, ctx):
-    """[statistics] levels: percentile levels in percent, strictly inside (0, 100), distinct."""
-    if (not isinstance(v, list) or not v or not all(_is_number(x) and math.isfinite(x) and 0.0 < x < 100.0
-                                                    for x in v) or len(set(v)) != len(v)):
-        raise ctx.error(key, "a non-empty array of distinct percentile levels in (0, 100), e.g. [50, 99, 99.865]", v)
-    return sorted(float(x) for x in v)
-
-
-def _confidence(v, key, ctx):
-    if not _is_number(v) or not 0.0 < v < 1.0:
-        raise ctx.error(key, "a confidence level strictly between 0 and 1, e.g. 0.95", v)
-    return float(v)
-
-
-def _history_members(v, key, ctx):
-    if isinstance(v, int) and not isinstance(v, bool) and v >= 0:
-        return v
-    if (isinstance(v, list) and all(isinstance(i, int) and not isinstance(i, bool) and i >= 0 for i in v)
-            and len(set(v)) == len(v)):
-        return list(v)
-    raise ctx.error(key, "a count >= 0 (the first N members) or a list of distinct member indices >= 0", v)
-
-
-# --------------------------------------------------------------------------- the schema
-#: section -> key -> (default, checker). Defaults reproduce api.make_setup's defaults; None
-#: means "computed" (name: the file stem; members: the list length or 1; vehicle/wind file:
-#: api.DEFAULT_VEHICLE / api.DEFAULT_WIND; guidance / wind_frame: from the vehicle / wind file;
-#: history_members: min(members, 16)).
-SCHEMA: dict[str, dict[str, tuple[Any, Callable]]] = {
-    "campaign": {
-        "name": (None, _string), "description": ("", _string),
-        "kind": ("montecarlo", _choice(KINDS)), "members": (None, _integer(1)),
-        "seed": (0, _integer(0)), "chunk_size": (1000, _integer(1)),
-    },
-    "vehicle": {
-        "file": (None, _path_or_none), "guidance": (None, _choice(_setup.GUIDANCE_MODES, True)),
-    },
-    "environment": {
-        "wind_file": (None, _path_or_none), "wind_frame": (None, _choice(("NED", "ENU"), True)),
-        "altitude_model": ("spherical", _choice(_setup.ALTITUDE_MODELS)),
-        "earth_rotation": (True, _boolean), "atmosphere_interpolate": (False, _boolean),
-    },
-    "turbulence": {
-        "model": ("thesis", _choice(_setup.TURBULENCE_MODELS)), "seed": ("per_member", _turbulence_seed),
-    },
-    "site": {
-        "lat_deg": (api.DEFAULT_SITE["lat_deg"], _number(-90.0, 90.0)),
-        "lon_deg": (api.DEFAULT_SITE["lon_deg"], _number(-360.0, 360.0)),
-        "h_m": (api.DEFAULT_SITE["h_m"], _number()),
-        "azimuth_deg": (api.DEFAULT_SITE["azimuth_deg"], _number(-360.0, 360.0)),
-        "epoch": (api.DEFAULT_SITE["epoch"], _epoch),
-    },
-    "initial": {
-        "velocity_mps": ([0.0, 0.0, 0.0], _vector3), "velocity_frame": ("body", _choice(("body", "ned"))),
-        "elevation_deg": (90.0, _number(-90.0, 90.0)),
-    },
-    "simulation": {
-        "duration_s": (120.0, _number(0.0, lo_open=True)), "dt_s": (1.0 / 60.0, _number(0.0, lo_open=True)),
-        "attitude_scheme": ("improved", _choice(_setup.ATTITUDE_SCHEMES)),
-        "stop_at_burnout": (True, _boolean), "aero": (True, _boolean), "thrust": (True, _boolean),
-    },
-    "outputs": {
-        "decimation": (6, _integer(1)), "history_members": (None, _history_members),
-    },
-    "statistics": {  # report settings only: not part of the fingerprint
-        "levels": ([50.0, 90.0, 99.0, 99.865, 99.9], _levels),
-        "confidence": (0.95, _confidence),
-    },
-}
 SECTIONS = (*SCHEMA, "dispersions")
 
 
@@ -498,18 +354,8 @@ class Campaign:
                 history_members = self.history_members()
         if history_members is None:
             history_members = np.arange(0, dtype=np.int64)
-        c = self.config
-        site, sim, init, env = c["site"], c["simulation"], c["initial"], c["environment"]
-        return api.make_setup(
-            self.vehicle, self.wind, members=members, history_members=history_members,
-            duration=sim["duration_s"], dt=sim["dt_s"], decimation=c["outputs"]["decimation"],
-            turbulence=c["turbulence"]["model"], altitude_model=env["altitude_model"],
-            attitude_scheme=sim["attitude_scheme"], atmosphere_interpolate=env["atmosphere_interpolate"],
-            guidance=c["vehicle"]["guidance"], aero=sim["aero"], thrust=sim["thrust"],
-            earth_rotation=env["earth_rotation"], stop_at_burnout=sim["stop_at_burnout"],
-            lat_deg=site["lat_deg"], lon_deg=site["lon_deg"], h_m=site["h_m"],
-            azimuth_deg=site["azimuth_deg"], epoch=site["epoch"], elevation_deg=init["elevation_deg"],
-            v0=init["velocity_mps"], v0_frame=init["velocity_frame"])
+        return api.make_setup(self.vehicle, self.wind, members=members, history_members=history_members,
+                              **_options.setup_keywords(self.config))
 
     def chunks(self) -> list[slice]:
         """Slices of the global member axis, chunk_size members each (the last may be shorter)."""
@@ -598,6 +444,7 @@ def load_campaign(path: str | Path, overrides=()) -> Campaign:
     if int(round(sim["duration_s"] / sim["dt_s"])) < 1:
         raise ctx.error("simulation.duration_s", f"a duration of at least one step, >= dt_s / 2 = "
                                                  f"{sim['dt_s'] / 2} s", sim["duration_s"])
+    _check_initial(raw, cfg, ctx)
     vehicle, wind = _load_data(cfg, path, ctx)
     members = _draw_members(cfg, cfg["dispersions"], n, ctx)
     camp = Campaign(config=cfg, name=cfg["campaign"]["name"], kind=cfg["campaign"]["kind"], n_members=n,
@@ -610,6 +457,29 @@ def load_campaign(path: str | Path, overrides=()) -> Campaign:
             raise
         raise InputError(f"a campaign the simulation accepts ({exc})", file=path) from None
     return camp
+
+
+def _check_initial(raw: dict, cfg: dict, ctx: _Ctx) -> None:
+    """Cross-checks of [initial] and [site]: rates need their axes, a Cartesian position its
+    frame and no site coordinates, a quaternion no Euler angles."""
+    given_init, given_site = raw.get("initial", {}), raw.get("site", {})
+    init = cfg["initial"]
+    if any(x != 0.0 for x in init["rates_deg_s"]) and init["rates_frame"] is None:
+        raise ctx.error("initial.rates_frame", "the axes of initial.rates_deg_s: \"body\" or \"inertial\" "
+                                               "(rates without a frame)")
+    if init["position_m"] is not None:
+        if init["position_frame"] is None:
+            raise ctx.error("initial.position_frame", "the axes of initial.position_m: \"ecef\" or \"eci\"")
+        both = [k for k in ("lat_deg", "lon_deg", "h_m") if k in given_site]
+        if both:
+            raise ctx.error(f"site.{both[0]}", "either a site (lat_deg, lon_deg, h_m) or a Cartesian "
+                                               "initial.position_m, not both", given_site[both[0]])
+    elif init["position_frame"] is not None:
+        raise ctx.error("initial.position_m", "a Cartesian position [x, y, z] m with initial.position_frame")
+    angles = [k for k in ("yaw_deg", "roll_deg", "elevation_deg") if k in given_init]
+    if init["quaternion"] is not None and angles:
+        raise ctx.error(f"initial.{angles[0]}", "either initial.quaternion or Euler angles, not both",
+                        given_init[angles[0]])
 
 
 def _load_data(cfg: dict, path: Path, ctx: _Ctx):

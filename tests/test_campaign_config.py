@@ -347,7 +347,7 @@ BAD = [
     ("bad_turbulence_seed", '[turbulence]\nseed = "each"', "turbulence.seed"),
     ("bad_guidance", '[vehicle]\nguidance = "lqr"', "vehicle.guidance"),
     ("bad_velocity", '[initial]\nvelocity_mps = [50, 0]', "initial.velocity_mps"),
-    ("bad_velocity_frame", '[initial]\nvelocity_frame = "eci"', "initial.velocity_frame"),
+    ("bad_velocity_frame", "[initial]\nvelocity_frame = \"wind\"", "initial.velocity_frame"),
     ("bad_bool", '[environment]\nearth_rotation = "yes"', "environment.earth_rotation"),
     ("bad_decimation", '[outputs]\ndecimation = 0', "outputs.decimation"),
     ("history_out_of_range", '[campaign]\nmembers = 3\n[outputs]\nhistory_members = [0, 3]',

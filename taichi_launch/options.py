@@ -1,0 +1,416 @@
+"""The one option schema: every user-settable option of a simulation or campaign, declared once.
+
+Each :class:`Option` has its campaign-file key (``section.name``), default, checker, unit, help
+text and, where the Python API takes it, its ``api.make_setup`` keyword and the CLI flag of
+``taichi-launch simulate``. From :data:`OPTIONS` come
+
+* the campaign TOML validation (:data:`SCHEMA`, read by ``campaign_config``; every key can also be
+  set with ``campaign --set KEY=VALUE``),
+* the defaults and checks of ``api.make_setup`` (:func:`default`, :func:`check_keywords`),
+* the mapping of a validated campaign onto ``make_setup`` (:func:`setup_keywords`),
+* the ``simulate`` command-line flags with help text and units (:func:`add_cli_flags`), and
+* the options table of the docs (:func:`markdown_table`, written to docs/options.md and checked
+  by a test).
+
+A checker takes ``(value, key, ctx)`` and returns the normalised value or raises
+``ctx.error(key, expected, found)`` (an InputError naming the file and key for campaign files,
+a ValueError naming the keyword for the API).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import math
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+
+from taichi_launch import constants
+from taichi_launch import setup as _setup
+
+__all__ = ["Option", "OPTIONS", "SCHEMA", "default", "check_keywords", "setup_keywords",
+           "add_cli_flags", "markdown_table", "by_key"]
+
+
+# --------------------------------------------------------------------------- value checkers
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _number(lo=None, hi=None, lo_open=False):
+    def check(v, key, ctx):
+        if not _is_number(v) or not math.isfinite(v):
+            raise ctx.error(key, "a finite number", v)
+        bad = (lo is not None and (v <= lo if lo_open else v < lo)) or (hi is not None and v > hi)
+        if bad:
+            lo_txt = "" if lo is None else f"{'>' if lo_open else '>='} {lo}"
+            hi_txt = "" if hi is None else f"<= {hi}"
+            raise ctx.error(key, "a number " + " and ".join(t for t in (lo_txt, hi_txt) if t), v)
+        return float(v)
+    return check
+
+
+def _integer(lo):
+    def check(v, key, ctx):
+        if not isinstance(v, int) or isinstance(v, bool) or v < lo:
+            raise ctx.error(key, f"an integer >= {lo}", v)
+        return int(v)
+    return check
+
+
+def _boolean(v, key, ctx):
+    if not isinstance(v, bool):
+        raise ctx.error(key, "true or false", v)
+    return v
+
+
+def _string(v, key, ctx):
+    if not isinstance(v, str):
+        raise ctx.error(key, "a string", v)
+    return v
+
+
+def _choice(allowed, optional=False):
+    def check(v, key, ctx):
+        if optional and v is None:
+            return None
+        if v not in allowed:
+            raise ctx.error(key, f"one of {list(allowed)}", v)
+        return v
+    check.choices = tuple(allowed)  # type: ignore[attr-defined]
+    return check
+
+
+def _vector3(v, key, ctx):
+    if not isinstance(v, list) or len(v) != 3 or not all(_is_number(x) and math.isfinite(x) for x in v):
+        raise ctx.error(key, "an array of 3 finite numbers", v)
+    return [float(x) for x in v]
+
+
+def _epoch(v, key, ctx):
+    from taichi_launch.reference import frames
+
+    if isinstance(v, _dt.datetime):
+        v = v.isoformat()
+    try:
+        frames.julian_date(v)
+    except ValueError:
+        raise ctx.error(key, "an ISO-8601 UTC date-time with an offset, e.g. '2026-06-01T12:00:00Z'",
+                        v) from None
+    return v
+
+
+def _path_or_none(v, key, ctx):
+    if not isinstance(v, str) or not v.strip():
+        raise ctx.error(key, "a file path (relative to the campaign file) or \"none\"", v)
+    return v
+
+
+def _turbulence_seed(v, key, ctx):
+    if v == "per_member":
+        return v
+    if isinstance(v, int) and not isinstance(v, bool) and v >= 0:
+        return int(v)
+    raise ctx.error(key, "\"per_member\" or a non-negative integer (one realisation for all members)", v)
+
+
+def _levels(v, key, ctx):
+    """[statistics] levels: percentile levels in percent, strictly inside (0, 100), distinct."""
+    if (not isinstance(v, list) or not v or not all(_is_number(x) and math.isfinite(x) and 0.0 < x < 100.0
+                                                    for x in v) or len(set(v)) != len(v)):
+        raise ctx.error(key, "a non-empty array of distinct percentile levels in (0, 100), e.g. [50, 99, 99.865]", v)
+    return sorted(float(x) for x in v)
+
+
+def _confidence(v, key, ctx):
+    if not _is_number(v) or not 0.0 < v < 1.0:
+        raise ctx.error(key, "a confidence level strictly between 0 and 1, e.g. 0.95", v)
+    return float(v)
+
+
+def _history_members(v, key, ctx):
+    if isinstance(v, int) and not isinstance(v, bool) and v >= 0:
+        return v
+    if (isinstance(v, list) and all(isinstance(i, int) and not isinstance(i, bool) and i >= 0 for i in v)
+            and len(set(v)) == len(v)):
+        return list(v)
+    raise ctx.error(key, "a count >= 0 (the first N members) or a list of distinct member indices >= 0", v)
+
+
+
+
+def _optional(check):
+    def wrapped(v, key, ctx):
+        return None if v is None else check(v, key, ctx)
+    return wrapped
+
+
+def _quaternion(v, key, ctx):
+    if (not isinstance(v, list) or len(v) != 4 or not all(_is_number(x) and math.isfinite(x) for x in v)
+            or abs(math.sqrt(sum(x * x for x in v)) - 1.0) > 1e-9):
+        raise ctx.error(key, "a unit quaternion [w, x, y, z] (body -> NED, |q| = 1 within 1e-9)", v)
+    return [float(x) for x in v]
+
+
+# --------------------------------------------------------------------------- the options
+@dataclass(frozen=True)
+class Option:
+    """One option: campaign key ``section.name``, default, checker, unit, help; ``kw`` the
+    api.make_setup keyword (None: campaign-only); ``flag`` the simulate CLI flag (None: none);
+    ``per_member``: the API also takes one value per member (a leading member axis)."""
+
+    key: str
+    default: Any
+    check: Callable
+    unit: str
+    help: str
+    kw: str | None = None
+    flag: str | None = None
+    per_member: bool = False
+
+    @property
+    def section(self) -> str:
+        return self.key.split(".")[0]
+
+    @property
+    def name(self) -> str:
+        return self.key.split(".", 1)[1]
+
+
+#: Default launch site: Kourou (ELV pad, approx.), northward launch (polar/SSO-like azimuth).
+_SITE = dict(lat_deg=5.236, lon_deg=-52.775, h_m=0.0, azimuth_deg=0.0, epoch="2026-06-01T12:00:00Z")
+_ANGLE = _number(-360.0, 360.0)
+
+OPTIONS: tuple[Option, ...] = (
+    # [campaign] (campaign files only)
+    Option("campaign.name", None, _string, "-", "campaign name (default: the file name)"),
+    Option("campaign.description", "", _string, "-", "free text shown in the report"),
+    Option("campaign.kind", "montecarlo", _choice(("montecarlo", "sensitivity")), "-",
+           "Monte Carlo statistics, or a few deterministic sensitivity cases"),
+    Option("campaign.members", None, _integer(1), "-", "member count (default: list length or 1)"),
+    Option("campaign.seed", 0, _integer(0), "-", "campaign seed of all dispersions"),
+    Option("campaign.chunk_size", 1000, _integer(1), "-", "members per saved chunk"),
+    # [vehicle]
+    Option("vehicle.file", None, _path_or_none, "-", "vehicle TOML (default: the reference launcher)"),
+    Option("vehicle.guidance", None, _choice(_setup.GUIDANCE_MODES, True), "-",
+           "guidance mode (default: the vehicle file's)", kw="guidance", flag="--guidance"),
+    # [environment]
+    Option("environment.wind_file", None, _path_or_none, "-", "mean-wind CSV, or \"none\" (calm)"),
+    Option("environment.wind_frame", None, _choice(("NED", "ENU"), True), "-",
+           "frame of the wind file when it does not say", kw="wind_frame", flag="--wind-frame"),
+    Option("environment.altitude_model", "spherical", _choice(_setup.ALTITUDE_MODELS), "-",
+           "altitude and local vertical: |r| - R (thesis) or WGS-84 geodetic", kw="altitude_model",
+           flag="--altitude-model"),
+    Option("environment.earth_rotation", True, _boolean, "-", "rotate the Earth (false: omega_e = 0)",
+           kw="earth_rotation", flag="--earth-rotation"),
+    Option("environment.atmosphere_interpolate", True, _boolean, "-",
+           "interpolate the 1 m US76 table linearly (false: nearest lower level, the thesis's)",
+           kw="atmosphere_interpolate", flag="--atmosphere-interpolate"),
+    # [earth]
+    Option("earth.rotation_rate_rad_s", constants.OMEGA_E, _number(), "rad/s",
+           "Earth rotation rate (0: non-rotating)", kw="omega_e", flag="--omega-e"),
+    Option("earth.radius_m", constants.R_EQ, _number(0.0, lo_open=True), "m",
+           "radius of the spherical altitude model and of J2", kw="earth_radius_m", flag="--earth-radius"),
+    Option("earth.mu_m3_s2", constants.MU_E, _number(0.0, lo_open=True), "m^3/s^2",
+           "gravitational parameter", kw="mu", flag="--mu"),
+    Option("earth.j2", constants.J2, _number(), "-", "J2 zonal harmonic (0: point-mass gravity)",
+           kw="j2", flag="--j2"),
+    # [turbulence]
+    Option("turbulence.model", "milspec", _choice(_setup.TURBULENCE_MODELS), "-",
+           "turbulence: MIL-F-8785C Dryden (milspec), von Karman, the thesis's printed filters, off",
+           kw="turbulence", flag="--turbulence"),
+    Option("turbulence.seed", "per_member", _turbulence_seed, "-",
+           "\"per_member\" (one realisation each) or one seed for all members"),
+    # [site]
+    Option("site.lat_deg", _SITE["lat_deg"], _number(-90.0, 90.0), "deg", "site latitude (geodetic for wgs84)",
+           kw="lat_deg", flag="--lat"),
+    Option("site.lon_deg", _SITE["lon_deg"], _ANGLE, "deg", "site longitude", kw="lon_deg", flag="--lon"),
+    Option("site.h_m", _SITE["h_m"], _number(), "m", "site height", kw="h_m", flag="--height"),
+    Option("site.azimuth_deg", _SITE["azimuth_deg"], _ANGLE, "deg",
+           "launch azimuth from north (guidance plane; default yaw)", kw="azimuth_deg", flag="--azimuth"),
+    Option("site.epoch", _SITE["epoch"], _epoch, "-", "launch epoch, ISO-8601 UTC", kw="epoch", flag="--epoch"),
+    # [initial]
+    Option("initial.velocity_mps", [0.0, 0.0, 0.0], _vector3, "m/s", "initial velocity",
+           kw="v0", flag="--v0", per_member=True),
+    Option("initial.velocity_frame", "body", _choice(_setup.VELOCITY_FRAMES), "-",
+           "axes of the initial velocity", kw="v0_frame", flag="--v0-frame"),
+    Option("initial.elevation_deg", 90.0, _number(-90.0, 90.0), "deg",
+           "initial pitch of body x above the local horizontal", kw="elevation_deg", flag="--pitch",
+           per_member=True),
+    Option("initial.yaw_deg", None, _optional(_ANGLE), "deg", "initial yaw from north (default: azimuth)",
+           kw="yaw_deg", flag="--yaw", per_member=True),
+    Option("initial.roll_deg", 0.0, _ANGLE, "deg", "initial roll about body x", kw="roll_deg",
+           flag="--roll", per_member=True),
+    Option("initial.quaternion", None, _optional(_quaternion), "-",
+           "initial attitude body -> NED [w, x, y, z] (instead of yaw, pitch, roll)", kw="q0",
+           flag="--quaternion", per_member=True),
+    Option("initial.rates_deg_s", [0.0, 0.0, 0.0], _vector3, "deg/s", "initial angular rates",
+           kw="w0_deg_s", flag="--rates", per_member=True),
+    Option("initial.rates_frame", None, _choice(_setup.RATE_FRAMES, True), "-",
+           "axes of the initial rates (required with rates)", kw="w0_frame", flag="--rates-frame"),
+    Option("initial.earth_relative", True, _boolean, "-",
+           "initial velocity and rates relative to the rotating Earth (false: inertial)",
+           kw="earth_relative", flag="--earth-relative"),
+    Option("initial.position_m", None, _optional(_vector3), "m",
+           "Cartesian initial position instead of the site (with position_frame)", kw="r0_m",
+           flag="--position", per_member=True),
+    Option("initial.position_frame", None, _choice(("ecef", "eci"), True), "-",
+           "axes of the Cartesian initial position", kw="r0_frame", flag="--position-frame"),
+    # [simulation]
+    Option("simulation.duration_s", 120.0, _number(0.0, lo_open=True), "s", "simulated time",
+           kw="duration", flag="--duration"),
+    Option("simulation.dt_s", 1.0 / 60.0, _number(0.0, lo_open=True), "s", "time step", kw="dt", flag="--dt"),
+    Option("simulation.attitude_scheme", "rk4", _choice(_setup.ATTITUDE_SCHEMES), "-",
+           "attitude inside RK4 (rk4), or the thesis's updates (improved 5.7-5.11, previous 5.3-5.4)",
+           kw="attitude_scheme", flag="--attitude-scheme"),
+    Option("simulation.stop_at_burnout", True, _boolean, "-", "stop a member at the end of burn",
+           kw="stop_at_burnout", flag="--stop-at-burnout"),
+    Option("simulation.aero", True, _boolean, "-", "aerodynamic forces on", kw="aero", flag="--aero"),
+    Option("simulation.thrust", True, _boolean, "-", "thrust on", kw="thrust", flag="--thrust"),
+    Option("simulation.gate_airspeed_mps", 10.0, _number(0.0), "m/s",
+           "peaks and RMS accumulate over steps with at least this airspeed", kw="gate_airspeed",
+           flag="--gate-airspeed"),
+    Option("simulation.ground_altitude_m", None, _optional(_number()), "m",
+           "ground altitude for impact (default: the site height)", kw="ground_m", flag="--ground"),
+    # [outputs]
+    Option("outputs.decimation", 6, _integer(1), "-", "history every N steps", kw="decimation",
+           flag="--decimation"),
+    Option("outputs.history_members", None, _history_members, "-",
+           "members whose histories are saved: a count or a list (default: min(members, 16))"),
+    # [statistics] (report settings only: not part of the fingerprint)
+    Option("statistics.levels", [50.0, 90.0, 99.0, 99.865, 99.9], _levels, "%", "percentile levels"),
+    Option("statistics.confidence", 0.95, _confidence, "-", "confidence of intervals and bounds"),
+)
+
+_BY_KEY = {o.key: o for o in OPTIONS}
+_BY_KW = {o.kw: o for o in OPTIONS if o.kw}
+
+#: section -> name -> (default, checker): the campaign-file schema, derived from OPTIONS.
+SCHEMA: dict[str, dict[str, tuple[Any, Callable]]] = {}
+for _o in OPTIONS:
+    SCHEMA.setdefault(_o.section, {})[_o.name] = (_o.default, _o.check)
+
+
+def by_key(key: str) -> Option:
+    return _BY_KEY[key]
+
+
+def default(kw: str):
+    """The default of a make_setup keyword (from its option)."""
+    return _BY_KW[kw].default
+
+
+class _ApiCtx:
+    def error(self, key, expected, found=None):
+        return ValueError(f"make_setup: {key}: expected {expected}, found {found!r}")
+
+
+def _plain(v):
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    if isinstance(v, (np.floating, np.integer)):
+        return v.item()
+    if isinstance(v, tuple):
+        return [_plain(x) for x in v]
+    return v
+
+
+def check_keywords(given: dict) -> None:
+    """Check make_setup keywords with their options' checkers (ValueError naming the keyword).
+
+    Per-member options may carry a leading member axis: each member's value is checked."""
+    ctx = _ApiCtx()
+    for kw, v in given.items():
+        o = _BY_KW.get(kw)
+        if o is None or v is None:
+            continue
+        v = _plain(v)
+        scalar_like = not isinstance(o.default, list) and o.kw not in ("q0",)
+        per_member = o.per_member and isinstance(v, list) and (
+            (scalar_like and len(v) > 0) or (v and isinstance(v[0], list)))
+        for item in (v if per_member else [v]):
+            if isinstance(item, int) and not isinstance(item, bool) and o.check is not _boolean:
+                item = float(item) if not isinstance(o.default, int) or isinstance(o.default, bool) else item
+            o.check(item, kw, ctx)
+    rates = np.asarray(given.get("w0_deg_s", 0.0), dtype=np.float64)
+    if np.any(rates != 0.0) and given.get("w0_frame") is None:
+        raise ValueError("make_setup: w0_frame: expected the axes of w0_deg_s, 'body' or 'inertial' "
+                         "(rates without a frame)")
+    if given.get("r0_m") is not None and given.get("r0_frame") in (None, "site"):
+        raise ValueError("make_setup: r0_frame: expected 'ecef' or 'eci' with a Cartesian r0_m")
+
+
+def setup_keywords(cfg: dict) -> dict:
+    """make_setup keywords of a validated campaign config (every option with a keyword)."""
+    out = {}
+    for o in OPTIONS:
+        if o.kw is None:
+            continue
+        v = cfg[o.section][o.name]
+        out[o.kw] = v
+    return out
+
+
+def _cli_type(o: Option):
+    d = o.default
+    if isinstance(d, bool) or o.check is _boolean:
+        return "bool"
+    if isinstance(d, list):
+        return "vector"
+    if o.key in ("initial.quaternion",):
+        return "quaternion"
+    if isinstance(d, int) and o.check is not _number:
+        return int
+    if isinstance(d, str) or d is None and o.unit == "-":
+        return str
+    return float
+
+
+def _parse_bool(text: str) -> bool:
+    t = text.strip().lower()
+    if t in ("true", "yes", "on", "1"):
+        return True
+    if t in ("false", "no", "off", "0"):
+        return False
+    raise ValueError(f"expected true or false, found {text!r}")
+
+
+def add_cli_flags(parser, skip=()) -> None:
+    """Add the ``--flag`` of every option that has one (help text with unit and default).
+
+    Parsed values land in ``args.<kw>`` (None when not given, so make_setup's defaults apply)."""
+    import argparse
+
+    for o in OPTIONS:
+        if o.flag is None or o.kw in skip:
+            continue
+        t = _cli_type(o)
+        unit = "" if o.unit == "-" else f" [{o.unit}]"
+        dflt = "computed" if o.default is None else o.default
+        kwargs: dict[str, Any] = dict(dest=o.kw, default=None, help=f"{o.help}{unit} (default {dflt})")
+        choices = getattr(o.check, "choices", None)
+        if t == "bool":
+            kwargs["type"] = _parse_bool
+            kwargs["metavar"] = "true|false"
+        elif t == "vector":
+            kwargs.update(type=float, nargs=3, metavar=("X", "Y", "Z"))
+        elif t == "quaternion":
+            kwargs.update(type=float, nargs=4, metavar=("W", "X", "Y", "Z"))
+        else:
+            kwargs["type"] = t
+            if choices:
+                kwargs["choices"] = [c for c in choices]
+        parser.add_argument(o.flag, **kwargs)
+    del argparse
+
+
+def markdown_table() -> str:
+    """The options table of docs/options.md."""
+    lines = ["| campaign key | unit | default | `make_setup` keyword | `simulate` flag | meaning |",
+             "| --- | --- | --- | --- | --- | --- |"]
+    for o in OPTIONS:
+        d = "(computed)" if o.default is None else f"`{o.default!r}`".replace("|", "\\|")
+        lines.append(f"| `{o.key}` | {o.unit} | {d} | {f'`{o.kw}`' if o.kw else ''} | "
+                     f"{f'`{o.flag}`' if o.flag else ''} | {o.help} |")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,88 @@
+"""The one option schema (taichi_launch/options.py) drives campaign files, make_setup, the CLI
+and the docs; the 6-DOF options of issue 9 are refused with a one-line error naming the key."""
+
+import inspect
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from taichi_launch import api, options
+from taichi_launch.campaign_config import load_campaign
+from taichi_launch.errors import InputError
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_docs_table_is_generated_from_the_schema():
+    text = (REPO / "docs" / "options.md").read_text()
+    assert options.markdown_table() in text
+
+
+def test_make_setup_defaults_come_from_the_schema():
+    sig = inspect.signature(api.make_setup).parameters
+    for o in options.OPTIONS:
+        if o.kw in sig and sig[o.kw].default is not inspect.Parameter.empty and o.default is not None:
+            assert sig[o.kw].default == (tuple(o.default) if isinstance(sig[o.kw].default, tuple)
+                                         else o.default), o.key
+
+
+def test_every_keyword_option_reaches_make_setup():
+    sig = inspect.signature(api.make_setup).parameters
+    assert [o.key for o in options.OPTIONS if o.kw and o.kw not in sig] == []
+
+
+def test_campaign_maps_every_option_onto_make_setup(tmp_path):
+    f = tmp_path / "c.toml"
+    f.write_text("[earth]\nrotation_rate_rad_s = 0.0\nj2 = 0.0\nradius_m = 6371000.0\n"
+                 "[initial]\nroll_deg = 12.0\nrates_deg_s = [1.0, 2.0, 3.0]\nrates_frame = \"body\"\n"
+                 "[simulation]\ngate_airspeed_mps = 5.0\nground_altitude_m = -10.0\nduration_s = 1.0\n")
+    s = load_campaign(f).setup()
+    assert s.earth.omega_e == 0.0 and s.earth.j2 == 0.0 and s.earth.radius == 6371000.0
+    assert s.roll == pytest.approx(np.radians(12.0)) and s.w0_frame == "body"
+    np.testing.assert_allclose(s.w0, np.radians([1.0, 2.0, 3.0]))
+    assert s.gate_airspeed == 5.0 and s.ground_altitude == -10.0
+
+
+BAD = [
+    ("[initial]\nquaternion = [1.0, 0.1, 0.0, 0.0]", "initial.quaternion", "unit quaternion"),
+    ("[initial]\nrates_deg_s = [1.0, 0.0, 0.0]", "initial.rates_frame", "rates without a frame"),
+    ("[earth]\nradius_m = -6.4e6", "earth.radius_m", "> 0.0"),
+    ("[earth]\nmu_m3_s2 = 0.0", "earth.mu_m3_s2", "> 0.0"),
+    ("[site]\nlat_deg = 10.0\n[initial]\nposition_m = [7e6, 0.0, 0.0]\nposition_frame = \"eci\"",
+     "site.lat_deg", "not both"),
+    ("[initial]\nposition_m = [7e6, 0.0, 0.0]", "initial.position_frame", "ecef"),
+]
+
+
+@pytest.mark.parametrize("body, key, text", BAD, ids=[b[1] for b in BAD])
+def test_bad_6dof_input_names_the_key(tmp_path, body, key, text):
+    f = tmp_path / "bad.toml"
+    f.write_text(body + "\n")
+    with pytest.raises(InputError) as err:
+        load_campaign(f)
+    assert err.value.column == key and text in str(err.value)
+
+
+def test_bad_input_from_the_cli_is_one_line_and_exit_2(tmp_path):
+    f = tmp_path / "bad.toml"
+    f.write_text(BAD[0][0] + "\n")
+    out = subprocess.run([sys.executable, "-m", "taichi_launch.cli", "campaign", str(f), "--out",
+                          str(tmp_path / "out")], capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert out.returncode == 2
+    err = [line for line in out.stderr.splitlines() if line.strip()]
+    assert len(err) == 1 and "initial.quaternion" in err[0], out.stderr
+    assert not (tmp_path / "out").exists()            # nothing is run, no folder is made
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(w0_deg_s=(1.0, 0.0, 0.0)), "rates without a frame"),
+    (dict(turbulence="gusty"), "turbulence"),
+    (dict(roll_deg=[0.0, 400.0]), "roll_deg"),
+    (dict(dt=-1.0), "dt"),
+])
+def test_make_setup_checks_through_the_schema(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        api.make_setup(n_members=2, duration=1.0, **kwargs)
