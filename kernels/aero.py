@@ -11,6 +11,8 @@ from typing import NamedTuple
 
 import taichi as ti
 
+from taichi_launch.kernels import table
+
 __all__ = ["vec6", "aero_angles", "mach_qdyn", "coefficients", "aero_loads", "AeroFields",
            "table_fields"]
 
@@ -40,51 +42,6 @@ def mach_qdyn(V, rho, a):
 
 
 @ti.func
-def _grid(tab: ti.template(), k, j, i):
-    """Point i of a grid: tab[k, i] of the Mach grid (2-D), tab[k, j, i] of an angle grid."""
-    if ti.static(len(tab.shape) == 2):
-        return tab[k, i]
-    else:
-        return tab[k, j, i]
-
-
-@ti.func
-def _bracket(tab: ti.template(), k, j, n, x):
-    """Clamped linear bracket in the sorted grid of n >= 2 points (numpy ``_bracket``).
-
-    Returns i in [0, n - 2] with grid[i] <= clamp(x) <= grid[i + 1], the weight w of
-    grid[i + 1], and clamped (i32 0/1) when x lies outside the grid.
-    """
-    x0 = _grid(tab, k, j, 0)
-    x1 = _grid(tab, k, j, n - 1)
-    xc = ti.min(ti.max(x, x0), x1)
-    # binary search for the last point <= xc among 0 .. n-2 (the same i as a linear scan);
-    # ti.select keeps it free of data-dependent branches
-    i, hi = 0, n - 1
-    while hi - i > 1:
-        mid = (i + hi) // 2
-        below = _grid(tab, k, j, mid) <= xc
-        i = ti.select(below, mid, i)
-        hi = ti.select(below, hi, mid)
-    lo = _grid(tab, k, j, i)
-    w = (xc - lo) / (_grid(tab, k, j, i + 1) - lo)
-    clamped = 0
-    if x < x0 or x > x1:
-        clamped = 1
-    return i, w, clamped
-
-
-@ti.func
-def _angle_bracket(angle_tab: ti.template(), n_angle: ti.template(), k, j, theta):
-    """Bracket (i, w, clamped) of theta on level j of coefficient k; (0, 0, 0) for one point."""
-    i, w, clamped = 0, 0.0, 0
-    n = n_angle[k, j]
-    if n > 1:
-        i, w, clamped = _bracket(angle_tab, k, j, n, theta)
-    return i, w, clamped
-
-
-@ti.func
 def coefficients(angle_kind: ti.template(), mach_tab: ti.template(), n_mach: ti.template(),
                  angle_tab: ti.template(), value_tab: ti.template(), n_angle: ti.template(),
                  mach_ref: ti.template(), angle_ref: ti.template(), mach, alpha, beta, alpha_tot):
@@ -93,7 +50,8 @@ def coefficients(angle_kind: ti.template(), mach_tab: ti.template(), n_mach: ti.
     Tables: fields shaped as ``AeroTable`` (angle_kind (6,), mach_tab (6, M), n_mach (6,),
     angle_tab (6, M, A) [rad], value_tab (6, M, A), n_angle (6, M), mach_ref (6,),
     angle_ref (6, M)); mach, alpha, beta, alpha_tot: f64 [-, rad]. Same algorithm and flag
-    rules as the numpy twin. A coefficient whose Mach grid (mach_ref) or level angle grid
+    rules as the numpy twin (table.bracket on each Mach grid and level angle grid, table.lerp).
+    A coefficient whose Mach grid (mach_ref) or level angle grid
     (angle_ref) is an earlier coefficient's reuses that coefficient's bracket instead of
     searching again (identical results, fewer searches).
     """
@@ -103,9 +61,11 @@ def coefficients(angle_kind: ti.template(), mach_tab: ti.template(), n_mach: ti.
     wm = vec6(0.0)
     cm = ti.Vector([0] * 6, dt=ti.i32)
     ia = ti.Vector([0] * 6, dt=ti.i32)          # angle brackets on the lower level ...
+    ia1 = ti.Vector([0] * 6, dt=ti.i32)
     wa = vec6(0.0)
     ca = ti.Vector([0] * 6, dt=ti.i32)
     ib = ti.Vector([0] * 6, dt=ti.i32)          # ... and on the upper level
+    ib1 = ti.Vector([0] * 6, dt=ti.i32)
     wb = vec6(0.0)
     cb = ti.Vector([0] * 6, dt=ti.i32)
     for k in range(6):
@@ -120,30 +80,28 @@ def coefficients(angle_kind: ti.template(), mach_tab: ti.template(), n_mach: ti.
             r = mach_ref[k]
             if r < k:
                 jm[k], wm[k], cm[k] = jm[r], wm[r], cm[r]
-            elif nm > 1:
-                jm[k], wm[k], cm[k] = _bracket(mach_tab, k, 0, nm, mach)
+            else:
+                jm[k], _, wm[k], cm[k] = table.bracket(mach_tab, nm, mach, k)
             j, w = jm[k], wm[k]
             flag |= cm[k]
             ra = angle_ref[k, j]
             if ra < k:
-                ia[k], wa[k], ca[k] = ia[ra], wa[ra], ca[ra]
+                ia[k], ia1[k], wa[k], ca[k] = ia[ra], ia1[ra], wa[ra], ca[ra]
             else:
-                ia[k], wa[k], ca[k] = _angle_bracket(angle_tab, n_angle, k, j, theta)
-            c = value_tab[k, j, ia[k]]
-            if n_angle[k, j] > 1:
-                c = (1.0 - wa[k]) * c + wa[k] * value_tab[k, j, ia[k] + 1]
+                ia[k], ia1[k], wa[k], ca[k] = table.bracket(angle_tab, n_angle[k, j], theta,
+                                                            ti.Vector([k, j]))
+            c = table.lerp(value_tab[k, j, ia[k]], value_tab[k, j, ia1[k]], wa[k])
             if w < 1.0:
                 flag |= ca[k]
             if nm > 1:
                 rb = angle_ref[k, j + 1]
                 if rb < k:
-                    ib[k], wb[k], cb[k] = ib[rb], wb[rb], cb[rb]
+                    ib[k], ib1[k], wb[k], cb[k] = ib[rb], ib1[rb], wb[rb], cb[rb]
                 else:
-                    ib[k], wb[k], cb[k] = _angle_bracket(angle_tab, n_angle, k, j + 1, theta)
-                c_hi = value_tab[k, j + 1, ib[k]]
-                if n_angle[k, j + 1] > 1:
-                    c_hi = (1.0 - wb[k]) * c_hi + wb[k] * value_tab[k, j + 1, ib[k] + 1]
-                c = (1.0 - w) * c + w * c_hi
+                    ib[k], ib1[k], wb[k], cb[k] = table.bracket(angle_tab, n_angle[k, j + 1],
+                                                                theta, ti.Vector([k, j + 1]))
+                c_hi = table.lerp(value_tab[k, j + 1, ib[k]], value_tab[k, j + 1, ib1[k]], wb[k])
+                c = table.lerp(c, c_hi, w)
                 if w > 0.0:
                     flag |= cb[k]
             C[k] = c

@@ -6,6 +6,8 @@ us76, build_table and AtmosphereTable are host-only; the backend uploads the tab
 
 import taichi as ti
 
+from taichi_launch.kernels import table
+
 
 @ti.func
 def lookup(rho_tab: ti.template(), a_tab: ti.template(), h: ti.f64, dh: ti.f64,
@@ -14,26 +16,20 @@ def lookup(rho_tab: ti.template(), a_tab: ti.template(), h: ti.f64, dh: ti.f64,
 
     rho_tab, a_tab: 1-D f64 fields, values at h = k dh; dh: table step [m];
     interpolate: compile-time bool; False -> nearest lower level floor(h / dh) (the thesis),
-    True -> linear interpolation. Outside [0, (n-1) dh] h is clamped to the edge and
+    True -> linear interpolation (table.bracket_uniform with x0 = 0, table.lerp). Outside [0, (n-1) dh] h is clamped to the edge and
     flag = 1 (ti.i32). A NaN h gives flag = 1 and unspecified (in-range) values.
     Returns (rho, a, flag).
     """
-    n = rho_tab.shape[0]
-    h_max = dh * (n - 1)
-    flag = 1
-    if h >= 0.0 and h <= h_max:
-        flag = 0
-    x = ti.min(ti.max(h, 0.0), h_max) / dh
-    k = ti.cast(ti.floor(x), ti.i32)
+    i, i1, w, flag = table.bracket_uniform(0.0, dh, rho_tab.shape[0], h)
     rho = 0.0
     a = 0.0
     if ti.static(interpolate):
-        i = ti.min(ti.max(k, 0), n - 2)
-        w = x - ti.cast(i, ti.f64)
-        rho = rho_tab[i] * (1.0 - w) + rho_tab[i + 1] * w
-        a = a_tab[i] * (1.0 - w) + a_tab[i + 1] * w
+        rho = table.lerp(rho_tab[i], rho_tab[i1], w)
+        a = table.lerp(a_tab[i], a_tab[i1], w)
     else:
-        i = ti.min(ti.max(k, 0), n - 1)
-        rho = rho_tab[i]
-        a = a_tab[i]
+        k = i
+        if w >= 1.0:                 # floor(h / dh): i1 only at h = h_max
+            k = i1
+        rho = rho_tab[k]
+        a = a_tab[k]
     return rho, a, flag

@@ -6,30 +6,24 @@ specification). Tables (the pitch program) are 1-D f64 fields.
 
 import taichi as ti
 
-from taichi_launch.kernels.quaternion import (dcm_to_quat, quat_conj, quat_mul, quat_normalize,
-                                              rotate_i2b)
+from taichi_launch.kernels import table
+from taichi_launch.kernels.quaternion import (
+    dcm_to_quat,
+    quat_conj,
+    quat_mul,
+    quat_normalize,
+    rotate_i2b,
+)
 
 __all__ = ["pitch_command", "ned_attitude", "velocity_pitch", "attitude_error_body", "tvc_command"]
 
 
 @ti.func
 def pitch_command(t, pitch_t: ti.template(), pitch_rad: ti.template()):
-    """Commanded elevation [rad] at t [s]: linear in the program, held at both ends (np.interp)."""
-    n = ti.static(pitch_t.shape[0])
-    out = pitch_rad[0]
-    if t >= pitch_t[n - 1]:
-        out = pitch_rad[n - 1]
-    elif t > pitch_t[0]:
-        lo, hi = 0, n - 1
-        while hi - lo > 1:
-            mid = (lo + hi) // 2
-            if pitch_t[mid] <= t:
-                lo = mid
-            else:
-                hi = mid
-        w = (t - pitch_t[lo]) / (pitch_t[lo + 1] - pitch_t[lo])
-        out = pitch_rad[lo] + w * (pitch_rad[lo + 1] - pitch_rad[lo])
-    return out
+    """Commanded elevation [rad] at t [s]: linear in the program, held at both ends (np.interp)
+    (table.bracket on the program's times, table.lerp)."""
+    i, i1, w, _ = table.bracket(pitch_t, pitch_t.shape[0], t)
+    return table.lerp(pitch_rad[i], pitch_rad[i1], w)
 
 
 @ti.func

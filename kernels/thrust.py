@@ -11,40 +11,18 @@ arguments of ``thrust_magnitude`` (``thruster`` is ignored for 1-D tables; rows 
 import taichi as ti
 
 from taichi_launch.constants import G0
-
-
-@ti.func
-def _at(tab: ti.template(), thruster, row):
-    """tab[row] for a 1-D table, tab[thruster, row] for a 2-D one (compile-time switch)."""
-    value = 0.0
-    if ti.static(len(tab.shape) == 1):
-        value = tab[row]
-    else:
-        value = tab[thruster, row]
-    return value
+from taichi_launch.kernels import table
 
 
 @ti.func
 def thrust_magnitude(t: ti.f64, t_tab: ti.template(), thrust_tab: ti.template(),
                      tank_empty: ti.i32, n_rows: ti.i32, thruster: ti.i32) -> ti.f64:
     """Thrust [N] at time t [s] from the first n_rows rows of the table of ``thruster``:
-    linear inside the table, 0 outside it (one row: constant), 0 when tank_empty == 1."""
-    thrust = 0.0
-    t_first, t_last = _at(t_tab, thruster, 0), _at(t_tab, thruster, n_rows - 1)
-    if n_rows == 1:
-        thrust = _at(thrust_tab, thruster, 0)
-    elif t >= t_first and t <= t_last:
-        lo, hi = 0, n_rows - 1
-        while hi - lo > 1:  # binary search: t_tab[lo] <= t, lo <= n_rows - 2
-            mid = (lo + hi) // 2
-            if _at(t_tab, thruster, mid) <= t:
-                lo = mid
-            else:
-                hi = mid
-        t0, t1 = _at(t_tab, thruster, lo), _at(t_tab, thruster, lo + 1)
-        y0, y1 = _at(thrust_tab, thruster, lo), _at(thrust_tab, thruster, lo + 1)
-        thrust = y0 + (y1 - y0) * ((t - t0) / (t1 - t0))
-    if tank_empty != 0:
+    linear inside the table (table.bracket on row ``thruster``, table.lerp), 0 outside it
+    (one row: constant), 0 when tank_empty == 1."""
+    i, i1, w, outside = table.bracket(t_tab, n_rows, t, thruster)
+    thrust = table.lerp(table.at(thrust_tab, i, thruster), table.at(thrust_tab, i1, thruster), w)
+    if outside != 0 or tank_empty != 0:
         thrust = 0.0
     return thrust
 

@@ -8,19 +8,15 @@ Table layout (shared by all members, built once on the host from a
     alt_tab.from_numpy(profile.altitude_m); wind_tab.from_numpy(profile.wind_N)
 
 The table size K is a compile-time constant of the kernel that uses the fields: the
-segment is found by a binary search with a fixed number of halvings, ceil(log2(K - 1)),
-unrolled with ``ti.static`` (no data-dependent loop), and a one-row table compiles to a
-constant wind. Same interpolation rule as the numpy reference (see its module docstring).
+segment is found by :func:`taichi_launch.kernels.table.bracket` (a binary search with a
+fixed number of halvings, ceil(log2(K - 1)), unrolled), and a one-row table is a constant
+wind. Same interpolation rule as the numpy reference (see its module docstring).
 """
 
 import taichi as ti
 
+from taichi_launch.kernels import table
 from taichi_launch.kernels.quaternion import rotate_i2b
-
-
-def _halvings(k: int) -> int:
-    """Host-only. Halvings that shrink the segment range [0, k-1] to one segment."""
-    return max(k - 2, 0).bit_length()
 
 
 @ti.func
@@ -33,27 +29,8 @@ def wind_ned(alt_tab: ti.template(), wind_tab: ti.template(), h: ti.f64,
     outside [alt_tab[0], alt_tab[K-1]] and the end row's wind was used (0 for K = 1).
     Thesis §5.2.5 (the v_wind,NED of eq. 5.30).
     """
-    k = ti.static(alt_tab.shape[0])
-    wind = ti.math.vec3(0.0)
-    flag = 0
-    if ti.static(k == 1):
-        wind = wind_tab[0] * k_wind
-    else:
-        lo = 0
-        hi = k - 1
-        for _ in ti.static(range(_halvings(k))):
-            mid = (lo + hi) // 2
-            if alt_tab[mid] <= h:
-                lo = mid
-            else:
-                hi = mid
-        h_c = ti.min(ti.max(h, alt_tab[0]), alt_tab[k - 1])
-        a0 = alt_tab[lo]
-        t = (h_c - a0) / (alt_tab[lo + 1] - a0)
-        wind = ((1.0 - t) * wind_tab[lo] + t * wind_tab[lo + 1]) * k_wind
-        if not (h >= alt_tab[0] and h <= alt_tab[k - 1]):
-            flag = 1
-    return wind, flag
+    i, i1, t, flag = table.bracket(alt_tab, alt_tab.shape[0], h)
+    return table.lerp(wind_tab[i], wind_tab[i1], t) * k_wind, flag
 
 
 @ti.func

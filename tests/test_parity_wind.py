@@ -8,6 +8,7 @@ import taichi as ti
 from scipy.spatial.transform import Rotation
 
 from taichi_launch.inputs.wind_csv import load_wind_csv
+from taichi_launch.kernels import table as ktable
 from taichi_launch.kernels import wind as kwind
 from taichi_launch.reference import wind as rwind
 
@@ -104,9 +105,9 @@ def test_wind_to_body_parity(ti_cpu, rng):
 
 @pytest.mark.parametrize("k", [2, 3, 4, 5, 9, 16, 17, 33, 1000])
 def test_halvings_cover_the_table(k):
-    # Each halving keeps at most ceil(L/2) of L segments; the count must reach one segment.
+    # The wind search is kernels.table.bracket. Each halving keeps at most ceil(L/2) of L segments; the count must reach one segment.
     segments = k - 1
-    for _ in range(kwind._halvings(k)):
+    for _ in range(ktable._halvings(k)):
         segments = -(-segments // 2)
     assert segments == 1
-    assert kwind._halvings(k) == int(np.ceil(np.log2(k - 1)))
+    assert ktable._halvings(k) == int(np.ceil(np.log2(k - 1)))

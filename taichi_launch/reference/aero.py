@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from taichi_launch.reference import table
 from taichi_launch.reference.dynamics import cross
 from taichi_launch.reference.quaternion import stack_last
 
@@ -51,55 +52,6 @@ def mach_qdyn(V, rho, a):
     return V / a, 0.5 * rho * V * V
 
 
-def _search(rows, n, r, x):
-    """``np.searchsorted(rows[r, :n[r]], x, side="right")`` element by element.
-
-    rows: (R, L) grids, row k sorted in its first n[k] points (the rest is ignored);
-    n: (R,) int >= 1; r: (...) int, the row of each element; x: (...).
-    Returns (...) int in [0, n[r]]: the number of grid points <= x (n[r] for a NaN x, which
-    numpy orders last). Vectorised binary search without a Python loop over elements: the
-    rows are padded with +inf to a power-of-two width W and the count is built bit by bit,
-    highest first (log2 W gathers).
-    """
-    n_rows, width = rows.shape
-    bits = width.bit_length()
-    padded = np.full((n_rows, 1 << bits), np.inf)
-    padded[:, :width] = np.where(np.arange(width) < n[:, None], rows, np.inf)
-    padded = padded.ravel()
-    base = (r << bits) - 1                  # flat index of point -1 of row r
-    pos = base
-    for bit in reversed(range(bits)):
-        step = pos + (1 << bit)
-        pos = np.where(x < padded[step], pos, step)
-    return np.minimum(pos - base, n[r])
-
-
-def _bracket(rows, n, r, x):
-    """Linear bracket of x in the sorted grids ``rows[r, :n[r]]``, clamped at their ends.
-
-    rows: (R, L), n: (R,) int >= 1, r: (...) int, x: (...) (as :func:`_search`).
-    Returns i, i1 (...) int, the points around clamp(x): grid[i] <= clamp(x) <= grid[i1],
-    i in [0, n - 2] and i1 = i + 1 (i = i1 = 0 for a one-point grid); w (...) in [0, 1],
-    the weight of grid[i1] (0 for a one-point grid); clamped (...) bool, x outside a grid
-    of two or more points.
-    """
-    flat, at = rows.ravel(), r * rows.shape[1]       # rows[r, i] is flat[at + i]
-    nr = n[r]
-    x0 = flat[at]
-    x1 = flat[at + nr - 1]
-    xc = np.minimum(np.maximum(x, x0), x1)
-    i = np.maximum(np.minimum(_search(rows, n, r, xc) - 1, nr - 2), 0)
-    i1 = np.minimum(i + 1, nr - 1)
-    lo = flat[at + i]
-    multi = nr > 1
-    w = np.where(multi, (xc - lo) / np.where(multi, flat[at + i1] - lo, 1.0), 0.0)
-    return i, i1, w, multi & ((x < x0) | (x > x1))
-
-
-#: Offsets of the two bracketing Mach levels j, j + 1.
-_PAIR = np.array([0, 1])
-
-
 def coefficients(angle_kind, mach_tab, n_mach, angle_tab, value_tab, n_angle,
                  mach_ref, angle_ref, mach, alpha, beta, alpha_tot):
     """Interpolated aerodynamic coefficients [cx, cy, cz, cl, cm, cn] (§5.3.4).
@@ -113,33 +65,30 @@ def coefficients(angle_kind, mach_tab, n_mach, angle_tab, value_tab, n_angle,
 
     For each coefficient: bracket the Mach number between levels M1 <= M <= M2, interpolate
     linearly in the coefficient's angle on each level's own angle grid, then linearly in
-    Mach: C = (1 - w) C(M1, theta) + w C(M2, theta). Mach and angle are clamped to the
-    table edges; a dimension with a single point (one Mach level, or one angle point on a
+    Mach: C = (1 - w) C(M1, theta) + w C(M2, theta) (each step a :func:`table.bracket` and a
+    :func:`table.lerp`). Mach and angle are clamped to the table edges; a dimension with a single point (one Mach level, or one angle point on a
     level) is constant in that variable and never counts as clamped.
     Returns C (N, 6) and flag (N,) bool: some clamp of Mach, or of the angle on a level
-    with non-zero weight, happened for some defined coefficient.
+    with non-zero weight, happened for some defined coefficient (a NaN Mach or angle counts
+    as clamped).
     Vectorised over members and coefficients at once: the Mach bracket of every
     (member, coefficient), then the angle bracket on its two bracketing levels only.
     """
     mach = np.asarray(mach, dtype=np.float64)
     kind = np.asarray(angle_kind)
     defined = kind >= 0
-    n_coef, n_lev, n_pts = np.shape(angle_tab)
+    coef = np.arange(np.shape(angle_tab)[0])
     # Mach bracket of each (member, coefficient) on the coefficient's own Mach grid: (..., 6)
     n_m = np.maximum(np.asarray(n_mach, dtype=np.int64), 1)          # >= 1: undefined too
-    coef = np.arange(n_coef)
-    j, _, w, clamped_m = _bracket(np.asarray(mach_tab, dtype=np.float64), n_m, coef,
-                                   mach[..., None])
-    # angle bracket on the two bracketing levels (rows k M + j of the level grids): (..., 6, 2)
-    level = (coef * n_lev)[:, None] + np.minimum(j[..., None] + _PAIR, (n_m - 1)[:, None])
-    angles = np.asarray(angle_tab, dtype=np.float64).reshape(n_coef * n_lev, n_pts)
-    n_a = np.maximum(np.ravel(n_angle).astype(np.int64), 1)
+    j, j1, w, clamped_m = table.bracket(mach_tab, n_m, mach[..., None], coef)
+    # angle bracket on the two bracketing levels j, j1 of each coefficient: (..., 6, 2)
+    level, row = np.stack([j, j1], axis=-1), coef[:, None]
+    n_a = np.maximum(np.asarray(n_angle, dtype=np.int64), 1)[row, level]
     theta = stack_last(alpha, beta, alpha_tot)[..., np.maximum(kind, 0)]     # (..., 6)
-    i, i1, wa, clamped_a = _bracket(angles, n_a, level, theta[..., None])
-    values, at = np.asarray(value_tab, dtype=np.float64).ravel(), level * n_pts
-    c0 = values[at + i]
-    c = np.where(n_a[level] > 1, (1.0 - wa) * c0 + wa * values[at + i1], c0)
-    C = np.where(n_m > 1, (1.0 - w) * c[..., 0] + w * c[..., 1], c[..., 0])
+    i, i1, wa, clamped_a = table.bracket(angle_tab, n_a, theta[..., None], (row, level))
+    values = np.asarray(value_tab, dtype=np.float64)
+    c = table.lerp(table.at(values, i, (row, level)), table.at(values, i1, (row, level)), wa)
+    C = table.lerp(c[..., 0], c[..., 1], w)
     clamped = clamped_m | (clamped_a[..., 0] & (w < 1.0)) | (clamped_a[..., 1] & (w > 0.0))
     return np.where(defined, C, 0.0), (clamped & defined).any(axis=-1)
 

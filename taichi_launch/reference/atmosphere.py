@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from taichi_launch.constants import G0, US76_R0
+from taichi_launch.reference import table
 
 __all__ = ["AtmosphereTable", "geopotential_height", "geometric_height", "us76",
            "build_table", "lookup"]
@@ -208,21 +209,17 @@ def lookup(rho_tab, a_tab, h, dh, interpolate):
     dh: table step [m]; interpolate: False -> the nearest LOWER level, index floor(h / dh), as
     the thesis does; True -> linear interpolation between levels.
     Outside [0, h_max = (n-1) dh] h is clamped to the edge and flag is True; a NaN h gives
-    flag True and NaN values.
+    flag True and NaN values. The bracket and the mix are :func:`table.bracket_uniform` and
+    :func:`table.lerp` (x0 = 0).
     Returns rho (N,), a (N,), flag (N,) bool.
     """
     h = np.asarray(h, dtype=np.float64)
-    n = rho_tab.shape[0]
-    h_max = dh * (n - 1)
-    inside = (h >= 0.0) & (h <= h_max)
-    nan = np.isnan(h)
-    x = np.minimum(np.maximum(np.where(nan, 0.0, h), 0.0), h_max) / dh
+    i, i1, w, clamped = table.bracket_uniform(0.0, dh, rho_tab.shape[0], h)
     if interpolate:
-        i = np.minimum(np.floor(x), n - 2).astype(np.int64)
-        w = x - i
-        rho = rho_tab[i] * (1.0 - w) + rho_tab[i + 1] * w
-        a = a_tab[i] * (1.0 - w) + a_tab[i + 1] * w
+        rho = table.lerp(rho_tab[i], rho_tab[i1], w)
+        a = table.lerp(a_tab[i], a_tab[i1], w)
     else:
-        i = np.minimum(np.floor(x), n - 1).astype(np.int64)
-        rho, a = rho_tab[i], a_tab[i]
-    return np.where(nan, np.nan, rho), np.where(nan, np.nan, a), ~inside
+        k = np.where(w >= 1.0, i1, i)            # floor(h / dh): i1 only at h = h_max
+        rho, a = rho_tab[k], a_tab[k]
+    nan = np.isnan(h)
+    return np.where(nan, np.nan, rho), np.where(nan, np.nan, a), clamped

@@ -13,14 +13,19 @@ from __future__ import annotations
 
 import numpy as np
 
-from taichi_launch.reference import quaternion
+from taichi_launch.reference import quaternion, table
 
 __all__ = ["pitch_command", "ned_attitude", "velocity_pitch", "attitude_error_body", "tvc_command"]
 
 
 def pitch_command(t, pitch_t, pitch_rad):
-    """Commanded elevation [rad] at times t (N,) from the program (P,) (linear, held at the ends)."""
-    return np.interp(t, pitch_t, pitch_rad)
+    """Commanded elevation [rad] at times t (N,) [s] from the program pitch_t (P,) [s],
+    pitch_rad (P,) [rad]: linear inside (table.bracket, table.lerp), held at both ends (the
+    program's first and last values, as np.interp; the hold is the program, not a flag)."""
+    pitch_t = np.asarray(pitch_t, dtype=np.float64)
+    pitch_rad = np.asarray(pitch_rad, dtype=np.float64)
+    i, i1, w, _ = table.bracket(pitch_t, pitch_t.size, t)
+    return table.lerp(pitch_rad[i], pitch_rad[i1], w)
 
 
 def ned_attitude(pitch, azimuth, R_NE, R_EI):

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from taichi_launch.constants import G0
+from taichi_launch.reference import table
 from taichi_launch.reference.dynamics import cross
 from taichi_launch.reference.mass import _require, _require_nonnegative
 from taichi_launch.reference.quaternion import stack_last
@@ -47,23 +48,17 @@ def thrust_magnitude(t: np.ndarray, t_tab: np.ndarray, thrust_tab: np.ndarray,
 
     t: (N,) time since lift-off [s]; t_tab, thrust_tab: (n,) table shared by all members,
     n >= 1; tank_empty: (N,) bool.
-    Returns T: (N,) [N]: linear interpolation for t_tab[0] <= t <= t_tab[-1], 0 outside
-    (unless n == 1: constant thrust_tab[0]), 0 where tank_empty.
+    Returns T: (N,) [N]: linear interpolation for t_tab[0] <= t <= t_tab[-1] (
+    :func:`table.bracket`, :func:`table.lerp`), 0 outside, where the bracket is clamped (not
+    yet ignited / burnt out; unless n == 1: constant thrust_tab[0]), 0 where tank_empty.
     The table is NOT validated here (this runs at every derivative evaluation): check it
     once on the host with :func:`check_thrust_table` (the vehicle loader does).
     """
     t_tab = np.asarray(t_tab, dtype=np.float64)
     thrust_tab = np.asarray(thrust_tab, dtype=np.float64)
     t = np.asarray(t, dtype=np.float64)
-    n = t_tab.size
-    if n == 1:
-        thrust = np.full(t.shape, thrust_tab[0])
-    else:
-        j = np.minimum(np.maximum(t_tab.searchsorted(t, side="right") - 1, 0), n - 2)
-        t0, t1 = t_tab[j], t_tab[j + 1]
-        y0, y1 = thrust_tab[j], thrust_tab[j + 1]
-        thrust = y0 + (y1 - y0) * ((t - t0) / (t1 - t0))
-        thrust = np.where((t >= t_tab[0]) & (t <= t_tab[-1]), thrust, 0.0)
+    i, i1, w, outside = table.bracket(t_tab, t_tab.size, t)
+    thrust = np.where(outside, 0.0, table.lerp(thrust_tab[i], thrust_tab[i1], w))
     return np.where(np.asarray(tank_empty, dtype=bool), 0.0, thrust)
 
 

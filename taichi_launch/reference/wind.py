@@ -5,7 +5,8 @@ all members: ``alt_tab`` (K,) geometric altitude in m, strictly increasing, and 
 (K, 3) wind velocity in m/s in local North-East-Down components [north, east, down]
 (files in ENU are mapped to NED by :func:`taichi_launch.inputs.wind_csv.load_wind_csv`).
 
-Interpolation rule (identical in the Taichi twin ``taichi_launch.kernels.wind``):
+Interpolation rule (identical in the Taichi twin ``taichi_launch.kernels.wind``; it is
+:func:`taichi_launch.reference.table.bracket` then :func:`~taichi_launch.reference.table.lerp`):
 
 * segment ``i``: the largest index in [0, K-2] with ``alt_tab[i] <= h`` (0 below the table);
 * ``h_c = min(max(h, alt_tab[0]), alt_tab[-1])`` (clamped altitude),
@@ -20,6 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from taichi_launch.reference import table
 from taichi_launch.reference.quaternion import matvec, rotate_i2b
 
 __all__ = ["wind_ned", "wind_to_body"]
@@ -57,17 +59,9 @@ def wind_ned(alt_tab, wind_tab, h, k_wind):
     _check_table(alt_tab, wind_tab)
     h = np.asarray(h, dtype=np.float64)
     k_wind = np.asarray(k_wind, dtype=np.float64)
-    if alt_tab.size == 1:
-        shape = np.broadcast_shapes(h.shape + (3,), k_wind.shape)
-        wind = np.broadcast_to(wind_tab[0] * k_wind, shape).copy()
-        return wind, np.zeros(shape[:-1], dtype=bool)
-    h_c = np.minimum(np.maximum(h, alt_tab[0]), alt_tab[-1])
-    i = np.minimum(np.maximum(alt_tab.searchsorted(h_c, side="right") - 1, 0), alt_tab.size - 2)
-    a0 = alt_tab[i]
-    t = ((h_c - a0) / (alt_tab[i + 1] - a0))[..., None]
-    wind = ((1.0 - t) * wind_tab[i] + t * wind_tab[i + 1]) * k_wind
-    flag = ~((h >= alt_tab[0]) & (h <= alt_tab[-1]))
-    return wind, flag
+    i, i1, t, flag = table.bracket(alt_tab, alt_tab.size, h)
+    wind = table.lerp(wind_tab[i], wind_tab[i1], t[..., None]) * k_wind
+    return wind, np.broadcast_to(flag, wind.shape[:-1]).copy()
 
 
 def wind_to_body(wind_N, R_NE, R_EI, q):

@@ -1,0 +1,156 @@
+"""Table lookup primitives shared by every tabulated model (issue 8, "declare the data once").
+
+A lookup in a 1-D table is two steps: a **bracket** finds the two grid points around the
+query and the weight of the upper one, then a **lerp** mixes the two table values. Every
+model's table search is built from these, on both sides (the Taichi twin is
+:mod:`taichi_launch.kernels.table`, same names and arguments):
+
+* :func:`bracket` - a sorted grid of n points (binary search): wind profile, thrust curve,
+  pitch program, the Mach and angle grids of the aero tables;
+* :func:`bracket_uniform` - a uniform grid x0 + k dx (index by arithmetic): the atmosphere;
+* :func:`lerp` - (1 - w) y0 + w y1, exact at both ends (w = 0 gives y0, w = 1 gives y1);
+* :func:`interp_nd` - multilinear interpolation in a dense D-dimensional table from one
+  bracket per dimension (an N-D table is a product of 1-D brackets);
+* :func:`at` - point k of a table row (the Taichi twin reads rows of 2-D / 3-D fields, which
+  cannot be sliced; here it is plain indexing).
+
+Bracket contract (both brackets, both twins). For a grid g[0] < g[1] < ... < g[n-1], n >= 1,
+and a query x, with xc = min(max(x, g[0]), g[n-1]) (the clamped query):
+
+* n >= 2: i in [0, n-2] is the largest index with g[i] <= xc, i1 = i + 1, and
+  w = (xc - g[i]) / (g[i1] - g[i]) in [0, 1] is the weight of g[i1] (for the uniform grid
+  u = (xc - x0) / dx, i = min(floor(u), n - 2), w = u - i);
+* n == 1: i = i1 = 0 and w = 0 (a one-point table is a constant);
+* clamped is True where x lies outside [g[0], g[n-1]] or is NaN, for n >= 2; never for n = 1.
+  The callers decide what a clamp means (held end value and a flag, or zero thrust): no
+  lookup clamps silently.
+* numpy: a NaN x gives i = n - 2 (numpy orders NaN last), w = NaN, so lerp returns NaN.
+
+Shapes: N-like leading shapes ``(...)`` broadcast; grids and tables are float64, indices
+int64; units are those of the caller's grid and values.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["bracket", "bracket_uniform", "lerp", "interp_nd", "at"]
+
+
+def _row_index(shape, row):
+    """Flat row number of the (multi-)index ``row`` into the leading axes ``shape``."""
+    if not isinstance(row, tuple):
+        row = (row,)
+    if len(row) != len(shape):
+        raise ValueError(f"row: expected {len(shape)} indices for grid rows of shape {shape}, "
+                         f"found {len(row)}")
+    r = np.zeros((), dtype=np.int64)
+    for size, idx in zip(shape, row):
+        r = r * size + np.asarray(idx, dtype=np.int64)
+    return r
+
+
+def at(tab, k, row=None):
+    """Point k of a table row: tab[k] (row None), tab[(*row, k)] otherwise.
+
+    tab: (L,) or (L, C) (C components per point, e.g. a wind vector) with row None, or
+    (R_1, ..., R_m, L) with row an int array (m = 1) or a tuple of m int arrays, broadcasting
+    with k; k: (...) int. Returns (...) (or (..., C)) values of tab's dtype.
+    """
+    tab = np.asarray(tab)
+    if row is None:
+        return tab[k]
+    return tab.reshape(-1, tab.shape[-1])[_row_index(tab.shape[:-1], row), k]
+
+
+def bracket(grid, n, x, row=None):
+    """Clamped linear bracket of x in a sorted grid (the module's bracket contract).
+
+    grid: (L,) one grid for every query, or (R_1, ..., R_m, L) rows of grids, each sorted
+        strictly increasing in its first n points (the rest, padding, is never read);
+    n: int or (...) int >= 1, the number of points of each query's grid (<= L);
+    x: (...) query in the grid's unit;
+    row: None for a 1-D grid; else the row of each query, an int array (m = 1) or a tuple of
+        m int arrays, broadcasting with x (the Taichi twin reads the same row of a field).
+    Returns i (...) int64 in [0, max(n - 2, 0)], i1 (...) int64 = min(i + 1, n - 1),
+    w (...) float64 in [0, 1] the weight of grid point i1 (NaN for a NaN x), and
+    clamped (...) bool: x outside [grid[0], grid[n-1]] or NaN, n >= 2.
+    Search: branch-free binary search by bits, highest first (log2 L gathers).
+    """
+    grid = np.asarray(grid, dtype=np.float64)
+    x = np.asarray(x, dtype=np.float64)
+    n = np.asarray(n, dtype=np.int64)
+    width = grid.shape[-1]
+    flat = grid.ravel()
+    at0 = 0 if row is None else _row_index(grid.shape[:-1], row) * width
+    x0 = flat[at0]
+    x1 = flat[at0 + n - 1]
+    xc = np.minimum(np.maximum(x, x0), x1)
+    # pos: the largest index with grid[pos] <= xc (-1 if none; NaN counts as above every
+    # point, as np.searchsorted orders it), built bit by bit over the first n points
+    pos = np.full(np.broadcast_shapes(np.shape(xc), np.shape(at0), n.shape), -1, np.int64)
+    for bit in reversed(range(width.bit_length())):
+        step = pos + (1 << bit)
+        below = (step < n) & ~(xc < flat[at0 + np.minimum(step, width - 1)])
+        pos = np.where(below, step, pos)
+    i = np.maximum(np.minimum(pos, n - 2), 0)
+    i1 = np.minimum(i + 1, n - 1)
+    lo = flat[at0 + i]
+    multi = n > 1
+    w = np.where(multi, (xc - lo) / np.where(multi, flat[at0 + i1] - lo, 1.0), 0.0)
+    clamped = multi & ~((x >= x0) & (x <= x1))
+    return i, i1, w, clamped
+
+
+def bracket_uniform(x0, dx, n, x):
+    """Clamped linear bracket of x in the uniform grid x0 + k dx, k = 0 .. n-1 (no search).
+
+    x0: first point; dx: step > 0; n: int >= 1 points; x: (...) query (same unit as x0).
+    u = (min(max(x, x0), x0 + dx (n - 1)) - x0) / dx; i = max(min(floor(u), n - 2), 0),
+    i1 = min(i + 1, n - 1), w = u - i (0 for n = 1; NaN for a NaN x, with i = n - 2).
+    Returns i, i1 (...) int64, w (...) float64, clamped (...) bool (x outside
+    [x0, x0 + dx (n - 1)] or NaN, n >= 2). Thesis §5.2.3 (the 1 m atmosphere table).
+    """
+    x = np.asarray(x, dtype=np.float64)
+    x_last = x0 + dx * (n - 1)
+    u = (np.minimum(np.maximum(x, x0), x_last) - x0) / dx
+    i = np.maximum(np.fmin(np.floor(u), n - 2), 0).astype(np.int64)    # fmin: NaN -> n - 2
+    i1 = np.minimum(i + 1, n - 1)
+    multi = n > 1
+    w = u - i if multi else np.zeros_like(u)
+    clamped = ~((x >= x0) & (x <= x_last)) & multi
+    return i, i1, w, clamped
+
+
+def lerp(y0, y1, w):
+    """Linear mix (1 - w) y0 + w y1 of two table values, exact at w = 0 and w = 1.
+
+    y0, y1: (...) or (..., C) values at the bracket's points i and i1; w: (...) weight of y1
+    (a trailing component axis of y0/y1 needs w[..., None]). Returns the broadcast shape.
+    """
+    return (1.0 - w) * y0 + w * y1
+
+
+def interp_nd(values, lo, hi, w):
+    """Multilinear interpolation in a dense D-dimensional table from D 1-D brackets.
+
+    values: (n_1, ..., n_D) table on a regular (rectilinear) grid; lo, hi: (..., D) int, the
+    bracket points i and i1 of each dimension (from :func:`bracket` or
+    :func:`bracket_uniform` on that dimension's grid); w: (..., D) the weights of hi.
+    The 2^D corners are mixed with :func:`lerp` along the LAST dimension first, then outward
+    (so for D = 2 it is lerp(lerp(v[i, j], v[i, j1], w_2), lerp(v[i1, j], v[i1, j1], w_2), w_1),
+    the order of the aero lookup). Returns (...).
+    """
+    values = np.asarray(values, dtype=np.float64)
+    lo, hi = np.asarray(lo), np.asarray(hi)
+    w = np.asarray(w, dtype=np.float64)
+    dims = values.ndim
+    if lo.shape[-1:] != (dims,) or hi.shape != lo.shape or w.shape[-1:] != (dims,):
+        raise ValueError(f"interp_nd: expected lo, hi, w of shape (..., {dims}) for a "
+                         f"{dims}-D table, found {lo.shape}, {hi.shape}, {w.shape}")
+    corners = [values[tuple(hi[..., d] if (c >> (dims - 1 - d)) & 1 else lo[..., d]
+                            for d in range(dims))] for c in range(1 << dims)]
+    for d in reversed(range(dims)):
+        corners = [lerp(corners[2 * c], corners[2 * c + 1], w[..., d])
+                   for c in range(len(corners) // 2)]
+    return corners[0]
