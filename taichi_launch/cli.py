@@ -112,36 +112,18 @@ def _add_simulate(sub, common):
     p.add_argument("--wind", default=None, metavar="FILE",
                    help="mean-wind CSV, altitude [m] and wind [m/s] (default: the shipped "
                         "moderate_ned.csv); 'none' = calm")
-    p.add_argument("--wind-frame", choices=["NED", "ENU"], default=None,
-                   help="frame of the wind CSV's components (default: read from the file)")
-    p.add_argument("--duration", type=POSITIVE_S, default=120.0, metavar="S",
-                   help="simulated time [s] (default 120)")
-    p.add_argument("--dt", type=POSITIVE_S, default=1.0 / 60.0, metavar="S",
-                   help="time step [s] (default 1/60)")
     p.add_argument("--seed", type=NONNEG_INT, nargs="+", default=[1], metavar="N",
                    help="turbulence seed(s) [-], one member each (default 1)")
-    p.add_argument("--turbulence", choices=["off", "thesis", "milspec"], default="thesis",
-                   help="Dryden turbulence variant (default thesis; see docs/models/turbulence.md)")
     p.add_argument("--k-sigma", type=NONNEG_FLOAT, default=1.0, metavar="X",
                    help="turbulence intensity scale [-] (default 1)")
     p.add_argument("--k-north", type=FLOAT, default=1.0, metavar="X",
                    help="north mean-wind scale [-] (default 1)")
     p.add_argument("--k-east", type=FLOAT, default=1.0, metavar="X",
                    help="east mean-wind scale [-] (default 1)")
-    p.add_argument("--altitude-model", choices=["spherical", "wgs84"], default="spherical",
-                   help="altitude above a sphere or the WGS-84 ellipsoid (default spherical)")
-    p.add_argument("--guidance", choices=["pitch_program", "gravity_turn", "off"], default=None,
-                   help="guidance mode (default: the vehicle file's)")
-    p.add_argument("--v0", type=FLOAT, nargs=3, default=[0.0, 0.0, 0.0], metavar=("U", "V", "W"),
-                   help="initial Earth-relative velocity in body axes [m/s] (default 0 0 0, at rest)")
-    p.add_argument("--lat", type=FLOAT, default=None, metavar="DEG",
-                   help="site geodetic latitude [deg] (default 5.236, Kourou)")
-    p.add_argument("--lon", type=FLOAT, default=None, metavar="DEG",
-                   help="site longitude [deg] (default -52.775)")
-    p.add_argument("--azimuth", type=FLOAT, default=None, metavar="DEG",
-                   help="launch azimuth [deg from north] (default 0)")
-    p.add_argument("--decimation", type=POSITIVE_INT, default=6, metavar="N",
-                   help="history sample every N steps [-] (default 6 = 10 Hz at dt = 1/60 s)")
+    # every simulation option of the one schema (taichi_launch/options.py, docs/options.md)
+    from taichi_launch import options
+
+    options.add_cli_flags(p)
     p.add_argument("--backend", choices=["numpy", "taichi"], default="numpy",
                    help="numpy reference (default) or the Taichi kernel")
     p.add_argument("--arch", choices=ARCHS, default="cpu", help="Taichi arch for --backend taichi: "
@@ -159,22 +141,21 @@ def cmd_simulate(args) -> int:
     from taichi_launch import api, export, plots
 
     out = _writable_folder(Path(args.out), args.force) if args.out else None
-    kw = {}
-    for name, key in (("lat", "lat_deg"), ("lon", "lon_deg"), ("azimuth", "azimuth_deg")):
-        if getattr(args, name) is not None:
-            kw[key] = getattr(args, name)
+    from taichi_launch import options
+
+    kw = options.cli_keywords(args)
     wind = api.DEFAULT_WIND if args.wind is None else (None if args.wind.lower() == "none" else args.wind)
-    log.debug("simulate: %d member(s) x %g s on %s", len(args.seed), args.duration, args.backend)
+    duration = kw.get("duration", options.default("duration"))
+    log.debug("simulate: %d member(s) x %g s on %s", len(args.seed), duration, args.backend)
     if args.backend == "taichi":
         from taichi_launch.campaign import compile_message
 
         _init_taichi(args.arch)
         log.info(compile_message())
-    res = api.simulate(args.vehicle or api.DEFAULT_VEHICLE, wind, wind_frame=args.wind_frame,
-                       seed=np.array(args.seed, dtype=np.uint64), duration=args.duration, dt=args.dt,
-                       turbulence=args.turbulence, k_sigma=args.k_sigma, k_n=args.k_north,
-                       k_e=args.k_east, altitude_model=args.altitude_model, guidance=args.guidance,
-                       v0=args.v0, decimation=args.decimation, backend=args.backend, arch=args.arch, **kw)
+    res = api.simulate(args.vehicle or api.DEFAULT_VEHICLE, wind, seed=np.array(args.seed, dtype=np.uint64),
+                       k_sigma=args.k_sigma, k_n=args.k_north, k_e=args.k_east, backend=args.backend,
+                       arch=args.arch, **kw)
+    turbulence = kw.get("turbulence", options.default("turbulence"))
     if out is None:
         out = _fresh_folder(_reports() / "simulate")
         out.mkdir(parents=True)
@@ -183,7 +164,7 @@ def cmd_simulate(args) -> int:
     export.write_parquet(res.summary, out / "summary.parquet")
     export.write_csv(res.summary, out / "summary.csv")
     fig = plots.trajectory_page(res.history, out / "trajectory.png",
-                                title=f"taichi-launch simulate - seeds {args.seed}, turbulence {args.turbulence}")
+                                title=f"taichi-launch simulate - seeds {args.seed}, turbulence {turbulence}")
     _print_member_table(res.summary)
     print(f"written to {out}: history.parquet/.csv, summary.parquet/.csv (SI, angles in rad, "
           f"units in the CSV headers), {fig.name}")

@@ -30,7 +30,7 @@ from taichi_launch import constants
 from taichi_launch import setup as _setup
 
 __all__ = ["Option", "OPTIONS", "SCHEMA", "default", "check_keywords", "setup_keywords",
-           "add_cli_flags", "markdown_table", "by_key"]
+           "add_cli_flags", "cli_keywords", "markdown_table", "by_key"]
 
 
 # --------------------------------------------------------------------------- value checkers
@@ -168,6 +168,7 @@ class Option:
     kw: str | None = None
     flag: str | None = None
     per_member: bool = False
+    n: int = 0          # components of a vector value (CLI: nargs)
 
     @property
     def section(self) -> str:
@@ -232,7 +233,7 @@ OPTIONS: tuple[Option, ...] = (
     Option("site.epoch", _SITE["epoch"], _epoch, "-", "launch epoch, ISO-8601 UTC", kw="epoch", flag="--epoch"),
     # [initial]
     Option("initial.velocity_mps", [0.0, 0.0, 0.0], _vector3, "m/s", "initial velocity",
-           kw="v0", flag="--v0", per_member=True),
+           kw="v0", flag="--v0", per_member=True, n=3),
     Option("initial.velocity_frame", "body", _choice(_setup.VELOCITY_FRAMES), "-",
            "axes of the initial velocity", kw="v0_frame", flag="--v0-frame"),
     Option("initial.elevation_deg", 90.0, _number(-90.0, 90.0), "deg",
@@ -244,9 +245,9 @@ OPTIONS: tuple[Option, ...] = (
            flag="--roll", per_member=True),
     Option("initial.quaternion", None, _optional(_quaternion), "-",
            "initial attitude body -> NED [w, x, y, z] (instead of yaw, pitch, roll)", kw="q0",
-           flag="--quaternion", per_member=True),
+           flag="--quaternion", per_member=True, n=4),
     Option("initial.rates_deg_s", [0.0, 0.0, 0.0], _vector3, "deg/s", "initial angular rates",
-           kw="w0_deg_s", flag="--rates", per_member=True),
+           kw="w0_deg_s", flag="--rates", per_member=True, n=3),
     Option("initial.rates_frame", None, _choice(_setup.RATE_FRAMES, True), "-",
            "axes of the initial rates (required with rates)", kw="w0_frame", flag="--rates-frame"),
     Option("initial.earth_relative", True, _boolean, "-",
@@ -254,7 +255,7 @@ OPTIONS: tuple[Option, ...] = (
            kw="earth_relative", flag="--earth-relative"),
     Option("initial.position_m", None, _optional(_vector3), "m",
            "Cartesian initial position instead of the site (with position_frame)", kw="r0_m",
-           flag="--position", per_member=True),
+           flag="--position", per_member=True, n=3),
     Option("initial.position_frame", None, _choice(("ecef", "eci"), True), "-",
            "axes of the Cartesian initial position", kw="r0_frame", flag="--position-frame"),
     # [simulation]
@@ -303,7 +304,9 @@ def default(kw: str):
 
 class _ApiCtx:
     def error(self, key, expected, found=None):
-        return ValueError(f"make_setup: {key}: expected {expected}, found {found!r}")
+        o = _BY_KW.get(key)
+        where = f"{key} ({o.flag}, campaign key {o.key})" if o is not None and o.flag else key
+        return ValueError(f"make_setup: {where}: expected {expected}, found {found!r}")
 
 
 def _plain(v):
@@ -326,9 +329,8 @@ def check_keywords(given: dict) -> None:
         if o is None or v is None:
             continue
         v = _plain(v)
-        scalar_like = not isinstance(o.default, list) and o.kw not in ("q0",)
-        per_member = o.per_member and isinstance(v, list) and (
-            (scalar_like and len(v) > 0) or (v and isinstance(v[0], list)))
+        per_member = o.per_member and isinstance(v, list) and len(v) > 0 and (
+            isinstance(v[0], list) if o.n else True)
         for item in (v if per_member else [v]):
             if isinstance(item, int) and not isinstance(item, bool) and o.check is not _boolean:
                 item = float(item) if not isinstance(o.default, int) or isinstance(o.default, bool) else item
@@ -356,10 +358,8 @@ def _cli_type(o: Option):
     d = o.default
     if isinstance(d, bool) or o.check is _boolean:
         return "bool"
-    if isinstance(d, list):
+    if o.n:
         return "vector"
-    if o.key in ("initial.quaternion",):
-        return "quaternion"
     if isinstance(d, int) and o.check is not _number:
         return int
     if isinstance(d, str) or d is None and o.unit == "-":
@@ -386,23 +386,29 @@ def add_cli_flags(parser, skip=()) -> None:
         if o.flag is None or o.kw in skip:
             continue
         t = _cli_type(o)
-        unit = "" if o.unit == "-" else f" [{o.unit}]"
-        dflt = "computed" if o.default is None else o.default
-        kwargs: dict[str, Any] = dict(dest=o.kw, default=None, help=f"{o.help}{unit} (default {dflt})")
+        unit = f" [{o.unit}]" if t in (int, float, "vector") else ""
+        dflt = "" if o.default is None else f" (default {o.default})"
+        kwargs: dict[str, Any] = dict(dest=o.kw, default=None, help=f"{o.help}{unit}{dflt}; campaign key {o.key}")
         choices = getattr(o.check, "choices", None)
         if t == "bool":
             kwargs["type"] = _parse_bool
             kwargs["metavar"] = "true|false"
         elif t == "vector":
-            kwargs.update(type=float, nargs=3, metavar=("X", "Y", "Z"))
-        elif t == "quaternion":
-            kwargs.update(type=float, nargs=4, metavar=("W", "X", "Y", "Z"))
+            kwargs.update(type=float, nargs=o.n, metavar=("X", "Y", "Z") if o.n == 3 else ("W", "X", "Y", "Z"))
         else:
             kwargs["type"] = t
             if choices:
                 kwargs["choices"] = [c for c in choices]
+            elif t in (int, float):
+                kwargs["metavar"] = "N" if t is int else "X"
         parser.add_argument(o.flag, **kwargs)
     del argparse
+
+
+def cli_keywords(args) -> dict:
+    """The make_setup keywords given on the command line (flags added by add_cli_flags)."""
+    return {o.kw: getattr(args, o.kw) for o in OPTIONS
+            if o.flag and o.kw and getattr(args, o.kw, None) is not None}
 
 
 def markdown_table() -> str:

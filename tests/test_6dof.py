@@ -211,7 +211,7 @@ def test_unpowered_body_and_full_end_state():
 def test_initial_attitude_rates_and_velocity_frames():
     """Given yaw/pitch/roll and body rates come back from the state at t = 0 (scipy Rotation)."""
     setup = api.make_setup(n_members=2, duration=1.0 / 60.0, turbulence="off", yaw_deg=[30.0, -60.0],
-                           elevation_deg=80.0, roll_deg=[15.0, -40.0], w0_deg_s=[[1.0, 2.0, 3.0]] * 2,
+                           elevation_deg=80.0, roll_deg=[15.0, -40.0], w0_deg_s=[[1.0, 2.0, 3.0]] * 2, w0_frame="body",
                            v0=[0.0, 10.0, 0.0], v0_frame="ned", history_members=[0, 1])
     from taichi_launch import system
 
@@ -235,11 +235,12 @@ def test_initial_attitude_rates_and_velocity_frames():
 
 
 @pytest.mark.parametrize("kwargs, match", [
-    (dict(q0=[1.0, 0.1, 0.0, 0.0]), "q0 must be unit"),
+    (dict(q0=[1.0, 0.1, 0.0, 0.0]), "unit quaternion"),
     (dict(earth_radius_m=-1.0), "earth.radius"),
     (dict(mu=0.0), "earth.mu"),
-    (dict(r0_m=[7e6, 0.0, 0.0]), "r0"),
+    (dict(r0_m=[7e6, 0.0, 0.0]), "r0_frame"),
     (dict(w0_frame="ned"), "w0_frame"),
+    (dict(w0_deg_s=[1.0, 0.0, 0.0]), "rates without a frame"),
 ])
 def test_bad_initial_state_or_earth_is_refused(kwargs, match):
     with pytest.raises(ValueError, match=match):

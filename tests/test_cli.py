@@ -72,7 +72,8 @@ def test_every_option_has_help_and_numeric_options_name_a_unit():
     for cmd, action in _options():
         seen += 1
         assert action.help and len(action.help) > 10, (cmd, action.option_strings)
-        if action.type is not None and action.type is not str:  # a number
+        if (action.type is not None and action.type is not str and not action.choices
+                and action.metavar != "true|false"):  # a number
             assert re.search(r"\[[^\]]+\]", action.help), (cmd, action.option_strings, action.help)
     assert seen > 40
 

@@ -86,3 +86,34 @@ def test_bad_input_from_the_cli_is_one_line_and_exit_2(tmp_path):
 def test_make_setup_checks_through_the_schema(kwargs, match):
     with pytest.raises(ValueError, match=match):
         api.make_setup(n_members=2, duration=1.0, **kwargs)
+
+
+def _simulate(tmp_path, *flags):
+    exe = Path(sys.executable).with_name("taichi-launch")
+    return subprocess.run([str(exe), "simulate", "--duration", "0.5", "--out", str(tmp_path / "out"), *flags],
+                          capture_output=True, text=True, cwd=tmp_path, timeout=300)
+
+
+def test_simulate_flags_come_from_the_schema(tmp_path):
+    out = _simulate(tmp_path, "--omega-e", "0", "--j2", "0", "--roll", "20", "--rates", "1", "2", "3",
+                    "--rates-frame", "body", "--turbulence", "vonkarman")
+    assert out.returncode == 0, out.stderr
+    import pandas as pd
+
+    s = pd.read_parquet(tmp_path / "out" / "summary.parquet")
+    assert s["status"].iloc[0] == "ok" and s["t_end"].iloc[0] == pytest.approx(0.5)
+
+
+@pytest.mark.parametrize("flags, text", [
+    (("--rates", "1", "0", "0"), "rates without a frame"),
+    (("--quaternion", "1", "0.1", "0", "0"), "q0"),
+    (("--earth-radius", "-1"), "earth_radius_m"),
+    (("--mu", "0"), "mu"),
+    (("--position", "7e6", "0", "0"), "r0_frame"),
+])
+def test_simulate_bad_6dof_input_is_one_line_exit_2(tmp_path, flags, text):
+    out = _simulate(tmp_path, *flags)
+    assert out.returncode == 2
+    err = [line for line in out.stderr.splitlines() if line.strip()]
+    assert len(err) == 1 and text in err[0], out.stderr
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
