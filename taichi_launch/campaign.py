@@ -110,10 +110,6 @@ def identity(campaign, backend: str, arch: str) -> dict:
             "n_members": int(campaign.n_members)}
 
 
-def _chunks(n: int, size: int):
-    return [(c, a, min(a + size, n)) for c, a in enumerate(range(0, n, size))]
-
-
 def identity_differences(out_dir: Path, ident: dict) -> dict:
     """{key: (folder's value, this run's value)} of the identity keys that differ; {} if they
     all match or the folder has no manifest."""
@@ -257,7 +253,7 @@ def run_campaign(campaign, out_dir, backend: str = "taichi", arch: str = "cpu",
         clear_folder(out_dir)
     manifest = prepare(campaign, out_dir, backend, arch)
     members = campaign.members()
-    chunks = _chunks(members.n, int(campaign.chunk_size))
+    chunks = [(c, sl.start, sl.stop) for c, sl in enumerate(campaign.chunks())]
     if manifest.get("status") == "complete" and (out_dir / "summary.parquet").exists():
         log.info("%s: complete (%d members, finished earlier), rebuilding the report",
                  out_dir, members.n)
@@ -268,7 +264,6 @@ def run_campaign(campaign, out_dir, backend: str = "taichi", arch: str = "cpu",
         return CampaignRun(out_dir=out_dir, summary=summary, history=history, manifest=manifest,
                            already_complete=True, chunks_skipped=len(chunks),
                            wall_s=time.perf_counter() - t_start)
-    hist_all = np.asarray(campaign.history_members(), dtype=np.int64)
     done = [(c, a, b) for c, a, b in chunks
             if (out_dir / "chunks" / f"summary-{c:05d}.parquet").exists()]
     if done:
@@ -282,9 +277,7 @@ def run_campaign(campaign, out_dir, backend: str = "taichi", arch: str = "cpu",
         spath = out_dir / "chunks" / f"summary-{c:05d}.parquet"
         if spath.exists():
             continue
-        chunk = members.take(np.arange(a, b))
-        local_hist = hist_all[(hist_all >= a) & (hist_all < b)] - a
-        setup = campaign.setup(chunk, local_hist)
+        setup = campaign.chunk_setup(slice(a, b))   # its members keep their global numbers
         compiling = False
         if backend == "taichi" and session is None:
             from taichi_launch.kernels.backend import Session
@@ -300,12 +293,8 @@ def run_campaign(campaign, out_dir, backend: str = "taichi", arch: str = "cpu",
         t0 = time.perf_counter()
         res = api.run(setup, backend=backend, arch=arch, progress=on_window, session=session)
         wall = time.perf_counter() - t0
-        summary = res.summary.copy()
-        summary["member"] += a
-        history = res.history.copy()
-        history["member"] += a
-        atomic_parquet(history, out_dir / "chunks" / f"history-{c:05d}.parquet")
-        atomic_parquet(summary, spath)
+        atomic_parquet(res.history, out_dir / "chunks" / f"history-{c:05d}.parquet")
+        atomic_parquet(res.summary, spath)
         timing = {"members": b - a, "wall_s": wall}
         if session is not None:
             timing.update({k: float(v) for k, v in session.timings.items()})
@@ -418,10 +407,8 @@ def replay_member(out_dir, member: int) -> Replay:
     saved = saved[saved["member"] == member].iloc[0]
     one = campaign.members().take(np.array([member]))
     res = api.run(campaign.setup(one, np.array([0])), backend="numpy")
-    new = res.summary.iloc[0].copy()
-    new["member"] = member
+    new = res.summary.iloc[0].copy()        # the member keeps its global number
     history = res.history.copy()
-    history["member"] = member
     worst = 0.0
     for col in saved.index:
         a, b = saved[col], new[col]

@@ -46,7 +46,7 @@ class Results:
 def summary_frame(raw: RawResults, members) -> pd.DataFrame:
     """One row per member: inputs, status, flags, and for each quantity max|x|, its t/h/Mach, RMS."""
     n = raw.status.shape[0]
-    cols: dict[str, np.ndarray] = {"member": np.arange(n)}
+    cols: dict[str, np.ndarray] = {"member": np.asarray(members.index, dtype=np.int64)}
     for name, arr in members.to_dict().items():
         cols[name] = arr
     cols["status"] = np.asarray(STATUS, dtype=object)[raw.status]
@@ -94,7 +94,7 @@ def summary_units(columns) -> dict[str, str]:
     return units
 
 
-def history_frame(raw: RawResults) -> pd.DataFrame:
+def history_frame(raw: RawResults, members=None) -> pd.DataFrame:
     """Long-format history: one row per (member, sample), with geodetic lat/lon/height added."""
     if raw.history.size == 0:
         return pd.DataFrame(columns=["member", *S.HISTORY_COLUMNS, "lat", "lon", "h_geodetic"])
@@ -103,7 +103,8 @@ def history_frame(raw: RawResults) -> pd.DataFrame:
     keep = np.isfinite(flat[:, 0])
     flat = flat[keep]
     df = pd.DataFrame(flat, columns=list(S.HISTORY_COLUMNS))
-    df.insert(0, "member", np.repeat(raw.history_members, s)[keep])
+    number = raw.history_members if members is None else np.asarray(members.index)[raw.history_members]
+    df.insert(0, "member", np.repeat(number, s)[keep])
     r_I = flat[:, 2:5]
     r_E = np.einsum("nij,nj->ni", frames.r_theta(flat[:, 1]), r_I)
     lat, lon, hg = frames.geodetic_from_ecef(r_E)
@@ -113,4 +114,4 @@ def history_frame(raw: RawResults) -> pd.DataFrame:
 
 def assemble(raw: RawResults, members) -> Results:
     """Results tables from a backend's raw arrays."""
-    return Results(summary=summary_frame(raw, members), history=history_frame(raw), raw=raw)
+    return Results(summary=summary_frame(raw, members), history=history_frame(raw, members), raw=raw)

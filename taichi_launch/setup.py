@@ -39,7 +39,9 @@ POSITION_FRAMES = ("site", "ecef", "eci")
 
 @dataclass(frozen=True)
 class Members:
-    """Per-member parameters: ``seed`` (N,) uint64 turbulence seeds and the MEMBER_SCALARS."""
+    """Per-member parameters: ``seed`` (N,) uint64 turbulence seeds, the MEMBER_SCALARS and
+    ``index`` (N,) int64, the members' global numbers (default 0..N-1; a chunk of a campaign
+    keeps its members' numbers, so results need no renumbering)."""
 
     seed: np.ndarray
     k_sigma: np.ndarray
@@ -53,6 +55,11 @@ class Members:
     body_mass_scale: np.ndarray
     kp_scale: np.ndarray
     kd_scale: np.ndarray
+    index: np.ndarray = None  # type: ignore[assignment]
+
+    def __post_init__(self):
+        if self.index is None:
+            object.__setattr__(self, "index", np.arange(self.seed.shape[0], dtype=np.int64))
 
     @property
     def n(self) -> int:
@@ -69,7 +76,8 @@ class Members:
                           for f in dataclasses.fields(self)})
 
     def to_dict(self) -> dict[str, np.ndarray]:
-        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        """The member inputs: seed and MEMBER_SCALARS (not the index, which is the member number)."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "index"}
 
 
 def make_members(n: int | None = None, seed=None, **scalars) -> Members:

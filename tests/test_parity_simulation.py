@@ -137,7 +137,7 @@ def test_results_do_not_depend_on_batch_split_or_window(session):
                     session=session).summary
     second = api.run(setup.with_members(setup.members.take(np.arange(40, N))), backend="taichi",
                      session=session).summary
-    second["member"] += 40
+    assert list(second["member"]) == list(range(40, N))   # chunks keep global member numbers
     split = pd.concat([first, second], ignore_index=True)
     assert split.equals(whole)
     ref_hist = api.run(setup, backend="taichi", session=session).history
