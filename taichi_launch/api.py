@@ -71,6 +71,7 @@ def make_setup(vehicle=DEFAULT_VEHICLE, wind=DEFAULT_WIND, *, wind_frame=None, m
                j2: float = _opt("j2"), yaw_deg=None, roll_deg=_opt("roll_deg"), q0=None,
                w0_deg_s=(0.0, 0.0, 0.0), w0_frame: str | None = None,
                earth_relative: bool = _opt("earth_relative"), r0_m=None, r0_frame: str | None = None,
+               atmosphere_file=None,
                **member_scalars) -> Setup:
     """Build a validated Setup (SI inside; degrees only in these keyword names).
 
@@ -86,6 +87,7 @@ def make_setup(vehicle=DEFAULT_VEHICLE, wind=DEFAULT_WIND, *, wind_frame=None, m
     v0 [m/s] in v0_frame "body" | "ned" | "ecef" | "eci"; rates w0_deg_s [deg/s] in w0_frame
     "body" | "inertial"; earth_relative: v0 and w0 relative to the rotating Earth (default) or
     inertial. Every initial-state array may carry a leading member axis.
+    atmosphere_file: a user atmosphere CSV (inputs.atmosphere_csv; default: US76).
     """
     _options.check_keywords(dict(
         duration=duration, dt=dt, decimation=decimation, turbulence=turbulence,
@@ -96,7 +98,8 @@ def make_setup(vehicle=DEFAULT_VEHICLE, wind=DEFAULT_WIND, *, wind_frame=None, m
         elevation_deg=elevation_deg, v0=v0, v0_frame=v0_frame, gate_airspeed=gate_airspeed,
         ground_m=ground_m, omega_e=omega_e, earth_radius_m=earth_radius_m, mu=mu, j2=j2,
         yaw_deg=yaw_deg, roll_deg=roll_deg, q0=q0, w0_deg_s=w0_deg_s, w0_frame=w0_frame,
-        earth_relative=earth_relative, r0_m=r0_m, r0_frame=r0_frame))
+        earth_relative=earth_relative, r0_m=r0_m, r0_frame=r0_frame,
+        atmosphere_file=None if atmosphere_file is None else str(atmosphere_file)))
     veh = load_vehicle(vehicle)
     if members is None:
         members = make_members(n_members, seed=seed, **member_scalars)
@@ -115,7 +118,13 @@ def make_setup(vehicle=DEFAULT_VEHICLE, wind=DEFAULT_WIND, *, wind_frame=None, m
                 azimuth=np.radians(azimuth_deg), epoch=epoch)
     if history_members is None:
         history_members = np.arange(min(members.n, 16))
-    return Setup(vehicle=veh, wind=load_wind(wind, wind_frame), atm=default_atmosphere(), site=site,
+    if atmosphere_file is None:
+        atm = default_atmosphere()
+    else:
+        from taichi_launch.inputs.atmosphere_csv import load_atmosphere_csv
+
+        atm = load_atmosphere_csv(atmosphere_file)
+    return Setup(vehicle=veh, wind=load_wind(wind, wind_frame), atm=atm, site=site,
                  options=options, members=members, dt=dt, n_steps=n_steps, decimation=decimation,
                  v0=np.asarray(v0, dtype=np.float64), v0_frame=v0_frame,
                  elevation=np.radians(elevation_deg), gate_airspeed=gate_airspeed, ground_altitude=ground_m,

@@ -63,7 +63,7 @@ SCALAR_DOMAINS = {
     "cn_scale": (0.0, True), "body_mass_scale": (0.0, False), "kp_scale": (0.0, True),
     "kd_scale": (0.0, True),
 }
-_PATH_KEYS = ("vehicle.file", "environment.wind_file")
+_PATH_KEYS = ("vehicle.file", "environment.wind_file", "environment.atmosphere_file")
 _KEY_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")
 _TOML_LINE_RE = re.compile(r"at line (\d+)")
 
@@ -372,8 +372,9 @@ class Campaign:
     def data_files(self) -> dict[str, Path | None]:
         """The data files the campaign reads: vehicle, aero (from the vehicle), wind (None = calm)."""
         wind = self.config["environment"]["wind_file"]
+        atm = self.config["environment"]["atmosphere_file"]
         return {"vehicle": Path(self.config["vehicle"]["file"]), "aero": _aero_path(self.vehicle),
-                "wind": None if wind == "none" else Path(wind)}
+                "wind": None if wind == "none" else Path(wind), "atmosphere": None if atm is None else Path(atm)}
 
     def resolved_toml(self) -> str:
         """The campaign as run (overrides applied, defaults explicit, paths absolute), as TOML.
@@ -398,6 +399,8 @@ class Campaign:
         cfg.pop("statistics", None)   # report settings: a resumed folder may change them
         cfg["vehicle"]["file"] = "<vehicle>"
         cfg["environment"]["wind_file"] = "<wind>"
+        if cfg["environment"]["atmosphere_file"] is not None:
+            cfg["environment"]["atmosphere_file"] = "<atmosphere>"
         files = {role: _sha256_file(p) for role, p in self.data_files().items()}
         payload = {"config": cfg, "files": files, "version": __version__}
         return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
@@ -497,6 +500,18 @@ def _load_data(cfg: dict, path: Path, ctx: _Ctx):
     cfg["vehicle"]["file"] = str(veh_path)
     cfg["vehicle"]["guidance"] = cfg["vehicle"]["guidance"] or vehicle.guidance.mode
     cfg["environment"]["wind_file"] = "none" if wind_path is None else str(wind_path)
+    atm = cfg["environment"]["atmosphere_file"]
+    if atm is not None and atm.strip().lower() == "none":
+        atm = None
+    if atm is not None:
+        atm_path = _resolve_path(atm, None, base)
+        if not atm_path.is_file():
+            raise ctx.error("environment.atmosphere_file", "an existing atmosphere file (CSV)", str(atm_path))
+        from taichi_launch.inputs.atmosphere_csv import load_atmosphere_csv
+
+        load_atmosphere_csv(atm_path)          # validated now, before anything runs
+        atm = str(atm_path)
+    cfg["environment"]["atmosphere_file"] = atm
     if wind_path is not None:
         cfg["environment"]["wind_frame"] = wind.frame_in
     return vehicle, wind

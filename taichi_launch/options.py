@@ -205,6 +205,9 @@ OPTIONS: tuple[Option, ...] = (
            flag="--altitude-model"),
     Option("environment.earth_rotation", True, _boolean, "-", "rotate the Earth (false: omega_e = 0)",
            kw="earth_rotation", flag="--earth-rotation"),
+    Option("environment.atmosphere_file", None, _path_or_none, "-",
+           "atmosphere CSV (altitude_m, density_kg_m3, speed_of_sound_mps; default: US76)",
+           kw="atmosphere_file", flag="--atmosphere"),
     Option("environment.atmosphere_interpolate", True, _boolean, "-",
            "interpolate the 1 m US76 table linearly (false: nearest lower level, the thesis's)",
            kw="atmosphere_interpolate", flag="--atmosphere-interpolate"),
@@ -420,3 +423,22 @@ def markdown_table() -> str:
         lines.append(f"| `{o.key}` | {o.unit} | {d} | {f'`{o.kw}`' if o.kw else ''} | "
                      f"{f'`{o.flag}`' if o.flag else ''} | {o.help} |")
     return "\n".join(lines) + "\n"
+
+
+def docs_page() -> str:
+    """The whole of docs/options.md (regenerate: ``python -m taichi_launch.options docs/options.md``)."""
+    return ("# Options\n\n"
+            "Every option of a simulation or campaign, generated from the one schema in\n"
+            "`taichi_launch/options.py` (`python -m taichi_launch.options docs/options.md`;\n"
+            "`tests/test_options.py` fails when this page and the schema differ). The same option is a\n"
+            "campaign-file key (`[section] name = value`, or `taichi-launch campaign ... --set section.name=value`),\n"
+            "a keyword of `api.make_setup` and a flag of `taichi-launch simulate` where those columns say so.\n"
+            "Units: SI, angles in degrees at this edge (radians inside).\n\n" + markdown_table())
+
+
+if __name__ == "__main__":
+    import sys
+
+    from pathlib import Path
+
+    Path(sys.argv[1]).write_text(docs_page())

@@ -17,8 +17,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def test_docs_table_is_generated_from_the_schema():
-    text = (REPO / "docs" / "options.md").read_text()
-    assert options.markdown_table() in text
+    assert (REPO / "docs" / "options.md").read_text() == options.docs_page()
 
 
 def test_make_setup_defaults_come_from_the_schema():
