@@ -19,11 +19,12 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
-WORKLOAD = dict(turbulence="thesis", k_sigma=1.0)
+WORKLOAD: dict[str, Any] = dict(turbulence="thesis", k_sigma=1.0)
 
 
 def _setup(n: int, steps: int, dt: float = 1.0 / 60.0):

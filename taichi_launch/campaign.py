@@ -434,7 +434,7 @@ def replay(out_dir, member: int):
     return r.saved, r.new, r.worst
 
 
-def _fmt_duration(s: float) -> str:
+def _fmt_duration(s: float | None) -> str:
     """Seconds as "42 s", "3 min 05 s" or "1 h 02 min"; "?" when unknown."""
     if s is None or not math.isfinite(s):
         return "?"
@@ -470,14 +470,14 @@ class Progress:
         self.clock = clock
         self.done = 0.0              # members finished, fractional within the running chunk
         self.chunks_done = 0
-        self._chunk = None           # (c, a, b) of the running chunk
+        self._chunk: tuple[int, int, int] | None = None   # (c, a, b) of the running chunk
         self._chunk_base = 0.0       # members done before the running chunk
-        self._mark = None            # (time, members done) where the rate is measured from
+        self._mark: tuple[float, float] | None = None    # (time, members done): rate measured from
         self._compiling = False
         self._remark = False         # restart the rate at the next report (after a compile)
-        self._compiled_chunk = None
-        self._rate_at_update = None
-        self._last_rate = None       # the estimate before the latest restart
+        self._compiled_chunk: tuple[int, int, int] | None = None
+        self._rate_at_update: float | None = None
+        self._last_rate: float | None = None   # the estimate before the latest restart
         if show is None:
             show = sys.stderr.isatty() and log.isEnabledFor(logging.INFO)
         self._bar = None
@@ -520,6 +520,7 @@ class Progress:
 
     def end_chunk(self, wall_s: float) -> None:
         """The running chunk is saved; wall_s [s] its run time."""
+        assert self._chunk is not None
         c, a, b = self._chunk
         self.done = self._chunk_base + (b - a)
         self.chunks_done += 1

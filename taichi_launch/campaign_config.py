@@ -172,7 +172,7 @@ def _validate_dispersion(name: str, spec, ctx: _Ctx) -> dict:
     extra = sorted(set(spec) - {"dist", *params})
     if extra:
         raise ctx.error(f"{key}.{extra[0]}", f"a parameter of dist {dist!r}: {list(params)}", extra[0])
-    out = {"dist": dist}
+    out: dict[str, Any] = {"dist": dist}
     for p in params:
         if p not in spec:
             raise ctx.error(f"{key}.{p}", f"the parameter '{p}' (required by dist {dist!r})")
@@ -206,7 +206,7 @@ def _member_count(cfg: dict, dispersions: dict, ctx: _Ctx) -> int:
     return 1 if n is None else n
 
 
-def _resolve_path(value, default: Path, base: Path) -> Path | None:
+def _resolve_path(value, default: Path | None, base: Path) -> Path | None:
     if value is None:
         return default
     if value.strip().lower() == "none":
@@ -505,7 +505,7 @@ def _load_data(cfg: dict, path: Path, ctx: _Ctx):
         atm = None
     if atm is not None:
         atm_path = _resolve_path(atm, None, base)
-        if not atm_path.is_file():
+        if atm_path is None or not atm_path.is_file():
             raise ctx.error("environment.atmosphere_file", "an existing atmosphere file (CSV)", str(atm_path))
         from taichi_launch.inputs.atmosphere_csv import load_atmosphere_csv
 

@@ -77,7 +77,7 @@ def side_by_side(stats_a: pd.DataFrame, stats_b: pd.DataFrame, label_a: str, lab
     rows = []
     for q in da.index:
         unit = da.loc[q, "unit"]
-        row = {"quantity": f"peak {rp.LABELS.get(q, q)} [{unit}]"}
+        row: dict[str, object] = {"quantity": f"peak {rp.LABELS.get(q, q)} [{unit}]"}
         for name, d in ((label_a, da), (label_b, db)):
             row[f"n {name}"] = int(d.loc[q, "n"])
             row[f"mean {name}"] = d.loc[q, "mean"]
@@ -129,7 +129,7 @@ def _envelopes_figure(ha, hb, ua, ub, la, lb, path: Path) -> Path | None:
 
     sets = []
     for h, used, label, color in ((ha, ua, la, "tab:blue"), (hb, ub, lb, "tab:orange")):
-        members = np.intersect1d(h["member"].unique(), used["member"]) if len(h) else []
+        members = np.intersect1d(h["member"].unique(), used["member"]) if len(h) else np.array([])
         if len(members):
             sets.append((h, members, label, color))
     if not sets:

@@ -225,7 +225,7 @@ def campaign_dataset(summary: pd.DataFrame, history: pd.DataFrame, manifest: dic
 
     from taichi_launch import __version__
 
-    data = {}
+    data: dict[str, tuple] = {}
     for col in summary.columns:
         if col == "member":
             continue

@@ -284,7 +284,7 @@ def _header_blocks(summary, info, kind, dispersed, statuses) -> list:
 # --- sensitivity ---
 
 def _sensitivity_blocks(summary, history, dispersed, fig_dir) -> list:
-    blocks = [Heading("Sensitivity (thesis §6.4, Tables 6.1–6.3)")]
+    blocks: list = [Heading("Sensitivity (thesis §6.4, Tables 6.1–6.3)")]
     params = [p for p in dispersed if p != "seed"] or ["member"]
     qs_all = _quantities(summary)
     cases = _member_order(summary)
@@ -342,7 +342,7 @@ def _mc_blocks(summary, history, dispersed, statuses, conf, fig_dir, probs=(0.5,
     stats = st.peak_statistics(summary, qs, probs=probs, conf=conf, statuses=statuses)
     disp = st.to_display(stats)
     peaks = {q: used[f"{q}_max"].to_numpy(dtype=float) * st.display_value(q)[1] for q in qs}
-    blocks = [Heading("Monte Carlo dispersion (thesis §6.5)")]
+    blocks: list = [Heading("Monte Carlo dispersion (thesis §6.5)")]
     if len(dispersed) > (1 if "seed" in dispersed else 0):
         blocks.append(_input_table(used, [d for d in dispersed if d != "seed"]))
     blocks += _boxplot_blocks(peaks, fig_dir)
@@ -529,7 +529,7 @@ def _scatter_blocks(used, peaks, dispersed, fig_dir) -> list:
 
 
 def _envelope_blocks(history, used, fig_dir) -> list:
-    members = np.intersect1d(history["member"].unique(), used["member"]) if len(history) else []
+    members = np.intersect1d(history["member"].unique(), used["member"]) if len(history) else np.array([])
     if len(members) == 0:
         return [Text("No time histories were recorded for the members used: no envelopes.")]
     panels = []
@@ -581,7 +581,7 @@ def build_report(summary: pd.DataFrame, history: pd.DataFrame, info: dict, out_d
     else:
         blocks += _mc_blocks(summary, history, dispersed, statuses, conf, fig_dir, probs)
     for b in blocks:
-        if isinstance(b, Table) and b.csv:
+        if isinstance(b, Table) and b.csv and b.data is not None:
             b.data.to_csv(tab_dir / b.csv, index=False)
     md_path, html_path = out_dir / "report.md", out_dir / "report.html"
     md_path.write_text(render_markdown(blocks), encoding="utf-8")

@@ -417,6 +417,13 @@ class State:
     def as_dict(self) -> dict[str, np.ndarray]:
         return {v.name: getattr(self, v.name) for v in STATE_VARS}
 
+    def __setattr__(self, name: str, value: Any) -> None:
+        object.__setattr__(self, name, value)
+
+    def __getattr__(self, name: str) -> np.ndarray:
+        # only reached for names __init__ did not set: the declared variables are attributes
+        raise AttributeError(f"State has no variable {name!r}; declared: {[v.name for v in STATE_VARS]}")
+
 
 def empty_state(n: int, sys: System) -> State:
     """Host-only. State arrays of n members filled with each variable's declared init value."""

@@ -15,6 +15,7 @@ from __future__ import annotations
 import csv
 import math
 from dataclasses import dataclass
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -41,8 +42,8 @@ class CsvTable:
         return len(self.lines)
 
 
-def read_csv_table(path: str | Path, required: list[str], optional: list[str] = (),
-                   allow_nan: list[str] = ()) -> CsvTable:
+def read_csv_table(path: str | Path, required: list[str], optional: Sequence[str] = (),
+                   allow_nan: Sequence[str] = ()) -> CsvTable:
     """Read a numeric CSV table.
 
     required: columns that must be present; optional: columns that may be absent

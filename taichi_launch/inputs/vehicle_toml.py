@@ -145,7 +145,8 @@ class _Table:
     def __init__(self, data, key: str, file: Path, what: str = "a table"):
         if not isinstance(data, dict):
             raise InputError(what, file=file, column=key, found=_show(data))
-        self.data, self.key, self.file, self.seen = data, key, file, set()
+        self.data, self.key, self.file = data, key, file
+        self.seen: set[str] = set()
 
     def path(self, name: str) -> str:
         return f"{self.key}.{name}" if self.key else name
@@ -173,6 +174,7 @@ class _Table:
                or (high is not None and x >= high))
         if bad:
             raise self.error(name, expected, found=_show(value))
+        assert x is not None
         return x
 
     def string(self, name: str, expected: str, default=_REQUIRED, choices=None) -> str:
@@ -245,7 +247,7 @@ def _number_list(value, n: int) -> list[float] | None:
     if not isinstance(value, list) or len(value) != n:
         return None
     out = [_as_number(v) for v in value]
-    return None if any(v is None for v in out) else out
+    return None if any(v is None for v in out) else [float(v) for v in out if v is not None]
 
 
 def _show(value):

@@ -84,7 +84,7 @@ def composite(m_bodies: np.ndarray, p_B: np.ndarray, I_bodies: np.ndarray):
     return m, r_cm, np.sum(parallel_axis(I_bodies, m_bodies, d), axis=-3)
 
 
-def tank_update(m_tank: np.ndarray, mdot: np.ndarray, dt: np.ndarray):
+def tank_update(m_tank: np.ndarray, mdot: np.ndarray, dt: float | np.ndarray):
     """Tank mass after one step, m + mdot dt (eq. 4.14), never below zero.
 
     m_tank: (N,) propellant mass [kg], >= 0; mdot: (N,) mass flow [kg s^-1], <= 0

@@ -124,7 +124,7 @@ def evaluate(sys: System, members, t, r_I, v_I, w_I, q, m_tank, gust_B, gimbal, 
     mach, q_dyn = aero.mach_qdyn(V, env["rho"], env["a"])
     ae = sys.aero
     if ae.on:
-        C, aero_flag = aero.coefficients(*ae.arrays(), mach, alpha, beta, alpha_tot)
+        C, aero_flag = aero.coefficients(*ae.arrays(), mach, alpha, beta, alpha_tot)  # type: ignore[call-arg]
         C = C * np.concatenate([members.cx_scale[:, None],
                                 np.repeat(members.cn_scale[:, None], 5, axis=1)], axis=1)
         n = r_I.shape[0]
