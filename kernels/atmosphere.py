@@ -16,7 +16,8 @@ def lookup(rho_tab: ti.template(), a_tab: ti.template(), h: ti.f64, dh: ti.f64,
 
     rho_tab, a_tab: 1-D f64 fields, values at h = k dh; dh: table step [m];
     interpolate: compile-time bool; False -> nearest lower level floor(h / dh) (the thesis),
-    True -> linear interpolation (table.bracket_uniform with x0 = 0, table.lerp). Outside [0, (n-1) dh] h is clamped to the edge and
+    True -> linear interpolation (table.bracket_uniform with x0 = 0, table.lerp). Outside [0,
+    (n-1) dh] h is clamped to the edge and
     flag = 1 (ti.i32). A NaN h gives flag = 1 and unspecified (in-range) values.
     Returns (rho, a, flag).
     """

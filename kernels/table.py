@@ -8,7 +8,8 @@ of points of the row used (padding beyond it is never read). Indices are ti.i32,
 0/1. On a field the binary search runs a fixed, compile-time number of halvings,
 ceil(log2(L - 1)) for rows of width L (unrolled, no data-dependent branch or loop; extra
 halvings on a shorter row change nothing); on an ndarray (shape known only at run time) it
-loops until one segment is left. Both select branch-free and give the same i. A NaN query gives clamped = 1 and unspecified in-range values.
+loops until one segment is left. Both select branch-free and give the same i. A NaN query gives
+clamped = 1 and unspecified in-range values.
 """
 
 import taichi as ti

@@ -105,7 +105,8 @@ def test_wind_to_body_parity(ti_cpu, rng):
 
 @pytest.mark.parametrize("k", [2, 3, 4, 5, 9, 16, 17, 33, 1000])
 def test_halvings_cover_the_table(k):
-    # The wind search is kernels.table.bracket. Each halving keeps at most ceil(L/2) of L segments; the count must reach one segment.
+    # The wind search is kernels.table.bracket. Each halving keeps at most ceil(L/2) of L
+    # segments; the count must reach one segment.
     segments = k - 1
     for _ in range(ktable._halvings(k)):
         segments = -(-segments // 2)

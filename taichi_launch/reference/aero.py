@@ -66,7 +66,8 @@ def coefficients(angle_kind, mach_tab, n_mach, angle_tab, value_tab, n_angle,
     For each coefficient: bracket the Mach number between levels M1 <= M <= M2, interpolate
     linearly in the coefficient's angle on each level's own angle grid, then linearly in
     Mach: C = (1 - w) C(M1, theta) + w C(M2, theta) (each step a :func:`table.bracket` and a
-    :func:`table.lerp`). Mach and angle are clamped to the table edges; a dimension with a single point (one Mach level, or one angle point on a
+    :func:`table.lerp`). Mach and angle are clamped to the table edges; a dimension with a
+    single point (one Mach level, or one angle point on a
     level) is constant in that variable and never counts as clamped.
     Returns C (N, 6) and flag (N,) bool: some clamp of Mach, or of the angle on a level
     with non-zero weight, happened for some defined coefficient (a NaN Mach or angle counts
