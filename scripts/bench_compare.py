@@ -74,7 +74,9 @@ def main() -> int:
         old = Path(tmp) / "old"
         subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", str(old), args.old],
                        check=True, capture_output=True)
-        (old / "taichi_launch" / "kernels").symlink_to(old / "kernels")
+        link = old / "taichi_launch" / "kernels"
+        if not link.exists():      # commits before the tracked symlink
+            link.symlink_to(old / "kernels")
         try:
             for name, wl in WORKLOADS.items():
                 times = {"old": [], "new": []}

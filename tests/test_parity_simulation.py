@@ -74,7 +74,7 @@ def _setup_d(n=16, duration=10.0):
     return api.make_setup(
         Path(__file__).parent / "data" / "brick.toml", DATA / "wind" / "moderate_ned.csv",
         n_members=n, seed=g.integers(0, 2**63, n, dtype=np.uint64), duration=duration,
-        h_m=5000.0, ground_m=0.0, w0_deg_s=g.normal(0, 20, (n, 3)), q0=[0.5, 0.5, 0.5, 0.5],
+        h_m=5000.0, ground_m=0.0, w0_deg_s=g.normal(0, 20, (n, 3)), w0_frame="body", q0=[0.5, 0.5, 0.5, 0.5],
         v0=(0.0, 50.0, 0.0), v0_frame="ned", history_members=np.arange(0, n, 4), decimation=2)
 
 
