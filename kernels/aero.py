@@ -13,8 +13,7 @@ import taichi as ti
 
 from taichi_launch.kernels import table
 
-__all__ = ["vec6", "aero_angles", "mach_qdyn", "coefficients", "aero_loads", "AeroFields",
-           "table_fields"]
+__all__ = ["vec6", "aero_angles", "mach_qdyn", "coefficients", "aero_loads", "AeroFields", "table_fields"]
 
 vec6 = ti.types.vector(6, ti.f64)
 
@@ -42,9 +41,20 @@ def mach_qdyn(V, rho, a):
 
 
 @ti.func
-def coefficients(angle_kind: ti.template(), mach_tab: ti.template(), n_mach: ti.template(),
-                 angle_tab: ti.template(), value_tab: ti.template(), n_angle: ti.template(),
-                 mach_ref: ti.template(), angle_ref: ti.template(), mach, alpha, beta, alpha_tot):
+def coefficients(
+    angle_kind: ti.template(),
+    mach_tab: ti.template(),
+    n_mach: ti.template(),
+    angle_tab: ti.template(),
+    value_tab: ti.template(),
+    n_angle: ti.template(),
+    mach_ref: ti.template(),
+    angle_ref: ti.template(),
+    mach,
+    alpha,
+    beta,
+    alpha_tot,
+):
     """Interpolated [cx, cy, cz, cl, cm, cn] (vec6) and clamp flag (i32) of §5.3.4.
 
     Tables: fields shaped as ``AeroTable`` (angle_kind (6,), mach_tab (6, M), n_mach (6,),
@@ -57,14 +67,14 @@ def coefficients(angle_kind: ti.template(), mach_tab: ti.template(), n_mach: ti.
     """
     C = vec6(0.0)
     flag = 0
-    jm = ti.Vector([0] * 6, dt=ti.i32)          # Mach bracket of each coefficient
+    jm = ti.Vector([0] * 6, dt=ti.i32)  # Mach bracket of each coefficient
     wm = vec6(0.0)
     cm = ti.Vector([0] * 6, dt=ti.i32)
-    ia = ti.Vector([0] * 6, dt=ti.i32)          # angle brackets on the lower level ...
+    ia = ti.Vector([0] * 6, dt=ti.i32)  # angle brackets on the lower level ...
     ia1 = ti.Vector([0] * 6, dt=ti.i32)
     wa = vec6(0.0)
     ca = ti.Vector([0] * 6, dt=ti.i32)
-    ib = ti.Vector([0] * 6, dt=ti.i32)          # ... and on the upper level
+    ib = ti.Vector([0] * 6, dt=ti.i32)  # ... and on the upper level
     ib1 = ti.Vector([0] * 6, dt=ti.i32)
     wb = vec6(0.0)
     cb = ti.Vector([0] * 6, dt=ti.i32)
@@ -88,8 +98,7 @@ def coefficients(angle_kind: ti.template(), mach_tab: ti.template(), n_mach: ti.
             if ra < k:
                 ia[k], ia1[k], wa[k], ca[k] = ia[ra], ia1[ra], wa[ra], ca[ra]
             else:
-                ia[k], ia1[k], wa[k], ca[k] = table.bracket(angle_tab, n_angle[k, j], theta,
-                                                            ti.Vector([k, j]))
+                ia[k], ia1[k], wa[k], ca[k] = table.bracket(angle_tab, n_angle[k, j], theta, ti.Vector([k, j]))
             c = table.lerp(value_tab[k, j, ia[k]], value_tab[k, j, ia1[k]], wa[k])
             if w < 1.0:
                 flag |= ca[k]
@@ -98,8 +107,9 @@ def coefficients(angle_kind: ti.template(), mach_tab: ti.template(), n_mach: ti.
                 if rb < k:
                     ib[k], ib1[k], wb[k], cb[k] = ib[rb], ib1[rb], wb[rb], cb[rb]
                 else:
-                    ib[k], ib1[k], wb[k], cb[k] = table.bracket(angle_tab, n_angle[k, j + 1],
-                                                                theta, ti.Vector([k, j + 1]))
+                    ib[k], ib1[k], wb[k], cb[k] = table.bracket(
+                        angle_tab, n_angle[k, j + 1], theta, ti.Vector([k, j + 1])
+                    )
                 c_hi = table.lerp(value_tab[k, j + 1, ib[k]], value_tab[k, j + 1, ib1[k]], wb[k])
                 c = table.lerp(c, c_hi, w)
                 if w > 0.0:

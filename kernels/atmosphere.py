@@ -10,8 +10,7 @@ from taichi_launch.kernels import table
 
 
 @ti.func
-def lookup(rho_tab: ti.template(), a_tab: ti.template(), h: ti.f64, dh: ti.f64,
-           interpolate: ti.template()):
+def lookup(rho_tab: ti.template(), a_tab: ti.template(), h: ti.f64, dh: ti.f64, interpolate: ti.template()):
     """Air density [kg m^-3], speed of sound [m s^-1] and clamp flag at geometric h [m].
 
     rho_tab, a_tab: 1-D f64 fields, values at h = k dh; dh: table step [m];
@@ -29,7 +28,7 @@ def lookup(rho_tab: ti.template(), a_tab: ti.template(), h: ti.f64, dh: ti.f64,
         a = table.lerp(a_tab[i], a_tab[i1], w)
     else:
         k = i
-        if w >= 1.0:                 # floor(h / dh): i1 only at h = h_max
+        if w >= 1.0:  # floor(h / dh): i1 only at h = h_max
             k = i1
         rho = rho_tab[k]
         a = a_tab[k]

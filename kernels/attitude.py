@@ -6,8 +6,7 @@ simulation is a compile-time switch between ``attitude_improved`` and ``attitude
 
 import taichi as ti
 
-from taichi_launch.kernels.quaternion import (dcm_to_quat, quat_conj, quat_mul,
-                                              quat_normalize, quat_to_dcm)
+from taichi_launch.kernels.quaternion import dcm_to_quat, quat_conj, quat_mul, quat_normalize, quat_to_dcm
 from taichi_launch.reference.attitude import THETA_SMALL
 
 
@@ -39,9 +38,7 @@ def attitude_improved(q, w_I, dw_I, dt):
 @ti.func
 def skew(w):
     """Antisymmetric matrix Omega of eq. 5.4 (``Omega x = w x x``). w: vec3. Returns mat3."""
-    return ti.math.mat3(0.0, -w[2], w[1],
-                        w[2], 0.0, -w[0],
-                        -w[1], w[0], 0.0)
+    return ti.math.mat3(0.0, -w[2], w[1], w[2], 0.0, -w[0], -w[1], w[0], 0.0)
 
 
 @ti.func

@@ -64,7 +64,7 @@ class Session:
         history = np.full((hm.size, n_total, len(S.HISTORY)), np.nan)
         spw = self.window_samples * num.decimation
         first = None
-        last = num.n_steps + 1          # steps 0 .. n_steps (the last one only records)
+        last = num.n_steps + 1  # steps 0 .. n_steps (the last one only records)
         for k0 in range(0, last, spw):
             n = min(spw, last - k0)
             s0 = k0 // num.decimation
@@ -73,7 +73,7 @@ class Session:
             ens.advance(k0, n, s0, num.decimation, n_active, num.n_steps)
             if hm.size:
                 s1 = min(s0 + self.window_samples, n_total)
-                history[:, s0:s1] = ens.hist.to_numpy()[:hm.size, : s1 - s0]
+                history[:, s0:s1] = ens.hist.to_numpy()[: hm.size, : s1 - s0]
             if first is None:
                 _sync()
                 first = time.perf_counter() - t1
@@ -82,8 +82,7 @@ class Session:
         _sync()
         t2 = time.perf_counter()
         ens.store_state(state)
-        self.timings = dict(build=t1 - t0, first_window=first or 0.0, run=t2 - t1,
-                            compiled=float(built))
+        self.timings = dict(build=t1 - t0, first_window=first or 0.0, run=t2 - t1, compiled=float(built))
         return S.finalize(sys, setup.members, state, history, hm)
 
 

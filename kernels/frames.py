@@ -10,11 +10,28 @@ of eq. 5.18 as printed), ``R_NE`` has columns [n, e, d], longitude 0 on the spin
 import taichi as ti
 
 from taichi_launch.constants import JD_J2000, OMEGA_E, R_EQ, WGS84_F
-from taichi_launch.reference.frames import (ALTITUDE_MODELS, B_POLAR, BOWRING_ITERATIONS, DAY_S,
-                                            E2, EP2, ERA_AT_J2000, ERA_RATE_EXCESS, TWO_PI)
+from taichi_launch.reference.frames import (
+    ALTITUDE_MODELS,
+    B_POLAR,
+    BOWRING_ITERATIONS,
+    DAY_S,
+    E2,
+    EP2,
+    ERA_AT_J2000,
+    ERA_RATE_EXCESS,
+    TWO_PI,
+)
 
-__all__ = ["earth_rotation_angle", "r_theta", "corotation_velocity", "ned_to_ecef_spherical",
-           "geodetic_from_ecef", "ecef_from_geodetic", "ned_to_ecef_wgs84", "altitude_ned"]
+__all__ = [
+    "earth_rotation_angle",
+    "r_theta",
+    "corotation_velocity",
+    "ned_to_ecef_spherical",
+    "geodetic_from_ecef",
+    "ecef_from_geodetic",
+    "ned_to_ecef_wgs84",
+    "altitude_ned",
+]
 
 
 @ti.func
@@ -54,9 +71,7 @@ def ned_to_ecef_wgs84(lat: ti.f64, lon: ti.f64) -> ti.math.mat3:
     cp = ti.cos(lat)
     sl = ti.sin(lon)
     cl = ti.cos(lon)
-    return ti.math.mat3([[-sp * cl, -sl, -cp * cl],
-                         [-sp * sl, cl, -cp * sl],
-                         [cp, 0.0, -sp]])
+    return ti.math.mat3([[-sp * cl, -sl, -cp * cl], [-sp * sl, cl, -cp * sl], [cp, 0.0, -sp]])
 
 
 @ti.func

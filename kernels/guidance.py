@@ -31,9 +31,7 @@ def ned_attitude(pitch, azimuth, R_NE, R_EI):
     """Quaternion of yaw = azimuth, pitch, roll 0 (3-2-1 from NED); R_NE NED->ECEF, R_EI ECEF->ECI."""
     cp, sp = ti.cos(pitch), ti.sin(pitch)
     ca, sa = ti.cos(azimuth), ti.sin(azimuth)
-    R_NB = ti.math.mat3([[cp * ca, -sa, sp * ca],
-                         [cp * sa, ca, sp * sa],
-                         [-sp, 0.0, cp]])
+    R_NB = ti.math.mat3([[cp * ca, -sa, sp * ca], [cp * sa, ca, sp * sa], [-sp, 0.0, cp]])
     return quat_normalize(dcm_to_quat(R_EI @ R_NE @ R_NB))
 
 

@@ -6,11 +6,9 @@ CPU and CUDA have). The member's seed is passed as ONE ``ti.u64`` (argument ``se
 numpy) and split into the key words (low 32 bits, high 32 bits) here.
 """
 
-
 import taichi as ti
 
-from taichi_launch.reference.rng import (PHILOX_M0, PHILOX_M1, PHILOX_ROUNDS, PHILOX_W0,
-                                         PHILOX_W1, TURBULENCE_STREAM)
+from taichi_launch.reference.rng import PHILOX_M0, PHILOX_M1, PHILOX_ROUNDS, PHILOX_W0, PHILOX_W1, TURBULENCE_STREAM
 
 __all__ = ["u32x4", "u32x2", "philox4x32_10", "uniforms", "box_muller", "turbulence_normals"]
 
@@ -62,8 +60,7 @@ def box_muller(u: ti.math.vec4) -> ti.math.vec4:
     rho23 = ti.sqrt(-2.0 * ti.log(u[2]))
     th01 = 2.0 * ti.math.pi * u[1]
     th23 = 2.0 * ti.math.pi * u[3]
-    return ti.math.vec4(rho01 * ti.cos(th01), rho01 * ti.sin(th01),
-                        rho23 * ti.cos(th23), rho23 * ti.sin(th23))
+    return ti.math.vec4(rho01 * ti.cos(th01), rho01 * ti.sin(th01), rho23 * ti.cos(th23), rho23 * ti.sin(th23))
 
 
 @ti.func

@@ -11,11 +11,9 @@ import taichi as ti
 
 # The ensemble kernel reads declared record fields by name with getattr at compile time
 # (kernels/simulation.py); Taichi warns about every such call although it is what we mean.
-warnings.filterwarnings("ignore", message=r'.*Calling non-taichi function "getattr"',
-                        category=SyntaxWarning)
+warnings.filterwarnings("ignore", message=r'.*Calling non-taichi function "getattr"', category=SyntaxWarning)
 
-_ARCHS = {"cpu": "cpu", "cuda": "cuda", "vulkan": "vulkan", "metal": "metal",
-          "gpu": "gpu", "opengl": "opengl"}
+_ARCHS = {"cpu": "cpu", "cuda": "cuda", "vulkan": "vulkan", "metal": "metal", "gpu": "gpu", "opengl": "opengl"}
 _state: dict[str, str] = {}
 
 
@@ -34,20 +32,30 @@ def init(arch: str = "cpu", **kwargs) -> str:
         raise ValueError(f"unknown Taichi arch {arch!r}; expected one of {sorted(_ARCHS)}")
     if _state:
         if _state["arch"] != arch:
-            raise RuntimeError(f"Taichi already initialised with arch={_state['arch']!r}; "
-                               f"cannot switch to {arch!r} in the same process")
+            raise RuntimeError(
+                f"Taichi already initialised with arch={_state['arch']!r}; "
+                f"cannot switch to {arch!r} in the same process"
+            )
         return _state["arch"]
     # ti.init prints "[Taichi] Starting on arch=..." to stdout: pass it to the log instead
     # (shown by `taichi-launch -v`), so that stdout carries results only.
     printed = io.StringIO()
     with contextlib.redirect_stdout(printed):
-        ti.init(arch=getattr(ti, _ARCHS[arch]), default_fp=ti.f64, default_ip=ti.i32,
-                offline_cache=True, fast_math=False, unrolling_limit=0, **kwargs)
+        ti.init(
+            arch=getattr(ti, _ARCHS[arch]),
+            default_fp=ti.f64,
+            default_ip=ti.i32,
+            offline_cache=True,
+            fast_math=False,
+            unrolling_limit=0,
+            **kwargs,
+        )
     for line in printed.getvalue().splitlines():
         logging.getLogger(__name__).debug(line)
     got = ti.lang.impl.current_cfg().arch
     if arch != "cpu" and got in (ti.x64, ti.arm64):
-        raise RuntimeError(f"Taichi arch {arch!r} is not available on this machine "
-                           f"(Taichi fell back to the CPU); use --arch cpu")
+        raise RuntimeError(
+            f"Taichi arch {arch!r} is not available on this machine (Taichi fell back to the CPU); use --arch cpu"
+        )
     _state["arch"] = arch
     return arch

@@ -14,9 +14,23 @@ import numpy as np
 import taichi as ti
 
 from taichi_launch import system as S
-from taichi_launch.kernels import (aero, airflow, atmosphere, attitude, dynamics, frames, gravity,
-                                   guidance, integrator, mass, quaternion, rng, thrust, turbulence,
-                                   wind)
+from taichi_launch.kernels import (
+    aero,
+    airflow,
+    atmosphere,
+    attitude,
+    dynamics,
+    frames,
+    gravity,
+    guidance,
+    integrator,
+    mass,
+    quaternion,
+    rng,
+    thrust,
+    turbulence,
+    wind,
+)
 from taichi_launch.setup import MEMBER_SCALARS
 from taichi_launch.system import BURNOUT, DIVERGED, IMPACT, LIFTOFF_MARGIN_M, RUNNING
 
@@ -47,12 +61,19 @@ def tables(sys) -> dict[str, tuple[np.ndarray, int]]:
     """Host-only. The shared read-only tables: name -> (array, vector width or 0)."""
     veh, g = sys.vehicle, sys.gnc
     thr_t, thr_thrust, thr_n = veh.thr_t, veh.thr_thrust, veh.thr_n.astype(np.int32)
-    if thr_n.size == 0:   # an unpowered vehicle: one unused row (fields need a positive size)
+    if thr_n.size == 0:  # an unpowered vehicle: one unused row (fields need a positive size)
         thr_t, thr_thrust, thr_n = np.zeros((1, 1)), np.zeros((1, 1)), np.zeros(1, dtype=np.int32)
-    out = {"atm_rho": (sys.atm.rho, 0), "atm_a": (sys.atm.a, 0), "wind_alt": (sys.wind.alt, 0),
-           "wind_tab": (sys.wind.tab, 3), "thr_t": (thr_t, 0), "thr_thrust": (thr_thrust, 0),
-           "thr_n": (thr_n, 0), "pitch_t": (g.pitch_t, 0),
-           "pitch_rad": (g.pitch_rad, 0)}
+    out = {
+        "atm_rho": (sys.atm.rho, 0),
+        "atm_a": (sys.atm.a, 0),
+        "wind_alt": (sys.wind.alt, 0),
+        "wind_tab": (sys.wind.tab, 3),
+        "thr_t": (thr_t, 0),
+        "thr_thrust": (thr_thrust, 0),
+        "thr_n": (thr_n, 0),
+        "pitch_t": (g.pitch_t, 0),
+        "pitch_rad": (g.pitch_rad, 0),
+    }
     for j, a in enumerate(sys.aero.arrays()):
         out[f"aero{j}"] = (a, 0)
     return out
@@ -88,19 +109,23 @@ class Ensemble:
         self.thr_tank = list(veh.thr_tank)
         # compile-time switches (the System's static fields)
         self.rotating = sys.earth.omega_e != 0.0
-        self.opt = {"turbulence": sys.wind.turbulence, "altitude_model": sys.earth.altitude_model,
-                    "scheme": sys.num.attitude_scheme, "atm_interp": sys.atm.interpolate,
-                    "guidance": sys.gnc.mode, "gravity_turn": sys.gnc.gravity_turn,
-                    "aero": sys.aero.on, "thrust": veh.thrust_on,
-                    "stop_at_burnout": sys.num.stop_at_burnout}
+        self.opt = {
+            "turbulence": sys.wind.turbulence,
+            "altitude_model": sys.earth.altitude_model,
+            "scheme": sys.num.attitude_scheme,
+            "atm_interp": sys.atm.interpolate,
+            "guidance": sys.gnc.mode,
+            "gravity_turn": sys.gnc.gravity_turn,
+            "aero": sys.aero.on,
+            "thrust": veh.thrust_on,
+            "stop_at_burnout": sys.num.stop_at_burnout,
+        }
         self.state_vars = S.STATE_VARS
         self.integrals = tuple(v for v in S.STATE_VARS if v.integral_of is not None)
         self.history = S.HISTORY
         # the declarations as tuples of plain constants (what ti.static takes); component -1: scalar
-        self.h_spec = tuple((c.record, c.source, -1 if c.component is None else c.component)
-                            for c in self.history)
-        self.q_spec = tuple((q.source, -1 if q.component is None else q.component)
-                            for q in S.QUANTITY_DECL)
+        self.h_spec = tuple((c.record, c.source, -1 if c.component is None else c.component) for c in self.history)
+        self.q_spec = tuple((q.source, -1 if q.component is None else q.component) for q in S.QUANTITY_DECL)
         self.i_spec = tuple((v.name, v.integral_of) for v in self.integrals)
         self.Env = record_type(S.ENV_FIELDS, sys)
         self.Eval = record_type(S.OUTPUTS, sys)
@@ -152,12 +177,22 @@ class Ensemble:
         self.seed.from_numpy(pad(members.seed.astype(np.uint64)))
         self.par.from_numpy(pad(np.stack([getattr(members, k) for k in MEMBER_SCALARS], axis=1), 1.0))
         scale = members.body_mass_scale
-        m_b = np.concatenate([np.broadcast_to(veh.body_m, (m, self.n_bodies)) * scale[:, None],
-                              np.broadcast_to(veh.tank_m0, (m, self.n_tanks))], axis=1)
-        p_b = np.concatenate([np.broadcast_to(veh.body_p, (m, self.n_bodies, 3)),
-                              np.broadcast_to(veh.tank_center, (m, self.n_tanks, 3))], axis=1)
+        m_b = np.concatenate(
+            [
+                np.broadcast_to(veh.body_m, (m, self.n_bodies)) * scale[:, None],
+                np.broadcast_to(veh.tank_m0, (m, self.n_tanks)),
+            ],
+            axis=1,
+        )
+        p_b = np.concatenate(
+            [
+                np.broadcast_to(veh.body_p, (m, self.n_bodies, 3)),
+                np.broadcast_to(veh.tank_center, (m, self.n_tanks, 3)),
+            ],
+            axis=1,
+        )
         I_b = np.zeros((m, self.n_bodies + self.n_tanks, 3, 3))
-        I_b[:, :self.n_bodies] = veh.body_I[None] * scale[:, None, None, None]
+        I_b[:, : self.n_bodies] = veh.body_I[None] * scale[:, None, None, None]
         self.m_bodies.from_numpy(pad(m_b, 1.0))
         self.p_B.from_numpy(pad(p_b))
         self.I_bodies.from_numpy(pad(I_b))
@@ -218,16 +253,28 @@ class Ensemble:
         R_IE_T = frames.r_theta(theta)
         r_E = R_IE_T @ r_I
         h, R_NE = frames.altitude_ned(r_E, self.opt["altitude_model"], self.cst("earth.radius"))
-        rho, a, atm_flag = atmosphere.lookup(self.tab["atm_rho"], self.tab["atm_a"], h,
-                                             self.cst("atm.dh"), ti.static(self.opt["atm_interp"]))
+        rho, a, atm_flag = atmosphere.lookup(
+            self.tab["atm_rho"], self.tab["atm_a"], h, self.cst("atm.dh"), ti.static(self.opt["atm_interp"])
+        )
         p = self.par[i]
         k_wind = vec3(p[P["k_n"]], p[P["k_e"]], p[P["k_d"]])
         wind_N, wind_flag = wind.wind_ned(self.tab["wind_alt"], self.tab["wind_tab"], h, k_wind)
         R_EI = R_IE_T.transpose()
         wind_B = wind.wind_to_body(wind_N, R_NE, R_EI, q)
         v_air_B = airflow.relative_airflow(v_I, r_I, wind_B, vec3(0.0), q, self.cst("earth.omega_e"))
-        return self.Env(theta=theta, h=h, R_NE=R_NE, R_EI=R_EI, rho=rho, a=a, wind_N=wind_N,
-                        wind_B=wind_B, v_air_B=v_air_B, atm_flag=atm_flag, wind_flag=wind_flag)
+        return self.Env(
+            theta=theta,
+            h=h,
+            R_NE=R_NE,
+            R_EI=R_EI,
+            rho=rho,
+            a=a,
+            wind_N=wind_N,
+            wind_B=wind_B,
+            v_air_B=v_air_B,
+            atm_flag=atm_flag,
+            wind_flag=wind_flag,
+        )
 
     @ti.func
     def mass_properties(self, i):
@@ -235,7 +282,8 @@ class Ensemble:
             mt = self.m_tank[i][j]
             self.m_bodies[i, self.n_bodies + j] = mt
             self.I_bodies[i, self.n_bodies + j] = mass.cylinder_inertia(
-                mt, self.c[self.k_tank[j][0]], self.c[self.k_tank[j][1]])
+                mt, self.c[self.k_tank[j][0]], self.c[self.k_tank[j][1]]
+            )
         return mass.composite(self.m_bodies, self.p_B, self.I_bodies, i)
 
     @ti.func
@@ -252,8 +300,9 @@ class Ensemble:
                 empty = 0
                 if m_tank[tank] <= 0.0:
                     empty = 1
-                T = thrust.thrust_magnitude(t, self.tab["thr_t"], self.tab["thr_thrust"], empty,
-                                            self.tab["thr_n"][j], j)
+                T = thrust.thrust_magnitude(
+                    t, self.tab["thr_t"], self.tab["thr_thrust"], empty, self.tab["thr_n"][j], j
+                )
                 T = T * p[P["thrust_scale"]]
                 ix = self.k_thr[j]
                 pos = vec3(self.c[ix[0]], self.c[ix[1]], self.c[ix[2]])
@@ -279,18 +328,30 @@ class Ensemble:
             for j in ti.static(range(1, 6)):
                 C[j] *= p[P["cn_scale"]]
             mrp = vec3(self.cst("aero.mrp_x"), self.cst("aero.mrp_y"), self.cst("aero.mrp_z"))
-            F_aero_B, M_aero_B = aero.aero_loads(C, q_dyn, self.cst("aero.a_ref"), self.cst("aero.l_ref"),
-                                                 mrp, r_cm_B)
+            F_aero_B, M_aero_B = aero.aero_loads(C, q_dyn, self.cst("aero.a_ref"), self.cst("aero.l_ref"), mrp, r_cm_B)
         F_T_B, M_T_B, T_total, mdot = self.thrust_state(i, t, m_tank, gimbal, r_cm_B)
         F_I = quaternion.rotate_b2i(q, F_aero_B + F_T_B)
         M_I = quaternion.rotate_b2i(q, M_aero_B + M_T_B)
         a_I, dw_I = dynamics.rigid_body_derivatives(F_I, M_I, m, I_B, q, w_I)
-        a_I = a_I + gravity.gravity_accel(r_I, self.cst("earth.mu"), self.cst("earth.j2"),
-                                          self.cst("earth.radius"))
-        return self.Eval(dv=a_I, dw=dw_I, dq=dq, V=V, alpha=alpha,
-                         beta=beta, alpha_tot=alpha_tot, mach=mach, q_dyn=q_dyn,
-                         q_alpha_tot=q_dyn * alpha_tot, F_aero_B=F_aero_B, M_aero_B=M_aero_B,
-                         aero_flag=aero_flag, thrust=T_total, mdot=mdot, mass=m)
+        a_I = a_I + gravity.gravity_accel(r_I, self.cst("earth.mu"), self.cst("earth.j2"), self.cst("earth.radius"))
+        return self.Eval(
+            dv=a_I,
+            dw=dw_I,
+            dq=dq,
+            V=V,
+            alpha=alpha,
+            beta=beta,
+            alpha_tot=alpha_tot,
+            mach=mach,
+            q_dyn=q_dyn,
+            q_alpha_tot=q_dyn * alpha_tot,
+            F_aero_B=F_aero_B,
+            M_aero_B=M_aero_B,
+            aero_flag=aero_flag,
+            thrust=T_total,
+            mdot=mdot,
+            mass=m,
+        )
 
     @ti.func
     def derivative(self, i, t, r_I, v_I, w_I, q, m_tank, gust_B, gimbal, m, r_cm_B, I_B):
@@ -312,10 +373,16 @@ class Ensemble:
             e_B = guidance.attitude_error_body(q, q_cmd)
             w_B = quaternion.rotate_i2b(q, w_I)
             p = self.par[i]
-            gimbal, saturated = guidance.tvc_command(e_B, w_B, gimbal_prev, self.cst("gnc.kp") * p[P["kp_scale"]],
-                                                     self.cst("gnc.kd") * p[P["kd_scale"]],
-                                                     self.cst("gnc.max_angle"), self.cst("gnc.max_rate"),
-                                                     self.cst("num.dt"))
+            gimbal, saturated = guidance.tvc_command(
+                e_B,
+                w_B,
+                gimbal_prev,
+                self.cst("gnc.kp") * p[P["kp_scale"]],
+                self.cst("gnc.kd") * p[P["kd_scale"]],
+                self.cst("gnc.max_angle"),
+                self.cst("gnc.max_rate"),
+                self.cst("num.dt"),
+            )
         return gimbal, saturated
 
     @ti.func
@@ -385,8 +452,9 @@ class Ensemble:
         env = self.environment(i, t, r_I, v_I, q)
         if ti.static(self.opt["turbulence"] != "off"):
             eta = rng.turbulence_normals(self.seed[i], k)
-            turb, gust, _ = turbulence.dryden_step(self.turb[i], eta, env.h, ti.abs(env.v_air_B[0]),
-                                                self.par[i][P["k_sigma"]], dt, self.opt["turbulence"])
+            turb, gust, _ = turbulence.dryden_step(
+                self.turb[i], eta, env.h, ti.abs(env.v_air_B[0]), self.par[i][P["k_sigma"]], dt, self.opt["turbulence"]
+            )
             self.turb[i] = turb
             self.gust_B[i] = gust
         gust_B = self.gust_B[i]
@@ -419,8 +487,7 @@ class Ensemble:
             qs = q
             if ti.static(full):
                 qs = q + h * kq
-            o = self.derivative(i, t + h, r_I + h * kr, vs, w_I + h * kw, qs, m_tank, gust_B,
-                                gimbal, m, r_cm_B, I_B)
+            o = self.derivative(i, t + h, r_I + h * kr, vs, w_I + h * kw, qs, m_tank, gust_B, gimbal, m, r_cm_B, I_B)
             kr, kv, kw, kq = vs, o.dv, o.dw, o.dq
             if s == 1:
                 k2r, k2v, k2w, k2q = kr, kv, kw, kq
@@ -445,8 +512,9 @@ class Ensemble:
         # 7. events
         finite = 1
         for j in ti.static(range(3)):
-            if not (ti.abs(r_new[j]) < ti.math.inf and ti.abs(v_new[j]) < ti.math.inf
-                    and ti.abs(w_new[j]) < ti.math.inf):
+            if not (
+                ti.abs(r_new[j]) < ti.math.inf and ti.abs(v_new[j]) < ti.math.inf and ti.abs(w_new[j]) < ti.math.inf
+            ):
                 finite = 0
         for j in ti.static(range(4)):
             if not (ti.abs(q_new[j]) < ti.math.inf):
@@ -472,8 +540,9 @@ class Ensemble:
                     self.status[i] = BURNOUT
 
     @ti.kernel
-    def advance(self, k0: ti.i32, n_steps: ti.i32, k0_sample: ti.i32, decimation: ti.i32,
-                n_active: ti.i32, n_total: ti.i32):
+    def advance(
+        self, k0: ti.i32, n_steps: ti.i32, k0_sample: ti.i32, decimation: ti.i32, n_active: ti.i32, n_total: ti.i32
+    ):
         """Advance every running member over steps k0 .. k0 + n_steps - 1 (parallel over members);
         step n_total (t = duration) only evaluates and records the outputs.
 

@@ -53,13 +53,13 @@ def bracket(grid: ti.template(), n, x, row=0):
     x1 = at(grid, n - 1, row)
     xc = ti.min(ti.max(x, x0), x1)
     i, hi = 0, n - 1
-    if ti.static(_width(grid) > 0):             # a field: unrolled, fixed halvings
+    if ti.static(_width(grid) > 0):  # a field: unrolled, fixed halvings
         for _ in ti.static(range(_halvings(_width(grid)))):
             mid = (i + hi) // 2
             below = at(grid, mid, row) <= xc
             i = ti.select(below, mid, i)
             hi = ti.select(below, hi, mid)
-    else:                                       # an ndarray (runtime shape): the same halvings
+    else:  # an ndarray (runtime shape): the same halvings
         while hi - i > 1:
             mid = (i + hi) // 2
             below = at(grid, mid, row) <= xc
@@ -111,8 +111,7 @@ def _mix(values: ti.template(), lo, hi, w, bits: ti.template()):
     if ti.static(d == len(values.shape)):
         return values[lo + ti.Vector(ti.static(list(bits)), dt=ti.i32) * (hi - lo)]
     else:
-        return lerp(_mix(values, lo, hi, w, bits + (0,)), _mix(values, lo, hi, w, bits + (1,)),
-                    w[d])
+        return lerp(_mix(values, lo, hi, w, bits + (0,)), _mix(values, lo, hi, w, bits + (1,)), w[d])
 
 
 @ti.func

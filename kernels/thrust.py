@@ -15,8 +15,9 @@ from taichi_launch.kernels import table
 
 
 @ti.func
-def thrust_magnitude(t: ti.f64, t_tab: ti.template(), thrust_tab: ti.template(),
-                     tank_empty: ti.i32, n_rows: ti.i32, thruster: ti.i32) -> ti.f64:
+def thrust_magnitude(
+    t: ti.f64, t_tab: ti.template(), thrust_tab: ti.template(), tank_empty: ti.i32, n_rows: ti.i32, thruster: ti.i32
+) -> ti.f64:
     """Thrust [N] at time t [s] from the first n_rows rows of the table of ``thruster``:
     linear inside the table (table.bracket on row ``thruster``, table.lerp), 0 outside it
     (one row: constant), 0 when tank_empty == 1."""
@@ -31,8 +32,7 @@ def thrust_magnitude(t: ti.f64, t_tab: ti.template(), thrust_tab: ti.template(),
 def thrust_direction(gimbal_pitch: ti.f64, gimbal_yaw: ti.f64) -> ti.math.vec3:
     """Unit thrust direction in body axes: [cos dp cos dy, -sin dy, sin dp cos dy]."""
     cy = ti.cos(gimbal_yaw)
-    return ti.math.vec3(ti.cos(gimbal_pitch) * cy, -ti.sin(gimbal_yaw),
-                        ti.sin(gimbal_pitch) * cy)
+    return ti.math.vec3(ti.cos(gimbal_pitch) * cy, -ti.sin(gimbal_yaw), ti.sin(gimbal_pitch) * cy)
 
 
 @ti.func

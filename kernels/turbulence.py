@@ -10,9 +10,18 @@ An unknown variant raises ValueError when the kernel compiles. ``dt > 0`` and
 
 import taichi as ti
 
-from taichi_launch.reference.turbulence import (L_RATIO, SIGMA_RATIO, STATE_SIZE, V_MIN,
-                                                VARIANTS, VK_NEWTON, VK_U_POLES, VK_U_WEIGHTS,
-                                                VK_VW_POLES, VK_VW_WEIGHTS)
+from taichi_launch.reference.turbulence import (
+    L_RATIO,
+    SIGMA_RATIO,
+    STATE_SIZE,
+    V_MIN,
+    VARIANTS,
+    VK_NEWTON,
+    VK_U_POLES,
+    VK_U_WEIGHTS,
+    VK_VW_POLES,
+    VK_VW_WEIGHTS,
+)
 
 __all__ = ["STATE_SIZE", "state12", "dryden_params", "dryden_step"]
 
@@ -83,8 +92,7 @@ def dryden_params(h: ti.f64):
         h_c = 0.0
     L_u = _length_u(h_c)
     s_u = _sigma_u(h_c)
-    return (L_u, L_RATIO[1] * L_u, L_RATIO[2] * L_u,
-            s_u, SIGMA_RATIO[1] * s_u, SIGMA_RATIO[2] * s_u, flag)
+    return (L_u, L_RATIO[1] * L_u, L_RATIO[2] * L_u, s_u, SIGMA_RATIO[1] * s_u, SIGMA_RATIO[2] * s_u, flag)
 
 
 @ti.func
@@ -188,8 +196,9 @@ def _vk_arma(a, poles: ti.template(), weights: ti.template()):
 
 
 @ti.func
-def dryden_step(state: state12, eta: ti.math.vec3, h: ti.f64, V: ti.f64, k_sigma: ti.f64,
-                dt: ti.f64, variant: ti.template()):
+def dryden_step(
+    state: state12, eta: ti.math.vec3, h: ti.f64, V: ti.f64, k_sigma: ti.f64, dt: ti.f64, variant: ti.template()
+):
     """One Dryden update for one member -> (state_new state12, gust_B vec3 m/s, flag ti.i32).
 
     Arguments and units as in the numpy reference; V < 10 m/s (or NaN) gives zero gust and

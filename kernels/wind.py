@@ -20,8 +20,7 @@ from taichi_launch.kernels.quaternion import rotate_i2b
 
 
 @ti.func
-def wind_ned(alt_tab: ti.template(), wind_tab: ti.template(), h: ti.f64,
-             k_wind: ti.math.vec3):
+def wind_ned(alt_tab: ti.template(), wind_tab: ti.template(), h: ti.f64, k_wind: ti.math.vec3):
     """Mean wind (NED components, m/s) at altitude h (m), scaled by k_wind; and a flag.
 
     alt_tab: f64 field (K,); wind_tab: vec3 field (K,) of NED rows; h: geometric altitude, m;
@@ -34,8 +33,7 @@ def wind_ned(alt_tab: ti.template(), wind_tab: ti.template(), h: ti.f64,
 
 
 @ti.func
-def wind_to_body(wind_N: ti.math.vec3, R_NE: ti.math.mat3, R_EI: ti.math.mat3,
-                 q: ti.math.vec4) -> ti.math.vec3:
+def wind_to_body(wind_N: ti.math.vec3, R_NE: ti.math.mat3, R_EI: ti.math.mat3, q: ti.math.vec4) -> ti.math.vec3:
     """Mean wind in body components, m/s: R(q)^T R_EI R_NE wind_N (eqs. 5.30-5.32).
 
     R_NE: NED -> ECEF (eq. 5.26); R_EI: ECEF -> ECI, r_theta(theta)^T (eq. 5.31);

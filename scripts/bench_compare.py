@@ -46,16 +46,19 @@ print(json.dumps({"run_s": time.perf_counter() - t0, "file": api.__file__}))
 """
 
 WORKLOADS = {
-    "thesis-setup": {"turbulence": "thesis", "attitude_scheme": "improved",
-                     "atmosphere_interpolate": False},
+    "thesis-setup": {"turbulence": "thesis", "attitude_scheme": "improved", "atmosphere_interpolate": False},
     "defaults": {},
 }
 
 
 def _time(root: Path, n: int, steps: int, workload: dict) -> float:
     mode = "installed" if root == REPO else "isolate"
-    out = subprocess.run([sys.executable, "-c", _CHILD, str(root), str(n), str(steps), json.dumps(workload), mode],
-                         capture_output=True, text=True, check=True)
+    out = subprocess.run(
+        [sys.executable, "-c", _CHILD, str(root), str(n), str(steps), json.dumps(workload), mode],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     res = json.loads(out.stdout.strip().splitlines()[-1])
     if not res["file"].startswith(str(root)):
         raise RuntimeError(f"imported {res['file']}, expected a module under {root}")
@@ -72,10 +75,11 @@ def main() -> int:
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         old = Path(tmp) / "old"
-        subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", str(old), args.old],
-                       check=True, capture_output=True)
+        subprocess.run(
+            ["git", "-C", str(REPO), "worktree", "add", "--detach", str(old), args.old], check=True, capture_output=True
+        )
         link = old / "taichi_launch" / "kernels"
-        if not link.exists():      # commits before the tracked symlink
+        if not link.exists():  # commits before the tracked symlink
             link.symlink_to(old / "kernels")
         try:
             for name, wl in WORKLOADS.items():
@@ -86,13 +90,20 @@ def main() -> int:
                         print(name, label, f"{times[label][-1]:.3f} s", flush=True)
                 for label in ("old", "new"):
                     med = statistics.median(times[label])
-                    rows.append(dict(workload=name, version=label, commit=args.old if label == "old" else "working tree",
-                                     members=args.members, steps=args.steps, median_run_s=med,
-                                     member_steps_per_s=args.members * args.steps / med,
-                                     runs_s=" ".join(f"{t:.3f}" for t in times[label])))
+                    rows.append(
+                        dict(
+                            workload=name,
+                            version=label,
+                            commit=args.old if label == "old" else "working tree",
+                            members=args.members,
+                            steps=args.steps,
+                            median_run_s=med,
+                            member_steps_per_s=args.members * args.steps / med,
+                            runs_s=" ".join(f"{t:.3f}" for t in times[label]),
+                        )
+                    )
         finally:
-            subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(old)],
-                           capture_output=True)
+            subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(old)], capture_output=True)
     df = pd.DataFrame(rows)
     out = REPO / "reports" / "bench" / "compare.csv"
     out.parent.mkdir(parents=True, exist_ok=True)

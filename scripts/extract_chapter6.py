@@ -2,22 +2,29 @@
 
 Run after the campaigns of docs/chapter6.md: python scripts/extract_chapter6.py
 """
-import json, os, sys
-import numpy as np, pandas as pd
+
+import json
+import os
+
+import numpy as np
+import pandas as pd
+
 from taichi_launch import statistics as st
 
 R = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "reports")
 OUT = f"{R}/chapter6"
 VARIANTS = {"thesis": "", "milspec": "-milspec"}
 DEG = 180 / np.pi
-SENS = {"k_sigma": ("sensitivity_k_sigma", ["alpha", "q_dyn"]),
-        "k_e": ("sensitivity_wind_east", ["beta", "f_y", "q_dyn"]),
-        "k_n": ("sensitivity_wind_north", ["beta", "f_y", "q_dyn"])}
+SENS = {
+    "k_sigma": ("sensitivity_k_sigma", ["alpha", "q_dyn"]),
+    "k_e": ("sensitivity_wind_east", ["beta", "f_y", "q_dyn"]),
+    "k_n": ("sensitivity_wind_north", ["beta", "f_y", "q_dyn"]),
+}
 MC = ["mc_seed", "mc_seed_k_sigma", "mc_large"]
 SCALE = {"alpha": DEG, "beta": DEG, "q_dyn": 1.0, "f_y": 1.0}
 UNIT = {"alpha": "deg", "beta": "deg", "q_dyn": "Pa", "f_y": "N"}
 HCOL = {"alpha": "alpha", "beta": "beta", "q_dyn": "q_dyn", "f_y": "fa_y"}
-V_GATE2 = 50.0   # supplementary gate: peaks after the lift-off transient (airspeed >= 50 m/s)
+V_GATE2 = 50.0  # supplementary gate: peaks after the lift-off transient (airspeed >= 50 m/s)
 
 
 def folder(name, v):
@@ -44,7 +51,7 @@ def sensitivity():
                 for q in qs:
                     x = hm[HCOL[q]].abs() * SCALE[q]
                     row[f"{q}_max_v50_{UNIT[q]}"] = x.max()
-                    row[f"{q}_rms_v50_{UNIT[q]}"] = float(np.sqrt((x ** 2).mean()))
+                    row[f"{q}_rms_v50_{UNIT[q]}"] = float(np.sqrt((x**2).mean()))
                 row["t_end_s"] = r["t_end"]
                 row["altitude_end_m"] = r["altitude_end"]
                 rows.append(row)
@@ -96,39 +103,63 @@ def k_sigma_effect():
                 y = s[f"{q}_max"].to_numpy() * SCALE[q]
                 b, a = np.polyfit(k, y, 1)
                 res = y - (a + b * k)
-                rows.append({"campaign": name, "variant": v, "quantity": q, "unit": UNIT[q], "n": len(y),
-                             "slope_per_unit_k_sigma": b, "intercept": a,
-                             "r2": 1 - res.var() / y.var(), "std_total": y.std(ddof=1),
-                             "std_residual": res.std(ddof=2),
-                             "k_sigma_mean": k.mean(), "k_sigma_std": k.std(ddof=1),
-                             "frac_at_0.7": float((k == 0.7).mean()), "frac_at_1.3": float((k == 1.3).mean())})
+                rows.append(
+                    {
+                        "campaign": name,
+                        "variant": v,
+                        "quantity": q,
+                        "unit": UNIT[q],
+                        "n": len(y),
+                        "slope_per_unit_k_sigma": b,
+                        "intercept": a,
+                        "r2": 1 - res.var() / y.var(),
+                        "std_total": y.std(ddof=1),
+                        "std_residual": res.std(ddof=2),
+                        "k_sigma_mean": k.mean(),
+                        "k_sigma_std": k.std(ddof=1),
+                        "frac_at_0.7": float((k == 0.7).mean()),
+                        "frac_at_1.3": float((k == 1.3).mean()),
+                    }
+                )
     pd.DataFrame(rows).to_csv(f"{OUT}/mc_k_sigma_effect.csv", index=False, float_format="%.8g")
 
 
-FIRST_PASS = "/tmp/h13/batch1_first"   # manifests of the first pass (kernel being edited)
+FIRST_PASS = "/tmp/h13/batch1_first"  # manifests of the first pass (kernel being edited)
 
 
 def walls():
     rows = []
     for name in [v[0] for v in SENS.values()] + MC + ["default"]:
         for v in VARIANTS:
-          for pas, d in (("first", f"{FIRST_PASS}/{name}{VARIANTS[v]}"), ("final", folder(name, v))):
-            if not os.path.exists(f"{d}/manifest.json"):
-                continue
-            m = json.load(open(f"{d}/manifest.json"))
-            ch = m["chunks"]
-            fw = [c["first_window"] for c in ch.values()]
-            rows.append({"campaign": name, "variant": v, "pass": pas, "members": m["identity"]["n_members"],
-                         "chunks": len(ch), "wall_s_chunks": m["wall_s_chunks"],
-                         "wall_s_this_invocation": m.get("wall_s_this_invocation"),
-                         "chunk0_first_window_s": fw[0],
-                         "chunk0_compiled": ch["0"].get("compiled"),
-                         "later_first_window_median_s": float(np.median(fw[1:])) if len(fw) > 1 else np.nan,
-                         "build_s_total": sum(c["build"] for c in ch.values()),
-                         "run_s_total": sum(c["run"] for c in ch.values()),
-                         "created": m["created"], "cpus": m["versions"]["cpus"]})
+            for pas, d in (("first", f"{FIRST_PASS}/{name}{VARIANTS[v]}"), ("final", folder(name, v))):
+                if not os.path.exists(f"{d}/manifest.json"):
+                    continue
+                m = json.load(open(f"{d}/manifest.json"))
+                ch = m["chunks"]
+                fw = [c["first_window"] for c in ch.values()]
+                rows.append(
+                    {
+                        "campaign": name,
+                        "variant": v,
+                        "pass": pas,
+                        "members": m["identity"]["n_members"],
+                        "chunks": len(ch),
+                        "wall_s_chunks": m["wall_s_chunks"],
+                        "wall_s_this_invocation": m.get("wall_s_this_invocation"),
+                        "chunk0_first_window_s": fw[0],
+                        "chunk0_compiled": ch["0"].get("compiled"),
+                        "later_first_window_median_s": float(np.median(fw[1:])) if len(fw) > 1 else np.nan,
+                        "build_s_total": sum(c["build"] for c in ch.values()),
+                        "run_s_total": sum(c["run"] for c in ch.values()),
+                        "created": m["created"],
+                        "cpus": m["versions"]["cpus"],
+                    }
+                )
     pd.DataFrame(rows).to_csv(f"{OUT}/wall_times.csv", index=False, float_format="%.6g")
 
 
 if __name__ == "__main__":
-    sensitivity(); mc(); k_sigma_effect(); walls()
+    sensitivity()
+    mc()
+    k_sigma_effect()
+    walls()

@@ -35,8 +35,7 @@ import scipy.optimize
 
 X_MAX = 100.0
 GRID = np.geomspace(1e-3, X_MAX, 1200)
-START = {"u": ([2.96, 14.1, 96.0], [0.83, 3.92, 18.5, 145.0]),
-         "vw": ([0.388, 5.76, 42.3], [0.486, 1.216, 7.83, 61.2])}
+START = {"u": ([2.96, 14.1, 96.0], [0.83, 3.92, 18.5, 145.0]), "vw": ([0.388, 5.76, 42.3], [0.486, 1.216, 7.83, 61.2])}
 
 
 def exact(x, axis):
@@ -62,8 +61,7 @@ def residues(zeros, poles, axis):
     r = []
     for i, p in enumerate(poles):
         num = np.prod([(1.0 - p / z) * (1.0 + p / z) for z in zeros])
-        den = (np.prod([1.0 - p / q for j, q in enumerate(poles) if j != i])
-               * np.prod([1.0 + p / q for q in poles]))
+        den = np.prod([1.0 - p / q for j, q in enumerate(poles) if j != i]) * np.prod([1.0 + p / q for q in poles])
         r.append(np.pi * p * g * num / den)
     return np.array(r)
 
@@ -88,14 +86,16 @@ def fit(axis):
     v = np.log(np.concatenate(START[axis]))
     v = scipy.optimize.minimize(smooth, v, method="BFGS").x
     for _ in range(3):
-        v = scipy.optimize.minimize(maxnorm, v, method="Nelder-Mead",
-                                    options=dict(maxiter=20000, xatol=1e-12, fatol=1e-14)).x
+        v = scipy.optimize.minimize(
+            maxnorm, v, method="Nelder-Mead", options=dict(maxiter=20000, xatol=1e-12, fatol=1e-14)
+        ).x
     z, p = unpack(v)
     # round to 6 significant digits, then restore the unit variance exactly by the last pole
     z = np.array([float(f"{x:.6g}") for x in z])
     p = np.array([float(f"{x:.6g}") for x in p])
-    p[-1] = scipy.optimize.brentq(lambda q: residues(z, [*p[:-1], q], axis).sum() - 1.0,
-                                  0.5 * p[-1], 2.0 * p[-1], xtol=1e-14)
+    p[-1] = scipy.optimize.brentq(
+        lambda q: residues(z, [*p[:-1], q], axis).sum() - 1.0, 0.5 * p[-1], 2.0 * p[-1], xtol=1e-14
+    )
     return np.sort(z), np.sort(p)
 
 
@@ -103,6 +103,8 @@ if __name__ == "__main__":
     for axis in ("u", "vw"):
         z, p = fit(axis)
         ratio = rational(GRID, z, p, axis) / exact(GRID, axis)
-        print(f"{axis}: zeros {list(z)}\n    poles {[float(x) for x in p]}\n"
-              f"    |H|^2/Phi in [{ratio.min():.4f}, {ratio.max():.4f}] for 1e-3 <= x <= {X_MAX:g}; "
-              f"variance {residues(z, p, axis).sum():.15f}")
+        print(
+            f"{axis}: zeros {list(z)}\n    poles {[float(x) for x in p]}\n"
+            f"    |H|^2/Phi in [{ratio.min():.4f}, {ratio.max():.4f}] for 1e-3 <= x <= {X_MAX:g}; "
+            f"variance {residues(z, p, axis).sum():.15f}"
+        )

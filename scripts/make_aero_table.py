@@ -85,20 +85,19 @@ import numpy as np
 
 OUT = Path(__file__).resolve().parents[1] / "data" / "aero" / "reference_launcher.csv"
 
-LENGTH_M = 30.0            # L: overall length = l_ref
-DIAMETER_M = 3.0           # D: body diameter; A_ref = pi D^2 / 4
-NOSE_LENGTH_M = 6.0        # L_n: conical nose length
-EXIT_DIAMETER_M = 1.5      # nozzle exit diameter (base area not carrying base drag, power on)
-X_MRP_M = LENGTH_M         # moment reference point: the nose tip, body x [m]
-REYNOLDS = 2.0e8           # Reynolds number on L for the skin friction
-ETA = 0.68                 # Allen & Perkins crossflow factor for L/D = 10
+LENGTH_M = 30.0  # L: overall length = l_ref
+DIAMETER_M = 3.0  # D: body diameter; A_ref = pi D^2 / 4
+NOSE_LENGTH_M = 6.0  # L_n: conical nose length
+EXIT_DIAMETER_M = 1.5  # nozzle exit diameter (base area not carrying base drag, power on)
+X_MRP_M = LENGTH_M  # moment reference point: the nose tip, body x [m]
+REYNOLDS = 2.0e8  # Reynolds number on L for the skin friction
+ETA = 0.68  # Allen & Perkins crossflow factor for L/D = 10
 
-MACH_LEVELS = (0.0, 0.5, 0.8, 0.9, 0.95, 1.0, 1.05, 1.1, 1.2, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0,
-               10.0)
+MACH_LEVELS = (0.0, 0.5, 0.8, 0.9, 0.95, 1.0, 1.05, 1.1, 1.2, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 10.0)
 _SIDE = (1, 2, 3, 4, 5, 6, 8, 10, 12, 15, 20, 30, 45, 60, 90, 105, 120, 135, 150, 165, 180)
-ALPHA_DEG = tuple(-a for a in reversed(_SIDE)) + (0,) + _SIDE      # [-180, 180]
-BETA_DEG = tuple(a for a in ALPHA_DEG if abs(a) <= 90)             # [-90, 90]
-ALPHA_TOT_DEG = (0,) + _SIDE                                        # [0, 180]
+ALPHA_DEG = tuple(-a for a in reversed(_SIDE)) + (0,) + _SIDE  # [-180, 180]
+BETA_DEG = tuple(a for a in ALPHA_DEG if abs(a) <= 90)  # [-90, 90]
+ALPHA_TOT_DEG = (0,) + _SIDE  # [0, 180]
 
 # Crossflow drag coefficient of a circular cylinder vs crossflow Mach number (see docstring).
 _MC = np.array([0.0, 0.4, 0.6, 0.8, 1.0, 1.2, 1.5, 2.0, 3.0, 4.0, 6.0])
@@ -111,21 +110,28 @@ def geometry() -> dict[str, float]:
     ln, lc = NOSE_LENGTH_M, LENGTH_M - NOSE_LENGTH_M
     a_ref = np.pi * r * r
     volume = a_ref * lc + a_ref * ln / 3.0
-    cone_planform, cyl_planform = r * ln, DIAMETER_M * lc           # triangle, rectangle
+    cone_planform, cyl_planform = r * ln, DIAMETER_M * lc  # triangle, rectangle
     planform = cone_planform + cyl_planform
     x_planform = (cone_planform * (2.0 / 3.0) * ln + cyl_planform * (ln + 0.5 * lc)) / planform
     wetted = np.pi * r * np.hypot(r, ln) + np.pi * DIAMETER_M * lc
-    return {"a_ref": a_ref, "a_base": a_ref, "volume": volume, "planform": planform,
-            "x_planform": x_planform, "x_potential": LENGTH_M - volume / a_ref,
-            "wetted": wetted, "sin_phi": r / np.hypot(r, ln),
-            "a_exit": np.pi * (0.5 * EXIT_DIAMETER_M) ** 2}
+    return {
+        "a_ref": a_ref,
+        "a_base": a_ref,
+        "volume": volume,
+        "planform": planform,
+        "x_planform": x_planform,
+        "x_potential": LENGTH_M - volume / a_ref,
+        "wetted": wetted,
+        "sin_phi": r / np.hypot(r, ln),
+        "a_exit": np.pi * (0.5 * EXIT_DIAMETER_M) ** 2,
+    }
 
 
 def skin_friction(mach: np.ndarray, g: dict[str, float]) -> np.ndarray:
     """Friction axial-force coefficient on A_ref (Niskanen 2009 eq. 3.79-3.85)."""
     cf = 1.0 / (1.50 * np.log(REYNOLDS) - 5.6) ** 2
-    sub = cf * (1.0 - 0.1 * mach ** 2)
-    sup = cf / (1.0 + 0.15 * mach ** 2) ** 0.58
+    sub = cf * (1.0 - 0.1 * mach**2)
+    sup = cf / (1.0 + 0.15 * mach**2) ** 0.58
     w = np.clip((mach - 0.9) / 0.2, 0.0, 1.0)
     form = 1.0 + 1.0 / (2.0 * LENGTH_M / DIAMETER_M)
     return ((1.0 - w) * sub + w * sup) * form * g["wetted"] / g["a_ref"]
@@ -143,9 +149,9 @@ def nose_pressure_drag(mach: np.ndarray, g: dict[str, float]) -> np.ndarray:
     m = np.asarray(mach, dtype=np.float64)
     rise = low + (at_one - low) * ((m - 0.8) / 0.2) ** 2
     bridge = at_one + (at_13 - at_one) * (m - 1.0) / 0.3
-    return np.select([m <= 0.8, m <= 1.0, m < 1.3],
-                     [np.full_like(m, low), rise, bridge],
-                     supersonic(np.maximum(m, 1.3)))
+    return np.select(
+        [m <= 0.8, m <= 1.0, m < 1.3], [np.full_like(m, low), rise, bridge], supersonic(np.maximum(m, 1.3))
+    )
 
 
 def base_drag(mach: np.ndarray, g: dict[str, float]) -> np.ndarray:
@@ -164,8 +170,7 @@ def axial_reversed(mach: np.ndarray, g: dict[str, float]) -> np.ndarray:
     """C_A,rev(M) > 0: axial force magnitude with the flat base leading (theta = 180 deg)."""
     m = np.asarray(mach, dtype=np.float64)
     mm = np.maximum(m, 1.0)
-    q_stag = np.where(m < 1.0, 1.0 + m ** 2 / 4.0 + m ** 4 / 40.0,
-                      1.84 - 0.76 / mm ** 2 + 0.166 / mm ** 4 + 0.035 / mm ** 6)
+    q_stag = np.where(m < 1.0, 1.0 + m**2 / 4.0 + m**4 / 40.0, 1.84 - 0.76 / mm**2 + 0.166 / mm**4 + 0.035 / mm**6)
     return skin_friction(m, g) + 0.85 * q_stag
 
 
@@ -173,16 +178,16 @@ def axial(theta: np.ndarray, mach: float, g: dict[str, float]) -> np.ndarray:
     """C_A(theta, M) = C_A0 cos^2 (theta <= 90 deg), -C_A,rev cos^2 beyond (flow from behind)."""
     c2 = np.cos(theta) ** 2
     forward = np.abs(theta) <= 0.5 * np.pi
-    return np.where(forward, axial_zero(np.array(mach), g) * c2,
-                    -axial_reversed(np.array(mach), g) * c2)
+    return np.where(forward, axial_zero(np.array(mach), g) * c2, -axial_reversed(np.array(mach), g) * c2)
 
 
 def normal_parts(theta: np.ndarray, mach: np.ndarray, g: dict[str, float]):
     """Potential and crossflow normal-force coefficients (signed, odd in theta [rad]);
     the potential part is 0 in reversed flow (|theta| > 90 deg)."""
     s = np.sin(theta)
-    potential = np.where(np.abs(theta) <= 0.5 * np.pi, g["a_base"] / g["a_ref"]
-                         * np.sin(2.0 * theta) * np.cos(0.5 * theta), 0.0)
+    potential = np.where(
+        np.abs(theta) <= 0.5 * np.pi, g["a_base"] / g["a_ref"] * np.sin(2.0 * theta) * np.cos(0.5 * theta), 0.0
+    )
     cdn = np.interp(mach * np.abs(s), _MC, _CDN)
     crossflow = ETA * cdn * g["planform"] / g["a_ref"] * s * np.abs(s)
     return potential, crossflow
@@ -206,9 +211,9 @@ def rows() -> list[list[float]]:
             a = np.deg2rad(np.array(grid, dtype=np.float64))
             cn, arm = pitch_plane(a, np.full_like(a, m), g)
             for deg, c, cm in zip(grid, cn, arm):
-                if col == 1:                              # alpha rows: cz, cm
+                if col == 1:  # alpha rows: cz, cm
                     out.append([m, deg, nan, nan, nan, nan, c, nan, cm, nan])
-                else:                                     # beta rows: cy, cn = -arm
+                else:  # beta rows: cy, cn = -arm
                     out.append([m, nan, deg, nan, nan, c, nan, nan, nan, -cm])
         t = np.deg2rad(np.array(ALPHA_TOT_DEG, dtype=np.float64))
         for deg, c in zip(ALPHA_TOT_DEG, axial(t, m, g)):  # alpha_tot rows: cx, cl
@@ -219,8 +224,8 @@ def rows() -> list[list[float]]:
 def _cell(x: float) -> str:
     if np.isnan(x):
         return ""
-    x = 0.0 if abs(x) < 1e-12 else float(x)             # sin(pi) rounding residue -> 0
-    return format(x + 0.0, ".6g")                        # + 0.0: never write "-0"
+    x = 0.0 if abs(x) < 1e-12 else float(x)  # sin(pi) rounding residue -> 0
+    return format(x + 0.0, ".6g")  # + 0.0: never write "-0"
 
 
 def render() -> str:

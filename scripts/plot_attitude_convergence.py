@@ -28,17 +28,39 @@ W0 = np.array([10.0, 20.0, -15.0])
 
 
 def rate_error(scheme: str, dt: float, duration: float = 10.0) -> float:
-    setup = api.make_setup(BRICK, None, n_members=1, duration=duration, dt=dt, decimation=1,
-                           turbulence="off", aero=False, omega_e=0.0, j2=0.0, h_m=300e3, ground_m=0.0,
-                           w0_deg_s=W0, w0_frame="body", earth_relative=False, attitude_scheme=scheme,
-                           history_members=[0])
+    setup = api.make_setup(
+        BRICK,
+        None,
+        n_members=1,
+        duration=duration,
+        dt=dt,
+        decimation=1,
+        turbulence="off",
+        aero=False,
+        omega_e=0.0,
+        j2=0.0,
+        h_m=300e3,
+        ground_m=0.0,
+        w0_deg_s=W0,
+        w0_frame="body",
+        earth_relative=False,
+        attitude_scheme=scheme,
+        history_members=[0],
+    )
     h = api.run(setup, backend="numpy").history
     q = h[["q_w", "q_x", "q_y", "q_z"]].to_numpy()
     R = Rotation.from_quat(q[:, [1, 2, 3, 0]]).as_matrix()
     w_B = np.einsum("nji,nj->ni", R, h[["w_x", "w_y", "w_z"]].to_numpy())
     t = h["t"].to_numpy()
-    sol = solve_ivp(lambda _, w: -np.cross(w, I_B * w) / I_B, (0, t[-1]), np.radians(W0),
-                    method="DOP853", rtol=1e-12, atol=1e-14, t_eval=t)
+    sol = solve_ivp(
+        lambda _, w: -np.cross(w, I_B * w) / I_B,
+        (0, t[-1]),
+        np.radians(W0),
+        method="DOP853",
+        rtol=1e-12,
+        atol=1e-14,
+        t_eval=t,
+    )
     return float(np.max(np.abs(w_B - sol.y.T)))
 
 

@@ -27,10 +27,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import scipy.signal  # noqa: E402
 
-from taichi_launch.reference.rng import turbulence_normals  # noqa: E402
 from taichi_launch.reference import turbulence as rt  # noqa: E402
-from taichi_launch.reference.turbulence import (STATE_SIZE, dryden_params,  # noqa: E402
-                                                dryden_step)
+from taichi_launch.reference.rng import turbulence_normals  # noqa: E402
+from taichi_launch.reference.turbulence import STATE_SIZE, dryden_params, dryden_step  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 AXES = ("u", "v", "w")
@@ -119,20 +118,22 @@ def main(argv=None):
         L, sigma = p[axis], p[3 + axis]
         est = {}
         for v, g in gusts.items():
-            f, P = scipy.signal.welch(g[axis], fs=1.0 / args.dt, nperseg=1024, detrend=False,
-                                      axis=-1)
-            est[v] = (P.mean(axis=0, dtype=np.float64),
-                      g[axis].std(dtype=np.float64) / sigma)
+            f, P = scipy.signal.welch(g[axis], fs=1.0 / args.dt, nperseg=1024, detrend=False, axis=-1)
+            est[v] = (P.mean(axis=0, dtype=np.float64), g[axis].std(dtype=np.float64) / sigma)
         f = f[1:]
-        ax.loglog(f, mil_psd(f, L, sigma, args.V, axis), "k-", lw=2.0,
-                  label="MIL-F-8785C analytic")
-        ax.loglog(f, est["milspec"][0][1:], "C0-", lw=1.0,
-                  label=f"milspec, Welch (std = {est['milspec'][1]:.3f} $\\sigma$)")
-        ax.loglog(f, est["thesis"][0][1:], "C3-", lw=1.0,
-                  label=f"thesis 5.39-5.48, Welch (std = {est['thesis'][1]:.3f} $\\sigma$)")
+        ax.loglog(f, mil_psd(f, L, sigma, args.V, axis), "k-", lw=2.0, label="MIL-F-8785C analytic")
+        ax.loglog(
+            f, est["milspec"][0][1:], "C0-", lw=1.0, label=f"milspec, Welch (std = {est['milspec'][1]:.3f} $\\sigma$)"
+        )
+        ax.loglog(
+            f,
+            est["thesis"][0][1:],
+            "C3-",
+            lw=1.0,
+            label=f"thesis 5.39-5.48, Welch (std = {est['thesis'][1]:.3f} $\\sigma$)",
+        )
         sel = (f_imp >= f[0]) & (f_imp <= f[-1])
-        ax.loglog(f_imp[sel], psd_imp[sel, axis], "C3--", lw=1.0,
-                  label="printed filters, exact (impulse response)")
+        ax.loglog(f_imp[sel], psd_imp[sel, axis], "C3--", lw=1.0, label="printed filters, exact (impulse response)")
         ax.set_xlim(f[0], f[-1])
         q = np.searchsorted(f, 0.125 / args.dt)
         lims.append((1e-2 * est["thesis"][0][1:][q], 3.0 * mil_psd(0.0, L, sigma, args.V, axis)))
@@ -143,9 +144,11 @@ def main(argv=None):
         ax.legend(fontsize=8, loc="lower left")
     axs[0].set_ylim(min(lo for lo, _ in lims), max(hi for _, hi in lims))
     axs[0].set_ylabel("one-sided PSD, (m/s)$^2$/Hz")
-    fig.suptitle(f"Dryden gust PSDs at h = {args.h:.0f} m, V = {args.V:.0f} m/s, "
-                 f"dt = {args.dt:.4g} s ({args.members} members x {args.steps} steps; "
-                 f"dotted: a quarter of Nyquist)")
+    fig.suptitle(
+        f"Dryden gust PSDs at h = {args.h:.0f} m, V = {args.V:.0f} m/s, "
+        f"dt = {args.dt:.4g} s ({args.members} members x {args.steps} steps; "
+        f"dotted: a quarter of Nyquist)"
+    )
     fig.tight_layout()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.out, dpi=110)
@@ -162,12 +165,20 @@ def plot_vonkarman(args, p, burn):
         f, P = scipy.signal.welch(g[axis], fs=fs, nperseg=1024, detrend=False, axis=-1)
         f, P = f[1:], P.mean(axis=0, dtype=np.float64)[1:]
         std = g[axis].std(dtype=np.float64) / sigma
-        aliased = (vk_psd(f, L, sigma, args.V, axis) + vk_psd(n * fs + f, L, sigma, args.V, axis).sum(0)
-                   + vk_psd(n * fs - f, L, sigma, args.V, axis).sum(0))
+        aliased = (
+            vk_psd(f, L, sigma, args.V, axis)
+            + vk_psd(n * fs + f, L, sigma, args.V, axis).sum(0)
+            + vk_psd(n * fs - f, L, sigma, args.V, axis).sum(0)
+        )
         ax.loglog(f, vk_psd(f, L, sigma, args.V, axis), "k-", lw=2.0, label="von Karman, exact (MIL-F-8785C)")
         ax.loglog(f, aliased, "k--", lw=1.0, label="exact, aliased at 1/dt")
-        ax.loglog(f, vk_rational_psd(f, L, sigma, args.V, axis), "C1:", lw=1.5,
-                  label="rational approximation (3 zeros, 4 poles)")
+        ax.loglog(
+            f,
+            vk_rational_psd(f, L, sigma, args.V, axis),
+            "C1:",
+            lw=1.5,
+            label="rational approximation (3 zeros, 4 poles)",
+        )
         ax.loglog(f, P, "C2-", lw=1.0, label=f"vonkarman, Welch (std = {std:.3f} $\\sigma$)")
         ax.axvline(0.125 / args.dt, color="0.6", ls=":", lw=1.0)
         ax.set_xlim(f[0], f[-1])
@@ -176,9 +187,11 @@ def plot_vonkarman(args, p, burn):
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8, loc="lower left")
     axs[0].set_ylabel("one-sided PSD, (m/s)$^2$/Hz")
-    fig.suptitle(f"von Karman gust PSDs at h = {args.h:.0f} m, V = {args.V:.0f} m/s, "
-                 f"dt = {args.dt:.4g} s ({args.members} members x {args.steps} steps; "
-                 f"dotted: a quarter of Nyquist)")
+    fig.suptitle(
+        f"von Karman gust PSDs at h = {args.h:.0f} m, V = {args.V:.0f} m/s, "
+        f"dt = {args.dt:.4g} s ({args.members} members x {args.steps} steps; "
+        f"dotted: a quarter of Nyquist)"
+    )
     fig.tight_layout()
     args.out_vk.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.out_vk, dpi=110)

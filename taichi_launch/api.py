@@ -1,21 +1,19 @@
 """The Python API: build a Setup from files and options, run it on a backend.
 
-    >>> from taichi_launch import api
-    >>> res = api.simulate(duration=30.0, seed=1, turbulence="thesis")   # doctest: +SKIP
-    >>> res.summary[["alpha_max", "q_dyn_max", "status"]]                # doctest: +SKIP
-    >>> res.history.plot(x="t", y="q_dyn")                               # doctest: +SKIP
+>>> from taichi_launch import api
+>>> res = api.simulate(duration=30.0, seed=1, turbulence="thesis")   # doctest: +SKIP
+>>> res.summary[["alpha_max", "q_dyn_max", "status"]]                # doctest: +SKIP
+>>> res.history.plot(x="t", y="q_dyn")                               # doctest: +SKIP
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from taichi_launch import results as _results
-from taichi_launch.setup import (EarthModel, Members, Options, Setup, Site, default_atmosphere,
-                                 make_members)
-
 from taichi_launch import options as _options
 from taichi_launch import resources as _resources
+from taichi_launch import results as _results
+from taichi_launch.setup import EarthModel, Members, Options, Setup, Site, default_atmosphere, make_members
 
 #: The shipped data folder (installed package data or the checkout's data/, see resources).
 REPO_DATA = _resources.shipped_dir("data")
@@ -31,8 +29,7 @@ def calm_wind():
     """A zero mean-wind profile (one row)."""
     from taichi_launch.inputs.wind_csv import WindProfile
 
-    return WindProfile(altitude_m=np.array([0.0]), wind_N=np.zeros((1, 3)), frame_in="NED",
-                       path="<no wind>")
+    return WindProfile(altitude_m=np.array([0.0]), wind_N=np.zeros((1, 3)), frame_in="NED", path="<no wind>")
 
 
 def load_wind(wind, wind_frame=None):
@@ -48,31 +45,58 @@ def load_wind(wind, wind_frame=None):
 
 def load_vehicle(vehicle):
     """A Vehicle from a path or an existing Vehicle."""
-    from taichi_launch.inputs.vehicle_toml import Vehicle, load_vehicle as _load
+    from taichi_launch.inputs.vehicle_toml import Vehicle
+    from taichi_launch.inputs.vehicle_toml import load_vehicle as _load
 
     return vehicle if isinstance(vehicle, Vehicle) else _load(vehicle)
 
 
-def make_setup(vehicle=DEFAULT_VEHICLE, wind=DEFAULT_WIND, *, wind_frame=None, members: Members | None = None,
-               seed=None, n_members: int | None = None, duration: float = _opt("duration"),
-               dt: float = _opt("dt"), decimation: int = _opt("decimation"),
-               turbulence: str = _opt("turbulence"), altitude_model: str = _opt("altitude_model"),
-               attitude_scheme: str = _opt("attitude_scheme"),
-               atmosphere_interpolate: bool = _opt("atmosphere_interpolate"),
-               guidance: str | None = None, aero: bool = True, thrust: bool = True,
-               earth_rotation: bool = True, stop_at_burnout: bool = True,
-               lat_deg: float = _opt("lat_deg"), lon_deg: float = _opt("lon_deg"),
-               h_m: float = _opt("h_m"), azimuth_deg: float = _opt("azimuth_deg"),
-               epoch: str = _opt("epoch"), elevation_deg=_opt("elevation_deg"),
-               v0=(0.0, 0.0, 0.0), v0_frame: str = _opt("v0_frame"),
-               gate_airspeed: float = _opt("gate_airspeed"), ground_m: float | None = None,
-               history_members=None, omega_e: float = _opt("omega_e"),
-               earth_radius_m: float = _opt("earth_radius_m"), mu: float = _opt("mu"),
-               j2: float = _opt("j2"), yaw_deg=None, roll_deg=_opt("roll_deg"), q0=None,
-               w0_deg_s=(0.0, 0.0, 0.0), w0_frame: str | None = None,
-               earth_relative: bool = _opt("earth_relative"), r0_m=None, r0_frame: str | None = None,
-               atmosphere_file=None,
-               **member_scalars) -> Setup:
+def make_setup(
+    vehicle=DEFAULT_VEHICLE,
+    wind=DEFAULT_WIND,
+    *,
+    wind_frame=None,
+    members: Members | None = None,
+    seed=None,
+    n_members: int | None = None,
+    duration: float = _opt("duration"),
+    dt: float = _opt("dt"),
+    decimation: int = _opt("decimation"),
+    turbulence: str = _opt("turbulence"),
+    altitude_model: str = _opt("altitude_model"),
+    attitude_scheme: str = _opt("attitude_scheme"),
+    atmosphere_interpolate: bool = _opt("atmosphere_interpolate"),
+    guidance: str | None = None,
+    aero: bool = True,
+    thrust: bool = True,
+    earth_rotation: bool = True,
+    stop_at_burnout: bool = True,
+    lat_deg: float = _opt("lat_deg"),
+    lon_deg: float = _opt("lon_deg"),
+    h_m: float = _opt("h_m"),
+    azimuth_deg: float = _opt("azimuth_deg"),
+    epoch: str = _opt("epoch"),
+    elevation_deg=_opt("elevation_deg"),
+    v0=(0.0, 0.0, 0.0),
+    v0_frame: str = _opt("v0_frame"),
+    gate_airspeed: float = _opt("gate_airspeed"),
+    ground_m: float | None = None,
+    history_members=None,
+    omega_e: float = _opt("omega_e"),
+    earth_radius_m: float = _opt("earth_radius_m"),
+    mu: float = _opt("mu"),
+    j2: float = _opt("j2"),
+    yaw_deg=None,
+    roll_deg=_opt("roll_deg"),
+    q0=None,
+    w0_deg_s=(0.0, 0.0, 0.0),
+    w0_frame: str | None = None,
+    earth_relative: bool = _opt("earth_relative"),
+    r0_m=None,
+    r0_frame: str | None = None,
+    atmosphere_file=None,
+    **member_scalars,
+) -> Setup:
     """Build a validated Setup (SI inside; degrees only in these keyword names).
 
     members: a Members object, or built from seed / n_members / member_scalars (k_sigma, k_e, ...).
@@ -89,17 +113,46 @@ def make_setup(vehicle=DEFAULT_VEHICLE, wind=DEFAULT_WIND, *, wind_frame=None, m
     inertial. Every initial-state array may carry a leading member axis.
     atmosphere_file: a user atmosphere CSV (inputs.atmosphere_csv; default: US76).
     """
-    _options.check_keywords(dict(
-        duration=duration, dt=dt, decimation=decimation, turbulence=turbulence,
-        altitude_model=altitude_model, attitude_scheme=attitude_scheme,
-        atmosphere_interpolate=atmosphere_interpolate, guidance=guidance, wind_frame=wind_frame,
-        aero=aero, thrust=thrust, earth_rotation=earth_rotation, stop_at_burnout=stop_at_burnout,
-        lat_deg=lat_deg, lon_deg=lon_deg, h_m=h_m, azimuth_deg=azimuth_deg, epoch=epoch,
-        elevation_deg=elevation_deg, v0=v0, v0_frame=v0_frame, gate_airspeed=gate_airspeed,
-        ground_m=ground_m, omega_e=omega_e, earth_radius_m=earth_radius_m, mu=mu, j2=j2,
-        yaw_deg=yaw_deg, roll_deg=roll_deg, q0=q0, w0_deg_s=w0_deg_s, w0_frame=w0_frame,
-        earth_relative=earth_relative, r0_m=r0_m, r0_frame=r0_frame,
-        atmosphere_file=None if atmosphere_file is None else str(atmosphere_file)))
+    _options.check_keywords(
+        dict(
+            duration=duration,
+            dt=dt,
+            decimation=decimation,
+            turbulence=turbulence,
+            altitude_model=altitude_model,
+            attitude_scheme=attitude_scheme,
+            atmosphere_interpolate=atmosphere_interpolate,
+            guidance=guidance,
+            wind_frame=wind_frame,
+            aero=aero,
+            thrust=thrust,
+            earth_rotation=earth_rotation,
+            stop_at_burnout=stop_at_burnout,
+            lat_deg=lat_deg,
+            lon_deg=lon_deg,
+            h_m=h_m,
+            azimuth_deg=azimuth_deg,
+            epoch=epoch,
+            elevation_deg=elevation_deg,
+            v0=v0,
+            v0_frame=v0_frame,
+            gate_airspeed=gate_airspeed,
+            ground_m=ground_m,
+            omega_e=omega_e,
+            earth_radius_m=earth_radius_m,
+            mu=mu,
+            j2=j2,
+            yaw_deg=yaw_deg,
+            roll_deg=roll_deg,
+            q0=q0,
+            w0_deg_s=w0_deg_s,
+            w0_frame=w0_frame,
+            earth_relative=earth_relative,
+            r0_m=r0_m,
+            r0_frame=r0_frame,
+            atmosphere_file=None if atmosphere_file is None else str(atmosphere_file),
+        )
+    )
     veh = load_vehicle(vehicle)
     if members is None:
         members = make_members(n_members, seed=seed, **member_scalars)
@@ -110,12 +163,20 @@ def make_setup(vehicle=DEFAULT_VEHICLE, wind=DEFAULT_WIND, *, wind_frame=None, m
     if not (dt > 0 and np.isfinite(dt)):
         raise ValueError(f"dt must be > 0 s, got {dt}")
     n_steps = int(round(duration / dt))
-    options = Options(turbulence=turbulence, altitude_model=altitude_model,
-                      attitude_scheme=attitude_scheme, atmosphere_interpolate=atmosphere_interpolate,
-                      guidance=guidance or veh.guidance.mode, aero=aero, thrust=thrust,
-                      earth_rotation=earth_rotation, stop_at_burnout=stop_at_burnout)
-    site = Site(lat=np.radians(lat_deg), lon=np.radians(lon_deg), h=float(h_m),
-                azimuth=np.radians(azimuth_deg), epoch=epoch)
+    options = Options(
+        turbulence=turbulence,
+        altitude_model=altitude_model,
+        attitude_scheme=attitude_scheme,
+        atmosphere_interpolate=atmosphere_interpolate,
+        guidance=guidance or veh.guidance.mode,
+        aero=aero,
+        thrust=thrust,
+        earth_rotation=earth_rotation,
+        stop_at_burnout=stop_at_burnout,
+    )
+    site = Site(
+        lat=np.radians(lat_deg), lon=np.radians(lon_deg), h=float(h_m), azimuth=np.radians(azimuth_deg), epoch=epoch
+    )
     if history_members is None:
         history_members = np.arange(min(members.n, 16))
     if atmosphere_file is None:
@@ -124,21 +185,35 @@ def make_setup(vehicle=DEFAULT_VEHICLE, wind=DEFAULT_WIND, *, wind_frame=None, m
         from taichi_launch.inputs.atmosphere_csv import load_atmosphere_csv
 
         atm = load_atmosphere_csv(atmosphere_file)
-    return Setup(vehicle=veh, wind=load_wind(wind, wind_frame), atm=atm, site=site,
-                 options=options, members=members, dt=dt, n_steps=n_steps, decimation=decimation,
-                 v0=np.asarray(v0, dtype=np.float64), v0_frame=v0_frame,
-                 elevation=np.radians(elevation_deg), gate_airspeed=gate_airspeed, ground_altitude=ground_m,
-                 history_members=history_members,
-                 earth=EarthModel(omega_e=omega_e, radius=earth_radius_m, mu=mu, j2=j2),
-                 yaw=None if yaw_deg is None else np.radians(yaw_deg), roll=np.radians(roll_deg),
-                 q0=None if q0 is None else np.asarray(q0, dtype=np.float64),
-                 w0=np.radians(np.asarray(w0_deg_s, dtype=np.float64)), w0_frame=w0_frame or "body",
-                 earth_relative=earth_relative, r0=None if r0_m is None else np.asarray(r0_m, dtype=np.float64),
-                 r0_frame=r0_frame or "site")
+    return Setup(
+        vehicle=veh,
+        wind=load_wind(wind, wind_frame),
+        atm=atm,
+        site=site,
+        options=options,
+        members=members,
+        dt=dt,
+        n_steps=n_steps,
+        decimation=decimation,
+        v0=np.asarray(v0, dtype=np.float64),
+        v0_frame=v0_frame,
+        elevation=np.radians(elevation_deg),
+        gate_airspeed=gate_airspeed,
+        ground_altitude=ground_m,
+        history_members=history_members,
+        earth=EarthModel(omega_e=omega_e, radius=earth_radius_m, mu=mu, j2=j2),
+        yaw=None if yaw_deg is None else np.radians(yaw_deg),
+        roll=np.radians(roll_deg),
+        q0=None if q0 is None else np.asarray(q0, dtype=np.float64),
+        w0=np.radians(np.asarray(w0_deg_s, dtype=np.float64)),
+        w0_frame=w0_frame or "body",
+        earth_relative=earth_relative,
+        r0=None if r0_m is None else np.asarray(r0_m, dtype=np.float64),
+        r0_frame=r0_frame or "site",
+    )
 
 
-def run(setup: Setup, backend: str = "numpy", arch: str = "cpu", progress=None,
-        session=None) -> _results.Results:
+def run(setup: Setup, backend: str = "numpy", arch: str = "cpu", progress=None, session=None) -> _results.Results:
     """Run a Setup on a backend ("numpy" reference or "taichi" kernel); same inputs, same outputs.
 
     session: an optional ``taichi_launch.kernels.backend.Session`` that keeps the compiled kernel
@@ -157,7 +232,8 @@ def run(setup: Setup, backend: str = "numpy", arch: str = "cpu", progress=None,
     return _results.assemble(raw, setup.members)
 
 
-def simulate(vehicle=DEFAULT_VEHICLE, wind=DEFAULT_WIND, *, backend: str = "numpy", arch: str = "cpu",
-             progress=None, **kwargs) -> _results.Results:
+def simulate(
+    vehicle=DEFAULT_VEHICLE, wind=DEFAULT_WIND, *, backend: str = "numpy", arch: str = "cpu", progress=None, **kwargs
+) -> _results.Results:
     """Build a setup (see make_setup) and run it: one trajectory or a few seeds in a few lines."""
     return run(make_setup(vehicle, wind, **kwargs), backend=backend, arch=arch, progress=progress)

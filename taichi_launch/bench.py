@@ -30,8 +30,14 @@ WORKLOAD: dict[str, Any] = dict(turbulence="thesis", k_sigma=1.0)
 def _setup(n: int, steps: int, dt: float = 1.0 / 60.0):
     from taichi_launch import api
 
-    return api.make_setup(n_members=n, seed=np.arange(n, dtype=np.uint64) + 1, duration=steps * dt,
-                          dt=dt, history_members=np.arange(0), **WORKLOAD)
+    return api.make_setup(
+        n_members=n,
+        seed=np.arange(n, dtype=np.uint64) + 1,
+        duration=steps * dt,
+        dt=dt,
+        history_members=np.arange(0),
+        **WORKLOAD,
+    )
 
 
 def _timed(run, repeats: int) -> list[float]:
@@ -102,8 +108,9 @@ def compile_times() -> dict:
         env = dict(os.environ, TI_OFFLINE_CACHE_FILE_PATH=cache)
         res = {}
         for label in ("cold", "warm"):
-            p = subprocess.run([sys.executable, "-c", _COMPILE_PROBE], env=env, capture_output=True,
-                               text=True, check=True)
+            p = subprocess.run(
+                [sys.executable, "-c", _COMPILE_PROBE], env=env, capture_output=True, text=True, check=True
+            )
             d = json.loads(p.stdout.strip().splitlines()[-1])
             res[label] = d["first"] - d["second"]
         return res
@@ -120,16 +127,21 @@ def main(args) -> int:
     session = Session("cpu")
     for n in sizes:
         tt = time_taichi(n, steps, reps, session)
-        rows.append(dict(backend="taichi", members=n, steps=steps, median_s=float(np.median(tt)),
-                         runs=reps))
+        rows.append(dict(backend="taichi", members=n, steps=steps, median_s=float(np.median(tt)), runs=reps))
         if n <= numpy_max:
             tn = time_numpy(n, steps, reps)
-            rows.append(dict(backend="numpy", members=n, steps=steps, median_s=float(np.median(tn)),
-                             runs=reps))
+            rows.append(dict(backend="numpy", members=n, steps=steps, median_s=float(np.median(tn)), runs=reps))
     n_scalar = 2 if args.quick else 3
     ts = time_scalar(n_scalar, steps, max(1, min(reps, 2)))
-    rows.append(dict(backend="scalar-loop", members=n_scalar, steps=steps,
-                     median_s=float(np.median(ts)), runs=max(1, min(reps, 2))))
+    rows.append(
+        dict(
+            backend="scalar-loop",
+            members=n_scalar,
+            steps=steps,
+            median_s=float(np.median(ts)),
+            runs=max(1, min(reps, 2)),
+        )
+    )
     df = pd.DataFrame(rows)
     df["member_steps_per_s"] = df["members"] * df["steps"] / df["median_s"]
     mem = memory_per_member(session)
@@ -141,15 +153,18 @@ def main(args) -> int:
     df["machine"] = machine
     df.to_csv(out / f"bench-{stamp}.csv", index=False)
     df.to_csv(out / "latest.csv", index=False)
-    extra = pd.DataFrame([dict(compile_cold_s=comp["cold"], compile_warm_s=comp["warm"],
-                               bytes_per_member=mem, machine=machine)])
+    extra = pd.DataFrame(
+        [dict(compile_cold_s=comp["cold"], compile_warm_s=comp["warm"], bytes_per_member=mem, machine=machine)]
+    )
     extra.to_csv(out / "latest-compile-memory.csv", index=False)
     print(df.to_string(index=False, float_format=lambda x: f"{x:.4g}"))
     ratio = _ratios(df)
     for k, v in ratio.items():
         print(f"{k}: {v:.3g}")
-    print(f"JIT compile: cold {comp['cold']:.2f} s, warm (offline cache) {comp['warm']:.2f} s; "
-          f"per-member fields {mem:.0f} bytes; machine: {machine}")
+    print(
+        f"JIT compile: cold {comp['cold']:.2f} s, warm (offline cache) {comp['warm']:.2f} s; "
+        f"per-member fields {mem:.0f} bytes; machine: {machine}"
+    )
     print(f"CSV: {out / 'latest.csv'}")
     return 0
 

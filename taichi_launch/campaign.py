@@ -97,17 +97,27 @@ def _versions() -> dict:
     import pandas
     import taichi
 
-    return {"taichi_launch": __version__, "python": platform.python_version(),
-            "numpy": numpy.__version__, "pandas": pandas.__version__, "taichi": taichi.__version__,
-            "platform": platform.platform(), "machine": platform.machine(),
-            "cpus": os.cpu_count()}
+    return {
+        "taichi_launch": __version__,
+        "python": platform.python_version(),
+        "numpy": numpy.__version__,
+        "pandas": pandas.__version__,
+        "taichi": taichi.__version__,
+        "platform": platform.platform(),
+        "machine": platform.machine(),
+        "cpus": os.cpu_count(),
+    }
 
 
 def identity(campaign, backend: str, arch: str) -> dict:
     """What must match for a folder to be resumed: fingerprint, backend, arch, chunking."""
-    return {"fingerprint": campaign.fingerprint(), "backend": backend,
-            "arch": arch if backend == "taichi" else "cpu", "chunk_size": int(campaign.chunk_size),
-            "n_members": int(campaign.n_members)}
+    return {
+        "fingerprint": campaign.fingerprint(),
+        "backend": backend,
+        "arch": arch if backend == "taichi" else "cpu",
+        "chunk_size": int(campaign.chunk_size),
+        "n_members": int(campaign.n_members),
+    }
 
 
 def identity_differences(out_dir: Path, ident: dict) -> dict:
@@ -132,14 +142,15 @@ def default_out_dir(campaign, base: Path, backend: str, arch: str) -> tuple[Path
     """
     plain = Path(base) / campaign.name
     ident = identity(campaign, backend, arch)
-    if not plain.exists() or (not identity_differences(plain, ident)
-                              and _is_campaign_folder_or_empty(plain)):
+    if not plain.exists() or (not identity_differences(plain, ident) and _is_campaign_folder_or_empty(plain)):
         return plain, None
     digest = hashlib.sha256(json.dumps(ident, sort_keys=True).encode()).hexdigest()[:8]
     other = Path(base) / f"{campaign.name}-{digest}"
     why = ", ".join(identity_differences(plain, ident)) or "files of something else"
-    return other, (f"{plain} holds another campaign or other options (differs in: {why}); "
-                   f"using {other} (--out DIR to choose a folder, --force to start {plain} afresh)")
+    return other, (
+        f"{plain} holds another campaign or other options (differs in: {why}); "
+        f"using {other} (--out DIR to choose a folder, --force to start {plain} afresh)"
+    )
 
 
 def clear_folder(out_dir: Path) -> None:
@@ -149,8 +160,11 @@ def clear_folder(out_dir: Path) -> None:
     if not out_dir.exists():
         return
     if not _is_campaign_folder_or_empty(out_dir):
-        raise InputError(f"an empty folder or a campaign folder (with {MANIFEST}) for --force to "
-                         "start afresh; refusing to delete the files of another folder", file=out_dir)
+        raise InputError(
+            f"an empty folder or a campaign folder (with {MANIFEST}) for --force to "
+            "start afresh; refusing to delete the files of another folder",
+            file=out_dir,
+        )
     for child in out_dir.iterdir():
         if child.is_dir() and not child.is_symlink():
             shutil.rmtree(child)
@@ -163,14 +177,20 @@ def check_out_dir(campaign, out_dir: Path, backend: str, arch: str) -> None:
     other options or another backend, or is a non-empty folder without a manifest."""
     out_dir = Path(out_dir)
     if out_dir.exists() and not _is_campaign_folder_or_empty(out_dir):
-        raise CampaignMismatch(f"{out_dir}: expected an empty folder or a campaign folder (with "
-                               f"{MANIFEST}); it holds other files: use another --out folder", out_dir)
+        raise CampaignMismatch(
+            f"{out_dir}: expected an empty folder or a campaign folder (with "
+            f"{MANIFEST}); it holds other files: use another --out folder",
+            out_dir,
+        )
     diff = identity_differences(out_dir, identity(campaign, backend, arch))
     if diff:
         lines = "; ".join(f"{k}: folder has {a!r}, this run has {b!r}" for k, (a, b) in diff.items())
-        raise CampaignMismatch(f"{out_dir} holds results of a different campaign or options "
-                               f"({lines}); use another --out folder, or --force to start "
-                               "this one afresh", out_dir)
+        raise CampaignMismatch(
+            f"{out_dir} holds results of a different campaign or options "
+            f"({lines}); use another --out folder, or --force to start "
+            "this one afresh",
+            out_dir,
+        )
 
 
 def _git_commit() -> str | None:
@@ -179,10 +199,17 @@ def _git_commit() -> str | None:
 
     here = Path(__file__).resolve().parent
     try:
-        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True,
-                              timeout=10, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=here,
-                               capture_output=True, text=True, timeout=10, check=True).stdout.strip()
+        head = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True, timeout=10, check=True
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=here,
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         return None
     return head + ("-dirty" if dirty else "") if head else None
@@ -197,11 +224,20 @@ def prepare(campaign, out_dir: Path, backend: str, arch: str) -> dict:
     mpath = out_dir / MANIFEST
     if mpath.exists():
         return json.loads(mpath.read_text())
-    manifest = {"campaign": campaign.name, "kind": campaign.kind, "identity": ident,
-                "versions": _versions(), "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-                "status": "running", "chunks": {}, "dispersed": list(campaign.dispersed()),
-                "source": str(campaign.source_path), "overrides": list(campaign.overrides),
-                "command": list(sys.argv), "git_commit": _git_commit()}
+    manifest = {
+        "campaign": campaign.name,
+        "kind": campaign.kind,
+        "identity": ident,
+        "versions": _versions(),
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "status": "running",
+        "chunks": {},
+        "dispersed": list(campaign.dispersed()),
+        "source": str(campaign.source_path),
+        "overrides": list(campaign.overrides),
+        "command": list(sys.argv),
+        "git_commit": _git_commit(),
+    }
     atomic_write_bytes(out_dir / "campaign.toml", campaign.resolved_toml().encode())
     members = campaign.members()
     df = pd.DataFrame(members.to_dict())
@@ -222,8 +258,10 @@ def compile_message() -> str:
         cache, cold = None, False
     if cold:
         return "compiling the kernel (first run only, about 30 s)..."
-    return ("compiling the kernel (about 30 s for a kernel structure run for the first time on "
-            f"this machine, a few seconds when Taichi's offline cache in {cache} holds it)...")
+    return (
+        "compiling the kernel (about 30 s for a kernel structure run for the first time on "
+        f"this machine, a few seconds when Taichi's offline cache in {cache} holds it)..."
+    )
 
 
 def _window_samples(setup) -> int:
@@ -234,9 +272,15 @@ def _window_samples(setup) -> int:
     return int(min(WINDOW_SAMPLES, max(1, math.ceil(n_samples / UPDATES_PER_CHUNK))))
 
 
-def run_campaign(campaign, out_dir, backend: str = "taichi", arch: str = "cpu",
-                 show_progress: bool | None = None, build_report: bool = True,
-                 force: bool = False) -> CampaignRun:
+def run_campaign(
+    campaign,
+    out_dir,
+    backend: str = "taichi",
+    arch: str = "cpu",
+    show_progress: bool | None = None,
+    build_report: bool = True,
+    force: bool = False,
+) -> CampaignRun:
     """Run (or resume) a campaign into ``out_dir``; returns the combined results.
 
     show_progress: a progress bar on stderr (None: when stderr is a terminal and INFO is
@@ -255,20 +299,28 @@ def run_campaign(campaign, out_dir, backend: str = "taichi", arch: str = "cpu",
     members = campaign.members()
     chunks = [(c, sl.start, sl.stop) for c, sl in enumerate(campaign.chunks())]
     if manifest.get("status") == "complete" and (out_dir / "summary.parquet").exists():
-        log.info("%s: complete (%d members, finished earlier), rebuilding the report",
-                 out_dir, members.n)
+        log.info("%s: complete (%d members, finished earlier), rebuilding the report", out_dir, members.n)
         summary = pd.read_parquet(out_dir / "summary.parquet")
         history = pd.read_parquet(out_dir / "history.parquet")
         if build_report:
             make_report(out_dir, summary, history, manifest)
-        return CampaignRun(out_dir=out_dir, summary=summary, history=history, manifest=manifest,
-                           already_complete=True, chunks_skipped=len(chunks),
-                           wall_s=time.perf_counter() - t_start)
-    done = [(c, a, b) for c, a, b in chunks
-            if (out_dir / "chunks" / f"summary-{c:05d}.parquet").exists()]
+        return CampaignRun(
+            out_dir=out_dir,
+            summary=summary,
+            history=history,
+            manifest=manifest,
+            already_complete=True,
+            chunks_skipped=len(chunks),
+            wall_s=time.perf_counter() - t_start,
+        )
+    done = [(c, a, b) for c, a, b in chunks if (out_dir / "chunks" / f"summary-{c:05d}.parquet").exists()]
     if done:
-        log.info("resuming: %d of %d chunks (%d members) already on disk", len(done), len(chunks),
-                 sum(b - a for _, a, b in done))
+        log.info(
+            "resuming: %d of %d chunks (%d members) already on disk",
+            len(done),
+            len(chunks),
+            sum(b - a for _, a, b in done),
+        )
     session = None
     progress = Progress(campaign.name, members.n, len(chunks), show=show_progress)
     progress.skip(sum(b - a for _, a, b in done), len(done))
@@ -277,7 +329,7 @@ def run_campaign(campaign, out_dir, backend: str = "taichi", arch: str = "cpu",
         spath = out_dir / "chunks" / f"summary-{c:05d}.parquet"
         if spath.exists():
             continue
-        setup = campaign.chunk_setup(slice(a, b))   # its members keep their global numbers
+        setup = campaign.chunk_setup(slice(a, b))  # its members keep their global numbers
         compiling = False
         if backend == "taichi" and session is None:
             from taichi_launch.kernels.backend import Session
@@ -310,8 +362,15 @@ def run_campaign(campaign, out_dir, backend: str = "taichi", arch: str = "cpu",
     atomic_write_bytes(out_dir / MANIFEST, json.dumps(manifest, indent=2).encode())
     if build_report:
         make_report(out_dir, summary, history, manifest)
-    return CampaignRun(out_dir=out_dir, summary=summary, history=history, manifest=manifest,
-                       chunks_run=n_run, chunks_skipped=len(done), wall_s=time.perf_counter() - t_start)
+    return CampaignRun(
+        out_dir=out_dir,
+        summary=summary,
+        history=history,
+        manifest=manifest,
+        chunks_run=n_run,
+        chunks_skipped=len(done),
+        wall_s=time.perf_counter() - t_start,
+    )
 
 
 def combine(out_dir: Path, n_chunks: int):
@@ -337,10 +396,16 @@ def make_report(out_dir: Path, summary=None, history=None, manifest=None):
         summary = pd.read_parquet(out_dir / "summary.parquet")
     if history is None:
         history = pd.read_parquet(out_dir / "history.parquet")
-    info = {"name": manifest["campaign"], "kind": manifest["kind"],
-            "dispersed": manifest.get("dispersed", []), "backend": manifest["identity"]["backend"],
-            "arch": manifest["identity"]["arch"], "n_members": manifest["identity"]["n_members"],
-            "wall_s": manifest.get("wall_s_chunks"), "versions": manifest.get("versions", {})}
+    info = {
+        "name": manifest["campaign"],
+        "kind": manifest["kind"],
+        "dispersed": manifest.get("dispersed", []),
+        "backend": manifest["identity"]["backend"],
+        "arch": manifest["identity"]["arch"],
+        "n_members": manifest["identity"]["n_members"],
+        "wall_s": manifest.get("wall_s_chunks"),
+        "versions": manifest.get("versions", {}),
+    }
     return report.build_report(summary, history, info, out_dir)
 
 
@@ -350,12 +415,14 @@ def read_manifest(out_dir, complete: bool = False) -> dict:
     out_dir = Path(out_dir)
     mpath = out_dir / MANIFEST
     if not mpath.is_file():
-        raise InputError(f"a campaign output folder (with {MANIFEST}, made by `taichi-launch campaign`)",
-                         file=out_dir)
+        raise InputError(f"a campaign output folder (with {MANIFEST}, made by `taichi-launch campaign`)", file=out_dir)
     manifest = json.loads(mpath.read_text())
     if complete and manifest.get("status") != "complete":
-        raise InputError("a complete campaign; run the campaign command again to resume it",
-                         file=out_dir, found=manifest.get("status"))
+        raise InputError(
+            "a complete campaign; run the campaign command again to resume it",
+            file=out_dir,
+            found=manifest.get("status"),
+        )
     return manifest
 
 
@@ -396,18 +463,20 @@ def replay_member(out_dir, member: int) -> Replay:
     campaign = load_folder_campaign(out_dir)
     n = manifest["identity"]["n_members"]
     if not 0 <= member < n:
-        raise InputError(f"a member in 0..{n - 1} (the campaign has {n} members)",
-                         file=out_dir, column="--member", found=member)
+        raise InputError(
+            f"a member in 0..{n - 1} (the campaign has {n} members)", file=out_dir, column="--member", found=member
+        )
     chunk = manifest["identity"]["chunk_size"]
     spath = out_dir / "chunks" / f"summary-{member // chunk:05d}.parquet"
     if not spath.is_file():
-        raise InputError(f"a finished chunk holding member {member}; run the campaign command "
-                         "again to resume it", file=spath)
+        raise InputError(
+            f"a finished chunk holding member {member}; run the campaign command again to resume it", file=spath
+        )
     saved = pd.read_parquet(spath)
     saved = saved[saved["member"] == member].iloc[0]
     one = campaign.members().take(np.array([member]))
     res = api.run(campaign.setup(one, np.array([0])), backend="numpy")
-    new = res.summary.iloc[0].copy()        # the member keeps its global number
+    new = res.summary.iloc[0].copy()  # the member keeps its global number
     history = res.history.copy()
     worst = 0.0
     for col in saved.index:
@@ -421,8 +490,15 @@ def replay_member(out_dir, member: int) -> Replay:
             continue
         worst = max(worst, abs(a - b) / max(abs(a), 1e-300))
     backend = manifest["identity"]["backend"]
-    return Replay(member=member, saved=saved, new=new, history=history, worst=worst,
-                  backend=backend, tolerance=0.0 if backend == "numpy" else 1e-9)
+    return Replay(
+        member=member,
+        saved=saved,
+        new=new,
+        history=history,
+        worst=worst,
+        backend=backend,
+        tolerance=0.0 if backend == "numpy" else 1e-9,
+    )
 
 
 def replay(out_dir, member: int):
@@ -464,29 +540,33 @@ class Progress:
     otherwise each finished chunk is logged at INFO. ``clock``: the time source (seconds).
     """
 
-    def __init__(self, name: str, n_members: int, n_chunks: int, show: bool | None = None,
-                 clock=time.perf_counter):
+    def __init__(self, name: str, n_members: int, n_chunks: int, show: bool | None = None, clock=time.perf_counter):
         self.name, self.n_members, self.n_chunks = name, int(n_members), int(n_chunks)
         self.clock = clock
-        self.done = 0.0              # members finished, fractional within the running chunk
+        self.done = 0.0  # members finished, fractional within the running chunk
         self.chunks_done = 0
-        self._chunk: tuple[int, int, int] | None = None   # (c, a, b) of the running chunk
-        self._chunk_base = 0.0       # members done before the running chunk
-        self._mark: tuple[float, float] | None = None    # (time, members done): rate measured from
+        self._chunk: tuple[int, int, int] | None = None  # (c, a, b) of the running chunk
+        self._chunk_base = 0.0  # members done before the running chunk
+        self._mark: tuple[float, float] | None = None  # (time, members done): rate measured from
         self._compiling = False
-        self._remark = False         # restart the rate at the next report (after a compile)
+        self._remark = False  # restart the rate at the next report (after a compile)
         self._compiled_chunk: tuple[int, int, int] | None = None
         self._rate_at_update: float | None = None
-        self._last_rate: float | None = None   # the estimate before the latest restart
+        self._last_rate: float | None = None  # the estimate before the latest restart
         if show is None:
             show = sys.stderr.isatty() and log.isEnabledFor(logging.INFO)
         self._bar = None
         if show:
             from tqdm import tqdm
 
-            self._bar = tqdm(total=self.n_members, desc=name, unit="member", dynamic_ncols=True,
-                             file=sys.stderr, bar_format="{desc}: {percentage:3.0f}%|{bar}| "
-                             "{n:.0f}/{total_fmt} members [{elapsed}]{postfix}")
+            self._bar = tqdm(
+                total=self.n_members,
+                desc=name,
+                unit="member",
+                dynamic_ncols=True,
+                file=sys.stderr,
+                bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.0f}/{total_fmt} members [{elapsed}]{postfix}",
+            )
 
     def skip(self, members: int, chunks: int) -> None:
         """Count chunks found on disk (a resume) as done, outside the rate."""
@@ -527,10 +607,18 @@ class Progress:
         self._refresh()
         if self._bar is None:
             rate = self.rate()
-            log.info("chunk %d/%d (members %d-%d) done in %.1f s; %d/%d members, %s, %s left",
-                     self.chunks_done, self.n_chunks, a, b - 1, wall_s, round(self.done),
-                     self.n_members, "rate n/a" if rate is None else _fmt_rate(rate),
-                     _fmt_duration(self.remaining_s()))
+            log.info(
+                "chunk %d/%d (members %d-%d) done in %.1f s; %d/%d members, %s, %s left",
+                self.chunks_done,
+                self.n_chunks,
+                a,
+                b - 1,
+                wall_s,
+                round(self.done),
+                self.n_members,
+                "rate n/a" if rate is None else _fmt_rate(rate),
+                _fmt_duration(self.remaining_s()),
+            )
 
     def rate(self) -> float | None:
         """Members per second since the compile ended (None until measurable)."""
@@ -553,8 +641,9 @@ class Progress:
             tail = "compiling the kernel"
         else:
             rate = self.rate()
-            tail = ("measuring the rate" if rate is None else
-                    f"{_fmt_rate(rate)}, {_fmt_duration(self.remaining_s())} left")
+            tail = (
+                "measuring the rate" if rate is None else f"{_fmt_rate(rate)}, {_fmt_duration(self.remaining_s())} left"
+            )
         self._bar.set_postfix_str(f"chunk {chunk}/{self.n_chunks}, {tail}", refresh=False)
         self._bar.refresh()
 

@@ -25,7 +25,6 @@ same values.
 
 from __future__ import annotations
 
-import datetime as _dt
 import hashlib
 import json
 import math
@@ -34,7 +33,7 @@ import tomllib
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -42,8 +41,7 @@ from taichi_launch import api
 from taichi_launch import setup as _setup
 from taichi_launch.errors import InputError
 
-__all__ = ["DISTRIBUTIONS", "KINDS", "SCALAR_DOMAINS", "Campaign", "load_campaign", "stream",
-           "draw"]
+__all__ = ["DISTRIBUTIONS", "KINDS", "SCALAR_DOMAINS", "Campaign", "load_campaign", "stream", "draw"]
 
 KINDS = ("montecarlo", "sensitivity")
 #: dist name -> its (all required) parameters.
@@ -58,9 +56,16 @@ DISTRIBUTIONS = {
 #: Every drawn value is checked (nothing is clamped): e.g. a ``normal`` k_sigma that goes negative
 #: is an error; use ``normal_clipped`` with ``min >= 0``.
 SCALAR_DOMAINS = {
-    "k_sigma": (0.0, True), "k_n": None, "k_e": None, "k_d": None,
-    "thrust_scale": (0.0, True), "isp_scale": (0.0, False), "cx_scale": (0.0, True),
-    "cn_scale": (0.0, True), "body_mass_scale": (0.0, False), "kp_scale": (0.0, True),
+    "k_sigma": (0.0, True),
+    "k_n": None,
+    "k_e": None,
+    "k_d": None,
+    "thrust_scale": (0.0, True),
+    "isp_scale": (0.0, False),
+    "cx_scale": (0.0, True),
+    "cn_scale": (0.0, True),
+    "body_mass_scale": (0.0, False),
+    "kp_scale": (0.0, True),
     "kd_scale": (0.0, True),
 }
 _PATH_KEYS = ("vehicle.file", "environment.wind_file", "environment.atmosphere_file")
@@ -70,6 +75,7 @@ _TOML_LINE_RE = re.compile(r"at line (\d+)")
 
 # --------------------------------------------------------------------------- value checkers
 # A checker takes (value, key path, context) and returns the normalised value or raises.
+
 
 class _Ctx:
     """Where a value came from: the campaign file and the keys set by --set."""
@@ -87,9 +93,22 @@ class _Ctx:
 
 
 from taichi_launch import options as _options  # noqa: E402
-from taichi_launch.options import (SCHEMA, _boolean, _choice, _confidence, _epoch,  # noqa: F401,E402
-                                   _history_members, _integer, _is_number, _levels, _number,
-                                   _path_or_none, _string, _turbulence_seed, _vector3)
+from taichi_launch.options import (  # noqa: F401,E402
+    SCHEMA,
+    _boolean,
+    _choice,
+    _confidence,
+    _epoch,
+    _history_members,
+    _integer,
+    _is_number,
+    _levels,
+    _number,
+    _path_or_none,
+    _string,
+    _turbulence_seed,
+    _vector3,
+)
 
 SECTIONS = (*SCHEMA, "dispersions")
 
@@ -123,15 +142,20 @@ def _apply_overrides(raw: dict, overrides, path: Path) -> dict[str, str]:
         key, sep, value = str(text).partition("=")
         key = key.strip()
         if not sep or not _KEY_RE.match(key) or "." not in key:
-            raise InputError("--set KEY=VALUE with KEY a dotted path such as turbulence.model",
-                             file=path, column="--set", found=text)
+            raise InputError(
+                "--set KEY=VALUE with KEY a dotted path such as turbulence.model", file=path, column="--set", found=text
+            )
         parts = key.split(".")
         node = raw
         for i, part in enumerate(parts[:-1]):
             node = node.setdefault(part, {})
             if not isinstance(node, dict):
-                raise InputError(f"a table at '{'.'.join(parts[:i + 1])}' to set '{key}' in (--set {text})",
-                                 file=path, column=key, found=node)
+                raise InputError(
+                    f"a table at '{'.'.join(parts[: i + 1])}' to set '{key}' in (--set {text})",
+                    file=path,
+                    column=key,
+                    found=node,
+                )
         v = _parse_value(value)
         if key in _PATH_KEYS and isinstance(v, str) and v.strip().lower() != "none":
             v = str(Path(v).expanduser().resolve())  # --set paths are relative to the working folder
@@ -153,18 +177,37 @@ def _validate_sections(raw: dict, ctx: _Ctx) -> dict:
         extra = sorted(set(given) - set(keys))
         if extra:
             raise ctx.error(f"{section}.{extra[0]}", f"one of the keys {list(keys)}", extra[0])
-        cfg[section] = {k: (check(given[k], f"{section}.{k}", ctx) if k in given else default)
-                        for k, (default, check) in keys.items()}
+        cfg[section] = {
+            k: (check(given[k], f"{section}.{k}", ctx) if k in given else default)
+            for k, (default, check) in keys.items()
+        }
     return cfg
+
+
+def _flatten_dispersions(disp: dict, prefix: str = "") -> dict:
+    """{dotted name: spec}: nested tables such as [dispersions.initial] flattened, a spec being a
+    table with a ``dist`` key (``initial.rates_deg_s.0`` is component 0 of the rates)."""
+    out = {}
+    for k, v in disp.items():
+        name = f"{prefix}{k}"
+        if isinstance(v, dict) and "dist" not in v and v:
+            out.update(_flatten_dispersions(v, name + "."))
+        else:
+            out[name] = v
+    return out
 
 
 def _validate_dispersion(name: str, spec, ctx: _Ctx) -> dict:
     key = f"dispersions.{name}"
-    if name not in _setup.MEMBER_SCALARS:
-        raise ctx.error(key, f"a dispersible parameter, one of {list(_setup.MEMBER_SCALARS)} "
-                             "(turbulence seeds are set by turbulence.seed)", name)
+    if name not in _setup.MEMBER_SCALARS and name not in _setup.INITIAL_DISPERSIBLE:
+        raise ctx.error(
+            key,
+            f"a dispersible parameter, one of {list(_setup.MEMBER_SCALARS)} or the initial state "
+            f"{list(_setup.INITIAL_DISPERSIBLE)} (turbulence seeds are set by turbulence.seed)",
+            name,
+        )
     if not isinstance(spec, dict):
-        raise ctx.error(key, "a table such as { dist = \"normal\", mean = 1.0, std = 0.1 }", spec)
+        raise ctx.error(key, 'a table such as { dist = "normal", mean = 1.0, std = 0.1 }', spec)
     dist = spec.get("dist")
     if not isinstance(dist, str) or dist not in DISTRIBUTIONS:
         raise ctx.error(f"{key}.dist", f"one of {list(DISTRIBUTIONS)}", dist)
@@ -201,8 +244,9 @@ def _member_count(cfg: dict, dispersions: dict, ctx: _Ctx) -> int:
             n = length
         elif length != n:
             other = "campaign.members" if given is not None else "the other list dispersions"
-            raise ctx.error(f"dispersions.{name}.values",
-                            f"{n} values (one per member, as {other})", f"{length} values")
+            raise ctx.error(
+                f"dispersions.{name}.values", f"{n} values (one per member, as {other})", f"{length} values"
+            )
     return 1 if n is None else n
 
 
@@ -252,20 +296,29 @@ def _draw_members(cfg: dict, dispersions: dict, n: int, ctx: _Ctx) -> _setup.Mem
         seeds = stream(seed, "seed").integers(0, 2**64, size=n, dtype=np.uint64)
     else:
         seeds = np.full(n, tseed, dtype=np.uint64)
-    scalars = {}
+    scalars, initial = {}, {}
     for name, spec in dispersions.items():
         v = draw(spec, n, stream(seed, name))
+        if name in _setup.INITIAL_DISPERSIBLE:
+            o = _options.by_key(name.rsplit(".", 1)[0] if name[-1].isdigit() else name)
+            if not o.n:  # a scalar option: every member's value passes its check (pitch in [-90, 90])
+                for x in v:
+                    o.check(float(x), f"dispersions.{name}", ctx)
+            initial[name] = v
+            continue
         dom = SCALAR_DOMAINS[name]
         if dom is not None:
             lo, inclusive = dom
             bad = np.flatnonzero(v < lo if inclusive else v <= lo)
             if bad.size:
-                raise ctx.error(f"dispersions.{name}",
-                                f"values {'>=' if inclusive else '>'} {lo} for every member (nothing is "
-                                f"clamped; bound the draw, e.g. normal_clipped with min)",
-                                f"{v[bad[0]]!r} for member {int(bad[0])}")
+                raise ctx.error(
+                    f"dispersions.{name}",
+                    f"values {'>=' if inclusive else '>'} {lo} for every member (nothing is "
+                    f"clamped; bound the draw, e.g. normal_clipped with min)",
+                    f"{v[bad[0]]!r} for member {int(bad[0])}",
+                )
         scalars[name] = v
-    return _setup.make_members(n, seed=seeds, **scalars)
+    return _setup.make_members(n, seed=seeds, initial=initial, **scalars)
 
 
 # --------------------------------------------------------------------------- TOML writer
@@ -333,7 +386,8 @@ class Campaign:
         names = []
         if self.config["turbulence"]["model"] != "off" and np.unique(m.seed).size > 1:
             names.append("seed")
-        return names + [s for s in _setup.MEMBER_SCALARS if np.ptp(getattr(m, s)) > 0]
+        names += [s for s in _setup.MEMBER_SCALARS if np.ptp(getattr(m, s)) > 0]
+        return names + [k for k, v in m.initial.items() if np.ptp(v) > 0]
 
     def history_members(self) -> np.ndarray:
         """(H,) int64 global indices of the members whose histories are saved."""
@@ -354,8 +408,13 @@ class Campaign:
                 history_members = self.history_members()
         if history_members is None:
             history_members = np.arange(0, dtype=np.int64)
-        return api.make_setup(self.vehicle, self.wind, members=members, history_members=history_members,
-                              **_options.setup_keywords(self.config))
+        return api.make_setup(
+            self.vehicle,
+            self.wind,
+            members=members,
+            history_members=history_members,
+            **_options.setup_keywords(self.config),
+        )
 
     def chunks(self) -> list[slice]:
         """Slices of the global member axis, chunk_size members each (the last may be shorter)."""
@@ -373,8 +432,12 @@ class Campaign:
         """The data files the campaign reads: vehicle, aero (from the vehicle), wind (None = calm)."""
         wind = self.config["environment"]["wind_file"]
         atm = self.config["environment"]["atmosphere_file"]
-        return {"vehicle": Path(self.config["vehicle"]["file"]), "aero": _aero_path(self.vehicle),
-                "wind": None if wind == "none" else Path(wind), "atmosphere": None if atm is None else Path(atm)}
+        return {
+            "vehicle": Path(self.config["vehicle"]["file"]),
+            "aero": _aero_path(self.vehicle),
+            "wind": None if wind == "none" else Path(wind),
+            "atmosphere": None if atm is None else Path(atm),
+        }
 
     def resolved_toml(self) -> str:
         """The campaign as run (overrides applied, defaults explicit, paths absolute), as TOML.
@@ -396,7 +459,7 @@ class Campaign:
 
         cfg = json.loads(json.dumps(self.config))
         cfg["campaign"].pop("description")
-        cfg.pop("statistics", None)   # report settings: a resumed folder may change them
+        cfg.pop("statistics", None)  # report settings: a resumed folder may change them
         cfg["vehicle"]["file"] = "<vehicle>"
         cfg["environment"]["wind_file"] = "<wind>"
         if cfg["environment"]["atmosphere_file"] is not None:
@@ -433,7 +496,9 @@ def load_campaign(path: str | Path, overrides=()) -> Campaign:
     disp = raw.get("dispersions", {})
     if not isinstance(disp, dict):
         raise ctx.error("dispersions", "a table [dispersions]", disp)
-    cfg["dispersions"] = {name: _validate_dispersion(name, spec, ctx) for name, spec in disp.items()}
+    cfg["dispersions"] = {
+        name: _validate_dispersion(name, spec, ctx) for name, spec in _flatten_dispersions(disp).items()
+    }
     n = _member_count(cfg, cfg["dispersions"], ctx)
     cfg["campaign"]["members"] = n
     if cfg["campaign"]["name"] is None:
@@ -445,14 +510,26 @@ def load_campaign(path: str | Path, overrides=()) -> Campaign:
         raise ctx.error("outputs.history_members", f"member indices < {n} (campaign.members)", max(hm))
     sim = cfg["simulation"]
     if int(round(sim["duration_s"] / sim["dt_s"])) < 1:
-        raise ctx.error("simulation.duration_s", f"a duration of at least one step, >= dt_s / 2 = "
-                                                 f"{sim['dt_s'] / 2} s", sim["duration_s"])
+        raise ctx.error(
+            "simulation.duration_s",
+            f"a duration of at least one step, >= dt_s / 2 = {sim['dt_s'] / 2} s",
+            sim["duration_s"],
+        )
     _check_initial(raw, cfg, ctx)
     vehicle, wind = _load_data(cfg, path, ctx)
     members = _draw_members(cfg, cfg["dispersions"], n, ctx)
-    camp = Campaign(config=cfg, name=cfg["campaign"]["name"], kind=cfg["campaign"]["kind"], n_members=n,
-                    chunk_size=cfg["campaign"]["chunk_size"], source_path=path, overrides=overrides,
-                    vehicle=vehicle, wind=wind, _members=members)
+    camp = Campaign(
+        config=cfg,
+        name=cfg["campaign"]["name"],
+        kind=cfg["campaign"]["kind"],
+        n_members=n,
+        chunk_size=cfg["campaign"]["chunk_size"],
+        source_path=path,
+        overrides=overrides,
+        vehicle=vehicle,
+        wind=wind,
+        _members=members,
+    )
     try:  # the backends' own checks, on a one-member setup
         camp.setup(members.take(slice(0, 1)), history_members=[])
     except ValueError as exc:
@@ -467,22 +544,28 @@ def _check_initial(raw: dict, cfg: dict, ctx: _Ctx) -> None:
     frame and no site coordinates, a quaternion no Euler angles."""
     given_init, given_site = raw.get("initial", {}), raw.get("site", {})
     init = cfg["initial"]
-    if any(x != 0.0 for x in init["rates_deg_s"]) and init["rates_frame"] is None:
-        raise ctx.error("initial.rates_frame", "the axes of initial.rates_deg_s: \"body\" or \"inertial\" "
-                                               "(rates without a frame)")
+    rates_dispersed = any(k.startswith("initial.rates_deg_s") for k in _flatten_dispersions(raw.get("dispersions", {})))
+    if (any(x != 0.0 for x in init["rates_deg_s"]) or rates_dispersed) and init["rates_frame"] is None:
+        raise ctx.error(
+            "initial.rates_frame", 'the axes of initial.rates_deg_s: "body" or "inertial" (rates without a frame)'
+        )
     if init["position_m"] is not None:
         if init["position_frame"] is None:
-            raise ctx.error("initial.position_frame", "the axes of initial.position_m: \"ecef\" or \"eci\"")
+            raise ctx.error("initial.position_frame", 'the axes of initial.position_m: "ecef" or "eci"')
         both = [k for k in ("lat_deg", "lon_deg", "h_m") if k in given_site]
         if both:
-            raise ctx.error(f"site.{both[0]}", "either a site (lat_deg, lon_deg, h_m) or a Cartesian "
-                                               "initial.position_m, not both", given_site[both[0]])
+            raise ctx.error(
+                f"site.{both[0]}",
+                "either a site (lat_deg, lon_deg, h_m) or a Cartesian initial.position_m, not both",
+                given_site[both[0]],
+            )
     elif init["position_frame"] is not None:
         raise ctx.error("initial.position_m", "a Cartesian position [x, y, z] m with initial.position_frame")
     angles = [k for k in ("yaw_deg", "roll_deg", "elevation_deg") if k in given_init]
     if init["quaternion"] is not None and angles:
-        raise ctx.error(f"initial.{angles[0]}", "either initial.quaternion or Euler angles, not both",
-                        given_init[angles[0]])
+        raise ctx.error(
+            f"initial.{angles[0]}", "either initial.quaternion or Euler angles, not both", given_init[angles[0]]
+        )
 
 
 def _load_data(cfg: dict, path: Path, ctx: _Ctx):
@@ -490,11 +573,14 @@ def _load_data(cfg: dict, path: Path, ctx: _Ctx):
     base = path.parent
     veh_path = _resolve_path(cfg["vehicle"]["file"], api.DEFAULT_VEHICLE, base)
     if veh_path is None or not veh_path.is_file():
-        raise ctx.error("vehicle.file", "an existing vehicle file (TOML)",
-                        cfg["vehicle"]["file"] if veh_path is None else str(veh_path))
+        raise ctx.error(
+            "vehicle.file",
+            "an existing vehicle file (TOML)",
+            cfg["vehicle"]["file"] if veh_path is None else str(veh_path),
+        )
     wind_path = _resolve_path(cfg["environment"]["wind_file"], api.DEFAULT_WIND, base)
     if wind_path is not None and not wind_path.is_file():
-        raise ctx.error("environment.wind_file", "an existing wind file (CSV) or \"none\"", str(wind_path))
+        raise ctx.error("environment.wind_file", 'an existing wind file (CSV) or "none"', str(wind_path))
     vehicle = api.load_vehicle(veh_path)
     wind = api.calm_wind() if wind_path is None else api.load_wind(wind_path, cfg["environment"]["wind_frame"])
     cfg["vehicle"]["file"] = str(veh_path)
@@ -509,7 +595,7 @@ def _load_data(cfg: dict, path: Path, ctx: _Ctx):
             raise ctx.error("environment.atmosphere_file", "an existing atmosphere file (CSV)", str(atm_path))
         from taichi_launch.inputs.atmosphere_csv import load_atmosphere_csv
 
-        load_atmosphere_csv(atm_path)          # validated now, before anything runs
+        load_atmosphere_csv(atm_path)  # validated now, before anything runs
         atm = str(atm_path)
     cfg["environment"]["atmosphere_file"] = atm
     if wind_path is not None:

@@ -46,14 +46,15 @@ def _number(kind, lo=None, lo_open=False, what=""):
         try:
             v = kind(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"expected {'an integer' if kind is int else 'a number'}"
-                                             f"{what}, found {text!r}") from None
+            raise argparse.ArgumentTypeError(
+                f"expected {'an integer' if kind is int else 'a number'}{what}, found {text!r}"
+            ) from None
         if kind is float and v != v:
             raise argparse.ArgumentTypeError(f"expected a number{what}, found {text!r}")
         if lo is not None and (v <= lo if lo_open else v < lo):
-            raise argparse.ArgumentTypeError(f"expected a value {'>' if lo_open else '>='} {lo}{what}, "
-                                             f"found {text!r}")
+            raise argparse.ArgumentTypeError(f"expected a value {'>' if lo_open else '>='} {lo}{what}, found {text!r}")
         return v
+
     return parse
 
 
@@ -79,8 +80,7 @@ def _writable_folder(out: Path, force: bool, option: str = "--out") -> Path:
     if out.exists() and not out.is_dir():
         raise InputError("a folder, not a file", column=option, found=str(out))
     if out.exists() and any(out.iterdir()) and not force:
-        raise InputError("an empty or new folder (pass --force to write over its files)",
-                         column=option, found=str(out))
+        raise InputError("an empty or new folder (pass --force to write over its files)", column=option, found=str(out))
     out.mkdir(parents=True, exist_ok=True)
     return out
 
@@ -96,40 +96,58 @@ def _init_taichi(arch: str) -> None:
     try:
         runtime.init(arch)
     except RuntimeError as exc:
-        raise InputError(f"a Taichi arch available on this machine ({exc})", column="--arch",
-                         found=arch) from None
+        raise InputError(f"a Taichi arch available on this machine ({exc})", column="--arch", found=arch) from None
 
 
 # --------------------------------------------------------------------------- simulate
 def _add_simulate(sub, common):
-    p = sub.add_parser("simulate", parents=[common], help="run one trajectory (or a few seeds) and write "
-                       "its history, summary and figure", description="Run one trajectory per seed "
-                       "(numpy reference by default) and write history.parquet/.csv, summary.parquet/"
-                       ".csv and trajectory.png into a fresh folder reports/simulate/<date-time>/ "
-                       "(or --out DIR). CSV values are SI (angles in rad), each header names its unit.")
-    p.add_argument("vehicle", nargs="?", default=None,
-                   help="vehicle TOML file (default: the shipped reference launcher)")
-    p.add_argument("--wind", default=None, metavar="FILE",
-                   help="mean-wind CSV, altitude [m] and wind [m/s] (default: the shipped "
-                        "moderate_ned.csv); 'none' = calm")
-    p.add_argument("--seed", type=NONNEG_INT, nargs="+", default=[1], metavar="N",
-                   help="turbulence seed(s) [-], one member each (default 1)")
-    p.add_argument("--k-sigma", type=NONNEG_FLOAT, default=1.0, metavar="X",
-                   help="turbulence intensity scale [-] (default 1)")
-    p.add_argument("--k-north", type=FLOAT, default=1.0, metavar="X",
-                   help="north mean-wind scale [-] (default 1)")
-    p.add_argument("--k-east", type=FLOAT, default=1.0, metavar="X",
-                   help="east mean-wind scale [-] (default 1)")
+    p = sub.add_parser(
+        "simulate",
+        parents=[common],
+        help="run one trajectory (or a few seeds) and write its history, summary and figure",
+        description="Run one trajectory per seed "
+        "(numpy reference by default) and write history.parquet/.csv, summary.parquet/"
+        ".csv and trajectory.png into a fresh folder reports/simulate/<date-time>/ "
+        "(or --out DIR). CSV values are SI (angles in rad), each header names its unit.",
+    )
+    p.add_argument(
+        "vehicle", nargs="?", default=None, help="vehicle TOML file (default: the shipped reference launcher)"
+    )
+    p.add_argument(
+        "--wind",
+        default=None,
+        metavar="FILE",
+        help="mean-wind CSV, altitude [m] and wind [m/s] (default: the shipped moderate_ned.csv); 'none' = calm",
+    )
+    p.add_argument(
+        "--seed",
+        type=NONNEG_INT,
+        nargs="+",
+        default=[1],
+        metavar="N",
+        help="turbulence seed(s) [-], one member each (default 1)",
+    )
+    p.add_argument(
+        "--k-sigma", type=NONNEG_FLOAT, default=1.0, metavar="X", help="turbulence intensity scale [-] (default 1)"
+    )
+    p.add_argument("--k-north", type=FLOAT, default=1.0, metavar="X", help="north mean-wind scale [-] (default 1)")
+    p.add_argument("--k-east", type=FLOAT, default=1.0, metavar="X", help="east mean-wind scale [-] (default 1)")
     # every simulation option of the one schema (taichi_launch/options.py, docs/options.md)
     from taichi_launch import options
 
     options.add_cli_flags(p)
-    p.add_argument("--backend", choices=["numpy", "taichi"], default="numpy",
-                   help="numpy reference (default) or the Taichi kernel")
-    p.add_argument("--arch", choices=ARCHS, default="cpu", help="Taichi arch for --backend taichi: "
-                   "cpu (default), cuda, vulkan, metal, opengl, gpu")
-    p.add_argument("--out", default=None, metavar="DIR",
-                   help="output folder (default: a fresh reports/simulate/<date-time>/)")
+    p.add_argument(
+        "--backend", choices=["numpy", "taichi"], default="numpy", help="numpy reference (default) or the Taichi kernel"
+    )
+    p.add_argument(
+        "--arch",
+        choices=ARCHS,
+        default="cpu",
+        help="Taichi arch for --backend taichi: cpu (default), cuda, vulkan, metal, opengl, gpu",
+    )
+    p.add_argument(
+        "--out", default=None, metavar="DIR", help="output folder (default: a fresh reports/simulate/<date-time>/)"
+    )
     p.add_argument("--force", action="store_true", help="write into a non-empty --out folder")
     p.set_defaults(func=cmd_simulate)
 
@@ -152,9 +170,17 @@ def cmd_simulate(args) -> int:
 
         _init_taichi(args.arch)
         log.info(compile_message())
-    res = api.simulate(args.vehicle or api.DEFAULT_VEHICLE, wind, seed=np.array(args.seed, dtype=np.uint64),
-                       k_sigma=args.k_sigma, k_n=args.k_north, k_e=args.k_east, backend=args.backend,
-                       arch=args.arch, **kw)
+    res = api.simulate(
+        args.vehicle or api.DEFAULT_VEHICLE,
+        wind,
+        seed=np.array(args.seed, dtype=np.uint64),
+        k_sigma=args.k_sigma,
+        k_n=args.k_north,
+        k_e=args.k_east,
+        backend=args.backend,
+        arch=args.arch,
+        **kw,
+    )
     turbulence = kw.get("turbulence", options.default("turbulence"))
     if out is None:
         out = _fresh_folder(_reports() / "simulate")
@@ -163,11 +189,16 @@ def cmd_simulate(args) -> int:
     export.write_csv(res.history, out / "history.csv")
     export.write_parquet(res.summary, out / "summary.parquet")
     export.write_csv(res.summary, out / "summary.csv")
-    fig = plots.trajectory_page(res.history, out / "trajectory.png",
-                                title=f"taichi-launch simulate - seeds {args.seed}, turbulence {turbulence}")
+    fig = plots.trajectory_page(
+        res.history,
+        out / "trajectory.png",
+        title=f"taichi-launch simulate - seeds {args.seed}, turbulence {turbulence}",
+    )
     _print_member_table(res.summary)
-    print(f"written to {out}: history.parquet/.csv, summary.parquet/.csv (SI, angles in rad, "
-          f"units in the CSV headers), {fig.name}")
+    print(
+        f"written to {out}: history.parquet/.csv, summary.parquet/.csv (SI, angles in rad, "
+        f"units in the CSV headers), {fig.name}"
+    )
     return 0
 
 
@@ -175,42 +206,72 @@ def _print_member_table(s) -> None:
     import numpy as np
 
     deg = np.degrees(1.0)
-    print(f"{'member':>6} {'seed':>6} {'status':>9} {'t_end[s]':>8} {'alpha_max[deg]':>14} "
-          f"{'beta_max[deg]':>13} {'q_max[kPa]':>10} {'Mach@qmax[-]':>12} {'Fy_max[kN]':>10}")
+    print(
+        f"{'member':>6} {'seed':>6} {'status':>9} {'t_end[s]':>8} {'alpha_max[deg]':>14} "
+        f"{'beta_max[deg]':>13} {'q_max[kPa]':>10} {'Mach@qmax[-]':>12} {'Fy_max[kN]':>10}"
+    )
     for _, r in s.iterrows():
-        print(f"{int(r.member):6d} {int(r.seed):6d} {r.status:>9} {r.t_end:8.2f} {r.alpha_max * deg:14.3f} "
-              f"{r.beta_max * deg:13.3f} {r.q_dyn_max / 1e3:10.2f} {r.q_dyn_mach_max:12.2f} "
-              f"{r.f_y_max / 1e3:10.2f}")
+        print(
+            f"{int(r.member):6d} {int(r.seed):6d} {r.status:>9} {r.t_end:8.2f} {r.alpha_max * deg:14.3f} "
+            f"{r.beta_max * deg:13.3f} {r.q_dyn_max / 1e3:10.2f} {r.q_dyn_mach_max:12.2f} "
+            f"{r.f_y_max / 1e3:10.2f}"
+        )
 
 
 # --------------------------------------------------------------------------- campaign
 def _add_campaign(sub, common):
-    p = sub.add_parser("campaign", parents=[common], help="run (or resume) a campaign and build its report",
-                       description="Run a campaign in chunks (each saved atomically), resume it if "
-                       "interrupted, and build its report. A finished folder is not run again: its "
-                       "report is rebuilt. Without --out the folder is reports/<name>/, or "
-                       "reports/<name>-<hash>/ when reports/<name>/ holds other options.")
-    p.add_argument("file", nargs="?", default=None, metavar="CAMPAIGN",
-                   help="a campaign TOML file, or the name of a shipped campaign (default: default; "
-                        "see --list)")
+    p = sub.add_parser(
+        "campaign",
+        parents=[common],
+        help="run (or resume) a campaign and build its report",
+        description="Run a campaign in chunks (each saved atomically), resume it if "
+        "interrupted, and build its report. A finished folder is not run again: its "
+        "report is rebuilt. Without --out the folder is reports/<name>/, or "
+        "reports/<name>-<hash>/ when reports/<name>/ holds other options.",
+    )
+    p.add_argument(
+        "file",
+        nargs="?",
+        default=None,
+        metavar="CAMPAIGN",
+        help="a campaign TOML file, or the name of a shipped campaign (default: default; see --list)",
+    )
     p.add_argument("--list", action="store_true", help="list the shipped campaigns and exit")
-    p.add_argument("--members", type=POSITIVE_INT, default=None, metavar="N",
-                   help="override the member count [-] (campaign.members)")
-    p.add_argument("--chunk-size", type=POSITIVE_INT, default=None, metavar="N",
-                   help="members per saved chunk [-] (campaign.chunk_size)")
-    p.add_argument("--backend", choices=["taichi", "numpy"], default="taichi",
-                   help="Taichi kernel (default) or the numpy reference")
-    p.add_argument("--arch", choices=ARCHS, default="cpu",
-                   help="Taichi arch: cpu (default), cuda, vulkan, metal, opengl, gpu")
-    p.add_argument("--out", default=None, metavar="DIR",
-                   help="output folder (default reports/<campaign name>/)")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="override any campaign key in its units, e.g. --set turbulence.model=milspec, "
-                        "--set simulation.duration_s=5 [s] (repeatable)")
-    p.add_argument("--force", action="store_true",
-                   help="delete the output folder's results and start afresh")
-    p.add_argument("--no-progress", action="store_true",
-                   help="no progress bar (finished chunks are logged instead)")
+    p.add_argument(
+        "--members",
+        type=POSITIVE_INT,
+        default=None,
+        metavar="N",
+        help="override the member count [-] (campaign.members)",
+    )
+    p.add_argument(
+        "--chunk-size",
+        type=POSITIVE_INT,
+        default=None,
+        metavar="N",
+        help="members per saved chunk [-] (campaign.chunk_size)",
+    )
+    p.add_argument(
+        "--backend",
+        choices=["taichi", "numpy"],
+        default="taichi",
+        help="Taichi kernel (default) or the numpy reference",
+    )
+    p.add_argument(
+        "--arch", choices=ARCHS, default="cpu", help="Taichi arch: cpu (default), cuda, vulkan, metal, opengl, gpu"
+    )
+    p.add_argument("--out", default=None, metavar="DIR", help="output folder (default reports/<campaign name>/)")
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override any campaign key in its units, e.g. --set turbulence.model=milspec, "
+        "--set simulation.duration_s=5 [s] (repeatable)",
+    )
+    p.add_argument("--force", action="store_true", help="delete the output folder's results and start afresh")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (finished chunks are logged instead)")
     p.set_defaults(func=cmd_campaign)
 
 
@@ -257,12 +318,17 @@ def cmd_campaign(args) -> int:
         _init_taichi(args.arch)
     if args.force:
         camp.clear_folder(out)
-    log.info("campaign %s: %d members x %g s on %s%s -> %s", c.name, c.n_members,
-             c.config["simulation"]["duration_s"], args.backend,
-             "/" + args.arch if args.backend == "taichi" else "", out)
+    log.info(
+        "campaign %s: %d members x %g s on %s%s -> %s",
+        c.name,
+        c.n_members,
+        c.config["simulation"]["duration_s"],
+        args.backend,
+        "/" + args.arch if args.backend == "taichi" else "",
+        out,
+    )
     show = False if (args.no_progress or not log.isEnabledFor(logging.INFO)) else None
-    run = camp.run_campaign(c, out, backend=args.backend, arch=args.arch, show_progress=show,
-                            force=args.force)
+    run = camp.run_campaign(c, out, backend=args.backend, arch=args.arch, show_progress=show, force=args.force)
     _print_campaign_summary(run)
     print(f"report: {out / 'report.html'} (and report.md)")
     return 0
@@ -280,63 +346,103 @@ def _print_campaign_summary(run) -> None:
     print(table[cols].to_string(float_format=lambda x: f"{x:.4g}"))
     m = run.manifest
     if run.already_complete:
-        print(f"complete since an earlier run (created {m.get('created', '?')}; its chunks took "
-              f"{m.get('wall_s_chunks', float('nan')):.1f} s); report rebuilt in {run.wall_s:.1f} s")
+        print(
+            f"complete since an earlier run (created {m.get('created', '?')}; its chunks took "
+            f"{m.get('wall_s_chunks', float('nan')):.1f} s); report rebuilt in {run.wall_s:.1f} s"
+        )
     else:
         resumed = f", {run.chunks_skipped} chunk(s) found on disk" if run.chunks_skipped else ""
-        print(f"wall time: {run.wall_s:.1f} s this run ({run.chunks_run} chunk(s) simulated{resumed}; "
-              f"all chunks {m.get('wall_s_chunks', float('nan')):.1f} s)")
+        print(
+            f"wall time: {run.wall_s:.1f} s this run ({run.chunks_run} chunk(s) simulated{resumed}; "
+            f"all chunks {m.get('wall_s_chunks', float('nan')):.1f} s)"
+        )
 
 
 # --------------------------------------------------------------------------- report, replay, export, compare
 def _add_folder_commands(sub, common):
-    r = sub.add_parser("report", parents=[common], help="rebuild the report of a campaign folder",
-                       description="Rebuild report.html and report.md of a complete campaign folder "
-                       "from its saved Parquet files.")
+    r = sub.add_parser(
+        "report",
+        parents=[common],
+        help="rebuild the report of a campaign folder",
+        description="Rebuild report.html and report.md of a complete campaign folder from its saved Parquet files.",
+    )
     r.add_argument("out", metavar="OUT", help="campaign output folder")
-    r.add_argument("--single-file", action="store_true",
-                   help="also write report-single.html: one HTML file with every figure and table "
-                        "embedded (no external reference), to send or archive")
+    r.add_argument(
+        "--single-file",
+        action="store_true",
+        help="also write report-single.html: one HTML file with every figure and table "
+        "embedded (no external reference), to send or archive",
+    )
     r.set_defaults(func=cmd_report)
 
-    rp = sub.add_parser("replay", parents=[common], help="re-run one member of a campaign alone on "
-                        "the numpy reference", description="Re-run one member alone on the numpy "
-                        "reference and compare it with the saved summary (bit for bit for a numpy "
-                        "campaign, 1e-9 relative for a kernel one; exit 1 outside). With --out, "
-                        "write its full history (CSV with units, Parquet), both summary rows and "
-                        "its trajectory figure.")
+    rp = sub.add_parser(
+        "replay",
+        parents=[common],
+        help="re-run one member of a campaign alone on the numpy reference",
+        description="Re-run one member alone on the numpy "
+        "reference and compare it with the saved summary (bit for bit for a numpy "
+        "campaign, 1e-9 relative for a kernel one; exit 1 outside). With --out, "
+        "write its full history (CSV with units, Parquet), both summary rows and "
+        "its trajectory figure.",
+    )
     rp.add_argument("out", metavar="OUT", help="campaign output folder")
-    rp.add_argument("--member", type=NONNEG_INT, required=True, metavar="K",
-                    help="member index [-] (0-based, as in summary.parquet)")
-    rp.add_argument("--out", dest="dest", default=None, metavar="DIR",
-                    help="write history.csv/.parquet, summary.csv and trajectory.png here")
+    rp.add_argument(
+        "--member",
+        type=NONNEG_INT,
+        required=True,
+        metavar="K",
+        help="member index [-] (0-based, as in summary.parquet)",
+    )
+    rp.add_argument(
+        "--out",
+        dest="dest",
+        default=None,
+        metavar="DIR",
+        help="write history.csv/.parquet, summary.csv and trajectory.png here",
+    )
     rp.add_argument("--force", action="store_true", help="write into a non-empty --out folder")
     rp.set_defaults(func=cmd_replay)
 
-    e = sub.add_parser("export", parents=[common], help="export a campaign's results as CSV or netCDF",
-                       description="Export a complete campaign folder: --format csv writes "
-                       "summary.csv, history.csv (units in the headers) and provenance.json into "
-                       "OUT/export/; --format netcdf writes OUT/<campaign>.nc (xarray Dataset, "
-                       "units on every variable, provenance as global attributes; needs the "
-                       "'netcdf' extra: pip install 'taichi-launch[netcdf]').")
+    e = sub.add_parser(
+        "export",
+        parents=[common],
+        help="export a campaign's results as CSV or netCDF",
+        description="Export a complete campaign folder: --format csv writes "
+        "summary.csv, history.csv (units in the headers) and provenance.json into "
+        "OUT/export/; --format netcdf writes OUT/<campaign>.nc (xarray Dataset, "
+        "units on every variable, provenance as global attributes; needs the "
+        "'netcdf' extra: pip install 'taichi-launch[netcdf]').",
+    )
     e.add_argument("out", metavar="OUT", help="campaign output folder")
-    e.add_argument("--format", choices=["csv", "netcdf"], default="csv",
-                   help="csv (default) or netcdf")
-    e.add_argument("--dest", default=None, metavar="PATH",
-                   help="csv: destination folder (default OUT/export); netcdf: file "
-                        "(default OUT/<campaign>.nc)")
+    e.add_argument("--format", choices=["csv", "netcdf"], default="csv", help="csv (default) or netcdf")
+    e.add_argument(
+        "--dest",
+        default=None,
+        metavar="PATH",
+        help="csv: destination folder (default OUT/export); netcdf: file (default OUT/<campaign>.nc)",
+    )
     e.set_defaults(func=cmd_export)
 
-    c = sub.add_parser("compare", parents=[common], help="compare two campaign folders side by side",
-                       description="Peak statistics of two complete campaigns side by side with "
-                       "their confidence intervals, their boxplots and envelopes overlaid, as "
-                       "compare.html/.md (deg, kPa, kN).")
+    c = sub.add_parser(
+        "compare",
+        parents=[common],
+        help="compare two campaign folders side by side",
+        description="Peak statistics of two complete campaigns side by side with "
+        "their confidence intervals, their boxplots and envelopes overlaid, as "
+        "compare.html/.md (deg, kPa, kN).",
+    )
     c.add_argument("out_a", metavar="OUT_A", help="first campaign folder")
     c.add_argument("out_b", metavar="OUT_B", help="second campaign folder")
-    c.add_argument("--out", dest="dest", default=None, metavar="DIR",
-                   help="output folder (default reports/compare-<A>-vs-<B>/; rewritten)")
-    c.add_argument("--single-file", action="store_true",
-                   help="also write compare-single.html with every figure and table embedded")
+    c.add_argument(
+        "--out",
+        dest="dest",
+        default=None,
+        metavar="DIR",
+        help="output folder (default reports/compare-<A>-vs-<B>/; rewritten)",
+    )
+    c.add_argument(
+        "--single-file", action="store_true", help="also write compare-single.html with every figure and table embedded"
+    )
     c.set_defaults(func=cmd_compare)
 
 
@@ -360,9 +466,11 @@ def cmd_replay(args) -> int:
 
     dest = _writable_folder(Path(args.dest), args.force) if args.dest else None
     r = camp.replay_member(Path(args.out), args.member)
-    print(f"member {args.member}: status saved {r.saved['status']}, replayed {r.new['status']}; "
-          f"largest relative difference over the summary columns {r.worst:.3g} "
-          f"(campaign backend {r.backend}, tolerance {r.tolerance:g})")
+    print(
+        f"member {args.member}: status saved {r.saved['status']}, replayed {r.new['status']}; "
+        f"largest relative difference over the summary columns {r.worst:.3g} "
+        f"(campaign backend {r.backend}, tolerance {r.tolerance:g})"
+    )
     if dest is not None:
         from taichi_launch import export, plots
 
@@ -371,10 +479,13 @@ def cmd_replay(args) -> int:
         rows = pd.DataFrame([r.saved, r.new]).reset_index(drop=True)
         rows.insert(0, "source", ["saved", "replayed"])
         export.write_csv(rows, dest / "summary.csv")
-        fig = plots.trajectory_page(r.history, dest / "trajectory.png",
-                                    title=f"replay of member {args.member} of {Path(args.out).name}")
-        print(f"written to {dest}: history.parquet/.csv (SI, units in the CSV headers), summary.csv "
-              f"(saved and replayed rows), {fig.name}")
+        fig = plots.trajectory_page(
+            r.history, dest / "trajectory.png", title=f"replay of member {args.member} of {Path(args.out).name}"
+        )
+        print(
+            f"written to {dest}: history.parquet/.csv (SI, units in the CSV headers), summary.csv "
+            f"(saved and replayed rows), {fig.name}"
+        )
     return 0 if r.worst <= r.tolerance else 1
 
 
@@ -407,15 +518,31 @@ def cmd_compare(args) -> int:
 
 # --------------------------------------------------------------------------- bench, help
 def _add_bench(sub, common):
-    p = sub.add_parser("bench", parents=[common], help="measure member-steps/s of the kernel, numpy "
-                       "and a scalar loop", description="Benchmark: kernel vs numpy vs a "
-                       "one-member-at-a-time loop on the same physics; CSV to reports/bench/.")
-    p.add_argument("--members", type=POSITIVE_INT, nargs="+", default=None, metavar="N",
-                   help="member counts [-] (default 100 1000 10000 100000)")
-    p.add_argument("--steps", type=POSITIVE_INT, default=600, metavar="S",
-                   help="steps per run [-] (default 600 = 10 s at 60 Hz)")
-    p.add_argument("--repeats", type=POSITIVE_INT, default=3, metavar="R",
-                   help="repetitions [-], the median is reported (default 3)")
+    p = sub.add_parser(
+        "bench",
+        parents=[common],
+        help="measure member-steps/s of the kernel, numpy and a scalar loop",
+        description="Benchmark: kernel vs numpy vs a "
+        "one-member-at-a-time loop on the same physics; CSV to reports/bench/.",
+    )
+    p.add_argument(
+        "--members",
+        type=POSITIVE_INT,
+        nargs="+",
+        default=None,
+        metavar="N",
+        help="member counts [-] (default 100 1000 10000 100000)",
+    )
+    p.add_argument(
+        "--steps", type=POSITIVE_INT, default=600, metavar="S", help="steps per run [-] (default 600 = 10 s at 60 Hz)"
+    )
+    p.add_argument(
+        "--repeats",
+        type=POSITIVE_INT,
+        default=3,
+        metavar="R",
+        help="repetitions [-], the median is reported (default 3)",
+    )
     p.add_argument("--quick", action="store_true", help="small sizes only (a smoke run)")
     p.add_argument("--out", default=None, metavar="DIR", help="CSV folder (default reports/bench)")
     p.set_defaults(func=cmd_bench)
@@ -432,14 +559,32 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``taichi-launch`` (all subcommands)."""
     common = argparse.ArgumentParser(add_help=False)
     g = common.add_argument_group("output")
-    g.add_argument("-q", "--quiet", dest="verbosity", action="store_const", const=-1,
-                   default=argparse.SUPPRESS, help="warnings and errors only, no progress bar")
-    g.add_argument("-v", "--verbose", dest="verbosity", action="store_const", const=1,
-                   default=argparse.SUPPRESS, help="debug messages, Taichi's banner and log")
-    parser = argparse.ArgumentParser(prog="taichi-launch", parents=[common],
-                                     description="Launcher-ascent 6-DOF simulator for Monte Carlo campaigns of "
-                                     "aerodynamic loads (numpy reference, Taichi ensemble kernel).",
-                                     epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    g.add_argument(
+        "-q",
+        "--quiet",
+        dest="verbosity",
+        action="store_const",
+        const=-1,
+        default=argparse.SUPPRESS,
+        help="warnings and errors only, no progress bar",
+    )
+    g.add_argument(
+        "-v",
+        "--verbose",
+        dest="verbosity",
+        action="store_const",
+        const=1,
+        default=argparse.SUPPRESS,
+        help="debug messages, Taichi's banner and log",
+    )
+    parser = argparse.ArgumentParser(
+        prog="taichi-launch",
+        parents=[common],
+        description="Launcher-ascent 6-DOF simulator for Monte Carlo campaigns of "
+        "aerodynamic loads (numpy reference, Taichi ensemble kernel).",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     _add_simulate(sub, common)

@@ -47,8 +47,7 @@ def _load(out_dir: Path):
     from taichi_launch import campaign as camp
 
     manifest = camp.read_manifest(out_dir, complete=True)
-    return (manifest, pd.read_parquet(out_dir / "summary.parquet"),
-            pd.read_parquet(out_dir / "history.parquet"))
+    return (manifest, pd.read_parquet(out_dir / "summary.parquet"), pd.read_parquet(out_dir / "history.parquet"))
 
 
 def _labels(dir_a: Path, dir_b: Path, man_a: dict, man_b: dict) -> tuple[str, str]:
@@ -66,8 +65,9 @@ def _overlap(lo_a, hi_a, lo_b, hi_b) -> str:
     return "n/a"
 
 
-def side_by_side(stats_a: pd.DataFrame, stats_b: pd.DataFrame, label_a: str, label_b: str,
-                 probs=(0.5, CI_PROB)) -> pd.DataFrame:
+def side_by_side(
+    stats_a: pd.DataFrame, stats_b: pd.DataFrame, label_a: str, label_b: str, probs=(0.5, CI_PROB)
+) -> pd.DataFrame:
     """One row per quantity: n, mean, std and for each p in ``probs`` the percentile with its CI
     for both campaigns (display units), whether the two CIs overlap ("yes", "no", or "n/a"
     when a bound is missing at that member count) and the ratio of the percentiles (B / A).
@@ -86,8 +86,9 @@ def side_by_side(stats_a: pd.DataFrame, stats_b: pd.DataFrame, label_a: str, lab
                 row[f"{lab} {name}"] = d.loc[q, lab]
                 row[f"{lab} CI {name}"] = f"[{rp._fmt(d.loc[q, lab + '_lo'])}, {rp._fmt(d.loc[q, lab + '_hi'])}]"
         for lab in labs:
-            row[f"{lab} CIs overlap"] = _overlap(da.loc[q, lab + "_lo"], da.loc[q, lab + "_hi"],
-                                                 db.loc[q, lab + "_lo"], db.loc[q, lab + "_hi"])
+            row[f"{lab} CIs overlap"] = _overlap(
+                da.loc[q, lab + "_lo"], da.loc[q, lab + "_hi"], db.loc[q, lab + "_lo"], db.loc[q, lab + "_hi"]
+            )
             with np.errstate(invalid="ignore", divide="ignore"):
                 row[f"{lab} ratio B/A"] = float(db.loc[q, lab]) / float(da.loc[q, lab])
         rows.append(row)
@@ -100,8 +101,7 @@ def per_campaign(table: pd.DataFrame, la: str, lb: str) -> pd.DataFrame:
     for _, r in table.iterrows():
         for name in (la, lb):
             cols = [c for c in table.columns if c.endswith(f" {name}")]
-            rows.append({"quantity": r["quantity"], "campaign": name,
-                         **{c[: -len(name) - 1]: r[c] for c in cols}})
+            rows.append({"quantity": r["quantity"], "campaign": name, **{c[: -len(name) - 1]: r[c] for c in cols}})
     return pd.DataFrame(rows)
 
 
@@ -112,20 +112,24 @@ def _used(summary: pd.DataFrame) -> pd.DataFrame:
 
 def _peaks_figures(sa, sb, la, lb, fig_dir: Path) -> list[Path]:
     out = []
-    for name, group, title in (("box_angles.png", ("alpha", "beta"), "Peak aerodynamic angles"),
-                               ("box_loads.png", ("q_dyn", "f_y"), "Peak aerodynamic loads")):
+    for name, group, title in (
+        ("box_angles.png", ("alpha", "beta"), "Peak aerodynamic angles"),
+        ("box_loads.png", ("q_dyn", "f_y"), "Peak aerodynamic loads"),
+    ):
         panels = []
         for q in group:
             unit, factor = st.display_value(q)
-            panels.append((f"peak {rp.LABELS.get(q, q)} [{unit}]",
-                           {la: sa[f"{q}_max"].to_numpy(float) * factor,
-                            lb: sb[f"{q}_max"].to_numpy(float) * factor}))
+            panels.append(
+                (
+                    f"peak {rp.LABELS.get(q, q)} [{unit}]",
+                    {la: sa[f"{q}_max"].to_numpy(float) * factor, lb: sb[f"{q}_max"].to_numpy(float) * factor},
+                )
+            )
         out.append(plots.boxplot_panels(panels, fig_dir / name, f"{title}: {la} vs {lb}"))
     return out
 
 
 def _envelopes_figure(ha, hb, ua, ub, la, lb, path: Path) -> Path | None:
-    import matplotlib.pyplot as plt
 
     sets = []
     for h, used, label, color in ((ha, ua, la, "tab:blue"), (hb, ub, lb, "tab:orange")):
@@ -140,8 +144,9 @@ def _envelopes_figure(ha, hb, ua, ub, la, lb, path: Path) -> Path | None:
         for h, members, label, color in sets:
             env = st.history_envelope(h, col, members=members)
             t = env["t"].to_numpy()
-            ax.fill_between(t, env["P5"] * factor, env["P95"] * factor, color=color, alpha=0.25, lw=0,
-                            label=f"{label} 5–95 %")
+            ax.fill_between(
+                t, env["P5"] * factor, env["P95"] * factor, color=color, alpha=0.25, lw=0, label=f"{label} 5–95 %"
+            )
             ax.plot(t, env["P50"] * factor, color=color, lw=1.2, label=f"{label} median")
             ax.plot(t, env["min"] * factor, color=color, lw=0.6, ls=":")
             ax.plot(t, env["max"] * factor, color=color, lw=0.6, ls=":")
@@ -170,40 +175,61 @@ def compare(dir_a, dir_b, out_dir) -> Comparison:
     full.to_csv(tab_dir / "compare_peak_statistics.csv", index=False)
     ua, ub = _used(sum_a), _used(sum_b)
     lab = st.percentile_label(CI_PROB)
-    blocks = [rp.Heading(f"Comparison: {la} vs {lb}", 1),
-              rp.Text(f"{la}: {dir_a.resolve()} ({man_a['identity']['n_members']} members, backend "
-                      f"{man_a['identity']['backend']}, created {man_a.get('created', '?')}). "
-                      f"{lb}: {dir_b.resolve()} ({man_b['identity']['n_members']} members, backend "
-                      f"{man_b['identity']['backend']}, created {man_b.get('created', '?')})."),
-              rp.Text(f"Statistics over the members with status in {', '.join(st.DEFAULT_STATUSES)} "
-                      f"({len(ua)} of {len(sum_a)} in {la}, {len(ub)} of {len(sum_b)} in {lb})."),
-              rp.Heading("Peak statistics side by side"),
-              rp.Table(f"Member peaks per campaign: mean, std (ddof = 1), P50 and {lab} with their "
-                       "95 % distribution-free confidence intervals", rp._formatted(per_campaign(table, la, lb)),
-                       "CI: the tightest equal-tailed interval between order statistics with "
-                       "binomial coverage >= 95 % (docs/report.md); n/a: that bound does not exist "
-                       f"at this member count ({lab} needs n >= 368 for an upper bound).",
-                       data=full, csv="compare_peak_statistics.csv"),
-              rp.Table(f"Differences: do the confidence intervals overlap, and the ratio {lb} / {la}",
-                       rp._formatted(table[["quantity", *[c for c in table.columns
-                                                         if c.endswith(("CIs overlap", "ratio B/A"))]]]),
-                       "'no': the two campaigns' percentiles differ at the 95 % level of each "
-                       "interval (a conservative check); 'yes': no difference shown; n/a: a CI "
-                       "bound is missing."),
-              rp.Heading("Dispersion of the peaks")]
+    blocks = [
+        rp.Heading(f"Comparison: {la} vs {lb}", 1),
+        rp.Text(
+            f"{la}: {dir_a.resolve()} ({man_a['identity']['n_members']} members, backend "
+            f"{man_a['identity']['backend']}, created {man_a.get('created', '?')}). "
+            f"{lb}: {dir_b.resolve()} ({man_b['identity']['n_members']} members, backend "
+            f"{man_b['identity']['backend']}, created {man_b.get('created', '?')})."
+        ),
+        rp.Text(
+            f"Statistics over the members with status in {', '.join(st.DEFAULT_STATUSES)} "
+            f"({len(ua)} of {len(sum_a)} in {la}, {len(ub)} of {len(sum_b)} in {lb})."
+        ),
+        rp.Heading("Peak statistics side by side"),
+        rp.Table(
+            f"Member peaks per campaign: mean, std (ddof = 1), P50 and {lab} with their "
+            "95 % distribution-free confidence intervals",
+            rp._formatted(per_campaign(table, la, lb)),
+            "CI: the tightest equal-tailed interval between order statistics with "
+            "binomial coverage >= 95 % (docs/report.md); n/a: that bound does not exist "
+            f"at this member count ({lab} needs n >= 368 for an upper bound).",
+            data=full,
+            csv="compare_peak_statistics.csv",
+        ),
+        rp.Table(
+            f"Differences: do the confidence intervals overlap, and the ratio {lb} / {la}",
+            rp._formatted(table[["quantity", *[c for c in table.columns if c.endswith(("CIs overlap", "ratio B/A"))]]]),
+            "'no': the two campaigns' percentiles differ at the 95 % level of each "
+            "interval (a conservative check); 'yes': no difference shown; n/a: a CI "
+            "bound is missing.",
+        ),
+        rp.Heading("Dispersion of the peaks"),
+    ]
     for box, what in zip(_peaks_figures(ua, ub, la, lb, fig_dir), ("angles", "loads")):
-        blocks.append(rp.Figure(f"figures/{box.name}", f"Peak aerodynamic {what} of {la} and {lb} "
-                                "side by side", "one box per campaign and quantity: box = "
-                                "interquartile range, line = median, whiskers = 1.5 IQR, dots = "
-                                "members beyond."))
+        blocks.append(
+            rp.Figure(
+                f"figures/{box.name}",
+                f"Peak aerodynamic {what} of {la} and {lb} side by side",
+                "one box per campaign and quantity: box = "
+                "interquartile range, line = median, whiskers = 1.5 IQR, dots = "
+                "members beyond.",
+            )
+        )
     blocks.append(rp.Heading("Time-history envelopes"))
     env = _envelopes_figure(hist_a, hist_b, ua, ub, la, lb, fig_dir / "envelopes.png")
     if env is None:
         blocks.append(rp.Text("Neither campaign recorded time histories: no envelopes."))
     else:
-        blocks.append(rp.Figure(f"figures/{env.name}", f"Envelopes of {la} and {lb} overlaid",
-                                "per campaign: band = 5–95 % of the members at each time, line = "
-                                "median, dotted = min and max; members that stopped drop out."))
+        blocks.append(
+            rp.Figure(
+                f"figures/{env.name}",
+                f"Envelopes of {la} and {lb} overlaid",
+                "per campaign: band = 5–95 % of the members at each time, line = "
+                "median, dotted = min and max; members that stopped drop out.",
+            )
+        )
     html_path, md_path = out_dir / "compare.html", out_dir / "compare.md"
     md_path.write_text(rp.render_markdown(blocks), encoding="utf-8")
     html_path.write_text(rp.render_html(blocks, f"{la} vs {lb}"), encoding="utf-8")

@@ -12,8 +12,15 @@ class InputError(ValueError):
     is line 1 of a CSV file). ``column`` is a CSV column name or a TOML key path.
     """
 
-    def __init__(self, expected: str, *, file: str | Path | None = None,
-                 row: int | None = None, column: str | None = None, found: object = None):
+    def __init__(
+        self,
+        expected: str,
+        *,
+        file: str | Path | None = None,
+        row: int | None = None,
+        column: str | None = None,
+        found: object = None,
+    ):
         self.file = None if file is None else str(file)
         self.row = row
         self.column = column

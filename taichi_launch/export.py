@@ -30,9 +30,20 @@ from taichi_launch.errors import InputError
 from taichi_launch.results import FINAL_COLUMNS, FLAG_COUNTERS, QUANTITIES, QUANTITY_UNITS
 from taichi_launch.setup import MEMBER_SCALARS
 
-__all__ = ["FORMATS", "UNITS_KEY", "column_unit", "unit_header", "split_header", "with_units",
-           "write_csv", "read_csv", "write_parquet", "parquet_units", "campaign_dataset",
-           "export_campaign"]
+__all__ = [
+    "FORMATS",
+    "UNITS_KEY",
+    "column_unit",
+    "unit_header",
+    "split_header",
+    "with_units",
+    "write_csv",
+    "read_csv",
+    "write_parquet",
+    "parquet_units",
+    "campaign_dataset",
+    "export_campaign",
+]
 
 log = logging.getLogger("taichi_launch.export")
 
@@ -70,16 +81,23 @@ HISTORY_UNITS = {
     "q_alpha_tot": ("Pa rad", "dynamic pressure times total angle of attack"),
 }
 
-_FINAL = {"t_end": ("s", "time at the end of the run or at the member's stop"),
-          "altitude_end": ("m", "altitude at the end"), "speed_rel_end": ("m/s", "airspeed at the end"),
-          "mach_end": ("-", "Mach number at the end"), "mass_end": ("kg", "mass at the end")}
+_FINAL = {
+    "t_end": ("s", "time at the end of the run or at the member's stop"),
+    "altitude_end": ("m", "altitude at the end"),
+    "speed_rel_end": ("m/s", "airspeed at the end"),
+    "mach_end": ("-", "Mach number at the end"),
+    "mass_end": ("kg", "mass at the end"),
+}
 
 
 def _summary_units() -> dict[str, tuple[str, str]]:
-    out = {"member": ("-", "member index in the campaign"), "seed": ("-", "turbulence seed"),
-           "status": ("-", "ok | burnout | impact | diverged"),
-           "source": ("-", "saved (the campaign's row) or replayed (replay's row)"),
-           "n_steps": ("-", "steps accumulated in the peaks and RMS (airspeed >= gate)")}
+    out = {
+        "member": ("-", "member index in the campaign"),
+        "seed": ("-", "turbulence seed"),
+        "status": ("-", "ok | burnout | impact | diverged"),
+        "source": ("-", "saved (the campaign's row) or replayed (replay's row)"),
+        "n_steps": ("-", "steps accumulated in the peaks and RMS (airspeed >= gate)"),
+    }
     out.update({k: ("-", f"member parameter {k} (scale factor)") for k in MEMBER_SCALARS})
     for q in QUANTITIES:
         u = QUANTITY_UNITS[q]
@@ -124,8 +142,7 @@ def column_unit(name: str) -> str:
     if unit is not None:
         return unit
     for q, u in QUANTITY_UNITS.items():
-        derived = {q: u, f"{q}_max": u, f"{q}_rms": u, f"{q}_t_max": "s", f"{q}_h_max": "m",
-                   f"{q}_mach_max": "-"}
+        derived = {q: u, f"{q}_max": u, f"{q}_rms": u, f"{q}_t_max": "s", f"{q}_h_max": "m", f"{q}_mach_max": "-"}
         if name in derived:
             return derived[name]
     log.warning("no unit known for column %r (taichi_launch.export); written as [?]", name)
@@ -215,8 +232,7 @@ def _history_arrays(history: pd.DataFrame, decimals: int = 9):
     return members.astype(np.int64), times, arrays
 
 
-def campaign_dataset(summary: pd.DataFrame, history: pd.DataFrame, manifest: dict,
-                     campaign_toml: str = ""):
+def campaign_dataset(summary: pd.DataFrame, history: pd.DataFrame, manifest: dict, campaign_toml: str = ""):
     """An xarray Dataset of a campaign: summary variables over ``member``, histories over
     (``history_member``, ``time``), ``units`` and ``long_name`` on every variable, provenance
     (campaign, backend, arch, versions, fingerprint, source, overrides, campaign file as run)
@@ -232,30 +248,47 @@ def campaign_dataset(summary: pd.DataFrame, history: pd.DataFrame, manifest: dic
         values = summary[col].to_numpy()
         if values.dtype == object:
             values = values.astype(str)
-        data[col] = ("member", values, {"units": _cf_unit(column_unit(col)),
-                                        "long_name": column_description(col)})
+        data[col] = ("member", values, {"units": _cf_unit(column_unit(col)), "long_name": column_description(col)})
     h_members, times, arrays = _history_arrays(history)
     for col, arr in arrays.items():
         name = col if col not in data else f"history_{col}"
-        data[name] = (("history_member", "time"), arr,
-                      {"units": _cf_unit(column_unit(col)), "long_name": column_description(col)})
-    coords = {"member": ("member", summary["member"].to_numpy(np.int64),
-                         {"units": "1", "long_name": "member index in the campaign"}),
-              "history_member": ("history_member", h_members,
-                                 {"units": "1", "long_name": "members whose time histories were recorded"}),
-              "time": ("time", times, {"units": "s", "long_name": "time of the history samples"})}
+        data[name] = (
+            ("history_member", "time"),
+            arr,
+            {"units": _cf_unit(column_unit(col)), "long_name": column_description(col)},
+        )
+    coords = {
+        "member": (
+            "member",
+            summary["member"].to_numpy(np.int64),
+            {"units": "1", "long_name": "member index in the campaign"},
+        ),
+        "history_member": (
+            "history_member",
+            h_members,
+            {"units": "1", "long_name": "members whose time histories were recorded"},
+        ),
+        "time": ("time", times, {"units": "s", "long_name": "time of the history samples"}),
+    }
     ident = manifest.get("identity", {})
-    attrs = {"title": f"taichi-launch campaign {manifest.get('campaign', '')}",
-             "source": f"taichi-launch {__version__}", "campaign": manifest.get("campaign", ""),
-             "kind": manifest.get("kind", ""), "backend": ident.get("backend", ""),
-             "arch": ident.get("arch", ""), "n_members": int(ident.get("n_members", len(summary))),
-             "chunk_size": int(ident.get("chunk_size", 0)), "fingerprint": ident.get("fingerprint", ""),
-             "created": manifest.get("created", ""), "campaign_file": manifest.get("source", ""),
-             "overrides": json.dumps(manifest.get("overrides", [])),
-             "dispersed": json.dumps(manifest.get("dispersed", [])),
-             "versions": json.dumps(manifest.get("versions", {})),
-             "campaign_toml": campaign_toml,
-             "units_note": "SI; angles in rad; '1' = dimensionless"}
+    attrs = {
+        "title": f"taichi-launch campaign {manifest.get('campaign', '')}",
+        "source": f"taichi-launch {__version__}",
+        "campaign": manifest.get("campaign", ""),
+        "kind": manifest.get("kind", ""),
+        "backend": ident.get("backend", ""),
+        "arch": ident.get("arch", ""),
+        "n_members": int(ident.get("n_members", len(summary))),
+        "chunk_size": int(ident.get("chunk_size", 0)),
+        "fingerprint": ident.get("fingerprint", ""),
+        "created": manifest.get("created", ""),
+        "campaign_file": manifest.get("source", ""),
+        "overrides": json.dumps(manifest.get("overrides", [])),
+        "dispersed": json.dumps(manifest.get("dispersed", [])),
+        "versions": json.dumps(manifest.get("versions", {})),
+        "campaign_toml": campaign_toml,
+        "units_note": "SI; angles in rad; '1' = dimensionless",
+    }
     return xr.Dataset(data, coords=coords, attrs=attrs)
 
 
@@ -280,14 +313,18 @@ def export_campaign(out_dir, fmt: str, dest=None) -> list[Path]:
         dest = Path(dest) if dest else out_dir / "export"
         dest.mkdir(parents=True, exist_ok=True)
         (dest / "provenance.json").write_text(json.dumps(manifest, indent=2))
-        return [write_csv(summary, dest / "summary.csv"), write_csv(history, dest / "history.csv"),
-                dest / "provenance.json"]
+        return [
+            write_csv(summary, dest / "summary.csv"),
+            write_csv(history, dest / "history.csv"),
+            dest / "provenance.json",
+        ]
     try:
-        import xarray  # noqa: F401
         import netCDF4  # noqa: F401
+        import xarray  # noqa: F401
     except ImportError as exc:
-        raise InputError("xarray and netCDF4 installed for --format netcdf "
-                         "(pip install 'taichi-launch[netcdf]')", found=str(exc)) from None
+        raise InputError(
+            "xarray and netCDF4 installed for --format netcdf (pip install 'taichi-launch[netcdf]')", found=str(exc)
+        ) from None
     dest = Path(dest) if dest else out_dir / f"{manifest.get('campaign', 'campaign')}.nc"
     dest.parent.mkdir(parents=True, exist_ok=True)
     toml = (out_dir / "campaign.toml").read_text() if (out_dir / "campaign.toml").exists() else ""

@@ -21,16 +21,27 @@ from __future__ import annotations
 
 import datetime as _dt
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
 from taichi_launch import constants
 from taichi_launch import setup as _setup
 
-__all__ = ["Option", "OPTIONS", "SCHEMA", "default", "check_keywords", "setup_keywords",
-           "add_cli_flags", "cli_keywords", "markdown_table", "by_key"]
+__all__ = [
+    "Option",
+    "OPTIONS",
+    "SCHEMA",
+    "default",
+    "check_keywords",
+    "setup_keywords",
+    "add_cli_flags",
+    "cli_keywords",
+    "markdown_table",
+    "by_key",
+]
 
 
 # --------------------------------------------------------------------------- value checkers
@@ -48,6 +59,7 @@ def _number(lo=None, hi=None, lo_open=False):
             hi_txt = "" if hi is None else f"<= {hi}"
             raise ctx.error(key, "a number " + " and ".join(t for t in (lo_txt, hi_txt) if t), v)
         return float(v)
+
     return check
 
 
@@ -56,6 +68,7 @@ def _integer(lo):
         if not isinstance(v, int) or isinstance(v, bool) or v < lo:
             raise ctx.error(key, f"an integer >= {lo}", v)
         return int(v)
+
     return check
 
 
@@ -78,6 +91,7 @@ def _choice(allowed, optional=False):
         if v not in allowed:
             raise ctx.error(key, f"one of {list(allowed)}", v)
         return v
+
     check.choices = tuple(allowed)  # type: ignore[attr-defined]
     return check
 
@@ -96,14 +110,13 @@ def _epoch(v, key, ctx):
     try:
         frames.julian_date(v)
     except ValueError:
-        raise ctx.error(key, "an ISO-8601 UTC date-time with an offset, e.g. '2026-06-01T12:00:00Z'",
-                        v) from None
+        raise ctx.error(key, "an ISO-8601 UTC date-time with an offset, e.g. '2026-06-01T12:00:00Z'", v) from None
     return v
 
 
 def _path_or_none(v, key, ctx):
     if not isinstance(v, str) or not v.strip():
-        raise ctx.error(key, "a file path (relative to the campaign file) or \"none\"", v)
+        raise ctx.error(key, 'a file path (relative to the campaign file) or "none"', v)
     return v
 
 
@@ -112,13 +125,17 @@ def _turbulence_seed(v, key, ctx):
         return v
     if isinstance(v, int) and not isinstance(v, bool) and v >= 0:
         return int(v)
-    raise ctx.error(key, "\"per_member\" or a non-negative integer (one realisation for all members)", v)
+    raise ctx.error(key, '"per_member" or a non-negative integer (one realisation for all members)', v)
 
 
 def _levels(v, key, ctx):
     """[statistics] levels: percentile levels in percent, strictly inside (0, 100), distinct."""
-    if (not isinstance(v, list) or not v or not all(_is_number(x) and math.isfinite(x) and 0.0 < x < 100.0
-                                                    for x in v) or len(set(v)) != len(v)):
+    if (
+        not isinstance(v, list)
+        or not v
+        or not all(_is_number(x) and math.isfinite(x) and 0.0 < x < 100.0 for x in v)
+        or len(set(v)) != len(v)
+    ):
         raise ctx.error(key, "a non-empty array of distinct percentile levels in (0, 100), e.g. [50, 99, 99.865]", v)
     return sorted(float(x) for x in v)
 
@@ -132,23 +149,29 @@ def _confidence(v, key, ctx):
 def _history_members(v, key, ctx):
     if isinstance(v, int) and not isinstance(v, bool) and v >= 0:
         return v
-    if (isinstance(v, list) and all(isinstance(i, int) and not isinstance(i, bool) and i >= 0 for i in v)
-            and len(set(v)) == len(v)):
+    if (
+        isinstance(v, list)
+        and all(isinstance(i, int) and not isinstance(i, bool) and i >= 0 for i in v)
+        and len(set(v)) == len(v)
+    ):
         return list(v)
     raise ctx.error(key, "a count >= 0 (the first N members) or a list of distinct member indices >= 0", v)
-
-
 
 
 def _optional(check):
     def wrapped(v, key, ctx):
         return None if v is None else check(v, key, ctx)
+
     return wrapped
 
 
 def _quaternion(v, key, ctx):
-    if (not isinstance(v, list) or len(v) != 4 or not all(_is_number(x) and math.isfinite(x) for x in v)
-            or abs(math.sqrt(sum(x * x for x in v)) - 1.0) > 1e-9):
+    if (
+        not isinstance(v, list)
+        or len(v) != 4
+        or not all(_is_number(x) and math.isfinite(x) for x in v)
+        or abs(math.sqrt(sum(x * x for x in v)) - 1.0) > 1e-9
+    ):
         raise ctx.error(key, "a unit quaternion [w, x, y, z] (body -> NED, |q| = 1 within 1e-9)", v)
     return [float(x) for x in v]
 
@@ -168,7 +191,7 @@ class Option:
     kw: str | None = None
     flag: str | None = None
     per_member: bool = False
-    n: int = 0          # components of a vector value (CLI: nargs)
+    n: int = 0  # components of a vector value (CLI: nargs)
 
     @property
     def section(self) -> str:
@@ -187,101 +210,311 @@ OPTIONS: tuple[Option, ...] = (
     # [campaign] (campaign files only)
     Option("campaign.name", None, _string, "-", "campaign name (default: the file name)"),
     Option("campaign.description", "", _string, "-", "free text shown in the report"),
-    Option("campaign.kind", "montecarlo", _choice(("montecarlo", "sensitivity")), "-",
-           "Monte Carlo statistics, or a few deterministic sensitivity cases"),
+    Option(
+        "campaign.kind",
+        "montecarlo",
+        _choice(("montecarlo", "sensitivity")),
+        "-",
+        "Monte Carlo statistics, or a few deterministic sensitivity cases",
+    ),
     Option("campaign.members", None, _integer(1), "-", "member count (default: list length or 1)"),
     Option("campaign.seed", 0, _integer(0), "-", "campaign seed of all dispersions"),
     Option("campaign.chunk_size", 1000, _integer(1), "-", "members per saved chunk"),
     # [vehicle]
     Option("vehicle.file", None, _path_or_none, "-", "vehicle TOML (default: the reference launcher)"),
-    Option("vehicle.guidance", None, _choice(_setup.GUIDANCE_MODES, True), "-",
-           "guidance mode (default: the vehicle file's)", kw="guidance", flag="--guidance"),
+    Option(
+        "vehicle.guidance",
+        None,
+        _choice(_setup.GUIDANCE_MODES, True),
+        "-",
+        "guidance mode (default: the vehicle file's)",
+        kw="guidance",
+        flag="--guidance",
+    ),
     # [environment]
-    Option("environment.wind_file", None, _path_or_none, "-", "mean-wind CSV, or \"none\" (calm)"),
-    Option("environment.wind_frame", None, _choice(("NED", "ENU"), True), "-",
-           "frame of the wind file when it does not say", kw="wind_frame", flag="--wind-frame"),
-    Option("environment.altitude_model", "spherical", _choice(_setup.ALTITUDE_MODELS), "-",
-           "altitude and local vertical: |r| - R (thesis) or WGS-84 geodetic", kw="altitude_model",
-           flag="--altitude-model"),
-    Option("environment.earth_rotation", True, _boolean, "-", "rotate the Earth (false: omega_e = 0)",
-           kw="earth_rotation", flag="--earth-rotation"),
-    Option("environment.atmosphere_file", None, _path_or_none, "-",
-           "atmosphere CSV (altitude_m, density_kg_m3, speed_of_sound_mps; default: US76)",
-           kw="atmosphere_file", flag="--atmosphere"),
-    Option("environment.atmosphere_interpolate", True, _boolean, "-",
-           "interpolate the 1 m US76 table linearly (false: nearest lower level, the thesis's)",
-           kw="atmosphere_interpolate", flag="--atmosphere-interpolate"),
+    Option("environment.wind_file", None, _path_or_none, "-", 'mean-wind CSV, or "none" (calm)'),
+    Option(
+        "environment.wind_frame",
+        None,
+        _choice(("NED", "ENU"), True),
+        "-",
+        "frame of the wind file when it does not say",
+        kw="wind_frame",
+        flag="--wind-frame",
+    ),
+    Option(
+        "environment.altitude_model",
+        "spherical",
+        _choice(_setup.ALTITUDE_MODELS),
+        "-",
+        "altitude and local vertical: |r| - R (thesis) or WGS-84 geodetic",
+        kw="altitude_model",
+        flag="--altitude-model",
+    ),
+    Option(
+        "environment.earth_rotation",
+        True,
+        _boolean,
+        "-",
+        "rotate the Earth (false: omega_e = 0)",
+        kw="earth_rotation",
+        flag="--earth-rotation",
+    ),
+    Option(
+        "environment.atmosphere_file",
+        None,
+        _path_or_none,
+        "-",
+        "atmosphere CSV (altitude_m, density_kg_m3, speed_of_sound_mps; default: US76)",
+        kw="atmosphere_file",
+        flag="--atmosphere",
+    ),
+    Option(
+        "environment.atmosphere_interpolate",
+        True,
+        _boolean,
+        "-",
+        "interpolate the 1 m US76 table linearly (false: nearest lower level, the thesis's)",
+        kw="atmosphere_interpolate",
+        flag="--atmosphere-interpolate",
+    ),
     # [earth]
-    Option("earth.rotation_rate_rad_s", constants.OMEGA_E, _number(), "rad/s",
-           "Earth rotation rate (0: non-rotating)", kw="omega_e", flag="--omega-e"),
-    Option("earth.radius_m", constants.R_EQ, _number(0.0, lo_open=True), "m",
-           "radius of the spherical altitude model and of J2", kw="earth_radius_m", flag="--earth-radius"),
-    Option("earth.mu_m3_s2", constants.MU_E, _number(0.0, lo_open=True), "m^3/s^2",
-           "gravitational parameter", kw="mu", flag="--mu"),
-    Option("earth.j2", constants.J2, _number(), "-", "J2 zonal harmonic (0: point-mass gravity)",
-           kw="j2", flag="--j2"),
+    Option(
+        "earth.rotation_rate_rad_s",
+        constants.OMEGA_E,
+        _number(),
+        "rad/s",
+        "Earth rotation rate (0: non-rotating)",
+        kw="omega_e",
+        flag="--omega-e",
+    ),
+    Option(
+        "earth.radius_m",
+        constants.R_EQ,
+        _number(0.0, lo_open=True),
+        "m",
+        "radius of the spherical altitude model and of J2",
+        kw="earth_radius_m",
+        flag="--earth-radius",
+    ),
+    Option(
+        "earth.mu_m3_s2",
+        constants.MU_E,
+        _number(0.0, lo_open=True),
+        "m^3/s^2",
+        "gravitational parameter",
+        kw="mu",
+        flag="--mu",
+    ),
+    Option("earth.j2", constants.J2, _number(), "-", "J2 zonal harmonic (0: point-mass gravity)", kw="j2", flag="--j2"),
     # [turbulence]
-    Option("turbulence.model", "milspec", _choice(_setup.TURBULENCE_MODELS), "-",
-           "turbulence: MIL-F-8785C Dryden (milspec), von Karman, the thesis's printed filters, off",
-           kw="turbulence", flag="--turbulence"),
-    Option("turbulence.seed", "per_member", _turbulence_seed, "-",
-           "\"per_member\" (one realisation each) or one seed for all members"),
+    Option(
+        "turbulence.model",
+        "milspec",
+        _choice(_setup.TURBULENCE_MODELS),
+        "-",
+        "turbulence: MIL-F-8785C Dryden (milspec), von Karman, the thesis's printed filters, off",
+        kw="turbulence",
+        flag="--turbulence",
+    ),
+    Option(
+        "turbulence.seed",
+        "per_member",
+        _turbulence_seed,
+        "-",
+        '"per_member" (one realisation each) or one seed for all members',
+    ),
     # [site]
-    Option("site.lat_deg", _SITE["lat_deg"], _number(-90.0, 90.0), "deg", "site latitude (geodetic for wgs84)",
-           kw="lat_deg", flag="--lat"),
+    Option(
+        "site.lat_deg",
+        _SITE["lat_deg"],
+        _number(-90.0, 90.0),
+        "deg",
+        "site latitude (geodetic for wgs84)",
+        kw="lat_deg",
+        flag="--lat",
+    ),
     Option("site.lon_deg", _SITE["lon_deg"], _ANGLE, "deg", "site longitude", kw="lon_deg", flag="--lon"),
     Option("site.h_m", _SITE["h_m"], _number(), "m", "site height", kw="h_m", flag="--height"),
-    Option("site.azimuth_deg", _SITE["azimuth_deg"], _ANGLE, "deg",
-           "launch azimuth from north (guidance plane; default yaw)", kw="azimuth_deg", flag="--azimuth"),
+    Option(
+        "site.azimuth_deg",
+        _SITE["azimuth_deg"],
+        _ANGLE,
+        "deg",
+        "launch azimuth from north (guidance plane; default yaw)",
+        kw="azimuth_deg",
+        flag="--azimuth",
+    ),
     Option("site.epoch", _SITE["epoch"], _epoch, "-", "launch epoch, ISO-8601 UTC", kw="epoch", flag="--epoch"),
     # [initial]
-    Option("initial.velocity_mps", [0.0, 0.0, 0.0], _vector3, "m/s", "initial velocity",
-           kw="v0", flag="--v0", per_member=True, n=3),
-    Option("initial.velocity_frame", "body", _choice(_setup.VELOCITY_FRAMES), "-",
-           "axes of the initial velocity", kw="v0_frame", flag="--v0-frame"),
-    Option("initial.elevation_deg", 90.0, _number(-90.0, 90.0), "deg",
-           "initial pitch of body x above the local horizontal", kw="elevation_deg", flag="--pitch",
-           per_member=True),
-    Option("initial.yaw_deg", None, _optional(_ANGLE), "deg", "initial yaw from north (default: azimuth)",
-           kw="yaw_deg", flag="--yaw", per_member=True),
-    Option("initial.roll_deg", 0.0, _ANGLE, "deg", "initial roll about body x", kw="roll_deg",
-           flag="--roll", per_member=True),
-    Option("initial.quaternion", None, _optional(_quaternion), "-",
-           "initial attitude body -> NED [w, x, y, z] (instead of yaw, pitch, roll)", kw="q0",
-           flag="--quaternion", per_member=True, n=4),
-    Option("initial.rates_deg_s", [0.0, 0.0, 0.0], _vector3, "deg/s", "initial angular rates",
-           kw="w0_deg_s", flag="--rates", per_member=True, n=3),
-    Option("initial.rates_frame", None, _choice(_setup.RATE_FRAMES, True), "-",
-           "axes of the initial rates (required with rates)", kw="w0_frame", flag="--rates-frame"),
-    Option("initial.earth_relative", True, _boolean, "-",
-           "initial velocity and rates relative to the rotating Earth (false: inertial)",
-           kw="earth_relative", flag="--earth-relative"),
-    Option("initial.position_m", None, _optional(_vector3), "m",
-           "Cartesian initial position instead of the site (with position_frame)", kw="r0_m",
-           flag="--position", per_member=True, n=3),
-    Option("initial.position_frame", None, _choice(("ecef", "eci"), True), "-",
-           "axes of the Cartesian initial position", kw="r0_frame", flag="--position-frame"),
+    Option(
+        "initial.velocity_mps",
+        [0.0, 0.0, 0.0],
+        _vector3,
+        "m/s",
+        "initial velocity",
+        kw="v0",
+        flag="--v0",
+        per_member=True,
+        n=3,
+    ),
+    Option(
+        "initial.velocity_frame",
+        "body",
+        _choice(_setup.VELOCITY_FRAMES),
+        "-",
+        "axes of the initial velocity",
+        kw="v0_frame",
+        flag="--v0-frame",
+    ),
+    Option(
+        "initial.elevation_deg",
+        90.0,
+        _number(-90.0, 90.0),
+        "deg",
+        "initial pitch of body x above the local horizontal",
+        kw="elevation_deg",
+        flag="--pitch",
+        per_member=True,
+    ),
+    Option(
+        "initial.yaw_deg",
+        None,
+        _optional(_ANGLE),
+        "deg",
+        "initial yaw from north (default: azimuth)",
+        kw="yaw_deg",
+        flag="--yaw",
+        per_member=True,
+    ),
+    Option(
+        "initial.roll_deg",
+        0.0,
+        _ANGLE,
+        "deg",
+        "initial roll about body x",
+        kw="roll_deg",
+        flag="--roll",
+        per_member=True,
+    ),
+    Option(
+        "initial.quaternion",
+        None,
+        _optional(_quaternion),
+        "-",
+        "initial attitude body -> NED [w, x, y, z] (instead of yaw, pitch, roll)",
+        kw="q0",
+        flag="--quaternion",
+        per_member=True,
+        n=4,
+    ),
+    Option(
+        "initial.rates_deg_s",
+        [0.0, 0.0, 0.0],
+        _vector3,
+        "deg/s",
+        "initial angular rates",
+        kw="w0_deg_s",
+        flag="--rates",
+        per_member=True,
+        n=3,
+    ),
+    Option(
+        "initial.rates_frame",
+        None,
+        _choice(_setup.RATE_FRAMES, True),
+        "-",
+        "axes of the initial rates (required with rates)",
+        kw="w0_frame",
+        flag="--rates-frame",
+    ),
+    Option(
+        "initial.earth_relative",
+        True,
+        _boolean,
+        "-",
+        "initial velocity and rates relative to the rotating Earth (false: inertial)",
+        kw="earth_relative",
+        flag="--earth-relative",
+    ),
+    Option(
+        "initial.position_m",
+        None,
+        _optional(_vector3),
+        "m",
+        "Cartesian initial position instead of the site (with position_frame)",
+        kw="r0_m",
+        flag="--position",
+        per_member=True,
+        n=3,
+    ),
+    Option(
+        "initial.position_frame",
+        None,
+        _choice(("ecef", "eci"), True),
+        "-",
+        "axes of the Cartesian initial position",
+        kw="r0_frame",
+        flag="--position-frame",
+    ),
     # [simulation]
-    Option("simulation.duration_s", 120.0, _number(0.0, lo_open=True), "s", "simulated time",
-           kw="duration", flag="--duration"),
+    Option(
+        "simulation.duration_s",
+        120.0,
+        _number(0.0, lo_open=True),
+        "s",
+        "simulated time",
+        kw="duration",
+        flag="--duration",
+    ),
     Option("simulation.dt_s", 1.0 / 60.0, _number(0.0, lo_open=True), "s", "time step", kw="dt", flag="--dt"),
-    Option("simulation.attitude_scheme", "rk4", _choice(_setup.ATTITUDE_SCHEMES), "-",
-           "attitude inside RK4 (rk4), or the thesis's updates (improved 5.7-5.11, previous 5.3-5.4)",
-           kw="attitude_scheme", flag="--attitude-scheme"),
-    Option("simulation.stop_at_burnout", True, _boolean, "-", "stop a member at the end of burn",
-           kw="stop_at_burnout", flag="--stop-at-burnout"),
+    Option(
+        "simulation.attitude_scheme",
+        "rk4",
+        _choice(_setup.ATTITUDE_SCHEMES),
+        "-",
+        "attitude inside RK4 (rk4), or the thesis's updates (improved 5.7-5.11, previous 5.3-5.4)",
+        kw="attitude_scheme",
+        flag="--attitude-scheme",
+    ),
+    Option(
+        "simulation.stop_at_burnout",
+        True,
+        _boolean,
+        "-",
+        "stop a member at the end of burn",
+        kw="stop_at_burnout",
+        flag="--stop-at-burnout",
+    ),
     Option("simulation.aero", True, _boolean, "-", "aerodynamic forces on", kw="aero", flag="--aero"),
     Option("simulation.thrust", True, _boolean, "-", "thrust on", kw="thrust", flag="--thrust"),
-    Option("simulation.gate_airspeed_mps", 10.0, _number(0.0), "m/s",
-           "peaks and RMS accumulate over steps with at least this airspeed", kw="gate_airspeed",
-           flag="--gate-airspeed"),
-    Option("simulation.ground_altitude_m", None, _optional(_number()), "m",
-           "ground altitude for impact (default: the site height)", kw="ground_m", flag="--ground"),
+    Option(
+        "simulation.gate_airspeed_mps",
+        10.0,
+        _number(0.0),
+        "m/s",
+        "peaks and RMS accumulate over steps with at least this airspeed",
+        kw="gate_airspeed",
+        flag="--gate-airspeed",
+    ),
+    Option(
+        "simulation.ground_altitude_m",
+        None,
+        _optional(_number()),
+        "m",
+        "ground altitude for impact (default: the site height)",
+        kw="ground_m",
+        flag="--ground",
+    ),
     # [outputs]
-    Option("outputs.decimation", 6, _integer(1), "-", "history every N steps", kw="decimation",
-           flag="--decimation"),
-    Option("outputs.history_members", None, _history_members, "-",
-           "members whose histories are saved: a count or a list (default: min(members, 16))"),
+    Option("outputs.decimation", 6, _integer(1), "-", "history every N steps", kw="decimation", flag="--decimation"),
+    Option(
+        "outputs.history_members",
+        None,
+        _history_members,
+        "-",
+        "members whose histories are saved: a count or a list (default: min(members, 16))",
+    ),
     # [statistics] (report settings only: not part of the fingerprint)
     Option("statistics.levels", [50.0, 90.0, 99.0, 99.865, 99.9], _levels, "%", "percentile levels"),
     Option("statistics.confidence", 0.95, _confidence, "-", "confidence of intervals and bounds"),
@@ -332,16 +565,16 @@ def check_keywords(given: dict) -> None:
         if o is None or v is None:
             continue
         v = _plain(v)
-        per_member = o.per_member and isinstance(v, list) and len(v) > 0 and (
-            isinstance(v[0], list) if o.n else True)
-        for item in (v if per_member else [v]):
+        per_member = o.per_member and isinstance(v, list) and len(v) > 0 and (isinstance(v[0], list) if o.n else True)
+        for item in v if per_member else [v]:
             if isinstance(item, int) and not isinstance(item, bool) and o.check is not _boolean:
                 item = float(item) if not isinstance(o.default, int) or isinstance(o.default, bool) else item
             o.check(item, kw, ctx)
     rates = np.asarray(given.get("w0_deg_s", 0.0), dtype=np.float64)
     if np.any(rates != 0.0) and given.get("w0_frame") is None:
-        raise ValueError("make_setup: w0_frame: expected the axes of w0_deg_s, 'body' or 'inertial' "
-                         "(rates without a frame)")
+        raise ValueError(
+            "make_setup: w0_frame: expected the axes of w0_deg_s, 'body' or 'inertial' (rates without a frame)"
+        )
     if given.get("r0_m") is not None and given.get("r0_frame") in (None, "site"):
         raise ValueError("make_setup: r0_frame: expected 'ecef' or 'eci' with a Cartesian r0_m")
 
@@ -410,35 +643,39 @@ def add_cli_flags(parser, skip=()) -> None:
 
 def cli_keywords(args) -> dict:
     """The make_setup keywords given on the command line (flags added by add_cli_flags)."""
-    return {o.kw: getattr(args, o.kw) for o in OPTIONS
-            if o.flag and o.kw and getattr(args, o.kw, None) is not None}
+    return {o.kw: getattr(args, o.kw) for o in OPTIONS if o.flag and o.kw and getattr(args, o.kw, None) is not None}
 
 
 def markdown_table() -> str:
     """The options table of docs/options.md."""
-    lines = ["| campaign key | unit | default | `make_setup` keyword | `simulate` flag | meaning |",
-             "| --- | --- | --- | --- | --- | --- |"]
+    lines = [
+        "| campaign key | unit | default | `make_setup` keyword | `simulate` flag | meaning |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
     for o in OPTIONS:
         d = "(computed)" if o.default is None else f"`{o.default!r}`".replace("|", "\\|")
-        lines.append(f"| `{o.key}` | {o.unit} | {d} | {f'`{o.kw}`' if o.kw else ''} | "
-                     f"{f'`{o.flag}`' if o.flag else ''} | {o.help} |")
+        lines.append(
+            f"| `{o.key}` | {o.unit} | {d} | {f'`{o.kw}`' if o.kw else ''} | "
+            f"{f'`{o.flag}`' if o.flag else ''} | {o.help} |"
+        )
     return "\n".join(lines) + "\n"
 
 
 def docs_page() -> str:
     """The whole of docs/options.md (regenerate: ``python -m taichi_launch.options docs/options.md``)."""
-    return ("# Options\n\n"
-            "Every option of a simulation or campaign, generated from the one schema in\n"
-            "`taichi_launch/options.py` (`python -m taichi_launch.options docs/options.md`;\n"
-            "`tests/test_options.py` fails when this page and the schema differ). The same option is a\n"
-            "campaign-file key (`[section] name = value`, or `taichi-launch campaign ... --set section.name=value`),\n"
-            "a keyword of `api.make_setup` and a flag of `taichi-launch simulate` where those columns say so.\n"
-            "Units: SI, angles in degrees at this edge (radians inside).\n\n" + markdown_table())
+    return (
+        "# Options\n\n"
+        "Every option of a simulation or campaign, generated from the one schema in\n"
+        "`taichi_launch/options.py` (`python -m taichi_launch.options docs/options.md`;\n"
+        "`tests/test_options.py` fails when this page and the schema differ). The same option is a\n"
+        "campaign-file key (`[section] name = value`, or `taichi-launch campaign ... --set section.name=value`),\n"
+        "a keyword of `api.make_setup` and a flag of `taichi-launch simulate` where those columns say so.\n"
+        "Units: SI, angles in degrees at this edge (radians inside).\n\n" + markdown_table()
+    )
 
 
 if __name__ == "__main__":
     import sys
-
     from pathlib import Path
 
     Path(sys.argv[1]).write_text(docs_page())

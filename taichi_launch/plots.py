@@ -45,12 +45,12 @@ def trajectory_page(history, path: str | Path, title: str = "") -> Path:
 
 # --- campaign report figures (taichi_launch.report). Inputs are already in display units. ---
 
+
 def _grid(n_panels: int, ncols: int, panel_size=(4.6, 3.4)):
     """A figure with n_panels axes in rows of ncols (extra axes removed); returns fig, axes list."""
     ncols = max(1, min(ncols, n_panels))
     nrows = -(-n_panels // ncols)
-    fig, axes = plt.subplots(nrows, ncols, figsize=(panel_size[0] * ncols, panel_size[1] * nrows),
-                             squeeze=False)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(panel_size[0] * ncols, panel_size[1] * nrows), squeeze=False)
     flat = list(axes.flat)
     for ax in flat[n_panels:]:
         ax.remove()

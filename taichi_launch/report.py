@@ -31,19 +31,39 @@ from taichi_launch import statistics as st
 from taichi_launch.results import FLAG_COUNTERS, STATUS
 from taichi_launch.setup import MEMBER_SCALARS
 
-__all__ = ["build_report", "render_markdown", "render_html", "dispersed_parameters", "KINDS",
-           "SENSITIVITY_QUANTITIES", "HISTORY_PANELS", "REPORT_QUANTITIES", "read_provenance"]
+__all__ = [
+    "build_report",
+    "render_markdown",
+    "render_html",
+    "dispersed_parameters",
+    "KINDS",
+    "SENSITIVITY_QUANTITIES",
+    "HISTORY_PANELS",
+    "REPORT_QUANTITIES",
+    "read_provenance",
+]
 
 KINDS = ("sensitivity", "montecarlo")
 #: Quantities of the sensitivity tables per parameter (Table 6.1: k_sigma; 6.2/6.3: k_e, k_n).
-SENSITIVITY_QUANTITIES = {"k_sigma": ("alpha", "q_dyn"), "k_n": ("beta", "f_y", "q_dyn"),
-                          "k_e": ("beta", "f_y", "q_dyn"), "k_d": ("beta", "f_y", "q_dyn")}
+SENSITIVITY_QUANTITIES = {
+    "k_sigma": ("alpha", "q_dyn"),
+    "k_n": ("beta", "f_y", "q_dyn"),
+    "k_e": ("beta", "f_y", "q_dyn"),
+    "k_d": ("beta", "f_y", "q_dyn"),
+}
 # (every peak, q_alpha_tot included, is in the "Peaks per case" table above these)
 #: (history column, quantity whose label and display unit apply) of the time-history figures.
 HISTORY_PANELS = (("alpha", "alpha"), ("beta", "beta"), ("q_dyn", "q_dyn"), ("fa_y", "f_y"))
 #: Printed names of the quantities.
-LABELS = {"alpha": "alpha", "beta": "beta", "q_dyn": "q_dyn", "f_y": "F_y", "f_z": "F_z",
-          "alpha_tot": "alpha_tot", "q_alpha_tot": "q alpha_tot"}
+LABELS = {
+    "alpha": "alpha",
+    "beta": "beta",
+    "q_dyn": "q_dyn",
+    "f_y": "F_y",
+    "f_z": "F_z",
+    "alpha_tot": "alpha_tot",
+    "q_alpha_tot": "q alpha_tot",
+}
 MAX_SCATTER = 2000
 TAIL_MEMBERS = 5
 #: Peaks shown wherever peaks are shown: the chapter-6 four and q * alpha_tot (when present).
@@ -96,8 +116,12 @@ class Table:
 
     def markdown(self) -> str:
         cols = list(self.frame.columns)
-        lines = [f"**{self.caption}**", "", "| " + " | ".join(_md_cell(c) for c in cols) + " |",
-                 "| " + " | ".join("---" for _ in cols) + " |"]
+        lines = [
+            f"**{self.caption}**",
+            "",
+            "| " + " | ".join(_md_cell(c) for c in cols) + " |",
+            "| " + " | ".join("---" for _ in cols) + " |",
+        ]
         lines += ["| " + " | ".join(_md_cell(v) for v in row) + " |" for row in self.frame.itertuples(index=False)]
         if self.note:
             lines += ["", f"*{self.note}*"]
@@ -106,10 +130,15 @@ class Table:
         return "\n".join(lines) + "\n"
 
     def html(self) -> str:
-        out = [f"<table><caption>{_e(self.caption)}</caption><thead><tr>"
-               + "".join(f"<th>{_e(str(c))}</th>" for c in self.frame.columns) + "</tr></thead><tbody>"]
-        out += ["<tr>" + "".join(f"<td>{_e(str(v))}</td>" for v in row) + "</tr>"
-                for row in self.frame.itertuples(index=False)]
+        out = [
+            f"<table><caption>{_e(self.caption)}</caption><thead><tr>"
+            + "".join(f"<th>{_e(str(c))}</th>" for c in self.frame.columns)
+            + "</tr></thead><tbody>"
+        ]
+        out += [
+            "<tr>" + "".join(f"<td>{_e(str(v))}</td>" for v in row) + "</tr>"
+            for row in self.frame.itertuples(index=False)
+        ]
         out.append("</tbody></table>")
         if self.note:
             out.append(f'<p class="note">{_e(self.note)}</p>')
@@ -129,8 +158,10 @@ class Figure:
         return f"![{self.caption}]({self.src})\n\n**{self.caption}.** *How to read:* {self.how_to_read}\n"
 
     def html(self) -> str:
-        return (f'<figure><img src="{_e(self.src)}" alt="{_e(self.caption)}"><figcaption>'
-                f"<b>{_e(self.caption)}.</b> <i>How to read:</i> {_e(self.how_to_read)}</figcaption></figure>")
+        return (
+            f'<figure><img src="{_e(self.src)}" alt="{_e(self.caption)}"><figcaption>'
+            f"<b>{_e(self.caption)}.</b> <i>How to read:</i> {_e(self.how_to_read)}</figcaption></figure>"
+        )
 
 
 def _fmt(v) -> str:
@@ -160,12 +191,21 @@ figure{margin:1em 0 2em 0}img{max-width:100%}figcaption{font-size:0.9em}.note{fo
 
 def render_html(blocks, title: str) -> str:
     """The report as one self-contained HTML page (inline CSS, no scripts, relative image paths)."""
-    head = ["<!DOCTYPE html>", '<html lang="en">', "<head>", '<meta charset="utf-8">',
-            f"<title>{_e(title)}</title>", f"<style>{_CSS}</style>", "</head>", "<body>"]
+    head = [
+        "<!DOCTYPE html>",
+        '<html lang="en">',
+        "<head>",
+        '<meta charset="utf-8">',
+        f"<title>{_e(title)}</title>",
+        f"<style>{_CSS}</style>",
+        "</head>",
+        "<body>",
+    ]
     return "\n".join([*head, *(b.html() for b in blocks), "</body>", "</html>"]) + "\n"
 
 
 # --- inputs ---
+
 
 def _info_get(info: dict, *keys, default=None):
     for k in keys:
@@ -196,6 +236,7 @@ def _member_order(summary: pd.DataFrame) -> pd.DataFrame:
 
 # --- provenance ---
 
+
 def read_provenance(out_dir) -> dict:
     """Host-only. Provenance of a campaign folder from its manifest.json and campaign.toml.
 
@@ -218,16 +259,22 @@ def read_provenance(out_dir) -> dict:
         return {}
     c, sim = cfg.get("campaign", {}), cfg.get("simulation", {})
     ident, ver = man.get("identity", {}), man.get("versions", {})
-    prov = {"description": c.get("description", "n/a"), "vehicle": cfg.get("vehicle", {}).get("file", "n/a"),
-            "wind file": cfg.get("environment", {}).get("wind_file", "n/a"),
-            "turbulence model": cfg.get("turbulence", {}).get("model", "n/a"),
-            "duration [s]": sim.get("duration_s", "n/a"), "dt [s]": sim.get("dt_s", "n/a"),
-            "campaign seed": c.get("seed", "n/a"), "turbulence seed": cfg.get("turbulence", {}).get("seed", "n/a"),
-            "members": ident.get("n_members", c.get("members", "n/a")),
-            "fingerprint": ident.get("fingerprint", "n/a"), "version": ver.get("taichi_launch", "n/a"),
-            "git commit": man.get("git_commit", "n/a"),
-            "command": " ".join(man["command"]) if isinstance(man.get("command"), list) else man.get("command", "n/a"),
-            "created": man.get("created", "n/a")}
+    prov = {
+        "description": c.get("description", "n/a"),
+        "vehicle": cfg.get("vehicle", {}).get("file", "n/a"),
+        "wind file": cfg.get("environment", {}).get("wind_file", "n/a"),
+        "turbulence model": cfg.get("turbulence", {}).get("model", "n/a"),
+        "duration [s]": sim.get("duration_s", "n/a"),
+        "dt [s]": sim.get("dt_s", "n/a"),
+        "campaign seed": c.get("seed", "n/a"),
+        "turbulence seed": cfg.get("turbulence", {}).get("seed", "n/a"),
+        "members": ident.get("n_members", c.get("members", "n/a")),
+        "fingerprint": ident.get("fingerprint", "n/a"),
+        "version": ver.get("taichi_launch", "n/a"),
+        "git commit": man.get("git_commit", "n/a"),
+        "command": " ".join(man["command"]) if isinstance(man.get("command"), list) else man.get("command", "n/a"),
+        "created": man.get("created", "n/a"),
+    }
     if "statistics" in cfg:
         prov["statistics"] = cfg["statistics"]
     return prov
@@ -237,22 +284,40 @@ def _provenance_block(prov) -> list:
     if not prov:
         return [Text("Provenance: no manifest.json or campaign.toml in the report folder.")]
     rows = [(k, str(v)) for k, v in prov.items() if k != "statistics"]
-    return [Table("Provenance (manifest.json and campaign.toml of this folder)",
-                  pd.DataFrame(rows, columns=["item", "value"]))]
+    return [
+        Table(
+            "Provenance (manifest.json and campaign.toml of this folder)", pd.DataFrame(rows, columns=["item", "value"])
+        )
+    ]
 
 
 # --- header ---
 
+
 def _header_blocks(summary, info, kind, dispersed, statuses) -> list:
     name = str(_info_get(info, "name", "campaign", default="(unnamed campaign)"))
     wall = _info_get(info, "wall_s", "wall_time_s", "wall_time")
-    rows = [("campaign", name), ("kind", kind), ("members (summary rows)", len(summary)),
-            ("members (info)", _info_get(info, "n_members", default="n/a")),
-            ("dispersed parameters", ", ".join(dispersed) or "none"),
-            ("backend", _info_get(info, "backend", default="n/a")),
-            ("wall time [s]", _fmt(float(wall)) if wall is not None else "n/a")]
-    known = {"name", "campaign", "kind", "dispersed", "dispersed_parameters", "backend", "n_members",
-             "wall_s", "wall_time_s", "wall_time"}
+    rows = [
+        ("campaign", name),
+        ("kind", kind),
+        ("members (summary rows)", len(summary)),
+        ("members (info)", _info_get(info, "n_members", default="n/a")),
+        ("dispersed parameters", ", ".join(dispersed) or "none"),
+        ("backend", _info_get(info, "backend", default="n/a")),
+        ("wall time [s]", _fmt(float(wall)) if wall is not None else "n/a"),
+    ]
+    known = {
+        "name",
+        "campaign",
+        "kind",
+        "dispersed",
+        "dispersed_parameters",
+        "backend",
+        "n_members",
+        "wall_s",
+        "wall_time_s",
+        "wall_time",
+    }
     for k, v in info.items():
         if k in known:
             continue
@@ -260,43 +325,69 @@ def _header_blocks(summary, info, kind, dispersed, statuses) -> list:
             rows.append((k, ", ".join(f"{a}={b}" for a, b in v.items()) or "none"))
         elif isinstance(v, (str, int, float, bool, np.number)):
             rows.append((k, _fmt(v)))
-    blocks = [Heading(f"Campaign report: {name}", 1),
-              Table("Run", pd.DataFrame(rows, columns=["item", "value"]).astype(str))]
+    blocks = [
+        Heading(f"Campaign report: {name}", 1),
+        Table("Run", pd.DataFrame(rows, columns=["item", "value"]).astype(str)),
+    ]
     status = summary["status"].astype(str)
     counts = [(s, int((status == s).sum())) for s in (*STATUS, *sorted(set(status) - set(STATUS)))]
-    blocks.append(Table("Member status", pd.DataFrame(counts, columns=["status", "members"]).astype(str),
-                        "ok: flying at the end of the window; burnout: stopped at end of burn; impact: ground "
-                        "contact after lift-off; diverged: NaN/Inf state."))
+    blocks.append(
+        Table(
+            "Member status",
+            pd.DataFrame(counts, columns=["status", "members"]).astype(str),
+            "ok: flying at the end of the window; burnout: stopped at end of burn; impact: ground "
+            "contact after lift-off; diverged: NaN/Inf state.",
+        )
+    )
     flags = [(f, int((summary[f] > 0).sum()), int(summary[f].sum())) for f in FLAG_COUNTERS if f in summary]
     if flags:
-        blocks.append(Table("Flag counters (steps where a clamp or limit was active)",
-                            pd.DataFrame(flags, columns=["flag", "members flagged", "flagged steps (total)"]
-                                         ).astype(str)))
+        blocks.append(
+            Table(
+                "Flag counters (steps where a clamp or limit was active)",
+                pd.DataFrame(flags, columns=["flag", "members flagged", "flagged steps (total)"]).astype(str),
+            )
+        )
     mask, excluded = st.member_filter(summary, statuses)
     why = ", ".join(f"{s}: {c}" for s, c in excluded.items()) or "none"
-    blocks.append(Text(f"Statistics use the members with status in {', '.join(statuses)}: {int(mask.sum())} "
-                       f"of {len(summary)}; excluded: {why}. Per quantity, members with a non-finite "
-                       "value are also left out (column n_nonfinite). Units: angles deg, pressure kPa, "
-                       "force kN."))
+    blocks.append(
+        Text(
+            f"Statistics use the members with status in {', '.join(statuses)}: {int(mask.sum())} "
+            f"of {len(summary)}; excluded: {why}. Per quantity, members with a non-finite "
+            "value are also left out (column n_nonfinite). Units: angles deg, pressure kPa, "
+            "force kN."
+        )
+    )
     return blocks
 
 
 # --- sensitivity ---
+
 
 def _sensitivity_blocks(summary, history, dispersed, fig_dir) -> list:
     blocks: list = [Heading("Sensitivity (thesis §6.4, Tables 6.1–6.3)")]
     params = [p for p in dispersed if p != "seed"] or ["member"]
     qs_all = _quantities(summary)
     cases = _member_order(summary)
-    peaks = pd.DataFrame({"member": cases["member"].to_numpy() if "member" in cases else np.arange(len(cases)),
-                          **{p: cases[p].to_numpy() for p in params if p in cases},
-                          "status": cases["status"].astype(str).to_numpy()})
+    peaks = pd.DataFrame(
+        {
+            "member": cases["member"].to_numpy() if "member" in cases else np.arange(len(cases)),
+            **{p: cases[p].to_numpy() for p in params if p in cases},
+            "status": cases["status"].astype(str).to_numpy(),
+        }
+    )
     for q in qs_all:
         unit, factor = st.display_value(q)
         peaks[f"{LABELS[q]} max [{unit}]"] = cases[f"{q}_max"].to_numpy(dtype=float) * factor
-    blocks.append(Table("Peaks per case (one row per case: the varied parameters and every peak)",
-                        _formatted(peaks), "A deterministic sensitivity study: each row is one case, not a "
-                        "statistic over members; max |x| over the run.", data=peaks, csv="sensitivity_peaks.csv"))
+    blocks.append(
+        Table(
+            "Peaks per case (one row per case: the varied parameters and every peak)",
+            _formatted(peaks),
+            "A deterministic sensitivity study: each row is one case, not a "
+            "statistic over members; max |x| over the run.",
+            data=peaks,
+            csv="sensitivity_peaks.csv",
+        )
+    )
     for p in params:
         qs = SENSITIVITY_QUANTITIES.get(p, st.PEAK_QUANTITIES)
         fixed = {o: summary[o].mode().iloc[0] for o in params if o not in (p, "member")}
@@ -310,9 +401,15 @@ def _sensitivity_blocks(summary, history, dispersed, fig_dir) -> list:
                 rename[f"{q}_{stat}"] = f"{LABELS[q]} {name} [{unit}]"
         shown = shown.rename(columns=rename)
         held = ", ".join(f"{o} = {_fmt(v)}" for o, v in fixed.items())
-        blocks.append(Table(f"Sensitivity to {p}: max |x| and RMS over the run per case",
-                            _formatted(shown), f"Other dispersed parameters held at {held}." if held else "",
-                            data=shown, csv=f"sensitivity_{p}.csv"))
+        blocks.append(
+            Table(
+                f"Sensitivity to {p}: max |x| and RMS over the run per case",
+                _formatted(shown),
+                f"Other dispersed parameters held at {held}." if held else "",
+                data=shown,
+                csv=f"sensitivity_{p}.csv",
+            )
+        )
         blocks += _overlay_blocks(history, tab, p, fig_dir)
     return blocks
 
@@ -324,16 +421,21 @@ def _overlay_blocks(history, tab, p, fig_dir) -> list:
     value = dict(zip(tab["member"], tab[p]))
     series = {f"{p} = {_fmt(value[m])} (member {m})": history[history["member"] == m] for m in members}
     panels = [(col, _unit_label(q), st.display_value(q)[1]) for col, q in HISTORY_PANELS]
-    path = plots.overlay_panels(series, panels, fig_dir / f"overlay_{p}.png",
-                                title=f"Time histories per {p} case")
+    path = plots.overlay_panels(series, panels, fig_dir / f"overlay_{p}.png", title=f"Time histories per {p} case")
     missing = len(tab) - len(members)
-    return [Figure(f"figures/{path.name}", f"Time histories of the {p} cases",
-                   "one line per case (legend: parameter value and member); alpha, beta, q_dyn and F_y "
-                   "against time. Where the lines separate is where the parameter acts."
-                   + (f" {missing} case(s) have no recorded history." if missing else ""))]
+    return [
+        Figure(
+            f"figures/{path.name}",
+            f"Time histories of the {p} cases",
+            "one line per case (legend: parameter value and member); alpha, beta, q_dyn and F_y "
+            "against time. Where the lines separate is where the parameter acts."
+            + (f" {missing} case(s) have no recorded history." if missing else ""),
+        )
+    ]
 
 
 # --- Monte Carlo ---
+
 
 def _mc_blocks(summary, history, dispersed, statuses, conf, fig_dir, probs=(0.5, 0.9, 0.99, 0.999)) -> list:
     mask, _ = st.member_filter(summary, statuses)
@@ -364,25 +466,54 @@ def _input_table(used, params) -> Table:
 
 
 def _boxplot_blocks(peaks, fig_dir) -> list:
-    read = ("box = interquartile range (25–75 %), line = median, whiskers = the furthest members within 1.5 "
-            "IQR of the box, dots = members beyond (outliers).")
-    a = plots.boxplot_panels([("peak angle [deg]", {"alpha max": peaks["alpha"], "beta max": peaks["beta"]})],
-                             fig_dir / "box_angles.png", "Peak aerodynamic angles")
-    b = plots.boxplot_panels([(_unit_label("q_dyn", "peak "), {"q_dyn max": peaks["q_dyn"]}),
-                              (_unit_label("f_y", "peak "), {"F_y max": peaks["f_y"]}),
-                              *([(_unit_label("q_alpha_tot", "peak "), {"q alpha_tot max": peaks["q_alpha_tot"]})]
-                                if "q_alpha_tot" in peaks else [])],
-                             fig_dir / "box_loads.png", "Peak aerodynamic loads")
-    return [Figure(f"figures/{a.name}", "Dispersion of peak aerodynamic angles (as Figs. 6.1/6.3)",
-                   "one value per member, max |alpha| and max |beta| over the run. " + read),
-            Figure(f"figures/{b.name}", "Dispersion of peak aerodynamic loads (as Figs. 6.2/6.4)",
-                   "one value per member, max q_dyn and max |F_y| over the run. " + read)]
+    read = (
+        "box = interquartile range (25–75 %), line = median, whiskers = the furthest members within 1.5 "
+        "IQR of the box, dots = members beyond (outliers)."
+    )
+    a = plots.boxplot_panels(
+        [("peak angle [deg]", {"alpha max": peaks["alpha"], "beta max": peaks["beta"]})],
+        fig_dir / "box_angles.png",
+        "Peak aerodynamic angles",
+    )
+    b = plots.boxplot_panels(
+        [
+            (_unit_label("q_dyn", "peak "), {"q_dyn max": peaks["q_dyn"]}),
+            (_unit_label("f_y", "peak "), {"F_y max": peaks["f_y"]}),
+            *(
+                [(_unit_label("q_alpha_tot", "peak "), {"q alpha_tot max": peaks["q_alpha_tot"]})]
+                if "q_alpha_tot" in peaks
+                else []
+            ),
+        ],
+        fig_dir / "box_loads.png",
+        "Peak aerodynamic loads",
+    )
+    return [
+        Figure(
+            f"figures/{a.name}",
+            "Dispersion of peak aerodynamic angles (as Figs. 6.1/6.3)",
+            "one value per member, max |alpha| and max |beta| over the run. " + read,
+        ),
+        Figure(
+            f"figures/{b.name}",
+            "Dispersion of peak aerodynamic loads (as Figs. 6.2/6.4)",
+            "one value per member, max q_dyn and max |F_y| over the run. " + read,
+        ),
+    ]
 
 
 def _stat_tables(disp, conf) -> list:
     name = [_unit_label(q, "peak ") for q in disp.index]
-    basic = pd.DataFrame({"quantity": name, "n": disp["n"].astype(int), "mean": disp["mean"],
-                          "std (ddof=1)": disp["std"], "min": disp["min"], "max": disp["max"]})
+    basic = pd.DataFrame(
+        {
+            "quantity": name,
+            "n": disp["n"].astype(int),
+            "mean": disp["mean"],
+            "std (ddof=1)": disp["std"],
+            "min": disp["min"],
+            "max": disp["max"],
+        }
+    )
     pct_cols = [c for c in disp.columns if c.startswith("P") and not c.endswith(("_lo", "_hi"))]
     pct = pd.DataFrame({"quantity": name})
     for c in pct_cols:
@@ -394,55 +525,98 @@ def _stat_tables(disp, conf) -> list:
             by_note.setdefault(n, []).append(LABELS.get(q, q))
     notes = "; ".join(f"{', '.join(qs)}: {n}" for n, qs in by_note.items())
     level = f"{100 * conf:g} %"
-    return [Table("Statistics of the member peaks (Tables 6.4/6.5)", _formatted(basic),
-                  "n: members used; std: sample standard deviation (ddof = 1).",
-                  data=disp.reset_index(), csv="peak_statistics.csv"),
-            Table(f"Percentiles of the member peaks with {level} distribution-free confidence intervals",
-                  _formatted(pct),
-                  "Percentile: numpy 'linear' (Hyndman-Fan type 7). CI: the tightest equal-tailed interval "
-                  f"[x_(l), x_(u)] between order statistics with binomial coverage >= {level}; n/a = that bound "
-                  "does not exist at this n (the other is then a one-sided bound). "
-                  + (f"Missing bounds: {notes}." if notes else ""))]
+    return [
+        Table(
+            "Statistics of the member peaks (Tables 6.4/6.5)",
+            _formatted(basic),
+            "n: members used; std: sample standard deviation (ddof = 1).",
+            data=disp.reset_index(),
+            csv="peak_statistics.csv",
+        ),
+        Table(
+            f"Percentiles of the member peaks with {level} distribution-free confidence intervals",
+            _formatted(pct),
+            "Percentile: numpy 'linear' (Hyndman-Fan type 7). CI: the tightest equal-tailed interval "
+            f"[x_(l), x_(u)] between order statistics with binomial coverage >= {level}; n/a = that bound "
+            "does not exist at this n (the other is then a one-sided bound). "
+            + (f"Missing bounds: {notes}." if notes else ""),
+        ),
+    ]
 
 
 def _upper_bound_blocks(summary, qs, probs, conf, statuses) -> list:
     ub = st.upper_bounds(summary, qs, probs, conf, statuses)
-    shown = pd.DataFrame({"quantity": [_unit_label(q, "peak ") for q in ub["quantity"]],
-                          "level [%]": ub["level"], "n": ub["n"],
-                          "estimate": [v * st.display_value(q)[1] for v, q in zip(ub["estimate"], ub["quantity"])],
-                          f"upper bound ({100 * conf:g} %)": [v * st.display_value(q)[1]
-                                                              for v, q in zip(ub["upper"], ub["quantity"])],
-                          "order statistic u": ub["u"], "coverage": ub["coverage"], "note": ub["note"]})
-    return [Table(f"One-sided upper {100 * conf:g} % confidence bounds of the peak percentiles",
-                  _formatted(shown), "Upper bound: the order statistic x_(u) with u the smallest index with "
-                  f"P(B <= u - 1) >= {conf:g}, B ~ Binomial(n, p) (distribution-free); coverage: that exact "
-                  "probability. P99.865 is the one-sided 3-sigma level. n/a: needs more members (note).",
-                  data=ub, csv="upper_bounds.csv")]
+    shown = pd.DataFrame(
+        {
+            "quantity": [_unit_label(q, "peak ") for q in ub["quantity"]],
+            "level [%]": ub["level"],
+            "n": ub["n"],
+            "estimate": [v * st.display_value(q)[1] for v, q in zip(ub["estimate"], ub["quantity"])],
+            f"upper bound ({100 * conf:g} %)": [
+                v * st.display_value(q)[1] for v, q in zip(ub["upper"], ub["quantity"])
+            ],
+            "order statistic u": ub["u"],
+            "coverage": ub["coverage"],
+            "note": ub["note"],
+        }
+    )
+    return [
+        Table(
+            f"One-sided upper {100 * conf:g} % confidence bounds of the peak percentiles",
+            _formatted(shown),
+            "Upper bound: the order statistic x_(u) with u the smallest index with "
+            f"P(B <= u - 1) >= {conf:g}, B ~ Binomial(n, p) (distribution-free); coverage: that exact "
+            "probability. P99.865 is the one-sided 3-sigma level. n/a: needs more members (note).",
+            data=ub,
+            csv="upper_bounds.csv",
+        )
+    ]
 
 
 def _driver_blocks(summary, dispersed, qs, conf, statuses, fig_dir) -> list:
     inputs = [d for d in dispersed if d not in ("seed", "member")]
     if not inputs:
-        return [Text("Drivers: no dispersed input other than the turbulence seed (the seed is not a "
-                     "meaningful input for a correlation).")]
+        return [
+            Text(
+                "Drivers: no dispersed input other than the turbulence seed (the seed is not a "
+                "meaningful input for a correlation)."
+            )
+        ]
     d = st.drivers(summary, inputs, qs, conf, statuses)
     if d.empty:
         return [Text("Drivers: every dispersed input is constant over the members used.")]
     level = f"{100 * conf:g} %"
-    shown = pd.DataFrame({"input": d["input"], "peak": [LABELS.get(q, q) for q in d["quantity"]], "n": d["n"],
-                          "Spearman r_s": d["spearman"],
-                          f"r_s {level} CI": [f"[{_fmt(a)}, {_fmt(b)}]" for a, b in zip(d["spearman_lo"], d["spearman_hi"])],
-                          "p-value": d["spearman_p"], "PRCC": d["prcc"],
-                          f"PRCC {level} CI": [f"[{_fmt(a)}, {_fmt(b)}]" for a, b in zip(d["prcc_lo"], d["prcc_hi"])]})
+    shown = pd.DataFrame(
+        {
+            "input": d["input"],
+            "peak": [LABELS.get(q, q) for q in d["quantity"]],
+            "n": d["n"],
+            "Spearman r_s": d["spearman"],
+            f"r_s {level} CI": [f"[{_fmt(a)}, {_fmt(b)}]" for a, b in zip(d["spearman_lo"], d["spearman_hi"])],
+            "p-value": d["spearman_p"],
+            "PRCC": d["prcc"],
+            f"PRCC {level} CI": [f"[{_fmt(a)}, {_fmt(b)}]" for a, b in zip(d["prcc_lo"], d["prcc_hi"])],
+        }
+    )
     path = _driver_heatmap(d, fig_dir / "drivers.png")
-    return [Heading("Drivers of the peaks", 3),
-            Table("Rank correlations of the dispersed inputs with the peaks", _formatted(shown),
-                  "Spearman r_s (scipy.stats.spearmanr) and partial rank correlation PRCC (ranks; residuals after "
-                  "regression on the other inputs' ranks). CI: Fisher z, tanh(atanh(r) -/+ z/sqrt(n - 3 - k)). "
-                  "The turbulence seed is not an input here.", data=d, csv="drivers.csv"),
-            Figure(f"figures/{path.name}", "PRCC of each dispersed input with each peak",
-                   "colour and number = PRCC (-1 to 1); a cell near 0 means the input does not drive that peak "
-                   "once the other inputs are accounted for; the spread left comes from the turbulence realisation.")]
+    return [
+        Heading("Drivers of the peaks", 3),
+        Table(
+            "Rank correlations of the dispersed inputs with the peaks",
+            _formatted(shown),
+            "Spearman r_s (scipy.stats.spearmanr) and partial rank correlation PRCC (ranks; residuals after "
+            "regression on the other inputs' ranks). CI: Fisher z, tanh(atanh(r) -/+ z/sqrt(n - 3 - k)). "
+            "The turbulence seed is not an input here.",
+            data=d,
+            csv="drivers.csv",
+        ),
+        Figure(
+            f"figures/{path.name}",
+            "PRCC of each dispersed input with each peak",
+            "colour and number = PRCC (-1 to 1); a cell near 0 means the input does not drive that peak "
+            "once the other inputs are accounted for; the spread left comes from the turbulence realisation.",
+        ),
+    ]
 
 
 def _driver_heatmap(d, path) -> Path:
@@ -474,26 +648,56 @@ def _tail_blocks(summary, dispersed, statuses) -> list:
     for q in _quantities(summary):
         w = st.worst_members(summary, q, TAIL_MEMBERS, statuses, extra)
         unit, factor = st.display_value(q)
-        frames.append(pd.DataFrame({"quantity": LABELS[q], "rank": np.arange(1, len(w) + 1),
-                                    **{c: w[c] for c in ("member", "seed", *extra) if c in w},
-                                    "peak": w[f"{q}_max"] * factor, "unit": unit, "t [s]": w[f"{q}_t_max"],
-                                    "h [km]": w[f"{q}_h_max"] * 1e-3, "Mach": w[f"{q}_mach_max"]}))
+        frames.append(
+            pd.DataFrame(
+                {
+                    "quantity": LABELS[q],
+                    "rank": np.arange(1, len(w) + 1),
+                    **{c: w[c] for c in ("member", "seed", *extra) if c in w},
+                    "peak": w[f"{q}_max"] * factor,
+                    "unit": unit,
+                    "t [s]": w[f"{q}_t_max"],
+                    "h [km]": w[f"{q}_h_max"] * 1e-3,
+                    "Mach": w[f"{q}_mach_max"],
+                }
+            )
+        )
     tail = pd.concat(frames, ignore_index=True)
-    return [Heading("Tail cases (thesis §7.5)", 3),
-            Table(f"The {TAIL_MEMBERS} members with the largest peak of each quantity", _formatted(tail),
-                  "Replay a member from its seed and inputs to inspect a sizing-relevant case; t, h and Mach "
-                  "are the time, altitude and Mach number at that member's peak.",
-                  data=tail, csv="tail_members.csv")]
+    return [
+        Heading("Tail cases (thesis §7.5)", 3),
+        Table(
+            f"The {TAIL_MEMBERS} members with the largest peak of each quantity",
+            _formatted(tail),
+            "Replay a member from its seed and inputs to inspect a sizing-relevant case; t, h and Mach "
+            "are the time, altitude and Mach number at that member's peak.",
+            data=tail,
+            csv="tail_members.csv",
+        ),
+    ]
 
 
 def _histogram_blocks(peaks, disp, fig_dir) -> list:
-    panels = [(_unit_label(q, "peak "), peaks[q],
-               {lab: disp.loc[q, lab] for lab in ("P50", "P99", "P99.9") if lab in disp and
-                math.isfinite(disp.loc[q, lab])}) for q in peaks]
+    panels = [
+        (
+            _unit_label(q, "peak "),
+            peaks[q],
+            {
+                lab: disp.loc[q, lab]
+                for lab in ("P50", "P99", "P99.9")
+                if lab in disp and math.isfinite(disp.loc[q, lab])
+            },
+        )
+        for q in peaks
+    ]
     path = plots.histogram_panels(panels, fig_dir / "histograms.png", "Distribution of member peaks")
-    return [Figure(f"figures/{path.name}", "Histograms of the member peaks",
-                   "bar height = number of members in the bin; dashed lines mark P50, P99 and P99.9 "
-                   "(type 7). A long right tail means rare, severe cases.")]
+    return [
+        Figure(
+            f"figures/{path.name}",
+            "Histograms of the member peaks",
+            "bar height = number of members in the bin; dashed lines mark P50, P99 and P99.9 "
+            "(type 7). A long right tail means rare, severe cases.",
+        )
+    ]
 
 
 def _convergence_blocks(peaks, conf, fig_dir) -> list:
@@ -501,15 +705,19 @@ def _convergence_blocks(peaks, conf, fig_dir) -> list:
     for q, v in peaks.items():
         c = st.convergence(v, probs=(0.99,), conf=conf)
         if len(c):
-            panels.append((_unit_label(q, "peak "), c["n"], c["mean"], c["P99"], c["P99_lo"],
-                           c["P99_hi"], "P99"))
+            panels.append((_unit_label(q, "peak "), c["n"], c["mean"], c["P99"], c["P99_lo"], c["P99_hi"], "P99"))
     if not panels:
         return []
     path = plots.convergence_panels(panels, fig_dir / "convergence.png", "Convergence with member count")
-    return [Figure(f"figures/{path.name}", "Running mean and P99 of the peaks against member count",
-                   "members taken in sampling order; the statistic has converged where the line is flat. "
-                   "The band is the P99 confidence interval; its upper edge appears once the members "
-                   "allow a two-sided interval (n >= 368 at 95 %).")]
+    return [
+        Figure(
+            f"figures/{path.name}",
+            "Running mean and P99 of the peaks against member count",
+            "members taken in sampling order; the statistic has converged where the line is flat. "
+            "The band is the P99 confidence interval; its upper edge appears once the members "
+            "allow a two-sided interval (n >= 368 at 95 %).",
+        )
+    ]
 
 
 def _scatter_blocks(used, peaks, dispersed, fig_dir) -> list:
@@ -523,9 +731,14 @@ def _scatter_blocks(used, peaks, dispersed, fig_dir) -> list:
     ys = {_unit_label(q, "peak "): v[idx] for q, v in peaks.items()}
     path = plots.scatter_grid(xs, ys, fig_dir / "scatter.png", "Peaks against the dispersed parameters")
     sub = f" ({len(idx)} of {len(used)} members, a seeded random subsample)" if len(idx) < len(used) else ""
-    return [Figure(f"figures/{path.name}", "Member peaks against each dispersed parameter" + sub,
-                   "one dot per member; a trend means the parameter drives that peak, a flat cloud "
-                   "means the spread comes from elsewhere (e.g. the turbulence realisation).")]
+    return [
+        Figure(
+            f"figures/{path.name}",
+            "Member peaks against each dispersed parameter" + sub,
+            "one dot per member; a trend means the parameter drives that peak, a flat cloud "
+            "means the spread comes from elsewhere (e.g. the turbulence realisation).",
+        )
+    ]
 
 
 def _envelope_blocks(history, used, fig_dir) -> list:
@@ -539,15 +752,25 @@ def _envelope_blocks(history, used, fig_dir) -> list:
         panels.append((_unit_label(q), env))
     path = plots.envelope_panels(panels, fig_dir / "envelopes.png", "Time-history envelopes")
     few = " With fewer than about 20 members the 5–95 % band is close to min/max." if len(members) < 20 else ""
-    return [Figure(f"figures/{path.name}", f"Envelopes of the time histories ({len(members)} members with "
-                   "recorded histories)",
-                   "at each time: dotted = min/max over the members, light band = 5–95 %, "
-                   "dark band = 25–75 %, line = median (type 7), of the signed value; members that stopped drop out." + few)]
+    return [
+        Figure(
+            f"figures/{path.name}",
+            f"Envelopes of the time histories ({len(members)} members with recorded histories)",
+            "at each time: dotted = min/max over the members, light band = 5–95 %, "
+            "dark band = 25–75 %, line = median (type 7), of the signed value; members that stopped drop out." + few,
+        )
+    ]
 
 
-def build_report(summary: pd.DataFrame, history: pd.DataFrame, info: dict, out_dir,
-                 statuses=st.DEFAULT_STATUSES, conf: float | None = None,
-                 levels=None) -> tuple[Path, Path]:
+def build_report(
+    summary: pd.DataFrame,
+    history: pd.DataFrame,
+    info: dict,
+    out_dir,
+    statuses=st.DEFAULT_STATUSES,
+    conf: float | None = None,
+    levels=None,
+) -> tuple[Path, Path]:
     """Host-only. Write ``out_dir/report.html`` and ``out_dir/report.md`` (same content).
 
     summary/history: the results tables (results.summary_frame / history_frame layouts);

@@ -40,9 +40,11 @@ def shipped_dir(kind: str) -> Path:
     for candidate in (package / kind, package.parent / kind):
         if candidate.is_dir():
             return candidate
-    raise RuntimeError(f"the shipped {kind}/ folder is missing: looked in {package / kind} "
-                       f"(installed package) and {package.parent / kind} (source checkout); "
-                       "reinstall taichi-launch")
+    raise RuntimeError(
+        f"the shipped {kind}/ folder is missing: looked in {package / kind} "
+        f"(installed package) and {package.parent / kind} (source checkout); "
+        "reinstall taichi-launch"
+    )
 
 
 def data_file(*parts: str) -> Path:
@@ -71,5 +73,8 @@ def campaign_file(name_or_path: str | Path | None) -> Path:
     name = p.name[:-5] if p.name.endswith(".toml") else p.name
     if p.parent == Path(".") and name in shipped:
         return shipped[name]
-    raise InputError(f"an existing campaign file or a shipped campaign name ({', '.join(shipped)})",
-                     column="campaign", found=str(name_or_path))
+    raise InputError(
+        f"an existing campaign file or a shipped campaign name ({', '.join(shipped)})",
+        column="campaign",
+        found=str(name_or_path),
+    )

@@ -14,12 +14,39 @@ import pandas as pd
 
 from taichi_launch import system as S
 from taichi_launch.reference import frames
-from taichi_launch.system import (BURNOUT, DIVERGED, FINAL_COLUMNS, FINAL_UNITS, FLAG_COUNTERS,
-                                  IMPACT, QUANTITIES, QUANTITY_UNITS, RUNNING, STATUS, RawResults)
+from taichi_launch.system import (
+    BURNOUT,
+    DIVERGED,
+    FINAL_COLUMNS,
+    FINAL_UNITS,
+    FLAG_COUNTERS,
+    IMPACT,
+    QUANTITIES,
+    QUANTITY_UNITS,
+    RUNNING,
+    STATUS,
+    RawResults,
+)
 
-__all__ = ["QUANTITIES", "QUANTITY_UNITS", "STATUS", "RUNNING", "BURNOUT", "IMPACT", "DIVERGED",
-           "FLAG_COUNTERS", "FINAL_COLUMNS", "FINAL_UNITS", "RawResults", "Results", "summary_frame",
-           "history_frame", "assemble", "history_columns", "summary_units"]
+__all__ = [
+    "QUANTITIES",
+    "QUANTITY_UNITS",
+    "STATUS",
+    "RUNNING",
+    "BURNOUT",
+    "IMPACT",
+    "DIVERGED",
+    "FLAG_COUNTERS",
+    "FINAL_COLUMNS",
+    "FINAL_UNITS",
+    "RawResults",
+    "Results",
+    "summary_frame",
+    "history_frame",
+    "assemble",
+    "history_columns",
+    "summary_units",
+]
 
 
 def history_columns() -> tuple[str, ...]:
@@ -45,7 +72,6 @@ class Results:
 
 def summary_frame(raw: RawResults, members) -> pd.DataFrame:
     """One row per member: inputs, status, flags, and for each quantity max|x|, its t/h/Mach, RMS."""
-    n = raw.status.shape[0]
     cols: dict[str, np.ndarray] = {"member": np.asarray(members.index, dtype=np.int64)}
     for name, arr in members.to_dict().items():
         cols[name] = arr

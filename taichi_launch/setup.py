@@ -21,10 +21,30 @@ from taichi_launch.reference import atmosphere, frames
 #: thrust_scale, isp_scale: propulsion; cx_scale: axial coefficient scale; cn_scale: normal/side force
 #: and moment coefficient scale (cy, cz, cl, cm, cn); body_mass_scale: structure body masses;
 #: kp_scale, kd_scale: controller gains.
-MEMBER_SCALARS = ("k_sigma", "k_n", "k_e", "k_d", "thrust_scale", "isp_scale", "cx_scale",
-                  "cn_scale", "body_mass_scale", "kp_scale", "kd_scale")
+MEMBER_SCALARS = (
+    "k_sigma",
+    "k_n",
+    "k_e",
+    "k_d",
+    "thrust_scale",
+    "isp_scale",
+    "cx_scale",
+    "cn_scale",
+    "body_mass_scale",
+    "kp_scale",
+    "kd_scale",
+)
 
 TURBULENCE_MODELS = ("off", "thesis", "milspec", "vonkarman")
+#: Initial-state quantities a campaign may disperse per member (campaign keys; a vector's
+#: component j as "<key>.j"): Euler angles [deg], body or inertial rates [deg/s], velocity [m/s].
+INITIAL_DISPERSIBLE = (
+    "initial.yaw_deg",
+    "initial.elevation_deg",
+    "initial.roll_deg",
+    *(f"initial.rates_deg_s.{j}" for j in range(3)),
+    *(f"initial.velocity_mps.{j}" for j in range(3)),
+)
 ALTITUDE_MODELS = ("spherical", "wgs84")
 #: "rk4": the quaternion integrated with r, v, w in every RK4 stage (fourth order, default);
 #: "improved" (eqs. 5.7-5.11) and "previous" (5.3-5.4): the thesis's updates after the RK4 step,
@@ -56,10 +76,17 @@ class Members:
     kp_scale: np.ndarray
     kd_scale: np.ndarray
     index: np.ndarray = None  # type: ignore[assignment]
+    initial: dict = field(default_factory=dict)
 
     def __post_init__(self):
         if self.index is None:
             object.__setattr__(self, "index", np.arange(self.seed.shape[0], dtype=np.int64))
+        for name, v in self.initial.items():
+            if name not in INITIAL_DISPERSIBLE or np.shape(v) != self.seed.shape:
+                raise ValueError(
+                    f"initial-state member values: {name!r} must be one of {INITIAL_DISPERSIBLE} "
+                    f"with one value per member"
+                )
 
     @property
     def n(self) -> int:
@@ -70,21 +97,27 @@ class Members:
         """(N, 3) wind component scales [k_N, k_E, k_D]."""
         return np.stack([self.k_n, self.k_e, self.k_d], axis=1)
 
-    def take(self, index) -> "Members":
+    def take(self, index) -> Members:
         """The members at ``index`` (an int array or slice), as a new Members."""
-        return Members(**{f.name: np.atleast_1d(getattr(self, f.name)[index])
-                          for f in dataclasses.fields(self)})
+        fields = {
+            f.name: np.atleast_1d(getattr(self, f.name)[index]) for f in dataclasses.fields(self) if f.name != "initial"
+        }
+        return Members(**fields, initial={k: np.atleast_1d(v[index]) for k, v in self.initial.items()})
 
     def to_dict(self) -> dict[str, np.ndarray]:
-        """The member inputs: seed and MEMBER_SCALARS (not the index, which is the member number)."""
-        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "index"}
+        """The member inputs: seed, MEMBER_SCALARS and the dispersed initial-state values (the
+        index is the member number, not an input)."""
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name not in ("index", "initial")}
+        return out | dict(self.initial)
 
 
-def make_members(n: int | None = None, seed=None, **scalars) -> Members:
+def make_members(n: int | None = None, seed=None, initial=None, **scalars) -> Members:
     """Build Members; unspecified scalars are 1.0, ``seed`` defaults to 0..N-1.
 
     n: member count (inferred from the longest given array when None).
     seed: int or (N,) integers in [0, 2^64). scalars: any of MEMBER_SCALARS, scalar or (N,).
+    initial: {name: (N,)} per-member initial-state values, names of INITIAL_DISPERSIBLE (they
+    replace the Setup's value of that quantity for each member).
     """
     unknown = set(scalars) - set(MEMBER_SCALARS)
     if unknown:
@@ -109,7 +142,7 @@ def make_members(n: int | None = None, seed=None, **scalars) -> Members:
         values[name] = v
     if np.any(values["k_sigma"] < 0):
         raise ValueError("k_sigma must be >= 0")
-    return Members(seed=seeds, **values)
+    return Members(seed=seeds, **values, initial=dict(initial or {}))
 
 
 @dataclass(frozen=True)
@@ -127,8 +160,12 @@ class Options:
     stop_at_burnout: bool = True
 
     def __post_init__(self):
-        for name, allowed in (("turbulence", TURBULENCE_MODELS), ("altitude_model", ALTITUDE_MODELS),
-                              ("attitude_scheme", ATTITUDE_SCHEMES), ("guidance", GUIDANCE_MODES)):
+        for name, allowed in (
+            ("turbulence", TURBULENCE_MODELS),
+            ("altitude_model", ALTITUDE_MODELS),
+            ("attitude_scheme", ATTITUDE_SCHEMES),
+            ("guidance", GUIDANCE_MODES),
+        ):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"option {name}={getattr(self, name)!r}: expected one of {allowed}")
 
@@ -210,19 +247,21 @@ class Setup:
             raise ValueError(f"n_steps must be >= 1, got {self.n_steps}")
         if self.decimation < 1:
             raise ValueError(f"decimation must be >= 1, got {self.decimation}")
-        for name, allowed in (("v0_frame", VELOCITY_FRAMES), ("w0_frame", RATE_FRAMES),
-                              ("r0_frame", POSITION_FRAMES)):
+        for name, allowed in (("v0_frame", VELOCITY_FRAMES), ("w0_frame", RATE_FRAMES), ("r0_frame", POSITION_FRAMES)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
         if (self.r0 is None) != (self.r0_frame == "site"):
-            raise ValueError("give a Cartesian position r0 together with r0_frame 'ecef' or 'eci', "
-                             "or neither (the launch site)")
+            raise ValueError(
+                "give a Cartesian position r0 together with r0_frame 'ecef' or 'eci', or neither (the launch site)"
+            )
         if self.q0 is not None:
             q0 = np.asarray(self.q0, dtype=np.float64)
-            if q0.shape[-1:] != (4,) or not np.all(np.isfinite(q0)) or np.any(
-                    np.abs(np.linalg.norm(q0, axis=-1) - 1.0) > 1e-9):
-                raise ValueError(f"q0 must be unit quaternion(s) [w, x, y, z] (|q| = 1 within 1e-9), "
-                                 f"got {self.q0}")
+            if (
+                q0.shape[-1:] != (4,)
+                or not np.all(np.isfinite(q0))
+                or np.any(np.abs(np.linalg.norm(q0, axis=-1) - 1.0) > 1e-9)
+            ):
+                raise ValueError(f"q0 must be unit quaternion(s) [w, x, y, z] (|q| = 1 within 1e-9), got {self.q0}")
         hm = np.asarray(self.history_members, dtype=np.int64)
         if hm.size and (hm.min() < 0 or hm.max() >= self.members.n):
             raise ValueError("history_members must index existing members")
@@ -241,7 +280,7 @@ class Setup:
         """Earth rotation rate in use [rad/s] (0 when options.earth_rotation is off)."""
         return self.earth.omega_e if self.options.earth_rotation else 0.0
 
-    def with_members(self, members: Members, history_members=None) -> "Setup":
+    def with_members(self, members: Members, history_members=None) -> Setup:
         """The same setup for other members (a chunk of a campaign)."""
         hm = np.arange(0) if history_members is None else history_members
         return dataclasses.replace(self, members=members, history_members=hm)

@@ -44,11 +44,28 @@ import numpy as np
 import pandas as pd
 
 __all__ = [
-    "DEFAULT_STATUSES", "PEAK_QUANTITIES", "DISPLAY_UNITS", "SI_UNITS",
-    "percentile_label", "member_filter", "binomial_cdf_sf", "order_statistic_ci",
-    "percentile_ci", "peak_statistics", "convergence", "sensitivity_table", "to_display",
-    "display_value", "worst_members", "history_envelope", "upper_bound_index", "upper_bounds",
-    "fisher_ci", "prcc", "drivers", "DEFAULT_LEVELS",
+    "DEFAULT_STATUSES",
+    "PEAK_QUANTITIES",
+    "DISPLAY_UNITS",
+    "SI_UNITS",
+    "percentile_label",
+    "member_filter",
+    "binomial_cdf_sf",
+    "order_statistic_ci",
+    "percentile_ci",
+    "peak_statistics",
+    "convergence",
+    "sensitivity_table",
+    "to_display",
+    "display_value",
+    "worst_members",
+    "history_envelope",
+    "upper_bound_index",
+    "upper_bounds",
+    "fisher_ci",
+    "prcc",
+    "drivers",
+    "DEFAULT_LEVELS",
 ]
 
 #: Member statuses used for statistics by default.
@@ -59,13 +76,26 @@ PEAK_QUANTITIES = ("alpha", "beta", "q_dyn", "f_y")
 #: 99.865 is the one-sided 3-sigma level of a normal distribution.
 DEFAULT_LEVELS = (50.0, 90.0, 99.0, 99.865, 99.9)
 #: SI units of the summary quantities.
-SI_UNITS = {"alpha": "rad", "beta": "rad", "alpha_tot": "rad", "q_dyn": "Pa", "f_y": "N",
-            "f_z": "N", "q_alpha_tot": "Pa rad"}
+SI_UNITS = {
+    "alpha": "rad",
+    "beta": "rad",
+    "alpha_tot": "rad",
+    "q_dyn": "Pa",
+    "f_y": "N",
+    "f_z": "N",
+    "q_alpha_tot": "Pa rad",
+}
 _DEG = math.degrees(1.0)
 #: Report units: quantity -> (unit, factor from SI to that unit).
-DISPLAY_UNITS = {"alpha": ("deg", _DEG), "beta": ("deg", _DEG), "alpha_tot": ("deg", _DEG),
-                 "q_dyn": ("kPa", 1e-3), "f_y": ("kN", 1e-3), "f_z": ("kN", 1e-3),
-                 "q_alpha_tot": ("kPa deg", 1e-3 * _DEG)}
+DISPLAY_UNITS = {
+    "alpha": ("deg", _DEG),
+    "beta": ("deg", _DEG),
+    "alpha_tot": ("deg", _DEG),
+    "q_dyn": ("kPa", 1e-3),
+    "f_y": ("kN", 1e-3),
+    "f_z": ("kN", 1e-3),
+    "q_alpha_tot": ("kPa deg", 1e-3 * _DEG),
+}
 
 
 def percentile_label(p: float) -> str:
@@ -122,8 +152,8 @@ def order_statistic_ci(n: int, p: float, conf: float = 0.95) -> tuple[int | None
     (p,) = _check_probs((p,))
     a = 0.5 * (1.0 - conf)
     cdf, sf = binomial_cdf_sf(n, p)
-    ok_l = np.flatnonzero(cdf[:n] <= a)           # candidate l - 1 in 0..n-1
-    ok_u = np.flatnonzero(sf[1:] <= a) + 1        # candidate u in 1..n
+    ok_l = np.flatnonzero(cdf[:n] <= a)  # candidate l - 1 in 0..n-1
+    ok_u = np.flatnonzero(sf[1:] <= a) + 1  # candidate u in 1..n
     lower = int(ok_l[-1]) + 1 if ok_l.size else None
     upper = int(ok_u[0]) if ok_u.size else None
     return lower, upper
@@ -154,8 +184,13 @@ def percentile_ci(values, p: float, conf: float = 0.95) -> tuple[float, float, f
     return float(np.percentile(x, 100.0 * p)), float(lo), float(hi), _min_n_note(p, conf, lower, upper)
 
 
-def peak_statistics(summary: pd.DataFrame, quantities=PEAK_QUANTITIES, probs=(0.5, 0.9, 0.99, 0.999),
-                    conf: float = 0.95, statuses=DEFAULT_STATUSES) -> pd.DataFrame:
+def peak_statistics(
+    summary: pd.DataFrame,
+    quantities=PEAK_QUANTITIES,
+    probs=(0.5, 0.9, 0.99, 0.999),
+    conf: float = 0.95,
+    statuses=DEFAULT_STATUSES,
+) -> pd.DataFrame:
     """Host-only. Ensemble statistics of the per-member peaks ``{q}_max`` (Tables 6.4/6.5 extended).
 
     One row per quantity (index = quantity name), in SI units (column ``unit``): ``n`` (members
@@ -173,11 +208,19 @@ def peak_statistics(summary: pd.DataFrame, quantities=PEAK_QUANTITIES, probs=(0.
             raise ValueError(f"summary has no column {col!r}; expected one of the results.QUANTITIES peaks")
         x = summary.loc[mask, col].to_numpy(dtype=np.float64)
         finite = x[np.isfinite(x)]
-        row = {"unit": SI_UNITS.get(q, ""), "n": finite.size, "n_status_excluded": int((~mask).sum()),
-               "n_nonfinite": int(x.size - finite.size)}
+        row = {
+            "unit": SI_UNITS.get(q, ""),
+            "n": finite.size,
+            "n_status_excluded": int((~mask).sum()),
+            "n_nonfinite": int(x.size - finite.size),
+        }
         if finite.size:
-            row.update(mean=finite.mean(), std=finite.std(ddof=1) if finite.size > 1 else math.nan,
-                       min=finite.min(), max=finite.max())
+            row.update(
+                mean=finite.mean(),
+                std=finite.std(ddof=1) if finite.size > 1 else math.nan,
+                min=finite.min(),
+                max=finite.max(),
+            )
         else:
             row.update(mean=math.nan, std=math.nan, min=math.nan, max=math.nan)
         notes = []
@@ -227,8 +270,9 @@ def convergence(values, probs=(0.99,), n_points: int = 40, conf: float = 0.95) -
     return out
 
 
-def sensitivity_table(summary: pd.DataFrame, parameter: str, quantities=("alpha", "q_dyn"),
-                      fixed: dict | None = None) -> pd.DataFrame:
+def sensitivity_table(
+    summary: pd.DataFrame, parameter: str, quantities=("alpha", "q_dyn"), fixed: dict | None = None
+) -> pd.DataFrame:
     """Host-only. Per-case max and RMS, in the form of Tables 6.1–6.3 (SI units).
 
     One row per member, sorted by ``parameter`` (then member): ``parameter``, ``member``,
@@ -273,8 +317,9 @@ def to_display(stats: pd.DataFrame) -> pd.DataFrame:
     return out
 
 
-def worst_members(summary: pd.DataFrame, quantity: str, k: int = 5, statuses=DEFAULT_STATUSES,
-                  extra=()) -> pd.DataFrame:
+def worst_members(
+    summary: pd.DataFrame, quantity: str, k: int = 5, statuses=DEFAULT_STATUSES, extra=()
+) -> pd.DataFrame:
     """Host-only. The k members with the largest ``{quantity}_max`` (tail cases to replay).
 
     Columns: member, seed, the ``extra`` columns, ``{q}_max`` and its ``_t_max`` [s],
@@ -282,15 +327,15 @@ def worst_members(summary: pd.DataFrame, quantity: str, k: int = 5, statuses=DEF
     """
     mask, _ = member_filter(summary, statuses)
     col = f"{quantity}_max"
-    cols = ["member", "seed", *extra, col, f"{quantity}_t_max", f"{quantity}_h_max",
-            f"{quantity}_mach_max"]
+    cols = ["member", "seed", *extra, col, f"{quantity}_t_max", f"{quantity}_h_max", f"{quantity}_mach_max"]
     cols = [c for c in dict.fromkeys(cols) if c in summary.columns]
     rows = summary.loc[mask & np.isfinite(summary[col].to_numpy(dtype=np.float64)), cols]
     return rows.sort_values(col, ascending=False, kind="stable").head(k).reset_index(drop=True)
 
 
-def history_envelope(history: pd.DataFrame, column: str, probs=(0.05, 0.25, 0.5, 0.75, 0.95),
-                     members=None, decimals: int = 6) -> pd.DataFrame:
+def history_envelope(
+    history: pd.DataFrame, column: str, probs=(0.05, 0.25, 0.5, 0.75, 0.95), members=None, decimals: int = 6
+) -> pd.DataFrame:
     """Host-only. Envelope of a history column across members at each sample time.
 
     history: long format (``member``, ``t`` [s], columns); samples are matched by t rounded to
@@ -325,12 +370,17 @@ def upper_bound_index(n: int, p: float, conf: float = 0.95) -> int | None:
     if n < 1:
         return None
     cdf, _ = binomial_cdf_sf(n, p)
-    ok = np.flatnonzero(cdf[:n] >= conf)          # candidate u - 1 in 0..n-1
+    ok = np.flatnonzero(cdf[:n] >= conf)  # candidate u - 1 in 0..n-1
     return int(ok[0]) + 1 if ok.size else None
 
 
-def upper_bounds(summary: pd.DataFrame, quantities=PEAK_QUANTITIES, probs=(0.99, 0.99865),
-                 conf: float = 0.95, statuses=DEFAULT_STATUSES) -> pd.DataFrame:
+def upper_bounds(
+    summary: pd.DataFrame,
+    quantities=PEAK_QUANTITIES,
+    probs=(0.99, 0.99865),
+    conf: float = 0.95,
+    statuses=DEFAULT_STATUSES,
+) -> pd.DataFrame:
     """Host-only. One-sided upper confidence bounds of the peak percentiles (SI units).
 
     One row per (quantity, p): ``quantity``, ``level`` (percent), ``n``, ``estimate`` (type 7),
@@ -348,10 +398,18 @@ def upper_bounds(summary: pd.DataFrame, quantities=PEAK_QUANTITIES, probs=(0.99,
             u = upper_bound_index(x.size, p, conf) if x.size else None
             cov = float(binomial_cdf_sf(x.size, p)[0][u - 1]) if u else math.nan
             note = "" if u else f"needs n >= {math.ceil(math.log(1.0 - conf) / math.log(p))}"
-            rows.append({"quantity": q, "level": round(100.0 * p, 6), "n": int(x.size),
-                         "estimate": float(np.percentile(x, 100.0 * p)) if x.size else math.nan,
-                         "upper": float(x[u - 1]) if u else math.nan, "u": int(u or 0),
-                         "coverage": cov, "note": note})
+            rows.append(
+                {
+                    "quantity": q,
+                    "level": round(100.0 * p, 6),
+                    "n": int(x.size),
+                    "estimate": float(np.percentile(x, 100.0 * p)) if x.size else math.nan,
+                    "upper": float(x[u - 1]) if u else math.nan,
+                    "u": int(u or 0),
+                    "coverage": cov,
+                    "note": note,
+                }
+            )
     out = pd.DataFrame(rows)
     out.attrs.update(conf=conf, probs=probs)
     return out
@@ -406,8 +464,9 @@ def prcc(X, y) -> np.ndarray:
     return out
 
 
-def drivers(summary: pd.DataFrame, inputs, quantities=PEAK_QUANTITIES, conf: float = 0.95,
-            statuses=DEFAULT_STATUSES) -> pd.DataFrame:
+def drivers(
+    summary: pd.DataFrame, inputs, quantities=PEAK_QUANTITIES, conf: float = 0.95, statuses=DEFAULT_STATUSES
+) -> pd.DataFrame:
     """Host-only. Which dispersed inputs drive which peaks: Spearman and PRCC with Fisher CIs.
 
     inputs: the dispersed member columns to correlate (the turbulence seed is not a
@@ -450,10 +509,34 @@ def drivers(summary: pd.DataFrame, inputs, quantities=PEAK_QUANTITIES, conf: flo
                 r, pval = math.nan, math.nan
             lo, hi = fisher_ci(r, n, conf)
             plo, phi = fisher_ci(float(partial[j]), n, conf, k - 1)
-            rows.append({"input": c, "quantity": q, "n": int(n), "spearman": r, "spearman_p": pval,
-                         "spearman_lo": lo, "spearman_hi": hi, "prcc": float(partial[j]),
-                         "prcc_lo": plo, "prcc_hi": phi})
-    out = pd.DataFrame(rows, columns=["input", "quantity", "n", "spearman", "spearman_p", "spearman_lo",
-                                      "spearman_hi", "prcc", "prcc_lo", "prcc_hi"])
+            rows.append(
+                {
+                    "input": c,
+                    "quantity": q,
+                    "n": int(n),
+                    "spearman": r,
+                    "spearman_p": pval,
+                    "spearman_lo": lo,
+                    "spearman_hi": hi,
+                    "prcc": float(partial[j]),
+                    "prcc_lo": plo,
+                    "prcc_hi": phi,
+                }
+            )
+    out = pd.DataFrame(
+        rows,
+        columns=[
+            "input",
+            "quantity",
+            "n",
+            "spearman",
+            "spearman_p",
+            "spearman_lo",
+            "spearman_hi",
+            "prcc",
+            "prcc_lo",
+            "prcc_hi",
+        ],
+    )
     out.attrs.update(conf=conf, skipped=skipped, inputs=names)
     return out

@@ -85,17 +85,37 @@ STATE_VARS: tuple[Var, ...] = (
 )
 
 #: Fields of the environment record (numpy dict / Taichi struct Env): (name, shape, dtype).
-ENV_FIELDS = (("theta", 0, "f64"), ("h", 0, "f64"), ("R_NE", (3, 3), "f64"), ("R_EI", (3, 3), "f64"),
-              ("rho", 0, "f64"), ("a", 0, "f64"), ("wind_N", 3, "f64"), ("wind_B", 3, "f64"),
-              ("v_air_B", 3, "f64"), ("atm_flag", 0, "i32"), ("wind_flag", 0, "i32"))
+ENV_FIELDS = (
+    ("theta", 0, "f64"),
+    ("h", 0, "f64"),
+    ("R_NE", (3, 3), "f64"),
+    ("R_EI", (3, 3), "f64"),
+    ("rho", 0, "f64"),
+    ("a", 0, "f64"),
+    ("wind_N", 3, "f64"),
+    ("wind_B", 3, "f64"),
+    ("v_air_B", 3, "f64"),
+    ("atm_flag", 0, "i32"),
+    ("wind_flag", 0, "i32"),
+)
 
 #: Fields of one derivative evaluation (numpy dict / Taichi struct Eval): (name, size, dtype, unit).
 OUTPUTS = (
-    ("dv", 3, "f64", "m/s^2"), ("dw", 3, "f64", "rad/s^2"), ("dq", 4, "f64", "1/s"),
-    ("V", 0, "f64", "m/s"), ("alpha", 0, "f64", "rad"), ("beta", 0, "f64", "rad"),
-    ("alpha_tot", 0, "f64", "rad"), ("mach", 0, "f64", "-"), ("q_dyn", 0, "f64", "Pa"),
-    ("q_alpha_tot", 0, "f64", "Pa rad"), ("F_aero_B", 3, "f64", "N"), ("M_aero_B", 3, "f64", "N m"),
-    ("aero_flag", 0, "i32", "-"), ("thrust", 0, "f64", "N"), ("mdot", "tanks", "f64", "kg/s"),
+    ("dv", 3, "f64", "m/s^2"),
+    ("dw", 3, "f64", "rad/s^2"),
+    ("dq", 4, "f64", "1/s"),
+    ("V", 0, "f64", "m/s"),
+    ("alpha", 0, "f64", "rad"),
+    ("beta", 0, "f64", "rad"),
+    ("alpha_tot", 0, "f64", "rad"),
+    ("mach", 0, "f64", "-"),
+    ("q_dyn", 0, "f64", "Pa"),
+    ("q_alpha_tot", 0, "f64", "Pa rad"),
+    ("F_aero_B", 3, "f64", "N"),
+    ("M_aero_B", 3, "f64", "N m"),
+    ("aero_flag", 0, "i32", "-"),
+    ("thrust", 0, "f64", "N"),
+    ("mdot", "tanks", "f64", "kg/s"),
     ("mass", 0, "f64", "kg"),
 )
 
@@ -112,9 +132,12 @@ class Quantity:
 
 #: The §6.2 quantities accumulated per member (order of the summary columns).
 QUANTITY_DECL = (
-    Quantity("alpha", "alpha", None, "rad"), Quantity("beta", "beta", None, "rad"),
-    Quantity("q_dyn", "q_dyn", None, "Pa"), Quantity("f_y", "F_aero_B", 1, "N"),
-    Quantity("f_z", "F_aero_B", 2, "N"), Quantity("alpha_tot", "alpha_tot", None, "rad"),
+    Quantity("alpha", "alpha", None, "rad"),
+    Quantity("beta", "beta", None, "rad"),
+    Quantity("q_dyn", "q_dyn", None, "Pa"),
+    Quantity("f_y", "F_aero_B", 1, "N"),
+    Quantity("f_z", "F_aero_B", 2, "N"),
+    Quantity("alpha_tot", "alpha_tot", None, "rad"),
     Quantity("q_alpha_tot", "q_alpha_tot", None, "Pa rad"),
 )
 QUANTITIES = tuple(q.name for q in QUANTITY_DECL)
@@ -141,14 +164,18 @@ def _vec(names, record, source, unit):
 
 #: The history sample, in column order (both backends write exactly these).
 HISTORY: tuple[Column, ...] = (
-    Column("t", "time", "t", None, "s"), Column("theta_era", "env", "theta", None, "rad"),
+    Column("t", "time", "t", None, "s"),
+    Column("theta_era", "env", "theta", None, "rad"),
     *_vec(("r_x", "r_y", "r_z"), "state", "r_I", "m"),
     *_vec(("v_x", "v_y", "v_z"), "state", "v_I", "m/s"),
     *_vec(("q_w", "q_x", "q_y", "q_z"), "state", "q", "-"),
     *_vec(("w_x", "w_y", "w_z"), "state", "w_I", "rad/s"),
-    Column("altitude", "env", "h", None, "m"), Column("mach", "out", "mach", None, "-"),
-    Column("q_dyn", "out", "q_dyn", None, "Pa"), Column("airspeed", "out", "V", None, "m/s"),
-    Column("alpha", "out", "alpha", None, "rad"), Column("beta", "out", "beta", None, "rad"),
+    Column("altitude", "env", "h", None, "m"),
+    Column("mach", "out", "mach", None, "-"),
+    Column("q_dyn", "out", "q_dyn", None, "Pa"),
+    Column("airspeed", "out", "V", None, "m/s"),
+    Column("alpha", "out", "alpha", None, "rad"),
+    Column("beta", "out", "beta", None, "rad"),
     Column("alpha_tot", "out", "alpha_tot", None, "rad"),
     *_vec(("fa_x", "fa_y", "fa_z"), "out", "F_aero_B", "N"),
     *_vec(("ma_x", "ma_y", "ma_z"), "out", "M_aero_B", "N m"),
@@ -164,11 +191,49 @@ HISTORY_INDEX = {name: i for i, name in enumerate(HISTORY_COLUMNS)}
 HISTORY_UNITS = {c.name: c.unit for c in HISTORY}
 
 #: End-state columns of the summary, with units (computed by :func:`finalize`).
-FINAL_COLUMNS = ("t_end", "altitude_end", "speed_rel_end", "mach_end", "mass_end",
-                 "lat_end", "lon_end", "h_geodetic_end", "v_north_end", "v_east_end", "v_down_end",
-                 "yaw_end", "pitch_end", "roll_end", "p_end", "q_end", "r_end")
-FINAL_UNITS = dict(zip(FINAL_COLUMNS, ("s", "m", "m/s", "-", "kg", "rad", "rad", "m", "m/s", "m/s",
-                                       "m/s", "rad", "rad", "rad", "rad/s", "rad/s", "rad/s")))
+FINAL_COLUMNS = (
+    "t_end",
+    "altitude_end",
+    "speed_rel_end",
+    "mach_end",
+    "mass_end",
+    "lat_end",
+    "lon_end",
+    "h_geodetic_end",
+    "v_north_end",
+    "v_east_end",
+    "v_down_end",
+    "yaw_end",
+    "pitch_end",
+    "roll_end",
+    "p_end",
+    "q_end",
+    "r_end",
+)
+FINAL_UNITS = dict(
+    zip(
+        FINAL_COLUMNS,
+        (
+            "s",
+            "m",
+            "m/s",
+            "-",
+            "kg",
+            "rad",
+            "rad",
+            "m",
+            "m/s",
+            "m/s",
+            "m/s",
+            "rad",
+            "rad",
+            "rad",
+            "rad/s",
+            "rad/s",
+            "rad/s",
+        ),
+    )
+)
 
 
 # --------------------------------------------------------------------------- the static system
@@ -301,8 +366,12 @@ class System:
 
 def sizes(sys: System) -> dict[str, int]:
     """The named sizes of the declarations for a System."""
-    return {"tanks": int(sys.vehicle.tank_m0.size), "turb": turbulence.STATE_SIZE,
-            "quantities": len(QUANTITIES), "flags": len(FLAG_COUNTERS)}
+    return {
+        "tanks": int(sys.vehicle.tank_m0.size),
+        "turb": turbulence.STATE_SIZE,
+        "quantities": len(QUANTITIES),
+        "flags": len(FLAG_COUNTERS),
+    }
 
 
 def var_size(v, sys: System) -> int:
@@ -374,35 +443,63 @@ def build_system(setup) -> System:
         thr_t[j, k:], thr_thrust[j, k:] = t_j[-1], T_j[-1]
     g = v.guidance
     return System(
-        num=Numerics(dt=float(setup.dt), n_steps=int(setup.n_steps), decimation=int(setup.decimation),
-                     gate_airspeed=float(setup.gate_airspeed), attitude_scheme=o.attitude_scheme,
-                     stop_at_burnout=bool(o.stop_at_burnout)),
-        earth=Earth(jd_int=jd_int, jd_frac=jd_frac, omega_e=float(setup.omega_e), radius=float(e.radius),
-                    mu=float(e.mu), j2=float(e.j2), azimuth=float(setup.site.azimuth),
-                    h_pad=float(setup.site.h if setup.ground_altitude is None else setup.ground_altitude),
-                    altitude_model=o.altitude_model),
-        atm=Atmosphere(rho=setup.atm.rho, a=setup.atm.a, dh=float(setup.atm.dh),
-                       interpolate=bool(o.atmosphere_interpolate)),
+        num=Numerics(
+            dt=float(setup.dt),
+            n_steps=int(setup.n_steps),
+            decimation=int(setup.decimation),
+            gate_airspeed=float(setup.gate_airspeed),
+            attitude_scheme=o.attitude_scheme,
+            stop_at_burnout=bool(o.stop_at_burnout),
+        ),
+        earth=Earth(
+            jd_int=jd_int,
+            jd_frac=jd_frac,
+            omega_e=float(setup.omega_e),
+            radius=float(e.radius),
+            mu=float(e.mu),
+            j2=float(e.j2),
+            azimuth=float(setup.site.azimuth),
+            h_pad=float(setup.site.h if setup.ground_altitude is None else setup.ground_altitude),
+            altitude_model=o.altitude_model,
+        ),
+        atm=Atmosphere(
+            rho=setup.atm.rho, a=setup.atm.a, dh=float(setup.atm.dh), interpolate=bool(o.atmosphere_interpolate)
+        ),
         wind=Wind(alt=setup.wind.altitude_m, tab=setup.wind.wind_N, turbulence=o.turbulence),
-        aero=Aero(table=v.aero, a_ref=float(v.a_ref_m2), l_ref=float(v.l_ref_m),
-                  mrp_B=np.asarray(v.mrp_B, dtype=np.float64), on=bool(o.aero)),
+        aero=Aero(
+            table=v.aero,
+            a_ref=float(v.a_ref_m2),
+            l_ref=float(v.l_ref_m),
+            mrp_B=np.asarray(v.mrp_B, dtype=np.float64),
+            on=bool(o.aero),
+        ),
         vehicle=Vehicle(
             body_m=np.array([b.mass_kg for b in v.bodies]).reshape(-1),
             body_p=np.array([b.com_B for b in v.bodies]).reshape(-1, 3),
             body_I=np.array([b.inertia_B for b in v.bodies]).reshape(-1, 3, 3),
-            tank_m0=tank_m0, tank_radius=tank_radius, tank_length=tank_length, tank_center=tank_center,
+            tank_m0=tank_m0,
+            tank_radius=tank_radius,
+            tank_length=tank_length,
+            tank_center=tank_center,
             thr_pos=np.array([th.position_B for th in v.thrusters]).reshape(-1, 3),
             thr_isp=np.array([th.isp_s for th in v.thrusters]).reshape(-1),
-            thr_t=thr_t, thr_thrust=thr_thrust,
+            thr_t=thr_t,
+            thr_thrust=thr_thrust,
             thr_n=np.array([len(th.curve_t_s) for th in v.thrusters], dtype=np.int64).reshape(-1),
             thr_tank=tuple(int(th.tank_index) for th in v.thrusters),
-            thrust_on=bool(o.thrust) and len(v.thrusters) > 0),
-        gnc=Gnc(pitch_t=np.asarray(g.pitch_t_s, dtype=np.float64),
-                pitch_rad=np.asarray(g.pitch_rad, dtype=np.float64),
-                gravity_turn_start=np.inf if g.gravity_turn_start_s is None else float(g.gravity_turn_start_s),
-                kp=float(v.control.kp), kd=float(v.control.kd), max_angle=float(v.tvc.max_angle_rad),
-                max_rate=float(v.tvc.max_rate_rad_s), mode=o.guidance,
-                gravity_turn=g.gravity_turn_start_s is not None),
+            thrust_on=bool(o.thrust) and len(v.thrusters) > 0,
+        ),
+        gnc=Gnc(
+            pitch_t=np.asarray(g.pitch_t_s, dtype=np.float64),
+            pitch_rad=np.asarray(g.pitch_rad, dtype=np.float64),
+            gravity_turn_start=np.inf if g.gravity_turn_start_s is None else float(g.gravity_turn_start_s),
+            kp=float(v.control.kp),
+            kd=float(v.control.kd),
+            max_angle=float(v.tvc.max_angle_rad),
+            max_rate=float(v.tvc.max_rate_rad_s),
+            mode=o.guidance,
+            gravity_turn=g.gravity_turn_start_s is not None,
+        ),
     )
 
 
@@ -435,16 +532,64 @@ def empty_state(n: int, sys: System) -> State:
     return State(**arrays)
 
 
+def initial_conditions_of(setup) -> dict[str, np.ndarray]:
+    """Host-only. Per-member (N,) / (N, 3) initial yaw, pitch, roll [rad], velocity [m/s] and
+    rates [rad/s]: the Setup's values, replaced member by member by ``members.initial``."""
+    n = setup.n
+    ini = setup.members.initial
+    yaw = np.broadcast_to(setup.site.azimuth if setup.yaw is None else setup.yaw, (n,)).astype(np.float64)
+    out = {
+        "yaw": yaw,
+        "pitch": np.broadcast_to(setup.elevation, (n,)).astype(np.float64),
+        "roll": np.broadcast_to(setup.roll, (n,)).astype(np.float64),
+        "v0": np.broadcast_to(setup.v0, (n, 3)).astype(np.float64),
+        "w0": np.broadcast_to(setup.w0, (n, 3)).astype(np.float64),
+    }
+    for key, (name, j, scale) in {
+        "initial.yaw_deg": ("yaw", None, np.pi / 180),
+        "initial.elevation_deg": ("pitch", None, np.pi / 180),
+        "initial.roll_deg": ("roll", None, np.pi / 180),
+        **{f"initial.velocity_mps.{j}": ("v0", j, 1.0) for j in range(3)},
+        **{f"initial.rates_deg_s.{j}": ("w0", j, np.pi / 180) for j in range(3)},
+    }.items():
+        if key in ini:
+            v = np.asarray(ini[key], dtype=np.float64) * scale
+            if j is None:
+                out[name] = v
+            else:
+                out[name] = out[name].copy()
+                out[name][:, j] = v
+    return out
+
+
 def initial_state(setup, sys: System) -> State:
-    """Host-only. State at t = 0 from the setup's initial conditions (airflow.initial_conditions)."""
+    """Host-only. State at t = 0 from the setup's initial conditions (airflow.initial_conditions),
+    with the per-member initial values of ``members.initial`` where a campaign disperses them."""
     n = setup.n
     state = empty_state(n, sys)
     e = sys.earth
+    c = initial_conditions_of(setup)
     state.r_I, state.v_I, state.q, state.w_I = airflow.initial_conditions(
-        setup.site.lat, setup.site.lon, setup.site.h, setup.site.azimuth if setup.yaw is None else setup.yaw,
-        setup.elevation, setup.roll, setup.q0, np.broadcast_to(setup.v0, (n, 3)), setup.v0_frame,
-        np.broadcast_to(setup.w0, (n, 3)), setup.w0_frame, setup.earth_relative, setup.r0,
-        setup.r0_frame, e.jd_int, e.jd_frac, e.altitude_model, e.omega_e, e.radius)
+        setup.site.lat,
+        setup.site.lon,
+        setup.site.h,
+        c["yaw"],
+        c["pitch"],
+        c["roll"],
+        setup.q0,
+        c["v0"],
+        setup.v0_frame,
+        c["w0"],
+        setup.w0_frame,
+        setup.earth_relative,
+        setup.r0,
+        setup.r0_frame,
+        e.jd_int,
+        e.jd_frac,
+        e.altitude_model,
+        e.omega_e,
+        e.radius,
+    )
     state.m_tank = np.broadcast_to(sys.vehicle.tank_m0, (n, sys.vehicle.tank_m0.size)).copy()
     state.status[:] = RUNNING
     return state
@@ -485,7 +630,8 @@ def end_state_columns(sys: System, state: State, members) -> np.ndarray:
     """Host-only. The FINAL_COLUMNS (N, F) of a finished state: time, altitude, airspeed
     without gusts, Mach, mass, WGS-84 geodetic position, Earth-relative NED velocity, 3-2-1
     Euler angles of the body w.r.t. NED of the altitude model, body rates."""
-    from taichi_launch.reference import atmosphere, quaternion, wind as wind_model
+    from taichi_launch.reference import atmosphere, quaternion
+    from taichi_launch.reference import wind as wind_model
 
     e = sys.earth
     t = state.t_end
@@ -497,8 +643,7 @@ def end_state_columns(sys: System, state: State, members) -> np.ndarray:
     wind_N, _ = wind_model.wind_ned(sys.wind.alt, sys.wind.tab, h, members.k_wind)
     R_EI = np.swapaxes(R_IE_T, 1, 2)
     wind_B = wind_model.wind_to_body(wind_N, R_NE, R_EI, state.q)
-    v_air_B = airflow.relative_airflow(state.v_I, state.r_I, wind_B, np.zeros_like(wind_B), state.q,
-                                       e.omega_e)
+    v_air_B = airflow.relative_airflow(state.v_I, state.r_I, wind_B, np.zeros_like(wind_B), state.q, e.omega_e)
     V = np.linalg.norm(v_air_B, axis=1)
     veh = sys.vehicle
     m_b = np.broadcast_to(veh.body_m, (t.size, veh.body_m.size)) * members.body_mass_scale[:, None]
@@ -510,8 +655,28 @@ def end_state_columns(sys: System, state: State, members) -> np.ndarray:
     C_NB = R_NI @ quaternion.quat_to_dcm(state.q)
     yaw, pitch, roll = airflow.euler_from_dcm(C_NB)
     w_B = quaternion.rotate_i2b(state.q, state.w_I)
-    return np.stack([t, h, V, V / a, m_total, lat, lon, hg, v_N[:, 0], v_N[:, 1], v_N[:, 2],
-                     yaw, pitch, roll, w_B[:, 0], w_B[:, 1], w_B[:, 2]], axis=1)
+    return np.stack(
+        [
+            t,
+            h,
+            V,
+            V / a,
+            m_total,
+            lat,
+            lon,
+            hg,
+            v_N[:, 0],
+            v_N[:, 1],
+            v_N[:, 2],
+            yaw,
+            pitch,
+            roll,
+            w_B[:, 0],
+            w_B[:, 1],
+            w_B[:, 2],
+        ],
+        axis=1,
+    )
 
 
 def finalize(sys: System, members, state: State, history, history_members) -> RawResults:
@@ -520,10 +685,20 @@ def finalize(sys: System, members, state: State, history, history_members) -> Ra
         final = end_state_columns(sys, state, members)
     peak = np.where(state.count[:, None] > 0, state.peak, np.nan)
     extra = {v.name: getattr(state, v.name) for v in STATE_VARS if v.summary}
-    return RawResults(peak=peak, t_peak=state.t_peak, h_peak=state.h_peak,
-                      mach_peak=state.mach_peak, sumsq=state.sumsq, count=state.count,
-                      status=state.status, flags=state.flags, final=final,
-                      history=history, history_members=np.asarray(history_members), extra=extra)
+    return RawResults(
+        peak=peak,
+        t_peak=state.t_peak,
+        h_peak=state.h_peak,
+        mach_peak=state.mach_peak,
+        sumsq=state.sumsq,
+        count=state.count,
+        status=state.status,
+        flags=state.flags,
+        final=final,
+        history=history,
+        history_members=np.asarray(history_members),
+        extra=extra,
+    )
 
 
 @contextlib.contextmanager

@@ -39,13 +39,12 @@ THESIS_ROWS = [
 
 def evaluate(table, mach, angles_rad):
     """coefficients() with every angle argument taken from a dict keyed by angle column."""
-    a = {c: np.broadcast_to(np.asarray(angles_rad.get(c, 0.0), float), np.shape(mach))
-         for c in ANGLE_COLUMNS}
-    return coefficients(*table.arrays(), mach, a["alpha_deg"], a["beta_deg"],
-                        a["alpha_tot_deg"])
+    a = {c: np.broadcast_to(np.asarray(angles_rad.get(c, 0.0), float), np.shape(mach)) for c in ANGLE_COLUMNS}
+    return coefficients(*table.arrays(), mach, a["alpha_deg"], a["beta_deg"], a["alpha_tot_deg"])
 
 
 # ---------------------------------------------------------------- angles (5.49–5.53)
+
 
 def unit_flow(alpha, beta):
     """Body-axis unit airflow with angles alpha, beta, built by scipy rotations of +x."""
@@ -64,12 +63,10 @@ def test_angles_recover_the_rotation_that_built_the_flow(rng):
     np.testing.assert_allclose(a, alpha, rtol=0, atol=1e-13)
     np.testing.assert_allclose(b, beta, rtol=0, atol=1e-13)
     # alpha_tot: the rotation angle between +x and the flow (scipy), and acos(cos a cos b)
-    between = np.array([Rotation.align_vectors([vi], [[1.0, 0.0, 0.0]])[0].magnitude()
-                        for vi in v])
+    between = np.array([Rotation.align_vectors([vi], [[1.0, 0.0, 0.0]])[0].magnitude() for vi in v])
     np.testing.assert_allclose(at, between, rtol=0, atol=1e-13)
-    ok = np.sin(at) > 1e-3                                       # acos well conditioned
-    np.testing.assert_allclose(at[ok], np.arccos(np.cos(alpha) * np.cos(beta))[ok], rtol=0,
-                               atol=1e-12)
+    ok = np.sin(at) > 1e-3  # acos well conditioned
+    np.testing.assert_allclose(at[ok], np.arccos(np.cos(alpha) * np.cos(beta))[ok], rtol=0, atol=1e-12)
 
 
 def test_angles_match_printed_formulas(rng):
@@ -79,7 +76,7 @@ def test_angles_match_printed_formulas(rng):
     Vp = np.linalg.norm(v, axis=1)
     np.testing.assert_allclose(V, Vp, rtol=1e-15)
     np.testing.assert_allclose(a, np.arctan2(w, u), rtol=0, atol=0)
-    ok = (np.abs(np.cos(b)) > 1e-3) & (np.abs(np.sin(at)) > 1e-3)   # asin/acos well conditioned
+    ok = (np.abs(np.cos(b)) > 1e-3) & (np.abs(np.sin(at)) > 1e-3)  # asin/acos well conditioned
     np.testing.assert_allclose(b[ok], np.arcsin(vv / Vp)[ok], rtol=0, atol=1e-12)
     np.testing.assert_allclose(at[ok], np.arccos(u / Vp)[ok], rtol=0, atol=1e-12)
 
@@ -88,22 +85,35 @@ def test_alpha_tot_accurate_near_zero_where_acos_is_not():
     getcontext().prec = 50
     u, v, w = 1.0, 1e-9, 2e-9
     x = (Decimal(v) ** 2 + Decimal(w) ** 2).sqrt() / Decimal(u)
-    exact = float(x - x ** 3 / 3 + x ** 5 / 5)          # atan series, |x| ~ 2e-9
+    exact = float(x - x**3 / 3 + x**5 / 5)  # atan series, |x| ~ 2e-9
     _, _, _, at = aero_angles(np.array([[u, v, w]]))
     assert at[0] == pytest.approx(exact, rel=1e-15)
-    assert np.arccos(u / np.sqrt(u * u + v * v + w * w)) == 0.0   # the printed form loses it
+    assert np.arccos(u / np.sqrt(u * u + v * v + w * w)) == 0.0  # the printed form loses it
 
 
 def test_angle_guards_and_axis_flows():
-    v = np.array([[0.0, 0.0, 0.0], [-0.0, -0.0, -0.0], [-0.0, 0.0, 0.0],
-                  [5.0, 0.0, 0.0], [-5.0, 0.0, 0.0], [0.0, 3.0, 0.0], [0.0, -3.0, 0.0],
-                  [0.0, 0.0, -2.0], [1.0, 1e-9, 0.0], [-1.0, 0.0, 1e-9], [1e-9, 1.0, 0.0]])
+    v = np.array(
+        [
+            [0.0, 0.0, 0.0],
+            [-0.0, -0.0, -0.0],
+            [-0.0, 0.0, 0.0],
+            [5.0, 0.0, 0.0],
+            [-5.0, 0.0, 0.0],
+            [0.0, 3.0, 0.0],
+            [0.0, -3.0, 0.0],
+            [0.0, 0.0, -2.0],
+            [1.0, 1e-9, 0.0],
+            [-1.0, 0.0, 1e-9],
+            [1e-9, 1.0, 0.0],
+        ]
+    )
     V, a, b, at = aero_angles(v)
     pi, h = np.pi, np.pi / 2
     np.testing.assert_array_equal(V[:3], 0.0)
-    np.testing.assert_array_equal(np.c_[a, b, at][:3], 0.0)          # V = 0 -> angles 0
-    np.testing.assert_allclose(np.c_[a, b, at][3:8], [[0, 0, 0], [pi, 0, pi], [0, h, h],
-                                                      [0, -h, h], [-h, 0, h]], atol=1e-15)
+    np.testing.assert_array_equal(np.c_[a, b, at][:3], 0.0)  # V = 0 -> angles 0
+    np.testing.assert_allclose(
+        np.c_[a, b, at][3:8], [[0, 0, 0], [pi, 0, pi], [0, h, h], [0, -h, h], [-h, 0, h]], atol=1e-15
+    )
     # |u/V| and |v/V| round to exactly 1 here; the angles stay finite and in range
     assert v[8, 0] / V[8] == 1.0 and v[10, 1] / V[10] == 1.0
     np.testing.assert_allclose(b[8], 1e-9, rtol=1e-15)
@@ -112,13 +122,13 @@ def test_angle_guards_and_axis_flows():
 
 
 def test_mach_and_dynamic_pressure_hand_values():
-    mach, q = mach_qdyn(np.array([686.0, 100.0, 0.0]), np.array([1.0, 1.225, 0.5]),
-                        np.array([343.0, 340.0, 300.0]))
+    mach, q = mach_qdyn(np.array([686.0, 100.0, 0.0]), np.array([1.0, 1.225, 0.5]), np.array([343.0, 340.0, 300.0]))
     np.testing.assert_allclose(mach, [2.0, 100.0 / 340.0, 0.0], rtol=1e-15)
     np.testing.assert_allclose(q, [235298.0, 6125.0, 0.0], rtol=1e-15)
 
 
 # ---------------------------------------------------------------- Table 5.5
+
 
 def test_table55_angle_detection_and_layout():
     t = load_aero_csv(TABLE55)
@@ -128,7 +138,7 @@ def test_table55_angle_detection_and_layout():
     assert t.n_mach.tolist() == [5, 3, 5, 3, 3, 3]
     np.testing.assert_array_equal(t.mach_tab[1, :3], [1.05, 1.5, 1.8])
     assert np.isnan(t.mach_tab[1, 3:]).all() and np.isnan(t.value_tab[1, 3:]).all()
-    assert t.line_tab[0, :, 0].tolist() == [4, 5, 6, 7, 8]          # header is line 3
+    assert t.line_tab[0, :, 0].tolist() == [4, 5, 6, 7, 8]  # header is line 3
     assert t.path == str(TABLE55)
 
 
@@ -143,17 +153,18 @@ def test_table55_grid_points_reproduce_thesis_rows(mach, column, deg, values):
 
 def test_table55_between_levels_single_angle_point_and_clamps():
     t = load_aero_csv(TABLE55)
-    far = {c: np.deg2rad([7.0, 7.0, 7.0]) for c in ANGLE_COLUMNS}   # one angle point a level
+    far = {c: np.deg2rad([7.0, 7.0, 7.0]) for c in ANGLE_COLUMNS}  # one angle point a level
     C, flag = evaluate(t, np.array([1.175, 0.3, 2.5]), far)
     # hand: cx midway between M 1.10 and 1.25; cm at 1.175 between 1.05 and 1.50
     np.testing.assert_allclose(C[0, 0], (-0.0262 - 0.0136) / 2, rtol=1e-14)
     np.testing.assert_allclose(C[0, 4], -0.0100 + (1.175 - 1.05) / 0.45 * 0.0015, rtol=1e-14)
     np.testing.assert_allclose(C[1], [-0.0263, 0.0120, -0.0956, 0.0020, -0.0100, -0.0040])
     np.testing.assert_allclose(C[2], [-0.0164, 0.0090, -0.0750, 0.0013, -0.0075, -0.0030])
-    assert flag.tolist() == [False, True, True]   # single angle points are not clamps
+    assert flag.tolist() == [False, True, True]  # single angle points are not clamps
 
 
 # ---------------------------------------------------------------- interpolation vs scipy
+
 
 def scipy_coefficient(df, name, mach, theta):
     """Independent evaluation from the raw CSV (pandas): interp1d per Mach level in the
@@ -166,13 +177,15 @@ def scipy_coefficient(df, name, mach, theta):
         g = d[d["mach"] == m].sort_values(col)
         x, y = np.deg2rad(g[col].to_numpy()), g[name].to_numpy()
         th = theta[col]
-        per_level.append(np.full(th.shape, y[0]) if len(x) == 1 else
-                         interp1d(x, y, bounds_error=False, fill_value=(y[0], y[-1]))(th))
+        per_level.append(
+            np.full(th.shape, y[0]) if len(x) == 1 else interp1d(x, y, bounds_error=False, fill_value=(y[0], y[-1]))(th)
+        )
     per_level = np.array(per_level)
     if len(levels) == 1:
         return per_level[0]
-    return np.array([interp1d(levels, p, bounds_error=False, fill_value=(p[0], p[-1]))(m)
-                     for m, p in zip(mach, per_level.T)])
+    return np.array(
+        [interp1d(levels, p, bounds_error=False, fill_value=(p[0], p[-1]))(m) for m, p in zip(mach, per_level.T)]
+    )
 
 
 def random_conditions(rng, n, inside):
@@ -180,8 +193,11 @@ def random_conditions(rng, n, inside):
     beta +-20 deg, alpha_tot 0–40 deg on every level with several points) or outside."""
     if inside:
         mach = rng.uniform(0.5, 3.0, n)
-        th = {"alpha_deg": rng.uniform(-20, 20, n), "beta_deg": rng.uniform(-20, 20, n),
-              "alpha_tot_deg": rng.uniform(0, 40, n)}
+        th = {
+            "alpha_deg": rng.uniform(-20, 20, n),
+            "beta_deg": rng.uniform(-20, 20, n),
+            "alpha_tot_deg": rng.uniform(0, 40, n),
+        }
     else:
         mach = rng.uniform(0.0, 5.0, n)
         th = {c: rng.uniform(-60, 60, n) for c in ANGLE_COLUMNS}
@@ -197,16 +213,21 @@ def test_sparse_table_matches_scipy_interp1d(rng, inside):
     C, flag = evaluate(t, mach, theta)
     for k, name in enumerate(COEFFICIENTS):
         if df[name].isna().all():
-            np.testing.assert_array_equal(C[:, k], 0.0)          # cl is undefined
+            np.testing.assert_array_equal(C[:, k], 0.0)  # cl is undefined
             continue
-        np.testing.assert_allclose(C[:, k], scipy_coefficient(df, name, mach, theta),
-                                   rtol=1e-12, atol=1e-15, err_msg=name)
+        np.testing.assert_allclose(
+            C[:, k], scipy_coefficient(df, name, mach, theta), rtol=1e-12, atol=1e-15, err_msg=name
+        )
     if inside:
         assert not flag.any()
     else:
-        out = ((mach < 0.5) | (mach > 3.0) | (np.abs(theta["alpha_deg"]) > np.deg2rad(20))
-               | (np.abs(theta["beta_deg"]) > np.deg2rad(20))
-               | (theta["alpha_tot_deg"] > np.deg2rad(40)))
+        out = (
+            (mach < 0.5)
+            | (mach > 3.0)
+            | (np.abs(theta["alpha_deg"]) > np.deg2rad(20))
+            | (np.abs(theta["beta_deg"]) > np.deg2rad(20))
+            | (theta["alpha_tot_deg"] > np.deg2rad(40))
+        )
         np.testing.assert_array_equal(flag, out)
 
 
@@ -226,10 +247,10 @@ def test_sparse_table_grid_points_are_exact():
 def test_levels_and_angles_are_sorted_whatever_the_row_order(tmp_path):
     t = load_aero_csv(SPARSE)
     for k in range(6):
-        m = t.mach_tab[k, :t.n_mach[k]]
+        m = t.mach_tab[k, : t.n_mach[k]]
         assert np.all(np.diff(m) > 0)
         for j in range(t.n_mach[k]):
-            assert np.all(np.diff(t.angle_tab[k, j, :t.n_angle[k, j]]) > 0)
+            assert np.all(np.diff(t.angle_tab[k, j, : t.n_angle[k, j]]) > 0)
     lines = SPARSE.read_text().splitlines()
     body = [ln for ln in lines if not ln.startswith("#")][1:]
     p = tmp_path / "reversed.csv"
@@ -243,8 +264,7 @@ def test_regular_table_matches_regular_grid_interpolator(tmp_path, rng):
     mach = np.array([0.3, 0.8, 1.1, 1.6, 2.5, 4.0])
     alpha_deg = np.arange(-10.0, 10.01, 2.5)
     values = rng.normal(size=(mach.size, alpha_deg.size))
-    rows = [f"{m},{a},,,{float(values[i, j])!r},,,,," for i, m in enumerate(mach)
-            for j, a in enumerate(alpha_deg)]
+    rows = [f"{m},{a},,,{float(values[i, j])!r},,,,," for i, m in enumerate(mach) for j, a in enumerate(alpha_deg)]
     p = tmp_path / "regular.csv"
     p.write_text(HEADER + "\n".join(rng.permutation(rows)) + "\n")
     t = load_aero_csv(p)
@@ -262,17 +282,15 @@ def test_regular_table_matches_regular_grid_interpolator(tmp_path, rng):
 def test_angle_clamp_counts_only_on_levels_with_weight(tmp_path):
     """Level 1 has a narrow angle grid; at exactly Mach 2 it has no weight."""
     p = tmp_path / "weights.csv"
-    p.write_text(HEADER + "1.0,-1,,,0.1,,,,,\n1.0,1,,,0.2,,,,,\n"
-                 "2.0,-10,,,0.3,,,,,\n2.0,10,,,0.4,,,,,\n")
+    p.write_text(HEADER + "1.0,-1,,,0.1,,,,,\n1.0,1,,,0.2,,,,,\n2.0,-10,,,0.3,,,,,\n2.0,10,,,0.4,,,,,\n")
     t = load_aero_csv(p)
-    C, flag = evaluate(t, np.array([2.0, 1.9, 1.0, 1.0]),
-                       {"alpha_deg": np.deg2rad([5.0, 5.0, 5.0, 0.5])})
-    np.testing.assert_allclose(C[:, 0], [0.375, 0.1 * 0.2 + 0.9 * 0.375, 0.2, 0.175],
-                               rtol=1e-14)
+    C, flag = evaluate(t, np.array([2.0, 1.9, 1.0, 1.0]), {"alpha_deg": np.deg2rad([5.0, 5.0, 5.0, 0.5])})
+    np.testing.assert_allclose(C[:, 0], [0.375, 0.1 * 0.2 + 0.9 * 0.375, 0.2, 0.175], rtol=1e-14)
     assert flag.tolist() == [False, True, True, False]
 
 
 # ---------------------------------------------------------------- rejected tables
+
 
 def write(tmp_path, text, header=HEADER):
     p = tmp_path / "table.csv"
@@ -280,17 +298,20 @@ def write(tmp_path, text, header=HEADER):
     return p
 
 
-@pytest.mark.parametrize("body, line, column, words", [
-    ("1.0,0,,,0.3,,,,,\n1.0,,,,0.3,,,,,\n", 3, "cx", "angle value"),       # no angle
-    ("1.0,0,,,0.3,,,,,\n2.0,,5,,0.3,,,,,\n", 3, "beta_deg", "alpha_deg"),  # mixed angles
-    ("1.0,0,,,0.3,,abc,,,\n", 2, "cz", "a number"),                       # text
-    ("1.0,0,,,inf,,,,,\n", 2, "cx", "finite"),                            # inf
-    ("1.0,0,,,0.3,,,,,\n1.0,0.0,,,0.4,,,,,\n", 3, "alpha_deg", "one value"),  # duplicate
-    (",0,,,0.3,,,,,\n", 2, "mach", "a number"),                           # no Mach
-    ("-0.1,0,,,0.3,,,,,\n", 2, "mach", "in [0.0"),                        # negative Mach
-    ("1.0,,95,,,0.1,,,,\n", 2, "beta_deg", "in [-90.0, 90.0]"),           # out of range
-    ("1.0,0,,,0.3,,,,\n", 2, None, "cells"),                              # ragged row
-])
+@pytest.mark.parametrize(
+    "body, line, column, words",
+    [
+        ("1.0,0,,,0.3,,,,,\n1.0,,,,0.3,,,,,\n", 3, "cx", "angle value"),  # no angle
+        ("1.0,0,,,0.3,,,,,\n2.0,,5,,0.3,,,,,\n", 3, "beta_deg", "alpha_deg"),  # mixed angles
+        ("1.0,0,,,0.3,,abc,,,\n", 2, "cz", "a number"),  # text
+        ("1.0,0,,,inf,,,,,\n", 2, "cx", "finite"),  # inf
+        ("1.0,0,,,0.3,,,,,\n1.0,0.0,,,0.4,,,,,\n", 3, "alpha_deg", "one value"),  # duplicate
+        (",0,,,0.3,,,,,\n", 2, "mach", "a number"),  # no Mach
+        ("-0.1,0,,,0.3,,,,,\n", 2, "mach", "in [0.0"),  # negative Mach
+        ("1.0,,95,,,0.1,,,,\n", 2, "beta_deg", "in [-90.0, 90.0]"),  # out of range
+        ("1.0,0,,,0.3,,,,\n", 2, None, "cells"),  # ragged row
+    ],
+)
 def test_rejected_tables_name_file_line_column(tmp_path, body, line, column, words):
     p = write(tmp_path, body)
     with pytest.raises(InputError) as e:
@@ -323,15 +344,15 @@ def test_nan_coefficient_cells_are_ignored(tmp_path):
 
 # ---------------------------------------------------------------- loads (5.57, 5.59)
 
+
 def test_loads_hand_computed():
     C = np.array([[0.3, 0.1, -0.2, 0.01, 0.02, -0.03]])
     F, M = aero_loads(C, np.array([1000.0]), 2.0, 10.0, np.zeros(3), np.zeros((1, 3)))
-    np.testing.assert_allclose(F, [[-600.0, -200.0, 400.0]], rtol=1e-15)   # cx > 0: drag
+    np.testing.assert_allclose(F, [[-600.0, -200.0, 400.0]], rtol=1e-15)  # cx > 0: drag
     np.testing.assert_allclose(M, [[200.0, 400.0, -600.0]], rtol=1e-15)
     # a +z force 2 m ahead of the centre of mass turns the nose towards +z: M_y < 0
     C = np.array([[0.0, 0.0, -0.5, 0.0, 0.0, 0.0]])
-    F, M = aero_loads(C, np.array([1000.0]), 1.0, 1.0, np.array([2.0, 0.0, 0.0]),
-                      np.zeros((1, 3)))
+    F, M = aero_loads(C, np.array([1000.0]), 1.0, 1.0, np.array([2.0, 0.0, 0.0]), np.zeros((1, 3)))
     np.testing.assert_allclose(F, [[0.0, 0.0, 500.0]])
     np.testing.assert_allclose(M, [[0.0, -1000.0, 0.0]])
 

@@ -46,6 +46,7 @@ def test_relative_airflow_vs_scipy(rng):
 
 # ---------------------------------------------------------------- launch conditions
 
+
 def era_astropy(jd_int, jd_frac):
     return Time(jd_int, jd_frac, format="jd", scale="ut1").earth_rotation_angle("tio").to_value(u.rad)
 
@@ -59,12 +60,11 @@ def reconstruct(lat, lon, h, az, el, v0, v0_frame, jd_int, jd_frac, model):
         east = np.stack([-np.sin(lon), np.cos(lon), np.zeros_like(lon)], -1)
         north = np.cross(up, east)
     else:
-        r_E = (R_EQ + h)[:, None] * np.stack(
-            [np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)], -1)
-        up = r_E / np.linalg.norm(r_E, axis=-1, keepdims=True)            # eq. 5.21
+        r_E = (R_EQ + h)[:, None] * np.stack([np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)], -1)
+        up = r_E / np.linalg.norm(r_E, axis=-1, keepdims=True)  # eq. 5.21
         k_x_u = np.cross([0.0, 0.0, 1.0], up)
-        east = k_x_u / np.linalg.norm(k_x_u, axis=-1, keepdims=True)      # eq. 5.22
-        north = np.cross(up, east)                                        # eq. 5.23
+        east = k_x_u / np.linalg.norm(k_x_u, axis=-1, keepdims=True)  # eq. 5.22
+        north = np.cross(up, east)  # eq. 5.23
     R_NE = np.stack([north, east, -up], axis=-1)
     earth = Rotation.from_rotvec(np.stack([0 * lat, 0 * lat, era_astropy(jd_int, jd_frac)], -1))
     body_in_ned = Rotation.from_euler("ZYX", np.stack([az, el, 0 * az], -1))
@@ -119,8 +119,7 @@ def test_launch_attitude_vertical(rng, model):
     north_I = earth.apply(np.cross(up_E, east_E))
     east_I = earth.apply(east_E)
     z_I = rot.apply([0.0, 0.0, 1.0])
-    np.testing.assert_allclose(z_I, np.cos(az)[:, None] * north_I + np.sin(az)[:, None] * east_I,
-                               atol=1e-12)
+    np.testing.assert_allclose(z_I, np.cos(az)[:, None] * north_I + np.sin(az)[:, None] * east_I, atol=1e-12)
 
 
 def test_launch_spherical_pad_altitude(rng):
@@ -149,29 +148,42 @@ def test_at_rest_on_pad(rng, model):
 
 def test_launch_state_broadcast_and_earth_rotation_off():
     lat, lon = np.radians(5.236), np.radians(-52.775)
-    r_I, v_I, q, w_I = na.launch_state(lat, lon, 0.0, np.radians(90.0), np.radians(90.0),
-                                       [0.0, 0.0, 0.0], "body", 2461101.0, 0.25, "wgs84", 0.0)
+    r_I, v_I, q, w_I = na.launch_state(
+        lat, lon, 0.0, np.radians(90.0), np.radians(90.0), [0.0, 0.0, 0.0], "body", 2461101.0, 0.25, "wgs84", 0.0
+    )
     assert r_I.shape == (1, 3) and q.shape == (1, 4)
     np.testing.assert_array_equal(v_I, 0.0)
     np.testing.assert_array_equal(w_I, 0.0)
     # Kourou's pad moves at ~463 m/s eastwards with Earth rotation on
-    _, v_I, _, _ = na.launch_state(lat, lon, 0.0, 0.0, 0.0, [0.0, 0.0, 0.0], "ned",
-                                   2461101.0, 0.25, "wgs84")
+    _, v_I, _, _ = na.launch_state(lat, lon, 0.0, 0.0, 0.0, [0.0, 0.0, 0.0], "ned", 2461101.0, 0.25, "wgs84")
     assert np.linalg.norm(v_I) == pytest.approx(OMEGA_E * 6378137.0 * np.cos(lat), rel=1e-4)
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    (dict(model="flat"), "model"),
-    (dict(v0_frame="eci"), "v0_frame"),
-    (dict(lat=np.nan), "lat"),
-    (dict(lat=2.0), "lat"),
-    (dict(elevation=1.7), "elevation"),
-    (dict(v0=[1.0, 2.0]), "v0"),
-    (dict(h=-7e6, model="spherical"), "h"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(model="flat"), "model"),
+        (dict(v0_frame="eci"), "v0_frame"),
+        (dict(lat=np.nan), "lat"),
+        (dict(lat=2.0), "lat"),
+        (dict(elevation=1.7), "elevation"),
+        (dict(v0=[1.0, 2.0]), "v0"),
+        (dict(h=-7e6, model="spherical"), "h"),
+    ],
+)
 def test_launch_state_rejects(kwargs, match):
-    args = dict(lat=0.1, lon=0.2, h=0.0, azimuth=0.0, elevation=1.0, v0=[0.0, 0.0, 0.0],
-                v0_frame="body", jd_int=2461101.0, jd_frac=0.0, model="wgs84")
+    args = dict(
+        lat=0.1,
+        lon=0.2,
+        h=0.0,
+        azimuth=0.0,
+        elevation=1.0,
+        v0=[0.0, 0.0, 0.0],
+        v0_frame="body",
+        jd_int=2461101.0,
+        jd_frac=0.0,
+        model="wgs84",
+    )
     args.update(kwargs)
     with pytest.raises(ValueError, match=match):
         na.launch_state(**args)

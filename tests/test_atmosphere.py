@@ -22,15 +22,34 @@ R_STAR, M0, G0, GAMMA, R0 = 8.31432, 28.9644e-3, 9.80665, 1.4, 6356766.0
 
 # The standard's Table 8: molecular-weight ratio M/M0 at geometric altitude 80-86 km.
 TABLE8_Z = np.arange(80e3, 86e3 + 1.0, 500.0)
-TABLE8_M_M0 = np.array([1.000000, 0.999996, 0.999989, 0.999971, 0.999941, 0.999909, 0.999870,
-                        0.999829, 0.999786, 0.999741, 0.999694, 0.999641, 0.999579])
+TABLE8_M_M0 = np.array(
+    [
+        1.000000,
+        0.999996,
+        0.999989,
+        0.999971,
+        0.999941,
+        0.999909,
+        0.999870,
+        0.999829,
+        0.999786,
+        0.999741,
+        0.999694,
+        0.999641,
+        0.999579,
+    ]
+)
 
 # Thesis Table 5.3 (lines 745-751): altitude [m], rho [kg m^-3] (5 digits), a [m/s] (3 decimals).
-TABLE53 = np.array([[58643, 3.4245e-4, 316.492],
-                    [58644, 3.4241e-4, 316.490],
-                    [58645, 3.4237e-4, 316.488],
-                    [58646, 3.4233e-4, 316.486],
-                    [58647, 3.4228e-4, 316.485]])
+TABLE53 = np.array(
+    [
+        [58643, 3.4245e-4, 316.492],
+        [58644, 3.4241e-4, 316.490],
+        [58645, 3.4237e-4, 316.488],
+        [58646, 3.4233e-4, 316.486],
+        [58647, 3.4228e-4, 316.485],
+    ]
+)
 
 
 def rel(x, y):
@@ -61,7 +80,7 @@ def test_base_levels_match_the_standards_table4():
     p_b = np.array([101325.0, 22632.06, 5474.889, 868.0187, 110.9063, 66.93887, 3.956420])
     T, p, _, _ = atm.us76(atm.geometric_height(H_b))
     np.testing.assert_allclose(T, T_b, rtol=1e-12)
-    np.testing.assert_allclose(p, p_b, rtol=1e-6)   # published to 7 digits
+    np.testing.assert_allclose(p, p_b, rtol=1e-6)  # published to 7 digits
 
 
 def test_geopotential_conversion():
@@ -70,15 +89,14 @@ def test_geopotential_conversion():
     # design.md: 58643 m geopotential is 59189 m geometric.
     assert abs(atm.geometric_height(58643.0) - 59189.0) < 0.5
     z = np.linspace(0.0, 100e3, 101)
-    np.testing.assert_allclose(atm.geometric_height(atm.geopotential_height(z)), z,
-                               rtol=1e-14, atol=1e-9)
+    np.testing.assert_allclose(atm.geometric_height(atm.geopotential_height(z)), z, rtol=1e-14, atol=1e-9)
     np.testing.assert_allclose(atm.geopotential_height(z), R0 * z / (R0 + z), rtol=1e-15)
 
 
 def test_sea_level():
     T, p, rho, a = atm.us76(0.0)
     assert (T, p) == (288.15, 101325.0)
-    assert abs(rho - 1.2250) < 5e-5 and abs(a - 340.294) < 5e-4   # the standard's table
+    assert abs(rho - 1.2250) < 5e-5 and abs(a - 340.294) < 5e-4  # the standard's table
 
 
 def test_vs_ussa1976_below_86km(low):
@@ -125,7 +143,7 @@ def test_86_to_100km_vs_ussa1976(high):
     T, p, rho, _ = atm.us76(z)
     assert rel(T, t_u).max() < 1e-9
     assert rel(p, p_u).max() < 0.01
-    assert rel(rho, rho_u).max() < 0.02        # the bound (1.17 % reached at 100 km)
+    assert rel(rho, rho_u).max() < 0.02  # the bound (1.17 % reached at 100 km)
 
 
 def test_86_to_100km_pressure_is_hydrostatic(high):
@@ -141,8 +159,7 @@ def test_86_to_100km_pressure_is_hydrostatic(high):
         return [-m86 * G0 * (R0 / (R0 + zz)) ** 2 / (R_STAR * temperature(zz))]
 
     p86 = atm.us76(86e3)[1]
-    sol = solve_ivp(rhs, (86e3, 100e3), [np.log(p86)], t_eval=z, rtol=1e-12, atol=1e-12,
-                    max_step=500.0)
+    sol = solve_ivp(rhs, (86e3, 100e3), [np.log(p86)], t_eval=z, rtol=1e-12, atol=1e-12, max_step=500.0)
     _, p, rho, _ = atm.us76(z)
     np.testing.assert_allclose(p, np.exp(sol.y[0]), rtol=1e-9)
     np.testing.assert_allclose(rho, p * m86 / (R_STAR * np.vectorize(temperature)(z)), rtol=1e-12)
@@ -163,7 +180,7 @@ def test_continuity_at_86km():
 def test_thesis_table53_is_geopotential():
     H, rho_t, a_t = TABLE53.T
     _, _, rho, a = atm.us76(atm.geometric_height(H))
-    assert np.all(np.abs(rho - rho_t) <= 0.5e-8 + 1e-12)    # all printed digits
+    assert np.all(np.abs(rho - rho_t) <= 0.5e-8 + 1e-12)  # all printed digits
     assert np.all(np.abs(a - a_t) <= 0.5e-3 + 1e-9)
     # Read as geometric altitudes they miss: density ~7 % high, a ~0.95 m/s high.
     _, _, rho_g, a_g = atm.us76(H)
@@ -188,9 +205,17 @@ def test_build_table_layout_and_cache():
     np.testing.assert_array_equal(small.rho[::2], table.rho[:1001])
 
 
-@pytest.mark.parametrize("kwargs", [dict(dh=0.0), dict(dh=-1.0), dict(dh=float("nan")),
-                                    dict(h_max=0.0), dict(h_max=100e3 + 1.0),
-                                    dict(h_max=1000.0, dh=0.3)])
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        dict(dh=0.0),
+        dict(dh=-1.0),
+        dict(dh=float("nan")),
+        dict(h_max=0.0),
+        dict(h_max=100e3 + 1.0),
+        dict(h_max=1000.0, dh=0.3),
+    ],
+)
 def test_build_table_rejects_bad_arguments(kwargs):
     with pytest.raises(ValueError, match="dh|h_max"):
         atm.build_table(**kwargs)

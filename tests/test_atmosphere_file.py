@@ -24,7 +24,7 @@ def test_resampled_sounding_matches_us76(tmp_path):
     z, rho, cs = _sounding(tmp_path / "atm.csv")
     tab = load_atmosphere_csv(tmp_path / "atm.csv")
     assert tab.dh == 1.0 and tab.h_max == 30e3
-    np.testing.assert_allclose(tab.rho[z.astype(int)], rho, rtol=1e-9)        # exact at the rows
+    np.testing.assert_allclose(tab.rho[z.astype(int)], rho, rtol=1e-9)  # exact at the rows
     h = np.random.default_rng(1).uniform(0.0, 30e3, 500)
     r_tab, a_tab, flag = atmosphere.lookup(tab.rho, tab.a, h, tab.dh, True)
     ref = ussa1976.compute(z=np.sort(h), variables=["rho", "cs"])
@@ -32,17 +32,20 @@ def test_resampled_sounding_matches_us76(tmp_path):
     assert not flag.any()
     # log-linear over 250 m: <= 2e-4 inside a layer, 5e-4 across the 11 km lapse-rate kink
     np.testing.assert_allclose(r_tab[order], ref["rho"].values, rtol=1e-3)
-    np.testing.assert_allclose(a_tab[order], ref["cs"].values, rtol=5e-4)   # kinks at 11 and 20 km
-    assert atmosphere.lookup(tab.rho, tab.a, np.array([31e3]), tab.dh, True)[2][0]   # above: flagged
+    np.testing.assert_allclose(a_tab[order], ref["cs"].values, rtol=5e-4)  # kinks at 11 and 20 km
+    assert atmosphere.lookup(tab.rho, tab.a, np.array([31e3]), tab.dh, True)[2][0]  # above: flagged
 
 
-@pytest.mark.parametrize("body, line, column", [
-    ("altitude_m,density_kg_m3,speed_of_sound_mps\n0,1.2,340\n0,1.1,339\n", 3, "altitude_m"),
-    ("altitude_m,density_kg_m3,speed_of_sound_mps\n10,1.2,340\n100,1.1,339\n", 2, "altitude_m"),
-    ("altitude_m,density_kg_m3,speed_of_sound_mps\n0,1.2,340\n100,-1.1,339\n", 3, "density_kg_m3"),
-    ("altitude_m,density_kg_m3,speed_of_sound_mps\n0,1.2,340\n100,1.1,0\n", 3, "speed_of_sound_mps"),
-    ("altitude_m,density_kg_m3\n0,1.2\n100,1.1\n", None, "speed_of_sound_mps"),
-])
+@pytest.mark.parametrize(
+    "body, line, column",
+    [
+        ("altitude_m,density_kg_m3,speed_of_sound_mps\n0,1.2,340\n0,1.1,339\n", 3, "altitude_m"),
+        ("altitude_m,density_kg_m3,speed_of_sound_mps\n10,1.2,340\n100,1.1,339\n", 2, "altitude_m"),
+        ("altitude_m,density_kg_m3,speed_of_sound_mps\n0,1.2,340\n100,-1.1,339\n", 3, "density_kg_m3"),
+        ("altitude_m,density_kg_m3,speed_of_sound_mps\n0,1.2,340\n100,1.1,0\n", 3, "speed_of_sound_mps"),
+        ("altitude_m,density_kg_m3\n0,1.2\n100,1.1\n", None, "speed_of_sound_mps"),
+    ],
+)
 def test_bad_atmosphere_files_name_line_and_column(tmp_path, body, line, column):
     f = tmp_path / "bad.csv"
     f.write_text(body)

@@ -8,8 +8,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from taichi_launch.reference.attitude import (THETA_SMALL, attitude_error, attitude_improved,
-                                              attitude_previous, skew)
+from taichi_launch.reference.attitude import THETA_SMALL, attitude_error, attitude_improved, attitude_previous, skew
 from taichi_launch.reference.dynamics import rigid_body_derivatives
 from taichi_launch.reference.integrator import rk4_combine
 
@@ -67,10 +66,10 @@ def test_previous_step_closed_form_about_z():
     w = np.zeros((len(phi), 3))
     w[:, 2] = phi / dt
     q = attitude_previous(np.tile([1.0, 0.0, 0.0, 0.0], (len(phi), 1)), w, dt)
-    angle = np.where(phi**2 > 4.0 - phi**2, 2.0 * np.arctan2(phi, 2.0),
-                     2.0 * np.arctan2(2.0 * phi, 4.0 - phi**2))
-    np.testing.assert_allclose(q, np.stack([np.cos(angle / 2), 0 * phi, 0 * phi,
-                                            np.sin(angle / 2)], axis=-1), rtol=0, atol=1e-15)
+    angle = np.where(phi**2 > 4.0 - phi**2, 2.0 * np.arctan2(phi, 2.0), 2.0 * np.arctan2(2.0 * phi, 4.0 - phi**2))
+    np.testing.assert_allclose(
+        q, np.stack([np.cos(angle / 2), 0 * phi, 0 * phi, np.sin(angle / 2)], axis=-1), rtol=0, atol=1e-15
+    )
 
 
 def test_previous_step_local_error_is_third_order(attitudes, rng):
@@ -94,7 +93,7 @@ def test_attitude_error_matches_scipy_magnitude(attitudes, rng):
     angle = np.concatenate([10.0 ** rng.uniform(-5.0, 0.0, size=n - 50), rng.uniform(1.0, 3.1, 50)])
     rotvec = axis / np.linalg.norm(axis, axis=1, keepdims=True) * angle[:, None]
     q = from_scipy(Rotation.from_rotvec(rotvec) * to_scipy(attitudes))
-    q[::2] *= -1.0                               # the double cover must not matter
+    q[::2] *= -1.0  # the double cover must not matter
     err = attitude_error(attitudes, q)
     # acos near 1 resolves only ~3e-8 rad: absolute tolerance
     np.testing.assert_allclose(err, scipy_error(attitudes, q), rtol=1e-9, atol=5e-8)
@@ -112,9 +111,9 @@ def test_bad_dt_raises(fn, dt):
 
 
 # --- §5.1.6: constant torque about body z from rest, identity start (Table 5.2) ---
-MASS, LENGTH = 1000.0, 2.0                       # kg, m (eq. 5.12)
-INERTIA = MASS * LENGTH**2 / 6.0                 # 666.67 kg m^2
-TORQUE = 1000.0                                  # N m: a 1 kN force at 1 m from the centre of mass
+MASS, LENGTH = 1000.0, 2.0  # kg, m (eq. 5.12)
+INERTIA = MASS * LENGTH**2 / 6.0  # 666.67 kg m^2
+TORQUE = 1000.0  # N m: a 1 kN force at 1 m from the centre of mass
 DT = 1.0 / 60.0
 
 
@@ -127,19 +126,20 @@ def constant_torque_run():
     q, w = np.array([[1.0, 0.0, 0.0, 0.0]] * 2), np.zeros((2, 3))
     out = {}
     for k in range(1, 7201):
+
         def dw(x):
             return rigid_body_derivatives(zero, M_I, m, I_B, q, x)[1]
+
         k1 = dw(w)
         k2 = dw(w + 0.5 * DT * k1)
         k3 = dw(w + 0.5 * DT * k2)
         k4 = dw(w + DT * k3)
-        q = np.concatenate([attitude_improved(q[:1], w[:1], k1[:1], DT),
-                            attitude_previous(q[1:], w[1:], DT)])
+        q = np.concatenate([attitude_improved(q[:1], w[:1], k1[:1], DT), attitude_previous(q[1:], w[1:], DT)])
         w = rk4_combine(w, k1, k2, k3, k4, DT)
         assert np.all(np.abs(np.linalg.norm(q, axis=1) - 1.0) < 1e-15) and np.all(q[:, 0] >= 0)
         if k in (180, 7200):
-            theta = 0.5 * (TORQUE / INERTIA) * (k * DT) ** 2            # eq. 5.13
-            q_ref = np.array([np.cos(theta / 2), 0.0, 0.0, np.sin(theta / 2)])   # eq. 5.14
+            theta = 0.5 * (TORQUE / INERTIA) * (k * DT) ** 2  # eq. 5.13
+            q_ref = np.array([np.cos(theta / 2), 0.0, 0.0, np.sin(theta / 2)])  # eq. 5.14
             out[round(k * DT)] = (q, np.tile(q_ref, (2, 1)))
     return out
 

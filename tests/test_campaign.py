@@ -10,22 +10,31 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
-
 from conftest import REPO
 
 CLI = [sys.executable, "-m", "taichi_launch.cli"]
-SMALL = ["--set", "simulation.duration_s=3", "--set", "outputs.history_members=6",
-         "--no-progress"]
+SMALL = ["--set", "simulation.duration_s=3", "--set", "outputs.history_members=6", "--no-progress"]
 
 
 def _campaign(out, *extra, members=24, chunk=4, backend="numpy", file="campaigns/mc_seed_k_sigma.toml"):
-    return CLI + ["campaign", str(REPO / file), "--backend", backend, "--members", str(members),
-                  "--chunk-size", str(chunk), "--out", str(out), *SMALL, *extra]
+    return CLI + [
+        "campaign",
+        str(REPO / file),
+        "--backend",
+        backend,
+        "--members",
+        str(members),
+        "--chunk-size",
+        str(chunk),
+        "--out",
+        str(out),
+        *SMALL,
+        *extra,
+    ]
 
 
 def _run(cmd, **kw):
@@ -42,8 +51,9 @@ def uninterrupted(tmp_path_factory):
 
 def test_killed_campaign_resumes_to_the_identical_result(uninterrupted, tmp_path):
     out = tmp_path / "killed"
-    proc = subprocess.Popen(_campaign(out), cwd=REPO, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, start_new_session=True)
+    proc = subprocess.Popen(
+        _campaign(out), cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True
+    )
     deadline = time.time() + 600
     while time.time() < deadline:
         done = list((out / "chunks").glob("summary-*.parquet")) if (out / "chunks").exists() else []
@@ -94,8 +104,7 @@ def test_report_statistics_equal_an_independent_recomputation(uninterrupted):
     s = pd.read_parquet(uninterrupted / "summary.parquet")
     s = s[s["status"].isin(["ok", "burnout"])]
     stats = pd.read_csv(uninterrupted / "tables" / "peak_statistics.csv").set_index("quantity")
-    units = {"alpha": ("deg", 180 / np.pi), "beta": ("deg", 180 / np.pi), "q_dyn": ("kPa", 1e-3),
-             "f_y": ("kN", 1e-3)}
+    units = {"alpha": ("deg", 180 / np.pi), "beta": ("deg", 180 / np.pi), "q_dyn": ("kPa", 1e-3), "f_y": ("kN", 1e-3)}
     for q, (unit, scale) in units.items():
         x = s[f"{q}_max"].to_numpy()
         row = stats.loc[q]
@@ -128,8 +137,7 @@ def test_taichi_campaign_chunks_equal_one_batch_and_replay_within_tolerance(tmp_
 
 def test_invalid_campaign_fails_before_simulating(tmp_path):
     bad = tmp_path / "bad.toml"
-    bad.write_text((REPO / "campaigns" / "mc_seed.toml").read_text().replace(
-        "[campaign]", "[campaign]\nmembrs = 3", 1))
+    bad.write_text((REPO / "campaigns" / "mc_seed.toml").read_text().replace("[campaign]", "[campaign]\nmembrs = 3", 1))
     p = _run(CLI + ["campaign", str(bad), "--backend", "numpy", "--out", str(tmp_path / "o")])
     assert p.returncode == 2
     assert "membrs" in p.stderr and str(bad) in p.stderr

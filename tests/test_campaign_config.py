@@ -23,8 +23,9 @@ VEHICLE = REPO / "data" / "vehicles" / "reference_launcher.toml"
 WIND = REPO / "data" / "wind" / "moderate_ned.csv"
 SHIPPED = sorted(p.name for p in CAMPAIGNS.glob("*.toml"))
 
-needs_data = pytest.mark.skipif(not (VEHICLE.is_file() and WIND.is_file()),
-                                reason="reference vehicle / wind data not written yet")
+needs_data = pytest.mark.skipif(
+    not (VEHICLE.is_file() and WIND.is_file()), reason="reference vehicle / wind data not written yet"
+)
 
 
 def documented_stream(seed: int, name: str) -> np.random.Generator:
@@ -33,8 +34,9 @@ def documented_stream(seed: int, name: str) -> np.random.Generator:
     return np.random.default_rng(ss)
 
 
-def write(folder: Path, body: str, name: str = "case.toml", vehicle: Path | None = None,
-          wind: Path | None = None) -> Path:
+def write(
+    folder: Path, body: str, name: str = "case.toml", vehicle: Path | None = None, wind: Path | None = None
+) -> Path:
     """A campaign file in ``folder``: the TOML ``body``, preceded by vehicle / wind paths if given
     (else the defaults: the reference launcher and the moderate wind)."""
     head = "" if vehicle is None else f'[vehicle]\nfile = "{vehicle.as_posix()}"\n'
@@ -46,8 +48,15 @@ def write(folder: Path, body: str, name: str = "case.toml", vehicle: Path | None
 
 # --------------------------------------------------------------------------- shipped campaigns
 def test_all_expected_campaigns_are_shipped():
-    expected = {"sensitivity_k_sigma.toml", "sensitivity_wind_east.toml", "sensitivity_wind_north.toml",
-                "mc_seed.toml", "mc_seed_k_sigma.toml", "mc_large.toml", "default.toml"}
+    expected = {
+        "sensitivity_k_sigma.toml",
+        "sensitivity_wind_east.toml",
+        "sensitivity_wind_north.toml",
+        "mc_seed.toml",
+        "mc_seed_k_sigma.toml",
+        "mc_large.toml",
+        "default.toml",
+    }
     assert expected <= set(SHIPPED)
 
 
@@ -74,9 +83,14 @@ def test_shipped_campaign_loads_with_thesis_common_setup(name):
 
 
 @needs_data
-@pytest.mark.parametrize("name, param", [("sensitivity_k_sigma.toml", "k_sigma"),
-                                         ("sensitivity_wind_east.toml", "k_e"),
-                                         ("sensitivity_wind_north.toml", "k_n")])
+@pytest.mark.parametrize(
+    "name, param",
+    [
+        ("sensitivity_k_sigma.toml", "k_sigma"),
+        ("sensitivity_wind_east.toml", "k_e"),
+        ("sensitivity_wind_north.toml", "k_n"),
+    ],
+)
 def test_sensitivity_campaigns_sweep_one_parameter(name, param):
     c = load_campaign(CAMPAIGNS / name)
     m = c.members()
@@ -88,18 +102,22 @@ def test_sensitivity_campaigns_sweep_one_parameter(name, param):
 
 
 @needs_data
-@pytest.mark.parametrize("name, n, varies", [("mc_seed.toml", 50, ["seed"]),
-                                             ("mc_seed_k_sigma.toml", 50, ["seed", "k_sigma"]),
-                                             ("mc_large.toml", 10_000, ["seed", "k_sigma"]),
-                                             ("default.toml", 1000, ["seed", "k_sigma"])])
+@pytest.mark.parametrize(
+    "name, n, varies",
+    [
+        ("mc_seed.toml", 50, ["seed"]),
+        ("mc_seed_k_sigma.toml", 50, ["seed", "k_sigma"]),
+        ("mc_large.toml", 10_000, ["seed", "k_sigma"]),
+        ("default.toml", 1000, ["seed", "k_sigma"]),
+    ],
+)
 def test_monte_carlo_campaigns(name, n, varies):
     c = load_campaign(CAMPAIGNS / name)
     assert c.n_members == n and c.dispersed() == varies
     k = c.members().k_sigma
     if "k_sigma" in varies:  # §6.5.2: N(1, 0.15) clipped to [0.7, 1.3]
         assert k.min() >= 0.7 and k.max() <= 1.3
-        expect = np.clip(documented_stream(c.config["campaign"]["seed"], "k_sigma").normal(1.0, 0.15, n),
-                         0.7, 1.3)
+        expect = np.clip(documented_stream(c.config["campaign"]["seed"], "k_sigma").normal(1.0, 0.15, n), 0.7, 1.3)
         np.testing.assert_array_equal(k, expect)
     else:  # §6.5.1: the seed only
         np.testing.assert_array_equal(k, 1.0)
@@ -108,7 +126,9 @@ def test_monte_carlo_campaigns(name, n, varies):
 # --------------------------------------------------------------------------- sampling
 @needs_data
 def test_members_follow_the_documented_scheme(tmp_path):
-    path = write(tmp_path, """
+    path = write(
+        tmp_path,
+        """
         [campaign]
         members = 200
         seed = 77
@@ -117,15 +137,16 @@ def test_members_follow_the_documented_scheme(tmp_path):
         thrust_scale = { dist = "normal", mean = 1.0, std = 0.01 }
         isp_scale = { dist = "uniform", min = 0.99, max = 1.01 }
         kp_scale = { dist = "fixed", value = 1.1 }
-    """)
+    """,
+    )
     m = load_campaign(path).members()
     np.testing.assert_array_equal(
-        m.k_sigma, np.clip(documented_stream(77, "k_sigma").normal(1.0, 0.15, size=200), 0.7, 1.3))
+        m.k_sigma, np.clip(documented_stream(77, "k_sigma").normal(1.0, 0.15, size=200), 0.7, 1.3)
+    )
     np.testing.assert_array_equal(m.thrust_scale, documented_stream(77, "thrust_scale").normal(1.0, 0.01, 200))
     np.testing.assert_array_equal(m.isp_scale, documented_stream(77, "isp_scale").uniform(0.99, 1.01, 200))
     np.testing.assert_array_equal(m.kp_scale, np.full(200, 1.1))
-    np.testing.assert_array_equal(
-        m.seed, documented_stream(77, "seed").integers(0, 2**64, size=200, dtype=np.uint64))
+    np.testing.assert_array_equal(m.seed, documented_stream(77, "seed").integers(0, 2**64, size=200, dtype=np.uint64))
     assert m.seed.dtype == np.uint64
     for name in ("k_n", "k_e", "k_d", "cx_scale", "cn_scale", "body_mass_scale", "kd_scale"):
         np.testing.assert_array_equal(getattr(m, name), 1.0)
@@ -135,7 +156,9 @@ def test_members_follow_the_documented_scheme(tmp_path):
 def test_statistics_of_1e5_draws(tmp_path):
     n = 100_000
     mu, sd, lo, hi = 1.0, 0.15, 0.7, 1.3
-    path = write(tmp_path, f"""
+    path = write(
+        tmp_path,
+        f"""
         [campaign]
         members = {n}
         seed = 5
@@ -143,7 +166,8 @@ def test_statistics_of_1e5_draws(tmp_path):
         thrust_scale = {{ dist = "normal", mean = 2.0, std = 0.05 }}
         isp_scale = {{ dist = "uniform", min = 0.9, max = 1.2 }}
         k_sigma = {{ dist = "normal_clipped", mean = {mu}, std = {sd}, min = {lo}, max = {hi} }}
-    """)
+    """,
+    )
     m = load_campaign(path).members()
     x = m.thrust_scale  # normal: mean, std within 5 standard errors, and a KS test
     assert abs(x.mean() - 2.0) < 5 * 0.05 / np.sqrt(n)
@@ -195,10 +219,17 @@ def test_chunks_are_slices_of_the_full_draw_and_order_independent(tmp_path):
         got_hist += list(s.history_members + sl.start)
     assert got_hist == [0, 999, 1000, 2499]
     # another dispersed parameter, or other key order, leaves the k_sigma / seed streams unchanged
-    other = load_campaign(write(tmp_path, body.replace(
-        "k_e = { dist = \"uniform\", min = 0.7, max = 1.3 }",
-        "thrust_scale = { dist = \"normal\", mean = 1.0, std = 0.01 }\n        "
-        "k_e = { min = 0.7, dist = \"uniform\", max = 1.3 }"), name="other.toml"))
+    other = load_campaign(
+        write(
+            tmp_path,
+            body.replace(
+                'k_e = { dist = "uniform", min = 0.7, max = 1.3 }',
+                'thrust_scale = { dist = "normal", mean = 1.0, std = 0.01 }\n        '
+                'k_e = { min = 0.7, dist = "uniform", max = 1.3 }',
+            ),
+            name="other.toml",
+        )
+    )
     np.testing.assert_array_equal(other.members().k_sigma, full.k_sigma)
     np.testing.assert_array_equal(other.members().k_e, full.k_e)
     np.testing.assert_array_equal(other.members().seed, full.seed)
@@ -209,14 +240,19 @@ def test_chunks_are_slices_of_the_full_draw_and_order_independent(tmp_path):
 
 @needs_data
 def test_fixed_turbulence_seed_and_list_sweep(tmp_path):
-    c = load_campaign(write(tmp_path, """
+    c = load_campaign(
+        write(
+            tmp_path,
+            """
         [campaign]
         kind = "sensitivity"
         [turbulence]
         seed = 42
         [dispersions]
         k_n = { dist = "list", values = [0.5, 1.0, 1.5, 2.0] }
-    """))
+    """,
+        )
+    )
     assert c.n_members == 4  # from the list length
     np.testing.assert_array_equal(c.members().seed, np.full(4, 42, dtype=np.uint64))
     np.testing.assert_array_equal(c.members().k_n, [0.5, 1.0, 1.5, 2.0])
@@ -248,16 +284,27 @@ def test_defaults_reproduce_make_setup_defaults(tmp_path):
 # --------------------------------------------------------------------------- overrides
 @needs_data
 def test_overrides_apply(tmp_path, monkeypatch):
-    base = write(tmp_path, """
+    base = write(
+        tmp_path,
+        """
         [campaign]
         members = 10
         [dispersions]
         k_sigma = { dist = "normal", mean = 1.0, std = 0.1 }
-    """)
-    c = load_campaign(base, overrides=["turbulence.model=milspec", "campaign.members=7",
-                                       "dispersions.k_sigma.std=0.2", "simulation.duration_s=5",
-                                       "initial.velocity_mps=[50, 0, 0]", "site.epoch=2026-03-01T00:00:00Z",
-                                       'dispersions.thrust_scale={dist="uniform", min=0.9, max=1.1}'])
+    """,
+    )
+    c = load_campaign(
+        base,
+        overrides=[
+            "turbulence.model=milspec",
+            "campaign.members=7",
+            "dispersions.k_sigma.std=0.2",
+            "simulation.duration_s=5",
+            "initial.velocity_mps=[50, 0, 0]",
+            "site.epoch=2026-03-01T00:00:00Z",
+            'dispersions.thrust_scale={dist="uniform", min=0.9, max=1.1}',
+        ],
+    )
     assert c.config["turbulence"]["model"] == "milspec" and c.setup().options.turbulence == "milspec"
     assert c.n_members == 7
     assert c.config["dispersions"]["k_sigma"]["std"] == 0.2
@@ -278,20 +325,23 @@ def test_overrides_apply(tmp_path, monkeypatch):
     assert Path(moved.config["environment"]["wind_file"]) == (tmp_path / "w.csv").resolve()
 
 
-@pytest.mark.parametrize("override, key", [
-    ("turbulence.modle=thesis", "turbulence.modle"),
-    ("turbulence.model=foo", "turbulence.model"),
-    ("campaign.members=abc", "campaign.members"),
-    ("campaign.members=2.5", "campaign.members"),
-    ("simulation.dt_s=-1", "simulation.dt_s"),
-    ("dispersions.k_sigma.std=-1", "dispersions.k_sigma.std"),
-    ("dispersions.seed={dist='fixed', value=1}", "dispersions.seed"),
-    ("nosection.key=1", "nosection"),
-    ("campaign.name.sub=1", "campaign.name"),
-    ("dispersions.k_sigma.std.x=1", "dispersions.k_sigma.std.x"),
-    ("turbulence.model", "--set"),
-    ("members=3", "--set"),
-])
+@pytest.mark.parametrize(
+    "override, key",
+    [
+        ("turbulence.modle=thesis", "turbulence.modle"),
+        ("turbulence.model=foo", "turbulence.model"),
+        ("campaign.members=abc", "campaign.members"),
+        ("campaign.members=2.5", "campaign.members"),
+        ("simulation.dt_s=-1", "simulation.dt_s"),
+        ("dispersions.k_sigma.std=-1", "dispersions.k_sigma.std"),
+        ("dispersions.seed={dist='fixed', value=1}", "dispersions.seed"),
+        ("nosection.key=1", "nosection"),
+        ("campaign.name.sub=1", "campaign.name"),
+        ("dispersions.k_sigma.std.x=1", "dispersions.k_sigma.std.x"),
+        ("turbulence.model", "--set"),
+        ("members=3", "--set"),
+    ],
+)
 def test_bad_overrides_are_refused(tmp_path, override, key):
     path = write(tmp_path, '[dispersions]\nk_sigma = { dist = "normal", mean = 1.0, std = 0.1 }\n')
     with pytest.raises(InputError) as err:
@@ -302,58 +352,67 @@ def test_bad_overrides_are_refused(tmp_path, override, key):
 
 # --------------------------------------------------------------------------- invalid files
 BAD = [
-    ("std_negative", '[dispersions]\nk_sigma = { dist = "normal", mean = 1.0, std = -0.1 }',
-     "dispersions.k_sigma.std"),
+    ("std_negative", '[dispersions]\nk_sigma = { dist = "normal", mean = 1.0, std = -0.1 }', "dispersions.k_sigma.std"),
     ("min_above_max", '[dispersions]\nk_e = { dist = "uniform", min = 1.3, max = 0.7 }', "dispersions.k_e.min"),
-    ("clipped_min_above_max",
-     '[dispersions]\nk_sigma = { dist = "normal_clipped", mean = 1, std = 0.1, min = 2, max = 1 }',
-     "dispersions.k_sigma.min"),
+    (
+        "clipped_min_above_max",
+        '[dispersions]\nk_sigma = { dist = "normal_clipped", mean = 1, std = 0.1, min = 2, max = 1 }',
+        "dispersions.k_sigma.min",
+    ),
     ("empty_list", '[dispersions]\nk_e = { dist = "list", values = [] }', "dispersions.k_e.values"),
     ("non_numeric_list", '[dispersions]\nk_e = { dist = "list", values = [1.0, "x"] }', "dispersions.k_e.values"),
     ("bool_in_list", '[dispersions]\nk_e = { dist = "list", values = [1.0, true] }', "dispersions.k_e.values"),
     ("nan_value", '[dispersions]\nkp_scale = { dist = "fixed", value = nan }', "dispersions.kp_scale.value"),
     ("string_value", '[dispersions]\nkp_scale = { dist = "fixed", value = "1" }', "dispersions.kp_scale.value"),
-    ("lists_disagree",
-     '[dispersions]\nk_e = { dist = "list", values = [1, 2, 3] }\nk_n = { dist = "list", values = [1, 2] }',
-     "dispersions.k_n.values"),
-    ("list_vs_members", '[campaign]\nmembers = 4\n[dispersions]\nk_e = { dist = "list", values = [1, 2, 3] }',
-     "dispersions.k_e.values"),
+    (
+        "lists_disagree",
+        '[dispersions]\nk_e = { dist = "list", values = [1, 2, 3] }\nk_n = { dist = "list", values = [1, 2] }',
+        "dispersions.k_n.values",
+    ),
+    (
+        "list_vs_members",
+        '[campaign]\nmembers = 4\n[dispersions]\nk_e = { dist = "list", values = [1, 2, 3] }',
+        "dispersions.k_e.values",
+    ),
     ("unknown_dist", '[dispersions]\nk_e = { dist = "lognormal", mean = 1, std = 1 }', "dispersions.k_e.dist"),
-    ("missing_dist", '[dispersions]\nk_e = { mean = 1, std = 1 }', "dispersions.k_e.dist"),
-    ("unknown_dist_parameter", '[dispersions]\nk_e = { dist = "normal", mean = 1, std = 1, sigma = 2 }',
-     "dispersions.k_e.sigma"),
+    ("missing_dist", "[dispersions]\nk_e = { mean = 1, std = 1 }", "dispersions.k_e.dist"),
+    (
+        "unknown_dist_parameter",
+        '[dispersions]\nk_e = { dist = "normal", mean = 1, std = 1, sigma = 2 }',
+        "dispersions.k_e.sigma",
+    ),
     ("missing_dist_parameter", '[dispersions]\nk_e = { dist = "normal", mean = 1 }', "dispersions.k_e.std"),
-    ("unknown_parameter_name", '[dispersions]\nwind_scale = { dist = "fixed", value = 1 }',
-     "dispersions.wind_scale"),
-    ("dispersion_not_table", '[dispersions]\nk_e = 1.0', "dispersions.k_e"),
-    ("negative_k_sigma_draw",
-     '[campaign]\nmembers = 100\n[dispersions]\nk_sigma = { dist = "normal", mean = 0.1, std = 1 }',
-     "dispersions.k_sigma"),
+    ("unknown_parameter_name", '[dispersions]\nwind_scale = { dist = "fixed", value = 1 }', "dispersions.wind_scale"),
+    ("dispersion_not_table", "[dispersions]\nk_e = 1.0", "dispersions.k_e"),
+    (
+        "negative_k_sigma_draw",
+        '[campaign]\nmembers = 100\n[dispersions]\nk_sigma = { dist = "normal", mean = 0.1, std = 1 }',
+        "dispersions.k_sigma",
+    ),
     ("zero_isp_scale", '[dispersions]\nisp_scale = { dist = "fixed", value = 0.0 }', "dispersions.isp_scale"),
-    ("unknown_section", '[campain]\nmembers = 3', "campain"),
-    ("unknown_key", '[simulation]\nduration = 3.0', "simulation.duration"),
+    ("unknown_section", "[campain]\nmembers = 3", "campain"),
+    ("unknown_key", "[simulation]\nduration = 3.0", "simulation.duration"),
     ("wrong_type_number", '[simulation]\nduration_s = "long"', "simulation.duration_s"),
-    ("bool_as_number", '[site]\nlat_deg = true', "site.lat_deg"),
-    ("zero_duration", '[simulation]\nduration_s = 0.0', "simulation.duration_s"),
-    ("duration_below_a_step", '[simulation]\nduration_s = 0.001', "simulation.duration_s"),
-    ("lat_out_of_range", '[site]\nlat_deg = 95.0', "site.lat_deg"),
+    ("bool_as_number", "[site]\nlat_deg = true", "site.lat_deg"),
+    ("zero_duration", "[simulation]\nduration_s = 0.0", "simulation.duration_s"),
+    ("duration_below_a_step", "[simulation]\nduration_s = 0.001", "simulation.duration_s"),
+    ("lat_out_of_range", "[site]\nlat_deg = 95.0", "site.lat_deg"),
     ("bad_epoch", '[site]\nepoch = "2026-06-01 noon"', "site.epoch"),
     ("naive_epoch", '[site]\nepoch = "2026-06-01T12:00:00"', "site.epoch"),
     ("bad_kind", '[campaign]\nkind = "mc"', "campaign.kind"),
-    ("zero_members", '[campaign]\nmembers = 0', "campaign.members"),
-    ("float_members", '[campaign]\nmembers = 5.0', "campaign.members"),
-    ("zero_chunk", '[campaign]\nchunk_size = 0', "campaign.chunk_size"),
-    ("negative_seed", '[campaign]\nseed = -1', "campaign.seed"),
+    ("zero_members", "[campaign]\nmembers = 0", "campaign.members"),
+    ("float_members", "[campaign]\nmembers = 5.0", "campaign.members"),
+    ("zero_chunk", "[campaign]\nchunk_size = 0", "campaign.chunk_size"),
+    ("negative_seed", "[campaign]\nseed = -1", "campaign.seed"),
     ("bad_turbulence_seed", '[turbulence]\nseed = "each"', "turbulence.seed"),
     ("bad_guidance", '[vehicle]\nguidance = "lqr"', "vehicle.guidance"),
-    ("bad_velocity", '[initial]\nvelocity_mps = [50, 0]', "initial.velocity_mps"),
-    ("bad_velocity_frame", "[initial]\nvelocity_frame = \"wind\"", "initial.velocity_frame"),
+    ("bad_velocity", "[initial]\nvelocity_mps = [50, 0]", "initial.velocity_mps"),
+    ("bad_velocity_frame", '[initial]\nvelocity_frame = "wind"', "initial.velocity_frame"),
     ("bad_bool", '[environment]\nearth_rotation = "yes"', "environment.earth_rotation"),
-    ("bad_decimation", '[outputs]\ndecimation = 0', "outputs.decimation"),
-    ("history_out_of_range", '[campaign]\nmembers = 3\n[outputs]\nhistory_members = [0, 3]',
-     "outputs.history_members"),
-    ("history_duplicates", '[outputs]\nhistory_members = [0, 0]', "outputs.history_members"),
-    ("section_not_table", 'simulation = 3', "simulation"),
+    ("bad_decimation", "[outputs]\ndecimation = 0", "outputs.decimation"),
+    ("history_out_of_range", "[campaign]\nmembers = 3\n[outputs]\nhistory_members = [0, 3]", "outputs.history_members"),
+    ("history_duplicates", "[outputs]\nhistory_members = [0, 0]", "outputs.history_members"),
+    ("section_not_table", "simulation = 3", "simulation"),
 ]
 
 
@@ -383,7 +442,7 @@ def test_missing_data_files_and_toml_errors(tmp_path):
             load_campaign(path)
         assert err.value.column == "environment.wind_file"
     broken = tmp_path / "broken.toml"
-    broken.write_text('[campaign]\nmembers = 3\nseed = = 1\n', encoding="utf-8")
+    broken.write_text("[campaign]\nmembers = 3\nseed = = 1\n", encoding="utf-8")
     with pytest.raises(InputError) as err:
         load_campaign(broken)
     assert err.value.row == 3
@@ -397,8 +456,9 @@ def test_relative_paths_are_relative_to_the_campaign_file(tmp_path):
     (tmp_path / "sub").mkdir()
     shutil.copy(WIND, tmp_path / "wind.csv")
     path = tmp_path / "sub" / "c.toml"
-    path.write_text(f'[vehicle]\nfile = "{VEHICLE.as_posix()}"\n[environment]\nwind_file = "../wind.csv"\n',
-                    encoding="utf-8")
+    path.write_text(
+        f'[vehicle]\nfile = "{VEHICLE.as_posix()}"\n[environment]\nwind_file = "../wind.csv"\n', encoding="utf-8"
+    )
     c = load_campaign(path)
     assert Path(c.config["environment"]["wind_file"]) == (tmp_path / "wind.csv").resolve()
 

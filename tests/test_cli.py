@@ -9,7 +9,6 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-
 from conftest import REPO
 
 SCRIPT = Path(sys.executable).with_name("taichi-launch")
@@ -72,8 +71,9 @@ def test_every_option_has_help_and_numeric_options_name_a_unit():
     for cmd, action in _options():
         seen += 1
         assert action.help and len(action.help) > 10, (cmd, action.option_strings)
-        if (action.type is not None and action.type is not str and not action.choices
-                and action.metavar != "true|false"):  # a number
+        if (
+            action.type is not None and action.type is not str and not action.choices and action.metavar != "true|false"
+        ):  # a number
             assert re.search(r"\[[^\]]+\]", action.help), (cmd, action.option_strings, action.help)
     assert seen > 40
 
@@ -83,7 +83,7 @@ def test_simulate_writes_a_fresh_folder_per_run_with_units_in_every_header(tmp_p
     assert p1.returncode == 0, p1.stderr
     p2 = run_cli(["simulate", "--duration", "1", "-q"], tmp_path)
     assert p2.returncode == 0, p2.stderr
-    assert p2.stderr == ""                       # -q: no messages
+    assert p2.stderr == ""  # -q: no messages
     runs = sorted((tmp_path / "reports" / "simulate").iterdir())
     assert len(runs) == 2, runs
     out = runs[0]
@@ -99,7 +99,7 @@ def test_simulate_writes_a_fresh_folder_per_run_with_units_in_every_header(tmp_p
     hc, units = export.read_csv(out / "history.csv")
     assert units["alpha"] == "rad" and units["t"] == "s" and units["q_dyn"] == "Pa"
     assert len(hc) == len(h)
-    assert abs(hc["alpha"].to_numpy() - h["alpha"].to_numpy()).max() < 1e-12     # radians, as inside
+    assert abs(hc["alpha"].to_numpy() - h["alpha"].to_numpy()).max() < 1e-12  # radians, as inside
     s, _ = export.read_csv(out / "summary.csv")
     assert list(s["seed"]) == [1, 2]
     assert (out / "trajectory.png").stat().st_size > 10_000
@@ -120,28 +120,34 @@ def test_simulate_refuses_a_non_empty_out_without_force(tmp_path):
 def test_bad_vehicle_file_exits_2_with_one_line_naming_file_and_key(tmp_path):
     bad = tmp_path / "v.toml"
     text = (REPO / "data" / "vehicles" / "tiny_test_vehicle.toml").read_text()
-    bad.write_text(text.replace("isp_s = 250.0", "isp_s = -3.0").replace(
-        '"../aero/tiny.csv"', f'"{REPO / "data" / "aero" / "tiny.csv"}"'))
+    bad.write_text(
+        text.replace("isp_s = 250.0", "isp_s = -3.0").replace(
+            '"../aero/tiny.csv"', f'"{REPO / "data" / "aero" / "tiny.csv"}"'
+        )
+    )
     p = run_cli(["simulate", str(bad), "--duration", "1", "--out", str(tmp_path / "o")], tmp_path)
     assert p.returncode == 2
     line = one_error_line(p)
     assert "isp_s" in line and str(bad) in line
 
 
-@pytest.mark.parametrize("args, words", [
-    (["simulate", "--duration", "-1"], ["--duration", "> 0"]),
-    (["campaign", "no_such_campaign"], ["no_such_campaign", "mc_seed"]),
-    (["report", "."], ["manifest.json"]),
-    (["replay", ".", "--member", "0"], ["manifest.json"]),
-    (["export", ".", "--format", "csv"], ["manifest.json"]),
-])
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["simulate", "--duration", "-1"], ["--duration", "> 0"]),
+        (["campaign", "no_such_campaign"], ["no_such_campaign", "mc_seed"]),
+        (["report", "."], ["manifest.json"]),
+        (["replay", ".", "--member", "0"], ["manifest.json"]),
+        (["export", ".", "--format", "csv"], ["manifest.json"]),
+    ],
+)
 def test_bad_input_exits_2(tmp_path, args, words):
     p = run_cli(args, tmp_path)
     assert p.returncode == 2, (p.stdout, p.stderr)
     text = p.stderr
     for w in words:
         assert w in text, text
-    if args[0] != "simulate":                  # argparse's own errors print the usage first
+    if args[0] != "simulate":  # argparse's own errors print the usage first
         one_error_line(p)
 
 
@@ -150,4 +156,3 @@ def test_campaign_list_names_the_shipped_campaigns(tmp_path):
     assert p.returncode == 0, p.stderr
     names = {ln.split()[0] for ln in p.stdout.splitlines() if ln and not ln.startswith("(")}
     assert names == {f.stem for f in (REPO / "campaigns").glob("*.toml")}
-

@@ -12,12 +12,10 @@ from html.parser import HTMLParser
 import numpy as np
 import pandas as pd
 import pytest
-
 from conftest import REPO
 from test_cli import one_error_line, run_cli
 
-SMALL = ["--backend", "numpy", "--members", "6", "--chunk-size", "3",
-         "--set", "simulation.duration_s=2"]
+SMALL = ["--backend", "numpy", "--members", "6", "--chunk-size", "3", "--set", "simulation.duration_s=2"]
 
 
 @pytest.fixture(scope="module")
@@ -65,7 +63,7 @@ def test_rerun_of_a_complete_folder_says_so_and_rebuilds_the_report(work):
     p = run_cli(["campaign", "mc_seed", *SMALL], work)
     assert p.returncode == 0, p.stderr
     assert "complete" in p.stderr and "rebuilding the report" in p.stderr
-    assert "chunk 1/2" not in p.stderr                       # nothing simulated again
+    assert "chunk 1/2" not in p.stderr  # nothing simulated again
     assert "complete since an earlier run" in p.stdout and "wall time:" not in p.stdout
     assert (out / "report.html").is_file()
     assert (out / "manifest.json").read_text() == before
@@ -77,7 +75,7 @@ def test_other_options_go_to_their_own_folder_or_are_refused(work):
     auto = [d.name for d in (work / "reports").iterdir() if re.fullmatch(r"mc_seed-[0-9a-f]{8}", d.name)]
     assert len(auto) == 1 and auto[0] in p.stderr
     again = run_cli(["campaign", "mc_seed", *SMALL, "--set", "turbulence.model=off"], work)
-    assert "rebuilding the report" in again.stderr and auto[0] in again.stdout   # same folder
+    assert "rebuilding the report" in again.stderr and auto[0] in again.stdout  # same folder
     out = work / "reports" / "mc_seed"
     p = run_cli(["campaign", "mc_seed", *SMALL, "--set", "turbulence.model=off", "--out", str(out)], work)
     assert p.returncode == 2
@@ -89,8 +87,7 @@ def test_force_starts_the_folder_afresh(work):
     out = work / "reports" / "forced"
     p = run_cli(["campaign", "mc_seed", *SMALL, "--out", str(out)], work)
     assert p.returncode == 0, p.stderr
-    p = run_cli(["campaign", "mc_seed", *SMALL, "--set", "turbulence.model=off", "--out", str(out),
-                 "--force"], work)
+    p = run_cli(["campaign", "mc_seed", *SMALL, "--set", "turbulence.model=off", "--out", str(out), "--force"], work)
     assert p.returncode == 0, p.stderr
     assert "chunk 2/2" in p.stderr
     assert "turbulence.model=off" in json.loads((out / "manifest.json").read_text())["overrides"]
@@ -147,7 +144,7 @@ def test_replay_out_writes_the_members_history_with_units_and_its_figure(work):
     assert set(h["member"]) == {4} and units["alpha"] == "rad" and units["t"] == "s"
     saved = pd.read_parquet(out / "history.parquet")
     saved = saved[saved["member"] == 4]
-    np.testing.assert_array_equal(h["t"].to_numpy(), saved["t"].to_numpy())     # every sample
+    np.testing.assert_array_equal(h["t"].to_numpy(), saved["t"].to_numpy())  # every sample
     np.testing.assert_allclose(h["alpha"].to_numpy(), saved["alpha"].to_numpy(), rtol=1e-12, atol=0)
     assert export.parquet_units(dest / "history.parquet")["q_dyn"] == "Pa"
     s, _ = export.read_csv(dest / "summary.csv")
@@ -180,8 +177,7 @@ def test_export_csv_and_netcdf_round_trip_with_units(work):
         assert list(ds["status"].values) == list(ref["status"])
         hist = pd.read_parquet(out / "history.parquet")
         m0 = hist[hist["member"] == 0]
-        np.testing.assert_array_equal(ds["q_dyn"].sel(history_member=0).values[: len(m0)],
-                                      m0["q_dyn"].to_numpy())
+        np.testing.assert_array_equal(ds["q_dyn"].sel(history_member=0).values[: len(m0)], m0["q_dyn"].to_numpy())
         manifest = json.loads((out / "manifest.json").read_text())
         assert ds.attrs["fingerprint"] == manifest["identity"]["fingerprint"]
         assert ds.attrs["backend"] == "numpy" and "[campaign]" in ds.attrs["campaign_toml"]
@@ -204,20 +200,20 @@ def test_compare_two_campaigns(work, by_file):
 
 
 def test_kernel_campaign_says_it_compiles_and_counts_members_and_chunks(tmp_path):
-    args = ["campaign", "mc_seed", "--members", "4", "--chunk-size", "2",
-            "--set", "simulation.duration_s=2"]
+    args = ["campaign", "mc_seed", "--members", "4", "--chunk-size", "2", "--set", "simulation.duration_s=2"]
     p = run_cli(args, tmp_path)
     assert p.returncode == 0, p.stderr
     assert "compiling the kernel" in p.stderr
     assert p.stderr.index("compiling the kernel") < p.stderr.index("chunk 1/2")
     assert "chunk 2/2 (members 2-3)" in p.stderr and "members/s" in p.stderr
-    assert "[Taichi]" not in p.stdout + p.stderr                 # banner only with -v
+    assert "[Taichi]" not in p.stdout + p.stderr  # banner only with -v
     v = run_cli([*args, "--force", "-v"], tmp_path)
     assert v.returncode == 0, v.stderr
     assert "[Taichi] version" in v.stdout + v.stderr and "Starting on arch" in v.stderr
 
 
 # --- the progress counter, on a fake clock ---
+
 
 class _Clock:
     def __init__(self):
@@ -233,20 +229,20 @@ def test_progress_rate_excludes_the_compile():
     clock = _Clock()
     p = Progress("x", n_members=4000, n_chunks=4, show=False, clock=clock)
     p.start_chunk(0, 0, 1000, compiling=True)
-    clock.t = 30.0                          # the first window: compile + 100 members
+    clock.t = 30.0  # the first window: compile + 100 members
     p.update(100)
-    assert p.rate() is None                 # nothing measured after the compile yet
+    assert p.rate() is None  # nothing measured after the compile yet
     clock.t = 30.9
-    p.update(1000)                          # 900 members in 0.9 s
+    p.update(1000)  # 900 members in 0.9 s
     assert p.rate() == pytest.approx(1000.0)
-    clock.t = 32.0                          # copy-out kernels compile at the end of the chunk
+    clock.t = 32.0  # copy-out kernels compile at the end of the chunk
     p.end_chunk(32.0)
     p.start_chunk(1, 1000, 2000)
-    assert p.rate() == pytest.approx(1000.0)        # the previous estimate until new data
+    assert p.rate() == pytest.approx(1000.0)  # the previous estimate until new data
     clock.t = 32.1
     p.update(100)
     clock.t = 33.0
-    p.update(1000)                           # 900 members in 0.9 s again
+    p.update(1000)  # 900 members in 0.9 s again
     assert p.rate() == pytest.approx(1000.0)
     assert p.remaining_s() == pytest.approx(2.0)
     p.end_chunk(1.0)

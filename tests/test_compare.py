@@ -29,7 +29,9 @@ def test_side_by_side_reports_both_campaigns_in_display_units():
     assert t.loc["peak alpha [deg]", "mean B"] == pytest.approx(1.0)
     assert t.loc["peak F_y [kN]", "P99 ratio B/A"] == pytest.approx(2.0)
     assert t.loc["peak F_y [kN]", "P99 CIs overlap"] == "no"
-    assert t.loc["peak F_y [kN]", "P50 CIs overlap"] == "no" and t.loc["peak beta [deg]", "P50 ratio B/A"] == pytest.approx(2.0)
+    assert t.loc["peak F_y [kN]", "P50 CIs overlap"] == "no" and t.loc[
+        "peak beta [deg]", "P50 ratio B/A"
+    ] == pytest.approx(2.0)
     assert t.loc["peak F_y [kN]", "n A"] == 2000
     lo, hi = (float(v) for v in t.loc["peak q_dyn [kPa]", "P99 CI A"].strip("[]").split(","))
     assert lo < t.loc["peak q_dyn [kPa]", "P99 A"] < hi
@@ -39,7 +41,7 @@ def test_same_distribution_overlaps_and_small_campaigns_say_n_a():
     a = st.peak_statistics(_summary(_uniform(2000), 2000))
     b = st.peak_statistics(_summary(_uniform(1999, shift=1e-4), 1999))
     assert set(compare.side_by_side(a, b, "A", "B")["P99 CIs overlap"]) == {"yes"}
-    small = st.peak_statistics(_summary(_uniform(50), 50))        # P99 has no upper bound at n = 50
+    small = st.peak_statistics(_summary(_uniform(50), 50))  # P99 has no upper bound at n = 50
     t = compare.side_by_side(a, small, "A", "S")
     assert set(t["P99 CIs overlap"]) == {"n/a"}
-    assert set(t["P50 CIs overlap"]) == {"yes"}                   # the median has a CI at n = 50
+    assert set(t["P50 CIs overlap"]) == {"yes"}  # the median has a CI at n = 50

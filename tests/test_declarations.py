@@ -14,17 +14,22 @@ from taichi_launch.system import Column, Var
 
 
 def _setup():
-    return api.make_setup(n_members=6, seed=np.arange(6) + 3, duration=3.0, decimation=1,
-                          v0=(60.0, 0.0, 0.0), k_sigma=np.linspace(0.7, 1.3, 6),
-                          history_members=np.arange(6))
+    return api.make_setup(
+        n_members=6,
+        seed=np.arange(6) + 3,
+        duration=3.0,
+        decimation=1,
+        v0=(60.0, 0.0, 0.0),
+        k_sigma=np.linspace(0.7, 1.3, 6),
+        history_members=np.arange(6),
+    )
 
 
 @pytest.fixture(scope="module")
 def both(ti_cpu):
     from taichi_launch.kernels.backend import Session
 
-    extra_var = Var("q_dyn_impulse", 0, "f64", "Pa s", "time integral of q_dyn",
-                    integral_of="q_dyn", summary=True)
+    extra_var = Var("q_dyn_impulse", 0, "f64", "Pa s", "time integral of q_dyn", integral_of="q_dyn", summary=True)
     extra_col = Column("q_dyn_impulse", "state", "q_dyn_impulse", None, "Pa s")
     with system.extended(state_vars=(extra_var,), history=(extra_col,)):
         setup = _setup()
@@ -39,10 +44,13 @@ def test_declared_variable_reaches_both_backends(both):
         assert "q_dyn_impulse_end" in res.summary
         assert "q_dyn_impulse" in res.history
         assert (res.summary["q_dyn_impulse_end"] > 0).all()
-    np.testing.assert_allclose(ker.summary["q_dyn_impulse_end"], ref.summary["q_dyn_impulse_end"],
-                               rtol=1e-9)
-    np.testing.assert_allclose(ker.history["q_dyn_impulse"], ref.history["q_dyn_impulse"],
-                               rtol=1e-9, atol=1e-9 * ref.history["q_dyn_impulse"].abs().max())
+    np.testing.assert_allclose(ker.summary["q_dyn_impulse_end"], ref.summary["q_dyn_impulse_end"], rtol=1e-9)
+    np.testing.assert_allclose(
+        ker.history["q_dyn_impulse"],
+        ref.history["q_dyn_impulse"],
+        rtol=1e-9,
+        atol=1e-9 * ref.history["q_dyn_impulse"].abs().max(),
+    )
 
 
 def test_declared_integral_equals_the_sum_over_the_history(both):

@@ -17,12 +17,14 @@ def test_the_page_has_examples():
     assert len(BLOCKS) >= 20
 
 
-@pytest.mark.parametrize("i", [pytest.param(i, marks=[pytest.mark.slow] if tag.strip() == "slow" else [])
-                               for i, (tag, _) in enumerate(BLOCKS)])
+@pytest.mark.parametrize(
+    "i",
+    [pytest.param(i, marks=[pytest.mark.slow] if tag.strip() == "slow" else []) for i, (tag, _) in enumerate(BLOCKS)],
+)
 def test_api_example_runs(i, tmp_path, ti_cpu):
     code = BLOCKS[i][1]
     path = tmp_path / f"block{i}.py"
-    path.write_text(code)            # a file: Taichi reads kernel source from it
+    path.write_text(code)  # a file: Taichi reads kernel source from it
     cwd = os.getcwd()
     os.chdir(tmp_path)
     try:

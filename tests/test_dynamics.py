@@ -13,7 +13,7 @@ from taichi_launch.reference.attitude import attitude_improved
 from taichi_launch.reference.dynamics import inverse3, rigid_body_derivatives
 from taichi_launch.reference.integrator import rk4_combine
 
-I_TF = np.diag([1.0, 2.0, 3.0]) * 1e3      # kg m^2, asymmetric body of the torque-free tests
+I_TF = np.diag([1.0, 2.0, 3.0]) * 1e3  # kg m^2, asymmetric body of the torque-free tests
 
 
 def scipy_rot(q):
@@ -34,8 +34,9 @@ def random_state(rng, n):
 
 
 def test_translational_acceleration_is_force_over_mass():
-    a, _ = rigid_body_derivatives([[0.0, 3e4, -2e4]], np.zeros((1, 3)), [2000.0],
-                                  np.eye(3), [[1.0, 0.0, 0.0, 0.0]], np.zeros((1, 3)))
+    a, _ = rigid_body_derivatives(
+        [[0.0, 3e4, -2e4]], np.zeros((1, 3)), [2000.0], np.eye(3), [[1.0, 0.0, 0.0, 0.0]], np.zeros((1, 3))
+    )
     np.testing.assert_allclose(a, [[0.0, 15.0, -10.0]], rtol=1e-15)
 
 
@@ -49,8 +50,7 @@ def test_rotational_acceleration_matches_body_axes_euler_equations(rng):
     w_B, M_B = rot.apply(w_I, inverse=True), rot.apply(M_I, inverse=True)
     rhs = M_B - np.cross(w_B, np.einsum("nij,nj->ni", I_B, w_B))
     dw_B = np.linalg.solve(I_B, rhs[..., None])[..., 0]
-    np.testing.assert_allclose(dw_I, rot.apply(dw_B), rtol=1e-9,
-                               atol=1e-12 * np.abs(dw_B).max())
+    np.testing.assert_allclose(dw_I, rot.apply(dw_B), rtol=1e-9, atol=1e-12 * np.abs(dw_B).max())
 
 
 def test_rate_of_inertial_angular_momentum_is_the_moment(rng):
@@ -78,18 +78,20 @@ def test_inverse3_matches_lapack(rng):
     got, want = inverse3(A), np.linalg.inv(A)
     rel = np.linalg.norm(got - want, axis=(1, 2)) / np.linalg.norm(want, axis=(1, 2))
     assert np.all(rel < 1e-10), rel.max()
-    D = np.diag([1e4, 1e7, 1e7])                   # a slender launcher's diagonal tensor
+    D = np.diag([1e4, 1e7, 1e7])  # a slender launcher's diagonal tensor
     np.testing.assert_allclose(inverse3(D), np.diag(1.0 / np.diag(D)), rtol=1e-15, atol=0)
 
 
 @pytest.mark.parametrize("m", [0.0, -5.0])
 def test_non_positive_mass_raises(m):
     with pytest.raises(ValueError, match="'m'"):
-        rigid_body_derivatives(np.zeros((1, 3)), np.zeros((1, 3)), [m], np.eye(3),
-                               [[1.0, 0.0, 0.0, 0.0]], np.zeros((1, 3)))
+        rigid_body_derivatives(
+            np.zeros((1, 3)), np.zeros((1, 3)), [m], np.eye(3), [[1.0, 0.0, 0.0, 0.0]], np.zeros((1, 3))
+        )
 
 
 # --- torque-free asymmetric body: rigid_body_derivatives + rk4_combine + attitude_improved ---
+
 
 def propagate(q, w_I, dt, steps, predict_stage_attitude):
     """Torque-free rotation: RK4 on w_I, attitude_improved on q once per step.
@@ -122,8 +124,14 @@ def propagate(q, w_I, dt, steps, predict_stage_attitude):
 def euler_body(w0_B, t_end):
     """Body-axes Euler equations of the torque-free body, scipy DOP853 at rtol 1e-12."""
     d = np.diag(I_TF)
-    return np.stack([solve_ivp(lambda t, w: np.cross(-w, d * w) / d, (0.0, t_end), w0,
-                               method="DOP853", rtol=1e-12, atol=1e-14).y[:, -1] for w0 in w0_B])
+    return np.stack(
+        [
+            solve_ivp(
+                lambda t, w: np.cross(-w, d * w) / d, (0.0, t_end), w0, method="DOP853", rtol=1e-12, atol=1e-14
+            ).y[:, -1]
+            for w0 in w0_B
+        ]
+    )
 
 
 def momentum_energy(q, w_I):
@@ -167,4 +175,3 @@ def test_torque_free_convergence_order(torque_free_start):
             q, w, _, _ = propagate(q0, w0_I, dt, int(round(5.0 / dt)), predict)
             errs.append(np.linalg.norm(scipy_rot(q).apply(w, inverse=True) - ref, axis=1).max())
         assert low < errs[0] / errs[1] < high, (predict, errs[0] / errs[1])
-

@@ -55,10 +55,15 @@ def test_parquet_carries_units_in_its_metadata(res, tmp_path):
 
 def test_netcdf_dataset_round_trips_with_units_and_provenance(res, tmp_path):
     xr = pytest.importorskip("xarray")
-    manifest = {"campaign": "c1", "kind": "montecarlo", "created": "2026-12-16T00:00:00",
-                "identity": {"fingerprint": "abc", "backend": "numpy", "arch": "cpu",
-                             "n_members": 2, "chunk_size": 2},
-                "versions": {"numpy": np.__version__}, "overrides": ["a=1"], "source": "x.toml"}
+    manifest = {
+        "campaign": "c1",
+        "kind": "montecarlo",
+        "created": "2026-12-16T00:00:00",
+        "identity": {"fingerprint": "abc", "backend": "numpy", "arch": "cpu", "n_members": 2, "chunk_size": 2},
+        "versions": {"numpy": np.__version__},
+        "overrides": ["a=1"],
+        "source": "x.toml",
+    }
     ds = export.campaign_dataset(res.summary, res.history, manifest, "[campaign]\n")
     path = tmp_path / "c.nc"
     ds.to_netcdf(path, engine="netcdf4")

@@ -44,12 +44,16 @@ def random_geodetic(rng, n, h_lo=-1e4, h_hi=1e6):
 
 # ---------------------------------------------------------------- julian_date
 
-@pytest.mark.parametrize("iso, jd", [
-    ("2000-01-01T12:00:00Z", 2451545.0),        # J2000.0 (as a UTC instant)
-    ("1858-11-17T00:00:00Z", 2400000.5),        # MJD 0
-    ("1582-10-15T00:00:00+00:00", 2299160.5),   # first Gregorian day
-    ("2000-01-01T00:00:00Z", 2451544.5),
-])
+
+@pytest.mark.parametrize(
+    "iso, jd",
+    [
+        ("2000-01-01T12:00:00Z", 2451545.0),  # J2000.0 (as a UTC instant)
+        ("1858-11-17T00:00:00Z", 2400000.5),  # MJD 0
+        ("1582-10-15T00:00:00+00:00", 2299160.5),  # first Gregorian day
+        ("2000-01-01T00:00:00Z", 2451544.5),
+    ],
+)
 def test_julian_date_published(iso, jd):
     jd_int, jd_frac = nf.julian_date(iso)
     assert jd_int == np.floor(jd_int) and 0.0 <= jd_frac < 1.0
@@ -83,15 +87,27 @@ def test_julian_date_offsets():
     assert jd_frac == 0.0 and jd_int == Time("2026-03-01T12:00:00", scale="utc").jd
 
 
-@pytest.mark.parametrize("bad", ["2026-03-01T12:00:00", "2026-03-01", "garbage", "",
-                                 "2026-13-01T00:00:00Z", "2026-02-30T00:00:00Z",
-                                 "2016-12-31T23:59:60Z", 2460000.5, None])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        "2026-03-01T12:00:00",
+        "2026-03-01",
+        "garbage",
+        "",
+        "2026-13-01T00:00:00Z",
+        "2026-02-30T00:00:00Z",
+        "2016-12-31T23:59:60Z",
+        2460000.5,
+        None,
+    ],
+)
 def test_julian_date_rejects(bad):
     with pytest.raises(ValueError, match="epoch"):
         nf.julian_date(bad)
 
 
 # ---------------------------------------------------------------- Earth rotation angle
+
 
 @pytest.mark.filterwarnings("ignore::erfa.ErfaWarning")
 def test_earth_rotation_angle_vs_astropy(rng):
@@ -100,26 +116,29 @@ def test_earth_rotation_angle_vs_astropy(rng):
     jd_int = np.floor(jd)
     jd_frac = jd - jd_int
     t = np.concatenate([np.zeros(100), rng.uniform(0.0, 6 * 3600.0, n - 100)])
-    ref = (Time(jd_int, jd_frac, format="jd", scale="ut1") + TimeDelta(t, format="sec"))
-    era_ref = ref.earth_rotation_angle("tio").to_value(u.rad)   # ERFA era00
+    ref = Time(jd_int, jd_frac, format="jd", scale="ut1") + TimeDelta(t, format="sec")
+    era_ref = ref.earth_rotation_angle("tio").to_value(u.rad)  # ERFA era00
     theta = nf.earth_rotation_angle(jd_int, jd_frac, t)
     assert theta.shape == (n,)
     assert np.all((theta >= 0.0) & (theta < 2 * np.pi))
-    assert np.max(np.abs(wrap(theta - era_ref))) < 1e-12   # brief: 1e-9; reached ~6e-14
+    assert np.max(np.abs(wrap(theta - era_ref))) < 1e-12  # brief: 1e-9; reached ~6e-14
     # scalar t broadcast over members
     theta_s = nf.earth_rotation_angle(jd_int, jd_frac, 3600.0)
-    era_s = (Time(jd_int, jd_frac, format="jd", scale="ut1")
-             + TimeDelta(3600.0, format="sec")).earth_rotation_angle("tio").to_value(u.rad)
+    era_s = (
+        (Time(jd_int, jd_frac, format="jd", scale="ut1") + TimeDelta(3600.0, format="sec"))
+        .earth_rotation_angle("tio")
+        .to_value(u.rad)
+    )
     assert np.max(np.abs(wrap(theta_s - era_s))) < 1e-12
 
 
 def test_earth_rotation_angle_at_j2000():
     # published ERA at J2000.0 UT1: 2 pi * 0.7790572732640 (IERS Conventions 2010, eq. 5.15)
-    assert nf.earth_rotation_angle(2451545.0, 0.0, 0.0) == pytest.approx(2 * np.pi * 0.7790572732640,
-                                                                         abs=1e-14)
+    assert nf.earth_rotation_angle(2451545.0, 0.0, 0.0) == pytest.approx(2 * np.pi * 0.7790572732640, abs=1e-14)
 
 
 # ---------------------------------------------------------------- R_theta and co-rotation
+
 
 def test_r_theta_vs_erfa(rng):
     theta = rng.uniform(0.0, 2 * np.pi, 50)
@@ -157,8 +176,7 @@ def test_corotation_velocity(rng):
     r_E = rng.uniform(-7e6, 7e6, (20, 3))
     t0 = Time(2460000.0, 0.25, format="jd", scale="ut1")
     dt = 1.0
-    th = [(t0 + TimeDelta(s, format="sec")).earth_rotation_angle("tio").to_value(u.rad)
-          for s in (-dt, 0.0, dt)]
+    th = [(t0 + TimeDelta(s, format="sec")).earth_rotation_angle("tio").to_value(u.rad) for s in (-dt, 0.0, dt)]
     r_I_of = [np.einsum("ji,nj->ni", erfa.c2tcio(np.eye(3), a, np.eye(3)), r_E) for a in th]
     fd = (r_I_of[2] - r_I_of[0]) / (2 * dt)
     np.testing.assert_allclose(nf.corotation_velocity(r_I_of[1]), fd, rtol=2e-7, atol=1e-6)
@@ -166,25 +184,25 @@ def test_corotation_velocity(rng):
 
 # ---------------------------------------------------------------- NED frames
 
+
 def test_ned_spherical_is_thesis_construction(rng):
     r_E = rng.uniform(-7e6, 7e6, (300, 3))
     R = nf.ned_to_ecef_spherical(r_E)
     assert_rotation(R)
-    up = r_E / np.linalg.norm(r_E, axis=-1, keepdims=True)                  # 5.21
+    up = r_E / np.linalg.norm(r_E, axis=-1, keepdims=True)  # 5.21
     k_x_u = np.cross([0.0, 0.0, 1.0], up)
-    e = k_x_u / np.linalg.norm(k_x_u, axis=-1, keepdims=True)              # 5.22
-    n = np.cross(up, e)                                                    # 5.23
-    np.testing.assert_allclose(R, np.stack([n, e, -up], axis=-1), atol=1e-14)   # 5.24, 5.26
+    e = k_x_u / np.linalg.norm(k_x_u, axis=-1, keepdims=True)  # 5.22
+    n = np.cross(up, e)  # 5.23
+    np.testing.assert_allclose(R, np.stack([n, e, -up], axis=-1), atol=1e-14)  # 5.24, 5.26
 
 
 def test_ned_spherical_poles():
-    R = nf.ned_to_ecef_spherical(np.array([[0.0, 0.0, 6.4e6], [0.0, 0.0, -6.4e6],
-                                           [-0.0, 0.0, 6.4e6], [0.0, 0.0, 0.0]]))
+    R = nf.ned_to_ecef_spherical(np.array([[0.0, 0.0, 6.4e6], [0.0, 0.0, -6.4e6], [-0.0, 0.0, 6.4e6], [0.0, 0.0, 0.0]]))
     assert np.all(np.isfinite(R))
     assert_rotation(R)
-    np.testing.assert_allclose(R[0], [[-1, 0, 0], [0, 1, 0], [0, 0, -1]], atol=1e-15)   # n=-x, d=-z
-    np.testing.assert_allclose(R[1], [[1, 0, 0], [0, 1, 0], [0, 0, 1]], atol=1e-15)     # n=+x, d=+z
-    np.testing.assert_allclose(R[2], R[0], atol=0)                                       # -0.0 alike
+    np.testing.assert_allclose(R[0], [[-1, 0, 0], [0, 1, 0], [0, 0, -1]], atol=1e-15)  # n=-x, d=-z
+    np.testing.assert_allclose(R[1], [[1, 0, 0], [0, 1, 0], [0, 0, 1]], atol=1e-15)  # n=+x, d=+z
+    np.testing.assert_allclose(R[2], R[0], atol=0)  # -0.0 alike
     # the pole frame is the limit along the Greenwich meridian
     eps = 1e-9
     near = nf.ned_to_ecef_spherical(np.array([[6.4e6 * eps, 0.0, 6.4e6], [6.4e6 * eps, 0.0, -6.4e6]]))
@@ -197,20 +215,19 @@ def test_ned_wgs84_is_geodetic_normal(rng):
     assert_rotation(R)
     b = R_EQ * (1 - WGS84_F)
     p = astropy_ecef(lat, lon, np.zeros_like(lat))
-    grad = p / np.array([R_EQ**2, R_EQ**2, b**2])                      # outward surface normal
-    np.testing.assert_allclose(-R[:, :, 2], grad / np.linalg.norm(grad, axis=-1, keepdims=True),
-                               atol=1e-12)
+    grad = p / np.array([R_EQ**2, R_EQ**2, b**2])  # outward surface normal
+    np.testing.assert_allclose(-R[:, :, 2], grad / np.linalg.norm(grad, axis=-1, keepdims=True), atol=1e-12)
     # north and east: directions of increasing latitude and longitude on the ellipsoid (astropy)
     d = 1e-7
     dn = astropy_ecef(lat + d, lon, 0 * lat) - astropy_ecef(lat - d, lon, 0 * lat)
     de = astropy_ecef(lat, lon + d, 0 * lat) - astropy_ecef(lat, lon - d, 0 * lat)
     np.testing.assert_allclose(R[:, :, 0], dn / np.linalg.norm(dn, axis=-1, keepdims=True), atol=1e-6)
     ok = np.cos(lat) > 1e-3
-    np.testing.assert_allclose(R[ok, :, 1], (de / np.linalg.norm(de, axis=-1, keepdims=True))[ok],
-                               atol=1e-6)
+    np.testing.assert_allclose(R[ok, :, 1], (de / np.linalg.norm(de, axis=-1, keepdims=True))[ok], atol=1e-6)
 
 
 # ---------------------------------------------------------------- geodetic conversions
+
 
 def test_geodetic_vs_astropy(rng):
     lat0, lon0, h0 = random_geodetic(rng, 2000)
@@ -236,7 +253,7 @@ def test_geodetic_round_trips(rng):
     np.testing.assert_allclose(nf.ecef_from_geodetic(lat, lon, h), r, rtol=0, atol=1e-6)
     # ECEF -> geodetic -> ECEF for points drawn in ECEF (radius 6.35e6 .. 7.4e6 m)
     dirs = rng.normal(size=(3000, 3))
-    dirs[:300, :2] *= 1e-7                                             # near the poles
+    dirs[:300, :2] *= 1e-7  # near the poles
     r2 = dirs / np.linalg.norm(dirs, axis=-1, keepdims=True) * rng.uniform(6.35e6, 7.4e6, (3000, 1))
     back = nf.ecef_from_geodetic(*nf.geodetic_from_ecef(r2))
     np.testing.assert_allclose(back, r2, rtol=0, atol=1e-6)
@@ -254,8 +271,7 @@ def test_geodetic_known_points():
 
 
 # published pad coordinates (degrees): Kourou ELA, Plesetsk, Esrange
-SITES = {"kourou": (5.236, -52.775, -176.6), "plesetsk": (62.9, 40.6, -16917.3),
-         "esrange": (67.9, 21.1, -18335.9)}
+SITES = {"kourou": (5.236, -52.775, -176.6), "plesetsk": (62.9, 40.6, -16917.3), "esrange": (67.9, 21.1, -18335.9)}
 
 
 @pytest.mark.parametrize("site", sorted(SITES))
@@ -286,8 +302,7 @@ def test_altitude_ned_models_vs_astropy(rng):
     h, R = nf.altitude_ned(r_E, "wgs84")
     ref = EarthLocation.from_geocentric(r_E[:, 0], r_E[:, 1], r_E[:, 2], unit=u.m).to_geodetic("WGS84")
     np.testing.assert_allclose(h, ref.height.to_value(u.m), atol=1e-6)
-    np.testing.assert_allclose(R, nf.ned_to_ecef_wgs84(ref.lat.to_value(u.rad),
-                                                       ref.lon.to_value(u.rad)), atol=1e-11)
+    np.testing.assert_allclose(R, nf.ned_to_ecef_wgs84(ref.lat.to_value(u.rad), ref.lon.to_value(u.rad)), atol=1e-11)
     h_s, R_s = nf.altitude_ned(r_E, "spherical")
     np.testing.assert_allclose(h_s, np.linalg.norm(r_E, axis=-1) - R_EQ, rtol=0, atol=1e-8)
     assert_rotation(R_s)

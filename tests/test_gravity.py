@@ -47,6 +47,7 @@ def test_acceleration_is_minus_gradient_of_potential(positions):
 
 def test_j2_part_is_minus_gradient_of_j2_potential(positions):
     """The J2 term alone (1e-3 of g) against the gradient of U + mu/r."""
+
     def u_j2(r):
         return potential(r) + MU_E / np.linalg.norm(r, axis=1)
 
@@ -96,9 +97,7 @@ def test_symmetry(positions, rng):
     g = gravity_accel(positions)
     rot = Rotation.from_euler("z", rng.uniform(0, 2 * np.pi, (len(positions), 1)))
     assert _rel(gravity_accel(rot.apply(positions)), rot.apply(g)).max() < 1e-14
-    np.testing.assert_allclose(potential(rot.apply(positions)), potential(positions),
-                               rtol=1e-15)
+    np.testing.assert_allclose(potential(rot.apply(positions)), potential(positions), rtol=1e-15)
     mirror = np.array([1.0, 1.0, -1.0])
     np.testing.assert_array_equal(gravity_accel(positions * mirror), g * mirror)
     np.testing.assert_array_equal(potential(positions * mirror), potential(positions))
-

@@ -38,8 +38,9 @@ def test_ned_attitude_is_yaw_then_pitch_from_ned(rng):
     # body x at the commanded elevation above the local horizontal, towards the azimuth
     x_N = np.einsum("nji,nj->ni", R_EI @ R_NE, quaternion.rotate_b2i(q, np.tile([1.0, 0, 0], (n, 1))))
     assert np.allclose(-x_N[:, 2], np.sin(pitch), atol=1e-12)
-    assert np.allclose(np.arctan2(x_N[:, 1], x_N[:, 0]) % (2 * np.pi),
-                       np.where(np.cos(pitch) > 1e-9, az, 0.0) % (2 * np.pi), atol=1e-9)
+    assert np.allclose(
+        np.arctan2(x_N[:, 1], x_N[:, 0]) % (2 * np.pi), np.where(np.cos(pitch) > 1e-9, az, 0.0) % (2 * np.pi), atol=1e-9
+    )
 
 
 def test_velocity_pitch_is_the_flight_path_elevation(rng):
@@ -49,8 +50,7 @@ def test_velocity_pitch_is_the_flight_path_elevation(rng):
     az = rng.uniform(0, 2 * np.pi, n)
     gamma = rng.uniform(-1.2, 1.5, n)
     speed = rng.uniform(10, 3000, n)
-    v_N = speed[:, None] * np.stack([np.cos(gamma) * np.cos(az), np.cos(gamma) * np.sin(az),
-                                     -np.sin(gamma)], axis=1)
+    v_N = speed[:, None] * np.stack([np.cos(gamma) * np.cos(az), np.cos(gamma) * np.sin(az), -np.sin(gamma)], axis=1)
     v_E = np.einsum("nij,nj->ni", R_NE, v_N)
     assert np.allclose(guidance.velocity_pitch(v_E, R_NE, az), gamma, atol=1e-12)
 
@@ -59,7 +59,7 @@ def test_attitude_error_is_the_relative_rotation_vector(rng):
     n = 60
     a = Rotation.random(n, random_state=1)
     small = Rotation.from_rotvec(rng.normal(0, 0.3, (n, 3)))
-    b = small * a                      # b = exp(e_I) a (left composition, inertial axes)
+    b = small * a  # b = exp(e_I) a (left composition, inertial axes)
     q = a.as_quat()[:, [3, 0, 1, 2]]
     q_cmd = b.as_quat()[:, [3, 0, 1, 2]]
     e_B = guidance.attitude_error_body(q, q_cmd)

@@ -11,7 +11,6 @@ from fnmatch import fnmatch
 from pathlib import Path
 
 import pytest
-
 from conftest import REPO
 
 SHIPPED = ("data", "campaigns")
@@ -55,17 +54,23 @@ def test_pyproject_declares_every_shipped_file_as_package_data():
     packages, globs = set(cfg["packages"]), cfg["package-data"]
     for top in SHIPPED:
         assert cfg["package-dir"][f"taichi_launch.{top}"] == top
-    missing = [str(rel) for rel in _shipped_files()
-               if _package_of(rel) not in packages
-               or not any(fnmatch(rel.name, g) for g in globs.get(_package_of(rel), []))]
+    missing = [
+        str(rel)
+        for rel in _shipped_files()
+        if _package_of(rel) not in packages or not any(fnmatch(rel.name, g) for g in globs.get(_package_of(rel), []))
+    ]
     assert not missing, f"not installed by pyproject.toml [tool.setuptools]: {missing}"
 
 
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory):
     out = tmp_path_factory.mktemp("wheel")
-    p = subprocess.run([sys.executable, "-m", "pip", "wheel", str(REPO), "--no-deps", "-q", "-w", str(out)],
-                       capture_output=True, text=True, timeout=600)
+    p = subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", str(REPO), "--no-deps", "-q", "-w", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     if p.returncode != 0 and ("Could not find a version" in p.stderr or "NewConnectionError" in p.stderr):
         pytest.skip(f"no package index to fetch the build backend: {p.stderr.strip()[-200:]}")
     assert p.returncode == 0, p.stderr
@@ -84,30 +89,70 @@ def test_wheel_holds_the_data_campaigns_and_kernels(wheel):
 def test_wheel_runs_from_outside_the_checkout(wheel, tmp_path):
     """The wheel's files (dependencies from this venv) simulate and name campaigns from tmp."""
     target = tmp_path / "site"
-    p = subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--target",
-                        str(target), str(wheel)], capture_output=True, text=True, timeout=600)
+    p = subprocess.run(
+        [sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--target", str(target), str(wheel)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert p.returncode == 0, p.stderr
     env = {**os.environ, "PYTHONPATH": str(target)}
     work = tmp_path / "work"
     work.mkdir()
-    probe = subprocess.run([sys.executable, "-c", "import taichi_launch.resources as r, taichi_launch.api as a;"
-                            "print(r.shipped_dir('data')); print(r.campaign_file('mc_seed')); "
-                            "print(a.DEFAULT_VEHICLE)"],
-                           capture_output=True, text=True, cwd=work, env=env, timeout=120)
+    probe = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "import taichi_launch.resources as r, taichi_launch.api as a;"
+            "print(r.shipped_dir('data')); print(r.campaign_file('mc_seed')); "
+            "print(a.DEFAULT_VEHICLE)",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=work,
+        env=env,
+        timeout=120,
+    )
     assert probe.returncode == 0, probe.stderr
     data, camp, vehicle = probe.stdout.split()
     assert Path(data) == target / "taichi_launch" / "data"
     assert Path(camp) == target / "taichi_launch" / "campaigns" / "mc_seed.toml"
     assert Path(vehicle).is_file() and str(REPO) not in probe.stdout
-    sim = subprocess.run([sys.executable, "-m", "taichi_launch.cli", "simulate", "--duration", "1",
-                          "--out", "s"], capture_output=True, text=True, cwd=work, env=env, timeout=300)
+    sim = subprocess.run(
+        [sys.executable, "-m", "taichi_launch.cli", "simulate", "--duration", "1", "--out", "s"],
+        capture_output=True,
+        text=True,
+        cwd=work,
+        env=env,
+        timeout=300,
+    )
     assert sim.returncode == 0, sim.stderr
     assert (work / "s" / "history.csv").is_file()
-    c = subprocess.run([sys.executable, "-m", "taichi_launch.cli", "campaign", "mc_seed", "--backend",
-                        "numpy", "--members", "2", "--set", "simulation.duration_s=1", "-q"],
-                       capture_output=True, text=True, cwd=work, env=env, timeout=300)
+    c = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "taichi_launch.cli",
+            "campaign",
+            "mc_seed",
+            "--backend",
+            "numpy",
+            "--members",
+            "2",
+            "--set",
+            "simulation.duration_s=1",
+            "-q",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=work,
+        env=env,
+        timeout=300,
+    )
     assert c.returncode == 0, c.stderr
     manifest = (work / "reports" / "mc_seed" / "manifest.json").read_text()
     assert str(target / "taichi_launch" / "campaigns" / "mc_seed.toml") in manifest
-    assert str(target / "taichi_launch" / "data" / "wind" / "moderate_ned.csv") in (
-        work / "reports" / "mc_seed" / "campaign.toml").read_text()
+    assert (
+        str(target / "taichi_launch" / "data" / "wind" / "moderate_ned.csv")
+        in (work / "reports" / "mc_seed" / "campaign.toml").read_text()
+    )

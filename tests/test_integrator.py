@@ -27,8 +27,9 @@ def integrate(f, x, t_end, dt):
 
 def test_rk4_is_fourth_order_on_forced_decay():
     y0 = np.array([1.0, -2.0, 0.3])
-    errs = [np.max(np.abs(integrate(forced_decay, y0, 5.0, dt) - forced_decay_exact(5.0, y0)))
-            for dt in (0.2, 0.1, 0.05)]
+    errs = [
+        np.max(np.abs(integrate(forced_decay, y0, 5.0, dt) - forced_decay_exact(5.0, y0))) for dt in (0.2, 0.1, 0.05)
+    ]
     ratios = np.array(errs[:-1]) / np.array(errs[1:])
     assert np.all((ratios > 14.0) & (ratios < 18.0)), ratios
     assert errs[-1] < 1e-7
@@ -40,7 +41,7 @@ def test_rk4_is_fourth_order_on_harmonic_oscillator_per_member_dt():
     dts = np.array([0.1, 0.05, 0.025])
 
     def f(x, t):
-        return np.stack([x[:, 1], -omega**2 * x[:, 0]], axis=-1)
+        return np.stack([x[:, 1], -(omega**2) * x[:, 0]], axis=-1)
 
     x = np.tile([1.0, 0.0], (3, 1))
     # each member reaches t = 2 s after 20, 40, 80 steps: advance member i only while due
@@ -62,8 +63,7 @@ def test_rk4_exact_for_cubic_in_time():
 def test_rk4_combine_weights():
     x = np.array([[1.0, 2.0, 3.0]])
     k = [np.full((1, 3), v) for v in (1.0, 10.0, 100.0, 1000.0)]
-    np.testing.assert_allclose(rk4_combine(x, *k, 0.6),
-                               x + 0.1 * (1.0 + 20.0 + 200.0 + 1000.0), rtol=1e-15)
+    np.testing.assert_allclose(rk4_combine(x, *k, 0.6), x + 0.1 * (1.0 + 20.0 + 200.0 + 1000.0), rtol=1e-15)
 
 
 @pytest.mark.parametrize("dt", [0.0, -0.1, np.nan, np.inf, np.array([0.1, 0.0])])

@@ -44,14 +44,16 @@ def imports_of(source: str) -> set[str]:
 
 
 def sources() -> dict[str, str]:
-    files = [f for f in (REPO / "taichi_launch").rglob("*.py")
-             if "kernels" not in f.relative_to(REPO / "taichi_launch").parts]  # the symlink: skip
+    files = [
+        f
+        for f in (REPO / "taichi_launch").rglob("*.py")
+        if "kernels" not in f.relative_to(REPO / "taichi_launch").parts
+    ]  # the symlink: skip
     files += list((REPO / "kernels").glob("*.py"))
     return {_module_name(f): f.read_text() for f in files}
 
 
-BACKENDS = ("taichi_launch.reference.simulation", "taichi_launch.kernels.simulation",
-            "taichi_launch.kernels.backend")
+BACKENDS = ("taichi_launch.reference.simulation", "taichi_launch.kernels.simulation", "taichi_launch.kernels.backend")
 
 
 def layer(module: str) -> int:
@@ -108,14 +110,20 @@ def test_the_source_tree_keeps_its_layers():
     assert violations(sources()) == []
 
 
-@pytest.mark.parametrize("module, text, expected", [
-    ("taichi_launch.reference.gravity", "import taichi as ti", "imports taichi"),
-    ("taichi_launch.kernels.gravity", "import pandas", "imports pandas"),
-    ("taichi_launch.kernels.simulation", "from taichi_launch.reference import simulation",
-     "imports the other backend"),
-    ("taichi_launch.results", "from taichi_launch.kernels.backend import Session", "result layout"),
-    ("taichi_launch.system", "from taichi_launch.api import make_setup", "reaches up"),
-])
+@pytest.mark.parametrize(
+    "module, text, expected",
+    [
+        ("taichi_launch.reference.gravity", "import taichi as ti", "imports taichi"),
+        ("taichi_launch.kernels.gravity", "import pandas", "imports pandas"),
+        (
+            "taichi_launch.kernels.simulation",
+            "from taichi_launch.reference import simulation",
+            "imports the other backend",
+        ),
+        ("taichi_launch.results", "from taichi_launch.kernels.backend import Session", "result layout"),
+        ("taichi_launch.system", "from taichi_launch.api import make_setup", "reaches up"),
+    ],
+)
 def test_fabricated_violations_are_caught(module, text, expected):
     srcs = sources()
     srcs[module] = text

@@ -34,20 +34,42 @@ def probe_mach_qdyn(V: F1, rho: F1, a: F1, mach: F1, q_dyn: F1):
 
 
 @ti.kernel
-def probe_coefficients(angle_kind: ti.template(), mach_tab: ti.template(),
-                       n_mach: ti.template(), angle_tab: ti.template(),
-                       value_tab: ti.template(), n_angle: ti.template(),
-                       mach_ref: ti.template(), angle_ref: ti.template(),
-                       mach: F1, alpha: F1, beta: F1, alpha_tot: F1, C: V6, flag: I1):
+def probe_coefficients(
+    angle_kind: ti.template(),
+    mach_tab: ti.template(),
+    n_mach: ti.template(),
+    angle_tab: ti.template(),
+    value_tab: ti.template(),
+    n_angle: ti.template(),
+    mach_ref: ti.template(),
+    angle_ref: ti.template(),
+    mach: F1,
+    alpha: F1,
+    beta: F1,
+    alpha_tot: F1,
+    C: V6,
+    flag: I1,
+):
     for i in range(mach.shape[0]):
-        c, f = ka.coefficients(angle_kind, mach_tab, n_mach, angle_tab, value_tab, n_angle,
-                               mach_ref, angle_ref, mach[i], alpha[i], beta[i], alpha_tot[i])
+        c, f = ka.coefficients(
+            angle_kind,
+            mach_tab,
+            n_mach,
+            angle_tab,
+            value_tab,
+            n_angle,
+            mach_ref,
+            angle_ref,
+            mach[i],
+            alpha[i],
+            beta[i],
+            alpha_tot[i],
+        )
         C[i], flag[i] = c, f
 
 
 @ti.kernel
-def probe_loads(C: V6, q_dyn: F1, A_ref: ti.f64, l_ref: ti.f64, r_mrp_B: ti.math.vec3,
-                r_cm_B: V3, F_B: V3, M_B: V3):
+def probe_loads(C: V6, q_dyn: F1, A_ref: ti.f64, l_ref: ti.f64, r_mrp_B: ti.math.vec3, r_cm_B: V3, F_B: V3, M_B: V3):
     for i in range(C.shape[0]):
         f, m = ka.aero_loads(C[i], q_dyn[i], A_ref, l_ref, r_mrp_B, r_cm_B[i])
         F_B[i], M_B[i] = f, m
@@ -56,10 +78,9 @@ def probe_loads(C: V6, q_dyn: F1, A_ref: ti.f64, l_ref: ti.f64, r_mrp_B: ti.math
 def test_aero_angles_parity(ti_cpu, rng):
     n = 600
     v = rng.normal(size=(n, 3)) * 10.0 ** rng.uniform(-3, 4, (n, 1))
-    v[:8] = [[0, 0, 0], [-0.0, -0.0, -0.0], [-0.0, 0, 0], [1, 0, 0], [-1, 0, 0],
-             [0, 1, 0], [0, 0, -1], [0, -0.0, 0]]
-    v[8:40, 1:] *= 1e-9                     # |u/V| rounds to 1
-    v[40:70, [0, 2]] *= 1e-9                # |v/V| rounds to 1
+    v[:8] = [[0, 0, 0], [-0.0, -0.0, -0.0], [-0.0, 0, 0], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, 0, -1], [0, -0.0, 0]]
+    v[8:40, 1:] *= 1e-9  # |u/V| rounds to 1
+    v[40:70, [0, 2]] *= 1e-9  # |v/V| rounds to 1
     out = [np.zeros(n) for _ in range(4)]
     probe_angles(v, *out)
     want = ra.aero_angles(v)
@@ -107,8 +128,12 @@ def tables(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("aero")
     empty = tmp / "empty.csv"
     empty.write_text("mach,alpha_deg,beta_deg,alpha_tot_deg,cx,cy,cz,cl,cm,cn\n1,0,,,,,,,,\n")
-    paths = [DATA / "aero_table55.csv", DATA / "aero_sparse.csv",
-             dense_table(tmp / "dense.csv", np.random.default_rng(7)), empty]
+    paths = [
+        DATA / "aero_table55.csv",
+        DATA / "aero_sparse.csv",
+        dense_table(tmp / "dense.csv", np.random.default_rng(7)),
+        empty,
+    ]
     return [load_aero_csv(p) for p in paths]
 
 
@@ -145,7 +170,7 @@ def test_coefficients_parity(ti_cpu, rng, tables, which):
     np.testing.assert_allclose(C, want_C, rtol=RTOL, atol=ATOL)
     np.testing.assert_array_equal(flag, want_flag.astype(np.int32))
     if which != "undefined":
-        assert 0 < want_flag.sum() < n            # both branches of the flag exercised
+        assert 0 < want_flag.sum() < n  # both branches of the flag exercised
 
 
 def test_aero_loads_parity(ti_cpu, rng):

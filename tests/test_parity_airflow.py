@@ -13,14 +13,16 @@ ARR2 = ti.types.ndarray(dtype=ti.f64, ndim=2)
 
 
 @ti.kernel
-def _probe_relative_airflow(v_I: ARR2, r_I: ARR2, wind_B: ARR2, gust_B: ARR2, q: ARR2,
-                            omega_e: ARR1, out: ARR2):
+def _probe_relative_airflow(v_I: ARR2, r_I: ARR2, wind_B: ARR2, gust_B: ARR2, q: ARR2, omega_e: ARR1, out: ARR2):
     for i in range(out.shape[0]):
-        v = ka.relative_airflow(ti.math.vec3(v_I[i, 0], v_I[i, 1], v_I[i, 2]),
-                                ti.math.vec3(r_I[i, 0], r_I[i, 1], r_I[i, 2]),
-                                ti.math.vec3(wind_B[i, 0], wind_B[i, 1], wind_B[i, 2]),
-                                ti.math.vec3(gust_B[i, 0], gust_B[i, 1], gust_B[i, 2]),
-                                ti.math.vec4(q[i, 0], q[i, 1], q[i, 2], q[i, 3]), omega_e[i])
+        v = ka.relative_airflow(
+            ti.math.vec3(v_I[i, 0], v_I[i, 1], v_I[i, 2]),
+            ti.math.vec3(r_I[i, 0], r_I[i, 1], r_I[i, 2]),
+            ti.math.vec3(wind_B[i, 0], wind_B[i, 1], wind_B[i, 2]),
+            ti.math.vec3(gust_B[i, 0], gust_B[i, 1], gust_B[i, 2]),
+            ti.math.vec4(q[i, 0], q[i, 1], q[i, 2], q[i, 3]),
+            omega_e[i],
+        )
         for j in ti.static(range(3)):
             out[i, j] = v[j]
 
@@ -29,9 +31,13 @@ def _probe_relative_airflow(v_I: ARR2, r_I: ARR2, wind_B: ARR2, gust_B: ARR2, q:
 def _probe_relative_airflow_default(v_I: ARR2, r_I: ARR2, q: ARR2, out: ARR2):
     for i in range(out.shape[0]):
         zero = ti.math.vec3(0.0)
-        v = ka.relative_airflow(ti.math.vec3(v_I[i, 0], v_I[i, 1], v_I[i, 2]),
-                                ti.math.vec3(r_I[i, 0], r_I[i, 1], r_I[i, 2]), zero, zero,
-                                ti.math.vec4(q[i, 0], q[i, 1], q[i, 2], q[i, 3]))
+        v = ka.relative_airflow(
+            ti.math.vec3(v_I[i, 0], v_I[i, 1], v_I[i, 2]),
+            ti.math.vec3(r_I[i, 0], r_I[i, 1], r_I[i, 2]),
+            zero,
+            zero,
+            ti.math.vec4(q[i, 0], q[i, 1], q[i, 2], q[i, 3]),
+        )
         for j in ti.static(range(3)):
             out[i, j] = v[j]
 

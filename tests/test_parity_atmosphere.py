@@ -9,9 +9,16 @@ from taichi_launch.reference import atmosphere as atm
 
 
 @ti.kernel
-def _probe_lookup(rho_tab: ti.template(), a_tab: ti.template(), h: ti.types.ndarray(),
-                  dh: ti.f64, interpolate: ti.template(), rho: ti.types.ndarray(),
-                  a: ti.types.ndarray(), flag: ti.types.ndarray()):
+def _probe_lookup(
+    rho_tab: ti.template(),
+    a_tab: ti.template(),
+    h: ti.types.ndarray(),
+    dh: ti.f64,
+    interpolate: ti.template(),
+    rho: ti.types.ndarray(),
+    a: ti.types.ndarray(),
+    flag: ti.types.ndarray(),
+):
     for j in range(h.shape[0]):
         r, s, f = atm_ti.lookup(rho_tab, a_tab, h[j], dh, interpolate)
         rho[j] = r
@@ -32,10 +39,21 @@ def table_fields(request, ti_cpu):
 
 def _heights(table, rng):
     grid = table.dh * np.arange(table.rho.size)
-    return np.r_[rng.uniform(-0.05, 1.05, 3000) * table.h_max,
-                 grid[rng.integers(0, grid.size, 200)],
-                 grid[:3], grid[-3:], -1e-9, -1.0, -1e6, table.h_max + 1e-9, table.h_max + 1.0,
-                 1e9, -np.inf, np.inf, np.nan]
+    return np.r_[
+        rng.uniform(-0.05, 1.05, 3000) * table.h_max,
+        grid[rng.integers(0, grid.size, 200)],
+        grid[:3],
+        grid[-3:],
+        -1e-9,
+        -1.0,
+        -1e6,
+        table.h_max + 1e-9,
+        table.h_max + 1.0,
+        1e9,
+        -np.inf,
+        np.inf,
+        np.nan,
+    ]
 
 
 @pytest.mark.parametrize("interpolate", [False, True])
@@ -46,7 +64,7 @@ def test_lookup_parity(table_fields, interpolate, rng):
     _probe_lookup(rho_f, a_f, h, table.dh, interpolate, rho, a, flag)
     rho_np, a_np, flag_np = atm.lookup(table.rho, table.a, h, table.dh, interpolate)
     np.testing.assert_array_equal(flag, flag_np.astype(np.int32))
-    ok = ~np.isnan(h)          # NaN: flag only; the twin's values are unspecified there
+    ok = ~np.isnan(h)  # NaN: flag only; the twin's values are unspecified there
     np.testing.assert_allclose(rho[ok], rho_np[ok], rtol=1e-12, atol=0.0)
     np.testing.assert_allclose(a[ok], a_np[ok], rtol=1e-12, atol=0.0)
     if not interpolate:

@@ -31,13 +31,13 @@ def test_rigid_body_derivatives_parity(ti_cpu, rng):
     n = 300
     F = rng.normal(size=(n, 3)) * 1e6
     M = rng.normal(size=(n, 3)) * 1e4
-    M[:10] = 0.0                                  # torque-free members
+    M[:10] = 0.0  # torque-free members
     m = 10.0 ** rng.uniform(2.0, 5.0, size=n)
     I_B = random_inertia(rng, n)
-    I_B[:20] = np.diag([1.0, 2.0, 3.0]) * 1e3     # diagonal tensors
+    I_B[:20] = np.diag([1.0, 2.0, 3.0]) * 1e3  # diagonal tensors
     q = quat_normalize(rng.normal(size=(n, 4)))
     w = rng.normal(size=(n, 3)) * 0.5
-    w[5:15] = 0.0                                 # at rest (5:10 also torque-free)
+    w[5:15] = 0.0  # at rest (5:10 also torque-free)
     a, dw = np.zeros((n, 3)), np.zeros((n, 3))
     probe(F, M, m, I_B, q, w, a, dw)
     a_ref, dw_ref = dy.rigid_body_derivatives(F, M, m, I_B, q, w)

@@ -95,9 +95,19 @@ def _positions(rng, n=400):
     lon = rng.uniform(-np.pi, np.pi, n)
     h = rng.uniform(-1e4, 1e6, n)
     r = nf.ecef_from_geodetic(lat, lon, h)
-    edge = np.array([[0.0, 0.0, 6.4e6], [0.0, 0.0, -6.4e6], [-0.0, 0.0, 6.4e6],
-                     [R_EQ, 0.0, 0.0], [0.0, -R_EQ, 0.0], [-R_EQ, 0.0, 0.0],
-                     [1e-3, 1e-3, 6.36e6], [-1e-9, 0.0, -6.36e6], [7e6, 0.0, 0.0]])
+    edge = np.array(
+        [
+            [0.0, 0.0, 6.4e6],
+            [0.0, 0.0, -6.4e6],
+            [-0.0, 0.0, 6.4e6],
+            [R_EQ, 0.0, 0.0],
+            [0.0, -R_EQ, 0.0],
+            [-R_EQ, 0.0, 0.0],
+            [1e-3, 1e-3, 6.36e6],
+            [-1e-9, 0.0, -6.36e6],
+            [7e6, 0.0, 0.0],
+        ]
+    )
     return np.concatenate([r, edge])
 
 
@@ -109,8 +119,7 @@ def test_earth_rotation_angle(ti_cpu, rng):
     t[:5] = 0.0
     out = np.zeros(n)
     _probe_era(jd_int, jd_frac, t, out)
-    np.testing.assert_allclose(out, nf.earth_rotation_angle(jd_int, jd_frac, t),
-                               rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(out, nf.earth_rotation_angle(jd_int, jd_frac, t), rtol=1e-12, atol=1e-12)
 
 
 def test_r_theta(ti_cpu, rng):
@@ -164,8 +173,7 @@ def test_ecef_from_geodetic(ti_cpu, rng):
     h = rng.uniform(-1e4, 1e6, n)
     out = np.zeros((n, 3))
     _probe_ecef(lat, lon, h, out)
-    np.testing.assert_allclose(out, nf.ecef_from_geodetic(lat, lon, h), rtol=1e-13,
-                               atol=1e-13 * R_EQ)
+    np.testing.assert_allclose(out, nf.ecef_from_geodetic(lat, lon, h), rtol=1e-13, atol=1e-13 * R_EQ)
 
 
 @pytest.mark.parametrize("model", ["spherical", "wgs84"])

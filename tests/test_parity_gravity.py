@@ -12,8 +12,14 @@ vec3 = ti.math.vec3
 
 
 @ti.kernel
-def _probe(r_I: ti.types.ndarray(dtype=vec3, ndim=1), g: ti.types.ndarray(dtype=vec3, ndim=1),
-           U: ti.types.ndarray(dtype=ti.f64, ndim=1), mu: ti.f64, j2: ti.f64, radius: ti.f64):
+def _probe(
+    r_I: ti.types.ndarray(dtype=vec3, ndim=1),
+    g: ti.types.ndarray(dtype=vec3, ndim=1),
+    U: ti.types.ndarray(dtype=ti.f64, ndim=1),
+    mu: ti.f64,
+    j2: ti.f64,
+    radius: ti.f64,
+):
     for i in range(r_I.shape[0]):
         g[i] = kg.gravity_accel(r_I[i], mu, j2, radius)
         U[i] = kg.potential(r_I[i], mu, j2, radius)
@@ -25,8 +31,17 @@ def positions(rng):
     u = rng.normal(size=(n, 3))
     u /= np.linalg.norm(u, axis=1, keepdims=True)
     r = u * (R_EQ + rng.uniform(-30e3, 2000e3, n))[:, None]
-    edge = np.array([[R_EQ, 0, 0], [0, 0, R_EQ], [0, 0, -R_EQ], [0, R_EQ, 1e-9],
-                     [4.2164e7, 0, 0], [1.0, 2.0, 3.0], [-7e6, 7e6, -7e6]])
+    edge = np.array(
+        [
+            [R_EQ, 0, 0],
+            [0, 0, R_EQ],
+            [0, 0, -R_EQ],
+            [0, R_EQ, 1e-9],
+            [4.2164e7, 0, 0],
+            [1.0, 2.0, 3.0],
+            [-7e6, 7e6, -7e6],
+        ]
+    )
     return np.concatenate([r, edge])
 
 

@@ -1,12 +1,12 @@
 """Parity: the Taichi twin ``taichi_launch.kernels.guidance`` against the numpy reference."""
 
 import numpy as np
-import pytest
 import taichi as ti
 from scipy.spatial.transform import Rotation
 
 from taichi_launch.kernels import guidance as kg
-from taichi_launch.reference import frames, guidance as rg
+from taichi_launch.reference import frames
+from taichi_launch.reference import guidance as rg
 
 RTOL = 1e-12
 
@@ -26,9 +26,15 @@ def _probe_pitch(t: ti.types.ndarray(), pt: ti.template(), pr: ti.template(), ou
 
 
 @ti.kernel
-def _probe_attitude(pitch: ti.types.ndarray(), az: ti.types.ndarray(), R_NE: ti.types.ndarray(),
-                    R_EI: ti.types.ndarray(), v_E: ti.types.ndarray(), q: ti.types.ndarray(),
-                    vp: ti.types.ndarray()):
+def _probe_attitude(
+    pitch: ti.types.ndarray(),
+    az: ti.types.ndarray(),
+    R_NE: ti.types.ndarray(),
+    R_EI: ti.types.ndarray(),
+    v_E: ti.types.ndarray(),
+    q: ti.types.ndarray(),
+    vp: ti.types.ndarray(),
+):
     for i in range(pitch.shape[0]):
         qq = kg.ned_attitude(pitch[i], az[i], _m3(R_NE, i), _m3(R_EI, i))
         for j in ti.static(range(4)):
@@ -38,9 +44,20 @@ def _probe_attitude(pitch: ti.types.ndarray(), az: ti.types.ndarray(), R_NE: ti.
 
 
 @ti.kernel
-def _probe_control(q: ti.types.ndarray(), qc: ti.types.ndarray(), w: ti.types.ndarray(),
-                   prev: ti.types.ndarray(), kp: ti.f64, kd: ti.f64, amax: ti.f64, rmax: ti.f64,
-                   dt: ti.f64, e: ti.types.ndarray(), g: ti.types.ndarray(), sat: ti.types.ndarray()):
+def _probe_control(
+    q: ti.types.ndarray(),
+    qc: ti.types.ndarray(),
+    w: ti.types.ndarray(),
+    prev: ti.types.ndarray(),
+    kp: ti.f64,
+    kd: ti.f64,
+    amax: ti.f64,
+    rmax: ti.f64,
+    dt: ti.f64,
+    e: ti.types.ndarray(),
+    g: ti.types.ndarray(),
+    sat: ti.types.ndarray(),
+):
     for i in range(q.shape[0]):
         qi = ti.math.vec4(q[i, 0], q[i, 1], q[i, 2], q[i, 3])
         qci = ti.math.vec4(qc[i, 0], qc[i, 1], qc[i, 2], qc[i, 3])
@@ -86,16 +103,15 @@ def test_attitude_error_and_tvc_command(ti_cpu, rng):
     q = np.ascontiguousarray(a.as_quat()[:, [3, 0, 1, 2]])
     q = np.where(q[:, :1] < 0, -q, q)
     qc = np.ascontiguousarray(b.as_quat()[:, [3, 0, 1, 2]])
-    qc[:5] = q[:5]                                      # zero error
+    qc[:5] = q[:5]  # zero error
     w = rng.normal(0, 0.05, (n, 3))
     prev = rng.uniform(-0.12, 0.12, (n, 2))
     args = (0.7, 0.6, np.radians(6.0), np.radians(20.0), 1 / 60)
     e, g, sat = np.zeros((n, 3)), np.zeros((n, 2)), np.zeros(n, dtype=np.int32)
     _probe_control(q, qc, w, prev, *args, e, g, sat)
     e_ref = rg.attitude_error_body(q, qc)
-    g_ref, sat_ref = rg.tvc_command(e_ref, w, prev, *args)     # w plays the body rate w_B
+    g_ref, sat_ref = rg.tvc_command(e_ref, w, prev, *args)  # w plays the body rate w_B
     assert np.allclose(e, e_ref, rtol=RTOL, atol=1e-15)
     assert np.allclose(g, g_ref, rtol=RTOL, atol=1e-15)
     assert np.array_equal(sat.astype(bool), sat_ref)
     assert sat_ref.any() and not sat_ref.all()
-

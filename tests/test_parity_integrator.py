@@ -24,8 +24,7 @@ def probe_scalar(x: S, k1: S, k2: S, k3: S, k4: S, dt: S, out: S):
 
 def test_rk4_combine_parity_vec3(ti_cpu, rng):
     n = 500
-    x, k1, k2, k3, k4 = (rng.normal(size=(n, 3)) * 10.0 ** rng.uniform(-3, 6, size=(n, 1))
-                         for _ in range(5))
+    x, k1, k2, k3, k4 = (rng.normal(size=(n, 3)) * 10.0 ** rng.uniform(-3, 6, size=(n, 1)) for _ in range(5))
     dt = 10.0 ** rng.uniform(-4.0, 0.0, size=n)
     out = np.zeros((n, 3))
     probe_vec(x, k1, k2, k3, k4, dt, out)
@@ -39,5 +38,4 @@ def test_rk4_combine_parity_scalar(ti_cpu, rng):
     dt = np.full(n, 1.0 / 60.0)
     out = np.zeros(n)
     probe_scalar(x, k1, k2, k3, k4, dt, out)
-    np.testing.assert_allclose(out, ig.rk4_combine(x, k1, k2, k3, k4, 1.0 / 60.0),
-                               rtol=1e-14, atol=1e-15)
+    np.testing.assert_allclose(out, ig.rk4_combine(x, k1, k2, k3, k4, 1.0 / 60.0), rtol=1e-14, atol=1e-15)

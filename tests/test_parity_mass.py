@@ -12,25 +12,40 @@ nd = ti.types.ndarray
 
 
 @ti.kernel
-def _probe_single(m: nd(dtype=f64, ndim=1), radius: nd(dtype=f64, ndim=1),
-                  length: nd(dtype=f64, ndim=1), d: nd(dtype=vec3, ndim=1),
-                  I_cyl: nd(dtype=mat3, ndim=1), I_shift: nd(dtype=mat3, ndim=1)):
+def _probe_single(
+    m: nd(dtype=f64, ndim=1),
+    radius: nd(dtype=f64, ndim=1),
+    length: nd(dtype=f64, ndim=1),
+    d: nd(dtype=vec3, ndim=1),
+    I_cyl: nd(dtype=mat3, ndim=1),
+    I_shift: nd(dtype=mat3, ndim=1),
+):
     for i in range(m.shape[0]):
         I_cyl[i] = km.cylinder_inertia(m[i], radius[i], length[i])
         I_shift[i] = km.parallel_axis(I_cyl[i], m[i], d[i])
 
 
 @ti.kernel
-def _probe_composite(m_bodies: nd(dtype=f64, ndim=2), p_B: nd(dtype=vec3, ndim=2),
-                     I_bodies: nd(dtype=mat3, ndim=2), m: nd(dtype=f64, ndim=1),
-                     r_cm_B: nd(dtype=vec3, ndim=1), I_B: nd(dtype=mat3, ndim=1)):
+def _probe_composite(
+    m_bodies: nd(dtype=f64, ndim=2),
+    p_B: nd(dtype=vec3, ndim=2),
+    I_bodies: nd(dtype=mat3, ndim=2),
+    m: nd(dtype=f64, ndim=1),
+    r_cm_B: nd(dtype=vec3, ndim=1),
+    I_B: nd(dtype=mat3, ndim=1),
+):
     for i in range(m.shape[0]):
         m[i], r_cm_B[i], I_B[i] = km.composite(m_bodies, p_B, I_bodies, i)
 
 
 @ti.kernel
-def _probe_tank(m_tank: nd(dtype=f64, ndim=1), mdot: nd(dtype=f64, ndim=1), dt: f64,
-                m_new: nd(dtype=f64, ndim=1), empty: nd(dtype=i32, ndim=1)):
+def _probe_tank(
+    m_tank: nd(dtype=f64, ndim=1),
+    mdot: nd(dtype=f64, ndim=1),
+    dt: f64,
+    m_new: nd(dtype=f64, ndim=1),
+    empty: nd(dtype=i32, ndim=1),
+):
     for i in range(m_tank.shape[0]):
         m_new[i], empty[i] = km.tank_update(m_tank[i], mdot[i], dt)
 

@@ -43,12 +43,16 @@ def test_quaternion_ops_parity(ti_cpu, rng):
     out.update(dcm=np.zeros((n, 3, 3)), b2i=np.zeros((n, 3)), i2b=np.zeros((n, 3)))
     probe_q(q, p, x, out["mul"], out["conj"], out["unit"], out["dcm"], out["b2i"], out["i2b"])
     unit = qm.quat_normalize(q)
-    expected = dict(mul=qm.quat_mul(p, q), conj=qm.quat_conj(q), unit=unit,
-                    dcm=qm.quat_to_dcm(unit), b2i=qm.rotate_b2i(unit, x),
-                    i2b=qm.rotate_i2b(unit, x))
+    expected = dict(
+        mul=qm.quat_mul(p, q),
+        conj=qm.quat_conj(q),
+        unit=unit,
+        dcm=qm.quat_to_dcm(unit),
+        b2i=qm.rotate_b2i(unit, x),
+        i2b=qm.rotate_i2b(unit, x),
+    )
     for key, want in expected.items():
-        np.testing.assert_allclose(out[key], want, rtol=RTOL, atol=ATOL * np.abs(want).max(),
-                                   err_msg=key)
+        np.testing.assert_allclose(out[key], want, rtol=RTOL, atol=ATOL * np.abs(want).max(), err_msg=key)
 
 
 @pytest.mark.parametrize("axis", [None, 0, 1, 2])
@@ -60,7 +64,7 @@ def test_dcm_to_quat_parity_every_branch(ti_cpu, rng, axis):
         rotvec *= 0.05
         rotvec[:, axis] = np.pi - 0.01 * rng.uniform(size=n)
     R = Rotation.from_rotvec(rotvec).as_matrix()
-    R[:20] += 1e-6 * rng.normal(size=(20, 3, 3))   # slightly non-orthogonal, as after eq. 5.3
+    R[:20] += 1e-6 * rng.normal(size=(20, 3, 3))  # slightly non-orthogonal, as after eq. 5.3
     got = np.zeros((n, 4))
     probe_dcm_to_quat(R, got)
     want = qm.dcm_to_quat(R)

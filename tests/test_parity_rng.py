@@ -7,10 +7,10 @@ is numpy's SIMD log against the C library's, about 1 ulp).
 import numpy as np
 import pytest
 import taichi as ti
+from test_rng import kat_vectors  # tests/ is on sys.path (pytest rootdir-less import)
 
 from taichi_launch.kernels import rng as krng
 from taichi_launch.reference import rng as rrng
-from test_rng import kat_vectors  # tests/ is on sys.path (pytest rootdir-less import)
 
 
 @ti.kernel
@@ -23,8 +23,9 @@ def _probe_philox(ctr: ti.types.ndarray(), key: ti.types.ndarray(), out: ti.type
 
 
 @ti.kernel
-def _probe_uniforms_box_muller(x: ti.types.ndarray(), u_out: ti.types.ndarray(),
-                               u_in: ti.types.ndarray(), z_out: ti.types.ndarray()):
+def _probe_uniforms_box_muller(
+    x: ti.types.ndarray(), u_out: ti.types.ndarray(), u_in: ti.types.ndarray(), z_out: ti.types.ndarray()
+):
     for i in range(x.shape[0]):
         u = krng.uniforms(krng.u32x4(x[i, 0], x[i, 1], x[i, 2], x[i, 3]))
         z = krng.box_muller(ti.math.vec4(u_in[i, 0], u_in[i, 1], u_in[i, 2], u_in[i, 3]))
@@ -52,9 +53,9 @@ def test_philox_bit_identical(ti_cpu):
     key = rng.integers(0, 2**32, size=(n, 2), dtype=np.uint32)
     m = EDGE32.size
     ctr[:m] = EDGE32[:, None]
-    ctr[m:2 * m] = np.stack([EDGE32, EDGE32[::-1], EDGE32[::-1], EDGE32], axis=-1)
+    ctr[m : 2 * m] = np.stack([EDGE32, EDGE32[::-1], EDGE32[::-1], EDGE32], axis=-1)
     key[:m] = EDGE32[:, None]
-    key[m:2 * m] = np.stack([EDGE32, EDGE32[::-1]], axis=-1)
+    key[m : 2 * m] = np.stack([EDGE32, EDGE32[::-1]], axis=-1)
     ctr = np.vstack([ctr_kat, ctr])
     key = np.vstack([key_kat, key])
     out = np.zeros_like(ctr)

@@ -25,11 +25,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import DATA
 
 from taichi_launch import api
 from taichi_launch.kernels.backend import Session
-
-from conftest import DATA
 
 N = 64
 
@@ -37,9 +36,16 @@ N = 64
 def _setup_a(n=N, duration=20.0):
     g = np.random.default_rng(1)
     return api.make_setup(
-        n_members=n, seed=g.integers(0, 2**63, n, dtype=np.uint64), duration=duration,
-        turbulence="thesis", k_sigma=g.uniform(0.7, 1.3, n), k_n=g.uniform(0.5, 1.5, n),
-        k_e=g.uniform(0.5, 1.5, n), history_members=np.arange(0, n, 8), decimation=5)
+        n_members=n,
+        seed=g.integers(0, 2**63, n, dtype=np.uint64),
+        duration=duration,
+        turbulence="thesis",
+        k_sigma=g.uniform(0.7, 1.3, n),
+        k_n=g.uniform(0.5, 1.5, n),
+        k_e=g.uniform(0.5, 1.5, n),
+        history_members=np.arange(0, n, 8),
+        decimation=5,
+    )
 
 
 def _setup_b(n=N, duration=20.0):
@@ -47,13 +53,28 @@ def _setup_b(n=N, duration=20.0):
     thrust_scale = np.where(np.arange(n) % 8 == 0, 0.3, g.uniform(0.9, 1.1, n))
     isp_scale = np.where(np.arange(n) % 8 == 1, 0.05, 1.0)
     return api.make_setup(
-        DATA / "vehicles" / "tiny_test_vehicle.toml", DATA / "wind" / "jetstream_ned.csv",
-        n_members=n, seed=g.integers(0, 2**63, n, dtype=np.uint64), duration=duration,
-        turbulence="milspec", altitude_model="wgs84", attitude_scheme="previous",
-        atmosphere_interpolate=True, stop_at_burnout=False, lat_deg=67.9, lon_deg=21.1,
-        h_m=330.0, azimuth_deg=30.0, k_sigma=g.uniform(0.7, 1.3, n), k_n=g.uniform(0.5, 1.5, n),
-        k_e=g.uniform(0.5, 1.5, n), thrust_scale=thrust_scale, isp_scale=isp_scale,
-        history_members=np.arange(0, n, 4), decimation=3)
+        DATA / "vehicles" / "tiny_test_vehicle.toml",
+        DATA / "wind" / "jetstream_ned.csv",
+        n_members=n,
+        seed=g.integers(0, 2**63, n, dtype=np.uint64),
+        duration=duration,
+        turbulence="milspec",
+        altitude_model="wgs84",
+        attitude_scheme="previous",
+        atmosphere_interpolate=True,
+        stop_at_burnout=False,
+        lat_deg=67.9,
+        lon_deg=21.1,
+        h_m=330.0,
+        azimuth_deg=30.0,
+        k_sigma=g.uniform(0.7, 1.3, n),
+        k_n=g.uniform(0.5, 1.5, n),
+        k_e=g.uniform(0.5, 1.5, n),
+        thrust_scale=thrust_scale,
+        isp_scale=isp_scale,
+        history_members=np.arange(0, n, 4),
+        decimation=3,
+    )
 
 
 def _setup_c(n=32, duration=8.0):
@@ -61,21 +82,45 @@ def _setup_c(n=32, duration=8.0):
     pitch, roll and body rates (inertial), milspec turbulence, the reference launcher."""
     g = np.random.default_rng(3)
     return api.make_setup(
-        n_members=n, seed=g.integers(0, 2**63, n, dtype=np.uint64), duration=duration,
-        turbulence="milspec", omega_e=0.0, j2=0.0, earth_radius_m=6371e3, yaw_deg=10.0,
-        elevation_deg=85.0, roll_deg=g.uniform(-30, 30, n), w0_deg_s=g.normal(0, 3, (n, 3)),
-        w0_frame="body", earth_relative=False, v0=(30.0, 0.0, 0.0), k_sigma=g.uniform(0.7, 1.3, n),
-        history_members=np.arange(0, n, 4), decimation=4)
+        n_members=n,
+        seed=g.integers(0, 2**63, n, dtype=np.uint64),
+        duration=duration,
+        turbulence="milspec",
+        omega_e=0.0,
+        j2=0.0,
+        earth_radius_m=6371e3,
+        yaw_deg=10.0,
+        elevation_deg=85.0,
+        roll_deg=g.uniform(-30, 30, n),
+        w0_deg_s=g.normal(0, 3, (n, 3)),
+        w0_frame="body",
+        earth_relative=False,
+        v0=(30.0, 0.0, 0.0),
+        k_sigma=g.uniform(0.7, 1.3, n),
+        history_members=np.arange(0, n, 4),
+        decimation=4,
+    )
 
 
 def _setup_d(n=16, duration=10.0):
     """An unpowered tumbling brick (no tank, no thruster) with aero on, dropped at 5 km."""
     g = np.random.default_rng(4)
     return api.make_setup(
-        Path(__file__).parent / "data" / "brick.toml", DATA / "wind" / "moderate_ned.csv",
-        n_members=n, seed=g.integers(0, 2**63, n, dtype=np.uint64), duration=duration,
-        h_m=5000.0, ground_m=0.0, w0_deg_s=g.normal(0, 20, (n, 3)), w0_frame="body", q0=[0.5, 0.5, 0.5, 0.5],
-        v0=(0.0, 50.0, 0.0), v0_frame="ned", history_members=np.arange(0, n, 4), decimation=2)
+        Path(__file__).parent / "data" / "brick.toml",
+        DATA / "wind" / "moderate_ned.csv",
+        n_members=n,
+        seed=g.integers(0, 2**63, n, dtype=np.uint64),
+        duration=duration,
+        h_m=5000.0,
+        ground_m=0.0,
+        w0_deg_s=g.normal(0, 20, (n, 3)),
+        w0_frame="body",
+        q0=[0.5, 0.5, 0.5, 0.5],
+        v0=(0.0, 50.0, 0.0),
+        v0_frame="ned",
+        history_members=np.arange(0, n, 4),
+        decimation=2,
+    )
 
 
 _SETUPS = {"A": _setup_a, "B": _setup_b, "C": _setup_c, "D": _setup_d}
@@ -89,8 +134,7 @@ def session(ti_cpu):
 @pytest.fixture(scope="module", params=list(_SETUPS))
 def pair(request, session):
     setup = _SETUPS[request.param]()
-    return (request.param, setup, api.run(setup, backend="numpy"),
-            api.run(setup, backend="taichi", session=session))
+    return (request.param, setup, api.run(setup, backend="numpy"), api.run(setup, backend="taichi", session=session))
 
 
 def _close(a, b, rel=1e-9):
@@ -109,7 +153,7 @@ def _close(a, b, rel=1e-9):
 def test_statuses_identical(pair):
     name, setup, ref, ker = pair
     assert list(ker.summary["status"]) == list(ref.summary["status"])
-    if name == "B":   # the edge cases really happen
+    if name == "B":  # the edge cases really happen
         assert (ref.summary["status"] == "impact").sum() >= N // 8
 
 
@@ -133,16 +177,16 @@ def test_every_history_sample_agrees(pair):
 def test_results_do_not_depend_on_batch_split_or_window(session):
     setup = _setup_a(duration=6.0)
     whole = api.run(setup, backend="taichi", session=session).summary
-    first = api.run(setup.with_members(setup.members.take(np.arange(0, 40))), backend="taichi",
-                    session=session).summary
-    second = api.run(setup.with_members(setup.members.take(np.arange(40, N))), backend="taichi",
-                     session=session).summary
-    assert list(second["member"]) == list(range(40, N))   # chunks keep global member numbers
+    first = api.run(setup.with_members(setup.members.take(np.arange(0, 40))), backend="taichi", session=session).summary
+    second = api.run(
+        setup.with_members(setup.members.take(np.arange(40, N))), backend="taichi", session=session
+    ).summary
+    assert list(second["member"]) == list(range(40, N))  # chunks keep global member numbers
     split = pd.concat([first, second], ignore_index=True)
     assert split.equals(whole)
     ref_hist = api.run(setup, backend="taichi", session=session).history
     default = session.window_samples
-    session.window_samples = 7            # same compiled kernel, 7-sample windows
+    session.window_samples = 7  # same compiled kernel, 7-sample windows
     try:
         again = api.run(setup, backend="taichi", session=session)
     finally:
@@ -166,8 +210,9 @@ print(json.dumps(s.select_dtypes("number").to_numpy().tolist()))
 
 def test_results_do_not_depend_on_thread_count(session, tmp_path):
     here = str(__import__("pathlib").Path(__file__).parent)
-    out = subprocess.run([sys.executable, "-c", _THREADS, here], capture_output=True, text=True,
-                         check=True, timeout=600)
+    out = subprocess.run(
+        [sys.executable, "-c", _THREADS, here], capture_output=True, text=True, check=True, timeout=600
+    )
     one_thread = np.array(json.loads(out.stdout.strip().splitlines()[-1]))
     many = api.run(_setup_a(duration=6.0), backend="taichi", session=session).summary
     assert np.array_equal(one_thread, many.select_dtypes("number").to_numpy(), equal_nan=True)

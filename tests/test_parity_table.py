@@ -47,8 +47,7 @@ def _probe_uniform(x0: ti.f64, dx: ti.f64, n: ti.i32, x: nd(), out_i: nd(), out_
 
 
 @ti.kernel
-def _probe_lerp_at(tab: ti.template(), vec: ti.template(), i: nd(), i1: nd(), w: nd(),
-                   out: nd()):
+def _probe_lerp_at(tab: ti.template(), vec: ti.template(), i: nd(), i1: nd(), w: nd(), out: nd()):
     for q in range(w.shape[0]):
         out[q, 0] = kt.lerp(kt.at(tab, i[q]), kt.at(tab, i1[q]), w[q])
         v = kt.lerp(kt.at(vec, i[q]), kt.at(vec, i1[q]), w[q])
@@ -79,9 +78,16 @@ def _grid(rng, n):
 def _queries(rng, g, m=300):
     lo, hi = g[0], g[-1]
     span = max(hi - lo, 1.0)
-    return np.concatenate([rng.uniform(lo - span, hi + span, m), g, 0.5 * (g[1:] + g[:-1]),
-                           np.nextafter([lo, hi], [np.inf, -np.inf]),
-                           np.nextafter([lo, hi], [-np.inf, np.inf]), [-1e300, 1e300]])
+    return np.concatenate(
+        [
+            rng.uniform(lo - span, hi + span, m),
+            g,
+            0.5 * (g[1:] + g[:-1]),
+            np.nextafter([lo, hi], [np.inf, -np.inf]),
+            np.nextafter([lo, hi], [-np.inf, np.inf]),
+            [-1e300, 1e300],
+        ]
+    )
 
 
 def _run(probe, *args, size):
@@ -104,8 +110,7 @@ def test_bracket_1d_field_and_ndarray(ti_cpu, rng, n):
     g = _grid(rng, n)
     x = _queries(rng, g)
     want = rt.bracket(g, n, x)
-    out = _run(_probe_bracket, _field(g), np.full(x.size, n, np.int32), x,
-               np.zeros((x.size, 1), np.int32), size=x.size)
+    out = _run(_probe_bracket, _field(g), np.full(x.size, n, np.int32), x, np.zeros((x.size, 1), np.int32), size=x.size)
     _assert_same(*out, want)
     _assert_same(*_run(_probe_bracket_ndarray, g, x, size=x.size), want)
 
@@ -113,13 +118,13 @@ def test_bracket_1d_field_and_ndarray(ti_cpu, rng, n):
 def test_bracket_rows_of_2d_and_3d_fields_with_padding(ti_cpu, rng):
     width = 9
     counts = rng.integers(1, width + 1, size=(4, 3))
-    grid = np.full((4, 3, width), np.nan)                      # padding: never read
+    grid = np.full((4, 3, width), np.nan)  # padding: never read
     for r, s in np.ndindex(4, 3):
-        grid[r, s, :counts[r, s]] = _grid(rng, counts[r, s])
+        grid[r, s, : counts[r, s]] = _grid(rng, counts[r, s])
     q = 3000
     row = np.stack([rng.integers(0, 4, q), rng.integers(0, 3, q)], -1).astype(np.int32)
     x = rng.uniform(-6.0, 30.0, q)
-    x[:40] = grid[row[:40, 0], row[:40, 1], 0]                  # on the first and last points
+    x[:40] = grid[row[:40, 0], row[:40, 1], 0]  # on the first and last points
     x[40:80] = grid[row[40:80, 0], row[40:80, 1], counts[row[40:80, 0], row[40:80, 1]] - 1]
     n = counts[row[:, 0], row[:, 1]].astype(np.int32)
     want = rt.bracket(grid, n, x, (row[:, 0], row[:, 1]))
@@ -134,8 +139,9 @@ def test_bracket_rows_of_2d_and_3d_fields_with_padding(ti_cpu, rng):
 
 def test_bracket_nan_query_is_flagged(ti_cpu):
     g = np.array([0.0, 1.0, 2.0])
-    out_i, _ = _run(_probe_bracket, _field(g), np.full(1, 3, np.int32), np.array([np.nan]),
-                    np.zeros((1, 1), np.int32), size=1)
+    out_i, _ = _run(
+        _probe_bracket, _field(g), np.full(1, 3, np.int32), np.array([np.nan]), np.zeros((1, 1), np.int32), size=1
+    )
     assert out_i[0, 2] == 1 and rt.bracket(g, 3, np.nan)[3]
 
 
@@ -145,8 +151,7 @@ def test_bracket_uniform(ti_cpu, rng, n):
     g = x0 + dx * np.arange(n)
     x = _queries(rng, g[:: max(1, n // 50)] if n > 1 else g)
     x = np.concatenate([x, [x0, x0 + dx * (n - 1)]])
-    _assert_same(*_run(_probe_uniform, x0, dx, n, x, size=x.size),
-                 rt.bracket_uniform(x0, dx, n, x))
+    _assert_same(*_run(_probe_uniform, x0, dx, n, x, size=x.size), rt.bracket_uniform(x0, dx, n, x))
 
 
 def test_lerp_and_at_scalars_and_vectors(ti_cpu, rng):
@@ -160,8 +165,7 @@ def test_lerp_and_at_scalars_and_vectors(ti_cpu, rng):
     out = np.zeros((500, 4))
     _probe_lerp_at(_field(tab), vec_f, i, i + 1, w, out)
     np.testing.assert_array_equal(out[:, 0], rt.lerp(rt.at(tab, i), rt.at(tab, i + 1), w))
-    np.testing.assert_array_equal(out[:, 1:], rt.lerp(rt.at(vec, i), rt.at(vec, i + 1),
-                                                      w[:, None]))
+    np.testing.assert_array_equal(out[:, 1:], rt.lerp(rt.at(vec, i), rt.at(vec, i + 1), w[:, None]))
 
 
 @pytest.mark.parametrize("shape", [(6,), (4, 5), (3, 4, 2), (2, 3, 2, 4)])

@@ -12,19 +12,30 @@ nd = ti.types.ndarray
 
 
 @ti.kernel
-def _probe_magnitude(t: nd(dtype=f64, ndim=1), t_tab: nd(dtype=f64, ndim=1),
-                     thrust_tab: nd(dtype=f64, ndim=1), tank_empty: nd(dtype=i32, ndim=1),
-                     T: nd(dtype=f64, ndim=1)):
+def _probe_magnitude(
+    t: nd(dtype=f64, ndim=1),
+    t_tab: nd(dtype=f64, ndim=1),
+    thrust_tab: nd(dtype=f64, ndim=1),
+    tank_empty: nd(dtype=i32, ndim=1),
+    T: nd(dtype=f64, ndim=1),
+):
     for i in range(t.shape[0]):
         T[i] = kt.thrust_magnitude(t[i], t_tab, thrust_tab, tank_empty[i], t_tab.shape[0], 0)
 
 
 @ti.kernel
-def _probe_rest(dp: nd(dtype=f64, ndim=1), dy: nd(dtype=f64, ndim=1), T: nd(dtype=f64, ndim=1),
-                isp: nd(dtype=f64, ndim=1), r_T_B: nd(dtype=vec3, ndim=1),
-                r_cm_B: nd(dtype=vec3, ndim=1), d_B: nd(dtype=vec3, ndim=1),
-                mdot: nd(dtype=f64, ndim=1), F_B: nd(dtype=vec3, ndim=1),
-                M_B: nd(dtype=vec3, ndim=1)):
+def _probe_rest(
+    dp: nd(dtype=f64, ndim=1),
+    dy: nd(dtype=f64, ndim=1),
+    T: nd(dtype=f64, ndim=1),
+    isp: nd(dtype=f64, ndim=1),
+    r_T_B: nd(dtype=vec3, ndim=1),
+    r_cm_B: nd(dtype=vec3, ndim=1),
+    d_B: nd(dtype=vec3, ndim=1),
+    mdot: nd(dtype=f64, ndim=1),
+    F_B: nd(dtype=vec3, ndim=1),
+    M_B: nd(dtype=vec3, ndim=1),
+):
     for i in range(dp.shape[0]):
         d_B[i] = kt.thrust_direction(dp[i], dy[i])
         mdot[i] = kt.mass_flow(T[i], isp[i])
@@ -32,9 +43,13 @@ def _probe_rest(dp: nd(dtype=f64, ndim=1), dy: nd(dtype=f64, ndim=1), T: nd(dtyp
 
 
 @ti.kernel
-def _probe_magnitude_fields(t: nd(dtype=f64, ndim=1), t_tab: ti.template(),
-                            thrust_tab: ti.template(), n_rows: nd(dtype=i32, ndim=1),
-                            T: nd(dtype=f64, ndim=2)):
+def _probe_magnitude_fields(
+    t: nd(dtype=f64, ndim=1),
+    t_tab: ti.template(),
+    thrust_tab: ti.template(),
+    n_rows: nd(dtype=i32, ndim=1),
+    T: nd(dtype=f64, ndim=2),
+):
     for i, j in ti.ndrange(t.shape[0], n_rows.shape[0]):
         T[i, j] = kt.thrust_magnitude(t[i], t_tab, thrust_tab, 0, n_rows[j], j)
 
@@ -49,8 +64,7 @@ def _magnitude(t, t_tab, thrust_tab, empty):
 def test_thrust_magnitude(ti_cpu, rng, n_rows):
     t_tab = np.cumsum(rng.uniform(0.1, 10.0, n_rows)) - 0.5
     thrust_tab = rng.uniform(0, 4e6, n_rows)
-    t = np.concatenate([rng.uniform(t_tab[0] - 5, t_tab[-1] + 5, 1000), t_tab,
-                        [t_tab[-1] + 1e-9, 1e9, -1e9]])
+    t = np.concatenate([rng.uniform(t_tab[0] - 5, t_tab[-1] + 5, 1000), t_tab, [t_tab[-1] + 1e-9, 1e9, -1e9]])
     empty = rng.uniform(size=t.size) < 0.2
     T = _magnitude(t, t_tab, thrust_tab, empty)
     want = ref.thrust_magnitude(t, t_tab, thrust_tab, empty)
@@ -63,13 +77,15 @@ def test_thrust_magnitude(ti_cpu, rng, n_rows):
 def test_thrust_magnitude_from_padded_fields(ti_cpu, rng):
     """The production layout: one padded row of a 2-D field per thruster, n_rows valid rows.
     Padding is NaN here: it must never be read."""
-    tables = [(np.array([0.0, 1.0, 3.0, 8.0]), np.array([1e6, 2e6, 1.5e6, 0.5e6])),
-              (np.array([2.0]), np.array([3e5])),
-              (np.array([0.5, 4.0]), np.array([0.0, 7e5]))]
+    tables = [
+        (np.array([0.0, 1.0, 3.0, 8.0]), np.array([1e6, 2e6, 1.5e6, 0.5e6])),
+        (np.array([2.0]), np.array([3e5])),
+        (np.array([0.5, 4.0]), np.array([0.0, 7e5])),
+    ]
     n_rows = np.array([len(tt) for tt, _ in tables], dtype=np.int32)
     t_pad, y_pad = np.full((3, 6), np.nan), np.full((3, 6), np.nan)
     for j, (tt, yy) in enumerate(tables):
-        t_pad[j, :tt.size], y_pad[j, :tt.size] = tt, yy
+        t_pad[j, : tt.size], y_pad[j, : tt.size] = tt, yy
     tf, yf = ti.field(f64, shape=(3, 6)), ti.field(f64, shape=(3, 6))
     tf.from_numpy(t_pad)
     yf.from_numpy(y_pad)

@@ -13,15 +13,22 @@ from taichi_launch.kernels import turbulence as kt
 from taichi_launch.reference import turbulence as rt
 
 STATE_SIZE = rt.STATE_SIZE
-BOUNDARIES = np.array([-1.0, 0.0, 1999.999, 2000.0, 9999.999, 10000.0, 20000.0, 20000.001,
-                       30000.0, 30000.001, 1e5])
+BOUNDARIES = np.array([-1.0, 0.0, 1999.999, 2000.0, 9999.999, 10000.0, 20000.0, 20000.001, 30000.0, 30000.001, 1e5])
 
 
 @ti.kernel
-def _probe_step(state: ti.types.ndarray(), eta: ti.types.ndarray(), h: ti.types.ndarray(),
-                V: ti.types.ndarray(), k_sigma: ti.types.ndarray(), dt: ti.f64,
-                variant: ti.template(), state_out: ti.types.ndarray(),
-                gust_out: ti.types.ndarray(), flag_out: ti.types.ndarray()):
+def _probe_step(
+    state: ti.types.ndarray(),
+    eta: ti.types.ndarray(),
+    h: ti.types.ndarray(),
+    V: ti.types.ndarray(),
+    k_sigma: ti.types.ndarray(),
+    dt: ti.f64,
+    variant: ti.template(),
+    state_out: ti.types.ndarray(),
+    gust_out: ti.types.ndarray(),
+    flag_out: ti.types.ndarray(),
+):
     for i in range(h.shape[0]):
         s = kt.state12(0.0)
         for j in ti.static(range(STATE_SIZE)):
@@ -51,20 +58,24 @@ def _probe_expm1(x: ti.types.ndarray(), out: ti.types.ndarray()):
 
 
 def test_dryden_params(ti_cpu):
-    h = np.concatenate([BOUNDARIES, [np.nan],
-                        np.random.default_rng(1).uniform(-3000.0, 40000.0, 5000)])
+    h = np.concatenate([BOUNDARIES, [np.nan], np.random.default_rng(1).uniform(-3000.0, 40000.0, 5000)])
     out = np.zeros((h.size, 6))
     flag = np.zeros(h.size, dtype=np.int32)
     _probe_params(h, out, flag)
     ref = rt.dryden_params(h)
     np.testing.assert_allclose(out, np.stack(ref[:6], axis=-1), rtol=1e-14, atol=1e-15)
     np.testing.assert_array_equal(flag, ref[6].astype(np.int32))
-    assert np.all(np.isnan(out[BOUNDARIES.size]))   # NaN propagates in both twins
+    assert np.all(np.isnan(out[BOUNDARIES.size]))  # NaN propagates in both twins
 
 
 def test_expm1(ti_cpu):
-    x = np.concatenate([np.array([0.0, 1e-300, -1e-300, 0.0999999, 0.1, -0.1, -0.1000001]),
-                        np.geomspace(1e-12, 20.0, 3000), -np.geomspace(1e-12, 50.0, 3000)])
+    x = np.concatenate(
+        [
+            np.array([0.0, 1e-300, -1e-300, 0.0999999, 0.1, -0.1, -0.1000001]),
+            np.geomspace(1e-12, 20.0, 3000),
+            -np.geomspace(1e-12, 50.0, 3000),
+        ]
+    )
     out = np.zeros_like(x)
     _probe_expm1(x, out)
     np.testing.assert_allclose(out, np.expm1(x), rtol=2e-15, atol=0.0)
@@ -76,7 +87,7 @@ def test_dryden_step_many_steps(ti_cpu, variant):
     n, steps, dt = 2000, 400, 1.0 / 60.0
     h0 = np.concatenate([BOUNDARIES, rng.uniform(-500.0, 35000.0, n - BOUNDARIES.size)])
     V0 = rng.uniform(0.0, 2500.0, n)
-    V0[: n // 4] = rng.uniform(5.0, 15.0, n // 4)      # these cross 10 m/s back and forth
+    V0[: n // 4] = rng.uniform(5.0, 15.0, n // 4)  # these cross 10 m/s back and forth
     k_sigma = rng.uniform(0.0, 2.0, n)
     s_ref = np.zeros((n, STATE_SIZE))
     s_ti = np.zeros((n, STATE_SIZE))
@@ -91,7 +102,7 @@ def test_dryden_step_many_steps(ti_cpu, variant):
         _probe_step(s_ti, eta, h, V, k_sigma, dt, variant, s_out, g_out, f_out)
         s_ti = s_out
         np.testing.assert_array_equal(f_out, f_ref.astype(np.int32))
-        np.testing.assert_array_equal(g_out == 0.0, g_ref == 0.0)     # same suppression
+        np.testing.assert_array_equal(g_out == 0.0, g_ref == 0.0)  # same suppression
         np.testing.assert_allclose(g_out, g_ref, rtol=1e-9, atol=1e-9)
         np.testing.assert_allclose(s_out, s_ref, rtol=1e-9, atol=1e-9)
     assert np.any(f_ref) and np.any(g_ref == 0.0) and np.any(g_ref != 0.0)
@@ -100,6 +111,15 @@ def test_dryden_step_many_steps(ti_cpu, variant):
 def test_unknown_variant_fails_at_compile(ti_cpu):
     n = 1
     with pytest.raises(Exception, match="variant"):
-        _probe_step(np.zeros((n, STATE_SIZE)), np.zeros((n, 3)), np.zeros(n), np.zeros(n),
-                    np.ones(n), 0.01, "dryden", np.zeros((n, STATE_SIZE)), np.zeros((n, 3)),
-                    np.zeros(n, dtype=np.int32))
+        _probe_step(
+            np.zeros((n, STATE_SIZE)),
+            np.zeros((n, 3)),
+            np.zeros(n),
+            np.zeros(n),
+            np.ones(n),
+            0.01,
+            "dryden",
+            np.zeros((n, STATE_SIZE)),
+            np.zeros((n, 3)),
+            np.zeros(n, dtype=np.int32),
+        )

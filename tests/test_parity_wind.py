@@ -17,9 +17,14 @@ RTOL = 1e-12
 
 
 @ti.kernel
-def _probe_wind_ned(alt_tab: ti.template(), wind_tab: ti.template(), h: ti.types.ndarray(),
-                    k_wind: ti.types.ndarray(), wind_N: ti.types.ndarray(),
-                    flag: ti.types.ndarray()):
+def _probe_wind_ned(
+    alt_tab: ti.template(),
+    wind_tab: ti.template(),
+    h: ti.types.ndarray(),
+    k_wind: ti.types.ndarray(),
+    wind_N: ti.types.ndarray(),
+    flag: ti.types.ndarray(),
+):
     for i in range(h.shape[0]):
         k = ti.math.vec3(k_wind[i, 0], k_wind[i, 1], k_wind[i, 2])
         w, f = kwind.wind_ned(alt_tab, wind_tab, h[i], k)
@@ -29,9 +34,13 @@ def _probe_wind_ned(alt_tab: ti.template(), wind_tab: ti.template(), h: ti.types
 
 
 @ti.kernel
-def _probe_wind_to_body(wind_N: ti.types.ndarray(), R_NE: ti.types.ndarray(),
-                        R_EI: ti.types.ndarray(), q: ti.types.ndarray(),
-                        wind_B: ti.types.ndarray()):
+def _probe_wind_to_body(
+    wind_N: ti.types.ndarray(),
+    R_NE: ti.types.ndarray(),
+    R_EI: ti.types.ndarray(),
+    q: ti.types.ndarray(),
+    wind_B: ti.types.ndarray(),
+):
     for i in range(wind_N.shape[0]):
         w = ti.math.vec3(wind_N[i, 0], wind_N[i, 1], wind_N[i, 2])
         r_ne = ti.math.mat3(0.0)
@@ -60,11 +69,18 @@ def _altitudes(rng, alt):
     lo, hi = alt[0], alt[-1]
     span = max(hi - lo, 1000.0)
     ends = np.array([lo, hi])
-    return np.concatenate([
-        rng.uniform(lo, hi, 400), alt, 0.5 * (alt[1:] + alt[:-1]),
-        np.nextafter(ends, [-np.inf, np.inf]), np.nextafter(ends, [np.inf, -np.inf]),
-        rng.uniform(lo - span, lo, 50), rng.uniform(hi, hi + span, 50), [-1e6, 1e7],
-    ])
+    return np.concatenate(
+        [
+            rng.uniform(lo, hi, 400),
+            alt,
+            0.5 * (alt[1:] + alt[:-1]),
+            np.nextafter(ends, [-np.inf, np.inf]),
+            np.nextafter(ends, [np.inf, -np.inf]),
+            rng.uniform(lo - span, lo, 50),
+            rng.uniform(hi, hi + span, 50),
+            [-1e6, 1e7],
+        ]
+    )
 
 
 def test_wind_ned_parity(ti_cpu, rng):

@@ -33,14 +33,12 @@ def quats(rng):
 
 
 def test_quat_to_dcm_matches_scipy(quats):
-    np.testing.assert_allclose(qm.quat_to_dcm(quats), to_scipy(quats).as_matrix(),
-                               rtol=0, atol=1e-14)
+    np.testing.assert_allclose(qm.quat_to_dcm(quats), to_scipy(quats).as_matrix(), rtol=0, atol=1e-14)
 
 
 def test_dcm_is_orthonormal_with_unit_determinant(quats):
     R = qm.quat_to_dcm(quats)
-    np.testing.assert_allclose(R @ np.swapaxes(R, -1, -2), np.broadcast_to(np.eye(3), R.shape),
-                               rtol=0, atol=1e-14)
+    np.testing.assert_allclose(R @ np.swapaxes(R, -1, -2), np.broadcast_to(np.eye(3), R.shape), rtol=0, atol=1e-14)
     np.testing.assert_allclose(np.linalg.det(R), 1.0, rtol=0, atol=1e-14)
 
 
@@ -53,16 +51,16 @@ def test_quat_mul_composes_like_scipy(quats, rng):
 
 def test_quat_mul_identity_and_unit_basis():
     one, i, j, k = np.eye(4)
-    np.testing.assert_array_equal(qm.quat_mul(i, j), k)        # Hamilton: ij = k
+    np.testing.assert_array_equal(qm.quat_mul(i, j), k)  # Hamilton: ij = k
     np.testing.assert_array_equal(qm.quat_mul(j, i), -k)
     np.testing.assert_array_equal(qm.quat_mul(i, i), -one)
-    np.testing.assert_array_equal(qm.quat_mul(one, np.array([0.3, -0.1, 0.5, 0.7])),
-                                  [0.3, -0.1, 0.5, 0.7])
+    np.testing.assert_array_equal(qm.quat_mul(one, np.array([0.3, -0.1, 0.5, 0.7])), [0.3, -0.1, 0.5, 0.7])
 
 
 def test_quat_conj_is_inverse_rotation(quats):
-    np.testing.assert_allclose(qm.quat_normalize(qm.quat_conj(quats)),
-                               from_scipy(to_scipy(quats).inv()), rtol=0, atol=1e-14)
+    np.testing.assert_allclose(
+        qm.quat_normalize(qm.quat_conj(quats)), from_scipy(to_scipy(quats).inv()), rtol=0, atol=1e-14
+    )
 
 
 def test_quat_normalize_unit_norm_sign_and_same_rotation(quats, rng):
@@ -77,23 +75,19 @@ def test_rotate_b2i_and_i2b_match_scipy_apply(quats, rng):
     x = rng.normal(size=(N, 3)) * 100.0
     rot = to_scipy(quats)
     np.testing.assert_allclose(qm.rotate_b2i(quats, x), rot.apply(x), rtol=0, atol=1e-12)
-    np.testing.assert_allclose(qm.rotate_i2b(quats, x), rot.apply(x, inverse=True),
-                               rtol=0, atol=1e-12)
-    np.testing.assert_allclose(qm.rotate_i2b(quats, qm.rotate_b2i(quats, x)), x,
-                               rtol=0, atol=1e-12)
+    np.testing.assert_allclose(qm.rotate_i2b(quats, x), rot.apply(x, inverse=True), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(qm.rotate_i2b(quats, qm.rotate_b2i(quats, x)), x, rtol=0, atol=1e-12)
 
 
 def test_body_x_axis_of_a_90_deg_yaw_points_along_inertial_y():
-    q = np.array([np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)])   # +90 deg about z
+    q = np.array([np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)])  # +90 deg about z
     np.testing.assert_allclose(qm.rotate_b2i(q, [1.0, 0.0, 0.0]), [0.0, 1.0, 0.0], atol=1e-15)
 
 
 def test_dcm_to_quat_matches_scipy_and_round_trips(quats):
     R = to_scipy(quats).as_matrix()
-    np.testing.assert_allclose(qm.dcm_to_quat(R), from_scipy(Rotation.from_matrix(R)),
-                               rtol=0, atol=1e-14)
-    np.testing.assert_allclose(qm.dcm_to_quat(qm.quat_to_dcm(quats)), qm.quat_normalize(quats),
-                               rtol=0, atol=1e-14)
+    np.testing.assert_allclose(qm.dcm_to_quat(R), from_scipy(Rotation.from_matrix(R)), rtol=0, atol=1e-14)
+    np.testing.assert_allclose(qm.dcm_to_quat(qm.quat_to_dcm(quats)), qm.quat_normalize(quats), rtol=0, atol=1e-14)
 
 
 @pytest.mark.parametrize("axis", [None, 0, 1, 2])
@@ -108,7 +102,7 @@ def test_dcm_to_quat_every_branch(axis, rng):
     q = qm.dcm_to_quat(R)
     expected = from_scipy(Rotation.from_rotvec(rotvec))
     np.testing.assert_allclose(q, expected, rtol=0, atol=1e-14)
-    if axis is not None:   # the branch is really the diagonal one: w is small
+    if axis is not None:  # the branch is really the diagonal one: w is small
         assert np.all(np.abs(q[:, 0]) < 0.1)
 
 

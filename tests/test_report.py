@@ -16,8 +16,12 @@ from taichi_launch import report, results
 from taichi_launch.setup import make_members
 
 QS = ("alpha", "beta", "q_dyn", "f_y")
-UNIT = {"alpha": ("deg", np.degrees(1.0)), "beta": ("deg", np.degrees(1.0)), "q_dyn": ("kPa", 1e-3),
-        "f_y": ("kN", 1e-3)}
+UNIT = {
+    "alpha": ("deg", np.degrees(1.0)),
+    "beta": ("deg", np.degrees(1.0)),
+    "q_dyn": ("kPa", 1e-3),
+    "f_y": ("kN", 1e-3),
+}
 NAME = {"alpha": "alpha", "beta": "beta", "q_dyn": "q_dyn", "f_y": "F_y"}
 
 
@@ -39,11 +43,18 @@ def synthetic(members, n_hist=16, samples=151, seed=0):
         x[:, 2:5] = [6378137.0 + 10.0 * i, 0.0, 0.0]
         hist[i, :stop] = x
     raw = results.RawResults(
-        peak=peak, t_peak=rng.uniform(0, 30, (n, nq)), h_peak=rng.uniform(0, 1e4, (n, nq)),
-        mach_peak=rng.uniform(0, 2, (n, nq)), sumsq=peak**2 * rng.uniform(20, 80, (n, nq)),
-        count=np.full(n, 100), status=status, flags=rng.integers(0, 3, (n, len(results.FLAG_COUNTERS))),
-        final=rng.normal(size=(n, len(results.FINAL_COLUMNS))), history=hist,
-        history_members=np.arange(n_hist))
+        peak=peak,
+        t_peak=rng.uniform(0, 30, (n, nq)),
+        h_peak=rng.uniform(0, 1e4, (n, nq)),
+        mach_peak=rng.uniform(0, 2, (n, nq)),
+        sumsq=peak**2 * rng.uniform(20, 80, (n, nq)),
+        count=np.full(n, 100),
+        status=status,
+        flags=rng.integers(0, 3, (n, len(results.FLAG_COUNTERS))),
+        final=rng.normal(size=(n, len(results.FINAL_COLUMNS))),
+        history=hist,
+        history_members=np.arange(n_hist),
+    )
     return results.assemble(raw, members)
 
 
@@ -107,9 +118,17 @@ def mc(tmp_path_factory):
     n = 2500  # above the 2000 scatter points and the n >= 368 of a two-sided P99 interval
     members = make_members(n, seed=rng.integers(0, 2**40, n), k_sigma=np.clip(rng.normal(1, 0.15, n), 0.7, 1.3))
     res = synthetic(members, n_hist=30, samples=60)
-    info = {"name": "MC seed + k_sigma", "kind": "montecarlo", "dispersed": ["seed", "k_sigma"],
-            "backend": "taichi", "arch": "cpu", "n_members": n, "wall_s": 12.5, "duration_s": 30.0,
-            "versions": {"numpy": "2.4", "taichi": "1.7.4"}}
+    info = {
+        "name": "MC seed + k_sigma",
+        "kind": "montecarlo",
+        "dispersed": ["seed", "k_sigma"],
+        "backend": "taichi",
+        "arch": "cpu",
+        "n_members": n,
+        "wall_s": 12.5,
+        "duration_s": 30.0,
+        "versions": {"numpy": "2.4", "taichi": "1.7.4"},
+    }
     out = tmp_path_factory.mktemp("mc")
     html_path, md_path = report.build_report(res.summary, res.history, info, out)
     return res, html_path, md_path, md_path.read_text(encoding="utf-8")
@@ -227,8 +246,15 @@ def test_k_sigma_sensitivity_uses_table_6_1_quantities(tmp_path):
     _, md_path = report.build_report(res.summary, res.history, {"kind": "sensitivity"}, tmp_path)
     md = md_path.read_text(encoding="utf-8")
     tab = md_table(md, "Sensitivity to k_sigma: max |x| and RMS over the run per case")
-    assert list(tab.columns) == ["k_sigma", "member", "status", "alpha max [deg]", "alpha RMS [deg]",
-                                 "q_dyn max [kPa]", "q_dyn RMS [kPa]"]
+    assert list(tab.columns) == [
+        "k_sigma",
+        "member",
+        "status",
+        "alpha max [deg]",
+        "alpha RMS [deg]",
+        "q_dyn max [kPa]",
+        "q_dyn RMS [kPa]",
+    ]
     rms = np.sqrt(res.raw.sumsq[:, 0] / res.raw.count)  # alpha RMS from the raw accumulators
     assert all(close(c, v) for c, v in zip(tab["alpha RMS [deg]"], np.degrees(rms)))
     assert "No time histories were recorded for the k_sigma cases." in md
@@ -251,8 +277,11 @@ def test_mc_q_alpha_tot_upper_bounds_and_drivers_equal_recomputation(mc):
     assert int(row["n"]) == x.size and close(row["mean"], x.mean()) and close(row["max"], x.max())
     ub = md_table(md, "One-sided upper 95 % confidence bounds of the peak percentiles")
     for _, r in ub.iterrows():
-        q = next(k for k in (*QS, "q_alpha_tot") if r["quantity"] == f"peak {NAME.get(k, 'q alpha_tot')} "
-                 f"[{UNIT.get(k, ('kPa deg',))[0]}]")
+        q = next(
+            k
+            for k in (*QS, "q_alpha_tot")
+            if r["quantity"] == f"peak {NAME.get(k, 'q alpha_tot')} [{UNIT.get(k, ('kPa deg',))[0]}]"
+        )
         f = UNIT[q][1] if q in UNIT else 1e-3 * np.degrees(1.0)
         v = np.sort(kept[f"{q}_max"].dropna().to_numpy()) * f
         p, k = float(r["level [%]"]) / 100.0, np.arange(1, v.size + 1)
@@ -263,7 +292,7 @@ def test_mc_q_alpha_tot_upper_bounds_and_drivers_equal_recomputation(mc):
             assert r["upper bound (95 %)"] == "n/a"
     assert set(ub["level [%]"]) == {"50", "90", "99", "99.865", "99.9"}
     drv = md_table(md, "Rank correlations of the dispersed inputs with the peaks")
-    assert set(drv["input"]) == {"k_sigma"}                     # the seed is not an input
+    assert set(drv["input"]) == {"k_sigma"}  # the seed is not an input
     for _, r in drv.iterrows():
         q = {v: k for k, v in NAME.items()}.get(r["peak"], "q_alpha_tot")
         sub = kept.dropna(subset=[f"{q}_max"])
@@ -283,11 +312,20 @@ def test_provenance_and_statistics_levels_from_folder(tmp_path):
         '[campaign]\nname = "prov"\ndescription = "a test campaign"\nseed = 7\n'
         '[vehicle]\nfile = "/x/vehicle.toml"\n[environment]\nwind_file = "/x/wind.csv"\n'
         '[turbulence]\nmodel = "vonkarman"\nseed = "per_member"\n[simulation]\nduration_s = 30.0\n'
-        'dt_s = 0.016666666666666666\n[statistics]\nlevels = [50.0, 99.865]\nconfidence = 0.9\n')
-    (tmp_path / "manifest.json").write_text(json.dumps({
-        "campaign": "prov", "identity": {"fingerprint": "abc123", "n_members": n},
-        "versions": {"taichi_launch": "0.9"}, "git_commit": "deadbeef", "command": ["taichi-launch", "campaign", "x"],
-        "created": "2026-12-16T10:00:00+0000"}))
+        "dt_s = 0.016666666666666666\n[statistics]\nlevels = [50.0, 99.865]\nconfidence = 0.9\n"
+    )
+    (tmp_path / "manifest.json").write_text(
+        json.dumps(
+            {
+                "campaign": "prov",
+                "identity": {"fingerprint": "abc123", "n_members": n},
+                "versions": {"taichi_launch": "0.9"},
+                "git_commit": "deadbeef",
+                "command": ["taichi-launch", "campaign", "x"],
+                "created": "2026-12-16T10:00:00+0000",
+            }
+        )
+    )
     info = {"name": "prov", "kind": "montecarlo", "dispersed": ["seed", "k_sigma"]}
     _, md_path = report.build_report(res.summary, res.history, info, tmp_path)
     md = md_path.read_text()
@@ -314,8 +352,11 @@ def test_sensitivity_peaks_per_case_table(tmp_path):
     tab = md_table(md_path.read_text(), "Peaks per case (one row per case: the varied parameters and every peak)")
     s = res.summary.sort_values("member")
     assert tab["k_sigma"].astype(float).tolist() == k_sigma.tolist()
-    for q, col, f in (("alpha", "alpha max [deg]", np.degrees(1.0)), ("q_dyn", "q_dyn max [kPa]", 1e-3),
-                      ("q_alpha_tot", "q alpha_tot max [kPa deg]", 1e-3 * np.degrees(1.0))):
+    for q, col, f in (
+        ("alpha", "alpha max [deg]", np.degrees(1.0)),
+        ("q_dyn", "q_dyn max [kPa]", 1e-3),
+        ("q_alpha_tot", "q alpha_tot max [kPa deg]", 1e-3 * np.degrees(1.0)),
+    ):
         for cell, v in zip(tab[col], s[f"{q}_max"] * f):
             assert cell == "n/a" if np.isnan(v) else close(cell, v)
     assert "Monte Carlo" not in md_path.read_text()

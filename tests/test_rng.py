@@ -14,8 +14,7 @@ import numpy as np
 import pytest
 import scipy.stats
 
-from taichi_launch.reference.rng import (box_muller, philox4x32_10, turbulence_normals,
-                                         uniforms)
+from taichi_launch.reference.rng import box_muller, philox4x32_10, turbulence_normals, uniforms
 
 # Random123 known-answer vectors, the three "philox4x32 10" lines of tests/kat_vectors
 # (format: name rounds ctr[0..3] key[0..1]   expected[0..3], hex 32-bit words).
@@ -71,8 +70,7 @@ def test_box_muller_identities():
     u = np.random.default_rng(3).uniform(1e-12, 1.0, size=(1000, 4))
     z = box_muller(u)
     for i in (0, 2):
-        np.testing.assert_allclose(z[:, i] ** 2 + z[:, i + 1] ** 2, -2.0 * np.log(u[:, i]),
-                                   rtol=1e-13)
+        np.testing.assert_allclose(z[:, i] ** 2 + z[:, i + 1] ** 2, -2.0 * np.log(u[:, i]), rtol=1e-13)
         ang = np.mod(np.arctan2(z[:, i + 1], z[:, i]), 2.0 * np.pi)
         d = np.angle(np.exp(1j * (ang - 2.0 * np.pi * u[:, i + 1])))
         assert np.max(np.abs(d)) < 1e-12
@@ -83,8 +81,11 @@ def test_turbulence_normals_layout_from_published_block():
     words = [0x6627E8D5, 0xE169C58D, 0xBC57AC4C, 0x9B00DBD8]  # KAT line 1, expected
     u = [(w + 0.5) / 2**32 for w in words]
     rho = math.sqrt(-2.0 * math.log(u[0]))
-    expected = [rho * math.cos(2 * math.pi * u[1]), rho * math.sin(2 * math.pi * u[1]),
-                math.sqrt(-2.0 * math.log(u[2])) * math.cos(2 * math.pi * u[3])]
+    expected = [
+        rho * math.cos(2 * math.pi * u[1]),
+        rho * math.sin(2 * math.pi * u[1]),
+        math.sqrt(-2.0 * math.log(u[2])) * math.cos(2 * math.pi * u[3]),
+    ]
     got = turbulence_normals(np.zeros(1, dtype=np.uint64), 0)
     assert got.shape == (1, 3)
     np.testing.assert_allclose(got[0], expected, rtol=1e-14)
@@ -100,8 +101,8 @@ def test_seed_split_and_counter_words():
     np.testing.assert_array_equal(turbulence_normals(np.array([seed], dtype=np.uint64), k), direct)
     # a per-member k array gives the same as the scalar
     np.testing.assert_array_equal(
-        turbulence_normals(np.array([seed, seed], dtype=np.uint64), np.array([k, k])),
-        np.vstack([direct, direct]))
+        turbulence_normals(np.array([seed, seed], dtype=np.uint64), np.array([k, k])), np.vstack([direct, direct])
+    )
 
 
 @pytest.fixture(scope="module")

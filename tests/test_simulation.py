@@ -12,13 +12,12 @@
 
 import numpy as np
 import pytest
+from conftest import REPO
 from scipy.integrate import solve_ivp
 from scipy.interpolate import CubicSpline
 
 from taichi_launch import api
 from taichi_launch.results import QUANTITIES
-
-from conftest import DATA, REPO
 
 MU, J2, RE = 3.986004418e14, 1.08262668e-3, 6378137.0
 
@@ -33,7 +32,7 @@ def test_nominal_flight_climbs_pitches_over_and_stays_controlled(nominal):
     s = nominal.summary.iloc[0]
     h = nominal.history
     assert s.status in ("ok", "burnout")
-    assert s.altitude_end > 30e3                       # a first stage leaves the dense atmosphere
+    assert s.altitude_end > 30e3  # a first stage leaves the dense atmosphere
     # max q_dyn of a small launcher's first stage: tens of kPa, transonic / low supersonic
     assert 20e3 < s.q_dyn_max < 60e3
     assert 0.8 < s.q_dyn_mach_max < 2.0
@@ -43,25 +42,24 @@ def test_nominal_flight_climbs_pitches_over_and_stays_controlled(nominal):
     flying = h["q_dyn"] > 2e3
     assert np.degrees(np.abs(h.loc[flying, "alpha"]).max()) < 5.0
     assert np.degrees(np.abs(h.loc[flying, "beta"]).max()) < 5.0
-    assert np.degrees(np.abs(h["gimbal_pitch"]).max()) <= 6.0 + 1e-12   # within the TVC limit
+    assert np.degrees(np.abs(h["gimbal_pitch"]).max()) <= 6.0 + 1e-12  # within the TVC limit
     # it pitched over: body x ends well below the vertical (Earth-relative flight-path angle)
     r = h[["r_x", "r_y", "r_z"]].to_numpy()
     up = r[-1] / np.linalg.norm(r[-1])
     dr = r[-1] - r[-2]
     assert np.degrees(np.arcsin(np.dot(dr, up) / np.linalg.norm(dr))) < 75.0
-    assert s.mass_end < 0.5 * h["mass"].iloc[0]        # most of the propellant burned
+    assert s.mass_end < 0.5 * h["mass"].iloc[0]  # most of the propellant burned
     # climbs monotonically after lift-off
     assert np.all(np.diff(h["altitude"].to_numpy()) > 0)
 
 
 def test_launch_in_symmetry_plane_has_no_lateral_loads():
     """No wind, no turbulence, no Earth rotation, northward launch (a meridian plane: J2 symmetric)."""
-    res = api.simulate(wind=None, turbulence="off", earth_rotation=False, duration=40.0, seed=1,
-                       azimuth_deg=0.0)
+    res = api.simulate(wind=None, turbulence="off", earth_rotation=False, duration=40.0, seed=1, azimuth_deg=0.0)
     s = res.summary.iloc[0]
-    assert s.q_dyn_max > 5e3                       # real aerodynamic loading happened
-    assert s.beta_max < 1e-12                      # rounding level (rad)
-    assert s.f_y_max < 1e-12 * s.f_z_max + 1e-9    # N
+    assert s.q_dyn_max > 5e3  # real aerodynamic loading happened
+    assert s.beta_max < 1e-12  # rounding level (rad)
+    assert s.f_y_max < 1e-12 * s.f_z_max + 1e-9  # N
     assert np.abs(res.history["gimbal_yaw"]).max() < 1e-12
 
 
@@ -83,9 +81,21 @@ def _j2_energy(r, v):
 
 
 def test_energy_is_conserved_with_thrust_and_aero_off():
-    res = api.simulate(wind=None, turbulence="off", thrust=False, aero=False, guidance="off",
-                       duration=120.0, seed=1, h_m=300e3, lat_deg=35.0, elevation_deg=0.0,
-                       v0=(7000.0, 0.0, 300.0), ground_m=0.0, decimation=60)
+    res = api.simulate(
+        wind=None,
+        turbulence="off",
+        thrust=False,
+        aero=False,
+        guidance="off",
+        duration=120.0,
+        seed=1,
+        h_m=300e3,
+        lat_deg=35.0,
+        elevation_deg=0.0,
+        v0=(7000.0, 0.0, 300.0),
+        ground_m=0.0,
+        decimation=60,
+    )
     h = res.history
     r = h[["r_x", "r_y", "r_z"]].to_numpy()
     v = h[["v_x", "v_y", "v_z"]].to_numpy()
@@ -100,15 +110,27 @@ def test_falling_sphere_matches_point_mass_solution():
     import ussa1976
 
     h0, m, cd, area = 10_000.0, 500.0, 0.47, np.pi * 0.25
-    res = api.simulate(REPO / "tests" / "data" / "sphere.toml", None, turbulence="off",
-                       thrust=False, earth_rotation=False, duration=30.0, seed=1, lat_deg=0.0,
-                       lon_deg=0.0, h_m=h0, elevation_deg=-90.0, atmosphere_interpolate=True,
-                       ground_m=0.0, decimation=6)
+    res = api.simulate(
+        REPO / "tests" / "data" / "sphere.toml",
+        None,
+        turbulence="off",
+        thrust=False,
+        earth_rotation=False,
+        duration=30.0,
+        seed=1,
+        lat_deg=0.0,
+        lon_deg=0.0,
+        h_m=h0,
+        elevation_deg=-90.0,
+        atmosphere_interpolate=True,
+        ground_m=0.0,
+        decimation=6,
+    )
     z = np.arange(0.0, 12_001.0, 10.0)
     rho = CubicSpline(z, ussa1976.compute(z=z, variables=["rho"])["rho"].values)
 
     def f(_t, y):
-        hh, vv = y                                  # altitude, vertical speed (up +)
+        hh, vv = y  # altitude, vertical speed (up +)
         r = RE + hh
         g = MU / r**2 * (1.0 + 1.5 * J2 * (RE / r) ** 2)
         drag = 0.5 * rho(hh) * vv * abs(vv) * cd * area / m
@@ -120,16 +142,22 @@ def test_falling_sphere_matches_point_mass_solution():
     speed = hist["airspeed"].to_numpy()
     assert res.summary.status.iloc[0] == "ok"
     assert np.max(np.abs(alt - sol.y[0]) / sol.y[0]) < 1e-3
-    late = hist["t"].to_numpy() > 2.0               # speed is relative; skip the first near-zero samples
+    late = hist["t"].to_numpy() > 2.0  # speed is relative; skip the first near-zero samples
     assert np.max(np.abs(speed[late] - np.abs(sol.y[1][late])) / np.abs(sol.y[1][late])) < 1e-3
 
 
 def test_peaks_and_rms_match_recomputation_from_histories():
-    res = api.simulate(turbulence="thesis", duration=12.0, seed=[3, 4], n_members=2, decimation=1,
-                       v0=(50.0, 0.0, 0.0))
+    res = api.simulate(turbulence="thesis", duration=12.0, seed=[3, 4], n_members=2, decimation=1, v0=(50.0, 0.0, 0.0))
     h = res.history
-    cols = {"alpha": h["alpha"], "beta": h["beta"], "q_dyn": h["q_dyn"], "f_y": h["fa_y"],
-            "f_z": h["fa_z"], "alpha_tot": h["alpha_tot"], "q_alpha_tot": h["q_dyn"] * h["alpha_tot"]}
+    cols = {
+        "alpha": h["alpha"],
+        "beta": h["beta"],
+        "q_dyn": h["q_dyn"],
+        "f_y": h["fa_y"],
+        "f_z": h["fa_z"],
+        "alpha_tot": h["alpha_tot"],
+        "q_alpha_tot": h["q_dyn"] * h["alpha_tot"],
+    }
     for member, s in res.summary.set_index("member").iterrows():
         sel = (h["member"] == member) & (h["airspeed"] >= 10.0)
         assert sel.sum() == s.n_steps

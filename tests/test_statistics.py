@@ -19,8 +19,14 @@ PROBS = (0.5, 0.9, 0.99, 0.999)
 def _summary(n: int, rng) -> pd.DataFrame:
     """A summary frame with the columns statistics reads (results.summary_frame names)."""
     status = rng.choice(["ok", "burnout", "impact", "diverged"], n, p=[0.85, 0.08, 0.04, 0.03])
-    df = pd.DataFrame({"member": np.arange(n), "seed": rng.integers(0, 2**31, n),
-                       "k_sigma": rng.uniform(0.7, 1.3, n), "status": status})
+    df = pd.DataFrame(
+        {
+            "member": np.arange(n),
+            "seed": rng.integers(0, 2**31, n),
+            "k_sigma": rng.uniform(0.7, 1.3, n),
+            "status": status,
+        }
+    )
     for q, scale in zip(QS, (0.05, 0.02, 3e4, 4e5)):
         df[f"{q}_max"] = rng.lognormal(0.0, 0.3, n) * scale
         df[f"{q}_rms"] = df[f"{q}_max"] * rng.uniform(0.3, 0.6, n)
@@ -83,8 +89,9 @@ def test_peak_statistics_match_pandas_and_numpy(rng):
 
 
 def test_notes_name_the_member_count_that_gives_the_missing_bound():
-    stats = st.peak_statistics(pd.DataFrame({"status": ["ok"] * 50, "alpha_max": np.arange(50.0)}),
-                               ("alpha",), (0.999,))
+    stats = st.peak_statistics(
+        pd.DataFrame({"status": ["ok"] * 50, "alpha_max": np.arange(50.0)}), ("alpha",), (0.999,)
+    )
     ns = np.arange(1, 10000)
     need = ns[sps.binom.sf(ns - 1, ns, 0.999) <= 0.025][0]  # first n where P(B >= n) allows u = n
     assert _direct_ci_indices(int(need), 0.999, 0.95)[1] == need
@@ -93,8 +100,9 @@ def test_notes_name_the_member_count_that_gives_the_missing_bound():
     assert np.isnan(stats.loc["alpha", "P99.9_hi"])
 
 
-@pytest.mark.parametrize("n,p", [(1, 0.5), (5, 0.5), (6, 0.5), (20, 0.9), (50, 0.5), (50, 0.99),
-                                 (60, 0.05), (100, 0.999), (37, 0.25)])
+@pytest.mark.parametrize(
+    "n,p", [(1, 0.5), (5, 0.5), (6, 0.5), (20, 0.9), (50, 0.5), (50, 0.99), (60, 0.05), (100, 0.999), (37, 0.25)]
+)
 def test_ci_indices_match_exact_binomial(n, p):
     got = st.order_statistic_ci(n, p, 0.95)
     assert got == _direct_ci_indices(n, p, 0.95) == _exact_ci_indices(n, p, 0.95)
@@ -214,6 +222,7 @@ def test_filtering_and_bad_input():
 
 # ------------------------------------------------------------------ drivers (Spearman, PRCC)
 
+
 def _prcc_independent(X, y):
     """PRCC written independently: ranks by argsort-of-argsort (no ties in continuous data),
     the partial correlation from the inverse of the rank correlation matrix,
@@ -227,9 +236,9 @@ def _prcc_independent(X, y):
 
 def _driver_summary(n, rng):
     df = _summary(n, rng)
-    a = rng.uniform(0.7, 1.3, n)               # strong monotone (non-linear) driver
-    b = rng.normal(1.0, 0.1, n)                # weak driver
-    c = rng.uniform(0.0, 1.0, n)               # no effect
+    a = rng.uniform(0.7, 1.3, n)  # strong monotone (non-linear) driver
+    b = rng.normal(1.0, 0.1, n)  # weak driver
+    c = rng.uniform(0.0, 1.0, n)  # no effect
     df["k_sigma"], df["k_n"], df["k_e"] = a, b, c
     noise = rng.normal(0.0, 1.0, n)
     df["alpha_max"] = np.exp(3.0 * a) + 2.0 * b + 0.5 * noise
@@ -240,7 +249,7 @@ def _driver_summary(n, rng):
 def test_drivers_match_scipy_spearman_and_independent_prcc(rng):
     df = _driver_summary(3000, rng)
     out = st.drivers(df, ["seed", "k_sigma", "k_n", "k_e"], quantities=("alpha", "q_dyn"))
-    assert set(out["input"]) == {"k_sigma", "k_n", "k_e"}          # the seed is skipped
+    assert set(out["input"]) == {"k_sigma", "k_n", "k_e"}  # the seed is skipped
     kept = df[df["status"].isin(["ok", "burnout"])].dropna(subset=["alpha_max"])
     X = kept[["k_sigma", "k_n", "k_e"]].to_numpy()
     ref_prcc = _prcc_independent(X, kept["alpha_max"].to_numpy())
@@ -294,14 +303,16 @@ def test_drivers_skip_constant_inputs(rng):
 
 # ------------------------------------------------------------------ one-sided upper bounds
 
-@pytest.mark.parametrize("n, p, conf", [(50, 0.9, 0.95), (1000, 0.99, 0.95), (10000, 0.99865, 0.95),
-                                        (5000, 0.999, 0.9), (100, 0.99, 0.95)])
+
+@pytest.mark.parametrize(
+    "n, p, conf", [(50, 0.9, 0.95), (1000, 0.99, 0.95), (10000, 0.99865, 0.95), (5000, 0.999, 0.9), (100, 0.99, 0.95)]
+)
 def test_upper_bound_index_against_scipy_binom(n, p, conf):
     k = np.arange(1, n + 1)
     ok = k[sps.binom.cdf(k - 1, n, p) >= conf]
     ref = int(ok.min()) if ok.size else None
     assert st.upper_bound_index(n, p, conf) == ref
-    if ref is None:   # no bound: p^n > 1 - conf
+    if ref is None:  # no bound: p^n > 1 - conf
         assert p**n > 1 - conf
 
 
@@ -344,6 +355,7 @@ def test_upper_bound_covers_true_quantile():
 
 # ------------------------------------------------------------------ [statistics] in campaign files
 
+
 def _campaign_with(tmp_path, text):
     from pathlib import Path
 
@@ -361,11 +373,22 @@ def test_statistics_section_defaults_and_fingerprint(tmp_path):
     assert a.config["statistics"] == {"levels": [50.0, 90.0, 99.0, 99.865, 99.9], "confidence": 0.95}
     b = _campaign_with(tmp_path, "[statistics]\nlevels = [99.9, 50]\nconfidence = 0.9\n")
     assert b.config["statistics"] == {"levels": [50.0, 99.9], "confidence": 0.9}
-    assert a.fingerprint() == b.fingerprint()     # report settings do not change the run identity
+    assert a.fingerprint() == b.fingerprint()  # report settings do not change the run identity
 
 
-@pytest.mark.parametrize("text", ["levels = [0, 50]", "levels = [100]", "levels = []", "levels = [50, 50]",
-                                  "levels = 99", "confidence = 1.0", "confidence = 0", "confidence = 'x'"])
+@pytest.mark.parametrize(
+    "text",
+    [
+        "levels = [0, 50]",
+        "levels = [100]",
+        "levels = []",
+        "levels = [50, 50]",
+        "levels = 99",
+        "confidence = 1.0",
+        "confidence = 0",
+        "confidence = 'x'",
+    ],
+)
 def test_statistics_section_rejects_bad_values(tmp_path, text):
     from taichi_launch.errors import InputError
 

@@ -20,11 +20,18 @@ def _grid(rng, n):
 def _queries(rng, g):
     lo, hi = g[0], g[-1]
     span = max(hi - lo, 1.0)
-    return np.concatenate([rng.uniform(lo, hi, 500), g, 0.5 * (g[1:] + g[:-1]),
-                           np.nextafter([lo, hi], [np.inf, -np.inf]),
-                           np.nextafter([lo, hi], [-np.inf, np.inf]),
-                           rng.uniform(lo - span, lo, 20), rng.uniform(hi, hi + span, 20),
-                           [-1e300, 1e300]])
+    return np.concatenate(
+        [
+            rng.uniform(lo, hi, 500),
+            g,
+            0.5 * (g[1:] + g[:-1]),
+            np.nextafter([lo, hi], [np.inf, -np.inf]),
+            np.nextafter([lo, hi], [-np.inf, np.inf]),
+            rng.uniform(lo - span, lo, 20),
+            rng.uniform(hi, hi + span, 20),
+            [-1e300, 1e300],
+        ]
+    )
 
 
 @pytest.mark.parametrize("n", [2, 3, 8, 33])
@@ -40,8 +47,9 @@ def test_bracket_vs_searchsorted_and_interp(rng, n):
     np.testing.assert_array_equal(clamped, (x < g[0]) | (x > g[-1]))
     got = lerp(y[i], y[i1], w)
     np.testing.assert_allclose(got, np.interp(x, g, y), rtol=1e-13, atol=1e-15)
-    np.testing.assert_allclose(got, interp1d(g, y, bounds_error=False,
-                                             fill_value=(y[0], y[-1]))(x), rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(
+        got, interp1d(g, y, bounds_error=False, fill_value=(y[0], y[-1]))(x), rtol=1e-13, atol=1e-15
+    )
 
 
 def test_bracket_on_grid_points_is_exact(rng):
@@ -52,7 +60,7 @@ def test_bracket_on_grid_points_is_exact(rng):
     np.testing.assert_array_equal(i, [0, 1, 2, 3, 4, 5, 6, 7, 7])
     np.testing.assert_array_equal(w, [0, 0, 0, 0, 0, 0, 0, 0, 1])
     assert not clamped.any()
-    np.testing.assert_array_equal(lerp(y[i], y[i1], w), y)      # exact at the rows
+    np.testing.assert_array_equal(lerp(y[i], y[i1], w), y)  # exact at the rows
 
 
 def test_bracket_two_points_by_hand():
@@ -88,7 +96,7 @@ def test_repeated_queries_and_shapes(rng):
     for out in (i, w, clamped):
         flat = out.reshape(7, 50)
         assert (flat == flat[:, :1]).all()
-    i0, _, w0, _ = bracket(g, 12, 1.25)           # a scalar query
+    i0, _, w0, _ = bracket(g, 12, 1.25)  # a scalar query
     assert np.shape(w0) == () and i0 == np.searchsorted(g, 1.25, side="right") - 1
 
 
@@ -102,7 +110,7 @@ def test_bracket_rows_with_padding_and_counts(rng):
     x = rng.uniform(-4.0, 14.0, 400)
     i, i1, w, clamped = bracket(grid, counts[row], x, row)
     for q in range(400):
-        g = grid[row[q], :counts[row[q]]]
+        g = grid[row[q], : counts[row[q]]]
         j, j1, wq, cq = bracket(g, g.size, x[q])
         assert (i[q], i1[q], clamped[q]) == (j, j1, cq) and w[q] == wq
     # a 3-D grid addressed by a (row, level) pair equals the row pulled out by hand
@@ -148,15 +156,17 @@ def test_lerp_ends_and_components():
     np.testing.assert_array_equal(lerp(y0, y1, 1.0), y1)
     np.testing.assert_allclose(lerp(y0, y1, 0.25), [1.5, -0.25, 0.25], rtol=1e-15)
     w = np.array([0.0, 0.5])
-    np.testing.assert_allclose(lerp(np.ones((2, 3)), 3.0 * np.ones((2, 3)), w[:, None]),
-                               [[1, 1, 1], [2, 2, 2]], rtol=1e-15)
+    np.testing.assert_allclose(
+        lerp(np.ones((2, 3)), 3.0 * np.ones((2, 3)), w[:, None]), [[1, 1, 1], [2, 2, 2]], rtol=1e-15
+    )
 
 
 def test_at_reads_rows():
     tab = np.arange(24.0).reshape(2, 3, 4)
     np.testing.assert_array_equal(at(tab[0, 0], np.array([0, 3])), [0.0, 3.0])
-    np.testing.assert_array_equal(at(tab, np.array([1, 2]), (np.array([0, 1]), np.array([2, 0]))),
-                                  [tab[0, 2, 1], tab[1, 0, 2]])
+    np.testing.assert_array_equal(
+        at(tab, np.array([1, 2]), (np.array([0, 1]), np.array([2, 0]))), [tab[0, 2, 1], tab[1, 0, 2]]
+    )
     np.testing.assert_array_equal(at(tab[0], np.array([3]), np.array([1])), [tab[0, 1, 3]])
     vec = np.arange(12.0).reshape(4, 3)
     np.testing.assert_array_equal(at(vec, np.array([2])), vec[[2]])
@@ -167,16 +177,17 @@ def test_interp_nd_vs_regular_grid_interpolator(rng, shape):
     axes = [_grid(rng, n) for n in shape]
     values = rng.normal(size=shape)
     q = 2000
-    x = np.stack([np.concatenate([rng.uniform(a[0] - 1.0, a[-1] + 1.0, q - a.size), a])
-                  for a in axes], axis=-1)                 # inside, outside, on the nodes
-    lo, hi, w, clamped = (np.stack(parts, axis=-1) for parts in
-                          zip(*(bracket(a, a.size, x[:, d]) for d, a in enumerate(axes))))
+    x = np.stack(
+        [np.concatenate([rng.uniform(a[0] - 1.0, a[-1] + 1.0, q - a.size), a]) for a in axes], axis=-1
+    )  # inside, outside, on the nodes
+    lo, hi, w, clamped = (
+        np.stack(parts, axis=-1) for parts in zip(*(bracket(a, a.size, x[:, d]) for d, a in enumerate(axes)))
+    )
     got = interp_nd(values, lo, hi, w)
     xc = np.stack([np.clip(x[:, d], a[0], a[-1]) for d, a in enumerate(axes)], axis=-1)
     want = RegularGridInterpolator(axes, values)(xc)
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-13)
-    np.testing.assert_array_equal(clamped.any(axis=-1),
-                                  np.any(x != xc, axis=-1))
+    np.testing.assert_array_equal(clamped.any(axis=-1), np.any(x != xc, axis=-1))
 
 
 def test_interp_nd_order_is_the_aero_order(rng):

@@ -11,8 +11,13 @@ import pytest
 from scipy.interpolate import interp1d
 
 from taichi_launch.reference.mass import tank_update
-from taichi_launch.reference.thrust import (check_thrust_table, mass_flow, thrust_direction,
-                                            thrust_loads, thrust_magnitude)
+from taichi_launch.reference.thrust import (
+    check_thrust_table,
+    mass_flow,
+    thrust_direction,
+    thrust_loads,
+    thrust_magnitude,
+)
 
 T_TAB = np.array([0.0, 0.2, 1.0, 60.0, 110.0, 120.0])
 F_TAB = np.array([0.0, 2.0e6, 2.4e6, 2.6e6, 1.2e6, 0.0])
@@ -48,8 +53,7 @@ def test_single_row_is_constant():
 
 def test_mass_flow_rocket_relation():
     """mdot = -T / (g0 Isp), g0 = 9.80665 m/s^2: e.g. 1 MN at 300 s burns 339.9 kg/s."""
-    np.testing.assert_allclose(mass_flow(np.array([1e6, 0.0]), 300.0),
-                               [-1e6 / (9.80665 * 300.0), 0.0], rtol=1e-15)
+    np.testing.assert_allclose(mass_flow(np.array([1e6, 0.0]), 300.0), [-1e6 / (9.80665 * 300.0), 0.0], rtol=1e-15)
 
 
 def test_constant_thrust_empties_the_tank_at_the_analytic_time():
@@ -67,8 +71,7 @@ def test_constant_thrust_empties_the_tank_at_the_analytic_time():
 
 def test_direction_is_unit_and_nominal_x(rng):
     dp, dy = rng.uniform(-np.pi, np.pi, (2, 500))
-    np.testing.assert_allclose(np.linalg.norm(thrust_direction(dp, dy), axis=1), 1.0,
-                               rtol=1e-15)
+    np.testing.assert_allclose(np.linalg.norm(thrust_direction(dp, dy), axis=1), 1.0, rtol=1e-15)
     assert thrust_direction(np.zeros(1), np.zeros(1)).tolist() == [[1.0, 0.0, 0.0]]
 
 
@@ -84,8 +87,12 @@ def test_gimbal_moment_signs(dp, dy, axis):
     want[axis] = T[0] * lever * np.sin(max(dp, dy))
     np.testing.assert_allclose(M[0], want, rtol=1e-14, atol=1e-6)
     # and the opposite sign for negative angles
-    _, M_neg = thrust_loads(T, thrust_direction(np.array([-dp]), np.array([-dy])),
-                            np.array([[-15.0, 0.0, 0.0]]), np.array([[5.0, 0.0, 0.0]]))
+    _, M_neg = thrust_loads(
+        T,
+        thrust_direction(np.array([-dp]), np.array([-dy])),
+        np.array([[-15.0, 0.0, 0.0]]),
+        np.array([[5.0, 0.0, 0.0]]),
+    )
     np.testing.assert_allclose(M_neg[0], -want, rtol=1e-14, atol=1e-6)
 
 
@@ -99,22 +106,24 @@ def test_moment_is_lever_arm_cross_force(rng):
     d_B = thrust_direction(*rng.uniform(-0.2, 0.2, (2, n)))
     r_T, r_cm = rng.uniform(-30, 30, (2, n, 3))
     F, M = thrust_loads(T, d_B, r_T, r_cm)
-    np.testing.assert_allclose(M, np.einsum("ijk,nj,nk->ni", eps, r_T - r_cm, F),
-                               rtol=1e-12, atol=1e-6)
+    np.testing.assert_allclose(M, np.einsum("ijk,nj,nk->ni", eps, r_T - r_cm, F), rtol=1e-12, atol=1e-6)
     # a thrust line through the centre of mass gives no moment
     _, M0 = thrust_loads(T, d_B, r_cm + 7.0 * d_B, r_cm)
     assert np.abs(M0).max() < 1e-9 * T.max()
 
 
-@pytest.mark.parametrize("t_tab, f_tab, name", [
-    ([0.0, 2.0, 1.0], [1.0, 1.0, 1.0], "'t_tab'"),
-    ([0.0, 1.0, 1.0], [1.0, 1.0, 1.0], "'t_tab'"),
-    ([0.0, np.nan], [1.0, 1.0], "'t_tab'"),
-    ([0.0, 1.0], [1.0, -1.0], "'thrust_tab'"),
-    ([0.0, 1.0], [1.0, np.inf], "'thrust_tab'"),
-    ([0.0, 1.0], [1.0], "'thrust_tab'"),
-    ([], [], "'t_tab'"),
-])
+@pytest.mark.parametrize(
+    "t_tab, f_tab, name",
+    [
+        ([0.0, 2.0, 1.0], [1.0, 1.0, 1.0], "'t_tab'"),
+        ([0.0, 1.0, 1.0], [1.0, 1.0, 1.0], "'t_tab'"),
+        ([0.0, np.nan], [1.0, 1.0], "'t_tab'"),
+        ([0.0, 1.0], [1.0, -1.0], "'thrust_tab'"),
+        ([0.0, 1.0], [1.0, np.inf], "'thrust_tab'"),
+        ([0.0, 1.0], [1.0], "'thrust_tab'"),
+        ([], [], "'t_tab'"),
+    ],
+)
 def test_bad_tables_name_the_argument(t_tab, f_tab, name):
     # the host-only check (thrust_magnitude trusts its table: it runs at every evaluation)
     with pytest.raises(ValueError, match=name):

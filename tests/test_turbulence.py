@@ -19,10 +19,9 @@ import scipy.integrate
 import scipy.linalg
 import scipy.signal
 
-from taichi_launch.reference.rng import turbulence_normals
 from taichi_launch.reference import turbulence as rt
-from taichi_launch.reference.turbulence import (STATE_SIZE, _arma21, dryden_params,
-                                                dryden_step)
+from taichi_launch.reference.rng import turbulence_normals
+from taichi_launch.reference.turbulence import STATE_SIZE, _arma21, dryden_params, dryden_step
 
 DT = 1.0 / 60.0
 
@@ -34,14 +33,14 @@ PRINTED = [
     (0.0, 200.0, 4.0),
     (1000.0, 350.0, 2.5),
     (1999.0, 499.85, 1.0015),
-    (2000.0, 500.0, 1.0),          # second branch starts at 2000 (continuous)
+    (2000.0, 500.0, 1.0),  # second branch starts at 2000 (continuous)
     (5000.0, 710.0, 0.7),
-    (10000.0, 1060.0, 0.2),        # third branch starts at 10000 (continuous)
+    (10000.0, 1060.0, 0.2),  # third branch starts at 10000 (continuous)
     (15000.0, 1560.0, 0.15),
-    (20000.0, 2060.0, 0.1),        # third branch includes 20000
-    (20000.5, 3000.0, 0.05),       # L_u jumps to 3000, sigma_u to 0.05 above 20 km
-    (30000.0, 3000.0, 0.05),       # 0.05 up to and including 30 km
-    (30000.5, 3000.0, 0.0),        # no turbulence above 30 km
+    (20000.0, 2060.0, 0.1),  # third branch includes 20000
+    (20000.5, 3000.0, 0.05),  # L_u jumps to 3000, sigma_u to 0.05 above 20 km
+    (30000.0, 3000.0, 0.05),  # 0.05 up to and including 30 km
+    (30000.5, 3000.0, 0.0),  # no turbulence above 30 km
     (80000.0, 3000.0, 0.0),
 ]
 
@@ -51,7 +50,7 @@ def test_dryden_params_printed_values():
     got = dryden_params(h)
     np.testing.assert_allclose(got[0], L_u, rtol=1e-14)
     np.testing.assert_allclose(got[3], s_u, rtol=1e-14, atol=1e-15)
-    np.testing.assert_allclose(got[1], 0.7 * L_u, rtol=1e-14)   # eq. 5.38
+    np.testing.assert_allclose(got[1], 0.7 * L_u, rtol=1e-14)  # eq. 5.38
     np.testing.assert_allclose(got[2], 0.5 * L_u, rtol=1e-14)
     np.testing.assert_allclose(got[4], 0.8 * s_u, rtol=1e-14, atol=1e-15)
     np.testing.assert_allclose(got[5], 0.6 * s_u, rtol=1e-14, atol=1e-15)
@@ -74,15 +73,16 @@ def test_dryden_params_negative_altitude_held_at_zero_and_flagged():
 
 # ------------------------------------------------------------- thesis variant 5.39-5.48
 
+
 def printed_coefficients(L, sigma, V, dt, order):
     """(b, a) of eq. 5.41-5.43 (order 1) or 5.44-5.48 (order 2), for scipy.signal.lfilter."""
-    tau = L / V                                   # 5.39
-    r = 2.0 * tau / dt                            # 5.40
-    A, B = 1.0 + r, 1.0 - r                       # 5.42 (also read into 5.45 and 5.48)
+    tau = L / V  # 5.39
+    r = 2.0 * tau / dt  # 5.40
+    A, B = 1.0 + r, 1.0 - r  # 5.42 (also read into 5.45 and 5.48)
     if order == 1:
-        b0 = sigma * math.sqrt(2.0 * L / V) / A   # 5.43
-        return [b0, b0], [1.0, B / A]             # 5.41
-    beta = r / math.sqrt(3.0)                     # 5.46
+        b0 = sigma * math.sqrt(2.0 * L / V) / A  # 5.43
+        return [b0, b0], [1.0, B / A]  # 5.41
+    beta = r / math.sqrt(3.0)  # 5.46
     C, D = 1.0 + beta, 1.0 - beta
     scale = sigma * math.sqrt(2.0 * L / V) / A**2  # 5.48
     return [scale * C, scale * (C + D), scale * D], [1.0, 2.0 * B / A, (B / A) ** 2]  # 5.44-5.47
@@ -109,8 +109,7 @@ def test_thesis_variant_is_lfilter_of_printed_coefficients():
     params = dryden_params(h)
     for i in range(h.size):
         for axis in range(3):
-            b, a = printed_coefficients(params[axis][i], params[3 + axis][i], V[i], DT,
-                                        1 if axis == 0 else 2)
+            b, a = printed_coefficients(params[axis][i], params[3 + axis][i], V[i], DT, 1 if axis == 0 else 2)
             ref = scipy.signal.lfilter(b, a, eta[:, i, axis])
             r = 2.0 * params[axis][i] / V[i] / DT
             tol = 1e-12 * max(1.0, (r / 1000.0) ** 2) * np.abs(ref).max()
@@ -178,8 +177,7 @@ def mil_spectrum_hz(f, L, sigma, V, axis):
     if axis == 0:
         H = sigma * np.sqrt(2.0 * L / (np.pi * V)) / (1.0 + L * s / V)
     else:
-        H = (sigma * np.sqrt(L / (np.pi * V)) * (1.0 + np.sqrt(3.0) * L * s / V)
-             / (1.0 + L * s / V) ** 2)
+        H = sigma * np.sqrt(L / (np.pi * V)) * (1.0 + np.sqrt(3.0) * L * s / V) / (1.0 + L * s / V) ** 2
     return 2.0 * np.pi * np.abs(H) ** 2
 
 
@@ -192,8 +190,7 @@ def test_milspec_welch_psd_matches_mil_spectra(long_run, case):
     milspec, _ = long_run
     h, V = CASES[case]
     p = _params(h)
-    f, P = scipy.signal.welch(milspec[:, _case_members(case), :], fs=1.0 / DT,
-                              nperseg=NPERSEG, detrend=False, axis=-1)
+    f, P = scipy.signal.welch(milspec[:, _case_members(case), :], fs=1.0 / DT, nperseg=NPERSEG, detrend=False, axis=-1)
     P = P.mean(axis=1, dtype=np.float64)
     keep = (f > 0.0) & (f <= 0.25 * 0.5 / DT)
     for axis in range(3):
@@ -216,18 +213,21 @@ def test_thesis_long_run_std(long_run, case):
         b, a = printed_coefficients(p[axis], p[3 + axis], V, DT, 1 if axis == 0 else 2)
         assert abs(std[axis] / math.sqrt(exact_variance(b, a)) - 1.0) < 0.02
     ratio = std / (np.array(p[3:6]) * math.sqrt(DT))
-    assert 0.95 < ratio[0] < 1.0          # u: sqrt(2 tau / (2 tau + dt)) ~ 0.995
-    assert np.all((0.78 < ratio[1:]) & (ratio[1:] < 0.85))   # v, w: ~ sqrt(2/3) = 0.816
+    assert 0.95 < ratio[0] < 1.0  # u: sqrt(2 tau / (2 tau + dt)) ~ 0.995
+    assert np.all((0.78 < ratio[1:]) & (ratio[1:] < 0.85))  # v, w: ~ sqrt(2/3) = 0.816
 
 
 # --------------------------------------------------------- milspec discretisation exactness
 
+
 def mil_autocovariance(tau, axis):
     """R(tau) / sigma^2 of the MIL spectrum with L = V = 1, by quad of the cosine transform."""
+
     def phi(w):  # one-sided in rad/s, sigma = 1, L / V = 1
         if axis == 0:
             return (2.0 / np.pi) / (1.0 + w * w)
         return (1.0 / np.pi) * (1.0 + 3.0 * w * w) / (1.0 + w * w) ** 2
+
     if tau == 0.0:
         return scipy.integrate.quad(phi, 0.0, np.inf)[0]
     return scipy.integrate.quad(phi, 0.0, np.inf, weight="cos", wvar=tau)[0]
@@ -245,7 +245,7 @@ def test_milspec_arma_has_sampled_mil_autocovariance(a):
     for m in range(5):
         acov = np.dot(hk[: n - m], hk[m:])
         assert abs(acov - mil_autocovariance(m * a, 1)) < 2e-8, (a, m)
-    assert abs(b) < 1.0   # invertible factor
+    assert abs(b) < 1.0  # invertible factor
 
 
 def test_milspec_u_is_exact_ar1_of_mil_u_process():
@@ -255,15 +255,15 @@ def test_milspec_u_is_exact_ar1_of_mil_u_process():
     L_u, sigma_u = dryden_params(h)[0][0], dryden_params(h)[3][0]
     p = mil_autocovariance(V[0] * DT / L_u, 0) / mil_autocovariance(0.0, 0)
     state = np.zeros((1, STATE_SIZE))
-    state[0, 0] = 0.7   # unit-variance y[k-1] of the u axis
+    state[0, 0] = 0.7  # unit-variance y[k-1] of the u axis
     _, g, _ = dryden_step(state, np.array([[0.0, 0.0, 0.0]]), h, V, 1.0, DT, "milspec")
     assert abs(g[0, 0] - sigma_u * 0.7 * p) < 1e-9
-    _, g, _ = dryden_step(np.zeros((1, STATE_SIZE)), np.array([[1.0, 0.0, 0.0]]), h, V,
-                          1.0, DT, "milspec")
+    _, g, _ = dryden_step(np.zeros((1, STATE_SIZE)), np.array([[1.0, 0.0, 0.0]]), h, V, 1.0, DT, "milspec")
     assert abs(g[0, 0] - sigma_u * math.sqrt(1.0 - p * p)) < 1e-9
 
 
 # ------------------------------------------------------------------- behaviour and inputs
+
 
 @pytest.mark.parametrize("variant", ["thesis", "milspec", "vonkarman"])
 def test_suppression_below_10_m_s(variant):
@@ -271,7 +271,7 @@ def test_suppression_below_10_m_s(variant):
     eta = np.ones((5, 3))
     V = np.array([0.0, 9.999, np.nan, 10.0, 200.0])
     with warnings.catch_warnings():
-        warnings.simplefilter("error")   # no division by zero at V = 0
+        warnings.simplefilter("error")  # no division by zero at V = 0
         s_new, g, _ = dryden_step(state, eta, np.full(5, 1000.0), V, 1.0, DT, variant)
     assert np.all(s_new[:3] == 0.0) and np.all(g[:3] == 0.0)
     assert np.all(g[3:] != 0.0) and np.all(s_new[3:, 0::4] != 0.0)
@@ -306,38 +306,50 @@ def test_gusts_pure_function_of_seed_and_step(variant):
     V = rng.uniform(5.0, 900.0, n)
     state_b, state_1 = np.zeros((n, STATE_SIZE)), np.zeros((1, STATE_SIZE))
     for k in range(steps):
-        Vk = V + 20.0 * np.sin(0.05 * k)    # crosses 10 m/s for the slow members
-        state_b, g_b, _ = dryden_step(state_b, turbulence_normals(seeds, k), h, Vk, 1.3, DT,
-                                      variant)
-        state_1, g_1, _ = dryden_step(state_1, turbulence_normals(seeds[j:j + 1], k),
-                                      h[j:j + 1], Vk[j:j + 1], 1.3, DT, variant)
+        Vk = V + 20.0 * np.sin(0.05 * k)  # crosses 10 m/s for the slow members
+        state_b, g_b, _ = dryden_step(state_b, turbulence_normals(seeds, k), h, Vk, 1.3, DT, variant)
+        state_1, g_1, _ = dryden_step(
+            state_1, turbulence_normals(seeds[j : j + 1], k), h[j : j + 1], Vk[j : j + 1], 1.3, DT, variant
+        )
         np.testing.assert_array_equal(g_1[0], g_b[j])
     np.testing.assert_array_equal(state_1[0], state_b[j])
 
 
 def test_negative_altitude_flag_passes_through():
-    _, _, flag = dryden_step(np.zeros((2, STATE_SIZE)), np.ones((2, 3)), np.array([-3.0, 3.0]),
-                             np.array([100.0, 100.0]), 1.0, DT, "milspec")
+    _, _, flag = dryden_step(
+        np.zeros((2, STATE_SIZE)), np.ones((2, 3)), np.array([-3.0, 3.0]), np.array([100.0, 100.0]), 1.0, DT, "milspec"
+    )
     np.testing.assert_array_equal(flag, [True, False])
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    ({"variant": "dryden"}, "variant"),
-    ({"dt": 0.0}, "dt"),
-    ({"dt": -0.01}, "dt"),
-    ({"k_sigma": -1.0}, "k_sigma"),
-    ({"state": np.zeros((2, STATE_SIZE - 1))}, "state"),
-    ({"eta": np.zeros((2, 2))}, "eta"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"variant": "dryden"}, "variant"),
+        ({"dt": 0.0}, "dt"),
+        ({"dt": -0.01}, "dt"),
+        ({"k_sigma": -1.0}, "k_sigma"),
+        ({"state": np.zeros((2, STATE_SIZE - 1))}, "state"),
+        ({"eta": np.zeros((2, 2))}, "eta"),
+    ],
+)
 def test_bad_input_raises(kwargs, match):
-    args = dict(state=np.zeros((2, STATE_SIZE)), eta=np.zeros((2, 3)), h=np.zeros(2),
-                V=np.full(2, 50.0), k_sigma=1.0, dt=DT, variant="milspec")
+    args = dict(
+        state=np.zeros((2, STATE_SIZE)),
+        eta=np.zeros((2, 3)),
+        h=np.zeros(2),
+        V=np.full(2, 50.0),
+        k_sigma=1.0,
+        dt=DT,
+        variant="milspec",
+    )
     args.update(kwargs)
     with pytest.raises(ValueError, match=match):
         dryden_step(**args)
 
 
 # ------------------------------------------------------------------ von Karman variant
+
 
 def vk_exact_hz(f, L, sigma, V, axis):
     """One-sided PSD in (m/s)^2/Hz of the exact MIL-F-8785C von Karman forms (MIL-HDBK-1797):
@@ -357,9 +369,11 @@ def vk_exact_aliased_hz(f, L, sigma, V, axis, dt, n_alias=4000):
     (the tail beyond n_alias adds < 0.1 % below a quarter of Nyquist)."""
     n = np.arange(1, n_alias + 1)[:, None]
     fs = 1.0 / dt
-    return (vk_exact_hz(f, L, sigma, V, axis)
-            + vk_exact_hz(n * fs + f, L, sigma, V, axis).sum(axis=0)
-            + vk_exact_hz(n * fs - f, L, sigma, V, axis).sum(axis=0))
+    return (
+        vk_exact_hz(f, L, sigma, V, axis)
+        + vk_exact_hz(n * fs + f, L, sigma, V, axis).sum(axis=0)
+        + vk_exact_hz(n * fs - f, L, sigma, V, axis).sum(axis=0)
+    )
 
 
 def _vk_rational(x, zeros, poles, dc):
@@ -372,8 +386,7 @@ def _vk_rational(x, zeros, poles, dc):
     return out
 
 
-VK_FORMS = [(0, rt.VK_U_ZEROS, rt.VK_U_POLES, 2.0 / np.pi),
-            (1, rt.VK_VW_ZEROS, rt.VK_VW_POLES, 1.0 / np.pi)]
+VK_FORMS = [(0, rt.VK_U_ZEROS, rt.VK_U_POLES, 2.0 / np.pi), (1, rt.VK_VW_ZEROS, rt.VK_VW_POLES, 1.0 / np.pi)]
 
 
 @pytest.mark.parametrize("axis, zeros, poles, dc", VK_FORMS)
@@ -382,12 +395,12 @@ def test_vonkarman_rational_approximation(axis, zeros, poles, dc):
     unit variance (scipy quad of the spectrum), within -0.7 % / +2.2 % of the exact
     von Karman spectrum for omega L / V in [1e-3, 100]."""
     assert all(z > 0 for z in zeros) and all(p > 0 for p in poles) and len(set(poles)) == 4
-    var = scipy.integrate.quad(lambda x: _vk_rational(x, zeros, poles, dc), 0.0, np.inf,
-                               limit=2000, epsabs=1e-13, epsrel=1e-12)[0]
+    var = scipy.integrate.quad(
+        lambda x: _vk_rational(x, zeros, poles, dc), 0.0, np.inf, limit=2000, epsabs=1e-13, epsrel=1e-12
+    )[0]
     assert abs(var - 1.0) < 1e-8
     x = np.geomspace(1e-3, 100.0, 4000)
-    ratio = _vk_rational(x, zeros, poles, dc) / (vk_exact_hz(x / (2.0 * np.pi), 1.0, 1.0, 1.0, axis)
-                                                 / (2.0 * np.pi))
+    ratio = _vk_rational(x, zeros, poles, dc) / (vk_exact_hz(x / (2.0 * np.pi), 1.0, 1.0, 1.0, axis) / (2.0 * np.pi))
     assert ratio.min() > 0.993 and ratio.max() < 1.022, (ratio.min(), ratio.max())
 
 
@@ -409,7 +422,7 @@ def test_vonkarman_arma_has_sampled_autocovariance(a, axis, zeros, poles, dc):
     P, rho, s = (np.asarray(v)[0] for v in rt._vk_arma(np.array([a]), poles, weights))
     n = int(60.0 / (min(poles) * a)) + 60
     m = np.arange(n)
-    h = s * (rho[:, None] * P[:, None] ** m).sum(axis=0)        # impulse response of y
+    h = s * (rho[:, None] * P[:, None] ** m).sum(axis=0)  # impulse response of y
     for lag in range(6):
         acov = np.dot(h[: n - lag], h[lag:])
         assert abs(acov - vk_autocovariance(lag * a, zeros, poles, dc)) < 1e-7, (a, lag)
@@ -459,7 +472,7 @@ def vk_long_run():
 @pytest.mark.parametrize("case", range(len(VK_CASES)))
 def test_vonkarman_long_run_variance_is_sigma2(vk_long_run, case):
     sigma = np.array(_params(VK_CASES[case][0])[3:6])
-    x = vk_long_run[:, case * VK_MEMBERS:(case + 1) * VK_MEMBERS, :].astype(np.float64)
+    x = vk_long_run[:, case * VK_MEMBERS : (case + 1) * VK_MEMBERS, :].astype(np.float64)
     var = (x * x).mean(axis=(1, 2))
     np.testing.assert_allclose(var / sigma**2, 1.0, atol=0.02)
 
@@ -474,7 +487,7 @@ def test_vonkarman_welch_psd_matches_exact_von_karman(vk_long_run, case):
     whose approximation falls as f^-2 above omega L / V ~ 100, by 8-11 %: docs)."""
     h, V = VK_CASES[case]
     p = _params(h)
-    x = vk_long_run[:, case * VK_MEMBERS:(case + 1) * VK_MEMBERS, :]
+    x = vk_long_run[:, case * VK_MEMBERS : (case + 1) * VK_MEMBERS, :]
     f, P = scipy.signal.welch(x, fs=1.0 / DT, nperseg=NPERSEG, detrend=False, axis=-1)
     P = P.mean(axis=1, dtype=np.float64)
     keep = (f > 0.0) & (f <= 0.25 * 0.5 / DT)
@@ -484,5 +497,5 @@ def test_vonkarman_welch_psd_matches_exact_von_karman(vk_long_run, case):
         plain = P[axis, keep] / vk_exact_hz(fk, p[axis], p[3 + axis], V, axis)
         bands = aliased[: aliased.size // 4 * 4].reshape(-1, 4).mean(axis=1)
         assert np.all(np.abs(bands - 1.0) < 0.10), (axis, bands)
-        low = plain[: plain.size // 8 * 4].reshape(-1, 4).mean(axis=1)    # f <= 3.75 Hz
+        low = plain[: plain.size // 8 * 4].reshape(-1, 4).mean(axis=1)  # f <= 3.75 Hz
         assert np.all(np.abs(low - 1.0) < 0.10), (axis, low)

@@ -49,11 +49,20 @@ ALLOWED_EXTRAS = {
     ("thrust", "thrust_magnitude"): ("n_rows", "thruster"),
 }
 #: The numpy wiring functions that must have an Ensemble method of the same name.
-WIRING_FUNCTIONS = ("environment", "evaluate", "thrust_state", "guidance_command",
-                    "mass_properties", "era", "end_altitude", "step")
+WIRING_FUNCTIONS = (
+    "environment",
+    "evaluate",
+    "thrust_state",
+    "guidance_command",
+    "mass_properties",
+    "era",
+    "end_altitude",
+    "step",
+)
 
 
 # --------------------------------------------------------------------------- checkers
+
 
 def folder_modules(folder: Path) -> set[str]:
     """Module names of the ``*.py`` files of a folder (``__init__`` left out)."""
@@ -67,13 +76,17 @@ def package_modules(package) -> set[str]:
 
 def check_module_lists(reference: set[str], kernels: set[str]) -> list[str]:
     """Problems with the module pairing (rule 1)."""
-    problems = [f"reference.{m} has no kernels module kernels/{m}.py"
-                for m in sorted(reference - kernels - {WIRING})]
-    problems += [f"kernels.{m} has no numpy twin taichi_launch/reference/{m}.py"
-                 for m in sorted(kernels - reference - set(KERNEL_INFRASTRUCTURE) - {WIRING})]
-    problems += [f"{m}: the wiring module is missing on the {side} side"
-                 for side, names in (("reference", reference), ("kernels", kernels))
-                 for m in (WIRING,) if m not in names]
+    problems = [f"reference.{m} has no kernels module kernels/{m}.py" for m in sorted(reference - kernels - {WIRING})]
+    problems += [
+        f"kernels.{m} has no numpy twin taichi_launch/reference/{m}.py"
+        for m in sorted(kernels - reference - set(KERNEL_INFRASTRUCTURE) - {WIRING})
+    ]
+    problems += [
+        f"{m}: the wiring module is missing on the {side} side"
+        for side, names in (("reference", reference), ("kernels", kernels))
+        for m in (WIRING,)
+        if m not in names
+    ]
     return problems
 
 
@@ -125,29 +138,30 @@ def check_twin_pair(ref_mod, ker_mod, module: str, extras=ALLOWED_EXTRAS) -> lis
     for name, obj in required_twins(ref_mod).items():
         where = f"{module}.{name}"
         if not inspect.isfunction(obj):
-            problems.append(f"{where}: a class in __all__ without 'Host-only.' (no Taichi twin "
-                            f"possible; mark it Host-only)")
+            problems.append(
+                f"{where}: a class in __all__ without 'Host-only.' (no Taichi twin possible; mark it Host-only)"
+            )
             continue
         fn = ti_func_source(getattr(ker_mod, name, None))
         if fn is None:
             problems.append(f"{where}: no @ti.func of that name in the kernels module")
             continue
         ref_args, ker_args = argument_names(obj), argument_names(fn)
-        if ker_args[:len(ref_args)] != ref_args:
-            problems.append(f"{where}: argument names differ: numpy {ref_args}, "
-                            f"Taichi {ker_args}")
+        if ker_args[: len(ref_args)] != ref_args:
+            problems.append(f"{where}: argument names differ: numpy {ref_args}, Taichi {ker_args}")
             continue
-        extra = ker_args[len(ref_args):]
+        extra = ker_args[len(ref_args) :]
         allowed = tuple(extras.get((module, name), ()))
         if extra != allowed:
-            problems.append(f"{where}: Taichi twin has trailing extra arguments {extra}, "
-                            f"allowed {allowed} (ALLOWED_EXTRAS in tests/test_twins.py)")
+            problems.append(
+                f"{where}: Taichi twin has trailing extra arguments {extra}, "
+                f"allowed {allowed} (ALLOWED_EXTRAS in tests/test_twins.py)"
+            )
     numpy_names = set(getattr(ref_mod, "__all__", ()))
     for name in public_kernel_funcs(ker_mod):
         obj = getattr(ref_mod, name, None)
         if name not in numpy_names or not inspect.isfunction(obj):
-            problems.append(f"{module}.{name}: public @ti.func without a numpy twin in "
-                            f"reference.{module}.__all__")
+            problems.append(f"{module}.{name}: public @ti.func without a numpy twin in reference.{module}.__all__")
     return problems
 
 
@@ -167,8 +181,11 @@ def check_wiring(ref_sim, ensemble_cls, names=WIRING_FUNCTIONS) -> list[str]:
 
 def check_parity_files(modules, tests_dir: Path) -> list[str]:
     """Problems: twin modules without tests/test_parity_<module>.py (rule 5)."""
-    return [f"{m}: no parity test file tests/test_parity_{m}.py" for m in sorted(modules)
-            if not (tests_dir / f"test_parity_{m}.py").is_file()]
+    return [
+        f"{m}: no parity test file tests/test_parity_{m}.py"
+        for m in sorted(modules)
+        if not (tests_dir / f"test_parity_{m}.py").is_file()
+    ]
 
 
 # --------------------------------------------------------------------------- the repository
@@ -186,7 +203,7 @@ def test_folders_match_installed_packages():
 
 def test_every_model_module_has_a_twin():
     assert check_module_lists(REFERENCE_MODULES, KERNEL_MODULES) == []
-    assert len(TWIN_MODULES) >= 15   # the models of docs/architecture.md
+    assert len(TWIN_MODULES) >= 15  # the models of docs/architecture.md
 
 
 @pytest.mark.parametrize("module", TWIN_MODULES)
@@ -202,8 +219,7 @@ def test_allowed_extras_are_in_use():
     """Every entry of ALLOWED_EXTRAS names a real twin that takes exactly those extras."""
     for (module, name), extra in ALLOWED_EXTRAS.items():
         ref = getattr(importlib.import_module(f"taichi_launch.reference.{module}"), name)
-        ker = ti_func_source(getattr(importlib.import_module(f"taichi_launch.kernels.{module}"),
-                                     name))
+        ker = ti_func_source(getattr(importlib.import_module(f"taichi_launch.kernels.{module}"), name))
         assert argument_names(ker) == argument_names(ref) + extra
 
 
@@ -219,6 +235,7 @@ def test_every_twin_module_has_a_parity_test_file():
 
 
 # --------------------------------------------------------------------------- negative checks
+
 
 def _module(name: str, source: str) -> types.ModuleType:
     """A module built from source (functions get ``__module__ == name``)."""
@@ -238,7 +255,7 @@ def table_builder(n): """Host-only. Builds a table."""
 def helper_not_exported(a): """not in __all__."""
 '''
 
-_FAKE_KERNELS = '''
+_FAKE_KERNELS = """
 import taichi as ti
 from taichi_launch.kernels.quaternion import quat_mul   # imported: not this module's twin
 @ti.func
@@ -252,7 +269,7 @@ def extra_args(t, tab, row): return t
 def orphan(z): return z
 @ti.func
 def _private(z): return z
-'''
+"""
 
 
 def test_negative_twin_pair_detects_each_violation():
@@ -264,13 +281,14 @@ def test_negative_twin_pair_detects_each_violation():
     assert "fake.missing: no @ti.func" in text
     assert "fake.extra_args: Taichi twin has trailing extra arguments ('row',)" in text
     assert "fake.orphan: public @ti.func without a numpy twin" in text
-    assert len(problems) == 4                      # same, table_builder, quat_mul, _private pass
+    assert len(problems) == 4  # same, table_builder, quat_mul, _private pass
     # an allowed extra silences exactly that one
     allowed = {("fake", "extra_args"): ("row",)}
     assert len(check_twin_pair(ref, ker, "fake", extras=allowed)) == 3
     # and an allowed extra that the twin does not take is an error too
-    assert any("extra_args" in p for p in
-               check_twin_pair(ref, ker, "fake", extras={("fake", "extra_args"): ("row", "j")}))
+    assert any(
+        "extra_args" in p for p in check_twin_pair(ref, ker, "fake", extras={("fake", "extra_args"): ("row", "j")})
+    )
 
 
 def test_negative_real_module_with_a_renamed_argument(monkeypatch):
@@ -278,46 +296,59 @@ def test_negative_real_module_with_a_renamed_argument(monkeypatch):
     from taichi_launch.kernels import wind as k_wind
     from taichi_launch.reference import wind as r_wind
 
-    def wind_ned(alt_tab, wind_tab, altitude, k_wind):    # 'h' renamed
+    def wind_ned(alt_tab, wind_tab, altitude, k_wind):  # 'h' renamed
         """numpy."""
 
     monkeypatch.setattr(r_wind, "wind_ned", wind_ned)
     problems = check_twin_pair(r_wind, k_wind, "wind")
-    assert problems == [f"wind.wind_ned: argument names differ: numpy "
-                        f"{('alt_tab', 'wind_tab', 'altitude', 'k_wind')}, Taichi "
-                        f"{('alt_tab', 'wind_tab', 'h', 'k_wind')}"]
+    assert problems == [
+        f"wind.wind_ned: argument names differ: numpy "
+        f"{('alt_tab', 'wind_tab', 'altitude', 'k_wind')}, Taichi "
+        f"{('alt_tab', 'wind_tab', 'h', 'k_wind')}"
+    ]
 
 
 def test_negative_host_only_and_classes():
-    ref = _module("fake_reference2", '''
+    ref = _module(
+        "fake_reference2",
+        '''
 __all__ = ["Table", "HostTable"]
 class Table:
     """A table."""
 class HostTable:
     """Host-only. A table."""
-''')
+''',
+    )
     problems = check_twin_pair(ref, types.ModuleType("fake_kernels2"), "fake2")
-    assert problems == ["fake2.Table: a class in __all__ without 'Host-only.' (no Taichi twin "
-                        "possible; mark it Host-only)"]
+    assert problems == [
+        "fake2.Table: a class in __all__ without 'Host-only.' (no Taichi twin possible; mark it Host-only)"
+    ]
 
 
 def test_negative_module_lists():
-    problems = check_module_lists({"atmosphere", "wind", "simulation"},
-                                  {"atmosphere", "gust", "runtime", "backend", "simulation"})
-    assert problems == ["reference.wind has no kernels module kernels/wind.py",
-                        "kernels.gust has no numpy twin taichi_launch/reference/gust.py"]
+    problems = check_module_lists(
+        {"atmosphere", "wind", "simulation"}, {"atmosphere", "gust", "runtime", "backend", "simulation"}
+    )
+    assert problems == [
+        "reference.wind has no kernels module kernels/wind.py",
+        "kernels.gust has no numpy twin taichi_launch/reference/gust.py",
+    ]
     assert check_module_lists({"wind"}, {"wind", "simulation"}) == [
-        "simulation: the wiring module is missing on the reference side"]
+        "simulation: the wiring module is missing on the reference side"
+    ]
 
 
 def test_negative_wiring():
     import taichi as ti
 
-    sim = _module("fake_simulation", '''
+    sim = _module(
+        "fake_simulation",
+        '''
 __all__ = ["era", "step"]
 def era(sys, t): """numpy."""
 def step(sys, members, state, k): """numpy."""
-''')
+''',
+    )
 
     @ti.data_oriented
     class Half:
@@ -325,7 +356,7 @@ def step(sys, members, state, k): """numpy."""
         def era(self, t):
             return t
 
-        def step(self, i):                      # a plain method, not a ti.func
+        def step(self, i):  # a plain method, not a ti.func
             return i
 
     class NotDataOriented:
@@ -334,12 +365,11 @@ def step(sys, members, state, k): """numpy."""
     assert check_wiring(sim, Half, names=("era", "step", "evaluate")) == [
         "simulation.step: no @ti.func method Half.step",
         "simulation.evaluate: not a function in reference.simulation.__all__",
-        "simulation.evaluate: no @ti.func method Half.evaluate"]
-    assert "NotDataOriented is not a ti.data_oriented class" in check_wiring(
-        sim, NotDataOriented, names=())
+        "simulation.evaluate: no @ti.func method Half.evaluate",
+    ]
+    assert "NotDataOriented is not a ti.data_oriented class" in check_wiring(sim, NotDataOriented, names=())
 
 
 def test_negative_parity_files(tmp_path):
     (tmp_path / "test_parity_wind.py").write_text("")
-    assert check_parity_files(["wind", "gust"], tmp_path) == [
-        "gust: no parity test file tests/test_parity_gust.py"]
+    assert check_parity_files(["wind", "gust"], tmp_path) == ["gust: no parity test file tests/test_parity_gust.py"]

@@ -36,17 +36,16 @@ def ref():
 
 # ---------------------------------------------------------------- the committed vehicles
 
+
 def test_reference_launcher_totals_by_hand(ref):
     """Lift-off mass and A_ref from the TOML text: 7400 + 26000 + 11500 + 3600 + 88000 kg."""
     assert ref.liftoff_mass_kg == 7400.0 + 26000.0 + 11500.0 + 3600.0 + 88000.0 == 136500.0
-    assert ref.a_ref_m2 == pytest.approx(math.pi * 1.5 ** 2, rel=1e-15)     # 7.0686 m^2
+    assert ref.a_ref_m2 == pytest.approx(math.pi * 1.5**2, rel=1e-15)  # 7.0686 m^2
     assert (ref.l_ref_m, ref.radius_ref_m) == (30.0, 1.5)
     assert ref.mrp_B.tolist() == [30.0, 0.0, 0.0]
     assert Path(ref.aero_path) == DATA / "aero" / "reference_launcher.csv"
-    assert [b.name for b in ref.bodies] == ["stage1_inert", "stage2", "stage3",
-                                            "upper_composite"]
-    np.testing.assert_array_equal(ref.bodies[1].inertia_B,
-                                  np.diag([11700.0, 127700.0, 127700.0]))
+    assert [b.name for b in ref.bodies] == ["stage1_inert", "stage2", "stage3", "upper_composite"]
+    np.testing.assert_array_equal(ref.bodies[1].inertia_B, np.diag([11700.0, 127700.0, 127700.0]))
     tank = ref.tanks[0]
     assert (tank.mass0_kg, tank.radius_m, tank.length_m) == (88000.0, 1.4, 10.0)
     thr = ref.thrusters[0]
@@ -61,8 +60,7 @@ def test_reference_launcher_units_are_converted(ref):
     g = ref.guidance
     assert g.mode == "pitch_program" and g.gravity_turn_start_s is None
     assert g.pitch_t_s[[0, 2, -1]].tolist() == [0.0, 10.0, 120.0]
-    np.testing.assert_allclose(g.pitch_rad[[0, 2, -1]], np.radians([90.0, 86.0, 62.1]),
-                               rtol=1e-15)
+    np.testing.assert_allclose(g.pitch_rad[[0, 2, -1]], np.radians([90.0, 86.0, 62.1]), rtol=1e-15)
     assert (ref.control.kp, ref.control.kd) == (0.7, 0.6)
     assert not ref.mrp_B.flags.writeable and not thr_curve(ref).flags.writeable
 
@@ -99,8 +97,7 @@ def _rigid_loop(v, mass_prop_kg):
     tank = v.tanks[0]
     m = [b.mass_kg for b in v.bodies] + [mass_prop_kg]
     x = [b.com_B[0] for b in v.bodies] + [tank.center_B[0]]
-    own = [b.inertia_B[1, 1] for b in v.bodies] + [
-        mass_prop_kg * (3.0 * tank.radius_m ** 2 + tank.length_m ** 2) / 12.0]
+    own = [b.inertia_B[1, 1] for b in v.bodies] + [mass_prop_kg * (3.0 * tank.radius_m**2 + tank.length_m**2) / 12.0]
     x_cg = np.dot(m, x) / np.sum(m)
     i_yy = np.sum(own) + np.dot(m, (np.asarray(x) - x_cg) ** 2)
     return x_cg, i_yy
@@ -117,6 +114,7 @@ def test_reference_gains_give_a_1_to_2_rad_s_rigid_loop(ref):
 
 
 # ------------------------------------------------------------------- the aero table
+
 
 @pytest.fixture(scope="module")
 def aero():
@@ -142,10 +140,10 @@ def test_aero_angle_variables_and_full_angle_domain(aero):
     Every level spans the whole domain of its angle (eq. 5.51-5.53), so no angle is ever
     clamped (a vehicle at rest in a ground wind sees alpha_tot = 90 deg, beyond it with a
     gust); Mach 0 to 10 covers the 120 s flight (Mach ~6 at the end)."""
-    assert aero.angle_kind.tolist() == [2, 1, 0, 2, 0, 1]          # cx cy cz cl cm cn
+    assert aero.angle_kind.tolist() == [2, 1, 0, 2, 0, 1]  # cx cy cz cl cm cn
     domain = {0: (-180.0, 180.0), 1: (-90.0, 90.0), 2: (0.0, 180.0)}
     for k in range(6):
-        m = aero.mach_tab[k, :aero.n_mach[k]]
+        m = aero.mach_tab[k, : aero.n_mach[k]]
         assert m[0] == 0.0 and m[-1] == 10.0 and len(m) >= 14
         for j in range(len(m)):
             a = np.degrees(_level(aero, k, j)[0])
@@ -164,7 +162,7 @@ def test_aero_reversed_flow_pushes_forward(aero):
 
 def test_aero_slender_body_normal_force_slope_and_cone_cp(aero, ref):
     """dC_N/dalpha(0) = 2 per rad; cp at 2/3 of the 6 m cone from the tip (x = 26 m)."""
-    for k_force, k_moment, sign in ((2, 4, 1.0), (1, 5, -1.0)):      # (cz, cm), (cy, cn)
+    for k_force, k_moment, sign in ((2, 4, 1.0), (1, 5, -1.0)):  # (cz, cm), (cy, cn)
         for j in range(aero.n_mach[k_force]):
             th, cf = _level(aero, k_force, j)
             th_m, cm = _level(aero, k_moment, j)
@@ -181,11 +179,11 @@ def test_aero_signs_symmetry_and_roll(aero):
     for k in (1, 2, 4, 5):
         for j in range(aero.n_mach[k]):
             th, c = _level(aero, k, j)
-            np.testing.assert_allclose(c, -c[::-1], atol=1e-6)       # odd (grid symmetric)
+            np.testing.assert_allclose(c, -c[::-1], atol=1e-6)  # odd (grid symmetric)
             np.testing.assert_array_equal(th, -th[::-1])
             if k in (1, 2):
                 assert np.all(c[(th > 0) & (th < np.pi)] > 0.0)
-    assert np.all(aero.value_tab[3][~np.isnan(aero.value_tab[3])] == 0.0)   # cl = 0
+    assert np.all(aero.value_tab[3][~np.isnan(aero.value_tab[3])] == 0.0)  # cl = 0
 
 
 def test_aero_drag_curve_shape_and_drag_growing_with_angle(aero):
@@ -246,6 +244,7 @@ def test_committed_data_match_their_generators():
 
 # ------------------------------------------------------------------------ winds
 
+
 @pytest.mark.parametrize("name, peak", [("moderate", (20.0, 30.0)), ("jetstream", (60.0, 70.0))])
 def test_wind_profiles_ned_and_enu_are_the_same_wind(name, peak):
     ned = load_wind_csv(DATA / "wind" / f"{name}_ned.csv")
@@ -258,10 +257,11 @@ def test_wind_profiles_ned_and_enu_are_the_same_wind(name, peak):
     speed = np.linalg.norm(w, axis=1)
     assert peak[0] <= speed.max() <= peak[1]
     assert 10e3 <= h[np.argmax(speed)] <= 12e3
-    assert np.all(w[:, 1] > 0.0) and np.all(w[:, 0] > 0.0)     # westerly, towards the north
+    assert np.all(w[:, 1] > 0.0) and np.all(w[:, 0] > 0.0)  # westerly, towards the north
 
 
 # ------------------------------------------- the flight the reference launcher supports
+
 
 def _point_mass_flight(v, t_end=120.0):
     """2-D point-mass ascent over a spherical non-rotating Earth, no wind; thrust along the
@@ -291,12 +291,20 @@ def _point_mass_flight(v, t_end=120.0):
         normal = q * v.a_ref_m2 * 2.0 * alpha
         m, grav = m_dry + max(m_p, 0.0), mu / (r_e + h) ** 2
         dv = (axial * np.cos(alpha) - normal * np.sin(alpha)) / m - grav * np.sin(gam)
-        dgam = ((axial * np.sin(alpha) + normal * np.cos(alpha)) / (m * vel)
-                - (grav / vel - vel / (r_e + h)) * np.cos(gam))
+        dgam = (axial * np.sin(alpha) + normal * np.cos(alpha)) / (m * vel) - (grav / vel - vel / (r_e + h)) * np.cos(
+            gam
+        )
         return [vel * np.sin(gam), vel * np.cos(gam), dv, dgam, -thrust / (G0 * thr.isp_s)]
 
-    sol = solve_ivp(rhs, (0.0, t_end), [0.0, 0.0, 0.1, 0.5 * np.pi, tank.mass0_kg],
-                    max_step=0.25, rtol=1e-8, atol=1e-6, dense_output=True)
+    sol = solve_ivp(
+        rhs,
+        (0.0, t_end),
+        [0.0, 0.0, 0.1, 0.5 * np.pi, tank.mass0_kg],
+        max_step=0.25,
+        rtol=1e-8,
+        atol=1e-6,
+        dense_output=True,
+    )
     assert sol.success
     return sol, aux
 
@@ -319,13 +327,12 @@ def test_reference_flight_max_q_mach_altitude_and_alpha(ref):
     # T (x_cg - x_T) delta = M_y about the cg = q A (l cm + (x_mrp - x_cg) cz)
     x_cg, _ = _rigid_loop(ref, s[4, i])
     alpha_w = math.atan2(65.0, s[2, i])
-    j = int(np.argmin(np.abs(ref.aero.mach_tab[2, :ref.aero.n_mach[2]] - mach[i])))
+    j = int(np.argmin(np.abs(ref.aero.mach_tab[2, : ref.aero.n_mach[2]] - mach[i])))
     cz = np.interp(alpha_w, *_level(ref.aero, 2, j))
     cm = np.interp(alpha_w, *_level(ref.aero, 4, j))
     m_y = q[i] * ref.a_ref_m2 * (ref.l_ref_m * cm + (ref.mrp_B[0] - x_cg) * cz)
     thrust = np.interp(t[i], ref.thrusters[0].curve_t_s, thr_curve(ref))
-    assert m_y > 0.0 and m_y / (thrust * (x_cg - ref.thrusters[0].position_B[0])) < \
-        ref.tvc.max_angle_rad
+    assert m_y > 0.0 and m_y / (thrust * (x_cg - ref.thrusters[0].position_B[0])) < ref.tvc.max_angle_rad
 
 
 # ------------------------------------------------------------------ defaults and errors
@@ -412,8 +419,7 @@ thrust_n = 500.0
 """
     v = load_vehicle(_write(tmp_path, text, "minimal.toml"))
     assert v.name == "minimal"
-    assert (v.bodies[0].name, v.tanks[0].name, v.thrusters[0].name) == ("body[0]", "tank[0]",
-                                                                      "thruster[0]")
+    assert (v.bodies[0].name, v.tanks[0].name, v.thrusters[0].name) == ("body[0]", "tank[0]", "thruster[0]")
     assert np.all(v.bodies[0].inertia_B == 0.0) and v.thrusters[0].tank_index == 0
     assert v.guidance.mode == "off" and v.guidance.gravity_turn_start_s is None
     assert v.guidance.pitch_rad.tolist() == [0.5 * math.pi]
@@ -421,10 +427,16 @@ thrust_n = 500.0
 
 
 def test_gravity_turn_defaults_to_a_vertical_program_and_full_inertia(tmp_path):
-    text = _edit(BASE, 'mode = "pitch_program"\npitch_program = [[0.0, 90.0], [5.0, 90.0], '
-                 '[20.0, 80.0]]', 'mode = "gravity_turn"\ngravity_turn_start_s = 12.0')
-    text = _edit(text, "inertia_kgm2 = [2.25, 133.0, 133.0]",
-                 "inertia_kgm2 = [[2.25, 0.0, 0.1], [0.0, 133.0, 0.0], [0.1, 0.0, 133.0]]")
+    text = _edit(
+        BASE,
+        'mode = "pitch_program"\npitch_program = [[0.0, 90.0], [5.0, 90.0], [20.0, 80.0]]',
+        'mode = "gravity_turn"\ngravity_turn_start_s = 12.0',
+    )
+    text = _edit(
+        text,
+        "inertia_kgm2 = [2.25, 133.0, 133.0]",
+        "inertia_kgm2 = [[2.25, 0.0, 0.1], [0.0, 133.0, 0.0], [0.1, 0.0, 133.0]]",
+    )
     v = load_vehicle(_write(tmp_path, text))
     assert v.guidance.mode == "gravity_turn" and v.guidance.gravity_turn_start_s == 12.0
     assert v.guidance.pitch_t_s.tolist() == [0.0]
@@ -435,76 +447,117 @@ def test_gravity_turn_defaults_to_a_vertical_program_and_full_inertia(tmp_path):
 ERROR_CASES = {
     # name: (old text, new text, key path in the message, words in the message)
     "missing key": ("isp_s = 250.0\n", "", "thruster[0].isp_s", "required"),
-    "unknown key": ("length_m = 2.0\n", "length_m = 2.0\ncolour = 1\n", "tank[0].colour",
-                    "unknown key"),
+    "unknown key": ("length_m = 2.0\n", "length_m = 2.0\ncolour = 1\n", "tank[0].colour", "unknown key"),
     "unknown section": ("[tvc]", "[engine]\nx = 1\n[tvc]", "engine", "unknown key"),
     "wrong type": ("mass_kg = 100.0", 'mass_kg = "heavy"', "body[0].mass_kg", "a number"),
     "boolean is no number": ("isp_s = 250.0", "isp_s = true", "thruster[0].isp_s", "number"),
     "negative mass": ("mass_kg = 100.0", "mass_kg = -1.0", "body[0].mass_kg", "> 0.0"),
-    "zero propellant": ("propellant_mass_kg = 200.0", "propellant_mass_kg = 0",
-                        "tank[0].propellant_mass_kg", "> 0.0"),
+    "zero propellant": ("propellant_mass_kg = 200.0", "propellant_mass_kg = 0", "tank[0].propellant_mass_kg", "> 0.0"),
     "zero radius": ("radius_m = 0.14", "radius_m = 0.0", "tank[0].radius_m", "> 0.0"),
     "negative length": ("length_m = 2.0", "length_m = -2.0", "tank[0].length_m", "> 0.0"),
     "zero isp": ("isp_s = 250.0", "isp_s = 0.0", "thruster[0].isp_s", "> 0.0"),
     "infinite isp": ("isp_s = 250.0", "isp_s = inf", "thruster[0].isp_s", "number"),
-    "zero reference length": ("reference_length_m = 4.0", "reference_length_m = 0.0",
-                              "vehicle.reference_length_m", "> 0.0"),
-    "short vector": ("com_m = [2.0, 0.0, 0.0]", "com_m = [2.0, 0.0]", "body[0].com_m",
-                     "3 finite numbers"),
-    "nan in vector": ("center_m = [1.2, 0.0, 0.0]", "center_m = [nan, 0.0, 0.0]",
-                      "tank[0].center_m", "3 finite numbers"),
-    "text in vector": ("position_m = [0.2, 0.0, 0.0]", 'position_m = [0.2, "y", 0.0]',
-                       "thruster[0].position_m", "3 finite numbers"),
+    "zero reference length": (
+        "reference_length_m = 4.0",
+        "reference_length_m = 0.0",
+        "vehicle.reference_length_m",
+        "> 0.0",
+    ),
+    "short vector": ("com_m = [2.0, 0.0, 0.0]", "com_m = [2.0, 0.0]", "body[0].com_m", "3 finite numbers"),
+    "nan in vector": (
+        "center_m = [1.2, 0.0, 0.0]",
+        "center_m = [nan, 0.0, 0.0]",
+        "tank[0].center_m",
+        "3 finite numbers",
+    ),
+    "text in vector": (
+        "position_m = [0.2, 0.0, 0.0]",
+        'position_m = [0.2, "y", 0.0]',
+        "thruster[0].position_m",
+        "3 finite numbers",
+    ),
     "unknown tank": ('tank = "tank"', 'tank = "lox"', "thruster[0].tank", "one of ['tank']"),
-    "non-increasing curve": ("[10.0, 9000.0], [20.0, 0.0]", "[10.0, 9000.0], [10.0, 0.0]",
-                             "thruster[0].thrust_curve[2]", "strictly greater"),
-    "curve not from 0": ("[[0.0, 8000.0],", "[[1.0, 8000.0],", "thruster[0].thrust_curve[0]",
-                         "first time of 0"),
-    "negative thrust": ("[10.0, 9000.0]", "[10.0, -9000.0]", "thruster[0].thrust_curve[1]",
-                        ">= 0"),
-    "one-row curve": ("[[0.0, 8000.0], [10.0, 9000.0], [20.0, 0.0]]", "[[0.0, 8000.0]]",
-                      "thruster[0].thrust_curve", "at least 2"),
-    "thrust and curve": ("isp_s = 250.0", "isp_s = 250.0\nthrust_n = 1.0",
-                         "thruster[0].thrust_curve", "exactly one"),
-    "neither thrust nor curve": ("thrust_curve = [[0.0, 8000.0], [10.0, 9000.0], [20.0, 0.0]]",
-                                 "", "thruster[0].thrust_n", "exactly one"),
-    "non-increasing pitch program": ("[5.0, 90.0], [20.0, 80.0]", "[5.0, 90.0], [4.0, 80.0]",
-                                     "guidance.pitch_program[2]", "strictly greater"),
-    "pitch beyond vertical": ("[20.0, 80.0]", "[20.0, 100.0]", "guidance.pitch_program[2]",
-                              "[-90, 90]"),
-    "unknown mode": ('mode = "pitch_program"', 'mode = "ballistic"', "guidance.mode",
-                     "pitch_program"),
-    "key of another mode": ('mode = "pitch_program"',
-                            'mode = "pitch_program"\ngravity_turn_start_s = 3.0',
-                            "guidance.gravity_turn_start_s", "only by mode"),
-    "gravity turn without start": ('mode = "pitch_program"', 'mode = "gravity_turn"',
-                                   "guidance.gravity_turn_start_s", "required"),
-    "missing tvc": ("[tvc]\nmax_angle_deg = 5.0\nmax_rate_deg_s = 20.0\n", "", "tvc",
-                    "required unless"),
-    "gimbal angle too big": ("max_angle_deg = 5.0", "max_angle_deg = 90.0",
-                             "tvc.max_angle_deg", "< 90.0"),
-    "zero gimbal rate": ("max_rate_deg_s = 20.0", "max_rate_deg_s = 0.0",
-                         "tvc.max_rate_deg_s", "> 0.0"),
+    "non-increasing curve": (
+        "[10.0, 9000.0], [20.0, 0.0]",
+        "[10.0, 9000.0], [10.0, 0.0]",
+        "thruster[0].thrust_curve[2]",
+        "strictly greater",
+    ),
+    "curve not from 0": ("[[0.0, 8000.0],", "[[1.0, 8000.0],", "thruster[0].thrust_curve[0]", "first time of 0"),
+    "negative thrust": ("[10.0, 9000.0]", "[10.0, -9000.0]", "thruster[0].thrust_curve[1]", ">= 0"),
+    "one-row curve": (
+        "[[0.0, 8000.0], [10.0, 9000.0], [20.0, 0.0]]",
+        "[[0.0, 8000.0]]",
+        "thruster[0].thrust_curve",
+        "at least 2",
+    ),
+    "thrust and curve": ("isp_s = 250.0", "isp_s = 250.0\nthrust_n = 1.0", "thruster[0].thrust_curve", "exactly one"),
+    "neither thrust nor curve": (
+        "thrust_curve = [[0.0, 8000.0], [10.0, 9000.0], [20.0, 0.0]]",
+        "",
+        "thruster[0].thrust_n",
+        "exactly one",
+    ),
+    "non-increasing pitch program": (
+        "[5.0, 90.0], [20.0, 80.0]",
+        "[5.0, 90.0], [4.0, 80.0]",
+        "guidance.pitch_program[2]",
+        "strictly greater",
+    ),
+    "pitch beyond vertical": ("[20.0, 80.0]", "[20.0, 100.0]", "guidance.pitch_program[2]", "[-90, 90]"),
+    "unknown mode": ('mode = "pitch_program"', 'mode = "ballistic"', "guidance.mode", "pitch_program"),
+    "key of another mode": (
+        'mode = "pitch_program"',
+        'mode = "pitch_program"\ngravity_turn_start_s = 3.0',
+        "guidance.gravity_turn_start_s",
+        "only by mode",
+    ),
+    "gravity turn without start": (
+        'mode = "pitch_program"',
+        'mode = "gravity_turn"',
+        "guidance.gravity_turn_start_s",
+        "required",
+    ),
+    "missing tvc": ("[tvc]\nmax_angle_deg = 5.0\nmax_rate_deg_s = 20.0\n", "", "tvc", "required unless"),
+    "gimbal angle too big": ("max_angle_deg = 5.0", "max_angle_deg = 90.0", "tvc.max_angle_deg", "< 90.0"),
+    "zero gimbal rate": ("max_rate_deg_s = 20.0", "max_rate_deg_s = 0.0", "tvc.max_rate_deg_s", "> 0.0"),
     "negative gain": ("kp = 0.2", "kp = -0.2", "control.kp", ">= 0.0"),
-    "asymmetric inertia": ("inertia_kgm2 = [2.25, 133.0, 133.0]",
-                           "inertia_kgm2 = [[2.0, 1.0, 0.0], [0.0, 3.0, 0.0], [0.0, 0.0, 3.0]]",
-                           "body[0].inertia_kgm2", "not symmetric"),
-    "unphysical inertia": ("inertia_kgm2 = [2.25, 133.0, 133.0]",
-                           "inertia_kgm2 = [1.0, 1.0, 5.0]", "body[0].inertia_kgm2",
-                           "principal moments"),
-    "negative inertia": ("inertia_kgm2 = [2.25, 133.0, 133.0]",
-                         "inertia_kgm2 = [-1.0, 133.0, 133.0]", "body[0].inertia_kgm2",
-                         "semi-definite"),
-    "missing aero table": ('aero_table = "AERO"', 'aero_table = "no_such.csv"',
-                           "vehicle.aero_table", "no_such.csv"),
-    "duplicate tank name": ("[[thruster]]", '[[tank]]\nname = "tank"\npropellant_mass_kg = 1.0'
-                            '\nradius_m = 0.1\nlength_m = 0.1\ncenter_m = [0.0, 0.0, 0.0]\n'
-                            "[[thruster]]", "tank[1].name", "not used by tank[0]"),
-    "tank name needed with two tanks": (
-        'tank = "tank"\n', "", "thruster[0].tank", "required"),
+    "asymmetric inertia": (
+        "inertia_kgm2 = [2.25, 133.0, 133.0]",
+        "inertia_kgm2 = [[2.0, 1.0, 0.0], [0.0, 3.0, 0.0], [0.0, 0.0, 3.0]]",
+        "body[0].inertia_kgm2",
+        "not symmetric",
+    ),
+    "unphysical inertia": (
+        "inertia_kgm2 = [2.25, 133.0, 133.0]",
+        "inertia_kgm2 = [1.0, 1.0, 5.0]",
+        "body[0].inertia_kgm2",
+        "principal moments",
+    ),
+    "negative inertia": (
+        "inertia_kgm2 = [2.25, 133.0, 133.0]",
+        "inertia_kgm2 = [-1.0, 133.0, 133.0]",
+        "body[0].inertia_kgm2",
+        "semi-definite",
+    ),
+    "missing aero table": ('aero_table = "AERO"', 'aero_table = "no_such.csv"', "vehicle.aero_table", "no_such.csv"),
+    "duplicate tank name": (
+        "[[thruster]]",
+        '[[tank]]\nname = "tank"\npropellant_mass_kg = 1.0'
+        "\nradius_m = 0.1\nlength_m = 0.1\ncenter_m = [0.0, 0.0, 0.0]\n"
+        "[[thruster]]",
+        "tank[1].name",
+        "not used by tank[0]",
+    ),
+    "tank name needed with two tanks": ('tank = "tank"\n', "", "thruster[0].tank", "required"),
     "table instead of array": ("[[body]]", "[body]", "body", "[[body]]"),
-    "no tank": ("[[tank]]\nname = \"tank\"\npropellant_mass_kg = 200.0\nradius_m = 0.14\n"
-                "length_m = 2.0\ncenter_m = [1.2, 0.0, 0.0]\n", "", "tank", "at least one"),
+    "no tank": (
+        '[[tank]]\nname = "tank"\npropellant_mass_kg = 200.0\nradius_m = 0.14\n'
+        "length_m = 2.0\ncenter_m = [1.2, 0.0, 0.0]\n",
+        "",
+        "tank",
+        "at least one",
+    ),
     "misspelt section": ("[vehicle]\n", "[vehicles]\n", "vehicles", "unknown key"),
 }
 
@@ -514,8 +567,12 @@ def test_bad_input_names_file_and_key(tmp_path, case):
     old, new, key, words = ERROR_CASES[case]
     text = _edit(BASE, old, new)
     if case == "tank name needed with two tanks":
-        text = _edit(text, "[[thruster]]", '[[tank]]\nname = "lox"\npropellant_mass_kg = 1.0\n'
-                     'radius_m = 0.1\nlength_m = 0.1\ncenter_m = [0.0, 0.0, 0.0]\n[[thruster]]')
+        text = _edit(
+            text,
+            "[[thruster]]",
+            '[[tank]]\nname = "lox"\npropellant_mass_kg = 1.0\n'
+            "radius_m = 0.1\nlength_m = 0.1\ncenter_m = [0.0, 0.0, 0.0]\n[[thruster]]",
+        )
     path = _write(tmp_path, text)
     with pytest.raises(InputError) as err:
         load_vehicle(path)

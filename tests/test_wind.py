@@ -23,20 +23,24 @@ TABLE54 = DATA / "wind_table54_ned.csv"
 TABLE54_ENU = DATA / "wind_table54_enu.csv"
 
 # Thesis Table 5.4, as printed: altitude (m), V_N, V_E, V_D (m/s).
-THESIS_54 = np.array([
-    [3500.0, -4.0, 6.5, 0.10],
-    [3750.0, -4.8, 7.2, 0.12],
-    [4000.0, -5.6, 8.0, 0.15],
-    [4250.0, -6.5, 9.3, 0.18],
-    [4500.0, -7.5, 10.5, 0.20],
-])
+THESIS_54 = np.array(
+    [
+        [3500.0, -4.0, 6.5, 0.10],
+        [3750.0, -4.8, 7.2, 0.12],
+        [4000.0, -5.6, 8.0, 0.15],
+        [4250.0, -6.5, 9.3, 0.18],
+        [4500.0, -7.5, 10.5, 0.20],
+    ]
+)
 # Midpoints of its rows, by hand: the mean of neighbouring rows.
-THESIS_54_MID = np.array([
-    [3625.0, -4.4, 6.85, 0.11],
-    [3875.0, -5.2, 7.6, 0.135],
-    [4125.0, -6.05, 8.65, 0.165],
-    [4375.0, -7.0, 9.9, 0.19],
-])
+THESIS_54_MID = np.array(
+    [
+        [3625.0, -4.4, 6.85, 0.11],
+        [3875.0, -5.2, 7.6, 0.135],
+        [4125.0, -6.05, 8.65, 0.165],
+        [4375.0, -7.0, 9.9, 0.19],
+    ]
+)
 ONES = np.ones(3)
 
 
@@ -158,30 +162,50 @@ NED_HEADER = "altitude_m,north_mps,east_mps,down_mps\n"
 
 # (file text, frame argument, line, column, words the message must contain)
 BAD_FILES = {
-    "missing column": ("# a comment\naltitude_m,north_mps,down_mps\n0,1,2\n", None,
-                       2, "east_mps", ["NED", "missing"]),
+    "missing column": ("# a comment\naltitude_m,north_mps,down_mps\n0,1,2\n", None, 2, "east_mps", ["NED", "missing"]),
     "missing altitude": ("north_mps,east_mps,down_mps\n0,1,2\n", None, 1, "altitude_m", []),
-    "unknown column": ("altitude_m,north_mps,east_mps,down_mps,speed\n0,1,2,3,4\n", None,
-                       1, "speed", ["unknown column"]),
+    "unknown column": (
+        "altitude_m,north_mps,east_mps,down_mps,speed\n0,1,2,3,4\n",
+        None,
+        1,
+        "speed",
+        ["unknown column"],
+    ),
     "non-number": (NED_HEADER + "0,1,2,3\n100,1,two,3\n", None, 3, "east_mps", ["'two'"]),
-    "NaN cell": ("# frame: ENU\naltitude_m,east_mps,north_mps,up_mps\n"
-                 "0,1,2,3\n10,1,2,3\n20,1,NaN,3\n", None, 5, "north_mps", ["NaN"]),
+    "NaN cell": (
+        "# frame: ENU\naltitude_m,east_mps,north_mps,up_mps\n0,1,2,3\n10,1,2,3\n20,1,NaN,3\n",
+        None,
+        5,
+        "north_mps",
+        ["NaN"],
+    ),
     "empty cell": (NED_HEADER + "0,1,,3\n", None, 2, "east_mps", ["number"]),
     "infinite cell": (NED_HEADER + "0,1,2,inf\n", None, 2, "down_mps", ["finite"]),
-    "repeated altitude": (NED_HEADER + "0,1,2,3\n500,1,2,3\n\n500,1,2,3\n", None,
-                          5, "altitude_m", ["increasing"]),
-    "decreasing altitude": (NED_HEADER + "0,1,2,3\n500,1,2,3\n400,1,2,3\n", None,
-                            4, "altitude_m", ["increasing"]),
-    "frame line vs columns": ("# frame: ENU\n" + NED_HEADER + "0,1,2,3\n", None,
-                              2, "down_mps", ["ENU", "line 1"]),
-    "both vertical columns": ("altitude_m,north_mps,east_mps,down_mps,up_mps\n0,1,2,3,-3\n",
-                              None, 1, "down_mps/up_mps", ["NED", "ENU"]),
-    "both vertical, config NED": ("altitude_m,north_mps,east_mps,down_mps,up_mps\n0,1,2,3,-3\n",
-                                  "NED", 1, "up_mps", ["config"]),
-    "no vertical column": ("# source: balloon\naltitude_m,north_mps,east_mps\n0,1,2\n", None,
-                           2, "down_mps/up_mps", ["frame"]),
-    "unknown frame line": ("\n# frame: NWU\n" + NED_HEADER + "0,1,2,3\n", None,
-                           2, "frame", ["'NWU'"]),
+    "repeated altitude": (NED_HEADER + "0,1,2,3\n500,1,2,3\n\n500,1,2,3\n", None, 5, "altitude_m", ["increasing"]),
+    "decreasing altitude": (NED_HEADER + "0,1,2,3\n500,1,2,3\n400,1,2,3\n", None, 4, "altitude_m", ["increasing"]),
+    "frame line vs columns": ("# frame: ENU\n" + NED_HEADER + "0,1,2,3\n", None, 2, "down_mps", ["ENU", "line 1"]),
+    "both vertical columns": (
+        "altitude_m,north_mps,east_mps,down_mps,up_mps\n0,1,2,3,-3\n",
+        None,
+        1,
+        "down_mps/up_mps",
+        ["NED", "ENU"],
+    ),
+    "both vertical, config NED": (
+        "altitude_m,north_mps,east_mps,down_mps,up_mps\n0,1,2,3,-3\n",
+        "NED",
+        1,
+        "up_mps",
+        ["config"],
+    ),
+    "no vertical column": (
+        "# source: balloon\naltitude_m,north_mps,east_mps\n0,1,2\n",
+        None,
+        2,
+        "down_mps/up_mps",
+        ["frame"],
+    ),
+    "unknown frame line": ("\n# frame: NWU\n" + NED_HEADER + "0,1,2,3\n", None, 2, "frame", ["'NWU'"]),
 }
 
 
@@ -283,17 +307,19 @@ def test_nan_altitude_is_flagged():
 def test_k_wind_scales_each_component():
     k = np.array([[0.7, 1.0, 1.3], [1.3, 0.7, 0.0]])
     w, _ = wind_ned(THESIS_54[:, 0], THESIS_54[:, 1:], np.array([4000.0, 4000.0]), k)
-    np.testing.assert_allclose(w, [[-5.6 * 0.7, 8.0, 0.15 * 1.3], [-5.6 * 1.3, 8.0 * 0.7, 0.0]],
-                               rtol=1e-15)
+    np.testing.assert_allclose(w, [[-5.6 * 0.7, 8.0, 0.15 * 1.3], [-5.6 * 1.3, 8.0 * 0.7, 0.0]], rtol=1e-15)
 
 
-@pytest.mark.parametrize("alt, wind", [
-    (np.array([0.0, 10.0, 10.0]), np.zeros((3, 3))),
-    (np.array([0.0, 10.0, 5.0]), np.zeros((3, 3))),
-    (np.array([0.0, 10.0]), np.zeros((3, 3))),
-    (np.zeros((2, 2)), np.zeros((2, 3))),
-    (np.array([]), np.zeros((0, 3))),
-])
+@pytest.mark.parametrize(
+    "alt, wind",
+    [
+        (np.array([0.0, 10.0, 10.0]), np.zeros((3, 3))),
+        (np.array([0.0, 10.0, 5.0]), np.zeros((3, 3))),
+        (np.array([0.0, 10.0]), np.zeros((3, 3))),
+        (np.zeros((2, 2)), np.zeros((2, 3))),
+        (np.array([]), np.zeros((0, 3))),
+    ],
+)
 def test_bad_tables_raise(alt, wind):
     with pytest.raises(ValueError, match="alt_tab|wind_tab"):
         wind_ned(alt, wind, np.array([1.0]), ONES)

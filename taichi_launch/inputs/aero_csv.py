@@ -37,8 +37,7 @@ __all__ = ["COEFFICIENTS", "ANGLE_COLUMNS", "AeroTable", "load_aero_csv"]
 
 COEFFICIENTS = ("cx", "cy", "cz", "cl", "cm", "cn")
 ANGLE_COLUMNS = ("alpha_deg", "beta_deg", "alpha_tot_deg")
-_ANGLE_RANGE_DEG = {"alpha_deg": (-180.0, 180.0), "beta_deg": (-90.0, 90.0),
-                    "alpha_tot_deg": (0.0, 180.0)}
+_ANGLE_RANGE_DEG = {"alpha_deg": (-180.0, 180.0), "beta_deg": (-90.0, 90.0), "alpha_tot_deg": (0.0, 180.0)}
 
 
 @dataclass(frozen=True)
@@ -84,8 +83,16 @@ class AeroTable:
 
     def arrays(self) -> tuple[np.ndarray, ...]:
         """The eight table arguments of ``coefficients``, in its argument order."""
-        return (self.angle_kind, self.mach_tab, self.n_mach, self.angle_tab,
-                self.value_tab, self.n_angle, self.mach_ref, self.angle_ref)
+        return (
+            self.angle_kind,
+            self.mach_tab,
+            self.n_mach,
+            self.angle_tab,
+            self.value_tab,
+            self.n_angle,
+            self.mach_ref,
+            self.angle_ref,
+        )
 
 
 def load_aero_csv(path: str | Path) -> AeroTable:
@@ -97,10 +104,11 @@ def load_aero_csv(path: str | Path) -> AeroTable:
     give one coefficient different angle variables, and a (mach, angle) point defined
     twice for one coefficient.
     """
-    t = read_csv_table(path, required=["mach", *ANGLE_COLUMNS, *COEFFICIENTS],
-                       allow_nan=[*ANGLE_COLUMNS, *COEFFICIENTS])
+    t = read_csv_table(
+        path, required=["mach", *ANGLE_COLUMNS, *COEFFICIENTS], allow_nan=[*ANGLE_COLUMNS, *COEFFICIENTS]
+    )
     _check_ranges(t)
-    angles = np.stack([t.columns[c] for c in ANGLE_COLUMNS], axis=1)      # (rows, 3) deg
+    angles = np.stack([t.columns[c] for c in ANGLE_COLUMNS], axis=1)  # (rows, 3) deg
     has_angle = ~np.isnan(angles)
     first = np.where(has_angle.any(axis=1), np.argmax(has_angle, axis=1), -1)
     per_coeff = [_coefficient_points(t, name, angles, first) for name in COEFFICIENTS]
@@ -120,13 +128,22 @@ def load_aero_csv(path: str | Path) -> AeroTable:
             deg, val, lines = levels[m]
             mach_tab[k, j] = m
             n_angle[k, j] = len(deg)
-            angle_tab[k, j, :len(deg)] = np.deg2rad(deg)
-            value_tab[k, j, :len(deg)] = val
-            line_tab[k, j, :len(deg)] = lines
+            angle_tab[k, j, : len(deg)] = np.deg2rad(deg)
+            value_tab[k, j, : len(deg)] = val
+            line_tab[k, j, : len(deg)] = lines
     mach_ref, angle_ref = grid_references(kind, mach_tab, n_mach, angle_tab, n_angle)
-    return AeroTable(angle_kind=kind, mach_tab=mach_tab, n_mach=n_mach, angle_tab=angle_tab,
-                     value_tab=value_tab, n_angle=n_angle, mach_ref=mach_ref,
-                     angle_ref=angle_ref, line_tab=line_tab, path=t.path)
+    return AeroTable(
+        angle_kind=kind,
+        mach_tab=mach_tab,
+        n_mach=n_mach,
+        angle_tab=angle_tab,
+        value_tab=value_tab,
+        n_angle=n_angle,
+        mach_ref=mach_ref,
+        angle_ref=angle_ref,
+        line_tab=line_tab,
+        path=t.path,
+    )
 
 
 def grid_references(angle_kind, mach_tab, n_mach, angle_tab, n_angle):
@@ -142,16 +159,18 @@ def grid_references(angle_kind, mach_tab, n_mach, angle_tab, n_angle):
     angle_ref = np.tile(np.arange(n_coef, dtype=np.int32)[:, None], (1, n_lev))
     for k in range(n_coef):
         for r in range(k):
-            if n_mach[r] == n_mach[k] and np.array_equal(mach_tab[r, :n_mach[k]],
-                                                         mach_tab[k, :n_mach[k]]):
+            if n_mach[r] == n_mach[k] and np.array_equal(mach_tab[r, : n_mach[k]], mach_tab[k, : n_mach[k]]):
                 mach_ref[k] = r
                 break
         for j in range(n_mach[k]):
             for r in range(k):
                 n = n_angle[k, j]
-                if (mach_ref[r] == mach_ref[k] and angle_kind[r] == angle_kind[k]
-                        and n_angle[r, j] == n
-                        and np.array_equal(angle_tab[r, j, :n], angle_tab[k, j, :n])):
+                if (
+                    mach_ref[r] == mach_ref[k]
+                    and angle_kind[r] == angle_kind[k]
+                    and n_angle[r, j] == n
+                    and np.array_equal(angle_tab[r, j, :n], angle_tab[k, j, :n])
+                ):
                     angle_ref[k, j] = r
                     break
     return mach_ref, angle_ref
@@ -166,8 +185,9 @@ def _check_ranges(t: CsvTable) -> None:
         if bad.size:
             i = int(bad[0])
             unit = "" if col == "mach" else " degrees"
-            raise InputError(f"'{col}' in [{lo}, {hi}]{unit}", file=t.path,
-                             row=int(t.lines[i]), column=col, found=float(x[i]))
+            raise InputError(
+                f"'{col}' in [{lo}, {hi}]{unit}", file=t.path, row=int(t.lines[i]), column=col, found=float(x[i])
+            )
 
 
 def _coefficient_points(t: CsvTable, name: str, angles: np.ndarray, first: np.ndarray):
@@ -178,17 +198,26 @@ def _coefficient_points(t: CsvTable, name: str, angles: np.ndarray, first: np.nd
         return -1, {}
     no_angle = rows[first[rows] < 0]
     if no_angle.size:
-        raise InputError(f"an angle value ({', '.join(ANGLE_COLUMNS)}) in a row that "
-                         f"defines '{name}'", file=t.path, row=int(t.lines[no_angle[0]]),
-                         column=name, found="no angle")
+        raise InputError(
+            f"an angle value ({', '.join(ANGLE_COLUMNS)}) in a row that defines '{name}'",
+            file=t.path,
+            row=int(t.lines[no_angle[0]]),
+            column=name,
+            found="no angle",
+        )
     kind = int(first[rows[0]])
     other = rows[first[rows] != kind]
     if other.size:
         i = int(other[0])
-        raise InputError(f"'{ANGLE_COLUMNS[kind]}' as the first non-empty angle column, as "
-                         f"in line {int(t.lines[rows[0]])} (all rows defining '{name}' must "
-                         f"use one angle variable)", file=t.path, row=int(t.lines[i]),
-                         column=ANGLE_COLUMNS[first[i]], found=float(angles[i, first[i]]))
+        raise InputError(
+            f"'{ANGLE_COLUMNS[kind]}' as the first non-empty angle column, as "
+            f"in line {int(t.lines[rows[0]])} (all rows defining '{name}' must "
+            f"use one angle variable)",
+            file=t.path,
+            row=int(t.lines[i]),
+            column=ANGLE_COLUMNS[first[i]],
+            found=float(angles[i, first[i]]),
+        )
     mach = t.columns["mach"]
     levels = {}
     for m in np.unique(mach[rows]):
@@ -198,10 +227,14 @@ def _coefficient_points(t: CsvTable, name: str, angles: np.ndarray, first: np.nd
         dup = np.nonzero(np.diff(deg) == 0)[0]
         if dup.size:
             a, b = int(sel[dup[0]]), int(sel[dup[0] + 1])
-            raise InputError(f"one value of '{name}' per (mach, {ANGLE_COLUMNS[kind]}) point "
-                             f"(line {int(t.lines[a])} already defines mach={float(m)!r}, "
-                             f"{ANGLE_COLUMNS[kind]}={float(deg[dup[0]])!r})", file=t.path,
-                             row=int(t.lines[b]), column=ANGLE_COLUMNS[kind],
-                             found=float(deg[dup[0]]))
+            raise InputError(
+                f"one value of '{name}' per (mach, {ANGLE_COLUMNS[kind]}) point "
+                f"(line {int(t.lines[a])} already defines mach={float(m)!r}, "
+                f"{ANGLE_COLUMNS[kind]}={float(deg[dup[0]])!r})",
+                file=t.path,
+                row=int(t.lines[b]),
+                column=ANGLE_COLUMNS[kind],
+                found=float(deg[dup[0]]),
+            )
         levels[float(m)] = (deg, values[sel], t.lines[sel])
     return kind, levels

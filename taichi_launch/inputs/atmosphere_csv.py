@@ -47,17 +47,28 @@ def load_atmosphere_csv(path: str | Path, dh: float = 1.0) -> AtmosphereTable:
     table = read_csv_table(path, required=list(COLUMNS))
     c = table.columns
     if c["altitude_m"].size < 2:
-        raise InputError("at least two rows", file=path, row=int(table.lines[0]), column="altitude_m",
-                         found=f"{c['altitude_m'].size} row")
+        raise InputError(
+            "at least two rows",
+            file=path,
+            row=int(table.lines[0]),
+            column="altitude_m",
+            found=f"{c['altitude_m'].size} row",
+        )
     require_increasing(table, "altitude_m")
     if c["altitude_m"][0] > 0.0:
-        raise InputError("a first altitude at or below 0 m (the table starts at 0 m)", file=path,
-                         row=int(table.lines[0]), column="altitude_m", found=float(c["altitude_m"][0]))
+        raise InputError(
+            "a first altitude at or below 0 m (the table starts at 0 m)",
+            file=path,
+            row=int(table.lines[0]),
+            column="altitude_m",
+            found=float(c["altitude_m"][0]),
+        )
     for col in COLUMNS[1:]:
         bad = np.flatnonzero(c[col] <= 0.0)
         if bad.size:
-            raise InputError("a value > 0", file=path, row=int(table.lines[bad[0]]), column=col,
-                             found=float(c[col][bad[0]]))
+            raise InputError(
+                "a value > 0", file=path, row=int(table.lines[bad[0]]), column=col, found=float(c[col][bad[0]])
+            )
     top = math.floor(float(c["altitude_m"][-1]) / dh) * dh
     h = np.arange(round(top / dh) + 1) * dh
     rho = np.exp(np.interp(h, c["altitude_m"], np.log(c["density_kg_m3"])))

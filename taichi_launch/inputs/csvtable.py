@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import csv
 import math
-from dataclasses import dataclass
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -42,8 +42,9 @@ class CsvTable:
         return len(self.lines)
 
 
-def read_csv_table(path: str | Path, required: list[str], optional: Sequence[str] = (),
-                   allow_nan: Sequence[str] = ()) -> CsvTable:
+def read_csv_table(
+    path: str | Path, required: list[str], optional: Sequence[str] = (), allow_nan: Sequence[str] = ()
+) -> CsvTable:
     """Read a numeric CSV table.
 
     required: columns that must be present; optional: columns that may be absent
@@ -78,29 +79,32 @@ def read_csv_table(path: str | Path, required: list[str], optional: Sequence[str
                 header_line = lineno
                 for c in header:
                     if c not in wanted:
-                        raise InputError(f"only the columns {wanted}", file=path,
-                                         row=lineno, column=c, found="unknown column")
+                        raise InputError(
+                            f"only the columns {wanted}", file=path, row=lineno, column=c, found="unknown column"
+                        )
                 if len(set(header)) != len(header):
-                    raise InputError("each column once", file=path, row=lineno,
-                                     found=header)
+                    raise InputError("each column once", file=path, row=lineno, found=header)
                 for c in required:
                     if c.lower() not in header:
-                        raise InputError(f"a column named '{c.lower()}'", file=path,
-                                         row=lineno, column=c.lower(), found="missing")
+                        raise InputError(
+                            f"a column named '{c.lower()}'", file=path, row=lineno, column=c.lower(), found="missing"
+                        )
                 values = {c: [] for c in header}
                 continue
             if len(cells) != len(header):
-                raise InputError(f"{len(header)} cells as in the header (line {header_line})",
-                                 file=path, row=lineno, found=f"{len(cells)} cells")
+                raise InputError(
+                    f"{len(header)} cells as in the header (line {header_line})",
+                    file=path,
+                    row=lineno,
+                    found=f"{len(cells)} cells",
+                )
             for name, cell in zip(header, cells):
                 values[name].append(_parse_cell(cell, path, lineno, name, name in nan_ok))
             lines.append(lineno)
     if header is None or not lines:
-        raise InputError("a header line and at least one data row", file=path,
-                         found="no data")
+        raise InputError("a header line and at least one data row", file=path, found="no data")
     cols = {c: np.asarray(v, dtype=np.float64) for c, v in values.items()}
-    return CsvTable(columns=cols, lines=np.asarray(lines, dtype=np.int64), meta=meta,
-                    path=str(path))
+    return CsvTable(columns=cols, lines=np.asarray(lines, dtype=np.int64), meta=meta, path=str(path))
 
 
 def _parse_cell(cell: str, path: Path, lineno: int, column: str, nan_ok: bool) -> float:
@@ -108,16 +112,15 @@ def _parse_cell(cell: str, path: Path, lineno: int, column: str, nan_ok: bool) -
     if text == "" or text.lower() == "nan":
         if nan_ok:
             return math.nan
-        raise InputError("a number (undefined values are not allowed here)", file=path,
-                         row=lineno, column=column, found=cell)
+        raise InputError(
+            "a number (undefined values are not allowed here)", file=path, row=lineno, column=column, found=cell
+        )
     try:
         value = float(text)
     except ValueError:
-        raise InputError("a number", file=path, row=lineno, column=column,
-                         found=cell) from None
+        raise InputError("a number", file=path, row=lineno, column=column, found=cell) from None
     if not math.isfinite(value):
-        raise InputError("a finite number", file=path, row=lineno, column=column,
-                         found=cell)
+        raise InputError("a finite number", file=path, row=lineno, column=column, found=cell)
     return value
 
 
@@ -127,6 +130,10 @@ def require_increasing(table: CsvTable, column: str, strict: bool = True) -> Non
     bad = np.nonzero(np.diff(x) <= 0 if strict else np.diff(x) < 0)[0]
     if bad.size:
         i = int(bad[0]) + 1
-        raise InputError(f"'{column}' {'strictly ' if strict else ''}increasing row by row "
-                         f"(previous row: {x[i - 1]!r})", file=table.path,
-                         row=int(table.lines[i]), column=column, found=float(x[i]))
+        raise InputError(
+            f"'{column}' {'strictly ' if strict else ''}increasing row by row (previous row: {x[i - 1]!r})",
+            file=table.path,
+            row=int(table.lines[i]),
+            column=column,
+            found=float(x[i]),
+        )

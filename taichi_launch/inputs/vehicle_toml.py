@@ -28,8 +28,7 @@ import numpy as np
 from taichi_launch.errors import InputError
 from taichi_launch.inputs.aero_csv import AeroTable, load_aero_csv
 
-__all__ = ["GUIDANCE_MODES", "Body", "Tank", "Thruster", "Tvc", "Guidance", "Control",
-           "Vehicle", "load_vehicle"]
+__all__ = ["GUIDANCE_MODES", "Body", "Tank", "Thruster", "Tvc", "Guidance", "Control", "Vehicle", "load_vehicle"]
 
 GUIDANCE_MODES = ("pitch_program", "gravity_turn", "off")
 _SECTIONS = ("vehicle", "body", "tank", "thruster", "tvc", "guidance", "control")
@@ -135,8 +134,7 @@ class Vehicle:
     @property
     def liftoff_mass_kg(self) -> float:
         """Total mass at t = 0 [kg]: structure bodies plus full tanks (eq. 4.11)."""
-        return (math.fsum(b.mass_kg for b in self.bodies)
-                + math.fsum(t.mass0_kg for t in self.tanks))
+        return math.fsum(b.mass_kg for b in self.bodies) + math.fsum(t.mass0_kg for t in self.tanks)
 
 
 class _Table:
@@ -162,16 +160,14 @@ class _Table:
             raise self.error(name, f"{expected} (required key)", found="missing")
         return default
 
-    def number(self, name: str, unit: str, default=_REQUIRED, low=None, strict=True,
-               high=None) -> float:
+    def number(self, name: str, unit: str, default=_REQUIRED, low=None, strict=True, high=None) -> float:
         """A finite number within (low, high) (``strict``) or [low, high]; ints accepted."""
         lo = "" if low is None else (f" > {low}" if strict else f" >= {low}")
         hi = "" if high is None else f"{' and' if lo else ''} < {high}"
         expected = f"a number{lo}{hi}{' [' + unit + ']' if unit else ''}"
         value = self.raw(name, expected, default)
         x = _as_number(value)
-        bad = (x is None or (low is not None and (x <= low if strict else x < low))
-               or (high is not None and x >= high))
+        bad = x is None or (low is not None and (x <= low if strict else x < low)) or (high is not None and x >= high)
         if bad:
             raise self.error(name, expected, found=_show(value))
         assert x is not None
@@ -200,40 +196,40 @@ class _Table:
         for i, row in enumerate(value):
             pair = _number_list(row, 2)
             if pair is None:
-                raise self.error(f"{name}[{i}]", f"a pair of finite numbers ({expected})",
-                                 found=_show(row))
+                raise self.error(f"{name}[{i}]", f"a pair of finite numbers ({expected})", found=_show(row))
             rows.append(pair)
         t = np.array([r[0] for r in rows])
         if t[0] != 0.0:
             raise self.error(f"{name}[0]", "a first time of 0 s", found=_show(value[0]))
         for i in range(1, len(t)):
             if not t[i] > t[i - 1]:
-                raise self.error(f"{name}[{i}]", f"a time strictly greater than the previous "
-                                 f"row's ({float(t[i - 1])!r} s)", found=_show(value[i]))
+                raise self.error(
+                    f"{name}[{i}]",
+                    f"a time strictly greater than the previous row's ({float(t[i - 1])!r} s)",
+                    found=_show(value[i]),
+                )
         return t, np.array([r[1] for r in rows])
 
-    def tables(self, name: str) -> list["_Table"]:
+    def tables(self, name: str) -> list[_Table]:
         """The entries of an array of tables ``[[name]]`` (none: an empty list)."""
         value = self.raw(name, f"an array of tables [[{name}]]", [])
         if not isinstance(value, list):
-            raise self.error(name, f"an array of tables [[{name}]] (write [[{name}]], "
-                             f"not [{name}])", found=_show(value))
-        return [_Table(v, f"{self.path(name)}[{i}]", self.file, f"a table [[{name}]]")
-                for i, v in enumerate(value)]
+            raise self.error(
+                name, f"an array of tables [[{name}]] (write [[{name}]], not [{name}])", found=_show(value)
+            )
+        return [_Table(v, f"{self.path(name)}[{i}]", self.file, f"a table [[{name}]]") for i, v in enumerate(value)]
 
-    def table(self, name: str) -> "_Table | None":
+    def table(self, name: str) -> _Table | None:
         value = self.raw(name, f"a table [{name}]", None)
         if value is None:
             return None
-        return _Table(value, self.path(name), self.file, f"a table [{name}] (write [{name}], "
-                      f"not [[{name}]])")
+        return _Table(value, self.path(name), self.file, f"a table [{name}] (write [{name}], not [[{name}]])")
 
     def close(self) -> None:
         """Reject the keys nobody read (unknown keys)."""
         unknown = [k for k in self.data if k not in self.seen]
         if unknown:
-            raise self.error(unknown[0], f"one of the keys {sorted(self.seen)}",
-                             found="unknown key")
+            raise self.error(unknown[0], f"one of the keys {sorted(self.seen)}", found="unknown key")
 
 
 def _as_number(value) -> float | None:
@@ -300,10 +296,22 @@ def load_vehicle(path: str | Path) -> Vehicle:
     tvc = _tvc(top.table("tvc"), top, active)
     control = _control(top.table("control"), top, active)
     aero = load_aero_csv(aero_path)
-    return Vehicle(name=name, path=str(file), l_ref_m=l_ref, radius_ref_m=radius,
-                   a_ref_m2=math.pi * radius * radius, mrp_B=mrp, aero_path=str(aero_path),
-                   aero=aero, bodies=bodies, tanks=tanks, thrusters=thrusters, tvc=tvc,
-                   guidance=guidance, control=control)
+    return Vehicle(
+        name=name,
+        path=str(file),
+        l_ref_m=l_ref,
+        radius_ref_m=radius,
+        a_ref_m2=math.pi * radius * radius,
+        mrp_B=mrp,
+        aero_path=str(aero_path),
+        aero=aero,
+        bodies=bodies,
+        tanks=tanks,
+        thrusters=thrusters,
+        tvc=tvc,
+        guidance=guidance,
+        control=control,
+    )
 
 
 def _parse(file: Path) -> dict:
@@ -317,8 +325,7 @@ def _parse(file: Path) -> dict:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         m = re.search(r"line (\d+)", str(err))
-        raise InputError("valid TOML syntax", file=file, row=int(m.group(1)) if m else None,
-                         found=str(err)) from None
+        raise InputError("valid TOML syntax", file=file, row=int(m.group(1)) if m else None, found=str(err)) from None
 
 
 def _aero_path(v: _Table, file: Path) -> Path:
@@ -326,15 +333,16 @@ def _aero_path(v: _Table, file: Path) -> Path:
     p = Path(rel)
     p = Path(os.path.normpath(p if p.is_absolute() else file.parent / p))
     if not p.is_file():
-        raise v.error("aero_table", "an existing aero table CSV file (path relative to the "
-                      "vehicle file)", found=str(p))
+        raise v.error("aero_table", "an existing aero table CSV file (path relative to the vehicle file)", found=str(p))
     return p
 
 
 def _inertia(t: _Table) -> np.ndarray:
     """[Ixx, Iyy, Izz] or a symmetric 3x3 list; a physical tensor (>= 0, triangle rule)."""
-    expected = ("an inertia [kg m^2]: [Ixx, Iyy, Izz] or a symmetric 3x3 list of lists, "
-                "positive semi-definite with each principal moment <= the sum of the others")
+    expected = (
+        "an inertia [kg m^2]: [Ixx, Iyy, Izz] or a symmetric 3x3 list of lists, "
+        "positive semi-definite with each principal moment <= the sum of the others"
+    )
     value = t.raw("inertia_kgm2", expected, [0.0, 0.0, 0.0])
     diag = _number_list(value, 3)
     rows = [_number_list(r, 3) for r in value] if isinstance(value, list) else [None]
@@ -346,8 +354,7 @@ def _inertia(t: _Table) -> np.ndarray:
         raise t.error("inertia_kgm2", expected, found=_show(value))
     scale = max(float(np.max(np.abs(inertia))), 1e-300)
     if np.max(np.abs(inertia - inertia.T)) > 1e-9 * scale:
-        raise t.error("inertia_kgm2", expected + " (this one is not symmetric)",
-                      found=_show(value))
+        raise t.error("inertia_kgm2", expected + " (this one is not symmetric)", found=_show(value))
     p = np.linalg.eigvalsh(0.5 * (inertia + inertia.T))
     tol = 1e-9 * scale
     if p[0] < -tol or p[2] > p[0] + p[1] + tol:
@@ -356,19 +363,24 @@ def _inertia(t: _Table) -> np.ndarray:
 
 
 def _body(t: _Table, i: int) -> Body:
-    body = Body(name=t.string("name", "a non-empty name", default=f"body[{i}]"),
-                mass_kg=t.number("mass_kg", "kg", low=0.0),
-                com_B=t.vector("com_m", "m"), inertia_B=_inertia(t))
+    body = Body(
+        name=t.string("name", "a non-empty name", default=f"body[{i}]"),
+        mass_kg=t.number("mass_kg", "kg", low=0.0),
+        com_B=t.vector("com_m", "m"),
+        inertia_B=_inertia(t),
+    )
     t.close()
     return body
 
 
 def _tank(t: _Table, i: int) -> Tank:
-    tank = Tank(name=t.string("name", "a non-empty name", default=f"tank[{i}]"),
-                mass0_kg=t.number("propellant_mass_kg", "kg", low=0.0),
-                radius_m=t.number("radius_m", "m", low=0.0),
-                length_m=t.number("length_m", "m", low=0.0),
-                center_B=t.vector("center_m", "m"))
+    tank = Tank(
+        name=t.string("name", "a non-empty name", default=f"tank[{i}]"),
+        mass0_kg=t.number("propellant_mass_kg", "kg", low=0.0),
+        radius_m=t.number("radius_m", "m", low=0.0),
+        length_m=t.number("length_m", "m", low=0.0),
+        center_B=t.vector("center_m", "m"),
+    )
     t.close()
     return tank
 
@@ -384,10 +396,11 @@ def _thruster(t: _Table, i: int, tanks: tuple[Tank, ...]) -> Thruster:
     isp = t.number("isp_s", "s", low=0.0)
     has_const, has_curve = "thrust_n" in t.data, "thrust_curve" in t.data
     if has_const == has_curve:
-        raise t.error("thrust_curve" if has_const else "thrust_n",
-                      "exactly one of 'thrust_n' (constant thrust [N]) or 'thrust_curve' "
-                      "([[t_s, thrust_n], ...])",
-                      found="both keys" if has_const else "neither key")
+        raise t.error(
+            "thrust_curve" if has_const else "thrust_n",
+            "exactly one of 'thrust_n' (constant thrust [N]) or 'thrust_curve' ([[t_s, thrust_n], ...])",
+            found="both keys" if has_const else "neither key",
+        )
     if has_const:
         ts, thrust = np.zeros(1), np.array([t.number("thrust_n", "N", low=0.0)])
     else:
@@ -395,35 +408,43 @@ def _thruster(t: _Table, i: int, tanks: tuple[Tank, ...]) -> Thruster:
         ts, thrust = t.table_rows("thrust_curve", expected, 2)
         bad = np.nonzero(thrust < 0.0)[0]
         if bad.size:
-            raise t.error(f"thrust_curve[{bad[0]}]", "a thrust >= 0 N",
-                          found=float(thrust[bad[0]]))
+            raise t.error(f"thrust_curve[{bad[0]}]", "a thrust >= 0 N", found=float(thrust[bad[0]]))
         if not np.any(thrust > 0.0):
             raise t.error("thrust_curve", "some thrust > 0 N", found="all zero")
     t.close()
-    return Thruster(name=name, tank_index=names.index(tank), position_B=position, isp_s=isp,
-                    curve_t_s=_frozen(ts), curve_thrust_n=_frozen(thrust))
+    return Thruster(
+        name=name,
+        tank_index=names.index(tank),
+        position_B=position,
+        isp_s=isp,
+        curve_t_s=_frozen(ts),
+        curve_thrust_n=_frozen(thrust),
+    )
 
 
 def _unique_names(top: _Table, kind: str, items) -> None:
     seen: dict[str, int] = {}
     for i, item in enumerate(items):
         if item.name in seen:
-            raise top.error(f"{kind}[{i}].name", f"a name not used by {kind}[{seen[item.name]}]",
-                            found=item.name)
+            raise top.error(f"{kind}[{i}].name", f"a name not used by {kind}[{seen[item.name]}]", found=item.name)
         seen[item.name] = i
 
 
 def _guidance(g: _Table | None, top: _Table) -> Guidance:
     vertical = (_frozen([0.0]), _frozen([0.5 * math.pi]))
     if g is None:
-        return Guidance(mode="off", pitch_t_s=vertical[0], pitch_rad=vertical[1],
-                        gravity_turn_start_s=None)
+        return Guidance(mode="off", pitch_t_s=vertical[0], pitch_rad=vertical[1], gravity_turn_start_s=None)
     mode = g.string("mode", f"one of {list(GUIDANCE_MODES)}", choices=GUIDANCE_MODES)
-    for key, used_by in (("pitch_program", ("pitch_program", "gravity_turn")),
-                         ("gravity_turn_start_s", ("gravity_turn",))):
+    for key, used_by in (
+        ("pitch_program", ("pitch_program", "gravity_turn")),
+        ("gravity_turn_start_s", ("gravity_turn",)),
+    ):
         if key in g.data and mode not in used_by:
-            raise g.error(key, f"no '{key}' with mode = {mode!r} (used only by mode "
-                          f"{' or '.join(repr(m) for m in used_by)})", found=_show(g.data[key]))
+            raise g.error(
+                key,
+                f"no '{key}' with mode = {mode!r} (used only by mode {' or '.join(repr(m) for m in used_by)})",
+                found=_show(g.data[key]),
+            )
     pitch_t, pitch_rad = vertical
     if mode != "off":
         expected = "a list of at least 1 [t_s, pitch_deg] rows, pitch_deg in [-90, 90]"
@@ -431,25 +452,28 @@ def _guidance(g: _Table | None, top: _Table) -> Guidance:
         pitch_t, pitch_deg = g.table_rows("pitch_program", expected, 1, default)
         bad = np.nonzero(np.abs(pitch_deg) > 90.0)[0]
         if bad.size:
-            raise g.error(f"pitch_program[{bad[0]}]", "a pitch in [-90, 90] deg (elevation "
-                          "above the local horizontal)", found=float(pitch_deg[bad[0]]))
+            raise g.error(
+                f"pitch_program[{bad[0]}]",
+                "a pitch in [-90, 90] deg (elevation above the local horizontal)",
+                found=float(pitch_deg[bad[0]]),
+            )
         pitch_t, pitch_rad = _frozen(pitch_t), _frozen(np.deg2rad(pitch_deg))
     start = None
     if mode == "gravity_turn":
         start = g.number("gravity_turn_start_s", "s", low=0.0, strict=False)
     g.close()
-    return Guidance(mode=mode, pitch_t_s=pitch_t, pitch_rad=pitch_rad,
-                    gravity_turn_start_s=start)
+    return Guidance(mode=mode, pitch_t_s=pitch_t, pitch_rad=pitch_rad, gravity_turn_start_s=start)
 
 
 def _tvc(t: _Table | None, top: _Table, active: bool) -> Tvc:
     if t is None:
         if active:
-            raise top.error("tvc", "a table [tvc] (required unless guidance.mode = 'off')",
-                            found="missing")
+            raise top.error("tvc", "a table [tvc] (required unless guidance.mode = 'off')", found="missing")
         return Tvc(max_angle_rad=0.0, max_rate_rad_s=0.0)
-    tvc = Tvc(max_angle_rad=math.radians(t.number("max_angle_deg", "deg", low=0.0, high=90.0)),
-              max_rate_rad_s=math.radians(t.number("max_rate_deg_s", "deg/s", low=0.0)))
+    tvc = Tvc(
+        max_angle_rad=math.radians(t.number("max_angle_deg", "deg", low=0.0, high=90.0)),
+        max_rate_rad_s=math.radians(t.number("max_rate_deg_s", "deg/s", low=0.0)),
+    )
     t.close()
     return tvc
 
@@ -457,10 +481,10 @@ def _tvc(t: _Table | None, top: _Table, active: bool) -> Tvc:
 def _control(t: _Table | None, top: _Table, active: bool) -> Control:
     if t is None:
         if active:
-            raise top.error("control", "a table [control] (required unless guidance.mode = "
-                            "'off')", found="missing")
+            raise top.error("control", "a table [control] (required unless guidance.mode = 'off')", found="missing")
         return Control(kp=0.0, kd=0.0)
-    control = Control(kp=t.number("kp", "rad/rad", low=0.0, strict=False),
-                      kd=t.number("kd", "rad/(rad/s) = s", low=0.0, strict=False))
+    control = Control(
+        kp=t.number("kp", "rad/rad", low=0.0, strict=False), kd=t.number("kd", "rad/(rad/s) = s", low=0.0, strict=False)
+    )
     t.close()
     return control

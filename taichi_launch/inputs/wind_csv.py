@@ -63,8 +63,7 @@ def load_wind_csv(path: str | Path, frame: str | None = None) -> WindProfile:
     ``# frame:`` line, columns that do not match the frame, or no way to tell the frame.
     """
     path = Path(path)
-    loose = read_csv_table(path, required=["altitude_m"],
-                           optional=["north_mps", "east_mps", "down_mps", "up_mps"])
+    loose = read_csv_table(path, required=["altitude_m"], optional=["north_mps", "east_mps", "down_mps", "up_mps"])
     declared, source = _declared_frame(path, loose, frame)
     if declared is None:
         declared, source = _frame_from_columns(path, loose)
@@ -79,15 +78,13 @@ def load_wind_csv(path: str | Path, frame: str | None = None) -> WindProfile:
     altitude_m = c["altitude_m"].copy()
     for arr in (altitude_m, wind_N):
         arr.flags.writeable = False  # a shared table: nobody edits it in place
-    return WindProfile(altitude_m=altitude_m, wind_N=wind_N, frame_in=declared,
-                       path=str(path))
+    return WindProfile(altitude_m=altitude_m, wind_N=wind_N, frame_in=declared, path=str(path))
 
 
 def _frame_name(value: str, path: Path, row: int | None, source: str) -> str:
     name = value.strip().upper()
     if name not in FRAME_COLUMNS:
-        raise InputError(f"a wind frame 'NED' or 'ENU' ({source})", file=path, row=row,
-                         column="frame", found=value)
+        raise InputError(f"a wind frame 'NED' or 'ENU' ({source})", file=path, row=row, column="frame", found=value)
     return name
 
 
@@ -99,8 +96,7 @@ def _declared_frame(path: Path, table: CsvTable, frame: str | None):
     line = _meta_line(path, "frame")
     meta = _frame_name(table.meta["frame"], path, line, "the '# frame:' line")
     if config is not None and meta != config:
-        raise InputError(f"the frame given in the config ({config!r})", file=path, row=line,
-                         column="frame", found=meta)
+        raise InputError(f"the frame given in the config ({config!r})", file=path, row=line, column="frame", found=meta)
     return meta, f"the '# frame:' line {line}"
 
 
@@ -108,10 +104,14 @@ def _frame_from_columns(path: Path, table: CsvTable):
     """Infer the frame from the vertical column (down_mps -> NED, up_mps -> ENU)."""
     found = sorted({_VERTICAL[c] for c in table.columns if c in _VERTICAL})
     if len(found) != 1:
-        raise InputError("exactly one of the columns 'down_mps' (NED) or 'up_mps' (ENU), "
-                         "or a '# frame: NED|ENU' line, or a frame in the config",
-                         file=path, row=_header_line(path), column="down_mps/up_mps",
-                         found=sorted(table.columns))
+        raise InputError(
+            "exactly one of the columns 'down_mps' (NED) or 'up_mps' (ENU), "
+            "or a '# frame: NED|ENU' line, or a frame in the config",
+            file=path,
+            row=_header_line(path),
+            column="down_mps/up_mps",
+            found=sorted(table.columns),
+        )
     return found[0], "the columns"
 
 
@@ -121,9 +121,13 @@ def _read_frame_columns(path: Path, frame: str, source: str) -> CsvTable:
     try:
         return read_csv_table(path, required=cols)
     except InputError as err:
-        raise InputError(f"the {frame} wind columns {cols} (frame {frame} from {source})",
-                         file=err.file, row=err.row, column=err.column,
-                         found=err.found) from None
+        raise InputError(
+            f"the {frame} wind columns {cols} (frame {frame} from {source})",
+            file=err.file,
+            row=err.row,
+            column=err.column,
+            found=err.found,
+        ) from None
 
 
 def _scan(path: Path):

@@ -52,8 +52,9 @@ def mach_qdyn(V, rho, a):
     return V / a, 0.5 * rho * V * V
 
 
-def coefficients(angle_kind, mach_tab, n_mach, angle_tab, value_tab, n_angle,
-                 mach_ref, angle_ref, mach, alpha, beta, alpha_tot):
+def coefficients(
+    angle_kind, mach_tab, n_mach, angle_tab, value_tab, n_angle, mach_ref, angle_ref, mach, alpha, beta, alpha_tot
+):
     """Interpolated aerodynamic coefficients [cx, cy, cz, cl, cm, cn] (§5.3.4).
 
     Table arguments (shared, no member axis; see ``AeroTable``): angle_kind (6,) int
@@ -80,12 +81,12 @@ def coefficients(angle_kind, mach_tab, n_mach, angle_tab, value_tab, n_angle,
     defined = kind >= 0
     coef = np.arange(np.shape(angle_tab)[0])
     # Mach bracket of each (member, coefficient) on the coefficient's own Mach grid: (..., 6)
-    n_m = np.maximum(np.asarray(n_mach, dtype=np.int64), 1)          # >= 1: undefined too
+    n_m = np.maximum(np.asarray(n_mach, dtype=np.int64), 1)  # >= 1: undefined too
     j, j1, w, clamped_m = table.bracket(mach_tab, n_m, mach[..., None], coef)
     # angle bracket on the two bracketing levels j, j1 of each coefficient: (..., 6, 2)
     level, row = np.stack([j, j1], axis=-1), coef[:, None]
     n_a = np.maximum(np.asarray(n_angle, dtype=np.int64), 1)[row, level]
-    theta = stack_last(alpha, beta, alpha_tot)[..., np.maximum(kind, 0)]     # (..., 6)
+    theta = stack_last(alpha, beta, alpha_tot)[..., np.maximum(kind, 0)]  # (..., 6)
     i, i1, wa, clamped_a = table.bracket(angle_tab, n_a, theta[..., None], (row, level))
     values = np.asarray(value_tab, dtype=np.float64)
     c = table.lerp(table.at(values, i, (row, level)), table.at(values, i1, (row, level)), wa)

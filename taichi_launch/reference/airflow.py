@@ -13,9 +13,15 @@ from __future__ import annotations
 import numpy as np
 
 from taichi_launch.constants import OMEGA_E, R_EQ
-from taichi_launch.reference.frames import (ALTITUDE_MODELS, altitude_ned, corotation_velocity,
-                                            earth_rotation_angle, ecef_from_geodetic,
-                                            ned_to_ecef_wgs84, r_theta)
+from taichi_launch.reference.frames import (
+    ALTITUDE_MODELS,
+    altitude_ned,
+    corotation_velocity,
+    earth_rotation_angle,
+    ecef_from_geodetic,
+    ned_to_ecef_wgs84,
+    r_theta,
+)
 from taichi_launch.reference.quaternion import dcm_to_quat, quat_to_dcm, rotate_i2b
 
 __all__ = ["relative_airflow", "launch_state", "initial_conditions", "euler_from_dcm"]
@@ -51,9 +57,17 @@ def _body_to_ned(azimuth, elevation, roll=0.0):
     ca, sa = np.cos(azimuth), np.sin(azimuth)
     ce, se = np.cos(elevation), np.sin(elevation)
     cr, sr = np.cos(roll) + 0.0 * ca, np.sin(roll) + 0.0 * ca
-    rows = [ca * ce, ca * se * sr - sa * cr, ca * se * cr + sa * sr,
-            sa * ce, sa * se * sr + ca * cr, sa * se * cr - ca * sr,
-            -se, ce * sr, ce * cr]
+    rows = [
+        ca * ce,
+        ca * se * sr - sa * cr,
+        ca * se * cr + sa * sr,
+        sa * ce,
+        sa * se * sr + ca * cr,
+        sa * se * cr - ca * sr,
+        -se,
+        ce * sr,
+        ce * cr,
+    ]
     return np.stack(rows, axis=-1).reshape(ca.shape + (3, 3))
 
 
@@ -76,8 +90,7 @@ def _members(name, value, shape):
     return np.broadcast_to(a, shape)
 
 
-def launch_state(lat, lon, h, azimuth, elevation, v0, v0_frame, jd_int, jd_frac, model,
-                 omega_e=OMEGA_E, radius=R_EQ):
+def launch_state(lat, lon, h, azimuth, elevation, v0, v0_frame, jd_int, jd_frac, model, omega_e=OMEGA_E, radius=R_EQ):
     """Host-only. Initial state ``(r_I, v_I, q, w_I)`` of N members on the launch pad at t = 0.
 
     lat, lon [rad], h [m]: the site; for ``model="wgs84"`` WGS-84 geodetic coordinates, for
@@ -105,8 +118,7 @@ def launch_state(lat, lon, h, azimuth, elevation, v0, v0_frame, jd_int, jd_frac,
     v0 = np.asarray(v0, dtype=np.float64)
     if v0.shape[-1:] != (3,):
         raise ValueError(f"launch_state: v0 must have shape (3,) or (N, 3), found {v0.shape}")
-    named = dict(lat=lat, lon=lon, h=h, azimuth=azimuth, elevation=elevation,
-                 jd_int=jd_int, jd_frac=jd_frac)
+    named = dict(lat=lat, lon=lon, h=h, azimuth=azimuth, elevation=elevation, jd_int=jd_int, jd_frac=jd_frac)
     shape = np.broadcast_shapes(v0.shape[:-1], *(np.shape(v) for v in named.values()))
     shape = shape if shape else (1,)
     a = {k: _members(k, v, shape) for k, v in named.items()}
@@ -122,7 +134,8 @@ def launch_state(lat, lon, h, azimuth, elevation, v0, v0_frame, jd_int, jd_frac,
             raise ValueError("launch_state: h must be > -radius in the spherical model")
         cl = np.cos(a["lat"])
         r_E = (radius + a["h"])[..., None] * np.stack(
-            [cl * np.cos(a["lon"]), cl * np.sin(a["lon"]), np.sin(a["lat"])], axis=-1)
+            [cl * np.cos(a["lon"]), cl * np.sin(a["lon"]), np.sin(a["lat"])], axis=-1
+        )
     # the NED frame of the model: geodetic normal (wgs84) or radial (geocentric lat, spherical)
     R_NE = ned_to_ecef_wgs84(a["lat"], a["lon"])
     C_NB = _body_to_ned(a["azimuth"], a["elevation"])
@@ -137,8 +150,27 @@ def launch_state(lat, lon, h, azimuth, elevation, v0, v0_frame, jd_int, jd_frac,
     return r_I, v_I, q, w_I
 
 
-def initial_conditions(lat, lon, h, yaw, pitch, roll, q0, v0, v0_frame, w0, w0_frame, earth_relative,
-                       r0, r0_frame, jd_int, jd_frac, model, omega_e=OMEGA_E, radius=R_EQ):
+def initial_conditions(
+    lat,
+    lon,
+    h,
+    yaw,
+    pitch,
+    roll,
+    q0,
+    v0,
+    v0_frame,
+    w0,
+    w0_frame,
+    earth_relative,
+    r0,
+    r0_frame,
+    jd_int,
+    jd_frac,
+    model,
+    omega_e=OMEGA_E,
+    radius=R_EQ,
+):
     """Host-only. Initial state ``(r_I, v_I, q, w_I)`` of N members from a full specification.
 
     Position: ``r0_frame="site"`` (the pad: lat, lon [rad], h [m] as in :func:`launch_state`) or a
@@ -157,12 +189,13 @@ def initial_conditions(lat, lon, h, yaw, pitch, roll, q0, v0, v0_frame, w0, w0_f
     v0 = np.asarray(v0, dtype=np.float64)
     n = v0.shape[0]
     if r0_frame not in POSITION_FRAMES or v0_frame not in VELOCITY_FRAMES or w0_frame not in RATE_FRAMES:
-        raise ValueError(f"initial_conditions: frames r0 {r0_frame!r}, v0 {v0_frame!r}, w0 {w0_frame!r}; "
-                         f"expected {POSITION_FRAMES}, {VELOCITY_FRAMES}, {RATE_FRAMES}")
+        raise ValueError(
+            f"initial_conditions: frames r0 {r0_frame!r}, v0 {v0_frame!r}, w0 {w0_frame!r}; "
+            f"expected {POSITION_FRAMES}, {VELOCITY_FRAMES}, {RATE_FRAMES}"
+        )
     R_EI = np.swapaxes(r_theta(np.full(n, earth_rotation_angle(jd_int, jd_frac, 0.0))), -1, -2)
     if r0_frame == "site":
-        r_I, _, _, _ = launch_state(lat, lon, h, 0.0, 0.0, v0, "ned", jd_int, jd_frac, model, omega_e,
-                                    radius)
+        r_I, _, _, _ = launch_state(lat, lon, h, 0.0, 0.0, v0, "ned", jd_int, jd_frac, model, omega_e, radius)
         R_NE = ned_to_ecef_wgs84(np.broadcast_to(lat, (n,)), np.broadcast_to(lon, (n,)))
     else:
         r0 = _members("r0", r0, (n, 3))
@@ -171,8 +204,7 @@ def initial_conditions(lat, lon, h, yaw, pitch, roll, q0, v0, v0_frame, w0, w0_f
         R_NE = altitude_ned(r_E, model, radius)[1]
     R_IN = R_EI @ R_NE
     if q0 is None:
-        C_NB = _body_to_ned(*(_members(k, v, (n,)) for k, v in (("yaw", yaw), ("pitch", pitch),
-                                                                 ("roll", roll))))
+        C_NB = _body_to_ned(*(_members(k, v, (n,)) for k, v in (("yaw", yaw), ("pitch", pitch), ("roll", roll))))
     else:
         C_NB = quat_to_dcm(_members("q0", q0, (n, 4)))
     R_IB = R_IN @ C_NB

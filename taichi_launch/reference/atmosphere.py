@@ -31,8 +31,7 @@ import numpy as np
 from taichi_launch.constants import G0, US76_R0
 from taichi_launch.reference import table
 
-__all__ = ["AtmosphereTable", "geopotential_height", "geometric_height", "us76",
-           "build_table", "lookup"]
+__all__ = ["AtmosphereTable", "geopotential_height", "geometric_height", "us76", "build_table", "lookup"]
 
 #: US76 universal gas constant R* [J mol^-1 K^-1] (the standard's 8.31432e3 J kmol^-1 K^-1).
 R_STAR = 8.31432
@@ -54,8 +53,23 @@ _GMR = G0 * M0 / R_STAR
 
 #: The standard's Table 8: M/M0 against geometric altitude, 80-86 km.
 _Z_MRATIO = np.arange(80e3, 86e3 + 1.0, 500.0)
-_MRATIO = np.array([1.000000, 0.999996, 0.999989, 0.999971, 0.999941, 0.999909, 0.999870,
-                    0.999829, 0.999786, 0.999741, 0.999694, 0.999641, 0.999579])
+_MRATIO = np.array(
+    [
+        1.000000,
+        0.999996,
+        0.999989,
+        0.999971,
+        0.999941,
+        0.999909,
+        0.999870,
+        0.999829,
+        0.999786,
+        0.999741,
+        0.999694,
+        0.999641,
+        0.999579,
+    ]
+)
 
 #: Upper atmosphere (geometric altitudes Z): 86 km boundary, isothermal segment to Z8 = 91 km,
 #: then T = T_c + A sqrt(1 - ((Z - Z8) / a)^2) (the standard's elliptical segment to 110 km).
@@ -93,8 +107,7 @@ def _layer_pressure(H, H_b, T_b, p_b, L_b):
     T_M = T_b + L_b * (H - H_b)
     iso = L_b == 0.0
     L_safe = np.where(iso, 1.0, L_b)
-    p = np.where(iso, p_b * np.exp(-_GMR * (H - H_b) / T_b),
-                 p_b * (T_b / T_M) ** (_GMR / L_safe))
+    p = np.where(iso, p_b * np.exp(-_GMR * (H - H_b) / T_b), p_b * (T_b / T_M) ** (_GMR / L_safe))
     return T_M, p
 
 
@@ -160,8 +173,7 @@ def us76(h):
     h = np.asarray(h, dtype=np.float64)
     bad = ~((h >= 0.0) & (h <= H_TOP))
     if np.any(bad):
-        raise ValueError(f"h: expected finite geometric altitudes in [0, {H_TOP:g}] m, "
-                         f"found {h[bad].ravel()[0]!r}")
+        raise ValueError(f"h: expected finite geometric altitudes in [0, {H_TOP:g}] m, found {h[bad].ravel()[0]!r}")
     low, up = _lower(h), _upper(h)
     above = h > _Z7
     return tuple(np.where(above, u, lo) for lo, u in zip(low, up))
@@ -219,7 +231,7 @@ def lookup(rho_tab, a_tab, h, dh, interpolate):
         rho = table.lerp(rho_tab[i], rho_tab[i1], w)
         a = table.lerp(a_tab[i], a_tab[i1], w)
     else:
-        k = np.where(w >= 1.0, i1, i)            # floor(h / dh): i1 only at h = h_max
+        k = np.where(w >= 1.0, i1, i)  # floor(h / dh): i1 only at h = h_max
         rho, a = rho_tab[k], a_tab[k]
     nan = np.isnan(h)
     return np.where(nan, np.nan, rho), np.where(nan, np.nan, a), clamped

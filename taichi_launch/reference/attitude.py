@@ -20,11 +20,9 @@ from __future__ import annotations
 import numpy as np
 
 from taichi_launch.reference.integrator import check_dt
-from taichi_launch.reference.quaternion import (dcm_to_quat, quat_conj, quat_mul,
-                                                quat_normalize, quat_to_dcm)
+from taichi_launch.reference.quaternion import dcm_to_quat, quat_conj, quat_mul, quat_normalize, quat_to_dcm
 
-__all__ = ["THETA_SMALL", "quaternion_rate", "attitude_improved", "attitude_previous", "attitude_error",
-           "skew"]
+__all__ = ["THETA_SMALL", "quaternion_rate", "attitude_improved", "attitude_previous", "attitude_error", "skew"]
 
 THETA_SMALL = 1e-12
 """rad: below this step rotation angle the first-order increment (5.10) is used."""
@@ -62,8 +60,7 @@ def attitude_improved(q, w_I, dw_I, dt):
     dt = check_dt(dt)
     h = _column(dt)
     w_mid = np.asarray(w_I, dtype=np.float64) + 0.5 * np.asarray(dw_I, dtype=np.float64) * h
-    n = np.sqrt(w_mid[..., 0] * w_mid[..., 0] + w_mid[..., 1] * w_mid[..., 1]
-                + w_mid[..., 2] * w_mid[..., 2])
+    n = np.sqrt(w_mid[..., 0] * w_mid[..., 0] + w_mid[..., 1] * w_mid[..., 1] + w_mid[..., 2] * w_mid[..., 2])
     theta = n * dt
     big = theta > THETA_SMALL
     half = 0.5 * theta
@@ -78,9 +75,9 @@ def skew(w):
     """Antisymmetric matrix Omega of eq. 5.4, ``Omega x = w x x``. w: (N, 3). Returns (N, 3, 3)."""
     w = np.asarray(w, dtype=np.float64)
     z = np.zeros_like(w[..., 0])
-    return np.stack([z, -w[..., 2], w[..., 1],
-                     w[..., 2], z, -w[..., 0],
-                     -w[..., 1], w[..., 0], z], axis=-1).reshape(w.shape[:-1] + (3, 3))
+    return np.stack([z, -w[..., 2], w[..., 1], w[..., 2], z, -w[..., 0], -w[..., 1], w[..., 0], z], axis=-1).reshape(
+        w.shape[:-1] + (3, 3)
+    )
 
 
 def attitude_previous(q, w_I, dt):

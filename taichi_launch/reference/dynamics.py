@@ -60,8 +60,7 @@ def rigid_body_derivatives(F_I, M_I, m, I_B, q, w_I):
     """
     m = np.asarray(m, dtype=np.float64)
     if (m <= 0.0).any():
-        raise ValueError(f"rigid_body_derivatives: argument 'm' must be > 0 kg, "
-                         f"found min {m.min()!r}")
+        raise ValueError(f"rigid_body_derivatives: argument 'm' must be > 0 kg, found min {m.min()!r}")
     F_I = np.asarray(F_I, dtype=np.float64)
     M_I = np.asarray(M_I, dtype=np.float64)
     I_B = np.asarray(I_B, dtype=np.float64)

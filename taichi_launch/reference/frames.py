@@ -20,16 +20,24 @@ broadcasts. Float64, SI units (m, s, rad).
 from __future__ import annotations
 
 import re
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 
 import numpy as np
 
 from taichi_launch.constants import JD_J2000, OMEGA_E, R_EQ, WGS84_F
 from taichi_launch.reference.quaternion import stack_last
 
-__all__ = ["julian_date", "earth_rotation_angle", "r_theta", "corotation_velocity",
-           "ned_to_ecef_spherical", "geodetic_from_ecef", "ecef_from_geodetic",
-           "ned_to_ecef_wgs84", "altitude_ned"]
+__all__ = [
+    "julian_date",
+    "earth_rotation_angle",
+    "r_theta",
+    "corotation_velocity",
+    "ned_to_ecef_spherical",
+    "geodetic_from_ecef",
+    "ecef_from_geodetic",
+    "ned_to_ecef_wgs84",
+    "altitude_ned",
+]
 
 #: The altitude models of :func:`altitude_ned`.
 ALTITUDE_MODELS = ("spherical", "wgs84")
@@ -67,29 +75,29 @@ def julian_date(epoch_iso):
 
     epoch_iso: str such as ``"2026-03-01T14:30:00Z"`` or ``"2026-03-01T16:30:00.25+02:00"``;
     a UTC offset (or ``Z``) is required, a naive time is rejected. Leap seconds (``:60``)
-    are not representable; digits below a microsecond are truncated. Returns ``jd_int`` (an integer-valued float, the JD of the noon
-    that starts the Julian day) and ``jd_frac`` in [0, 1) with ``JD = jd_int + jd_frac``
-    [days]. Computed with integer calendar arithmetic in microseconds (no float JD), so
-    ``jd_frac`` is exact to the float64 rounding of ``us / 86400e6``.
+    are not representable; digits below a microsecond are truncated. Returns ``jd_int``
+    (an integer-valued float, the JD of the noon that starts the Julian day) and ``jd_frac``
+    in [0, 1) with ``JD = jd_int + jd_frac`` [days]. Computed with integer calendar arithmetic
+    in microseconds (no float JD), so ``jd_frac`` is exact to the float64 rounding of ``us / 86400e6``.
     The instant is UTC; downstream it is used as UT1 (< 1 s error, design.md).
 
     Raises ValueError for anything that is not an ISO-8601 date-time with an offset.
     """
     if not isinstance(epoch_iso, str) or not _ISO_DATE.match(epoch_iso.strip()):
-        raise ValueError(f"epoch: expected an ISO-8601 UTC date-time such as "
-                         f"'2026-03-01T14:30:00Z', found {epoch_iso!r}")
+        raise ValueError(
+            f"epoch: expected an ISO-8601 UTC date-time such as '2026-03-01T14:30:00Z', found {epoch_iso!r}"
+        )
     try:
         when = datetime.fromisoformat(epoch_iso.strip())
     except ValueError as exc:
-        raise ValueError(f"epoch: expected an ISO-8601 UTC date-time such as "
-                         f"'2026-03-01T14:30:00Z', found {epoch_iso!r} ({exc})") from None
+        raise ValueError(
+            f"epoch: expected an ISO-8601 UTC date-time such as '2026-03-01T14:30:00Z', found {epoch_iso!r} ({exc})"
+        ) from None
     if when.tzinfo is None or when.utcoffset() is None:
-        raise ValueError(f"epoch: expected a UTC offset ('Z' or '+hh:mm') in {epoch_iso!r}; "
-                         f"a naive time is ambiguous")
-    when = when.astimezone(timezone.utc)
+        raise ValueError(f"epoch: expected a UTC offset ('Z' or '+hh:mm') in {epoch_iso!r}; a naive time is ambiguous")
+    when = when.astimezone(UTC)
     jdn = _gregorian_day_number(when.year, when.month, when.day)
-    us = (((when.hour * 60 + when.minute) * 60 + when.second) * 1_000_000
-          + when.microsecond)
+    us = ((when.hour * 60 + when.minute) * 60 + when.second) * 1_000_000 + when.microsecond
     # JD of 0h UTC is jdn - 0.5: count microseconds from the previous noon.
     since_noon = us + _US_PER_DAY // 2
     jd_int = jdn - 1 + since_noon // _US_PER_DAY
@@ -155,9 +163,7 @@ def ned_to_ecef_wgs84(lat, lon):
     lon = np.asarray(lon, dtype=np.float64)
     sp, cp = np.sin(lat), np.cos(lat)
     sl, cl = np.sin(lon), np.cos(lon)
-    R = stack_last(-sp * cl, -sl, -cp * cl,
-                   -sp * sl, cl, -cp * sl,
-                   cp, 0.0, -sp)
+    R = stack_last(-sp * cl, -sl, -cp * cl, -sp * sl, cl, -cp * sl, cp, 0.0, -sp)
     return R.reshape(R.shape[:-1] + (3, 3))
 
 

@@ -16,6 +16,7 @@ from taichi_launch.reference.quaternion import stack_last
 
 __all__ = ["gravity_accel", "potential"]
 
+
 def gravity_accel(r_I: np.ndarray, mu=MU_E, j2=J2, radius=R_EQ) -> np.ndarray:
     """Gravitational acceleration g = g_N + g_J2 (eq. 5.63–5.65), g = -grad U of eq. 5.61.
 
@@ -37,7 +38,8 @@ def gravity_accel(r_I: np.ndarray, mu=MU_E, j2=J2, radius=R_EQ) -> np.ndarray:
 def potential(r_I: np.ndarray, mu=MU_E, j2=J2, radius=R_EQ) -> np.ndarray:
     """Gravitational potential U (eq. 5.61), sign convention of the thesis: g = -grad U.
 
-    r_I: (N, 3) position in ECI [m]; mu, j2, radius as in :func:`gravity_accel`. Returns U: (N,) [m^2 s^-2] (negative: a potential energy
+    r_I: (N, 3) position in ECI [m]; mu, j2, radius as in :func:`gravity_accel`. Returns U: (N,)
+    [m^2 s^-2] (negative: a potential energy
     per unit mass), U = -mu/r [1 - J2 (R_E/r)^2 (3 sin^2(theta) - 1) / 2], sin(theta) = z/r.
     """
     r_I = np.asarray(r_I, dtype=np.float64)

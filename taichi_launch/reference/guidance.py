@@ -38,9 +38,7 @@ def ned_attitude(pitch, azimuth, R_NE, R_EI):
     cp, sp = np.cos(pitch), np.sin(pitch)
     ca, sa = np.cos(azimuth), np.sin(azimuth)
     # columns: body x, y, z in NED (+ 0.0 turns an exact -0.0 into +0.0)
-    R_NB = quaternion.stack_last(cp * ca, -sa + 0.0, sp * ca,
-                                 cp * sa, ca + 0.0, sp * sa,
-                                 -sp + 0.0, 0.0, cp + 0.0)
+    R_NB = quaternion.stack_last(cp * ca, -sa + 0.0, sp * ca, cp * sa, ca + 0.0, sp * sa, -sp + 0.0, 0.0, cp + 0.0)
     R_IB = R_EI @ R_NE @ R_NB.reshape(R_NB.shape[:-1] + (3, 3))
     return quaternion.quat_normalize(quaternion.dcm_to_quat(R_IB))
 

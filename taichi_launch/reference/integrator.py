@@ -17,8 +17,10 @@ def check_dt(dt, name="dt"):
     """Raise ValueError unless every time step is finite and > 0 s; returns dt as float64 array."""
     dt = np.asarray(dt, dtype=np.float64)
     if not (np.isfinite(dt) & (dt > 0.0)).all():
-        raise ValueError(f"argument '{name}' must be a finite time step > 0 s, found "
-                         f"{dt if dt.ndim == 0 else dt[~(np.isfinite(dt) & (dt > 0.0))][:3]!r}")
+        raise ValueError(
+            f"argument '{name}' must be a finite time step > 0 s, found "
+            f"{dt if dt.ndim == 0 else dt[~(np.isfinite(dt) & (dt > 0.0))][:3]!r}"
+        )
     return dt
 
 

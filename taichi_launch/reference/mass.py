@@ -25,8 +25,9 @@ def _require(func: str, name: str, value: np.ndarray, ok: np.ndarray, expected: 
     if not np.all(ok):
         idx = np.unravel_index(np.argmin(ok), ok.shape)
         where = f" at index {tuple(int(i) for i in idx)}" if idx else ""
-        raise ValueError(f"{func}: argument '{name}' expected {expected}, found "
-                         f"{np.asarray(value)[idx].item()!r}{where}")
+        raise ValueError(
+            f"{func}: argument '{name}' expected {expected}, found {np.asarray(value)[idx].item()!r}{where}"
+        )
 
 
 def _require_nonnegative(func: str, name: str, value: np.ndarray) -> None:
@@ -74,8 +75,7 @@ def composite(m_bodies: np.ndarray, p_B: np.ndarray, I_bodies: np.ndarray):
     d_i = r_cm - p_i (4.13) and the parallel-axis sum of eq. 4.12.
     Raises ValueError for a negative or non-finite body mass, or a zero total mass.
     """
-    m_bodies, p_B, I_bodies = (np.asarray(a, dtype=np.float64)
-                               for a in (m_bodies, p_B, I_bodies))
+    m_bodies, p_B, I_bodies = (np.asarray(a, dtype=np.float64) for a in (m_bodies, p_B, I_bodies))
     _require_nonnegative("composite", "m_bodies", m_bodies)
     m = np.sum(m_bodies, axis=-1)
     _require("composite", "m_bodies", m, m > 0.0, "a positive total mass per member (sum)")
@@ -95,8 +95,7 @@ def tank_update(m_tank: np.ndarray, mdot: np.ndarray, dt: float | np.ndarray):
     """
     m_tank, mdot, dt = (np.asarray(a, dtype=np.float64) for a in (m_tank, mdot, dt))
     _require_nonnegative("tank_update", "m_tank", m_tank)
-    _require("tank_update", "mdot", mdot, np.isfinite(mdot) & (mdot <= 0.0),
-             "finite values <= 0 (consumption)")
+    _require("tank_update", "mdot", mdot, np.isfinite(mdot) & (mdot <= 0.0), "finite values <= 0 (consumption)")
     _require("tank_update", "dt", dt, np.isfinite(dt) & (dt > 0.0), "finite values > 0")
     m_new = np.maximum(m_tank + mdot * dt, 0.0)
     return m_new, m_new <= 0.0

@@ -13,8 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["quat_mul", "quat_conj", "quat_normalize", "quat_to_dcm",
-           "rotate_b2i", "rotate_i2b", "dcm_to_quat"]
+__all__ = ["quat_mul", "quat_conj", "quat_normalize", "quat_to_dcm", "rotate_b2i", "rotate_i2b", "dcm_to_quat"]
 
 
 def stack_last(*cols):
@@ -63,8 +62,7 @@ def quat_normalize(q):
     q: (N, 4), non-zero (a zero quaternion gives NaN). Returns (N, 4).
     """
     q = np.asarray(q, dtype=np.float64)
-    n = np.sqrt(q[..., 0] * q[..., 0] + q[..., 1] * q[..., 1]
-                + q[..., 2] * q[..., 2] + q[..., 3] * q[..., 3])
+    n = np.sqrt(q[..., 0] * q[..., 0] + q[..., 1] * q[..., 1] + q[..., 2] * q[..., 2] + q[..., 3] * q[..., 3])
     s = np.where(q[..., 0] < 0.0, -1.0, 1.0) / n
     return q * s[..., None]
 
@@ -80,17 +78,22 @@ def quat_to_dcm(q):
     xy, xz, yz = x * y, x * z, y * z
     xw, yw, zw = x * w, y * w, z * w
     r = stack_last(
-        1.0 - 2.0 * (yy + zz), 2.0 * (xy - zw), 2.0 * (xz + yw),
-        2.0 * (xy + zw), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - xw),
-        2.0 * (xz - yw), 2.0 * (yz + xw), 1.0 - 2.0 * (xx + yy),
+        1.0 - 2.0 * (yy + zz),
+        2.0 * (xy - zw),
+        2.0 * (xz + yw),
+        2.0 * (xy + zw),
+        1.0 - 2.0 * (xx + zz),
+        2.0 * (yz - xw),
+        2.0 * (xz - yw),
+        2.0 * (yz + xw),
+        1.0 - 2.0 * (xx + yy),
     )
     return r.reshape(q.shape[:-1] + (3, 3))
 
 
 def matvec(m, v):
     """``m v`` for stacks (N, 3, 3) and (N, 3), summed left to right like Taichi's ``@``."""
-    return (m[..., :, 0] * v[..., None, 0] + m[..., :, 1] * v[..., None, 1]
-            + m[..., :, 2] * v[..., None, 2])
+    return m[..., :, 0] * v[..., None, 0] + m[..., :, 1] * v[..., None, 1] + m[..., :, 2] * v[..., None, 2]
 
 
 def rotate_b2i(q, x_B):
@@ -118,10 +121,22 @@ def _k_matrix(R):
     kwx, kwy, kwz = r21 - r12, r02 - r20, r10 - r01
     kxy, kxz, kyz = r01 + r10, r02 + r20, r12 + r21
     return stack_last(
-        1.0 + tr, kwx, kwy, kwz,
-        kwx, 1.0 + 2.0 * r00 - tr, kxy, kxz,
-        kwy, kxy, 1.0 + 2.0 * r11 - tr, kyz,
-        kwz, kxz, kyz, 1.0 + 2.0 * r22 - tr,
+        1.0 + tr,
+        kwx,
+        kwy,
+        kwz,
+        kwx,
+        1.0 + 2.0 * r00 - tr,
+        kxy,
+        kxz,
+        kwy,
+        kxy,
+        1.0 + 2.0 * r11 - tr,
+        kyz,
+        kwz,
+        kxz,
+        kyz,
+        1.0 + 2.0 * r22 - tr,
     ).reshape(R.shape[:-2] + (4, 4))
 
 

@@ -56,11 +56,9 @@ def philox4x32_10(ctr, key):
     ctr = np.asarray(ctr)
     key = np.asarray(key)
     if ctr.dtype != np.uint32 or key.dtype != np.uint32:
-        raise ValueError(f"philox4x32_10: ctr and key must be uint32 arrays, got "
-                         f"{ctr.dtype} and {key.dtype}")
+        raise ValueError(f"philox4x32_10: ctr and key must be uint32 arrays, got {ctr.dtype} and {key.dtype}")
     if ctr.shape[-1:] != (4,) or key.shape[-1:] != (2,):
-        raise ValueError(f"philox4x32_10: expected ctr (N, 4) and key (N, 2), got "
-                         f"{ctr.shape} and {key.shape}")
+        raise ValueError(f"philox4x32_10: expected ctr (N, 4) and key (N, 2), got {ctr.shape} and {key.shape}")
     c0, c1, c2, c3 = (ctr[..., i].astype(np.uint64) for i in range(4))
     k0, k1 = (key[..., i].astype(np.uint64) for i in range(2))
     for rnd in range(PHILOX_ROUNDS):
@@ -97,8 +95,7 @@ def box_muller(u):
     rho23 = np.sqrt(-2.0 * np.log(u[..., 2]))
     th01 = 2.0 * np.pi * u[..., 1]
     th23 = 2.0 * np.pi * u[..., 3]
-    return stack_last(rho01 * np.cos(th01), rho01 * np.sin(th01),
-                      rho23 * np.cos(th23), rho23 * np.sin(th23))
+    return stack_last(rho01 * np.cos(th01), rho01 * np.sin(th01), rho23 * np.cos(th23), rho23 * np.sin(th23))
 
 
 def _seed_key(seed):
@@ -106,8 +103,7 @@ def _seed_key(seed):
     seed = np.asarray(seed)
     if seed.dtype != np.uint64:
         if not np.issubdtype(seed.dtype, np.integer) or np.any(seed < 0):
-            raise ValueError(f"turbulence_normals: seed must be non-negative integers "
-                             f"(uint64), got dtype {seed.dtype}")
+            raise ValueError(f"turbulence_normals: seed must be non-negative integers (uint64), got dtype {seed.dtype}")
         seed = seed.astype(np.uint64)
     key = np.empty(seed.shape + (2,), dtype=np.uint32)
     key[..., 0] = seed & _MASK32

@@ -29,11 +29,24 @@ from __future__ import annotations
 import numpy as np
 
 from taichi_launch import system as S
-from taichi_launch.reference import (aero, airflow, atmosphere, attitude, dynamics, frames,
-                                     gravity, guidance, integrator, mass, quaternion, rng, thrust,
-                                     turbulence, wind)
-from taichi_launch.system import (BURNOUT, DIVERGED, IMPACT, LIFTOFF_MARGIN_M, RUNNING, State,
-                                  System)
+from taichi_launch.reference import (
+    aero,
+    airflow,
+    atmosphere,
+    attitude,
+    dynamics,
+    frames,
+    gravity,
+    guidance,
+    integrator,
+    mass,
+    quaternion,
+    rng,
+    thrust,
+    turbulence,
+    wind,
+)
+from taichi_launch.system import BURNOUT, DIVERGED, IMPACT, LIFTOFF_MARGIN_M, RUNNING, State, System
 
 
 def mass_properties(sys: System, members, m_tank):
@@ -42,11 +55,18 @@ def mass_properties(sys: System, members, m_tank):
     n = m_tank.shape[0]
     m_b = np.broadcast_to(veh.body_m, (n, veh.body_m.size)) * members.body_mass_scale[:, None]
     I_b = np.broadcast_to(veh.body_I, (n,) + veh.body_I.shape) * members.body_mass_scale[:, None, None, None]
-    I_t = np.stack([mass.cylinder_inertia(m_tank[:, j], veh.tank_radius[j], veh.tank_length[j])
-                    for j in range(veh.tank_m0.size)], axis=1)
+    I_t = np.stack(
+        [mass.cylinder_inertia(m_tank[:, j], veh.tank_radius[j], veh.tank_length[j]) for j in range(veh.tank_m0.size)],
+        axis=1,
+    )
     m_all = np.concatenate([m_b, m_tank], axis=1)
-    p_all = np.concatenate([np.broadcast_to(veh.body_p, (n,) + veh.body_p.shape),
-                            np.broadcast_to(veh.tank_center, (n,) + veh.tank_center.shape)], axis=1)
+    p_all = np.concatenate(
+        [
+            np.broadcast_to(veh.body_p, (n,) + veh.body_p.shape),
+            np.broadcast_to(veh.tank_center, (n,) + veh.tank_center.shape),
+        ],
+        axis=1,
+    )
     return mass.composite(m_all, p_all, np.concatenate([I_b, I_t], axis=1))
 
 
@@ -78,8 +98,19 @@ def environment(sys: System, members, t, r_I, v_I, q):
     R_EI = np.swapaxes(R_IE_T, 1, 2)
     wind_B = wind.wind_to_body(wind_N, R_NE, R_EI, q)
     v_air_B = airflow.relative_airflow(v_I, r_I, wind_B, np.zeros_like(wind_B), q, e.omega_e)
-    return dict(theta=theta, h=h, R_NE=R_NE, R_EI=R_EI, rho=rho, a=a, wind_N=wind_N,
-                wind_B=wind_B, v_air_B=v_air_B, atm_flag=atm_flag, wind_flag=wind_flag)
+    return dict(
+        theta=theta,
+        h=h,
+        R_NE=R_NE,
+        R_EI=R_EI,
+        rho=rho,
+        a=a,
+        wind_N=wind_N,
+        wind_B=wind_B,
+        v_air_B=v_air_B,
+        atm_flag=atm_flag,
+        wind_flag=wind_flag,
+    )
 
 
 def thrust_state(sys: System, members, t, m_tank, gimbal, r_cm_B):
@@ -111,11 +142,12 @@ def evaluate(sys: System, members, t, r_I, v_I, w_I, q, m_tank, gust_B, gimbal, 
     mp: (m, r_cm_B, I_B) held over the step; env: a precomputed environment at the same
     (t, r_I, v_I, q), or None. Inside an RK4 step q need not be unit: the rotations use q/|q|
     (an RK4 stage drifts off the unit sphere by O(dt^2); rotating with the projected q cuts the
-    tumbling-body error about eightfold), the kinematics dq/dt use q itself. Returns the OUTPUTS record as a dict (dv, dw (N,3), dq (N,4),
+    tumbling-body error about eightfold), the kinematics dq/dt use q itself. Returns the OUTPUTS
+    record as a dict (dv, dw (N,3), dq (N,4),
     V, alpha, ..., q_alpha_tot, F_aero_B, M_aero_B, aero_flag, thrust, mdot, mass) plus env.
     """
     dq = attitude.quaternion_rate(q, w_I)
-    q = quaternion.quat_normalize(q)     # rotations with the unit quaternion inside RK4 stages
+    q = quaternion.quat_normalize(q)  # rotations with the unit quaternion inside RK4 stages
     if env is None:
         env = environment(sys, members, t, r_I, v_I, q)
     m, r_cm_B, I_B = mp
@@ -125,11 +157,9 @@ def evaluate(sys: System, members, t, r_I, v_I, w_I, q, m_tank, gust_B, gimbal, 
     ae = sys.aero
     if ae.on:
         C, aero_flag = aero.coefficients(*ae.arrays(), mach, alpha, beta, alpha_tot)  # type: ignore[call-arg]
-        C = C * np.concatenate([members.cx_scale[:, None],
-                                np.repeat(members.cn_scale[:, None], 5, axis=1)], axis=1)
+        C = C * np.concatenate([members.cx_scale[:, None], np.repeat(members.cn_scale[:, None], 5, axis=1)], axis=1)
         n = r_I.shape[0]
-        F_aero_B, M_aero_B = aero.aero_loads(C, q_dyn, ae.a_ref, ae.l_ref,
-                                             np.broadcast_to(ae.mrp_B, (n, 3)), r_cm_B)
+        F_aero_B, M_aero_B = aero.aero_loads(C, q_dyn, ae.a_ref, ae.l_ref, np.broadcast_to(ae.mrp_B, (n, 3)), r_cm_B)
     else:
         F_aero_B = np.zeros_like(r_I)
         M_aero_B = np.zeros_like(r_I)
@@ -140,10 +170,25 @@ def evaluate(sys: System, members, t, r_I, v_I, w_I, q, m_tank, gust_B, gimbal, 
     a_I, dw_I = dynamics.rigid_body_derivatives(F_I, M_I, m, I_B, q, w_I)
     e = sys.earth
     a_I = a_I + gravity.gravity_accel(r_I, e.mu, e.j2, e.radius)
-    return dict(dv=a_I, dw=dw_I, dq=dq, env=env, V=V, alpha=alpha,
-                beta=beta, alpha_tot=alpha_tot, mach=mach, q_dyn=q_dyn, q_alpha_tot=q_dyn * alpha_tot,
-                F_aero_B=F_aero_B, M_aero_B=M_aero_B, aero_flag=aero_flag, thrust=T_total,
-                mdot=mdot, mass=m)
+    return dict(
+        dv=a_I,
+        dw=dw_I,
+        dq=dq,
+        env=env,
+        V=V,
+        alpha=alpha,
+        beta=beta,
+        alpha_tot=alpha_tot,
+        mach=mach,
+        q_dyn=q_dyn,
+        q_alpha_tot=q_dyn * alpha_tot,
+        F_aero_B=F_aero_B,
+        M_aero_B=M_aero_B,
+        aero_flag=aero_flag,
+        thrust=T_total,
+        mdot=mdot,
+        mass=m,
+    )
 
 
 def guidance_command(sys: System, members, t, state: State, env):
@@ -154,14 +199,14 @@ def guidance_command(sys: System, members, t, state: State, env):
         return np.zeros((n, 2)), np.zeros(n, dtype=bool)
     pitch = guidance.pitch_command(np.broadcast_to(t, (n,)), g.pitch_t, g.pitch_rad)
     if g.mode == "gravity_turn" and t >= g.gravity_turn_start:
-        v_E = np.einsum("nji,nj->ni", env["R_EI"],
-                        state.v_I - frames.corotation_velocity(state.r_I, e.omega_e))
+        v_E = np.einsum("nji,nj->ni", env["R_EI"], state.v_I - frames.corotation_velocity(state.r_I, e.omega_e))
         pitch = guidance.velocity_pitch(v_E, env["R_NE"], np.full(n, e.azimuth))
     q_cmd = guidance.ned_attitude(pitch, np.full(n, e.azimuth), env["R_NE"], env["R_EI"])
     e_B = guidance.attitude_error_body(state.q, q_cmd)
     w_B = quaternion.rotate_i2b(state.q, state.w_I)
-    return guidance.tvc_command(e_B, w_B, state.gimbal, g.kp * members.kp_scale,
-                                g.kd * members.kd_scale, g.max_angle, g.max_rate, sys.num.dt)
+    return guidance.tvc_command(
+        e_B, w_B, state.gimbal, g.kp * members.kp_scale, g.kd * members.kd_scale, g.max_angle, g.max_rate, sys.num.dt
+    )
 
 
 def _component(x, j):
@@ -192,8 +237,7 @@ def history_sample(t, state: State, out) -> np.ndarray:
     step) and the first-stage outputs at t."""
     n = state.q.shape[0]
     records = {"state": state.as_dict(), "env": out["env"], "out": out, "time": {"t": np.full(n, t)}}
-    cols = [_component(np.asarray(records[c.record][c.source], dtype=np.float64), c.component)
-            for c in S.HISTORY]
+    cols = [_component(np.asarray(records[c.record][c.source], dtype=np.float64), c.component) for c in S.HISTORY]
     return np.stack(cols, axis=1)
 
 
@@ -218,8 +262,9 @@ def step(sys: System, members, state: State, k: int, integrate: bool = True):
     env = environment(sys, members, t, state.r_I, state.v_I, state.q)
     if sys.wind.turbulence != "off":
         eta = rng.turbulence_normals(members.seed, k)
-        turb, gust, _ = turbulence.dryden_step(state.turb, eta, env["h"], np.abs(env["v_air_B"][:, 0]),
-                                            members.k_sigma, dt, sys.wind.turbulence)
+        turb, gust, _ = turbulence.dryden_step(
+            state.turb, eta, env["h"], np.abs(env["v_air_B"][:, 0]), members.k_sigma, dt, sys.wind.turbulence
+        )
         state.turb = np.where(run[:, None], turb, state.turb)
         state.gust_B = np.where(run[:, None], gust, state.gust_B)
     # 2. guidance and control (held over the step)
@@ -241,27 +286,39 @@ def step(sys: System, members, state: State, k: int, integrate: bool = True):
 
     def deriv(tt, x):
         q_s = x[3] if full else state.q
-        o = evaluate(sys, members, tt, x[0], x[1], x[2], q_s, *held,
-                     env=environment(sys, members, tt, x[0], x[1], quaternion.quat_normalize(q_s)))
+        o = evaluate(
+            sys,
+            members,
+            tt,
+            x[0],
+            x[1],
+            x[2],
+            q_s,
+            *held,
+            env=environment(sys, members, tt, x[0], x[1], quaternion.quat_normalize(q_s)),
+        )
         return _derivatives(o, x[1])
 
     k1 = _derivatives(out1, state.v_I)
     k2 = deriv(t + dt / 2, _stage_state(x0, k1, dt / 2))
     k3 = deriv(t + dt / 2, _stage_state(x0, k2, dt / 2))
     k4 = deriv(t + dt, _stage_state(x0, k3, dt))
-    r_new, v_new, w_new, q_rk = (integrator.rk4_combine(x, a, b, c, d, dt)
-                                 for x, a, b, c, d in zip(x0, k1, k2, k3, k4))
+    r_new, v_new, w_new, q_rk = (integrator.rk4_combine(x, a, b, c, d, dt) for x, a, b, c, d in zip(x0, k1, k2, k3, k4))
     if full:
         q_new = quaternion.quat_normalize(q_rk)
-    elif sys.num.attitude_scheme == "improved":   # 4. thesis schemes from w and dw of stage 1
+    elif sys.num.attitude_scheme == "improved":  # 4. thesis schemes from w and dw of stage 1
         q_new = attitude.attitude_improved(state.q, state.w_I, out1["dw"], dt)
     else:
         q_new = attitude.attitude_previous(state.q, state.w_I, dt)
     # 5. masses with the step's mass flow
     m_new, _ = mass.tank_update(state.m_tank, out1["mdot"], dt)
     # 7. events
-    finite = (np.all(np.isfinite(r_new), axis=1) & np.all(np.isfinite(v_new), axis=1)
-              & np.all(np.isfinite(w_new), axis=1) & np.all(np.isfinite(q_new), axis=1))
+    finite = (
+        np.all(np.isfinite(r_new), axis=1)
+        & np.all(np.isfinite(v_new), axis=1)
+        & np.all(np.isfinite(w_new), axis=1)
+        & np.all(np.isfinite(q_new), axis=1)
+    )
     diverged = run & ~finite
     ok = run & finite
     state.r_I = np.where(ok[:, None], r_new, state.r_I)
@@ -279,8 +336,7 @@ def step(sys: System, members, state: State, k: int, integrate: bool = True):
     status = np.where(diverged, DIVERGED, state.status)
     status = np.where(impact, IMPACT, status)
     if sys.num.stop_at_burnout and sys.vehicle.thrust_on:
-        _, _, T_next, _ = thrust_state(sys, members, t_next, state.m_tank, state.gimbal,
-                                       np.zeros_like(state.r_I))
+        _, _, T_next, _ = thrust_state(sys, members, t_next, state.m_tank, state.gimbal, np.zeros_like(state.r_I))
         burnout = ok & ~impact & (state.burning == 1) & (T_next <= 0.0)
         status = np.where(burnout, BURNOUT, status)
     state.status = status
@@ -320,5 +376,14 @@ def run(setup, progress=None, window: int = 600) -> S.RawResults:
         return S.finalize(sys, members, state, history, hm)
 
 
-__all__ = ["mass_properties", "era", "environment", "thrust_state", "evaluate", "guidance_command",
-           "step", "end_altitude", "run"]
+__all__ = [
+    "mass_properties",
+    "era",
+    "environment",
+    "thrust_state",
+    "evaluate",
+    "guidance_command",
+    "step",
+    "end_altitude",
+    "run",
+]

@@ -42,8 +42,7 @@ def _row_index(shape, row):
     if not isinstance(row, tuple):
         row = (row,)
     if len(row) != len(shape):
-        raise ValueError(f"row: expected {len(shape)} indices for grid rows of shape {shape}, "
-                         f"found {len(row)}")
+        raise ValueError(f"row: expected {len(shape)} indices for grid rows of shape {shape}, found {len(row)}")
     r = np.zeros((), dtype=np.int64)
     for size, idx in zip(shape, row):
         r = r * size + np.asarray(idx, dtype=np.int64)
@@ -114,7 +113,7 @@ def bracket_uniform(x0, dx, n, x):
     x = np.asarray(x, dtype=np.float64)
     x_last = x0 + dx * (n - 1)
     u = (np.minimum(np.maximum(x, x0), x_last) - x0) / dx
-    i = np.maximum(np.fmin(np.floor(u), n - 2), 0).astype(np.int64)    # fmin: NaN -> n - 2
+    i = np.maximum(np.fmin(np.floor(u), n - 2), 0).astype(np.int64)  # fmin: NaN -> n - 2
     i1 = np.minimum(i + 1, n - 1)
     multi = n > 1
     w = u - i if multi else np.zeros_like(u)
@@ -146,11 +145,14 @@ def interp_nd(values, lo, hi, w):
     w = np.asarray(w, dtype=np.float64)
     dims = values.ndim
     if lo.shape[-1:] != (dims,) or hi.shape != lo.shape or w.shape[-1:] != (dims,):
-        raise ValueError(f"interp_nd: expected lo, hi, w of shape (..., {dims}) for a "
-                         f"{dims}-D table, found {lo.shape}, {hi.shape}, {w.shape}")
-    corners = [values[tuple(hi[..., d] if (c >> (dims - 1 - d)) & 1 else lo[..., d]
-                            for d in range(dims))] for c in range(1 << dims)]
+        raise ValueError(
+            f"interp_nd: expected lo, hi, w of shape (..., {dims}) for a "
+            f"{dims}-D table, found {lo.shape}, {hi.shape}, {w.shape}"
+        )
+    corners = [
+        values[tuple(hi[..., d] if (c >> (dims - 1 - d)) & 1 else lo[..., d] for d in range(dims))]
+        for c in range(1 << dims)
+    ]
     for d in reversed(range(dims)):
-        corners = [lerp(corners[2 * c], corners[2 * c + 1], w[..., d])
-                   for c in range(len(corners) // 2)]
+        corners = [lerp(corners[2 * c], corners[2 * c + 1], w[..., d]) for c in range(len(corners) // 2)]
     return corners[0]

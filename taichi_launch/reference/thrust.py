@@ -17,8 +17,7 @@ from taichi_launch.reference.dynamics import cross
 from taichi_launch.reference.mass import _require, _require_nonnegative
 from taichi_launch.reference.quaternion import stack_last
 
-__all__ = ["check_thrust_table", "thrust_magnitude", "thrust_direction", "mass_flow",
-           "thrust_loads"]
+__all__ = ["check_thrust_table", "thrust_magnitude", "thrust_direction", "mass_flow", "thrust_loads"]
 
 
 def check_thrust_table(t_tab: np.ndarray, thrust_tab: np.ndarray):
@@ -29,21 +28,24 @@ def check_thrust_table(t_tab: np.ndarray, thrust_tab: np.ndarray):
     """
     t_tab, thrust_tab = (np.asarray(a, dtype=np.float64) for a in (t_tab, thrust_tab))
     if t_tab.ndim != 1 or t_tab.shape != thrust_tab.shape or t_tab.size == 0:
-        raise ValueError("thrust table: expected 't_tab' and 'thrust_tab' of the same shape "
-                         f"(n,), n >= 1, found {t_tab.shape} and {thrust_tab.shape}")
+        raise ValueError(
+            "thrust table: expected 't_tab' and 'thrust_tab' of the same shape "
+            f"(n,), n >= 1, found {t_tab.shape} and {thrust_tab.shape}"
+        )
     _require("thrust table", "t_tab", t_tab, np.isfinite(t_tab), "finite times")
     bad = np.flatnonzero(np.diff(t_tab) <= 0.0)
     if bad.size:
         i = int(bad[0]) + 1
-        raise ValueError(f"thrust table: argument 't_tab' expected times strictly increasing "
-                         f"row by row, found {float(t_tab[i])!r} after {float(t_tab[i - 1])!r} "
-                         f"at index ({i},)")
+        raise ValueError(
+            f"thrust table: argument 't_tab' expected times strictly increasing "
+            f"row by row, found {float(t_tab[i])!r} after {float(t_tab[i - 1])!r} "
+            f"at index ({i},)"
+        )
     _require_nonnegative("thrust table", "thrust_tab", thrust_tab)
     return t_tab, thrust_tab
 
 
-def thrust_magnitude(t: np.ndarray, t_tab: np.ndarray, thrust_tab: np.ndarray,
-                     tank_empty: np.ndarray) -> np.ndarray:
+def thrust_magnitude(t: np.ndarray, t_tab: np.ndarray, thrust_tab: np.ndarray, tank_empty: np.ndarray) -> np.ndarray:
     """Thrust amplitude T at time t from a thrust-time table.
 
     t: (N,) time since lift-off [s]; t_tab, thrust_tab: (n,) table shared by all members,

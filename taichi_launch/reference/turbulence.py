@@ -36,8 +36,17 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["STATE_SIZE", "V_MIN", "VARIANTS", "VK_U_ZEROS", "VK_U_POLES", "VK_VW_ZEROS",
-           "VK_VW_POLES", "dryden_params", "dryden_step"]
+__all__ = [
+    "STATE_SIZE",
+    "V_MIN",
+    "VARIANTS",
+    "VK_U_ZEROS",
+    "VK_U_POLES",
+    "VK_VW_ZEROS",
+    "VK_VW_POLES",
+    "dryden_params",
+    "dryden_step",
+]
 
 #: Length of the per-member Dryden state vector (layout in the module docstring).
 STATE_SIZE = 12
@@ -75,8 +84,7 @@ def _vk_residues(zeros, poles, dc):
     out = []
     for i, p in enumerate(poles):
         num = np.prod([(1.0 - p / z) * (1.0 + p / z) for z in zeros])
-        den = (np.prod([1.0 - p / q for j, q in enumerate(poles) if j != i])
-               * np.prod([1.0 + p / q for q in poles]))
+        den = np.prod([1.0 - p / q for j, q in enumerate(poles) if j != i]) * np.prod([1.0 + p / q for q in poles])
         out.append(float(np.pi * p * dc * num / den))
     return tuple(out)
 
@@ -89,20 +97,31 @@ VK_VW_WEIGHTS = _vk_residues(VK_VW_ZEROS, VK_VW_POLES, 1.0 / np.pi)
 def _length_u(h):
     """L_u(h) of eq. 5.36 for h >= 0 (m -> m), NaN propagates (else branch)."""
     hk = h / 1000.0
-    return np.where(h > 20000.0, 3000.0,
-                    np.where(h >= 10000.0, 1060.0 + 100.0 * (hk - 10.0),
-                             np.where(h >= 2000.0, 500.0 + 70.0 * (hk - 2.0),
-                                      200.0 + 150.0 * hk)))
+    return np.where(
+        h > 20000.0,
+        3000.0,
+        np.where(
+            h >= 10000.0,
+            1060.0 + 100.0 * (hk - 10.0),
+            np.where(h >= 2000.0, 500.0 + 70.0 * (hk - 2.0), 200.0 + 150.0 * hk),
+        ),
+    )
 
 
 def _sigma_u(h):
     """sigma_u(h) of eq. 5.37 for h >= 0 (m -> m/s), NaN propagates (else branch)."""
     hk = h / 1000.0
-    return np.where(h > 30000.0, 0.0,
-                    np.where(h > 20000.0, 0.05,
-                             np.where(h >= 10000.0, 0.2 - 0.01 * (hk - 10.0),
-                                      np.where(h >= 2000.0, 1.0 - 0.1 * (hk - 2.0),
-                                               4.0 - 1.5 * hk))))
+    return np.where(
+        h > 30000.0,
+        0.0,
+        np.where(
+            h > 20000.0,
+            0.05,
+            np.where(
+                h >= 10000.0, 0.2 - 0.01 * (hk - 10.0), np.where(h >= 2000.0, 1.0 - 0.1 * (hk - 2.0), 4.0 - 1.5 * hk)
+            ),
+        ),
+    )
 
 
 def dryden_params(h):
@@ -122,8 +141,7 @@ def dryden_params(h):
     h_c = np.where(flag, 0.0, h)
     L_u = _length_u(h_c)
     s_u = _sigma_u(h_c)
-    return (L_u, L_RATIO[1] * L_u, L_RATIO[2] * L_u,
-            s_u, SIGMA_RATIO[1] * s_u, SIGMA_RATIO[2] * s_u, flag)
+    return (L_u, L_RATIO[1] * L_u, L_RATIO[2] * L_u, s_u, SIGMA_RATIO[1] * s_u, SIGMA_RATIO[2] * s_u, flag)
 
 
 def _thesis_first_order(y1, e1, eta, sigma, L, V, dt):
@@ -206,10 +224,10 @@ def _vk_arma(a, poles, weights):
     a = np.asarray(a, dtype=np.float64)[..., None]
     c = np.asarray(poles, dtype=np.float64)
     P = np.exp(-c * a)
-    om = -np.expm1(-c * a)                                 # 1 - P_i
-    A = om * om                                            # (1 - P_i)^2
+    om = -np.expm1(-c * a)  # 1 - P_i
+    A = om * om  # (1 - P_i)^2
     B = 2.0 * P
-    w = np.asarray(weights, dtype=np.float64) * -np.expm1(-2.0 * c * a)   # r_i (1 - P_i^2)
+    w = np.asarray(weights, dtype=np.float64) * -np.expm1(-2.0 * c * a)  # r_i (1 - P_i^2)
     g0 = g1 = g2 = g3 = 0.0
     for i in range(4):
         j, k, m = (n for n in range(4) if n != i)
@@ -220,7 +238,7 @@ def _vk_arma(a, poles, weights):
         g3 = g3 + wi * Bj * Bk * Bm
     y3 = g2 / g3
     for _ in range(VK_NEWTON):
-        Q = ((g3 * y3 - g2) * y3 + g1) * y3 - g0           # -G(-y)
+        Q = ((g3 * y3 - g2) * y3 + g1) * y3 - g0  # -G(-y)
         dQ = (3.0 * g3 * y3 - 2.0 * g2) * y3 + g1
         y3 = y3 - Q / dQ
     p12 = g0 / (g3 * y3)
@@ -229,7 +247,7 @@ def _vk_arma(a, poles, weights):
     y = np.stack([p12 / y2, y2, y3], axis=-1)
     root = np.sqrt(y * y + 2.0 * y)
     q = 1.0 / (1.0 + y + root)
-    om_q = 2.0 * y / (root + y)                            # 1 - q_j
+    om_q = 2.0 * y / (root + y)  # 1 - q_j
     s = np.sqrt(g3 / (8.0 * q[..., 0] * q[..., 1] * q[..., 2]))
     rho = []
     for i in range(4):
@@ -252,13 +270,13 @@ def _check_args(state, eta, dt, k_sigma, variant):
     if variant not in VARIANTS:
         raise ValueError(f"dryden_step: variant must be one of {VARIANTS}, got {variant!r}")
     if state.shape[-1:] != (STATE_SIZE,) or eta.shape[-1:] != (3,):
-        raise ValueError(f"dryden_step: expected state (N, {STATE_SIZE}) and eta (N, 3), "
-                         f"got {state.shape} and {eta.shape}")
+        raise ValueError(
+            f"dryden_step: expected state (N, {STATE_SIZE}) and eta (N, 3), got {state.shape} and {eta.shape}"
+        )
     if not (dt > 0.0).all():
         raise ValueError(f"dryden_step: dt must be > 0 s, got {dt!r}")
     if (k_sigma < 0.0).any():
-        raise ValueError("dryden_step: k_sigma must be >= 0 (intensity scale), got "
-                         f"min {np.min(k_sigma)!r}")
+        raise ValueError(f"dryden_step: k_sigma must be >= 0 (intensity scale), got min {np.min(k_sigma)!r}")
 
 
 def dryden_step(state, eta, h, V, k_sigma, dt, variant):
@@ -293,9 +311,8 @@ def dryden_step(state, eta, h, V, k_sigma, dt, variant):
         sigma = k_sigma * params[3 + axis]
         if variant == "vonkarman":
             poles, weights = (VK_U_POLES, VK_U_WEIGHTS) if axis == 0 else (VK_VW_POLES, VK_VW_WEIGHTS)
-            modes, y = _vonkarman_axis(state[..., 4 * axis:4 * axis + 4], eta[..., axis], L, V_a, dt,
-                                       poles, weights)
-            state_new[..., 4 * axis:4 * axis + 4] = np.where(active[..., None], modes, 0.0)
+            modes, y = _vonkarman_axis(state[..., 4 * axis : 4 * axis + 4], eta[..., axis], L, V_a, dt, poles, weights)
+            state_new[..., 4 * axis : 4 * axis + 4] = np.where(active[..., None], modes, 0.0)
             gust[..., axis] = np.where(active, sigma * y, 0.0)
             continue
         if variant == "thesis":

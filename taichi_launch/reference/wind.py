@@ -29,16 +29,16 @@ __all__ = ["wind_ned", "wind_to_body"]
 
 def _check_table(alt_tab: np.ndarray, wind_tab: np.ndarray) -> None:
     if alt_tab.ndim != 1 or alt_tab.size < 1:
-        raise ValueError(f"alt_tab: expected a 1-D array of at least one altitude, "
-                         f"found shape {alt_tab.shape}")
+        raise ValueError(f"alt_tab: expected a 1-D array of at least one altitude, found shape {alt_tab.shape}")
     if wind_tab.shape != (alt_tab.size, 3):
-        raise ValueError(f"wind_tab: expected shape ({alt_tab.size}, 3) to match alt_tab, "
-                         f"found {wind_tab.shape}")
+        raise ValueError(f"wind_tab: expected shape ({alt_tab.size}, 3) to match alt_tab, found {wind_tab.shape}")
     rising = alt_tab[1:] > alt_tab[:-1]
     if not rising.all():
         i = int(np.argmin(rising)) + 1
-        raise ValueError(f"alt_tab: expected strictly increasing altitudes, found "
-                         f"alt_tab[{i}] = {alt_tab[i]!r} after {alt_tab[i - 1]!r}")
+        raise ValueError(
+            f"alt_tab: expected strictly increasing altitudes, found "
+            f"alt_tab[{i}] = {alt_tab[i]!r} after {alt_tab[i - 1]!r}"
+        )
 
 
 def wind_ned(alt_tab, wind_tab, h, k_wind):
