@@ -119,6 +119,16 @@ def compile_times() -> dict:
 def main(args) -> int:
     from taichi_launch.kernels.backend import Session
 
+    if getattr(args, "against", None):
+        out = Path(args.out) if args.out else Path("reports") / "bench"
+        df = compare_versions(args.against, (args.members or [10000])[0], args.steps, args.repeats, out)
+        print(df.drop(columns=["runs_s"]).to_string(index=False))
+        for name in VERSION_WORKLOADS:
+            r = df[df.workload == name].set_index("version")["member_steps_per_s"]
+            print(f"{name}: new/old member-steps/s = {r['new'] / r['old']:.3f}")
+        print(f"written {out / 'compare.csv'}")
+        return 0
+
     sizes = args.members or ([100, 1000] if args.quick else [100, 1000, 10000, 100000])
     steps = 60 if args.quick else args.steps
     reps = args.repeats
@@ -180,3 +190,97 @@ def _ratios(df: pd.DataFrame) -> dict:
         best = max(v for (b, _), v in rate.items() if b == "taichi")
         out["best kernel / scalar loop"] = best / scal[0]
     return out
+
+
+# --------------------------------------------------------------------------- old vs new, one run
+_VERSION_CHILD = r"""
+import json, sys, time
+root = sys.argv[1]
+if sys.argv[5] == "isolate":  # the old tree: drop the editable-install finder, tree first on the path
+    sys.meta_path[:] = [f for f in sys.meta_path if "editable" not in repr(f).lower()]
+    sys.path.insert(0, root)
+import numpy as np
+from taichi_launch import api
+from taichi_launch.kernels.backend import Session
+n, steps, workload = int(sys.argv[2]), int(sys.argv[3]), json.loads(sys.argv[4])
+def setup(k):
+    return api.make_setup(n_members=n, seed=np.arange(n, dtype=np.uint64) + 1, duration=k / 60.0,
+                          history_members=np.arange(0), **workload)
+s = Session("cpu")
+s.run(setup(60))                     # compile (or load from the offline cache)
+t0 = time.perf_counter()
+s.run(setup(steps))
+print(json.dumps({"run_s": time.perf_counter() - t0, "file": api.__file__}))
+"""
+
+VERSION_WORKLOADS = {
+    "thesis-setup": {"turbulence": "thesis", "attitude_scheme": "improved", "atmosphere_interpolate": False},
+    "defaults": {},
+}
+
+
+def _time_version(root: Path, repo: Path, n: int, steps: int, workload: dict) -> float:
+    mode = "installed" if root == repo else "isolate"
+    out = subprocess.run(
+        [sys.executable, "-c", _VERSION_CHILD, str(root), str(n), str(steps), json.dumps(workload), mode],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    res = json.loads(out.stdout.strip().splitlines()[-1])
+    if not res["file"].startswith(str(root)):
+        raise RuntimeError(f"imported {res['file']}, expected a module under {root}")
+    return res["run_s"]
+
+
+def compare_versions(old: str, members: int, steps: int, rounds: int, out_dir: Path) -> pd.DataFrame:
+    """Host-only. Kernel run time of git commit ``old`` and of this checkout side by side.
+
+    ``old`` is checked out into a temporary git worktree; subprocesses alternate between the two
+    trees on the same workload (after a warm-up run that compiles or loads the kernel),
+    ``rounds`` times each, for two workloads: ``thesis-setup`` (thesis turbulence, improved
+    attitude scheme, nearest-lower atmosphere: the same work in both versions) and ``defaults``
+    (each version's own defaults). Writes ``compare.csv`` (medians and every run) to out_dir.
+    """
+    import subprocess
+    import tempfile
+
+    repo = Path(__file__).resolve().parents[1]
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        old_tree = Path(tmp) / "old"
+        subprocess.run(
+            ["git", "-C", str(repo), "worktree", "add", "--detach", str(old_tree), old], check=True, capture_output=True
+        )
+        link = old_tree / "taichi_launch" / "kernels"
+        if not link.exists():  # commits before the tracked symlink
+            link.symlink_to(old_tree / "kernels")
+        try:
+            for name, wl in VERSION_WORKLOADS.items():
+                times: dict[str, list[float]] = {"old": [], "new": []}
+                for _ in range(rounds):
+                    for label, root in (("old", old_tree), ("new", repo)):
+                        times[label].append(_time_version(root, repo, members, steps, wl))
+                        print(f"{name} {label} {times[label][-1]:.3f} s", flush=True)
+                for label in ("old", "new"):
+                    med = float(np.median(times[label]))
+                    rows.append(
+                        dict(
+                            workload=name,
+                            version=label,
+                            commit=old if label == "old" else "working tree",
+                            members=members,
+                            steps=steps,
+                            median_run_s=med,
+                            member_steps_per_s=members * steps / med,
+                            runs_s=" ".join(f"{t:.3f}" for t in times[label]),
+                        )
+                    )
+        finally:
+            subprocess.run(
+                ["git", "-C", str(repo), "worktree", "remove", "--force", str(old_tree)], capture_output=True
+            )
+    df = pd.DataFrame(rows)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    df.to_csv(out_dir / "compare.csv", index=False)
+    return df

@@ -544,6 +544,13 @@ def _add_bench(sub, common):
         help="repetitions [-], the median is reported (default 3)",
     )
     p.add_argument("--quick", action="store_true", help="small sizes only (a smoke run)")
+    p.add_argument(
+        "--against",
+        default=None,
+        metavar="REV",
+        help="time the kernel of git commit REV and of this checkout side by side, alternating, "
+        "--repeats rounds at the first --members count (default 10000): compare.csv",
+    )
     p.add_argument("--out", default=None, metavar="DIR", help="CSV folder (default reports/bench)")
     p.set_defaults(func=cmd_bench)
 
