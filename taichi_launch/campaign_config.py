@@ -190,7 +190,8 @@ def _flatten_dispersions(disp: dict, prefix: str = "") -> dict:
     out = {}
     for k, v in disp.items():
         name = f"{prefix}{k}"
-        if isinstance(v, dict) and "dist" not in v and v:
+        group = isinstance(v, dict) and v and "dist" not in v and all(isinstance(x, dict) for x in v.values())
+        if group and (name == "initial" or prefix.startswith("initial.")):
             out.update(_flatten_dispersions(v, name + "."))
         else:
             out[name] = v

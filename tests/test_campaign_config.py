@@ -65,6 +65,15 @@ def test_all_expected_campaigns_are_shipped():
 def test_shipped_campaign_loads_with_thesis_common_setup(name):
     c = load_campaign(CAMPAIGNS / name)
     cfg = c.config
+    if name == "default.toml":  # the README's loads campaign: physical defaults, lift-off to burnout
+        s = c.setup(c.members().take(slice(0, 1)), [])
+        assert cfg["turbulence"]["model"] == "milspec" and s.options.attitude_scheme == "rk4"
+        assert s.options.atmosphere_interpolate and s.options.stop_at_burnout
+        assert s.n_steps * s.dt == pytest.approx(120.0) and np.all(s.v0 == 0.0) and c.n_members == 1000
+        return
+    if not name.endswith("_milspec.toml"):  # the thesis's setup, named explicitly
+        assert cfg["simulation"]["attitude_scheme"] == "improved"
+        assert cfg["environment"]["atmosphere_interpolate"] is False
     assert cfg["turbulence"]["model"] == ("milspec" if name.endswith("_milspec.toml") else "thesis")
     assert Path(cfg["vehicle"]["file"]) == VEHICLE.resolve()
     assert Path(cfg["environment"]["wind_file"]) == WIND.resolve()

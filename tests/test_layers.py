@@ -4,7 +4,8 @@ Layers, bottom to top (a module may import only from its own layer or below):
 
 0. ``constants``, ``errors``, ``resources`` (where shipped data lives);
 1. models: ``reference/*`` (numpy) and ``kernels/*`` (Taichi twins), ``inputs/*`` (loaders);
-2. ``setup``, ``system`` (backend-neutral data and declarations);
+2. ``setup``, ``system`` (backend-neutral data and declarations), ``options`` (the one option
+   schema);
 3. backends: ``reference.simulation`` (numpy) and ``kernels.simulation``, ``kernels.backend``;
 4. ``results``, ``api``;
 5. everything else (campaigns, statistics, report, export, compare, CLI, bench).
@@ -65,7 +66,7 @@ def layer(module: str) -> int:
         return 3
     if name.split(".")[0] in ("reference", "kernels", "inputs"):
         return 1
-    if name in ("setup", "system"):
+    if name in ("setup", "system", "options"):
         return 2
     if name in ("results", "api"):
         return 4

@@ -173,7 +173,7 @@ def test_peaks_and_rms_match_recomputation_from_histories():
 
 def test_bad_options_are_rejected_before_running():
     with pytest.raises(ValueError, match="turbulence"):
-        api.make_setup(turbulence="vonkarman")
+        api.make_setup(turbulence="gusty")
     with pytest.raises(ValueError, match="dt"):
         api.make_setup(dt=0.0)
     with pytest.raises(ValueError, match="duration"):

@@ -551,12 +551,13 @@ ERROR_CASES = {
     ),
     "tank name needed with two tanks": ('tank = "tank"\n', "", "thruster[0].tank", "required"),
     "table instead of array": ("[[body]]", "[body]", "body", "[[body]]"),
+    # a vehicle without tanks is an unpowered body (issue 9); its thruster's tank is then unknown
     "no tank": (
         '[[tank]]\nname = "tank"\npropellant_mass_kg = 200.0\nradius_m = 0.14\n'
         "length_m = 2.0\ncenter_m = [1.2, 0.0, 0.0]\n",
         "",
-        "tank",
-        "at least one",
+        "thruster[0].tank",
+        "the name of a [[tank]]",
     ),
     "misspelt section": ("[vehicle]\n", "[vehicles]\n", "vehicles", "unknown key"),
 }
