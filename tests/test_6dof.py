@@ -154,6 +154,7 @@ def _free_flight(r0, v0, duration, dt, j2, omega_e=0.0, frame="eci"):
     return api.run(setup, backend="numpy").history
 
 
+@pytest.mark.slow
 def test_gravity_alone_vs_two_body_j2_propagation():
     r0 = np.array([R_EQ + 400e3, 0.0, 0.0])
     inc = np.radians(51.6)
@@ -196,6 +197,7 @@ def _kepler_position(r0, v0, t, mu):
     return x[:, None] * p_hat + y[:, None] * q_hat
 
 
+@pytest.mark.slow
 def test_vacuum_projectile_follows_the_kepler_ellipse():
     lat = np.radians(20.0)
     up = np.array([np.cos(lat), 0.0, np.sin(lat)])

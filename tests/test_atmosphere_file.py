@@ -56,6 +56,7 @@ def test_bad_atmosphere_files_name_line_and_column(tmp_path, body, line, column)
         assert err.value.row == line
 
 
+@pytest.mark.slow
 def test_simulation_reads_the_user_table(tmp_path):
     """US76 written to a file and read back flies the same trajectory as the built-in table."""
     _sounding(tmp_path / "atm.csv", step=100.0, top=5e3)

@@ -16,6 +16,8 @@ import pandas as pd
 import pytest
 from conftest import REPO
 
+pytestmark = pytest.mark.slow  # end-to-end campaigns, kills and resumes
+
 CLI = [sys.executable, "-m", "taichi_launch.cli"]
 SMALL = ["--set", "simulation.duration_s=3", "--set", "outputs.history_members=6", "--no-progress"]
 

@@ -11,6 +11,8 @@ import pandas as pd
 import pytest
 from conftest import REPO
 
+pytestmark = pytest.mark.slow  # runs the installed command in subprocesses
+
 SCRIPT = Path(sys.executable).with_name("taichi-launch")
 
 

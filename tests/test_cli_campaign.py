@@ -15,6 +15,8 @@ import pytest
 from conftest import REPO
 from test_cli import one_error_line, run_cli
 
+pytestmark = pytest.mark.slow  # the installed command end to end
+
 SMALL = ["--backend", "numpy", "--members", "6", "--chunk-size", "3", "--set", "simulation.duration_s=2"]
 
 

@@ -12,6 +12,8 @@ import pytest
 from taichi_launch import api, system
 from taichi_launch.system import Column, Var
 
+pytestmark = pytest.mark.slow  # compiles a whole-simulation kernel
+
 
 def _setup():
     return api.make_setup(

@@ -13,6 +13,8 @@ from pathlib import Path
 import pytest
 from conftest import REPO
 
+pytestmark = pytest.mark.slow  # builds a wheel
+
 SHIPPED = ("data", "campaigns")
 
 

@@ -69,6 +69,7 @@ def test_bad_6dof_input_names_the_key(tmp_path, body, key, text):
     assert err.value.column == key and text in str(err.value)
 
 
+@pytest.mark.slow
 def test_bad_input_from_the_cli_is_one_line_and_exit_2(tmp_path):
     f = tmp_path / "bad.toml"
     f.write_text(BAD[0][0] + "\n")
@@ -110,6 +111,7 @@ def _simulate(tmp_path, *flags):
     )
 
 
+@pytest.mark.slow
 def test_simulate_flags_come_from_the_schema(tmp_path):
     out = _simulate(
         tmp_path,
@@ -145,6 +147,7 @@ def test_simulate_flags_come_from_the_schema(tmp_path):
         (("--position", "7e6", "0", "0"), "r0_frame"),
     ],
 )
+@pytest.mark.slow
 def test_simulate_bad_6dof_input_is_one_line_exit_2(tmp_path, flags, text):
     out = _simulate(tmp_path, *flags)
     assert out.returncode == 2

@@ -30,6 +30,8 @@ from conftest import DATA
 from taichi_launch import api
 from taichi_launch.kernels.backend import Session
 
+pytestmark = pytest.mark.slow  # compiles whole-simulation kernels
+
 N = 64
 
 

@@ -28,6 +28,7 @@ def nominal():
     return api.simulate(turbulence="off", duration=120.0, seed=1, decimation=6)
 
 
+@pytest.mark.slow
 def test_nominal_flight_climbs_pitches_over_and_stays_controlled(nominal):
     s = nominal.summary.iloc[0]
     h = nominal.history
@@ -53,6 +54,7 @@ def test_nominal_flight_climbs_pitches_over_and_stays_controlled(nominal):
     assert np.all(np.diff(h["altitude"].to_numpy()) > 0)
 
 
+@pytest.mark.slow
 def test_launch_in_symmetry_plane_has_no_lateral_loads():
     """No wind, no turbulence, no Earth rotation, northward launch (a meridian plane: J2 symmetric)."""
     res = api.simulate(wind=None, turbulence="off", earth_rotation=False, duration=40.0, seed=1, azimuth_deg=0.0)
@@ -63,6 +65,7 @@ def test_launch_in_symmetry_plane_has_no_lateral_loads():
     assert np.abs(res.history["gimbal_yaw"]).max() < 1e-12
 
 
+@pytest.mark.slow
 def test_same_inputs_give_bit_identical_runs():
     kw = dict(duration=3.0, seed=[5, 6], n_members=2, decimation=1)
     for turb in ("off", "thesis"):
@@ -80,6 +83,7 @@ def _j2_energy(r, v):
     return 0.5 * np.sum(v * v, axis=1) + U
 
 
+@pytest.mark.slow
 def test_energy_is_conserved_with_thrust_and_aero_off():
     res = api.simulate(
         wind=None,
@@ -105,6 +109,7 @@ def test_energy_is_conserved_with_thrust_and_aero_off():
     assert res.summary.status.iloc[0] == "ok"
 
 
+@pytest.mark.slow
 def test_falling_sphere_matches_point_mass_solution():
     """500 kg, 1 m sphere, C_D = 0.47, from 10 km at rest, at the equator, no Earth rotation."""
     import ussa1976
@@ -146,6 +151,7 @@ def test_falling_sphere_matches_point_mass_solution():
     assert np.max(np.abs(speed[late] - np.abs(sol.y[1][late])) / np.abs(sol.y[1][late])) < 1e-3
 
 
+@pytest.mark.slow
 def test_peaks_and_rms_match_recomputation_from_histories():
     res = api.simulate(turbulence="thesis", duration=12.0, seed=[3, 4], n_members=2, decimation=1, v0=(50.0, 0.0, 0.0))
     h = res.history

@@ -469,6 +469,7 @@ def vk_long_run():
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", range(len(VK_CASES)))
 def test_vonkarman_long_run_variance_is_sigma2(vk_long_run, case):
     sigma = np.array(_params(VK_CASES[case][0])[3:6])
@@ -477,6 +478,7 @@ def test_vonkarman_long_run_variance_is_sigma2(vk_long_run, case):
     np.testing.assert_allclose(var / sigma**2, 1.0, atol=0.02)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", range(len(VK_CASES)))
 def test_vonkarman_welch_psd_matches_exact_von_karman(vk_long_run, case):
     """Welch PSD (mean over members, 4-bin bands of 0.23 Hz) against the EXACT von Karman
