@@ -244,8 +244,7 @@ class Ensemble:
 
     @ti.func
     def era(self, t):
-        theta0 = frames.earth_rotation_angle(self.cst("earth.jd_int"), self.cst("earth.jd_frac"), 0.0 * t)
-        return theta0 + self.cst("earth.omega_e") * t
+        return self.cst("earth.theta0") + self.cst("earth.omega_e") * t
 
     @ti.func
     def environment(self, i, t, r_I, v_I, q):
@@ -313,8 +312,11 @@ class Ensemble:
 
     @ti.func
     def evaluate(self, i, t, r_I, v_I, w_I, q_stage, m_tank, gust_B, gimbal, m, r_cm_B, I_B, env):
-        dq = attitude.quaternion_rate(q_stage, w_I)
-        q = quaternion.quat_normalize(q_stage)
+        dq = ti.math.vec4(0.0)
+        q = q_stage
+        if ti.static(self.opt["scheme"] == "rk4"):  # q is integrated: its rate; rotations with q/|q|
+            dq = attitude.quaternion_rate(q_stage, w_I)
+            q = quaternion.quat_normalize(q_stage)
         v_rel_B = env.v_air_B - gust_B
         V, alpha, beta, alpha_tot = aero.aero_angles(v_rel_B)
         mach, q_dyn = aero.mach_qdyn(V, env.rho, env.a)
@@ -355,7 +357,10 @@ class Ensemble:
 
     @ti.func
     def derivative(self, i, t, r_I, v_I, w_I, q, m_tank, gust_B, gimbal, m, r_cm_B, I_B):
-        env = self.environment(i, t, r_I, v_I, quaternion.quat_normalize(q))
+        q_rot = q
+        if ti.static(self.opt["scheme"] == "rk4"):
+            q_rot = quaternion.quat_normalize(q)
+        env = self.environment(i, t, r_I, v_I, q_rot)
         return self.evaluate(i, t, r_I, v_I, w_I, q, m_tank, gust_B, gimbal, m, r_cm_B, I_B, env)
 
     @ti.func

@@ -252,6 +252,7 @@ class Earth:
 
     jd_int: float
     jd_frac: float
+    theta0: float
     omega_e: float
     radius: float
     mu: float
@@ -454,6 +455,7 @@ def build_system(setup) -> System:
         earth=Earth(
             jd_int=jd_int,
             jd_frac=jd_frac,
+            theta0=float(frames.earth_rotation_angle(jd_int, jd_frac, 0.0)),
             omega_e=float(setup.omega_e),
             radius=float(e.radius),
             mu=float(e.mu),
@@ -635,7 +637,7 @@ def end_state_columns(sys: System, state: State, members) -> np.ndarray:
 
     e = sys.earth
     t = state.t_end
-    theta = frames.earth_rotation_angle(e.jd_int, e.jd_frac, 0.0 * t) + e.omega_e * t
+    theta = e.theta0 + e.omega_e * t
     R_IE_T = frames.r_theta(np.broadcast_to(theta, t.shape))
     r_E = np.einsum("nij,nj->ni", R_IE_T, state.r_I)
     h, R_NE = frames.altitude_ned(r_E, e.altitude_model, e.radius)

@@ -77,7 +77,7 @@ def era(sys: System, t):
     7.2921151467e-5 rad/s, differs from Omega_E = 7.292115e-5 by 2e-14 relative: 9 um/s at the
     equator)."""
     e = sys.earth
-    return frames.earth_rotation_angle(e.jd_int, e.jd_frac, 0.0 * t) + e.omega_e * t
+    return e.theta0 + e.omega_e * t
 
 
 def environment(sys: System, members, t, r_I, v_I, q):
@@ -146,8 +146,11 @@ def evaluate(sys: System, members, t, r_I, v_I, w_I, q, m_tank, gust_B, gimbal, 
     record as a dict (dv, dw (N,3), dq (N,4),
     V, alpha, ..., q_alpha_tot, F_aero_B, M_aero_B, aero_flag, thrust, mdot, mass) plus env.
     """
-    dq = attitude.quaternion_rate(q, w_I)
-    q = quaternion.quat_normalize(q)  # rotations with the unit quaternion inside RK4 stages
+    if sys.num.attitude_scheme == "rk4":  # q is integrated: its rate; rotations with q/|q|
+        dq = attitude.quaternion_rate(q, w_I)
+        q = quaternion.quat_normalize(q)
+    else:  # the thesis's schemes hold q (unit) over the step and update it afterwards
+        dq = np.zeros_like(q)
     if env is None:
         env = environment(sys, members, t, r_I, v_I, q)
     m, r_cm_B, I_B = mp
@@ -295,7 +298,7 @@ def step(sys: System, members, state: State, k: int, integrate: bool = True):
             x[2],
             q_s,
             *held,
-            env=environment(sys, members, tt, x[0], x[1], quaternion.quat_normalize(q_s)),
+            env=environment(sys, members, tt, x[0], x[1], quaternion.quat_normalize(q_s) if full else q_s),
         )
         return _derivatives(o, x[1])
 
