@@ -159,7 +159,7 @@ def test_gravity_alone_vs_two_body_j2_propagation():
     r0 = np.array([R_EQ + 400e3, 0.0, 0.0])
     inc = np.radians(51.6)
     v0 = 7668.0 * np.array([0.0, np.cos(inc), np.sin(inc)])
-    h = _free_flight(r0, v0, duration=1200.0, dt=0.5, j2=J2)
+    h = _free_flight(r0, v0, duration=1200.0, dt=1.0, j2=J2)
 
     def f(_, y):
         r, v = y[:3], y[3:]
@@ -204,12 +204,12 @@ def test_vacuum_projectile_follows_the_kepler_ellipse():
     r0 = (R_EQ + 10.0) * up
     east = np.array([0.0, 1.0, 0.0])
     v0 = 3000.0 * (np.cos(np.radians(45.0)) * east + np.sin(np.radians(45.0)) * up)
-    h = _free_flight(r0, v0, duration=300.0, dt=0.05, j2=0.0)
+    h = _free_flight(r0, v0, duration=300.0, dt=0.1, j2=0.0)
     t = h["t"].to_numpy()
     ref = _kepler_position(r0, v0, t, MU_E)
     err = np.linalg.norm(h[["r_x", "r_y", "r_z"]].to_numpy() - ref, axis=1)
     assert h["altitude"].max() > 100e3  # a real ballistic arc
-    assert err.max() < 1e-4, err.max()
+    assert err.max() < 1e-6, err.max()
 
 
 def test_eastward_deflection_of_a_dropped_body():
