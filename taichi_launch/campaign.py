@@ -85,11 +85,33 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
     os.replace(tmp, path)
 
 
-def atomic_parquet(df: pd.DataFrame, path: Path) -> None:
-    """Write a DataFrame as Parquet atomically (write then rename)."""
+def atomic_parquet(df: pd.DataFrame, path: Path, provenance: dict | None = None) -> None:
+    """Write a DataFrame as Parquet atomically (write then rename), with the units of its columns
+    and the campaign's provenance as schema metadata (export.write_parquet)."""
+    from taichi_launch import export
+
     tmp = path.with_name(path.name + ".tmp")
-    df.to_parquet(tmp, index=False)
+    export.write_parquet(df, tmp, provenance)
     os.replace(tmp, path)
+
+
+def provenance(manifest: dict) -> dict:
+    """The provenance written into every Parquet file of a campaign folder (from its manifest)."""
+    ident = manifest.get("identity", {})
+    return {
+        "campaign": manifest.get("campaign"),
+        "kind": manifest.get("kind"),
+        "fingerprint": ident.get("fingerprint"),
+        "backend": ident.get("backend"),
+        "arch": ident.get("arch"),
+        "members": ident.get("n_members"),
+        "version": manifest.get("versions", {}).get("taichi_launch"),
+        "git_commit": manifest.get("git_commit"),
+        "command": manifest.get("command"),
+        "created": manifest.get("created"),
+        "source": manifest.get("source"),
+        "overrides": manifest.get("overrides"),
+    }
 
 
 def _versions() -> dict:
@@ -242,7 +264,7 @@ def prepare(campaign, out_dir: Path, backend: str, arch: str) -> dict:
     members = campaign.members()
     df = pd.DataFrame(members.to_dict())
     df.insert(0, "member", np.arange(members.n))
-    atomic_parquet(df, out_dir / "members.parquet")
+    atomic_parquet(df, out_dir / "members.parquet", provenance(manifest))
     atomic_write_bytes(mpath, json.dumps(manifest, indent=2).encode())
     return manifest
 
@@ -345,8 +367,8 @@ def run_campaign(
         t0 = time.perf_counter()
         res = api.run(setup, backend=backend, arch=arch, progress=on_window, session=session)
         wall = time.perf_counter() - t0
-        atomic_parquet(res.history, out_dir / "chunks" / f"history-{c:05d}.parquet")
-        atomic_parquet(res.summary, spath)
+        atomic_parquet(res.history, out_dir / "chunks" / f"history-{c:05d}.parquet", provenance(manifest))
+        atomic_parquet(res.summary, spath, provenance(manifest))
         timing = {"members": b - a, "wall_s": wall}
         if session is not None:
             timing.update({k: float(v) for k, v in session.timings.items()})
@@ -355,7 +377,7 @@ def run_campaign(
         progress.end_chunk(wall)
         n_run += 1
     progress.close()
-    summary, history = combine(out_dir, len(chunks))
+    summary, history = combine(out_dir, len(chunks), provenance(manifest))
     manifest["status"] = "complete"
     manifest["wall_s_this_invocation"] = time.perf_counter() - t_start
     manifest["wall_s_chunks"] = sum(v["wall_s"] for v in manifest["chunks"].values())
@@ -373,15 +395,15 @@ def run_campaign(
     )
 
 
-def combine(out_dir: Path, n_chunks: int):
+def combine(out_dir: Path, n_chunks: int, prov: dict | None = None):
     """Concatenate the chunk files into summary.parquet and history.parquet (atomically)."""
     parts = [pd.read_parquet(out_dir / "chunks" / f"summary-{c:05d}.parquet") for c in range(n_chunks)]
     summary = pd.concat(parts, ignore_index=True)
     hparts = [pd.read_parquet(out_dir / "chunks" / f"history-{c:05d}.parquet") for c in range(n_chunks)]
     hparts = [h for h in hparts if len(h)]
     history = pd.concat(hparts, ignore_index=True) if hparts else pd.DataFrame()
-    atomic_parquet(summary, out_dir / "summary.parquet")
-    atomic_parquet(history, out_dir / "history.parquet")
+    atomic_parquet(summary, out_dir / "summary.parquet", prov)
+    atomic_parquet(history, out_dir / "history.parquet", prov)
     return summary, history
 
 

@@ -189,8 +189,13 @@ def read_csv(path) -> tuple[pd.DataFrame, dict[str, str]]:
     return df.rename(columns={c: split_header(c)[0] for c in df.columns}), units
 
 
-def write_parquet(df: pd.DataFrame, path) -> Path:
-    """Write ``df`` as Parquet with bare column names and {column: unit} in the schema metadata."""
+#: Schema-metadata key of the provenance a campaign writes into its Parquet files.
+PROVENANCE_KEY = b"taichi_launch.provenance"
+
+
+def write_parquet(df: pd.DataFrame, path, provenance: dict | None = None) -> Path:
+    """Write ``df`` as Parquet with bare column names, {column: unit} in the schema metadata and,
+    when given, the provenance dict (JSON) under ``taichi_launch.provenance``."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -198,8 +203,18 @@ def write_parquet(df: pd.DataFrame, path) -> Path:
     table = pa.Table.from_pandas(df, preserve_index=False)
     meta = dict(table.schema.metadata or {})
     meta[UNITS_KEY] = json.dumps({c: column_unit(c) for c in df.columns}).encode()
+    if provenance is not None:
+        meta[PROVENANCE_KEY] = json.dumps(provenance, sort_keys=True).encode()
     pq.write_table(table.replace_schema_metadata(meta), path)
     return path
+
+
+def parquet_provenance(path) -> dict:
+    """The provenance stored by :func:`write_parquet` ({} for other Parquet files)."""
+    import pyarrow.parquet as pq
+
+    meta = pq.read_schema(path).metadata or {}
+    return json.loads(meta[PROVENANCE_KEY]) if PROVENANCE_KEY in meta else {}
 
 
 def parquet_units(path) -> dict[str, str]:

@@ -102,6 +102,26 @@ def test_folder_holds_inputs_manifest_and_report(uninterrupted):
         assert (uninterrupted / src).is_file()
 
 
+def test_every_parquet_file_carries_units_and_provenance(uninterrupted):
+    """Key-value metadata of each Parquet file (read with pyarrow): column units and the
+    campaign's provenance, equal to the folder's manifest."""
+    import pyarrow.parquet as pq
+
+    m = json.loads((uninterrupted / "manifest.json").read_text())
+    files = ["members.parquet", "summary.parquet", "history.parquet", "chunks/summary-00000.parquet"]
+    for name in files:
+        meta = pq.read_schema(uninterrupted / name).metadata
+        prov = json.loads(meta[b"taichi_launch.provenance"])
+        units = json.loads(meta[b"taichi_launch.units"])
+        assert prov["fingerprint"] == m["identity"]["fingerprint"] and prov["campaign"] == m["campaign"]
+        assert prov["version"] == m["versions"]["taichi_launch"] and prov["command"] == m["command"]
+        assert prov["git_commit"] == m["git_commit"] and prov["created"] == m["created"]
+        if name.startswith(("summary", "chunks")):
+            assert units["alpha_max"] == "rad" and units["q_dyn_max"] == "Pa" and units["t_end"] == "s"
+        if name == "history.parquet":
+            assert units["altitude"] == "m" and units["q_dyn"] == "Pa"
+
+
 def test_report_statistics_equal_an_independent_recomputation(uninterrupted):
     s = pd.read_parquet(uninterrupted / "summary.parquet")
     s = s[s["status"].isin(["ok", "burnout"])]
