@@ -426,9 +426,35 @@ class Ensemble:
                 self.hist[slot, s, c] = x
 
     @ti.func
+    def window_update(self, i, t, env, out):
+        """The analysis window at the outputs of time t; returns 1 when the step is accumulated."""
+        win = self.win[i]
+        if (
+            win == 0
+            and t >= self.cst("win.start_time")
+            and out.q_dyn >= self.cst("win.start_q_dyn")
+            and out.mach >= self.cst("win.start_mach")
+            and env.h - self.cst("earth.h_pad") >= self.cst("win.start_height")
+            and out.V >= self.cst("num.gate_airspeed")
+        ):
+            win = 1
+        if win == 1 and (
+            t > self.cst("win.end_time") or out.mach > self.cst("win.end_mach") or env.h > self.cst("win.end_altitude")
+        ):
+            win = 2
+        self.win[i] = win
+        acc = 0
+        if win == 1 and out.V >= self.cst("num.gate_airspeed"):
+            acc = 1
+            if not (self.t_win_first[i] == self.t_win_first[i]):  # NaN: the first accumulated step
+                self.t_win_first[i] = t
+            self.t_win_last[i] = t
+        return acc
+
+    @ti.func
     def accumulate(self, i, t, env, out, dt):
         """The §6.2 peaks/RMS of the declared QUANTITIES and the declared integrals."""
-        if out.V >= self.cst("num.gate_airspeed"):
+        if self.window_update(i, t, env, out) == 1:
             for j in ti.static(range(len(self.q_spec))):
                 src, comp = ti.static(self.q_spec[j])
                 x = 0.0

@@ -13,7 +13,17 @@ import numpy as np
 from taichi_launch import options as _options
 from taichi_launch import resources as _resources
 from taichi_launch import results as _results
-from taichi_launch.setup import EarthModel, Members, Options, Setup, Site, default_atmosphere, make_members
+from taichi_launch.setup import (
+    NO_END,
+    AnalysisWindow,
+    EarthModel,
+    Members,
+    Options,
+    Setup,
+    Site,
+    default_atmosphere,
+    make_members,
+)
 
 #: The shipped data folder (installed package data or the checkout's data/, see resources).
 REPO_DATA = _resources.shipped_dir("data")
@@ -95,6 +105,13 @@ def make_setup(
     r0_m=None,
     r0_frame: str | None = None,
     atmosphere_file=None,
+    window_start_time_s: float = 0.0,
+    window_start_q_dyn_pa: float = 0.0,
+    window_start_mach: float = 0.0,
+    window_start_height_m: float = 0.0,
+    window_end_time_s: float | None = None,
+    window_end_mach: float | None = None,
+    window_end_altitude_m: float | None = None,
     **member_scalars,
 ) -> Setup:
     """Build a validated Setup (SI inside; degrees only in these keyword names).
@@ -112,6 +129,7 @@ def make_setup(
     "body" | "inertial"; earth_relative: v0 and w0 relative to the rotating Earth (default) or
     inertial. Every initial-state array may carry a leading member axis.
     atmosphere_file: a user atmosphere CSV (inputs.atmosphere_csv; default: US76).
+    window_*: the analysis window of the peaks and RMS (setup.AnalysisWindow; None: no end).
     """
     _options.check_keywords(
         dict(
@@ -151,6 +169,13 @@ def make_setup(
             r0_m=r0_m,
             r0_frame=r0_frame,
             atmosphere_file=None if atmosphere_file is None else str(atmosphere_file),
+            window_start_time_s=window_start_time_s,
+            window_start_q_dyn_pa=window_start_q_dyn_pa,
+            window_start_mach=window_start_mach,
+            window_start_height_m=window_start_height_m,
+            window_end_time_s=window_end_time_s,
+            window_end_mach=window_end_mach,
+            window_end_altitude_m=window_end_altitude_m,
         )
     )
     veh = load_vehicle(vehicle)
@@ -210,6 +235,32 @@ def make_setup(
         earth_relative=earth_relative,
         r0=None if r0_m is None else np.asarray(r0_m, dtype=np.float64),
         r0_frame=r0_frame or "site",
+        window=_window(
+            window_start_time_s,
+            window_start_q_dyn_pa,
+            window_start_mach,
+            window_start_height_m,
+            window_end_time_s,
+            window_end_mach,
+            window_end_altitude_m,
+        ),
+    )
+
+
+def _window(t0, q0, m0, h0, t1, m1, h1) -> AnalysisWindow:
+    """The AnalysisWindow of make_setup's window keywords (None: no end)."""
+
+    def end(x):
+        return NO_END if x is None else float(x)
+
+    return AnalysisWindow(
+        start_time=float(t0),
+        start_q_dyn=float(q0),
+        start_mach=float(m0),
+        start_height=float(h0),
+        end_time=end(t1),
+        end_mach=end(m1),
+        end_altitude=end(h1),
     )
 
 

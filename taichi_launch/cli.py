@@ -344,6 +344,16 @@ def _print_campaign_summary(run) -> None:
     table.index = [f"{q}_max" for q in table.index]
     cols = ["unit", "n", "mean", "std", "min", "max", "P50", "P99", "P99_lo", "P99_hi"]
     print(table[cols].to_string(float_format=lambda x: f"{x:.4g}"))
+    from taichi_launch.report import window_edge_counts
+
+    edges = window_edge_counts(s)
+    edges = edges[edges.iloc[:, 1] > 0]
+    if len(edges):
+        log.warning(
+            "peaks on the edge of the analysis window (where it starts or ends, not a maximum of the "
+            "flight; see [window]): "
+            + ", ".join(f"{r.quantity} {r.percent:.1f} % of members" for r in edges.itertuples())
+        )
     m = run.manifest
     if run.already_complete:
         print(

@@ -28,7 +28,7 @@ import pandas as pd
 
 from taichi_launch.errors import InputError
 from taichi_launch.results import FINAL_COLUMNS, FLAG_COUNTERS, QUANTITIES, QUANTITY_UNITS
-from taichi_launch.setup import MEMBER_SCALARS
+from taichi_launch.setup import INITIAL_DISPERSIBLE, MEMBER_SCALARS
 
 __all__ = [
     "FORMATS",
@@ -106,6 +106,10 @@ def _summary_units() -> dict[str, tuple[str, str]]:
         out[f"{q}_h_max"] = ("m", f"altitude at max |{q}|")
         out[f"{q}_mach_max"] = ("-", f"Mach number at max |{q}|")
         out[f"{q}_rms"] = (u, f"RMS of {q} over the run")
+        out[f"{q}_on_edge"] = ("-", f"max |{q}| on the first or last step of the analysis window")
+    for k in INITIAL_DISPERSIBLE:
+        unit = "deg/s" if "rates" in k else ("m/s" if "velocity" in k else "deg")
+        out[k] = (unit, f"dispersed initial state: {k}")
     out.update({k: ("-", f"steps flagged: {k[2:].replace('_', ' ')}") for k in FLAG_COUNTERS})
     out.update({k: _FINAL[k] for k in FINAL_COLUMNS if k in _FINAL})
     return out

@@ -28,7 +28,7 @@ import pandas as pd
 
 from taichi_launch import plots
 from taichi_launch import statistics as st
-from taichi_launch.results import FLAG_COUNTERS, STATUS
+from taichi_launch.results import FLAG_COUNTERS, QUANTITIES, STATUS
 from taichi_launch.setup import MEMBER_SCALARS
 
 __all__ = [
@@ -348,6 +348,7 @@ def _header_blocks(summary, info, kind, dispersed, statuses) -> list:
             )
         )
     mask, excluded = st.member_filter(summary, statuses)
+    blocks += _window_edge_blocks(summary[mask])
     why = ", ".join(f"{s}: {c}" for s, c in excluded.items()) or "none"
     blocks.append(
         Text(
@@ -357,6 +358,40 @@ def _header_blocks(summary, info, kind, dispersed, statuses) -> list:
             "force kN."
         )
     )
+    return blocks
+
+
+def window_edge_counts(summary: pd.DataFrame) -> pd.DataFrame:
+    """Members whose peak of each quantity falls on the first or last step of the analysis
+    window (``<q>_on_edge`` columns): quantity, members, percent of the members given."""
+    rows = []
+    for q in QUANTITIES:
+        col = f"{q}_on_edge"
+        if col in summary:
+            k = int(summary[col].astype(bool).sum())
+            rows.append((LABELS.get(q, q), k, 100.0 * k / max(len(summary), 1)))
+    return pd.DataFrame(rows, columns=["quantity", "members with the peak on a window edge", "percent"])
+
+
+def _window_edge_blocks(summary: pd.DataFrame) -> list:
+    tab = window_edge_counts(summary)
+    if tab.empty:
+        return []
+    blocks: list = [
+        Table(
+            "Peaks on the edge of the analysis window (first or last accumulated step)",
+            tab.assign(percent=tab["percent"].map(lambda x: f"{x:.1f}")).astype(str),
+        )
+    ]
+    worst = tab[tab.iloc[:, 1] > 0]
+    if len(worst):
+        blocks.append(
+            Text(
+                "Warning: a peak on a window edge is where the window starts or ends, not a "
+                "maximum of the flight; widen the window (campaign keys [window]) or read these "
+                "peaks as bounds: " + ", ".join(f"{r.quantity} {r.percent:.1f} %" for r in worst.itertuples())
+            )
+        )
     return blocks
 
 

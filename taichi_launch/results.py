@@ -88,6 +88,12 @@ def summary_frame(raw: RawResults, members) -> pd.DataFrame:
         cols[name] = raw.flags[:, j]
     for j, name in enumerate(FINAL_COLUMNS):
         cols[name] = raw.final[:, j]
+    # a peak on the first or last accumulated step of the analysis window: flagged per quantity
+    first = raw.final[:, FINAL_COLUMNS.index("window_start_s")]
+    last = raw.final[:, FINAL_COLUMNS.index("window_end_s")]
+    for j, q in enumerate(QUANTITIES):
+        tp = raw.t_peak[:, j]
+        cols[f"{q}_on_edge"] = (raw.count > 0) & ((tp == first) | (tp == last))
     for name, arr in raw.extra.items():
         arr = np.asarray(arr)
         if arr.ndim == 1:

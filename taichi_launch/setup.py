@@ -190,6 +190,30 @@ class EarthModel:
                 raise ValueError(f"earth.{name} must be finite, got {getattr(self, name)}")
 
 
+#: "No end" of the analysis window (a finite sentinel: runtime constants must be finite).
+NO_END = 1e300
+
+
+@dataclass(frozen=True)
+class AnalysisWindow:
+    """The analysis window of the §6.2 peaks and RMS (issue 10).
+
+    It opens at the first step where every start condition holds - t >= start_time [s],
+    q_dyn >= start_q_dyn [Pa], Mach >= start_mach, height above the ground >= start_height [m]
+    (and the airspeed gate) - and closes for good at the first step where t > end_time [s],
+    Mach > end_mach or altitude > end_altitude [m] (NO_END: never). A peak at the window's first
+    or last accumulated step is flagged ``<q>_on_edge`` in the summary.
+    """
+
+    start_time: float = 0.0
+    start_q_dyn: float = 0.0
+    start_mach: float = 0.0
+    start_height: float = 0.0
+    end_time: float = NO_END
+    end_mach: float = NO_END
+    end_altitude: float = NO_END
+
+
 @dataclass(frozen=True)
 class Site:
     """Launch site and epoch. Angles in radians, height in metres (geodetic or spherical per model)."""
@@ -239,6 +263,7 @@ class Setup:
     earth_relative: bool = True
     r0: np.ndarray | None = None
     r0_frame: str = "site"
+    window: AnalysisWindow = field(default_factory=AnalysisWindow)
 
     def __post_init__(self):
         if not (self.dt > 0 and np.isfinite(self.dt)):

@@ -82,6 +82,9 @@ STATE_VARS: tuple[Var, ...] = (
     Var("sumsq", "quantities", "f64", "-", "sum of x^2 over the accumulated steps"),
     Var("count", 0, "i32", "-", "accumulated steps"),
     Var("flags", "flags", "i32", "-", "steps with each FLAG_COUNTER active"),
+    Var("win", 0, "i32", "-", "analysis window: 0 not yet open, 1 open, 2 closed"),
+    Var("t_win_first", 0, "f64", "s", "time of the window's first accumulated step", init=np.nan),
+    Var("t_win_last", 0, "f64", "s", "time of the window's last accumulated step", init=np.nan),
 )
 
 #: Fields of the environment record (numpy dict / Taichi struct Env): (name, shape, dtype).
@@ -192,6 +195,8 @@ HISTORY_UNITS = {c.name: c.unit for c in HISTORY}
 
 #: End-state columns of the summary, with units (computed by :func:`finalize`).
 FINAL_COLUMNS = (
+    "window_start_s",
+    "window_end_s",
     "t_end",
     "altitude_end",
     "speed_rel_end",
@@ -214,6 +219,8 @@ FINAL_UNITS = dict(
     zip(
         FINAL_COLUMNS,
         (
+            "s",
+            "s",
             "s",
             "m",
             "m/s",
@@ -349,6 +356,19 @@ class Numerics:
 
 
 @dataclass(frozen=True)
+class Window:
+    """The analysis window (setup.AnalysisWindow), runtime constants [s, Pa, -, m]."""
+
+    start_time: float
+    start_q_dyn: float
+    start_mach: float
+    start_height: float
+    end_time: float
+    end_mach: float
+    end_altitude: float
+
+
+@dataclass(frozen=True)
 class System:
     """Static data shared by all members, nested by part (host arrays, built once per setup)."""
 
@@ -359,6 +379,7 @@ class System:
     aero: Aero
     vehicle: Vehicle
     gnc: Gnc
+    win: Window
 
     @property
     def parts(self) -> dict[str, Any]:
@@ -423,7 +444,7 @@ def structure_key(sys: System) -> tuple:
 
 def build_system(setup) -> System:
     """Host-only. The static arrays of a Setup, nested by part, in the layout both backends use."""
-    v, o, e = setup.vehicle, setup.options, setup.earth
+    v, o, e, w = setup.vehicle, setup.options, setup.earth, setup.window
     jd_int, jd_frac = setup.jd
     tanks = v.tanks
     if tanks:
@@ -501,6 +522,15 @@ def build_system(setup) -> System:
             max_rate=float(v.tvc.max_rate_rad_s),
             mode=o.guidance,
             gravity_turn=g.gravity_turn_start_s is not None,
+        ),
+        win=Window(
+            start_time=float(w.start_time),
+            start_q_dyn=float(w.start_q_dyn),
+            start_mach=float(w.start_mach),
+            start_height=float(w.start_height),
+            end_time=float(w.end_time),
+            end_mach=float(w.end_mach),
+            end_altitude=float(w.end_altitude),
         ),
     )
 
@@ -659,6 +689,8 @@ def end_state_columns(sys: System, state: State, members) -> np.ndarray:
     w_B = quaternion.rotate_i2b(state.q, state.w_I)
     return np.stack(
         [
+            state.t_win_first,
+            state.t_win_last,
             t,
             h,
             V,

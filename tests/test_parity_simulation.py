@@ -8,7 +8,8 @@ B. tiny vehicle at a high-latitude site, `milspec` turbulence, jet-stream wind, 
    previous attitude scheme, interpolated atmosphere, no stop at burnout; thrust and Isp
    dispersed so that some members never lift off (ground contact), some burn out and fall back;
 C. the 6-DOF options of issue 9: non-rotating Earth, point-mass gravity, another radius, given
-   attitude (yaw, pitch, dispersed roll) and dispersed body rates, attitude inside RK4;
+   attitude (yaw, pitch, dispersed roll) and dispersed body rates, attitude inside RK4; an
+   analysis window (opens at q_dyn >= 300 Pa, closes after 7 s);
 D. an unpowered tumbling brick (no tank, no thruster) with aero, given quaternion and rates.
 
 Every per-member summary value and every recorded history sample agrees to 1e-9 relative
@@ -88,6 +89,8 @@ def _setup_c(n=32, duration=8.0):
         seed=g.integers(0, 2**63, n, dtype=np.uint64),
         duration=duration,
         turbulence="milspec",
+        window_start_q_dyn_pa=300.0,
+        window_end_time_s=7.0,
         omega_e=0.0,
         j2=0.0,
         earth_radius_m=6371e3,

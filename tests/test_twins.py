@@ -50,6 +50,7 @@ ALLOWED_EXTRAS = {
 }
 #: The numpy wiring functions that must have an Ensemble method of the same name.
 WIRING_FUNCTIONS = (
+    "window_update",
     "environment",
     "evaluate",
     "thrust_state",

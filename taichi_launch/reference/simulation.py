@@ -216,11 +216,34 @@ def _component(x, j):
     return x if j is None else x[:, j]
 
 
-def _accumulate(state: State, out, t, run, gate, dt):
-    """The §6.2 peaks/RMS of QUANTITIES and the declared integrals, from the outputs at t."""
+def window_update(sys: System, state: State, out, t, run):
+    """The analysis window (setup.AnalysisWindow) at the outputs of time t: opens when every
+    start condition holds, closes for good at the first end condition. Returns the members whose
+    step at t is accumulated (window open and airspeed at least the gate)."""
+    w, h = sys.win, out["env"]["h"]
+    opens = (
+        (state.win == 0)
+        & (t >= w.start_time)
+        & (out["q_dyn"] >= w.start_q_dyn)
+        & (out["mach"] >= w.start_mach)
+        & (h - sys.earth.h_pad >= w.start_height)
+        & (out["V"] >= sys.num.gate_airspeed)
+    )
+    win = np.where(run & opens, 1, state.win)
+    ends = (t > w.end_time) | (out["mach"] > w.end_mach) | (h > w.end_altitude)
+    win = np.where(run & (win == 1) & ends, 2, win)
+    state.win = win
+    acc = run & (win == 1) & (out["V"] >= sys.num.gate_airspeed)
+    state.t_win_first = np.where(acc & np.isnan(state.t_win_first), t, state.t_win_first)
+    state.t_win_last = np.where(acc, t, state.t_win_last)
+    return acc
+
+
+def _accumulate(state: State, out, t, acc, run, dt):
+    """The §6.2 peaks/RMS of QUANTITIES over the accumulated members ``acc`` and the declared
+    integrals over the running ones, from the outputs at t."""
     vals = np.stack([_component(out[q.source], q.component) for q in S.QUANTITY_DECL], axis=1)
     x = np.abs(vals)
-    acc = run & (out["V"] >= gate)
     better = (x > state.peak) & acc[:, None]
     state.peak = np.where(better, x, state.peak)
     state.t_peak = np.where(better, t, state.t_peak)
@@ -278,7 +301,7 @@ def step(sys: System, members, state: State, k: int, integrate: bool = True):
     held = (state.m_tank, state.gust_B, state.gimbal, mp)
     out1 = evaluate(sys, members, t, state.r_I, state.v_I, state.w_I, state.q, *held, env=env)
     # 6. accumulators and flags from the first-stage evaluation at t_k
-    _accumulate(state, out1, t, run, sys.num.gate_airspeed, dt)
+    _accumulate(state, out1, t, window_update(sys, state, out1, t, run), run, dt)
     flags = np.stack([env["atm_flag"], env["wind_flag"], out1["aero_flag"], saturated], axis=1)
     state.flags = state.flags + (flags & run[:, None])
     if not integrate:
@@ -380,6 +403,7 @@ def run(setup, progress=None, window: int = 600) -> S.RawResults:
 
 
 __all__ = [
+    "window_update",
     "mass_properties",
     "era",
     "environment",
