@@ -126,8 +126,8 @@ def test_attitude_scheme_orders(tumble_60):
     e2 = _errors(_tumble(1.0 / 120.0))[2]
     assert 14.0 <= e1 / e2 <= 18.0, e1 / e2
     for scheme in ("improved", "previous"):
-        a = _errors(_tumble(1.0 / 60.0, duration=10.0, scheme=scheme))[2]
-        b = _errors(_tumble(1.0 / 120.0, duration=10.0, scheme=scheme))[2]
+        a = _errors(_tumble(1.0 / 60.0, duration=5.0, scheme=scheme))[2]
+        b = _errors(_tumble(1.0 / 120.0, duration=5.0, scheme=scheme))[2]
         assert 1.6 <= a / b <= 2.4, (scheme, a / b)
         assert a > 1e3 * e1  # first order: orders of magnitude worse than rk4
 

@@ -22,7 +22,7 @@ def test_a_peak_on_the_window_edge_is_flagged():
     for m, hm in h.groupby("member"):
         acc = hm[hm["airspeed"] >= 10.0]
         row = s.set_index("member").loc[m]
-        assert row["window_start_s"] == pytest.approx(acc["t"].min())     # the first accumulated step
+        assert row["window_start_s"] == pytest.approx(acc["t"].min())  # the first accumulated step
         assert row["q_dyn_max"] == pytest.approx(acc["q_dyn"].max(), rel=1e-12)
 
 
