@@ -111,6 +111,7 @@ def provenance(manifest: dict) -> dict:
         "created": manifest.get("created"),
         "source": manifest.get("source"),
         "overrides": manifest.get("overrides"),
+        "setup": manifest.get("setup"),
     }
 
 
@@ -259,6 +260,8 @@ def prepare(campaign, out_dir: Path, backend: str, arch: str) -> dict:
         "overrides": list(campaign.overrides),
         "command": list(sys.argv),
         "git_commit": _git_commit(),
+        # the physical setup as run (also in campaign.toml): recorded in every output file
+        "setup": {k: campaign.config[k] for k in ("earth", "environment", "turbulence", "simulation", "window")},
     }
     atomic_write_bytes(out_dir / "campaign.toml", campaign.resolved_toml().encode())
     members = campaign.members()

@@ -116,6 +116,8 @@ def test_every_parquet_file_carries_units_and_provenance(uninterrupted):
         assert prov["fingerprint"] == m["identity"]["fingerprint"] and prov["campaign"] == m["campaign"]
         assert prov["version"] == m["versions"]["taichi_launch"] and prov["command"] == m["command"]
         assert prov["git_commit"] == m["git_commit"] and prov["created"] == m["created"]
+        assert prov["setup"]["earth"]["j2"] == pytest.approx(1.08262668e-3)  # Earth options recorded
+        assert prov["setup"]["turbulence"]["model"] == "thesis" and "window" in prov["setup"]
         if name.startswith(("summary", "chunks")):
             assert units["alpha_max"] == "rad" and units["q_dyn_max"] == "Pa" and units["t_end"] == "s"
         if name == "history.parquet":
