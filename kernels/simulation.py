@@ -52,7 +52,7 @@ def record_type(fields, sys):
         if isinstance(size, tuple):
             members[name] = ti.types.matrix(size[0], size[1], dt)
         else:
-            k = S.sizes(sys)[size] if isinstance(size, str) else size
+            k = S.var_size(f, sys)
             members[name] = dt if k == 0 else ti.types.vector(k, dt)
     return ti.types.struct(**members)
 
@@ -108,7 +108,6 @@ class Ensemble:
         self.n_thrusters = veh.thr_isp.size
         self.thr_tank = list(veh.thr_tank)
         # compile-time switches (the System's static fields)
-        self.rotating = sys.earth.omega_e != 0.0
         self.opt = {
             "turbulence": sys.wind.turbulence,
             "altitude_model": sys.earth.altitude_model,

@@ -131,53 +131,10 @@ def make_setup(
     atmosphere_file: a user atmosphere CSV (inputs.atmosphere_csv; default: US76).
     window_*: the analysis window of the peaks and RMS (setup.AnalysisWindow; None: no end).
     """
-    _options.check_keywords(
-        dict(
-            duration=duration,
-            dt=dt,
-            decimation=decimation,
-            turbulence=turbulence,
-            altitude_model=altitude_model,
-            attitude_scheme=attitude_scheme,
-            atmosphere_interpolate=atmosphere_interpolate,
-            guidance=guidance,
-            wind_frame=wind_frame,
-            aero=aero,
-            thrust=thrust,
-            earth_rotation=earth_rotation,
-            stop_at_burnout=stop_at_burnout,
-            lat_deg=lat_deg,
-            lon_deg=lon_deg,
-            h_m=h_m,
-            azimuth_deg=azimuth_deg,
-            epoch=epoch,
-            elevation_deg=elevation_deg,
-            v0=v0,
-            v0_frame=v0_frame,
-            gate_airspeed=gate_airspeed,
-            ground_m=ground_m,
-            omega_e=omega_e,
-            earth_radius_m=earth_radius_m,
-            mu=mu,
-            j2=j2,
-            yaw_deg=yaw_deg,
-            roll_deg=roll_deg,
-            q0=q0,
-            w0_deg_s=w0_deg_s,
-            w0_frame=w0_frame,
-            earth_relative=earth_relative,
-            r0_m=r0_m,
-            r0_frame=r0_frame,
-            atmosphere_file=None if atmosphere_file is None else str(atmosphere_file),
-            window_start_time_s=window_start_time_s,
-            window_start_q_dyn_pa=window_start_q_dyn_pa,
-            window_start_mach=window_start_mach,
-            window_start_height_m=window_start_height_m,
-            window_end_time_s=window_end_time_s,
-            window_end_mach=window_end_mach,
-            window_end_altitude_m=window_end_altitude_m,
-        )
-    )
+    given = {k: v for k, v in locals().items() if k != "member_scalars"}  # every keyword as passed
+    if atmosphere_file is not None:
+        given["atmosphere_file"] = str(atmosphere_file)
+    _options.check_keywords(given)  # the schema's checker of each option keyword
     veh = load_vehicle(vehicle)
     if members is None:
         members = make_members(n_members, seed=seed, **member_scalars)

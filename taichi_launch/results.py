@@ -44,14 +44,7 @@ __all__ = [
     "summary_frame",
     "history_frame",
     "assemble",
-    "history_columns",
-    "summary_units",
 ]
-
-
-def history_columns() -> tuple[str, ...]:
-    """The flat layout of one history sample (declared in :data:`system.HISTORY`)."""
-    return S.HISTORY_COLUMNS
 
 
 def __getattr__(name):
@@ -102,28 +95,6 @@ def summary_frame(raw: RawResults, members) -> pd.DataFrame:
             for j in range(arr.shape[1]):
                 cols[f"{name}_{j}_end"] = arr[:, j]
     return pd.DataFrame(cols)
-
-
-def summary_units(columns) -> dict[str, str]:
-    """Units of summary columns (SI; angles rad): peaks, their times/altitudes, RMS, end state,
-    declared end values; '-' for counts, flags, statuses and dimensionless inputs."""
-    units = {}
-    for c in columns:
-        u = "-"
-        for q in QUANTITIES:
-            if c in (f"{q}_max", f"{q}_rms"):
-                u = QUANTITY_UNITS[q]
-            elif c == f"{q}_t_max":
-                u = "s"
-            elif c == f"{q}_h_max":
-                u = "m"
-        if c in FINAL_UNITS:
-            u = FINAL_UNITS[c]
-        for v in S.STATE_VARS:
-            if v.summary and c.startswith(v.name + "_") and c.endswith("_end"):
-                u = v.unit
-        units[c] = u
-    return units
 
 
 def history_frame(raw: RawResults, members=None) -> pd.DataFrame:

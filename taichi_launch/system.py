@@ -438,7 +438,6 @@ def structure_key(sys: System) -> tuple:
             elif isinstance(v, np.ndarray):
                 key.append((part, f.name, v.shape))
     key.append(("aero", "table", tuple(a.shape for a in sys.aero.arrays())))
-    key.append(("earth", "rotating", sys.earth.omega_e != 0.0))
     return tuple(key)
 
 
