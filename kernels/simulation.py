@@ -150,7 +150,12 @@ class Ensemble:
         self.I_bodies = ti.Matrix.field(3, 3, ti.f64, shape=(n, nb))
         # declared state: one field per variable, under the variable's name
         for v in self.state_vars:
-            setattr(self, v.name, _field(_ti_dtype(v.dtype), S.var_size(v, sys), n))
+            shape = S.var_shape(v, sys)
+            if len(shape) == 2:  # a 2-D array per member: a scalar field (N, a, b)
+                setattr(self, v.name, ti.field(_ti_dtype(v.dtype), shape=(n, *shape)))
+            else:
+                setattr(self, v.name, _field(_ti_dtype(v.dtype), S.var_size(v, sys), n))
+        self.bin_spec = sys.bins.spec()
         # decimated histories of the selected members, one window at a time
         self.n_hist = max(int(history_capacity), 1)
         self.window_samples = max(int(window_samples), 1)
@@ -229,9 +234,8 @@ class Ensemble:
         """Host-only. Copy the fields of the active members back into a State."""
         m = s.q.shape[0]
         for v in self.state_vars:
-            k = S.var_size(v, self.sys)
             arr = getattr(self, v.name).to_numpy()[:m]
-            arr = arr.reshape((m,) if k == 0 else (m, k))
+            arr = arr.reshape((m, *S.var_shape(v, self.sys)))
             setattr(s, v.name, arr.astype(np.float64 if v.dtype == "f64" else np.int64))
 
     # ---- physics wiring (twins of reference.simulation) -----------------------------------
@@ -451,16 +455,49 @@ class Ensemble:
         return acc
 
     @ti.func
+    def quantity(self, out, j: ti.template()):
+        """The signed value of QUANTITY j in an Eval record."""
+        src, comp = ti.static(self.q_spec[j])
+        x = 0.0
+        if ti.static(comp < 0):
+            x = getattr(out, src)
+        else:
+            x = getattr(out, src)[comp]
+        return x
+
+    @ti.func
+    def envelope_update(self, i, t, env, out):
+        """The binned envelopes (system.Bins, twin of reference envelope_update): per axis, the
+        signed max/min of every QUANTITY in the bin of t, h or Mach; outside counted."""
+        for a in ti.static(range(3)):
+            lo, inv, nb, off = ti.static(self.bin_spec[a])
+            x = t
+            if ti.static(a == 1):
+                x = env.h
+            elif ti.static(a == 2):
+                x = out.mach
+            u = (x - self.cst(lo)) * self.cst(inv)
+            if u >= 0.0 and u < nb:
+                b = off + ti.cast(u, ti.i32)
+                for j in ti.static(range(len(self.q_spec))):
+                    v = self.quantity(out, j)
+                    hi = self.env_max[i, b, j]
+                    if not (hi == hi) or v > hi:  # NaN: the bin's first value
+                        self.env_max[i, b, j] = v
+                    lo_ = self.env_min[i, b, j]
+                    if not (lo_ == lo_) or v < lo_:
+                        self.env_min[i, b, j] = v
+            else:
+                self.env_out[i][a] += 1
+
+    @ti.func
     def accumulate(self, i, t, env, out, dt):
-        """The §6.2 peaks/RMS of the declared QUANTITIES and the declared integrals."""
+        """The §6.2 peaks/RMS and binned envelopes of the declared QUANTITIES and the declared
+        integrals."""
         if self.window_update(i, t, env, out) == 1:
+            self.envelope_update(i, t, env, out)
             for j in ti.static(range(len(self.q_spec))):
-                src, comp = ti.static(self.q_spec[j])
-                x = 0.0
-                if ti.static(comp < 0):
-                    x = ti.abs(getattr(out, src))
-                else:
-                    x = ti.abs(getattr(out, src)[comp])
+                x = ti.abs(self.quantity(out, j))
                 if x > self.peak[i][j]:
                     self.peak[i][j] = x
                     self.t_peak[i][j] = t

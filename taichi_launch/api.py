@@ -16,6 +16,7 @@ from taichi_launch import results as _results
 from taichi_launch.setup import (
     NO_END,
     AnalysisWindow,
+    EnvelopeBins,
     EarthModel,
     Members,
     Options,
@@ -112,6 +113,13 @@ def make_setup(
     window_end_time_s: float | None = None,
     window_end_mach: float | None = None,
     window_end_altitude_m: float | None = None,
+    envelope_time_bins: int = _opt("envelope_time_bins"),
+    envelope_time_max_s: float | None = None,
+    envelope_altitude_bins: int = _opt("envelope_altitude_bins"),
+    envelope_altitude_min_m: float = _opt("envelope_altitude_min_m"),
+    envelope_altitude_max_m: float = _opt("envelope_altitude_max_m"),
+    envelope_mach_bins: int = _opt("envelope_mach_bins"),
+    envelope_mach_max: float = _opt("envelope_mach_max"),
     **member_scalars,
 ) -> Setup:
     """Build a validated Setup (SI inside; degrees only in these keyword names).
@@ -130,6 +138,7 @@ def make_setup(
     inertial. Every initial-state array may carry a leading member axis.
     atmosphere_file: a user atmosphere CSV (inputs.atmosphere_csv; default: US76).
     window_*: the analysis window of the peaks and RMS (setup.AnalysisWindow; None: no end).
+    envelope_*: the bins of the per-member binned envelopes (setup.EnvelopeBins).
     """
     given = {k: v for k, v in locals().items() if k != "member_scalars"}  # every keyword as passed
     if atmosphere_file is not None:
@@ -200,6 +209,15 @@ def make_setup(
             window_end_time_s,
             window_end_mach,
             window_end_altitude_m,
+        ),
+        envelopes=EnvelopeBins(
+            time_bins=envelope_time_bins,
+            time_max=envelope_time_max_s,
+            altitude_bins=envelope_altitude_bins,
+            altitude_min=envelope_altitude_min_m,
+            altitude_max=envelope_altitude_max_m,
+            mach_bins=envelope_mach_bins,
+            mach_max=envelope_mach_max,
         ),
     )
 

@@ -61,6 +61,7 @@ class Results:
     summary: pd.DataFrame
     history: pd.DataFrame
     raw: RawResults
+    envelopes: pd.DataFrame | None = None
 
 
 def summary_frame(raw: RawResults, members) -> pd.DataFrame:
@@ -87,6 +88,9 @@ def summary_frame(raw: RawResults, members) -> pd.DataFrame:
     for j, q in enumerate(QUANTITIES):
         tp = raw.t_peak[:, j]
         cols[f"{q}_on_edge"] = (raw.count > 0) & ((tp == first) | (tp == last))
+    if raw.env_out is not None:
+        for j, (axis, _, _) in enumerate(S.ENVELOPE_AXES):
+            cols[f"n_outside_{axis}"] = raw.env_out[:, j]
     for name, arr in raw.extra.items():
         arr = np.asarray(arr)
         if arr.ndim == 1:
@@ -115,6 +119,36 @@ def history_frame(raw: RawResults, members=None) -> pd.DataFrame:
     return df
 
 
+#: Columns of the envelope table before the quantities' ``<q>_max`` / ``<q>_min``.
+ENVELOPE_KEYS = ("member", "axis", "bin", "lo", "hi")
+
+
+def envelope_frame(raw: RawResults, members) -> pd.DataFrame:
+    """The binned envelopes in long format: one row per (member, axis, bin) reached in the window,
+    columns ENVELOPE_KEYS (axis: a name of ENVELOPE_AXES; lo, hi: the bin's edges [s, m, -]) and
+    the signed ``<q>_max`` / ``<q>_min`` of every quantity [SI]. Empty bins have no row."""
+    n = raw.env_max.shape[0]
+    edges = raw.bins.edges()
+    axis = np.concatenate([np.full(e.size - 1, a[0], dtype=object) for a, e in zip(S.ENVELOPE_AXES, edges)])
+    b = np.concatenate([np.arange(e.size - 1) for e in edges])
+    lo = np.concatenate([e[:-1] for e in edges])
+    hi = np.concatenate([e[1:] for e in edges])
+    reached = np.isfinite(raw.env_max).any(axis=2)  # (N, B)
+    m, k = np.nonzero(reached)
+    cols: dict[str, np.ndarray] = {
+        "member": np.asarray(members.index, dtype=np.int64)[m] if n else np.zeros(0, np.int64),
+        "axis": axis[k],
+        "bin": b[k],
+        "lo": lo[k],
+        "hi": hi[k],
+    }
+    for j, q in enumerate(QUANTITIES):
+        cols[f"{q}_max"] = raw.env_max[m, k, j]
+        cols[f"{q}_min"] = raw.env_min[m, k, j]
+    return pd.DataFrame(cols)
+
+
 def assemble(raw: RawResults, members) -> Results:
     """Results tables from a backend's raw arrays."""
-    return Results(summary=summary_frame(raw, members), history=history_frame(raw, members), raw=raw)
+    env = None if raw.env_max is None else envelope_frame(raw, members)
+    return Results(summary=summary_frame(raw, members), history=history_frame(raw, members), raw=raw, envelopes=env)

@@ -45,14 +45,15 @@ class Var:
     """One declared per-member variable.
 
     size: components (0 = a scalar) or the name of a System size (``"tanks"``, ``"turb"``,
-    ``"quantities"``, ``"flags"``); dtype ``"f64"`` or ``"i32"``; unit: SI unit text;
+    ``"quantities"``, ``"flags"``, ``"bins"``), or a pair of them for a 2-D array per member (a
+    Taichi scalar field of shape (N, a, b)); dtype ``"f64"`` or ``"i32"``; unit: SI unit text;
     init: initial value (every component); integral_of: an OUTPUTS name whose time integral
     this variable is (both backends add ``dt * output`` each running step); summary: whether
     the variable's end value goes into the summary table (``<name>_end`` columns).
     """
 
     name: str
-    size: int | str
+    size: int | str | tuple
     dtype: str
     unit: str
     doc: str
@@ -85,7 +86,13 @@ STATE_VARS: tuple[Var, ...] = (
     Var("win", 0, "i32", "-", "analysis window: 0 not yet open, 1 open, 2 closed"),
     Var("t_win_first", 0, "f64", "s", "time of the window's first accumulated step", init=np.nan),
     Var("t_win_last", 0, "f64", "s", "time of the window's last accumulated step", init=np.nan),
+    Var("env_max", ("bins", "quantities"), "f64", "-", "binned max of each QUANTITY (signed); NaN: bin empty", np.nan),
+    Var("env_min", ("bins", "quantities"), "f64", "-", "binned min of each QUANTITY (signed); NaN: bin empty", np.nan),
+    Var("env_out", 3, "i32", "-", "accumulated steps outside each ENVELOPE_AXES range"),
 )
+
+#: The axes of the binned envelopes (issue 10): (name, unit, the record field binned on).
+ENVELOPE_AXES = (("time", "s", "t"), ("altitude", "m", "h"), ("mach", "-", "mach"))
 
 #: Fields of the environment record (numpy dict / Taichi struct Env): (name, shape, dtype).
 ENV_FIELDS = (
@@ -369,6 +376,38 @@ class Window:
 
 
 @dataclass(frozen=True)
+class Bins:
+    """The binned envelopes' uniform bins (setup.EnvelopeBins): for each of ENVELOPE_AXES the
+    lower edge lo [s, m, -], the inverse width inv [1/s, 1/m, -] and (static) the bin count n.
+    A value x falls in bin floor((x - lo) * inv) when 0 <= (x - lo) * inv < n."""
+
+    t_lo: float
+    t_inv: float
+    h_lo: float
+    h_inv: float
+    m_lo: float
+    m_inv: float
+    n_t: int = _static()
+    n_h: int = _static()
+    n_m: int = _static()
+
+    def spec(self) -> tuple:
+        """((lo constant name, inv constant name, n, offset), ...) per axis of ENVELOPE_AXES."""
+        out, off = [], 0
+        for a, n in zip("thm", (self.n_t, self.n_h, self.n_m)):
+            out.append((f"bins.{a}_lo", f"bins.{a}_inv", int(n), off))
+            off += int(n)
+        return tuple(out)
+
+    def edges(self) -> list[np.ndarray]:
+        """The bin edges (n + 1,) of each axis [s, m, -]."""
+        return [lo + np.arange(n + 1) / inv for lo, inv, n in self.axes()]
+
+    def axes(self) -> list[tuple[float, float, int]]:
+        return [(self.t_lo, self.t_inv, self.n_t), (self.h_lo, self.h_inv, self.n_h), (self.m_lo, self.m_inv, self.n_m)]
+
+
+@dataclass(frozen=True)
 class System:
     """Static data shared by all members, nested by part (host arrays, built once per setup)."""
 
@@ -380,6 +419,7 @@ class System:
     vehicle: Vehicle
     gnc: Gnc
     win: Window
+    bins: Bins
 
     @property
     def parts(self) -> dict[str, Any]:
@@ -393,7 +433,18 @@ def sizes(sys: System) -> dict[str, int]:
         "turb": turbulence.STATE_SIZE,
         "quantities": len(QUANTITIES),
         "flags": len(FLAG_COUNTERS),
+        "bins": int(sys.bins.n_t + sys.bins.n_h + sys.bins.n_m),
     }
+
+
+def var_shape(v, sys: System) -> tuple[int, ...]:
+    """Per-member shape of a declared variable: () scalar, (k,) vector or (a, b) array."""
+    size = v.size if isinstance(v, Var) else v[1]
+    if isinstance(size, tuple):
+        n = sizes(sys)
+        return tuple(n[x] if isinstance(x, str) else int(x) for x in size)
+    k = var_size(v, sys)
+    return () if k == 0 else (k,)
 
 
 def var_size(v, sys: System) -> int:
@@ -531,6 +582,24 @@ def build_system(setup) -> System:
             end_mach=float(w.end_mach),
             end_altitude=float(w.end_altitude),
         ),
+        bins=_bins(setup.envelopes, setup.n_steps * setup.dt, setup.dt),
+    )
+
+
+def _bins(b, duration: float, dt: float) -> Bins:
+    """Host-only. The Bins of a setup.EnvelopeBins (time_max None: the run's duration plus one
+    step, so that the last sample, at t = duration, falls in the last bin)."""
+    t_max = duration + dt if b.time_max is None else b.time_max
+    return Bins(
+        t_lo=0.0,
+        t_inv=b.time_bins / t_max,
+        h_lo=float(b.altitude_min),
+        h_inv=b.altitude_bins / (b.altitude_max - b.altitude_min),
+        m_lo=0.0,
+        m_inv=b.mach_bins / b.mach_max,
+        n_t=int(b.time_bins),
+        n_h=int(b.altitude_bins),
+        n_m=int(b.mach_bins),
     )
 
 
@@ -557,8 +626,7 @@ def empty_state(n: int, sys: System) -> State:
     """Host-only. State arrays of n members filled with each variable's declared init value."""
     arrays = {}
     for v in STATE_VARS:
-        k = var_size(v, sys)
-        shape = (n,) if k == 0 else (n, k)
+        shape = (n, *var_shape(v, sys))
         arrays[v.name] = np.full(shape, v.init, dtype=np.float64 if v.dtype == "f64" else np.int64)
     return State(**arrays)
 
@@ -635,7 +703,9 @@ class RawResults:
     accumulated; status (N,) int (STATUS index); flags (N, len(FLAG_COUNTERS)) int;
     final (N, len(FINAL_COLUMNS)); extra: {name: (N,) or (N, k)} end values of the state
     variables declared with summary=True; history (H, S, len(HISTORY_COLUMNS)) for the members
-    history_members (H,), S samples each (NaN after a member stopped).
+    history_members (H,), S samples each (NaN after a member stopped); env_max, env_min
+    (N, B, Q) binned envelopes (signed, NaN where a bin is empty; the bins of ``bins``, axes
+    ENVELOPE_AXES one after the other), env_out (N, 3) accumulated steps outside each axis.
     """
 
     peak: np.ndarray
@@ -650,6 +720,10 @@ class RawResults:
     history: np.ndarray
     history_members: np.ndarray
     extra: dict = field(default_factory=dict)
+    env_max: np.ndarray | None = None
+    env_min: np.ndarray | None = None
+    env_out: np.ndarray | None = None
+    bins: Bins | None = None
 
 
 def n_samples(sys: System) -> int:
@@ -731,6 +805,10 @@ def finalize(sys: System, members, state: State, history, history_members) -> Ra
         history=history,
         history_members=np.asarray(history_members),
         extra=extra,
+        env_max=state.env_max,
+        env_min=state.env_min,
+        env_out=state.env_out,
+        bins=sys.bins,
     )
 
 

@@ -239,10 +239,27 @@ def window_update(sys: System, state: State, out, t, run):
     return acc
 
 
-def _accumulate(state: State, out, t, acc, run, dt):
-    """The §6.2 peaks/RMS of QUANTITIES over the accumulated members ``acc`` and the declared
-    integrals over the running ones, from the outputs at t."""
+def envelope_update(bins: S.Bins, state: State, vals, coords, acc) -> None:
+    """The binned envelopes (system.Bins): for each axis of ENVELOPE_AXES, the signed max and min
+    of the quantities ``vals`` (N, Q) in the bin of ``coords[a]`` (N,) [s, m, -] for the
+    accumulated members ``acc``; steps outside an axis' range counted in ``env_out``."""
+    for a, (lo, inv, n) in enumerate(bins.axes()):
+        u = (coords[a] - lo) * inv
+        ok = acc & (u >= 0.0) & (u < n)
+        state.env_out[:, a] += acc & ~ok
+        rows = np.nonzero(ok)[0]
+        b = sum(x[2] for x in bins.axes()[:a]) + u[rows].astype(np.int64)
+        v = vals[rows]
+        hi, lo_ = state.env_max[rows, b], state.env_min[rows, b]
+        state.env_max[rows, b] = np.where(np.isnan(hi) | (v > hi), v, hi)
+        state.env_min[rows, b] = np.where(np.isnan(lo_) | (v < lo_), v, lo_)
+
+
+def _accumulate(sys: System, state: State, out, t, acc, run, dt):
+    """The §6.2 peaks/RMS of QUANTITIES and the binned envelopes over the accumulated members
+    ``acc`` and the declared integrals over the running ones, from the outputs at t."""
     vals = np.stack([_component(out[q.source], q.component) for q in S.QUANTITY_DECL], axis=1)
+    envelope_update(sys.bins, state, vals, (np.broadcast_to(t, acc.shape), out["env"]["h"], out["mach"]), acc)
     x = np.abs(vals)
     better = (x > state.peak) & acc[:, None]
     state.peak = np.where(better, x, state.peak)
@@ -301,7 +318,7 @@ def step(sys: System, members, state: State, k: int, integrate: bool = True):
     held = (state.m_tank, state.gust_B, state.gimbal, mp)
     out1 = evaluate(sys, members, t, state.r_I, state.v_I, state.w_I, state.q, *held, env=env)
     # 6. accumulators and flags from the first-stage evaluation at t_k
-    _accumulate(state, out1, t, window_update(sys, state, out1, t, run), run, dt)
+    _accumulate(sys, state, out1, t, window_update(sys, state, out1, t, run), run, dt)
     flags = np.stack([env["atm_flag"], env["wind_flag"], out1["aero_flag"], saturated], axis=1)
     state.flags = state.flags + (flags & run[:, None])
     if not integrate:
