@@ -5,8 +5,9 @@ Output folder layout (``reports/<campaign>/`` by default)::
     campaign.toml        the campaign as run (overrides applied, absolute paths)
     manifest.json        fingerprint, versions, backend, arch, chunking, timings, status
     members.parquet      per-member inputs (seed and every dispersed scalar), all members
-    chunks/summary-NNNNN.parquet, chunks/history-NNNNN.parquet   one pair per finished chunk
-    summary.parquet, history.parquet                             all chunks, once complete
+    chunks/summary-NNNNN.parquet, chunks/history-NNNNN.parquet,
+    chunks/envelopes-NNNNN.parquet                               one set per finished chunk
+    summary.parquet, history.parquet, envelopes.parquet          all chunks, once complete
     report.html, report.md, figures/                             the report
 
 Each chunk's files are written to a temporary name and renamed (atomic on POSIX), history
@@ -371,6 +372,7 @@ def run_campaign(
         res = api.run(setup, backend=backend, arch=arch, progress=on_window, session=session)
         wall = time.perf_counter() - t0
         atomic_parquet(res.history, out_dir / "chunks" / f"history-{c:05d}.parquet", provenance(manifest))
+        atomic_parquet(res.envelopes, out_dir / "chunks" / f"envelopes-{c:05d}.parquet", provenance(manifest))
         atomic_parquet(res.summary, spath, provenance(manifest))
         timing = {"members": b - a, "wall_s": wall}
         if session is not None:
@@ -407,6 +409,8 @@ def combine(out_dir: Path, n_chunks: int, prov: dict | None = None):
     history = pd.concat(hparts, ignore_index=True) if hparts else pd.DataFrame()
     atomic_parquet(summary, out_dir / "summary.parquet", prov)
     atomic_parquet(history, out_dir / "history.parquet", prov)
+    eparts = [pd.read_parquet(out_dir / "chunks" / f"envelopes-{c:05d}.parquet") for c in range(n_chunks)]
+    atomic_parquet(pd.concat(eparts, ignore_index=True), out_dir / "envelopes.parquet", prov)
     return summary, history
 
 
@@ -431,7 +435,9 @@ def make_report(out_dir: Path, summary=None, history=None, manifest=None):
         "wall_s": manifest.get("wall_s_chunks"),
         "versions": manifest.get("versions", {}),
     }
-    return report.build_report(summary, history, info, out_dir)
+    epath = out_dir / "envelopes.parquet"
+    envelopes = pd.read_parquet(epath) if epath.exists() else None
+    return report.build_report(summary, history, info, out_dir, envelopes=envelopes)
 
 
 def read_manifest(out_dir, complete: bool = False) -> dict:

@@ -28,6 +28,7 @@ import pandas as pd
 
 from taichi_launch.errors import InputError
 from taichi_launch.results import FINAL_COLUMNS, FLAG_COUNTERS, QUANTITIES, QUANTITY_UNITS
+from taichi_launch.system import ENVELOPE_AXES
 from taichi_launch.setup import INITIAL_DISPERSIBLE, MEMBER_SCALARS
 
 __all__ = [
@@ -107,6 +108,17 @@ def _summary_units() -> dict[str, tuple[str, str]]:
         out[f"{q}_mach_max"] = ("-", f"Mach number at max |{q}|")
         out[f"{q}_rms"] = (u, f"RMS of {q} over the run")
         out[f"{q}_on_edge"] = ("-", f"max |{q}| on the first or last step of the analysis window")
+        out[f"{q}_min"] = (u, f"binned envelope: min of {q} (signed) in the bin")
+    for axis, unit, _ in ENVELOPE_AXES:
+        out[f"n_outside_{axis}"] = ("-", f"window steps outside the envelopes' {axis} range")
+    out.update(
+        {
+            "axis": ("-", "binned envelope axis: time | altitude | mach"),
+            "bin": ("-", "bin index along the axis"),
+            "lo": ("s | m | -", "lower bin edge, in the axis' unit"),
+            "hi": ("s | m | -", "upper bin edge, in the axis' unit"),
+        }
+    )
     for k in INITIAL_DISPERSIBLE:
         unit = "deg/s" if "rates" in k else ("m/s" if "velocity" in k else "deg")
         out[k] = (unit, f"dispersed initial state: {k}")

@@ -157,6 +157,36 @@ def envelope_panels(panels, path: str | Path, title: str = "") -> Path:
     return _finish(fig, path, title)
 
 
+def band_panels(panels, xlabel: str, path: str | Path, title: str = "", log_x: bool = False) -> Path:
+    """Binned envelopes across members against one axis, one panel per quantity.
+
+    panels: [(ylabel, bands DataFrame of statistics.binned_bands in display units, label of the
+    upper level p, label of 1 - p)];
+    drawn per bin (steps): light band P_(1-p) of the minima to P_p of the maxima, dark band
+    median minimum to median maximum, dotted the extreme member.
+    """
+    fig, axes = _grid(len(panels), 2)
+    for ax, (ylabel, b, plab, qlab) in zip(axes, panels):
+        x = np.append(b["lo"].to_numpy(), b["hi"].to_numpy()[-1:]) if len(b) else np.zeros(1)
+
+        def step(col):
+            v = b[col].to_numpy()
+            return np.append(v, v[-1:]) if len(v) else np.zeros(1)
+
+        kw = dict(step="post", lw=0)
+        outer = f"{qlab} of min – {plab} of max"
+        ax.fill_between(x, step(f"min_{qlab}"), step(f"max_{plab}"), color="tab:red", alpha=0.2, label=outer, **kw)
+        inner = "median min – median max"
+        ax.fill_between(x, step("min_P50"), step("max_P50"), color="tab:red", alpha=0.45, label=inner, **kw)
+        ax.step(x, step("max"), where="post", color="k", lw=0.6, ls=":", label="extreme member")
+        ax.step(x, step("min"), where="post", color="k", lw=0.6, ls=":")
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=6)
+    return _finish(fig, path, title)
+
+
 def overlay_panels(series, panels, path: str | Path, title: str = "") -> Path:
     """Time histories of a few cases overlaid, one line per case.
 

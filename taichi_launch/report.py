@@ -472,7 +472,9 @@ def _overlay_blocks(history, tab, p, fig_dir) -> list:
 # --- Monte Carlo ---
 
 
-def _mc_blocks(summary, history, dispersed, statuses, conf, fig_dir, probs=(0.5, 0.9, 0.99, 0.999)) -> list:
+def _mc_blocks(
+    summary, history, dispersed, statuses, conf, fig_dir, probs=(0.5, 0.9, 0.99, 0.999), envelopes=None
+) -> list:
     mask, _ = st.member_filter(summary, statuses)
     used = _member_order(summary[mask])
     qs = _quantities(summary)
@@ -490,7 +492,101 @@ def _mc_blocks(summary, history, dispersed, statuses, conf, fig_dir, probs=(0.5,
     blocks += _histogram_blocks(peaks, disp, fig_dir)
     blocks += _convergence_blocks(peaks, conf, fig_dir)
     blocks += _scatter_blocks(used, peaks, dispersed, fig_dir)
+    blocks += _binned_envelope_blocks(envelopes, used, max(probs), fig_dir)
     blocks += _envelope_blocks(history, used, fig_dir)
+    return blocks
+
+
+#: The axes of the binned-envelope figures: (axis, x label, x scale from SI).
+ENVELOPE_FIGURES = (("time", "time [s]", 1.0), ("altitude", "altitude [km]", 1e-3), ("mach", "Mach", 1.0))
+
+
+def envelope_band_tables(envelopes, members, p: float) -> dict[str, pd.DataFrame]:
+    """Host-only. {axis: the bands of every quantity per bin} in report units (the CSV
+    ``tables/envelope_bands_<axis>.csv``): statistics.binned_bands over the members used,
+    one row per (quantity, bin)."""
+    out = {}
+    for axis, _, xs in ENVELOPE_FIGURES:
+        parts = []
+        for q in QUANTITIES:
+            if f"{q}_max" not in envelopes.columns:
+                continue
+            b = st.binned_bands(envelopes, axis, q, p=p, members=members)
+            f = st.display_value(q)[1]
+            vals = [c for c in b.columns if c.startswith(("max", "min"))]
+            b[vals] = b[vals] * f
+            b[["lo", "hi"]] = b[["lo", "hi"]] * xs
+            b.insert(0, "quantity", q)
+            b.insert(1, "unit", st.display_value(q)[0])
+            parts.append(b)
+        out[axis] = pd.concat(parts, ignore_index=True)
+    return out
+
+
+def _binned_envelope_blocks(envelopes, used, p: float, fig_dir) -> list:
+    if envelopes is None or len(envelopes) == 0:
+        return [Text("No binned envelopes were saved in this folder (made by an older version): none shown.")]
+    members = used["member"].to_numpy()
+    tables = envelope_band_tables(envelopes, members, p)
+    plab, qlab = st.percentile_label(p), st.percentile_label(1.0 - p)
+    blocks: list = [
+        Heading("Envelopes over all members"),
+        Text(
+            f"Per member, the kernel keeps the largest and smallest (signed) value of every quantity in each "
+            f"bin of time, altitude and Mach over the analysis window's steps, for all {len(members)} members "
+            f"used (not only those with recorded histories); the bands are percentiles across the members "
+            f"(type 7) of those bin maxima and minima. A bin only counts the members that reached it."
+        ),
+    ]
+    rows = []
+    for axis, xlabel, _ in ENVELOPE_FIGURES:
+        t = tables[axis]
+        panels = []
+        for q in QUANTITIES:
+            b = t[t.quantity == q]
+            if len(b):
+                panels.append((_unit_label(q), b, plab, qlab))
+                i_hi, i_lo = b[f"max_{plab}"].idxmax(), b[f"min_{qlab}"].idxmin()
+                rows.append(
+                    {
+                        "quantity": LABELS.get(q, q),
+                        "unit": b.unit.iloc[0],
+                        "axis": axis,
+                        f"largest {plab} of max": b.loc[i_hi, f"max_{plab}"],
+                        "in bin": f"[{b.loc[i_hi, 'lo']:.4g}, {b.loc[i_hi, 'hi']:.4g})",
+                        f"smallest {qlab} of min": b.loc[i_lo, f"min_{qlab}"],
+                        "in bin ": f"[{b.loc[i_lo, 'lo']:.4g}, {b.loc[i_lo, 'hi']:.4g})",
+                    }
+                )
+        path = plots.band_panels(panels, xlabel, fig_dir / f"envelopes_{axis}.png", f"Binned envelopes against {axis}")
+        blocks.append(
+            Figure(
+                f"figures/{path.name}",
+                f"Binned envelopes against {axis} ({len(members)} members)",
+                f"per bin: light band = {qlab} of the members' minima to {plab} of their maxima, dark band = "
+                "median minimum to median maximum, dotted = the extreme member; signed values.",
+            )
+        )
+        tab_dir = fig_dir.parent / "tables"
+        tab_dir.mkdir(parents=True, exist_ok=True)
+        t.to_csv(tab_dir / f"envelope_bands_{axis}.csv", index=False)
+    blocks.append(
+        Text(
+            "Every band of every bin, full precision: tables/envelope_bands_time.csv, envelope_bands_altitude.csv "
+            "and envelope_bands_mach.csv (bin edges lo/hi in s, km and Mach; values in the units above)."
+        )
+    )
+    peaks = pd.DataFrame(rows)
+    blocks.insert(
+        2,
+        Table(
+            f"Where the envelopes peak: the bin with the largest {plab} of the members' maxima and the one with "
+            f"the smallest {qlab} of their minima, per quantity and axis",
+            _formatted(peaks),
+            data=peaks,
+            csv="envelope_peaks.csv",
+        ),
+    )
     return blocks
 
 
@@ -805,6 +901,7 @@ def build_report(
     statuses=st.DEFAULT_STATUSES,
     conf: float | None = None,
     levels=None,
+    envelopes: pd.DataFrame | None = None,
 ) -> tuple[Path, Path]:
     """Host-only. Write ``out_dir/report.html`` and ``out_dir/report.md`` (same content).
 
@@ -813,8 +910,10 @@ def build_report(
     conf: confidence level of the percentile intervals and upper bounds, levels: percentile
     levels in percent; both default to the [statistics] section of ``out_dir/campaign.toml``,
     else 0.95 and statistics.DEFAULT_LEVELS. A provenance table is read from
-    ``out_dir/manifest.json`` and ``campaign.toml`` (:func:`read_provenance`). Figures go to ``out_dir/figures/*.png``,
-    full-precision tables to ``out_dir/tables/*.csv``. Returns (html_path, md_path).
+    ``out_dir/manifest.json`` and ``campaign.toml`` (:func:`read_provenance`). envelopes: the binned
+    envelopes (results.envelope_frame layout) of a Monte Carlo campaign, shown over all members
+    used. Figures go to ``out_dir/figures/*.png``, full-precision tables to ``out_dir/tables/*.csv``.
+    Returns (html_path, md_path).
     """
     kind = _info_get(info, "kind")
     if kind not in KINDS:
@@ -837,7 +936,7 @@ def build_report(
     if kind == "sensitivity":
         blocks += _sensitivity_blocks(summary, history, dispersed, fig_dir)
     else:
-        blocks += _mc_blocks(summary, history, dispersed, statuses, conf, fig_dir, probs)
+        blocks += _mc_blocks(summary, history, dispersed, statuses, conf, fig_dir, probs, envelopes)
     for b in blocks:
         if isinstance(b, Table) and b.csv and b.data is not None:
             b.data.to_csv(tab_dir / b.csv, index=False)

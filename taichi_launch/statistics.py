@@ -60,6 +60,7 @@ __all__ = [
     "display_value",
     "worst_members",
     "history_envelope",
+    "binned_bands",
     "upper_bound_index",
     "upper_bounds",
     "fisher_ci",
@@ -355,6 +356,34 @@ def history_envelope(
     for p in probs:
         out[percentile_label(p)] = g.quantile(p)
     out.index.name = "t"
+    return out.reset_index()
+
+
+def binned_bands(envelopes: pd.DataFrame, axis: str, quantity: str, p: float = 0.999, members=None) -> pd.DataFrame:
+    """Host-only. Percentile bands across members of the binned envelopes of one quantity.
+
+    envelopes: the long table of results.envelope_frame (``member``, ``axis``, ``bin``, ``lo``,
+    ``hi``, ``<q>_max``, ``<q>_min``, signed, SI); axis: ``time`` | ``altitude`` | ``mach``;
+    p: the upper level (the band is P_p of the members' bin maxima and P_(1-p) of their bin
+    minima, type 7); members: optional member ids to keep. Returns one row per bin reached by at
+    least one member: ``bin``, ``lo``, ``hi``, ``n`` (members that reached the bin), ``max``,
+    ``max_P<p>``, ``max_P50``, ``min_P50``, ``min_P<1-p>``, ``min`` (SI units of the quantity).
+    """
+    p = _check_probs((p,))[0]
+    e = envelopes[envelopes["axis"] == axis]
+    if members is not None:
+        e = e[e["member"].isin(np.asarray(members))]
+    hi, lo = f"{quantity}_max", f"{quantity}_min"
+    if hi not in e.columns:
+        raise ValueError(f"envelopes have no column {hi!r}")
+    g = e.groupby("bin")
+    out = pd.DataFrame({"lo": g["lo"].first(), "hi": g["hi"].first(), "n": g.size()})
+    out["max"] = g[hi].max()
+    out[f"max_{percentile_label(p)}"] = g[hi].quantile(p)
+    out["max_P50"] = g[hi].quantile(0.5)
+    out["min_P50"] = g[lo].quantile(0.5)
+    out[f"min_{percentile_label(1.0 - p)}"] = g[lo].quantile(1.0 - p)
+    out["min"] = g[lo].min()
     return out.reset_index()
 
 

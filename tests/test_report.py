@@ -130,15 +130,60 @@ def mc(tmp_path_factory):
         "versions": {"numpy": "2.4", "taichi": "1.7.4"},
     }
     out = tmp_path_factory.mktemp("mc")
-    html_path, md_path = report.build_report(res.summary, res.history, info, out)
+    res.envelopes = synthetic_envelopes(members, rng)
+    html_path, md_path = report.build_report(res.summary, res.history, info, out, envelopes=res.envelopes)
     return res, html_path, md_path, md_path.read_text(encoding="utf-8")
+
+
+def synthetic_envelopes(members, rng) -> pd.DataFrame:
+    """An envelope table (results.envelope_frame layout) of made-up values; members reach a
+    random number of bins, so bins have different member counts."""
+    rows = []
+    for axis, n_bins, width in (("time", 12, 10.0), ("altitude", 8, 5000.0), ("mach", 10, 0.5)):
+        reach = rng.integers(3, n_bins + 1, members.n)
+        for b in range(n_bins):
+            m = members.index[reach > b]
+            d = {"member": m, "axis": axis, "bin": b, "lo": b * width, "hi": (b + 1) * width}
+            for q in results.QUANTITIES:
+                hi = rng.normal(1.0 + b, 0.3, m.size)
+                d[f"{q}_max"], d[f"{q}_min"] = hi, hi - rng.uniform(0.5, 2.0, m.size)
+            rows.append(pd.DataFrame(d))
+    return pd.concat(rows, ignore_index=True)
+
+
+def test_mc_binned_envelope_bands_equal_recomputation(mc):
+    res, html_path, _, md = mc
+    used = res.summary[res.summary.status.isin(("ok", "burnout"))].member
+    env = res.envelopes[res.envelopes.member.isin(used)]
+    tab = html_path.parent / "tables"
+    scale = {"time": 1.0, "altitude": 1e-3, "mach": 1.0}
+    for axis in ("time", "altitude", "mach"):
+        bands = pd.read_csv(tab / f"envelope_bands_{axis}.csv")
+        assert (html_path.parent / "figures" / f"envelopes_{axis}.png").is_file()
+        for q in ("alpha", "q_dyn", "f_y"):
+            unit, f = UNIT[q]
+            got = bands[bands.quantity == q].set_index("bin")
+            for b, g in env[env.axis == axis].groupby("bin"):
+                row = got.loc[b]
+                assert row.n == len(g)
+                assert np.isclose(row["lo"], g.lo.iloc[0] * scale[axis])
+                assert np.isclose(row["max_P99.9"], np.percentile(g[f"{q}_max"], 99.9) * f, rtol=1e-12)
+                assert np.isclose(row["max_P50"], np.median(g[f"{q}_max"]) * f, rtol=1e-12)
+                assert np.isclose(row["min_P0.1"], np.percentile(g[f"{q}_min"], 0.1) * f, rtol=1e-12)
+                assert np.isclose(row["max"], g[f"{q}_max"].max() * f, rtol=1e-12)
+    peaks = md_table(md, next(line[2:-2] for line in md.splitlines() if line.startswith("**Where the envelopes peak")))
+    t = pd.read_csv(tab / "envelope_bands_mach.csv")
+    q = t[t.quantity == "alpha"]
+    want = q["max_P99.9"].max()
+    cell = peaks[(peaks.quantity == "alpha") & (peaks.axis == "mach")]["largest P99.9 of max"].iloc[0]
+    assert close(cell, want)
 
 
 def test_mc_html_offline_and_images_exist(mc):
     res, html_path, md_path, _ = mc
     imgs = check_offline_html(html_path, md_path)
     assert all(src.startswith("figures/") and src.endswith(".png") for src in imgs)
-    assert len(imgs) == 7  # 2 boxplots, drivers, histograms, convergence, scatter, envelopes
+    assert len(imgs) == 10  # 2 boxplots, drivers, histograms, convergence, scatter, 3 binned envelopes, history envelopes
     assert all((html_path.parent / s).stat().st_size > 1000 for s in imgs)
 
 
