@@ -340,10 +340,13 @@ def _print_campaign_summary(run) -> None:
     s = run.summary
     counts = s["status"].value_counts().to_dict()
     print("status: " + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())))
-    table = statistics.to_display(statistics.peak_statistics(s))
-    table.index = [f"{q}_max" for q in table.index]
-    cols = ["unit", "n", "mean", "std", "min", "max", "P50", "P99", "P99_lo", "P99_hi"]
-    print(table[cols].to_string(float_format=lambda x: f"{x:.4g}"))
+    if run.manifest.get("kind") == "sensitivity":
+        _print_sensitivity(s, run.manifest.get("dispersed", []))
+    else:
+        table = statistics.to_display(statistics.peak_statistics(s))
+        table.index = [f"{q}_max" for q in table.index]
+        cols = ["unit", "n", "mean", "std", "min", "max", "P50", "P99", "P99_lo", "P99_hi"]
+        print(table[cols].to_string(float_format=lambda x: f"{x:.4g}"))
     from taichi_launch.report import window_edge_counts
 
     edges = window_edge_counts(s)
@@ -366,6 +369,16 @@ def _print_campaign_summary(run) -> None:
             f"wall time: {run.wall_s:.1f} s this run ({run.chunks_run} chunk(s) simulated{resumed}; "
             f"all chunks {m.get('wall_s_chunks', float('nan')):.1f} s)"
         )
+
+
+def _print_sensitivity(summary, dispersed) -> None:
+    """A sensitivity campaign's Tables 6.1–6.3 (one row per case), not Monte Carlo statistics."""
+    from taichi_launch.report import sensitivity_tables
+
+    params = [p for p in dispersed if p != "seed" and p in summary.columns] or ["member"]
+    for p, _, shown, held in sensitivity_tables(summary, params):
+        print(f"sensitivity to {p} (max |x| and RMS over the run per case{'; held: ' + held if held else ''}):")
+        print(shown.to_string(index=False, float_format=lambda x: f"{x:.5g}"))
 
 
 # --------------------------------------------------------------------------- report, replay, export, compare

@@ -423,19 +423,7 @@ def _sensitivity_blocks(summary, history, dispersed, fig_dir) -> list:
             csv="sensitivity_peaks.csv",
         )
     )
-    for p in params:
-        qs = SENSITIVITY_QUANTITIES.get(p, st.PEAK_QUANTITIES)
-        fixed = {o: summary[o].mode().iloc[0] for o in params if o not in (p, "member")}
-        tab = st.sensitivity_table(summary, p, qs, fixed=fixed)
-        shown = tab.copy()
-        rename = {}
-        for q in qs:
-            unit, factor = st.display_value(q)
-            for stat, name in (("max", "max"), ("rms", "RMS")):
-                shown[f"{q}_{stat}"] = shown[f"{q}_{stat}"] * factor
-                rename[f"{q}_{stat}"] = f"{LABELS[q]} {name} [{unit}]"
-        shown = shown.rename(columns=rename)
-        held = ", ".join(f"{o} = {_fmt(v)}" for o, v in fixed.items())
+    for p, tab, shown, held in sensitivity_tables(summary, params):
         blocks.append(
             Table(
                 f"Sensitivity to {p}: max |x| and RMS over the run per case",
@@ -447,6 +435,26 @@ def _sensitivity_blocks(summary, history, dispersed, fig_dir) -> list:
         )
         blocks += _overlay_blocks(history, tab, p, fig_dir)
     return blocks
+
+
+def sensitivity_tables(summary, params) -> list[tuple[str, pd.DataFrame, pd.DataFrame, str]]:
+    """Host-only. The Tables 6.1–6.3 of a sensitivity campaign, one per varied parameter p:
+    (p, the SI table of statistics.sensitivity_table, the table in report units with labelled
+    columns, the other parameters' held values as text). Shown by the report and the CLI."""
+    out = []
+    for p in params:
+        qs = SENSITIVITY_QUANTITIES.get(p, st.PEAK_QUANTITIES)
+        fixed = {o: summary[o].mode().iloc[0] for o in params if o not in (p, "member")}
+        tab = st.sensitivity_table(summary, p, qs, fixed=fixed)
+        shown = tab.copy()
+        rename = {}
+        for q in qs:
+            unit, factor = st.display_value(q)
+            for stat, name in (("max", "max"), ("rms", "RMS")):
+                shown[f"{q}_{stat}"] = shown[f"{q}_{stat}"] * factor
+                rename[f"{q}_{stat}"] = f"{LABELS[q]} {name} [{unit}]"
+        out.append((p, tab, shown.rename(columns=rename), ", ".join(f"{o} = {_fmt(v)}" for o, v in fixed.items())))
+    return out
 
 
 def _overlay_blocks(history, tab, p, fig_dir) -> list:

@@ -262,3 +262,14 @@ def test_progress_counts_resumed_chunks_as_done_but_not_in_the_rate():
     p.update(50)
     assert p.done == 250 and p.rate() == pytest.approx(25.0)
     assert p.remaining_s() == pytest.approx(2.0)
+
+
+def test_sensitivity_campaign_prints_tables_6_1_to_6_3_not_monte_carlo_statistics(work):
+    p = run_cli(["campaign", "sensitivity_k_sigma_milspec", "--backend", "numpy", "--set", "simulation.duration_s=2"], work)
+    assert p.returncode == 0, p.stderr
+    assert "sensitivity to k_sigma" in p.stdout and "P99_lo" not in p.stdout
+    rows = [line.split() for line in p.stdout.splitlines() if re.match(r"^\s+(0\.7|1|1\.3)\s+\d+\s+ok", line)]
+    assert [r[0] for r in rows] == ["0.7", "1", "1.3"]  # one row per case, sorted by k_sigma
+    saved = pd.read_parquet(work / "reports" / "sensitivity_k_sigma_milspec" / "summary.parquet").sort_values("k_sigma")
+    for r, (_, s) in zip(rows, saved.iterrows()):
+        assert np.isclose(float(r[3]), np.degrees(s.alpha_max), rtol=1e-4)  # alpha max [deg], 5 digits
