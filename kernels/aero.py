@@ -13,7 +13,23 @@ import taichi as ti
 
 from taichi_launch.kernels import table
 
-__all__ = ["vec6", "aero_angles", "mach_qdyn", "coefficients", "aero_loads", "AeroFields", "table_fields"]
+__all__ = [
+    "vec6",
+    "aero_angles",
+    "mach_qdyn",
+    "coefficients",
+    "aero_loads",
+    "AeroFields",
+    "table_fields",
+    "roll_angle",
+    "flow_variables",
+    "local_airflow",
+    "body_coefficients",
+    "rate_damping",
+    "model_loads",
+    "model_fields",
+    "Constants",
+]
 
 vec6 = ti.types.vector(6, ti.f64)
 
@@ -129,6 +145,177 @@ def aero_loads(C, q_dyn, A_ref, l_ref, r_mrp_B, r_cm_B):
     F_B = -qa * ti.math.vec3(C[0], C[1], C[2])
     M_mrp = (qa * l_ref) * ti.math.vec3(C[3], C[4], C[5])
     return F_B, M_mrp + ti.math.cross(r_mrp_B - r_cm_B, F_B)
+
+
+@ti.func
+def roll_angle(v_rel_B):
+    """phi_a = atan2(v, w) [rad] in (-pi, pi]; 0 where v = w = 0 (numpy twin's docstring)."""
+    phi = 0.0
+    if v_rel_B[1] != 0.0 or v_rel_B[2] != 0.0:
+        phi = ti.atan2(v_rel_B[1], v_rel_B[2])
+    return phi
+
+
+@ti.func
+def flow_variables(v_rel_B, a, h):
+    """V [m/s] and vec6 [Mach, alpha, beta, alpha_tot, phi_a, altitude] of a flow.
+
+    v_rel_B: vec3 [m/s]; a [m/s] speed of sound; h [m] altitude."""
+    V, alpha, beta, alpha_tot = aero_angles(v_rel_B)
+    return V, vec6(V / a, alpha, beta, alpha_tot, roll_angle(v_rel_B), h)
+
+
+@ti.func
+def local_airflow(v_rel_B, w_air_B, r_B, r_cm_B):
+    """v_rel_B + w_air_B x (r_B - r_cm_B) [m/s]: the airflow at body point r_B (vec3s)."""
+    return v_rel_B + ti.math.cross(w_air_B, r_B - r_cm_B)
+
+
+@ti.func
+def body_coefficients(C, axes: ti.template(), alpha, beta, phi_a):
+    """Body-axis vec6 [cx, cy, cz, cl, cm, cn] from the slots C (vec6) of convention ``axes``
+    ("body", "wind", "missile"; compile-time), alpha, beta, phi_a [rad] (numpy twin)."""
+    out = C
+    if ti.static(axes == "wind"):
+        sa, ca, sb, cb = ti.sin(alpha), ti.cos(alpha), ti.sin(beta), ti.cos(beta)
+        d, y, lift = C[0], C[1], C[2]
+        out[0] = d * (ca * cb) - y * (ca * sb) - lift * sa
+        out[1] = d * sb + y * cb
+        out[2] = d * (sa * cb) - y * (sa * sb) + lift * ca
+    elif ti.static(axes == "missile"):
+        sp, cp = ti.sin(phi_a), ti.cos(phi_a)
+        for j, k in ti.static(((1, 2), (4, 5))):
+            out[j] = C[j] * cp + C[k] * sp
+            out[k] = -C[j] * sp + C[k] * cp
+    return out
+
+
+@ti.func
+def rate_damping(D, w_air_B, V, l_ref):
+    """vec3 [C_lp p^, C_mq q^, C_nr r^] with p^ = p l_ref / (2 V); 0 at V = 0.
+
+    D: vec3 [C_lp, C_mq, C_nr]; w_air_B: vec3 [rad/s] rates relative to the air; V [m/s]."""
+    k = 0.0
+    if V > 0.0:
+        k = l_ref / (2.0 * V)
+    return D * w_air_B * k
+
+
+@ti.func
+def model_loads(
+    spec: ti.template(),
+    axes_tab: ti.template(),
+    values: ti.template(),
+    consts: ti.template(),
+    v_rel_B,
+    w_air_B,
+    a,
+    rho,
+    h,
+    r_cm_B,
+    cx_scale,
+    cn_scale,
+    member,
+):
+    """F_B, M_B (vec3 [N, N m], about the centre of mass) and the clamp mask (i32, bit per
+    variable) of the aero model (numpy twin's docstring is the specification).
+
+    spec: a resolved ModelSpec (compile-time); axes_tab: 2-D f64 field of the axis grids;
+    values: tuple of vector fields, one per contribution (:func:`model_fields`); consts: the
+    runtime constants, any object with a ``@ti.func`` ``mck(member, k)`` giving constant k
+    (compile-time position) for member ``member`` (the Ensemble: its per-member value where
+    dispersed, issue 15; :class:`Constants` for a shared array); the rest f64 / vec3 of one member.
+    """
+    nf = ti.static(1 + len(spec.flow_points))
+    na = ti.static(len(spec.axes))
+    Vf = ti.Vector([0.0 for _ in range(nf)], dt=ti.f64)
+    X = ti.Matrix([[0.0 for _ in range(6)] for _ in range(nf)], dt=ti.f64)
+    V0, x0 = flow_variables(v_rel_B, a, h)
+    Vf[0] = V0
+    for j in ti.static(range(6)):
+        X[0, j] = x0[j]
+    for f in ti.static(range(1, nf)):
+        cf = ti.static(spec.contributions[spec.flow_points[f - 1]])
+        r_f = ti.math.vec3(
+            consts.mck(member, cf.k_mrp[0]), consts.mck(member, cf.k_mrp[1]), consts.mck(member, cf.k_mrp[2])
+        )
+        Vk, xk = flow_variables(local_airflow(v_rel_B, w_air_B, r_f, r_cm_B), a, h)
+        Vf[f] = Vk
+        for j in ti.static(range(6)):
+            X[f, j] = xk[j]
+    lo_all = ti.Vector([0 for _ in range(na)], dt=ti.i32)
+    hi_all = ti.Vector([0 for _ in range(na)], dt=ti.i32)
+    w_all = ti.Vector([0.0 for _ in range(na)], dt=ti.f64)
+    mask = 0
+    for k in ti.static(range(na)):
+        flow, var, n_pts = ti.static(spec.axes[k])
+        i, i1, w, clamped = table.bracket(axes_tab, ti.cast(n_pts, ti.i32), X[flow, var], k)
+        lo_all[k], hi_all[k], w_all[k] = i, i1, w
+        mask |= clamped << var
+    mach = X[0, 0]
+    F = ti.math.vec3(0.0)
+    M = ti.math.vec3(0.0)
+    for ci in ti.static(range(len(spec.contributions))):
+        c = ti.static(spec.contributions[ci])
+        lo = ti.Vector([lo_all[k] for k in ti.static(c.axis_ids)], dt=ti.i32)
+        hi = ti.Vector([hi_all[k] for k in ti.static(c.axis_ids)], dt=ti.i32)
+        w = ti.Vector([w_all[k] for k in ti.static(c.axis_ids)], dt=ti.f64)
+        s = table.interp_nd(values[ci], lo, hi, w, 1)
+        C = ti.Vector([0.0 for _ in range(9)], dt=ti.f64)
+        for j in ti.static(range(len(c.slots))):
+            f = consts.mck(member, c.k_scale) * consts.mck(member, c.k_coef[j])
+            if ti.static(len(c.k_edges) > 0):
+                band = consts.mck(member, c.k_band[j][0])
+                for b in ti.static(range(len(c.k_edges))):
+                    if mach >= consts.mck(member, c.k_edges[b]):
+                        band = consts.mck(member, c.k_band[j][b + 1])
+                f = f * band
+            C[ti.static(c.slots[j])] = s[j] * f
+        Vc = Vf[c.flow]
+        Cb = body_coefficients(
+            vec6(C[0], C[1], C[2], C[3], C[4], C[5]), c.axes, X[c.flow, 1], X[c.flow, 2], X[c.flow, 4]
+        )
+        l_ref = consts.mck(member, c.k_l_ref)
+        Dm = rate_damping(ti.math.vec3(C[6], C[7], C[8]), w_air_B, Vc, l_ref)
+        for j in ti.static(range(3)):
+            Cb[3 + j] = Cb[3 + j] + Dm[j]
+        Cb[0] = Cb[0] * cx_scale
+        for j in ti.static(range(1, 6)):
+            Cb[j] = Cb[j] * cn_scale
+        r_c = ti.math.vec3(
+            consts.mck(member, c.k_mrp[0]), consts.mck(member, c.k_mrp[1]), consts.mck(member, c.k_mrp[2])
+        )
+        Fc, Mc = aero_loads(Cb, 0.5 * rho * Vc * Vc, consts.mck(member, c.k_a_ref), l_ref, r_c, r_cm_B)
+        F, M = F + Fc, M + Mc
+    return F, M, mask
+
+
+@ti.data_oriented
+class Constants:
+    """Host-only. Shared runtime constants for :func:`model_loads` outside the Ensemble (probe
+    kernels): ``mck(member, k)`` reads position k of a 1-D f64 array, the same for every member."""
+
+    def __init__(self, values):
+        self.c = ti.field(ti.f64, shape=max(len(values), 1))
+        if len(values):
+            self.c.from_numpy(values.astype("float64"))
+
+    @ti.func
+    def mck(self, member, k: ti.template()):
+        return self.c[k]
+
+
+def model_fields(model):
+    """Host-only. (axes_tab field, tuple of value fields) of a built ``AeroModel`` (after
+    runtime.init): a 2-D f64 field and one vector field of S components per contribution."""
+    axes = ti.field(ti.f64, shape=model.axes_tab.shape)
+    axes.from_numpy(model.axes_tab)
+    vals = []
+    for v in model.values:
+        f = ti.Vector.field(v.shape[-1], ti.f64, shape=v.shape[:-1])
+        f.from_numpy(v)
+        vals.append(f)
+    return axes, tuple(vals)
 
 
 class AeroFields(NamedTuple):

@@ -115,7 +115,9 @@ def _mix(values: ti.template(), lo, hi, w, bits: ti.template()):
 
 
 @ti.func
-def interp_nd(values: ti.template(), lo, hi, w):
+def interp_nd(values: ti.template(), lo, hi, w, comp: ti.template() = 0):
     """Multilinear value of a D-dimensional f64 field at the brackets lo, hi (i32 vectors of
-    D) with weights w (f64 vector of D): corners mixed along the last dimension first."""
+    D) with weights w (f64 vector of D): corners mixed along the last dimension first.
+    A vector field (``comp=1``, C components per grid point) gives the vector of C values;
+    ``comp`` only documents it here (the field's element type carries the components)."""
     return _mix(values, lo, hi, w, ())

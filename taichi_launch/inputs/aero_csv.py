@@ -33,7 +33,19 @@ import numpy as np
 from taichi_launch.errors import InputError
 from taichi_launch.inputs.csvtable import CsvTable, read_csv_table
 
-__all__ = ["COEFFICIENTS", "ANGLE_COLUMNS", "AeroTable", "load_aero_csv"]
+__all__ = [
+    "COEFFICIENTS",
+    "ANGLE_COLUMNS",
+    "AeroTable",
+    "load_aero_csv",
+    "empty_aero_table",
+    "VARIABLES",
+    "AXIS_COLUMNS",
+    "CONVENTIONS",
+    "DAMPING",
+    "NdTable",
+    "load_aero_nd_csv",
+]
 
 COEFFICIENTS = ("cx", "cy", "cz", "cl", "cm", "cn")
 ANGLE_COLUMNS = ("alpha_deg", "beta_deg", "alpha_tot_deg")
@@ -93,6 +105,24 @@ class AeroTable:
             self.mach_ref,
             self.angle_ref,
         )
+
+
+def empty_aero_table() -> AeroTable:
+    """Host-only. A table with every coefficient undefined (evaluates to 0): the legacy slot of a
+    vehicle whose aerodynamics are all N-dimensional contributions (issue 13)."""
+    nan1, z1 = np.full((6, 1), np.nan), np.zeros((6, 1), dtype=np.int32)
+    return AeroTable(
+        angle_kind=np.full(6, -1, dtype=np.int32),
+        mach_tab=nan1,
+        n_mach=np.zeros(6, dtype=np.int32),
+        angle_tab=np.full((6, 1, 1), np.nan),
+        value_tab=np.full((6, 1, 1), np.nan),
+        n_angle=z1,
+        mach_ref=np.arange(6, dtype=np.int32),
+        angle_ref=np.tile(np.arange(6, dtype=np.int32)[:, None], (1, 1)),
+        line_tab=np.zeros((6, 1, 1), dtype=np.int64),
+        path="",
+    )
 
 
 def load_aero_csv(path: str | Path) -> AeroTable:
@@ -238,3 +268,161 @@ def _coefficient_points(t: CsvTable, name: str, angles: np.ndarray, first: np.nd
             )
         levels[float(m)] = (deg, values[sel], t.lines[sel])
     return kind, levels
+
+
+# --------------------------------------------------------------------------- N-D tables (issue 13)
+#: The flight variables an N-dimensional table may depend on, in the canonical axis order:
+#: Mach [-], alpha, beta, alpha_tot, aerodynamic roll angle phi_a [rad] (eq. 5.51-5.53;
+#: phi_a = atan2(v, w)), altitude [m] (geometric, of the environment).
+VARIABLES = ("mach", "alpha", "beta", "alpha_tot", "phi_a", "altitude")
+#: CSV column of each variable (angles in degrees in the file).
+AXIS_COLUMNS = {
+    "mach": "mach",
+    "alpha_deg": "alpha",
+    "beta_deg": "beta",
+    "alpha_tot_deg": "alpha_tot",
+    "phi_a_deg": "phi_a",
+    "altitude_m": "altitude",
+}
+_AXIS_RANGE = {
+    "mach": (0.0, np.inf),
+    "alpha_deg": (-180.0, 180.0),
+    "beta_deg": (-90.0, 90.0),
+    "alpha_tot_deg": (0.0, 180.0),
+    "phi_a_deg": (-180.0, 180.0),
+    "altitude_m": (-np.inf, np.inf),
+}
+#: Coefficient columns of each coefficient convention, in slot order 0-5 (see docs/models/aero.md):
+#: body axes (F = -q A [cx, cy, cz], M = q A l [cl, cm, cn]); wind axes (drag, side force and
+#: lift along the wind axes, moments in body axes, as JSBSim's DRAG/SIDE/LIFT and ROLL/PITCH/YAW);
+#: missile / aeroballistic axes (axial, side and normal force, roll, pitching and yawing moment in
+#: the body axes rolled by phi_a about x, so the crossflow lies in their x-z plane).
+CONVENTIONS = {
+    "body": ("cx", "cy", "cz", "cl", "cm", "cn"),
+    "wind": ("cd", "cy", "clift", "cl", "cm", "cn"),
+    "missile": ("ca", "cy", "cn", "cl", "cm", "cyaw"),
+}
+#: Rate-damping columns (any convention), slots 6-8: C_lp, C_mq, C_nr, body axes, per
+#: non-dimensional rate p l / (2 V), q l / (2 V), r l / (2 V).
+DAMPING = ("clp", "cmq", "cnr")
+
+
+@dataclass(frozen=True)
+class NdTable:
+    """A dense N-dimensional coefficient table (long-format CSV, one row per grid point).
+
+    convention: a key of CONVENTIONS; variables: the table's axes, names of VARIABLES in the
+    canonical order (D >= 1); grids: D float64 arrays, strictly increasing, SI (angles rad);
+    coefficients: the coefficient columns given (names of the convention or DAMPING);
+    slots: (S,) their slot numbers (0-5 the convention's, 6-8 DAMPING); values:
+    (n_1, ..., n_D, S) float64; lines: (n_1, ..., n_D) int64, the file line of each grid point;
+    path: the file read.
+    """
+
+    convention: str
+    variables: tuple[str, ...]
+    grids: tuple[np.ndarray, ...]
+    coefficients: tuple[str, ...]
+    slots: tuple[int, ...]
+    values: np.ndarray
+    lines: np.ndarray
+    path: str
+
+    def value(self, name: str) -> np.ndarray:
+        """(n_1, ..., n_D) values of one coefficient column."""
+        return self.values[..., self.coefficients.index(name)]
+
+
+def load_aero_nd_csv(path: str | Path, convention: str = "body") -> NdTable:
+    """Host-only. Read and validate an N-dimensional coefficient table (issue 13).
+
+    Format: a header naming one or more axis columns (``mach``, ``alpha_deg``, ``beta_deg``,
+    ``alpha_tot_deg``, ``phi_a_deg``, ``altitude_m``) and one or more coefficient columns of
+    the ``convention`` (CONVENTIONS) or DAMPING; one row per grid point; the rows must be
+    exactly the Cartesian product of each axis column's distinct values (any row order), every
+    cell a finite number. Raises InputError naming the file, the line and the column for: an
+    unknown or missing column, a non-number, an empty, NaN or infinite cell, an axis value out
+    of range, a grid point given twice; and the file and the first absent point for a grid
+    with a point missing.
+    """
+    if convention not in CONVENTIONS:
+        raise InputError(f"a coefficient convention, one of {sorted(CONVENTIONS)}", file=path, found=convention)
+    coef_cols = (*CONVENTIONS[convention], *DAMPING)
+    t = read_csv_table(path, required=[], optional=[*AXIS_COLUMNS, *coef_cols])
+    header = list(t.columns)
+    axis_cols = [c for c in AXIS_COLUMNS if c in t.columns]
+    coefs = [c for c in coef_cols if c in t.columns]
+    if not axis_cols:
+        raise InputError(
+            f"at least one axis column of {list(AXIS_COLUMNS)}", file=t.path, column="(header)", found=header
+        )
+    if not coefs:
+        raise InputError(
+            f"at least one coefficient column of the {convention!r} convention, {list(coef_cols)}",
+            file=t.path,
+            column="(header)",
+            found=header,
+        )
+    for col in axis_cols:
+        lo, hi = _AXIS_RANGE[col]
+        x = t.columns[col]
+        bad = np.nonzero((x < lo) | (x > hi))[0]
+        if bad.size:
+            i = int(bad[0])
+            unit = {"mach": "", "altitude_m": " m"}.get(col, " degrees")
+            raise InputError(
+                f"'{col}' in [{lo}, {hi}]{unit}", file=t.path, row=int(t.lines[i]), column=col, found=float(x[i])
+            )
+    grids_file, index = [], []
+    for col in axis_cols:
+        g, inv = np.unique(t.columns[col], return_inverse=True)
+        grids_file.append(g)
+        index.append(inv.reshape(-1))
+    shape = tuple(g.size for g in grids_file)
+    flat = np.ravel_multi_index(tuple(index), shape)
+    lines = np.zeros(shape, dtype=np.int64).reshape(-1)
+    for r, k in enumerate(flat):
+        if lines[k]:
+            point = ", ".join(f"{c}={float(t.columns[c][r])!r}" for c in axis_cols)
+            raise InputError(
+                f"each grid point once (line {int(lines[k])} already gives {point})",
+                file=t.path,
+                row=int(t.lines[r]),
+                column=axis_cols[0],
+                found=point,
+            )
+        lines[k] = t.lines[r]
+    missing = np.nonzero(lines == 0)[0]
+    if missing.size:
+        idx = np.unravel_index(int(missing[0]), shape)
+        point = ", ".join(f"{c}={float(g[j])!r}" for c, g, j in zip(axis_cols, grids_file, idx))
+        raise InputError(
+            f"a full grid: every combination of the axis values ({' x '.join(map(str, shape))} = "
+            f"{int(np.prod(shape))} rows), found {len(t)} rows; absent: {point}",
+            file=t.path,
+            found=point,
+        )
+    values = np.empty((int(np.prod(shape)), len(coefs)))
+    for j, c in enumerate(coefs):
+        values[flat, j] = t.columns[c]
+    values = values.reshape(shape + (len(coefs),))
+    lines = lines.reshape(shape)
+    order = sorted(range(len(axis_cols)), key=lambda d: list(AXIS_COLUMNS).index(axis_cols[d]))
+    variables = tuple(AXIS_COLUMNS[axis_cols[d]] for d in order)
+    grids = tuple(
+        np.deg2rad(grids_file[d]) if axis_cols[d].endswith("_deg") else grids_file[d].astype(np.float64) for d in order
+    )
+    values = np.ascontiguousarray(np.transpose(values, (*order, len(order))))
+    lines = np.ascontiguousarray(np.transpose(lines, order))
+    for a in (values, lines, *grids):
+        a.flags.writeable = False
+    return NdTable(
+        convention=convention,
+        variables=variables,
+        grids=grids,
+        coefficients=tuple(coefs),
+        slots=tuple(coef_cols.index(c) for c in coefs),
+        values=values,
+        lines=lines,
+        path=t.path,
+    )

@@ -26,12 +26,30 @@ from pathlib import Path
 import numpy as np
 
 from taichi_launch.errors import InputError
-from taichi_launch.inputs.aero_csv import AeroTable, load_aero_csv
+from taichi_launch.inputs.aero_csv import (
+    CONVENTIONS,
+    AeroTable,
+    NdTable,
+    empty_aero_table,
+    load_aero_csv,
+    load_aero_nd_csv,
+)
 
-__all__ = ["GUIDANCE_MODES", "Body", "Tank", "Thruster", "Tvc", "Guidance", "Control", "Vehicle", "load_vehicle"]
+__all__ = [
+    "GUIDANCE_MODES",
+    "Body",
+    "Tank",
+    "Thruster",
+    "Tvc",
+    "Guidance",
+    "Control",
+    "AeroContribution",
+    "Vehicle",
+    "load_vehicle",
+]
 
 GUIDANCE_MODES = ("pitch_program", "gravity_turn", "off")
-_SECTIONS = ("vehicle", "body", "tank", "thruster", "tvc", "guidance", "control")
+_SECTIONS = ("vehicle", "aero", "body", "tank", "thruster", "tvc", "guidance", "control")
 _REQUIRED = object()
 
 
@@ -111,10 +129,34 @@ class Control:
 
 
 @dataclass(frozen=True)
+class AeroContribution:
+    """One additive aerodynamic contribution ``[[aero]]`` (issue 13): an N-dimensional table
+    in its coefficient convention (table.convention) with its own reference area a_ref_m2
+    [m^2], length l_ref_m [m] and moment reference point mrp_B (3,) [m]; local_flow: its
+    coefficients are looked up at the airflow of its reference point (a fin: the body rates
+    then give its damping); scale [-] on every coefficient, coefficient_scale {coef: [-]},
+    mach_bands (B-1,) increasing Mach edges and band_scale {coef: (B,) factors}. All scale
+    factors are runtime constants ``aero.<name>.*`` (reference.aero.build_model)."""
+
+    name: str
+    table: NdTable
+    a_ref_m2: float
+    l_ref_m: float
+    mrp_B: np.ndarray
+    local_flow: bool
+    scale: float
+    coefficient_scale: dict
+    mach_bands: tuple
+    band_scale: dict
+
+
+@dataclass(frozen=True)
 class Vehicle:
     """A loaded vehicle: reference quantities (l_ref_m, radius_ref_m, a_ref_m2 = pi R^2,
-    eq. 5.55), the aero moment reference point mrp_B (3,) [m], the aero table, and the
-    bodies, tanks, thrusters, TVC limits, guidance and control gains."""
+    eq. 5.55), the aero moment reference point mrp_B (3,) [m], the aero table (the thesis's
+    sparse format; all undefined, path "", when the vehicle gives none), the additive
+    N-dimensional contributions (issue 13), and the bodies, tanks, thrusters, TVC limits,
+    guidance and control gains."""
 
     name: str
     path: str
@@ -130,6 +172,7 @@ class Vehicle:
     tvc: Tvc
     guidance: Guidance
     control: Control
+    aero_contributions: tuple[AeroContribution, ...] = ()
 
     @property
     def liftoff_mass_kg(self) -> float:
@@ -281,8 +324,10 @@ def load_vehicle(path: str | Path) -> Vehicle:
     l_ref = v.number("reference_length_m", "m", low=0.0)
     radius = v.number("reference_radius_m", "m", low=0.0)
     mrp = v.vector("moment_reference_point_m", "m")
-    aero_path = _aero_path(v, file)
+    has_nd = "aero" in top.data
+    aero_path = _aero_path(v, file) if ("aero_table" in v.data or not has_nd) else None
     v.close()
+    contributions = _aero_contributions(top, file, l_ref, math.pi * radius * radius, mrp)
     bodies = tuple(_body(t, i) for i, t in enumerate(top.tables("body")))
     tanks = tuple(_tank(t, i) for i, t in enumerate(top.tables("tank")))
     thrusters = tuple(_thruster(t, i, tanks) for i, t in enumerate(top.tables("thruster")))
@@ -295,7 +340,7 @@ def load_vehicle(path: str | Path) -> Vehicle:
     active = guidance.mode != "off"
     tvc = _tvc(top.table("tvc"), top, active)
     control = _control(top.table("control"), top, active)
-    aero = load_aero_csv(aero_path)
+    aero = load_aero_csv(aero_path) if aero_path is not None else empty_aero_table()
     return Vehicle(
         name=name,
         path=str(file),
@@ -303,8 +348,9 @@ def load_vehicle(path: str | Path) -> Vehicle:
         radius_ref_m=radius,
         a_ref_m2=math.pi * radius * radius,
         mrp_B=mrp,
-        aero_path=str(aero_path),
+        aero_path="" if aero_path is None else str(aero_path),
         aero=aero,
+        aero_contributions=contributions,
         bodies=bodies,
         tanks=tanks,
         thrusters=thrusters,
@@ -326,6 +372,97 @@ def _parse(file: Path) -> dict:
     except tomllib.TOMLDecodeError as err:
         m = re.search(r"line (\d+)", str(err))
         raise InputError("valid TOML syntax", file=file, row=int(m.group(1)) if m else None, found=str(err)) from None
+
+
+_NAME = re.compile(r"[a-z][a-z0-9_]*\Z")
+
+
+def _aero_contributions(top: _Table, file: Path, l_ref: float, a_ref: float, mrp) -> tuple[AeroContribution, ...]:
+    """The ``[[aero]]`` contributions (docs/formats.md, "Aerodynamic contributions")."""
+    out: list[AeroContribution] = []
+    for t in top.tables("aero"):
+        name = t.string("name", "a name of lower-case letters, digits and '_' (a runtime-constant path)")
+        if not _NAME.match(name):
+            raise t.error("name", "a name of lower-case letters, digits and '_', starting with a letter", found=name)
+        if name in [c.name for c in out]:
+            raise t.error("name", f"a name not used by another [[aero]] ({name!r} is)", found=name)
+        axes = t.string("axes", f"one of {sorted(CONVENTIONS)}", default="body", choices=tuple(CONVENTIONS))
+        rel = t.string("table", "the path of an N-dimensional aero table CSV, relative to this file")
+        p = Path(rel)
+        p = Path(os.path.normpath(p if p.is_absolute() else file.parent / p))
+        if not p.is_file():
+            raise t.error("table", "an existing aero table CSV file (path relative to the vehicle file)", found=str(p))
+        table = load_aero_nd_csv(p, axes)
+        if "reference_radius_m" in t.data and "reference_area_m2" in t.data:
+            raise t.error("reference_area_m2", "one of 'reference_radius_m' and 'reference_area_m2'", found="both")
+        area = a_ref
+        if "reference_radius_m" in t.data:
+            area = math.pi * t.number("reference_radius_m", "m", low=0.0) ** 2
+        elif "reference_area_m2" in t.data:
+            area = t.number("reference_area_m2", "m^2", low=0.0)
+        length = t.number("reference_length_m", "m", default=l_ref, low=0.0)
+        point = t.vector("moment_reference_point_m", "m", default=list(mrp))
+        local = t.raw("local_flow", "true or false", False)
+        if not isinstance(local, bool):
+            raise t.error("local_flow", "true or false", found=_show(local))
+        scale = t.number("scale", "-", default=1.0, low=0.0, strict=False)
+        coef_scale = _scale_table(t, "coefficient_scale", table.coefficients, None)
+        edges = t.raw("mach_bands", "a list of strictly increasing Mach numbers > 0 (band edges)", [])
+        ok = isinstance(edges, list) and all(_as_number(e) is not None for e in edges)
+        if ok:
+            e = [float(x) for x in edges]
+            ok = all(x > 0 for x in e) and all(b > a for a, b in zip(e, e[1:]))
+        if not ok:
+            raise t.error(
+                "mach_bands", "a list of strictly increasing Mach numbers > 0 (band edges)", found=_show(edges)
+            )
+        bands = tuple(float(x) for x in edges)
+        band_scale = _scale_table(t, "band_scale", table.coefficients, len(bands) + 1)
+        if band_scale and not bands:
+            raise t.error("band_scale", "'mach_bands' (band edges) with 'band_scale'", found="no mach_bands")
+        t.close()
+        out.append(
+            AeroContribution(
+                name=name,
+                table=table,
+                a_ref_m2=area,
+                l_ref_m=length,
+                mrp_B=point,
+                local_flow=local,
+                scale=scale,
+                coefficient_scale=coef_scale,
+                mach_bands=bands,
+                band_scale=band_scale,
+            )
+        )
+    return tuple(out)
+
+
+def _scale_table(t: _Table, key: str, coefficients, n_bands) -> dict:
+    """{coef: factor} (n_bands None) or {coef: (n_bands,) factors}, factors >= 0, coefficient
+    names those of the contribution's table."""
+    value = t.raw(key, "an inline table {coefficient = factor}", {})
+    if not isinstance(value, dict):
+        raise t.error(key, "an inline table {coefficient = factor}", found=_show(value))
+    out = {}
+    for name, f in value.items():
+        if name not in coefficients:
+            raise t.error(
+                f"{key}.{name}", f"a coefficient of the contribution's table, one of {list(coefficients)}", found=name
+            )
+        if n_bands is None:
+            x = _as_number(f)
+            if x is None or x < 0:
+                raise t.error(f"{key}.{name}", "a number >= 0 [-]", found=_show(f))
+            out[name] = x
+        else:
+            xs = _number_list(f, n_bands)
+            if xs is None or any(x < 0 for x in xs):
+                raise t.error(
+                    f"{key}.{name}", f"a list of {n_bands} numbers >= 0, one per Mach band [-]", found=_show(f)
+                )
+            out[name] = tuple(xs)
+    return out
 
 
 def _aero_path(v: _Table, file: Path) -> Path:

@@ -130,20 +130,22 @@ def lerp(y0, y1, w):
     return (1.0 - w) * y0 + w * y1
 
 
-def interp_nd(values, lo, hi, w):
+def interp_nd(values, lo, hi, w, comp=0):
     """Multilinear interpolation in a dense D-dimensional table from D 1-D brackets.
 
-    values: (n_1, ..., n_D) table on a regular (rectilinear) grid; lo, hi: (..., D) int, the
-    bracket points i and i1 of each dimension (from :func:`bracket` or
-    :func:`bracket_uniform` on that dimension's grid); w: (..., D) the weights of hi.
+    values: (n_1, ..., n_D) table on a regular (rectilinear) grid, or (n_1, ..., n_D, C) with
+    ``comp=1``: C components per grid point (the coefficients of one aero table, issue 13),
+    interpolated with the same weights; lo, hi: (..., D) int, the bracket points i and i1 of
+    each dimension (from :func:`bracket` or :func:`bracket_uniform` on that dimension's grid);
+    w: (..., D) the weights of hi; comp: 0 or 1, trailing component axes of ``values``.
     The 2^D corners are mixed with :func:`lerp` along the LAST dimension first, then outward
     (so for D = 2 it is lerp(lerp(v[i, j], v[i, j1], w_2), lerp(v[i1, j], v[i1, j1], w_2), w_1),
-    the order of the aero lookup). Returns (...).
+    the order of the aero lookup). Returns (...) (or (..., C)).
     """
     values = np.asarray(values, dtype=np.float64)
     lo, hi = np.asarray(lo), np.asarray(hi)
     w = np.asarray(w, dtype=np.float64)
-    dims = values.ndim
+    dims = values.ndim - comp
     if lo.shape[-1:] != (dims,) or hi.shape != lo.shape or w.shape[-1:] != (dims,):
         raise ValueError(
             f"interp_nd: expected lo, hi, w of shape (..., {dims}) for a "
@@ -154,5 +156,6 @@ def interp_nd(values, lo, hi, w):
         for c in range(1 << dims)
     ]
     for d in reversed(range(dims)):
-        corners = [lerp(corners[2 * c], corners[2 * c + 1], w[..., d]) for c in range(len(corners) // 2)]
+        wd = w[..., d, None] if comp else w[..., d]  # weights broadcast over the components
+        corners = [lerp(corners[2 * c], corners[2 * c + 1], wd) for c in range(len(corners) // 2)]
     return corners[0]
