@@ -9,9 +9,15 @@ Output folder layout (``reports/<campaign>/`` by default)::
     summary.parquet, history.parquet                             all chunks, once complete
     report.html, report.md, figures/                             the report
 
-Each chunk's files are written to a temporary name and renamed (atomic on POSIX), history
-first and summary last, so a chunk counts as done only when its summary exists: a campaign
-killed at any moment loses at most the chunk in flight, and the same command resumes it.
+Each chunk's files are written to a temporary name, fsynced and renamed (atomic on POSIX;
+the folder fsynced too), history first and summary last, and recorded in the manifest (member
+range, rows, fingerprint, size and sha256 of both files; the Parquet key-value metadata carries
+the range and the fingerprint too): a campaign killed at any moment loses at most the chunk in
+flight, and the same command resumes it, after verifying every chunk on disk (one that fails is
+moved to ``chunks/rejected/`` and run again, with a warning naming it and why). The folder is
+locked (``.lock``, storage.FolderLock) for the life of a run: a second run on it is refused,
+naming the holder. The report is built in a staging folder and moved into place; the manifest
+says ``complete`` only after it.
 Resuming into a folder made by another campaign, other options or another backend is refused
 (``--force`` starts it afresh; without ``--out`` the CLI picks ``reports/<name>-<hash>``, see
 :func:`default_out_dir`); a complete folder is not run again, its report is rebuilt.
@@ -21,6 +27,7 @@ chunks, its rate excluding the kernel compile.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import logging
@@ -36,7 +43,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from taichi_launch import __version__
+from taichi_launch import __version__, storage
 from taichi_launch.errors import InputError
 
 MANIFEST = "manifest.json"
@@ -61,7 +68,8 @@ class CampaignRun:
 
     ``already_complete``: the folder was complete before this call (nothing was simulated,
     the report was rebuilt); ``chunks_run`` / ``chunks_skipped``: chunks simulated by this call
-    and chunks found on disk; ``wall_s``: seconds this call spent (run and report).
+    and chunks found on disk (verified); ``wall_s``: seconds this call spent (run and report);
+    ``rejected``: (chunk, reason) of the chunks found damaged, set aside and run again.
     """
 
     out_dir: Path
@@ -73,26 +81,47 @@ class CampaignRun:
     chunks_skipped: int = 0
     wall_s: float = 0.0
     messages: list = field(default_factory=list)
+    rejected: list = field(default_factory=list)  # [(chunk, reason)] found damaged and run again
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a temporary file in the same folder and a rename."""
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    """Write ``data`` to ``path`` atomically and durably (storage.atomic_write_bytes: a temporary
+    file of a unique name, fsync, rename, fsync of the folder)."""
+    storage.atomic_write_bytes(path, data)
 
 
 def atomic_parquet(df: pd.DataFrame, path: Path, provenance: dict | None = None) -> None:
-    """Write a DataFrame as Parquet atomically (write then rename), with the units of its columns
-    and the campaign's provenance as schema metadata (export.write_parquet)."""
+    """Write a DataFrame as Parquet atomically and durably, with the units of its columns and
+    the campaign's provenance as schema metadata (export.write_parquet)."""
     from taichi_launch import export
 
-    tmp = path.with_name(path.name + ".tmp")
-    export.write_parquet(df, tmp, provenance)
-    os.replace(tmp, path)
+    with storage.atomic_path(path) as tmp:
+        export.write_parquet(df, tmp, provenance)
+
+
+def _write_manifest(out_dir: Path, manifest: dict) -> None:
+    storage.atomic_write_bytes(Path(out_dir) / MANIFEST, json.dumps(manifest, indent=2).encode())
+
+
+def load_manifest_file(path: Path) -> dict:
+    """A manifest.json read and parsed; InputError naming the file when it is unreadable or not
+    a JSON object (a damaged manifest: the folder cannot be trusted)."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise storage.io_error(exc, path, resume=False) from None
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise InputError(
+            f"a readable campaign manifest (JSON; it is damaged: {' '.join(str(exc).split())}); "
+            "start the folder afresh with --force, or use another --out folder",
+            file=path,
+        ) from None
+    if not isinstance(data, dict) or not isinstance(data.get("identity", {}), dict):
+        raise InputError(
+            "a campaign manifest (a JSON object with 'identity'); start the folder afresh with --force", file=path
+        )
+    return data
 
 
 def provenance(manifest: dict) -> dict:
@@ -115,17 +144,29 @@ def provenance(manifest: dict) -> dict:
     }
 
 
+def _taichi_version():
+    """Taichi's version as taichi.__version__ gives it ([1, 7, 4]), read from the installed
+    package's metadata (importing taichi costs a second; a numpy campaign needs none of it)."""
+    from importlib import metadata
+
+    try:
+        text = metadata.version("taichi")
+    except metadata.PackageNotFoundError:
+        return None
+    parts = text.split(".")
+    return [int(p) for p in parts[:3]] if all(p.isdigit() for p in parts[:3]) else text
+
+
 def _versions() -> dict:
     import numpy
     import pandas
-    import taichi
 
     return {
         "taichi_launch": __version__,
         "python": platform.python_version(),
         "numpy": numpy.__version__,
         "pandas": pandas.__version__,
-        "taichi": taichi.__version__,
+        "taichi": _taichi_version(),
         "platform": platform.platform(),
         "machine": platform.machine(),
         "cpus": os.cpu_count(),
@@ -149,12 +190,22 @@ def identity_differences(out_dir: Path, ident: dict) -> dict:
     mpath = Path(out_dir) / MANIFEST
     if not mpath.exists():
         return {}
-    saved = json.loads(mpath.read_text()).get("identity", {})
+    saved = load_manifest_file(mpath).get("identity", {})
     return {k: (saved.get(k), v) for k, v in ident.items() if saved.get(k) != v}
 
 
+def _entries(out_dir: Path) -> list[Path]:
+    """A folder's entries, less its lock file and the temporary files of atomic writes."""
+    return [p for p in Path(out_dir).iterdir() if p.name != storage.LOCK_NAME and not storage.is_temporary(p)]
+
+
 def _is_campaign_folder_or_empty(out_dir: Path) -> bool:
-    return not out_dir.exists() or (out_dir / MANIFEST).exists() or not any(out_dir.iterdir())
+    out_dir = Path(out_dir)
+    if not out_dir.exists():
+        return True
+    if not out_dir.is_dir():
+        return False
+    return (out_dir / MANIFEST).exists() or not _entries(out_dir)
 
 
 def default_out_dir(campaign, base: Path, backend: str, arch: str) -> tuple[Path, str | None]:
@@ -177,8 +228,9 @@ def default_out_dir(campaign, base: Path, backend: str, arch: str) -> tuple[Path
 
 
 def clear_folder(out_dir: Path) -> None:
-    """Delete a campaign folder's contents (``--force``). Refuses a non-empty folder that is not
-    a campaign folder (no manifest.json), so that a mistyped --out cannot delete other files."""
+    """Delete a campaign folder's contents (``--force``), its lock file excepted. Refuses a
+    non-empty folder that is not a campaign folder (no manifest.json), so that a mistyped --out
+    cannot delete other files."""
     out_dir = Path(out_dir)
     if not out_dir.exists():
         return
@@ -188,17 +240,28 @@ def clear_folder(out_dir: Path) -> None:
             "start afresh; refusing to delete the files of another folder",
             file=out_dir,
         )
-    for child in out_dir.iterdir():
-        if child.is_dir() and not child.is_symlink():
-            shutil.rmtree(child)
-        else:
-            child.unlink()
+    try:
+        for child in out_dir.iterdir():
+            if child.name == storage.LOCK_NAME:
+                continue
+            if child.is_dir() and not child.is_symlink():
+                shutil.rmtree(child)
+            else:
+                child.unlink()
+    except OSError as exc:
+        raise storage.io_error(exc) from None
 
 
-def check_out_dir(campaign, out_dir: Path, backend: str, arch: str) -> None:
-    """Refuse a folder this run cannot use: CampaignMismatch when it holds another campaign,
-    other options or another backend, or is a non-empty folder without a manifest."""
+def check_out_dir(campaign, out_dir: Path, backend: str, arch: str, locked: bool = False) -> None:
+    """Refuse a folder this run cannot use: an InputError when ``out_dir`` is a file;
+    storage.FolderBusy when another run holds it (not probed when ``locked``: this process holds
+    the lock); CampaignMismatch when it holds another campaign, other options or another
+    backend, or is a non-empty folder without a manifest."""
     out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise InputError("a folder for the campaign's results, not a file", file=out_dir, column="--out")
+    if out_dir.is_dir() and not locked:
+        storage.check_not_locked(out_dir)  # a run in progress: say so, not what it has half written
     if out_dir.exists() and not _is_campaign_folder_or_empty(out_dir):
         raise CampaignMismatch(
             f"{out_dir}: expected an empty folder or a campaign folder (with "
@@ -239,14 +302,19 @@ def _git_commit() -> str | None:
 
 
 def prepare(campaign, out_dir: Path, backend: str, arch: str) -> dict:
-    """Create the folder (or check it for a resume, :func:`check_out_dir`). Returns the manifest."""
-    check_out_dir(campaign, out_dir, backend, arch)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "chunks").mkdir(exist_ok=True)
+    """Check the folder for this run (:func:`check_out_dir`) and write its campaign.toml,
+    members.parquet and manifest if it has none (call with the folder locked). Returns the
+    manifest."""
+    check_out_dir(campaign, out_dir, backend, arch, locked=True)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        (out_dir / "chunks").mkdir(exist_ok=True)
+    except OSError as exc:
+        raise storage.io_error(exc) from None
     ident = identity(campaign, backend, arch)
     mpath = out_dir / MANIFEST
     if mpath.exists():
-        return json.loads(mpath.read_text())
+        return load_manifest_file(mpath)
     manifest = {
         "campaign": campaign.name,
         "kind": campaign.kind,
@@ -268,8 +336,135 @@ def prepare(campaign, out_dir: Path, backend: str, arch: str) -> dict:
     df = pd.DataFrame(members.to_dict())
     df.insert(0, "member", np.arange(members.n))
     atomic_parquet(df, out_dir / "members.parquet", provenance(manifest))
-    atomic_write_bytes(mpath, json.dumps(manifest, indent=2).encode())
+    _write_manifest(out_dir, manifest)  # last: a folder with a manifest has its inputs
     return manifest
+
+
+# --------------------------------------------------------------------------- chunk integrity
+def chunk_paths(out_dir: Path, c: int) -> tuple[Path, Path]:
+    """(summary, history) files of chunk c."""
+    d = Path(out_dir) / "chunks"
+    return d / f"summary-{c:05d}.parquet", d / f"history-{c:05d}.parquet"
+
+
+def chunk_meta(c: int, a: int, b: int, fingerprint: str) -> dict:
+    """What a chunk's Parquet files carry about it (key-value metadata, provenance["chunk"])."""
+    return {"index": int(c), "members": [int(a), int(b)], "rows": int(b - a), "fingerprint": fingerprint}
+
+
+def chunk_record(out_dir: Path, c: int, a: int, b: int, fingerprint: str, history_rows: int) -> dict:
+    """The manifest's record of a written chunk: member range, rows, fingerprint, and the size
+    and sha256 of both files as they are on disk now."""
+    spath, hpath = chunk_paths(out_dir, c)
+    rec = {
+        "members": int(b - a),
+        "range": [int(a), int(b)],
+        "rows": int(b - a),
+        "history_rows": int(history_rows),
+        "fingerprint": fingerprint,
+    }
+    for kind, p in (("summary", spath), ("history", hpath)):
+        rec[f"{kind}_bytes"] = p.stat().st_size
+        rec[f"{kind}_sha256"] = storage.sha256_file(p)
+    return rec
+
+
+def _first_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text[:160]}" if text else type(exc).__name__
+
+
+def _check_chunk_content(out_dir: Path, c: int, a: int, b: int, fingerprint: str) -> tuple[str | None, int]:
+    """Verify a chunk's files by their contents (when the manifest has no record of them: the
+    run was killed between saving the chunk and recording it). Returns (reason or None,
+    history rows)."""
+    import pyarrow.parquet as pq
+
+    from taichi_launch import export
+
+    spath, hpath = chunk_paths(out_dir, c)
+    try:
+        s = pq.read_table(spath, columns=["member"]).column("member").to_numpy()
+        prov_s = export.parquet_provenance(spath)
+    except Exception as exc:  # noqa: BLE001 - any damage of the file
+        return f"{spath.name} is unreadable ({_first_line(exc)})", 0
+    try:
+        h = pq.read_table(hpath, columns=None).num_rows
+        hm = pq.read_table(hpath).to_pandas()
+        prov_h = export.parquet_provenance(hpath)
+    except Exception as exc:  # noqa: BLE001
+        return f"{hpath.name} is unreadable ({_first_line(exc)})", 0
+    for p, prov in ((spath, prov_s), (hpath, prov_h)):
+        if prov.get("fingerprint") != fingerprint:
+            return f"{p.name} was written by another campaign (fingerprint {str(prov.get('fingerprint'))[:12]})", h
+        meta = prov.get("chunk")
+        if meta is not None and (meta.get("index"), meta.get("members")) != (c, [a, b]):
+            m = meta.get("members") or [0, 0]
+            return (
+                f"{p.name} holds chunk {meta.get('index')} (members {m[0]}-{m[1] - 1}), not chunk {c} "
+                f"(members {a}-{b - 1}): a file copied over it",
+                h,
+            )
+    if len(s) != b - a:
+        return f"{spath.name} has {len(s)} rows, expected {b - a} (members {a}-{b - 1})", h
+    if not np.array_equal(np.asarray(s, dtype=np.int64), np.arange(a, b)):
+        return f"{spath.name} does not hold members {a}-{b - 1} in order", h
+    if len(hm) and not hm["member"].isin(range(a, b)).all():
+        return f"{hpath.name} holds members outside {a}-{b - 1}", h
+    return None, h
+
+
+def verify_chunk(out_dir: Path, c: int, a: int, b: int, record: dict | None, fingerprint: str):
+    """The state of chunk c (members a..b-1) on disk: ("absent", None), ("ok", None),
+    ("adopt", None) (its files are right but the manifest has no record of them: record them)
+    or ("bad", reason).
+
+    With a manifest record: both files must exist with the recorded size and sha256 (a copied,
+    edited, truncated, shortened or emptied file fails). Without one: both files must be
+    readable Parquet of this campaign's fingerprint, tagged as chunk c, with one summary row per
+    member a..b-1 in order and history rows of those members only.
+    """
+    spath, hpath = chunk_paths(out_dir, c)
+    if not spath.exists():
+        return "absent", None
+    if not hpath.exists():
+        return "bad", f"{hpath.name} is missing"
+    if record and "summary_sha256" in record:
+        if record.get("range") != [a, b] or record.get("fingerprint") != fingerprint:
+            return "bad", f"the manifest's record of chunk {c} is for another member range or campaign"
+        for kind, p in (("summary", spath), ("history", hpath)):
+            size, want = p.stat().st_size, record[f"{kind}_bytes"]
+            if size == 0:
+                return "bad", f"{p.name} is empty (0 bytes; {want} were written)"
+            if size != want:
+                why = f"{p.name} has {size} bytes, {want} were written"
+            elif storage.sha256_file(p) != record[f"{kind}_sha256"]:
+                why = f"{p.name} differs from what was written (its sha256 does not match the manifest)"
+            else:
+                continue
+            # say what is wrong with it when its contents tell (another chunk's file, rows missing)
+            detail, _ = _check_chunk_content(out_dir, c, a, b, fingerprint)
+            return "bad", f"{why}: {detail}" if detail else why
+        return "ok", None
+    reason, _ = _check_chunk_content(out_dir, c, a, b, fingerprint)
+    return ("bad", reason) if reason else ("adopt", None)
+
+
+def _reject_chunk(out_dir: Path, c: int) -> Path:
+    """Move a chunk's files that failed verification to chunks/rejected/ (kept for inspection;
+    never read again). Returns that folder."""
+    dest = Path(out_dir) / "chunks" / "rejected"
+    stamp = time.strftime("%Y%m%dT%H%M%S")
+    try:
+        dest.mkdir(exist_ok=True)
+        for p in chunk_paths(out_dir, c):
+            if p.exists():
+                os.replace(p, dest / f"{p.stem}.{stamp}{p.suffix}")
+        storage.fsync_dir(dest)
+        storage.fsync_dir(Path(out_dir) / "chunks")
+    except OSError as exc:
+        raise storage.io_error(exc) from None
+    return dest
 
 
 def compile_message() -> str:
@@ -297,6 +492,37 @@ def _window_samples(setup) -> int:
     return int(min(WINDOW_SAMPLES, max(1, math.ceil(n_samples / UPDATES_PER_CHUNK))))
 
 
+def _check_arch(arch: str) -> None:
+    """Initialise Taichi on ``arch`` (kernels.runtime.init); an arch this machine lacks is bad
+    input (InputError naming --arch), found before any folder is made."""
+    from taichi_launch.kernels import runtime
+
+    try:
+        runtime.init(arch)
+    except (RuntimeError, ValueError) as exc:
+        raise InputError(f"a Taichi arch available on this machine ({exc})", column="--arch", found=arch) from None
+
+
+def _make_folder(out_dir: Path) -> bool:
+    """Create ``out_dir`` (and its parents); True when it did not exist. A file in its place or
+    an unwritable parent is an InputError / StorageError."""
+    if out_dir.exists() and not out_dir.is_dir():
+        raise InputError("a folder for the campaign's results, not a file", file=out_dir, column="--out")
+    existed = out_dir.is_dir()
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise storage.io_error(exc, out_dir, resume=False) from None
+    return not existed
+
+
+def _remove_if_unused(out_dir: Path) -> None:
+    """Remove a folder this run created when nothing of a campaign was written into it."""
+    with contextlib.suppress(OSError):
+        if not (out_dir / MANIFEST).exists():
+            shutil.rmtree(out_dir)
+
+
 def run_campaign(
     campaign,
     out_dir,
@@ -311,82 +537,174 @@ def run_campaign(
     show_progress: a progress bar on stderr (None: when stderr is a terminal and INFO is
     logged; without the bar each finished chunk is logged at INFO). force: delete the folder's
     contents first (see :func:`clear_folder`). A folder that is already complete is not run
-    again: its saved results are read and the report rebuilt (``already_complete``).
-    Messages go to the ``taichi_launch.campaign`` logger.
-    """
-    from taichi_launch import api
+    again: its saved results are verified and read and the report rebuilt (``already_complete``).
 
+    The folder is locked for the whole call (storage.FolderLock; another run on it raises
+    storage.FolderBusy naming the holder). Chunks found on disk are verified
+    (:func:`verify_chunk`); one that fails is moved to chunks/rejected/ and run again, with a
+    warning saying which and why (``CampaignRun.rejected``). The arch is checked before the
+    folder is created; a folder this call created is removed again when the call fails before
+    anything of the campaign is in it. Messages go to the ``taichi_launch.campaign`` logger.
+    """
     out_dir = Path(out_dir)
     t_start = time.perf_counter()
+    if backend == "taichi":
+        _check_arch(arch)
+    if not force:
+        check_out_dir(campaign, out_dir, backend, arch)  # refuse early, before creating anything
+    created = _make_folder(out_dir)
+    lock = storage.FolderLock(out_dir, f"campaign {campaign.name}")
+    try:
+        lock.acquire()
+    except BaseException:
+        if created:
+            _remove_if_unused(out_dir)
+        raise
+    try:
+        return _run_locked(campaign, out_dir, backend, arch, show_progress, build_report, force, t_start)
+    except BaseException:
+        if created:
+            lock.release()
+            _remove_if_unused(out_dir)
+        raise
+    finally:
+        lock.release()
+
+
+def _run_locked(campaign, out_dir, backend, arch, show_progress, build_report, force, t_start) -> CampaignRun:
+    from taichi_launch import api
+
+    for folder in (out_dir, out_dir / "chunks"):
+        storage.remove_temporaries(folder)  # left by a killed run; nobody else writes here now
+    _remove_report_stages(out_dir)
     if force:
         clear_folder(out_dir)
     manifest = prepare(campaign, out_dir, backend, arch)
+    fingerprint = manifest["identity"]["fingerprint"]
     members = campaign.members()
     chunks = [(c, sl.start, sl.stop) for c, sl in enumerate(campaign.chunks())]
-    if manifest.get("status") == "complete" and (out_dir / "summary.parquet").exists():
-        log.info("%s: complete (%d members, finished earlier), rebuilding the report", out_dir, members.n)
-        summary = pd.read_parquet(out_dir / "summary.parquet")
-        history = pd.read_parquet(out_dir / "history.parquet")
-        if build_report:
-            make_report(out_dir, summary, history, manifest)
-        return CampaignRun(
-            out_dir=out_dir,
-            summary=summary,
-            history=history,
-            manifest=manifest,
-            already_complete=True,
-            chunks_skipped=len(chunks),
-            wall_s=time.perf_counter() - t_start,
-        )
-    done = [(c, a, b) for c, a, b in chunks if (out_dir / "chunks" / f"summary-{c:05d}.parquet").exists()]
+    # verify every chunk on disk before trusting it
+    records = manifest.setdefault("chunks", {})
+    rejected: list[tuple[int, str]] = []
+    done: list[tuple[int, int, int]] = []
+    changed = False
+    for c, a, b in chunks:
+        state, reason = verify_chunk(out_dir, c, a, b, records.get(str(c)), fingerprint)
+        if state == "absent":
+            if records.pop(str(c), None) is not None:
+                changed = True
+            continue
+        if state == "bad":
+            dest = _reject_chunk(out_dir, c)
+            records.pop(str(c), None)
+            rejected.append((c, str(reason)))
+            changed = True
+            log.warning(
+                "chunk %d (members %d-%d) failed verification: %s; moved to %s, running it again",
+                c,
+                a,
+                b - 1,
+                reason,
+                dest,
+            )
+            continue
+        if state == "adopt":
+            import pyarrow.parquet as pq
+
+            rows = pq.read_metadata(chunk_paths(out_dir, c)[1]).num_rows
+            records[str(c)] = {**chunk_record(out_dir, c, a, b, fingerprint, rows), "wall_s": None}
+            changed = True
+        done.append((c, a, b))
+    if changed:
+        _write_manifest(out_dir, manifest)
+    if manifest.get("status") == "complete":
+        problem = _verify_combined(out_dir, manifest)
+        if problem is None and not rejected and len(done) < len(chunks):
+            problem = f"{len(chunks) - len(done)} chunk(s) missing"
+        elif problem is None and rejected:
+            problem = f"{len(rejected)} damaged chunk(s)"
+        if problem is None:
+            log.info("%s: complete (%d members, finished earlier), rebuilding the report", out_dir, members.n)
+            summary = _read_parquet(out_dir / "summary.parquet")
+            history = _read_parquet(out_dir / "history.parquet")
+            if build_report:
+                write_report(out_dir, summary, history, manifest)
+            return CampaignRun(
+                out_dir=out_dir,
+                summary=summary,
+                history=history,
+                manifest=manifest,
+                already_complete=True,
+                chunks_skipped=len(chunks),
+                wall_s=time.perf_counter() - t_start,
+            )
+        log.warning("%s was complete, but %s: running what is needed and combining the chunks again", out_dir, problem)
+        manifest["status"] = "running"
+        _write_manifest(out_dir, manifest)
     if done:
         log.info(
-            "resuming: %d of %d chunks (%d members) already on disk",
+            "resuming: %d of %d chunks (%d members) already on disk, verified",
             len(done),
             len(chunks),
             sum(b - a for _, a, b in done),
         )
+    done_set = {c for c, _, _ in done}
     session = None
     progress = Progress(campaign.name, members.n, len(chunks), show=show_progress)
     progress.skip(sum(b - a for _, a, b in done), len(done))
     n_run = 0
-    for c, a, b in chunks:
-        spath = out_dir / "chunks" / f"summary-{c:05d}.parquet"
-        if spath.exists():
-            continue
-        setup = campaign.chunk_setup(slice(a, b))  # its members keep their global numbers
-        compiling = False
-        if backend == "taichi" and session is None:
-            from taichi_launch.kernels.backend import Session
+    try:
+        for c, a, b in chunks:
+            if c in done_set:
+                continue
+            setup = campaign.chunk_setup(slice(a, b))  # its members keep their global numbers
+            compiling = False
+            if backend == "taichi" and session is None:
+                from taichi_launch.kernels.backend import Session
 
-            session = Session(arch, window_samples=_window_samples(setup))
-            compiling = True
-            log.info(compile_message())
-        progress.start_chunk(c, a, b, compiling=compiling)
+                session = Session(arch, window_samples=_window_samples(setup))
+                compiling = True
+                log.info(compile_message())
+            progress.start_chunk(c, a, b, compiling=compiling)
 
-        def on_window(k, n_steps, _m=b - a):
-            progress.update(_m * k / n_steps)
+            def on_window(k, n_steps, _m=b - a):
+                progress.update(_m * k / n_steps)
 
-        t0 = time.perf_counter()
-        res = api.run(setup, backend=backend, arch=arch, progress=on_window, session=session)
-        wall = time.perf_counter() - t0
-        atomic_parquet(res.history, out_dir / "chunks" / f"history-{c:05d}.parquet", provenance(manifest))
-        atomic_parquet(res.summary, spath, provenance(manifest))
-        timing = {"members": b - a, "wall_s": wall}
-        if session is not None:
-            timing.update({k: float(v) for k, v in session.timings.items()})
-        manifest["chunks"][str(c)] = timing
-        atomic_write_bytes(out_dir / MANIFEST, json.dumps(manifest, indent=2).encode())
-        progress.end_chunk(wall)
-        n_run += 1
-    progress.close()
-    summary, history = combine(out_dir, len(chunks), provenance(manifest))
-    manifest["status"] = "complete"
+            t0 = time.perf_counter()
+            res = api.run(setup, backend=backend, arch=arch, progress=on_window, session=session)
+            wall = time.perf_counter() - t0
+            prov = {**provenance(manifest), "chunk": chunk_meta(c, a, b, fingerprint)}
+            spath, hpath = chunk_paths(out_dir, c)
+            # history first, summary last: a chunk counts as written once its summary exists
+            atomic_parquet(res.history, hpath, prov)
+            atomic_parquet(res.summary, spath, prov)
+            rec = chunk_record(out_dir, c, a, b, fingerprint, len(res.history))
+            rec["wall_s"] = wall
+            if session is not None:
+                rec.update({k: float(v) for k, v in session.timings.items()})
+            records[str(c)] = rec
+            _write_manifest(out_dir, manifest)
+            progress.end_chunk(wall)
+            n_run += 1
+    finally:
+        progress.close()
+    summary, history = combine(out_dir, len(chunks), provenance(manifest), n_members=members.n)
+    manifest["combined"] = {
+        name: {"bytes": (out_dir / name).stat().st_size, "sha256": storage.sha256_file(out_dir / name)}
+        for name in ("summary.parquet", "history.parquet")
+    }
     manifest["wall_s_this_invocation"] = time.perf_counter() - t_start
-    manifest["wall_s_chunks"] = sum(v["wall_s"] for v in manifest["chunks"].values())
-    atomic_write_bytes(out_dir / MANIFEST, json.dumps(manifest, indent=2).encode())
+    manifest["wall_s_chunks"] = sum(v.get("wall_s") or 0.0 for v in records.values())
+    if rejected:
+        manifest.setdefault("rejected_chunks", []).extend(
+            {"chunk": c, "reason": r, "at": time.strftime("%Y-%m-%dT%H:%M:%S%z")} for c, r in rejected
+        )
+    _write_manifest(out_dir, manifest)  # status still "running": the report is not written yet
     if build_report:
-        make_report(out_dir, summary, history, manifest)
+        write_report(out_dir, summary, history, manifest)
+    manifest["status"] = "complete"
+    manifest["report"] = bool(build_report)
+    _write_manifest(out_dir, manifest)
     return CampaignRun(
         out_dir=out_dir,
         summary=summary,
@@ -395,14 +713,38 @@ def run_campaign(
         chunks_run=n_run,
         chunks_skipped=len(done),
         wall_s=time.perf_counter() - t_start,
+        rejected=rejected,
     )
 
 
-def combine(out_dir: Path, n_chunks: int, prov: dict | None = None):
-    """Concatenate the chunk files into summary.parquet and history.parquet (atomically)."""
-    parts = [pd.read_parquet(out_dir / "chunks" / f"summary-{c:05d}.parquet") for c in range(n_chunks)]
+def _verify_combined(out_dir: Path, manifest: dict) -> str | None:
+    """None when a complete folder's summary.parquet and history.parquet are as recorded (older
+    manifests without a record: when they exist); else what is wrong."""
+    rec = manifest.get("combined")
+    for name in ("summary.parquet", "history.parquet"):
+        p = out_dir / name
+        if not p.is_file():
+            return f"{name} is missing"
+        if rec is None:
+            continue
+        want = rec.get(name, {})
+        if p.stat().st_size != want.get("bytes") or storage.sha256_file(p) != want.get("sha256"):
+            return f"{name} differs from what was written (size or sha256)"
+    return None
+
+
+def combine(out_dir: Path, n_chunks: int, prov: dict | None = None, n_members: int | None = None):
+    """Concatenate the chunk files into summary.parquet and history.parquet (atomically).
+    n_members: the combined summary must hold members 0..n_members-1 in order, once each."""
+    parts = [pd.read_parquet(chunk_paths(out_dir, c)[0]) for c in range(n_chunks)]
     summary = pd.concat(parts, ignore_index=True)
-    hparts = [pd.read_parquet(out_dir / "chunks" / f"history-{c:05d}.parquet") for c in range(n_chunks)]
+    if n_members is not None and not np.array_equal(summary["member"].to_numpy(), np.arange(n_members)):
+        raise InputError(
+            f"the chunks of {out_dir} to hold members 0..{n_members - 1} once each; run the same command "
+            "again (it verifies and redoes chunks), or --force to start afresh",
+            file=out_dir / "chunks",
+        )
+    hparts = [pd.read_parquet(chunk_paths(out_dir, c)[1]) for c in range(n_chunks)]
     hparts = [h for h in hparts if len(h)]
     history = pd.concat(hparts, ignore_index=True) if hparts else pd.DataFrame()
     atomic_parquet(summary, out_dir / "summary.parquet", prov)
@@ -410,17 +752,52 @@ def combine(out_dir: Path, n_chunks: int, prov: dict | None = None):
     return summary, history
 
 
-def make_report(out_dir: Path, summary=None, history=None, manifest=None):
-    """(Re)build the report of a campaign folder from its saved results."""
-    from taichi_launch import report
+REPORT_STAGE = ".report-stage-"
 
+
+def _remove_report_stages(out_dir: Path) -> None:
+    """Remove the staging folders of reports interrupted by a killed process."""
+    with contextlib.suppress(OSError):
+        for p in Path(out_dir).iterdir():
+            if p.name.startswith(REPORT_STAGE) and p.is_dir():
+                shutil.rmtree(p, ignore_errors=True)
+
+
+def make_report(out_dir: Path, summary=None, history=None, manifest=None):
+    """(Re)build the report of a complete campaign folder from its saved results, with the
+    folder locked (a campaign running on it: storage.FolderBusy). Returns (html, md) paths."""
     out_dir = Path(out_dir)
     if manifest is None:
         manifest = read_manifest(out_dir, complete=True)
-    if summary is None:
-        summary = pd.read_parquet(out_dir / "summary.parquet")
-    if history is None:
-        history = pd.read_parquet(out_dir / "history.parquet")
+    with storage.FolderLock(out_dir, "report"):
+        _remove_report_stages(out_dir)
+        if summary is None:
+            summary = _read_parquet(out_dir / "summary.parquet")
+        if history is None:
+            history = _read_parquet(out_dir / "history.parquet")
+        return write_report(out_dir, summary, history, manifest)
+
+
+def _read_parquet(path: Path) -> pd.DataFrame:
+    try:
+        return pd.read_parquet(path)
+    except OSError as exc:
+        raise storage.io_error(exc, path, resume=False) from None
+    except Exception as exc:  # noqa: BLE001 - pyarrow's errors on a damaged file
+        raise InputError(
+            f"a readable Parquet file ({_first_line(exc)}); run the campaign command again to verify and rebuild it",
+            file=path,
+        ) from None
+
+
+def write_report(out_dir: Path, summary, history, manifest) -> tuple[Path, Path]:
+    """Build the report into a staging folder inside ``out_dir`` and move each file into place
+    (fsynced, renamed: atomic per file), the figures and tables first and report.md and
+    report.html last, so a failure (a full disk) leaves the previous report's files whole and no
+    truncated file. Call with the folder locked. Returns (html, md) paths."""
+    from taichi_launch import report
+
+    out_dir = Path(out_dir)
     info = {
         "name": manifest["campaign"],
         "kind": manifest["kind"],
@@ -431,17 +808,43 @@ def make_report(out_dir: Path, summary=None, history=None, manifest=None):
         "wall_s": manifest.get("wall_s_chunks"),
         "versions": manifest.get("versions", {}),
     }
-    return report.build_report(summary, history, info, out_dir)
+    stage = out_dir / f"{REPORT_STAGE}{os.getpid()}"
+    try:
+        shutil.rmtree(stage, ignore_errors=True)
+        stage.mkdir()
+        for name in (MANIFEST, "campaign.toml"):  # the provenance the report reads
+            if (out_dir / name).is_file():
+                shutil.copyfile(out_dir / name, stage / name)
+        html, md = report.build_report(summary, history, info, stage)
+        moves = [p for sub in ("figures", "tables") if (stage / sub).is_dir() for p in sorted((stage / sub).iterdir())]
+        moves += [stage / Path(md).name, stage / Path(html).name]
+        for p in moves:
+            if not p.is_file():
+                continue
+            with open(p, "rb+") as fh:
+                os.fsync(fh.fileno())
+            dest = out_dir / p.relative_to(stage)
+            dest.parent.mkdir(exist_ok=True)
+            os.replace(p, dest)
+        for sub in ("figures", "tables"):
+            if (out_dir / sub).is_dir():
+                storage.fsync_dir(out_dir / sub)
+        storage.fsync_dir(out_dir)
+    except OSError as exc:
+        raise storage.io_error(exc) from None
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    return out_dir / Path(html).name, out_dir / Path(md).name
 
 
 def read_manifest(out_dir, complete: bool = False) -> dict:
     """The manifest of a campaign folder. Raises InputError when ``out_dir`` is not a campaign
-    folder, or (``complete``) when its campaign has not finished."""
+    folder or its manifest is damaged, or (``complete``) when its campaign has not finished."""
     out_dir = Path(out_dir)
     mpath = out_dir / MANIFEST
     if not mpath.is_file():
         raise InputError(f"a campaign output folder (with {MANIFEST}, made by `taichi-launch campaign`)", file=out_dir)
-    manifest = json.loads(mpath.read_text())
+    manifest = load_manifest_file(mpath)
     if complete and manifest.get("status") != "complete":
         raise InputError(
             "a complete campaign; run the campaign command again to resume it",
@@ -492,13 +895,31 @@ def replay_member(out_dir, member: int) -> Replay:
             f"a member in 0..{n - 1} (the campaign has {n} members)", file=out_dir, column="--member", found=member
         )
     chunk = manifest["identity"]["chunk_size"]
-    spath = out_dir / "chunks" / f"summary-{member // chunk:05d}.parquet"
-    if not spath.is_file():
+    c = member // chunk
+    a, b = c * chunk, min((c + 1) * chunk, n)
+    spath = chunk_paths(out_dir, c)[0]
+    state, reason = verify_chunk(
+        out_dir, c, a, b, manifest.get("chunks", {}).get(str(c)), manifest["identity"]["fingerprint"]
+    )
+    if state == "absent":
         raise InputError(
             f"a finished chunk holding member {member}; run the campaign command again to resume it", file=spath
         )
-    saved = pd.read_parquet(spath)
-    saved = saved[saved["member"] == member].iloc[0]
+    if state == "bad":
+        raise InputError(
+            f"an intact chunk holding member {member} ({reason}); run the campaign command again: it "
+            "verifies the chunks and runs a damaged one again",
+            file=spath,
+        )
+    rows = _read_parquet(spath)
+    rows = rows[rows["member"] == member]
+    if rows.empty:
+        raise InputError(
+            f"a row of member {member}; run the campaign command again: it verifies the chunks and runs a "
+            "damaged one again",
+            file=spath,
+        )
+    saved = rows.iloc[0]
     one = campaign.members().take(np.array([member]))
     res = api.run(campaign.setup(one, np.array([0])), backend="numpy")
     new = res.summary.iloc[0].copy()  # the member keeps its global number

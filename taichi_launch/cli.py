@@ -11,6 +11,7 @@ exits 1. Files are SI (angles in rad) with the unit of each CSV column in its he
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import os
 import sys
@@ -41,7 +42,7 @@ def _reports() -> Path:
 
 
 # --------------------------------------------------------------------------- option types
-def _number(kind, lo=None, lo_open=False, what=""):
+def _number(kind, lo=None, lo_open=False, what="", hi=None):
     def parse(text):
         try:
             v = kind(text)
@@ -53,6 +54,8 @@ def _number(kind, lo=None, lo_open=False, what=""):
             raise argparse.ArgumentTypeError(f"expected a number{what}, found {text!r}")
         if lo is not None and (v <= lo if lo_open else v < lo):
             raise argparse.ArgumentTypeError(f"expected a value {'>' if lo_open else '>='} {lo}{what}, found {text!r}")
+        if hi is not None and v > hi:
+            raise argparse.ArgumentTypeError(f"expected a value <= {hi}{what}, found {text!r}")
         return v
 
     return parse
@@ -61,6 +64,7 @@ def _number(kind, lo=None, lo_open=False, what=""):
 POSITIVE_S = _number(float, 0.0, True, " [s] > 0")
 POSITIVE_INT = _number(int, 1)
 NONNEG_INT = _number(int, 0)
+SEED = _number(int, 0, what=" (a 64-bit unsigned seed)", hi=2**64 - 1)
 NONNEG_FLOAT = _number(float, 0.0)
 FLOAT = _number(float)
 
@@ -81,7 +85,12 @@ def _writable_folder(out: Path, force: bool, option: str = "--out") -> Path:
         raise InputError("a folder, not a file", column=option, found=str(out))
     if out.exists() and any(out.iterdir()) and not force:
         raise InputError("an empty or new folder (pass --force to write over its files)", column=option, found=str(out))
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        from taichi_launch import storage
+
+        raise storage.io_error(exc, out, resume=False) from None
     return out
 
 
@@ -121,7 +130,7 @@ def _add_simulate(sub, common):
     )
     p.add_argument(
         "--seed",
-        type=NONNEG_INT,
+        type=SEED,
         nargs="+",
         default=[1],
         metavar="N",
@@ -136,6 +145,11 @@ def _add_simulate(sub, common):
     from taichi_launch import options
 
     options.add_cli_flags(p)
+    p.add_argument(
+        "--allow-coarse-dt",
+        action="store_true",
+        help="accept a time step above 0.1 s, which the TVC loop, attitude and turbulence models do not resolve",
+    )
     p.add_argument(
         "--backend", choices=["numpy", "taichi"], default="numpy", help="numpy reference (default) or the Taichi kernel"
     )
@@ -156,19 +170,23 @@ def cmd_simulate(args) -> int:
     """Run the trajectories, write the files, print the summary table (deg, kPa, kN)."""
     import numpy as np
 
-    from taichi_launch import api, export, plots
-
-    out = _writable_folder(Path(args.out), args.force) if args.out else None
-    from taichi_launch import options
+    from taichi_launch import api, export, limits, options, plots
 
     kw = options.cli_keywords(args)
     wind = api.DEFAULT_WIND if args.wind is None else (None if args.wind.lower() == "none" else args.wind)
     duration = kw.get("duration", options.default("duration"))
+    dt = kw.get("dt", options.default("dt"))
+    limits.check_dt(dt, args.allow_coarse_dt, lambda exp, found: InputError(exp, column="--dt", found=found))
+    n_samples = max(1, int(round(duration / dt))) // int(kw.get("decimation", options.default("decimation"))) + 1
+    n = len(args.seed)
+    limits.check_memory(n, n, n, n, n_samples, column="--duration", advice="lower --duration or raise --decimation")
+    if args.backend == "taichi":
+        _init_taichi(args.arch)
+    out = _writable_folder(Path(args.out), args.force) if args.out else None
     log.debug("simulate: %d member(s) x %g s on %s", len(args.seed), duration, args.backend)
     if args.backend == "taichi":
         from taichi_launch.campaign import compile_message
 
-        _init_taichi(args.arch)
         log.info(compile_message())
     res = api.simulate(
         args.vehicle or api.DEFAULT_VEHICLE,
@@ -272,6 +290,11 @@ def _add_campaign(sub, common):
     )
     p.add_argument("--force", action="store_true", help="delete the output folder's results and start afresh")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (finished chunks are logged instead)")
+    p.add_argument(
+        "--no-report",
+        action="store_true",
+        help="combine the results but build no report (later: taichi-launch report OUT)",
+    )
     p.set_defaults(func=cmd_campaign)
 
 
@@ -312,12 +335,12 @@ def cmd_campaign(args) -> int:
         out, note = camp.default_out_dir(c, _reports(), args.backend, args.arch)
         if note:
             log.warning(note)
+    if args.backend == "taichi":
+        _init_taichi(args.arch)  # before any folder is made
     if not args.force:
         camp.check_out_dir(c, out, args.backend, args.arch)
-    if args.backend == "taichi":
-        _init_taichi(args.arch)
-    if args.force:
-        camp.clear_folder(out)
+    elif not camp._is_campaign_folder_or_empty(out):
+        camp.clear_folder(out)  # refuses to delete another folder's files, before anything runs
     log.info(
         "campaign %s: %d members x %g s on %s%s -> %s",
         c.name,
@@ -328,9 +351,20 @@ def cmd_campaign(args) -> int:
         out,
     )
     show = False if (args.no_progress or not log.isEnabledFor(logging.INFO)) else None
-    run = camp.run_campaign(c, out, backend=args.backend, arch=args.arch, show_progress=show, force=args.force)
+    run = camp.run_campaign(
+        c,
+        out,
+        backend=args.backend,
+        arch=args.arch,
+        show_progress=show,
+        force=args.force,
+        build_report=not args.no_report,
+    )
     _print_campaign_summary(run)
-    print(f"report: {out / 'report.html'} (and report.md)")
+    if args.no_report:
+        print(f"results: {out / 'summary.parquet'}, {out / 'history.parquet'} (no report: taichi-launch report {out})")
+    else:
+        print(f"report: {out / 'report.html'} (and report.md)")
     return 0
 
 
@@ -340,6 +374,17 @@ def _print_campaign_summary(run) -> None:
     s = run.summary
     counts = s["status"].value_counts().to_dict()
     print("status: " + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())))
+    excluded = s[~s["status"].isin(statistics.DEFAULT_STATUSES)]
+    if len(excluded):
+        why = {"diverged": "the state became non-finite in the step ending at", "impact": "ground contact at"}
+        parts = []
+        for status, rows in excluded.groupby("status"):
+            shown = ", ".join(f"{int(r.member)} ({r.t_end:.3g} s)" for r in rows.head(5).itertuples())
+            more = f" and {len(rows) - 5} more" if len(rows) > 5 else ""
+            parts.append(f"{len(rows)} {status} (member (t_end): {shown}{more}; {why.get(str(status), 'at')} t_end)")
+        log.warning("excluded from the statistics (n counts the members used): " + "; ".join(parts))
+    for c, reason in getattr(run, "rejected", []):
+        log.warning("chunk %d was damaged (%s) and was run again", c, reason)
     table = statistics.to_display(statistics.peak_statistics(s))
     table.index = [f"{q}_max" for q in table.index]
     cols = ["unit", "n", "mean", "std", "min", "max", "P50", "P99", "P99_lo", "P99_hi"]
@@ -667,10 +712,28 @@ class _Formatter(logging.Formatter):
 
 
 def fail(exc: BaseException) -> int:
-    """The one error exit: one line on stderr, status 2."""
+    """The one error exit: one line on stderr, status 2 (an OSError is worded by
+    storage.io_error: the file, what happened, what to do)."""
+    if isinstance(exc, OSError):
+        from taichi_launch import storage
+
+        exc = storage.io_error(exc, resume=False)
+    elif isinstance(exc, MemoryError):
+        exc = RuntimeError(
+            "out of memory: lower the member count, the chunk size, the saved histories or the duration "
+            "(a campaign resumes from its saved chunks with the same command)"
+        )
     msg = " ".join(str(exc).split()) or type(exc).__name__
     print(f"taichi-launch: error: {msg}", file=sys.stderr)
     return 2
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, handled like Ctrl-C (the folder's lock released, temporary files removed)."""
+
+
+def _on_sigterm(signum, frame):
+    raise Terminated()
 
 
 def main(argv=None) -> int:
@@ -685,13 +748,19 @@ def main(argv=None) -> int:
     if getattr(args, "func", None) is None:
         parser.print_help()
         return 0
+    import signal
+
+    with contextlib.suppress(ValueError):  # not the main thread: leave SIGTERM alone
+        signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         return args.func(args)
-    except (InputError, ValueError, FileNotFoundError, NotADirectoryError, IsADirectoryError) as exc:
+    except (InputError, ValueError, OSError, MemoryError) as exc:
         return fail(exc)
-    except KeyboardInterrupt:
-        print("taichi-launch: interrupted (a campaign resumes from its saved chunks)", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        again = "; run the same command to resume" if args.command == "campaign" else ""
+        what = "terminated" if isinstance(exc, Terminated) else "interrupted"
+        print(f"taichi-launch: {what}{again}", file=sys.stderr)
+        return 143 if isinstance(exc, Terminated) else 130
 
 
 if __name__ == "__main__":

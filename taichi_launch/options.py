@@ -220,6 +220,14 @@ OPTIONS: tuple[Option, ...] = (
     Option("campaign.members", None, _integer(1), "-", "member count (default: list length or 1)"),
     Option("campaign.seed", 0, _integer(0), "-", "campaign seed of all dispersions"),
     Option("campaign.chunk_size", 1000, _integer(1), "-", "members per saved chunk"),
+    Option(
+        "campaign.design",
+        "mc",
+        _choice(("mc", "lhs", "sobol", "saltelli", "morris")),  # = uq.DESIGNS (issue 15)
+        "-",
+        "sampling design of the dispersions: Monte Carlo, Latin hypercube, scrambled Sobol', "
+        "Saltelli (Sobol indices) or Morris screening (docs/uq.md)",
+    ),
     # [vehicle]
     Option("vehicle.file", None, _path_or_none, "-", "vehicle TOML (default: the reference launcher)"),
     Option(
@@ -468,6 +476,13 @@ OPTIONS: tuple[Option, ...] = (
         flag="--duration",
     ),
     Option("simulation.dt_s", 1.0 / 60.0, _number(0.0, lo_open=True), "s", "time step", kw="dt", flag="--dt"),
+    Option(
+        "simulation.allow_coarse_dt",
+        False,
+        _boolean,
+        "-",
+        "accept a time step above 0.1 s (not resolved by the TVC loop, attitude and turbulence models)",
+    ),
     Option(
         "simulation.attitude_scheme",
         "rk4",

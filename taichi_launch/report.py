@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from taichi_launch import plots
+from taichi_launch import plots, storage
 from taichi_launch import statistics as st
 from taichi_launch.results import FLAG_COUNTERS, QUANTITIES, STATUS
 from taichi_launch.setup import MEMBER_SCALARS
@@ -840,11 +840,12 @@ def build_report(
         blocks += _mc_blocks(summary, history, dispersed, statuses, conf, fig_dir, probs)
     for b in blocks:
         if isinstance(b, Table) and b.csv and b.data is not None:
-            b.data.to_csv(tab_dir / b.csv, index=False)
+            with storage.atomic_path(tab_dir / b.csv) as tmp:
+                b.data.to_csv(tmp, index=False)
     md_path, html_path = out_dir / "report.md", out_dir / "report.html"
-    md_path.write_text(render_markdown(blocks), encoding="utf-8")
+    storage.atomic_write_text(md_path, render_markdown(blocks))
     title = str(_info_get(info, "name", "campaign", default="campaign report"))
-    html_path.write_text(render_html(blocks, title), encoding="utf-8")
+    storage.atomic_write_text(html_path, render_html(blocks, title))
     return html_path, md_path
 
 
@@ -884,5 +885,5 @@ def single_file_html(html_path, dest=None) -> Path:
         extra = f' download="{_e(target.name)}"' if m["attr"] == "href" else ""
         return f'{m["attr"]}="data:{mime};base64,{data}"{extra}'
 
-    dest.write_text(pattern.sub(embed, text), encoding="utf-8")
+    storage.atomic_write_text(dest, pattern.sub(embed, text))
     return dest

@@ -64,7 +64,11 @@ class Results:
 
 
 def summary_frame(raw: RawResults, members) -> pd.DataFrame:
-    """One row per member: inputs, status, flags, and for each quantity max|x|, its t/h/Mach, RMS."""
+    """One row per member: inputs, status, flags, and for each quantity max|x|, its t/h/Mach, RMS.
+
+    Members with no accumulated step and diverged members have NaN peaks (and peak times,
+    heights, Mach numbers, RMS); ``t_end`` is the time of a stopped member's last step (for a
+    diverged one, the step whose new state was not finite; for an impact, ground contact)."""
     cols: dict[str, np.ndarray] = {"member": np.asarray(members.index, dtype=np.int64)}
     for name, arr in members.to_dict().items():
         cols[name] = arr
@@ -87,6 +91,15 @@ def summary_frame(raw: RawResults, members) -> pd.DataFrame:
     for j, q in enumerate(QUANTITIES):
         tp = raw.t_peak[:, j]
         cols[f"{q}_on_edge"] = (raw.count > 0) & ((tp == first) | (tp == last))
+    # a diverged member's accumulators saw non-finite values (inf, or no update from the
+    # tracker's initial -1): its peaks, their times/heights/Mach numbers and RMS are NaN, never
+    # a sentinel; its status says why and t_end when (the step that gave a non-finite state)
+    bad = np.asarray(raw.status) == DIVERGED
+    if bad.any():
+        for q in QUANTITIES:
+            for suffix in ("_max", "_t_max", "_h_max", "_mach_max", "_rms"):
+                cols[f"{q}{suffix}"] = np.where(bad, np.nan, np.asarray(cols[f"{q}{suffix}"], dtype=np.float64))
+            cols[f"{q}_on_edge"] = np.where(bad, False, cols[f"{q}_on_edge"])
     for name, arr in raw.extra.items():
         arr = np.asarray(arr)
         if arr.ndim == 1:
