@@ -132,8 +132,11 @@ class Ensemble:
         self.K = {name: j for j, name in enumerate(S.runtime_constants(sys))}
         self.c = ti.field(ti.f64, shape=len(self.K))
         K = self.K
+        # positions in c of the per-tank / per-thruster constants, read with mck (per member
+        # where dispersed)
         self.k_tank = [(K[f"tank{j}.radius"], K[f"tank{j}.length"]) for j in range(self.n_tanks)]
-        self.k_thr = [[K[f"thr{j}.{c}"] for c in ("x", "y", "z", "isp")] for j in range(self.n_thrusters)]
+        names = ("x", "y", "z", "isp", "scale", "mis_pitch", "mis_yaw")
+        self.k_thr = [[K[f"thr{j}.{c}"] for c in names] for j in range(self.n_thrusters)]
         # shared read-only tables
         self.tab = {}
         for name, (arr, width) in tables(sys).items():
@@ -144,6 +147,10 @@ class Ensemble:
         # per-member parameters and the mass-property workspace
         self.seed = ti.field(ti.u64, shape=n)
         self.par = ti.Vector.field(len(MEMBER_SCALARS), ti.f64, shape=n)
+        # per-member runtime constants (issue 15): the System's compile-time list of names
+        self.KD = {name: j for j, name in enumerate(sys.disp.names)}
+        self.KDk = {self.K[name]: j for name, j in self.KD.items()}  # by position in c
+        self.mc = ti.field(ti.f64, shape=(n, max(len(self.KD), 1)))
         nb = self.n_bodies + self.n_tanks
         self.m_bodies = ti.field(ti.f64, shape=(n, nb))
         self.p_B = ti.Vector.field(3, ti.f64, shape=(n, nb))
@@ -175,23 +182,15 @@ class Ensemble:
         veh = sys.vehicle
         self.seed.from_numpy(pad(members.seed.astype(np.uint64)))
         self.par.from_numpy(pad(np.stack([getattr(members, k) for k in MEMBER_SCALARS], axis=1), 1.0))
-        scale = members.body_mass_scale
-        m_b = np.concatenate(
-            [
-                np.broadcast_to(veh.body_m, (m, self.n_bodies)) * scale[:, None],
-                np.broadcast_to(veh.tank_m0, (m, self.n_tanks)),
-            ],
-            axis=1,
-        )
-        p_b = np.concatenate(
-            [
-                np.broadcast_to(veh.body_p, (m, self.n_bodies, 3)),
-                np.broadcast_to(veh.tank_center, (m, self.n_tanks, 3)),
-            ],
-            axis=1,
-        )
+        if self.KD:  # per-member runtime constants (padded slots: the shared values)
+            shared = S.runtime_constants(sys)
+            mc = np.stack([pad(members.constants[k], shared[k]) for k in self.KD], axis=1)
+            self.mc.from_numpy(np.ascontiguousarray(mc))
+        body_m, body_p, body_I = S.member_bodies(sys, members)
+        m_b = np.concatenate([body_m, np.broadcast_to(veh.tank_m0, (m, self.n_tanks))], axis=1)
+        p_b = np.concatenate([body_p, np.broadcast_to(veh.tank_center, (m, self.n_tanks, 3))], axis=1)
         I_b = np.zeros((m, self.n_bodies + self.n_tanks, 3, 3))
-        I_b[:, : self.n_bodies] = veh.body_I[None] * scale[:, None, None, None]
+        I_b[:, : self.n_bodies] = body_I
         self.m_bodies.from_numpy(pad(m_b, 1.0))
         self.p_B.from_numpy(pad(p_b))
         self.I_bodies.from_numpy(pad(I_b))
@@ -242,6 +241,22 @@ class Ensemble:
         return self.c[self.K[name]]
 
     @ti.func
+    def mcst(self, i, name: ti.template()):
+        """Runtime constant ``name`` for member i: its own value when the System disperses it
+        (``sys.disp.names``, resolved at compile time), else the shared constant."""
+        return self.mck(i, self.K[name])
+
+    @ti.func
+    def mck(self, i, k: ti.template()):
+        """Runtime constant at position k of ``c`` for member i (mcst by position)."""
+        x = 0.0
+        if ti.static(k in self.KDk):
+            x = self.mc[i, self.KDk[k]]
+        else:
+            x = self.c[k]
+        return x
+
+    @ti.func
     def era(self, t):
         return self.cst("earth.theta0") + self.cst("earth.omega_e") * t
 
@@ -280,7 +295,7 @@ class Ensemble:
             mt = self.m_tank[i][j]
             self.m_bodies[i, self.n_bodies + j] = mt
             self.I_bodies[i, self.n_bodies + j] = mass.cylinder_inertia(
-                mt, self.c[self.k_tank[j][0]], self.c[self.k_tank[j][1]]
+                mt, self.mck(i, self.k_tank[j][0]), self.mck(i, self.k_tank[j][1])
             )
         return mass.composite(self.m_bodies, self.p_B, self.I_bodies, i)
 
@@ -291,7 +306,6 @@ class Ensemble:
         total = 0.0
         mdot = ti.Vector([0.0 for _ in range(self.n_tanks)], dt=ti.f64)
         if ti.static(self.opt["thrust"]):
-            d_B = thrust.thrust_direction(gimbal[0], gimbal[1])
             p = self.par[i]
             for j in ti.static(range(self.n_thrusters)):
                 tank = ti.static(self.thr_tank[j])
@@ -301,12 +315,17 @@ class Ensemble:
                 T = thrust.thrust_magnitude(
                     t, self.tab["thr_t"], self.tab["thr_thrust"], empty, self.tab["thr_n"][j], j
                 )
-                T = T * p[P["thrust_scale"]]
-                ix = self.k_thr[j]
-                pos = vec3(self.c[ix[0]], self.c[ix[1]], self.c[ix[2]])
+                # constants by position, inline: a list assigned in a ti.func becomes a vector
+                # of runtime values, and mck needs its k at compile time
+                T = T * p[P["thrust_scale"]] * self.mck(i, self.k_thr[j][4])
+                # the gimbal plus this thruster's misalignment (issue 15; 0 unless dispersed)
+                d_B = thrust.thrust_direction(
+                    gimbal[0] + self.mck(i, self.k_thr[j][5]), gimbal[1] + self.mck(i, self.k_thr[j][6])
+                )
+                pos = vec3(self.mck(i, self.k_thr[j][0]), self.mck(i, self.k_thr[j][1]), self.mck(i, self.k_thr[j][2]))
                 Fj, Mj = thrust.thrust_loads(T, d_B, pos, r_cm_B)
                 F, M, total = F + Fj, M + Mj, total + T
-                mdot[tank] += thrust.mass_flow(T, self.c[ix[3]] * p[P["isp_scale"]])
+                mdot[tank] += thrust.mass_flow(T, self.mck(i, self.k_thr[j][3]) * p[P["isp_scale"]])
         return F, M, total, mdot
 
     @ti.func
@@ -381,10 +400,10 @@ class Ensemble:
                 e_B,
                 w_B,
                 gimbal_prev,
-                self.cst("gnc.kp") * p[P["kp_scale"]],
-                self.cst("gnc.kd") * p[P["kd_scale"]],
-                self.cst("gnc.max_angle"),
-                self.cst("gnc.max_rate"),
+                self.mcst(i, "gnc.kp") * p[P["kp_scale"]],
+                self.mcst(i, "gnc.kd") * p[P["kd_scale"]],
+                self.mcst(i, "gnc.max_angle"),
+                self.mcst(i, "gnc.max_rate"),
                 self.cst("num.dt"),
             )
         return gimbal, saturated

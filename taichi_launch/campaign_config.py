@@ -37,21 +37,46 @@ from typing import Any
 
 import numpy as np
 
-from taichi_launch import api
+from taichi_launch import api, uq
 from taichi_launch import setup as _setup
 from taichi_launch.errors import InputError
 
 __all__ = ["DISTRIBUTIONS", "KINDS", "SCALAR_DOMAINS", "Campaign", "load_campaign", "stream", "draw"]
 
 KINDS = ("montecarlo", "sensitivity")
-#: dist name -> its (all required) parameters.
-DISTRIBUTIONS = {
-    "fixed": ("value",),
-    "list": ("values",),
-    "normal": ("mean", "std"),
-    "normal_clipped": ("mean", "std", "min", "max"),
-    "uniform": ("min", "max"),
+#: dist name -> its parameters (required, then optional; uq.DISTRIBUTIONS plus the list sweep).
+DISTRIBUTIONS = {"list": ("values",), **{k: req + opt for k, (req, opt) in uq.DISTRIBUTIONS.items()}}
+#: The dists drawn as before issue 15 under design "mc" without correlation (rng.normal, np.clip,
+#: rng.uniform on the parameter's stream: the same members as ever); every other draw goes
+#: through the unit design and the inverse CDF (docs/uq.md).
+_LEGACY_DISTS = ("fixed", "list", "normal", "normal_clipped", "uniform")
+#: Vehicle paths (issue 15): suffix after vehicle.<group>.<name>. -> (constant suffix, factor to SI,
+#: domain as in SCALAR_DOMAINS). Units are the vehicle file's (deg where the file says _deg).
+_DEG = math.pi / 180.0
+_Path = tuple[str, float, tuple | None]
+_VEHICLE_PATHS: dict[str, dict[str, _Path]] = {
+    "bodies": {
+        "mass_kg": ("m", 1.0, (0.0, False)),
+        **{f"com_m.{k}": (f"com_{c}", 1.0, None) for k, c in enumerate("xyz")},
+        **{f"inertia_kgm2.{k}": (f"I{c}{c}", 1.0, (0.0, False)) for k, c in enumerate("xyz")},
+    },
+    "tanks": {"radius_m": ("radius", 1.0, (0.0, True)), "length_m": ("length", 1.0, (0.0, True))},
+    "thrusters": {
+        "isp_s": ("isp", 1.0, (0.0, False)),
+        "isp": ("isp", 1.0, (0.0, False)),
+        "thrust_scale": ("scale", 1.0, (0.0, True)),
+        "misalignment_pitch_deg": ("mis_pitch", _DEG, None),
+        "misalignment_yaw_deg": ("mis_yaw", _DEG, None),
+        **{f"position_m.{k}": (c, 1.0, None) for k, c in enumerate("xyz")},
+    },
 }
+_VEHICLE_SCALARS: dict[str, _Path] = {
+    "vehicle.control.kp": ("gnc.kp", 1.0, (0.0, True)),
+    "vehicle.control.kd": ("gnc.kd", 1.0, (0.0, True)),
+    "vehicle.tvc.max_angle_deg": ("gnc.max_angle", _DEG, (0.0, True)),
+    "vehicle.tvc.max_rate_deg_s": ("gnc.max_rate", _DEG, (0.0, True)),
+}
+_PREFIX = {"bodies": "body", "tanks": "tank", "thrusters": "thr"}
 #: Allowed values of each member scalar as (lower bound, bound is inclusive); None = any finite.
 #: Every drawn value is checked (nothing is clamped): e.g. a ``normal`` k_sigma that goes negative
 #: is an error; use ``normal_clipped`` with ``min >= 0``.
@@ -110,7 +135,7 @@ from taichi_launch.options import (  # noqa: F401,E402
     _vector3,
 )
 
-SECTIONS = (*SCHEMA, "dispersions")
+SECTIONS = (*SCHEMA, "dispersions", "correlations", "stopping")
 
 
 # --------------------------------------------------------------------------- reading
@@ -191,7 +216,7 @@ def _flatten_dispersions(disp: dict, prefix: str = "") -> dict:
     for k, v in disp.items():
         name = f"{prefix}{k}"
         group = isinstance(v, dict) and v and "dist" not in v and all(isinstance(x, dict) for x in v.values())
-        if group and (name == "initial" or prefix.startswith("initial.")):
+        if group and (name in ("initial", "vehicle") or prefix.startswith(("initial.", "vehicle."))):
             out.update(_flatten_dispersions(v, name + "."))
         else:
             out[name] = v
@@ -200,11 +225,12 @@ def _flatten_dispersions(disp: dict, prefix: str = "") -> dict:
 
 def _validate_dispersion(name: str, spec, ctx: _Ctx) -> dict:
     key = f"dispersions.{name}"
-    if name not in _setup.MEMBER_SCALARS and name not in _setup.INITIAL_DISPERSIBLE:
+    if name not in _setup.MEMBER_SCALARS and name not in _setup.INITIAL_DISPERSIBLE and not name.startswith("vehicle."):
         raise ctx.error(
             key,
-            f"a dispersible parameter, one of {list(_setup.MEMBER_SCALARS)} or the initial state "
-            f"{list(_setup.INITIAL_DISPERSIBLE)} (turbulence seeds are set by turbulence.seed)",
+            f"a dispersible parameter, one of {list(_setup.MEMBER_SCALARS)}, the initial state "
+            f"{list(_setup.INITIAL_DISPERSIBLE)} or a vehicle path such as "
+            f"vehicle.thrusters.<name>.isp_s (turbulence seeds are set by turbulence.seed)",
             name,
         )
     if not isinstance(spec, dict):
@@ -212,6 +238,12 @@ def _validate_dispersion(name: str, spec, ctx: _Ctx) -> dict:
     dist = spec.get("dist")
     if not isinstance(dist, str) or dist not in DISTRIBUTIONS:
         raise ctx.error(f"{key}.dist", f"one of {list(DISTRIBUTIONS)}", dist)
+    if dist != "list":  # every distribution is checked by uq (issue 15)
+        try:
+            d = uq.make_distribution(spec)
+        except uq.SpecError as exc:
+            raise ctx.error(f"{key}.{exc.param}" if exc.param else key, exc.expected, exc.found) from None
+        return {"dist": dist, **d.params}
     params = DISTRIBUTIONS[dist]
     extra = sorted(set(spec) - {"dist", *params})
     if extra:
@@ -290,16 +322,103 @@ def draw(spec: dict, n: int, rng: np.random.Generator) -> np.ndarray:
     return np.clip(x, spec["min"], spec["max"]) if d == "normal_clipped" else x
 
 
-def _draw_members(cfg: dict, dispersions: dict, n: int, ctx: _Ctx) -> _setup.Members:
+def vehicle_paths(vehicle) -> dict[str, _Path]:
+    """Host-only. The dispersible vehicle paths of a loaded vehicle (issue 15): campaign path ->
+    (system runtime-constant name, factor from the path's unit to SI, domain as SCALAR_DOMAINS).
+
+    ``vehicle.bodies.<name>.mass_kg | com_m.<k> | inertia_kgm2.<k>`` (principal moments),
+    ``vehicle.tanks.<name>.radius_m | length_m``, ``vehicle.thrusters.<name>.isp_s (or isp) |
+    thrust_scale | misalignment_pitch_deg | misalignment_yaw_deg | position_m.<k>``,
+    ``vehicle.control.kp | kd``, ``vehicle.tvc.max_angle_deg | max_rate_deg_s``; <name> is the
+    body's, tank's or thruster's name in the vehicle file."""
+    out = dict(_VEHICLE_SCALARS)
+    for group, entries in _VEHICLE_PATHS.items():
+        for j, part in enumerate(getattr(vehicle, group)):
+            for suffix, (const, factor, dom) in entries.items():
+                out[f"vehicle.{group}.{part.name}.{suffix}"] = (f"{_PREFIX[group]}{j}.{const}", factor, dom)
+    return out
+
+
+def _check_domain(name: str, v: np.ndarray, dom, ctx: _Ctx) -> None:
+    if dom is None:
+        return
+    lo, inclusive = dom
+    bad = np.flatnonzero(v < lo if inclusive else v <= lo)
+    if bad.size:
+        raise ctx.error(
+            f"dispersions.{name}",
+            f"values {'>=' if inclusive else '>'} {lo} for every member (nothing is "
+            f"clamped; bound the draw, e.g. normal_clipped or truncated_normal with min)",
+            f"{v[bad[0]]!r} for member {int(bad[0])}",
+        )
+
+
+def _random_names(dispersions: dict) -> list[str]:
+    """The dispersions that take part in a unit design (not fixed, not list), sorted."""
+    return sorted(k for k, s in dispersions.items() if s["dist"] not in ("fixed", "list"))
+
+
+def design_inputs(cfg: dict) -> list[str]:
+    """The inputs of a campaign's design in column order (sorted names; ``"seed"`` included for
+    saltelli / morris designs with per-member turbulence seeds): the inputs whose Sobol indices
+    or elementary effects are reported."""
+    names = _random_names(cfg["dispersions"])
+    if cfg["campaign"]["design"] in ("saltelli", "morris") and cfg["turbulence"]["seed"] == "per_member":
+        names = sorted([*names, "seed"])
+    return names
+
+
+def _unit_values(cfg: dict, n: int, ctx: _Ctx) -> dict[str, np.ndarray]:
+    """{input: (n,) unit coordinates} of the non-legacy draws (docs/uq.md), copula applied."""
+    design, seed = cfg["campaign"]["design"], cfg["campaign"]["seed"]
+    disp, corr = cfg["dispersions"], cfg.get("correlations")
+    cnames = list(corr["names"]) if corr else []
+    if design in ("saltelli", "morris"):
+        names = design_inputs(cfg)
+        d = len(names)
+        if d == 0:
+            raise ctx.error("campaign.design", f"dispersions to analyse for design {design!r}", "none dispersed")
+        per = d + 2 if design == "saltelli" else d + 1
+        if n % per:
+            raise ctx.error(
+                "campaign.members",
+                f"a multiple of {per} for design {design!r} with {d} inputs {names} "
+                f"(e.g. {max(n // per, 1) * per} or {(n // per + 1) * per})",
+                n,
+            )
+        if design == "saltelli":
+            u = uq.saltelli_design(n // per, d, seed)
+        else:
+            u = uq.morris_design(n // per, d, seed)[0]
+        return {nm: u[:, j] for j, nm in enumerate(names)}
+    if design == "mc":
+        names = [k for k in _random_names(disp) if k in cnames or disp[k]["dist"] not in _LEGACY_DISTS]
+    else:
+        names = _random_names(disp)
+    u = uq.unit_design(design, n, names, seed)
+    if corr:
+        idx = [names.index(c) for c in cnames]
+        u[:, idx] = uq.gaussian_copula(u[:, idx], np.asarray(corr["matrix"], dtype=np.float64))
+    return {nm: u[:, j] for j, nm in enumerate(names)}
+
+
+def _draw_members(cfg: dict, dispersions: dict, n: int, ctx: _Ctx, vehicle=None) -> _setup.Members:
     seed = cfg["campaign"]["seed"]
     tseed = cfg["turbulence"]["seed"]
-    if tseed == "per_member":
+    units = _unit_values(cfg, n, ctx)
+    if "seed" in units:  # the turbulence realisation as one input of a sensitivity design
+        seeds = np.floor(units["seed"] * 2.0**53).astype(np.uint64)
+    elif tseed == "per_member":
         seeds = stream(seed, "seed").integers(0, 2**64, size=n, dtype=np.uint64)
     else:
         seeds = np.full(n, tseed, dtype=np.uint64)
-    scalars, initial = {}, {}
+    paths = vehicle_paths(vehicle) if vehicle is not None else {}
+    scalars, initial, constants = {}, {}, {}
     for name, spec in dispersions.items():
-        v = draw(spec, n, stream(seed, name))
+        if name in units:
+            v = uq.Distribution(spec["dist"], {k: x for k, x in spec.items() if k != "dist"}).ppf(units[name])
+        else:
+            v = draw(spec, n, stream(seed, name))
         if name in _setup.INITIAL_DISPERSIBLE:
             o = _options.by_key(name.rsplit(".", 1)[0] if name[-1].isdigit() else name)
             if not o.n:  # a scalar option: every member's value passes its check (pitch in [-90, 90])
@@ -307,19 +426,89 @@ def _draw_members(cfg: dict, dispersions: dict, n: int, ctx: _Ctx) -> _setup.Mem
                     o.check(float(x), f"dispersions.{name}", ctx)
             initial[name] = v
             continue
-        dom = SCALAR_DOMAINS[name]
-        if dom is not None:
-            lo, inclusive = dom
-            bad = np.flatnonzero(v < lo if inclusive else v <= lo)
-            if bad.size:
+        if name.startswith("vehicle."):
+            if name not in paths:
                 raise ctx.error(
-                    f"dispersions.{name}",
-                    f"values {'>=' if inclusive else '>'} {lo} for every member (nothing is "
-                    f"clamped; bound the draw, e.g. normal_clipped with min)",
-                    f"{v[bad[0]]!r} for member {int(bad[0])}",
+                    f"dispersions.{name}", f"a dispersible path of this vehicle, one of {sorted(paths)}", name
                 )
+            const, factor, dom = paths[name]
+            _check_domain(name, v, dom, ctx)
+            if const in constants:
+                raise ctx.error(f"dispersions.{name}", f"one dispersion of {const} (another path names it)", name)
+            constants[const] = v * factor
+            continue
+        _check_domain(name, v, SCALAR_DOMAINS[name], ctx)
         scalars[name] = v
-    return _setup.make_members(n, seed=seeds, initial=initial, **scalars)
+    return _setup.make_members(n, seed=seeds, initial=initial, constants=constants, **scalars)
+
+
+def _validate_correlations(raw: dict, cfg: dict, ctx: _Ctx) -> None:
+    """[correlations] names = [...], matrix = [[...]]: a Gaussian copula over those dispersions."""
+    given = raw.get("correlations")
+    if given is None:
+        return
+    if not isinstance(given, dict):
+        raise ctx.error("correlations", "a table [correlations] with names and matrix", given)
+    extra = sorted(set(given) - {"names", "matrix"})
+    if extra:
+        raise ctx.error(f"correlations.{extra[0]}", "one of the keys ['names', 'matrix']", extra[0])
+    for k in ("names", "matrix"):
+        if k not in given:
+            raise ctx.error(f"correlations.{k}", f"the key '{k}' of [correlations]")
+    names = given["names"]
+    if not isinstance(names, list) or len(names) < 2 or not all(isinstance(x, str) for x in names):
+        raise ctx.error("correlations.names", "an array of at least two dispersion names", names)
+    if len(set(names)) != len(names):
+        raise ctx.error("correlations.names", "distinct names", names)
+    disp = cfg["dispersions"]
+    for nm in names:
+        if nm not in disp or disp[nm]["dist"] in ("fixed", "list"):
+            raise ctx.error("correlations.names", "names of random dispersions (not fixed or list)", nm)
+    if cfg["campaign"]["design"] in ("saltelli", "morris"):
+        raise ctx.error(
+            "correlations", "independent inputs for design saltelli / morris (Sobol indices and elementary effects)"
+        )
+    try:
+        matrix = uq.check_correlation(given["matrix"], names)
+    except uq.SpecError as exc:
+        raise ctx.error("correlations.matrix", exc.expected, exc.found) from None
+    cfg["correlations"] = {"names": list(names), "matrix": matrix.tolist()}
+
+
+_STOPPING = {"quantity": None, "quantile": None, "confidence": 0.95, "width": None, "relative_width": None}
+
+
+def _validate_stopping(raw: dict, cfg: dict, ctx: _Ctx) -> None:
+    """[stopping]: run until the CI of a quantile of a summary column is narrow enough."""
+    given = raw.get("stopping")
+    if given is None:
+        return
+    if not isinstance(given, dict):
+        raise ctx.error("stopping", "a table [stopping]", given)
+    keys = [*_STOPPING, "min_members"]
+    extra = sorted(set(given) - set(keys))
+    if extra:
+        raise ctx.error(f"stopping.{extra[0]}", f"one of the keys {keys}", extra[0])
+    q = given.get("quantity")
+    if not isinstance(q, str) or not q:
+        raise ctx.error("stopping.quantity", "a summary column such as q_alpha_tot_max", q)
+    out: dict[str, Any] = {"quantity": q}
+    out["quantile"] = _number(0.0, 1.0, lo_open=True)(given.get("quantile"), "stopping.quantile", ctx)
+    if out["quantile"] >= 1.0:
+        raise ctx.error("stopping.quantile", "a number > 0 and < 1", out["quantile"])
+    out["confidence"] = _number(0.0, 1.0, lo_open=True)(given.get("confidence", 0.95), "stopping.confidence", ctx)
+    widths = [k for k in ("width", "relative_width") if k in given]
+    if len(widths) != 1:
+        raise ctx.error("stopping.width", "exactly one of width (the column's SI unit) or relative_width")
+    out[widths[0]] = _number(0.0, lo_open=True)(given[widths[0]], f"stopping.{widths[0]}", ctx)
+    out["min_members"] = _integer(1)(given.get("min_members", 100), "stopping.min_members", ctx)
+    if cfg["campaign"]["design"] not in ("mc", "sobol"):
+        raise ctx.error(
+            "stopping",
+            "design mc or sobol (prefix-stable designs: adding chunks keeps the members run; "
+            f"design {cfg['campaign']['design']!r} is drawn whole for campaign.members)",
+        )
+    cfg["stopping"] = out
 
 
 # --------------------------------------------------------------------------- TOML writer
@@ -388,7 +577,30 @@ class Campaign:
         if self.config["turbulence"]["model"] != "off" and np.unique(m.seed).size > 1:
             names.append("seed")
         names += [s for s in _setup.MEMBER_SCALARS if np.ptp(getattr(m, s)) > 0]
-        return names + [k for k, v in m.initial.items() if np.ptp(v) > 0]
+        names += [k for k, v in m.initial.items() if np.ptp(v) > 0]
+        return names + [k for k, v in m.constants.items() if np.ptp(v) > 0]
+
+    def design_inputs(self) -> list[str]:
+        """The design's inputs in its column order, as member / summary column names (a vehicle
+        path becomes its runtime-constant name, e.g. ``thr0.isp``; ``"seed"`` the turbulence
+        realisation of a saltelli / morris design): what Sobol indices are reported over."""
+        paths = vehicle_paths(self.vehicle)
+        return [paths[k][0] if k in paths else k for k in design_inputs(self.config)]
+
+    def stopping_rule(self) -> uq.StoppingRule | None:
+        """The [stopping] rule (None when the campaign has none): the runner checks
+        ``uq.stopping_check(summary[rule.quantity], rule)`` after each chunk."""
+        s = self.config.get("stopping")
+        if not s:
+            return None
+        return uq.StoppingRule(
+            quantity=s["quantity"],
+            quantile=s["quantile"],
+            width=s.get("width"),
+            relative_width=s.get("relative_width"),
+            confidence=s["confidence"],
+            min_members=s["min_members"],
+        )
 
     def history_members(self) -> np.ndarray:
         """(H,) int64 global indices of the members whose histories are saved."""
@@ -476,32 +688,6 @@ def _aero_path(vehicle) -> Path | None:
     return None if p is None else Path(p).resolve()
 
 
-def _check_limits(cfg: dict, n: int, ctx: _Ctx) -> None:
-    """The time step against what the models resolve and the memory the campaign needs
-    (taichi_launch.limits), before anything is drawn or allocated."""
-    from taichi_launch import limits
-
-    sim = cfg["simulation"]
-    limits.check_dt(sim["dt_s"], sim["allow_coarse_dt"], lambda exp, found: ctx.error("simulation.dt_s", exp, found))
-    hm = cfg["outputs"]["history_members"]
-    chunk = min(int(cfg["campaign"]["chunk_size"]), n)
-    n_hist = min(hm, n) if isinstance(hm, int) else len(hm)
-    n_steps = max(1, int(round(sim["duration_s"] / sim["dt_s"])))
-    n_samples = n_steps // int(cfg["outputs"]["decimation"]) + 1
-    hist = limits.memory_estimate(0, 0, n_hist, min(n_hist, chunk), n_samples)
-    limits.check_memory(
-        n,
-        chunk,
-        n_hist,
-        min(n_hist, chunk),
-        n_samples,
-        file=ctx.path,
-        column="simulation.duration_s" if 2 * hist > limits.memory_estimate(n, chunk, 0, 0, 0) else "campaign.members",
-        advice="lower campaign.members, campaign.chunk_size, outputs.history_members or simulation.duration_s, "
-        "or raise outputs.decimation",
-    )
-
-
 def load_campaign(path: str | Path, overrides=()) -> Campaign:
     """Host-only. Read, validate and resolve a campaign file; load its vehicle and wind.
 
@@ -528,6 +714,14 @@ def load_campaign(path: str | Path, overrides=()) -> Campaign:
     }
     n = _member_count(cfg, cfg["dispersions"], ctx)
     cfg["campaign"]["members"] = n
+    if cfg["campaign"]["design"] != "mc":
+        lists = [k for k, s in cfg["dispersions"].items() if s["dist"] == "list"]
+        if lists:
+            raise ctx.error(
+                f"dispersions.{lists[0]}.dist", f"a distribution (design {cfg['campaign']['design']!r})", "list"
+            )
+    _validate_correlations(raw, cfg, ctx)
+    _validate_stopping(raw, cfg, ctx)
     if cfg["campaign"]["name"] is None:
         cfg["campaign"]["name"] = path.stem
     if cfg["outputs"]["history_members"] is None:
@@ -542,10 +736,9 @@ def load_campaign(path: str | Path, overrides=()) -> Campaign:
             f"a duration of at least one step, >= dt_s / 2 = {sim['dt_s'] / 2} s",
             sim["duration_s"],
         )
-    _check_limits(cfg, n, ctx)
     _check_initial(raw, cfg, ctx)
     vehicle, wind = _load_data(cfg, path, ctx)
-    members = _draw_members(cfg, cfg["dispersions"], n, ctx)
+    members = _draw_members(cfg, cfg["dispersions"], n, ctx, vehicle)
     camp = Campaign(
         config=cfg,
         name=cfg["campaign"]["name"],

@@ -77,6 +77,9 @@ class Members:
     kd_scale: np.ndarray
     index: np.ndarray = None  # type: ignore[assignment]
     initial: dict = field(default_factory=dict)
+    #: issue 15: {runtime constant name: (N,) values} (system.runtime_constants names such as
+    #: "thr0.isp", "gnc.kp", "body1.m"; system.dispersible_constants lists those allowed)
+    constants: dict = field(default_factory=dict)
 
     def __post_init__(self):
         if self.index is None:
@@ -87,6 +90,9 @@ class Members:
                     f"initial-state member values: {name!r} must be one of {INITIAL_DISPERSIBLE} "
                     f"with one value per member"
                 )
+        for name, v in self.constants.items():
+            if not isinstance(name, str) or np.shape(v) != self.seed.shape or not np.all(np.isfinite(v)):
+                raise ValueError(f"per-member constant {name!r}: one finite value per member expected")
 
     @property
     def n(self) -> int:
@@ -100,24 +106,33 @@ class Members:
     def take(self, index) -> Members:
         """The members at ``index`` (an int array or slice), as a new Members."""
         fields = {
-            f.name: np.atleast_1d(getattr(self, f.name)[index]) for f in dataclasses.fields(self) if f.name != "initial"
+            f.name: np.atleast_1d(getattr(self, f.name)[index])
+            for f in dataclasses.fields(self)
+            if f.name not in ("initial", "constants")
         }
-        return Members(**fields, initial={k: np.atleast_1d(v[index]) for k, v in self.initial.items()})
+        return Members(
+            **fields,
+            initial={k: np.atleast_1d(v[index]) for k, v in self.initial.items()},
+            constants={k: np.atleast_1d(v[index]) for k, v in self.constants.items()},
+        )
 
     def to_dict(self) -> dict[str, np.ndarray]:
         """The member inputs: seed, MEMBER_SCALARS and the dispersed initial-state values (the
         index is the member number, not an input)."""
-        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name not in ("index", "initial")}
-        return out | dict(self.initial)
+        skip = ("index", "initial", "constants")
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name not in skip}
+        return out | dict(self.initial) | dict(self.constants)
 
 
-def make_members(n: int | None = None, seed=None, initial=None, **scalars) -> Members:
+def make_members(n: int | None = None, seed=None, initial=None, constants=None, **scalars) -> Members:
     """Build Members; unspecified scalars are 1.0, ``seed`` defaults to 0..N-1.
 
     n: member count (inferred from the longest given array when None).
     seed: int or (N,) integers in [0, 2^64). scalars: any of MEMBER_SCALARS, scalar or (N,).
     initial: {name: (N,)} per-member initial-state values, names of INITIAL_DISPERSIBLE (they
     replace the Setup's value of that quantity for each member).
+    constants: {runtime constant name: scalar or (N,)} per-member values of runtime constants
+    (issue 15; names of system.dispersible_constants, checked when the System is built).
     """
     unknown = set(scalars) - set(MEMBER_SCALARS)
     if unknown:
@@ -142,7 +157,10 @@ def make_members(n: int | None = None, seed=None, initial=None, **scalars) -> Me
         values[name] = v
     if np.any(values["k_sigma"] < 0):
         raise ValueError("k_sigma must be >= 0")
-    return Members(seed=seeds, **values, initial=dict(initial or {}))
+    consts = {
+        k: np.broadcast_to(np.asarray(v, dtype=np.float64), (n,)).copy() for k, v in dict(constants or {}).items()
+    }
+    return Members(seed=seeds, **values, initial=dict(initial or {}), constants=consts)
 
 
 @dataclass(frozen=True)

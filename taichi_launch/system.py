@@ -369,6 +369,15 @@ class Window:
 
 
 @dataclass(frozen=True)
+class Dispersed:
+    """The runtime constants that take one value per member (issue 15): their names, in the
+    order of the per-member field (``Members.constants``). Compile-time: each backend reads a
+    listed constant per member and every other one from the shared constants."""
+
+    names: tuple = _static()
+
+
+@dataclass(frozen=True)
 class System:
     """Static data shared by all members, nested by part (host arrays, built once per setup)."""
 
@@ -380,6 +389,7 @@ class System:
     vehicle: Vehicle
     gnc: Gnc
     win: Window
+    disp: Dispersed = field(default_factory=lambda: Dispersed(names=()))
 
     @property
     def parts(self) -> dict[str, Any]:
@@ -424,7 +434,55 @@ def runtime_constants(sys: System) -> dict[str, float]:
         for k, c in enumerate("xyz"):
             out[f"thr{j}.{c}"] = float(veh.thr_pos[j, k])
         out[f"thr{j}.isp"] = float(veh.thr_isp[j])
+        out[f"thr{j}.scale"] = 1.0  # issue 15: thrust scale and misalignment [rad] per thruster
+        out[f"thr{j}.mis_pitch"] = 0.0
+        out[f"thr{j}.mis_yaw"] = 0.0
+    for j in range(veh.body_m.size):  # issue 15: per-member bodies (read on upload, not in the kernel)
+        out[f"body{j}.m"] = float(veh.body_m[j])
+        for k, c in enumerate("xyz"):
+            out[f"body{j}.com_{c}"] = float(veh.body_p[j, k])
+        for k, c in enumerate("xyz"):
+            out[f"body{j}.I{c}{c}"] = float(veh.body_I[j, k, k])
     return out
+
+
+def dispersible_constants(sys: System) -> tuple[str, ...]:
+    """Host-only. The runtime constants a member may carry its own value of (issue 15): both
+    backends read these through the per-member lookup (``member_constant`` in numpy, the
+    Ensemble's ``mcst(i, name)``): TVC gains and limits, tank geometry, thruster position, Isp,
+    thrust scale and misalignment, body masses, centres of mass and principal inertias."""
+    consts = runtime_constants(sys)
+    fixed = ("gnc.kp", "gnc.kd", "gnc.max_angle", "gnc.max_rate")
+    prefixes = ("tank", "thr", "body")
+    return fixed + tuple(k for k in consts if k.startswith(prefixes) and k.split(".")[0][-1].isdigit())
+
+
+def member_constant(members, name: str, shared):
+    """The value of runtime constant ``name`` for the members: their (N,) values when the
+    members disperse it (``members.constants``), else ``shared`` (the System's value)."""
+    return getattr(members, "constants", {}).get(name, shared)
+
+
+def member_bodies(sys: System, members) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Host-only. Per-member body masses (N, B) [kg], centres of mass (N, B, 3) [m] and inertias
+    (N, B, 3, 3) [kg m^2]: the vehicle's, with the dispersed ``body<j>.m``, ``body<j>.com_<x|y|z>``
+    and ``body<j>.I<xx|yy|zz>`` of each member, masses and inertias times body_mass_scale."""
+    veh = sys.vehicle
+    n, nb = members.n, veh.body_m.size
+    m = np.broadcast_to(veh.body_m, (n, nb)).copy()
+    p = np.broadcast_to(veh.body_p, (n, nb, 3)).copy()
+    inertia = np.broadcast_to(veh.body_I, (n, nb, 3, 3)).copy()
+    c = getattr(members, "constants", {})
+    for j in range(nb):
+        if f"body{j}.m" in c:
+            m[:, j] = c[f"body{j}.m"]
+        for k, ax in enumerate("xyz"):
+            if f"body{j}.com_{ax}" in c:
+                p[:, j, k] = c[f"body{j}.com_{ax}"]
+            if f"body{j}.I{ax}{ax}" in c:
+                inertia[:, j, k, k] = c[f"body{j}.I{ax}{ax}"]
+    scale = members.body_mass_scale
+    return m * scale[:, None], p, inertia * scale[:, None, None, None]
 
 
 def structure_key(sys: System) -> tuple:
@@ -463,7 +521,7 @@ def build_system(setup) -> System:
         thr_t[j, :k], thr_thrust[j, :k] = t_j, T_j
         thr_t[j, k:], thr_thrust[j, k:] = t_j[-1], T_j[-1]
     g = v.guidance
-    return System(
+    sys = System(
         num=Numerics(
             dt=float(setup.dt),
             n_steps=int(setup.n_steps),
@@ -532,6 +590,14 @@ def build_system(setup) -> System:
             end_altitude=float(w.end_altitude),
         ),
     )
+    names = tuple(getattr(setup.members, "constants", {}))
+    if names:  # issue 15: per-member runtime constants
+        allowed = dispersible_constants(sys)
+        unknown = [k for k in names if k not in allowed]
+        if unknown:
+            raise ValueError(f"per-member constant(s) {unknown}: expected names of {list(allowed)}")
+        sys = dataclasses.replace(sys, disp=Dispersed(names=names))
+    return sys
 
 
 # --------------------------------------------------------------------------- state
@@ -676,8 +742,7 @@ def end_state_columns(sys: System, state: State, members) -> np.ndarray:
     wind_B = wind_model.wind_to_body(wind_N, R_NE, R_EI, state.q)
     v_air_B = airflow.relative_airflow(state.v_I, state.r_I, wind_B, np.zeros_like(wind_B), state.q, e.omega_e)
     V = np.linalg.norm(v_air_B, axis=1)
-    veh = sys.vehicle
-    m_b = np.broadcast_to(veh.body_m, (t.size, veh.body_m.size)) * members.body_mass_scale[:, None]
+    m_b = member_bodies(sys, members)[0]
     m_total = m_b.sum(axis=1) + state.m_tank.sum(axis=1)
     lat, lon, hg = frames.geodetic_from_ecef(r_E)
     v_rel_I = state.v_I - frames.corotation_velocity(state.r_I, e.omega_e)

@@ -263,10 +263,10 @@ def unit_design(design: str, n: int, names: Sequence[str], seed: int) -> np.ndar
     depend on n; best balanced at powers of two).
     """
     d = len(names)
-    if design == "mc":
-        return np.stack([design_stream(seed, nm).random(n) for nm in names], axis=1).reshape(n, d)
     if d == 0:
         return np.zeros((n, 0))
+    if design == "mc":
+        return np.stack([design_stream(seed, nm).random(n) for nm in names], axis=1)
     order = np.argsort(np.asarray(names, dtype=object).astype(str), kind="stable")
     if design == "lhs":
         pts = _qmc(qmc.LatinHypercube, d, design_stream(seed, "design.lhs")).random(n)
@@ -435,9 +435,9 @@ def morris_design(trajectories: int, d: int, seed: int, levels: int = 4) -> tupl
         perm = np.eye(d)[rng.permutation(d)]
         Bs = (np.ones((d + 1, 1)) * x0 + (delta / 2) * ((2 * B - 1) @ D + 1)) @ perm
         grid[t] = Bs
-    grid = grid.reshape(-1, d)
-    u = (np.rint(grid * (p - 1)) + 0.5) / p
-    return u, grid
+    points = grid.reshape(-1, d)
+    u = (np.rint(points * (p - 1)) + 0.5) / p
+    return u, points
 
 
 def morris_indices(y, grid: np.ndarray, names: Sequence[str] | None = None, n_boot: int = 1000, seed: int = 0):

@@ -383,7 +383,7 @@ BAD = [
         '[campaign]\nmembers = 4\n[dispersions]\nk_e = { dist = "list", values = [1, 2, 3] }',
         "dispersions.k_e.values",
     ),
-    ("unknown_dist", '[dispersions]\nk_e = { dist = "lognormal", mean = 1, std = 1 }', "dispersions.k_e.dist"),
+    ("unknown_dist", '[dispersions]\nk_e = { dist = "cauchy", mean = 1, std = 1 }', "dispersions.k_e.dist"),
     ("missing_dist", "[dispersions]\nk_e = { mean = 1, std = 1 }", "dispersions.k_e.dist"),
     (
         "unknown_dist_parameter",

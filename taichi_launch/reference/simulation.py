@@ -53,20 +53,21 @@ def mass_properties(sys: System, members, m_tank):
     """Total mass (N,), centre of mass r_cm_B (N,3), inertia I_B (N,3,3) (eqs. 4.10–4.15)."""
     veh = sys.vehicle
     n = m_tank.shape[0]
-    m_b = np.broadcast_to(veh.body_m, (n, veh.body_m.size)) * members.body_mass_scale[:, None]
-    I_b = np.broadcast_to(veh.body_I, (n,) + veh.body_I.shape) * members.body_mass_scale[:, None, None, None]
+    m_b, p_b, I_b = S.member_bodies(sys, members)  # per-member bodies (issue 15)
+    mc = S.member_constant
     I_t = np.stack(
-        [mass.cylinder_inertia(m_tank[:, j], veh.tank_radius[j], veh.tank_length[j]) for j in range(veh.tank_m0.size)],
-        axis=1,
-    )
-    m_all = np.concatenate([m_b, m_tank], axis=1)
-    p_all = np.concatenate(
         [
-            np.broadcast_to(veh.body_p, (n,) + veh.body_p.shape),
-            np.broadcast_to(veh.tank_center, (n,) + veh.tank_center.shape),
+            mass.cylinder_inertia(
+                m_tank[:, j],
+                mc(members, f"tank{j}.radius", veh.tank_radius[j]),
+                mc(members, f"tank{j}.length", veh.tank_length[j]),
+            )
+            for j in range(veh.tank_m0.size)
         ],
         axis=1,
     )
+    m_all = np.concatenate([m_b, m_tank], axis=1)
+    p_all = np.concatenate([p_b, np.broadcast_to(veh.tank_center, (n,) + veh.tank_center.shape)], axis=1)
     return mass.composite(m_all, p_all, np.concatenate([I_b, I_t], axis=1))
 
 
@@ -123,16 +124,23 @@ def thrust_state(sys: System, members, t, m_tank, gimbal, r_cm_B):
     mdot = np.zeros_like(m_tank)
     if not veh.thrust_on:
         return F, M, total, mdot
-    d_B = thrust.thrust_direction(gimbal[:, 0], gimbal[:, 1])
     t_arr = np.broadcast_to(t, (n,))
+    mc = S.member_constant
     for j, tank in enumerate(veh.thr_tank):
         k = veh.thr_n[j]
         empty = m_tank[:, tank] <= 0.0
+        # the gimbal plus this thruster's misalignment (issue 15; 0 unless dispersed)
+        d_B = thrust.thrust_direction(
+            gimbal[:, 0] + mc(members, f"thr{j}.mis_pitch", 0.0), gimbal[:, 1] + mc(members, f"thr{j}.mis_yaw", 0.0)
+        )
         T = thrust.thrust_magnitude(t_arr, veh.thr_t[j, :k], veh.thr_thrust[j, :k], empty)
-        T = T * members.thrust_scale
-        Fj, Mj = thrust.thrust_loads(T, d_B, np.broadcast_to(veh.thr_pos[j], (n, 3)), r_cm_B)
+        T = T * members.thrust_scale * mc(members, f"thr{j}.scale", 1.0)
+        pos = np.broadcast_to(veh.thr_pos[j], (n, 3)).copy()
+        for c, ax in enumerate("xyz"):
+            pos[:, c] = mc(members, f"thr{j}.{ax}", pos[:, c])
+        Fj, Mj = thrust.thrust_loads(T, d_B, pos, r_cm_B)
         F, M, total = F + Fj, M + Mj, total + T
-        mdot[:, tank] += thrust.mass_flow(T, veh.thr_isp[j] * members.isp_scale)
+        mdot[:, tank] += thrust.mass_flow(T, mc(members, f"thr{j}.isp", veh.thr_isp[j]) * members.isp_scale)
     return F, M, total, mdot
 
 
@@ -207,9 +215,22 @@ def guidance_command(sys: System, members, t, state: State, env):
     q_cmd = guidance.ned_attitude(pitch, np.full(n, e.azimuth), env["R_NE"], env["R_EI"])
     e_B = guidance.attitude_error_body(state.q, q_cmd)
     w_B = quaternion.rotate_i2b(state.q, state.w_I)
+    mc = S.member_constant  # per-member gains and limits where dispersed (issue 15)
     return guidance.tvc_command(
-        e_B, w_B, state.gimbal, g.kp * members.kp_scale, g.kd * members.kd_scale, g.max_angle, g.max_rate, sys.num.dt
+        e_B,
+        w_B,
+        state.gimbal,
+        mc(members, "gnc.kp", g.kp) * members.kp_scale,
+        mc(members, "gnc.kd", g.kd) * members.kd_scale,
+        _column(mc(members, "gnc.max_angle", g.max_angle)),
+        _column(mc(members, "gnc.max_rate", g.max_rate)),
+        sys.num.dt,
     )
+
+
+def _column(x):
+    """A per-member (N,) limit as (N, 1), to broadcast over the two gimbal axes."""
+    return x[:, None] if np.ndim(x) == 1 else x
 
 
 def _component(x, j):

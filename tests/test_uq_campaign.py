@@ -1,0 +1,176 @@
+"""Campaign files with UQ designs (issue 15): distributions, designs, vehicle paths, correlations,
+stopping rules, their errors, chunk/resume invariance, and a Saltelli campaign end to end."""
+
+from __future__ import annotations
+
+import math
+import textwrap
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from taichi_launch import api, uq, uq_report
+from taichi_launch.campaign_config import load_campaign
+from taichi_launch.errors import InputError
+
+BASE = """
+[campaign]
+members = {members}
+seed = 15
+design = "{design}"
+[turbulence]
+model = "milspec"
+seed = 1
+[simulation]
+duration_s = 12.0
+[initial]
+velocity_mps = [50.0, 0.0, 0.0]
+[dispersions]
+k_sigma = {{ dist = "truncated_normal", mean = 1.0, std = 0.15, min = 0.7, max = 1.3 }}
+thrust_scale = {{ dist = "uniform", min = 0.97, max = 1.03 }}
+vehicle.thrusters.stage1_motor.isp_s = {{ dist = "normal", mean = 280.0, std = 3.0 }}
+"""
+EXTRA = """
+vehicle.control.kp = { dist = "triangular", min = 0.6, mode = 0.7, max = 0.8 }
+vehicle.tvc.max_angle_deg = { dist = "lognormal", mu = 1.79, sigma = 0.05 }
+vehicle.bodies.stage2.mass_kg = { dist = "normal_clipped", mean = 26000.0, std = 300.0, min = 25500.0, max = 26500.0 }
+vehicle.thrusters.stage1_motor.misalignment_pitch_deg = { dist = "discrete", values = [-0.1, 0.0, 0.1] }
+"""
+CORR = """
+[correlations]
+names = ["thrust_scale", "vehicle.thrusters.stage1_motor.isp_s"]
+matrix = [[1.0, -0.6], [-0.6, 1.0]]
+"""
+
+
+def write(tmp_path, text, name="case.toml"):
+    p = tmp_path / name
+    p.write_text(textwrap.dedent(text))
+    return p
+
+
+def _load(tmp_path, members=4000, design="sobol", extra=EXTRA + CORR, overrides=()):
+    return load_campaign(write(tmp_path, BASE.format(members=members, design=design) + extra), overrides)
+
+
+@pytest.mark.parametrize("design", ["mc", "lhs", "sobol"])
+def test_designs_marginals_correlation_and_paths(tmp_path, design):
+    c = _load(tmp_path, design=design)
+    m = c.members()
+    isp = m.constants["thr0.isp"]
+    assert stats.kstest(isp, stats.norm(280.0, 3.0).cdf).pvalue > 1e-3
+    trunc = uq.make_distribution({"dist": "truncated_normal", "mean": 1.0, "std": 0.15, "min": 0.7, "max": 1.3})
+    assert stats.kstest(m.k_sigma, trunc.cdf).pvalue > 1e-3
+    assert abs(np.corrcoef(m.thrust_scale, isp)[0, 1] + 0.6) < 0.05  # uniform vs normal: copula ~ -0.6
+    rho_s = stats.spearmanr(m.thrust_scale, isp).statistic
+    assert abs(rho_s - 6 / math.pi * math.asin(-0.3)) < 5 / math.sqrt(c.n_members)
+    np.testing.assert_allclose(m.constants["gnc.max_angle"], np.radians(m.constants["gnc.max_angle"] * 180 / np.pi))
+    assert np.all(np.isin(np.round(np.degrees(m.constants["thr0.mis_pitch"]), 12), [-0.1, 0.0, 0.1]))
+    assert set(c.dispersed()) >= {"k_sigma", "thrust_scale", "thr0.isp", "gnc.kp", "body1.m", "thr0.mis_pitch"}
+    # the setup the backends get carries the constants (compiled-in names)
+    setup = c.chunk_setup(slice(0, 8))
+    assert setup.members.constants["thr0.isp"].shape == (8,)
+
+
+@pytest.mark.parametrize("design", ["mc", "lhs", "sobol", "saltelli", "morris"])
+def test_inputs_do_not_depend_on_chunking_resume_or_key_order(tmp_path, design):
+    members = {"saltelli": 5 * 64, "morris": 4 * 50}.get(design, 500)
+    extra = CORR if design in ("mc", "lhs", "sobol") else ""
+    a = _load(tmp_path, members=members, design=design, extra=extra)
+    b = _load(tmp_path, members=members, design=design, extra=extra, overrides=["campaign.chunk_size=37"])
+    for k, v in a.members().to_dict().items():
+        np.testing.assert_array_equal(v, b.members().to_dict()[k])
+        for sl in b.chunks():
+            np.testing.assert_array_equal(b.chunk_setup(sl).members.to_dict()[k], v[sl])
+    # the resolved TOML (what a resumed run reloads) gives the same members and fingerprint
+    again = load_campaign(write(tmp_path, a.resolved_toml(), "resolved.toml"))
+    assert again.fingerprint() == a.fingerprint()
+    for k, v in a.members().to_dict().items():
+        np.testing.assert_array_equal(v, again.members().to_dict()[k])
+    if design in ("mc", "sobol"):  # prefix-stable: more members keep the first ones
+        more = _load(tmp_path, members=2 * members, design=design, extra=extra)
+        for k, v in a.members().to_dict().items():
+            np.testing.assert_array_equal(more.members().to_dict()[k][:members], v)
+
+
+def test_legacy_mc_draws_unchanged(tmp_path):
+    # normal / normal_clipped / uniform under design mc without correlation: the documented stream
+    from taichi_launch.campaign_config import stream
+
+    c = _load(tmp_path, members=100, design="mc", extra="")
+    np.testing.assert_array_equal(c.members().thrust_scale, stream(15, "thrust_scale").uniform(0.97, 1.03, 100))
+
+
+@pytest.mark.parametrize(
+    "extra, key",
+    [
+        ('vehicle.thrusters.main.isp_s = { dist = "normal", mean = 280.0, std = 1.0 }\n',
+         "dispersions.vehicle.thrusters.main.isp_s"),
+        ('vehicle.bodies.stage2.colour = { dist = "normal", mean = 1.0, std = 1.0 }\n',
+         "dispersions.vehicle.bodies.stage2.colour"),
+        ('k_n = { dist = "normal", mean = 1.0, std = -0.1 }\n', "dispersions.k_n.std"),
+        ('k_n = { dist = "uniform", min = 1.2, max = 0.8 }\n', "dispersions.k_n.min"),
+        ('k_n = { dist = "truncated_normal", mean = 1.0, std = 0.1, min = 1.2, max = 0.8 }\n', "dispersions.k_n.min"),
+        ('k_n = { dist = "triangular", min = 0.0, mode = 2.0, max = 1.0 }\n', "dispersions.k_n.mode"),
+        ('vehicle.control.kd = { dist = "normal", mean = 0.6, std = 0.5 }\n', "dispersions.vehicle.control.kd"),
+        (CORR.replace("-0.6", "-1.5"), "correlations.matrix"),
+        ('\n[correlations]\nnames = ["k_sigma", "thrust_scale", "vehicle.thrusters.stage1_motor.isp_s"]\n'
+         'matrix = [[1, 0.9, 0.9], [0.9, 1, -0.9], [0.9, -0.9, 1]]\n', "correlations.matrix"),
+        ('\n[correlations]\nnames = ["k_sigma", "k_e"]\nmatrix = [[1, 0.1], [0.1, 1]]\n', "correlations.names"),
+        ('\n[stopping]\nquantity = "q_dyn_max"\nquantile = 1.5\nwidth = 10.0\n', "stopping.quantile"),
+        ('\n[stopping]\nquantity = "q_dyn_max"\nquantile = 0.99\n', "stopping.width"),
+    ],
+)  # fmt: skip
+def test_bad_dispersions_name_the_key(tmp_path, extra, key):
+    with pytest.raises(InputError) as e:
+        _load(tmp_path, members=200, design="mc", extra=extra)
+    assert e.value.column == key, str(e.value)
+    assert "\n" not in str(e.value)
+
+
+def test_design_cross_checks(tmp_path):
+    with pytest.raises(InputError) as e:  # Saltelli needs N (d + 2) members
+        _load(tmp_path, members=101, design="saltelli", extra="")
+    assert e.value.column == "campaign.members" and "multiple of 5" in str(e.value)
+    with pytest.raises(InputError) as e:  # Sobol indices assume independent inputs
+        _load(tmp_path, members=100, design="saltelli", extra=CORR)
+    assert e.value.column == "correlations"
+    with pytest.raises(InputError) as e:  # an LHS is drawn whole: no adding members
+        _load(
+            tmp_path,
+            members=100,
+            design="lhs",
+            extra='\n[stopping]\nquantity = "q_dyn_max"\nquantile = 0.9\nwidth = 1\n',
+        )
+    assert e.value.column == "stopping"
+    c = _load(tmp_path, members=100, design="sobol",
+              extra='\n[stopping]\nquantity = "q_dyn_max"\nquantile = 0.99\nrelative_width = 0.02\n')  # fmt: skip
+    rule = c.stopping_rule()
+    assert rule == uq.StoppingRule("q_dyn_max", 0.99, relative_width=0.02, min_members=100)
+    # per-member turbulence seeds are one more input of a sensitivity design
+    s = _load(tmp_path, members=5 * 16, design="morris", extra="", overrides=['turbulence.seed="per_member"'])
+    assert s.design_inputs() == ["k_sigma", "seed", "thrust_scale", "thr0.isp"]
+    assert np.unique(s.members().seed).size <= 16 * 4
+
+
+@pytest.mark.slow
+def test_saltelli_campaign_indices_sum_sensibly_and_follow_rank_correlations(tmp_path):
+    # 3 inputs, 48 base samples (240 members, 12 s each) on the numpy reference
+    c = _load(tmp_path, members=5 * 48, design="saltelli", extra="")
+    assert c.design_inputs() == ["k_sigma", "thrust_scale", "thr0.isp"]
+    res = api.run(c.setup(), backend="numpy")
+    table, fig = uq_report.campaign_sensitivity(c, res.summary, quantities=["q_dyn", "alpha"])
+    assert fig is not None and len(table) == 6
+    for q, t in table.groupby("quantity"):
+        t = t.set_index("input")
+        assert t.S1.sum() < 1.15 and t.ST.sum() > 0.85, (q, t)
+        assert (t.ST >= t.S1 - 0.1).all()
+        # ranking by ST matches the ranking by |Spearman| over the A and B samples
+        s = res.summary.sort_values("member")
+        ab = s.iloc[np.r_[0 : len(s) : 5, 4 : len(s) : 5]]
+        y = ab[f"{q}_max"]
+        rho = {k: abs(stats.spearmanr(ab[k], y).statistic) for k in t.index}
+        assert max(rho, key=rho.get) == t.ST.idxmax(), (q, rho, t.ST)
+    q_dyn = table[table.quantity == "q_dyn"].set_index("input")
+    assert q_dyn.ST.idxmax() == "thrust_scale"

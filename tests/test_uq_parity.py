@@ -1,0 +1,112 @@
+"""Per-member runtime constants (issue 15): kernel vs numpy parity, and the lookup's semantics.
+
+The reference launcher with its TVC gains and limits, thruster Isp, position, thrust scale and
+misalignment, tank radius, a body's mass, centre of mass and inertia dispersed per member;
+every summary value and history sample of the kernel agrees with the numpy reference to 1e-9
+(the style of tests/test_parity_simulation.py).
+"""
+
+import numpy as np
+import pytest
+
+from taichi_launch import api
+from taichi_launch import system as S
+from taichi_launch.setup import make_members
+
+N = 32
+
+
+def _constants(n):
+    g = np.random.default_rng(15)
+    return {
+        "gnc.kp": g.uniform(0.5, 0.9, n),
+        "gnc.kd": g.uniform(0.4, 0.8, n),
+        "gnc.max_angle": np.radians(g.uniform(3.0, 6.0, n)),
+        "gnc.max_rate": np.radians(g.uniform(10.0, 20.0, n)),
+        "thr0.isp": g.normal(280.0, 3.0, n),
+        "thr0.scale": g.normal(1.0, 0.02, n),
+        "thr0.mis_pitch": np.radians(g.normal(0.0, 0.2, n)),
+        "thr0.mis_yaw": np.radians(g.normal(0.0, 0.2, n)),
+        "thr0.x": g.normal(2.0, 0.05, n),
+        "tank0.radius": g.uniform(1.3, 1.45, n),
+        "body0.m": g.normal(7400.0, 200.0, n),
+        "body1.com_x": g.normal(17.5, 0.1, n),
+        "body2.Iyy": g.normal(17900.0, 500.0, n),
+    }
+
+
+def _setup(n=N, duration=12.0, constants=None):
+    g = np.random.default_rng(3)
+    members = make_members(
+        n,
+        seed=g.integers(0, 2**63, n, dtype=np.uint64),
+        k_sigma=g.uniform(0.7, 1.3, n),
+        constants=_constants(n) if constants is None else constants,
+    )
+    return api.make_setup(
+        members=members,
+        duration=duration,
+        turbulence="milspec",
+        history_members=np.arange(0, n, 8),
+        decimation=6,
+        v0=(50.0, 0.0, 0.0),
+    )
+
+
+def test_dispersed_names_are_compiled_in_and_checked():
+    setup = _setup(n=4, duration=1.0)
+    sys = S.build_system(setup)
+    assert sys.disp.names == tuple(_constants(4))
+    assert ("disp", "names", tuple(_constants(4))) in S.structure_key(sys)
+    plain = S.build_system(_setup(n=4, duration=1.0, constants={}))
+    assert S.structure_key(plain) != S.structure_key(sys)
+    consts = S.runtime_constants(plain)
+    assert consts["thr0.scale"] == 1.0 and consts["thr0.mis_pitch"] == 0.0 and consts["body0.m"] == 7400.0
+    assert set(_constants(4)) <= set(S.dispersible_constants(plain))
+    with pytest.raises(ValueError, match="earth.j2"):
+        S.build_system(_setup(n=4, duration=1.0, constants={"earth.j2": np.zeros(4)}))
+    # chunks carry their slice of the constants
+    part = setup.members.take(slice(1, 3))
+    np.testing.assert_array_equal(part.constants["thr0.isp"], setup.members.constants["thr0.isp"][1:3])
+    assert "thr0.isp" in setup.members.to_dict()
+
+
+def test_numpy_reads_the_member_values():
+    # a member whose constants equal the shared ones flies exactly as an undispersed member
+    shared = S.runtime_constants(S.build_system(_setup(n=2, duration=1.0, constants={})))
+    c = {k: np.array([shared[k], v[0]]) for k, v in _constants(2).items()}
+    disp = api.run(_setup(n=2, duration=3.0, constants=c), backend="numpy").summary
+    plain = api.run(_setup(n=2, duration=3.0, constants={}), backend="numpy").summary
+    num = [k for k in plain.select_dtypes("number").columns if k in disp]
+    np.testing.assert_array_equal(disp[num].iloc[0].to_numpy(), plain[num].iloc[0].to_numpy())
+    assert disp["mass_end"].iloc[1] != plain["mass_end"].iloc[1]
+
+
+def _close(a, b, rel=1e-9):
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    both_nan = np.isnan(a) & np.isnan(b)
+    scale = np.nanmax(np.abs(b)) if np.isfinite(b).any() else 0.0
+    return both_nan | (np.abs(a - b) <= rel * np.maximum(np.abs(b), scale))
+
+
+@pytest.fixture(scope="module")
+def pair(ti_cpu):
+    from taichi_launch.kernels.backend import Session
+
+    setup = _setup()
+    return setup, api.run(setup, backend="numpy"), api.run(setup, backend="taichi", session=Session("cpu"))
+
+
+@pytest.mark.slow
+def test_kernel_matches_numpy_with_dispersed_constants(pair):
+    setup, ref, ker = pair
+    assert list(ker.summary["status"]) == list(ref.summary["status"])
+    for col in ref.summary.select_dtypes("number").columns:
+        ok = _close(ker.summary[col], ref.summary[col])
+        assert ok.all(), (col, ker.summary[col][~ok].head(), ref.summary[col][~ok].head())
+    assert len(ker.history) == len(ref.history) > 0
+    for col in ref.history.select_dtypes("number").columns:
+        ok = _close(ker.history[col], ref.history[col])
+        assert ok.all(), col
+    # the dispersion matters: the spread of the peaks is real
+    assert ref.summary["q_alpha_tot_max"].std() > 0 and ref.summary["mass_end"].std() > 0
