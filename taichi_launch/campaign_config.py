@@ -688,6 +688,32 @@ def _aero_path(vehicle) -> Path | None:
     return None if p is None else Path(p).resolve()
 
 
+def _check_limits(cfg: dict, n: int, ctx: _Ctx) -> None:
+    """The time step against what the models resolve and the memory the campaign needs
+    (taichi_launch.limits), before anything is drawn or allocated."""
+    from taichi_launch import limits
+
+    sim = cfg["simulation"]
+    limits.check_dt(sim["dt_s"], sim["allow_coarse_dt"], lambda exp, found: ctx.error("simulation.dt_s", exp, found))
+    hm = cfg["outputs"]["history_members"]
+    chunk = min(int(cfg["campaign"]["chunk_size"]), n)
+    n_hist = min(hm, n) if isinstance(hm, int) else len(hm)
+    n_steps = max(1, int(round(sim["duration_s"] / sim["dt_s"])))
+    n_samples = n_steps // int(cfg["outputs"]["decimation"]) + 1
+    hist = limits.memory_estimate(0, 0, n_hist, min(n_hist, chunk), n_samples)
+    limits.check_memory(
+        n,
+        chunk,
+        n_hist,
+        min(n_hist, chunk),
+        n_samples,
+        file=ctx.path,
+        column="simulation.duration_s" if 2 * hist > limits.memory_estimate(n, chunk, 0, 0, 0) else "campaign.members",
+        advice="lower campaign.members, campaign.chunk_size, outputs.history_members or simulation.duration_s, "
+        "or raise outputs.decimation",
+    )
+
+
 def load_campaign(path: str | Path, overrides=()) -> Campaign:
     """Host-only. Read, validate and resolve a campaign file; load its vehicle and wind.
 
@@ -736,6 +762,7 @@ def load_campaign(path: str | Path, overrides=()) -> Campaign:
             f"a duration of at least one step, >= dt_s / 2 = {sim['dt_s'] / 2} s",
             sim["duration_s"],
         )
+    _check_limits(cfg, n, ctx)
     _check_initial(raw, cfg, ctx)
     vehicle, wind = _load_data(cfg, path, ctx)
     members = _draw_members(cfg, cfg["dispersions"], n, ctx, vehicle)
