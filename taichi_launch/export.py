@@ -149,6 +149,11 @@ def column_unit(name: str) -> str:
         derived = {q: u, f"{q}_max": u, f"{q}_rms": u, f"{q}_t_max": "s", f"{q}_h_max": "m", f"{q}_mach_max": "-"}
         if name in derived:
             return derived[name]
+    from taichi_launch.system import constant_unit  # per-member runtime constants (issue 15)
+
+    unit = constant_unit(name)
+    if unit is not None:
+        return unit
     log.warning("no unit known for column %r (taichi_launch.export); written as [?]", name)
     return "?"
 

@@ -797,6 +797,53 @@ def _envelope_blocks(history, used, fig_dir) -> list:
     ]
 
 
+# --- global sensitivity (issue 15): Sobol indices / Morris screening of saltelli and morris ---
+# --- designs, from taichi_launch.uq_report; nothing for the other designs ----------------------
+
+
+def _uq_blocks(summary, out_dir, fig_dir) -> list:
+    from taichi_launch import uq_report
+
+    table, fig = uq_report.folder_sensitivity(out_dir, summary)
+    if table is None:
+        return []
+    import matplotlib.pyplot as plt
+
+    path = fig_dir / "sensitivity_indices.png"
+    with storage.atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+    sobol = "S1" in table
+    if sobol:
+        text = (
+            "Variance-based indices of each peak over the design's inputs (Saltelli design; first order "
+            "S1, Saltelli 2010; total ST, Jansen 1999; 95 % percentile bootstrap intervals over the base "
+            "samples). S1: the share of the peak's variance the input explains alone; ST: with all its "
+            "interactions; ST >> S1 means interactions; indices near 0 within their interval: no influence."
+        )
+    else:
+        text = (
+            "Morris screening of each peak: mu* (mean |elementary effect|, per unit of the input's "
+            "quantile scale) ranks the inputs; sigma large against mu* means non-linearity or interactions."
+        )
+    return [
+        Heading("Global sensitivity (Sobol indices)" if sobol else "Global sensitivity (Morris screening)"),
+        Text(text),
+        Table(
+            "Sobol indices per peak quantity" if sobol else "Morris screening per peak quantity",
+            _formatted(table),
+            data=table,
+            csv="sensitivity_indices.csv",
+        ),
+        Figure(
+            f"figures/{path.name}",
+            "Sobol indices of the peaks" if sobol else "Morris screening of the peaks",
+            "one panel per peak quantity, one group of bars per input"
+            + ("; whiskers: the bootstrap intervals." if sobol else "; whiskers: bootstrap interval of mu*."),
+        ),
+    ]
+
+
 def build_report(
     summary: pd.DataFrame,
     history: pd.DataFrame,
@@ -838,6 +885,7 @@ def build_report(
         blocks += _sensitivity_blocks(summary, history, dispersed, fig_dir)
     else:
         blocks += _mc_blocks(summary, history, dispersed, statuses, conf, fig_dir, probs)
+        blocks += _uq_blocks(summary, out_dir, fig_dir)  # issue 15: saltelli / morris designs only
     for b in blocks:
         if isinstance(b, Table) and b.csv and b.data is not None:
             with storage.atomic_path(tab_dir / b.csv) as tmp:

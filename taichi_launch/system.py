@@ -457,6 +457,39 @@ def dispersible_constants(sys: System) -> tuple[str, ...]:
     return fixed + tuple(k for k in consts if k.startswith(prefixes) and k.split(".")[0][-1].isdigit())
 
 
+#: Units of the per-member runtime constants by the last part of their name (issue 15).
+_CONSTANT_UNITS = {
+    "m": "kg",
+    "com_x": "m",
+    "com_y": "m",
+    "com_z": "m",
+    "Ixx": "kg m^2",
+    "Iyy": "kg m^2",
+    "Izz": "kg m^2",
+    "radius": "m",
+    "length": "m",
+    "x": "m",
+    "y": "m",
+    "z": "m",
+    "isp": "s",
+    "scale": "-",
+    "mis_pitch": "rad",
+    "mis_yaw": "rad",
+    "kp": "rad/rad",
+    "kd": "s",
+    "max_angle": "rad",
+    "max_rate": "rad/s",
+}
+
+
+def constant_unit(name: str) -> str | None:
+    """The SI unit of a dispersible runtime constant (``thr0.isp`` -> "s"), None for another name."""
+    head, _, tail = name.partition(".")
+    if head == "gnc" or (head[:-1].rstrip("0123456789") in ("body", "tank", "thr") and head[-1:].isdigit()):
+        return _CONSTANT_UNITS.get(tail)
+    return None
+
+
 def member_constant(members, name: str, shared):
     """The value of runtime constant ``name`` for the members: their (N,) values when the
     members disperse it (``members.constants``), else ``shared`` (the System's value)."""

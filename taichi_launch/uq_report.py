@@ -19,7 +19,7 @@ import pandas as pd
 from taichi_launch import uq
 from taichi_launch.system import QUANTITIES
 
-__all__ = ["sobol_table", "morris_table", "sensitivity_figure", "campaign_sensitivity"]
+__all__ = ["sobol_table", "morris_table", "sensitivity_figure", "campaign_sensitivity", "folder_sensitivity"]
 
 
 def _ordered(summary: pd.DataFrame) -> pd.DataFrame:
@@ -103,3 +103,28 @@ def campaign_sensitivity(campaign, summary: pd.DataFrame, quantities=None):
         _, grid = uq.morris_design(campaign.n_members // (d + 1), d, cfg["campaign"]["seed"])
         table = morris_table(summary, inputs, grid, quantities)
     return table, sensitivity_figure(table)
+
+
+def folder_sensitivity(out_dir, summary: pd.DataFrame, quantities=None):
+    """(table, figure) of a campaign folder (its resolved ``campaign.toml``, as the report reads
+    it); (None, None) when the design is not saltelli / morris, when the file is missing or does
+    not load (its data files moved), or when the summary does not hold every member of the
+    design (an unfinished campaign)."""
+    import tomllib
+    from pathlib import Path
+
+    from taichi_launch.campaign_config import load_campaign
+    from taichi_launch.errors import InputError
+
+    path = Path(out_dir) / "campaign.toml"
+    try:
+        with path.open("rb") as fh:
+            design = tomllib.load(fh).get("campaign", {}).get("design", "mc")
+        if design not in ("saltelli", "morris"):
+            return None, None
+        campaign = load_campaign(path)
+    except (OSError, tomllib.TOMLDecodeError, InputError):
+        return None, None
+    if len(summary) != campaign.n_members:
+        return None, None
+    return campaign_sensitivity(campaign, summary, quantities)

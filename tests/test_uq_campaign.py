@@ -174,3 +174,19 @@ def test_saltelli_campaign_indices_sum_sensibly_and_follow_rank_correlations(tmp
         assert max(rho, key=rho.get) == t.ST.idxmax(), (q, rho, t.ST)
     q_dyn = table[table.quantity == "q_dyn"].set_index("input")
     assert q_dyn.ST.idxmax() == "thrust_scale"
+
+
+@pytest.mark.slow
+def test_saltelli_campaign_report_has_the_sobol_section(tmp_path):
+    # run through the campaign runner (numpy, two chunks) and the report: table, CSV and figure
+    from taichi_launch.campaign import run_campaign
+
+    c = _load(tmp_path, members=5 * 8, design="saltelli", extra="", overrides=["simulation.duration_s=4.0",
+              "campaign.chunk_size=15"])  # fmt: skip
+    out = tmp_path / "out"
+    run_campaign(c, out, backend="numpy", show_progress=False)
+    md = (out / "report.md").read_text()
+    assert "Sobol indices per peak quantity" in md
+    table = __import__("pandas").read_csv(out / "tables" / "sensitivity_indices.csv")
+    assert set(table["input"]) == {"k_sigma", "thrust_scale", "thr0.isp"} and len(table) == 3 * 7
+    assert (out / "figures" / "sensitivity_indices.png").stat().st_size > 1000
