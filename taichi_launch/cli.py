@@ -177,9 +177,11 @@ def cmd_simulate(args) -> int:
     duration = kw.get("duration", options.default("duration"))
     dt = kw.get("dt", options.default("dt"))
     limits.check_dt(dt, args.allow_coarse_dt, lambda exp, found: InputError(exp, column="--dt", found=found))
-    n_samples = max(1, int(round(duration / dt))) // int(kw.get("decimation", options.default("decimation"))) + 1
-    n = len(args.seed)
-    limits.check_memory(n, n, n, n, n_samples, column="--duration", advice="lower --duration or raise --decimation")
+    decimation = kw.get("decimation", options.default("decimation"))
+    if dt > 0 and duration > 0 and decimation >= 1:  # otherwise make_setup says what is wrong
+        n_samples = max(1, int(round(duration / dt))) // int(decimation) + 1
+        n = len(args.seed)
+        limits.check_memory(n, n, n, n, n_samples, column="--duration", advice="lower --duration or raise --decimation")
     if args.backend == "taichi":
         _init_taichi(args.arch)
     out = _writable_folder(Path(args.out), args.force) if args.out else None

@@ -29,6 +29,7 @@ import numpy as np
 
 from taichi_launch import constants
 from taichi_launch import setup as _setup
+from taichi_launch.errors import InputError
 
 __all__ = [
     "Option",
@@ -721,8 +722,16 @@ def add_cli_flags(parser, skip=()) -> None:
 
 
 def cli_keywords(args) -> dict:
-    """The make_setup keywords given on the command line (flags added by add_cli_flags)."""
-    return {o.kw: getattr(args, o.kw) for o in OPTIONS if o.flag and o.kw and getattr(args, o.kw, None) is not None}
+    """The make_setup keywords given on the command line (flags added by add_cli_flags). A NaN
+    or infinite number (argparse's float() takes "nan" and "inf") is an InputError naming the
+    flag; every other check is make_setup's."""
+    out = {o.kw: getattr(args, o.kw) for o in OPTIONS if o.flag and o.kw and getattr(args, o.kw, None) is not None}
+    flags = {o.kw: o.flag for o in OPTIONS if o.flag and o.kw}
+    for kw, v in out.items():
+        values = v if isinstance(v, list | tuple) else [v]
+        if any(isinstance(x, float) and not math.isfinite(x) for x in values):
+            raise InputError("a finite number", column=flags[kw], found=v)
+    return out
 
 
 def markdown_table() -> str:

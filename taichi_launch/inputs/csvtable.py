@@ -12,6 +12,7 @@ Format accepted by every table loader of the project:
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import math
 from collections.abc import Sequence
@@ -42,6 +43,21 @@ class CsvTable:
         return len(self.lines)
 
 
+def read_lines(path: Path) -> list[str]:
+    """The lines of a UTF-8 text file (a leading byte-order mark dropped); a file that is not
+    UTF-8 is an InputError naming the file, the line and the byte."""
+    raw = Path(path).read_bytes()
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        col = exc.start - (raw.rfind(b"\n", 0, exc.start) + 1) + 1
+        raise InputError(
+            "UTF-8 text", file=path, row=line, found=f"byte 0x{raw[exc.start]:02x} at character {col}"
+        ) from None
+    return text.splitlines(keepends=True)
+
+
 def read_csv_table(
     path: str | Path, required: list[str], optional: Sequence[str] = (), allow_nan: Sequence[str] = ()
 ) -> CsvTable:
@@ -63,7 +79,7 @@ def read_csv_table(
     header_line = 0
     values: dict[str, list[float]] = {}
     lines: list[int] = []
-    with path.open(newline="", encoding="utf-8") as fh:
+    with contextlib.nullcontext(read_lines(path)) as fh:
         for lineno, raw in enumerate(fh, start=1):
             text = raw.strip()
             if not text:

@@ -19,13 +19,14 @@ ENU is mapped to NED on load: north = north, east = east, down = -up.
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from taichi_launch.errors import InputError
-from taichi_launch.inputs.csvtable import CsvTable, read_csv_table, require_increasing
+from taichi_launch.inputs.csvtable import CsvTable, read_csv_table, read_lines, require_increasing
 
 __all__ = ["FRAME_COLUMNS", "WindProfile", "load_wind_csv"]
 
@@ -132,7 +133,7 @@ def _read_frame_columns(path: Path, frame: str, source: str) -> CsvTable:
 
 def _scan(path: Path):
     """(line number, stripped text) of the non-empty lines up to and including the header."""
-    with path.open(newline="", encoding="utf-8") as fh:
+    with contextlib.nullcontext(read_lines(path)) as fh:
         for lineno, raw in enumerate(fh, start=1):
             text = raw.strip()
             if text:
