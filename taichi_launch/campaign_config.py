@@ -756,6 +756,12 @@ def load_campaign(path: str | Path, overrides=()) -> Campaign:
     if isinstance(hm, list) and hm and max(hm) >= n:
         raise ctx.error("outputs.history_members", f"member indices < {n} (campaign.members)", max(hm))
     sim = cfg["simulation"]
+    if not sim["duration_s"] / sim["dt_s"] <= 1e12:  # also inf: a step of 1e-320 s
+        raise ctx.error(
+            "simulation.duration_s",
+            f"at most 1e12 steps of dt_s = {sim['dt_s']:g} s",
+            sim["duration_s"],
+        )
     if int(round(sim["duration_s"] / sim["dt_s"])) < 1:
         raise ctx.error(
             "simulation.duration_s",
