@@ -76,6 +76,9 @@ def tables(sys) -> dict[str, tuple[np.ndarray, int]]:
     }
     for j, a in enumerate(sys.aero.arrays()):
         out[f"aero{j}"] = (a, 0)
+    out["aero_axes"] = (sys.aero.axes_tab, 0)  # issue 13: the N-D tables' axis grids and values
+    for j, v in enumerate(sys.aero.model.values):
+        out[f"aero_nd{j}"] = (v, v.shape[-1])
     return out
 
 
@@ -116,6 +119,8 @@ class Ensemble:
             "guidance": sys.gnc.mode,
             "gravity_turn": sys.gnc.gravity_turn,
             "aero": sys.aero.on,
+            "aero_legacy": sys.aero.legacy,
+            "aero_nd": sys.aero.nd,
             "thrust": veh.thrust_on,
             "stop_at_burnout": sys.num.stop_at_burnout,
         }
@@ -144,6 +149,9 @@ class Ensemble:
             shape = arr.shape[:-1] if width else arr.shape
             self.tab[name] = _field(dt, width, shape)
         self.aero_tables = [self.tab[f"aero{j}"] for j in range(8)]
+        # the N-dimensional aero model (issue 13): its layout with constant positions, value fields
+        self.aero_spec = S.aero_model(sys)[0]
+        self.aero_nd = tuple(self.tab[f"aero_nd{j}"] for j in range(len(sys.aero.model.values)))
         # per-member parameters and the mass-property workspace
         self.seed = ti.field(ti.u64, shape=n)
         self.par = ti.Vector.field(len(MEMBER_SCALARS), ti.f64, shape=n)
@@ -341,7 +349,7 @@ class Ensemble:
         F_aero_B = vec3(0.0)
         M_aero_B = vec3(0.0)
         aero_flag = 0
-        if ti.static(self.opt["aero"]):
+        if ti.static(self.opt["aero"] and self.opt["aero_legacy"]):  # the sparse table (§5.3.4)
             C, aero_flag = aero.coefficients(*self.aero_tables, mach, alpha, beta, alpha_tot)
             p = self.par[i]
             C[0] *= p[P["cx_scale"]]
@@ -349,6 +357,16 @@ class Ensemble:
                 C[j] *= p[P["cn_scale"]]
             mrp = vec3(self.cst("aero.mrp_x"), self.cst("aero.mrp_y"), self.cst("aero.mrp_z"))
             F_aero_B, M_aero_B = aero.aero_loads(C, q_dyn, self.cst("aero.a_ref"), self.cst("aero.l_ref"), mrp, r_cm_B)
+        if ti.static(self.opt["aero_nd"]):  # N-dimensional contributions (issue 13), air-relative rates
+            w_air_B = quaternion.rotate_i2b(q, w_I - vec3(0.0, 0.0, self.cst("earth.omega_e")))
+            p = self.par[i]
+            F_nd, M_nd, clamped = aero.model_loads(
+                self.aero_spec, self.tab["aero_axes"], self.aero_nd, self, v_rel_B, w_air_B, env.a, env.rho, env.h,
+                r_cm_B, p[P["cx_scale"]], p[P["cn_scale"]], i,
+            )  # fmt: skip
+            F_aero_B, M_aero_B = F_aero_B + F_nd, M_aero_B + M_nd
+            if clamped != 0:
+                aero_flag = 1
         F_T_B, M_T_B, T_total, mdot = self.thrust_state(i, t, m_tank, gimbal, r_cm_B)
         F_I = quaternion.rotate_b2i(q, F_aero_B + F_T_B)
         M_I = quaternion.rotate_b2i(q, M_aero_B + M_T_B)

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from taichi_launch.reference import airflow, frames, thrust, turbulence
+from taichi_launch.reference import aero, airflow, frames, thrust, turbulence
 
 #: Lift-off is declared once the altitude exceeds the pad by this much [m]; afterwards an
 #: altitude below the pad is ground contact. Below the pad by more than this is contact at any time.
@@ -290,18 +290,30 @@ class Wind:
 
 @dataclass(frozen=True)
 class Aero:
-    """The aero table (inputs.aero_csv.AeroTable), reference area [m^2], length [m], MRP (3,) [m]."""
+    """The aero table (inputs.aero_csv.AeroTable), reference area [m^2], length [m], MRP (3,) [m];
+    the N-dimensional model of issue 13 (reference.aero.AeroModel: its axes_tab, values and
+    runtime constants); static: ``on``, ``legacy`` (the sparse table is evaluated) and ``spec``
+    (the model's compile-time layout, reference.aero.ModelSpec with constant names)."""
 
     table: Any
     a_ref: float
     l_ref: float
     mrp_B: np.ndarray
+    model: Any
+    axes_tab: np.ndarray
     on: bool = _static()
+    legacy: bool = _static()
+    spec: Any = _static()
 
     def arrays(self) -> tuple:
         """The table arrays in the argument order of ``aero.coefficients`` (both twins), the
         index arrays as int32 (the kernel's field type)."""
         return tuple(a.astype(np.int32) if a.dtype.kind == "i" else a for a in self.table.arrays())
+
+    @property
+    def nd(self) -> bool:
+        """Whether the model has N-dimensional contributions (compile-time)."""
+        return self.on and len(self.spec.contributions) > 0
 
 
 @dataclass(frozen=True)
@@ -426,6 +438,7 @@ def runtime_constants(sys: System) -> dict[str, float]:
     a = sys.aero
     for j, c in enumerate("xyz"):
         out[f"aero.mrp_{c}"] = float(a.mrp_B[j])
+    out.update(a.model.constants)  # aero.<contribution>.* (issue 13: scales, bands, geometry)
     veh = sys.vehicle
     for j in range(veh.tank_m0.size):
         out[f"tank{j}.radius"] = float(veh.tank_radius[j])
@@ -450,11 +463,16 @@ def dispersible_constants(sys: System) -> tuple[str, ...]:
     """Host-only. The runtime constants a member may carry its own value of (issue 15): both
     backends read these through the per-member lookup (``member_constant`` in numpy, the
     Ensemble's ``mcst(i, name)``): TVC gains and limits, tank geometry, thruster position, Isp,
-    thrust scale and misalignment, body masses, centres of mass and principal inertias."""
+    thrust scale and misalignment, body masses, centres of mass and principal inertias; and the
+    aero model's factors (issue 13: ``aero.<contribution>.scale``, ``.scale_<coef>``,
+    ``.band<b>_<coef>``, read per member by ``aero.model_loads`` in both backends)."""
     consts = runtime_constants(sys)
     fixed = ("gnc.kp", "gnc.kd", "gnc.max_angle", "gnc.max_rate")
     prefixes = ("tank", "thr", "body")
-    return fixed + tuple(k for k in consts if k.startswith(prefixes) and k.split(".")[0][-1].isdigit())
+    aero_factors = tuple(
+        k for k in sys.aero.model.constants if k.rsplit(".", 1)[1].startswith(("scale", "band"))
+    )  # fmt: skip
+    return fixed + tuple(k for k in consts if k.startswith(prefixes) and k.split(".")[0][-1].isdigit()) + aero_factors
 
 
 #: Units of the per-member runtime constants by the last part of their name (issue 15).
@@ -518,6 +536,24 @@ def member_bodies(sys: System, members) -> tuple[np.ndarray, np.ndarray, np.ndar
     return m * scale[:, None], p, inertia * scale[:, None, None, None]
 
 
+def aero_model(sys: System, members=None):
+    """Host-only. The aero model's spec with each runtime constant's position in
+    :func:`runtime_constants` (reference.aero.resolve) and those constants as an array: (K,),
+    or (N, K) when ``members`` carry their own values of some (``members.constants``, issue 15).
+    What the numpy backend passes to ``aero.model_loads`` (the kernel reads the same positions
+    through the Ensemble's per-member lookup)."""
+    consts = runtime_constants(sys)
+    names = tuple(consts)
+    values = np.fromiter(consts.values(), dtype=np.float64)
+    own = getattr(members, "constants", {}) if members is not None else {}
+    hits = [(j, own[n]) for j, n in enumerate(names) if n in own]
+    if hits:
+        values = np.broadcast_to(values, (members.n, values.size)).copy()
+        for j, v in hits:
+            values[:, j] = v
+    return aero.resolve(sys.aero.spec, names), values
+
+
 def structure_key(sys: System) -> tuple:
     """Host-only. What is compiled into the kernel: every static field and every array shape."""
     key = []
@@ -529,7 +565,24 @@ def structure_key(sys: System) -> tuple:
             elif isinstance(v, np.ndarray):
                 key.append((part, f.name, v.shape))
     key.append(("aero", "table", tuple(a.shape for a in sys.aero.arrays())))
+    key.append(("aero", "nd_values", tuple(v.shape for v in sys.aero.model.values)))
     return tuple(key)
+
+
+def _aero_part(v, o) -> Aero:
+    """Host-only. The Aero part: the sparse table and the N-dimensional model (issue 13)."""
+    model = aero.build_model(getattr(v, "aero_contributions", ()))
+    return Aero(
+        table=v.aero,
+        a_ref=float(v.a_ref_m2),
+        l_ref=float(v.l_ref_m),
+        mrp_B=np.asarray(v.mrp_B, dtype=np.float64),
+        model=model,
+        axes_tab=model.axes_tab,
+        on=bool(o.aero),
+        legacy=bool(np.any(v.aero.angle_kind >= 0)),
+        spec=model.spec,
+    )
 
 
 def build_system(setup) -> System:
@@ -579,13 +632,7 @@ def build_system(setup) -> System:
             rho=setup.atm.rho, a=setup.atm.a, dh=float(setup.atm.dh), interpolate=bool(o.atmosphere_interpolate)
         ),
         wind=Wind(alt=setup.wind.altitude_m, tab=setup.wind.wind_N, turbulence=o.turbulence),
-        aero=Aero(
-            table=v.aero,
-            a_ref=float(v.a_ref_m2),
-            l_ref=float(v.l_ref_m),
-            mrp_B=np.asarray(v.mrp_B, dtype=np.float64),
-            on=bool(o.aero),
-        ),
+        aero=_aero_part(v, o),
         vehicle=Vehicle(
             body_m=np.array([b.mass_kg for b in v.bodies]).reshape(-1),
             body_p=np.array([b.com_B for b in v.bodies]).reshape(-1, 3),

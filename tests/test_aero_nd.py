@@ -443,3 +443,24 @@ def test_generated_tables_equal_their_generator():
         [sys.executable, str(DATA.parent / "scripts" / "make_aero_nd.py"), "--check"], capture_output=True, text=True
     )
     assert out.returncode == 0, out.stdout
+
+
+def test_aero_factors_disperse_per_member(tmp_path):
+    """The contributions' factors are dispersible runtime constants (issue 15's mechanism): a
+    member with aero.<name>.scale = 2 gets twice the aero force of one with 1, same state."""
+    from taichi_launch.reference import simulation as rsim
+    from taichi_launch.setup import make_members
+
+    _vehicle(
+        tmp_path, '[[aero]]\nname = "s"\naxes = "wind"\ntable = "s.csv"\n', {"s.csv": f"mach,cd\n0,{CD}\n6,{CD}\n"}
+    )
+    assert "aero.s.scale" in S.dispersible_constants(S.build_system(api.make_setup(tmp_path / "v.toml", n_members=1)))
+    members = make_members(2, constants={"aero.s.scale": np.array([1.0, 2.0])})
+    setup = api.make_setup(tmp_path / "v.toml", members=members, duration=0.1, v0=(50.0, 3.0, 4.0), ground_m=0.0)
+    sys = S.build_system(setup)
+    st = S.initial_state(setup, sys)
+    mp = rsim.mass_properties(sys, setup.members, st.m_tank)
+    out = rsim.evaluate(sys, setup.members, 0.0, st.r_I, st.v_I, st.w_I, st.q, st.m_tank, st.gust_B, st.gimbal, mp)
+    F = out["F_aero_B"]
+    assert np.linalg.norm(F[0]) > 0
+    np.testing.assert_allclose(F[1], 2.0 * F[0], rtol=1e-15)

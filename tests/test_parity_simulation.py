@@ -10,7 +10,10 @@ B. tiny vehicle at a high-latitude site, `milspec` turbulence, jet-stream wind, 
 C. the 6-DOF options of issue 9: non-rotating Earth, point-mass gravity, another radius, given
    attitude (yaw, pitch, dispersed roll) and dispersed body rates, attitude inside RK4; an
    analysis window (opens at q_dyn >= 300 Pa, closes after 7 s);
-D. an unpowered tumbling brick (no tank, no thruster) with aero, given quaternion and rates.
+D. an unpowered tumbling brick (no tank, no thruster) with aero, given quaternion and rates;
+E. (issue 13) the sounding rocket: N-D tables in missile and wind axes, Mach bands, rate
+   damping, fins at their local airflow, aero factors dispersed per member; F. the sparse table
+   plus an N-D damping contribution.
 
 Every per-member summary value and every recorded history sample agrees to 1e-9 relative
 (near zero: 1e-9 of the column's largest magnitude); statuses are identical. Measured: worst
@@ -128,7 +131,59 @@ def _setup_d(n=16, duration=10.0):
     )
 
 
-_SETUPS = {"A": _setup_a, "B": _setup_b, "C": _setup_c, "D": _setup_d}
+def _setup_e(n=32, duration=12.0):
+    """Issue 13: the unguided sounding rocket from rail exit - N-D missile-convention body with
+    Mach bands and damping, fins at their own (local) airflow with roll damping, a wind-axis
+    drag increment - through transonic; milspec turbulence, cx/cn scales dispersed."""
+    from taichi_launch.setup import make_members
+
+    g = np.random.default_rng(5)
+    members = make_members(
+        n,
+        seed=g.integers(0, 2**63, n, dtype=np.uint64),
+        cx_scale=g.uniform(0.9, 1.1, n),
+        cn_scale=g.uniform(0.9, 1.1, n),
+        k_sigma=g.uniform(0.7, 1.3, n),
+        constants={  # the aero model's factors, per member (issue 15's mechanism)
+            "aero.fins.scale": g.uniform(0.8, 1.2, n),
+            "aero.body.band1_cn": g.uniform(0.8, 1.2, n),
+            "aero.body.band2_cm": g.uniform(0.8, 1.2, n),
+        },
+    )
+    return api.make_setup(
+        DATA / "vehicles" / "sounding_rocket.toml",
+        DATA / "wind" / "jetstream_ned.csv",
+        members=members,
+        duration=duration,
+        turbulence="milspec",
+        elevation_deg=84.0,
+        v0=(30.0, 0.0, 0.0),
+        w0_deg_s=g.normal(0, 5, (n, 3)),
+        w0_frame="body",
+        history_members=np.arange(0, n, 4),
+        decimation=3,
+    )
+
+
+def _setup_f(n=16, duration=6.0):
+    """Issue 13: the sparse table and an N-D contribution together - the reference launcher's
+    sparse table plus its slender-body damping (a body-axis N-D table over Mach), TVC on."""
+    g = np.random.default_rng(6)
+    return api.make_setup(
+        Path(__file__).parent / "data" / "launcher_sparse_plus_damping.toml",
+        n_members=n,
+        seed=g.integers(0, 2**63, n, dtype=np.uint64),
+        duration=duration,
+        turbulence="thesis",
+        w0_deg_s=g.normal(0, 2, (n, 3)),
+        w0_frame="body",
+        v0=(20.0, 0.0, 0.0),
+        history_members=np.arange(0, n, 4),
+        decimation=4,
+    )
+
+
+_SETUPS = {"A": _setup_a, "B": _setup_b, "C": _setup_c, "D": _setup_d, "E": _setup_e, "F": _setup_f}
 
 
 @pytest.fixture(scope="module")

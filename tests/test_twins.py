@@ -47,6 +47,7 @@ WIRING = "simulation"
 ALLOWED_EXTRAS = {
     ("mass", "composite"): ("member",),
     ("thrust", "thrust_magnitude"): ("n_rows", "thruster"),
+    ("aero", "model_loads"): ("member",),  # issue 13: the member whose runtime constants are read
 }
 #: The numpy wiring functions that must have an Ensemble method of the same name.
 WIRING_FUNCTIONS = (

@@ -154,7 +154,7 @@ class AeroContribution:
 class Vehicle:
     """A loaded vehicle: reference quantities (l_ref_m, radius_ref_m, a_ref_m2 = pi R^2,
     eq. 5.55), the aero moment reference point mrp_B (3,) [m], the aero table (the thesis's
-    sparse format; all undefined, path "", when the vehicle gives none), the additive
+    sparse format; all undefined, and aero_path None, when the vehicle gives none), the additive
     N-dimensional contributions (issue 13), and the bodies, tanks, thrusters, TVC limits,
     guidance and control gains."""
 
@@ -164,7 +164,7 @@ class Vehicle:
     radius_ref_m: float
     a_ref_m2: float
     mrp_B: np.ndarray
-    aero_path: str
+    aero_path: str | None
     aero: AeroTable
     bodies: tuple[Body, ...]
     tanks: tuple[Tank, ...]
@@ -173,6 +173,13 @@ class Vehicle:
     guidance: Guidance
     control: Control
     aero_contributions: tuple[AeroContribution, ...] = ()
+
+    @property
+    def aero_files(self) -> tuple[str, ...]:
+        """Every aero data file the vehicle read: the sparse table (if any), then each
+        contribution's N-dimensional table (what a campaign fingerprint must hash)."""
+        head = () if self.aero_path is None else (self.aero_path,)
+        return head + tuple(c.table.path for c in self.aero_contributions)
 
     @property
     def liftoff_mass_kg(self) -> float:
@@ -348,7 +355,7 @@ def load_vehicle(path: str | Path) -> Vehicle:
         radius_ref_m=radius,
         a_ref_m2=math.pi * radius * radius,
         mrp_B=mrp,
-        aero_path="" if aero_path is None else str(aero_path),
+        aero_path=None if aero_path is None else str(aero_path),
         aero=aero,
         aero_contributions=contributions,
         bodies=bodies,
@@ -444,7 +451,7 @@ def _scale_table(t: _Table, key: str, coefficients, n_bands) -> dict:
     value = t.raw(key, "an inline table {coefficient = factor}", {})
     if not isinstance(value, dict):
         raise t.error(key, "an inline table {coefficient = factor}", found=_show(value))
-    out = {}
+    out: dict[str, float | tuple[float, ...]] = {}
     for name, f in value.items():
         if name not in coefficients:
             raise t.error(

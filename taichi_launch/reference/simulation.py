@@ -166,15 +166,23 @@ def evaluate(sys: System, members, t, r_I, v_I, w_I, q, m_tank, gust_B, gimbal, 
     V, alpha, beta, alpha_tot = aero.aero_angles(v_rel_B)
     mach, q_dyn = aero.mach_qdyn(V, env["rho"], env["a"])
     ae = sys.aero
-    if ae.on:
+    F_aero_B = np.zeros_like(r_I)
+    M_aero_B = np.zeros_like(r_I)
+    aero_flag = np.zeros(r_I.shape[0], dtype=bool)
+    if ae.on and ae.legacy:  # the sparse table (thesis §5.3.4)
         C, aero_flag = aero.coefficients(*ae.arrays(), mach, alpha, beta, alpha_tot)  # type: ignore[call-arg]
         C = C * np.concatenate([members.cx_scale[:, None], np.repeat(members.cn_scale[:, None], 5, axis=1)], axis=1)
         n = r_I.shape[0]
         F_aero_B, M_aero_B = aero.aero_loads(C, q_dyn, ae.a_ref, ae.l_ref, np.broadcast_to(ae.mrp_B, (n, 3)), r_cm_B)
-    else:
-        F_aero_B = np.zeros_like(r_I)
-        M_aero_B = np.zeros_like(r_I)
-        aero_flag = np.zeros(r_I.shape[0], dtype=bool)
+    if ae.nd:  # the N-dimensional contributions (issue 13), body rates relative to the air
+        w_air_B = quaternion.rotate_i2b(q, w_I - np.array([0.0, 0.0, sys.earth.omega_e]))
+        spec, consts = S.aero_model(sys, members)
+        F_nd, M_nd, clamped = aero.model_loads(
+            spec, ae.axes_tab, ae.model.values, consts, v_rel_B, w_air_B, env["a"], env["rho"], env["h"], r_cm_B,
+            members.cx_scale, members.cn_scale,
+        )  # fmt: skip
+        F_aero_B, M_aero_B = F_aero_B + F_nd, M_aero_B + M_nd
+        aero_flag = aero_flag | (clamped != 0)
     F_T_B, M_T_B, T_total, mdot = thrust_state(sys, members, t, m_tank, gimbal, r_cm_B)
     F_I = quaternion.rotate_b2i(q, F_aero_B + F_T_B)
     M_I = quaternion.rotate_b2i(q, M_aero_B + M_T_B)
