@@ -23,6 +23,8 @@ Pure functions on numpy arrays (scipy.stats / scipy.stats.qmc underneath); the c
   :func:`morris_design` / :func:`morris_indices` (Morris 1991 trajectories; mu, mu*, sigma).
 * **Stopping on confidence**: :func:`quantile_ci` (distribution-free order-statistic CI of a
   quantile), :func:`stopping_check` and the asymptotic :func:`predicted_members`.
+* **Surrogate**: :func:`fit_pce`, a least-squares polynomial-chaos expansion over the unit
+  coordinates (Legendre germ) with its leave-one-out error and Sobol indices (numpy only).
 """
 
 from __future__ import annotations
@@ -58,6 +60,9 @@ __all__ = [
     "stopping_check",
     "predicted_members",
     "StoppingRule",
+    "PolynomialChaos",
+    "fit_pce",
+    "fit_pce_adaptive",
 ]
 
 #: dist name -> (required parameters, optional parameters).
@@ -537,3 +542,112 @@ def predicted_members(p: float, width: float, density_at_quantile: float, confid
     the density at the quantile (the CI half-width is z sqrt(p (1 - p) / n) / f(x_p))."""
     z = stats.norm.ppf(0.5 + confidence / 2)
     return int(math.ceil(p * (1 - p) * (2 * z / (width * density_at_quantile)) ** 2))
+
+
+# --------------------------------------------------------------------------- surrogate
+def _legendre_01(u: np.ndarray, degree: int) -> np.ndarray:
+    """(n, degree + 1) orthonormal shifted Legendre polynomials on [0, 1] at u (n,):
+    E[P_j(U) P_k(U)] = delta_jk for U ~ U(0, 1)."""
+    x = 2.0 * np.asarray(u, dtype=np.float64) - 1.0
+    out = np.empty((x.size, degree + 1))
+    out[:, 0] = 1.0
+    if degree >= 1:
+        out[:, 1] = x
+    for k in range(1, degree):  # Bonnet: (k + 1) P_{k+1} = (2k + 1) x P_k - k P_{k-1}
+        out[:, k + 1] = ((2 * k + 1) * x * out[:, k] - k * out[:, k - 1]) / (k + 1)
+    return out * np.sqrt(2 * np.arange(degree + 1) + 1.0)
+
+
+def _total_degree(d: int, degree: int) -> np.ndarray:
+    """(P, d) multi-indices with |alpha| <= degree, graded (the constant first)."""
+    out = [[]]
+    for _ in range(d):
+        out = [a + [k] for a in out for k in range(degree + 1) if sum(a) + k <= degree]
+    idx = np.asarray(out, dtype=np.int64).reshape(-1, d)
+    return idx[np.lexsort((*idx.T[::-1], idx.sum(axis=1)))]
+
+
+@dataclass(frozen=True)
+class PolynomialChaos:
+    """A polynomial-chaos expansion y(u) = sum_a c_a Psi_a(u) over independent unit-cube inputs
+    u in (0, 1)^d (orthonormal shifted Legendre products: the germ is the design's own unit
+    coordinates, so every marginal is covered through its inverse CDF), fitted by least squares.
+
+    index (P, d) multi-indices, coef (P,), names; loo_error: the leave-one-out error
+    E_LOO = mean((y_i - y_(-i))^2) / var(y) (closed form through the hat matrix); mean and
+    variance of y under the inputs: coef[0] and sum(coef[1:]^2)."""
+
+    index: np.ndarray
+    coef: np.ndarray
+    names: tuple
+    loo_error: float
+
+    def basis(self, u) -> np.ndarray:
+        u = np.atleast_2d(np.asarray(u, dtype=np.float64))
+        deg = int(self.index.max(initial=0))
+        polys = [_legendre_01(u[:, k], deg) for k in range(u.shape[1])]
+        psi = np.ones((u.shape[0], self.index.shape[0]))
+        for k in range(u.shape[1]):
+            psi *= polys[k][:, self.index[:, k]]
+        return psi
+
+    def predict(self, u) -> np.ndarray:
+        """(n,) surrogate values at unit coordinates (n, d)."""
+        return self.basis(u) @ self.coef
+
+    @property
+    def variance(self) -> float:
+        return float(np.sum(self.coef[1:] ** 2))
+
+    def sobol(self):
+        """First-order and total Sobol indices from the coefficients (Sudret 2008): a DataFrame
+        by input with S1, ST."""
+        import pandas as pd
+
+        var = self.variance
+        c2 = self.coef**2
+        active = self.index > 0
+        only = active & (active.sum(axis=1, keepdims=True) == 1)
+        s1 = np.array([c2[only[:, k]].sum() for k in range(active.shape[1])]) / var
+        st = np.array([c2[active[:, k]].sum() for k in range(active.shape[1])]) / var
+        return pd.DataFrame({"S1": s1, "ST": st}, index=pd.Index(list(self.names), name="input"))
+
+
+def fit_pce(u, y, degree: int = 4, names: Sequence[str] | None = None) -> PolynomialChaos:
+    """Least-squares PCE of total degree ``degree`` of outputs y (n,) at unit coordinates
+    u (n, d) of independent inputs (non-finite outputs dropped). Needs more points than
+    terms (P = C(d + degree, degree)); raises SpecError("degree") otherwise."""
+    u = np.asarray(u, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    ok = np.isfinite(y)
+    u, y = u[ok], y[ok]
+    d = u.shape[1]
+    index = _total_degree(d, degree)
+    if index.shape[0] >= y.size:
+        raise SpecError("degree", f"fewer terms than points ({index.shape[0]} terms, {y.size} points)", degree)
+    names = tuple(names) if names is not None else tuple(f"x{k + 1}" for k in range(d))
+    pce = PolynomialChaos(index, np.zeros(index.shape[0]), names, math.nan)
+    psi = pce.basis(u)
+    coef, *_ = np.linalg.lstsq(psi, y, rcond=None)
+    q, _ = np.linalg.qr(psi)
+    h = np.sum(q * q, axis=1)  # leverages, diagonal of the hat matrix
+    resid = (y - psi @ coef) / np.maximum(1.0 - h, 1e-12)
+    loo = float(np.mean(resid**2) / np.var(y)) if np.var(y) > 0 else 0.0
+    return PolynomialChaos(index, coef, names, loo)
+
+
+def fit_pce_adaptive(u, y, max_degree: int = 6, names: Sequence[str] | None = None) -> PolynomialChaos:
+    """The :func:`fit_pce` of total degree 1 .. max_degree with the smallest leave-one-out error
+    among those with at most half as many terms as points."""
+    n = int(np.isfinite(np.asarray(y, dtype=np.float64)).sum())
+    d = np.asarray(u).shape[1]
+    best = None
+    for deg in range(1, max_degree + 1):
+        if math.comb(d + deg, deg) > n // 2:
+            break
+        p = fit_pce(u, y, deg, names)
+        if best is None or p.loo_error < best.loo_error:
+            best = p
+    if best is None:
+        raise SpecError("max_degree", f"enough points for a degree-1 expansion ({d + 1} terms, {n} points)", n)
+    return best

@@ -5,7 +5,8 @@ The hook for the report (``taichi_launch.report``) and the CLI::
     from taichi_launch import uq_report
     table, fig = uq_report.campaign_sensitivity(campaign, summary)   # (None, None) for mc/lhs/sobol
 
-``table`` is a long DataFrame (one row per peak quantity and input) and ``fig`` a matplotlib
+``table`` is a long DataFrame (one row per peak quantity and input; for a Saltelli design also
+the polynomial-chaos surrogate's indices S1_pce, ST_pce, its degree and leave-one-out error) and ``fig`` a matplotlib
 Figure (one panel per quantity: S1 and ST bars with their bootstrap CIs, or Morris mu* with
 its CI). Both come from :mod:`taichi_launch.uq` on the summary's ``<quantity>_max`` columns in
 member order; members with a NaN peak drop their Saltelli block / Morris trajectory.
@@ -19,7 +20,14 @@ import pandas as pd
 from taichi_launch import uq
 from taichi_launch.system import QUANTITIES
 
-__all__ = ["sobol_table", "morris_table", "sensitivity_figure", "campaign_sensitivity", "folder_sensitivity"]
+__all__ = [
+    "sobol_table",
+    "morris_table",
+    "pce_table",
+    "sensitivity_figure",
+    "campaign_sensitivity",
+    "folder_sensitivity",
+]
 
 
 def _ordered(summary: pd.DataFrame) -> pd.DataFrame:
@@ -51,6 +59,24 @@ def morris_table(summary: pd.DataFrame, inputs, grid: np.ndarray, quantities=Non
         rows.append(df.reset_index().assign(quantity=q))
     out = pd.concat(rows, ignore_index=True)
     return out[["quantity", "input", "mu", "mu_star", "sigma", "mu_star_lo", "mu_star_hi", "r"]]
+
+
+def pce_table(summary: pd.DataFrame, u: np.ndarray, inputs, quantities=None, max_degree: int = 5) -> pd.DataFrame:
+    """Polynomial-chaos surrogate of each peak quantity over the design's unit coordinates ``u``
+    (members in order, independent inputs): columns quantity, input, S1_pce, ST_pce (Sobol
+    indices from the coefficients), pce_degree, pce_loo (leave-one-out error / variance)."""
+    s = _ordered(summary)
+    rows = []
+    for q in quantities or QUANTITIES:
+        col = f"{q}_max" if f"{q}_max" in s else q
+        try:
+            p = uq.fit_pce_adaptive(u, s[col].to_numpy(), max_degree, list(inputs))
+        except uq.SpecError:
+            continue
+        idx = p.sobol().rename(columns={"S1": "S1_pce", "ST": "ST_pce"}).reset_index()
+        rows.append(idx.assign(quantity=q, pce_degree=int(p.index.sum(axis=1).max()), pce_loo=p.loo_error))
+    cols = ["quantity", "input", "S1_pce", "ST_pce", "pce_degree", "pce_loo"]
+    return pd.concat(rows, ignore_index=True)[cols] if rows else pd.DataFrame(columns=cols)
 
 
 def sensitivity_figure(table: pd.DataFrame):
@@ -98,6 +124,8 @@ def campaign_sensitivity(campaign, summary: pd.DataFrame, quantities=None):
     inputs = campaign.design_inputs()
     if design == "saltelli":
         table = sobol_table(summary, inputs, quantities)
+        u = uq.saltelli_design(campaign.n_members // (len(inputs) + 2), len(inputs), cfg["campaign"]["seed"])
+        table = table.merge(pce_table(summary, u, inputs, quantities), on=["quantity", "input"], how="left")
     else:
         d = len(inputs)
         _, grid = uq.morris_design(campaign.n_members // (d + 1), d, cfg["campaign"]["seed"])

@@ -211,3 +211,21 @@ def test_stopping_rule_stops_at_the_predicted_n():
     assert "CI" in why and "asked < 0.25" in why
     med = np.median(stops)
     assert abs(med - n_pred) <= 0.1 * n_pred + chunk, (med, n_pred)
+
+
+def test_pce_surrogate_on_ishigami():
+    u = uq.unit_design("sobol", 1024, ["a", "b", "c"], 3)
+    x = -math.pi + 2 * math.pi * u
+    p = uq.fit_pce(u, ishigami(x), 10, ["x1", "x2", "x3"])
+    assert p.loo_error < 1e-4
+    s1, st = ishigami_analytic()
+    idx = p.sobol()
+    np.testing.assert_allclose(idx.S1.to_numpy(), s1, atol=2e-3)
+    np.testing.assert_allclose(idx.ST.to_numpy(), st, atol=2e-3)
+    ut = uq.unit_design("mc", 2000, ["a", "b", "c"], 9)  # held-out points: as good as LOO says
+    yt = ishigami(-math.pi + 2 * math.pi * ut)
+    assert np.mean((p.predict(ut) - yt) ** 2) / np.var(yt) < 10 * p.loo_error
+    y200 = ishigami(x[:200])
+    assert uq.fit_pce_adaptive(u[:200], y200, 8).loo_error < uq.fit_pce(u[:200], y200, 2).loo_error
+    with pytest.raises(uq.SpecError):
+        uq.fit_pce(u[:50], ishigami(x[:50]), 6)

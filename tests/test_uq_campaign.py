@@ -174,6 +174,9 @@ def test_saltelli_campaign_indices_sum_sensibly_and_follow_rank_correlations(tmp
         assert max(rho, key=rho.get) == t.ST.idxmax(), (q, rho, t.ST)
     q_dyn = table[table.quantity == "q_dyn"].set_index("input")
     assert q_dyn.ST.idxmax() == "thrust_scale"
+    # the polynomial-chaos surrogate's indices next to the sampled ones: same leading input
+    assert q_dyn.ST_pce.idxmax() == "thrust_scale" and (q_dyn.pce_loo < 0.1).all()
+    assert np.all(np.abs(q_dyn.ST_pce - q_dyn.ST) < 0.3)
 
 
 @pytest.mark.slow
