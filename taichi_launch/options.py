@@ -29,6 +29,7 @@ import numpy as np
 
 from taichi_launch import constants
 from taichi_launch import setup as _setup
+from taichi_launch.errors import InputError
 
 __all__ = [
     "Option",
@@ -220,6 +221,14 @@ OPTIONS: tuple[Option, ...] = (
     Option("campaign.members", None, _integer(1), "-", "member count (default: list length or 1)"),
     Option("campaign.seed", 0, _integer(0), "-", "campaign seed of all dispersions"),
     Option("campaign.chunk_size", 1000, _integer(1), "-", "members per saved chunk"),
+    Option(
+        "campaign.design",
+        "mc",
+        _choice(("mc", "lhs", "sobol", "saltelli", "morris")),  # = uq.DESIGNS (issue 15)
+        "-",
+        "sampling design of the dispersions: Monte Carlo, Latin hypercube, scrambled Sobol', "
+        "Saltelli (Sobol indices) or Morris screening (docs/uq.md)",
+    ),
     # [vehicle]
     Option("vehicle.file", None, _path_or_none, "-", "vehicle TOML (default: the reference launcher)"),
     Option(
@@ -468,6 +477,13 @@ OPTIONS: tuple[Option, ...] = (
         flag="--duration",
     ),
     Option("simulation.dt_s", 1.0 / 60.0, _number(0.0, lo_open=True), "s", "time step", kw="dt", flag="--dt"),
+    Option(
+        "simulation.allow_coarse_dt",
+        False,
+        _boolean,
+        "-",
+        "accept a time step above 0.1 s (not resolved by the TVC loop, attitude and turbulence models)",
+    ),
     Option(
         "simulation.attitude_scheme",
         "rk4",
@@ -723,8 +739,16 @@ def add_cli_flags(parser, skip=()) -> None:
 
 
 def cli_keywords(args) -> dict:
-    """The make_setup keywords given on the command line (flags added by add_cli_flags)."""
-    return {o.kw: getattr(args, o.kw) for o in OPTIONS if o.flag and o.kw and getattr(args, o.kw, None) is not None}
+    """The make_setup keywords given on the command line (flags added by add_cli_flags). A NaN
+    or infinite number (argparse's float() takes "nan" and "inf") is an InputError naming the
+    flag; every other check is make_setup's."""
+    out = {o.kw: getattr(args, o.kw) for o in OPTIONS if o.flag and o.kw and getattr(args, o.kw, None) is not None}
+    flags = {o.kw: o.flag for o in OPTIONS if o.flag and o.kw}
+    for kw, v in out.items():
+        values = v if isinstance(v, list | tuple) else [v]
+        if any(isinstance(x, float) and not math.isfinite(x) for x in values):
+            raise InputError("a finite number", column=flags[kw], found=v)
+    return out
 
 
 def markdown_table() -> str:

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from taichi_launch.reference import airflow, frames, thrust, turbulence
+from taichi_launch.reference import aero, airflow, frames, thrust, turbulence
 
 #: Lift-off is declared once the altitude exceeds the pad by this much [m]; afterwards an
 #: altitude below the pad is ground contact. Below the pad by more than this is contact at any time.
@@ -297,18 +297,30 @@ class Wind:
 
 @dataclass(frozen=True)
 class Aero:
-    """The aero table (inputs.aero_csv.AeroTable), reference area [m^2], length [m], MRP (3,) [m]."""
+    """The aero table (inputs.aero_csv.AeroTable), reference area [m^2], length [m], MRP (3,) [m];
+    the N-dimensional model of issue 13 (reference.aero.AeroModel: its axes_tab, values and
+    runtime constants); static: ``on``, ``legacy`` (the sparse table is evaluated) and ``spec``
+    (the model's compile-time layout, reference.aero.ModelSpec with constant names)."""
 
     table: Any
     a_ref: float
     l_ref: float
     mrp_B: np.ndarray
+    model: Any
+    axes_tab: np.ndarray
     on: bool = _static()
+    legacy: bool = _static()
+    spec: Any = _static()
 
     def arrays(self) -> tuple:
         """The table arrays in the argument order of ``aero.coefficients`` (both twins), the
         index arrays as int32 (the kernel's field type)."""
         return tuple(a.astype(np.int32) if a.dtype.kind == "i" else a for a in self.table.arrays())
+
+    @property
+    def nd(self) -> bool:
+        """Whether the model has N-dimensional contributions (compile-time)."""
+        return self.on and len(self.spec.contributions) > 0
 
 
 @dataclass(frozen=True)
@@ -408,6 +420,15 @@ class Bins:
 
 
 @dataclass(frozen=True)
+class Dispersed:
+    """The runtime constants that take one value per member (issue 15): their names, in the
+    order of the per-member field (``Members.constants``). Compile-time: each backend reads a
+    listed constant per member and every other one from the shared constants."""
+
+    names: tuple = _static()
+
+
+@dataclass(frozen=True)
 class System:
     """Static data shared by all members, nested by part (host arrays, built once per setup)."""
 
@@ -420,6 +441,7 @@ class System:
     gnc: Gnc
     win: Window
     bins: Bins
+    disp: Dispersed = field(default_factory=lambda: Dispersed(names=()))
 
     @property
     def parts(self) -> dict[str, Any]:
@@ -467,6 +489,7 @@ def runtime_constants(sys: System) -> dict[str, float]:
     a = sys.aero
     for j, c in enumerate("xyz"):
         out[f"aero.mrp_{c}"] = float(a.mrp_B[j])
+    out.update(a.model.constants)  # aero.<contribution>.* (issue 13: scales, bands, geometry)
     veh = sys.vehicle
     for j in range(veh.tank_m0.size):
         out[f"tank{j}.radius"] = float(veh.tank_radius[j])
@@ -475,7 +498,111 @@ def runtime_constants(sys: System) -> dict[str, float]:
         for k, c in enumerate("xyz"):
             out[f"thr{j}.{c}"] = float(veh.thr_pos[j, k])
         out[f"thr{j}.isp"] = float(veh.thr_isp[j])
+        out[f"thr{j}.scale"] = 1.0  # issue 15: thrust scale and misalignment [rad] per thruster
+        out[f"thr{j}.mis_pitch"] = 0.0
+        out[f"thr{j}.mis_yaw"] = 0.0
+    for j in range(veh.body_m.size):  # issue 15: per-member bodies (read on upload, not in the kernel)
+        out[f"body{j}.m"] = float(veh.body_m[j])
+        for k, c in enumerate("xyz"):
+            out[f"body{j}.com_{c}"] = float(veh.body_p[j, k])
+        for k, c in enumerate("xyz"):
+            out[f"body{j}.I{c}{c}"] = float(veh.body_I[j, k, k])
     return out
+
+
+def dispersible_constants(sys: System) -> tuple[str, ...]:
+    """Host-only. The runtime constants a member may carry its own value of (issue 15): both
+    backends read these through the per-member lookup (``member_constant`` in numpy, the
+    Ensemble's ``mcst(i, name)``): TVC gains and limits, tank geometry, thruster position, Isp,
+    thrust scale and misalignment, body masses, centres of mass and principal inertias; and the
+    aero model's factors (issue 13: ``aero.<contribution>.scale``, ``.scale_<coef>``,
+    ``.band<b>_<coef>``, read per member by ``aero.model_loads`` in both backends)."""
+    consts = runtime_constants(sys)
+    fixed = ("gnc.kp", "gnc.kd", "gnc.max_angle", "gnc.max_rate")
+    prefixes = ("tank", "thr", "body")
+    aero_factors = tuple(
+        k for k in sys.aero.model.constants if k.rsplit(".", 1)[1].startswith(("scale", "band"))
+    )  # fmt: skip
+    return fixed + tuple(k for k in consts if k.startswith(prefixes) and k.split(".")[0][-1].isdigit()) + aero_factors
+
+
+#: Units of the per-member runtime constants by the last part of their name (issue 15).
+_CONSTANT_UNITS = {
+    "m": "kg",
+    "com_x": "m",
+    "com_y": "m",
+    "com_z": "m",
+    "Ixx": "kg m^2",
+    "Iyy": "kg m^2",
+    "Izz": "kg m^2",
+    "radius": "m",
+    "length": "m",
+    "x": "m",
+    "y": "m",
+    "z": "m",
+    "isp": "s",
+    "scale": "-",
+    "mis_pitch": "rad",
+    "mis_yaw": "rad",
+    "kp": "rad/rad",
+    "kd": "s",
+    "max_angle": "rad",
+    "max_rate": "rad/s",
+}
+
+
+def constant_unit(name: str) -> str | None:
+    """The SI unit of a dispersible runtime constant (``thr0.isp`` -> "s"), None for another name."""
+    head, _, tail = name.partition(".")
+    if head == "gnc" or (head[:-1].rstrip("0123456789") in ("body", "tank", "thr") and head[-1:].isdigit()):
+        return _CONSTANT_UNITS.get(tail)
+    return None
+
+
+def member_constant(members, name: str, shared):
+    """The value of runtime constant ``name`` for the members: their (N,) values when the
+    members disperse it (``members.constants``), else ``shared`` (the System's value)."""
+    return getattr(members, "constants", {}).get(name, shared)
+
+
+def member_bodies(sys: System, members) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Host-only. Per-member body masses (N, B) [kg], centres of mass (N, B, 3) [m] and inertias
+    (N, B, 3, 3) [kg m^2]: the vehicle's, with the dispersed ``body<j>.m``, ``body<j>.com_<x|y|z>``
+    and ``body<j>.I<xx|yy|zz>`` of each member, masses and inertias times body_mass_scale."""
+    veh = sys.vehicle
+    n, nb = members.n, veh.body_m.size
+    m = np.broadcast_to(veh.body_m, (n, nb)).copy()
+    p = np.broadcast_to(veh.body_p, (n, nb, 3)).copy()
+    inertia = np.broadcast_to(veh.body_I, (n, nb, 3, 3)).copy()
+    c = getattr(members, "constants", {})
+    for j in range(nb):
+        if f"body{j}.m" in c:
+            m[:, j] = c[f"body{j}.m"]
+        for k, ax in enumerate("xyz"):
+            if f"body{j}.com_{ax}" in c:
+                p[:, j, k] = c[f"body{j}.com_{ax}"]
+            if f"body{j}.I{ax}{ax}" in c:
+                inertia[:, j, k, k] = c[f"body{j}.I{ax}{ax}"]
+    scale = members.body_mass_scale
+    return m * scale[:, None], p, inertia * scale[:, None, None, None]
+
+
+def aero_model(sys: System, members=None):
+    """Host-only. The aero model's spec with each runtime constant's position in
+    :func:`runtime_constants` (reference.aero.resolve) and those constants as an array: (K,),
+    or (N, K) when ``members`` carry their own values of some (``members.constants``, issue 15).
+    What the numpy backend passes to ``aero.model_loads`` (the kernel reads the same positions
+    through the Ensemble's per-member lookup)."""
+    consts = runtime_constants(sys)
+    names = tuple(consts)
+    values = np.fromiter(consts.values(), dtype=np.float64)
+    own = getattr(members, "constants", {}) if members is not None else {}
+    hits = [(j, own[n]) for j, n in enumerate(names) if n in own]
+    if hits:
+        values = np.broadcast_to(values, (members.n, values.size)).copy()
+        for j, v in hits:
+            values[:, j] = v
+    return aero.resolve(sys.aero.spec, names), values
 
 
 def structure_key(sys: System) -> tuple:
@@ -489,7 +616,24 @@ def structure_key(sys: System) -> tuple:
             elif isinstance(v, np.ndarray):
                 key.append((part, f.name, v.shape))
     key.append(("aero", "table", tuple(a.shape for a in sys.aero.arrays())))
+    key.append(("aero", "nd_values", tuple(v.shape for v in sys.aero.model.values)))
     return tuple(key)
+
+
+def _aero_part(v, o) -> Aero:
+    """Host-only. The Aero part: the sparse table and the N-dimensional model (issue 13)."""
+    model = aero.build_model(getattr(v, "aero_contributions", ()))
+    return Aero(
+        table=v.aero,
+        a_ref=float(v.a_ref_m2),
+        l_ref=float(v.l_ref_m),
+        mrp_B=np.asarray(v.mrp_B, dtype=np.float64),
+        model=model,
+        axes_tab=model.axes_tab,
+        on=bool(o.aero),
+        legacy=bool(np.any(v.aero.angle_kind >= 0)),
+        spec=model.spec,
+    )
 
 
 def build_system(setup) -> System:
@@ -514,7 +658,7 @@ def build_system(setup) -> System:
         thr_t[j, :k], thr_thrust[j, :k] = t_j, T_j
         thr_t[j, k:], thr_thrust[j, k:] = t_j[-1], T_j[-1]
     g = v.guidance
-    return System(
+    sys = System(
         num=Numerics(
             dt=float(setup.dt),
             n_steps=int(setup.n_steps),
@@ -539,13 +683,7 @@ def build_system(setup) -> System:
             rho=setup.atm.rho, a=setup.atm.a, dh=float(setup.atm.dh), interpolate=bool(o.atmosphere_interpolate)
         ),
         wind=Wind(alt=setup.wind.altitude_m, tab=setup.wind.wind_N, turbulence=o.turbulence),
-        aero=Aero(
-            table=v.aero,
-            a_ref=float(v.a_ref_m2),
-            l_ref=float(v.l_ref_m),
-            mrp_B=np.asarray(v.mrp_B, dtype=np.float64),
-            on=bool(o.aero),
-        ),
+        aero=_aero_part(v, o),
         vehicle=Vehicle(
             body_m=np.array([b.mass_kg for b in v.bodies]).reshape(-1),
             body_p=np.array([b.com_B for b in v.bodies]).reshape(-1, 3),
@@ -601,6 +739,14 @@ def _bins(b, duration: float, dt: float) -> Bins:
         n_h=int(b.altitude_bins),
         n_m=int(b.mach_bins),
     )
+    names = tuple(getattr(setup.members, "constants", {}))
+    if names:  # issue 15: per-member runtime constants
+        allowed = dispersible_constants(sys)
+        unknown = [k for k in names if k not in allowed]
+        if unknown:
+            raise ValueError(f"per-member constant(s) {unknown}: expected names of {list(allowed)}")
+        sys = dataclasses.replace(sys, disp=Dispersed(names=names))
+    return sys
 
 
 # --------------------------------------------------------------------------- state
@@ -750,8 +896,7 @@ def end_state_columns(sys: System, state: State, members) -> np.ndarray:
     wind_B = wind_model.wind_to_body(wind_N, R_NE, R_EI, state.q)
     v_air_B = airflow.relative_airflow(state.v_I, state.r_I, wind_B, np.zeros_like(wind_B), state.q, e.omega_e)
     V = np.linalg.norm(v_air_B, axis=1)
-    veh = sys.vehicle
-    m_b = np.broadcast_to(veh.body_m, (t.size, veh.body_m.size)) * members.body_mass_scale[:, None]
+    m_b = member_bodies(sys, members)[0]
     m_total = m_b.sum(axis=1) + state.m_tank.sum(axis=1)
     lat, lon, hg = frames.geodetic_from_ecef(r_E)
     v_rel_I = state.v_I - frames.corotation_velocity(state.r_I, e.omega_e)
