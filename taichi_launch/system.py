@@ -722,6 +722,14 @@ def build_system(setup) -> System:
         ),
         bins=_bins(setup.envelopes, setup.n_steps * setup.dt, setup.dt),
     )
+    names = tuple(getattr(setup.members, "constants", {}))
+    if names:  # issue 15: per-member runtime constants
+        allowed = dispersible_constants(sys)
+        unknown = [k for k in names if k not in allowed]
+        if unknown:
+            raise ValueError(f"per-member constant(s) {unknown}: expected names of {list(allowed)}")
+        sys = dataclasses.replace(sys, disp=Dispersed(names=names))
+    return sys
 
 
 def _bins(b, duration: float, dt: float) -> Bins:
@@ -739,14 +747,6 @@ def _bins(b, duration: float, dt: float) -> Bins:
         n_h=int(b.altitude_bins),
         n_m=int(b.mach_bins),
     )
-    names = tuple(getattr(setup.members, "constants", {}))
-    if names:  # issue 15: per-member runtime constants
-        allowed = dispersible_constants(sys)
-        unknown = [k for k in names if k not in allowed]
-        if unknown:
-            raise ValueError(f"per-member constant(s) {unknown}: expected names of {list(allowed)}")
-        sys = dataclasses.replace(sys, disp=Dispersed(names=names))
-    return sys
 
 
 # --------------------------------------------------------------------------- state
