@@ -514,8 +514,8 @@ class Ensemble:
             elif ti.static(a == 2):
                 x = out.mach
             u = (x - self.cst(lo)) * self.cst(inv)
-            if u >= 0.0 and u < nb:
-                b = off + ti.cast(u, ti.i32)
+            if u >= 0.0 and u <= nb:  # the last bin is closed (system.Bins)
+                b = off + ti.min(ti.cast(u, ti.i32), nb - 1)
                 for j in ti.static(range(len(self.q_spec))):
                     v = self.quantity(out, j)
                     hi = self.env_max[i, b, j]

@@ -16,8 +16,8 @@ from taichi_launch import results as _results
 from taichi_launch.setup import (
     NO_END,
     AnalysisWindow,
-    EnvelopeBins,
     EarthModel,
+    EnvelopeBins,
     Members,
     Options,
     Setup,

@@ -28,8 +28,8 @@ import pandas as pd
 
 from taichi_launch.errors import InputError
 from taichi_launch.results import FINAL_COLUMNS, FLAG_COUNTERS, QUANTITIES, QUANTITY_UNITS
-from taichi_launch.system import ENVELOPE_AXES
 from taichi_launch.setup import INITIAL_DISPERSIBLE, MEMBER_SCALARS
+from taichi_launch.system import ENVELOPE_AXES
 
 __all__ = [
     "FORMATS",
@@ -109,7 +109,7 @@ def _summary_units() -> dict[str, tuple[str, str]]:
         out[f"{q}_rms"] = (u, f"RMS of {q} over the run")
         out[f"{q}_on_edge"] = ("-", f"max |{q}| on the first or last step of the analysis window")
         out[f"{q}_min"] = (u, f"binned envelope: min of {q} (signed) in the bin")
-    for axis, unit, _ in ENVELOPE_AXES:
+    for axis, _unit, _ in ENVELOPE_AXES:
         out[f"n_outside_{axis}"] = ("-", f"window steps outside the envelopes' {axis} range")
     out.update(
         {

@@ -593,16 +593,25 @@ OPTIONS: tuple[Option, ...] = (
         None,
         _optional(_number(0.0, lo_open=True)),
         "s",
-        "upper end of the time bins (default: the duration plus one step)",
+        "upper end of the time bins (default: the duration)",
         kw="envelope_time_max_s",
     ),
     Option("envelopes.altitude_bins", 50, _integer(1), "-", "altitude bins", kw="envelope_altitude_bins"),
-    Option("envelopes.altitude_min_m", 0.0, _number(), "m", "lower end of the altitude bins", kw="envelope_altitude_min_m"),
     Option(
-        "envelopes.altitude_max_m", 100_000.0, _number(), "m", "upper end of the altitude bins", kw="envelope_altitude_max_m"
+        "envelopes.altitude_min_m", 0.0, _number(), "m", "lower end of the altitude bins", kw="envelope_altitude_min_m"
+    ),
+    Option(
+        "envelopes.altitude_max_m",
+        100_000.0,
+        _number(),
+        "m",
+        "upper end of the altitude bins",
+        kw="envelope_altitude_max_m",
     ),
     Option("envelopes.mach_bins", 60, _integer(1), "-", "Mach bins", kw="envelope_mach_bins"),
-    Option("envelopes.mach_max", 6.0, _number(0.0, lo_open=True), "-", "upper end of the Mach bins", kw="envelope_mach_max"),
+    Option(
+        "envelopes.mach_max", 6.0, _number(0.0, lo_open=True), "-", "upper end of the Mach bins", kw="envelope_mach_max"
+    ),
     # [outputs]
     Option("outputs.decimation", 6, _integer(1), "-", "history every N steps", kw="decimation", flag="--decimation"),
     Option(

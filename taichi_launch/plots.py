@@ -169,7 +169,7 @@ def band_panels(panels, xlabel: str, path: str | Path, title: str = "", log_x: b
     for ax, (ylabel, b, plab, qlab) in zip(axes, panels):
         x = np.append(b["lo"].to_numpy(), b["hi"].to_numpy()[-1:]) if len(b) else np.zeros(1)
 
-        def step(col):
+        def step(col, b=b):
             v = b[col].to_numpy()
             return np.append(v, v[-1:]) if len(v) else np.zeros(1)
 

@@ -140,6 +140,7 @@ def envelope_frame(raw: RawResults, members) -> pd.DataFrame:
     """The binned envelopes in long format: one row per (member, axis, bin) reached in the window,
     columns ENVELOPE_KEYS (axis: a name of ENVELOPE_AXES; lo, hi: the bin's edges [s, m, -]) and
     the signed ``<q>_max`` / ``<q>_min`` of every quantity [SI]. Empty bins have no row."""
+    assert raw.env_max is not None and raw.env_min is not None and raw.bins is not None
     n = raw.env_max.shape[0]
     edges = raw.bins.edges()
     axis = np.concatenate([np.full(e.size - 1, a[0], dtype=object) for a, e in zip(S.ENVELOPE_AXES, edges)])

@@ -236,7 +236,7 @@ class AnalysisWindow:
 class EnvelopeBins:
     """The binned envelopes of every member (issue 10): per member, the max and min (signed) of
     every §6.2 quantity over the analysis window's steps in uniform bins of time [0, time_max)
-    [s] (None: the duration plus one step), altitude [altitude_min, altitude_max) [m] and Mach [0, mach_max).
+    [s] (None: the duration), altitude [altitude_min, altitude_max) [m] and Mach [0, mach_max).
     Steps outside an axis' range are counted (``env_out``), never folded into an edge bin."""
 
     time_bins: int = 60
@@ -253,8 +253,12 @@ class EnvelopeBins:
                 raise ValueError(f"envelope {name} must be an integer >= 1, got {getattr(self, name)!r}")
         if self.time_max is not None and not (self.time_max > 0 and np.isfinite(self.time_max)):
             raise ValueError(f"envelope time_max must be > 0 s, got {self.time_max}")
-        if not (np.isfinite(self.altitude_min) and self.altitude_max > self.altitude_min and np.isfinite(self.altitude_max)):
-            raise ValueError(f"envelope altitude range must be increasing, got [{self.altitude_min}, {self.altitude_max}]")
+        if not (
+            np.isfinite(self.altitude_min) and self.altitude_max > self.altitude_min and np.isfinite(self.altitude_max)
+        ):
+            raise ValueError(
+                f"envelope altitude range must be increasing, got [{self.altitude_min}, {self.altitude_max}]"
+            )
         if not (self.mach_max > 0 and np.isfinite(self.mach_max)):
             raise ValueError(f"envelope mach_max must be > 0, got {self.mach_max}")
 

@@ -391,7 +391,8 @@ class Window:
 class Bins:
     """The binned envelopes' uniform bins (setup.EnvelopeBins): for each of ENVELOPE_AXES the
     lower edge lo [s, m, -], the inverse width inv [1/s, 1/m, -] and (static) the bin count n.
-    A value x falls in bin floor((x - lo) * inv) when 0 <= (x - lo) * inv < n."""
+    With u = (x - lo) * inv, a value x falls in bin floor(u) when 0 <= u < n and in the last bin
+    when u == n: every bin is half-open but the last, which is closed (numpy.histogram's rule)."""
 
     t_lo: float
     t_inv: float
@@ -720,7 +721,7 @@ def build_system(setup) -> System:
             end_mach=float(w.end_mach),
             end_altitude=float(w.end_altitude),
         ),
-        bins=_bins(setup.envelopes, setup.n_steps * setup.dt, setup.dt),
+        bins=_bins(setup.envelopes, setup.n_steps * setup.dt),
     )
     names = tuple(getattr(setup.members, "constants", {}))
     if names:  # issue 15: per-member runtime constants
@@ -732,10 +733,9 @@ def build_system(setup) -> System:
     return sys
 
 
-def _bins(b, duration: float, dt: float) -> Bins:
-    """Host-only. The Bins of a setup.EnvelopeBins (time_max None: the run's duration plus one
-    step, so that the last sample, at t = duration, falls in the last bin)."""
-    t_max = duration + dt if b.time_max is None else b.time_max
+def _bins(b, duration: float) -> Bins:
+    """Host-only. The Bins of a setup.EnvelopeBins (time_max None: the run's duration)."""
+    t_max = duration if b.time_max is None else b.time_max
     return Bins(
         t_lo=0.0,
         t_inv=b.time_bins / t_max,

@@ -265,7 +265,9 @@ def test_progress_counts_resumed_chunks_as_done_but_not_in_the_rate():
 
 
 def test_sensitivity_campaign_prints_tables_6_1_to_6_3_not_monte_carlo_statistics(work):
-    p = run_cli(["campaign", "sensitivity_k_sigma_milspec", "--backend", "numpy", "--set", "simulation.duration_s=2"], work)
+    p = run_cli(
+        ["campaign", "sensitivity_k_sigma_milspec", "--backend", "numpy", "--set", "simulation.duration_s=2"], work
+    )
     assert p.returncode == 0, p.stderr
     assert "sensitivity to k_sigma" in p.stdout and "P99_lo" not in p.stdout
     rows = [line.split() for line in p.stdout.splitlines() if re.match(r"^\s+(0\.7|1|1\.3)\s+\d+\s+ok", line)]

@@ -66,8 +66,8 @@ def _recompute(setup, history: pd.DataFrame, summary: pd.DataFrame) -> pd.DataFr
         acc = h[(h.t >= s.window_start_s) & (h.t <= s.window_end_s) & (h.airspeed >= setup.gate_airspeed)]
         for (axis, _, _), (lo, inv, n) in zip(S.ENVELOPE_AXES, b.axes()):
             u = (acc[AXIS_COLUMN[axis]].to_numpy() - lo) * inv
-            inside = (u >= 0) & (u < n)
-            g = acc[inside].assign(bin=np.floor(u[inside]).astype(np.int64))
+            inside = (u >= 0) & (u <= n)  # the last bin closed, as numpy.histogram's
+            g = acc[inside].assign(bin=np.minimum(np.floor(u[inside]).astype(np.int64), n - 1))
             for k, gb in g.groupby("bin"):
                 row = {"member": member, "axis": axis, "bin": k}
                 for q, col in Q_COLUMN.items():
@@ -100,9 +100,9 @@ def test_steps_outside_a_range_are_counted_not_binned(runs):
         acc = hm[(hm.t >= row.window_start_s) & (hm.t <= row.window_end_s)]
         assert len(acc) == row.n_steps
         # the altitude range starts at 300 m and the Mach range ends at 0.45: both leave steps out
-        above = (acc.altitude < 300.0) | (acc.altitude >= 1500.0)
+        above = (acc.altitude < 300.0) | (acc.altitude > 1500.0)
         assert row.n_outside_altitude == above.sum() > 0
-        assert row.n_outside_mach == (acc.mach >= 0.45).sum() > 0
+        assert row.n_outside_mach == (acc.mach > 0.45).sum() > 0
         assert row.n_outside_time == 0
 
 
@@ -117,9 +117,9 @@ def test_bin_edges_and_layout(runs):
     # signed quantities: the min never exceeds the max, and alpha takes both signs somewhere
     for q in Q_COLUMN:
         assert (env[f"{q}_min"] <= env[f"{q}_max"]).all()
-    # the time bins cover the duration plus one step: [0, 25 + dt) in 13 bins
+    # the time bins cover the duration, [0, 25] in 13 bins
     t = env[env.axis == "time"]
-    np.testing.assert_allclose((t.hi - t.lo).iloc[0], (25.0 + setup.dt) / 13, rtol=1e-12)
+    np.testing.assert_allclose((t.hi - t.lo).iloc[0], 25.0 / 13, rtol=1e-12)
 
 
 def test_kernel_and_numpy_envelopes_agree(runs):
@@ -132,6 +132,22 @@ def test_kernel_and_numpy_envelopes_agree(runs):
             xj, yj = x[..., j], y[..., j]
             ok = np.isfinite(xj)
             np.testing.assert_allclose(xj[ok], yj[ok], rtol=0, atol=1e-9 * np.abs(yj[ok]).max(), err_msg=q)
+
+
+def test_the_top_edge_falls_in_the_last_bin_as_numpy_histogram():
+    """The envelope bins against numpy.histogram's counts (its last bin is closed)."""
+    from taichi_launch.reference.simulation import envelope_update
+
+    setup = api.make_setup(n_members=1, duration=1.0, envelope_time_bins=4, envelope_time_max_s=2.0)
+    bins = S.build_system(setup).bins
+    t = np.array([0.0, 0.49, 0.5, 1.2, 1.99999, 2.0, 2.0000001, -0.1])
+    state = S.empty_state(t.size, S.build_system(setup))
+    vals = np.tile(np.arange(len(S.QUANTITIES), dtype=float), (t.size, 1))
+    envelope_update(bins, state, vals, (t, np.zeros_like(t), np.zeros_like(t)), np.ones(t.size, bool))
+    reached = np.isfinite(state.env_max[:, :4, 0]).sum(axis=0)
+    want, _ = np.histogram(t, bins=4, range=(0.0, 2.0))
+    assert list(reached) == list(want) == [2, 1, 1, 2]
+    assert list(state.env_out[:, 0]) == [0, 0, 0, 0, 0, 0, 1, 1]
 
 
 def test_bad_bins_are_refused():

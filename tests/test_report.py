@@ -183,7 +183,9 @@ def test_mc_html_offline_and_images_exist(mc):
     res, html_path, md_path, _ = mc
     imgs = check_offline_html(html_path, md_path)
     assert all(src.startswith("figures/") and src.endswith(".png") for src in imgs)
-    assert len(imgs) == 10  # 2 boxplots, drivers, histograms, convergence, scatter, 3 binned envelopes, history envelopes
+    assert (
+        len(imgs) == 10
+    )  # 2 boxplots, drivers, histograms, convergence, scatter, 3 binned envelopes, history envelopes
     assert all((html_path.parent / s).stat().st_size > 1000 for s in imgs)
 
 

@@ -274,10 +274,10 @@ def envelope_update(bins: S.Bins, state: State, vals, coords, acc) -> None:
     accumulated members ``acc``; steps outside an axis' range counted in ``env_out``."""
     for a, (lo, inv, n) in enumerate(bins.axes()):
         u = (coords[a] - lo) * inv
-        ok = acc & (u >= 0.0) & (u < n)
+        ok = acc & (u >= 0.0) & (u <= n)  # the last bin is closed (system.Bins)
         state.env_out[:, a] += acc & ~ok
         rows = np.nonzero(ok)[0]
-        b = sum(x[2] for x in bins.axes()[:a]) + u[rows].astype(np.int64)
+        b = sum(x[2] for x in bins.axes()[:a]) + np.minimum(u[rows].astype(np.int64), n - 1)
         v = vals[rows]
         hi, lo_ = state.env_max[rows, b], state.env_min[rows, b]
         state.env_max[rows, b] = np.where(np.isnan(hi) | (v > hi), v, hi)
