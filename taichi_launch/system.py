@@ -471,9 +471,11 @@ def var_shape(v, sys: System) -> tuple[int, ...]:
 
 
 def var_size(v, sys: System) -> int:
-    """Components of a declared variable or output (0 for a scalar)."""
+    """Components of a declared variable or output (0 for a scalar; the product for a 2-D one)."""
     s = v.size if isinstance(v, Var) else v[1]
-    return sizes(sys)[s] if isinstance(s, str) else s
+    if isinstance(s, tuple):
+        return int(np.prod(var_shape(v, sys)))
+    return sizes(sys)[s] if isinstance(s, str) else int(s)
 
 
 def runtime_constants(sys: System) -> dict[str, float]:
