@@ -25,6 +25,7 @@ from taichi_launch.kernels import (
     guidance,
     integrator,
     mass,
+    pad,
     quaternion,
     rng,
     thrust,
@@ -123,6 +124,7 @@ class Ensemble:
             "aero_nd": sys.aero.nd,
             "thrust": veh.thrust_on,
             "stop_at_burnout": sys.num.stop_at_burnout,
+            "hold_down": sys.num.hold_down,
         }
         self.state_vars = S.STATE_VARS
         self.integrals = tuple(v for v in S.STATE_VARS if v.integral_of is not None)
@@ -408,10 +410,11 @@ class Ensemble:
         gimbal = ti.math.vec2(0.0)
         saturated = 0
         if ti.static(self.opt["guidance"] != "off"):
-            pitch = guidance.pitch_command(t, self.tab["pitch_t"], self.tab["pitch_rad"])
+            t_g = pad.flight_time(t, self.held[i], self.t_liftoff[i])  # the clock starts at lift-off
+            pitch = guidance.pitch_command(t_g, self.tab["pitch_t"], self.tab["pitch_rad"])
             azimuth = self.cst("earth.azimuth")
             if ti.static(self.opt["guidance"] == "gravity_turn" and self.opt["gravity_turn"]):
-                if t >= self.cst("gnc.gravity_turn_start"):
+                if t_g >= self.cst("gnc.gravity_turn_start"):
                     v_E = env.R_EI.transpose() @ (v_I - frames.corotation_velocity(r_I, self.cst("earth.omega_e")))
                     pitch = guidance.velocity_pitch(v_E, env.R_NE, azimuth)
             q_cmd = guidance.ned_attitude(pitch, azimuth, env.R_NE, env.R_EI)
@@ -476,6 +479,7 @@ class Ensemble:
             and out.mach >= self.cst("win.start_mach")
             and env.h - self.cst("earth.h_pad") >= self.cst("win.start_height")
             and out.V >= self.cst("num.gate_airspeed")
+            and self.held[i] == 0
         ):
             win = 1
         if win == 1 and (
@@ -625,6 +629,14 @@ class Ensemble:
                 finite = 0
         t_next = t + dt
         self.t_end[i] = t_next
+        if ti.static(self.opt["hold_down"]):  # the pad: held members follow the Earth until thrust > weight
+            if finite == 1 and self.held[i] == 1:
+                g = gravity.gravity_accel(r_I, self.cst("earth.mu"), self.cst("earth.j2"), self.cst("earth.radius"))
+                if pad.released(out1.thrust, out1.mass, g) == 1:
+                    self.t_liftoff[i] = t
+                    self.held[i] = 0
+                else:
+                    r_new, v_new, w_new, q_new = pad.earth_fixed_step(r_I, v_I, w_I, q, self.cst("earth.omega_e"), dt)
         if finite == 0:
             self.status[i] = DIVERGED
         else:
@@ -636,6 +648,11 @@ class Ensemble:
             h_pad = self.cst("earth.h_pad")
             if h_next > h_pad + LIFTOFF_MARGIN_M:
                 self.lifted[i] = 1
+            clear_h = ti.max(self.cst("earth.tower_height"), LIFTOFF_MARGIN_M)
+            if not (self.t_tower[i] == self.t_tower[i]) and h_next - h_pad >= clear_h:  # NaN: not yet
+                self.t_tower[i] = t_next
+                r_E = frames.r_theta(self.era(t_next)) @ r_new
+                self.tower_drift[i] = pad.horizontal_drift(r_E, self.pad_E[i], self.up_E[i])
             if h_next < h_pad and (self.lifted[i] == 1 or h_next < h_pad - LIFTOFF_MARGIN_M):
                 self.status[i] = IMPACT
             elif ti.static(self.opt["stop_at_burnout"] and self.opt["thrust"]):

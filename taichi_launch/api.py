@@ -82,6 +82,8 @@ def make_setup(
     thrust: bool = True,
     earth_rotation: bool = True,
     stop_at_burnout: bool = True,
+    hold_down: bool = True,
+    tower_height_m: float = 0.0,
     lat_deg: float = _opt("lat_deg"),
     lon_deg: float = _opt("lon_deg"),
     h_m: float = _opt("h_m"),
@@ -136,6 +138,8 @@ def make_setup(
     v0 [m/s] in v0_frame "body" | "ned" | "ecef" | "eci"; rates w0_deg_s [deg/s] in w0_frame
     "body" | "inertial"; earth_relative: v0 and w0 relative to the rotating Earth (default) or
     inertial. Every initial-state array may carry a leading member axis.
+    hold_down: a member at rest on the pad is held there until its thrust exceeds its weight;
+    tower_height_m: the tower above the pad (its clearance time and drift in the summary).
     atmosphere_file: a user atmosphere CSV (inputs.atmosphere_csv; default: US76).
     window_*: the analysis window of the peaks and RMS (setup.AnalysisWindow; None: no end).
     envelope_*: the bins of the per-member binned envelopes (setup.EnvelopeBins).
@@ -164,6 +168,7 @@ def make_setup(
         thrust=thrust,
         earth_rotation=earth_rotation,
         stop_at_burnout=stop_at_burnout,
+        hold_down=hold_down,
     )
     site = Site(
         lat=np.radians(lat_deg), lon=np.radians(lon_deg), h=float(h_m), azimuth=np.radians(azimuth_deg), epoch=epoch
@@ -191,6 +196,7 @@ def make_setup(
         elevation=np.radians(elevation_deg),
         gate_airspeed=gate_airspeed,
         ground_altitude=ground_m,
+        tower_height=float(tower_height_m),
         history_members=history_members,
         earth=EarthModel(omega_e=omega_e, radius=earth_radius_m, mu=mu, j2=j2),
         yaw=None if yaw_deg is None else np.radians(yaw_deg),

@@ -88,6 +88,9 @@ _FINAL = {
     "speed_rel_end": ("m/s", "airspeed at the end"),
     "mach_end": ("-", "Mach number at the end"),
     "mass_end": ("kg", "mass at the end"),
+    "t_liftoff": ("s", "release from the pad's hold-down: first step with thrust > weight (NaN: not held)"),
+    "t_tower": ("s", "the height above the pad first reached the tower height (site.tower_height_m)"),
+    "tower_drift": ("m", "horizontal distance from the pad at t_tower"),
 }
 
 

@@ -354,6 +354,15 @@ OPTIONS: tuple[Option, ...] = (
         kw="azimuth_deg",
         flag="--azimuth",
     ),
+    Option(
+        "site.tower_height_m",
+        0.0,
+        _number(0.0),
+        "m",
+        "launch tower height above the pad: the tower clearance time and drift (0: leaving the pad)",
+        kw="tower_height_m",
+        flag="--tower",
+    ),
     Option("site.epoch", _SITE["epoch"], _epoch, "-", "launch epoch, ISO-8601 UTC", kw="epoch", flag="--epoch"),
     # [initial]
     Option(
@@ -501,6 +510,15 @@ OPTIONS: tuple[Option, ...] = (
         "stop a member at the end of burn",
         kw="stop_at_burnout",
         flag="--stop-at-burnout",
+    ),
+    Option(
+        "simulation.hold_down",
+        True,
+        _boolean,
+        "-",
+        "a member at rest on the pad is held there until its thrust exceeds its weight",
+        kw="hold_down",
+        flag="--hold-down",
     ),
     Option("simulation.aero", True, _boolean, "-", "aerodynamic forces on", kw="aero", flag="--aero"),
     Option("simulation.thrust", True, _boolean, "-", "thrust on", kw="thrust", flag="--thrust"),

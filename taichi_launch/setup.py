@@ -176,6 +176,7 @@ class Options:
     thrust: bool = True
     earth_rotation: bool = True
     stop_at_burnout: bool = True
+    hold_down: bool = True
 
     def __post_init__(self):
         for name, allowed in (
@@ -302,6 +303,7 @@ class Setup:
     elevation: float = np.pi / 2
     gate_airspeed: float = 10.0
     ground_altitude: float | None = None
+    tower_height: float = 0.0
     history_members: np.ndarray = field(default_factory=lambda: np.arange(0))
     earth: EarthModel = field(default_factory=EarthModel)
     yaw: float | None = None

@@ -89,6 +89,12 @@ STATE_VARS: tuple[Var, ...] = (
     Var("env_max", ("bins", "quantities"), "f64", "-", "binned max of each QUANTITY (signed); NaN: bin empty", np.nan),
     Var("env_min", ("bins", "quantities"), "f64", "-", "binned min of each QUANTITY (signed); NaN: bin empty", np.nan),
     Var("env_out", 3, "i32", "-", "accumulated steps outside each ENVELOPE_AXES range"),
+    Var("held", 0, "i32", "-", "1 while held on the pad (hold_down: at rest there, thrust <= weight)"),
+    Var("pad_E", 3, "f64", "m", "position at t = 0, ECEF (the pad)"),
+    Var("up_E", 3, "f64", "-", "local up at the pad (altitude model), ECEF"),
+    Var("t_liftoff", 0, "f64", "s", "time of release from the pad (first step with thrust > weight)", np.nan),
+    Var("t_tower", 0, "f64", "s", "time the height above the pad first reached the tower", np.nan),
+    Var("tower_drift", 0, "f64", "m", "horizontal distance from the pad at t_tower", np.nan),
 )
 
 #: The axes of the binned envelopes (issue 10): (name, unit, the record field binned on).
@@ -221,6 +227,9 @@ FINAL_COLUMNS = (
     "p_end",
     "q_end",
     "r_end",
+    "t_liftoff",
+    "t_tower",
+    "tower_drift",
 )
 FINAL_UNITS = dict(
     zip(
@@ -245,6 +254,9 @@ FINAL_UNITS = dict(
             "rad/s",
             "rad/s",
             "rad/s",
+            "s",
+            "s",
+            "m",
         ),
     )
 )
@@ -273,6 +285,7 @@ class Earth:
     j2: float
     azimuth: float
     h_pad: float
+    tower_height: float
     altitude_model: str = _static()
 
 
@@ -372,6 +385,7 @@ class Numerics:
     gate_airspeed: float
     attitude_scheme: str = _static()
     stop_at_burnout: bool = _static()
+    hold_down: bool = _static()
 
 
 @dataclass(frozen=True)
@@ -669,6 +683,7 @@ def build_system(setup) -> System:
             gate_airspeed=float(setup.gate_airspeed),
             attitude_scheme=o.attitude_scheme,
             stop_at_burnout=bool(o.stop_at_burnout),
+            hold_down=bool(o.hold_down),
         ),
         earth=Earth(
             jd_int=jd_int,
@@ -680,6 +695,7 @@ def build_system(setup) -> System:
             j2=float(e.j2),
             azimuth=float(setup.site.azimuth),
             h_pad=float(setup.site.h if setup.ground_altitude is None else setup.ground_altitude),
+            tower_height=float(setup.tower_height),
             altitude_model=o.altitude_model,
         ),
         atm=Atmosphere(
@@ -839,6 +855,13 @@ def initial_state(setup, sys: System) -> State:
     )
     state.m_tank = np.broadcast_to(sys.vehicle.tank_m0, (n, sys.vehicle.tank_m0.size)).copy()
     state.status[:] = RUNNING
+    # the pad: ECEF position and local up at t = 0; held while at rest there (hold_down)
+    state.pad_E = np.einsum("nij,nj->ni", frames.r_theta(np.full(n, e.theta0)), state.r_I)
+    _, R_NE = frames.altitude_ned(state.pad_E, e.altitude_model, e.radius)
+    state.up_E = -R_NE[:, :, 2]
+    at_rest = ~np.any(c["v0"] != 0.0, axis=1) & ~np.any(c["w0"] != 0.0, axis=1)
+    on_pad = setup.r0 is None and bool(setup.earth_relative)
+    state.held = (at_rest & on_pad & sys.num.hold_down).astype(np.int64)
     return state
 
 
@@ -928,6 +951,9 @@ def end_state_columns(sys: System, state: State, members) -> np.ndarray:
             w_B[:, 0],
             w_B[:, 1],
             w_B[:, 2],
+            state.t_liftoff,
+            state.t_tower,
+            state.tower_drift,
         ],
         axis=1,
     )

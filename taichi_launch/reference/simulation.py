@@ -40,6 +40,7 @@ from taichi_launch.reference import (
     guidance,
     integrator,
     mass,
+    pad,
     quaternion,
     rng,
     thrust,
@@ -216,10 +217,13 @@ def guidance_command(sys: System, members, t, state: State, env):
     n = state.q.shape[0]
     if g.mode == "off":
         return np.zeros((n, 2)), np.zeros(n, dtype=bool)
-    pitch = guidance.pitch_command(np.broadcast_to(t, (n,)), g.pitch_t, g.pitch_rad)
-    if g.mode == "gravity_turn" and t >= g.gravity_turn_start:
+    t_g = pad.flight_time(t, state.held, state.t_liftoff)  # the clock starts at lift-off
+    pitch = guidance.pitch_command(t_g, g.pitch_t, g.pitch_rad)
+    turn = t_g >= g.gravity_turn_start
+    if g.mode == "gravity_turn" and np.any(turn):
         v_E = np.einsum("nji,nj->ni", env["R_EI"], state.v_I - frames.corotation_velocity(state.r_I, e.omega_e))
-        pitch = guidance.velocity_pitch(v_E, env["R_NE"], np.full(n, e.azimuth))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            pitch = np.where(turn, guidance.velocity_pitch(v_E, env["R_NE"], np.full(n, e.azimuth)), pitch)
     q_cmd = guidance.ned_attitude(pitch, np.full(n, e.azimuth), env["R_NE"], env["R_EI"])
     e_B = guidance.attitude_error_body(state.q, q_cmd)
     w_B = quaternion.rotate_i2b(state.q, state.w_I)
@@ -257,6 +261,7 @@ def window_update(sys: System, state: State, out, t, run):
         & (out["mach"] >= w.start_mach)
         & (h - sys.earth.h_pad >= w.start_height)
         & (out["V"] >= sys.num.gate_airspeed)
+        & (state.held == 0)  # never while held on the pad (the wind over a fixed body)
     )
     win = np.where(run & opens, 1, state.win)
     ends = (t > w.end_time) | (out["mach"] > w.end_mach) | (h > w.end_altitude)
@@ -393,6 +398,17 @@ def step(sys: System, members, state: State, k: int, integrate: bool = True):
     )
     diverged = run & ~finite
     ok = run & finite
+    if sys.num.hold_down:  # the pad: held members follow the Earth until thrust > weight
+        e = sys.earth
+        g = gravity.gravity_accel(state.r_I, e.mu, e.j2, e.radius)
+        release = ok & (state.held == 1) & pad.released(out1["thrust"], out1["mass"], g)
+        keep = ok & (state.held == 1) & ~release
+        fixed = pad.earth_fixed_step(state.r_I, state.v_I, state.w_I, state.q, e.omega_e, dt)
+        r_new, v_new, w_new, q_new = (
+            np.where(keep[:, None], f, x) for f, x in zip(fixed, (r_new, v_new, w_new, q_new))
+        )
+        state.t_liftoff = np.where(release, t, state.t_liftoff)
+        state.held = np.where(release, 0, state.held)
     state.r_I = np.where(ok[:, None], r_new, state.r_I)
     state.v_I = np.where(ok[:, None], v_new, state.v_I)
     state.w_I = np.where(ok[:, None], w_new, state.w_I)
@@ -404,6 +420,12 @@ def step(sys: System, members, state: State, k: int, integrate: bool = True):
     h_pad = sys.earth.h_pad
     h_next = end_altitude(sys, t_next, state.r_I)
     state.lifted = state.lifted | (ok & (h_next > h_pad + LIFTOFF_MARGIN_M))
+    clear = ok & np.isnan(state.t_tower) & (h_next - h_pad >= max(sys.earth.tower_height, LIFTOFF_MARGIN_M))
+    if np.any(clear):
+        theta = np.full(state.r_I.shape[0], era(sys, t_next))
+        r_E = np.einsum("nij,nj->ni", frames.r_theta(theta), state.r_I)
+        state.t_tower = np.where(clear, t_next, state.t_tower)
+        state.tower_drift = np.where(clear, pad.horizontal_drift(r_E, state.pad_E, state.up_E), state.tower_drift)
     impact = ok & (h_next < h_pad) & ((state.lifted == 1) | (h_next < h_pad - LIFTOFF_MARGIN_M))
     status = np.where(diverged, DIVERGED, state.status)
     status = np.where(impact, IMPACT, status)
