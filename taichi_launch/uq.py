@@ -560,7 +560,7 @@ def _legendre_01(u: np.ndarray, degree: int) -> np.ndarray:
 
 def _total_degree(d: int, degree: int) -> np.ndarray:
     """(P, d) multi-indices with |alpha| <= degree, graded (the constant first)."""
-    out = [[]]
+    out: list[list[int]] = [[]]
     for _ in range(d):
         out = [a + [k] for a in out for k in range(degree + 1) if sum(a) + k <= degree]
     idx = np.asarray(out, dtype=np.int64).reshape(-1, d)
