@@ -650,6 +650,8 @@ class Campaign:
             "aero": _aero_path(self.vehicle),
             "wind": None if wind == "none" else Path(wind),
             "atmosphere": None if atm is None else Path(atm),
+            # issue 13: each N-dimensional aero contribution's table (none for older vehicles)
+            **{f"aero.{c.name}": Path(c.table.path) for c in getattr(self.vehicle, "aero_contributions", ())},
         }
 
     def resolved_toml(self) -> str:

@@ -464,3 +464,53 @@ def test_aero_factors_disperse_per_member(tmp_path):
     F = out["F_aero_B"]
     assert np.linalg.norm(F[0]) > 0
     np.testing.assert_allclose(F[1], 2.0 * F[0], rtol=1e-15)
+
+
+def _centre_of_pressure(contribs, mach, x_cm, alpha_deg=0.5, a=300.0):
+    """Body x [m] where the model's normal force acts at a small angle (moment / force)."""
+    al = np.radians(alpha_deg)
+    v_rel = mach * a * np.array([[np.cos(al), 0.0, np.sin(al)]])
+    F, M, _ = _model_loads(contribs, v_rel, r_cm=np.array([[x_cm, 0.0, 0.0]]), a=a, rho=1.0)
+    return x_cm - M[0, 1] / F[0, 2]
+
+
+def test_sounding_rocket_is_statically_stable_and_flies_stable(tmp_path):
+    """Static margin (x_cm - x_cp) / d > 2 calibres at lift-off and burnout centres of mass over
+    the Mach numbers each sees (data/README.md); from a 30 m/s rail exit in the moderate wind the
+    weathercock transient dies out: alpha_tot below 1.5 deg after 1 s, below 1 deg after 2 s, and
+    the rocket turns into the wind (west, against a wind towards north-east)."""
+    v = load_vehicle(DATA / "vehicles" / "sounding_rocket.toml")
+    d = 2 * v.radius_ref_m
+    for x_cm, machs in ((2.472, (0.1, 0.5, 0.9, 1.2, 2.0)), (3.329, (0.3, 1.0, 2.0, 3.0, 4.0, 5.0))):
+        for mach in machs:
+            margin = (x_cm - _centre_of_pressure(v.aero_contributions, mach, x_cm)) / d
+            assert margin > 2.0, (x_cm, mach, margin)
+    setup = api.make_setup(
+        DATA / "vehicles" / "sounding_rocket.toml", DATA / "wind" / "moderate_ned.csv", n_members=1,
+        duration=4.0, elevation_deg=84.0, v0=(30.0, 0.0, 0.0), turbulence="off", history_members=[0], decimation=3,
+    )  # fmt: skip
+    res = api.run(setup, backend="numpy")
+    h = res.history
+    at = np.degrees(h["alpha_tot"].to_numpy())
+    assert at[0] > 8.0  # the rail-exit crosswind angle
+    assert at[h["t"] >= 1.0].max() < 1.5 and at[h["t"] >= 2.0].max() < 1.0
+    assert res.summary["v_east_end"].iloc[0] < -10.0  # weathercocked into the (westerly) wind
+    assert res.summary["status"].iloc[0] == "ok" and res.summary["n_aero_clamp"].iloc[0] == 0
+
+
+def test_campaign_fingerprint_covers_the_contribution_tables(tmp_path):
+    """A campaign resumed after an N-D table changed must not mix results: the fingerprint hashes
+    every contribution's table (campaign_config.data_files)."""
+    from taichi_launch.campaign_config import load_campaign
+
+    _vehicle(
+        tmp_path, '[[aero]]\nname = "s"\naxes = "wind"\ntable = "s.csv"\n', {"s.csv": f"mach,cd\n0,{CD}\n6,{CD}\n"}
+    )
+    camp = tmp_path / "c.toml"
+    camp.write_text(
+        '[campaign]\nname = "c"\nmembers = 2\n[vehicle]\nfile = "v.toml"\n[environment]\nwind_file = "none"\n'
+    )
+    before = load_campaign(camp).fingerprint()
+    assert load_campaign(camp).fingerprint() == before
+    (tmp_path / "s.csv").write_text("mach,cd\n0,0.5\n6,0.5\n")
+    assert load_campaign(camp).fingerprint() != before
