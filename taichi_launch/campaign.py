@@ -516,11 +516,19 @@ def _make_folder(out_dir: Path) -> bool:
     return not existed
 
 
-def _remove_if_unused(out_dir: Path) -> None:
-    """Remove a folder this run created when nothing of a campaign was written into it."""
+def _clear_if_unused(out_dir: Path) -> None:
+    """Empty a folder this run created (call with its lock held; the lock file stays) when it
+    holds no manifest, i.e. nothing of a campaign that a rerun could resume."""
+    if (out_dir / MANIFEST).exists():
+        return
     with contextlib.suppress(OSError):
-        if not (out_dir / MANIFEST).exists():
-            shutil.rmtree(out_dir)
+        for child in out_dir.iterdir():
+            if child.name == storage.LOCK_NAME:
+                continue
+            if child.is_dir() and not child.is_symlink():
+                shutil.rmtree(child, ignore_errors=True)
+            else:
+                child.unlink()
 
 
 def run_campaign(
@@ -554,21 +562,18 @@ def run_campaign(
         check_out_dir(campaign, out_dir, backend, arch)  # refuse early, before creating anything
     created = _make_folder(out_dir)
     lock = storage.FolderLock(out_dir, f"campaign {campaign.name}")
-    try:
-        lock.acquire()
-    except BaseException:
-        if created:
-            _remove_if_unused(out_dir)
-        raise
+    lock.acquire()  # refused: another run (which may have made the folder at the same moment) owns it
     try:
         return _run_locked(campaign, out_dir, backend, arch, show_progress, build_report, force, t_start)
     except BaseException:
         if created:
-            lock.release()
-            _remove_if_unused(out_dir)
+            _clear_if_unused(out_dir)
         raise
     finally:
         lock.release()
+        if created:
+            with contextlib.suppress(OSError):
+                out_dir.rmdir()  # only when empty: a failed start leaves no folder behind
 
 
 def _run_locked(campaign, out_dir, backend, arch, show_progress, build_report, force, t_start) -> CampaignRun:
@@ -686,6 +691,8 @@ def _run_locked(campaign, out_dir, backend, arch, show_progress, build_report, f
             _write_manifest(out_dir, manifest)
             progress.end_chunk(wall)
             n_run += 1
+    except storage.StorageError as exc:
+        raise _with_space_needed(exc, records, len(chunks)) from None
     finally:
         progress.close()
     summary, history = combine(out_dir, len(chunks), provenance(manifest), n_members=members.n)
@@ -715,6 +722,22 @@ def _run_locked(campaign, out_dir, backend, arch, show_progress, build_report, f
         wall_s=time.perf_counter() - t_start,
         rejected=rejected,
     )
+
+
+def _with_space_needed(exc: storage.StorageError, records: dict, n_chunks: int) -> storage.StorageError:
+    """A full-disk error with the space the rest of the campaign needs (from the chunks saved so
+    far: their mean size times the chunks left, and the combined files as large again)."""
+    import errno
+
+    if exc.errno not in (errno.ENOSPC, errno.EDQUOT) or not records:
+        return exc
+    sizes = [r.get("summary_bytes", 0) + r.get("history_bytes", 0) for r in records.values()]
+    need = sum(sizes) / len(sizes) * (n_chunks - len(records)) + sum(sizes) / len(sizes) * n_chunks
+    from taichi_launch.limits import fmt_bytes
+
+    more = f": the rest of the campaign needs about {fmt_bytes(need)}; free some space"
+    text = str(exc).replace(": free some space", more, 1)
+    return storage.StorageError(text, exc.file, exc.errno)
 
 
 def _verify_combined(out_dir: Path, manifest: dict) -> str | None:

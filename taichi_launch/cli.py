@@ -752,8 +752,9 @@ def main(argv=None) -> int:
         return 0
     import signal
 
+    previous = None
     with contextlib.suppress(ValueError):  # not the main thread: leave SIGTERM alone
-        signal.signal(signal.SIGTERM, _on_sigterm)
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         return args.func(args)
     except (InputError, ValueError, OSError, MemoryError) as exc:
@@ -763,6 +764,9 @@ def main(argv=None) -> int:
         what = "terminated" if isinstance(exc, Terminated) else "interrupted"
         print(f"taichi-launch: {what}{again}", file=sys.stderr)
         return 143 if isinstance(exc, Terminated) else 130
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

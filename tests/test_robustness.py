@@ -301,7 +301,7 @@ def test_two_campaigns_started_together_on_one_folder_never_mix(clean, tmp_path)
 @pytest.mark.slow
 def test_same_campaign_twice_one_is_refused_or_finds_it_complete_never_a_crash(clean, tmp_path):
     out = tmp_path / "twice"
-    procs = [_start(_cli(out, members=6, chunk=1)) for _ in range(2)]
+    procs = [_start(_cli(out)) for _ in range(2)]
     errs = [p.communicate(timeout=300)[1] for p in procs]
     for p, err in zip(procs, errs):
         assert p.returncode in (0, 2) and "Traceback" not in err, err
@@ -311,31 +311,26 @@ def test_same_campaign_twice_one_is_refused_or_finds_it_complete_never_a_crash(c
     _same_results(out, clean)
 
 
-@pytest.mark.slow
-def test_a_locked_folder_is_refused_naming_the_holder(tmp_path):
+def test_a_locked_folder_is_refused_naming_the_holder(tmp_path, capsys):
+    """A real process holds the lock; the command (in-process here) is refused before it writes."""
     out = tmp_path / "held"
     out.mkdir()
-    holder = subprocess.Popen(
-        [
-            sys.executable,
-            "-c",
-            f"import time; from taichi_launch.storage import FolderLock; "
-            f"FolderLock({str(out)!r}).acquire(); print('held', flush=True); time.sleep(60)",
-        ],
-        stdout=subprocess.PIPE,
-        text=True,
-        cwd=REPO,
+    code = (
+        "import time; from taichi_launch.storage import FolderLock; "
+        f"FolderLock({str(out)!r}).acquire(); print('held', flush=True); time.sleep(60)"
     )
+    holder = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True, cwd=REPO)
     try:
         assert holder.stdout.readline().strip() == "held"
-        p = _run(_cli(out))
+        from taichi_launch import cli
+
+        status = cli.main(_cli(out)[3:])
     finally:
         holder.kill()
         holder.wait()
-    assert p.returncode == 2
-    assert f"is in use by another run (host {os.uname().nodename}, pid {holder.pid}, started" in _one_line_error(
-        p.stderr
-    )
+    line = _one_line_error(capsys.readouterr().err)
+    assert status == 2
+    assert f"is in use by another run (host {os.uname().nodename}, pid {holder.pid}, started" in line
     assert [q.name for q in out.iterdir()] == [storage.LOCK_NAME]  # nothing written by the refused run
 
 
@@ -383,6 +378,7 @@ def test_full_disk_gives_one_line_and_resumes_identically_once_freed(clean, tmpf
     assert p.returncode == 2, p.stderr
     line = _one_line_error(p.stderr)
     assert "no space left" in line and "run the same command again to resume" in line
+    assert "the rest of the campaign needs about" in line
     assert not [q for q in out.rglob("*") if storage.is_temporary(q)]  # no half-written file left
     subprocess.run(["mount", "-o", "remount,size=8m", str(tmpfs)], check=True)
     again = _run(_cli(out))
