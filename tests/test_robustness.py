@@ -164,6 +164,36 @@ def test_damaged_combined_file_is_rebuilt_from_the_chunks(clean, tmp_path):
     _same_results(out, clean)
 
 
+def test_a_report_that_fails_leaves_no_partial_file_and_the_manifest_not_complete(clean, tmp_path, monkeypatch):
+    import errno
+
+    from taichi_launch import report
+
+    out = tmp_path / "f"
+    shutil.copytree(clean, out)
+    m = json.loads((out / "manifest.json").read_text())
+    m["status"] = "running"  # killed after its chunks, before combining
+    (out / "manifest.json").write_text(json.dumps(m))
+    real = report.build_report
+
+    def disk_full(summary, history, info, out_dir, **kw):
+        (Path(out_dir) / "figures").mkdir(exist_ok=True)
+        (Path(out_dir) / "figures" / "box_angles.png").write_bytes(b"\x89PNG\r\n")  # a truncated figure
+        raise OSError(errno.ENOSPC, "No space left on device", str(Path(out_dir) / "figures" / "box_loads.png"))
+
+    monkeypatch.setattr(report, "build_report", disk_full)
+    with pytest.raises(storage.StorageError, match="no space left"):
+        camp.run_campaign(_campaign(), out, backend="numpy")
+    assert json.loads((out / "manifest.json").read_text())["status"] == "running"
+    assert not (out / "figures").exists() and not (out / "report.html").exists()
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no stage, no temporary, no lock
+    monkeypatch.setattr(report, "build_report", real)
+    run = camp.run_campaign(_campaign(), out, backend="numpy", build_report=False)  # fixed: resumes
+    assert run.chunks_run == 0 and not run.rejected
+    assert json.loads((out / "manifest.json").read_text())["status"] == "complete"
+    _same_results(out, clean)
+
+
 def test_lock_refuses_a_second_holder_naming_it_and_takes_a_dead_ones(tmp_path):
     holder = subprocess.Popen(
         [
