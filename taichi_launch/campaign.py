@@ -516,6 +516,35 @@ def _make_folder(out_dir: Path) -> bool:
     return not existed
 
 
+def output_estimate(campaign) -> int:
+    """Bytes a campaign folder will hold, roughly: the summary rows (~1.5 kB per member) and the
+    saved histories (44 float64 per sample), twice (the chunks and the combined files), plus
+    ~100 kB of Parquet schema and provenance per chunk and ~200 kB for the other files."""
+    sim = campaign.config["simulation"]
+    n_steps = max(1, int(round(sim["duration_s"] / sim["dt_s"])))
+    n_samples = n_steps // int(campaign.config["outputs"]["decimation"]) + 1
+    data = campaign.n_members * 1500 + campaign.history_members().size * n_samples * 44 * 8
+    return int(2 * data + 100_000 * len(campaign.chunks()) + 200_000)
+
+
+def _warn_if_disk_small(campaign, out_dir: Path) -> None:
+    try:
+        st = os.statvfs(out_dir)
+    except OSError:
+        return
+    free, need = st.f_bavail * st.f_frsize, output_estimate(campaign)
+    if need > free:
+        from taichi_launch.limits import fmt_bytes
+
+        log.warning(
+            "%s: the results need about %s and its disk has %s free; a full disk stops the run "
+            "(the same command resumes it once space is freed)",
+            out_dir,
+            fmt_bytes(need),
+            fmt_bytes(free),
+        )
+
+
 def _clear_if_unused(out_dir: Path) -> None:
     """Empty a folder this run created (call with its lock held; the lock file stays) when it
     holds no manifest, i.e. nothing of a campaign that a rerun could resume."""
@@ -561,6 +590,7 @@ def run_campaign(
     if not force:
         check_out_dir(campaign, out_dir, backend, arch)  # refuse early, before creating anything
     created = _make_folder(out_dir)
+    _warn_if_disk_small(campaign, out_dir)
     lock = storage.FolderLock(out_dir, f"campaign {campaign.name}")
     lock.acquire()  # refused: another run (which may have made the folder at the same moment) owns it
     try:

@@ -406,6 +406,7 @@ def test_full_disk_gives_one_line_and_resumes_identically_once_freed(clean, tmpf
     out = tmpfs / "c"
     p = _run(_cli(out))
     assert p.returncode == 2, p.stderr
+    assert "the results need about" in p.stderr  # warned before it started
     line = _one_line_error(p.stderr)
     assert "no space left" in line and "run the same command again to resume" in line
     assert "the rest of the campaign needs about" in line
