@@ -265,6 +265,21 @@ def test_diverging_member_has_nan_peaks_and_the_others_equal_a_run_without_it():
     assert (stats["n"] == 2).all() and (stats["n_status_excluded"] == 1).all()
 
 
+def test_a_campaign_with_a_diverging_member_lists_it_and_keeps_it_out_of_the_statistics(tmp_path, capsys):
+    from taichi_launch import cli
+
+    out = tmp_path / "div"
+    disp = 'dispersions.thrust_scale={dist="list", values=[1.0, 1e60, 1.0]}'
+    argv = _cli(out, "--set", disp, members=3, chunk=3)[3:]
+    assert cli.main(argv) == 0
+    captured = capsys.readouterr()
+    assert "status: diverged 1, ok 2" in captured.out
+    assert "excluded from the statistics" in captured.err and "1 diverged (member (t_end): 1 (" in captured.err
+    s = pd.read_parquet(out / "summary.parquet")
+    assert np.isnan(s.loc[1, [c for c in s.columns if c.endswith("_max")]].to_numpy(dtype=float)).all()
+    assert np.isfinite(s.loc[[0, 2], "q_dyn_max"]).all()
+
+
 # --------------------------------------------------------------------------- real processes
 def _cli(out, *extra, members=6, chunk=2):
     return CLI + [
