@@ -79,12 +79,20 @@ def _fresh_folder(base: Path) -> Path:
     return out
 
 
-def _writable_folder(out: Path, force: bool, option: str = "--out") -> Path:
-    """``out`` created; a non-empty existing folder needs --force (files are then replaced)."""
+def _writable_folder(out: Path, force: bool, option: str = "--out", create: bool = True) -> Path:
+    """``out`` created (``create``; else only checked); a non-empty existing folder needs --force
+    (files are then replaced)."""
     if out.exists() and not out.is_dir():
         raise InputError("a folder, not a file", column=option, found=str(out))
     if out.exists() and any(out.iterdir()) and not force:
         raise InputError("an empty or new folder (pass --force to write over its files)", column=option, found=str(out))
+    if not create:
+        for parent in out.parents:  # a path through a file fails now, not after the run
+            if parent.exists():
+                if not parent.is_dir():
+                    raise InputError("a folder path (a part of it is a file)", column=option, found=str(out))
+                break
+        return out
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -184,7 +192,7 @@ def cmd_simulate(args) -> int:
         limits.check_memory(n, n, n, n, n_samples, column="--duration", advice="lower --duration or raise --decimation")
     if args.backend == "taichi":
         _init_taichi(args.arch)
-    out = _writable_folder(Path(args.out), args.force) if args.out else None
+    out = _writable_folder(Path(args.out), args.force, create=False) if args.out else None
     log.debug("simulate: %d member(s) x %g s on %s", len(args.seed), duration, args.backend)
     if args.backend == "taichi":
         from taichi_launch.campaign import compile_message
@@ -204,7 +212,7 @@ def cmd_simulate(args) -> int:
     turbulence = kw.get("turbulence", options.default("turbulence"))
     if out is None:
         out = _fresh_folder(_reports() / "simulate")
-        out.mkdir(parents=True)
+    _writable_folder(out, True)  # created only now that the run succeeded
     export.write_parquet(res.history, out / "history.parquet")
     export.write_csv(res.history, out / "history.csv")
     export.write_parquet(res.summary, out / "summary.parquet")

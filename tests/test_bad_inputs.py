@@ -180,7 +180,7 @@ def _cases(root: Path) -> list[tuple[list[str], str]]:
         (["simulate", "--seed", "-1"], "--seed"),
         (["simulate", "--seed", str(2**64)], "--seed"),
         (["simulate", "--duration", "nan"], "--duration"),
-        (["simulate", "--duration", "-3"], "duration"),
+        (["simulate", "--duration", "-3", "--out", str(root / "sim-new")], "duration"),
         (["simulate", "--dt", "0"], "dt"),
         (["simulate", "--decimation", "0"], "decimation"),
         (["simulate", "--dt", "5", "--duration", "20"], "allow-coarse-dt"),
@@ -224,4 +224,4 @@ def test_cli_bad_input_sweep_counts_zero_tracebacks(folders, capsys):
             wrong.append((argv, code, err[-400:]))
     assert not tracebacks, tracebacks
     assert not wrong, wrong
-    assert not (folders / "nowhere").exists()
+    assert not (folders / "nowhere").exists() and not (folders / "sim-new").exists()  # no folder from a failure
