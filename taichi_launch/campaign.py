@@ -199,13 +199,31 @@ def _entries(out_dir: Path) -> list[Path]:
     return [p for p in Path(out_dir).iterdir() if p.name != storage.LOCK_NAME and not storage.is_temporary(p)]
 
 
+#: What prepare() writes before the manifest: a folder holding only these is a start that was
+#: killed before its manifest, as good as empty (prepare writes them again).
+_STARTED = {"campaign.toml", "members.parquet", "chunks"}
+
+
 def _is_campaign_folder_or_empty(out_dir: Path) -> bool:
     out_dir = Path(out_dir)
     if not out_dir.exists():
         return True
     if not out_dir.is_dir():
         return False
-    return (out_dir / MANIFEST).exists() or not _entries(out_dir)
+    if (out_dir / MANIFEST).exists():
+        return True
+    entries = _entries(out_dir)
+    if not entries:
+        return True
+    chunks, toml = out_dir / "chunks", out_dir / "campaign.toml"
+    if not ({p.name for p in entries} <= _STARTED and (not chunks.is_dir() or not _entries(chunks))):
+        return False
+    # only a campaign.toml this program wrote (a user's own campaign file is never overwritten)
+    try:
+        with open(toml, "rb") as fh:
+            return not toml.exists() or fh.read(14) == b"# resolved fro"
+    except OSError:
+        return not toml.exists()
 
 
 def default_out_dir(campaign, base: Path, backend: str, arch: str) -> tuple[Path, str | None]:

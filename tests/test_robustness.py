@@ -194,6 +194,22 @@ def test_a_report_that_fails_leaves_no_partial_file_and_the_manifest_not_complet
     _same_results(out, clean)
 
 
+def test_a_start_killed_before_its_manifest_is_taken_up_but_a_users_files_are_not(clean, tmp_path):
+    out = tmp_path / "started"
+    out.mkdir()
+    for name in ("campaign.toml", "members.parquet"):  # what prepare writes before the manifest
+        shutil.copyfile(clean / name, out / name)
+    (out / "chunks").mkdir()
+    camp.run_campaign(_campaign(), out, backend="numpy", build_report=False)
+    _same_results(out, clean)
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "campaign.toml").write_text("[campaign]\nname = 'x'\n")
+    with pytest.raises(camp.CampaignMismatch, match="holds other files"):
+        camp.run_campaign(_campaign(), mine, backend="numpy", build_report=False)
+    assert (mine / "campaign.toml").read_text() == "[campaign]\nname = 'x'\n"
+
+
 def test_lock_refuses_a_second_holder_naming_it_and_takes_a_dead_ones(tmp_path):
     holder = subprocess.Popen(
         [
