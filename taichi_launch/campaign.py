@@ -407,8 +407,8 @@ def _check_chunk_content(out_dir: Path, c: int, a: int, b: int, fingerprint: str
     except Exception as exc:  # noqa: BLE001 - any damage of the file
         return f"{spath.name} is unreadable ({_first_line(exc)})", 0
     try:
-        h = pq.read_table(hpath, columns=None).num_rows
         hm = pq.read_table(hpath).to_pandas()
+        h = len(hm)
         prov_h = export.parquet_provenance(hpath)
     except Exception as exc:  # noqa: BLE001
         return f"{hpath.name} is unreadable ({_first_line(exc)})", 0
@@ -665,7 +665,9 @@ def _run_locked(campaign, out_dir, backend, arch, show_progress, build_report, f
             import pyarrow.parquet as pq
 
             rows = pq.read_metadata(chunk_paths(out_dir, c)[1]).num_rows
-            records[str(c)] = {**chunk_record(out_dir, c, a, b, fingerprint, rows), "wall_s": None}
+            # keep what an older manifest recorded (timings), add the checks
+            old = records.get(str(c)) or {}
+            records[str(c)] = {"wall_s": None, **old, **chunk_record(out_dir, c, a, b, fingerprint, rows)}
             changed = True
         done.append((c, a, b))
     if changed:

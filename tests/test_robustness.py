@@ -138,6 +138,19 @@ def test_chunk_saved_but_not_recorded_is_verified_by_content(clean, tmp_path):
     assert "summary_sha256" in json.loads((out / "manifest.json").read_text())["chunks"]["2"]
 
 
+def test_a_folder_from_before_the_checksums_is_verified_by_content_and_stays_complete(clean, tmp_path):
+    out = tmp_path / "old"
+    shutil.copytree(clean, out)
+    m = json.loads((out / "manifest.json").read_text())
+    del m["combined"]
+    m["chunks"] = {c: {"members": r["members"], "wall_s": r["wall_s"]} for c, r in m["chunks"].items()}
+    (out / "manifest.json").write_text(json.dumps(m))
+    run = camp.run_campaign(_campaign(), out, backend="numpy", build_report=False)
+    assert run.already_complete and not run.rejected
+    rec = json.loads((out / "manifest.json").read_text())["chunks"]["1"]
+    assert rec["wall_s"] == m["chunks"]["1"]["wall_s"] and rec["range"] == [2, 4] and "summary_sha256" in rec
+
+
 def test_chunk_metadata_names_range_rows_and_fingerprint(clean):
     from taichi_launch import export
 
