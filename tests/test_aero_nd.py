@@ -514,3 +514,32 @@ def test_campaign_fingerprint_covers_the_contribution_tables(tmp_path):
     assert load_campaign(camp).fingerprint() == before
     (tmp_path / "s.csv").write_text("mach,cd\n0,0.5\n6,0.5\n")
     assert load_campaign(camp).fingerprint() != before
+
+
+def test_model_loads_interpolates_like_regular_grid_interpolator(tmp_path, rng):
+    """Through the evaluator itself: a body-axis table over (Mach, alpha, beta, altitude) gives
+    F = -q A C with C from RegularGridInterpolator at the flow's own variables (1e-12)."""
+    cols = {
+        "mach": np.array([0.0, 0.7, 1.1, 3.0]),
+        "alpha_deg": np.array([-30.0, -4.0, 0.0, 6.0, 30.0]),
+        "beta_deg": np.array([-20.0, 0.0, 5.0, 20.0]),
+        "altitude_m": np.array([0.0, 8000.0, 30000.0]),
+    }
+    shape = tuple(len(g) for g in cols.values())
+    vals = {c: rng.normal(size=shape) for c in ("cx", "cy", "cz")}
+    _write_long(tmp_path / "t.csv", cols, vals, rng)
+    v = _vehicle(tmp_path, '[[aero]]\nname = "t"\ntable = "t.csv"\n', {})
+    n = 3000
+    mach, al, be = rng.uniform(0, 3, n), np.radians(rng.uniform(-30, 30, n)), np.radians(rng.uniform(-20, 20, n))
+    h = rng.uniform(0, 3e4, n)
+    a = 320.0
+    V = mach * a
+    v_rel = V[:, None] * np.stack([np.cos(al) * np.cos(be), np.sin(be), np.sin(al) * np.cos(be)], 1)
+    F, _, mask = _model_loads(v.aero_contributions, v_rel, a=a, h=h)
+    _, al2, be2, _ = aero.aero_angles(v_rel)
+    pts = np.stack([V / a, al2, be2, h], 1)
+    grids = [np.deg2rad(g) if k.endswith("_deg") else g for k, g in cols.items()]
+    C = np.stack([RegularGridInterpolator(grids, vals[c])(pts) for c in ("cx", "cy", "cz")], 1)
+    want = -(0.5 * 1.2 * V * V * v.a_ref_m2)[:, None] * C
+    np.testing.assert_allclose(F, want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
+    assert not mask.any()
