@@ -100,7 +100,7 @@ def tree(tmp_path_factory):
 
 def _sweep(tree: Path, rel: str, load):
     path = tree / rel
-    original = (REPO / rel).read_bytes() if (REPO / rel).exists() else (DATA / rel.removeprefix("data/")).read_bytes()
+    original = path.read_bytes()  # the copy of the shipped file (or a file the test wrote)
 
     @SETTINGS
     @given(data=mutated(original))
@@ -130,6 +130,22 @@ def test_wind_loader_never_tracebacks(tree):
     from taichi_launch.inputs.wind_csv import load_wind_csv
 
     _sweep(tree, "data/wind/moderate_ned.csv", load_wind_csv)
+
+
+def test_nd_vehicle_and_table_loaders_never_traceback(tree):
+    from taichi_launch.inputs.aero_csv import load_aero_nd_csv
+    from taichi_launch.inputs.vehicle_toml import load_vehicle
+
+    _sweep(tree, "data/vehicles/sounding_rocket.toml", load_vehicle)
+    _sweep(tree, "data/aero/sounding_rocket_fins.csv", lambda p: load_aero_nd_csv(p, "missile"))
+
+
+def test_atmosphere_loader_never_tracebacks(tree):
+    from taichi_launch.inputs.atmosphere_csv import load_atmosphere_csv
+
+    rows = "0,1.2250,340.29\n500,1.1673,338.37\n1000,1.1117,336.43\n5000,0.7364,320.55\n"
+    (tree / "data" / "atm.csv").write_text("# a sounding\naltitude_m,density_kg_m3,speed_of_sound_mps\n" + rows)
+    _sweep(tree, "data/atm.csv", lambda p: load_atmosphere_csv(p, dh=10.0))
 
 
 def test_campaign_loader_never_tracebacks(tree):
