@@ -330,12 +330,21 @@ def vehicle_paths(vehicle) -> dict[str, _Path]:
     ``vehicle.tanks.<name>.radius_m | length_m``, ``vehicle.thrusters.<name>.isp_s (or isp) |
     thrust_scale | misalignment_pitch_deg | misalignment_yaw_deg | position_m.<k>``,
     ``vehicle.control.kp | kd``, ``vehicle.tvc.max_angle_deg | max_rate_deg_s``; <name> is the
-    body's, tank's or thruster's name in the vehicle file."""
+    body's, tank's or thruster's name in the vehicle file; and the factors of the N-dimensional
+    aero model (issue 13), ``vehicle.aero.<contribution>.scale | scale_<coef> | band<b>_<coef>``
+    (dimensionless, >= 0; runtime constants ``aero.<contribution>.*``)."""
     out = dict(_VEHICLE_SCALARS)
     for group, entries in _VEHICLE_PATHS.items():
         for j, part in enumerate(getattr(vehicle, group)):
             for suffix, (const, factor, dom) in entries.items():
                 out[f"vehicle.{group}.{part.name}.{suffix}"] = (f"{_PREFIX[group]}{j}.{const}", factor, dom)
+    contributions = getattr(vehicle, "aero_contributions", ())
+    if contributions:
+        from taichi_launch.reference import aero as _aero
+
+        for k in _aero.build_model(contributions).constants:
+            if k.rsplit(".", 1)[1].startswith(("scale", "band")):
+                out["vehicle." + k] = (k, 1.0, (0.0, True))
     return out
 
 

@@ -503,6 +503,8 @@ _CONSTANT_UNITS = {
 def constant_unit(name: str) -> str | None:
     """The SI unit of a dispersible runtime constant (``thr0.isp`` -> "s"), None for another name."""
     head, _, tail = name.partition(".")
+    if head == "aero" and tail.rsplit(".", 1)[-1].startswith(("scale", "band")):
+        return "-"  # the aero model's factors (issue 13)
     if head == "gnc" or (head[:-1].rstrip("0123456789") in ("body", "tank", "thr") and head[-1:].isdigit()):
         return _CONSTANT_UNITS.get(tail)
     return None

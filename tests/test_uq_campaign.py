@@ -193,3 +193,33 @@ def test_saltelli_campaign_report_has_the_sobol_section(tmp_path):
     table = __import__("pandas").read_csv(out / "tables" / "sensitivity_indices.csv")
     assert set(table["input"]) == {"k_sigma", "thrust_scale", "thr0.isp"} and len(table) == 3 * 7
     assert (out / "figures" / "sensitivity_indices.png").stat().st_size > 1000
+
+
+def test_aero_model_factors_by_path(tmp_path):
+    # the N-dimensional aero model's factors (issue 13) disperse by path like any vehicle scalar
+    from pathlib import Path
+
+    from taichi_launch.system import constant_unit
+
+    veh = Path(__file__).resolve().parents[1] / "data" / "vehicles" / "sounding_rocket.toml"
+    text = f"""
+    [campaign]
+    members = 64
+    design = "lhs"
+    [vehicle]
+    file = "{veh.as_posix()}"
+    [simulation]
+    duration_s = 1.0
+    [dispersions]
+    vehicle.aero.fins.scale_cn = {{ dist = "uniform", min = 0.8, max = 1.2 }}
+    vehicle.aero.body.band1_ca = {{ dist = "truncated_normal", mean = 1.0, std = 0.1, min = 0.8, max = 1.2 }}
+    """
+    c = load_campaign(write(tmp_path, text))
+    m = c.members()
+    assert set(m.constants) == {"aero.fins.scale_cn", "aero.body.band1_ca"}
+    assert np.all((m.constants["aero.fins.scale_cn"] >= 0.8) & (m.constants["aero.fins.scale_cn"] < 1.2))
+    assert constant_unit("aero.fins.scale_cn") == "-"
+    assert "aero.fins.scale_cn" in c.dispersed()
+    with pytest.raises(InputError) as e:
+        load_campaign(write(tmp_path, text.replace("fins.scale_cn", "fins.scale_zz")))
+    assert e.value.column == "dispersions.vehicle.aero.fins.scale_zz"
