@@ -200,13 +200,31 @@ def _entries(out_dir: Path) -> list[Path]:
     return [p for p in Path(out_dir).iterdir() if p.name != storage.LOCK_NAME and not storage.is_temporary(p)]
 
 
+#: What prepare() writes before the manifest: a folder holding only these is a start that was
+#: killed before its manifest, as good as empty (prepare writes them again).
+_STARTED = {"campaign.toml", "members.parquet", "chunks"}
+
+
 def _is_campaign_folder_or_empty(out_dir: Path) -> bool:
     out_dir = Path(out_dir)
     if not out_dir.exists():
         return True
     if not out_dir.is_dir():
         return False
-    return (out_dir / MANIFEST).exists() or not _entries(out_dir)
+    if (out_dir / MANIFEST).exists():
+        return True
+    entries = _entries(out_dir)
+    if not entries:
+        return True
+    chunks, toml = out_dir / "chunks", out_dir / "campaign.toml"
+    if not ({p.name for p in entries} <= _STARTED and (not chunks.is_dir() or not _entries(chunks))):
+        return False
+    # only a campaign.toml this program wrote (a user's own campaign file is never overwritten)
+    try:
+        with open(toml, "rb") as fh:
+            return not toml.exists() or fh.read(14) == b"# resolved fro"
+    except OSError:
+        return not toml.exists()
 
 
 def default_out_dir(campaign, base: Path, backend: str, arch: str) -> tuple[Path, str | None]:
@@ -390,8 +408,8 @@ def _check_chunk_content(out_dir: Path, c: int, a: int, b: int, fingerprint: str
     except Exception as exc:  # noqa: BLE001 - any damage of the file
         return f"{spath.name} is unreadable ({_first_line(exc)})", 0
     try:
-        h = pq.read_table(hpath, columns=None).num_rows
         hm = pq.read_table(hpath).to_pandas()
+        h = len(hm)
         prov_h = export.parquet_provenance(hpath)
     except Exception as exc:  # noqa: BLE001
         return f"{hpath.name} is unreadable ({_first_line(exc)})", 0
@@ -517,11 +535,48 @@ def _make_folder(out_dir: Path) -> bool:
     return not existed
 
 
-def _remove_if_unused(out_dir: Path) -> None:
-    """Remove a folder this run created when nothing of a campaign was written into it."""
+def output_estimate(campaign) -> int:
+    """Bytes a campaign folder will hold, roughly: the summary rows (~1.5 kB per member) and the
+    saved histories (44 float64 per sample), twice (the chunks and the combined files), plus
+    ~100 kB of Parquet schema and provenance per chunk and ~200 kB for the other files."""
+    sim = campaign.config["simulation"]
+    n_steps = max(1, int(round(sim["duration_s"] / sim["dt_s"])))
+    n_samples = n_steps // int(campaign.config["outputs"]["decimation"]) + 1
+    data = campaign.n_members * 1500 + campaign.history_members().size * n_samples * 44 * 8
+    return int(2 * data + 100_000 * len(campaign.chunks()) + 200_000)
+
+
+def _warn_if_disk_small(campaign, out_dir: Path) -> None:
+    try:
+        st = os.statvfs(out_dir)
+    except OSError:
+        return
+    free, need = st.f_bavail * st.f_frsize, output_estimate(campaign)
+    if need > free:
+        from taichi_launch.limits import fmt_bytes
+
+        log.warning(
+            "%s: the results need about %s and its disk has %s free; a full disk stops the run "
+            "(the same command resumes it once space is freed)",
+            out_dir,
+            fmt_bytes(need),
+            fmt_bytes(free),
+        )
+
+
+def _clear_if_unused(out_dir: Path) -> None:
+    """Empty a folder this run created (call with its lock held; the lock file stays) when it
+    holds no manifest, i.e. nothing of a campaign that a rerun could resume."""
+    if (out_dir / MANIFEST).exists():
+        return
     with contextlib.suppress(OSError):
-        if not (out_dir / MANIFEST).exists():
-            shutil.rmtree(out_dir)
+        for child in out_dir.iterdir():
+            if child.name == storage.LOCK_NAME:
+                continue
+            if child.is_dir() and not child.is_symlink():
+                shutil.rmtree(child, ignore_errors=True)
+            else:
+                child.unlink()
 
 
 def run_campaign(
@@ -554,22 +609,20 @@ def run_campaign(
     if not force:
         check_out_dir(campaign, out_dir, backend, arch)  # refuse early, before creating anything
     created = _make_folder(out_dir)
+    _warn_if_disk_small(campaign, out_dir)
     lock = storage.FolderLock(out_dir, f"campaign {campaign.name}")
-    try:
-        lock.acquire()
-    except BaseException:
-        if created:
-            _remove_if_unused(out_dir)
-        raise
+    lock.acquire()  # refused: another run (which may have made the folder at the same moment) owns it
     try:
         return _run_locked(campaign, out_dir, backend, arch, show_progress, build_report, force, t_start)
     except BaseException:
         if created:
-            lock.release()
-            _remove_if_unused(out_dir)
+            _clear_if_unused(out_dir)
         raise
     finally:
         lock.release()
+        if created:
+            with contextlib.suppress(OSError):
+                out_dir.rmdir()  # only when empty: a failed start leaves no folder behind
 
 
 def _run_locked(campaign, out_dir, backend, arch, show_progress, build_report, force, t_start) -> CampaignRun:
@@ -613,7 +666,9 @@ def _run_locked(campaign, out_dir, backend, arch, show_progress, build_report, f
             import pyarrow.parquet as pq
 
             rows = pq.read_metadata(chunk_paths(out_dir, c)[1]).num_rows
-            records[str(c)] = {**chunk_record(out_dir, c, a, b, fingerprint, rows), "wall_s": None}
+            # keep what an older manifest recorded (timings), add the checks
+            old = records.get(str(c)) or {}
+            records[str(c)] = {"wall_s": None, **old, **chunk_record(out_dir, c, a, b, fingerprint, rows)}
             changed = True
         done.append((c, a, b))
     if changed:
@@ -688,6 +743,8 @@ def _run_locked(campaign, out_dir, backend, arch, show_progress, build_report, f
             _write_manifest(out_dir, manifest)
             progress.end_chunk(wall)
             n_run += 1
+    except storage.StorageError as exc:
+        raise _with_space_needed(exc, records, len(chunks)) from None
     finally:
         progress.close()
     summary, history = combine(out_dir, len(chunks), provenance(manifest), n_members=members.n)
@@ -717,6 +774,22 @@ def _run_locked(campaign, out_dir, backend, arch, show_progress, build_report, f
         wall_s=time.perf_counter() - t_start,
         rejected=rejected,
     )
+
+
+def _with_space_needed(exc: storage.StorageError, records: dict, n_chunks: int) -> storage.StorageError:
+    """A full-disk error with the space the rest of the campaign needs (from the chunks saved so
+    far: their mean size times the chunks left, and the combined files as large again)."""
+    import errno
+
+    if exc.errno not in (errno.ENOSPC, errno.EDQUOT) or not records:
+        return exc
+    sizes = [r.get("summary_bytes", 0) + r.get("history_bytes", 0) for r in records.values()]
+    need = sum(sizes) / len(sizes) * (n_chunks - len(records)) + sum(sizes) / len(sizes) * n_chunks
+    from taichi_launch.limits import fmt_bytes
+
+    more = f": the rest of the campaign needs about {fmt_bytes(need)}; free some space"
+    text = str(exc).replace(": free some space", more, 1)
+    return storage.StorageError(text, exc.file, exc.errno)
 
 
 def _verify_combined(out_dir: Path, manifest: dict) -> str | None:

@@ -138,6 +138,19 @@ def test_chunk_saved_but_not_recorded_is_verified_by_content(clean, tmp_path):
     assert "summary_sha256" in json.loads((out / "manifest.json").read_text())["chunks"]["2"]
 
 
+def test_a_folder_from_before_the_checksums_is_verified_by_content_and_stays_complete(clean, tmp_path):
+    out = tmp_path / "old"
+    shutil.copytree(clean, out)
+    m = json.loads((out / "manifest.json").read_text())
+    del m["combined"]
+    m["chunks"] = {c: {"members": r["members"], "wall_s": r["wall_s"]} for c, r in m["chunks"].items()}
+    (out / "manifest.json").write_text(json.dumps(m))
+    run = camp.run_campaign(_campaign(), out, backend="numpy", build_report=False)
+    assert run.already_complete and not run.rejected
+    rec = json.loads((out / "manifest.json").read_text())["chunks"]["1"]
+    assert rec["wall_s"] == m["chunks"]["1"]["wall_s"] and rec["range"] == [2, 4] and "summary_sha256" in rec
+
+
 def test_chunk_metadata_names_range_rows_and_fingerprint(clean):
     from taichi_launch import export
 
@@ -162,6 +175,52 @@ def test_damaged_combined_file_is_rebuilt_from_the_chunks(clean, tmp_path):
     run = camp.run_campaign(_campaign(), out, backend="numpy", build_report=False)
     assert not run.already_complete and run.chunks_run == 0
     _same_results(out, clean)
+
+
+def test_a_report_that_fails_leaves_no_partial_file_and_the_manifest_not_complete(clean, tmp_path, monkeypatch):
+    import errno
+
+    from taichi_launch import report
+
+    out = tmp_path / "f"
+    shutil.copytree(clean, out)
+    m = json.loads((out / "manifest.json").read_text())
+    m["status"] = "running"  # killed after its chunks, before combining
+    (out / "manifest.json").write_text(json.dumps(m))
+    real = report.build_report
+
+    def disk_full(summary, history, info, out_dir, **kw):
+        (Path(out_dir) / "figures").mkdir(exist_ok=True)
+        (Path(out_dir) / "figures" / "box_angles.png").write_bytes(b"\x89PNG\r\n")  # a truncated figure
+        raise OSError(errno.ENOSPC, "No space left on device", str(Path(out_dir) / "figures" / "box_loads.png"))
+
+    monkeypatch.setattr(report, "build_report", disk_full)
+    with pytest.raises(storage.StorageError, match="no space left"):
+        camp.run_campaign(_campaign(), out, backend="numpy")
+    assert json.loads((out / "manifest.json").read_text())["status"] == "running"
+    assert not (out / "figures").exists() and not (out / "report.html").exists()
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no stage, no temporary, no lock
+    monkeypatch.setattr(report, "build_report", real)
+    run = camp.run_campaign(_campaign(), out, backend="numpy", build_report=False)  # fixed: resumes
+    assert run.chunks_run == 0 and not run.rejected
+    assert json.loads((out / "manifest.json").read_text())["status"] == "complete"
+    _same_results(out, clean)
+
+
+def test_a_start_killed_before_its_manifest_is_taken_up_but_a_users_files_are_not(clean, tmp_path):
+    out = tmp_path / "started"
+    out.mkdir()
+    for name in ("campaign.toml", "members.parquet"):  # what prepare writes before the manifest
+        shutil.copyfile(clean / name, out / name)
+    (out / "chunks").mkdir()
+    camp.run_campaign(_campaign(), out, backend="numpy", build_report=False)
+    _same_results(out, clean)
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "campaign.toml").write_text("[campaign]\nname = 'x'\n")
+    with pytest.raises(camp.CampaignMismatch, match="holds other files"):
+        camp.run_campaign(_campaign(), mine, backend="numpy", build_report=False)
+    assert (mine / "campaign.toml").read_text() == "[campaign]\nname = 'x'\n"
 
 
 def test_lock_refuses_a_second_holder_naming_it_and_takes_a_dead_ones(tmp_path):
@@ -235,6 +294,21 @@ def test_diverging_member_has_nan_peaks_and_the_others_equal_a_run_without_it():
     assert (stats["n"] == 2).all() and (stats["n_status_excluded"] == 1).all()
 
 
+def test_a_campaign_with_a_diverging_member_lists_it_and_keeps_it_out_of_the_statistics(tmp_path, capsys):
+    from taichi_launch import cli
+
+    out = tmp_path / "div"
+    disp = 'dispersions.thrust_scale={dist="list", values=[1.0, 1e60, 1.0]}'
+    argv = _cli(out, "--set", disp, members=3, chunk=3)[3:]
+    assert cli.main(argv) == 0
+    captured = capsys.readouterr()
+    assert "status: diverged 1, ok 2" in captured.out
+    assert "excluded from the statistics" in captured.err and "1 diverged (member (t_end): 1 (" in captured.err
+    s = pd.read_parquet(out / "summary.parquet")
+    assert np.isnan(s.loc[1, [c for c in s.columns if c.endswith("_max")]].to_numpy(dtype=float)).all()
+    assert np.isfinite(s.loc[[0, 2], "q_dyn_max"]).all()
+
+
 # --------------------------------------------------------------------------- real processes
 def _cli(out, *extra, members=6, chunk=2):
     return CLI + [
@@ -301,7 +375,7 @@ def test_two_campaigns_started_together_on_one_folder_never_mix(clean, tmp_path)
 @pytest.mark.slow
 def test_same_campaign_twice_one_is_refused_or_finds_it_complete_never_a_crash(clean, tmp_path):
     out = tmp_path / "twice"
-    procs = [_start(_cli(out, members=6, chunk=1)) for _ in range(2)]
+    procs = [_start(_cli(out)) for _ in range(2)]
     errs = [p.communicate(timeout=300)[1] for p in procs]
     for p, err in zip(procs, errs):
         assert p.returncode in (0, 2) and "Traceback" not in err, err
@@ -311,31 +385,26 @@ def test_same_campaign_twice_one_is_refused_or_finds_it_complete_never_a_crash(c
     _same_results(out, clean)
 
 
-@pytest.mark.slow
-def test_a_locked_folder_is_refused_naming_the_holder(tmp_path):
+def test_a_locked_folder_is_refused_naming_the_holder(tmp_path, capsys):
+    """A real process holds the lock; the command (in-process here) is refused before it writes."""
     out = tmp_path / "held"
     out.mkdir()
-    holder = subprocess.Popen(
-        [
-            sys.executable,
-            "-c",
-            f"import time; from taichi_launch.storage import FolderLock; "
-            f"FolderLock({str(out)!r}).acquire(); print('held', flush=True); time.sleep(60)",
-        ],
-        stdout=subprocess.PIPE,
-        text=True,
-        cwd=REPO,
+    code = (
+        "import time; from taichi_launch.storage import FolderLock; "
+        f"FolderLock({str(out)!r}).acquire(); print('held', flush=True); time.sleep(60)"
     )
+    holder = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True, cwd=REPO)
     try:
         assert holder.stdout.readline().strip() == "held"
-        p = _run(_cli(out))
+        from taichi_launch import cli
+
+        status = cli.main(_cli(out)[3:])
     finally:
         holder.kill()
         holder.wait()
-    assert p.returncode == 2
-    assert f"is in use by another run (host {os.uname().nodename}, pid {holder.pid}, started" in _one_line_error(
-        p.stderr
-    )
+    line = _one_line_error(capsys.readouterr().err)
+    assert status == 2
+    assert f"is in use by another run (host {os.uname().nodename}, pid {holder.pid}, started" in line
     assert [q.name for q in out.iterdir()] == [storage.LOCK_NAME]  # nothing written by the refused run
 
 
@@ -381,8 +450,10 @@ def test_full_disk_gives_one_line_and_resumes_identically_once_freed(clean, tmpf
     out = tmpfs / "c"
     p = _run(_cli(out))
     assert p.returncode == 2, p.stderr
+    assert "the results need about" in p.stderr  # warned before it started
     line = _one_line_error(p.stderr)
     assert "no space left" in line and "run the same command again to resume" in line
+    assert "the rest of the campaign needs about" in line
     assert not [q for q in out.rglob("*") if storage.is_temporary(q)]  # no half-written file left
     subprocess.run(["mount", "-o", "remount,size=8m", str(tmpfs)], check=True)
     again = _run(_cli(out))
