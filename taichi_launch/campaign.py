@@ -366,6 +366,11 @@ def chunk_paths(out_dir: Path, c: int) -> tuple[Path, Path]:
     return d / f"summary-{c:05d}.parquet", d / f"history-{c:05d}.parquet"
 
 
+def envelope_path(out_dir: Path, c: int) -> Path:
+    """The binned-envelope file of chunk c (written before its summary, verified with it)."""
+    return Path(out_dir) / "chunks" / f"envelopes-{c:05d}.parquet"
+
+
 def chunk_meta(c: int, a: int, b: int, fingerprint: str) -> dict:
     """What a chunk's Parquet files carry about it (key-value metadata, provenance["chunk"])."""
     return {"index": int(c), "members": [int(a), int(b)], "rows": int(b - a), "fingerprint": fingerprint}
@@ -382,7 +387,9 @@ def chunk_record(out_dir: Path, c: int, a: int, b: int, fingerprint: str, histor
         "history_rows": int(history_rows),
         "fingerprint": fingerprint,
     }
-    for kind, p in (("summary", spath), ("history", hpath)):
+    for kind, p in (("summary", spath), ("history", hpath), ("envelopes", envelope_path(out_dir, c))):
+        if kind == "envelopes" and not p.exists():  # chunks of versions before the envelopes
+            continue
         rec[f"{kind}_bytes"] = p.stat().st_size
         rec[f"{kind}_sha256"] = storage.sha256_file(p)
     return rec
@@ -451,7 +458,13 @@ def verify_chunk(out_dir: Path, c: int, a: int, b: int, record: dict | None, fin
     if record and "summary_sha256" in record:
         if record.get("range") != [a, b] or record.get("fingerprint") != fingerprint:
             return "bad", f"the manifest's record of chunk {c} is for another member range or campaign"
-        for kind, p in (("summary", spath), ("history", hpath)):
+        files = [("summary", spath), ("history", hpath)]
+        if "envelopes_sha256" in record:
+            epath = envelope_path(out_dir, c)
+            if not epath.exists():
+                return "bad", f"{epath.name} is missing"
+            files.append(("envelopes", epath))
+        for kind, p in files:
             size, want = p.stat().st_size, record[f"{kind}_bytes"]
             if size == 0:
                 return "bad", f"{p.name} is empty (0 bytes; {want} were written)"
@@ -476,7 +489,7 @@ def _reject_chunk(out_dir: Path, c: int) -> Path:
     stamp = time.strftime("%Y%m%dT%H%M%S")
     try:
         dest.mkdir(exist_ok=True)
-        for p in chunk_paths(out_dir, c):
+        for p in (*chunk_paths(out_dir, c), envelope_path(out_dir, c)):
             if p.exists():
                 os.replace(p, dest / f"{p.stem}.{stamp}{p.suffix}")
         storage.fsync_dir(dest)
@@ -733,7 +746,7 @@ def _run_locked(campaign, out_dir, backend, arch, show_progress, build_report, f
             spath, hpath = chunk_paths(out_dir, c)
             # history first, summary last: a chunk counts as written once its summary exists
             atomic_parquet(res.history, hpath, prov)
-            atomic_parquet(res.envelopes, out_dir / "chunks" / f"envelopes-{c:05d}.parquet", prov)
+            atomic_parquet(res.envelopes, envelope_path(out_dir, c), prov)
             atomic_parquet(res.summary, spath, prov)
             rec = chunk_record(out_dir, c, a, b, fingerprint, len(res.history))
             rec["wall_s"] = wall
@@ -824,7 +837,7 @@ def combine(out_dir: Path, n_chunks: int, prov: dict | None = None, n_members: i
     history = pd.concat(hparts, ignore_index=True) if hparts else pd.DataFrame()
     atomic_parquet(summary, out_dir / "summary.parquet", prov)
     atomic_parquet(history, out_dir / "history.parquet", prov)
-    epaths = [out_dir / "chunks" / f"envelopes-{c:05d}.parquet" for c in range(n_chunks)]
+    epaths = [envelope_path(out_dir, c) for c in range(n_chunks)]
     if all(p.exists() for p in epaths):  # chunks of versions before the binned envelopes have none
         eparts = [pd.read_parquet(p) for p in epaths]
         atomic_parquet(pd.concat(eparts, ignore_index=True), out_dir / "envelopes.parquet", prov)

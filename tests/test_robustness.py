@@ -48,7 +48,7 @@ def clean(tmp_path_factory):
 
 
 def _same_results(a: Path, b: Path) -> None:
-    for name in ("summary.parquet", "history.parquet"):
+    for name in ("summary.parquet", "history.parquet", "envelopes.parquet"):
         pd.testing.assert_frame_equal(pd.read_parquet(a / name), pd.read_parquet(b / name))
 
 
@@ -87,6 +87,13 @@ def _zero_length(d):
     (d / "summary-00001.parquet").write_bytes(b"")
 
 
+def _envelopes_flipped(d):
+    p = d / "envelopes-00001.parquet"
+    df = pd.read_parquet(p)
+    df.loc[0, "q_dyn_max"] *= 1.01
+    _rewrite(p, df)
+
+
 def _history_copied(d):
     shutil.copyfile(d / "history-00000.parquet", d / "history-00001.parquet")
 
@@ -98,6 +105,7 @@ DAMAGE = {  # damage of chunk 1 (members 2-3) -> what the resume must say about 
     "truncated": (_truncated, "is unreadable"),
     "zero_length": (_zero_length, "summary-00001.parquet is empty (0 bytes"),
     "history_copied": (_history_copied, "history-00001.parquet has"),
+    "envelopes_flipped": (_envelopes_flipped, "envelopes-00001.parquet differs from what was written"),
 }
 
 
@@ -113,7 +121,7 @@ def test_damaged_chunk_is_detected_set_aside_and_redone(clean, tmp_path, case, c
     assert why in run.rejected[0][1]
     assert run.chunks_run == 1 and run.chunks_skipped == 2 and not run.already_complete
     assert "chunk 1 (members 2-3) failed verification" in caplog.text
-    assert len(list((out / "chunks" / "rejected").iterdir())) == 2  # both files kept for inspection
+    assert len(list((out / "chunks" / "rejected").iterdir())) == 3  # the chunk's files kept for inspection
     _same_results(out, clean)
     m = json.loads((out / "manifest.json").read_text())
     assert m["status"] == "complete" and m["rejected_chunks"][0]["chunk"] == 1
