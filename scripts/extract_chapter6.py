@@ -1,6 +1,10 @@
 """Extract chapter-6 summary CSVs from reports/<name>[-milspec]/ into reports/chapter6/ (docs/chapter6.md).
 
 Run after the campaigns of docs/chapter6.md: python scripts/extract_chapter6.py
+
+The `thesis` variant of a study is reports/<name>/ (campaigns/<name>.toml), its `milspec` twin
+reports/<name>-milspec/ (campaigns/<name>_milspec.toml, or for the files without a twin the
+thesis file with the overrides of docs/chapter6.md), and the default campaign reports/default/.
 """
 
 import json
@@ -31,6 +35,13 @@ def folder(name, v):
     return f"{R}/{name}{VARIANTS[v]}"
 
 
+def runs(name):
+    """(variant, folder) of each run of a study; the default campaign is one milspec run."""
+    if name == "default":
+        return [("milspec", f"{R}/default")]
+    return [(v, folder(name, v)) for v in VARIANTS]
+
+
 def sensitivity():
     for par, (name, qs) in SENS.items():
         rows = []
@@ -47,11 +58,14 @@ def sensitivity():
                     row[f"{q}_max_{u}"] = r[f"{q}_max"] * SCALE[q]
                     row[f"{q}_rms_{u}"] = r[f"{q}_rms"] * SCALE[q]
                     row[f"{q}_t_max_s"] = r[f"{q}_t_max"]
+                    row[f"{q}_on_edge"] = bool(r[f"{q}_on_edge"])
                 hm = h[(h.member == r["member"]) & (h.airspeed >= V_GATE2)]
                 for q in qs:
                     x = hm[HCOL[q]].abs() * SCALE[q]
                     row[f"{q}_max_v50_{UNIT[q]}"] = x.max()
                     row[f"{q}_rms_v50_{UNIT[q]}"] = float(np.sqrt((x**2).mean()))
+                row["window_start_s"] = r["window_start_s"]
+                row["window_end_s"] = r["window_end_s"]
                 row["t_end_s"] = r["t_end"]
                 row["altitude_end_m"] = r["altitude_end"]
                 rows.append(row)
@@ -84,6 +98,7 @@ def mc():
                 for p in ("P50", "P90", "P99", "P99.9"):
                     row[f"{p}_ci_width"] = row[f"{p}_hi"] - row[f"{p}_lo"]
                 row["sem"] = row["std"] / np.sqrt(row["n"])
+                row["n_on_edge"] = int(s[f"{q}_on_edge"].astype(bool).sum())
                 row["note"] = r["note"]
                 rows.append(row)
     pd.DataFrame(rows).to_csv(f"{OUT}/mc_peak_statistics.csv", index=False, float_format="%.10g")
@@ -93,8 +108,7 @@ def k_sigma_effect():
     """Least-squares line peak = a + b k_sigma over the members; R^2 and residual std."""
     rows = []
     for name in ("mc_seed_k_sigma", "mc_large", "default"):
-        for v in VARIANTS:
-            d = folder(name, v)
+        for v, d in runs(name):
             if not os.path.exists(f"{d}/summary.parquet"):
                 continue
             s = pd.read_parquet(f"{d}/summary.parquet")
@@ -124,16 +138,11 @@ def k_sigma_effect():
     pd.DataFrame(rows).to_csv(f"{OUT}/mc_k_sigma_effect.csv", index=False, float_format="%.8g")
 
 
-FIRST_PASS = "/tmp/h13/batch1_first"  # manifests of the first pass (kernel being edited)
-
-
 def walls():
     rows = []
     for name in [v[0] for v in SENS.values()] + MC + ["default"]:
-        for v in VARIANTS:
-            for pas, d in (("first", f"{FIRST_PASS}/{name}{VARIANTS[v]}"), ("final", folder(name, v))):
-                if not os.path.exists(f"{d}/manifest.json"):
-                    continue
+        for v, d in runs(name):
+            if os.path.exists(f"{d}/manifest.json"):
                 m = json.load(open(f"{d}/manifest.json"))
                 ch = m["chunks"]
                 fw = [c["first_window"] for c in ch.values()]
@@ -141,7 +150,6 @@ def walls():
                     {
                         "campaign": name,
                         "variant": v,
-                        "pass": pas,
                         "members": m["identity"]["n_members"],
                         "chunks": len(ch),
                         "wall_s_chunks": m["wall_s_chunks"],
@@ -152,10 +160,57 @@ def walls():
                         "build_s_total": sum(c["build"] for c in ch.values()),
                         "run_s_total": sum(c["run"] for c in ch.values()),
                         "created": m["created"],
+                        "git_commit": m.get("git_commit"),
                         "cpus": m["versions"]["cpus"],
                     }
                 )
     pd.DataFrame(rows).to_csv(f"{OUT}/wall_times.csv", index=False, float_format="%.6g")
+
+
+DEFAULT_Q = ["alpha", "beta", "alpha_tot", "q_dyn", "f_y", "f_z", "q_alpha_tot"]
+SCALE_ALL = {**SCALE, "alpha_tot": DEG, "f_z": 1.0, "q_alpha_tot": DEG}
+UNIT_ALL = {**UNIT, "alpha_tot": "deg", "f_z": "N", "q_alpha_tot": "Pa deg"}
+
+
+def default_campaign():
+    """The default campaign: peak statistics of every quantity with its window-edge counts
+    (<q>_on_edge), the analysis window, and a copy of its report's envelope_peaks.csv."""
+    d = f"{R}/default"
+    if not os.path.exists(f"{d}/summary.parquet"):
+        return
+    s = pd.read_parquet(f"{d}/summary.parquet")
+    stats = st.peak_statistics(s, quantities=DEFAULT_Q)
+    used = st.member_filter(s, st.DEFAULT_STATUSES)[0]
+    rows = []
+    for q, r in stats.iterrows():
+        row = {"quantity": q, "unit": UNIT_ALL[q], "members": len(s)}
+        for c in stats.columns:
+            if c in ("unit", "note"):
+                continue
+            val = r[c]
+            if c not in ("n", "n_status_excluded", "n_nonfinite"):
+                val = val * SCALE_ALL[q]
+            row[c] = val
+        row["t_max_median_s"] = s.loc[used, f"{q}_t_max"].median()
+        row["t_max_min_s"] = s.loc[used, f"{q}_t_max"].min()
+        row["t_max_max_s"] = s.loc[used, f"{q}_t_max"].max()
+        edge = s[f"{q}_on_edge"].astype(bool)
+        row["n_on_edge"] = int(edge.sum())
+        row["frac_on_edge"] = float(edge.mean())
+        row["n_on_edge_start"] = int((edge & (s[f"{q}_t_max"] == s["window_start_s"])).sum())
+        row["n_on_edge_end"] = int((edge & (s[f"{q}_t_max"] == s["window_end_s"])).sum())
+        row["note"] = r["note"]
+        rows.append(row)
+    pd.DataFrame(rows).to_csv(f"{OUT}/default_peak_statistics.csv", index=False, float_format="%.10g")
+    w = {"members": len(s)}
+    for k, v in s["status"].value_counts().items():
+        w[f"status_{k}"] = int(v)
+    for c in ("window_start_s", "window_end_s", "t_end"):
+        x = s[c].to_numpy(dtype=float)
+        w.update({f"{c}_min": x.min(), f"{c}_median": float(np.median(x)), f"{c}_max": x.max()})
+    pd.DataFrame([w]).to_csv(f"{OUT}/default_window.csv", index=False, float_format="%.10g")
+    e = pd.read_csv(f"{d}/tables/envelope_peaks.csv")
+    e.to_csv(f"{OUT}/default_envelope_peaks.csv", index=False)
 
 
 if __name__ == "__main__":
@@ -163,3 +218,4 @@ if __name__ == "__main__":
     mc()
     k_sigma_effect()
     walls()
+    default_campaign()
