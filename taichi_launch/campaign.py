@@ -686,10 +686,14 @@ def _run_locked(campaign, out_dir, backend, arch, show_progress, build_report, f
         done.append((c, a, b))
     if changed:
         _write_manifest(out_dir, manifest)
+    rule = campaign.stopping_rule() if hasattr(campaign, "stopping_rule") else None
+    if rule is not None:
+        from taichi_launch import uq
     if manifest.get("status") == "complete":
         problem = _verify_combined(out_dir, manifest)
-        if problem is None and not rejected and len(done) < len(chunks):
-            problem = f"{len(chunks) - len(done)} chunk(s) missing"
+        n_needed = manifest.get("stopped", {}).get("after_chunks", len(chunks)) if rule else len(chunks)
+        if problem is None and not rejected and len({c for c, _, _ in done if c < n_needed}) < n_needed:
+            problem = f"{n_needed - len(done)} chunk(s) missing"
         elif problem is None and rejected:
             problem = f"{len(rejected)} damaged chunk(s)"
         if problem is None:
@@ -722,9 +726,19 @@ def _run_locked(campaign, out_dir, backend, arch, show_progress, build_report, f
     progress = Progress(campaign.name, members.n, len(chunks), show=show_progress)
     progress.skip(sum(b - a for _, a, b in done), len(done))
     n_run = 0
+    n_used, stopped = len(chunks), None
+    values: list[np.ndarray] = []  # the stopping rule's quantity of the chunks so far, in order
     try:
         for c, a, b in chunks:
+            if rule is not None and c > 0:  # chunks run in order: decide on chunks 0 .. c-1 alone
+                met, why = uq.stopping_check(np.concatenate(values), rule)
+                if met:
+                    n_used, stopped = c, {"after_chunks": c, "members": a, "met": True, "reason": why}
+                    log.info("stopping rule met after %d chunk(s): %s", c, why)
+                    break
             if c in done_set:
+                if rule is not None:
+                    values.append(_read_parquet(chunk_paths(out_dir, c)[0])[rule.quantity].to_numpy(float))
                 continue
             setup = campaign.chunk_setup(slice(a, b))  # its members keep their global numbers
             compiling = False
@@ -756,11 +770,21 @@ def _run_locked(campaign, out_dir, backend, arch, show_progress, build_report, f
             _write_manifest(out_dir, manifest)
             progress.end_chunk(wall)
             n_run += 1
+            if rule is not None:
+                values.append(res.summary[rule.quantity].to_numpy(float))
     except storage.StorageError as exc:
         raise _with_space_needed(exc, records, len(chunks)) from None
     finally:
         progress.close()
-    summary, history = combine(out_dir, len(chunks), provenance(manifest), n_members=members.n)
+    if rule is not None:
+        if stopped is None:  # every chunk ran: the member count capped the campaign
+            met, why = uq.stopping_check(np.concatenate(values), rule)
+            stopped = {"after_chunks": len(chunks), "members": members.n, "met": bool(met), "reason": why}
+            if not met:
+                log.warning("stopping rule not met with all %d members (campaign.members caps it): %s", members.n, why)
+        manifest["stopped"] = stopped
+    n_members = stopped["members"] if stopped else members.n
+    summary, history = combine(out_dir, n_used, provenance(manifest), n_members=n_members)
     manifest["combined"] = {
         name: {"bytes": (out_dir / name).stat().st_size, "sha256": storage.sha256_file(out_dir / name)}
         for name in ("summary.parquet", "history.parquet")

@@ -413,6 +413,10 @@ def _print_campaign_summary(run) -> None:
             + ", ".join(f"{r.quantity} {r.percent:.1f} % of members" for r in edges.itertuples())
         )
     m = run.manifest
+    if m.get("stopped"):
+        st = m["stopped"]
+        verdict = "stopping rule met" if st["met"] else "stopping rule NOT met, all members run"
+        print(f"{verdict} after {st['members']} members: {st['reason']}")
     if run.already_complete:
         print(
             f"complete since an earlier run (created {m.get('created', '?')}; its chunks took "

@@ -223,3 +223,50 @@ def test_aero_model_factors_by_path(tmp_path):
     with pytest.raises(InputError) as e:
         load_campaign(write(tmp_path, text.replace("fins.scale_cn", "fins.scale_zz")))
     assert e.value.column == "dispersions.vehicle.aero.fins.scale_zz"
+
+
+STOP = """
+[campaign]
+members = 400
+chunk_size = 50
+seed = 15
+[turbulence]
+model = "milspec"
+seed = "per_member"
+[simulation]
+duration_s = 3.0
+[initial]
+velocity_mps = [50.0, 0.0, 0.0]
+[dispersions]
+k_sigma = { dist = "truncated_normal", mean = 1.0, std = 0.3, min = 0.4, max = 1.6 }
+"""
+RULE = '\n[stopping]\nquantity = "alpha_max"\nquantile = 0.9\nrelative_width = {w}\nmin_members = 100\n'
+
+
+def test_runner_stops_at_the_first_chunk_whose_ci_is_narrow_enough_and_resumes_complete(tmp_path):
+    from taichi_launch import campaign as camp
+
+    full = camp.run_campaign(load_campaign(write(tmp_path, STOP, "full.toml")), tmp_path / "full", backend="numpy",
+                             build_report=False)  # fmt: skip
+    x = full.summary.alpha_max.to_numpy()
+    width = 0.15
+
+    def narrow(n):  # the 95 % CI of P90 over the first n members narrower than 15 % of P90
+        est, lo, hi = uq.quantile_ci(x[:n], 0.9)
+        return hi - lo < width * abs(est)
+
+    want = next(n for n in range(100, 401, 50) if narrow(n))  # whole chunks, >= min_members
+    assert want < 400  # the rule stops the campaign early
+    c = load_campaign(write(tmp_path, STOP + RULE.format(w=width), "stop.toml"))
+    run = camp.run_campaign(c, tmp_path / "stop", backend="numpy", build_report=False)
+    assert len(run.summary) == want and run.manifest["stopped"]["members"] == want
+    assert run.manifest["stopped"]["met"] and "P90 of alpha_max" in run.manifest["stopped"]["reason"]
+    # the members it ran are those of the full campaign (same inputs and results)
+    cols = [k for k in run.summary.columns if k not in ("window_start_s",)]
+    np.testing.assert_array_equal(run.summary[cols].to_numpy(str), full.summary[cols].iloc[:want].to_numpy(str))
+    again = camp.run_campaign(c, tmp_path / "stop", backend="numpy", build_report=False)
+    assert again.already_complete and len(again.summary) == want
+    # a rule the cap reaches first: every member runs and the manifest says it was not met
+    c2 = load_campaign(write(tmp_path, STOP + RULE.format(w=1e-6), "cap.toml"))
+    capped = camp.run_campaign(c2, tmp_path / "cap", backend="numpy", build_report=False)
+    assert len(capped.summary) == 400 and capped.manifest["stopped"]["met"] is False
