@@ -40,6 +40,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -592,6 +593,53 @@ def _clear_if_unused(out_dir: Path) -> None:
                 child.unlink()
 
 
+@dataclass
+class ChunkResult:
+    """What :func:`run_chunk` returns: the chunk's index, its member range [a, b), its tables
+    (results.Results layouts: summary, history, envelopes) and timings (``wall_s`` and, on the
+    Taichi kernel, the Session's build / first_window / run seconds)."""
+
+    index: int
+    members: tuple[int, int]
+    summary: pd.DataFrame
+    history: pd.DataFrame
+    envelopes: pd.DataFrame
+    timings: dict
+
+
+#: One Taichi Session per process and arch, reused by the chunks a process runs (a worker of an
+#: executor compiles the kernel once, or loads it from Taichi's offline cache).
+_SESSIONS: dict[str, Any] = {}
+
+
+def run_chunk(campaign, index: int, backend: str = "taichi", arch: str = "cpu", session=None, progress=None):
+    """Run chunk ``index`` of a campaign and return its :class:`ChunkResult`; pure: no file is
+    read or written. Member i's inputs and results depend only on the campaign and i, so any
+    process (an executor's worker) computes the same chunk bit for bit. session: a
+    kernels.backend.Session to reuse (default: this process's own); progress: optional
+    callable(steps_done, n_steps)."""
+    from taichi_launch import api
+
+    chunks = campaign.chunks()
+    if not 0 <= index < len(chunks):
+        raise ValueError(f"chunk {index} of {campaign.name}: expected 0..{len(chunks) - 1}")
+    sl = chunks[index]
+    setup = campaign.chunk_setup(sl)  # its members keep their global numbers
+    if backend == "taichi" and session is None:
+        from taichi_launch.kernels.backend import Session
+
+        session = _SESSIONS.get(arch)
+        if session is None:
+            session = _SESSIONS[arch] = Session(arch)
+        session.window_samples = _window_samples(setup)  # progress granularity only
+    t0 = time.perf_counter()
+    res = api.run(setup, backend=backend, arch=arch, progress=progress, session=session)
+    timings = {"wall_s": time.perf_counter() - t0}
+    if session is not None:
+        timings.update({k: float(v) for k, v in session.timings.items()})
+    return ChunkResult(index, (sl.start, sl.stop), res.summary, res.history, res.envelopes, timings)
+
+
 def run_campaign(
     campaign,
     out_dir,
@@ -600,6 +648,7 @@ def run_campaign(
     show_progress: bool | None = None,
     build_report: bool = True,
     force: bool = False,
+    executor=None,
 ) -> CampaignRun:
     """Run (or resume) a campaign into ``out_dir``; returns the combined results.
 
@@ -614,8 +663,16 @@ def run_campaign(
     warning saying which and why (``CampaignRun.rejected``). The arch is checked before the
     folder is created; a folder this call created is removed again when the call fails before
     anything of the campaign is in it. Messages go to the ``taichi_launch.campaign`` logger.
+
+    executor: any ``concurrent.futures``-style executor (``submit`` returning futures, e.g. a
+    ProcessPoolExecutor or a Dask client's ``get_executor()``); the pending chunks are
+    submitted to it as :func:`run_chunk` calls and this process writes each result as it comes
+    back (files, manifest, progress). Results are bit-identical to a serial run. Not with a
+    [stopping] rule (its decision needs the chunks in order).
     """
     out_dir = Path(out_dir)
+    if executor is not None and getattr(campaign, "stopping_rule", lambda: None)() is not None:
+        raise InputError("one process (a [stopping] rule decides on the chunks in order)", column="--workers")
     t_start = time.perf_counter()
     if backend == "taichi":
         _check_arch(arch)
@@ -626,7 +683,7 @@ def run_campaign(
     lock = storage.FolderLock(out_dir, f"campaign {campaign.name}")
     lock.acquire()  # refused: another run (which may have made the folder at the same moment) owns it
     try:
-        return _run_locked(campaign, out_dir, backend, arch, show_progress, build_report, force, t_start)
+        return _run_locked(campaign, out_dir, backend, arch, show_progress, build_report, force, t_start, executor)
     except BaseException:
         if created:
             _clear_if_unused(out_dir)
@@ -638,8 +695,7 @@ def run_campaign(
                 out_dir.rmdir()  # only when empty: a failed start leaves no folder behind
 
 
-def _run_locked(campaign, out_dir, backend, arch, show_progress, build_report, force, t_start) -> CampaignRun:
-    from taichi_launch import api
+def _run_locked(campaign, out_dir, backend, arch, show_progress, build_report, force, t_start, executor=None):
 
     for folder in (out_dir, out_dir / "chunks"):
         storage.remove_temporaries(folder)  # left by a killed run; nobody else writes here now
@@ -722,7 +778,6 @@ def _run_locked(campaign, out_dir, backend, arch, show_progress, build_report, f
             sum(b - a for _, a, b in done),
         )
     done_set = {c for c, _, _ in done}
-    session = None
     progress = Progress(campaign.name, members.n, len(chunks), show=show_progress)
     progress.skip(sum(b - a for _, a, b in done), len(done))
     n_run = 0
@@ -740,38 +795,33 @@ def _run_locked(campaign, out_dir, backend, arch, show_progress, build_report, f
                 if rule is not None:
                     values.append(_read_parquet(chunk_paths(out_dir, c)[0])[rule.quantity].to_numpy(float))
                 continue
-            setup = campaign.chunk_setup(slice(a, b))  # its members keep their global numbers
-            compiling = False
-            if backend == "taichi" and session is None:
-                from taichi_launch.kernels.backend import Session
-
-                session = Session(arch, window_samples=_window_samples(setup))
-                compiling = True
+            if executor is not None:
+                continue  # submitted below
+            compiling = backend == "taichi" and arch not in _SESSIONS
+            if compiling:
                 log.info(compile_message())
             progress.start_chunk(c, a, b, compiling=compiling)
 
             def on_window(k, n_steps, _m=b - a):
                 progress.update(_m * k / n_steps)
 
-            t0 = time.perf_counter()
-            res = api.run(setup, backend=backend, arch=arch, progress=on_window, session=session)
-            wall = time.perf_counter() - t0
-            prov = {**provenance(manifest), "chunk": chunk_meta(c, a, b, fingerprint)}
-            spath, hpath = chunk_paths(out_dir, c)
-            # history first, summary last: a chunk counts as written once its summary exists
-            atomic_parquet(res.history, hpath, prov)
-            atomic_parquet(res.envelopes, envelope_path(out_dir, c), prov)
-            atomic_parquet(res.summary, spath, prov)
-            rec = chunk_record(out_dir, c, a, b, fingerprint, len(res.history))
-            rec["wall_s"] = wall
-            if session is not None:
-                rec.update({k: float(v) for k, v in session.timings.items()})
-            records[str(c)] = rec
-            _write_manifest(out_dir, manifest)
-            progress.end_chunk(wall)
+            res = run_chunk(campaign, c, backend, arch, progress=on_window)
+            _save_chunk(out_dir, res, manifest, records, fingerprint)
+            progress.end_chunk(res.timings["wall_s"])
             n_run += 1
             if rule is not None:
                 values.append(res.summary[rule.quantity].to_numpy(float))
+        if executor is not None:
+            import concurrent.futures as cf
+
+            todo = [c for c, _, _ in chunks if c not in done_set]
+            pending = [executor.submit(run_chunk, campaign, c, backend, arch) for c in todo]
+            for fut in cf.as_completed(pending):
+                res = fut.result()
+                progress.start_chunk(res.index, *res.members)
+                _save_chunk(out_dir, res, manifest, records, fingerprint)
+                progress.end_chunk(res.timings["wall_s"])
+                n_run += 1
     except storage.StorageError as exc:
         raise _with_space_needed(exc, records, len(chunks)) from None
     finally:
@@ -811,6 +861,50 @@ def _run_locked(campaign, out_dir, backend, arch, show_progress, build_report, f
         wall_s=time.perf_counter() - t_start,
         rejected=rejected,
     )
+
+
+def worker_init(backend: str, arch: str, threads: int) -> None:
+    """Initialiser of a worker process: Taichi on ``arch`` with ``threads`` CPU threads (the
+    worker's share of the cores), so that N workers do not oversubscribe the machine."""
+    if backend == "taichi":
+        from taichi_launch.kernels import runtime
+
+        kw = {"cpu_max_num_threads": int(threads)} if arch == "cpu" else {}
+        runtime.init(arch, **kw)
+
+
+@contextlib.contextmanager
+def local_executor(workers: int, backend: str, arch: str):
+    """A ProcessPoolExecutor of ``workers`` spawned processes (None for one worker: the chunks
+    then run in this process), each initialised by :func:`worker_init` with its share of the
+    cores."""
+    if workers <= 1:
+        yield None
+        return
+    import concurrent.futures as cf
+    import multiprocessing as mp
+
+    threads = max(1, (os.cpu_count() or 1) // workers)
+    ctx = mp.get_context("spawn")  # never fork a process that has started Taichi's threads
+    with cf.ProcessPoolExecutor(
+        workers, mp_context=ctx, initializer=worker_init, initargs=(backend, arch, threads)
+    ) as ex:
+        yield ex
+
+
+def _save_chunk(out_dir: Path, res: ChunkResult, manifest: dict, records: dict, fingerprint: str) -> None:
+    """Write a chunk's files (history and envelopes first, summary last: a chunk counts as written
+    once its summary exists) and record it in the manifest."""
+    c, (a, b) = res.index, res.members
+    prov = {**provenance(manifest), "chunk": chunk_meta(c, a, b, fingerprint)}
+    spath, hpath = chunk_paths(out_dir, c)
+    atomic_parquet(res.history, hpath, prov)
+    atomic_parquet(res.envelopes, envelope_path(out_dir, c), prov)
+    atomic_parquet(res.summary, spath, prov)
+    rec = chunk_record(out_dir, c, a, b, fingerprint, len(res.history))
+    rec.update(res.timings)
+    records[str(c)] = rec
+    _write_manifest(out_dir, manifest)
 
 
 def _with_space_needed(exc: storage.StorageError, records: dict, n_chunks: int) -> storage.StorageError:

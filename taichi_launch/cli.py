@@ -301,6 +301,14 @@ def _add_campaign(sub, common):
     p.add_argument("--force", action="store_true", help="delete the output folder's results and start afresh")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (finished chunks are logged instead)")
     p.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        metavar="N",
+        help="run the chunks in N worker processes (each with its share of the cores); results are "
+        "bit-identical to one process",
+    )
+    p.add_argument(
         "--no-report",
         action="store_true",
         help="combine the results but build no report (later: taichi-launch report OUT)",
@@ -361,15 +369,19 @@ def cmd_campaign(args) -> int:
         out,
     )
     show = False if (args.no_progress or not log.isEnabledFor(logging.INFO)) else None
-    run = camp.run_campaign(
-        c,
-        out,
-        backend=args.backend,
-        arch=args.arch,
-        show_progress=show,
-        force=args.force,
-        build_report=not args.no_report,
-    )
+    if args.workers < 1:
+        raise InputError("an integer >= 1", column="--workers", found=str(args.workers))
+    with camp.local_executor(args.workers, args.backend, args.arch) as executor:
+        run = camp.run_campaign(
+            c,
+            out,
+            backend=args.backend,
+            arch=args.arch,
+            show_progress=show,
+            force=args.force,
+            build_report=not args.no_report,
+            executor=executor,
+        )
     _print_campaign_summary(run)
     if args.no_report:
         print(f"results: {out / 'summary.parquet'}, {out / 'history.parquet'} (no report: taichi-launch report {out})")
