@@ -309,6 +309,12 @@ def _add_campaign(sub, common):
         "bit-identical to one process",
     )
     p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="run the chunks on an existing Dask cluster (tcp://HOST:PORT; pip install 'taichi-launch[dask]')",
+    )
+    p.add_argument(
         "--no-report",
         action="store_true",
         help="combine the results but build no report (later: taichi-launch report OUT)",
@@ -371,7 +377,7 @@ def cmd_campaign(args) -> int:
     show = False if (args.no_progress or not log.isEnabledFor(logging.INFO)) else None
     if args.workers < 1:
         raise InputError("an integer >= 1", column="--workers", found=str(args.workers))
-    with camp.local_executor(args.workers, args.backend, args.arch) as executor:
+    with _executor(args) as executor:
         run = camp.run_campaign(
             c,
             out,
@@ -388,6 +394,28 @@ def cmd_campaign(args) -> int:
     else:
         print(f"report: {out / 'report.html'} (and report.md)")
     return 0
+
+
+@contextlib.contextmanager
+def _executor(args):
+    """The executor of --workers N (local processes) or --scheduler ADDRESS (a Dask cluster)."""
+    from taichi_launch import campaign as camp
+
+    if args.scheduler is None:
+        with camp.local_executor(args.workers, args.backend, args.arch) as ex:
+            yield ex
+        return
+    try:
+        from distributed import Client
+    except ImportError:
+        raise InputError("the dask extra installed (pip install 'taichi-launch[dask]')", column="--scheduler") from None
+    try:
+        client = Client(args.scheduler, timeout=30)
+    except OSError as exc:
+        found = f"{args.scheduler} ({exc})"
+        raise InputError("a reachable Dask scheduler", column="--scheduler", found=found) from None
+    with client:
+        yield client.get_executor()
 
 
 def _print_campaign_summary(run) -> None:

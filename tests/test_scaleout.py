@@ -81,3 +81,52 @@ def test_a_stopping_rule_refuses_an_executor(tmp_path):
     c = _campaign(tmp_path, extra=rule)
     with pytest.raises(InputError, match="stopping"):
         camp.run_campaign(c, tmp_path / "x", backend="numpy", executor=object())
+
+
+@pytest.fixture(scope="module")
+def dask_client():
+    distributed = pytest.importorskip("distributed")
+    with (
+        distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster,
+        distributed.Client(cluster) as client,
+    ):
+        yield client
+
+
+@pytest.mark.slow
+def test_dask_local_cluster_is_bit_identical_and_survives_a_killed_worker(serial, tmp_path, dask_client):
+    import os
+    import signal
+    import threading
+
+    _, out = serial
+    c = _campaign(tmp_path, chunk=2)
+    ex = dask_client.get_executor()
+    run = camp.run_campaign(c, tmp_path / "dask", backend="numpy", build_report=False, executor=ex)
+    assert run.chunks_run == 6
+    for name in TABLES:
+        pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "dask" / name), pd.read_parquet(out / name))
+    # a real SIGKILL of one worker process while its chunks run: Dask runs them elsewhere
+    c6 = _campaign(tmp_path, members=12, chunk=1, extra="")
+    c6 = load_campaign(c6.source_path, ["simulation.duration_s=6.0"])
+    ref = camp.run_campaign(c6, tmp_path / "ref", backend="numpy", build_report=False)
+    pids = list(dask_client.run(os.getpid).values())
+    seen = {}
+
+    def kill_after_two_chunks():  # mid-campaign: two chunks saved, ten still to come
+        first = tmp_path / "kill" / "chunks"
+        while not (first.is_dir() and len(list(first.glob("summary-*.parquet"))) >= 2):
+            threading.Event().wait(0.01)
+        seen["saved"] = len(list(first.glob("summary-*.parquet")))
+        os.kill(pids[0], signal.SIGKILL)
+
+    killer = threading.Thread(target=kill_after_two_chunks, daemon=True)
+    killer.start()
+    got = camp.run_campaign(c6, tmp_path / "kill", backend="numpy", build_report=False,
+                            executor=dask_client.get_executor())  # fmt: skip
+    killer.join(5)
+    assert 2 <= seen["saved"] < 12  # killed while chunks were still running
+    assert pids[0] not in dask_client.run(os.getpid).values()  # that worker did die (and was replaced)
+    assert got.chunks_run == 12
+    for name in TABLES:
+        pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "kill" / name), pd.read_parquet(ref.out_dir / name))
