@@ -4,6 +4,8 @@ import taichi as ti
 
 from taichi_launch.kernels import quaternion
 
+__all__ = ["earth_fixed_step", "released", "flight_time", "horizontal_drift"]
+
 
 @ti.func
 def earth_fixed_step(r_I, v_I, w_I, q, omega_e: ti.f64, dt: ti.f64):

@@ -302,10 +302,10 @@ def _add_campaign(sub, common):
     p.add_argument("--no-progress", action="store_true", help="no progress bar (finished chunks are logged instead)")
     p.add_argument(
         "--workers",
-        type=int,
+        type=POSITIVE_INT,
         default=1,
         metavar="N",
-        help="run the chunks in N worker processes (each with its share of the cores); results are "
+        help="run the chunks in N worker processes [-] (each with its share of the cores); results are "
         "bit-identical to one process",
     )
     p.add_argument(

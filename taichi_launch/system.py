@@ -859,11 +859,11 @@ def initial_state(setup, sys: System) -> State:
     state.status[:] = RUNNING
     # the pad: ECEF position and local up at t = 0; held while at rest there (hold_down)
     state.pad_E = np.einsum("nij,nj->ni", frames.r_theta(np.full(n, e.theta0)), state.r_I)
-    _, R_NE = frames.altitude_ned(state.pad_E, e.altitude_model, e.radius)
+    h0, R_NE = frames.altitude_ned(state.pad_E, e.altitude_model, e.radius)
     state.up_E = -R_NE[:, :, 2]
     at_rest = ~np.any(c["v0"] != 0.0, axis=1) & ~np.any(c["w0"] != 0.0, axis=1)
-    on_pad = setup.r0 is None and bool(setup.earth_relative)
-    state.held = (at_rest & on_pad & sys.num.hold_down).astype(np.int64)
+    on_pad = np.abs(h0 - e.h_pad) <= LIFTOFF_MARGIN_M  # at the ground, not dropped from a height
+    state.held = (at_rest & on_pad & bool(setup.earth_relative) & sys.num.hold_down).astype(np.int64)
     return state
 
 

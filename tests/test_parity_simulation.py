@@ -69,6 +69,7 @@ def _setup_b(n=N, duration=20.0):
         attitude_scheme="previous",
         atmosphere_interpolate=True,
         stop_at_burnout=False,
+        hold_down=False,  # the underpowered members sink and impact (edge cases); test_pad holds them
         lat_deg=67.9,
         lon_deg=21.1,
         h_m=330.0,

@@ -14,6 +14,8 @@ import numpy as np
 
 from taichi_launch.reference import quaternion
 
+__all__ = ["earth_fixed_step", "released", "flight_time", "horizontal_drift"]
+
 
 def earth_fixed_step(r_I, v_I, w_I, q, omega_e: float, dt: float):
     """The state of a body fixed to the Earth, one step dt [s] later: every vector rotated by
