@@ -71,6 +71,12 @@ def test_shipped_campaign_loads_with_thesis_common_setup(name):
         assert s.options.atmosphere_interpolate and s.options.stop_at_burnout
         assert s.n_steps * s.dt == pytest.approx(120.0) and np.all(s.v0 == 0.0) and c.n_members == 1000
         return
+    if name == "sounding_rocket.toml":  # issue 13: the unguided sounding rocket from rail exit, coasting
+        s = c.setup(c.members().take(slice(0, 1)), [])
+        assert cfg["turbulence"]["model"] == "milspec" and not s.options.stop_at_burnout
+        assert Path(cfg["vehicle"]["file"]).name == "sounding_rocket.toml" and s.vehicle.aero_contributions
+        np.testing.assert_array_equal(s.v0, [30.0, 0.0, 0.0])
+        return
     if not name.endswith("_milspec.toml"):  # the thesis's setup, named explicitly
         assert cfg["simulation"]["attitude_scheme"] == "improved"
         assert cfg["environment"]["atmosphere_interpolate"] is False
