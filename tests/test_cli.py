@@ -2,6 +2,7 @@
 help with units, simulate's folders and unit headers, one-line errors with exit status 2."""
 
 import argparse
+import os
 import re
 import subprocess
 import sys
@@ -19,7 +20,9 @@ SCRIPT = Path(sys.executable).with_name("taichi-launch")
 def run_cli(args, cwd, timeout=600):
     """The installed console script (the venv's), in ``cwd``; returns the CompletedProcess."""
     assert SCRIPT.is_file(), f"{SCRIPT} missing: install the project (./tl does)"
-    return subprocess.run([str(SCRIPT), *args], capture_output=True, text=True, timeout=timeout, cwd=cwd)
+    # a user's shell: not the variables an in-process cli.main() of another test set in this one
+    env = {k: v for k, v in os.environ.items() if k not in ("ENABLE_TAICHI_HEADER_PRINT", "TI_LOG_LEVEL")}
+    return subprocess.run([str(SCRIPT), *args], capture_output=True, text=True, timeout=timeout, cwd=cwd, env=env)
 
 
 def one_error_line(p) -> str:

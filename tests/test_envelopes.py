@@ -28,14 +28,9 @@ Q_COLUMN = {
     "q_alpha_tot": "q_alpha_tot",
 }
 AXIS_COLUMN = {"time": "t", "altitude": "altitude", "mach": "mach"}
-BINS = dict(
-    envelope_time_bins=13,
-    envelope_altitude_bins=9,
-    envelope_altitude_min_m=300.0,
-    envelope_altitude_max_m=1500.0,
-    envelope_mach_bins=7,
-    envelope_mach_max=0.45,
-)
+#: the default bin counts (the kernel is the default structure's: no compile of its own) over
+#: ranges that leave steps outside at both ends of altitude and above Mach 0.45
+BINS = dict(envelope_altitude_min_m=300.0, envelope_altitude_max_m=1500.0, envelope_mach_max=0.45)
 
 
 @pytest.fixture(scope="module")
@@ -111,15 +106,15 @@ def test_bin_edges_and_layout(runs):
     env = tk.envelopes
     assert list(env.columns[: len(ENVELOPE_KEYS)]) == list(ENVELOPE_KEYS)
     alt = env[env.axis == "altitude"]
-    w = (1500.0 - 300.0) / 9
+    w = (1500.0 - 300.0) / 50
     np.testing.assert_allclose(alt.lo, 300.0 + alt.bin * w, rtol=1e-13)
     np.testing.assert_allclose(alt.hi - alt.lo, w, rtol=1e-12)
     # signed quantities: the min never exceeds the max, and alpha takes both signs somewhere
     for q in Q_COLUMN:
         assert (env[f"{q}_min"] <= env[f"{q}_max"]).all()
-    # the time bins cover the duration, [0, 25] in 13 bins
+    # the time bins cover the duration, [0, 25] in 60 bins
     t = env[env.axis == "time"]
-    np.testing.assert_allclose((t.hi - t.lo).iloc[0], 25.0 / 13, rtol=1e-12)
+    np.testing.assert_allclose((t.hi - t.lo).iloc[0], 25.0 / 60, rtol=1e-12)
 
 
 def test_kernel_and_numpy_envelopes_agree(runs):
