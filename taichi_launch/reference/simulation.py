@@ -277,12 +277,13 @@ def envelope_update(bins: S.Bins, state: State, vals, coords, acc) -> None:
     """The binned envelopes (system.Bins): for each axis of ENVELOPE_AXES, the signed max and min
     of the quantities ``vals`` (N, Q) in the bin of ``coords[a]`` (N,) [s, m, -] for the
     accumulated members ``acc``; steps outside an axis' range counted in ``env_out``."""
+    offsets = [off for *_, off in bins.spec()]  # each axis' first bin, as the kernel's bin_spec
     for a, (lo, inv, n) in enumerate(bins.axes()):
         u = (coords[a] - lo) * inv
         ok = acc & (u >= 0.0) & (u <= n)  # the last bin is closed (system.Bins)
         state.env_out[:, a] += acc & ~ok
         rows = np.nonzero(ok)[0]
-        b = sum(x[2] for x in bins.axes()[:a]) + np.minimum(u[rows].astype(np.int64), n - 1)
+        b = offsets[a] + np.minimum(u[rows].astype(np.int64), n - 1)
         v = vals[rows]
         hi, lo_ = state.env_max[rows, b], state.env_min[rows, b]
         state.env_max[rows, b] = np.where(np.isnan(hi) | (v > hi), v, hi)
@@ -398,7 +399,7 @@ def step(sys: System, members, state: State, k: int, integrate: bool = True):
     )
     diverged = run & ~finite
     ok = run & finite
-    if sys.num.hold_down:  # the pad: held members follow the Earth until thrust > weight
+    if sys.num.hold_down and np.any(state.held == 1):  # the pad: held members follow the Earth until T > W
         e = sys.earth
         g = gravity.gravity_accel(state.r_I, e.mu, e.j2, e.radius)
         release = ok & (state.held == 1) & pad.released(out1["thrust"], out1["mass"], g)
