@@ -398,14 +398,6 @@ class Ensemble:
         )
 
     @ti.func
-    def derivative(self, i, t, r_I, v_I, w_I, q, m_tank, gust_B, gimbal, m, r_cm_B, I_B):
-        q_rot = q
-        if ti.static(self.opt["scheme"] == "rk4"):
-            q_rot = quaternion.quat_normalize(q)
-        env = self.environment(i, t, r_I, v_I, q_rot)
-        return self.evaluate(i, t, r_I, v_I, w_I, q, m_tank, gust_B, gimbal, m, r_cm_B, I_B, env)
-
-    @ti.func
     def guidance_command(self, i, t, r_I, v_I, w_I, q, gimbal_prev, env):
         gimbal = ti.math.vec2(0.0)
         saturated = 0
@@ -455,7 +447,12 @@ class Ensemble:
                     if ti.static(comp < 0):
                         x = getattr(self, src)[i]
                     else:
-                        x = getattr(self, src)[i][comp]
+                        # the whole vector, then its component: Taichi 1.7.4's loop-invariant
+                        # load caching (cache_loop_invariant_global_vars) misses that a store of
+                        # the whole vector (gust_B, gimbal, written earlier in the stage loop)
+                        # aliases a load of one component, and would record the stale value
+                        vec = getattr(self, src)[i]
+                        x = vec[comp]
                 elif ti.static(rec == "env"):
                     if ti.static(comp < 0):
                         x = getattr(env, src)
@@ -552,57 +549,83 @@ class Ensemble:
 
     @ti.func
     def step(self, i, k, k0_sample, decimation, n_total):
+        """One time step of member i (design.md "One time step"). The first evaluation (steps 1,
+        2 and 6 at t_k) and the three later RK4 stages (4.6-4.8) share ONE inlined copy of the
+        environment and the evaluation: a runtime loop over the four stages, whose stage 0 also
+        updates the turbulence and the TVC command and records the outputs. Step n_total
+        (t = duration) only evaluates and records."""
         dt = self.cst("num.dt")
         t = k * dt
         r_I, v_I, w_I, q = self.r_I[i], self.v_I[i], self.w_I[i], self.q[i]
         m_tank = self.m_tank[i]
-        # 1. environment and turbulence
-        env = self.environment(i, t, r_I, v_I, q)
-        if ti.static(self.opt["turbulence"] != "off"):
-            eta = rng.turbulence_normals(self.seed[i], k)
-            turb, gust, _ = turbulence.dryden_step(
-                self.turb[i], eta, env.h, ti.abs(env.v_air_B[0]), self.par[i][P["k_sigma"]], dt, self.opt["turbulence"]
-            )
-            self.turb[i] = turb
-            self.gust_B[i] = gust
-        gust_B = self.gust_B[i]
-        # 2. guidance and control
-        gimbal, saturated = self.guidance_command(i, t, r_I, v_I, w_I, q, self.gimbal[i], env)
-        self.gimbal[i] = gimbal
-        m, r_cm_B, I_B = self.mass_properties(i)
-        out1 = self.evaluate(i, t, r_I, v_I, w_I, q, m_tank, gust_B, gimbal, m, r_cm_B, I_B, env)
-        # 6. history (state fields still at t_k), accumulators, flags
-        self.record(i, k, k0_sample, decimation, t, env, out1)
-        self.accumulate(i, t, env, out1, dt)
-        self.flags[i] += ti.Vector([env.atm_flag, env.wind_flag, out1.aero_flag, saturated], dt=ti.i32)
-        if k < n_total:
-            self.integrate(i, t, dt, r_I, v_I, w_I, q, m_tank, gust_B, gimbal, m, r_cm_B, I_B, out1)
-
-    @ti.func
-    def integrate(self, i, t, dt, r_I, v_I, w_I, q, m_tank, gust_B, gimbal, m, r_cm_B, I_B, out1):
-        """Steps 3-5 and 7: RK4, attitude, masses, events (masses, gusts, commands held)."""
         full = ti.static(self.opt["scheme"] == "rk4")
-        k1r, k1v, k1w, k1q = v_I, out1.dv, out1.dw, out1.dq
+        gust_B = self.gust_B[i]
+        gimbal = self.gimbal[i]
+        m, r_cm_B, I_B = self.mass_properties(i)
+        # the stage derivatives k1..k4 (4.5-4.9) of [r, v, w, q]; kr.. the last stage's
+        k1r, k1v, k1w, k1q = vec3(0.0), vec3(0.0), vec3(0.0), ti.math.vec4(0.0)
         k2r, k2v, k2w, k2q = k1r, k1v, k1w, k1q
         k3r, k3v, k3w, k3q = k1r, k1v, k1w, k1q
-        k4r, k4v, k4w, k4q = k1r, k1v, k1w, k1q
         kr, kv, kw, kq = k1r, k1v, k1w, k1q
-        for s in range(1, 4):  # stages 2-4 (4.6-4.8): a runtime loop keeps one inlined copy
-            h = dt / 2
-            if s == 3:
+        # what the end of the step needs from the first evaluation
+        dw1, thrust1, mass1 = vec3(0.0), 0.0, 0.0
+        mdot1 = ti.Vector([0.0 for _ in range(self.n_tanks)], dt=ti.f64)
+        n_stages = 1
+        if k < n_total:
+            n_stages = 4
+        for s in range(n_stages):
+            h = 0.0
+            if s == 1 or s == 2:
+                h = dt / 2
+            elif s == 3:
                 h = dt
-            vs = v_I + h * kv
+            rs, vs, ws = r_I + h * kr, v_I + h * kv, w_I + h * kw
             qs = q
             if ti.static(full):
                 qs = q + h * kq
-            o = self.derivative(i, t + h, r_I + h * kr, vs, w_I + h * kw, qs, m_tank, gust_B, gimbal, m, r_cm_B, I_B)
+            q_rot = qs  # the attitude the rotations use: q itself at t_k, q/|q| at the stages
+            if ti.static(full):
+                if s > 0:
+                    q_rot = quaternion.quat_normalize(qs)
+            env = self.environment(i, t + h, rs, vs, q_rot)
+            saturated = 0
+            if s == 0:
+                # 1. turbulence (once per step, held over the stages)
+                if ti.static(self.opt["turbulence"] != "off"):
+                    eta = rng.turbulence_normals(self.seed[i], k)
+                    turb, gust, _ = turbulence.dryden_step(
+                        self.turb[i], eta, env.h, ti.abs(env.v_air_B[0]), self.par[i][P["k_sigma"]], dt,
+                        self.opt["turbulence"],
+                    )  # fmt: skip
+                    self.turb[i] = turb
+                    self.gust_B[i] = gust
+                    gust_B = gust
+                # 2. guidance and control (once per step, held over the stages)
+                gimbal, saturated = self.guidance_command(i, t, r_I, v_I, w_I, q, gimbal, env)
+                self.gimbal[i] = gimbal
+            o = self.evaluate(i, t + h, rs, vs, ws, qs, m_tank, gust_B, gimbal, m, r_cm_B, I_B, env)
             kr, kv, kw, kq = vs, o.dv, o.dw, o.dq
-            if s == 1:
+            if s == 0:
+                k1r, k1v, k1w, k1q = kr, kv, kw, kq
+                dw1, thrust1, mass1, mdot1 = o.dw, o.thrust, o.mass, o.mdot
+                # 6. history (state fields still at t_k), accumulators, flags
+                self.record(i, k, k0_sample, decimation, t, env, o)
+                self.accumulate(i, t, env, o, dt)
+                self.flags[i] += ti.Vector([env.atm_flag, env.wind_flag, o.aero_flag, saturated], dt=ti.i32)
+            elif s == 1:
                 k2r, k2v, k2w, k2q = kr, kv, kw, kq
             elif s == 2:
                 k3r, k3v, k3w, k3q = kr, kv, kw, kq
-            else:
-                k4r, k4v, k4w, k4q = kr, kv, kw, kq
+        if k < n_total:
+            self.finish_step(i, t, dt, r_I, v_I, w_I, q, m_tank, gimbal, dw1, thrust1, mass1, mdot1,
+                             k1r, k1v, k1w, k1q, k2r, k2v, k2w, k2q, k3r, k3v, k3w, k3q, kr, kv, kw, kq)  # fmt: skip
+
+    @ti.func
+    def finish_step(self, i, t, dt, r_I, v_I, w_I, q, m_tank, gimbal, dw1, thrust1, mass1, mdot1,
+                    k1r, k1v, k1w, k1q, k2r, k2v, k2w, k2q, k3r, k3v, k3w, k3q, k4r, k4v, k4w, k4q):  # fmt: skip
+        """Steps 3-5 and 7 after the stages: the RK4 combination (4.9), the attitude, masses
+        (4.14), the pad and the events."""
+        full = ti.static(self.opt["scheme"] == "rk4")
         r_new = integrator.rk4_combine(r_I, k1r, k2r, k3r, k4r, dt)
         v_new = integrator.rk4_combine(v_I, k1v, k2v, k3v, k4v, dt)
         w_new = integrator.rk4_combine(w_I, k1w, k2w, k3w, k4w, dt)
@@ -610,13 +633,13 @@ class Ensemble:
         if ti.static(full):
             q_new = quaternion.quat_normalize(integrator.rk4_combine(q, k1q, k2q, k3q, k4q, dt))
         elif ti.static(self.opt["scheme"] == "improved"):
-            q_new = attitude.attitude_improved(q, w_I, out1.dw, dt)
+            q_new = attitude.attitude_improved(q, w_I, dw1, dt)
         else:
             q_new = attitude.attitude_previous(q, w_I, dt)
         # 5. masses
         m_new = m_tank
         for j in ti.static(range(self.n_tanks)):
-            m_new[j], _ = mass.tank_update(m_tank[j], out1.mdot[j], dt)
+            m_new[j], _ = mass.tank_update(m_tank[j], mdot1[j], dt)
         # 7. events
         finite = 1
         for j in ti.static(range(3)):
@@ -632,7 +655,7 @@ class Ensemble:
         if ti.static(self.opt["hold_down"]):  # the pad: held members follow the Earth until thrust > weight
             if finite == 1 and self.held[i] == 1:
                 g = gravity.gravity_accel(r_I, self.cst("earth.mu"), self.cst("earth.j2"), self.cst("earth.radius"))
-                if pad.released(out1.thrust, out1.mass, g) == 1:
+                if pad.released(thrust1, mass1, g) == 1:
                     self.t_liftoff[i] = t
                     self.held[i] = 0
                 else:
@@ -642,7 +665,7 @@ class Ensemble:
         else:
             self.r_I[i], self.v_I[i], self.w_I[i], self.q[i] = r_new, v_new, w_new, q_new
             self.m_tank[i] = m_new
-            if out1.thrust > 0.0:
+            if thrust1 > 0.0:
                 self.burning[i] = 1
             h_next = self.end_altitude(t_next, r_new)
             h_pad = self.cst("earth.h_pad")

@@ -116,9 +116,106 @@ def compile_times() -> dict:
         return res
 
 
+def profile(n: int, t_state: float, reps: int, repeats: int, with_ops: bool = True) -> pd.DataFrame:
+    """Host-only. Per-part profile of one member-step of the bench workload (kernels.profile).
+
+    Flies n members to t_state [s] on the kernel, then times each part's microkernel on that
+    state (``reps`` calls per member, median of ``repeats``) and the whole step
+    (``Ensemble.advance`` over ``reps`` steps from there). Returns one row per part: ns per
+    call, calls per step, ns per member-step, share of the whole step, compile s, and (with_ops)
+    the static flop and transcendental counts per call from the optimised IR (roofline).
+    """
+    import taichi as ti
+
+    from taichi_launch import roofline
+    from taichi_launch.kernels import profile as kp
+    from taichi_launch.kernels.backend import Session
+
+    session = Session("cpu")
+    k_state = int(round(t_state * 60))
+    session.run(_setup(n, k_state))
+    ens = session._ens
+    parts = kp.time_parts(ens, n, k_state / 60.0, reps, repeats)
+    steps = []
+    for _ in range(repeats):  # the whole step, continuing the flight from t_state
+        t0 = time.perf_counter()
+        ens.advance(k_state, reps, 0, 1, n, k_state + 10 * reps * repeats)
+        ti.sync()
+        steps.append(time.perf_counter() - t0)
+        k_state += reps
+    step_ns = float(np.median(steps)) / (n * reps) * 1e9
+    ops = roofline.microkernel_ops() if with_ops else {}
+    rows = []
+    overhead = parts["loop overhead"][0] * 1e9
+    for name, (s_call, compile_s) in parts.items():
+        calls = kp.CALLS_PER_STEP.get(name, 0)
+        ns = max(s_call * 1e9 - overhead, 0.0) if name != "loop overhead" else s_call * 1e9
+        o = ops.get(name, {})
+        rows.append(
+            dict(
+                part=name,
+                inside=kp.INSIDE.get(name, ""),
+                ns_per_call=ns,
+                calls_per_step=calls,
+                ns_per_member_step=ns * calls,
+                share_of_step=ns * calls / step_ns,
+                compile_s=compile_s,
+                flops_per_call=o.get("flops", np.nan),
+                transcendental_per_call=o.get("transcendental", np.nan),
+                loops_in_ir=o.get("loops", np.nan),
+            )
+        )
+    top = [r for r in rows if r["calls_per_step"] and not r["inside"]]
+    covered = sum(r["ns_per_member_step"] for r in top)
+    flops = sum(r["calls_per_step"] * r["flops_per_call"] for r in top)
+    trans = sum(r["calls_per_step"] * r["transcendental_per_call"] for r in top)
+    rows.append(
+        dict(part="rest of the step (RK4 combination, events, pad)", ns_per_member_step=step_ns - covered,
+             share_of_step=1 - covered / step_ns, calls_per_step=1)
+    )  # fmt: skip
+    rows.append(
+        dict(part="whole step", ns_per_member_step=step_ns, share_of_step=1.0, calls_per_step=1,
+             flops_per_call=flops, transcendental_per_call=trans)
+    )  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def roofline_lines(df: pd.DataFrame) -> list[str]:
+    """Host-only. The roofline summary of a profile() frame: flops per member-step, the
+    achieved GFLOP/s of the whole step on all cores, and its fraction of the float64 peaks."""
+    from taichi_launch import roofline
+
+    peak = roofline.peak_gflops()
+    whole = df[df.part == "whole step"].iloc[0]
+    rate = 1e9 / whole.ns_per_member_step  # member-steps/s per thread
+    threads = peak["cores"]
+    gflops = whole.flops_per_call * rate * threads / 1e9
+    return [
+        f"one member-step: {whole.flops_per_call:.0f} flops (static count, an upper bound), "
+        f"{whole.transcendental_per_call:.0f} libm calls, {whole.ns_per_member_step:.0f} ns on one thread",
+        f"machine: {peak['cores']} cores x {peak['clock_ghz']:.2f} GHz x {peak['fma_units']} FMA units: "
+        f"float64 peak {peak['scalar']:.1f} GFLOP/s scalar, {peak['vector']:.0f} GFLOP/s with "
+        f"{peak['vector_lanes']}-lane vectors",
+        f"kernel: {rate * threads / 1e6:.2f} M member-steps/s on {threads} threads = {gflops:.2f} GFLOP/s, "
+        f"{100 * gflops / peak['scalar']:.1f} % of the scalar peak, {100 * gflops / peak['vector']:.2f} % of "
+        "the vector peak",
+    ]
+
+
 def main(args) -> int:
     from taichi_launch.kernels.backend import Session
 
+    if getattr(args, "profile", False):
+        out = Path(args.out) if args.out else Path.cwd() / "reports" / "bench"
+        out.mkdir(parents=True, exist_ok=True)
+        df = profile((args.members or [4096])[0], 40.0, 200, args.repeats)
+        df.to_csv(out / "profile.csv", index=False)
+        print(df.to_string(index=False, float_format=lambda x: f"{x:.4g}"))
+        lines = roofline_lines(df)
+        (out / "roofline.txt").write_text("\n".join(lines) + "\n")
+        print("\n".join(lines))
+        print(f"written {out / 'profile.csv'} and {out / 'roofline.txt'}")
+        return 0
     if getattr(args, "against", None):
         out = Path(args.out) if args.out else Path("reports") / "bench"
         df = compare_versions(args.against, (args.members or [10000])[0], args.steps, args.repeats, out)

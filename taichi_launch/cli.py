@@ -673,6 +673,12 @@ def _add_bench(sub, common):
         help="time the kernel of git commit REV and of this checkout side by side, alternating, "
         "--repeats rounds at the first --members count (default 10000): compare.csv",
     )
+    p.add_argument(
+        "--profile",
+        action="store_true",
+        help="time each part of the step (microkernels on a flight at 40 s, the first --members count, "
+        "default 4096) and count its flops: profile.csv and roofline.txt",
+    )
     p.add_argument("--out", default=None, metavar="DIR", help="CSV folder (default reports/bench)")
     p.set_defaults(func=cmd_bench)
 
