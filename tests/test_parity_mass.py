@@ -50,6 +50,22 @@ def _probe_tank(
         m_new[i], empty[i] = km.tank_update(m_tank[i], mdot[i], dt)
 
 
+@ti.kernel
+def _probe_propellant(
+    m: nd(dtype=f64, ndim=1),
+    radius: nd(dtype=f64, ndim=1),
+    length: nd(dtype=f64, ndim=1),
+    density: nd(dtype=f64, ndim=1),
+    roll: nd(dtype=f64, ndim=1),
+    dx: nd(dtype=f64, ndim=1),
+    I_liquid: nd(dtype=mat3, ndim=1),
+    I_grain: nd(dtype=mat3, ndim=1),
+):
+    for i in range(m.shape[0]):
+        dx[i], I_liquid[i] = km.liquid_column(m[i], radius[i], length[i], density[i], roll[i])
+        I_grain[i] = km.grain_inertia(m[i], radius[i], length[i], density[i])
+
+
 def _close(a, b, rtol=1e-13):
     """Element-wise agreement relative to the largest magnitude of each reference item."""
     b = np.asarray(b)
@@ -97,3 +113,22 @@ def test_tank_update(ti_cpu, rng):
     _close(m_new[:, None], m_ref[:, None])
     assert np.array_equal(empty, e_ref.astype(np.int32))
     assert e_ref.any() and not e_ref.all()
+
+
+def test_liquid_column_and_grain(ti_cpu, rng):
+    """Issue 14's propellant models: random tanks from full to empty (fill 1 and 0 included),
+    roll factor 0 or 1; dx to 1e-13 of the tank length, inertias to 1e-13."""
+    n = 400
+    radius = rng.uniform(0.1, 3.0, n)
+    length = rng.uniform(0.2, 40.0, n)
+    density = rng.uniform(50.0, 2000.0, n)
+    fill = np.concatenate([rng.uniform(0.0, 1.0, n - 2), [1.0, 0.0]])
+    m = fill * density * np.pi * radius * radius * length
+    roll = (np.arange(n) % 2).astype(np.float64)
+    dx, I_liquid, I_grain = np.zeros(n), np.zeros((n, 3, 3)), np.zeros((n, 3, 3))
+    _probe_propellant(m, radius, length, density, roll, dx, I_liquid, I_grain)
+    dx_ref, I_ref = ref.liquid_column(m, radius, length, density, roll)
+    assert np.all(np.abs(dx - dx_ref) <= 1e-13 * length)
+    _close(I_liquid[:-1], I_ref[:-1])
+    assert not I_liquid[-1].any() and not I_ref[-1].any()  # an empty tank
+    _close(I_grain[:-1], ref.grain_inertia(m, radius, length, density)[:-1])
