@@ -2,7 +2,8 @@
 
 The format is documented key by key in ``docs/formats.md``. Summary: ``[vehicle]`` (name,
 reference length and radius, aero moment reference point, aero table path), ``[[body]]``
-rigid structure bodies, ``[[tank]]`` solid-cylinder propellant tanks (axis along body x),
+rigid structure bodies, ``[[tank]]`` propellant tanks (axis along body x; propellant model ``thesis`` solid
+cylinder, ``liquid`` draining column or ``grain`` port-burning grain),
 ``[[thruster]]`` thrusters fed by a tank (constant thrust or a thrust-time curve),
 ``[tvc]`` gimbal limits, ``[guidance]`` attitude command, ``[control]`` PD gains.
 Body frame: x along the longitudinal axis towards the nose, origin at the base plane.
@@ -37,6 +38,7 @@ from taichi_launch.inputs.aero_csv import (
 
 __all__ = [
     "GUIDANCE_MODES",
+    "TANK_MODELS",
     "Body",
     "Tank",
     "Thruster",
@@ -49,6 +51,10 @@ __all__ = [
 ]
 
 GUIDANCE_MODES = ("pitch_program", "gravity_turn", "off")
+#: The propellant models of ``[[tank]]`` ``model`` (reference.mass.TANK_MODELS); the file may
+#: also write "solid_cylinder" for "thesis".
+TANK_MODELS = ("thesis", "liquid", "grain")
+_TANK_ALIASES = {"solid_cylinder": "thesis"}
 _SECTIONS = ("vehicle", "aero", "body", "tank", "thruster", "tvc", "guidance", "control")
 _REQUIRED = object()
 
@@ -73,14 +79,38 @@ class Body:
 
 @dataclass(frozen=True)
 class Tank:
-    """A propellant tank, a uniform solid cylinder with its axis along body x (eq. 4.14-4.15):
-    mass0_kg [kg] propellant at lift-off; radius_m, length_m [m]; center_B (3,) [m]."""
+    """A propellant tank, a cylinder with its axis along body x (eq. 4.14-4.15): mass0_kg [kg]
+    propellant at lift-off; radius_m, length_m [m]; center_B (3,) [m] the tank's centre.
+
+    model (TANK_MODELS): "thesis", a uniform solid cylinder filling the tank whose mass depletes
+    (centre and size fixed); "liquid", a liquid column at the aft end of the tank; "grain", a
+    grain of outer radius radius_m burning outward from a central port. density_kg_m3
+    [kg m^-3]: the propellant's (liquid: given; grain: given, or from the port radius at
+    lift-off); for "thesis" the mean density mass0 / (pi R^2 L). roll_inertia: whether a
+    liquid's own I_xx is counted (it turns with the tank in roll); always True otherwise."""
 
     name: str
     mass0_kg: float
     radius_m: float
     length_m: float
     center_B: np.ndarray
+    model: str = "thesis"
+    density_kg_m3: float | None = None
+    roll_inertia: bool = True
+
+    @property
+    def density(self) -> float:
+        """The density [kg m^-3] the propellant model uses (docstring above)."""
+        if self.density_kg_m3 is not None:
+            return self.density_kg_m3
+        return self.mass0_kg / (math.pi * self.radius_m**2 * self.length_m)
+
+    @property
+    def port_radius0_m(self) -> float:
+        """A grain's port radius at lift-off [m], r0 = sqrt(R^2 - m0 / (rho pi L)); 0 otherwise."""
+        if self.model != "grain":
+            return 0.0
+        return math.sqrt(max(self.radius_m**2 - self.mass0_kg / (self.density * math.pi * self.length_m), 0.0))
 
 
 @dataclass(frozen=True)
@@ -317,7 +347,10 @@ def load_vehicle(path: str | Path) -> Vehicle:
     Isp or limit that must be > 0 and is not, a vector that is not 3 finite numbers, an
     inertia that is not a physical inertia tensor, an unknown tank name, a thrust or pitch
     table whose times do not start at 0 and strictly increase, a key that the chosen
-    guidance mode does not use, and a missing aero table file.
+    guidance mode does not use, a missing aero table file, and for a tank an unknown propellant
+    ``model``, a key its model does not use, a liquid without ``density_kg_m3``, a grain without
+    exactly one of ``density_kg_m3`` and ``port_radius_m``, a port radius >= the grain's outer
+    radius, or propellant that does not fit in its tank (m0 > rho pi R^2 L).
     """
     file = Path(path)
     top = _Table(_parse(file), "", file)
@@ -517,16 +550,75 @@ def _body(t: _Table, i: int) -> Body:
     return body
 
 
+#: The keys of a tank's propellant model, and the models that use each.
+_TANK_MODEL_KEYS = {
+    "density_kg_m3": ("liquid", "grain"),
+    "port_radius_m": ("grain",),
+    "roll_inertia": ("liquid",),
+}
+
+
 def _tank(t: _Table, i: int) -> Tank:
-    tank = Tank(
-        name=t.string("name", "a non-empty name", default=f"tank[{i}]"),
-        mass0_kg=t.number("propellant_mass_kg", "kg", low=0.0),
-        radius_m=t.number("radius_m", "m", low=0.0),
-        length_m=t.number("length_m", "m", low=0.0),
-        center_B=t.vector("center_m", "m"),
-    )
+    name = t.string("name", "a non-empty name", default=f"tank[{i}]")
+    m0 = t.number("propellant_mass_kg", "kg", low=0.0)
+    radius = t.number("radius_m", "m", low=0.0)
+    length = t.number("length_m", "m", low=0.0)
+    center = t.vector("center_m", "m")
+    names = TANK_MODELS + tuple(_TANK_ALIASES)
+    model = t.string("model", f"one of {list(names)} (the propellant model)", default="thesis", choices=names)
+    model = _TANK_ALIASES.get(model, model)
+    for key, used_by in _TANK_MODEL_KEYS.items():
+        if key in t.data and model not in used_by:
+            raise t.error(
+                key,
+                f"no '{key}' with model = {model!r} (used only by model {' or '.join(repr(m) for m in used_by)})",
+                found=_show(t.data[key]),
+            )
+    full = math.pi * radius * radius * length  # the tank's volume [m^3]
+    density = None
+    roll = True
+    if model == "liquid":
+        density = _density(t, m0, full, "the liquid must fit in the tank")
+        roll = t.raw("roll_inertia", "true or false", False)
+        if not isinstance(roll, bool):
+            raise t.error("roll_inertia", "true or false", found=_show(roll))
+    elif model == "grain":
+        if ("density_kg_m3" in t.data) == ("port_radius_m" in t.data):
+            raise t.error(
+                "density_kg_m3",
+                "exactly one of 'density_kg_m3' (the propellant's density [kg/m^3]) or "
+                "'port_radius_m' (the grain's port radius at lift-off [m]) with model = 'grain'",
+                found="both keys" if "port_radius_m" in t.data else "missing",
+            )
+        if "port_radius_m" in t.data:
+            port = t.number("port_radius_m", "m", low=0.0, strict=False)
+            if port >= radius:
+                raise t.error(
+                    "port_radius_m", f"a port radius < radius_m = {radius!r} m (the grain's outer radius)", found=port
+                )
+            density = m0 / (math.pi * (radius * radius - port * port) * length)
+        else:
+            density = _density(t, m0, full, "the grain must fit in its case: port radius >= 0")
     t.close()
-    return tank
+    return Tank(
+        name=name,
+        mass0_kg=m0,
+        radius_m=radius,
+        length_m=length,
+        center_B=center,
+        model=model,
+        density_kg_m3=density,
+        roll_inertia=roll,
+    )
+
+
+def _density(t: _Table, m0: float, volume: float, why: str) -> float:
+    """A tank's ``density_kg_m3`` [kg m^-3], > 0 and enough for m0 [kg] to fit in volume [m^3]."""
+    density = t.number("density_kg_m3", "kg/m^3", low=0.0)
+    if m0 > density * volume * (1.0 + 1e-12):
+        need = f"a density >= propellant_mass_kg / (pi R^2 L) = {m0 / volume:.6g} kg/m^3"
+        raise t.error("density_kg_m3", f"{need} ({why})", found=density)
+    return density
 
 
 def _thruster(t: _Table, i: int, tanks: tuple[Tank, ...]) -> Thruster:
