@@ -32,12 +32,14 @@ from taichi_launch.kernels import (
     turbulence,
     wind,
 )
+from taichi_launch.reference.mass import TANK_MODELS
 from taichi_launch.setup import MEMBER_SCALARS
 from taichi_launch.system import BURNOUT, DIVERGED, IMPACT, LIFTOFF_MARGIN_M, RUNNING
 
 vec3 = ti.math.vec3
 mat3 = ti.math.mat3
 P = {name: i for i, name in enumerate(MEMBER_SCALARS)}
+LIQUID, GRAIN = TANK_MODELS.index("liquid"), TANK_MODELS.index("grain")
 
 
 def _ti_dtype(dtype: str):
@@ -74,6 +76,7 @@ def tables(sys) -> dict[str, tuple[np.ndarray, int]]:
         "thr_n": (thr_n, 0),
         "pitch_t": (g.pitch_t, 0),
         "pitch_rad": (g.pitch_rad, 0),
+        "tank_center": (veh.tank_center, 3),
     }
     for j, a in enumerate(sys.aero.arrays()):
         out[f"aero{j}"] = (a, 0)
@@ -141,7 +144,11 @@ class Ensemble:
         K = self.K
         # positions in c of the per-tank / per-thruster constants, read with mck (per member
         # where dispersed)
-        self.k_tank = [(K[f"tank{j}.radius"], K[f"tank{j}.length"]) for j in range(self.n_tanks)]
+        self.k_tank = [
+            (K[f"tank{j}.radius"], K[f"tank{j}.length"], K[f"tank{j}.density"], K[f"tank{j}.roll"])
+            for j in range(self.n_tanks)
+        ]
+        self.tank_model = tuple(veh.tank_model)  # compile-time, per tank (reference.mass.TANK_MODELS)
         names = ("x", "y", "z", "isp", "scale", "mis_pitch", "mis_yaw")
         self.k_thr = [[K[f"thr{j}.{c}"] for c in names] for j in range(self.n_thrusters)]
         # shared read-only tables
@@ -305,12 +312,21 @@ class Ensemble:
 
     @ti.func
     def mass_properties(self, i):
+        """Twin of reference.simulation.mass_properties: each tank's propellant by its model
+        (compile-time per tank: thesis cylinder, liquid column moving aft, port-burning grain)."""
         for j in ti.static(range(self.n_tanks)):
             mt = self.m_tank[i][j]
+            kt = ti.static(self.k_tank[j])
+            radius, length, density = self.mck(i, kt[0]), self.mck(i, kt[1]), self.mck(i, kt[2])
             self.m_bodies[i, self.n_bodies + j] = mt
-            self.I_bodies[i, self.n_bodies + j] = mass.cylinder_inertia(
-                mt, self.mck(i, self.k_tank[j][0]), self.mck(i, self.k_tank[j][1])
-            )
+            if ti.static(self.tank_model[j] == LIQUID):
+                dx, I_t = mass.liquid_column(mt, radius, length, density, self.mck(i, kt[3]))
+                self.p_B[i, self.n_bodies + j] = self.tab["tank_center"][j] + vec3(dx, 0.0, 0.0)
+                self.I_bodies[i, self.n_bodies + j] = I_t
+            elif ti.static(self.tank_model[j] == GRAIN):
+                self.I_bodies[i, self.n_bodies + j] = mass.grain_inertia(mt, radius, length, density)
+            else:
+                self.I_bodies[i, self.n_bodies + j] = mass.cylinder_inertia(mt, radius, length)
         return mass.composite(self.m_bodies, self.p_B, self.I_bodies, i)
 
     @ti.func

@@ -60,7 +60,11 @@ _VEHICLE_PATHS: dict[str, dict[str, _Path]] = {
         **{f"com_m.{k}": (f"com_{c}", 1.0, None) for k, c in enumerate("xyz")},
         **{f"inertia_kgm2.{k}": (f"I{c}{c}", 1.0, (0.0, False)) for k, c in enumerate("xyz")},
     },
-    "tanks": {"radius_m": ("radius", 1.0, (0.0, True)), "length_m": ("length", 1.0, (0.0, True))},
+    "tanks": {
+        "radius_m": ("radius", 1.0, (0.0, True)),
+        "length_m": ("length", 1.0, (0.0, True)),
+        "density_kg_m3": ("density", 1.0, (0.0, False)),  # liquid and grain tanks only (issue 14)
+    },
     "thrusters": {
         "isp_s": ("isp", 1.0, (0.0, False)),
         "isp": ("isp", 1.0, (0.0, False)),
@@ -327,7 +331,8 @@ def vehicle_paths(vehicle) -> dict[str, _Path]:
     (system runtime-constant name, factor from the path's unit to SI, domain as SCALAR_DOMAINS).
 
     ``vehicle.bodies.<name>.mass_kg | com_m.<k> | inertia_kgm2.<k>`` (principal moments),
-    ``vehicle.tanks.<name>.radius_m | length_m``, ``vehicle.thrusters.<name>.isp_s (or isp) |
+    ``vehicle.tanks.<name>.radius_m | length_m | density_kg_m3`` (density: liquid and grain
+    tanks, issue 14), ``vehicle.thrusters.<name>.isp_s (or isp) |
     thrust_scale | misalignment_pitch_deg | misalignment_yaw_deg | position_m.<k>``,
     ``vehicle.control.kp | kd``, ``vehicle.tvc.max_angle_deg | max_rate_deg_s``; <name> is the
     body's, tank's or thruster's name in the vehicle file; and the factors of the N-dimensional
@@ -337,6 +342,8 @@ def vehicle_paths(vehicle) -> dict[str, _Path]:
     for group, entries in _VEHICLE_PATHS.items():
         for j, part in enumerate(getattr(vehicle, group)):
             for suffix, (const, factor, dom) in entries.items():
+                if suffix == "density_kg_m3" and getattr(part, "model", "thesis") == "thesis":
+                    continue  # the thesis cylinder has no density of its own (its mean one follows m0)
                 out[f"vehicle.{group}.{part.name}.{suffix}"] = (f"{_PREFIX[group]}{j}.{const}", factor, dom)
     contributions = getattr(vehicle, "aero_contributions", ())
     if contributions:

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from taichi_launch.reference import aero, airflow, frames, thrust, turbulence
+from taichi_launch.reference import aero, airflow, frames, mass, thrust, turbulence
 
 #: Lift-off is declared once the altitude exceeds the pad by this much [m]; afterwards an
 #: altitude below the pad is ground contact. Below the pad by more than this is contact at any time.
@@ -341,7 +341,10 @@ class Vehicle:
     """Bodies (B,), tanks (T,), thrusters (J,) with padded thrust curves (J, C).
 
     A vehicle without tanks carries one empty placeholder tank (m0 = 0, no thruster) so every
-    array keeps a non-zero length; it adds nothing to the mass properties.
+    array keeps a non-zero length; it adds nothing to the mass properties. Per tank: propellant
+    density tank_density (T,) [kg m^-3] and the fraction tank_roll (T,) [-] of a liquid's own
+    I_xx counted (runtime constants ``tank<j>.density``, ``tank<j>.roll``), and (compile-time)
+    its propellant model tank_model (T,), indices into reference.mass.TANK_MODELS.
     """
 
     body_m: np.ndarray
@@ -351,6 +354,8 @@ class Vehicle:
     tank_radius: np.ndarray
     tank_length: np.ndarray
     tank_center: np.ndarray
+    tank_density: np.ndarray
+    tank_roll: np.ndarray
     thr_pos: np.ndarray
     thr_isp: np.ndarray
     thr_t: np.ndarray
@@ -358,6 +363,7 @@ class Vehicle:
     thr_n: np.ndarray
     thr_tank: tuple = _static()
     thrust_on: bool = _static()
+    tank_model: tuple = _static()
 
 
 @dataclass(frozen=True)
@@ -511,6 +517,8 @@ def runtime_constants(sys: System) -> dict[str, float]:
     for j in range(veh.tank_m0.size):
         out[f"tank{j}.radius"] = float(veh.tank_radius[j])
         out[f"tank{j}.length"] = float(veh.tank_length[j])
+        out[f"tank{j}.density"] = float(veh.tank_density[j])
+        out[f"tank{j}.roll"] = float(veh.tank_roll[j])
     for j in range(veh.thr_isp.size):
         for k, c in enumerate("xyz"):
             out[f"thr{j}.{c}"] = float(veh.thr_pos[j, k])
@@ -554,6 +562,8 @@ _CONSTANT_UNITS = {
     "Izz": "kg m^2",
     "radius": "m",
     "length": "m",
+    "density": "kg/m^3",
+    "roll": "-",
     "x": "m",
     "y": "m",
     "z": "m",
@@ -665,9 +675,13 @@ def build_system(setup) -> System:
         tank_radius = np.array([t.radius_m for t in tanks])
         tank_length = np.array([t.length_m for t in tanks])
         tank_center = np.array([t.center_B for t in tanks]).reshape(-1, 3)
+        tank_density = np.array([t.density for t in tanks])
+        tank_roll = np.array([1.0 if t.roll_inertia else 0.0 for t in tanks])
+        tank_model = tuple(mass.TANK_MODELS.index(t.model) for t in tanks)
     else:  # an unpowered body: one empty placeholder tank (documented on Vehicle)
         tank_m0, tank_radius, tank_length = np.zeros(1), np.ones(1), np.ones(1)
         tank_center = np.zeros((1, 3))
+        tank_density, tank_roll, tank_model = np.ones(1), np.ones(1), (0,)
     n_c = max([len(th.curve_t_s) for th in v.thrusters], default=1)
     thr_t = np.zeros((len(v.thrusters), n_c))
     thr_thrust = np.zeros((len(v.thrusters), n_c))
@@ -713,6 +727,9 @@ def build_system(setup) -> System:
             tank_radius=tank_radius,
             tank_length=tank_length,
             tank_center=tank_center,
+            tank_density=tank_density,
+            tank_roll=tank_roll,
+            tank_model=tank_model,
             thr_pos=np.array([th.position_B for th in v.thrusters]).reshape(-1, 3),
             thr_isp=np.array([th.isp_s for th in v.thrusters]).reshape(-1),
             thr_t=thr_t,
@@ -750,7 +767,31 @@ def build_system(setup) -> System:
         if unknown:
             raise ValueError(f"per-member constant(s) {unknown}: expected names of {list(allowed)}")
         sys = dataclasses.replace(sys, disp=Dispersed(names=names))
+        _check_tank_capacity(sys, setup.members)
     return sys
+
+
+def _check_tank_capacity(sys: System, members) -> None:
+    """Host-only. Every member's liquid or grain tank holds its propellant at lift-off:
+    m0 <= rho pi R^2 L with the member's radius, length and density (dispersed or not), so the
+    kernel never sees a column taller than its tank or a port radius^2 below 0."""
+    veh = sys.vehicle
+    for j, model in enumerate(veh.tank_model):
+        if mass.TANK_MODELS[model] == "thesis":
+            continue
+        names = [f"tank{j}.{c}" for c in ("radius", "length", "density")]
+        radius, length, density = (
+            member_constant(members, k, v)
+            for k, v in zip(names, (veh.tank_radius[j], veh.tank_length[j], veh.tank_density[j]))
+        )
+        capacity = np.broadcast_to(density * np.pi * radius * radius * length, (members.n,))
+        bad = np.flatnonzero(veh.tank_m0[j] > capacity * (1.0 + 1e-12))
+        if bad.size:
+            k = int(bad[0])
+            raise ValueError(
+                f"tank {j} ({mass.TANK_MODELS[model]}): member {k}'s {'/'.join(names)} hold "
+                f"{capacity[k]:.6g} kg < its propellant mass {veh.tank_m0[j]:.6g} kg (rho pi R^2 L >= m0 expected)"
+            )
 
 
 def _bins(b, duration: float) -> Bins:

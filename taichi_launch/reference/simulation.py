@@ -51,24 +51,33 @@ from taichi_launch.system import BURNOUT, DIVERGED, IMPACT, LIFTOFF_MARGIN_M, RU
 
 
 def mass_properties(sys: System, members, m_tank):
-    """Total mass (N,), centre of mass r_cm_B (N,3), inertia I_B (N,3,3) (eqs. 4.10–4.15)."""
+    """Total mass (N,), centre of mass r_cm_B (N,3), inertia I_B (N,3,3) (eqs. 4.10–4.15).
+
+    Each tank's propellant by its model (sys.vehicle.tank_model, reference.mass.TANK_MODELS):
+    the thesis's solid cylinder at the tank's centre (4.15), the liquid column settled aft
+    (``mass.liquid_column``: its centre moves aft as it drains) or the port-burning grain
+    (``mass.grain_inertia``, centre fixed); geometry and density per member where dispersed."""
     veh = sys.vehicle
     n = m_tank.shape[0]
     m_b, p_b, I_b = S.member_bodies(sys, members)  # per-member bodies (issue 15)
     mc = S.member_constant
-    I_t = np.stack(
-        [
-            mass.cylinder_inertia(
-                m_tank[:, j],
-                mc(members, f"tank{j}.radius", veh.tank_radius[j]),
-                mc(members, f"tank{j}.length", veh.tank_length[j]),
-            )
-            for j in range(veh.tank_m0.size)
-        ],
-        axis=1,
-    )
+    p_t = np.broadcast_to(veh.tank_center, (n,) + veh.tank_center.shape).copy()
+    I_t = np.zeros((n, veh.tank_m0.size, 3, 3))
+    for j, model in enumerate(veh.tank_model):
+        radius = mc(members, f"tank{j}.radius", veh.tank_radius[j])
+        length = mc(members, f"tank{j}.length", veh.tank_length[j])
+        density = mc(members, f"tank{j}.density", veh.tank_density[j])
+        name = mass.TANK_MODELS[model]
+        if name == "liquid":
+            roll = mc(members, f"tank{j}.roll", veh.tank_roll[j])
+            dx, I_t[:, j] = mass.liquid_column(m_tank[:, j], radius, length, density, roll)
+            p_t[:, j, 0] = p_t[:, j, 0] + dx
+        elif name == "grain":
+            I_t[:, j] = mass.grain_inertia(m_tank[:, j], radius, length, density)
+        else:
+            I_t[:, j] = mass.cylinder_inertia(m_tank[:, j], radius, length)
     m_all = np.concatenate([m_b, m_tank], axis=1)
-    p_all = np.concatenate([p_b, np.broadcast_to(veh.tank_center, (n,) + veh.tank_center.shape)], axis=1)
+    p_all = np.concatenate([p_b, p_t], axis=1)
     return mass.composite(m_all, p_all, np.concatenate([I_b, I_t], axis=1))
 
 
