@@ -75,6 +75,10 @@ def tables(sys) -> dict[str, tuple[np.ndarray, int]]:
         "pitch_t": (g.pitch_t, 0),
         "pitch_rad": (g.pitch_rad, 0),
     }
+    if sys.wind.n_profiles > 1:  # issue 15: the stacked profiles, each member reads its own row
+        out["wind_p_alt"] = (sys.wind.p_alt, 0)
+        out["wind_p_tab"] = (sys.wind.p_tab, 3)
+        out["wind_p_n"] = (sys.wind.p_n.astype(np.int32), 0)
     for j, a in enumerate(sys.aero.arrays()):
         out[f"aero{j}"] = (a, 0)
     out["aero_axes"] = (sys.aero.axes_tab, 0)  # issue 13: the N-D tables' axis grids and values
@@ -125,6 +129,7 @@ class Ensemble:
             "thrust": veh.thrust_on,
             "stop_at_burnout": sys.num.stop_at_burnout,
             "hold_down": sys.num.hold_down,
+            "wind_profiles": sys.wind.n_profiles,
         }
         self.state_vars = S.STATE_VARS
         self.integrals = tuple(v for v in S.STATE_VARS if v.integral_of is not None)
@@ -285,7 +290,15 @@ class Ensemble:
         )
         p = self.par[i]
         k_wind = vec3(p[P["k_n"]], p[P["k_e"]], p[P["k_d"]])
-        wind_N, wind_flag = wind.wind_ned(self.tab["wind_alt"], self.tab["wind_tab"], h, k_wind)
+        wind_N = vec3(0.0)
+        wind_flag = 0
+        if ti.static(self.opt["wind_profiles"] > 1):  # issue 15: the member's own profile
+            prof = ti.cast(self.mcst(i, "wind.profile"), ti.i32)
+            wind_N, wind_flag = wind.wind_ned_profiles(
+                self.tab["wind_p_alt"], self.tab["wind_p_tab"], self.tab["wind_p_n"], prof, h, k_wind
+            )
+        else:
+            wind_N, wind_flag = wind.wind_ned(self.tab["wind_alt"], self.tab["wind_tab"], h, k_wind)
         R_EI = R_IE_T.transpose()
         wind_B = wind.wind_to_body(wind_N, R_NE, R_EI, q)
         v_air_B = airflow.relative_airflow(v_I, r_I, wind_B, vec3(0.0), q, self.cst("earth.omega_e"))
@@ -361,8 +374,11 @@ class Ensemble:
             C[0] *= p[P["cx_scale"]]
             for j in ti.static(range(1, 6)):
                 C[j] *= p[P["cn_scale"]]
-            mrp = vec3(self.cst("aero.mrp_x"), self.cst("aero.mrp_y"), self.cst("aero.mrp_z"))
-            F_aero_B, M_aero_B = aero.aero_loads(C, q_dyn, self.cst("aero.a_ref"), self.cst("aero.l_ref"), mrp, r_cm_B)
+            # the reference geometry, per member where dispersed (issue 15)
+            mrp = vec3(self.mcst(i, "aero.mrp_x"), self.mcst(i, "aero.mrp_y"), self.mcst(i, "aero.mrp_z"))
+            F_aero_B, M_aero_B = aero.aero_loads(
+                C, q_dyn, self.mcst(i, "aero.a_ref"), self.mcst(i, "aero.l_ref"), mrp, r_cm_B
+            )
         if ti.static(self.opt["aero_nd"]):  # N-dimensional contributions (issue 13), air-relative rates
             w_air_B = quaternion.rotate_i2b(q, w_I - vec3(0.0, 0.0, self.cst("earth.omega_e")))
             p = self.par[i]
@@ -412,7 +428,7 @@ class Ensemble:
         if ti.static(self.opt["guidance"] != "off"):
             t_g = pad.flight_time(t, self.held[i], self.t_liftoff[i])  # the clock starts at lift-off
             pitch = guidance.pitch_command(t_g, self.tab["pitch_t"], self.tab["pitch_rad"])
-            azimuth = self.cst("earth.azimuth")
+            azimuth = self.mcst(i, "earth.azimuth")  # per member where dispersed (issue 15)
             if ti.static(self.opt["guidance"] == "gravity_turn" and self.opt["gravity_turn"]):
                 if t_g >= self.cst("gnc.gravity_turn_start"):
                     v_E = env.R_EI.transpose() @ (v_I - frames.corotation_velocity(r_I, self.cst("earth.omega_e")))
@@ -477,7 +493,7 @@ class Ensemble:
             and t >= self.cst("win.start_time")
             and out.q_dyn >= self.cst("win.start_q_dyn")
             and out.mach >= self.cst("win.start_mach")
-            and env.h - self.cst("earth.h_pad") >= self.cst("win.start_height")
+            and env.h - self.mcst(i, "earth.h_pad") >= self.cst("win.start_height")
             and out.V >= self.cst("num.gate_airspeed")
             and self.held[i] == 0
         ):
@@ -645,7 +661,7 @@ class Ensemble:
             if out1.thrust > 0.0:
                 self.burning[i] = 1
             h_next = self.end_altitude(t_next, r_new)
-            h_pad = self.cst("earth.h_pad")
+            h_pad = self.mcst(i, "earth.h_pad")
             if h_next > h_pad + LIFTOFF_MARGIN_M:
                 self.lifted[i] = 1
             clear_h = ti.max(self.cst("earth.tower_height"), LIFTOFF_MARGIN_M)

@@ -33,6 +33,22 @@ def wind_ned(alt_tab: ti.template(), wind_tab: ti.template(), h: ti.f64, k_wind:
 
 
 @ti.func
+def wind_ned_profiles(
+    alt_tabs: ti.template(), wind_tabs: ti.template(), n_rows: ti.template(), profile, h: ti.f64, k_wind: ti.math.vec3
+):
+    """Mean wind (NED, m/s) at altitude h (m) in profile ``profile`` of a stacked table, and a
+    flag (issue 15: a per-member choice among several profiles).
+
+    alt_tabs: f64 field (P, L), row p strictly increasing in its first n_rows[p] points;
+    wind_tabs: vec3 field (P, L); n_rows: i32 field (P,); profile: i32 in [0, P).
+    The same bracket (table.bracket on the row) and lerp as :func:`wind_ned` on that profile
+    alone: the halvings of the longest row change nothing on a shorter one.
+    """
+    i, i1, t, flag = table.bracket(alt_tabs, n_rows[profile], h, profile)
+    return table.lerp(wind_tabs[profile, i], wind_tabs[profile, i1], t) * k_wind, flag
+
+
+@ti.func
 def wind_to_body(wind_N: ti.math.vec3, R_NE: ti.math.mat3, R_EI: ti.math.mat3, q: ti.math.vec4) -> ti.math.vec3:
     """Mean wind in body components, m/s: R(q)^T R_EI R_NE wind_N (eqs. 5.30-5.32).
 

@@ -140,6 +140,9 @@ def make_setup(
     inertial. Every initial-state array may carry a leading member axis.
     hold_down: a member at rest on the pad is held there until its thrust exceeds its weight;
     tower_height_m: the tower above the pad (its clearance time and drift in the summary).
+    wind: a wind CSV path, a WindProfile or None (calm); or a list / tuple of them, the profiles
+    each member chooses among (issue 15: member i flies profile
+    ``members.constants["wind.profile"][i]``, profile 0 when the members carry no such index).
     atmosphere_file: a user atmosphere CSV (inputs.atmosphere_csv; default: US76).
     window_*: the analysis window of the peaks and RMS (setup.AnalysisWindow; None: no end).
     envelope_*: the bins of the per-member binned envelopes (setup.EnvelopeBins).
@@ -181,9 +184,13 @@ def make_setup(
         from taichi_launch.inputs.atmosphere_csv import load_atmosphere_csv
 
         atm = load_atmosphere_csv(atmosphere_file)
+    profiles = tuple(load_wind(w, wind_frame) for w in wind) if isinstance(wind, (list, tuple)) else ()
+    if isinstance(wind, (list, tuple)) and not profiles:
+        raise ValueError("wind: a list of wind profiles needs at least one")
     return Setup(
         vehicle=veh,
-        wind=load_wind(wind, wind_frame),
+        wind=profiles[0] if profiles else load_wind(wind, wind_frame),
+        wind_profiles=profiles if len(profiles) > 1 else (),
         atm=atm,
         site=site,
         options=options,

@@ -73,6 +73,8 @@ def summary_frame(raw: RawResults, members) -> pd.DataFrame:
     cols: dict[str, np.ndarray] = {"member": np.asarray(members.index, dtype=np.int64)}
     for name, arr in members.to_dict().items():
         cols[name] = arr
+    for name, arr in getattr(raw, "labels", {}).items():  # categorical inputs (a wind profile's index, name)
+        cols[name] = arr
     cols["status"] = np.asarray(STATUS, dtype=object)[raw.status]
     for j, q in enumerate(QUANTITIES):
         cols[f"{q}_max"] = raw.peak[:, j]

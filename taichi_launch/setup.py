@@ -286,7 +286,10 @@ class Setup:
     peaks and RMS accumulate only over steps whose airspeed is at least this (aerodynamic angles
     are meaningless on the pad; 10 m/s is the turbulence cut-off of §5.2.6; 0 accumulates every
     step); ground_altitude [m]: ground contact below this altitude after lift-off (default: the
-    pad, site.h); history_members: member indices whose decimated histories are recorded.
+    pad, site.h); history_members: member indices whose decimated histories are recorded;
+    wind_profiles: several WindProfiles to choose from per member (issue 15; member i flies
+    profile ``members.constants["wind.profile"][i]``, 0 without it); () = the one ``wind``,
+    which is otherwise ``wind_profiles[0]``.
     """
 
     vehicle: object
@@ -316,8 +319,12 @@ class Setup:
     r0_frame: str = "site"
     window: AnalysisWindow = field(default_factory=AnalysisWindow)
     envelopes: EnvelopeBins = field(default_factory=EnvelopeBins)
+    wind_profiles: tuple = ()
 
     def __post_init__(self):
+        if self.wind_profiles:
+            object.__setattr__(self, "wind_profiles", tuple(self.wind_profiles))
+            object.__setattr__(self, "wind", self.wind_profiles[0])
         if not (self.dt > 0 and np.isfinite(self.dt)):
             raise ValueError(f"dt must be > 0, got {self.dt}")
         if self.n_steps < 1:

@@ -273,7 +273,9 @@ class Earth:
     """Time, Earth and site. Angles rad, lengths m; ``omega_e`` 0 is a non-rotating Earth.
 
     radius: the sphere of the spherical altitude model and the J2 reference radius [m];
-    mu [m^3/s^2]; j2 [-] (0 gives point-mass gravity); h_pad: ground altitude [m].
+    mu [m^3/s^2]; j2 [-] (0 gives point-mass gravity); h_pad: ground altitude [m];
+    lat, lon [rad], h_site [m]: the launch site (read on the host for the initial state; with
+    ``azimuth`` and ``h_pad`` dispersible per member, issue 15).
     """
 
     jd_int: float
@@ -286,6 +288,9 @@ class Earth:
     azimuth: float
     h_pad: float
     tower_height: float
+    lat: float
+    lon: float
+    h_site: float
     altitude_model: str = _static()
 
 
@@ -301,11 +306,26 @@ class Atmosphere:
 
 @dataclass(frozen=True)
 class Wind:
-    """Mean wind: altitudes (K,) [m] and NED components (K, 3) [m/s]; turbulence variant."""
+    """Mean wind: altitudes (K,) [m] and NED components (K, 3) [m/s] of profile 0; turbulence
+    variant.
+
+    Several profiles, one chosen per member (issue 15): ``n_profiles`` P (static; 1 = the
+    single-profile lookup, the ``p_*`` arrays unused), ``p_alt`` (P, L) [m] and ``p_tab``
+    (P, L, 3) [m/s]: row p holds profile p's own ``p_n[p]`` altitudes and winds (L the longest
+    profile's rows; a shorter row is padded with its last row, never read), ``names`` (P,) the
+    profiles' labels (not compiled). ``profile`` is the shared value of the runtime constant
+    ``wind.profile`` (0.0: profile 0); a member's own index is its ``wind.profile`` constant.
+    """
 
     alt: np.ndarray
     tab: np.ndarray
+    p_alt: np.ndarray
+    p_tab: np.ndarray
+    p_n: np.ndarray
+    names: tuple
+    profile: float
     turbulence: str = _static()
+    n_profiles: int = _static()
 
 
 @dataclass(frozen=True)
@@ -533,14 +553,35 @@ def dispersible_constants(sys: System) -> tuple[str, ...]:
     Ensemble's ``mcst(i, name)``): TVC gains and limits, tank geometry, thruster position, Isp,
     thrust scale and misalignment, body masses, centres of mass and principal inertias; and the
     aero model's factors (issue 13: ``aero.<contribution>.scale``, ``.scale_<coef>``,
-    ``.band<b>_<coef>``, read per member by ``aero.model_loads`` in both backends)."""
+    ``.band<b>_<coef>``, read per member by ``aero.model_loads`` in both backends); the sparse
+    table's reference geometry ``aero.a_ref``, ``aero.l_ref``, ``aero.mrp_<x|y|z>``; the site
+    ``earth.lat``, ``earth.lon``, ``earth.h_site`` (read on the host for the initial state),
+    ``earth.azimuth`` (guidance plane) and ``earth.h_pad`` (the ground); and, when the System
+    holds several wind profiles, ``wind.profile`` (each member's profile index)."""
     consts = runtime_constants(sys)
     fixed = ("gnc.kp", "gnc.kd", "gnc.max_angle", "gnc.max_rate")
     prefixes = ("tank", "thr", "body")
     aero_factors = tuple(
         k for k in sys.aero.model.constants if k.rsplit(".", 1)[1].startswith(("scale", "band"))
     )  # fmt: skip
-    return fixed + tuple(k for k in consts if k.startswith(prefixes) and k.split(".")[0][-1].isdigit()) + aero_factors
+    more = GEOMETRY_CONSTANTS + SITE_CONSTANTS + (("wind.profile",) if sys.wind.n_profiles > 1 else ())
+    return (
+        fixed
+        + tuple(k for k in consts if k.startswith(prefixes) and k.split(".")[0][-1].isdigit())
+        + aero_factors
+        + more
+    )
+
+
+#: The sparse aero table's reference geometry, dispersible per member (issue 15).
+GEOMETRY_CONSTANTS = ("aero.a_ref", "aero.l_ref", "aero.mrp_x", "aero.mrp_y", "aero.mrp_z")
+#: The launch site's constants, dispersible per member (issue 15): geodetic (or spherical)
+#: latitude and longitude [rad] and height [m] of the pad (initial state, host), launch azimuth
+#: [rad] (guidance plane and default yaw) and the ground altitude [m] (window, lift-off, impact).
+SITE_CONSTANTS = ("earth.lat", "earth.lon", "earth.h_site", "earth.azimuth", "earth.h_pad")
+#: Per-member constants that are categories, not quantities: a profile index (the report
+#: groups by it instead of correlating with it).
+CATEGORICAL_CONSTANTS = ("wind.profile",)
 
 
 #: Units of the per-member runtime constants by the last part of their name (issue 15).
@@ -565,6 +606,17 @@ _CONSTANT_UNITS = {
     "kd": "s",
     "max_angle": "rad",
     "max_rate": "rad/s",
+    "a_ref": "m^2",
+    "l_ref": "m",
+    "mrp_x": "m",
+    "mrp_y": "m",
+    "mrp_z": "m",
+    "lat": "rad",
+    "lon": "rad",
+    "h_site": "m",
+    "azimuth": "rad",
+    "h_pad": "m",
+    "profile": "-",
 }
 
 
@@ -575,6 +627,8 @@ def constant_unit(name: str) -> str | None:
         return "-"  # the aero model's factors (issue 13)
     if head == "gnc" or (head[:-1].rstrip("0123456789") in ("body", "tank", "thr") and head[-1:].isdigit()):
         return _CONSTANT_UNITS.get(tail)
+    if name in GEOMETRY_CONSTANTS + SITE_CONSTANTS + CATEGORICAL_CONSTANTS:
+        return _CONSTANT_UNITS[tail]
     return None
 
 
@@ -582,6 +636,26 @@ def member_constant(members, name: str, shared):
     """The value of runtime constant ``name`` for the members: their (N,) values when the
     members disperse it (``members.constants``), else ``shared`` (the System's value)."""
     return getattr(members, "constants", {}).get(name, shared)
+
+
+def wind_profile_index(sys: System, members) -> np.ndarray:
+    """Host-only. Each member's wind profile (N,) int64 in [0, P): its ``wind.profile``
+    constant where the members carry one, else profile 0."""
+    p = member_constant(members, "wind.profile", sys.wind.profile)
+    return np.broadcast_to(np.asarray(p), (members.n,)).astype(np.int64)
+
+
+def member_wind(sys: System, members, h):
+    """Mean wind of each member's profile at its altitude h (N,) [m], scaled by its k_wind:
+    (wind_N (N, 3) [m/s] NED, flag (N,) bool), reference.wind.wind_ned for one profile and
+    reference.wind.wind_ned_profiles (the member's own row of the profile table) for several;
+    both give the same bits for a member of a given profile (the same bracket and lerp)."""
+    from taichi_launch.reference import wind as wind_model
+
+    w = sys.wind
+    if w.n_profiles == 1:
+        return wind_model.wind_ned(w.alt, w.tab, h, members.k_wind)
+    return wind_model.wind_ned_profiles(w.p_alt, w.p_tab, w.p_n, wind_profile_index(sys, members), h, members.k_wind)
 
 
 def member_bodies(sys: System, members) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -698,12 +772,15 @@ def build_system(setup) -> System:
             azimuth=float(setup.site.azimuth),
             h_pad=float(setup.site.h if setup.ground_altitude is None else setup.ground_altitude),
             tower_height=float(setup.tower_height),
+            lat=float(setup.site.lat),
+            lon=float(setup.site.lon),
+            h_site=float(setup.site.h),
             altitude_model=o.altitude_model,
         ),
         atm=Atmosphere(
             rho=setup.atm.rho, a=setup.atm.a, dh=float(setup.atm.dh), interpolate=bool(o.atmosphere_interpolate)
         ),
-        wind=Wind(alt=setup.wind.altitude_m, tab=setup.wind.wind_N, turbulence=o.turbulence),
+        wind=_wind_part(setup, o.turbulence),
         aero=_aero_part(v, o),
         vehicle=Vehicle(
             body_m=np.array([b.mass_kg for b in v.bodies]).reshape(-1),
@@ -749,8 +826,51 @@ def build_system(setup) -> System:
         unknown = [k for k in names if k not in allowed]
         if unknown:
             raise ValueError(f"per-member constant(s) {unknown}: expected names of {list(allowed)}")
+        if "wind.profile" in names:
+            p = np.asarray(setup.members.constants["wind.profile"])
+            bad = np.flatnonzero((p != np.round(p)) | (p < 0) | (p >= sys.wind.n_profiles))
+            if bad.size:
+                raise ValueError(
+                    f"per-member constant wind.profile: a profile index in 0..{sys.wind.n_profiles - 1} "
+                    f"for every member, found {float(p[bad[0]])!r} for member {int(bad[0])}"
+                )
         sys = dataclasses.replace(sys, disp=Dispersed(names=names))
     return sys
+
+
+def _wind_part(setup, turbulence: str) -> Wind:
+    """Host-only. The Wind part: profile 0 (setup.wind) and, for a Setup with several
+    ``wind_profiles``, the padded profile table (P, L) / (P, L, 3) and the row counts (P,)."""
+    profiles = tuple(getattr(setup, "wind_profiles", ()) or (setup.wind,))
+    n = np.array([p.altitude_m.size for p in profiles], dtype=np.int64)
+    width = int(n.max())
+    p_alt = np.empty((len(profiles), width))
+    p_tab = np.empty((len(profiles), width, 3))
+    for j, prof in enumerate(profiles):
+        k = prof.altitude_m.size
+        p_alt[j, :k], p_tab[j, :k] = prof.altitude_m, prof.wind_N
+        p_alt[j, k:], p_tab[j, k:] = prof.altitude_m[-1], prof.wind_N[-1]  # padding, never read
+    return Wind(
+        alt=np.asarray(profiles[0].altitude_m, dtype=np.float64),
+        tab=np.asarray(profiles[0].wind_N, dtype=np.float64),
+        p_alt=p_alt,
+        p_tab=p_tab,
+        p_n=n,
+        names=wind_profile_names(profiles),
+        profile=0.0,
+        turbulence=turbulence,
+        n_profiles=len(profiles),
+    )
+
+
+def wind_profile_names(profiles) -> tuple[str, ...]:
+    """Host-only. Labels of wind profiles (WindProfile): each file's name (``"none"`` for a calm
+    profile), the whole path where two files share a name."""
+    from pathlib import Path
+
+    paths = [str(getattr(p, "path", "")) for p in profiles]
+    names = ["none" if x.startswith("<") else Path(x).name for x in paths]
+    return tuple(nm if names.count(nm) == 1 or nm == "none" else x for nm, x in zip(names, paths))
 
 
 def _bins(b, duration: float) -> Bins:
@@ -799,10 +919,12 @@ def empty_state(n: int, sys: System) -> State:
 
 def initial_conditions_of(setup) -> dict[str, np.ndarray]:
     """Host-only. Per-member (N,) / (N, 3) initial yaw, pitch, roll [rad], velocity [m/s] and
-    rates [rad/s]: the Setup's values, replaced member by member by ``members.initial``."""
+    rates [rad/s]: the Setup's values, replaced member by member by ``members.initial``; the
+    default yaw is each member's launch azimuth (``earth.azimuth``, dispersible)."""
     n = setup.n
     ini = setup.members.initial
-    yaw = np.broadcast_to(setup.site.azimuth if setup.yaw is None else setup.yaw, (n,)).astype(np.float64)
+    azimuth = member_constant(setup.members, "earth.azimuth", setup.site.azimuth)
+    yaw = np.broadcast_to(azimuth if setup.yaw is None else setup.yaw, (n,)).astype(np.float64)
     out = {
         "yaw": yaw,
         "pitch": np.broadcast_to(setup.elevation, (n,)).astype(np.float64),
@@ -829,15 +951,18 @@ def initial_conditions_of(setup) -> dict[str, np.ndarray]:
 
 def initial_state(setup, sys: System) -> State:
     """Host-only. State at t = 0 from the setup's initial conditions (airflow.initial_conditions),
-    with the per-member initial values of ``members.initial`` where a campaign disperses them."""
+    with the per-member initial values of ``members.initial`` where a campaign disperses them
+    and each member's site (``earth.lat``, ``earth.lon``, ``earth.h_site``) and ground
+    (``earth.h_pad``) where it carries its own (issue 15)."""
     n = setup.n
     state = empty_state(n, sys)
     e = sys.earth
     c = initial_conditions_of(setup)
+    m = setup.members
     state.r_I, state.v_I, state.q, state.w_I = airflow.initial_conditions(
-        setup.site.lat,
-        setup.site.lon,
-        setup.site.h,
+        member_constant(m, "earth.lat", setup.site.lat),
+        member_constant(m, "earth.lon", setup.site.lon),
+        member_constant(m, "earth.h_site", setup.site.h),
         c["yaw"],
         c["pitch"],
         c["roll"],
@@ -862,7 +987,7 @@ def initial_state(setup, sys: System) -> State:
     h0, R_NE = frames.altitude_ned(state.pad_E, e.altitude_model, e.radius)
     state.up_E = -R_NE[:, :, 2]
     at_rest = ~np.any(c["v0"] != 0.0, axis=1) & ~np.any(c["w0"] != 0.0, axis=1)
-    on_pad = np.abs(h0 - e.h_pad) <= LIFTOFF_MARGIN_M  # at the ground, not dropped from a height
+    on_pad = np.abs(h0 - member_constant(m, "earth.h_pad", e.h_pad)) <= LIFTOFF_MARGIN_M  # not dropped from a height
     state.held = (at_rest & on_pad & bool(setup.earth_relative) & sys.num.hold_down).astype(np.int64)
     return state
 
@@ -878,7 +1003,9 @@ class RawResults:
     variables declared with summary=True; history (H, S, len(HISTORY_COLUMNS)) for the members
     history_members (H,), S samples each (NaN after a member stopped); env_max, env_min
     (N, B, Q) binned envelopes (signed, NaN where a bin is empty; the bins of ``bins``, axes
-    ENVELOPE_AXES one after the other), env_out (N, 3) accumulated steps outside each axis.
+    ENVELOPE_AXES one after the other), env_out (N, 3) accumulated steps outside each axis;
+    labels: {column: (N,)} categorical member inputs that the System resolves (with several
+    wind profiles: ``wind.profile`` int64 index and ``wind.profile_name`` its label).
     """
 
     peak: np.ndarray
@@ -897,6 +1024,7 @@ class RawResults:
     env_min: np.ndarray | None = None
     env_out: np.ndarray | None = None
     bins: Bins | None = None
+    labels: dict = field(default_factory=dict)
 
 
 def n_samples(sys: System) -> int:
@@ -918,7 +1046,7 @@ def end_state_columns(sys: System, state: State, members) -> np.ndarray:
     r_E = np.einsum("nij,nj->ni", R_IE_T, state.r_I)
     h, R_NE = frames.altitude_ned(r_E, e.altitude_model, e.radius)
     rho, a, _ = atmosphere.lookup(sys.atm.rho, sys.atm.a, h, sys.atm.dh, sys.atm.interpolate)
-    wind_N, _ = wind_model.wind_ned(sys.wind.alt, sys.wind.tab, h, members.k_wind)
+    wind_N, _ = member_wind(sys, members, h)
     R_EI = np.swapaxes(R_IE_T, 1, 2)
     wind_B = wind_model.wind_to_body(wind_N, R_NE, R_EI, state.q)
     v_air_B = airflow.relative_airflow(state.v_I, state.r_I, wind_B, np.zeros_like(wind_B), state.q, e.omega_e)
@@ -984,7 +1112,18 @@ def finalize(sys: System, members, state: State, history, history_members) -> Ra
         env_min=state.env_min,
         env_out=state.env_out,
         bins=sys.bins,
+        labels=member_labels(sys, members),
     )
+
+
+def member_labels(sys: System, members) -> dict[str, np.ndarray]:
+    """Host-only. The categorical member inputs of a run (RawResults.labels): with several wind
+    profiles, each member's profile index ``wind.profile`` (N,) int64 and its label
+    ``wind.profile_name`` (N,) str (Wind.names); {} otherwise."""
+    if sys.wind.n_profiles == 1:
+        return {}
+    p = wind_profile_index(sys, members)
+    return {"wind.profile": p, "wind.profile_name": np.asarray(sys.wind.names, dtype=object)[p]}
 
 
 @contextlib.contextmanager

@@ -107,6 +107,69 @@ def test_wind_ned_parity(ti_cpu, rng):
     assert worst <= RTOL
 
 
+@ti.kernel
+def _probe_wind_ned_profiles(
+    alt_tabs: ti.template(),
+    wind_tabs: ti.template(),
+    n_rows: ti.template(),
+    profile: ti.types.ndarray(),
+    h: ti.types.ndarray(),
+    k_wind: ti.types.ndarray(),
+    wind_N: ti.types.ndarray(),
+    flag: ti.types.ndarray(),
+):
+    for i in range(h.shape[0]):
+        k = ti.math.vec3(k_wind[i, 0], k_wind[i, 1], k_wind[i, 2])
+        w, f = kwind.wind_ned_profiles(alt_tabs, wind_tabs, n_rows, profile[i], h[i], k)
+        for j in ti.static(range(3)):
+            wind_N[i, j] = w[j]
+        flag[i] = f
+
+
+def test_wind_ned_profiles_parity_and_same_bits_as_one_profile(ti_cpu, rng):
+    """Several profiles of 1 .. 161 rows stacked in a padded (P, L) table (issue 15): each
+    member's lookup in its own row gives the SAME BITS as wind_ned on that profile alone, in
+    both twins (so a member of profile p flies exactly as with p as the only profile), and
+    the twins agree."""
+    tabs = _tables(rng)
+    P, L = len(tabs), max(t[1].size for t in tabs)
+    alt_p, wind_p = np.zeros((P, L)), np.zeros((P, L, 3))
+    n_rows = np.array([t[1].size for t in tabs], dtype=np.int32)
+    for j, (_, alt, wind) in enumerate(tabs):
+        alt_p[j, : alt.size], wind_p[j, : alt.size] = alt, wind
+        alt_p[j, alt.size :], wind_p[j, alt.size :] = alt[-1] + 1e9, 1e9  # padding: never read
+    hs = [_altitudes(rng, alt) for _, alt, _ in tabs]
+    profile = np.concatenate([np.full(h.size, j, dtype=np.int32) for j, h in enumerate(hs)])
+    h = np.concatenate(hs)
+    k = rng.uniform(0.0, 2.0, (h.size, 3))
+    ref, ref_flag = rwind.wind_ned_profiles(alt_p, wind_p, n_rows, profile, h, k)
+    alt_f = ti_cpu.field(ti_cpu.f64, shape=(P, L))
+    wind_f = ti_cpu.Vector.field(3, ti_cpu.f64, shape=(P, L))
+    n_f = ti_cpu.field(ti_cpu.i32, shape=P)
+    alt_f.from_numpy(alt_p)
+    wind_f.from_numpy(wind_p)
+    n_f.from_numpy(n_rows)
+    got = np.zeros((h.size, 3))
+    flag = np.zeros(h.size, dtype=np.int32)
+    _probe_wind_ned_profiles(alt_f, wind_f, n_f, profile, h, k, got, flag)
+    np.testing.assert_array_equal(flag, ref_flag.astype(np.int32))
+    np.testing.assert_allclose(got, ref, rtol=RTOL, atol=RTOL * np.abs(wind_p[wind_p < 1e9]).max() * 2.0)
+    for j, (name, alt, wind) in enumerate(tabs):  # the same bits as the profile alone
+        rows = profile == j
+        one, one_flag = rwind.wind_ned(alt, wind, h[rows], k[rows])
+        np.testing.assert_array_equal(ref[rows], one, err_msg=name)
+        np.testing.assert_array_equal(ref_flag[rows], one_flag, err_msg=name)
+        a1 = ti_cpu.field(ti_cpu.f64, shape=alt.size)
+        w1 = ti_cpu.Vector.field(3, ti_cpu.f64, shape=alt.size)
+        a1.from_numpy(alt)
+        w1.from_numpy(wind)
+        got1 = np.zeros((int(rows.sum()), 3))
+        flag1 = np.zeros(int(rows.sum()), dtype=np.int32)
+        _probe_wind_ned(a1, w1, np.ascontiguousarray(h[rows]), np.ascontiguousarray(k[rows]), got1, flag1)
+        np.testing.assert_array_equal(got[rows], got1, err_msg=name)
+        np.testing.assert_array_equal(flag[rows], flag1, err_msg=name)
+
+
 def test_wind_to_body_parity(ti_cpu, rng):
     n = 2000
     q = Rotation.random(n, random_state=rng).as_quat(scalar_first=True)

@@ -96,7 +96,7 @@ def environment(sys: System, members, t, r_I, v_I, q):
     r_E = np.einsum("nij,nj->ni", R_IE_T, r_I)
     h, R_NE = frames.altitude_ned(r_E, e.altitude_model, e.radius)
     rho, a, atm_flag = atmosphere.lookup(sys.atm.rho, sys.atm.a, h, sys.atm.dh, sys.atm.interpolate)
-    wind_N, wind_flag = wind.wind_ned(sys.wind.alt, sys.wind.tab, h, members.k_wind)
+    wind_N, wind_flag = S.member_wind(sys, members, h)  # each member's profile (issue 15)
     R_EI = np.swapaxes(R_IE_T, 1, 2)
     wind_B = wind.wind_to_body(wind_N, R_NE, R_EI, q)
     v_air_B = airflow.relative_airflow(v_I, r_I, wind_B, np.zeros_like(wind_B), q, e.omega_e)
@@ -174,7 +174,12 @@ def evaluate(sys: System, members, t, r_I, v_I, w_I, q, m_tank, gust_B, gimbal, 
         C, aero_flag = aero.coefficients(*ae.arrays(), mach, alpha, beta, alpha_tot)  # type: ignore[call-arg]
         C = C * np.concatenate([members.cx_scale[:, None], np.repeat(members.cn_scale[:, None], 5, axis=1)], axis=1)
         n = r_I.shape[0]
-        F_aero_B, M_aero_B = aero.aero_loads(C, q_dyn, ae.a_ref, ae.l_ref, np.broadcast_to(ae.mrp_B, (n, 3)), r_cm_B)
+        mc = S.member_constant  # the reference geometry, per member where dispersed (issue 15)
+        mrp = np.broadcast_to(ae.mrp_B, (n, 3)).copy()
+        for c, ax in enumerate("xyz"):
+            mrp[:, c] = mc(members, f"aero.mrp_{ax}", mrp[:, c])
+        a_ref, l_ref = mc(members, "aero.a_ref", ae.a_ref), mc(members, "aero.l_ref", ae.l_ref)
+        F_aero_B, M_aero_B = aero.aero_loads(C, q_dyn, a_ref, _column(l_ref), mrp, r_cm_B)
     if ae.nd:  # the N-dimensional contributions (issue 13), body rates relative to the air
         w_air_B = quaternion.rotate_i2b(q, w_I - np.array([0.0, 0.0, sys.earth.omega_e]))
         spec, consts = S.aero_model(sys, members)
@@ -219,12 +224,13 @@ def guidance_command(sys: System, members, t, state: State, env):
         return np.zeros((n, 2)), np.zeros(n, dtype=bool)
     t_g = pad.flight_time(t, state.held, state.t_liftoff)  # the clock starts at lift-off
     pitch = guidance.pitch_command(t_g, g.pitch_t, g.pitch_rad)
+    azimuth = np.broadcast_to(S.member_constant(members, "earth.azimuth", e.azimuth), (n,))  # issue 15
     turn = t_g >= g.gravity_turn_start
     if g.mode == "gravity_turn" and np.any(turn):
         v_E = np.einsum("nji,nj->ni", env["R_EI"], state.v_I - frames.corotation_velocity(state.r_I, e.omega_e))
         with np.errstate(invalid="ignore", divide="ignore"):
-            pitch = np.where(turn, guidance.velocity_pitch(v_E, env["R_NE"], np.full(n, e.azimuth)), pitch)
-    q_cmd = guidance.ned_attitude(pitch, np.full(n, e.azimuth), env["R_NE"], env["R_EI"])
+            pitch = np.where(turn, guidance.velocity_pitch(v_E, env["R_NE"], azimuth), pitch)
+    q_cmd = guidance.ned_attitude(pitch, azimuth, env["R_NE"], env["R_EI"])
     e_B = guidance.attitude_error_body(state.q, q_cmd)
     w_B = quaternion.rotate_i2b(state.q, state.w_I)
     mc = S.member_constant  # per-member gains and limits where dispersed (issue 15)
@@ -249,17 +255,18 @@ def _component(x, j):
     return x if j is None else x[:, j]
 
 
-def window_update(sys: System, state: State, out, t, run):
+def window_update(sys: System, members, state: State, out, t, run):
     """The analysis window (setup.AnalysisWindow) at the outputs of time t: opens when every
-    start condition holds, closes for good at the first end condition. Returns the members whose
-    step at t is accumulated (window open and airspeed at least the gate)."""
+    start condition holds (the height above each member's ground, ``earth.h_pad``), closes for
+    good at the first end condition. Returns the members whose step at t is accumulated (window
+    open and airspeed at least the gate)."""
     w, h = sys.win, out["env"]["h"]
     opens = (
         (state.win == 0)
         & (t >= w.start_time)
         & (out["q_dyn"] >= w.start_q_dyn)
         & (out["mach"] >= w.start_mach)
-        & (h - sys.earth.h_pad >= w.start_height)
+        & (h - S.member_constant(members, "earth.h_pad", sys.earth.h_pad) >= w.start_height)
         & (out["V"] >= sys.num.gate_airspeed)
         & (state.held == 0)  # never while held on the pad (the wind over a fixed body)
     )
@@ -353,7 +360,7 @@ def step(sys: System, members, state: State, k: int, integrate: bool = True):
     held = (state.m_tank, state.gust_B, state.gimbal, mp)
     out1 = evaluate(sys, members, t, state.r_I, state.v_I, state.w_I, state.q, *held, env=env)
     # 6. accumulators and flags from the first-stage evaluation at t_k
-    _accumulate(sys, state, out1, t, window_update(sys, state, out1, t, run), run, dt)
+    _accumulate(sys, state, out1, t, window_update(sys, members, state, out1, t, run), run, dt)
     flags = np.stack([env["atm_flag"], env["wind_flag"], out1["aero_flag"], saturated], axis=1)
     state.flags = state.flags + (flags & run[:, None])
     if not integrate:
@@ -418,7 +425,7 @@ def step(sys: System, members, state: State, k: int, integrate: bool = True):
     state.burning = state.burning | (run & (out1["thrust"] > 0.0))
     t_next = t + dt
     state.t_end = np.where(run, t_next, state.t_end)
-    h_pad = sys.earth.h_pad
+    h_pad = S.member_constant(members, "earth.h_pad", sys.earth.h_pad)  # per member (issue 15)
     h_next = end_altitude(sys, t_next, state.r_I)
     state.lifted = state.lifted | (ok & (h_next > h_pad + LIFTOFF_MARGIN_M))
     clear = ok & np.isnan(state.t_tower) & (h_next - h_pad >= max(sys.earth.tower_height, LIFTOFF_MARGIN_M))

@@ -24,7 +24,7 @@ import numpy as np
 from taichi_launch.reference import table
 from taichi_launch.reference.quaternion import matvec, rotate_i2b
 
-__all__ = ["wind_ned", "wind_to_body"]
+__all__ = ["wind_ned", "wind_ned_profiles", "wind_to_body"]
 
 
 def _check_table(alt_tab: np.ndarray, wind_tab: np.ndarray) -> None:
@@ -61,6 +61,27 @@ def wind_ned(alt_tab, wind_tab, h, k_wind):
     k_wind = np.asarray(k_wind, dtype=np.float64)
     i, i1, t, flag = table.bracket(alt_tab, alt_tab.size, h)
     wind = table.lerp(wind_tab[i], wind_tab[i1], t[..., None]) * k_wind
+    return wind, np.broadcast_to(flag, wind.shape[:-1]).copy()
+
+
+def wind_ned_profiles(alt_tabs, wind_tabs, n_rows, profile, h, k_wind):
+    """Mean wind in NED components at altitude h in each member's own profile (issue 15).
+
+    alt_tabs: (P, L) altitudes of P profiles, m, row p strictly increasing in its first
+        n_rows[p] points (the rest, padding, is never read); wind_tabs: (P, L, 3) their NED
+        winds, m/s; n_rows: (P,) int >= 1, the rows of each profile; profile: (N,) int in
+        [0, P), each member's profile; h: (N,) altitude, m; k_wind: (N, 3) or (3,) scales.
+    Returns wind_N (N, 3) m/s and flag (N,) bool, exactly as :func:`wind_ned` on the member's
+    profile alone (the same bracket on the row's first n_rows[p] points and the same lerp,
+    so the same bits; the module docstring's rule).
+    """
+    alt_tabs = np.asarray(alt_tabs, dtype=np.float64)
+    wind_tabs = np.asarray(wind_tabs, dtype=np.float64)
+    p = np.asarray(profile, dtype=np.int64)
+    n = np.asarray(n_rows, dtype=np.int64)[p]
+    h = np.asarray(h, dtype=np.float64)
+    i, i1, t, flag = table.bracket(alt_tabs, n, h, row=p)
+    wind = table.lerp(wind_tabs[p, i], wind_tabs[p, i1], t[..., None]) * np.asarray(k_wind, dtype=np.float64)
     return wind, np.broadcast_to(flag, wind.shape[:-1]).copy()
 
 
