@@ -77,6 +77,25 @@ _VEHICLE_SCALARS: dict[str, _Path] = {
     "vehicle.tvc.max_rate_deg_s": ("gnc.max_rate", _DEG, (0.0, True)),
 }
 _PREFIX = {"bodies": "body", "tanks": "tank", "thrusters": "thr"}
+#: The sparse aero table's reference geometry (issue 15), vehicle-file units: path -> as above.
+_AERO_GEOMETRY: dict[str, _Path] = {
+    "vehicle.aero.reference_area_m2": ("aero.a_ref", 1.0, (0.0, False)),
+    "vehicle.aero.reference_length_m": ("aero.l_ref", 1.0, (0.0, False)),
+    **{f"vehicle.aero.moment_reference_point_m.{k}": (f"aero.mrp_{c}", 1.0, None) for k, c in enumerate("xyz")},
+}
+#: The launch site (issue 15): campaign key -> (runtime constant, factor to SI); each member's
+#: value is checked by the key's own option (latitude within [-90, 90] deg). site.h_m also sets
+#: the ground (earth.h_pad) unless simulation.ground_altitude_m is given.
+SITE_PATHS: dict[str, tuple[str, float]] = {
+    "site.lat_deg": ("earth.lat", _DEG),
+    "site.lon_deg": ("earth.lon", _DEG),
+    "site.h_m": ("earth.h_site", 1.0),
+    "site.azimuth_deg": ("earth.azimuth", _DEG),
+}
+#: The per-member choice among several wind profiles (issue 15): the dispersed key and its
+#: runtime constant (each member's profile index).
+WIND_CHOICE = "environment.wind_file"
+WIND_CONSTANT = "wind.profile"
 #: Allowed values of each member scalar as (lower bound, bound is inclusive); None = any finite.
 #: Every drawn value is checked (nothing is clamped): e.g. a ``normal`` k_sigma that goes negative
 #: is an error; use ``normal_clipped`` with ``min >= 0``.
@@ -216,25 +235,33 @@ def _flatten_dispersions(disp: dict, prefix: str = "") -> dict:
     for k, v in disp.items():
         name = f"{prefix}{k}"
         group = isinstance(v, dict) and v and "dist" not in v and all(isinstance(x, dict) for x in v.values())
-        if group and (name in ("initial", "vehicle") or prefix.startswith(("initial.", "vehicle."))):
+        if group and (name in _GROUPS or prefix.startswith(tuple(g + "." for g in _GROUPS))):
             out.update(_flatten_dispersions(v, name + "."))
         else:
             out[name] = v
     return out
 
 
+#: Dispersion groups that may be nested sub-tables ([dispersions.initial], [dispersions.site], ...).
+_GROUPS = ("initial", "vehicle", "site", "environment")
+
+
 def _validate_dispersion(name: str, spec, ctx: _Ctx) -> dict:
     key = f"dispersions.{name}"
-    if name not in _setup.MEMBER_SCALARS and name not in _setup.INITIAL_DISPERSIBLE and not name.startswith("vehicle."):
+    known = (*_setup.MEMBER_SCALARS, *_setup.INITIAL_DISPERSIBLE, *SITE_PATHS, WIND_CHOICE)
+    if name not in known and not name.startswith("vehicle."):
         raise ctx.error(
             key,
             f"a dispersible parameter, one of {list(_setup.MEMBER_SCALARS)}, the initial state "
-            f"{list(_setup.INITIAL_DISPERSIBLE)} or a vehicle path such as "
+            f"{list(_setup.INITIAL_DISPERSIBLE)}, the site {list(SITE_PATHS)}, the wind profile "
+            f"{WIND_CHOICE} or a vehicle path such as "
             f"vehicle.thrusters.<name>.isp_s (turbulence seeds are set by turbulence.seed)",
             name,
         )
     if not isinstance(spec, dict):
         raise ctx.error(key, 'a table such as { dist = "normal", mean = 1.0, std = 0.1 }', spec)
+    if name == WIND_CHOICE:
+        return _validate_wind_choice(spec, ctx)
     dist = spec.get("dist")
     if not isinstance(dist, str) or dist not in DISTRIBUTIONS:
         raise ctx.error(f"{key}.dist", f"one of {list(DISTRIBUTIONS)}", dist)
@@ -263,6 +290,46 @@ def _validate_dispersion(name: str, spec, ctx: _Ctx) -> dict:
     if "min" in out and out["min"] > out["max"]:
         raise ctx.error(f"{key}.min", f"min <= max (max = {out['max']})", out["min"])
     return out
+
+
+def _validate_wind_choice(spec: dict, ctx: _Ctx) -> dict:
+    """dispersions.environment.wind_file: ``{ dist = "discrete", values = ["a.csv", "b.csv"],
+    weights = [...] }`` (one profile per member, drawn with the weights; default equal) or
+    ``{ dist = "list", values = [...] }`` (member i flies values[i]; design mc). Values are wind
+    CSV paths relative to the campaign file (or absolute, or "none" for calm), resolved here to
+    absolute paths; the profiles are loaded with the vehicle (_load_data)."""
+    key = f"dispersions.{WIND_CHOICE}"
+    dist = spec["dist"]
+    if dist not in ("discrete", "list"):
+        raise ctx.error(f"{key}.dist", '"discrete" (a weighted choice) or "list" (one file per member)', dist)
+    allowed = {"dist", "values", *(("weights",) if dist == "discrete" else ())}
+    extra = sorted(set(spec) - allowed)
+    if extra:
+        raise ctx.error(f"{key}.{extra[0]}", f"a parameter of dist {dist!r}: {sorted(allowed - {'dist'})}", extra[0])
+    v = spec.get("values")
+    if not isinstance(v, list) or not v or not all(isinstance(x, str) and x.strip() for x in v):
+        raise ctx.error(f"{key}.values", 'a non-empty array of wind CSV paths (or "none" for calm)', v)
+    base = ctx.path.parent
+    files = [
+        "none" if x.strip().lower() == "none" else str(_resolve_path(x, None, base)) for x in v
+    ]  # fmt: skip
+    if dist == "list":
+        return {"dist": "list", "values": files}
+    if len(set(files)) != len(files):
+        raise ctx.error(f"{key}.values", "distinct wind files (one per choice; weights set their shares)", v)
+    try:
+        d = uq.make_distribution({"dist": "discrete", "values": list(range(len(files))), **(
+            {"weights": spec["weights"]} if "weights" in spec else {}
+        )})  # fmt: skip
+    except uq.SpecError as exc:
+        raise ctx.error(f"{key}.{exc.param}" if exc.param else key, exc.expected, exc.found) from None
+    return {"dist": "discrete", "values": files, "weights": d.params["weights"]}
+
+
+def wind_choices(spec: dict) -> list[str]:
+    """The distinct wind files of a validated environment.wind_file dispersion, in the order
+    of its values (the profile index of each file; a list's repeats count once)."""
+    return list(dict.fromkeys(spec["values"]))
 
 
 def _member_count(cfg: dict, dispersions: dict, ctx: _Ctx) -> int:
@@ -332,8 +399,14 @@ def vehicle_paths(vehicle) -> dict[str, _Path]:
     ``vehicle.control.kp | kd``, ``vehicle.tvc.max_angle_deg | max_rate_deg_s``; <name> is the
     body's, tank's or thruster's name in the vehicle file; and the factors of the N-dimensional
     aero model (issue 13), ``vehicle.aero.<contribution>.scale | scale_<coef> | band<b>_<coef>``
-    (dimensionless, >= 0; runtime constants ``aero.<contribution>.*``)."""
+    (dimensionless, >= 0; runtime constants ``aero.<contribution>.*``); for a vehicle with the
+    sparse (thesis) aero table, its reference geometry ``vehicle.aero.reference_area_m2 |
+    reference_length_m | moment_reference_point_m.<k>`` (``aero.a_ref``, ``aero.l_ref``,
+    ``aero.mrp_<x|y|z>``; area and length > 0)."""
     out = dict(_VEHICLE_SCALARS)
+    table = getattr(vehicle, "aero", None)
+    if table is not None and bool(np.any(table.angle_kind >= 0)):  # the sparse table is evaluated
+        out.update(_AERO_GEOMETRY)
     for group, entries in _VEHICLE_PATHS.items():
         for j, part in enumerate(getattr(vehicle, group)):
             for suffix, (const, factor, dom) in entries.items():
@@ -424,6 +497,14 @@ def _draw_members(cfg: dict, dispersions: dict, n: int, ctx: _Ctx, vehicle=None)
     paths = vehicle_paths(vehicle) if vehicle is not None else {}
     scalars, initial, constants = {}, {}, {}
     for name, spec in dispersions.items():
+        if name == WIND_CHOICE:  # the profile index of each member (issue 15)
+            files = wind_choices(spec)
+            if name in units:  # discrete: the weighted choice through the design's coordinate
+                index = uq.Distribution("discrete", {"values": list(range(len(files))), "weights": spec["weights"]})
+                constants[WIND_CONSTANT] = index.ppf(units[name])
+            else:  # a list: member i flies values[i]
+                constants[WIND_CONSTANT] = np.array([files.index(f) for f in spec["values"]], dtype=np.float64)
+            continue
         if name in units:
             v = uq.Distribution(spec["dist"], {k: x for k, x in spec.items() if k != "dist"}).ppf(units[name])
         else:
@@ -434,6 +515,15 @@ def _draw_members(cfg: dict, dispersions: dict, n: int, ctx: _Ctx, vehicle=None)
                 for x in v:
                     o.check(float(x), f"dispersions.{name}", ctx)
             initial[name] = v
+            continue
+        if name in SITE_PATHS:
+            o = _options.by_key(name)
+            for x in v:  # every member's value passes the key's own check (latitude in [-90, 90])
+                o.check(float(x), f"dispersions.{name}", ctx)
+            const, factor = SITE_PATHS[name]
+            constants[const] = v * factor
+            if name == "site.h_m" and cfg["simulation"]["ground_altitude_m"] is None:
+                constants["earth.h_pad"] = v.copy()  # the ground follows the pad
             continue
         if name.startswith("vehicle."):
             if name not in paths:
@@ -473,6 +563,8 @@ def _validate_correlations(raw: dict, cfg: dict, ctx: _Ctx) -> None:
     for nm in names:
         if nm not in disp or disp[nm]["dist"] in ("fixed", "list"):
             raise ctx.error("correlations.names", "names of random dispersions (not fixed or list)", nm)
+        if nm == WIND_CHOICE:
+            raise ctx.error("correlations.names", "numeric dispersions (a wind profile is a category)", nm)
     if cfg["campaign"]["design"] in ("saltelli", "morris"):
         raise ctx.error(
             "correlations", "independent inputs for design saltelli / morris (Sobol indices and elementary effects)"
@@ -557,7 +649,9 @@ class Campaign:
     ``guidance`` / ``wind_frame`` resolved from the vehicle / wind file); ``dispersions`` holds
     the validated specs. name, kind ("montecarlo" | "sensitivity"), n_members, chunk_size:
     from [campaign]; source_path: the campaign file; overrides: the --set strings applied.
-    vehicle, wind: the loaded Vehicle and WindProfile (calm when wind_file = "none").
+    vehicle, wind: the loaded Vehicle and WindProfile (calm when wind_file = "none"); winds: the
+    profiles of a dispersed ``environment.wind_file`` (issue 15), in profile-index order (wind is
+    then winds[0]); () otherwise.
     """
 
     config: dict
@@ -570,6 +664,7 @@ class Campaign:
     vehicle: Any = field(default=None, repr=False, compare=False)
     wind: Any = field(default=None, repr=False, compare=False)
     _members: Any = field(default=None, repr=False, compare=False)
+    winds: tuple = field(default=(), repr=False, compare=False)
 
     def members(self) -> _setup.Members:
         """All members (drawn once at load; a chunk is ``members().take(slice)``). Do not modify."""
@@ -579,7 +674,9 @@ class Campaign:
         """Names of the parameters that take more than one value over the members.
 
         "seed" when the turbulence seeds differ and turbulence is on; then the MEMBER_SCALARS
-        whose drawn values are not all equal (setup.MEMBER_SCALARS order).
+        whose drawn values are not all equal (setup.MEMBER_SCALARS order), the initial state and
+        the per-member constants (a wind profile choice as ``wind.profile``; ``earth.h_pad`` left
+        out where it only follows a dispersed ``site.h_m``).
         """
         m = self._members
         names = []
@@ -587,14 +684,21 @@ class Campaign:
             names.append("seed")
         names += [s for s in _setup.MEMBER_SCALARS if np.ptp(getattr(m, s)) > 0]
         names += [k for k, v in m.initial.items() if np.ptp(v) > 0]
-        return names + [k for k, v in m.constants.items() if np.ptp(v) > 0]
+        c = m.constants
+        # the ground that follows a dispersed pad height is the same input, not another one
+        derived = "earth.h_pad" in c and "earth.h_site" in c and np.array_equal(c["earth.h_pad"], c["earth.h_site"])
+        return names + [k for k, v in c.items() if np.ptp(v) > 0 and not (derived and k == "earth.h_pad")]
 
     def design_inputs(self) -> list[str]:
         """The design's inputs in its column order, as member / summary column names (a vehicle
         path becomes its runtime-constant name, e.g. ``thr0.isp``; ``"seed"`` the turbulence
         realisation of a saltelli / morris design): what Sobol indices are reported over."""
-        paths = vehicle_paths(self.vehicle)
-        return [paths[k][0] if k in paths else k for k in design_inputs(self.config)]
+        paths = {
+            **{k: c[0] for k, c in vehicle_paths(self.vehicle).items()},
+            **{k: c[0] for k, c in SITE_PATHS.items()},
+            WIND_CHOICE: WIND_CONSTANT,
+        }
+        return [paths.get(k, k) for k in design_inputs(self.config)]
 
     def stopping_rule(self) -> uq.StoppingRule | None:
         """The [stopping] rule (None when the campaign has none): the runner checks
@@ -632,7 +736,7 @@ class Campaign:
             history_members = np.arange(0, dtype=np.int64)
         return api.make_setup(
             self.vehicle,
-            self.wind,
+            list(self.winds) if len(self.winds) > 1 else self.wind,
             members=members,
             history_members=history_members,
             **_options.setup_keywords(self.config),
@@ -661,7 +765,14 @@ class Campaign:
             "atmosphere": None if atm is None else Path(atm),
             # issue 13: each N-dimensional aero contribution's table (none for older vehicles)
             **{f"aero.{c.name}": Path(c.table.path) for c in getattr(self.vehicle, "aero_contributions", ())},
+            # issue 15: each profile of a dispersed wind file (none when it is not dispersed)
+            **{f"wind.{j}": (None if f == "none" else Path(f)) for j, f in enumerate(self._wind_files())},
         }
+
+    def _wind_files(self) -> list[str]:
+        """The wind files of a dispersed environment.wind_file, in profile-index order ([] if none)."""
+        spec = self.config["dispersions"].get(WIND_CHOICE)
+        return [] if spec is None else wind_choices(spec)
 
     def resolved_toml(self) -> str:
         """The campaign as run (overrides applied, defaults explicit, paths absolute), as TOML.
@@ -686,6 +797,10 @@ class Campaign:
         cfg.pop("statistics", None)  # report settings: a resumed folder may change them
         cfg["vehicle"]["file"] = "<vehicle>"
         cfg["environment"]["wind_file"] = "<wind>"
+        if WIND_CHOICE in cfg["dispersions"]:  # the files' contents count, not where they are
+            spec = cfg["dispersions"][WIND_CHOICE]
+            choices = wind_choices(spec)
+            spec["values"] = [f"<wind.{choices.index(f)}>" for f in spec["values"]]
         if cfg["environment"]["atmosphere_file"] is not None:
             cfg["environment"]["atmosphere_file"] = "<atmosphere>"
         files = {role: _sha256_file(p) for role, p in self.data_files().items()}
@@ -781,7 +896,7 @@ def load_campaign(path: str | Path, overrides=()) -> Campaign:
         )
     _check_limits(cfg, n, ctx)
     _check_initial(raw, cfg, ctx)
-    vehicle, wind = _load_data(cfg, path, ctx)
+    vehicle, wind, winds = _load_data(cfg, path, ctx, raw)
     members = _draw_members(cfg, cfg["dispersions"], n, ctx, vehicle)
     camp = Campaign(
         config=cfg,
@@ -794,6 +909,7 @@ def load_campaign(path: str | Path, overrides=()) -> Campaign:
         vehicle=vehicle,
         wind=wind,
         _members=members,
+        winds=winds,
     )
     try:  # the backends' own checks, on a one-member setup
         camp.setup(members.take(slice(0, 1)), history_members=[])
@@ -809,7 +925,8 @@ def _check_initial(raw: dict, cfg: dict, ctx: _Ctx) -> None:
     frame and no site coordinates, a quaternion no Euler angles."""
     given_init, given_site = raw.get("initial", {}), raw.get("site", {})
     init = cfg["initial"]
-    rates_dispersed = any(k.startswith("initial.rates_deg_s") for k in _flatten_dispersions(raw.get("dispersions", {})))
+    dispersed = _flatten_dispersions(raw.get("dispersions", {}))
+    rates_dispersed = any(k.startswith("initial.rates_deg_s") for k in dispersed)
     if (any(x != 0.0 for x in init["rates_deg_s"]) or rates_dispersed) and init["rates_frame"] is None:
         raise ctx.error(
             "initial.rates_frame", 'the axes of initial.rates_deg_s: "body" or "inertial" (rates without a frame)'
@@ -817,6 +934,9 @@ def _check_initial(raw: dict, cfg: dict, ctx: _Ctx) -> None:
     if init["position_m"] is not None:
         if init["position_frame"] is None:
             raise ctx.error("initial.position_frame", 'the axes of initial.position_m: "ecef" or "eci"')
+        site = [k for k in ("site.lat_deg", "site.lon_deg", "site.h_m") if k in dispersed]
+        if site:
+            raise ctx.error(f"dispersions.{site[0]}", "a site to disperse (the initial position is initial.position_m)")
         both = [k for k in ("lat_deg", "lon_deg", "h_m") if k in given_site]
         if both:
             raise ctx.error(
@@ -833,9 +953,29 @@ def _check_initial(raw: dict, cfg: dict, ctx: _Ctx) -> None:
         )
 
 
-def _load_data(cfg: dict, path: Path, ctx: _Ctx):
-    """Resolve and load the vehicle and wind files; fill in guidance and wind_frame."""
+def _load_data(cfg: dict, path: Path, ctx: _Ctx, raw: dict | None = None):
+    """Resolve and load the vehicle and wind files; fill in guidance and wind_frame. Returns
+    (vehicle, wind, winds): winds the profiles of a dispersed environment.wind_file (wind is
+    then the first of them and environment.wind_file names it), else ()."""
     base = path.parent
+    choice = cfg["dispersions"].get(WIND_CHOICE)
+    if choice is not None:
+        files = wind_choices(choice)
+        given = (raw or {}).get("environment", {}).get("wind_file")
+        if given is not None:
+            g = _resolve_path(given, None, base)
+            if ("none" if g is None else str(g)) not in files:
+                raise ctx.error(
+                    "environment.wind_file",
+                    f"one of the choices of dispersions.{WIND_CHOICE} (or no environment.wind_file)",
+                    given,
+                )
+        winds = []
+        for f in files:
+            if f != "none" and not Path(f).is_file():
+                raise ctx.error(f"dispersions.{WIND_CHOICE}.values", 'existing wind files (CSV) or "none"', f)
+            winds.append(api.calm_wind() if f == "none" else api.load_wind(f, cfg["environment"]["wind_frame"]))
+        cfg["environment"]["wind_file"] = files[0]  # the resolved campaign names profile 0
     veh_path = _resolve_path(cfg["vehicle"]["file"], api.DEFAULT_VEHICLE, base)
     if veh_path is None or not veh_path.is_file():
         raise ctx.error(
@@ -863,6 +1003,8 @@ def _load_data(cfg: dict, path: Path, ctx: _Ctx):
         load_atmosphere_csv(atm_path)  # validated now, before anything runs
         atm = str(atm_path)
     cfg["environment"]["atmosphere_file"] = atm
+    if choice is not None:  # each file keeps its own frame (wind_frame stays as given)
+        return vehicle, winds[0], tuple(winds)
     if wind_path is not None:
         cfg["environment"]["wind_frame"] = wind.frame_in
-    return vehicle, wind
+    return vehicle, wind, ()

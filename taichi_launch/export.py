@@ -122,6 +122,8 @@ def _summary_units() -> dict[str, tuple[str, str]]:
             "hi": ("s | m | -", "upper bin edge, in the axis' unit"),
         }
     )
+    out["wind.profile"] = ("-", "index of the wind profile the member flew (issue 15)")
+    out["wind.profile_name"] = ("-", "the wind profile the member flew: its file name")
     for k in INITIAL_DISPERSIBLE:
         unit = "deg/s" if "rates" in k else ("m/s" if "velocity" in k else "deg")
         out[k] = (unit, f"dispersed initial state: {k}")

@@ -30,6 +30,7 @@ from taichi_launch import plots, storage
 from taichi_launch import statistics as st
 from taichi_launch.results import FLAG_COUNTERS, QUANTITIES, STATUS
 from taichi_launch.setup import MEMBER_SCALARS
+from taichi_launch.system import CATEGORICAL_CONSTANTS
 
 __all__ = [
     "build_report",
@@ -490,13 +491,17 @@ def _mc_blocks(
     disp = st.to_display(stats)
     peaks = {q: used[f"{q}_max"].to_numpy(dtype=float) * st.display_value(q)[1] for q in qs}
     blocks: list = [Heading("Monte Carlo dispersion (thesis §6.5)")]
+    # a categorical input (a wind profile's index) is grouped by, never correlated with
+    categories = [d for d in dispersed if d in CATEGORICAL_CONSTANTS]
+    dispersed = [d for d in dispersed if d not in CATEGORICAL_CONSTANTS]
     if len(dispersed) > (1 if "seed" in dispersed else 0):
         blocks.append(_input_table(used, [d for d in dispersed if d != "seed"]))
     blocks += _boxplot_blocks(peaks, fig_dir)
+    blocks += _category_blocks(used, peaks, categories, fig_dir)
     blocks += _stat_tables(disp, conf)
     blocks += _upper_bound_blocks(summary, qs, probs, conf, statuses)
     blocks += _driver_blocks(summary, dispersed, qs, conf, statuses, fig_dir)
-    blocks += _tail_blocks(summary, dispersed, statuses)
+    blocks += _tail_blocks(summary, dispersed + [f"{c}_name" for c in categories], statuses)
     blocks += _histogram_blocks(peaks, disp, fig_dir)
     blocks += _convergence_blocks(peaks, conf, fig_dir)
     blocks += _scatter_blocks(used, peaks, dispersed, fig_dir)
@@ -639,6 +644,50 @@ def _boxplot_blocks(peaks, fig_dir) -> list:
             "one value per member, max q_dyn and max |F_y| over the run. " + read,
         ),
     ]
+
+
+def _category_blocks(used, peaks, categories, fig_dir) -> list:
+    """Per value of each categorical input (a wind profile: its ``<c>_name`` label where the
+    summary has one): member counts and peak medians / maxima, and boxplots of the peaks by
+    category. ``peaks``: {quantity: (N,) display values of the members ``used``}."""
+    blocks: list = []
+    for c in categories:
+        label = f"{c}_name" if f"{c}_name" in used else c
+        keys = used[label].astype(str).to_numpy()
+        order = list(dict.fromkeys(used.sort_values(c, kind="stable")[label].astype(str)))
+        rows = []
+        for k in order:
+            sel = keys == k
+            row = {label: k, "members": int(sel.sum())}
+            for q, v in peaks.items():
+                unit = st.display_value(q)[0]
+                x = v[sel][np.isfinite(v[sel])]
+                row[f"{LABELS.get(q, q)} median [{unit}]"] = float(np.median(x)) if x.size else math.nan
+                row[f"{LABELS.get(q, q)} max [{unit}]"] = float(np.max(x)) if x.size else math.nan
+            rows.append(row)
+        tab = pd.DataFrame(rows)
+        stem = c.replace(".", "_")
+        qs = [q for q in ("q_dyn", "alpha_tot", "q_alpha_tot", "f_y") if q in peaks]
+        path = plots.boxplot_panels(
+            [(_unit_label(q, "peak "), {k: peaks[q][keys == k] for k in order}) for q in qs],
+            fig_dir / f"box_by_{stem}.png",
+            f"Peaks by {label}",
+        )
+        blocks += [
+            Table(
+                f"Peaks by {label} (a categorical input: grouped, not correlated)",
+                _formatted(tab),
+                "members: how many of the members used flew it; median and max of each peak over them.",
+                data=tab,
+                csv=f"peaks_by_{stem}.csv",
+            ),
+            Figure(
+                f"figures/{path.name}",
+                f"Dispersion of the peaks for each {label}",
+                "one box per category over the members that flew it (box = IQR, line = median, whiskers = 1.5 IQR).",
+            ),
+        ]
+    return blocks
 
 
 def _stat_tables(disp, conf) -> list:

@@ -16,6 +16,7 @@ from taichi_launch import system as S
 from taichi_launch.setup import make_members
 
 N = 24
+WF = "dispersions.environment.wind_file"
 TESTS_DATA = Path(__file__).parent / "data"
 #: The profiles: the shipped moderate wind (161 rows), a 3-row test profile, calm (1 row).
 WINDS = (api.DEFAULT_WIND, TESTS_DATA / "wind_short_ned.csv", None)
@@ -176,3 +177,176 @@ def test_members_of_profile_a_fly_exactly_as_with_a_alone(runs):
             y = ho[ho["member"] == m][_numeric(ho)].to_numpy(float)
             assert x.size > 0
             np.testing.assert_array_equal(x, y)
+
+
+# --------------------------------------------------------------------------- campaign files
+CAMPAIGN = """
+[campaign]
+members = {members}
+seed = 15
+design = "{design}"
+chunk_size = {chunk}
+[turbulence]
+model = "milspec"
+[simulation]
+duration_s = {duration}
+[initial]
+velocity_mps = [50.0, 0.0, 0.0]
+[dispersions]
+k_sigma = {{ dist = "uniform", min = 0.7, max = 1.3 }}
+environment.wind_file = {{ dist = "discrete", values = ["winds/a.csv", "winds/b.csv", "none"], weights = [2, 1, 1] }}
+site.azimuth_deg = {{ dist = "normal", mean = 90.0, std = 5.0 }}
+site.h_m = {{ dist = "uniform", min = 0.0, max = 30.0 }}
+site.lat_deg = {{ dist = "normal", mean = 5.2, std = 0.1 }}
+vehicle.aero.reference_area_m2 = {{ dist = "normal", mean = 7.07, std = 0.1 }}
+vehicle.aero.moment_reference_point_m.0 = {{ dist = "uniform", min = 29.5, max = 30.5 }}
+"""
+
+
+def _campaign(tmp_path, members=2000, design="sobol", chunk=500, duration=12.0, extra="", overrides=(), folder="c"):
+    import shutil
+
+    from taichi_launch.campaign_config import load_campaign
+
+    d = tmp_path / folder
+    if not (d / "winds").is_dir():
+        (d / "winds").mkdir(parents=True)
+        shutil.copy(api.DEFAULT_WIND, d / "winds" / "a.csv")
+        shutil.copy(TESTS_DATA / "wind_short_ned.csv", d / "winds" / "b.csv")
+    p = d / "case.toml"
+    p.write_text(CAMPAIGN.format(members=members, design=design, chunk=chunk, duration=duration) + extra)
+    return load_campaign(p, overrides)
+
+
+@pytest.mark.parametrize("design", ["mc", "lhs", "sobol"])
+def test_campaign_draws_profiles_with_their_weights_and_the_new_paths(tmp_path, design):
+    c = _campaign(tmp_path, design=design)
+    m = c.members().constants
+    p = m["wind.profile"]
+    assert set(np.unique(p)) == {0.0, 1.0, 2.0}
+    shares = np.bincount(p.astype(int)) / p.size
+    np.testing.assert_allclose(shares, [0.5, 0.25, 0.25], atol=4 * np.sqrt(0.25 / p.size))
+    assert [w.altitude_m.size for w in c.winds] == [161, 3, 1]
+    assert c.config["environment"]["wind_file"].endswith("a.csv")  # the resolved campaign names profile 0
+    np.testing.assert_allclose(np.degrees(m["earth.azimuth"]).mean(), 90.0, atol=0.5)
+    np.testing.assert_array_equal(m["earth.h_pad"], m["earth.h_site"])  # the ground follows the pad
+    assert np.all((m["earth.h_site"] >= 0) & (m["earth.h_site"] <= 30))
+    assert {"aero.a_ref", "aero.mrp_x", "earth.lat"} <= set(m)
+    assert {"wind.profile", "earth.azimuth", "aero.a_ref", "earth.h_site"} <= set(c.dispersed())
+    assert "earth.h_pad" not in c.dispersed()
+    setup = c.chunk_setup(slice(10, 20))
+    assert len(setup.wind_profiles) == 3 and setup.members.constants["wind.profile"].shape == (10,)
+    assert set(c.data_files()) >= {"wind.0", "wind.1", "wind.2"} and c.data_files()["wind.2"] is None
+
+
+def test_campaign_inputs_do_not_depend_on_chunking_resume_or_folder(tmp_path):
+    import shutil
+
+    from taichi_launch.campaign_config import load_campaign
+
+    a = _campaign(tmp_path, members=300)
+    b = _campaign(tmp_path, members=300, overrides=["campaign.chunk_size=37"])
+    for k, v in a.members().to_dict().items():
+        np.testing.assert_array_equal(v, b.members().to_dict()[k])
+        for sl in b.chunks():
+            np.testing.assert_array_equal(b.chunk_setup(sl).members.to_dict()[k], v[sl])
+    again = load_campaign(_write(tmp_path / "elsewhere", a.resolved_toml()))  # what a resume reloads
+    assert again.fingerprint() == a.fingerprint()
+    for k, v in a.members().to_dict().items():
+        np.testing.assert_array_equal(v, again.members().to_dict()[k])
+    more = _campaign(tmp_path, members=600)  # sobol: a prefix-stable design
+    np.testing.assert_array_equal(more.members().constants["wind.profile"][:300], a.members().constants["wind.profile"])
+    shutil.copytree(tmp_path / "c", tmp_path / "moved")  # the files' contents count, not where they are
+    moved = _campaign(tmp_path, members=300, folder="moved")
+    assert moved.fingerprint() == a.fingerprint()
+    (tmp_path / "moved" / "winds" / "b.csv").write_text(
+        (TESTS_DATA / "wind_short_ned.csv").read_text() + "9500,0,0,0\n"
+    )
+    assert _campaign(tmp_path, members=300, folder="moved").fingerprint() != a.fingerprint()
+
+
+def _write(folder, text):
+    folder.mkdir(parents=True, exist_ok=True)
+    p = folder / "resolved.toml"
+    p.write_text(text)
+    return p
+
+
+def test_a_list_of_wind_files_is_a_sweep(tmp_path):
+    extra = '\nk_e = { dist = "fixed", value = 1.0 }\n'
+    c = _campaign(
+        tmp_path,
+        members=4,
+        design="mc",
+        extra=extra,
+        overrides=[WF + '={dist="list", values=["winds/b.csv", "none", "winds/b.csv", "winds/a.csv"]}'],
+    )
+    np.testing.assert_array_equal(c.members().constants["wind.profile"], [0.0, 1.0, 0.0, 2.0])
+    assert [w.altitude_m.size for w in c.winds] == [3, 1, 161]
+
+
+def test_site_height_leaves_a_given_ground_alone(tmp_path):
+    c = _campaign(tmp_path, members=50, overrides=["simulation.ground_altitude_m=0.0"])
+    assert "earth.h_site" in c.members().constants and "earth.h_pad" not in c.members().constants
+
+
+@pytest.mark.parametrize(
+    "override, key",
+    [
+        (WF + '={dist="normal", mean=1.0, std=0.1}', WF + ".dist"),
+        (WF + '={dist="discrete", values=[1, 2]}', WF + ".values"),
+        ('dispersions.environment.wind_file={dist="discrete", values=["winds/a.csv", "nope.csv"]}',
+         "dispersions.environment.wind_file.values"),
+        ('dispersions.environment.wind_file={dist="discrete", values=["winds/a.csv", "winds/a.csv"]}',
+         "dispersions.environment.wind_file.values"),
+        ('dispersions.environment.wind_file={dist="discrete", values=["winds/a.csv", "none"], weights=[1.0]}',
+         "dispersions.environment.wind_file.weights"),
+        ('dispersions.environment.wind_file={dist="discrete", values=["winds/a.csv", "none"], weights=[-1.0, 2.0]}',
+         "dispersions.environment.wind_file.weights"),
+        ('dispersions.environment.wind_file={dist="discrete", values=["winds/a.csv"], mean=1.0}',
+         "dispersions.environment.wind_file.mean"),
+        ("environment.wind_file=" + str(api.DEFAULT_WIND.parent / "jetstream_ned.csv"), "environment.wind_file"),
+        ('dispersions.environment.wind_frame={dist="fixed", value=1.0}', "dispersions.environment.wind_frame"),
+        ('dispersions.site.lat_deg={dist="normal", mean=89.9, std=1.0}', "dispersions.site.lat_deg"),
+        ('dispersions.site.colour={dist="normal", mean=1.0, std=1.0}', "dispersions.site.colour"),
+        ('dispersions.vehicle.aero.reference_area_m2={dist="normal", mean=0.01, std=1.0}',
+         "dispersions.vehicle.aero.reference_area_m2"),
+        ('dispersions.vehicle.aero.reference_radius_m={dist="normal", mean=1.5, std=0.01}',
+         "dispersions.vehicle.aero.reference_radius_m"),
+        ('correlations.names=["environment.wind_file", "k_sigma"]', "correlations.names"),
+        ("initial.position_m=[6378137.0, 0.0, 0.0]", "dispersions.site.lat_deg"),
+    ],
+)  # fmt: skip
+def test_bad_new_dispersions_name_the_key(tmp_path, override, key):
+    from taichi_launch.errors import InputError
+
+    extra = {
+        "initial.position_m": ['initial.position_frame="ecef"'],
+        "correlations.names": ["correlations.matrix=[[1.0, 0.5], [0.5, 1.0]]"],
+    }.get(override.partition("=")[0], [])
+    with pytest.raises(InputError) as e:
+        _campaign(tmp_path, members=200, design="mc", overrides=[override, *extra])
+    assert e.value.column == key, str(e.value)
+    assert "\n" not in str(e.value)
+
+
+@pytest.mark.slow
+def test_campaign_runs_and_reports_the_profiles(tmp_path):
+    """numpy, two chunks, through the runner and the report: the summary records each member's
+    profile, the report shows the peaks by profile and the drivers leave the category out."""
+    import pandas as pd
+
+    from taichi_launch.campaign import run_campaign
+
+    c = _campaign(tmp_path, members=8, design="mc", chunk=4, duration=3.0)
+    out = tmp_path / "out"
+    run_campaign(c, out, backend="numpy", show_progress=False)
+    s = pd.read_parquet(out / "summary.parquet")
+    names = ["a.csv", "b.csv", "none"]
+    assert list(s["wind.profile_name"]) == [names[int(j)] for j in c.members().constants["wind.profile"]]
+    md = (out / "report.md").read_text()
+    assert "Peaks by wind.profile_name" in md and (out / "figures" / "box_by_wind_profile.png").stat().st_size > 1000
+    tab = pd.read_csv(out / "tables" / "peaks_by_wind_profile.csv")
+    assert tab["members"].sum() == 8 and set(tab["wind.profile_name"]) <= set(names)
+    drivers = pd.read_csv(out / "tables" / "drivers.csv")
+    assert "wind.profile" not in set(drivers["input"]) and "earth.azimuth" in set(drivers["input"])
