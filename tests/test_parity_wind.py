@@ -26,11 +26,20 @@ def _probe_wind_ned(
     flag: ti.types.ndarray(),
 ):
     for i in range(h.shape[0]):
-        k = ti.math.vec3(k_wind[i, 0], k_wind[i, 1], k_wind[i, 2])
-        w, f = kwind.wind_ned(alt_tab, wind_tab, h[i], k)
-        for j in ti.static(range(3)):
-            wind_N[i, j] = w[j]
-        flag[i] = f
+        w, f = kwind.wind_ned(alt_tab, wind_tab, h[i], _row3(k_wind, i))
+        _store(i, w, f, wind_N, flag)
+
+
+@ti.func
+def _row3(a: ti.template(), i):
+    return ti.math.vec3(a[i, 0], a[i, 1], a[i, 2])
+
+
+@ti.func
+def _store(i, w, f, wind_N: ti.template(), flag: ti.template()):
+    for j in ti.static(range(3)):
+        wind_N[i, j] = w[j]
+    flag[i] = f
 
 
 @ti.kernel
@@ -119,11 +128,8 @@ def _probe_wind_ned_profiles(
     flag: ti.types.ndarray(),
 ):
     for i in range(h.shape[0]):
-        k = ti.math.vec3(k_wind[i, 0], k_wind[i, 1], k_wind[i, 2])
-        w, f = kwind.wind_ned_profiles(alt_tabs, wind_tabs, n_rows, profile[i], h[i], k)
-        for j in ti.static(range(3)):
-            wind_N[i, j] = w[j]
-        flag[i] = f
+        w, f = kwind.wind_ned_profiles(alt_tabs, wind_tabs, n_rows, profile[i], h[i], _row3(k_wind, i))
+        _store(i, w, f, wind_N, flag)
 
 
 def test_wind_ned_profiles_parity_and_same_bits_as_one_profile(ti_cpu, rng):

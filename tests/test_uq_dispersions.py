@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_uq_parity import _close
+from test_uq_parity import _setup as _parity_setup
 
 from taichi_launch import api
 from taichi_launch import system as S
@@ -43,34 +45,14 @@ def _constants(n, profiles=True):
 
 
 def _setup(wind=WINDS, constants=None, n=N, duration=12.0):
-    g = np.random.default_rng(7)
-    members = make_members(
-        n,
-        seed=g.integers(0, 2**63, n, dtype=np.uint64),
-        k_sigma=g.uniform(0.7, 1.3, n),
-        k_e=g.uniform(0.5, 1.5, n),
-        constants=_constants(n) if constants is None else constants,
-    )
-    return api.make_setup(
-        wind=list(wind) if isinstance(wind, tuple) else wind,
-        members=members,
-        duration=duration,
-        turbulence="milspec",
-        history_members=np.arange(0, n, 5),
-        decimation=6,
-        v0=(50.0, 0.0, 0.0),
+    """tests/test_uq_parity.py's setup (history of every 8th member) with these constants."""
+    return _parity_setup(
+        n, duration, _constants(n) if constants is None else constants, list(wind) if isinstance(wind, tuple) else wind
     )
 
 
 def _numeric(df):
     return [c for c in df.select_dtypes("number").columns]
-
-
-def _close(a, b, rel=1e-9):
-    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    both_nan = np.isnan(a) & np.isnan(b)
-    scale = np.nanmax(np.abs(b)) if np.isfinite(b).any() else 0.0
-    return both_nan | (np.abs(a - b) <= rel * np.maximum(np.abs(b), scale))
 
 
 # --------------------------------------------------------------------------- host side (no kernel)
@@ -172,7 +154,9 @@ def test_members_of_profile_a_fly_exactly_as_with_a_alone(runs):
         np.testing.assert_array_equal(multi.loc[a, cols].to_numpy(float), only.loc[a, cols].to_numpy(float))
         assert not np.array_equal(multi.loc[~a, "v_east_end"], only.loc[~a, "v_east_end"])
         hm, ho = runs["multi"][backend].history, runs["only_a"][backend].history
-        for m in (0, 15):  # recorded members flying profile 0
+        recorded = [m for m in ho["member"].unique() if m % 3 == 0]
+        assert recorded  # recorded members flying profile 0
+        for m in recorded:
             x = hm[hm["member"] == m][_numeric(ho)].to_numpy(float)
             y = ho[ho["member"] == m][_numeric(ho)].to_numpy(float)
             assert x.size > 0

@@ -35,7 +35,9 @@ def _constants(n):
     }
 
 
-def _setup(n=N, duration=12.0, constants=None):
+def _setup(n=N, duration=12.0, constants=None, wind=api.DEFAULT_WIND):
+    """The reference launcher's setup with per-member constants (tests/test_uq_dispersions.py
+    reuses it with several wind profiles: ``wind`` a list)."""
     g = np.random.default_rng(3)
     members = make_members(
         n,
@@ -44,6 +46,7 @@ def _setup(n=N, duration=12.0, constants=None):
         constants=_constants(n) if constants is None else constants,
     )
     return api.make_setup(
+        wind=wind,
         members=members,
         duration=duration,
         turbulence="milspec",
