@@ -11,7 +11,6 @@ RK4 combination, events, loop overhead) is the difference from the whole step, t
 ``Ensemble.advance`` on the same members.
 """
 
-
 import time
 
 import taichi as ti

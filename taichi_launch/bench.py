@@ -135,6 +135,7 @@ def profile(n: int, t_state: float, reps: int, repeats: int, with_ops: bool = Tr
     k_state = int(round(t_state * 60))
     session.run(_setup(n, k_state))
     ens = session._ens
+    assert ens is not None
     parts = kp.time_parts(ens, n, k_state / 60.0, reps, repeats)
     steps = []
     for _ in range(repeats):  # the whole step, continuing the flight from t_state

@@ -131,7 +131,8 @@ def peak_gflops() -> dict:
     mhz = [float(x) for x in re.findall(r"cpu MHz\s*:\s*([\d.]+)", text)]
     bogo = re.search(r"bogomips\s*:\s*([\d.]+)", text)
     clock = (max(mhz) if mhz else (float(bogo.group(1)) / 2 if bogo else 2000.0)) / 1000.0
-    flags = set(re.search(r"flags\s*:\s*(.*)", text).group(1).split()) if "flags" in text else set()
+    found = re.search(r"flags\s*:\s*(.*)", text)
+    flags = set(found.group(1).split()) if found else set()
     lanes = 8 if "avx512f" in flags else 4 if "avx2" in flags else 2
     fma_units = 2 if "fma" in flags else 1
     cores = os.cpu_count() or 1
