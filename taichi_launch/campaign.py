@@ -5,10 +5,13 @@ Output folder layout (``reports/<campaign>/`` by default)::
     campaign.toml        the campaign as run (overrides applied, absolute paths)
     manifest.json        fingerprint, versions, backend, arch, chunking, timings, status
     members.parquet      per-member inputs (seed and every dispersed scalar), all members
-    chunks/summary-NNNNN.parquet, chunks/history-NNNNN.parquet,
-    chunks/envelopes-NNNNN.parquet                               one set per finished chunk
+    chunks/summary/part-NNNNN.parquet, chunks/history/part-NNNNN.parquet,
+    chunks/envelopes/part-NNNNN.parquet      one part per finished chunk: each folder a Parquet
+                                             dataset (pandas.read_parquet(OUT/"chunks"/"summary"))
+    chunks/rejected/                         chunk files that failed verification
     summary.parquet, history.parquet, envelopes.parquet          all chunks, once complete
     report.html, report.md, figures/                             the report
+    .lock, .lock.d/                          the folder lock, the shared holders and short locks
 
 Each chunk's files are written to a temporary name, fsynced and renamed (atomic on POSIX;
 the folder fsynced too), history first and summary last, and recorded in the manifest (member
@@ -17,8 +20,10 @@ the range and the fingerprint too): a campaign killed at any moment loses at mos
 flight, and the same command resumes it, after verifying every chunk on disk (one that fails is
 moved to ``chunks/rejected/`` and run again, with a warning naming it and why). The folder is
 locked (``.lock``, storage.FolderLock) for the life of a run: a second run on it is refused,
-naming the holder. The report is built in a staging folder and moved into place; the manifest
-says ``complete`` only after it.
+naming the holder. ``--chunks`` runs (:func:`run_chunks`, job arrays) hold it shared, claim each
+chunk they run and merge their records into the manifest under a short lock; a whole run and
+they refuse each other. The report is built in a staging folder and moved into place; the
+manifest says ``complete`` only after it.
 Resuming into a folder made by another campaign, other options or another backend is refused
 (``--force`` starts it afresh; without ``--out`` the CLI picks ``reports/<name>-<hash>``, see
 :func:`default_out_dir`); a complete folder is not run again, its report is rebuilt.
@@ -197,8 +202,13 @@ def identity_differences(out_dir: Path, ident: dict) -> dict:
 
 
 def _entries(out_dir: Path) -> list[Path]:
-    """A folder's entries, less its lock file and the temporary files of atomic writes."""
-    return [p for p in Path(out_dir).iterdir() if p.name != storage.LOCK_NAME and not storage.is_temporary(p)]
+    """A folder's entries, less its lock file and folder and the temporary files of atomic writes."""
+    return [p for p in Path(out_dir).iterdir() if not storage.is_lock_entry(p) and not storage.is_temporary(p)]
+
+
+def _has_files(folder: Path) -> bool:
+    """True when ``folder`` holds a file (temporaries aside) at any depth."""
+    return any(p.is_file() and not storage.is_temporary(p) for p in Path(folder).rglob("*"))
 
 
 #: What prepare() writes before the manifest: a folder holding only these is a start that was
@@ -218,7 +228,7 @@ def _is_campaign_folder_or_empty(out_dir: Path) -> bool:
     if not entries:
         return True
     chunks, toml = out_dir / "chunks", out_dir / "campaign.toml"
-    if not ({p.name for p in entries} <= _STARTED and (not chunks.is_dir() or not _entries(chunks))):
+    if not ({p.name for p in entries} <= _STARTED and (not chunks.is_dir() or not _has_files(chunks))):
         return False
     # only a campaign.toml this program wrote (a user's own campaign file is never overwritten)
     try:
@@ -248,7 +258,7 @@ def default_out_dir(campaign, base: Path, backend: str, arch: str) -> tuple[Path
 
 
 def clear_folder(out_dir: Path) -> None:
-    """Delete a campaign folder's contents (``--force``), its lock file excepted. Refuses a
+    """Delete a campaign folder's contents (``--force``), its lock file and folder excepted. Refuses a
     non-empty folder that is not a campaign folder (no manifest.json), so that a mistyped --out
     cannot delete other files."""
     out_dir = Path(out_dir)
@@ -262,7 +272,7 @@ def clear_folder(out_dir: Path) -> None:
         )
     try:
         for child in out_dir.iterdir():
-            if child.name == storage.LOCK_NAME:
+            if storage.is_lock_entry(child):
                 continue
             if child.is_dir() and not child.is_symlink():
                 shutil.rmtree(child)
@@ -272,16 +282,17 @@ def clear_folder(out_dir: Path) -> None:
         raise storage.io_error(exc) from None
 
 
-def check_out_dir(campaign, out_dir: Path, backend: str, arch: str, locked: bool = False) -> None:
+def check_out_dir(campaign, out_dir: Path, backend: str, arch: str, locked: bool = False, shared: bool = False) -> None:
     """Refuse a folder this run cannot use: an InputError when ``out_dir`` is a file;
     storage.FolderBusy when another run holds it (not probed when ``locked``: this process holds
-    the lock); CampaignMismatch when it holds another campaign, other options or another
+    the lock; ``shared``: a ``--chunks`` run, refused only by a whole run, not by other
+    ``--chunks`` runs); CampaignMismatch when it holds another campaign, other options or another
     backend, or is a non-empty folder without a manifest."""
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise InputError("a folder for the campaign's results, not a file", file=out_dir, column="--out")
     if out_dir.is_dir() and not locked:
-        storage.check_not_locked(out_dir)  # a run in progress: say so, not what it has half written
+        storage.check_not_locked(out_dir, shared)  # a run in progress: say so, not what it has half written
     if out_dir.exists() and not _is_campaign_folder_or_empty(out_dir):
         raise CampaignMismatch(
             f"{out_dir}: expected an empty folder or a campaign folder (with "
@@ -323,17 +334,20 @@ def _git_commit() -> str | None:
 
 def prepare(campaign, out_dir: Path, backend: str, arch: str) -> dict:
     """Check the folder for this run (:func:`check_out_dir`) and write its campaign.toml,
-    members.parquet and manifest if it has none (call with the folder locked). Returns the
-    manifest."""
+    members.parquet and manifest if it has none; move chunk files of the old layout to the
+    dataset folders (:func:`migrate_layout`). Call with the folder locked exclusively, or (a
+    ``--chunks`` run) under the manifest lock (:func:`manifest_lock`), so that two processes
+    starting on one empty folder never both write it. Returns the manifest."""
     check_out_dir(campaign, out_dir, backend, arch, locked=True)
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
-        (out_dir / "chunks").mkdir(exist_ok=True)
     except OSError as exc:
         raise storage.io_error(exc) from None
+    _make_chunk_folders(out_dir)
     ident = identity(campaign, backend, arch)
     mpath = out_dir / MANIFEST
     if mpath.exists():
+        migrate_layout(out_dir)
         return load_manifest_file(mpath)
     manifest = {
         "campaign": campaign.name,
@@ -361,15 +375,73 @@ def prepare(campaign, out_dir: Path, backend: str, arch: str) -> dict:
 
 
 # --------------------------------------------------------------------------- chunk integrity
+#: The tables of a chunk, each a Parquet dataset folder ``chunks/<table>/`` of one
+#: ``part-NNNNN.parquet`` per chunk (NNNNN: the chunk index, 5 digits).
+CHUNK_TABLES = ("summary", "history", "envelopes")
+
+
+def chunk_file(out_dir: Path, table: str, c: int) -> Path:
+    """The file of chunk c's ``table`` (one of CHUNK_TABLES): ``chunks/<table>/part-NNNNN.parquet``."""
+    return Path(out_dir) / "chunks" / table / f"part-{c:05d}.parquet"
+
+
 def chunk_paths(out_dir: Path, c: int) -> tuple[Path, Path]:
     """(summary, history) files of chunk c."""
-    d = Path(out_dir) / "chunks"
-    return d / f"summary-{c:05d}.parquet", d / f"history-{c:05d}.parquet"
+    return chunk_file(out_dir, "summary", c), chunk_file(out_dir, "history", c)
 
 
 def envelope_path(out_dir: Path, c: int) -> Path:
     """The binned-envelope file of chunk c (written before its summary, verified with it)."""
-    return Path(out_dir) / "chunks" / f"envelopes-{c:05d}.parquet"
+    return chunk_file(out_dir, "envelopes", c)
+
+
+def _shown(p: Path) -> str:
+    """A chunk file as messages name it: ``summary/part-00001.parquet``."""
+    return f"{p.parent.name}/{p.name}"
+
+
+def _make_chunk_folders(out_dir: Path) -> None:
+    try:
+        for table in CHUNK_TABLES:
+            (Path(out_dir) / "chunks" / table).mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise storage.io_error(exc) from None
+
+
+def migrate_layout(out_dir: Path) -> int:
+    """Move chunk files of the layout before the Parquet datasets (``chunks/summary-NNNNN.parquet``)
+    to theirs (``chunks/summary/part-NNNNN.parquet``); the bytes, and so the manifest's sizes and
+    sha256, do not change. Idempotent (a move interrupted by a kill is finished by the next
+    run); an old file whose new place is taken is set aside in ``chunks/rejected/``. Call with
+    the folder locked (or under the manifest lock). Returns the number of files moved."""
+    import re
+
+    chunks = Path(out_dir) / "chunks"
+    if not chunks.is_dir():
+        return 0
+    old = re.compile(r"(summary|history|envelopes)-(\d{5})\.parquet")
+    n = 0
+    try:
+        for p in sorted(chunks.iterdir()):
+            m = old.fullmatch(p.name)
+            if m is None or not p.is_file():
+                continue
+            dest = chunk_file(out_dir, m.group(1), int(m.group(2)))
+            dest.parent.mkdir(exist_ok=True)
+            if dest.exists():
+                (chunks / "rejected").mkdir(exist_ok=True)
+                os.replace(p, chunks / "rejected" / f"{p.stem}.old-layout{p.suffix}")
+                continue
+            os.replace(p, dest)
+            n += 1
+        if n:
+            for table in CHUNK_TABLES:
+                storage.fsync_dir(chunks / table)
+            storage.fsync_dir(chunks)
+            log.info("%s: moved %d chunk file(s) to the dataset layout (chunks/<table>/part-NNNNN.parquet)", chunks, n)
+    except OSError as exc:
+        raise storage.io_error(exc) from None
+    return n
 
 
 def chunk_meta(c: int, a: int, b: int, fingerprint: str) -> dict:
@@ -414,30 +486,30 @@ def _check_chunk_content(out_dir: Path, c: int, a: int, b: int, fingerprint: str
         s = pq.read_table(spath, columns=["member"]).column("member").to_numpy()
         prov_s = export.parquet_provenance(spath)
     except Exception as exc:  # noqa: BLE001 - any damage of the file
-        return f"{spath.name} is unreadable ({_first_line(exc)})", 0
+        return f"{_shown(spath)} is unreadable ({_first_line(exc)})", 0
     try:
         hm = pq.read_table(hpath).to_pandas()
         h = len(hm)
         prov_h = export.parquet_provenance(hpath)
     except Exception as exc:  # noqa: BLE001
-        return f"{hpath.name} is unreadable ({_first_line(exc)})", 0
+        return f"{_shown(hpath)} is unreadable ({_first_line(exc)})", 0
     for p, prov in ((spath, prov_s), (hpath, prov_h)):
         if prov.get("fingerprint") != fingerprint:
-            return f"{p.name} was written by another campaign (fingerprint {str(prov.get('fingerprint'))[:12]})", h
+            return f"{_shown(p)} was written by another campaign (fingerprint {str(prov.get('fingerprint'))[:12]})", h
         meta = prov.get("chunk")
         if meta is not None and (meta.get("index"), meta.get("members")) != (c, [a, b]):
             m = meta.get("members") or [0, 0]
             return (
-                f"{p.name} holds chunk {meta.get('index')} (members {m[0]}-{m[1] - 1}), not chunk {c} "
+                f"{_shown(p)} holds chunk {meta.get('index')} (members {m[0]}-{m[1] - 1}), not chunk {c} "
                 f"(members {a}-{b - 1}): a file copied over it",
                 h,
             )
     if len(s) != b - a:
-        return f"{spath.name} has {len(s)} rows, expected {b - a} (members {a}-{b - 1})", h
+        return f"{_shown(spath)} has {len(s)} rows, expected {b - a} (members {a}-{b - 1})", h
     if not np.array_equal(np.asarray(s, dtype=np.int64), np.arange(a, b)):
-        return f"{spath.name} does not hold members {a}-{b - 1} in order", h
+        return f"{_shown(spath)} does not hold members {a}-{b - 1} in order", h
     if len(hm) and not hm["member"].isin(range(a, b)).all():
-        return f"{hpath.name} holds members outside {a}-{b - 1}", h
+        return f"{_shown(hpath)} holds members outside {a}-{b - 1}", h
     return None, h
 
 
@@ -455,7 +527,7 @@ def verify_chunk(out_dir: Path, c: int, a: int, b: int, record: dict | None, fin
     if not spath.exists():
         return "absent", None
     if not hpath.exists():
-        return "bad", f"{hpath.name} is missing"
+        return "bad", f"{_shown(hpath)} is missing"
     if record and "summary_sha256" in record:
         if record.get("range") != [a, b] or record.get("fingerprint") != fingerprint:
             return "bad", f"the manifest's record of chunk {c} is for another member range or campaign"
@@ -463,16 +535,16 @@ def verify_chunk(out_dir: Path, c: int, a: int, b: int, record: dict | None, fin
         if "envelopes_sha256" in record:
             epath = envelope_path(out_dir, c)
             if not epath.exists():
-                return "bad", f"{epath.name} is missing"
+                return "bad", f"{_shown(epath)} is missing"
             files.append(("envelopes", epath))
         for kind, p in files:
             size, want = p.stat().st_size, record[f"{kind}_bytes"]
             if size == 0:
-                return "bad", f"{p.name} is empty (0 bytes; {want} were written)"
+                return "bad", f"{_shown(p)} is empty (0 bytes; {want} were written)"
             if size != want:
-                why = f"{p.name} has {size} bytes, {want} were written"
+                why = f"{_shown(p)} has {size} bytes, {want} were written"
             elif storage.sha256_file(p) != record[f"{kind}_sha256"]:
-                why = f"{p.name} differs from what was written (its sha256 does not match the manifest)"
+                why = f"{_shown(p)} differs from what was written (its sha256 does not match the manifest)"
             else:
                 continue
             # say what is wrong with it when its contents tell (another chunk's file, rows missing)
@@ -484,17 +556,19 @@ def verify_chunk(out_dir: Path, c: int, a: int, b: int, record: dict | None, fin
 
 
 def _reject_chunk(out_dir: Path, c: int) -> Path:
-    """Move a chunk's files that failed verification to chunks/rejected/ (kept for inspection;
-    never read again). Returns that folder."""
+    """Move a chunk's files that failed verification to chunks/rejected/ as
+    ``<table>-part-NNNNN.<time>.parquet`` (kept for inspection; never read again, and outside
+    the dataset folders). Returns that folder."""
     dest = Path(out_dir) / "chunks" / "rejected"
     stamp = time.strftime("%Y%m%dT%H%M%S")
     try:
         dest.mkdir(exist_ok=True)
-        for p in (*chunk_paths(out_dir, c), envelope_path(out_dir, c)):
+        for table in CHUNK_TABLES:
+            p = chunk_file(out_dir, table, c)
             if p.exists():
-                os.replace(p, dest / f"{p.stem}.{stamp}{p.suffix}")
+                os.replace(p, dest / f"{table}-{p.stem}.{stamp}{p.suffix}")
+                storage.fsync_dir(p.parent)
         storage.fsync_dir(dest)
-        storage.fsync_dir(Path(out_dir) / "chunks")
     except OSError as exc:
         raise storage.io_error(exc) from None
     return dest
@@ -585,7 +659,7 @@ def _clear_if_unused(out_dir: Path) -> None:
         return
     with contextlib.suppress(OSError):
         for child in out_dir.iterdir():
-            if child.name == storage.LOCK_NAME:
+            if storage.is_lock_entry(child):
                 continue
             if child.is_dir() and not child.is_symlink():
                 shutil.rmtree(child, ignore_errors=True)
@@ -689,15 +763,16 @@ def run_campaign(
             _clear_if_unused(out_dir)
         raise
     finally:
-        lock.release()
-        if created:
+        unused = created and not (out_dir / MANIFEST).exists()
+        lock.release(remove=unused)
+        if unused:
             with contextlib.suppress(OSError):
                 out_dir.rmdir()  # only when empty: a failed start leaves no folder behind
 
 
 def _run_locked(campaign, out_dir, backend, arch, show_progress, build_report, force, t_start, executor=None):
 
-    for folder in (out_dir, out_dir / "chunks"):
+    for folder in (out_dir, out_dir / "chunks", *(out_dir / "chunks" / t for t in CHUNK_TABLES)):
         storage.remove_temporaries(folder)  # left by a killed run; nobody else writes here now
     _remove_report_stages(out_dir)
     if force:
@@ -712,34 +787,12 @@ def _run_locked(campaign, out_dir, backend, arch, show_progress, build_report, f
     done: list[tuple[int, int, int]] = []
     changed = False
     for c, a, b in chunks:
-        state, reason = verify_chunk(out_dir, c, a, b, records.get(str(c)), fingerprint)
-        if state == "absent":
-            if records.pop(str(c), None) is not None:
-                changed = True
-            continue
-        if state == "bad":
-            dest = _reject_chunk(out_dir, c)
-            records.pop(str(c), None)
+        state, reason, changed_c = _check_chunk(out_dir, c, a, b, records, fingerprint)
+        changed |= changed_c
+        if state == "rejected":
             rejected.append((c, str(reason)))
-            changed = True
-            log.warning(
-                "chunk %d (members %d-%d) failed verification: %s; moved to %s, running it again",
-                c,
-                a,
-                b - 1,
-                reason,
-                dest,
-            )
-            continue
-        if state == "adopt":
-            import pyarrow.parquet as pq
-
-            rows = pq.read_metadata(chunk_paths(out_dir, c)[1]).num_rows
-            # keep what an older manifest recorded (timings), add the checks
-            old = records.get(str(c)) or {}
-            records[str(c)] = {"wall_s": None, **old, **chunk_record(out_dir, c, a, b, fingerprint, rows)}
-            changed = True
-        done.append((c, a, b))
+        if state == "ok":
+            done.append((c, a, b))
     if changed:
         _write_manifest(out_dir, manifest)
     rule = campaign.stopping_rule() if hasattr(campaign, "stopping_rule") else None
@@ -863,6 +916,32 @@ def _run_locked(campaign, out_dir, backend, arch, show_progress, build_report, f
     )
 
 
+def _check_chunk(out_dir: Path, c: int, a: int, b: int, records: dict, fingerprint: str):
+    """Verify chunk c (members a..b-1) on disk against ``records`` (the manifest's, updated in
+    place) and act on it: an unrecorded intact chunk is recorded, a damaged one set aside in
+    chunks/rejected/ (with a warning) and its record dropped. Returns (state, reason, changed):
+    state "ok" (on disk and usable), "absent" or "rejected"; changed: ``records`` was modified."""
+    state, reason = verify_chunk(out_dir, c, a, b, records.get(str(c)), fingerprint)
+    if state == "absent":
+        return "absent", None, records.pop(str(c), None) is not None
+    if state == "bad":
+        dest = _reject_chunk(out_dir, c)
+        records.pop(str(c), None)
+        log.warning(
+            "chunk %d (members %d-%d) failed verification: %s; moved to %s, running it again", c, a, b - 1, reason, dest
+        )
+        return "rejected", reason, True
+    if state == "adopt":
+        import pyarrow.parquet as pq
+
+        rows = pq.read_metadata(chunk_paths(out_dir, c)[1]).num_rows
+        # keep what an older manifest recorded (timings), add the checks
+        old = records.get(str(c)) or {}
+        records[str(c)] = {"wall_s": None, **old, **chunk_record(out_dir, c, a, b, fingerprint, rows)}
+        return "ok", None, True
+    return "ok", None, False
+
+
 def worker_init(backend: str, arch: str, threads: int) -> None:
     """Initialiser of a worker process: Taichi on ``arch`` with ``threads`` CPU threads (the
     worker's share of the cores), so that N workers do not oversubscribe the machine."""
@@ -892,9 +971,9 @@ def local_executor(workers: int, backend: str, arch: str):
         yield ex
 
 
-def _save_chunk(out_dir: Path, res: ChunkResult, manifest: dict, records: dict, fingerprint: str) -> None:
+def _write_chunk_files(out_dir: Path, res: ChunkResult, manifest: dict, fingerprint: str) -> dict:
     """Write a chunk's files (history and envelopes first, summary last: a chunk counts as written
-    once its summary exists) and record it in the manifest."""
+    once its summary exists); returns its manifest record (chunk_record and the timings)."""
     c, (a, b) = res.index, res.members
     prov = {**provenance(manifest), "chunk": chunk_meta(c, a, b, fingerprint)}
     spath, hpath = chunk_paths(out_dir, c)
@@ -903,8 +982,250 @@ def _save_chunk(out_dir: Path, res: ChunkResult, manifest: dict, records: dict, 
     atomic_parquet(res.summary, spath, prov)
     rec = chunk_record(out_dir, c, a, b, fingerprint, len(res.history))
     rec.update(res.timings)
-    records[str(c)] = rec
+    return rec
+
+
+def _save_chunk(out_dir: Path, res: ChunkResult, manifest: dict, records: dict, fingerprint: str) -> None:
+    """Write a chunk's files and record it in the manifest (a whole run: this process alone
+    writes the manifest)."""
+    records[str(res.index)] = _write_chunk_files(out_dir, res, manifest, fingerprint)
     _write_manifest(out_dir, manifest)
+
+
+# --------------------------------------------------------------------------- job arrays: --chunks
+class ChunkSelectionError(InputError):
+    """A ``--chunks`` selection that is malformed or out of range (a bad-input error, worded
+    ``--chunks TEXT: expected ...``)."""
+
+    def __init__(self, text: str, expected: str):
+        ValueError.__init__(self, f"--chunks {text}: expected {expected}")
+        self.file, self.row, self.column, self.expected, self.found = None, None, "--chunks", expected, text
+
+
+def parse_chunks(text: str, n_chunks: int) -> list[int]:
+    """The chunk indices of a ``--chunks`` selection, sorted, each once: a number (``4``), an
+    inclusive range (``3-5``) or a comma list of those (``0-2,7``); indices are 0-based, in
+    0..n_chunks-1. Raises :class:`ChunkSelectionError` for anything else."""
+    form = f"chunk indices in 0..{n_chunks - 1} as a number (4), a range (3-5) or a comma list (0-2,7)"
+    picked: set[int] = set()
+    for part in str(text).split(","):
+        lo, sep, hi = part.strip().partition("-")
+        if not lo.strip().isdigit() or (sep and not hi.strip().isdigit()):
+            raise ChunkSelectionError(text, form)
+        a, b = int(lo), int(hi) if sep else int(lo)
+        if a > b:
+            raise ChunkSelectionError(text, f"{form}; {part.strip()} is an empty range")
+        if b >= n_chunks:
+            raise ChunkSelectionError(text, f"{form} (the campaign has {n_chunks} chunk(s))")
+        picked.update(range(a, b + 1))
+    return sorted(picked)
+
+
+def format_chunks(chunks) -> str:
+    """Chunk indices as a ``--chunks`` selection: [0, 1, 2, 7] -> "0-2,7"."""
+    out: list[str] = []
+    for c in sorted(set(int(c) for c in chunks)):
+        if out and "-" not in out[-1] and int(out[-1]) == c - 1:
+            out[-1] = f"{c - 1}-{c}"
+        elif out and "-" in out[-1] and int(out[-1].split("-")[1]) == c - 1:
+            out[-1] = f"{out[-1].split('-')[0]}-{c}"
+        else:
+            out.append(str(c))
+    return ",".join(out)
+
+
+@contextlib.contextmanager
+def manifest_lock(out_dir: Path):
+    """The short exclusive lock (``.lock.d/manifest``, blocking) under which a ``--chunks`` run
+    prepares the folder and merges its chunk records into the manifest (read, modify, write)."""
+    with storage.file_lock(Path(out_dir) / storage.LOCK_DIR / "manifest"):
+        yield
+
+
+def _claim_path(out_dir: Path, c: int) -> Path:
+    """The lock file of chunk c's claim (held by the one process that runs or checks it)."""
+    return Path(out_dir) / storage.LOCK_DIR / f"chunk-{c:05d}"
+
+
+def _merge_records(out_dir: Path, update: dict, drop=()) -> dict:
+    """Merge chunk records into the manifest on disk under :func:`manifest_lock`: ``update``
+    {chunk: record} is set, the chunks in ``drop`` removed; a manifest that said complete says
+    running again when a chunk changed (the combined files must be rebuilt). Returns it."""
+    with manifest_lock(out_dir):
+        manifest = load_manifest_file(Path(out_dir) / MANIFEST)
+        records = manifest.setdefault("chunks", {})
+        records.update(update)
+        for c in drop:
+            records.pop(str(c), None)
+        if manifest.get("status") == "complete":
+            manifest["status"] = "running"
+        _write_manifest(out_dir, manifest)
+    return manifest
+
+
+def _remove_chunk_temporaries(out_dir: Path, c: int) -> None:
+    """Delete the temporaries of chunk c's files left by a killed process (call holding its claim:
+    no live process writes them)."""
+    for table in CHUNK_TABLES:
+        p = chunk_file(out_dir, table, c)
+        for tmp in p.parent.glob(f".{p.name}.*{storage.TMP_SUFFIX}"):
+            with contextlib.suppress(OSError):
+                tmp.unlink()
+
+
+@dataclass
+class ChunksRun:
+    """What :func:`run_chunks` did. ``chunks``: the selection; ``run``: the chunks it simulated;
+    ``found``: already on disk and verified; ``busy``: claimed by another process at the time
+    (left to it); ``rejected``: (chunk, reason) found damaged, set aside and run again;
+    ``missing``: chunks of the campaign not on disk when it ended; ``finished``: the
+    :class:`CampaignRun` when it found every chunk on disk and combined the campaign (None
+    otherwise, ``note`` saying why); ``wall_s`` [s]: seconds this call spent."""
+
+    out_dir: Path
+    chunks: list
+    run: list = field(default_factory=list)
+    found: list = field(default_factory=list)
+    busy: list = field(default_factory=list)
+    rejected: list = field(default_factory=list)
+    missing: list = field(default_factory=list)
+    finished: CampaignRun | None = None
+    note: str | None = None
+    wall_s: float = 0.0
+
+
+def run_chunks(
+    campaign,
+    out_dir,
+    chunks,
+    backend: str = "taichi",
+    arch: str = "cpu",
+    show_progress: bool | None = None,
+    build_report: bool = True,
+    finish: bool = True,
+    executor=None,
+) -> ChunksRun:
+    """Run only the chunks ``chunks`` (indices) of a campaign into ``out_dir`` (``campaign
+    --chunks``): one task of a job array, any number of which fill one folder at once; a later
+    :func:`run_campaign` on the folder verifies what they saved and finishes.
+
+    Locks (docs/campaigns.md, "Job arrays"): the folder's lock is held shared (storage.FolderLock;
+    a whole run, which holds it exclusively, is refused while any ``--chunks`` run holds it, and
+    refuses them); the folder is prepared (campaign.toml, members.parquet, manifest, or the
+    identity checked) under the short manifest lock, so processes starting together on an empty
+    folder write it once; each chunk is claimed (an exclusive non-blocking flock on
+    ``.lock.d/chunk-NNNNN``) from its verification to its record, so no two processes write one
+    chunk (a chunk claimed elsewhere is skipped: ``busy``); a chunk's files are written as in
+    a whole run and its record merged into the manifest under the manifest lock.
+
+    finish: when every chunk of the campaign is on disk at the end, release the shared lock and
+    finish the campaign as a plain run would (:func:`run_campaign`: verify, combine, report;
+    ``finished``) if the exclusive lock can be had; when another run still holds the folder the
+    last one to end does it (``note``). executor: as in :func:`run_campaign` (the claimed
+    chunks run on it). Raises ChunkSelectionError for indices out of range.
+    """
+    out_dir = Path(out_dir)
+    n = len(campaign.chunks())
+    chunks = sorted({int(c) for c in chunks})
+    bad = [c for c in chunks if not 0 <= c < n]
+    if not chunks or bad:
+        raise ChunkSelectionError(format_chunks(bad) or "(none)", f"chunk indices in 0..{n - 1}")
+    if getattr(campaign, "stopping_rule", lambda: None)() is not None:
+        raise InputError("a campaign without a [stopping] rule (it decides on the chunks in order)", column="--chunks")
+    t_start = time.perf_counter()
+    if backend == "taichi":
+        _check_arch(arch)
+    check_out_dir(campaign, out_dir, backend, arch, shared=True)  # refuse early, before creating anything
+    _make_folder(out_dir)
+    _warn_if_disk_small(campaign, out_dir)
+    result = ChunksRun(out_dir=out_dir, chunks=chunks)
+    manifest: dict = {}
+    lock = storage.FolderLock(out_dir, f"campaign {campaign.name} --chunks {format_chunks(chunks)}", shared=True)
+    lock.acquire()
+    try:
+        with manifest_lock(out_dir):
+            storage.remove_temporaries(out_dir)  # a killed writer's manifest (writers hold this lock)
+            manifest = prepare(campaign, out_dir, backend, arch)
+        _run_claimed(campaign, out_dir, backend, arch, manifest, result, show_progress, executor)
+        records = load_manifest_file(out_dir / MANIFEST).get("chunks", {})
+        result.missing = [c for c in range(n) if str(c) not in records or not chunk_paths(out_dir, c)[0].exists()]
+    except storage.StorageError as exc:
+        raise _with_space_needed(exc, manifest.get("chunks", {}), n) from None
+    finally:
+        lock.release()
+    if finish and not result.missing:
+        try:
+            result.finished = run_campaign(campaign, out_dir, backend, arch, show_progress, build_report)
+        except storage.FolderBusy as exc:
+            result.note = f"every chunk is on disk; the run that still holds the folder combines them ({exc})"
+            log.info(result.note)
+    elif not result.missing:
+        result.note = "every chunk is on disk; run the campaign without --chunks to combine them"
+    result.wall_s = time.perf_counter() - t_start
+    return result
+
+
+def _run_claimed(campaign, out_dir, backend, arch, manifest, result: ChunksRun, show_progress, executor) -> None:
+    """The work of :func:`run_chunks` under the shared folder lock: claim each selected chunk,
+    verify it, run it if needed, save it and merge its record (``result`` filled in)."""
+    fingerprint = manifest["identity"]["fingerprint"]
+    ranges = {c: (sl.start, sl.stop) for c, sl in enumerate(campaign.chunks())}
+    members = sum(ranges[c][1] - ranges[c][0] for c in result.chunks)
+    progress = Progress(campaign.name, members, len(result.chunks), show=show_progress)
+
+    def claim(c: int, stack: contextlib.ExitStack) -> bool:
+        """Claim chunk c (held until ``stack`` closes) and verify it; True when it must be run."""
+        if not stack.enter_context(storage.file_lock(_claim_path(out_dir, c), blocking=False)):
+            result.busy.append(c)
+            log.info("chunk %d is being run by another process: left to it", c)
+            return False
+        _remove_chunk_temporaries(out_dir, c)
+        a, b = ranges[c]
+        records = load_manifest_file(out_dir / MANIFEST).get("chunks", {})
+        state, reason, changed = _check_chunk(out_dir, c, a, b, records, fingerprint)
+        if changed:  # recorded (an unrecorded intact chunk) or dropped (damaged, or gone)
+            rec = records.get(str(c))
+            _merge_records(out_dir, {} if rec is None else {str(c): rec}, [c] if rec is None else [])
+        if state == "ok":
+            result.found.append(c)
+            progress.skip(b - a, 1)
+            return False
+        if state == "rejected":
+            result.rejected.append((c, str(reason)))
+        return True
+
+    def save(res: ChunkResult) -> None:
+        _merge_records(out_dir, {str(res.index): _write_chunk_files(out_dir, res, manifest, fingerprint)})
+        progress.end_chunk(res.timings["wall_s"])
+        result.run.append(res.index)
+
+    try:
+        if executor is None:
+            for c in result.chunks:
+                with contextlib.ExitStack() as stack:  # one claim at a time: overlapping selections share the work
+                    if not claim(c, stack):
+                        continue
+                    compiling = backend == "taichi" and arch not in _SESSIONS
+                    if compiling:
+                        log.info(compile_message())
+                    a, b = ranges[c]
+                    progress.start_chunk(c, a, b, compiling=compiling)
+
+                    def on_window(k, n_steps, _m=b - a):
+                        progress.update(_m * k / n_steps)
+
+                    save(run_chunk(campaign, c, backend, arch, progress=on_window))
+        else:
+            import concurrent.futures as cf
+
+            with contextlib.ExitStack() as stack:
+                todo = [c for c in result.chunks if claim(c, stack)]  # all claimed before any runs
+                for fut in cf.as_completed([executor.submit(run_chunk, campaign, c, backend, arch) for c in todo]):
+                    res = fut.result()
+                    progress.start_chunk(res.index, *res.members)
+                    save(res)
+    finally:
+        progress.close()
 
 
 def _with_space_needed(exc: storage.StorageError, records: dict, n_chunks: int) -> storage.StorageError:

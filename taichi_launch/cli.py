@@ -315,6 +315,14 @@ def _add_campaign(sub, common):
         help="run the chunks on an existing Dask cluster (tcp://HOST:PORT; pip install 'taichi-launch[dask]')",
     )
     p.add_argument(
+        "--chunks",
+        default=None,
+        metavar="LIST",
+        help="run only these chunks (0-based indices [-]: 4, 3-5 or 0-2,7), e.g. one task of a SLURM job array "
+        "(--chunks $SLURM_ARRAY_TASK_ID); any number of such runs fill one --out folder at once, and a run "
+        "without --chunks (or the --chunks run that finds every chunk on disk) combines them",
+    )
+    p.add_argument(
         "--no-report",
         action="store_true",
         help="combine the results but build no report (later: taichi-launch report OUT)",
@@ -351,6 +359,13 @@ def cmd_campaign(args) -> int:
     if args.chunk_size is not None:
         overrides.append(f"campaign.chunk_size={args.chunk_size}")
     c = load_campaign(resources.campaign_file(args.file), overrides)
+    selected = None
+    if args.chunks is not None:
+        selected = camp.parse_chunks(args.chunks, len(c.chunks()))
+        if args.force:
+            raise camp.ChunkSelectionError(
+                args.chunks, "no --force with it (it would delete the other tasks' chunks): clear the folder first"
+            )
     if args.out:
         out = Path(args.out)
     elif args.force:
@@ -362,7 +377,7 @@ def cmd_campaign(args) -> int:
     if args.backend == "taichi":
         _init_taichi(args.arch)  # before any folder is made
     if not args.force:
-        camp.check_out_dir(c, out, args.backend, args.arch)
+        camp.check_out_dir(c, out, args.backend, args.arch, shared=selected is not None)
     elif not camp._is_campaign_folder_or_empty(out):
         camp.clear_folder(out)  # refuses to delete another folder's files, before anything runs
     log.info(
@@ -377,6 +392,25 @@ def cmd_campaign(args) -> int:
     show = False if (args.no_progress or not log.isEnabledFor(logging.INFO)) else None
     if args.workers < 1:
         raise InputError("an integer >= 1", column="--workers", found=str(args.workers))
+    if selected is not None:
+        with _executor(args) as executor:
+            part = camp.run_chunks(
+                c,
+                out,
+                selected,
+                backend=args.backend,
+                arch=args.arch,
+                show_progress=show,
+                build_report=not args.no_report,
+                executor=executor,
+            )
+        _print_chunks_run(part, c)
+        if part.finished is None:
+            return 0
+        run = part.finished
+        _print_campaign_summary(run)
+        print(f"report: {out / 'report.html'} (and report.md)" if not args.no_report else f"results: {out}")
+        return 0
     with _executor(args) as executor:
         run = camp.run_campaign(
             c,
@@ -416,6 +450,27 @@ def _executor(args):
         raise InputError("a reachable Dask scheduler", column="--scheduler", found=found) from None
     with client:
         yield client.get_executor()
+
+
+def _print_chunks_run(part, campaign) -> None:
+    """What a --chunks run did, and what the folder still lacks."""
+    from taichi_launch.campaign import format_chunks
+
+    n = len(campaign.chunks())
+    done = []
+    for what, cs in (("run", part.run), ("found on disk", part.found), ("left to another process", part.busy)):
+        if cs:
+            done.append(f"{what} {format_chunks(cs)}")
+    print(f"chunks {format_chunks(part.chunks)} of {campaign.name}: " + ", ".join(done) + f" ({part.wall_s:.1f} s)")
+    for c, reason in part.rejected:
+        log.warning("chunk %d was damaged (%s) and was run again", c, reason)
+    if part.missing:
+        print(
+            f"{n - len(part.missing)} of {n} chunks on disk in {part.out_dir} (missing {format_chunks(part.missing)}); "
+            "the other tasks, or the same command without --chunks, finish the campaign"
+        )
+    elif part.note:
+        print(part.note)
 
 
 def _print_campaign_summary(run) -> None:

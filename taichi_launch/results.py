@@ -116,8 +116,9 @@ def summary_frame(raw: RawResults, members) -> pd.DataFrame:
 
 def history_frame(raw: RawResults, members=None) -> pd.DataFrame:
     """Long-format history: one row per (member, sample), with geodetic lat/lon/height added."""
-    if raw.history.size == 0:
-        return pd.DataFrame(columns=["member", *S.HISTORY_COLUMNS, "lat", "lon", "h_geodetic"])
+    if raw.history.size == 0:  # typed like a full one: chunk files of one schema (a Parquet dataset)
+        empty = {c: np.zeros(0, np.float64) for c in (*S.HISTORY_COLUMNS, "lat", "lon", "h_geodetic")}
+        return pd.DataFrame({"member": np.zeros(0, np.int64), **empty})
     h, s, c = raw.history.shape
     flat = raw.history.reshape(h * s, c)
     keep = np.isfinite(flat[:, 0])

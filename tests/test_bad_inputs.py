@@ -173,7 +173,7 @@ def folders(tmp_path_factory):
     camp.run_campaign(c, done, backend="numpy", build_report=False)
     short = root / "short"
     shutil.copytree(done, short)
-    p = short / "chunks" / "summary-00000.parquet"
+    p = short / "chunks" / "summary" / "part-00000.parquet"
     pd.read_parquet(p).iloc[:1].to_parquet(p)
     m = json.loads((short / "manifest.json").read_text())
     m["chunks"]["0"].pop("summary_sha256")  # as an older folder: checked by its contents
@@ -207,6 +207,10 @@ def _cases(root: Path) -> list[tuple[list[str], str]]:
         ([*run, "--out", str(root / "afile")], "not a file"),
         ([*run, "--out", str(root / "afile" / "sub")], "afile"),
         ([*run, "--set", "simulation.dt_s=5"], "allow_coarse_dt"),
+        ([*run, "--chunks", "0-99"], "--chunks 0-99: expected chunk indices in 0..0"),
+        ([*run, "--chunks", "3-1"], "--chunks 3-1: expected"),
+        ([*run, "--chunks", "1,x"], "--chunks 1,x: expected"),
+        ([*run, "--chunks", "0", "--force"], "--chunks 0: expected no --force"),
         ([*run, "--set", "simulation.duration_s=1e7"], "memory"),
         ([*run, "--members", "1000000000"], "memory"),
         ([*run, "--set", "nodot=1"], "--set"),
@@ -216,7 +220,7 @@ def _cases(root: Path) -> list[tuple[list[str], str]]:
         (["report", str(root / "broken")], "manifest.json"),
         (["report", str(root / "nowhere")], "campaign output folder"),
         (["replay", str(root / "done"), "--member", "5"], "--member"),
-        (["replay", str(root / "short"), "--member", "1"], "summary-00000.parquet"),
+        (["replay", str(root / "short"), "--member", "1"], "summary/part-00000.parquet"),
         (["replay", str(root / "broken"), "--member", "0"], "manifest.json"),
         (["export", str(root / "unfinished")], "complete campaign"),
         (["compare", str(root / "done"), str(root / "broken")], "manifest.json"),

@@ -58,13 +58,13 @@ def test_killed_campaign_resumes_to_the_identical_result(uninterrupted, tmp_path
     )
     deadline = time.time() + 600
     while time.time() < deadline:
-        done = list((out / "chunks").glob("summary-*.parquet")) if (out / "chunks").exists() else []
+        done = list((out / "chunks" / "summary").glob("part-*.parquet")) if (out / "chunks").exists() else []
         if len(done) >= 2:
             break
         time.sleep(0.05)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
-    n_before = len(list((out / "chunks").glob("summary-*.parquet")))
+    n_before = len(list((out / "chunks" / "summary").glob("part-*.parquet")))
     assert 2 <= n_before < 6, "the kill should land mid-campaign"
     assert not (out / "summary.parquet").exists()
     p = _run(_campaign(out))
@@ -108,7 +108,7 @@ def test_every_parquet_file_carries_units_and_provenance(uninterrupted):
     import pyarrow.parquet as pq
 
     m = json.loads((uninterrupted / "manifest.json").read_text())
-    files = ["members.parquet", "summary.parquet", "history.parquet", "chunks/summary-00000.parquet"]
+    files = ["members.parquet", "summary.parquet", "history.parquet", "chunks/summary/part-00000.parquet"]
     for name in files:
         meta = pq.read_schema(uninterrupted / name).metadata
         prov = json.loads(meta[b"taichi_launch.provenance"])

@@ -63,39 +63,39 @@ def _rewrite(path: Path, df: pd.DataFrame) -> None:
 
 
 def _copied(d):
-    shutil.copyfile(d / "summary-00000.parquet", d / "summary-00001.parquet")
+    shutil.copyfile(d / "summary" / "part-00000.parquet", d / "summary" / "part-00001.parquet")
 
 
 def _flipped(d):
-    p = d / "summary-00001.parquet"
+    p = d / "summary" / "part-00001.parquet"
     df = pd.read_parquet(p)
     df.loc[0, "k_sigma"] += 0.01
     _rewrite(p, df)
 
 
 def _row_deleted(d):
-    p = d / "summary-00001.parquet"
+    p = d / "summary" / "part-00001.parquet"
     _rewrite(p, pd.read_parquet(p).iloc[1:])
 
 
 def _truncated(d):
-    p = d / "summary-00001.parquet"
+    p = d / "summary" / "part-00001.parquet"
     p.write_bytes(p.read_bytes()[: p.stat().st_size // 2])
 
 
 def _zero_length(d):
-    (d / "summary-00001.parquet").write_bytes(b"")
+    (d / "summary" / "part-00001.parquet").write_bytes(b"")
 
 
 def _envelopes_flipped(d):
-    p = d / "envelopes-00001.parquet"
+    p = d / "envelopes" / "part-00001.parquet"
     df = pd.read_parquet(p)
     df.loc[0, "q_dyn_max"] *= 1.01
     _rewrite(p, df)
 
 
 def _history_copied(d):
-    shutil.copyfile(d / "history-00000.parquet", d / "history-00001.parquet")
+    shutil.copyfile(d / "history" / "part-00000.parquet", d / "history" / "part-00001.parquet")
 
 
 DAMAGE = {  # damage of chunk 1 (members 2-3) -> what the resume must say about it
@@ -103,9 +103,9 @@ DAMAGE = {  # damage of chunk 1 (members 2-3) -> what the resume must say about 
     "value_flipped": (_flipped, "differs from what was written (its sha256 does not match the manifest)"),
     "row_deleted": (_row_deleted, "has 1 rows, expected 2 (members 2-3)"),
     "truncated": (_truncated, "is unreadable"),
-    "zero_length": (_zero_length, "summary-00001.parquet is empty (0 bytes"),
-    "history_copied": (_history_copied, "history-00001.parquet has"),
-    "envelopes_flipped": (_envelopes_flipped, "envelopes-00001.parquet differs from what was written"),
+    "zero_length": (_zero_length, "summary/part-00001.parquet is empty (0 bytes"),
+    "history_copied": (_history_copied, "history/part-00001.parquet has"),
+    "envelopes_flipped": (_envelopes_flipped, "envelopes/part-00001.parquet differs from what was written"),
 }
 
 
@@ -167,7 +167,7 @@ def test_chunk_metadata_names_range_rows_and_fingerprint(clean):
         rec = m["chunks"][str(c)]
         assert rec["range"] == [a, b] and rec["rows"] == b - a
         for kind in ("summary", "history"):
-            p = clean / "chunks" / f"{kind}-{c:05d}.parquet"
+            p = camp.chunk_file(clean, kind, c)
             assert rec[f"{kind}_sha256"] == storage.sha256_file(p)
             meta = export.parquet_provenance(p)["chunk"]
             assert meta == {"index": c, "members": [a, b], "rows": b - a, "fingerprint": m["identity"]["fingerprint"]}
@@ -207,7 +207,8 @@ def test_a_report_that_fails_leaves_no_partial_file_and_the_manifest_not_complet
         camp.run_campaign(_campaign(), out, backend="numpy")
     assert json.loads((out / "manifest.json").read_text())["status"] == "running"
     assert not (out / "figures").exists() and not (out / "report.html").exists()
-    assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no stage, no temporary, no lock
+    assert [p.name for p in out.iterdir() if p.name.startswith(".")] == [storage.LOCK_NAME]  # no stage, no temporary
+    assert (out / storage.LOCK_NAME).read_text() == ""  # the lock released (its file stays, naming nobody)
     monkeypatch.setattr(report, "build_report", real)
     run = camp.run_campaign(_campaign(), out, backend="numpy", build_report=False)  # fixed: resumes
     assert run.chunks_run == 0 and not run.rejected
@@ -256,7 +257,8 @@ def test_lock_refuses_a_second_holder_naming_it_and_takes_a_dead_ones(tmp_path):
     with storage.FolderLock(tmp_path) as lock:
         assert lock.stale is not None and str(holder.pid) in lock.stale
         assert json.loads((tmp_path / storage.LOCK_NAME).read_text())["pid"] == os.getpid()
-    assert not (tmp_path / storage.LOCK_NAME).exists()  # released: removed
+    assert (tmp_path / storage.LOCK_NAME).read_text() == ""  # released: the file stays (never unlinked), empty
+    storage.check_not_locked(tmp_path)
 
 
 def test_atomic_write_leaves_the_old_file_on_failure(tmp_path):
@@ -422,14 +424,14 @@ def test_sigint_says_how_to_resume_and_the_resume_is_identical(clean, tmp_path):
     proc = subprocess.Popen(
         _cli(out, members=6, chunk=1), cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
     )
-    _wait_for(out / "chunks" / "summary-00001.parquet", proc)
+    _wait_for(camp.chunk_file(out, "summary", 1), proc)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     if proc.returncode == 0:
         pytest.skip("the run finished before the signal")
     assert proc.returncode == 130, err
     assert "interrupted; run the same command to resume" in err and "Traceback" not in err
-    assert not (out / storage.LOCK_NAME).exists()
+    assert (out / storage.LOCK_NAME).read_text() == ""  # released
     again = _run(_cli(out, members=6, chunk=1))
     assert again.returncode == 0, again.stderr
     # chunk size 1 vs 2 in the reference: results do not depend on chunking

@@ -54,8 +54,8 @@ def test_run_chunk_is_pure_and_equals_the_serial_runs_chunk(serial, tmp_path):
     res = camp.run_chunk(c, 1, backend="numpy")
     assert res.index == 1 and res.members == (5, 10)
     assert sorted(p.name for p in tmp_path.iterdir()) == before  # nothing written
-    pd.testing.assert_frame_equal(res.summary, pd.read_parquet(out / "chunks" / "summary-00001.parquet"))
-    pd.testing.assert_frame_equal(res.envelopes, pd.read_parquet(out / "chunks" / "envelopes-00001.parquet"))
+    pd.testing.assert_frame_equal(res.summary, pd.read_parquet(camp.chunk_file(out, "summary", 1)))
+    pd.testing.assert_frame_equal(res.envelopes, pd.read_parquet(camp.chunk_file(out, "envelopes", 1)))
     assert res.timings["wall_s"] > 0
     with pytest.raises(ValueError, match="chunk 3"):
         camp.run_chunk(c, 3, backend="numpy")
@@ -114,10 +114,10 @@ def test_dask_local_cluster_is_bit_identical_and_survives_a_killed_worker(serial
     seen = {}
 
     def kill_after_two_chunks():  # mid-campaign: two chunks saved, ten still to come
-        first = tmp_path / "kill" / "chunks"
-        while not (first.is_dir() and len(list(first.glob("summary-*.parquet"))) >= 2):
+        first = tmp_path / "kill" / "chunks" / "summary"
+        while not (first.is_dir() and len(list(first.glob("part-*.parquet"))) >= 2):
             threading.Event().wait(0.01)
-        seen["saved"] = len(list(first.glob("summary-*.parquet")))
+        seen["saved"] = len(list(first.glob("part-*.parquet")))
         os.kill(pids[0], signal.SIGKILL)
 
     killer = threading.Thread(target=kill_after_two_chunks, daemon=True)
