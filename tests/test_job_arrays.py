@@ -156,7 +156,7 @@ def test_a_folder_of_the_old_chunk_layout_resumes(serial, tmp_path):
 
 @pytest.mark.slow
 def test_chunks_on_the_taichi_kernel_then_a_plain_run_equal_a_serial_kernel_run(tmp_path):
-    c = _campaign(tmp_path, members=6, chunk=2)
+    c = _campaign(tmp_path, members=12, chunk=4)
     ref = camp.run_campaign(c, tmp_path / "serial", backend="taichi", build_report=False)
     part = camp.run_chunks(c, tmp_path / "array", [1], backend="taichi", build_report=False)
     assert part.run == [1] and part.missing == [0, 2]
