@@ -408,20 +408,18 @@ def cmd_campaign(args) -> int:
         if part.finished is None:
             return 0
         run = part.finished
-        _print_campaign_summary(run)
-        print(f"report: {out / 'report.html'} (and report.md)" if not args.no_report else f"results: {out}")
-        return 0
-    with _executor(args) as executor:
-        run = camp.run_campaign(
-            c,
-            out,
-            backend=args.backend,
-            arch=args.arch,
-            show_progress=show,
-            force=args.force,
-            build_report=not args.no_report,
-            executor=executor,
-        )
+    else:
+        with _executor(args) as executor:
+            run = camp.run_campaign(
+                c,
+                out,
+                backend=args.backend,
+                arch=args.arch,
+                show_progress=show,
+                force=args.force,
+                build_report=not args.no_report,
+                executor=executor,
+            )
     _print_campaign_summary(run)
     if args.no_report:
         print(f"results: {out / 'summary.parquet'}, {out / 'history.parquet'} (no report: taichi-launch report {out})")
