@@ -42,6 +42,7 @@ import os
 import platform
 import shutil
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -684,12 +685,17 @@ class ChunkResult:
 #: One Taichi Session per process and arch, reused by the chunks a process runs (a worker of an
 #: executor compiles the kernel once, or loads it from Taichi's offline cache).
 _SESSIONS: dict[str, Any] = {}
+#: Held while a chunk runs on the Taichi kernel: the kernel's fields and Session are one per
+#: process, so chunks sent to one process by several threads (a Dask worker with more than one
+#: thread) run one after the other instead of corrupting each other.
+_KERNEL_LOCK = threading.Lock()
 
 
 def run_chunk(campaign, index: int, backend: str = "taichi", arch: str = "cpu", session=None, progress=None):
     """Run chunk ``index`` of a campaign and return its :class:`ChunkResult`; pure: no file is
     read or written. Member i's inputs and results depend only on the campaign and i, so any
-    process (an executor's worker) computes the same chunk bit for bit. session: a
+    process (an executor's worker) computes the same chunk bit for bit; on the Taichi kernel,
+    chunks called from several threads of one process run one at a time. session: a
     kernels.backend.Session to reuse (default: this process's own); progress: optional
     callable(steps_done, n_steps)."""
     from taichi_launch import api
@@ -699,18 +705,19 @@ def run_chunk(campaign, index: int, backend: str = "taichi", arch: str = "cpu", 
         raise ValueError(f"chunk {index} of {campaign.name}: expected 0..{len(chunks) - 1}")
     sl = chunks[index]
     setup = campaign.chunk_setup(sl)  # its members keep their global numbers
-    if backend == "taichi" and session is None:
-        from taichi_launch.kernels.backend import Session
+    with _KERNEL_LOCK if backend == "taichi" else contextlib.nullcontext():
+        if backend == "taichi" and session is None:
+            from taichi_launch.kernels.backend import Session
 
-        session = _SESSIONS.get(arch)
-        if session is None:
-            session = _SESSIONS[arch] = Session(arch)
-        session.window_samples = _window_samples(setup)  # progress granularity only
-    t0 = time.perf_counter()
-    res = api.run(setup, backend=backend, arch=arch, progress=progress, session=session)
-    timings = {"wall_s": time.perf_counter() - t0}
-    if session is not None:
-        timings.update({k: float(v) for k, v in session.timings.items()})
+            session = _SESSIONS.get(arch)
+            if session is None:
+                session = _SESSIONS[arch] = Session(arch)
+            session.window_samples = _window_samples(setup)  # progress granularity only
+        t0 = time.perf_counter()
+        res = api.run(setup, backend=backend, arch=arch, progress=progress, session=session)
+        timings = {"wall_s": time.perf_counter() - t0}
+        if session is not None:
+            timings.update({k: float(v) for k, v in session.timings.items()})
     return ChunkResult(index, (sl.start, sl.stop), res.summary, res.history, res.envelopes, timings)
 
 

@@ -155,7 +155,7 @@ def test_a_folder_of_the_old_chunk_layout_resumes(serial, tmp_path):
 
 
 @pytest.mark.slow
-def test_chunks_on_the_taichi_kernel_then_a_plain_run_equal_a_serial_kernel_run(tmp_path):
+def test_chunks_and_threads_on_the_taichi_kernel_equal_a_serial_kernel_run(tmp_path):
     c = _campaign(tmp_path, members=12, chunk=4)
     ref = camp.run_campaign(c, tmp_path / "serial", backend="taichi", build_report=False)
     part = camp.run_chunks(c, tmp_path / "array", [1], backend="taichi", build_report=False)
@@ -163,3 +163,10 @@ def test_chunks_on_the_taichi_kernel_then_a_plain_run_equal_a_serial_kernel_run(
     run = camp.run_campaign(c, tmp_path / "array", backend="taichi", build_report=False)
     assert run.chunks_run == 2 and run.chunks_skipped == 1
     _same_results(tmp_path / "array", ref.out_dir)
+    # chunks sent to one process by two threads (a Dask worker with two threads) share its one
+    # kernel: they run one after the other, not over each other's fields
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(2) as ex:
+        camp.run_campaign(c, tmp_path / "threads", backend="taichi", build_report=False, executor=ex)
+    _same_results(tmp_path / "threads", ref.out_dir)
