@@ -170,3 +170,18 @@ def test_chunks_and_threads_on_the_taichi_kernel_equal_a_serial_kernel_run(tmp_p
     with ThreadPoolExecutor(2) as ex:
         camp.run_campaign(c, tmp_path / "threads", backend="taichi", build_report=False, executor=ex)
     _same_results(tmp_path / "threads", ref.out_dir)
+
+
+def test_the_command_with_every_chunk_selected_runs_them_and_finishes(serial, tmp_path, capsys):
+    from taichi_launch import cli
+
+    c, ref = serial
+    out = tmp_path / "cli"
+    assert cli.main(_cli(c.source_path, out, "--chunks", "0-3")[3:]) == 0
+    said = capsys.readouterr().out
+    assert f"chunks 0-3 of {c.name}: run 0-3" in said and "4 of 6 chunks on disk" in said and "missing 4-5" in said
+    assert cli.main(_cli(c.source_path, out, "--chunks", "2-5")[3:]) == 0
+    said = capsys.readouterr().out
+    assert "run 4-5, found on disk 2-3" in said and "6 chunk(s) found on disk" in said
+    assert f"results: {out / 'summary.parquet'}" in said
+    _same_results(out, ref)
