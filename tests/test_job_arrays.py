@@ -83,8 +83,11 @@ def test_two_chunk_processes_started_together_and_a_plain_run_are_bit_identical_
 def test_the_chunks_run_that_completes_the_folder_combines_it(serial, tmp_path):
     c, ref = serial
     out = tmp_path / "f"
-    first = camp.run_chunks(c, out, [0, 1, 2, 3], backend="numpy", build_report=False)
-    assert first.run == [0, 1, 2, 3] and first.missing == [4, 5] and first.finished is None
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(2) as ex:  # --chunks with --workers: the claimed chunks on an executor
+        first = camp.run_chunks(c, out, [0, 1, 2, 3], backend="numpy", build_report=False, executor=ex)
+    assert sorted(first.run) == [0, 1, 2, 3] and first.missing == [4, 5] and first.finished is None
     again = camp.run_chunks(c, out, [3, 4, 5], backend="numpy", build_report=False)
     assert again.run == [4, 5] and again.found == [3] and again.missing == []
     assert again.finished is not None and again.finished.chunks_skipped == 6 and again.finished.chunks_run == 0
