@@ -536,9 +536,16 @@ class Ensemble:
         return x
 
     @ti.func
-    def envelope_update(self, i, t, env, out):
+    def quantities(self, out):
+        """The signed values of all QUANTITIES of an Eval record, as one f64 vector (Q,)."""
+        return ti.Vector([self.quantity(out, j) for j in ti.static(range(len(self.q_spec)))], dt=ti.f64)
+
+    @ti.func
+    def envelope_update(self, i, t, env, out, vals):
         """The binned envelopes (system.Bins, twin of reference envelope_update): per axis, the
-        signed max/min of every QUANTITY in the bin of t, h or Mach; outside counted."""
+        signed max/min of every QUANTITY (vals, the quantities() vector) in the bin of t, h or
+        Mach; outside counted. The loop over quantities is a runtime loop: one inlined body per
+        axis instead of one per axis and quantity (compile time; the same operations)."""
         for a in ti.static(range(3)):
             lo, inv, nb, off = ti.static(self.bin_spec[a])
             x = t
@@ -549,8 +556,8 @@ class Ensemble:
             u = (x - self.cst(lo)) * self.cst(inv)
             if u >= 0.0 and u <= nb:  # the last bin is closed (system.Bins)
                 b = off + ti.min(ti.cast(u, ti.i32), nb - 1)
-                for j in ti.static(range(len(self.q_spec))):
-                    v = self.quantity(out, j)
+                for j in range(len(self.q_spec)):
+                    v = vals[j]
                     hi = self.env_max[i, b, j]
                     if not (hi == hi) or v > hi:  # NaN: the bin's first value
                         self.env_max[i, b, j] = v
@@ -563,11 +570,12 @@ class Ensemble:
     @ti.func
     def accumulate(self, i, t, env, out, dt):
         """The §6.2 peaks/RMS and binned envelopes of the declared QUANTITIES and the declared
-        integrals."""
+        integrals (quantities in a runtime loop, as in envelope_update)."""
         if self.window_update(i, t, env, out) == 1:
-            self.envelope_update(i, t, env, out)
-            for j in ti.static(range(len(self.q_spec))):
-                x = ti.abs(self.quantity(out, j))
+            vals = self.quantities(out)
+            self.envelope_update(i, t, env, out, vals)
+            for j in range(len(self.q_spec)):
+                x = ti.abs(vals[j])
                 if x > self.peak[i][j]:
                     self.peak[i][j] = x
                     self.t_peak[i][j] = t

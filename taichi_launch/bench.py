@@ -123,7 +123,9 @@ def profile(n: int, t_state: float, reps: int, repeats: int, with_ops: bool = Tr
     state (``reps`` calls per member, median of ``repeats``) and the whole step
     (``Ensemble.advance`` over ``reps`` steps from there). Returns one row per part: ns per
     call, calls per step, ns per member-step, share of the whole step, compile s, and (with_ops)
-    the static flop and transcendental counts per call from the optimised IR (roofline).
+    the flop and transcendental counts per call from the optimised IR (roofline.microkernel_ops);
+    the whole step's count is the advance kernel's static count plus three more copies of the
+    stage loop's environment and evaluation.
     """
     import taichi as ti
 
@@ -168,8 +170,12 @@ def profile(n: int, t_state: float, reps: int, repeats: int, with_ops: bool = Tr
         )
     top = [r for r in rows if r["calls_per_step"] and not r["inside"]]
     covered = sum(r["ns_per_member_step"] for r in top)
-    flops = sum(r["calls_per_step"] * r["flops_per_call"] for r in top)
-    trans = sum(r["calls_per_step"] * r["transcendental_per_call"] for r in top)
+    # the whole step: the advance kernel's static count holds the stage loop's body (the
+    # environment and the evaluation) once; it runs four times
+    adv = ops.get("advance", {})
+    stage = [ops.get(p, {}) for p in ("environment", "evaluate")]
+    flops = adv.get("flops", np.nan) + 3 * sum(o.get("flops", np.nan) for o in stage)
+    trans = adv.get("transcendental", np.nan) + 3 * sum(o.get("transcendental", np.nan) for o in stage)
     rows.append(
         dict(part="rest of the step (RK4 combination, events, pad)", ns_per_member_step=step_ns - covered,
              share_of_step=1 - covered / step_ns, calls_per_step=1)

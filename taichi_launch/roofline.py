@@ -93,35 +93,40 @@ s = Session("cpu")
 s.run(bench._setup(64, 60))
 import taichi as ti
 sink = ti.field(ti.f64, shape=s._ens.n)
-order = []
 for name, kern in profile.KERNELS.items():
-    kern(s._ens, sink, 64, 1, 30.0)
-    order.append(name)
-print(json.dumps(order))
+    for reps in (2, 3):
+        kern(s._ens, sink, 64, reps, 30.0)
 """
 
 
 def microkernel_ops() -> dict[str, dict]:
-    """Host-only. Operation counts (count_ops) of each profile microkernel with one call per
-    member, compiled in a subprocess with an empty offline cache: {part: counts}."""
+    """Host-only. Operation counts (count_ops) of ONE call of each profile microkernel's part:
+    the counts of the microkernel compiled with 3 calls per member minus those with 2 (LLVM
+    unrolls such short loops fully; the setup outside the loop cancels), compiled in a
+    subprocess with an empty offline cache; and "advance": the whole kernel's static count.
+    Returns {part: counts}; a part whose loop was not unrolled gets NaN counts."""
+    from taichi_launch.kernels import profile
+
     with tempfile.TemporaryDirectory() as tmp:
         env = dict(os.environ, TI_OFFLINE_CACHE_FILE_PATH=str(Path(tmp) / "cache"))
         subprocess.run([sys.executable, "-c", _CHILD], cwd=tmp, env=env, check=True, capture_output=True, text=True)
-        from taichi_launch.kernels import profile
-
         by_name = {kern.__name__: part for part, kern in profile.KERNELS.items()}
-        out = {}
-        for f in sorted(Path(tmp).glob("*llvm_ir_optimized*.ll")):
+        found: dict[str, list[dict]] = {}
+        for f in sorted(Path(tmp).glob("*llvm_ir_optimized*.ll")):  # in compile order
             ll = f.read_text()
             names = re.findall(r"^define\s[^@]*@(\w+?)_c\d+_\d+_kernel", ll, flags=re.M)
-            if not names:
-                continue
-            part = by_name.get(names[0])
-            if part is None and names[0] == "advance":
-                part = "whole step (advance, stage loop once)"
-            if part is not None:
-                out[part] = count_ops(ll)
-        return out
+            if names and (names[0] in by_name or names[0] == "advance"):
+                found.setdefault(by_name.get(names[0], "advance"), []).append(count_ops(ll))
+    out: dict[str, dict] = {"advance": found["advance"][0]}
+    for part, counts in found.items():
+        if part == "advance":
+            continue
+        two, three = counts[0], counts[1]
+        one = {k: three[k] - two[k] for k in two}
+        if one["flops"] <= 0 and part != "loop overhead":
+            one = {k: float("nan") for k in two}
+        out[part] = one
+    return out
 
 
 def peak_gflops() -> dict:
