@@ -76,12 +76,21 @@ def ned_to_ecef_wgs84(lat: ti.f64, lon: ti.f64) -> ti.math.mat3:
 
 @ti.func
 def ned_to_ecef_spherical(r_E: ti.math.vec3) -> ti.math.mat3:
-    """NED -> ECEF matrix with the radial up of eqs. 5.21–5.26 (longitude 0 on the axis)."""
+    """NED -> ECEF matrix with the radial up of eqs. 5.21–5.26 (longitude 0 on the axis):
+    the matrix of ned_to_ecef_wgs84 at the geocentric latitude and the longitude, with their
+    sines and cosines taken from r_E by algebra (z/|r|, p/|r|, y/p, x/p with p = |r_xy|)
+    instead of atan2 then sin/cos (the numpy twin's rules)."""
     x = r_E[0]
     y = r_E[1]
     z = r_E[2]
-    lat_c = ti.atan2(z, ti.sqrt(x * x + y * y))
-    return ned_to_ecef_wgs84(lat_c, _longitude(x, y))
+    p = ti.sqrt(x * x + y * y)
+    r = ti.sqrt(p * p + z * z)
+    sp, cp, sl, cl = 0.0, 1.0, 0.0, 1.0
+    if r > 0.0:
+        sp, cp = z / r, p / r
+    if p > 0.0:
+        sl, cl = y / p, x / p
+    return ti.math.mat3([[-sp * cl, -sl, -cp * cl], [-sp * sl, cl, -cp * sl], [cp, 0.0, -sp]])
 
 
 @ti.func

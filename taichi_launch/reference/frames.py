@@ -170,17 +170,26 @@ def ned_to_ecef_wgs84(lat, lon):
 def ned_to_ecef_spherical(r_E):
     """NED -> ECEF matrix with the radial "up" of eqs. 5.21–5.26: ``R_NE = [n, e, d]``.
 
-    r_E: (N, 3) ECEF position [m]. Returns (N, 3, 3). Computed as
-    :func:`ned_to_ecef_wgs84` at the geocentric latitude ``atan2(z, sqrt(x^2 + y^2))`` and
-    longitude ``atan2(y, x)``, which is algebraically eqs. 5.21–5.24 (``u = r/|r|``,
-    ``e = k x u / |k x u|``, ``n = u x e``, ``d = -u``) and stays finite on the spin axis,
-    where eq. 5.22 divides by zero: there the longitude is 0 (north = -x at the north pole,
-    +x at the south pole, east = +y).
+    r_E: (N, 3) ECEF position [m]. Returns (N, 3, 3): the matrix of :func:`ned_to_ecef_wgs84`
+    at the geocentric latitude ``atan2(z, sqrt(x^2 + y^2))`` and longitude ``atan2(y, x)``,
+    which is algebraically eqs. 5.21–5.24 (``u = r/|r|``, ``e = k x u / |k x u|``,
+    ``n = u x e``, ``d = -u``), with the sines and cosines taken by algebra: sin(lat) = z/|r|,
+    cos(lat) = p/|r|, sin(lon) = y/p, cos(lon) = x/p with p = sqrt(x^2 + y^2) (no atan2, sin
+    or cos: the Taichi twin does the same). It stays finite on the spin axis, where eq. 5.22
+    divides by zero: there the longitude is 0 (north = -x at the north pole, +x at the south
+    pole, east = +y); at the centre (r = 0) the latitude is 0 too.
     """
     r_E = np.asarray(r_E, dtype=np.float64)
     x, y, z = r_E[..., 0], r_E[..., 1], r_E[..., 2]
-    lat_c = np.arctan2(z, np.sqrt(x * x + y * y))
-    return ned_to_ecef_wgs84(lat_c, _longitude(x, y))
+    p = np.sqrt(x * x + y * y)
+    r = np.sqrt(p * p + z * z)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        sp = np.where(r > 0.0, z / r, 0.0)
+        cp = np.where(r > 0.0, p / r, 1.0)
+        sl = np.where(p > 0.0, y / p, 0.0)
+        cl = np.where(p > 0.0, x / p, 1.0)
+    R = stack_last(-sp * cl, -sl, -cp * cl, -sp * sl, cl, -cp * sl, cp, np.zeros_like(sp), -sp)
+    return R.reshape(R.shape[:-1] + (3, 3))
 
 
 def geodetic_from_ecef(r_E):
