@@ -140,6 +140,7 @@ class Ensemble:
         # the declarations as tuples of plain constants (what ti.static takes); component -1: scalar
         self.h_spec = tuple((c.record, c.source, -1 if c.component is None else c.component) for c in self.history)
         self.q_spec = tuple((q.source, -1 if q.component is None else q.component) for q in S.QUANTITY_DECL)
+        self.n_q = len(self.q_spec)
         self.i_spec = tuple((v.name, v.integral_of) for v in self.integrals)
         self.Env = record_type(S.ENV_FIELDS, sys)
         self.Eval = record_type(S.OUTPUTS, sys)
@@ -343,7 +344,23 @@ class Ensemble:
         return mass.composite(self.m_bodies, self.p_B, self.I_bodies, i)
 
     @ti.func
-    def thrust_state(self, i, t, m_tank, gimbal, r_cm_B):
+    def thrust_directions(self, i, gimbal):
+        """Unit thrust direction of every thruster in body axes, (max(n_thrusters, 1), 3): the
+        gimbal plus the thruster's misalignment (issue 15; 0 unless dispersed). Computed once a
+        step (the gimbal is held over the RK4 stages), twin of reference thrust_directions."""
+        dirs = ti.Matrix.zero(ti.f64, max(self.n_thrusters, 1), 3)
+        for j in ti.static(range(self.n_thrusters)):
+            d_B = thrust.thrust_direction(
+                gimbal[0] + self.mck(i, self.k_thr[j][5]), gimbal[1] + self.mck(i, self.k_thr[j][6])
+            )
+            for c in ti.static(range(3)):
+                dirs[j, c] = d_B[c]
+        return dirs
+
+    @ti.func
+    def thrust_state(self, i, t, m_tank, dirs, r_cm_B):
+        """Thrust force/moment (body, about r_cm_B), total thrust and mass flow per tank at t;
+        dirs: thrust_directions of the step."""
         F = vec3(0.0)
         M = vec3(0.0)
         total = 0.0
@@ -361,10 +378,7 @@ class Ensemble:
                 # constants by position, inline: a list assigned in a ti.func becomes a vector
                 # of runtime values, and mck needs its k at compile time
                 T = T * p[P["thrust_scale"]] * self.mck(i, self.k_thr[j][4])
-                # the gimbal plus this thruster's misalignment (issue 15; 0 unless dispersed)
-                d_B = thrust.thrust_direction(
-                    gimbal[0] + self.mck(i, self.k_thr[j][5]), gimbal[1] + self.mck(i, self.k_thr[j][6])
-                )
+                d_B = vec3(dirs[j, 0], dirs[j, 1], dirs[j, 2])
                 pos = vec3(self.mck(i, self.k_thr[j][0]), self.mck(i, self.k_thr[j][1]), self.mck(i, self.k_thr[j][2]))
                 Fj, Mj = thrust.thrust_loads(T, d_B, pos, r_cm_B)
                 F, M, total = F + Fj, M + Mj, total + T
@@ -372,7 +386,7 @@ class Ensemble:
         return F, M, total, mdot
 
     @ti.func
-    def evaluate(self, i, t, r_I, v_I, w_I, q_stage, m_tank, gust_B, gimbal, m, r_cm_B, I_B, env):
+    def evaluate(self, i, t, r_I, v_I, w_I, q_stage, m_tank, gust_B, dirs, m, r_cm_B, I_B, env):
         dq = ti.math.vec4(0.0)
         q = q_stage
         if ti.static(self.opt["scheme"] == "rk4"):  # q is integrated: its rate; rotations with q/|q|
@@ -405,7 +419,7 @@ class Ensemble:
             F_aero_B, M_aero_B = F_aero_B + F_nd, M_aero_B + M_nd
             if clamped != 0:
                 aero_flag = 1
-        F_T_B, M_T_B, T_total, mdot = self.thrust_state(i, t, m_tank, gimbal, r_cm_B)
+        F_T_B, M_T_B, T_total, mdot = self.thrust_state(i, t, m_tank, dirs, r_cm_B)
         F_I = quaternion.rotate_b2i(q, F_aero_B + F_T_B)
         M_I = quaternion.rotate_b2i(q, M_aero_B + M_T_B)
         a_I, dw_I = dynamics.rigid_body_derivatives(F_I, M_I, m, I_B, q, w_I)
@@ -556,7 +570,7 @@ class Ensemble:
             u = (x - self.cst(lo)) * self.cst(inv)
             if u >= 0.0 and u <= nb:  # the last bin is closed (system.Bins)
                 b = off + ti.min(ti.cast(u, ti.i32), nb - 1)
-                for j in range(len(self.q_spec)):
+                for j in range(self.n_q):
                     v = vals[j]
                     hi = self.env_max[i, b, j]
                     if not (hi == hi) or v > hi:  # NaN: the bin's first value
@@ -574,7 +588,7 @@ class Ensemble:
         if self.window_update(i, t, env, out) == 1:
             vals = self.quantities(out)
             self.envelope_update(i, t, env, out, vals)
-            for j in range(len(self.q_spec)):
+            for j in range(self.n_q):
                 x = ti.abs(vals[j])
                 if x > self.peak[i][j]:
                     self.peak[i][j] = x
@@ -601,6 +615,7 @@ class Ensemble:
         full = ti.static(self.opt["scheme"] == "rk4")
         gust_B = self.gust_B[i]
         gimbal = self.gimbal[i]
+        dirs = ti.Matrix.zero(ti.f64, max(self.n_thrusters, 1), 3)  # thrust directions, held
         m, r_cm_B, I_B = self.mass_properties(i)
         # the stage derivatives k1..k4 (4.5-4.9) of [r, v, w, q]; kr.. the last stage's
         k1r, k1v, k1w, k1q = vec3(0.0), vec3(0.0), vec3(0.0), ti.math.vec4(0.0)
@@ -643,7 +658,8 @@ class Ensemble:
                 # 2. guidance and control (once per step, held over the stages)
                 gimbal, saturated = self.guidance_command(i, t, r_I, v_I, w_I, q, gimbal, env)
                 self.gimbal[i] = gimbal
-            o = self.evaluate(i, t + h, rs, vs, ws, qs, m_tank, gust_B, gimbal, m, r_cm_B, I_B, env)
+                dirs = self.thrust_directions(i, gimbal)
+            o = self.evaluate(i, t + h, rs, vs, ws, qs, m_tank, gust_B, dirs, m, r_cm_B, I_B, env)
             kr, kv, kw, kq = vs, o.dv, o.dw, o.dq
             if s == 0:
                 k1r, k1v, k1w, k1q = kr, kv, kw, kq
@@ -657,11 +673,11 @@ class Ensemble:
             elif s == 2:
                 k3r, k3v, k3w, k3q = kr, kv, kw, kq
         if k < n_total:
-            self.finish_step(i, t, dt, r_I, v_I, w_I, q, m_tank, gimbal, dw1, thrust1, mass1, mdot1,
+            self.finish_step(i, t, dt, r_I, v_I, w_I, q, m_tank, dirs, dw1, thrust1, mass1, mdot1,
                              k1r, k1v, k1w, k1q, k2r, k2v, k2w, k2q, k3r, k3v, k3w, k3q, kr, kv, kw, kq)  # fmt: skip
 
     @ti.func
-    def finish_step(self, i, t, dt, r_I, v_I, w_I, q, m_tank, gimbal, dw1, thrust1, mass1, mdot1,
+    def finish_step(self, i, t, dt, r_I, v_I, w_I, q, m_tank, dirs, dw1, thrust1, mass1, mdot1,
                     k1r, k1v, k1w, k1q, k2r, k2v, k2w, k2q, k3r, k3v, k3w, k3q, k4r, k4v, k4w, k4q):  # fmt: skip
         """Steps 3-5 and 7 after the stages: the RK4 combination (4.9), the attitude, masses
         (4.14), the pad and the events."""
@@ -719,7 +735,7 @@ class Ensemble:
             if h_next < h_pad and (self.lifted[i] == 1 or h_next < h_pad - LIFTOFF_MARGIN_M):
                 self.status[i] = IMPACT
             elif ti.static(self.opt["stop_at_burnout"] and self.opt["thrust"]):
-                _F, _M, T_next, _md = self.thrust_state(i, t_next, m_new, gimbal, vec3(0.0))
+                _F, _M, T_next, _md = self.thrust_state(i, t_next, m_new, dirs, vec3(0.0))
                 if self.burning[i] == 1 and T_next <= 0.0:
                     self.status[i] = BURNOUT
 

@@ -117,7 +117,7 @@ def compile_times() -> dict:
 
 
 def profile(n: int, t_state: float, reps: int, repeats: int, with_ops: bool = True) -> pd.DataFrame:
-    """Host-only. Per-part profile of one member-step of the bench workload (kernels.profile).
+    """Host-only. Per-part profile of one member-step of the bench workload (taichi_launch.profiling).
 
     Flies n members to t_state [s] on the kernel, then times each part's microkernel on that
     state (``reps`` calls per member, median of ``repeats``) and the whole step
@@ -129,8 +129,8 @@ def profile(n: int, t_state: float, reps: int, repeats: int, with_ops: bool = Tr
     """
     import taichi as ti
 
+    from taichi_launch import profiling as kp
     from taichi_launch import roofline
-    from taichi_launch.kernels import profile as kp
     from taichi_launch.kernels.backend import Session
 
     session = Session("cpu")

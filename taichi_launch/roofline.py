@@ -1,7 +1,7 @@
 """Floating-point work of one member-step, the machine's float64 peak, and the fraction reached.
 
 Host-only, for ``taichi-launch bench --profile``. The operations are counted in the optimised
-LLVM IR that Taichi generates for the profile microkernels (:mod:`taichi_launch.kernels.profile`)
+LLVM IR that Taichi generates for the profile microkernels (:mod:`taichi_launch.profiling`)
 compiled with one call per member: every ``fadd``/``fsub``/``fmul``/``fdiv``/``fneg`` counts
 one flop per double lane, ``llvm.fma``/``llvm.fmuladd`` two, ``llvm.sqrt`` one (it is listed
 apart too), and calls of libm functions (sin, cos, atan2, ...) are counted as transcendental
@@ -87,25 +87,25 @@ import json, sys
 from taichi_launch.kernels import runtime
 runtime.init("cpu", print_kernel_llvm_ir_optimized=True)
 from taichi_launch import bench
-from taichi_launch.kernels import profile
+from taichi_launch import profiling as profile
 from taichi_launch.kernels.backend import Session
 s = Session("cpu")
 s.run(bench._setup(64, 60))
 import taichi as ti
 sink = ti.field(ti.f64, shape=s._ens.n)
 for name, kern in profile.KERNELS.items():
-    for reps in (2, 3):
+    for reps in (0, 1):
         kern(s._ens, sink, 64, reps, 30.0)
 """
 
 
 def microkernel_ops() -> dict[str, dict]:
     """Host-only. Operation counts (count_ops) of ONE call of each profile microkernel's part:
-    the counts of the microkernel compiled with 3 calls per member minus those with 2 (LLVM
-    unrolls such short loops fully; the setup outside the loop cancels), compiled in a
-    subprocess with an empty offline cache; and "advance": the whole kernel's static count.
-    Returns {part: counts}; a part whose loop was not unrolled gets NaN counts."""
-    from taichi_launch.kernels import profile
+    the counts of the microkernel compiled with 1 call per member minus those with 0 calls (the
+    loop of one trip and of none leave no loop; the setup, kept alive in both, cancels),
+    compiled in a subprocess with an empty offline cache; and "advance": the whole kernel's
+    static count. Returns {part: counts}; a part whose difference is not positive gets NaN."""
+    from taichi_launch import profiling as profile
 
     with tempfile.TemporaryDirectory() as tmp:
         env = dict(os.environ, TI_OFFLINE_CACHE_FILE_PATH=str(Path(tmp) / "cache"))
@@ -121,10 +121,10 @@ def microkernel_ops() -> dict[str, dict]:
     for part, counts in found.items():
         if part == "advance":
             continue
-        two, three = counts[0], counts[1]
-        one = {k: three[k] - two[k] for k in two}
+        zero, single = counts[0], counts[1]
+        one = {k: single[k] - zero[k] for k in zero}
         if one["flops"] <= 0 and part != "loop overhead":
-            one = {k: float("nan") for k in two}
+            one = {k: float("nan") for k in zero}
         out[part] = one
     return out
 

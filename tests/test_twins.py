@@ -54,6 +54,7 @@ WIRING_FUNCTIONS = (
     "window_update",
     "environment",
     "evaluate",
+    "thrust_directions",
     "thrust_state",
     "guidance_command",
     "mass_properties",

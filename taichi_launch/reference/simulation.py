@@ -124,8 +124,25 @@ def environment(sys: System, members, t, r_I, v_I, q):
     )
 
 
-def thrust_state(sys: System, members, t, m_tank, gimbal, r_cm_B):
-    """Thrust force/moment (body, about the CM), total thrust and mass flow per tank at t."""
+def thrust_directions(sys: System, members, gimbal):
+    """Unit thrust direction of every thruster in body axes, (N, n_thrusters, 3): the gimbal
+    (N, 2) [rad] plus the thruster's misalignment (issue 15; 0 unless dispersed). The gimbal is
+    held over the step, so a step computes this once for its four RK4 stages."""
+    veh = sys.vehicle
+    mc = S.member_constant
+    n = gimbal.shape[0]
+    dirs = np.zeros((n, len(veh.thr_tank), 3))
+    for j in range(len(veh.thr_tank)):
+        dirs[:, j] = thrust.thrust_direction(
+            gimbal[:, 0] + mc(members, f"thr{j}.mis_pitch", 0.0), gimbal[:, 1] + mc(members, f"thr{j}.mis_yaw", 0.0)
+        )
+    return dirs
+
+
+def thrust_state(sys: System, members, t, m_tank, gimbal, r_cm_B, dirs=None):
+    """Thrust force/moment (body, about the CM), total thrust and mass flow per tank at t.
+
+    dirs: thrust_directions of the gimbal (computed from gimbal when None)."""
     veh = sys.vehicle
     n = m_tank.shape[0]
     F = np.zeros((n, 3))
@@ -134,33 +151,32 @@ def thrust_state(sys: System, members, t, m_tank, gimbal, r_cm_B):
     mdot = np.zeros_like(m_tank)
     if not veh.thrust_on:
         return F, M, total, mdot
+    if dirs is None:
+        dirs = thrust_directions(sys, members, gimbal)
     t_arr = np.broadcast_to(t, (n,))
     mc = S.member_constant
     for j, tank in enumerate(veh.thr_tank):
         k = veh.thr_n[j]
         empty = m_tank[:, tank] <= 0.0
-        # the gimbal plus this thruster's misalignment (issue 15; 0 unless dispersed)
-        d_B = thrust.thrust_direction(
-            gimbal[:, 0] + mc(members, f"thr{j}.mis_pitch", 0.0), gimbal[:, 1] + mc(members, f"thr{j}.mis_yaw", 0.0)
-        )
         T = thrust.thrust_magnitude(t_arr, veh.thr_t[j, :k], veh.thr_thrust[j, :k], empty)
         T = T * members.thrust_scale * mc(members, f"thr{j}.scale", 1.0)
         pos = np.broadcast_to(veh.thr_pos[j], (n, 3)).copy()
         for c, ax in enumerate("xyz"):
             pos[:, c] = mc(members, f"thr{j}.{ax}", pos[:, c])
-        Fj, Mj = thrust.thrust_loads(T, d_B, pos, r_cm_B)
+        Fj, Mj = thrust.thrust_loads(T, dirs[:, j], pos, r_cm_B)
         F, M, total = F + Fj, M + Mj, total + T
         mdot[:, tank] += thrust.mass_flow(T, mc(members, f"thr{j}.isp", veh.thr_isp[j]) * members.isp_scale)
     return F, M, total, mdot
 
 
-def evaluate(sys: System, members, t, r_I, v_I, w_I, q, m_tank, gust_B, gimbal, mp, env=None):
+def evaluate(sys: System, members, t, r_I, v_I, w_I, q, m_tank, gust_B, gimbal, mp, env=None, dirs=None):
     """Derivatives of [r_I, v_I, w_I, q] and the outputs (order of Fig. 4.1).
 
     mp: (m, r_cm_B, I_B) held over the step; env: a precomputed environment at the same
-    (t, r_I, v_I, q), or None. Inside an RK4 step q need not be unit: the rotations use q/|q|
-    (an RK4 stage drifts off the unit sphere by O(dt^2); rotating with the projected q cuts the
-    tumbling-body error about eightfold), the kinematics dq/dt use q itself. Returns the OUTPUTS
+    (t, r_I, v_I, q), or None; dirs: the step's thrust_directions of the gimbal, or None.
+    Inside an RK4 step q need not be unit: the rotations use q/|q| (an RK4 stage drifts off the
+    unit sphere by O(dt^2); rotating with the projected q cuts the tumbling-body error about
+    eightfold), the kinematics dq/dt use q itself. Returns the OUTPUTS
     record as a dict (dv, dw (N,3), dq (N,4),
     V, alpha, ..., q_alpha_tot, F_aero_B, M_aero_B, aero_flag, thrust, mdot, mass) plus env.
     """
@@ -198,7 +214,7 @@ def evaluate(sys: System, members, t, r_I, v_I, w_I, q, m_tank, gust_B, gimbal, 
         )  # fmt: skip
         F_aero_B, M_aero_B = F_aero_B + F_nd, M_aero_B + M_nd
         aero_flag = aero_flag | (clamped != 0)
-    F_T_B, M_T_B, T_total, mdot = thrust_state(sys, members, t, m_tank, gimbal, r_cm_B)
+    F_T_B, M_T_B, T_total, mdot = thrust_state(sys, members, t, m_tank, gimbal, r_cm_B, dirs)
     F_I = quaternion.rotate_b2i(q, F_aero_B + F_T_B)
     M_I = quaternion.rotate_b2i(q, M_aero_B + M_T_B)
     a_I, dw_I = dynamics.rigid_body_derivatives(F_I, M_I, m, I_B, q, w_I)
@@ -367,7 +383,8 @@ def step(sys: System, members, state: State, k: int, integrate: bool = True):
     at_tk = State(**state.as_dict())
     mp = mass_properties(sys, members, state.m_tank)
     held = (state.m_tank, state.gust_B, state.gimbal, mp)
-    out1 = evaluate(sys, members, t, state.r_I, state.v_I, state.w_I, state.q, *held, env=env)
+    dirs = thrust_directions(sys, members, state.gimbal)  # held with the gimbal
+    out1 = evaluate(sys, members, t, state.r_I, state.v_I, state.w_I, state.q, *held, env=env, dirs=dirs)
     # 6. accumulators and flags from the first-stage evaluation at t_k
     _accumulate(sys, state, out1, t, window_update(sys, members, state, out1, t, run), run, dt)
     flags = np.stack([env["atm_flag"], env["wind_flag"], out1["aero_flag"], saturated], axis=1)
@@ -390,6 +407,7 @@ def step(sys: System, members, state: State, k: int, integrate: bool = True):
             q_s,
             *held,
             env=environment(sys, members, tt, x[0], x[1], quaternion.quat_normalize(q_s) if full else q_s),
+            dirs=dirs,
         )
         return _derivatives(o, x[1])
 
@@ -447,7 +465,7 @@ def step(sys: System, members, state: State, k: int, integrate: bool = True):
     status = np.where(diverged, DIVERGED, state.status)
     status = np.where(impact, IMPACT, status)
     if sys.num.stop_at_burnout and sys.vehicle.thrust_on:
-        _, _, T_next, _ = thrust_state(sys, members, t_next, state.m_tank, state.gimbal, np.zeros_like(state.r_I))
+        _, _, T_next, _ = thrust_state(sys, members, t_next, state.m_tank, state.gimbal, np.zeros_like(state.r_I), dirs)
         burnout = ok & ~impact & (state.burning == 1) & (T_next <= 0.0)
         status = np.where(burnout, BURNOUT, status)
     state.status = status
@@ -492,6 +510,7 @@ __all__ = [
     "mass_properties",
     "era",
     "environment",
+    "thrust_directions",
     "thrust_state",
     "evaluate",
     "guidance_command",

@@ -4,7 +4,10 @@ Host-only entry :func:`time_parts`. Each microkernel loops over the members (par
 ``Ensemble.advance`` does) and calls ONE part of the step ``reps`` times per member on the
 members' current state (a flight stopped part-way, so tables, wind and aero are in use), with
 every input nudged by ``1e-9 * j`` at repetition j so that the compiler cannot hoist the call
-out of the loop, and sums a few outputs into a sink field so it cannot drop it. The parts are
+out of the loop, and sums a few outputs into a sink field so it cannot drop it. What a part
+needs from other parts (the environment, mass properties) is computed once before the loop
+and also summed into the sink, so that the microkernel with 0 calls keeps it: the operations
+of one call are the 1-call kernel's minus the 0-call kernel's (taichi_launch.roofline). The parts are
 the Ensemble's own ``@ti.func`` (the same inlined code as in the kernel), so a part's time per
 call times its calls per step is its share of a member-step; what the parts do not cover (the
 RK4 combination, events, loop overhead) is the difference from the whole step, timed by
@@ -53,12 +56,13 @@ def _evaluate(ens: ti.template(), sink: ti.template(), n: ti.i32, reps: ti.templ
     for i in range(n):
         env = ens.environment(i, t, ens.r_I[i], ens.v_I[i], ens.q[i])
         m, r_cm_B, I_B = ens.mass_properties(i)
-        acc = 0.0
+        dirs = ens.thrust_directions(i, ens.gimbal[i])
+        acc = env.h + env.rho + env.v_air_B[0] + env.R_EI[0, 1] + m + r_cm_B[0] + I_B[1, 1] + dirs[0, 0]  # the setup
         for j in range(reps):
             e = 1e-9 * j
             o = ens.evaluate(
                 i, t + e, ens.r_I[i] + e, ens.v_I[i], ens.w_I[i], ens.q[i], ens.m_tank[i], ens.gust_B[i] + e,
-                ens.gimbal[i], m, r_cm_B, I_B, env,
+                dirs, m, r_cm_B, I_B, env,
             )  # fmt: skip
             acc += o.dv[0] + o.dw[1] + o.dq[2] + o.alpha + o.q_dyn + o.thrust
         sink[i] += acc
@@ -69,7 +73,7 @@ def _aero(ens: ti.template(), sink: ti.template(), n: ti.i32, reps: ti.template(
     for i in range(n):
         env = ens.environment(i, t, ens.r_I[i], ens.v_I[i], ens.q[i])
         m, r_cm_B, _I = ens.mass_properties(i)
-        acc = 0.0
+        acc = env.v_air_B[0] + env.rho + env.a + env.h + r_cm_B[0] + m  # the setup
         for j in range(reps):
             e = 1e-9 * j
             v_rel_B = env.v_air_B - ens.gust_B[i] + e
@@ -93,9 +97,10 @@ def _aero(ens: ti.template(), sink: ti.template(), n: ti.i32, reps: ti.template(
 def _thrust(ens: ti.template(), sink: ti.template(), n: ti.i32, reps: ti.template(), t: ti.f64):
     for i in range(n):
         acc = 0.0
+        dirs = ens.thrust_directions(i, ens.gimbal[i])
         for j in range(reps):
             e = 1e-9 * j
-            F, M, T, mdot = ens.thrust_state(i, t + e, ens.m_tank[i], ens.gimbal[i] + e, vec3(e))
+            F, M, T, mdot = ens.thrust_state(i, t + e, ens.m_tank[i], dirs, vec3(e))
             acc += F[0] + M[1] + T + mdot[0]
         sink[i] += acc
 
@@ -128,6 +133,7 @@ def _turbulence(ens: ti.template(), sink: ti.template(), n: ti.i32, reps: ti.tem
         acc = 0.0
         if ti.static(ens.opt["turbulence"] != "off"):
             env = ens.environment(i, t, ens.r_I[i], ens.v_I[i], ens.q[i])
+            acc += env.h + env.v_air_B[0]  # the setup
             for j in range(reps):
                 e = 1e-9 * j
                 st, gust, _ = turbulence.dryden_step(
@@ -142,7 +148,7 @@ def _turbulence(ens: ti.template(), sink: ti.template(), n: ti.i32, reps: ti.tem
 def _guidance(ens: ti.template(), sink: ti.template(), n: ti.i32, reps: ti.template(), t: ti.f64):
     for i in range(n):
         env = ens.environment(i, t, ens.r_I[i], ens.v_I[i], ens.q[i])
-        acc = 0.0
+        acc = env.R_NE[0, 0] + env.R_EI[0, 1] + env.R_NE[2, 2] + env.R_EI[1, 0]  # the setup
         for j in range(reps):
             e = 1e-9 * j
             w = ens.w_I[i] + e
@@ -166,13 +172,15 @@ def _accumulate(ens: ti.template(), sink: ti.template(), n: ti.i32, reps: ti.tem
     for i in range(n):
         env = ens.environment(i, t, ens.r_I[i], ens.v_I[i], ens.q[i])
         m, r_cm_B, I_B = ens.mass_properties(i)
+        dirs = ens.thrust_directions(i, ens.gimbal[i])
         o = ens.evaluate(
-            i, t, ens.r_I[i], ens.v_I[i], ens.w_I[i], ens.q[i], ens.m_tank[i], ens.gust_B[i], ens.gimbal[i], m,
-            r_cm_B, I_B, env,
+            i, t, ens.r_I[i], ens.v_I[i], ens.w_I[i], ens.q[i], ens.m_tank[i], ens.gust_B[i], dirs, m, r_cm_B, I_B,
+            env,
         )  # fmt: skip
+        acc = o.q_dyn + o.alpha + o.beta + o.mach + env.h + o.F_aero_B[1] + o.alpha_tot + o.V  # the setup
         for j in range(reps):
             ens.accumulate(i, t + 1e-9 * j, env, o, 1 / 60)
-        sink[i] += ens.count[i]
+        sink[i] += ens.count[i] + acc
 
 
 @ti.kernel
