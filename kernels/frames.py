@@ -25,6 +25,8 @@ from taichi_launch.reference.frames import (
 __all__ = [
     "earth_rotation_angle",
     "r_theta",
+    "r_theta_cs",
+    "rotation_advance",
     "corotation_velocity",
     "ned_to_ecef_spherical",
     "geodetic_from_ecef",
@@ -50,6 +52,18 @@ def r_theta(theta: ti.f64) -> ti.math.mat3:
     c = ti.cos(theta)
     s = ti.sin(theta)
     return ti.math.mat3([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+@ti.func
+def r_theta_cs(c: ti.f64, s: ti.f64) -> ti.math.mat3:
+    """r_theta from c = cos(theta) and s = sin(theta) (no trigonometric call)."""
+    return ti.math.mat3([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+@ti.func
+def rotation_advance(c: ti.f64, s: ti.f64, c_h: ti.f64, s_h: ti.f64) -> ti.math.vec2:
+    """[cos(theta + h), sin(theta + h)] from c, s of theta and c_h, s_h of h (angle addition)."""
+    return ti.math.vec2(c * c_h - s * s_h, s * c_h + c * s_h)
 
 
 @ti.func

@@ -288,9 +288,20 @@ class Ensemble:
         return self.cst("earth.theta0") + self.cst("earth.omega_e") * t
 
     @ti.func
-    def environment(self, i, t, r_I, v_I, q):
+    def rotations(self, t):
+        """Twin of reference rotations: [cos, sin] of the Earth rotation angle at t, t + dt/2
+        and t + dt (one cos and one sin, then angle addition)."""
         theta = self.era(t)
-        R_IE_T = frames.r_theta(theta)
+        cs0 = ti.math.vec2(ti.cos(theta), ti.sin(theta))
+        cs_half = frames.rotation_advance(cs0[0], cs0[1], self.cst("earth.cos_half"), self.cst("earth.sin_half"))
+        cs_step = frames.rotation_advance(cs0[0], cs0[1], self.cst("earth.cos_step"), self.cst("earth.sin_step"))
+        return cs0, cs_half, cs_step
+
+    @ti.func
+    def environment(self, i, t, r_I, v_I, q, cs):
+        """Twin of reference environment; cs: [cos, sin] of the Earth rotation angle at t."""
+        theta = self.era(t)
+        R_IE_T = frames.r_theta_cs(cs[0], cs[1])
         r_E = R_IE_T @ r_I
         h, R_NE = frames.altitude_ned(r_E, self.opt["altitude_model"], self.cst("earth.radius"))
         rho, a, atm_flag = atmosphere.lookup(
@@ -472,8 +483,9 @@ class Ensemble:
         return gimbal, saturated
 
     @ti.func
-    def end_altitude(self, t, r_I):
-        r_E = frames.r_theta(self.era(t)) @ r_I
+    def end_altitude(self, t, r_I, cs):
+        """Twin of reference end_altitude; cs: [cos, sin] of the Earth rotation angle at t."""
+        r_E = frames.r_theta_cs(cs[0], cs[1]) @ r_I
         h, _ = frames.altitude_ned(r_E, self.opt["altitude_model"], self.cst("earth.radius"))
         return h
 
@@ -616,6 +628,7 @@ class Ensemble:
         gust_B = self.gust_B[i]
         gimbal = self.gimbal[i]
         dirs = ti.Matrix.zero(ti.f64, max(self.n_thrusters, 1), 3)  # thrust directions, held
+        cs0, cs_half, cs_step = self.rotations(t)  # the Earth rotation at t, t + dt/2, t + dt
         m, r_cm_B, I_B = self.mass_properties(i)
         # the stage derivatives k1..k4 (4.5-4.9) of [r, v, w, q]; kr.. the last stage's
         k1r, k1v, k1w, k1q = vec3(0.0), vec3(0.0), vec3(0.0), ti.math.vec4(0.0)
@@ -642,7 +655,12 @@ class Ensemble:
             if ti.static(full):
                 if s > 0:
                     q_rot = quaternion.quat_normalize(qs)
-            env = self.environment(i, t + h, rs, vs, q_rot)
+            cs = cs0  # the Earth rotation at the stage's time (rotations of reference.simulation)
+            if s == 1 or s == 2:
+                cs = cs_half
+            elif s == 3:
+                cs = cs_step
+            env = self.environment(i, t + h, rs, vs, q_rot, cs)
             saturated = 0
             if s == 0:
                 # 1. turbulence (once per step, held over the stages)
@@ -673,11 +691,11 @@ class Ensemble:
             elif s == 2:
                 k3r, k3v, k3w, k3q = kr, kv, kw, kq
         if k < n_total:
-            self.finish_step(i, t, dt, r_I, v_I, w_I, q, m_tank, dirs, dw1, thrust1, mass1, mdot1,
+            self.finish_step(i, t, dt, cs_step, r_I, v_I, w_I, q, m_tank, dirs, dw1, thrust1, mass1, mdot1,
                              k1r, k1v, k1w, k1q, k2r, k2v, k2w, k2q, k3r, k3v, k3w, k3q, kr, kv, kw, kq)  # fmt: skip
 
     @ti.func
-    def finish_step(self, i, t, dt, r_I, v_I, w_I, q, m_tank, dirs, dw1, thrust1, mass1, mdot1,
+    def finish_step(self, i, t, dt, cs_step, r_I, v_I, w_I, q, m_tank, dirs, dw1, thrust1, mass1, mdot1,
                     k1r, k1v, k1w, k1q, k2r, k2v, k2w, k2q, k3r, k3v, k3w, k3q, k4r, k4v, k4w, k4q):  # fmt: skip
         """Steps 3-5 and 7 after the stages: the RK4 combination (4.9), the attitude, masses
         (4.14), the pad and the events."""
@@ -723,7 +741,7 @@ class Ensemble:
             self.m_tank[i] = m_new
             if thrust1 > 0.0:
                 self.burning[i] = 1
-            h_next = self.end_altitude(t_next, r_new)
+            h_next = self.end_altitude(t_next, r_new, cs_step)
             h_pad = self.mcst(i, "earth.h_pad")
             if h_next > h_pad + LIFTOFF_MARGIN_M:
                 self.lifted[i] = 1

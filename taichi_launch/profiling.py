@@ -44,9 +44,10 @@ INSIDE = {"aero": "evaluate", "thrust": "evaluate", "gravity": "evaluate"}
 def _environment(ens: ti.template(), sink: ti.template(), n: ti.i32, reps: ti.template(), t: ti.f64):
     for i in range(n):
         acc = 0.0
+        cs = ens.rotations(t)[1]  # a stage's: by angle addition, once a step
         for j in range(reps):
             e = 1e-9 * j
-            env = ens.environment(i, t + e, ens.r_I[i] + e, ens.v_I[i] + e, ens.q[i])
+            env = ens.environment(i, t + e, ens.r_I[i] + e, ens.v_I[i] + e, ens.q[i], cs)
             acc += env.rho + env.a + env.h + env.v_air_B[0] + env.wind_B[1] + env.R_EI[0, 1]
         sink[i] += acc
 
@@ -54,7 +55,7 @@ def _environment(ens: ti.template(), sink: ti.template(), n: ti.i32, reps: ti.te
 @ti.kernel
 def _evaluate(ens: ti.template(), sink: ti.template(), n: ti.i32, reps: ti.template(), t: ti.f64):
     for i in range(n):
-        env = ens.environment(i, t, ens.r_I[i], ens.v_I[i], ens.q[i])
+        env = ens.environment(i, t, ens.r_I[i], ens.v_I[i], ens.q[i], ens.rotations(t)[0])
         m, r_cm_B, I_B = ens.mass_properties(i)
         dirs = ens.thrust_directions(i, ens.gimbal[i])
         acc = env.h + env.rho + env.v_air_B[0] + env.R_EI[0, 1] + m + r_cm_B[0] + I_B[1, 1] + dirs[0, 0]  # the setup
@@ -71,7 +72,7 @@ def _evaluate(ens: ti.template(), sink: ti.template(), n: ti.i32, reps: ti.templ
 @ti.kernel
 def _aero(ens: ti.template(), sink: ti.template(), n: ti.i32, reps: ti.template(), t: ti.f64):
     for i in range(n):
-        env = ens.environment(i, t, ens.r_I[i], ens.v_I[i], ens.q[i])
+        env = ens.environment(i, t, ens.r_I[i], ens.v_I[i], ens.q[i], ens.rotations(t)[0])
         m, r_cm_B, _I = ens.mass_properties(i)
         acc = env.v_air_B[0] + env.rho + env.a + env.h + r_cm_B[0] + m  # the setup
         for j in range(reps):
@@ -132,7 +133,7 @@ def _turbulence(ens: ti.template(), sink: ti.template(), n: ti.i32, reps: ti.tem
     for i in range(n):
         acc = 0.0
         if ti.static(ens.opt["turbulence"] != "off"):
-            env = ens.environment(i, t, ens.r_I[i], ens.v_I[i], ens.q[i])
+            env = ens.environment(i, t, ens.r_I[i], ens.v_I[i], ens.q[i], ens.rotations(t)[0])
             acc += env.h + env.v_air_B[0]  # the setup
             for j in range(reps):
                 e = 1e-9 * j
@@ -147,7 +148,7 @@ def _turbulence(ens: ti.template(), sink: ti.template(), n: ti.i32, reps: ti.tem
 @ti.kernel
 def _guidance(ens: ti.template(), sink: ti.template(), n: ti.i32, reps: ti.template(), t: ti.f64):
     for i in range(n):
-        env = ens.environment(i, t, ens.r_I[i], ens.v_I[i], ens.q[i])
+        env = ens.environment(i, t, ens.r_I[i], ens.v_I[i], ens.q[i], ens.rotations(t)[0])
         acc = env.R_NE[0, 0] + env.R_EI[0, 1] + env.R_NE[2, 2] + env.R_EI[1, 0]  # the setup
         for j in range(reps):
             e = 1e-9 * j
@@ -170,7 +171,7 @@ def _mass(ens: ti.template(), sink: ti.template(), n: ti.i32, reps: ti.template(
 @ti.kernel
 def _accumulate(ens: ti.template(), sink: ti.template(), n: ti.i32, reps: ti.template(), t: ti.f64):
     for i in range(n):
-        env = ens.environment(i, t, ens.r_I[i], ens.v_I[i], ens.q[i])
+        env = ens.environment(i, t, ens.r_I[i], ens.v_I[i], ens.q[i], ens.rotations(t)[0])
         m, r_cm_B, I_B = ens.mass_properties(i)
         dirs = ens.thrust_directions(i, ens.gimbal[i])
         o = ens.evaluate(

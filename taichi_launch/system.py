@@ -291,6 +291,10 @@ class Earth:
     lat: float
     lon: float
     h_site: float
+    cos_half: float  # cos, sin of omega_e dt / 2 and omega_e dt: the RK4 stages' Earth
+    sin_half: float  # rotation from the step's (frames.rotation_advance)
+    cos_step: float
+    sin_step: float
     altitude_model: str = _static()
 
 
@@ -789,6 +793,10 @@ def build_system(setup) -> System:
             lat=float(setup.site.lat),
             lon=float(setup.site.lon),
             h_site=float(setup.site.h),
+            cos_half=float(np.cos(setup.omega_e * setup.dt / 2)),
+            sin_half=float(np.sin(setup.omega_e * setup.dt / 2)),
+            cos_step=float(np.cos(setup.omega_e * setup.dt)),
+            sin_step=float(np.sin(setup.omega_e * setup.dt)),
             altitude_model=o.altitude_model,
         ),
         atm=Atmosphere(

@@ -185,3 +185,29 @@ def test_altitude_ned(ti_cpu, rng, model):
     h_np, R_np = nf.altitude_ned(r, model)
     np.testing.assert_allclose(h, h_np, rtol=1e-12, atol=1e-12 * R_EQ)
     np.testing.assert_allclose(out, R_np, rtol=1e-12, atol=1e-14)
+
+
+@ti.kernel
+def _probe_rotation_advance(c: ARR1, s: ARR1, h: ARR1, out: ARR2):
+    for i in range(c.shape[0]):
+        v = kf.rotation_advance(c[i], s[i], ti.cos(h[i]), ti.sin(h[i]))
+        m = kf.r_theta_cs(v[0], v[1])
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = v[0], v[1], m[0, 1], m[1, 0]
+
+
+def test_rotation_advance_and_r_theta_cs(ti_cpu, rng):
+    """Angle addition vs cos/sin of theta + h (truth: numpy's libm), r_theta_cs vs r_theta,
+    and the kernel twin vs numpy."""
+    theta = rng.uniform(-7.0, 7.0, 500)
+    h = rng.uniform(-1e-3, 1e-3, 500)  # Earth rotation over a step is ~1e-6 rad; wider here
+    c, s = nf.rotation_advance(np.cos(theta), np.sin(theta), np.cos(h), np.sin(h))
+    # theta + h itself rounds to half an ulp of theta (4.4e-16 at |theta| ~ 7)
+    np.testing.assert_allclose(c, np.cos(theta + h), rtol=0, atol=1.2e-15)
+    np.testing.assert_allclose(s, np.sin(theta + h), rtol=0, atol=1.2e-15)
+    np.testing.assert_array_equal(nf.r_theta_cs(np.cos(theta), np.sin(theta)), nf.r_theta(theta))
+    out = np.zeros((500, 4))
+    _probe_rotation_advance(np.cos(theta), np.sin(theta), h, out)
+    np.testing.assert_allclose(out[:, 0], c, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(out[:, 1], s, rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(out[:, 2], out[:, 1])  # r_theta_cs puts sin at [0, 1] ...
+    np.testing.assert_array_equal(out[:, 3], -out[:, 1])  # ... and -sin at [1, 0]

@@ -31,6 +31,8 @@ __all__ = [
     "julian_date",
     "earth_rotation_angle",
     "r_theta",
+    "r_theta_cs",
+    "rotation_advance",
     "corotation_velocity",
     "ned_to_ecef_spherical",
     "geodetic_from_ecef",
@@ -131,6 +133,23 @@ def r_theta(theta):
     theta = np.asarray(theta, dtype=np.float64)
     c, s = np.cos(theta), np.sin(theta)
     return stack_last(c, s, 0.0, -s, c, 0.0, 0.0, 0.0, 1.0).reshape(theta.shape + (3, 3))
+
+
+def r_theta_cs(c, s):
+    """:func:`r_theta` from c = cos(theta) and s = sin(theta), (N,) each: (N, 3, 3), no
+    trigonometric call (a step takes the stages' rotations by :func:`rotation_advance`)."""
+    c = np.asarray(c, dtype=np.float64)
+    s = np.asarray(s, dtype=np.float64)
+    return stack_last(c, s, 0.0, -s, c, 0.0, 0.0, 0.0, 1.0).reshape(c.shape + (3, 3))
+
+
+def rotation_advance(c, s, c_h, s_h):
+    """cos(theta + h), sin(theta + h) from c, s of theta (N,) and c_h, s_h of h (scalars) by
+    angle addition: (c c_h - s s_h, s c_h + c s_h). Exact in real arithmetic; within a few ulp
+    of cos, sin of theta + h in floating point."""
+    c = np.asarray(c, dtype=np.float64)
+    s = np.asarray(s, dtype=np.float64)
+    return c * c_h - s * s_h, s * c_h + c * s_h
 
 
 def corotation_velocity(r_I, omega_e=OMEGA_E):

@@ -91,8 +91,25 @@ def era(sys: System, t):
     return e.theta0 + e.omega_e * t
 
 
-def environment(sys: System, members, t, r_I, v_I, q):
+def rotations(sys: System, t):
+    """cos, sin of the Earth rotation angle at t and at the RK4 stages' t + dt/2 and t + dt:
+    ((c, s), (c_half, s_half), (c_step, s_step)), scalars; the stages' by angle addition
+    (frames.rotation_advance with the System's cos/sin of omega_e dt/2 and dt), so a step takes
+    one cosine and one sine for its five Earth rotations."""
+    e = sys.earth
+    theta = era(sys, t)
+    c, s = np.cos(theta), np.sin(theta)
+    return (
+        (c, s),
+        frames.rotation_advance(c, s, e.cos_half, e.sin_half),
+        frames.rotation_advance(c, s, e.cos_step, e.sin_step),
+    )
+
+
+def environment(sys: System, members, t, r_I, v_I, q, cs=None):
     """Altitude, frames, atmosphere, mean wind and the gust-free airflow at (t, r_I, v_I, q).
+
+    cs: (cos, sin) of the Earth rotation angle at t (one of rotations()), or None: from era(t).
 
     Returns the ENV_FIELDS record as a dict: theta, h (N,), R_NE, R_EI (N,3,3), rho, a (N,),
     wind_N, wind_B, v_air_B (N,3) (relative airflow without gusts), clamp flags atm_flag,
@@ -101,7 +118,10 @@ def environment(sys: System, members, t, r_I, v_I, q):
     n = r_I.shape[0]
     e = sys.earth
     theta = np.broadcast_to(era(sys, t), (n,))
-    R_IE_T = frames.r_theta(theta)
+    if cs is None:
+        R_IE_T = frames.r_theta(theta)
+    else:
+        R_IE_T = frames.r_theta_cs(np.broadcast_to(cs[0], (n,)), np.broadcast_to(cs[1], (n,)))
     r_E = np.einsum("nij,nj->ni", R_IE_T, r_I)
     h, R_NE = frames.altitude_ned(r_E, e.altitude_model, e.radius)
     rho, a, atm_flag = atmosphere.lookup(sys.atm.rho, sys.atm.a, h, sys.atm.dh, sys.atm.interpolate)
@@ -368,8 +388,9 @@ def step(sys: System, members, state: State, k: int, integrate: bool = True):
     dt = sys.num.dt
     t = k * dt
     run = state.status == RUNNING
+    cs0, cs_half, cs_step = rotations(sys, t)
     # 1. environment and turbulence (gusts held over the step)
-    env = environment(sys, members, t, state.r_I, state.v_I, state.q)
+    env = environment(sys, members, t, state.r_I, state.v_I, state.q, cs0)
     if sys.wind.turbulence != "off":
         eta = rng.turbulence_normals(members.seed, k)
         turb, gust, _ = turbulence.dryden_step(
@@ -395,7 +416,7 @@ def step(sys: System, members, state: State, k: int, integrate: bool = True):
     full = sys.num.attitude_scheme == "rk4"
     x0 = (state.r_I, state.v_I, state.w_I, state.q)
 
-    def deriv(tt, x):
+    def deriv(tt, x, cs):
         q_s = x[3] if full else state.q
         o = evaluate(
             sys,
@@ -406,15 +427,15 @@ def step(sys: System, members, state: State, k: int, integrate: bool = True):
             x[2],
             q_s,
             *held,
-            env=environment(sys, members, tt, x[0], x[1], quaternion.quat_normalize(q_s) if full else q_s),
+            env=environment(sys, members, tt, x[0], x[1], quaternion.quat_normalize(q_s) if full else q_s, cs),
             dirs=dirs,
         )
         return _derivatives(o, x[1])
 
     k1 = _derivatives(out1, state.v_I)
-    k2 = deriv(t + dt / 2, _stage_state(x0, k1, dt / 2))
-    k3 = deriv(t + dt / 2, _stage_state(x0, k2, dt / 2))
-    k4 = deriv(t + dt, _stage_state(x0, k3, dt))
+    k2 = deriv(t + dt / 2, _stage_state(x0, k1, dt / 2), cs_half)
+    k3 = deriv(t + dt / 2, _stage_state(x0, k2, dt / 2), cs_half)
+    k4 = deriv(t + dt, _stage_state(x0, k3, dt), cs_step)
     r_new, v_new, w_new, q_rk = (integrator.rk4_combine(x, a, b, c, d, dt) for x, a, b, c, d in zip(x0, k1, k2, k3, k4))
     if full:
         q_new = quaternion.quat_normalize(q_rk)
@@ -453,7 +474,7 @@ def step(sys: System, members, state: State, k: int, integrate: bool = True):
     t_next = t + dt
     state.t_end = np.where(run, t_next, state.t_end)
     h_pad = S.member_constant(members, "earth.h_pad", sys.earth.h_pad)  # per member (issue 15)
-    h_next = end_altitude(sys, t_next, state.r_I)
+    h_next = end_altitude(sys, t_next, state.r_I, cs_step)
     state.lifted = state.lifted | (ok & (h_next > h_pad + LIFTOFF_MARGIN_M))
     clear = ok & np.isnan(state.t_tower) & (h_next - h_pad >= max(sys.earth.tower_height, LIFTOFF_MARGIN_M))
     if np.any(clear):
@@ -472,10 +493,15 @@ def step(sys: System, members, state: State, k: int, integrate: bool = True):
     return out1, at_tk
 
 
-def end_altitude(sys: System, t, r_I):
-    """Altitude (N,) of positions r_I at time t in the configured altitude model."""
+def end_altitude(sys: System, t, r_I, cs=None):
+    """Altitude (N,) of positions r_I at time t in the configured altitude model; cs: (cos, sin)
+    of the Earth rotation angle at t, or None (from era(t))."""
     n = r_I.shape[0]
-    r_E = np.einsum("nij,nj->ni", frames.r_theta(np.broadcast_to(era(sys, t), (n,))), r_I)
+    if cs is None:
+        R = frames.r_theta(np.broadcast_to(era(sys, t), (n,)))
+    else:
+        R = frames.r_theta_cs(np.broadcast_to(cs[0], (n,)), np.broadcast_to(cs[1], (n,)))
+    r_E = np.einsum("nij,nj->ni", R, r_I)
     return frames.altitude_ned(r_E, sys.earth.altitude_model, sys.earth.radius)[0]
 
 
@@ -509,6 +535,7 @@ __all__ = [
     "window_update",
     "mass_properties",
     "era",
+    "rotations",
     "environment",
     "thrust_directions",
     "thrust_state",
