@@ -28,6 +28,7 @@ from taichi_launch.kernels import (
     pad,
     quaternion,
     rng,
+    staging,
     thrust,
     turbulence,
     wind,
@@ -133,7 +134,12 @@ class Ensemble:
             "stop_at_burnout": sys.num.stop_at_burnout,
             "hold_down": sys.num.hold_down,
             "wind_profiles": sys.wind.n_profiles,
+            "staged": veh.staged,
         }
+        # stages (issue 14, compile-time): S, each item's stage, separation and jettison kinds
+        self.n_stages = veh.n_stages
+        self.body_stage, self.tank_stage, self.thr_stage = veh.body_stage, veh.tank_stage, veh.thr_stage
+        self.sep_kind, self.jet_body, self.jet_kind = veh.sep_kind, veh.jet_body, veh.jet_kind
         self.state_vars = S.STATE_VARS
         self.integrals = tuple(v for v in S.STATE_VARS if v.integral_of is not None)
         self.history = S.HISTORY
@@ -155,6 +161,11 @@ class Ensemble:
             for j in range(self.n_tanks)
         ]
         self.tank_model = tuple(veh.tank_model)  # compile-time, per tank (reference.mass.TANK_MODELS)
+        # positions in c of the stage constants (issue 14): separation thresholds of stages
+        # 1..S-1, coast delays of stages 2..S, jettison thresholds
+        self.k_sep = [K[f"stage{k}.sep_value"] for k in range(1, veh.n_stages)]
+        self.k_delay = [K[f"stage{k}.delay"] for k in range(2, veh.n_stages + 1)]
+        self.k_jet = [K[f"jettison{j}.value"] for j in range(len(veh.jet_body))]
         names = ("x", "y", "z", "isp", "scale", "mis_pitch", "mis_yaw")
         self.k_thr = [[K[f"thr{j}.{c}"] for c in names] for j in range(self.n_thrusters)]
         # shared read-only tables
@@ -327,7 +338,13 @@ class Ensemble:
     @ti.func
     def mass_properties(self, i):
         """Twin of reference.simulation.mass_properties: each tank's propellant by its model
-        (compile-time per tank: thesis cylinder, liquid column moving aft, port-burning grain)."""
+        (compile-time per tank: thesis cylinder, liquid column moving aft, port-burning grain);
+        a staged vehicle's detached bodies with mass and inertia 0 (issue 14)."""
+        if ti.static(self.opt["staged"]):
+            for b in ti.static(range(self.n_bodies)):
+                if self.attached[i][b] == 0:
+                    self.m_bodies[i, b] = 0.0
+                    self.I_bodies[i, b] = mat3(0.0)
         for j in ti.static(range(self.n_tanks)):
             mt = self.m_tank[i][j]
             kt = ti.static(self.k_tank[j])
@@ -372,8 +389,14 @@ class Ensemble:
                 empty = 0
                 if m_tank[tank] <= 0.0:
                     empty = 1
+                t_j = t
+                if ti.static(self.opt["staged"]):  # issue 14: the current stage's burn clock
+                    tau, lit = staging.burn_clock(t, self.t_stage_start[i])
+                    t_j = tau
+                    if lit == 0 or self.stage[i] != ti.static(self.thr_stage[j]):
+                        empty = 1
                 T = thrust.thrust_magnitude(
-                    t, self.tab["thr_t"], self.tab["thr_thrust"], empty, self.tab["thr_n"][j], j
+                    t_j, self.tab["thr_t"], self.tab["thr_thrust"], empty, self.tab["thr_n"][j], j
                 )
                 # constants by position, inline: a list assigned in a ti.func becomes a vector
                 # of runtime values, and mck needs its k at compile time
@@ -623,7 +646,7 @@ class Ensemble:
         k3r, k3v, k3w, k3q = k1r, k1v, k1w, k1q
         kr, kv, kw, kq = k1r, k1v, k1w, k1q
         # what the end of the step needs from the first evaluation
-        dw1, thrust1, mass1 = vec3(0.0), 0.0, 0.0
+        dw1, thrust1, mass1, qdyn1 = vec3(0.0), 0.0, 0.0, 0.0
         mdot1 = ti.Vector([0.0 for _ in range(self.n_tanks)], dt=ti.f64)
         n_stages = 1
         if k < n_total:
@@ -663,7 +686,7 @@ class Ensemble:
             kr, kv, kw, kq = vs, o.dv, o.dw, o.dq
             if s == 0:
                 k1r, k1v, k1w, k1q = kr, kv, kw, kq
-                dw1, thrust1, mass1, mdot1 = o.dw, o.thrust, o.mass, o.mdot
+                dw1, thrust1, mass1, mdot1, qdyn1 = o.dw, o.thrust, o.mass, o.mdot, o.q_dyn
                 # 6. history (state fields still at t_k), accumulators, flags
                 self.record(i, k, k0_sample, decimation, t, env, o)
                 self.accumulate(i, t, env, o, dt)
@@ -673,11 +696,11 @@ class Ensemble:
             elif s == 2:
                 k3r, k3v, k3w, k3q = kr, kv, kw, kq
         if k < n_total:
-            self.finish_step(i, t, dt, r_I, v_I, w_I, q, m_tank, dirs, dw1, thrust1, mass1, mdot1,
+            self.finish_step(i, t, dt, r_I, v_I, w_I, q, m_tank, dirs, dw1, thrust1, mass1, mdot1, qdyn1,
                              k1r, k1v, k1w, k1q, k2r, k2v, k2w, k2q, k3r, k3v, k3w, k3q, kr, kv, kw, kq)  # fmt: skip
 
     @ti.func
-    def finish_step(self, i, t, dt, r_I, v_I, w_I, q, m_tank, dirs, dw1, thrust1, mass1, mdot1,
+    def finish_step(self, i, t, dt, r_I, v_I, w_I, q, m_tank, dirs, dw1, thrust1, mass1, mdot1, qdyn1,
                     k1r, k1v, k1w, k1q, k2r, k2v, k2w, k2q, k3r, k3v, k3w, k3q, k4r, k4v, k4w, k4q):  # fmt: skip
         """Steps 3-5 and 7 after the stages: the RK4 combination (4.9), the attitude, masses
         (4.14), the pad and the events."""
@@ -734,10 +757,69 @@ class Ensemble:
                 self.tower_drift[i] = pad.horizontal_drift(r_E, self.pad_E[i], self.up_E[i])
             if h_next < h_pad and (self.lifted[i] == 1 or h_next < h_pad - LIFTOFF_MARGIN_M):
                 self.status[i] = IMPACT
+            elif ti.static(self.opt["staged"]):  # issue 14: burnouts, separations, ignitions, jettisons
+                self.staging_events(i, t_next, h_next, thrust1, qdyn1, dirs)
             elif ti.static(self.opt["stop_at_burnout"] and self.opt["thrust"]):
                 _F, _M, T_next, _md = self.thrust_state(i, t_next, m_new, dirs, vec3(0.0))
                 if self.burning[i] == 1 and T_next <= 0.0:
                     self.status[i] = BURNOUT
+
+    @ti.func
+    def staging_events(self, i, t_next, h_next, thrust1, qdyn1, dirs):
+        """Twin of reference.simulation.staging_events for member i (a finite step without
+        ground contact; state at t_next, masses updated): phase, max q_dyn, the current
+        stage's burnout, its separation, the next ignition, the jettisons; BURNOUT at the last
+        stage's burnout (stop_at_burnout)."""
+        phase = 0
+        if thrust1 > 0.0:
+            phase = 1
+        self.phase[i] = phase
+        self.q_dyn_max[i] = ti.max(self.q_dyn_max[i], qdyn1)
+        cur = self.stage[i]
+        T_next = 0.0
+        if ti.static(self.opt["thrust"]):
+            _F, _M, T_next, _md = self.thrust_state(i, t_next, self.m_tank[i], dirs, vec3(0.0))
+        out = staging.burnt_out(self.burning[i], T_next)
+        for k in ti.static(range(1, self.n_stages + 1)):
+            if out == 1 and cur == k and not (self.t_burnout[i][k - 1] == self.t_burnout[i][k - 1]):
+                self.t_burnout[i][k - 1] = t_next
+        for k in ti.static(range(1, self.n_stages)):  # the separation of stage k
+            if cur == k:
+                armed = 0
+                if self.t_burnout[i][k - 1] == self.t_burnout[i][k - 1]:  # not NaN: burnt out
+                    armed = 1
+                due = staging.event_due(
+                    ti.static(self.sep_kind[k - 1]), self.c[ti.static(self.k_sep[k - 1])], t_next, h_next, qdyn1,
+                    self.q_dyn_max[i], armed,
+                )  # fmt: skip
+                if due == 1:
+                    self.t_separation[i][k - 1] = t_next
+                    self.stage[i] = k + 1
+                    self.burning[i] = 0
+                    self.t_stage_start[i] = t_next + self.c[ti.static(self.k_delay[k - 1])]
+                    for j in ti.static(range(self.n_tanks)):
+                        if ti.static(self.tank_stage[j] == k):
+                            self.m_tank[i][j] = 0.0
+                    for b in ti.static(range(self.n_bodies)):
+                        if ti.static(self.body_stage[b] == k):
+                            self.attached[i][b] = 0
+        _tau, lit = staging.burn_clock(t_next, self.t_stage_start[i])
+        for k in ti.static(range(2, self.n_stages + 1)):  # the ignition, once the clock has started
+            if self.stage[i] == k and lit == 1 and not (self.t_ignition[i][k - 1] == self.t_ignition[i][k - 1]):
+                self.t_ignition[i][k - 1] = self.t_stage_start[i]
+        for j in ti.static(range(len(self.jet_body))):  # jettisons (a fairing)
+            b = ti.static(self.jet_body[j])
+            if self.attached[i][b] == 1:
+                due = staging.event_due(
+                    ti.static(self.jet_kind[j]), self.c[ti.static(self.k_jet[j])], t_next, h_next, qdyn1,
+                    self.q_dyn_max[i], 1,
+                )  # fmt: skip
+                if due == 1:
+                    self.attached[i][b] = 0
+                    self.t_jettison[i][j] = t_next
+        if ti.static(self.opt["stop_at_burnout"] and self.opt["thrust"]):
+            if out == 1 and cur == self.n_stages:
+                self.status[i] = BURNOUT
 
     @ti.kernel
     def advance(

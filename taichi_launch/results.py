@@ -106,6 +106,8 @@ def summary_frame(raw: RawResults, members) -> pd.DataFrame:
     if raw.env_out is not None:
         for j, (axis, _, _) in enumerate(S.ENVELOPE_AXES):
             cols[f"n_outside_{axis}"] = raw.env_out[:, j]
+    for name, arr in raw.events.items():  # issue 14: stages and event times
+        cols[name] = np.asarray(arr)
     for name, arr in raw.extra.items():
         arr = np.asarray(arr)
         if arr.ndim == 1:

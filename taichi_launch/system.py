@@ -95,7 +95,21 @@ STATE_VARS: tuple[Var, ...] = (
     Var("t_liftoff", 0, "f64", "s", "time of release from the pad (first step with thrust > weight)", np.nan),
     Var("t_tower", 0, "f64", "s", "time the height above the pad first reached the tower", np.nan),
     Var("tower_drift", 0, "f64", "m", "horizontal distance from the pad at t_tower", np.nan),
+    # stages and separation events (issue 14; written only for a staged vehicle, Vehicle.staged)
+    Var("stage", 0, "i32", "-", "the current stage, 1..S", init=1),
+    Var("phase", 0, "i32", "-", "PHASES index: 0 coasting, 1 burning (thrust > 0 in the last step)"),
+    Var("t_stage_start", 0, "f64", "s", "ignition time of the current stage (its thrust curves' zero)"),
+    Var("t_ignition", "stages", "f64", "s", "ignition time of each stage (stage 1: 0)", np.nan),
+    Var("t_burnout", "stages", "f64", "s", "burnout time of each stage (thrust 0 after burning)", np.nan),
+    Var("t_separation", "stages", "f64", "s", "separation time of each stage (the last: never)", np.nan),
+    Var("t_jettison", "jettisons", "f64", "s", "time of each jettison event (Vehicle.jet_body)", np.nan),
+    Var("attached", "bodies", "i32", "-", "1 while each body is on the vehicle", init=1),
+    Var("q_dyn_max", 0, "f64", "Pa", "max dynamic pressure of the running steps so far (staged only)"),
 )
+
+#: The non-terminal flight phases of a staged vehicle (state ``phase``; with ``stage``: "stage k
+#: burning" / "stage k coasting").
+PHASES = ("coasting", "burning")
 
 #: The axes of the binned envelopes (issue 10): (name, unit, the record field binned on).
 ENVELOPE_AXES = (("time", "s", "t"), ("altitude", "m", "h"), ("mach", "-", "mach"))
@@ -384,6 +398,26 @@ class Vehicle:
     thr_tank: tuple = _static()
     thrust_on: bool = _static()
     tank_model: tuple = _static()
+    # stages (issue 14): per stage the coast delay before ignition (S,) [s] and the separation
+    # threshold (S,) (reference.staging.EVENT_KINDS units; the last entry unused); per jettison
+    # its threshold (max(J, 1),). Compile-time: S, each item's stage (1-based), the separation
+    # kinds of stages 1..S-1, the jettisoned bodies' indices, their kinds and names.
+    stage_delay: np.ndarray = field(default_factory=lambda: np.zeros(1))
+    sep_value: np.ndarray = field(default_factory=lambda: np.zeros(1))
+    jet_value: np.ndarray = field(default_factory=lambda: np.zeros(1))
+    n_stages: int = field(default=1, metadata={"static": True})
+    body_stage: tuple = field(default=(), metadata={"static": True})
+    tank_stage: tuple = field(default=(1,), metadata={"static": True})
+    thr_stage: tuple = field(default=(), metadata={"static": True})
+    sep_kind: tuple = field(default=(), metadata={"static": True})
+    jet_body: tuple = field(default=(), metadata={"static": True})
+    jet_kind: tuple = field(default=(), metadata={"static": True})
+    jet_names: tuple = field(default=(), metadata={"static": True})
+
+    @property
+    def staged(self) -> bool:
+        """Whether the staging events are compiled: several stages or a jettisoned body."""
+        return self.n_stages > 1 or len(self.jet_body) > 0
 
 
 @dataclass(frozen=True)
@@ -497,6 +531,9 @@ def sizes(sys: System) -> dict[str, int]:
         "quantities": len(QUANTITIES),
         "flags": len(FLAG_COUNTERS),
         "bins": int(sys.bins.n_t + sys.bins.n_h + sys.bins.n_m),
+        "stages": int(sys.vehicle.n_stages),
+        "jettisons": max(len(sys.vehicle.jet_body), 1),
+        "bodies": max(int(sys.vehicle.body_m.size), 1),
     }
 
 
@@ -546,6 +583,12 @@ def runtime_constants(sys: System) -> dict[str, float]:
         out[f"thr{j}.scale"] = 1.0  # issue 15: thrust scale and misalignment [rad] per thruster
         out[f"thr{j}.mis_pitch"] = 0.0
         out[f"thr{j}.mis_yaw"] = 0.0
+    if veh.staged:  # issue 14: coast delays, separation and jettison thresholds
+        for k in range(1, veh.n_stages):
+            out[f"stage{k}.sep_value"] = float(veh.sep_value[k - 1])
+            out[f"stage{k + 1}.delay"] = float(veh.stage_delay[k])
+        for j in range(len(veh.jet_body)):
+            out[f"jettison{j}.value"] = float(veh.jet_value[j])
     for j in range(veh.body_m.size):  # issue 15: per-member bodies (read on upload, not in the kernel)
         out[f"body{j}.m"] = float(veh.body_m[j])
         for k, c in enumerate("xyz"):
@@ -814,6 +857,7 @@ def build_system(setup) -> System:
             thr_n=np.array([len(th.curve_t_s) for th in v.thrusters], dtype=np.int64).reshape(-1),
             thr_tank=tuple(int(th.tank_index) for th in v.thrusters),
             thrust_on=bool(o.thrust) and len(v.thrusters) > 0,
+            **_stage_fields(v),
         ),
         gnc=Gnc(
             pitch_t=np.asarray(g.pitch_t_s, dtype=np.float64),
@@ -854,6 +898,29 @@ def build_system(setup) -> System:
         sys = dataclasses.replace(sys, disp=Dispersed(names=names))
         _check_tank_capacity(sys, setup.members)
     return sys
+
+
+def _stage_fields(v) -> dict:
+    """Host-only. The Vehicle part's stage fields (issue 14) of an inputs Vehicle."""
+    from taichi_launch.reference.staging import EVENT_KINDS
+
+    stages = getattr(v, "stages", ())
+    n = max(len(stages), 1)
+    jets = [(j, b) for j, b in enumerate(v.bodies) if getattr(b, "jettison", None) is not None]
+    seps = [s.separation for s in stages[:-1]]
+    return dict(
+        stage_delay=np.array([s.ignition_delay_s for s in stages] or [0.0], dtype=np.float64),
+        sep_value=np.array([e.value for e in seps] + [0.0], dtype=np.float64),
+        jet_value=np.array([b.jettison.value for _, b in jets] or [0.0], dtype=np.float64),
+        n_stages=n,
+        body_stage=tuple(int(getattr(b, "stage", 1)) for b in v.bodies),
+        tank_stage=tuple(int(getattr(t, "stage", 1)) for t in v.tanks) or (1,),
+        thr_stage=tuple(int(getattr(th, "stage", 1)) for th in v.thrusters),
+        sep_kind=tuple(EVENT_KINDS.index(e.at) for e in seps),
+        jet_body=tuple(j for j, _ in jets),
+        jet_kind=tuple(EVENT_KINDS.index(b.jettison.at) for _, b in jets),
+        jet_names=tuple(b.name for _, b in jets),
+    )
 
 
 def _check_tank_capacity(sys: System, members) -> None:
@@ -1030,6 +1097,7 @@ def initial_state(setup, sys: System) -> State:
     at_rest = ~np.any(c["v0"] != 0.0, axis=1) & ~np.any(c["w0"] != 0.0, axis=1)
     on_pad = np.abs(h0 - member_constant(m, "earth.h_pad", e.h_pad)) <= LIFTOFF_MARGIN_M  # not dropped from a height
     state.held = (at_rest & on_pad & bool(setup.earth_relative) & sys.num.hold_down).astype(np.int64)
+    state.t_ignition[:, 0] = 0.0  # stage 1 ignites at t = 0 (issue 14)
     return state
 
 
@@ -1066,6 +1134,7 @@ class RawResults:
     env_out: np.ndarray | None = None
     bins: Bins | None = None
     labels: dict = field(default_factory=dict)
+    events: dict = field(default_factory=dict)
 
 
 def n_samples(sys: System) -> int:
@@ -1093,6 +1162,8 @@ def end_state_columns(sys: System, state: State, members) -> np.ndarray:
     v_air_B = airflow.relative_airflow(state.v_I, state.r_I, wind_B, np.zeros_like(wind_B), state.q, e.omega_e)
     V = np.linalg.norm(v_air_B, axis=1)
     m_b = member_bodies(sys, members)[0]
+    if sys.vehicle.staged:  # issue 14: the bodies still on the vehicle
+        m_b = np.where(state.attached[:, : m_b.shape[1]] == 1, m_b, 0.0)
     m_total = m_b.sum(axis=1) + state.m_tank.sum(axis=1)
     lat, lon, hg = frames.geodetic_from_ecef(r_E)
     v_rel_I = state.v_I - frames.corotation_velocity(state.r_I, e.omega_e)
@@ -1154,7 +1225,27 @@ def finalize(sys: System, members, state: State, history, history_members) -> Ra
         env_out=state.env_out,
         bins=sys.bins,
         labels=member_labels(sys, members),
+        events=event_columns(sys, state),
     )
+
+
+def event_columns(sys: System, state: State) -> dict[str, np.ndarray]:
+    """Host-only. The summary columns of the stages and events (issue 14), {} for a vehicle of
+    one stage without jettison: ``stage_end`` (1..S) and ``phase_end`` (PHASES index) at the
+    end, ``t_ignition_<k>``, ``t_burnout_<k>`` for k = 1..S, ``t_separation_<k>`` for
+    k = 1..S-1 and ``t_jettison_<body name>`` [s], NaN for an event that did not happen."""
+    veh = sys.vehicle
+    if not veh.staged:
+        return {}
+    out = {"stage_end": state.stage, "phase_end": state.phase}
+    for k in range(veh.n_stages):
+        out[f"t_ignition_{k + 1}"] = state.t_ignition[:, k]
+        out[f"t_burnout_{k + 1}"] = state.t_burnout[:, k]
+    for k in range(veh.n_stages - 1):
+        out[f"t_separation_{k + 1}"] = state.t_separation[:, k]
+    for j, name in enumerate(veh.jet_names):
+        out[f"t_jettison_{name}"] = state.t_jettison[:, j]
+    return out
 
 
 def member_labels(sys: System, members) -> dict[str, np.ndarray]:

@@ -5,7 +5,9 @@ reference length and radius, aero moment reference point, aero table path), ``[[
 rigid structure bodies, ``[[tank]]`` propellant tanks (axis along body x; propellant model ``thesis`` solid
 cylinder, ``liquid`` draining column or ``grain`` port-burning grain),
 ``[[thruster]]`` thrusters fed by a tank (constant thrust or a thrust-time curve),
-``[tvc]`` gimbal limits, ``[guidance]`` attitude command, ``[control]`` PD gains.
+``[tvc]`` gimbal limits, ``[guidance]`` attitude command, ``[control]`` PD gains;
+``[[stage]]`` the stages and their separation events (issue 14: each body, tank and thruster
+names its ``stage``, default 1; a body may carry a ``jettison`` event).
 Body frame: x along the longitudinal axis towards the nose, origin at the base plane.
 
 The file is read with the standard library's ``tomllib`` (no code runs). Every key is
@@ -39,6 +41,9 @@ from taichi_launch.inputs.aero_csv import (
 __all__ = [
     "GUIDANCE_MODES",
     "TANK_MODELS",
+    "EVENT_KINDS",
+    "Event",
+    "Stage",
     "Body",
     "Tank",
     "Thruster",
@@ -55,7 +60,11 @@ GUIDANCE_MODES = ("pitch_program", "gravity_turn", "off")
 #: also write "solid_cylinder" for "thesis".
 TANK_MODELS = ("thesis", "liquid", "grain")
 _TANK_ALIASES = {"solid_cylinder": "thesis"}
-_SECTIONS = ("vehicle", "aero", "body", "tank", "thruster", "tvc", "guidance", "control")
+_SECTIONS = ("vehicle", "aero", "body", "tank", "thruster", "tvc", "guidance", "control", "stage")
+#: The kinds of separation / jettison events (``at``) and the key of each one's value
+#: (reference.staging.EVENT_KINDS has the same order); a jettison cannot be at "burnout".
+EVENT_KINDS = ("burnout", "time", "altitude_above", "q_dyn_below")
+_EVENT_KEYS = {"burnout": None, "time": ("t_s", "s"), "altitude_above": ("m", "m"), "q_dyn_below": ("pa", "Pa")}
 _REQUIRED = object()
 
 
@@ -67,14 +76,39 @@ def _frozen(a) -> np.ndarray:
 
 
 @dataclass(frozen=True)
+class Event:
+    """A separation or jettison event (issue 14): at in EVENT_KINDS; value its threshold, the
+    time [s] ("time"), altitude [m] ("altitude_above") or dynamic pressure [Pa]
+    ("q_dyn_below"); 0.0 for "burnout"."""
+
+    at: str
+    value: float = 0.0
+
+
+@dataclass(frozen=True)
+class Stage:
+    """Stage k (1-based, the k-th ``[[stage]]``): its separation event (None for the last
+    stage, which never separates) and the coast ignition_delay_s [s] between the previous
+    stage's separation and this stage's ignition (0 for stage 1, which ignites at t = 0)."""
+
+    name: str
+    separation: Event | None
+    ignition_delay_s: float
+
+
+@dataclass(frozen=True)
 class Body:
     """A rigid structure body (eq. 4.10-4.12): mass_kg [kg]; com_B (3,) [m] its centre of
-    mass in body axes (p_i of eq. 4.10); inertia_B (3, 3) [kg m^2] about its own centre."""
+    mass in body axes (p_i of eq. 4.10); inertia_B (3, 3) [kg m^2] about its own centre;
+    stage (1-based): it leaves the vehicle at that stage's separation; jettison: an Event
+    that drops it earlier (a fairing), or None."""
 
     name: str
     mass_kg: float
     com_B: np.ndarray
     inertia_B: np.ndarray
+    stage: int = 1
+    jettison: Event | None = None
 
 
 @dataclass(frozen=True)
@@ -97,6 +131,7 @@ class Tank:
     model: str = "thesis"
     density_kg_m3: float | None = None
     roll_inertia: bool = True
+    stage: int = 1
 
     @property
     def density(self) -> float:
@@ -120,7 +155,8 @@ class Thruster:
     position_B (3,) [m] gimbal / application point; isp_s [s]; thrust-time table
     curve_t_s (K,) [s] (strictly increasing, first 0) and curve_thrust_n (K,) [N], linear:
     K = 1 is a constant thrust (burns until the tank is empty); for K >= 2 the thrust is 0
-    after the last time."""
+    after the last time. stage: its stage (1-based; that of its tank); the curve's time is
+    counted from the stage's ignition."""
 
     name: str
     tank_index: int
@@ -128,6 +164,7 @@ class Thruster:
     isp_s: float
     curve_t_s: np.ndarray
     curve_thrust_n: np.ndarray
+    stage: int = 1
 
 
 @dataclass(frozen=True)
@@ -203,6 +240,12 @@ class Vehicle:
     guidance: Guidance
     control: Control
     aero_contributions: tuple[AeroContribution, ...] = ()
+    stages: tuple[Stage, ...] = (Stage(name="stage1", separation=None, ignition_delay_s=0.0),)
+
+    @property
+    def n_stages(self) -> int:
+        """S, the number of stages (1: a vehicle without ``[[stage]]``)."""
+        return len(self.stages)
 
     @property
     def aero_files(self) -> tuple[str, ...]:
@@ -376,6 +419,7 @@ def load_vehicle(path: str | Path) -> Vehicle:
     # tanks and thrusters are optional: a vehicle without them is an unpowered body
     for kind, items in (("body", bodies), ("tank", tanks), ("thruster", thrusters)):
         _unique_names(top, kind, items)
+    stages = _stages(top, bodies, tanks, thrusters)
     guidance = _guidance(top.table("guidance"), top)
     active = guidance.mode != "off"
     tvc = _tvc(top.table("tvc"), top, active)
@@ -397,6 +441,7 @@ def load_vehicle(path: str | Path) -> Vehicle:
         tvc=tvc,
         guidance=guidance,
         control=control,
+        stages=stages,
     )
 
 
@@ -545,9 +590,92 @@ def _body(t: _Table, i: int) -> Body:
         mass_kg=t.number("mass_kg", "kg", low=0.0),
         com_B=t.vector("com_m", "m"),
         inertia_B=_inertia(t),
+        stage=_stage_number(t),
+        jettison=_event(t, "jettison", EVENT_KINDS[1:]) if "jettison" in t.data else None,
     )
+    t.seen.add("jettison")
     t.close()
     return body
+
+
+def _stage_number(t: _Table) -> int:
+    """The item's ``stage`` (an integer >= 1; default 1). Checked against [[stage]] later."""
+    value = t.raw("stage", "a stage number, an integer >= 1", 1)
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise t.error("stage", "a stage number, an integer >= 1 (the k-th [[stage]])", found=_show(value))
+    return int(value)
+
+
+def _event(t: _Table, key: str, kinds: tuple) -> Event:
+    """An event inline table ``{ at = kind, <value key> = x }`` (EVENT_KINDS, _EVENT_KEYS)."""
+    value = t.raw(key, f"an inline table {{ at = one of {list(kinds)}, ... }}")
+    e = _Table(value, t.path(key), t.file, f"an inline table {{ at = one of {list(kinds)}, ... }}")
+    at = e.string("at", f"one of {list(kinds)}", choices=kinds)
+    spec = _EVENT_KEYS[at]
+    x = 0.0
+    if spec is not None:
+        low, strict = (0.0, False) if at == "time" else (None if at == "altitude_above" else 0.0, True)
+        x = e.number(spec[0], spec[1], low=low, strict=strict)
+    e.close()
+    return Event(at=at, value=x)
+
+
+def _stages(top: _Table, bodies, tanks, thrusters) -> tuple[Stage, ...]:
+    """The ``[[stage]]`` entries (none: one stage), checked against the items' ``stage``: every
+    stage has mass, every item names a declared stage, a thruster's stage is its tank's, the
+    last stage has no separation, stage 1 no ignition delay, a stage separating at burnout has
+    a thruster, and the separation times (and ignitions after them) are in order."""
+    tables = top.tables("stage")
+    n = max(len(tables), 1)
+    for kind, items in (("body", bodies), ("tank", tanks), ("thruster", thrusters)):
+        for i, item in enumerate(items):
+            if item.stage > n:
+                declared = f"{len(tables)} [[stage]]" if tables else "no [[stage]] (one stage)"
+                raise top.error(
+                    f"{kind}[{i}].stage", f"a declared stage 1..{n} (this file has {declared})", found=item.stage
+                )
+    for i, th in enumerate(thrusters):
+        if th.stage != tanks[th.tank_index].stage:
+            raise top.error(
+                f"thruster[{i}].stage",
+                f"the stage of its tank {tanks[th.tank_index].name!r} ({tanks[th.tank_index].stage})",
+                found=th.stage,
+            )
+    out: list[Stage] = []
+    earliest = 0.0  # the earliest time the next separation can happen [s]
+    for k in range(1, n + 1):
+        t = tables[k - 1] if tables else _Table({}, "stage[0]", top.file)
+        name = t.string("name", "a non-empty name", default=f"stage{k}")
+        if not any(b.stage == k for b in bodies) and not any(tk.stage == k for tk in tanks):
+            raise top.error(
+                f"stage[{k - 1}]", f"a stage with mass: at least one [[body]] or [[tank]] with stage = {k}", found="none"
+            )
+        delay = 0.0
+        if "ignition_delay_s" in t.data:
+            if k == 1:
+                raise t.error("ignition_delay_s", "no ignition delay on stage 1 (it ignites at t = 0)", found="given")
+            delay = t.number("ignition_delay_s", "s", low=0.0, strict=False)
+        earliest += delay
+        sep = None
+        if "separation" in t.data:
+            if k == n:
+                raise t.error("separation", "no separation on the last stage (it flies to the end)", found="given")
+            sep = _event(t, "separation", EVENT_KINDS)
+        elif k < n:
+            sep = Event(at="burnout")
+        if sep is not None and sep.at == "burnout" and not any(th.stage == k for th in thrusters):
+            raise t.error("separation", f"a [[thruster]] with stage = {k} to burn out (or another 'at')", found="none")
+        if sep is not None and sep.at == "time":
+            if not sep.value > earliest:
+                raise t.error(
+                    "separation.t_s",
+                    f"a time > {earliest!r} s (after the previous separation and this stage's ignition delay)",
+                    found=sep.value,
+                )
+            earliest = sep.value
+        t.close()
+        out.append(Stage(name=name, separation=sep, ignition_delay_s=delay))
+    return tuple(out)
 
 
 #: The keys of a tank's propellant model, and the models that use each.
@@ -564,6 +692,7 @@ def _tank(t: _Table, i: int) -> Tank:
     radius = t.number("radius_m", "m", low=0.0)
     length = t.number("length_m", "m", low=0.0)
     center = t.vector("center_m", "m")
+    stage = _stage_number(t)
     names = TANK_MODELS + tuple(_TANK_ALIASES)
     model = t.string("model", f"one of {list(names)} (the propellant model)", default="thesis", choices=names)
     model = _TANK_ALIASES.get(model, model)
@@ -609,6 +738,7 @@ def _tank(t: _Table, i: int) -> Tank:
         model=model,
         density_kg_m3=density,
         roll_inertia=roll,
+        stage=stage,
     )
 
 
@@ -630,6 +760,7 @@ def _thruster(t: _Table, i: int, tanks: tuple[Tank, ...]) -> Thruster:
         raise t.error("tank", f"the name of a [[tank]], one of {names}", found=tank)
     position = t.vector("position_m", "m")
     isp = t.number("isp_s", "s", low=0.0)
+    stage = _stage_number(t)
     has_const, has_curve = "thrust_n" in t.data, "thrust_curve" in t.data
     if has_const == has_curve:
         raise t.error(
@@ -655,6 +786,7 @@ def _thruster(t: _Table, i: int, tanks: tuple[Tank, ...]) -> Thruster:
         isp_s=isp,
         curve_t_s=_frozen(ts),
         curve_thrust_n=_frozen(thrust),
+        stage=stage,
     )
 
 

@@ -43,6 +43,7 @@ from taichi_launch.reference import (
     pad,
     quaternion,
     rng,
+    staging,
     thrust,
     turbulence,
     wind,
@@ -50,8 +51,11 @@ from taichi_launch.reference import (
 from taichi_launch.system import BURNOUT, DIVERGED, IMPACT, LIFTOFF_MARGIN_M, RUNNING, State, System
 
 
-def mass_properties(sys: System, members, m_tank):
+def mass_properties(sys: System, members, m_tank, attached=None):
     """Total mass (N,), centre of mass r_cm_B (N,3), inertia I_B (N,3,3) (eqs. 4.10–4.15).
+
+    attached: (N, B') int, 1 while each body is on the vehicle (state ``attached``; None: all):
+    a separated or jettisoned body counts with mass and inertia 0 (issue 14).
 
     Each tank's propellant by its model (sys.vehicle.tank_model, reference.mass.TANK_MODELS):
     the thesis's solid cylinder at the tank's centre (4.15), the liquid column settled aft
@@ -60,6 +64,10 @@ def mass_properties(sys: System, members, m_tank):
     veh = sys.vehicle
     n = m_tank.shape[0]
     m_b, p_b, I_b = S.member_bodies(sys, members)  # per-member bodies (issue 15)
+    if attached is not None:  # issue 14: the bodies that left the vehicle weigh nothing
+        off = attached[:, : m_b.shape[1]] == 0
+        m_b = np.where(off, 0.0, m_b)
+        I_b = np.where(off[:, :, None, None], 0.0, I_b)
     mc = S.member_constant
     p_t = np.broadcast_to(veh.tank_center, (n,) + veh.tank_center.shape).copy()
     I_t = np.zeros((n, veh.tank_m0.size, 3, 3))
@@ -139,10 +147,13 @@ def thrust_directions(sys: System, members, gimbal):
     return dirs
 
 
-def thrust_state(sys: System, members, t, m_tank, gimbal, r_cm_B, dirs=None):
+def thrust_state(sys: System, members, t, m_tank, gimbal, r_cm_B, dirs=None, staging_state=None):
     """Thrust force/moment (body, about the CM), total thrust and mass flow per tank at t.
 
-    dirs: thrust_directions of the gimbal (computed from gimbal when None)."""
+    dirs: thrust_directions of the gimbal (computed from gimbal when None); staging_state:
+    (stage (N,) int, t_stage_start (N,) [s]) for a staged vehicle (issue 14): only the current
+    stage's thrusters burn, their curves read at the stage's burn clock (staging.burn_clock; 0
+    before its ignition); None: every thruster at t."""
     veh = sys.vehicle
     n = m_tank.shape[0]
     F = np.zeros((n, 3))
@@ -158,7 +169,11 @@ def thrust_state(sys: System, members, t, m_tank, gimbal, r_cm_B, dirs=None):
     for j, tank in enumerate(veh.thr_tank):
         k = veh.thr_n[j]
         empty = m_tank[:, tank] <= 0.0
-        T = thrust.thrust_magnitude(t_arr, veh.thr_t[j, :k], veh.thr_thrust[j, :k], empty)
+        t_j = t_arr
+        if staging_state is not None:
+            t_j, lit = staging.burn_clock(t_arr, staging_state[1])
+            empty = empty | ~(lit & (staging_state[0] == veh.thr_stage[j]))
+        T = thrust.thrust_magnitude(t_j, veh.thr_t[j, :k], veh.thr_thrust[j, :k], empty)
         T = T * members.thrust_scale * mc(members, f"thr{j}.scale", 1.0)
         pos = np.broadcast_to(veh.thr_pos[j], (n, 3)).copy()
         for c, ax in enumerate("xyz"):
@@ -169,11 +184,12 @@ def thrust_state(sys: System, members, t, m_tank, gimbal, r_cm_B, dirs=None):
     return F, M, total, mdot
 
 
-def evaluate(sys: System, members, t, r_I, v_I, w_I, q, m_tank, gust_B, gimbal, mp, env=None, dirs=None):
+def evaluate(sys: System, members, t, r_I, v_I, w_I, q, m_tank, gust_B, gimbal, mp, env=None, dirs=None, staging_state=None):
     """Derivatives of [r_I, v_I, w_I, q] and the outputs (order of Fig. 4.1).
 
     mp: (m, r_cm_B, I_B) held over the step; env: a precomputed environment at the same
-    (t, r_I, v_I, q), or None; dirs: the step's thrust_directions of the gimbal, or None.
+    (t, r_I, v_I, q), or None; dirs: the step's thrust_directions of the gimbal, or None;
+    staging_state: see thrust_state.
     Inside an RK4 step q need not be unit: the rotations use q/|q| (an RK4 stage drifts off the
     unit sphere by O(dt^2); rotating with the projected q cuts the tumbling-body error about
     eightfold), the kinematics dq/dt use q itself. Returns the OUTPUTS
@@ -214,7 +230,7 @@ def evaluate(sys: System, members, t, r_I, v_I, w_I, q, m_tank, gust_B, gimbal, 
         )  # fmt: skip
         F_aero_B, M_aero_B = F_aero_B + F_nd, M_aero_B + M_nd
         aero_flag = aero_flag | (clamped != 0)
-    F_T_B, M_T_B, T_total, mdot = thrust_state(sys, members, t, m_tank, gimbal, r_cm_B, dirs)
+    F_T_B, M_T_B, T_total, mdot = thrust_state(sys, members, t, m_tank, gimbal, r_cm_B, dirs, staging_state)
     F_I = quaternion.rotate_b2i(q, F_aero_B + F_T_B)
     M_I = quaternion.rotate_b2i(q, M_aero_B + M_T_B)
     a_I, dw_I = dynamics.rigid_body_derivatives(F_I, M_I, m, I_B, q, w_I)
@@ -381,10 +397,14 @@ def step(sys: System, members, state: State, k: int, integrate: bool = True):
     gimbal, saturated = guidance_command(sys, members, t, state, env)
     state.gimbal = np.where(run[:, None], gimbal, state.gimbal)
     at_tk = State(**state.as_dict())
-    mp = mass_properties(sys, members, state.m_tank)
+    staged = sys.vehicle.staged
+    mp = mass_properties(sys, members, state.m_tank, state.attached if staged else None)
     held = (state.m_tank, state.gust_B, state.gimbal, mp)
     dirs = thrust_directions(sys, members, state.gimbal)  # held with the gimbal
-    out1 = evaluate(sys, members, t, state.r_I, state.v_I, state.w_I, state.q, *held, env=env, dirs=dirs)
+    sst = (state.stage, state.t_stage_start) if staged else None
+    out1 = evaluate(
+        sys, members, t, state.r_I, state.v_I, state.w_I, state.q, *held, env=env, dirs=dirs, staging_state=sst
+    )
     # 6. accumulators and flags from the first-stage evaluation at t_k
     _accumulate(sys, state, out1, t, window_update(sys, members, state, out1, t, run), run, dt)
     flags = np.stack([env["atm_flag"], env["wind_flag"], out1["aero_flag"], saturated], axis=1)
@@ -408,6 +428,7 @@ def step(sys: System, members, state: State, k: int, integrate: bool = True):
             *held,
             env=environment(sys, members, tt, x[0], x[1], quaternion.quat_normalize(q_s) if full else q_s),
             dirs=dirs,
+            staging_state=sst,
         )
         return _derivatives(o, x[1])
 
@@ -464,12 +485,70 @@ def step(sys: System, members, state: State, k: int, integrate: bool = True):
     impact = ok & (h_next < h_pad) & ((state.lifted == 1) | (h_next < h_pad - LIFTOFF_MARGIN_M))
     status = np.where(diverged, DIVERGED, state.status)
     status = np.where(impact, IMPACT, status)
-    if sys.num.stop_at_burnout and sys.vehicle.thrust_on:
+    if staged:  # issue 14: burnouts, separations, ignitions, jettisons
+        status = staging_events(sys, members, state, out1, t_next, h_next, ok & ~impact, status, dirs)
+    elif sys.num.stop_at_burnout and sys.vehicle.thrust_on:
         _, _, T_next, _ = thrust_state(sys, members, t_next, state.m_tank, state.gimbal, np.zeros_like(state.r_I), dirs)
         burnout = ok & ~impact & (state.burning == 1) & (T_next <= 0.0)
         status = np.where(burnout, BURNOUT, status)
     state.status = status
     return out1, at_tk
+
+
+def staging_events(sys: System, members, state: State, out1, t_next, h_next, live, status, dirs=None):
+    """Step 7 for a staged vehicle (reference.staging), for the members ``live`` (N,) bool (a
+    finite step, no ground contact), with the state at t_next [s] (masses already updated) and
+    altitude h_next (N,) [m]: the phase and the max q_dyn from the step's first evaluation
+    ``out1``; the current stage's burnout (its thrust at t_next 0 after burning); its
+    separation (sys.vehicle.sep_kind; bodies detached, tanks emptied, the burn clock of the
+    next stage started after its coast delay); the ignition time once the clock has started;
+    the jettisons (dirs: the step's thrust_directions). Returns the status with BURNOUT where the LAST stage burnt out
+    (stop_at_burnout). A separation at step k takes effect for step k+1."""
+    veh = sys.vehicle
+    n = live.shape[0]
+    for name in ("t_burnout", "t_separation", "t_ignition", "t_jettison", "attached", "m_tank"):
+        setattr(state, name, getattr(state, name).copy())  # the state at t_k (history) keeps its own
+    state.phase = np.where(live, (out1["thrust"] > 0.0).astype(np.int64), state.phase)
+    state.q_dyn_max = np.where(live, np.maximum(state.q_dyn_max, out1["q_dyn"]), state.q_dyn_max)
+    cur = state.stage.copy()  # the stage that flew the step
+    T_next = np.zeros(n)
+    if veh.thrust_on:
+        sst = (cur, state.t_stage_start)
+        T_next = thrust_state(sys, members, t_next, state.m_tank, state.gimbal, np.zeros((n, 3)), dirs, sst)[2]
+    out = live & staging.burnt_out(state.burning, T_next)
+    for k in range(1, veh.n_stages + 1):
+        first = out & (cur == k) & np.isnan(state.t_burnout[:, k - 1])
+        state.t_burnout[:, k - 1] = np.where(first, t_next, state.t_burnout[:, k - 1])
+    for k in range(1, veh.n_stages):  # the separation of stage k
+        armed = ~np.isnan(state.t_burnout[:, k - 1])
+        due = staging.event_due(
+            veh.sep_kind[k - 1], veh.sep_value[k - 1], t_next, h_next, out1["q_dyn"], state.q_dyn_max, armed
+        )
+        due = live & (cur == k) & due
+        state.t_separation[:, k - 1] = np.where(due, t_next, state.t_separation[:, k - 1])
+        state.stage = np.where(due, k + 1, state.stage)
+        state.burning = np.where(due, 0, state.burning)
+        state.t_stage_start = np.where(due, t_next + veh.stage_delay[k], state.t_stage_start)
+        for j, st in enumerate(veh.tank_stage):
+            if st == k:
+                state.m_tank[:, j] = np.where(due, 0.0, state.m_tank[:, j])
+        for b, st in enumerate(veh.body_stage):
+            if st == k:
+                state.attached[:, b] = np.where(due, 0, state.attached[:, b])
+    _, lit = staging.burn_clock(t_next, state.t_stage_start)
+    for k in range(2, veh.n_stages + 1):  # the ignition, once the stage's clock has started
+        ign = live & (state.stage == k) & lit & np.isnan(state.t_ignition[:, k - 1])
+        state.t_ignition[:, k - 1] = np.where(ign, state.t_stage_start, state.t_ignition[:, k - 1])
+    for j, b in enumerate(veh.jet_body):  # jettisons (a fairing)
+        due = staging.event_due(
+            veh.jet_kind[j], veh.jet_value[j], t_next, h_next, out1["q_dyn"], state.q_dyn_max, np.ones(n, dtype=bool)
+        )
+        due = live & (state.attached[:, b] == 1) & due
+        state.attached[:, b] = np.where(due, 0, state.attached[:, b])
+        state.t_jettison[:, j] = np.where(due, t_next, state.t_jettison[:, j])
+    if sys.num.stop_at_burnout and veh.thrust_on:
+        status = np.where(out & (cur == veh.n_stages), BURNOUT, status)
+    return status
 
 
 def end_altitude(sys: System, t, r_I):
@@ -513,6 +592,7 @@ __all__ = [
     "thrust_directions",
     "thrust_state",
     "evaluate",
+    "staging_events",
     "guidance_command",
     "step",
     "end_altitude",

@@ -1,0 +1,62 @@
+"""Stages and separation events (issue 14): the burn clock of a stage, event conditions, burnout.
+
+A vehicle is a list of stages 1..S (docs/formats.md, "[[stage]]"). Stage 1 ignites at t = 0;
+stage k + 1 ignites ``ignition_delay_s`` after the separation of stage k, and its thrust curves
+are timed from that ignition (the burn clock). A stage burns out at the first step end at
+which it has burnt and its thrust at t_k+1 is 0 (tanks empty or curves ended). Its separation
+is an event of one of EVENT_KINDS, checked at the end of each step (design.md step 7) with the
+state at t_k+1 and the latest evaluated dynamic pressure (the step's first evaluation, at t_k):
+
+* ``burnout``: at the stage's burnout;
+* ``time``: t_k+1 >= t_s (whether or not the stage has burnt out: a cut-off);
+* ``altitude_above``: after the burnout, altitude h(t_k+1) > m;
+* ``q_dyn_below``: after the burnout, q_dyn < pa once the flight's q_dyn has reached pa.
+
+A separation at step k takes effect for step k+1: the stage's bodies and tanks leave (masses 0,
+no impulse). A body's jettison (a fairing) uses the same conditions, never gated by a burnout.
+Shapes (N,) over members; times [s], altitudes [m], pressures [Pa]. Taichi twin:
+:mod:`taichi_launch.kernels.staging` (same names, one member).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["EVENT_KINDS", "burn_clock", "event_due", "burnt_out"]
+
+#: The event kinds (``at``), in the order of their compile-time codes.
+EVENT_KINDS = ("burnout", "time", "altitude_above", "q_dyn_below")
+BURNOUT_EVENT, TIME_EVENT, ALTITUDE_EVENT, QDYN_EVENT = range(4)
+
+
+def burn_clock(t, t_start):
+    """The burn clock of a stage that ignites at t_start [s] ((N,); NaN: not scheduled yet).
+
+    t: time [s], scalar or (N,). Returns (tau (N,) [s] = t - t_start, the time its thrust curves
+    are read at; lit (N,) bool: t >= t_start, False while t_start is NaN)."""
+    t_start = np.asarray(t_start, dtype=np.float64)
+    tau = np.asarray(t, dtype=np.float64) - t_start
+    return tau, tau >= 0.0
+
+
+def event_due(kind: int, value, t, h, q_dyn, q_dyn_max, armed):
+    """(N,) bool: whether an event of kind ``kind`` (an EVENT_KINDS index, shared by all
+    members) with threshold ``value`` (scalar or (N,): t_s [s], m [m] or pa [Pa]) is due at the
+    end of a step: t (N,) or scalar [s] and h (N,) [m] at t_k+1, q_dyn (N,) [Pa] the latest
+    evaluated dynamic pressure and q_dyn_max (N,) [Pa] its maximum so far; armed (N,) bool (a
+    separation: its stage has burnt out; a jettison: True). "burnout": armed; "time": t >= t_s;
+    "altitude_above": armed and h > m; "q_dyn_below": armed, q_dyn < pa and q_dyn_max >= pa."""
+    armed = np.asarray(armed, dtype=bool)
+    if kind == BURNOUT_EVENT:
+        return armed
+    if kind == TIME_EVENT:
+        return np.broadcast_to(np.asarray(t) >= value, armed.shape)
+    if kind == ALTITUDE_EVENT:
+        return armed & (np.asarray(h) > value)
+    return armed & (np.asarray(q_dyn) < value) & (np.asarray(q_dyn_max) >= value)
+
+
+def burnt_out(burning, thrust_next):
+    """(N,) bool: a stage that has burnt (burning (N,) == 1) and whose thrust [N] at t_k+1,
+    thrust_next (N,), is 0 has burnt out."""
+    return (np.asarray(burning) == 1) & (np.asarray(thrust_next) <= 0.0)
