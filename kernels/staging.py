@@ -19,7 +19,9 @@ def burn_clock(t: ti.f64, t_start: ti.f64):
 
 
 @ti.func
-def event_due(kind: ti.template(), value: ti.f64, t: ti.f64, h: ti.f64, q_dyn: ti.f64, q_dyn_max: ti.f64, armed: ti.i32):
+def event_due(
+    kind: ti.template(), value: ti.f64, t: ti.f64, h: ti.f64, q_dyn: ti.f64, q_dyn_max: ti.f64, armed: ti.i32
+):
     """1 when the event is due at the end of a step (reference.staging.event_due), else 0."""
     due = 0
     if ti.static(kind == BURNOUT_EVENT):

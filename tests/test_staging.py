@@ -182,7 +182,11 @@ BAD = {
         "the stage of its tank",
     ),
     "jettison at burnout": (('at = "altitude_above", m = 300.0', 'at = "burnout"'), "body[3].jettison.at", "one of"),
-    "event without its value": (('at = "altitude_above", m = 300.0', 'at = "altitude_above"'), "body[3].jettison.m", "required"),
+    "event without its value": (
+        ('at = "altitude_above", m = 300.0', 'at = "altitude_above"'),
+        "body[3].jettison.m",
+        "required",
+    ),
 }
 
 
@@ -200,7 +204,10 @@ def test_bad_stage_declarations_are_one_line_errors(tmp_path, case):
 def test_overlapping_stage_times_are_an_error(tmp_path):
     text = TWO_STAGE.read_text().replace('"../../data/aero/tiny.csv"', f'"{AERO}"')
     text = text.replace('separation = { at = "burnout" }', 'separation = { at = "time", t_s = 5.0 }')
-    text = text.replace('name = "upper"\nignition_delay_s = 0.7\n', 'name = "upper"\nignition_delay_s = 0.7\nseparation = { at = "time", t_s = 5.5 }\n')
+    text = text.replace(
+        'name = "upper"\nignition_delay_s = 0.7\n',
+        'name = "upper"\nignition_delay_s = 0.7\nseparation = { at = "time", t_s = 5.5 }\n',
+    )
     text = text.replace('name = "payload"\nstage = 2', 'name = "payload"\nstage = 3')
     text += '\n[[stage]]\nname = "third"\n'
     path = tmp_path / "overlap.toml"

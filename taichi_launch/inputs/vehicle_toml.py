@@ -648,7 +648,9 @@ def _stages(top: _Table, bodies, tanks, thrusters) -> tuple[Stage, ...]:
         name = t.string("name", "a non-empty name", default=f"stage{k}")
         if not any(b.stage == k for b in bodies) and not any(tk.stage == k for tk in tanks):
             raise top.error(
-                f"stage[{k - 1}]", f"a stage with mass: at least one [[body]] or [[tank]] with stage = {k}", found="none"
+                f"stage[{k - 1}]",
+                f"a stage with mass: at least one [[body]] or [[tank]] with stage = {k}",
+                found="none",
             )
         delay = 0.0
         if "ignition_delay_s" in t.data:
