@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import taichi as ti
+from test_parity_simulation import _close  # 1e-9 relative, or of the column's scale near zero
 
 from taichi_launch import api
 from taichi_launch.kernels import staging as ks
@@ -105,13 +106,6 @@ def pairs(ti_cpu, tmp_path_factory):
     ):
         out[name] = (api.run(setup, backend="numpy"), api.run(setup, backend="taichi", session=session))
     return out
-
-
-def _close(a, b, rel=1e-9):
-    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    both_nan = np.isnan(a) & np.isnan(b)
-    scale = np.nanmax(np.abs(b)) if np.isfinite(b).any() else 0.0
-    return both_nan | (np.abs(a - b) <= rel * np.maximum(np.abs(b), scale))
 
 
 EVENTS = ("stage_end", "phase_end", "t_ignition_1", "t_ignition_2", "t_burnout_1", "t_burnout_2", "t_separation_1")
