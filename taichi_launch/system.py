@@ -1229,6 +1229,18 @@ def finalize(sys: System, members, state: State, history, history_members) -> Ra
     )
 
 
+#: The prefixes of the event-time columns of event_columns (all in s).
+EVENT_TIME_PREFIXES = ("t_ignition_", "t_burnout_", "t_separation_", "t_jettison_")
+
+
+def event_unit(name: str) -> str | None:
+    """The unit of a summary column of :func:`event_columns` (None for another name): "-" for
+    ``stage_end`` and ``phase_end``, "s" for the event times."""
+    if name in ("stage_end", "phase_end"):
+        return "-"
+    return "s" if name.startswith(EVENT_TIME_PREFIXES) else None
+
+
 def event_columns(sys: System, state: State) -> dict[str, np.ndarray]:
     """Host-only. The summary columns of the stages and events (issue 14), {} for a vehicle of
     one stage without jettison: ``stage_end`` (1..S) and ``phase_end`` (PHASES index) at the
