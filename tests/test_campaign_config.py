@@ -77,6 +77,12 @@ def test_shipped_campaign_loads_with_thesis_common_setup(name):
         assert Path(cfg["vehicle"]["file"]).name == "sounding_rocket.toml" and s.vehicle.aero_contributions
         np.testing.assert_array_equal(s.v0, [30.0, 0.0, 0.0])
         return
+    if name == "whole_ascent.toml":  # issue 14: the Vega-class vehicle, pad to the last stage's burnout
+        s = c.setup(c.members().take(slice(0, 1)), [])
+        assert Path(cfg["vehicle"]["file"]).name == "vega_class.toml" and s.vehicle.n_stages == 4
+        assert cfg["turbulence"]["model"] == "milspec" and s.options.stop_at_burnout
+        assert s.n_steps * s.dt == pytest.approx(700.0) and np.all(s.v0 == 0.0) and c.n_members == 8
+        return
     if not name.endswith("_milspec.toml"):  # the thesis's setup, named explicitly
         assert cfg["simulation"]["attitude_scheme"] == "improved"
         assert cfg["environment"]["atmosphere_interpolate"] is False
