@@ -184,7 +184,9 @@ def thrust_state(sys: System, members, t, m_tank, gimbal, r_cm_B, dirs=None, sta
     return F, M, total, mdot
 
 
-def evaluate(sys: System, members, t, r_I, v_I, w_I, q, m_tank, gust_B, gimbal, mp, env=None, dirs=None, staging_state=None):
+def evaluate(
+    sys: System, members, t, r_I, v_I, w_I, q, m_tank, gust_B, gimbal, mp, env=None, dirs=None, staging_state=None
+):
     """Derivatives of [r_I, v_I, w_I, q] and the outputs (order of Fig. 4.1).
 
     mp: (m, r_cm_B, I_B) held over the step; env: a precomputed environment at the same
