@@ -632,9 +632,25 @@ class Ensemble:
                     self.mach_peak[i][j] = out.mach
                 self.sumsq[i][j] += x * x
             self.count[i] += 1
+            if ti.static(self.opt["staged"]):  # issue 14: the same per stage (the current one)
+                self.stage_accumulate(i, t, env, out, vals)
         for j in ti.static(range(len(self.i_spec))):
             name, src = ti.static(self.i_spec[j])
             getattr(self, name)[i] += dt * getattr(out, src)
+
+    @ti.func
+    def stage_accumulate(self, i, t, env, out, vals):
+        """The per-stage peaks/RMS (twin of reference stage_accumulate): row ``stage - 1``."""
+        s = self.stage[i] - 1
+        for j in range(self.n_q):
+            x = ti.abs(vals[j])
+            if x > self.peak_stage[i, s, j]:
+                self.peak_stage[i, s, j] = x
+                self.t_peak_stage[i, s, j] = t
+                self.h_peak_stage[i, s, j] = env.h
+                self.mach_peak_stage[i, s, j] = out.mach
+            self.sumsq_stage[i, s, j] += x * x
+        self.count_stage[i][s] += 1
 
     @ti.func
     def step(self, i, k, k0_sample, decimation, n_total):

@@ -499,6 +499,7 @@ def _mc_blocks(
     blocks += _boxplot_blocks(peaks, fig_dir)
     blocks += _category_blocks(used, peaks, categories, fig_dir)
     blocks += _stat_tables(disp, conf)
+    blocks += _stage_blocks(used, qs)
     blocks += _upper_bound_blocks(summary, qs, probs, conf, statuses)
     blocks += _driver_blocks(summary, dispersed, qs, conf, statuses, fig_dir)
     blocks += _tail_blocks(summary, dispersed + [f"{c}_name" for c in categories], statuses)
@@ -688,6 +689,55 @@ def _category_blocks(used, peaks, categories, fig_dir) -> list:
             ),
         ]
     return blocks
+
+
+def stage_peak_table(used: pd.DataFrame, qs) -> pd.DataFrame:
+    """Host-only. The loads per stage of a staged campaign (issue 14; an empty frame when the
+    summary has no ``<q>_max_stage<k>`` columns), over the members ``used``, in report units:
+    one row per (stage, quantity) with the members with a finite peak (n), the median and max of
+    the members' peaks, the median time [s] and Mach number of the peak and the median RMS."""
+    rows = []
+    k = 1
+    while qs and f"{qs[0]}_max_stage{k}" in used.columns:
+        for q in qs:
+            factor = st.display_value(q)[1]
+            x = used[f"{q}_max_stage{k}"].to_numpy(dtype=float)
+            ok = np.isfinite(x)
+
+            def med(col: str, ok=ok) -> float:
+                return float(np.median(used[col].to_numpy(dtype=float)[ok])) if ok.any() else np.nan
+
+            rows.append(
+                {
+                    "stage": k,
+                    "quantity": _unit_label(q, "peak "),
+                    "n": int(ok.sum()),
+                    "median": med(f"{q}_max_stage{k}") * factor,
+                    "max": float(x[ok].max()) * factor if ok.any() else np.nan,
+                    "median t of peak [s]": med(f"{q}_t_max_stage{k}"),
+                    "median Mach at peak": med(f"{q}_mach_max_stage{k}"),
+                    "median RMS": med(f"{q}_rms_stage{k}") * factor,
+                }
+            )
+        k += 1
+    return pd.DataFrame(rows)
+
+
+def _stage_blocks(used, qs) -> list:
+    table = stage_peak_table(used, qs)
+    if table.empty:
+        return []
+    return [
+        Table(
+            "Loads per stage (the steps flown with each stage as the current one)",
+            _formatted(table),
+            "Stage k: from its ignition (stage 1: t = 0) to its separation; the coast before an ignition "
+            "counts with the stage that is attached. n: members with an accumulated step in that stage; "
+            "the whole-flight peak is the max over the stages.",
+            data=table,
+            csv="stage_peaks.csv",
+        )
+    ]
 
 
 def _stat_tables(disp, conf) -> list:

@@ -42,6 +42,7 @@ __all__ = [
     "RawResults",
     "Results",
     "summary_frame",
+    "stage_load_columns",
     "history_frame",
     "assemble",
 ]
@@ -108,6 +109,7 @@ def summary_frame(raw: RawResults, members) -> pd.DataFrame:
             cols[f"n_outside_{axis}"] = raw.env_out[:, j]
     for name, arr in raw.events.items():  # issue 14: stages and event times
         cols[name] = np.asarray(arr)
+    cols.update(stage_load_columns(raw))
     for name, arr in raw.extra.items():
         arr = np.asarray(arr)
         if arr.ndim == 1:
@@ -116,6 +118,34 @@ def summary_frame(raw: RawResults, members) -> pd.DataFrame:
             for j in range(arr.shape[1]):
                 cols[f"{name}_{j}_end"] = arr[:, j]
     return pd.DataFrame(cols)
+
+
+def stage_load_columns(raw: RawResults) -> dict[str, np.ndarray]:
+    """The loads per stage of a staged run (issue 14; {} otherwise): for each stage k = 1..S and
+    quantity q, ``<q>_max_stage<k>``, ``<q>_t_max_stage<k>``, ``<q>_h_max_stage<k>``,
+    ``<q>_mach_max_stage<k>`` and ``<q>_rms_stage<k>`` (N,) over the accumulated steps flown with
+    stage k as the current one; NaN where the stage accumulated no step and for a diverged
+    member (as the whole-flight columns)."""
+    loads = getattr(raw, "stage_loads", {})
+    if not loads:
+        return {}
+    bad = np.asarray(raw.status) == DIVERGED
+    count = loads["count"]
+    cols: dict[str, np.ndarray] = {}
+    for k in range(count.shape[1]):
+        for j, q in enumerate(QUANTITIES):
+            with np.errstate(invalid="ignore", divide="ignore"):
+                rms = np.sqrt(loads["sumsq"][:, k, j] / count[:, k])
+            none = bad | (count[:, k] == 0)
+            for suffix, arr in (
+                ("_max", loads["peak"][:, k, j]),
+                ("_t_max", loads["t_peak"][:, k, j]),
+                ("_h_max", loads["h_peak"][:, k, j]),
+                ("_mach_max", loads["mach_peak"][:, k, j]),
+                ("_rms", rms),
+            ):
+                cols[f"{q}{suffix}_stage{k + 1}"] = np.where(none, np.nan, arr)
+    return cols
 
 
 def history_frame(raw: RawResults, members=None) -> pd.DataFrame:

@@ -105,6 +105,15 @@ STATE_VARS: tuple[Var, ...] = (
     Var("t_jettison", "jettisons", "f64", "s", "time of each jettison event (Vehicle.jet_body)", np.nan),
     Var("attached", "bodies", "i32", "-", "1 while each body is on the vehicle", init=1),
     Var("q_dyn_max", 0, "f64", "Pa", "max dynamic pressure of the running steps so far (staged only)"),
+    # loads per stage (issue 14; accumulated only for a staged vehicle): the §6.2 accumulators of
+    # the steps flown with each stage as the current one (its ignition or start to its separation,
+    # the coast before an ignition with the stage that is attached), [stage - 1, quantity]
+    Var("peak_stage", ("stages", "quantities"), "f64", "-", "max |x| of each QUANTITY per stage", init=-1.0),
+    Var("t_peak_stage", ("stages", "quantities"), "f64", "s", "time of each per-stage peak"),
+    Var("h_peak_stage", ("stages", "quantities"), "f64", "m", "altitude of each per-stage peak"),
+    Var("mach_peak_stage", ("stages", "quantities"), "f64", "-", "Mach number at each per-stage peak"),
+    Var("sumsq_stage", ("stages", "quantities"), "f64", "-", "sum of x^2 over each stage's accumulated steps"),
+    Var("count_stage", "stages", "i32", "-", "accumulated steps per stage"),
 )
 
 #: The non-terminal flight phases of a staged vehicle (state ``phase``; with ``stage``: "stage k
@@ -1122,7 +1131,11 @@ class RawResults:
     (N, B, Q) binned envelopes (signed, NaN where a bin is empty; the bins of ``bins``, axes
     ENVELOPE_AXES one after the other), env_out (N, 3) accumulated steps outside each axis;
     labels: {column: (N,)} categorical member inputs that the System resolves (with several
-    wind profiles: ``wind.profile`` int64 index and ``wind.profile_name`` its label).
+    wind profiles: ``wind.profile`` int64 index and ``wind.profile_name`` its label);
+    events: {column: (N,)} the stage and event columns (:func:`event_columns`); stage_loads:
+    for a staged vehicle, {"peak", "t_peak", "h_peak", "mach_peak", "sumsq": (N, S, Q),
+    "count": (N, S)} the accumulators per stage (peak NaN where a stage accumulated no step),
+    {} otherwise (:func:`stage_load_arrays`).
     """
 
     peak: np.ndarray
@@ -1143,6 +1156,7 @@ class RawResults:
     bins: Bins | None = None
     labels: dict = field(default_factory=dict)
     events: dict = field(default_factory=dict)
+    stage_loads: dict = field(default_factory=dict)
 
 
 def n_samples(sys: System) -> int:
@@ -1234,7 +1248,43 @@ def finalize(sys: System, members, state: State, history, history_members) -> Ra
         bins=sys.bins,
         labels=member_labels(sys, members),
         events=event_columns(sys, state),
+        stage_loads=stage_load_arrays(sys, state),
     )
+
+
+def stage_load_arrays(sys: System, state: State) -> dict[str, np.ndarray]:
+    """Host-only. The per-stage accumulators of a finished staged run (RawResults.stage_loads):
+    ``peak``, ``t_peak`` [s], ``h_peak`` [m], ``mach_peak`` [-], ``sumsq`` (N, S, Q) over
+    QUANTITIES (peak NaN where the stage accumulated no step) and ``count`` (N, S); {} for a
+    vehicle that is not staged (Vehicle.staged)."""
+    if not sys.vehicle.staged:
+        return {}
+    count = state.count_stage
+    return {
+        "peak": np.where(count[:, :, None] > 0, state.peak_stage, np.nan),
+        "t_peak": state.t_peak_stage,
+        "h_peak": state.h_peak_stage,
+        "mach_peak": state.mach_peak_stage,
+        "sumsq": state.sumsq_stage,
+        "count": count,
+    }
+
+
+#: The per-stage load columns of the summary (issue 14): ``<q><suffix>_stage<k>``, in the order
+#: of the whole-flight ``<q><suffix>`` columns, with the unit of q or the one given here.
+STAGE_LOAD_SUFFIXES = (("_max", None), ("_t_max", "s"), ("_h_max", "m"), ("_mach_max", "-"), ("_rms", None))
+
+
+def stage_load_unit(name: str) -> str | None:
+    """The unit of a per-stage load column ``<q><suffix>_stage<k>`` (None for another name)."""
+    base, sep, k = name.rpartition("_stage")
+    if not sep or not k.isdigit():
+        return None
+    for q in QUANTITIES:
+        for suffix, unit in STAGE_LOAD_SUFFIXES:
+            if base == q + suffix:
+                return QUANTITY_UNITS[q] if unit is None else unit
+    return None
 
 
 #: The prefixes of the event-time columns of event_columns (all in s).

@@ -137,3 +137,18 @@ def test_every_summary_value_and_history_sample_agrees(pairs, name):
     for col in ref_res.history.select_dtypes("number").columns:
         ok = _close(ker.history[col], ref_res.history[col])
         assert ok.all(), (col, ker.history[col][~ok].head(), ref_res.history[col][~ok].head())
+
+
+@pytest.mark.parametrize("name", ["A", "B"])
+def test_per_stage_loads_agree(pairs, name):
+    """The loads per stage (issue 14): every <q>*_stage<k> column of both stages on both backends
+    (1e-9 relative), the per-stage step counts identical."""
+    ref_res, ker = pairs[name]
+    cols = [c for c in ref_res.summary.columns if c.endswith(("_stage1", "_stage2"))]
+    assert len(cols) == 2 * 5 * 7 and cols == [c for c in ker.summary.columns if c.endswith(("_stage1", "_stage2"))]
+    np.testing.assert_array_equal(ker.raw.stage_loads["count"], ref_res.raw.stage_loads["count"])
+    assert (ref_res.raw.stage_loads["count"] > 0).all()
+    for col in cols:
+        assert ref_res.summary[col].notna().all(), col
+        ok = _close(ker.summary[col], ref_res.summary[col])
+        assert ok.all(), (col, ker.summary[col][~ok].head(), ref_res.summary[col][~ok].head())

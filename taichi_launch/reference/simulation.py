@@ -373,11 +373,32 @@ def _accumulate(sys: System, state: State, out, t, acc, run, dt):
     state.mach_peak = np.where(better, out["mach"][:, None], state.mach_peak)
     state.sumsq = state.sumsq + np.where(acc[:, None], x * x, 0.0)
     state.count = state.count + acc
+    if sys.vehicle.staged:  # issue 14: the same accumulators per stage (the current one)
+        stage_accumulate(state, x, t, out["env"]["h"], out["mach"], acc)
     for v in S.STATE_VARS:
         if v.integral_of is not None:
             inc = dt * np.asarray(out[v.integral_of], dtype=np.float64)
             old = getattr(state, v.name)
             setattr(state, v.name, old + np.where(run.reshape((-1,) + (1,) * (old.ndim - 1)), inc, 0.0))
+
+
+def stage_accumulate(state: State, x, t, h, mach, acc) -> None:
+    """The per-stage peaks/RMS (issue 14): |QUANTITIES| x (N, Q) at time t [s], altitude h (N,)
+    [m] and Mach (N,) into the row ``stage - 1`` of the ``*_stage`` accumulators (N, S, Q) of the
+    accumulated members ``acc`` (N,) bool; the same strict ``>`` as the whole-flight peaks, so
+    the whole-flight peak is the max over the stages."""
+    rows = np.arange(x.shape[0])
+    s = state.stage - 1
+    names = ("peak_stage", "t_peak_stage", "h_peak_stage", "mach_peak_stage", "sumsq_stage", "count_stage")
+    for name in names:
+        setattr(state, name, getattr(state, name).copy())  # the state at t_k keeps its own
+    better = (x > state.peak_stage[rows, s]) & acc[:, None]
+    for name, v in zip(names[:4], (x, t, h, mach)):
+        arr = getattr(state, name)
+        v = np.broadcast_to(np.reshape(v, (-1, 1)) if np.ndim(v) == 1 else v, x.shape)  # h, Mach (N,); t scalar
+        arr[rows, s] = np.where(better, v, arr[rows, s])
+    state.sumsq_stage[rows, s] += np.where(acc[:, None], x * x, 0.0)
+    state.count_stage[rows, s] += acc
 
 
 def history_sample(t, state: State, out) -> np.ndarray:
@@ -622,6 +643,7 @@ __all__ = [
     "thrust_state",
     "evaluate",
     "staging_events",
+    "stage_accumulate",
     "guidance_command",
     "step",
     "end_altitude",
