@@ -19,6 +19,7 @@ from taichi_launch.kernels import (
     airflow,
     atmosphere,
     attitude,
+    debris,
     dynamics,
     frames,
     gravity,
@@ -166,6 +167,9 @@ class Ensemble:
         self.k_sep = [K[f"stage{k}.sep_value"] for k in range(1, veh.n_stages)]
         self.k_delay = [K[f"stage{k}.delay"] for k in range(2, veh.n_stages + 1)]
         self.k_jet = [K[f"jettison{j}.value"] for j in range(len(veh.jet_body))]
+        # tracked separated stages (compile-time stage numbers) and their C_D A positions in c
+        self.track_stage = tuple(veh.track_stage)
+        self.k_cda = [K[f"stage{k}.drag_area"] for k in self.track_stage]
         names = ("x", "y", "z", "isp", "scale", "mis_pitch", "mis_yaw")
         self.k_thr = [[K[f"thr{j}.{c}"] for c in names] for j in range(self.n_thrusters)]
         # shared read-only tables
@@ -831,6 +835,8 @@ class Ensemble:
                     self.stage[i] = k + 1
                     self.burning[i] = 0
                     self.t_stage_start[i] = t_next + self.c[ti.static(self.k_delay[k - 1])]
+                    if ti.static(k in self.track_stage):  # the stage flies on as a point mass
+                        self.debris_release(i, ti.static(self.track_stage.index(k)), k, h_next)
                     for j in ti.static(range(self.n_tanks)):
                         if ti.static(self.tank_stage[j] == k):
                             self.m_tank[i][j] = 0.0
@@ -855,6 +861,69 @@ class Ensemble:
             if out == 1 and cur == self.n_stages:
                 self.status[i] = BURNOUT
 
+    @ti.func
+    def debris_release(self, i, d: ti.template(), k: ti.template(), h_next):
+        """Twin of reference debris_release: tracked stage k (index d) leaves member i at t_next."""
+        m = 0.0
+        for b in ti.static(range(self.n_bodies)):
+            if ti.static(self.body_stage[b] == k):
+                m = m + self.m_bodies[i, b] * ti.cast(self.attached[i][b], ti.f64)
+        for j in ti.static(range(self.n_tanks)):
+            if ti.static(self.tank_stage[j] == k):
+                m = m + self.m_tank[i][j]
+        for c in ti.static(range(3)):
+            self.deb_r[i, d, c] = self.r_I[i][c]
+            self.deb_v[i, d, c] = self.v_I[i][c]
+        self.deb_m[i][d] = m
+        self.deb_h[i][d] = h_next - self.mcst(i, "earth.h_pad")
+        self.deb_flying[i][d] = 1
+
+    @ti.func
+    def debris_accel(self, r_I, v_I, m, cda):
+        """Twin of reference debris_accel (the density at the altitude of r_I itself)."""
+        h, _R = frames.altitude_ned(r_I, self.opt["altitude_model"], self.cst("earth.radius"))
+        rho, _a, _flag = atmosphere.lookup(
+            self.tab["atm_rho"], self.tab["atm_a"], h, self.cst("atm.dh"), ti.static(self.opt["atm_interp"])
+        )
+        return debris.acceleration(
+            r_I, v_I, rho, m, cda, self.cst("earth.mu"), self.cst("earth.j2"), self.cst("earth.radius"),
+            self.cst("earth.omega_e"),
+        )  # fmt: skip
+
+    @ti.func
+    def debris_step(self, i, k):
+        """Twin of reference debris_step for member i: the flying tracked stages from t_k to t_k+1."""
+        dt = self.cst("num.dt")
+        t = k * dt
+        h_pad = self.mcst(i, "earth.h_pad")
+        for d in ti.static(range(len(self.track_stage))):
+            if self.deb_flying[i][d] == 1:
+                m, cda = self.deb_m[i][d], self.c[ti.static(self.k_cda[d])]
+                r0 = vec3(self.deb_r[i, d, 0], self.deb_r[i, d, 1], self.deb_r[i, d, 2])
+                v0 = vec3(self.deb_v[i, d, 0], self.deb_v[i, d, 1], self.deb_v[i, d, 2])
+                a1 = self.debris_accel(r0, v0, m, cda)
+                r2, v2 = r0 + dt / 2 * v0, v0 + dt / 2 * a1
+                a2 = self.debris_accel(r2, v2, m, cda)
+                r3, v3 = r0 + dt / 2 * v2, v0 + dt / 2 * a2
+                a3 = self.debris_accel(r3, v3, m, cda)
+                r4, v4 = r0 + dt * v3, v0 + dt * a3
+                a4 = self.debris_accel(r4, v4, m, cda)
+                r1 = integrator.rk4_combine(r0, v0, v2, v3, v4, dt)
+                v1 = integrator.rk4_combine(v0, a1, a2, a3, a4, dt)
+                h1, _R = frames.altitude_ned(r1, self.opt["altitude_model"], self.cst("earth.radius"))
+                h1 = h1 - h_pad
+                if h1 < 0.0:
+                    f = debris.impact_fraction(self.deb_h[i][d], h1)
+                    self.t_impact[i][d] = t + f * dt
+                    r_hit = r0 + f * (r1 - r0)
+                    for c in ti.static(range(3)):
+                        self.r_impact[i, d, c] = r_hit[c]
+                    self.deb_flying[i][d] = 0
+                for c in ti.static(range(3)):
+                    self.deb_r[i, d, c] = r1[c]
+                    self.deb_v[i, d, c] = v1[c]
+                self.deb_h[i][d] = h1
+
     @ti.kernel
     def advance(
         self, k0: ti.i32, n_steps: ti.i32, k0_sample: ti.i32, decimation: ti.i32, n_active: ti.i32, n_total: ti.i32
@@ -866,6 +935,9 @@ class Ensemble:
         them alone keeps the threads' shares of real work equal."""
         for i in range(n_active):
             for k in range(k0, k0 + n_steps):
+                if ti.static(len(self.track_stage) > 0):  # issue 14: the separated stages fly on
+                    if k < n_total:
+                        self.debris_step(i, k)
                 if self.status[i] == RUNNING:
                     self.step(i, k, k0_sample, decimation, n_total)
 

@@ -114,6 +114,14 @@ STATE_VARS: tuple[Var, ...] = (
     Var("mach_peak_stage", ("stages", "quantities"), "f64", "-", "Mach number at each per-stage peak"),
     Var("sumsq_stage", ("stages", "quantities"), "f64", "-", "sum of x^2 over each stage's accumulated steps"),
     Var("count_stage", "stages", "i32", "-", "accumulated steps per stage"),
+    # tracked separated stages (issue 14; Vehicle.track_stage): 3-DOF unpowered point masses
+    Var("deb_r", ("tracked", 3), "f64", "m", "position of each tracked separated stage, ECI", np.nan),
+    Var("deb_v", ("tracked", 3), "f64", "m/s", "velocity of each tracked separated stage, ECI", np.nan),
+    Var("deb_m", "tracked", "f64", "kg", "mass of each tracked stage at its separation"),
+    Var("deb_h", "tracked", "f64", "m", "height above the ground of each tracked stage at the last step end"),
+    Var("deb_flying", "tracked", "i32", "-", "1 from the separation of a tracked stage to its ground impact"),
+    Var("t_impact", "tracked", "f64", "s", "ground-impact time of each tracked stage", np.nan),
+    Var("r_impact", ("tracked", 3), "f64", "m", "ground-impact position of each tracked stage, ECI", np.nan),
 )
 
 #: The non-terminal flight phases of a staged vehicle (state ``phase``; with ``stage``: "stage k
@@ -426,6 +434,9 @@ class Vehicle:
     jet_body: tuple = field(default=(), metadata={"static": True})
     jet_kind: tuple = field(default=(), metadata={"static": True})
     jet_names: tuple = field(default=(), metadata={"static": True})
+    # tracked separated stages (issue 14): their stage numbers (compile-time) and C_D A [m^2]
+    track_stage: tuple = field(default=(), metadata={"static": True})
+    track_cda: np.ndarray = field(default_factory=lambda: np.zeros(1))
 
     @property
     def staged(self) -> bool:
@@ -547,6 +558,7 @@ def sizes(sys: System) -> dict[str, int]:
         "stages": int(sys.vehicle.n_stages),
         "jettisons": max(len(sys.vehicle.jet_body), 1),
         "bodies": max(int(sys.vehicle.body_m.size), 1),
+        "tracked": max(len(sys.vehicle.track_stage), 1),
     }
 
 
@@ -602,6 +614,8 @@ def runtime_constants(sys: System) -> dict[str, float]:
             out[f"stage{k + 1}.delay"] = float(veh.stage_delay[k])
         for j in range(len(veh.jet_body)):
             out[f"jettison{j}.value"] = float(veh.jet_value[j])
+        for d, k in enumerate(veh.track_stage):
+            out[f"stage{k}.drag_area"] = float(veh.track_cda[d])
     for j in range(veh.body_m.size):  # issue 15: per-member bodies (read on upload, not in the kernel)
         out[f"body{j}.m"] = float(veh.body_m[j])
         for k, c in enumerate("xyz"):
@@ -937,6 +951,10 @@ def _stage_fields(v) -> dict:
         jet_body=tuple(j for j, _ in jets),
         jet_kind=tuple(EVENT_KINDS.index(b.jettison.at) for _, b in jets),
         jet_names=tuple(b.name for _, b in jets),
+        track_stage=tuple(k + 1 for k, s in enumerate(stages) if getattr(s, "track_after_separation", False)),
+        track_cda=np.array(
+            [s.drag_area_m2 for s in stages if getattr(s, "track_after_separation", False)] or [0.0], dtype=np.float64
+        ),
     )
 
 
@@ -1288,7 +1306,7 @@ def stage_load_unit(name: str) -> str | None:
 
 
 #: The prefixes of the event-time columns of event_columns (all in s).
-EVENT_TIME_PREFIXES = ("t_ignition_", "t_burnout_", "t_separation_", "t_jettison_")
+EVENT_TIME_PREFIXES = ("t_ignition_", "t_burnout_", "t_separation_", "t_jettison_", "t_impact_")
 
 
 def event_unit(name: str) -> str | None:
@@ -1296,6 +1314,12 @@ def event_unit(name: str) -> str | None:
     ``stage_end`` and ``phase_end``, "s" for the event times."""
     if name in ("stage_end", "phase_end"):
         return "-"
+    if name.startswith(("lat_impact_", "lon_impact_")):
+        return "rad"
+    if name.startswith("downrange_impact_"):
+        return "m"
+    if name.startswith("mass_tracked_"):
+        return "kg"
     return "s" if name.startswith(EVENT_TIME_PREFIXES) else None
 
 
@@ -1315,6 +1339,31 @@ def event_columns(sys: System, state: State) -> dict[str, np.ndarray]:
         out[f"t_separation_{k + 1}"] = state.t_separation[:, k]
     for j, name in enumerate(veh.jet_names):
         out[f"t_jettison_{name}"] = state.t_jettison[:, j]
+    out.update(impact_columns(sys, state))
+    return out
+
+
+def impact_columns(sys: System, state: State) -> dict[str, np.ndarray]:
+    """Host-only. The ground impacts of the tracked separated stages (issue 14; {} without one):
+    for each tracked stage k, ``t_impact_<k>`` [s], the WGS-84 geodetic ``lat_impact_<k>``,
+    ``lon_impact_<k>`` [rad] of the impact point (ECEF at the impact time) and
+    ``downrange_impact_<k>`` [m], the great-circle distance on the sphere of ``earth.radius``
+    from the pad (state ``pad_E``) to it; NaN where the stage did not reach the ground in the run;
+    ``mass_tracked_<k>`` [kg] its mass at the separation (NaN: not separated)."""
+    veh, e = sys.vehicle, sys.earth
+    out: dict[str, np.ndarray] = {}
+    for d, k in enumerate(veh.track_stage):
+        t = state.t_impact[:, d]
+        theta = e.theta0 + e.omega_e * np.where(np.isnan(t), 0.0, t)
+        r_E = np.einsum("nij,nj->ni", frames.r_theta(theta), state.r_impact[:, d])
+        lat, lon, _ = frames.geodetic_from_ecef(r_E)
+        c = np.linalg.norm(np.cross(state.pad_E, r_E), axis=1)
+        angle = np.arctan2(c, np.einsum("ni,ni->n", state.pad_E, r_E))
+        out[f"t_impact_{k}"] = t
+        out[f"lat_impact_{k}"] = np.where(np.isnan(t), np.nan, lat)
+        out[f"lon_impact_{k}"] = np.where(np.isnan(t), np.nan, lon)
+        out[f"downrange_impact_{k}"] = np.where(np.isnan(t), np.nan, e.radius * angle)
+        out[f"mass_tracked_{k}"] = np.where(state.deb_flying[:, d] + np.isfinite(t) > 0, state.deb_m[:, d], np.nan)
     return out
 
 

@@ -94,6 +94,8 @@ class Stage:
     name: str
     separation: Event | None
     ignition_delay_s: float
+    track_after_separation: bool = False
+    drag_area_m2: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -675,8 +677,22 @@ def _stages(top: _Table, bodies, tanks, thrusters) -> tuple[Stage, ...]:
                     found=sep.value,
                 )
             earliest = sep.value
+        track = t.raw("track_after_separation", "true or false", False)
+        if not isinstance(track, bool):
+            raise t.error("track_after_separation", "true or false", found=_show(track))
+        if track and k == n:
+            raise t.error("track_after_separation", "a stage that separates (not the last one)", found="true")
+        cda = 0.0
+        if track:
+            if "drag_area_m2" not in t.data:
+                raise t.error("drag_area_m2", "the C_D A [m^2] of the tracked stage (>= 0)", found="missing")
+            cda = t.number("drag_area_m2", "m^2", low=0.0, strict=False)
+        elif "drag_area_m2" in t.data:
+            raise t.error("drag_area_m2", "only with track_after_separation = true", found="given")
         t.close()
-        out.append(Stage(name=name, separation=sep, ignition_delay_s=delay))
+        out.append(
+            Stage(name=name, separation=sep, ignition_delay_s=delay, track_after_separation=track, drag_area_m2=cda)
+        )
     return tuple(out)
 
 

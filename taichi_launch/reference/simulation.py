@@ -34,6 +34,7 @@ from taichi_launch.reference import (
     airflow,
     atmosphere,
     attitude,
+    debris,
     dynamics,
     frames,
     gravity,
@@ -550,7 +551,7 @@ def staging_events(sys: System, members, state: State, out1, t_next, h_next, liv
     the LAST stage burnt out (stop_at_burnout). A separation at step k takes effect for step k+1."""
     veh = sys.vehicle
     n = live.shape[0]
-    for name in ("t_burnout", "t_separation", "t_ignition", "t_jettison", "attached", "m_tank"):
+    for name in ("t_burnout", "t_separation", "t_ignition", "t_jettison", "attached", "m_tank", *DEBRIS_VARS):
         setattr(state, name, getattr(state, name).copy())  # the state at t_k (history) keeps its own
     state.phase = np.where(live, (out1["thrust"] > 0.0).astype(np.int64), state.phase)
     state.q_dyn_max = np.where(live, np.maximum(state.q_dyn_max, out1["q_dyn"]), state.q_dyn_max)
@@ -573,6 +574,8 @@ def staging_events(sys: System, members, state: State, out1, t_next, h_next, liv
         state.stage = np.where(due, k + 1, state.stage)
         state.burning = np.where(due, 0, state.burning)
         state.t_stage_start = np.where(due, t_next + veh.stage_delay[k], state.t_stage_start)
+        if k in veh.track_stage:  # the stage flies on as a point mass (reference.debris)
+            debris_release(sys, members, state, veh.track_stage.index(k), k, due, h_next)
         for j, st in enumerate(veh.tank_stage):
             if st == k:
                 state.m_tank[:, j] = np.where(due, 0.0, state.m_tank[:, j])
@@ -593,6 +596,79 @@ def staging_events(sys: System, members, state: State, out1, t_next, h_next, liv
     if sys.num.stop_at_burnout and veh.thrust_on:
         status = np.where(out & (cur == veh.n_stages), BURNOUT, status)
     return status
+
+
+#: The state variables of the tracked separated stages (issue 14).
+DEBRIS_VARS = ("deb_r", "deb_v", "deb_m", "deb_h", "deb_flying", "t_impact", "r_impact")
+
+
+def debris_release(sys: System, members, state: State, d: int, k: int, due, h_next) -> None:
+    """The separation of tracked stage k (its index d in Vehicle.track_stage) for the members
+    ``due`` (N,) bool, before its bodies and tanks leave: the point mass starts at the vehicle's
+    position and velocity at t_next, with the mass of the stage's bodies still attached and its
+    tanks' propellant [kg] (summed in declaration order) and its height h_next (N,) [m] above
+    the member's ground."""
+    veh = sys.vehicle
+    m_b = S.member_bodies(sys, members)[0]
+    m = np.zeros(due.shape[0])
+    for b, st in enumerate(veh.body_stage):
+        if st == k:
+            m = m + m_b[:, b] * state.attached[:, b]
+    for j, st in enumerate(veh.tank_stage):
+        if st == k:
+            m = m + state.m_tank[:, j]
+    h_pad = S.member_constant(members, "earth.h_pad", sys.earth.h_pad)
+    state.deb_r[:, d] = np.where(due[:, None], state.r_I, state.deb_r[:, d])
+    state.deb_v[:, d] = np.where(due[:, None], state.v_I, state.deb_v[:, d])
+    state.deb_m[:, d] = np.where(due, m, state.deb_m[:, d])
+    state.deb_h[:, d] = np.where(due, h_next - h_pad, state.deb_h[:, d])
+    state.deb_flying[:, d] = np.where(due, 1, state.deb_flying[:, d])
+
+
+def debris_accel(sys: System, r_I, v_I, m, cda):
+    """The acceleration (N, 3) [m/s^2] of tracked stages at r_I, v_I (N, 3) (reference.debris),
+    the density from the atmosphere table at their altitude (the altitude model's altitude of
+    r_I itself: it does not change under the Earth's rotation about z)."""
+    e = sys.earth
+    h = frames.altitude_ned(r_I, e.altitude_model, e.radius)[0]
+    rho = atmosphere.lookup(sys.atm.rho, sys.atm.a, h, sys.atm.dh, sys.atm.interpolate)[0]
+    return debris.acceleration(r_I, v_I, rho, m, cda, e.mu, e.j2, e.radius, e.omega_e)
+
+
+def debris_step(sys: System, members, state: State, k: int) -> None:
+    """Advance the flying tracked stages from t_k to t_k+1 (RK4 on [r, v], whatever the
+    vehicle's status); a step ending below the member's ground is the impact, its time and
+    position interpolated linearly in the height over the step (debris.impact_fraction)."""
+    dt = sys.num.dt
+    t = k * dt
+    e = sys.earth
+    h_pad = S.member_constant(members, "earth.h_pad", e.h_pad)
+    for name in DEBRIS_VARS:
+        setattr(state, name, getattr(state, name).copy())
+    for d in range(len(sys.vehicle.track_stage)):
+        fly = state.deb_flying[:, d] == 1
+        if not np.any(fly):
+            continue
+        m, cda = state.deb_m[:, d], sys.vehicle.track_cda[d]
+        r0, v0 = state.deb_r[:, d], state.deb_v[:, d]
+        a1 = debris_accel(sys, r0, v0, m, cda)
+        r2, v2 = r0 + dt / 2 * v0, v0 + dt / 2 * a1
+        a2 = debris_accel(sys, r2, v2, m, cda)
+        r3, v3 = r0 + dt / 2 * v2, v0 + dt / 2 * a2
+        a3 = debris_accel(sys, r3, v3, m, cda)
+        r4, v4 = r0 + dt * v3, v0 + dt * a3
+        a4 = debris_accel(sys, r4, v4, m, cda)
+        r1 = integrator.rk4_combine(r0, v0, v2, v3, v4, dt)
+        v1 = integrator.rk4_combine(v0, a1, a2, a3, a4, dt)
+        h1 = frames.altitude_ned(r1, e.altitude_model, e.radius)[0] - h_pad
+        hit = fly & (h1 < 0.0)
+        f = debris.impact_fraction(state.deb_h[:, d], h1)
+        state.t_impact[:, d] = np.where(hit, t + f * dt, state.t_impact[:, d])
+        state.r_impact[:, d] = np.where(hit[:, None], r0 + f[:, None] * (r1 - r0), state.r_impact[:, d])
+        state.deb_r[:, d] = np.where(fly[:, None], r1, r0)
+        state.deb_v[:, d] = np.where(fly[:, None], v1, v0)
+        state.deb_h[:, d] = np.where(fly, h1, state.deb_h[:, d])
+        state.deb_flying[:, d] = np.where(hit, 0, state.deb_flying[:, d])
 
 
 def end_altitude(sys: System, t, r_I, cs=None):
@@ -618,10 +694,15 @@ def run(setup, progress=None, window: int = 600) -> S.RawResults:
     hm = setup.history_members
     num = sys.num
     history = np.full((hm.size, S.n_samples(sys), len(S.HISTORY)), np.nan)
+    tracked = len(sys.vehicle.track_stage) > 0
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         for k in range(num.n_steps + 1):
+            if tracked and k < num.n_steps:  # issue 14: the separated stages fly on (before step k releases)
+                debris_step(sys, members, state, k)
             running = state.status == RUNNING
             if not np.any(running):
+                if tracked and np.any(state.deb_flying == 1):
+                    continue
                 break
             out, at_tk = step(sys, members, state, k, integrate=k < num.n_steps)
             if hm.size and k % num.decimation == 0:
@@ -644,6 +725,9 @@ __all__ = [
     "evaluate",
     "staging_events",
     "stage_accumulate",
+    "debris_release",
+    "debris_accel",
+    "debris_step",
     "guidance_command",
     "step",
     "end_altitude",
