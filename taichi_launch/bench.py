@@ -187,6 +187,54 @@ def profile(n: int, t_state: float, reps: int, repeats: int, with_ops: bool = Tr
     return pd.DataFrame(rows)
 
 
+def campaign_bench(name: str, members: int | None, repeats: int, numpy_repeats: int, overrides=()) -> pd.DataFrame:
+    """Host-only. A shipped campaign (or campaign file) on the kernel and on the numpy reference.
+
+    All its members (``members`` overrides campaign.members) in one Setup without history, as
+    a campaign chunk runs them; the kernel after a warm-up run (compile, or the offline cache),
+    ``repeats`` times, numpy ``numpy_repeats`` times. Member-steps are the steps the members
+    flew (sum of t_end / dt: members stop at burnout or impact). Returns one row per backend:
+    members, member_steps, median_s, members_per_s, member_steps_per_s, runs.
+    """
+    from taichi_launch import resources
+    from taichi_launch import system as S
+    from taichi_launch.campaign_config import load_campaign
+    from taichi_launch.kernels.backend import Session
+    from taichi_launch.reference import simulation
+
+    over = list(overrides) + ["outputs.history_members=0"]
+    if members is not None:
+        over.append(f"campaign.members={int(members)}")
+        over.append(f"campaign.chunk_size={int(members)}")
+    camp = load_campaign(resources.campaign_file(name), over)
+    setup = camp.chunk_setup(slice(0, camp.n_members))
+    session = Session("cpu")
+    raw = session.run(setup)  # warm-up: compile or load the kernel
+    t_end = raw.final[:, list(S.FINAL_COLUMNS).index("t_end")]
+    steps = float(np.sum(np.round(t_end / setup.dt)))
+    rows = []
+    for backend, reps, run in (
+        ("taichi", repeats, lambda: session.run(setup)),
+        ("numpy", numpy_repeats, lambda: simulation.run(setup)),
+    ):
+        if reps <= 0:
+            continue
+        med = float(np.median(_timed(run, reps)))
+        rows.append(
+            dict(
+                campaign=camp.name,
+                backend=backend,
+                members=setup.n,
+                member_steps=steps,
+                median_s=med,
+                members_per_s=setup.n / med,
+                member_steps_per_s=steps / med,
+                runs=reps,
+            )
+        )
+    return pd.DataFrame(rows)
+
+
 def roofline_lines(df: pd.DataFrame) -> list[str]:
     """Host-only. The roofline summary of a profile() frame: flops per member-step, the
     achieved GFLOP/s of the whole step on all cores, and its fraction of the float64 peaks."""
@@ -212,6 +260,17 @@ def roofline_lines(df: pd.DataFrame) -> list[str]:
 def main(args) -> int:
     from taichi_launch.kernels.backend import Session
 
+    if getattr(args, "campaign", None):
+        out = Path(args.out) if args.out else Path.cwd() / "reports" / "bench"
+        out.mkdir(parents=True, exist_ok=True)
+        df = campaign_bench(args.campaign, (args.members or [None])[0], args.repeats, args.numpy_repeats)
+        df.to_csv(out / f"campaign-{df.campaign.iloc[0]}.csv", index=False)
+        print(df.to_string(index=False, float_format=lambda x: f"{x:.4g}"))
+        r = df.set_index("backend").member_steps_per_s
+        if "numpy" in r:
+            print(f"kernel / numpy: {r['taichi'] / r['numpy']:.3g}")
+        print(f"written {out / ('campaign-' + df.campaign.iloc[0] + '.csv')}")
+        return 0
     if getattr(args, "profile", False):
         out = Path(args.out) if args.out else Path.cwd() / "reports" / "bench"
         out.mkdir(parents=True, exist_ok=True)

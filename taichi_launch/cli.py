@@ -732,6 +732,20 @@ def _add_bench(sub, common):
         help="time each part of the step (microkernels on a flight at 40 s, the first --members count, "
         "default 4096) and count its flops: profile.csv and roofline.txt",
     )
+    p.add_argument(
+        "--campaign",
+        default=None,
+        metavar="NAME|FILE",
+        help="time a campaign's members (all, or the first --members count) on the kernel and on numpy: "
+        "members/s and member-steps/s, campaign-<name>.csv",
+    )
+    p.add_argument(
+        "--numpy-repeats",
+        type=int,
+        default=1,
+        metavar="R",
+        help="numpy runs with --campaign [-] (default 1; 0 skips numpy)",
+    )
     p.add_argument("--out", default=None, metavar="DIR", help="CSV folder (default reports/bench)")
     p.set_defaults(func=cmd_bench)
 
