@@ -92,6 +92,11 @@ def tables(sys) -> dict[str, tuple[np.ndarray, int]]:
     return out
 
 
+def _all_init(arr: np.ndarray, init: float) -> bool:
+    """Host-only. Whether every element of arr equals init (NaN matching NaN)."""
+    return bool(np.isnan(arr).all()) if np.isnan(init) else bool((arr == init).all())
+
+
 def capacity_for(n: int, minimum: int = 64) -> int:
     """Host-only. Field capacity for n members: a power of two >= max(n, minimum), so runs of
     similar size share one compiled kernel (and Taichi's offline cache across processes)."""
@@ -258,7 +263,12 @@ class Ensemble:
         m = s.q.shape[0]
         for v in self.state_vars:
             arr = getattr(s, v.name)
-            arr = arr.astype(np.float64 if v.dtype == "f64" else np.int32)
+            arr = arr.astype(np.float64 if v.dtype == "f64" else np.int32, copy=False)
+            if len(S.var_shape(v, self.sys)) == 2 and _all_init(arr, v.init):
+                # a 2-D array per member still at its declared initial value (the binned
+                # envelopes, ~19 kB a member): filled in place instead of uploaded
+                getattr(self, v.name).fill(v.init)
+                continue
             if v.name == "status":
                 out = pad(arr, BURNOUT)
             else:
@@ -273,7 +283,7 @@ class Ensemble:
         for v in self.state_vars:
             arr = getattr(self, v.name).to_numpy()[:m]
             arr = arr.reshape((m, *S.var_shape(v, self.sys)))
-            setattr(s, v.name, arr.astype(np.float64 if v.dtype == "f64" else np.int64))
+            setattr(s, v.name, arr.astype(np.float64 if v.dtype == "f64" else np.int64, copy=False))
 
     # ---- physics wiring (twins of reference.simulation) -----------------------------------
 
