@@ -695,11 +695,12 @@ class Ensemble:
         if k < n_total:
             n_stages = 4
         for s in range(n_stages):
-            h = 0.0
+            h = 0.0  # the stage's time offset and its Earth rotation (rotations())
+            cs = cs0
             if s == 1 or s == 2:
-                h = dt / 2
+                h, cs = dt / 2, cs_half
             elif s == 3:
-                h = dt
+                h, cs = dt, cs_step
             rs, vs, ws = r_I + h * kr, v_I + h * kv, w_I + h * kw
             qs = q
             if ti.static(full):
@@ -708,11 +709,6 @@ class Ensemble:
             if ti.static(full):
                 if s > 0:
                     q_rot = quaternion.quat_normalize(qs)
-            cs = cs0  # the Earth rotation at the stage's time (rotations of reference.simulation)
-            if s == 1 or s == 2:
-                cs = cs_half
-            elif s == 3:
-                cs = cs_step
             env = self.environment(i, t + h, rs, vs, q_rot, cs)
             saturated = 0
             if s == 0:

@@ -115,6 +115,14 @@ def rotations(sys: System, t):
     )
 
 
+def _r_theta_at(sys: System, t, n: int, cs=None):
+    """ECI -> ECEF rotation (n, 3, 3) at time t: from cs = (cos, sin) of the Earth rotation
+    angle (one of rotations()) when given, else frames.r_theta of era(t)."""
+    if cs is None:
+        return frames.r_theta(np.broadcast_to(era(sys, t), (n,)))
+    return frames.r_theta_cs(np.broadcast_to(cs[0], (n,)), np.broadcast_to(cs[1], (n,)))
+
+
 def environment(sys: System, members, t, r_I, v_I, q, cs=None):
     """Altitude, frames, atmosphere, mean wind and the gust-free airflow at (t, r_I, v_I, q).
 
@@ -127,10 +135,7 @@ def environment(sys: System, members, t, r_I, v_I, q, cs=None):
     n = r_I.shape[0]
     e = sys.earth
     theta = np.broadcast_to(era(sys, t), (n,))
-    if cs is None:
-        R_IE_T = frames.r_theta(theta)
-    else:
-        R_IE_T = frames.r_theta_cs(np.broadcast_to(cs[0], (n,)), np.broadcast_to(cs[1], (n,)))
+    R_IE_T = _r_theta_at(sys, t, n, cs)
     r_E = np.einsum("nij,nj->ni", R_IE_T, r_I)
     h, R_NE = frames.altitude_ned(r_E, e.altitude_model, e.radius)
     rho, a, atm_flag = atmosphere.lookup(sys.atm.rho, sys.atm.a, h, sys.atm.dh, sys.atm.interpolate)
@@ -674,12 +679,7 @@ def debris_step(sys: System, members, state: State, k: int) -> None:
 def end_altitude(sys: System, t, r_I, cs=None):
     """Altitude (N,) of positions r_I at time t in the configured altitude model; cs: (cos, sin)
     of the Earth rotation angle at t, or None (from era(t))."""
-    n = r_I.shape[0]
-    if cs is None:
-        R = frames.r_theta(np.broadcast_to(era(sys, t), (n,)))
-    else:
-        R = frames.r_theta_cs(np.broadcast_to(cs[0], (n,)), np.broadcast_to(cs[1], (n,)))
-    r_E = np.einsum("nij,nj->ni", R, r_I)
+    r_E = np.einsum("nij,nj->ni", _r_theta_at(sys, t, r_I.shape[0], cs), r_I)
     return frames.altitude_ned(r_E, sys.earth.altitude_model, sys.earth.radius)[0]
 
 
