@@ -21,7 +21,11 @@ def init(arch: str = "cpu", **kwargs) -> str:
     """Initialise Taichi once with float64 defaults; later calls must ask for the same arch.
 
     Floating point is strict (fast_math off: NaN checks and parity with numpy hold); the
-    unrolling warning is off (the history record unrolls its 38 stores on purpose).
+    unrolling warning is off (the history record unrolls its 38 stores on purpose). Taichi's
+    own IR optimisation level is 0 (``opt_level``: it skips Taichi's whole-kernel CSE and CFG
+    passes, which LLVM's optimiser, still on, does again): the cold compile of the ensemble
+    kernel halves (26 -> 13 s CPU measured side by side) with bit-identical results and the
+    same run rate (docs/performance.md).
 
     arch: "cpu" (default), "cuda", "vulkan", "metal", "opengl" or "gpu".
     Returns the arch name in use. Raises ValueError for an unknown arch and RuntimeError
@@ -48,7 +52,7 @@ def init(arch: str = "cpu", **kwargs) -> str:
             offline_cache=True,
             fast_math=False,
             unrolling_limit=0,
-            **kwargs,
+            **{"opt_level": 0, **kwargs},
         )
     for line in printed.getvalue().splitlines():
         logging.getLogger(__name__).debug(line)

@@ -92,6 +92,20 @@ def tables(sys) -> dict[str, tuple[np.ndarray, int]]:
     return out
 
 
+@ti.func
+def _flat_index(I, off: ti.template(), strides: ti.template()):
+    """The position in a packed buffer of field index I (transfer_layout's offset and strides)."""
+    k = off
+    for d in ti.static(range(len(strides))):
+        k += I[d] * strides[d]
+    return k
+
+
+def _elem(f) -> tuple[int, ...]:
+    """Host-only. The element shape of a Taichi field: () scalar, (k,) vector, (r, c) matrix."""
+    return () if not hasattr(f, "n") else ((f.n,) if f.ndim == 1 else (f.n, f.m))
+
+
 def _all_init(arr: np.ndarray, init: float) -> bool:
     """Host-only. Whether every element of arr equals init (NaN matching NaN)."""
     return bool(np.isnan(arr).all()) if np.isnan(init) else bool((arr == init).all())
@@ -105,6 +119,57 @@ def capacity_for(n: int, minimum: int = 64) -> int:
 
 def _field(dtype, k, shape):
     return ti.field(dtype, shape=shape) if k == 0 else ti.Vector.field(k, dtype, shape=shape)
+
+
+#: Fields of more elements a member than this keep transfers of their own (the binned envelopes,
+#: 2 x 170 x 7 a member: filled on the device or downloaded alone), so that the packed buffers of
+#: :func:`transfer_layout` stay small (~2 kB a member).
+PACK_LIMIT = 512
+
+
+def transfer_layout(fields: dict) -> tuple[tuple, dict, tuple[int, int]]:
+    """Host-only. The layout of fields (name -> float64 or int32 Taichi field) in two flat
+    buffers, float64 and int32, that one kernel copies in or out (``Ensemble._put`` / ``_get``):
+    Taichi compiles a kernel of its own for every field's from_numpy / to_numpy (0.06 s each,
+    120 of them were half of a cold compile), these are two.
+
+    Returns spec ((field, is_int, offset, strides, comps), ...) for the kernels: strides per field
+    index [buffer elements], comps the element indices in C order (() for a scalar field, (0,),
+    (1,), ... of a vector, (0, 0), (0, 1), ... of a matrix); where {name: (is_int,
+    offset, shape)} with shape the field's to_numpy() shape (C order in the buffer); sizes
+    (float64 elements, int32 elements) with at least one each.
+    """
+    spec, where, used = [], {}, [0, 0]
+    for name, f in fields.items():
+        is_int = f.dtype == ti.i32
+        if not is_int and f.dtype != ti.f64:
+            raise TypeError(f"field {name}: only float64 and int32 fields are packed, not {f.dtype}")
+        elem = _elem(f)
+        shape = tuple(f.shape) + elem
+        strides = tuple(int(np.prod(shape[d + 1 :])) for d in range(len(f.shape)))
+        k = int(is_int)
+        comps = tuple(np.ndindex(*elem)) if elem else ()
+        spec.append((f, bool(is_int), used[k], strides, comps))
+        where[name] = (bool(is_int), used[k], shape)
+        used[k] += int(np.prod(shape))
+    return tuple(spec), where, (max(used[0], 1), max(used[1], 1))
+
+
+def pack(where: dict, sizes: tuple[int, int], values: dict) -> tuple[np.ndarray, np.ndarray]:
+    """Host-only. The flat float64 and int32 buffers of :func:`transfer_layout` holding values
+    {name: array of the field's to_numpy() shape}, every name of ``where``."""
+    bufs = (np.empty(sizes[0], dtype=np.float64), np.empty(sizes[1], dtype=np.int32))
+    for name, (is_int, off, shape) in where.items():
+        a = np.asarray(values[name])
+        if a.shape != shape:
+            raise ValueError(f"{name}: shape {a.shape}, the field's is {shape}")
+        bufs[is_int][off : off + a.size] = a.ravel()
+    return bufs
+
+
+def unpack(where: dict, bufs: tuple[np.ndarray, np.ndarray]) -> dict[str, np.ndarray]:
+    """Host-only. {name: array of the field's to_numpy() shape} from the buffers of :func:`pack`."""
+    return {n: bufs[i][off : off + int(np.prod(shape))].reshape(shape) for n, (i, off, shape) in where.items()}
 
 
 @ti.data_oriented
@@ -211,6 +276,17 @@ class Ensemble:
         self.window_samples = max(int(window_samples), 1)
         self.hslot = ti.field(ti.i32, shape=n)
         self.hist = ti.field(ti.f64, shape=(self.n_hist, self.window_samples, len(self.history)))
+        # packed host transfers (transfer_layout): the tables and runtime scalars; the members'
+        # inputs and small state; the small state back
+        small = [v.name for v in self.state_vars if S.var_size(v, sys) <= PACK_LIMIT]
+        self.big_vars = [v for v in self.state_vars if v.name not in small]
+        inputs = {k: getattr(self, k) for k in ("par", "mc", "m_bodies", "p_B", "I_bodies", "hslot")}
+        self._layout = {
+            "tables": transfer_layout({"c": self.c, **self.tab}),
+            "members": transfer_layout({**inputs, **{k: getattr(self, k) for k in small}}),
+            "state": transfer_layout({k: getattr(self, k) for k in small}),
+        }
+        self._spec = {k: v[0] for k, v in self._layout.items()}
 
     # ---- host side: upload and download -------------------------------------------------
 
@@ -225,28 +301,26 @@ class Ensemble:
         def pad(arr, fill=0):
             out = np.full((self.n,) + arr.shape[1:], fill, dtype=arr.dtype)
             out[:m] = arr
-            return np.ascontiguousarray(out)
+            return out
 
         veh = sys.vehicle
         self.seed.from_numpy(pad(members.seed.astype(np.uint64)))
-        self.par.from_numpy(pad(np.stack([getattr(members, k) for k in MEMBER_SCALARS], axis=1), 1.0))
-        if self.KD:  # per-member runtime constants (padded slots: the shared values)
-            shared = S.runtime_constants(sys)
-            mc = np.stack([pad(members.constants[k], shared[k]) for k in self.KD], axis=1)
-            self.mc.from_numpy(np.ascontiguousarray(mc))
+        values = {"par": pad(np.stack([getattr(members, k) for k in MEMBER_SCALARS], axis=1), 1.0)}
+        shared = S.runtime_constants(sys)  # per-member runtime constants (padded slots: the shared values)
+        mc = [pad(np.asarray(members.constants[k], dtype=np.float64), shared[k]) for k in self.KD]
+        values["mc"] = np.stack(mc, axis=1) if mc else np.zeros((self.n, 1))
         body_m, body_p, body_I = S.member_bodies(sys, members)
         m_b = np.concatenate([body_m, np.broadcast_to(veh.tank_m0, (m, self.n_tanks))], axis=1)
         p_b = np.concatenate([body_p, np.broadcast_to(veh.tank_center, (m, self.n_tanks, 3))], axis=1)
         I_b = np.zeros((m, self.n_bodies + self.n_tanks, 3, 3))
         I_b[:, : self.n_bodies] = body_I
-        self.m_bodies.from_numpy(pad(m_b, 1.0))
-        self.p_B.from_numpy(pad(p_b))
-        self.I_bodies.from_numpy(pad(I_b))
+        values.update(m_bodies=pad(m_b, 1.0), p_B=pad(p_b), I_bodies=pad(I_b))
         slot = np.full(self.n, -1, dtype=np.int32)
         hm = np.asarray(history_members, dtype=np.int64)
         slot[hm] = np.arange(hm.size, dtype=np.int32)
-        self.hslot.from_numpy(slot)
-        self.load_state(state0, pad)
+        values["hslot"] = slot
+        values.update(self.state_values(state0, pad))
+        self._put("members", *pack(*self._layout["members"][1:], values))
         return m
 
     def upload(self, sys) -> None:
@@ -254,36 +328,90 @@ class Ensemble:
         if S.structure_key(sys) != self.key:
             raise ValueError("System structure differs from the compiled Ensemble's")
         self.sys = sys
-        self.c.from_numpy(np.fromiter(S.runtime_constants(sys).values(), dtype=np.float64))
-        for name, (arr, _) in tables(sys).items():
-            self.tab[name].from_numpy(np.ascontiguousarray(arr))
+        values = {name: arr for name, (arr, _) in tables(sys).items()}
+        values["c"] = np.fromiter(S.runtime_constants(sys).values(), dtype=np.float64)
+        self._put("tables", *pack(*self._layout["tables"][1:], values))
 
-    def load_state(self, s, pad) -> None:
-        """Host-only. Copy a State into the fields (padded slots: stopped, identity attitude)."""
+    def state_values(self, s, pad) -> dict[str, np.ndarray]:
+        """Host-only. The padded arrays of a State's small variables (padded slots: stopped,
+        identity attitude), for the packed upload; the big ones (``big_vars``: the binned
+        envelopes) are copied here, or filled in place while still at their declared initial
+        value (~19 kB a member not uploaded)."""
         m = s.q.shape[0]
+        out = {}
         for v in self.state_vars:
             arr = getattr(s, v.name)
             arr = arr.astype(np.float64 if v.dtype == "f64" else np.int32, copy=False)
-            if len(S.var_shape(v, self.sys)) == 2 and _all_init(arr, v.init):
-                # a 2-D array per member still at its declared initial value (the binned
-                # envelopes, ~19 kB a member): filled in place instead of uploaded
+            if v in self.big_vars and _all_init(arr, v.init):
                 getattr(self, v.name).fill(v.init)
                 continue
-            if v.name == "status":
-                out = pad(arr, BURNOUT)
-            else:
-                out = pad(arr)
+            out[v.name] = pad(arr, BURNOUT) if v.name == "status" else pad(arr)
             if v.name == "q":
-                out[m:, 0] = 1.0
-            getattr(self, v.name).from_numpy(out)
+                out[v.name][m:, 0] = 1.0
+            out[v.name] = out[v.name].reshape(getattr(self, v.name).shape + _elem(getattr(self, v.name)))
+            if v in self.big_vars:
+                getattr(self, v.name).from_numpy(np.ascontiguousarray(out.pop(v.name)))
+        return out
 
     def store_state(self, s) -> None:
         """Host-only. Copy the fields of the active members back into a State."""
         m = s.q.shape[0]
+        where, sizes = self._layout["state"][1:]
+        bufs = (np.empty(sizes[0], dtype=np.float64), np.empty(sizes[1], dtype=np.int32))
+        self._get("state", *bufs)
+        arrays = unpack(where, bufs)
         for v in self.state_vars:
-            arr = getattr(self, v.name).to_numpy()[:m]
-            arr = arr.reshape((m, *S.var_shape(v, self.sys)))
-            setattr(s, v.name, arr.astype(np.float64 if v.dtype == "f64" else np.int64, copy=False))
+            arr = arrays[v.name] if v.name in arrays else getattr(self, v.name).to_numpy()
+            arr = arr[:m].reshape((m, *S.var_shape(v, self.sys)))
+            setattr(s, v.name, arr.astype(np.float64 if v.dtype == "f64" else np.int64))
+
+    @ti.kernel
+    def _put(
+        self,
+        which: ti.template(),
+        f64: ti.types.ndarray(dtype=ti.f64, ndim=1),
+        i32: ti.types.ndarray(dtype=ti.i32, ndim=1),
+    ):
+        """Copy the flat buffers of :func:`pack` into the fields of layout ``which``."""
+        for j in ti.static(range(len(self._spec[which]))):
+            f, is_int, off, strides, elem = ti.static(self._spec[which][j])
+            for I in ti.grouped(f):
+                k = _flat_index(I, off, strides)
+                if ti.static(len(elem) == 0):
+                    if ti.static(is_int):
+                        f[I] = i32[k]
+                    else:
+                        f[I] = f64[k]
+                else:
+                    for c in ti.static(range(len(elem))):
+                        if ti.static(is_int):
+                            f[I][elem[c]] = i32[k + c]
+                        else:
+                            f[I][elem[c]] = f64[k + c]
+
+    @ti.kernel
+    def _get(
+        self,
+        which: ti.template(),
+        f64: ti.types.ndarray(dtype=ti.f64, ndim=1),
+        i32: ti.types.ndarray(dtype=ti.i32, ndim=1),
+    ):
+        """Copy the fields of layout ``which`` into the flat buffers (the inverse of ``_put``)."""
+        for j in ti.static(range(len(self._spec[which]))):
+            f, is_int, off, strides, elem = ti.static(self._spec[which][j])
+            for I in ti.grouped(f):
+                k = _flat_index(I, off, strides)
+                if ti.static(len(elem) == 0):
+                    if ti.static(is_int):
+                        i32[k] = f[I]
+                    else:
+                        f64[k] = f[I]
+                else:
+                    for c in ti.static(range(len(elem))):
+                        if ti.static(is_int):
+                            i32[k + c] = f[I][elem[c]]
+                        else:
+                            f64[k + c] = f[I][elem[c]]
 
     # ---- physics wiring (twins of reference.simulation) -----------------------------------
 

@@ -1,0 +1,87 @@
+"""The packed host transfers of the ensemble (issue 17, kernels.simulation.transfer_layout): every
+state variable, member input and table goes through one flat float64 and one int32 buffer instead
+of a from_numpy / to_numpy kernel per field. Checked bit for bit against the arrays themselves,
+through Taichi's own per-field to_numpy: a random State (NaN, infinities, negative zero, every
+int32 range) survives load and store_state; the uploaded tables and member inputs read back
+equal. Only the transfer kernels compile here (not the ensemble step)."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from taichi_launch import api
+from taichi_launch import system as S
+
+TWO_STAGE = Path(__file__).parent / "data" / "two_stage.toml"
+
+
+def _random_like(arr: np.ndarray, g: np.random.Generator) -> np.ndarray:
+    if arr.dtype.kind == "i":  # int32 fields: the whole range
+        return g.integers(-(2**31), 2**31, arr.shape).astype(arr.dtype)
+    out = g.normal(0.0, 1e3, arr.shape) * 10.0 ** g.integers(-300, 300, arr.shape)
+    special = np.array([np.nan, np.inf, -np.inf, -0.0, 5e-324])
+    pick = g.random(arr.shape) < 0.05
+    out[pick] = g.choice(special, int(pick.sum()))
+    return out
+
+
+@pytest.fixture(scope="module")
+def loaded(ti_cpu):
+    from taichi_launch.kernels.simulation import Ensemble
+
+    setup = api.make_setup(TWO_STAGE, n_members=5, seed=np.arange(5, dtype=np.uint64) + 3, duration=1.0)
+    sys = S.build_system(setup)
+    state = S.initial_state(setup, sys)
+    g = np.random.default_rng(17)
+    kept = "env_max"  # one big variable left at its declared initial value: filled, not uploaded
+    for v in S.STATE_VARS:
+        if v.name != kept:
+            setattr(state, v.name, _random_like(getattr(state, v.name), g))
+    ens = Ensemble(sys, 64, 1, 4)
+    ens.load(sys, setup.members, state, np.arange(1))
+    back = S.empty_state(5, sys)
+    ens.store_state(back)
+    return sys, setup, state, ens, back
+
+
+def test_every_state_variable_round_trips_bit_for_bit(loaded):
+    sys, _, state, ens, back = loaded
+    assert ens.big_vars and any(v.name == "env_max" for v in ens.big_vars)  # both paths are taken
+    for v in S.STATE_VARS:
+        want, got = getattr(state, v.name), getattr(back, v.name)
+        assert got.shape == want.shape and got.dtype == want.dtype, v.name
+        np.testing.assert_array_equal(got.view(np.int64), want.view(np.int64), err_msg=v.name)  # bits
+
+
+def test_padded_slots_are_stopped_with_an_identity_attitude(loaded):
+    *_, ens, _ = loaded
+    status, q = ens.status.to_numpy(), ens.q.to_numpy()
+    assert (status[5:] == S.BURNOUT).all()
+    np.testing.assert_array_equal(q[5:], np.tile([1.0, 0.0, 0.0, 0.0], (59, 1)))
+
+
+def test_tables_constants_and_member_inputs_read_back_equal(loaded):
+    from taichi_launch.kernels.simulation import MEMBER_SCALARS, tables
+
+    sys, setup, _, ens, _ = loaded
+    for name, (arr, _) in tables(sys).items():
+        np.testing.assert_array_equal(ens.tab[name].to_numpy(), arr, err_msg=name)
+    np.testing.assert_array_equal(ens.c.to_numpy(), list(S.runtime_constants(sys).values()))
+    par = ens.par.to_numpy()
+    np.testing.assert_array_equal(par[:5], np.stack([getattr(setup.members, k) for k in MEMBER_SCALARS], axis=1))
+    assert (par[5:] == 1.0).all()
+    body_m, body_p, _ = S.member_bodies(sys, setup.members)
+    nb = body_m.shape[1]
+    np.testing.assert_array_equal(ens.m_bodies.to_numpy()[:5, :nb], body_m)
+    np.testing.assert_array_equal(ens.p_B.to_numpy()[:5, :nb], body_p)
+    np.testing.assert_array_equal(ens.hslot.to_numpy()[:2], [0, -1])
+
+
+def test_a_field_of_another_type_is_refused(ti_cpu):
+    import taichi as ti
+
+    from taichi_launch.kernels.simulation import transfer_layout
+
+    with pytest.raises(TypeError, match="u64"):
+        transfer_layout({"seed": ti.field(ti.u64, shape=4)})
