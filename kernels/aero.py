@@ -70,6 +70,7 @@ def coefficients(
     alpha,
     beta,
     alpha_tot,
+    base=0,
 ):
     """Interpolated [cx, cy, cz, cl, cm, cn] (vec6) and clamp flag (i32) of §5.3.4.
 
@@ -79,7 +80,9 @@ def coefficients(
     rules as the numpy twin (table.bracket on each Mach grid and level angle grid, table.lerp).
     A coefficient whose Mach grid (mach_ref) or level angle grid
     (angle_ref) is an earlier coefficient's reuses that coefficient's bracket instead of
-    searching again (identical results, fewer searches).
+    searching again (identical results, fewer searches). base (i32): the first of the six rows
+    read (issue 14: a stacked table of configurations, system.Aero; its grid references are
+    offset by base, so ``ref - base`` is the coefficient within the same configuration).
     """
     C = vec6(0.0)
     flag = 0
@@ -95,38 +98,39 @@ def coefficients(
     wb = vec6(0.0)
     cb = ti.Vector([0] * 6, dt=ti.i32)
     for k in range(6):
-        kind = angle_kind[k]
+        row = base + k
+        kind = angle_kind[row]
         if kind >= 0:
             theta = alpha
             if kind == 1:
                 theta = beta
             elif kind == 2:
                 theta = alpha_tot
-            nm = n_mach[k]
-            r = mach_ref[k]
+            nm = n_mach[row]
+            r = mach_ref[row] - base
             if r < k:
                 jm[k], wm[k], cm[k] = jm[r], wm[r], cm[r]
             else:
-                jm[k], _, wm[k], cm[k] = table.bracket(mach_tab, nm, mach, k)
+                jm[k], _, wm[k], cm[k] = table.bracket(mach_tab, nm, mach, row)
             j, w = jm[k], wm[k]
             flag |= cm[k]
-            ra = angle_ref[k, j]
+            ra = angle_ref[row, j] - base
             if ra < k:
                 ia[k], ia1[k], wa[k], ca[k] = ia[ra], ia1[ra], wa[ra], ca[ra]
             else:
-                ia[k], ia1[k], wa[k], ca[k] = table.bracket(angle_tab, n_angle[k, j], theta, ti.Vector([k, j]))
-            c = table.lerp(value_tab[k, j, ia[k]], value_tab[k, j, ia1[k]], wa[k])
+                ia[k], ia1[k], wa[k], ca[k] = table.bracket(angle_tab, n_angle[row, j], theta, ti.Vector([row, j]))
+            c = table.lerp(value_tab[row, j, ia[k]], value_tab[row, j, ia1[k]], wa[k])
             if w < 1.0:
                 flag |= ca[k]
             if nm > 1:
-                rb = angle_ref[k, j + 1]
+                rb = angle_ref[row, j + 1] - base
                 if rb < k:
                     ib[k], ib1[k], wb[k], cb[k] = ib[rb], ib1[rb], wb[rb], cb[rb]
                 else:
                     ib[k], ib1[k], wb[k], cb[k] = table.bracket(
-                        angle_tab, n_angle[k, j + 1], theta, ti.Vector([k, j + 1])
+                        angle_tab, n_angle[row, j + 1], theta, ti.Vector([row, j + 1])
                     )
-                c_hi = table.lerp(value_tab[k, j + 1, ib[k]], value_tab[k, j + 1, ib1[k]], wb[k])
+                c_hi = table.lerp(value_tab[row, j + 1, ib[k]], value_tab[row, j + 1, ib1[k]], wb[k])
                 c = table.lerp(c, c_hi, w)
                 if w > 0.0:
                     flag |= cb[k]

@@ -146,6 +146,11 @@ class Ensemble:
         self.n_stages = veh.n_stages
         self.body_stage, self.tank_stage, self.thr_stage = veh.body_stage, veh.tank_stage, veh.thr_stage
         self.sep_kind, self.jet_body, self.jet_kind = veh.sep_kind, veh.jet_body, veh.jet_kind
+        # per-stage aero configurations (issue 14, compile-time): (row base, A_ref, l_ref, MRP
+        # constant names) per configuration and each stage's configuration index
+        self.aero_conf = sys.aero.conf
+        self.n_conf = sys.aero.n_conf
+        self.stage_conf = sys.aero.stage_conf or (0,) * veh.n_stages
         self.state_vars = S.STATE_VARS
         self.integrals = tuple(v for v in S.STATE_VARS if v.integral_of is not None)
         self.history = S.HISTORY
@@ -446,7 +451,7 @@ class Ensemble:
         F_aero_B = vec3(0.0)
         M_aero_B = vec3(0.0)
         aero_flag = 0
-        if ti.static(self.opt["aero"] and self.opt["aero_legacy"]):  # the sparse table (§5.3.4)
+        if ti.static(self.opt["aero"] and self.opt["aero_legacy"] and self.n_conf == 1):  # the sparse table (§5.3.4)
             C, aero_flag = aero.coefficients(*self.aero_tables, mach, alpha, beta, alpha_tot)
             p = self.par[i]
             C[0] *= p[P["cx_scale"]]
@@ -457,6 +462,13 @@ class Ensemble:
             F_aero_B, M_aero_B = aero.aero_loads(
                 C, q_dyn, self.mcst(i, "aero.a_ref"), self.mcst(i, "aero.l_ref"), mrp, r_cm_B
             )
+        elif ti.static(self.opt["aero"] and self.opt["aero_legacy"]):  # issue 14: the current stage's configuration
+            C, aero_flag, a_ref, l_ref, mrp = self.stage_coefficients(i, self.stage[i], mach, alpha, beta, alpha_tot)
+            p = self.par[i]
+            C[0] *= p[P["cx_scale"]]
+            for j in ti.static(range(1, 6)):
+                C[j] *= p[P["cn_scale"]]
+            F_aero_B, M_aero_B = aero.aero_loads(C, q_dyn, a_ref, l_ref, mrp, r_cm_B)
         if ti.static(self.opt["aero_nd"]):  # N-dimensional contributions (issue 13), air-relative rates
             w_air_B = quaternion.rotate_i2b(q, w_I - vec3(0.0, 0.0, self.cst("earth.omega_e")))
             p = self.par[i]
@@ -490,6 +502,28 @@ class Ensemble:
             mdot=mdot,
             mass=m,
         )
+
+    @ti.func
+    def stage_coefficients(self, i, stage, mach, alpha, beta, alpha_tot):
+        """Twin of reference stage_coefficients for member i flying stage ``stage`` (1-based):
+        the row base and geometry constants of the stage's configuration (compile-time per
+        stage, picked by the runtime stage), then ONE coefficients call at that base. Returns
+        C vec6, flag i32, a_ref [m^2], l_ref [m], mrp vec3 [m]."""
+        c0 = ti.static(self.aero_conf[0])
+        base = 0
+        a_ref = self.mcst(i, c0[1])
+        l_ref = self.mcst(i, c0[2])
+        mrp = vec3(self.mcst(i, c0[3][0]), self.mcst(i, c0[3][1]), self.mcst(i, c0[3][2]))
+        for k in ti.static(range(1, self.n_stages)):  # stages 2..S
+            c = ti.static(self.aero_conf[self.stage_conf[k]])
+            if ti.static(self.stage_conf[k] != 0):
+                if stage == k + 1:
+                    base = c[0]
+                    a_ref = self.mcst(i, c[1])
+                    l_ref = self.mcst(i, c[2])
+                    mrp = vec3(self.mcst(i, c[3][0]), self.mcst(i, c[3][1]), self.mcst(i, c[3][2]))
+        C, flag = aero.coefficients(*self.aero_tables, mach, alpha, beta, alpha_tot, base)
+        return C, flag, a_ref, l_ref, mrp
 
     @ti.func
     def guidance_command(self, i, t, r_I, v_I, w_I, q, gimbal_prev, env):
@@ -833,14 +867,14 @@ class Ensemble:
                 if self.t_burnout[i][k - 1] == self.t_burnout[i][k - 1]:  # not NaN: burnt out
                     armed = 1
                 due = staging.event_due(
-                    ti.static(self.sep_kind[k - 1]), self.c[ti.static(self.k_sep[k - 1])], t_next, h_next, qdyn1,
-                    self.q_dyn_max[i], armed,
+                    ti.static(self.sep_kind[k - 1]), self.mck(i, ti.static(self.k_sep[k - 1])), t_next, h_next,
+                    qdyn1, self.q_dyn_max[i], armed,
                 )  # fmt: skip
                 if due == 1:
                     self.t_separation[i][k - 1] = t_next
                     self.stage[i] = k + 1
                     self.burning[i] = 0
-                    self.t_stage_start[i] = t_next + self.c[ti.static(self.k_delay[k - 1])]
+                    self.t_stage_start[i] = t_next + self.mck(i, ti.static(self.k_delay[k - 1]))
                     if ti.static(k in self.track_stage):  # the stage flies on as a point mass
                         self.debris_release(i, ti.static(self.track_stage.index(k)), k, h_next)
                     for j in ti.static(range(self.n_tanks)):

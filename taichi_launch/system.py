@@ -363,12 +363,28 @@ class Wind:
     n_profiles: int = _static()
 
 
+#: The sparse table's geometry constants of configuration 1 (the [vehicle] one): A_ref, l_ref, MRP.
+_CONF1 = ("aero.a_ref", "aero.l_ref", ("aero.mrp_x", "aero.mrp_y", "aero.mrp_z"))
+
+
 @dataclass(frozen=True)
 class Aero:
     """The aero table (inputs.aero_csv.AeroTable), reference area [m^2], length [m], MRP (3,) [m];
     the N-dimensional model of issue 13 (reference.aero.AeroModel: its axes_tab, values and
     runtime constants); static: ``on``, ``legacy`` (the sparse table is evaluated) and ``spec``
-    (the model's compile-time layout, reference.aero.ModelSpec with constant names)."""
+    (the model's compile-time layout, reference.aero.ModelSpec with constant names).
+
+    Per-stage configurations (issue 14): ``table`` stacks the sparse tables of the C
+    configurations along the coefficient axis (6 C rows padded to a common M and A; the grid
+    references mach_ref / angle_ref of table t offset by 6 t, so a reference r of row 6 t + k
+    still means "coefficient r - 6 t of the same table"); ``conf`` (static) holds per
+    configuration (row base 6 t, A_ref constant, l_ref constant, (MRP x, y, z constants)) - the
+    names of runtime constants, ``aero.*`` for what the [vehicle] gives and ``stage<k>.*`` for
+    what stage k gives (an item a stage does not give is the previous configuration's constant,
+    so a dispersion of it follows); ``stage_conf`` (static, (S,) or () for one configuration)
+    the configuration of each stage; ``geometry`` {name: value} the ``stage<k>.*`` constants
+    [m^2, m, m]. One configuration (every vehicle without per-stage aero keys): ``table`` is
+    the [vehicle] table itself and ``conf`` = ((0, *_CONF1),)."""
 
     table: Any
     a_ref: float
@@ -379,6 +395,20 @@ class Aero:
     on: bool = _static()
     legacy: bool = _static()
     spec: Any = _static()
+    geometry: dict = field(default_factory=dict)
+    conf: tuple = field(default=((0, *_CONF1),), metadata={"static": True})
+    stage_conf: tuple = field(default=(), metadata={"static": True})
+
+    @property
+    def n_conf(self) -> int:
+        """C, the number of aerodynamic configurations of the sparse table (compile-time)."""
+        return len(self.conf)
+
+    def stage_configuration(self, stage) -> np.ndarray:
+        """The configuration index (N,) int64 of each member's current stage (N,) (1-based)."""
+        if self.n_conf == 1:
+            return np.zeros(np.shape(stage), dtype=np.int64)
+        return np.asarray(self.stage_conf, dtype=np.int64)[np.asarray(stage, dtype=np.int64) - 1]
 
     def arrays(self) -> tuple:
         """The table arrays in the argument order of ``aero.coefficients`` (both twins), the
@@ -594,6 +624,7 @@ def runtime_constants(sys: System) -> dict[str, float]:
     a = sys.aero
     for j, c in enumerate("xyz"):
         out[f"aero.mrp_{c}"] = float(a.mrp_B[j])
+    out.update(a.geometry)  # issue 14: stage<k>.a_ref | l_ref | mrp_<x|y|z> of per-stage configurations
     out.update(a.model.constants)  # aero.<contribution>.* (issue 13: scales, bands, geometry)
     veh = sys.vehicle
     for j in range(veh.tank_m0.size):
@@ -648,7 +679,68 @@ def dispersible_constants(sys: System) -> tuple[str, ...]:
         + tuple(k for k in consts if k.startswith(prefixes) and k.split(".")[0][-1].isdigit())
         + aero_factors
         + more
+        + stage_constants(sys)
     )
+
+
+def stage_constants(sys: System) -> tuple[str, ...]:
+    """Host-only. The dispersible constants of the stages (issue 14): each per-stage aero
+    configuration's own geometry ``stage<k>.a_ref``, ``.l_ref``, ``.mrp_<x|y|z>`` (where the
+    sparse table is evaluated), the coast delays ``stage<k>.delay`` (k = 2..S) and the
+    separation thresholds ``stage<k>.sep_value`` of the separations that have one (not "burnout")."""
+    veh = sys.vehicle
+    if not veh.staged:
+        return ()
+    geometry = tuple(sys.aero.geometry) if sys.aero.legacy else ()
+    delays = tuple(f"stage{k}.delay" for k in range(2, veh.n_stages + 1))
+    seps = tuple(f"stage{k}.sep_value" for k in range(1, veh.n_stages) if veh.sep_kind[k - 1] != 0)
+    return geometry + delays + seps
+
+
+def check_stage_times(sys: System, members) -> None:
+    """Host-only. Every member's stage events are in an order the simulation handles (issue 14):
+    coast delays ``stage<k>.delay`` >= 0, ``q_dyn_below`` thresholds > 0, time thresholds >= 0,
+    and each time separation later than the previous time separation plus the coast delays
+    since (the loader's rule, vehicle_toml._stages, member by member); raises ValueError naming
+    the constant and the first member that breaks it."""
+    from taichi_launch.reference.staging import QDYN_EVENT, TIME_EVENT
+
+    veh = sys.vehicle
+    if not veh.staged or not getattr(members, "constants", {}):
+        return
+
+    def values(name, shared):
+        return np.broadcast_to(np.asarray(member_constant(members, name, shared), dtype=np.float64), (members.n,))
+
+    def fail(name, expected, x, bad):
+        j = int(np.flatnonzero(bad)[0])
+        raise ValueError(f"per-member constant {name}: {expected} for every member, found {float(x[j])!r} for member {j}")
+
+    earliest = np.zeros(members.n)
+    for k in range(1, veh.n_stages + 1):
+        if k >= 2:
+            d = values(f"stage{k}.delay", veh.stage_delay[k - 1])
+            if np.any(~(d >= 0.0)):
+                fail(f"stage{k}.delay", "a coast delay >= 0 s", d, ~(d >= 0.0))
+            earliest = earliest + d
+        if k == veh.n_stages:
+            break
+        kind, name = veh.sep_kind[k - 1], f"stage{k}.sep_value"
+        x = values(name, veh.sep_value[k - 1])
+        if kind == QDYN_EVENT and np.any(~(x > 0.0)):
+            fail(name, "a q_dyn_below threshold > 0 Pa", x, ~(x > 0.0))
+        if kind == TIME_EVENT:
+            late = ~(x > earliest)
+            if np.any(late):
+                j = int(np.flatnonzero(late)[0])
+                fail(
+                    name,
+                    f"a separation time > the previous time separation plus the coast delays since "
+                    f"({float(earliest[j])!r} s for member {j})",
+                    x,
+                    late,
+                )
+            earliest = x
 
 
 #: The sparse aero table's reference geometry, dispersible per member (issue 15).
@@ -697,6 +789,7 @@ _CONSTANT_UNITS = {
     "azimuth": "rad",
     "h_pad": "m",
     "profile": "-",
+    "delay": "s",
 }
 
 
@@ -709,6 +802,9 @@ def constant_unit(name: str) -> str | None:
         return _CONSTANT_UNITS.get(tail)
     if name in GEOMETRY_CONSTANTS + SITE_CONSTANTS + CATEGORICAL_CONSTANTS:
         return _CONSTANT_UNITS[tail]
+    if head.startswith("stage") and head[5:].isdigit():  # issue 14 (sep_value: s, m or Pa by its kind)
+        if tail in ("a_ref", "l_ref", "mrp_x", "mrp_y", "mrp_z", "delay"):
+            return _CONSTANT_UNITS[tail]
     return None
 
 
@@ -794,18 +890,75 @@ def structure_key(sys: System) -> tuple:
 
 
 def _aero_part(v, o) -> Aero:
-    """Host-only. The Aero part: the sparse table and the N-dimensional model (issue 13)."""
+    """Host-only. The Aero part: the sparse table and the N-dimensional model (issue 13), the
+    per-stage configurations (issue 14, Aero's docstring)."""
     model = aero.build_model(getattr(v, "aero_contributions", ()))
+    tables, conf, stage_conf, geometry = [v.aero], [(0, *_CONF1)], [0], {}
+    for k, st in enumerate(getattr(v, "stages", ())[1:], start=2):
+        if getattr(st, "own_aero", False):
+            base, a_ref, l_ref, mrp = conf[-1]
+            if st.aero is not None:
+                tables.append(st.aero)
+                base = 6 * (len(tables) - 1)
+            if st.radius_ref_m is not None:
+                a_ref = f"stage{k}.a_ref"
+                geometry[a_ref] = float(np.pi * st.radius_ref_m * st.radius_ref_m)
+            if st.l_ref_m is not None:
+                l_ref = f"stage{k}.l_ref"
+                geometry[l_ref] = float(st.l_ref_m)
+            if st.mrp_B is not None:
+                mrp = tuple(f"stage{k}.mrp_{c}" for c in "xyz")
+                geometry.update({n: float(x) for n, x in zip(mrp, st.mrp_B)})
+            conf.append((base, a_ref, l_ref, mrp))
+        stage_conf.append(len(conf) - 1)
+    table = v.aero if len(tables) == 1 else stack_tables(tables)
     return Aero(
-        table=v.aero,
+        table=table,
         a_ref=float(v.a_ref_m2),
         l_ref=float(v.l_ref_m),
         mrp_B=np.asarray(v.mrp_B, dtype=np.float64),
         model=model,
         axes_tab=model.axes_tab,
         on=bool(o.aero),
-        legacy=bool(np.any(v.aero.angle_kind >= 0)),
+        legacy=bool(np.any(table.angle_kind >= 0)),
         spec=model.spec,
+        geometry=geometry,
+        conf=tuple(conf),
+        stage_conf=tuple(stage_conf) if len(conf) > 1 else (),
+    )
+
+
+def stack_tables(tables):
+    """Host-only. T sparse tables (inputs.aero_csv.AeroTable) as one of 6 T coefficient rows:
+    table t in rows 6 t .. 6 t + 5, padded to the largest M and A (NaN / 0, never read), its
+    grid references (mach_ref, angle_ref) offset by 6 t (padding levels refer to themselves)."""
+    from taichi_launch.inputs.aero_csv import AeroTable
+
+    n_lev = max(t.mach_tab.shape[1] for t in tables)
+    n_ang = max(t.angle_tab.shape[2] for t in tables)
+    rows = 6 * len(tables)
+    mach_tab, angle_tab = np.full((rows, n_lev), np.nan), np.full((rows, n_lev, n_ang), np.nan)
+    value_tab = np.full((rows, n_lev, n_ang), np.nan)
+    n_angle = np.zeros((rows, n_lev), dtype=np.int32)
+    line_tab = np.zeros((rows, n_lev, n_ang), dtype=np.int64)
+    angle_ref = np.tile(np.arange(rows, dtype=np.int32)[:, None], (1, n_lev))
+    for t, tab in enumerate(tables):
+        r, m, a = slice(6 * t, 6 * t + 6), tab.mach_tab.shape[1], tab.angle_tab.shape[2]
+        mach_tab[r, :m] = tab.mach_tab
+        angle_tab[r, :m, :a], value_tab[r, :m, :a] = tab.angle_tab, tab.value_tab
+        n_angle[r, :m], line_tab[r, :m, :a] = tab.n_angle, tab.line_tab
+        angle_ref[r, :m] = tab.angle_ref + 6 * t
+    return AeroTable(
+        angle_kind=np.concatenate([t.angle_kind for t in tables]).astype(np.int32),
+        mach_tab=mach_tab,
+        n_mach=np.concatenate([t.n_mach for t in tables]).astype(np.int32),
+        angle_tab=angle_tab,
+        value_tab=value_tab,
+        n_angle=n_angle,
+        mach_ref=np.concatenate([t.mach_ref + 6 * j for j, t in enumerate(tables)]).astype(np.int32),
+        angle_ref=angle_ref,
+        line_tab=line_tab,
+        path=";".join(t.path for t in tables),
     )
 
 
@@ -928,6 +1081,7 @@ def build_system(setup) -> System:
                 )
         sys = dataclasses.replace(sys, disp=Dispersed(names=names))
         _check_tank_capacity(sys, setup.members)
+        check_stage_times(sys, setup.members)
     return sys
 
 

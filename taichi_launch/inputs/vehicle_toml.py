@@ -89,13 +89,28 @@ class Event:
 class Stage:
     """Stage k (1-based, the k-th ``[[stage]]``): its separation event (None for the last
     stage, which never separates) and the coast ignition_delay_s [s] between the previous
-    stage's separation and this stage's ignition (0 for stage 1, which ignites at t = 0)."""
+    stage's separation and this stage's ignition (0 for stage 1, which ignites at t = 0).
+
+    Its own aerodynamic configuration (stages 2..S; the one that flies while it is the
+    current stage), each item None where the stage inherits the previous stage's: the sparse
+    aero table (aero_path, aero), l_ref_m [m], radius_ref_m [m] (A_ref = pi R^2) and the
+    moment reference point mrp_B (3,) [m]. Stage 1 flies the [vehicle] configuration."""
 
     name: str
     separation: Event | None
     ignition_delay_s: float
     track_after_separation: bool = False
     drag_area_m2: float = 0.0
+    aero_path: str | None = None
+    aero: AeroTable | None = None
+    l_ref_m: float | None = None
+    radius_ref_m: float | None = None
+    mrp_B: np.ndarray | None = None
+
+    @property
+    def own_aero(self) -> bool:
+        """Whether the stage gives any key of its own aerodynamic configuration."""
+        return any(x is not None for x in (self.aero_path, self.l_ref_m, self.radius_ref_m, self.mrp_B))
 
 
 @dataclass(frozen=True)
@@ -254,7 +269,8 @@ class Vehicle:
         """Every aero data file the vehicle read: the sparse table (if any), then each
         contribution's N-dimensional table (what a campaign fingerprint must hash)."""
         head = () if self.aero_path is None else (self.aero_path,)
-        return head + tuple(c.table.path for c in self.aero_contributions)
+        staged = tuple(s.aero_path for s in self.stages if s.aero_path is not None)  # issue 14
+        return head + tuple(c.table.path for c in self.aero_contributions) + staged
 
     @property
     def liftoff_mass_kg(self) -> float:
@@ -421,7 +437,7 @@ def load_vehicle(path: str | Path) -> Vehicle:
     # tanks and thrusters are optional: a vehicle without them is an unpowered body
     for kind, items in (("body", bodies), ("tank", tanks), ("thruster", thrusters)):
         _unique_names(top, kind, items)
-    stages = _stages(top, bodies, tanks, thrusters)
+    stages = _stages(top, bodies, tanks, thrusters, has_nd)
     guidance = _guidance(top.table("guidance"), top)
     active = guidance.mode != "off"
     tvc = _tvc(top.table("tvc"), top, active)
@@ -553,6 +569,7 @@ def _scale_table(t: _Table, key: str, coefficients, n_bands) -> dict:
 
 
 def _aero_path(v: _Table, file: Path) -> Path:
+    """The ``aero_table`` of [vehicle] or a [[stage]]: an existing file, relative to the vehicle file."""
     rel = v.string("aero_table", "the path of the aero table CSV, relative to this file")
     p = Path(rel)
     p = Path(os.path.normpath(p if p.is_absolute() else file.parent / p))
@@ -622,11 +639,16 @@ def _event(t: _Table, key: str, kinds: tuple) -> Event:
     return Event(at=at, value=x)
 
 
-def _stages(top: _Table, bodies, tanks, thrusters) -> tuple[Stage, ...]:
+#: The keys of a stage's own aerodynamic configuration (issue 14; the [vehicle] keys' meaning).
+STAGE_AERO_KEYS = ("aero_table", "reference_length_m", "reference_radius_m", "moment_reference_point_m")
+
+
+def _stages(top: _Table, bodies, tanks, thrusters, has_nd: bool = False) -> tuple[Stage, ...]:
     """The ``[[stage]]`` entries (none: one stage), checked against the items' ``stage``: every
     stage has mass, every item names a declared stage, a thruster's stage is its tank's, the
     last stage has no separation, stage 1 no ignition delay, a stage separating at burnout has
-    a thruster, and the separation times (and ignitions after them) are in order."""
+    a thruster, and the separation times (and ignitions after them) are in order. A stage's own
+    aero keys (STAGE_AERO_KEYS): not on stage 1, not with [[aero]] contributions (has_nd)."""
     tables = top.tables("stage")
     n = max(len(tables), 1)
     for kind, items in (("body", bodies), ("tank", tanks), ("thruster", thrusters)):
@@ -689,11 +711,46 @@ def _stages(top: _Table, bodies, tanks, thrusters) -> tuple[Stage, ...]:
             cda = t.number("drag_area_m2", "m^2", low=0.0, strict=False)
         elif "drag_area_m2" in t.data:
             raise t.error("drag_area_m2", "only with track_after_separation = true", found="given")
+        own = _stage_aero(t, k, has_nd)
         t.close()
         out.append(
-            Stage(name=name, separation=sep, ignition_delay_s=delay, track_after_separation=track, drag_area_m2=cda)
+            Stage(
+                name=name,
+                separation=sep,
+                ignition_delay_s=delay,
+                track_after_separation=track,
+                drag_area_m2=cda,
+                **own,
+            )
         )
     return tuple(out)
+
+
+def _stage_aero(t: _Table, k: int, has_nd: bool) -> dict:
+    """The aero keys of stage k's own configuration (STAGE_AERO_KEYS; {} where it gives none):
+    aero_path and aero (the sparse table, loaded), l_ref_m, radius_ref_m (> 0), mrp_B (3,)."""
+    given = [key for key in STAGE_AERO_KEYS if key in t.data]
+    if not given:
+        return {}
+    if k == 1:
+        raise t.error(given[0], "no aero keys on stage 1 (it flies the [vehicle] configuration)", found="given")
+    if has_nd:
+        raise t.error(
+            given[0],
+            "no per-stage aero keys with [[aero]] contributions (per-stage configurations are for the sparse aero_table)",
+            found="given",
+        )
+    out: dict = {}
+    if "aero_table" in t.data:
+        p = _aero_path(t, t.file)
+        out["aero_path"], out["aero"] = str(p), load_aero_csv(p)
+    if "reference_length_m" in t.data:
+        out["l_ref_m"] = t.number("reference_length_m", "m", low=0.0)
+    if "reference_radius_m" in t.data:
+        out["radius_ref_m"] = t.number("reference_radius_m", "m", low=0.0)
+    if "moment_reference_point_m" in t.data:
+        out["mrp_B"] = t.vector("moment_reference_point_m", "m")
+    return out
 
 
 #: The keys of a tank's propellant model, and the models that use each.

@@ -83,7 +83,19 @@ def mach_qdyn(V, rho, a):
 
 
 def coefficients(
-    angle_kind, mach_tab, n_mach, angle_tab, value_tab, n_angle, mach_ref, angle_ref, mach, alpha, beta, alpha_tot
+    angle_kind,
+    mach_tab,
+    n_mach,
+    angle_tab,
+    value_tab,
+    n_angle,
+    mach_ref,
+    angle_ref,
+    mach,
+    alpha,
+    beta,
+    alpha_tot,
+    base=0,
 ):
     """Interpolated aerodynamic coefficients [cx, cy, cz, cl, cm, cn] (§5.3.4).
 
@@ -92,7 +104,9 @@ def coefficients(
     n_mach (6,); angle_tab (6, M, A) [rad]; value_tab (6, M, A); n_angle (6, M);
     mach_ref (6,), angle_ref (6, M): which coefficients share grids (``grid_references``); the
     Taichi twin reuses those brackets, this vectorised evaluation does not need them.
-    mach, alpha, beta, alpha_tot: (N,) flight condition [-, rad, rad, rad].
+    mach, alpha, beta, alpha_tot: (N,) flight condition [-, rad, rad, rad]. base: the first
+    of the six rows to read (issue 14: a stacked table of several configurations, rows
+    ``base .. base + 5``, system.Aero; 0 for a table of one).
 
     For each coefficient: bracket the Mach number between levels M1 <= M <= M2, interpolate
     linearly in the coefficient's angle on each level's own angle grid, then linearly in
@@ -106,6 +120,11 @@ def coefficients(
     Vectorised over members and coefficients at once: the Mach bracket of every
     (member, coefficient), then the angle bracket on its two bracketing levels only.
     """
+    if base or np.shape(angle_kind)[0] != 6:  # one configuration's six rows of a stacked table
+        rows = slice(base, base + 6)
+        angle_kind, mach_tab, n_mach, angle_tab, value_tab, n_angle = (
+            np.asarray(a)[rows] for a in (angle_kind, mach_tab, n_mach, angle_tab, value_tab, n_angle)
+        )
     mach = np.asarray(mach, dtype=np.float64)
     kind = np.asarray(angle_kind)
     defined = kind >= 0

@@ -239,7 +239,7 @@ def evaluate(
     F_aero_B = np.zeros_like(r_I)
     M_aero_B = np.zeros_like(r_I)
     aero_flag = np.zeros(r_I.shape[0], dtype=bool)
-    if ae.on and ae.legacy:  # the sparse table (thesis §5.3.4)
+    if ae.on and ae.legacy and ae.n_conf == 1:  # the sparse table (thesis §5.3.4)
         C, aero_flag = aero.coefficients(*ae.arrays(), mach, alpha, beta, alpha_tot)  # type: ignore[call-arg]
         C = C * np.concatenate([members.cx_scale[:, None], np.repeat(members.cn_scale[:, None], 5, axis=1)], axis=1)
         n = r_I.shape[0]
@@ -249,6 +249,10 @@ def evaluate(
             mrp[:, c] = mc(members, f"aero.mrp_{ax}", mrp[:, c])
         a_ref, l_ref = mc(members, "aero.a_ref", ae.a_ref), mc(members, "aero.l_ref", ae.l_ref)
         F_aero_B, M_aero_B = aero.aero_loads(C, q_dyn, a_ref, _column(l_ref), mrp, r_cm_B)
+    elif ae.on and ae.legacy:  # issue 14: the configuration of each member's current stage
+        C, aero_flag, a_ref, l_ref, mrp = stage_coefficients(sys, members, staging_state[0], mach, alpha, beta, alpha_tot)
+        C = C * np.concatenate([members.cx_scale[:, None], np.repeat(members.cn_scale[:, None], 5, axis=1)], axis=1)
+        F_aero_B, M_aero_B = aero.aero_loads(C, q_dyn, a_ref, l_ref[:, None], mrp, r_cm_B)
     if ae.nd:  # the N-dimensional contributions (issue 13), body rates relative to the air
         w_air_B = quaternion.rotate_i2b(q, w_I - np.array([0.0, 0.0, sys.earth.omega_e]))
         spec, consts = S.aero_model(sys, members)
@@ -283,6 +287,35 @@ def evaluate(
         mdot=mdot,
         mass=m,
     )
+
+
+def stage_coefficients(sys: System, members, stage, mach, alpha, beta, alpha_tot):
+    """The sparse table's coefficients and reference geometry of each member's current aero
+    configuration (issue 14, system.Aero): the members flying configuration c (stage (N,)
+    1-based -> Aero.stage_configuration) evaluate its six rows ``base .. base + 5`` of the
+    stacked table (aero.coefficients) with its A_ref, l_ref, MRP constants (per member where
+    dispersed). mach, alpha, beta, alpha_tot: (N,) [-, rad]. Returns C (N, 6), flag (N,) bool,
+    a_ref (N,) [m^2], l_ref (N,) [m], mrp (N, 3) [m]."""
+    ae = sys.aero
+    n = np.shape(mach)[0]
+    shared = {"aero.a_ref": ae.a_ref, "aero.l_ref": ae.l_ref, **dict(zip(S._CONF1[2], ae.mrp_B)), **ae.geometry}
+    conf = ae.stage_configuration(stage)
+    C, flag = np.zeros((n, 6)), np.zeros(n, dtype=bool)
+    a_ref, l_ref, mrp = np.zeros(n), np.zeros(n), np.zeros((n, 3))
+    arrays = ae.arrays()
+    for c, (base, k_a, k_l, k_mrp) in enumerate(ae.conf):
+        sel = conf == c
+        if not np.any(sel):
+            continue
+        C[sel], flag[sel] = aero.coefficients(*arrays, mach[sel], alpha[sel], beta[sel], alpha_tot[sel], base)  # type: ignore[call-arg]
+
+        def value(name):
+            return np.broadcast_to(S.member_constant(members, name, shared[name]), (n,))[sel]
+
+        a_ref[sel], l_ref[sel] = value(k_a), value(k_l)
+        for j, name in enumerate(k_mrp):
+            mrp[sel, j] = value(name)
+    return C, flag, a_ref, l_ref, mrp
 
 
 def guidance_command(sys: System, members, t, state: State, env):
@@ -556,6 +589,7 @@ def staging_events(sys: System, members, state: State, out1, t_next, h_next, liv
     the LAST stage burnt out (stop_at_burnout). A separation at step k takes effect for step k+1."""
     veh = sys.vehicle
     n = live.shape[0]
+    mc = S.member_constant  # delays and separation thresholds per member where dispersed (issue 14)
     for name in ("t_burnout", "t_separation", "t_ignition", "t_jettison", "attached", "m_tank", *DEBRIS_VARS):
         setattr(state, name, getattr(state, name).copy())  # the state at t_k (history) keeps its own
     state.phase = np.where(live, (out1["thrust"] > 0.0).astype(np.int64), state.phase)
@@ -571,14 +605,14 @@ def staging_events(sys: System, members, state: State, out1, t_next, h_next, liv
         state.t_burnout[:, k - 1] = np.where(first, t_next, state.t_burnout[:, k - 1])
     for k in range(1, veh.n_stages):  # the separation of stage k
         armed = ~np.isnan(state.t_burnout[:, k - 1])
-        due = staging.event_due(
-            veh.sep_kind[k - 1], veh.sep_value[k - 1], t_next, h_next, out1["q_dyn"], state.q_dyn_max, armed
-        )
+        sep_value = mc(members, f"stage{k}.sep_value", veh.sep_value[k - 1])  # per member where dispersed
+        due = staging.event_due(veh.sep_kind[k - 1], sep_value, t_next, h_next, out1["q_dyn"], state.q_dyn_max, armed)
         due = live & (cur == k) & due
         state.t_separation[:, k - 1] = np.where(due, t_next, state.t_separation[:, k - 1])
         state.stage = np.where(due, k + 1, state.stage)
         state.burning = np.where(due, 0, state.burning)
-        state.t_stage_start = np.where(due, t_next + veh.stage_delay[k], state.t_stage_start)
+        delay = mc(members, f"stage{k + 1}.delay", veh.stage_delay[k])
+        state.t_stage_start = np.where(due, t_next + delay, state.t_stage_start)
         if k in veh.track_stage:  # the stage flies on as a point mass (reference.debris)
             debris_release(sys, members, state, veh.track_stage.index(k), k, due, h_next)
         for j, st in enumerate(veh.tank_stage):
@@ -723,6 +757,7 @@ __all__ = [
     "thrust_directions",
     "thrust_state",
     "evaluate",
+    "stage_coefficients",
     "staging_events",
     "stage_accumulate",
     "debris_release",
