@@ -418,6 +418,7 @@ def vehicle_paths(vehicle) -> dict[str, _Path]:
                 if suffix == "density_kg_m3" and getattr(part, "model", "thesis") == "thesis":
                     continue  # the thesis cylinder has no density of its own (its mean one follows m0)
                 out[f"vehicle.{group}.{part.name}.{suffix}"] = (f"{_PREFIX[group]}{j}.{const}", factor, dom)
+    out.update(stage_paths(vehicle))
     contributions = getattr(vehicle, "aero_contributions", ())
     if contributions:
         from taichi_launch.reference import aero as _aero
@@ -426,6 +427,63 @@ def vehicle_paths(vehicle) -> dict[str, _Path]:
             if k.rsplit(".", 1)[1].startswith(("scale", "band")):
                 out["vehicle." + k] = (k, 1.0, (0.0, True))
     return out
+
+
+#: A stage's separation value key (vehicle_toml._EVENT_KEYS) -> its domain (as SCALAR_DOMAINS).
+_SEPARATION_DOMAINS = {"t_s": (0.0, True), "m": None, "pa": (0.0, False)}
+
+
+def stage_paths(vehicle) -> dict[str, _Path]:
+    """Host-only. The dispersible paths of a staged vehicle's stages (issue 14), <name> the
+    stage's name: ``vehicle.stages.<name>.ignition_delay_s`` (stages 2..S, ``stage<k>.delay``,
+    >= 0), ``vehicle.stages.<name>.separation.<t_s | m | pa>`` (the value key of its separation
+    event, not "burnout": ``stage<k>.sep_value``; t_s >= 0, pa > 0) and, where the sparse table
+    is evaluated, the reference geometry a stage gives itself: ``reference_area_m2``
+    (``stage<k>.a_ref``, > 0; with its reference_radius_m), ``reference_length_m``
+    (``stage<k>.l_ref``, > 0), ``moment_reference_point_m.<j>`` (``stage<k>.mrp_<x|y|z>``)."""
+    from taichi_launch.inputs.vehicle_toml import _EVENT_KEYS
+
+    stages = getattr(vehicle, "stages", ())
+    out: dict[str, _Path] = {}
+    if len(stages) < 2:
+        return out
+    table = getattr(vehicle, "aero", None)
+    sparse = table is not None and bool(np.any(table.angle_kind >= 0))
+    sparse = sparse or any(getattr(s, "aero", None) is not None for s in stages)
+    for k, st in enumerate(stages, start=1):
+        p = f"vehicle.stages.{st.name}."
+        if k >= 2:
+            out[p + "ignition_delay_s"] = (f"stage{k}.delay", 1.0, (0.0, True))
+        if st.separation is not None and st.separation.at != "burnout":
+            key = _EVENT_KEYS[st.separation.at][0]
+            out[p + f"separation.{key}"] = (f"stage{k}.sep_value", 1.0, _SEPARATION_DOMAINS[key])
+        if sparse and k >= 2:
+            if getattr(st, "radius_ref_m", None) is not None:
+                out[p + "reference_area_m2"] = (f"stage{k}.a_ref", 1.0, (0.0, False))
+            if getattr(st, "l_ref_m", None) is not None:
+                out[p + "reference_length_m"] = (f"stage{k}.l_ref", 1.0, (0.0, False))
+            if getattr(st, "mrp_B", None) is not None:
+                for j, c in enumerate("xyz"):
+                    out[p + f"moment_reference_point_m.{j}"] = (f"stage{k}.mrp_{c}", 1.0, None)
+    return out
+
+
+def _check_stage_order(members: _setup.Members, vehicle, paths: dict, ctx: _Ctx) -> None:
+    """Every member's dispersed stage events in an order the simulation handles (issue 14,
+    system.check_stage_times): an InputError naming the dispersion of the constant at fault."""
+    from taichi_launch import system as _system
+
+    consts = members.constants
+    if not any(k.startswith("stage") for k in consts):
+        return
+    import types
+
+    try:
+        _system.check_stage_times(types.SimpleNamespace(**_system.stage_fields(vehicle)), members)
+    except ValueError as exc:
+        const = str(exc).split(":")[0].rsplit(" ", 1)[-1]
+        names = [k for k, c in paths.items() if c[0] == const] or [const]
+        raise ctx.error(f"dispersions.{names[0]}", str(exc).split(": ", 1)[1]) from None
 
 
 def _check_domain(name: str, v: np.ndarray, dom, ctx: _Ctx) -> None:
@@ -545,7 +603,10 @@ def _draw_members(cfg: dict, dispersions: dict, n: int, ctx: _Ctx, vehicle=None)
             continue
         _check_domain(name, v, SCALAR_DOMAINS[name], ctx)
         scalars[name] = v
-    return _setup.make_members(n, seed=seeds, initial=initial, constants=constants, **scalars)
+    members = _setup.make_members(n, seed=seeds, initial=initial, constants=constants, **scalars)
+    if vehicle is not None:
+        _check_stage_order(members, vehicle, paths, ctx)
+    return members
 
 
 def _validate_correlations(raw: dict, cfg: dict, ctx: _Ctx) -> None:

@@ -697,16 +697,16 @@ def stage_constants(sys: System) -> tuple[str, ...]:
     return geometry + delays + seps
 
 
-def check_stage_times(sys: System, members) -> None:
+def check_stage_times(veh, members) -> None:
     """Host-only. Every member's stage events are in an order the simulation handles (issue 14):
     coast delays ``stage<k>.delay`` >= 0, ``q_dyn_below`` thresholds > 0, time thresholds >= 0,
     and each time separation later than the previous time separation plus the coast delays
     since (the loader's rule, vehicle_toml._stages, member by member); raises ValueError naming
-    the constant and the first member that breaks it."""
+    the constant and the first member that breaks it. veh: the Vehicle part (or the dict of
+    :func:`stage_fields`, as attributes)."""
     from taichi_launch.reference.staging import QDYN_EVENT, TIME_EVENT
 
-    veh = sys.vehicle
-    if not veh.staged or not getattr(members, "constants", {}):
+    if veh.n_stages < 2 or not getattr(members, "constants", {}):
         return
 
     def values(name, shared):
@@ -1041,7 +1041,7 @@ def build_system(setup) -> System:
             thr_n=np.array([len(th.curve_t_s) for th in v.thrusters], dtype=np.int64).reshape(-1),
             thr_tank=tuple(int(th.tank_index) for th in v.thrusters),
             thrust_on=bool(o.thrust) and len(v.thrusters) > 0,
-            **_stage_fields(v),
+            **stage_fields(v),
         ),
         gnc=Gnc(
             pitch_t=np.asarray(g.pitch_t_s, dtype=np.float64),
@@ -1081,11 +1081,11 @@ def build_system(setup) -> System:
                 )
         sys = dataclasses.replace(sys, disp=Dispersed(names=names))
         _check_tank_capacity(sys, setup.members)
-        check_stage_times(sys, setup.members)
+        check_stage_times(sys.vehicle, setup.members)
     return sys
 
 
-def _stage_fields(v) -> dict:
+def stage_fields(v) -> dict:
     """Host-only. The Vehicle part's stage fields (issue 14) of an inputs Vehicle."""
     from taichi_launch.reference.staging import EVENT_KINDS
 

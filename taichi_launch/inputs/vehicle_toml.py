@@ -438,6 +438,7 @@ def load_vehicle(path: str | Path) -> Vehicle:
     for kind, items in (("body", bodies), ("tank", tanks), ("thruster", thrusters)):
         _unique_names(top, kind, items)
     stages = _stages(top, bodies, tanks, thrusters, has_nd)
+    _unique_names(top, "stage", stages)  # a stage's name is its campaign path (vehicle.stages.<name>.*)
     guidance = _guidance(top.table("guidance"), top)
     active = guidance.mode != "off"
     tvc = _tvc(top.table("tvc"), top, active)
@@ -737,7 +738,7 @@ def _stage_aero(t: _Table, k: int, has_nd: bool) -> dict:
     if has_nd:
         raise t.error(
             given[0],
-            "no per-stage aero keys with [[aero]] contributions (per-stage configurations are for the sparse aero_table)",
+            "no per-stage aero keys with [[aero]] contributions (per-stage configurations: the sparse aero_table)",
             found="given",
         )
     out: dict = {}
