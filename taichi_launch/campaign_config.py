@@ -455,7 +455,9 @@ def stage_paths(vehicle) -> dict[str, _Path]:
         if k >= 2:
             out[p + "ignition_delay_s"] = (f"stage{k}.delay", 1.0, (0.0, True))
         if st.separation is not None and st.separation.at != "burnout":
-            key = _EVENT_KEYS[st.separation.at][0]
+            spec = _EVENT_KEYS[st.separation.at]
+            assert spec is not None  # every kind but "burnout" has a value key
+            key = spec[0]
             out[p + f"separation.{key}"] = (f"stage{k}.sep_value", 1.0, _SEPARATION_DOMAINS[key])
         if sparse and k >= 2:
             if getattr(st, "radius_ref_m", None) is not None:

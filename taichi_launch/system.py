@@ -714,7 +714,9 @@ def check_stage_times(veh, members) -> None:
 
     def fail(name, expected, x, bad):
         j = int(np.flatnonzero(bad)[0])
-        raise ValueError(f"per-member constant {name}: {expected} for every member, found {float(x[j])!r} for member {j}")
+        raise ValueError(
+            f"per-member constant {name}: {expected} for every member, found {float(x[j])!r} for member {j}"
+        )
 
     earliest = np.zeros(members.n)
     for k in range(1, veh.n_stages + 1):
@@ -893,7 +895,8 @@ def _aero_part(v, o) -> Aero:
     """Host-only. The Aero part: the sparse table and the N-dimensional model (issue 13), the
     per-stage configurations (issue 14, Aero's docstring)."""
     model = aero.build_model(getattr(v, "aero_contributions", ()))
-    tables, conf, stage_conf, geometry = [v.aero], [(0, *_CONF1)], [0], {}
+    tables, stage_conf, geometry = [v.aero], [0], {}
+    conf: list[tuple] = [(0, *_CONF1)]
     for k, st in enumerate(getattr(v, "stages", ())[1:], start=2):
         if getattr(st, "own_aero", False):
             base, a_ref, l_ref, mrp = conf[-1]

@@ -262,9 +262,8 @@ BAD_FILES = {
     ),
     "duplicate stage names": (('name = "upper"\n', 'name = "booster"\n'), "stage[1].name", "a name not used"),
 }
-_ND = (
-    '\n[[aero]]\nname = "damping"\ntable = "{}"\n'.format(HERE.parent / "data" / "aero" / "reference_launcher_damping.csv")
-)
+_DAMPING = HERE.parent / "data" / "aero" / "reference_launcher_damping.csv"
+_ND = f'\n[[aero]]\nname = "damping"\ntable = "{_DAMPING}"\n'
 
 
 @pytest.mark.parametrize("case", list(BAD_FILES))

@@ -250,7 +250,9 @@ def evaluate(
         a_ref, l_ref = mc(members, "aero.a_ref", ae.a_ref), mc(members, "aero.l_ref", ae.l_ref)
         F_aero_B, M_aero_B = aero.aero_loads(C, q_dyn, a_ref, _column(l_ref), mrp, r_cm_B)
     elif ae.on and ae.legacy:  # issue 14: the configuration of each member's current stage
-        C, aero_flag, a_ref, l_ref, mrp = stage_coefficients(sys, members, staging_state[0], mach, alpha, beta, alpha_tot)
+        C, aero_flag, a_ref, l_ref, mrp = stage_coefficients(
+            sys, members, staging_state[0], mach, alpha, beta, alpha_tot
+        )
         C = C * np.concatenate([members.cx_scale[:, None], np.repeat(members.cn_scale[:, None], 5, axis=1)], axis=1)
         F_aero_B, M_aero_B = aero.aero_loads(C, q_dyn, a_ref, l_ref[:, None], mrp, r_cm_B)
     if ae.nd:  # the N-dimensional contributions (issue 13), body rates relative to the air
@@ -309,13 +311,18 @@ def stage_coefficients(sys: System, members, stage, mach, alpha, beta, alpha_tot
             continue
         C[sel], flag[sel] = aero.coefficients(*arrays, mach[sel], alpha[sel], beta[sel], alpha_tot[sel], base)  # type: ignore[call-arg]
 
-        def value(name):
-            return np.broadcast_to(S.member_constant(members, name, shared[name]), (n,))[sel]
-
-        a_ref[sel], l_ref[sel] = value(k_a), value(k_l)
+        a_ref[sel], l_ref[sel] = (
+            _member_value(members, k_a, shared, n)[sel],
+            _member_value(members, k_l, shared, n)[sel],
+        )
         for j, name in enumerate(k_mrp):
-            mrp[sel, j] = value(name)
+            mrp[sel, j] = _member_value(members, name, shared, n)[sel]
     return C, flag, a_ref, l_ref, mrp
+
+
+def _member_value(members, name: str, shared: dict, n: int):
+    """Runtime constant ``name`` for the members (n,): their own values where dispersed, else shared[name]."""
+    return np.broadcast_to(S.member_constant(members, name, shared[name]), (n,))
 
 
 def guidance_command(sys: System, members, t, state: State, env):
