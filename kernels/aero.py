@@ -219,6 +219,7 @@ def model_loads(
     r_cm_B,
     cx_scale,
     cn_scale,
+    stage,
     member,
 ):
     """F_B, M_B (vec3 [N, N m], about the centre of mass) and the clamp mask (i32, bit per
@@ -228,7 +229,9 @@ def model_loads(
     values: tuple of vector fields, one per contribution (:func:`model_fields`); consts: the
     runtime constants, any object with a ``@ti.func`` ``mck(member, k)`` giving constant k
     (compile-time position) for member ``member`` (the Ensemble: its per-member value where
-    dispersed, issue 15; :class:`Constants` for a shared array); the rest f64 / vec3 of one member.
+    dispersed, issue 15; :class:`Constants` for a shared array); stage: i32, the member's current
+    stage (1-based; issue 14: a contribution with ``stages`` acts only in those, compared at run
+    time against its compile-time tuple); the rest f64 / vec3 of one member.
     """
     nf = ti.static(1 + len(spec.flow_points))
     na = ti.static(len(spec.axes))
@@ -255,6 +258,9 @@ def model_loads(
         flow, var, n_pts = ti.static(spec.axes[k])
         i, i1, w, clamped = table.bracket(axes_tab, ti.cast(n_pts, ti.i32), X[flow, var], k)
         lo_all[k], hi_all[k], w_all[k] = i, i1, w
+        if ti.static(len(spec.axis_stages) > 0 and len(spec.axis_stages[k]) > 0):
+            if not _in_stages(stage, spec.axis_stages[k]):
+                clamped = 0
         mask |= clamped << var
     mach = X[0, 0]
     F = ti.math.vec3(0.0)
@@ -290,8 +296,23 @@ def model_loads(
             consts.mck(member, c.k_mrp[0]), consts.mck(member, c.k_mrp[1]), consts.mck(member, c.k_mrp[2])
         )
         Fc, Mc = aero_loads(Cb, 0.5 * rho * Vc * Vc, consts.mck(member, c.k_a_ref), l_ref, r_c, r_cm_B)
-        F, M = F + Fc, M + Mc
+        if ti.static(len(c.stages) > 0):  # issue 14: only while the stage is one of the contribution's
+            if _in_stages(stage, c.stages):
+                F, M = F + Fc, M + Mc
+        else:
+            F, M = F + Fc, M + Mc
     return F, M, mask
+
+
+@ti.func
+def _in_stages(stage, stages: ti.template()):
+    """1 where the runtime ``stage`` (i32) is one of the compile-time tuple ``stages``, else 0
+    (the numpy twin's ``np.isin``)."""
+    on = 0
+    for s in ti.static(stages):
+        if stage == s:
+            on = 1
+    return on
 
 
 @ti.data_oriented

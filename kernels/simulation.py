@@ -600,9 +600,12 @@ class Ensemble:
         if ti.static(self.opt["aero_nd"]):  # N-dimensional contributions (issue 13), air-relative rates
             w_air_B = quaternion.rotate_i2b(q, w_I - vec3(0.0, 0.0, self.cst("earth.omega_e")))
             p = self.par[i]
+            stage = 1  # issue 14: the current stage selects the contributions with `stages`
+            if ti.static(self.opt["staged"]):
+                stage = self.stage[i]
             F_nd, M_nd, clamped = aero.model_loads(
                 self.aero_spec, self.tab["aero_axes"], self.aero_nd, self, v_rel_B, w_air_B, env.a, env.rho, env.h,
-                r_cm_B, p[P["cx_scale"]], p[P["cn_scale"]], i,
+                r_cm_B, p[P["cx_scale"]], p[P["cn_scale"]], stage, i,
             )  # fmt: skip
             F_aero_B, M_aero_B = F_aero_B + F_nd, M_aero_B + M_nd
             if clamped != 0:

@@ -87,7 +87,7 @@ def _aero(ens: ti.template(), sink: ti.template(), n: ti.i32, reps: ti.template(
                 p = ens.par[i]
                 F, M, clamped = aero.model_loads(
                     ens.aero_spec, ens.tab["aero_axes"], ens.aero_nd, ens, v_rel_B, ens.w_I[i], env.a, env.rho,
-                    env.h, r_cm_B, p[0], p[0], i,
+                    env.h, r_cm_B, p[0], p[0], ens.stage[i], i,
                 )  # fmt: skip
                 acc += F[0] + M[1] + clamped
             acc += q_dyn

@@ -155,7 +155,7 @@ def _model_loads(contribs, v_rel, w_air=None, r_cm=None, a=340.0, rho=1.2, h=0.0
     return aero.model_loads(
         spec, m.axes_tab, m.values, consts, v_rel, np.zeros((n, 3)) if w_air is None else w_air,
         np.full(n, a), np.full(n, rho), np.full(n, h), np.zeros((n, 3)) if r_cm is None else r_cm,
-        np.full(n, cx), np.full(n, cn),
+        np.full(n, cx), np.full(n, cn), np.ones(n, dtype=np.int64),
     )  # fmt: skip
 
 

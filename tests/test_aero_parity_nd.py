@@ -97,14 +97,16 @@ def _probe_model(contributions):
     @ti.kernel
     def probe(v: V3, w: V3, a: F1, rho: F1, h: F1, rcm: V3, cx: F1, cn: F1, F: V3, M: V3, mask: I1):
         for i in range(v.shape[0]):
-            f, mm, k = ka.model_loads(spec, axes, values, c, v[i], w[i], a[i], rho[i], h[i], rcm[i], cx[i], cn[i], i)
+            f, mm, k = ka.model_loads(spec, axes, values, c, v[i], w[i], a[i], rho[i], h[i], rcm[i], cx[i], cn[i], 1, i)
             F[i], M[i], mask[i] = f, mm, k
 
     def both(v, w, a, rho, h, rcm, cx, cn):
         n = len(v)
         F, M, mask = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n, dtype=np.int32)
         probe(v, w, a, rho, h, rcm, cx, cn, F, M, mask)
-        ref = ra.model_loads(spec, m.axes_tab, m.values, consts, v, w, a, rho, h, rcm, cx, cn)
+        ref = ra.model_loads(
+            spec, m.axes_tab, m.values, consts, v, w, a, rho, h, rcm, cx, cn, np.ones(n, dtype=np.int64)
+        )
         return (F, M, mask), ref
 
     return both

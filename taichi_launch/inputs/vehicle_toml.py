@@ -220,7 +220,8 @@ class AeroContribution:
     coefficients are looked up at the airflow of its reference point (a fin: the body rates
     then give its damping); scale [-] on every coefficient, coefficient_scale {coef: [-]},
     mach_bands (B-1,) increasing Mach edges and band_scale {coef: (B,) factors}. All scale
-    factors are runtime constants ``aero.<name>.*`` (reference.aero.build_model)."""
+    factors are runtime constants ``aero.<name>.*`` (reference.aero.build_model). stages
+    (issue 14): the 1-based stages during which it acts, () for every stage (compile-time)."""
 
     name: str
     table: NdTable
@@ -232,6 +233,7 @@ class AeroContribution:
     coefficient_scale: dict
     mach_bands: tuple
     band_scale: dict
+    stages: tuple[int, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -428,7 +430,8 @@ def load_vehicle(path: str | Path) -> Vehicle:
     has_nd = "aero" in top.data
     aero_path = _aero_path(v, file) if ("aero_table" in v.data or not has_nd) else None
     v.close()
-    contributions = _aero_contributions(top, file, l_ref, math.pi * radius * radius, mrp)
+    n_stages = max(len(top.tables("stage")), 1)  # checked in full by _stages
+    contributions = _aero_contributions(top, file, l_ref, math.pi * radius * radius, mrp, n_stages)
     bodies = tuple(_body(t, i) for i, t in enumerate(top.tables("body")))
     tanks = tuple(_tank(t, i) for i, t in enumerate(top.tables("tank")))
     thrusters = tuple(_thruster(t, i, tanks) for i, t in enumerate(top.tables("thruster")))
@@ -481,8 +484,11 @@ def _parse(file: Path) -> dict:
 _NAME = re.compile(r"[a-z][a-z0-9_]*\Z")
 
 
-def _aero_contributions(top: _Table, file: Path, l_ref: float, a_ref: float, mrp) -> tuple[AeroContribution, ...]:
-    """The ``[[aero]]`` contributions (docs/formats.md, "Aerodynamic contributions")."""
+def _aero_contributions(
+    top: _Table, file: Path, l_ref: float, a_ref: float, mrp, n_stages: int = 1
+) -> tuple[AeroContribution, ...]:
+    """The ``[[aero]]`` contributions (docs/formats.md, "Aerodynamic contributions"); n_stages:
+    S, the number of [[stage]] entries (1 without them), the range of ``stages``."""
     out: list[AeroContribution] = []
     for t in top.tables("aero"):
         name = t.string("name", "a name of lower-case letters, digits and '_' (a runtime-constant path)")
@@ -524,6 +530,7 @@ def _aero_contributions(top: _Table, file: Path, l_ref: float, a_ref: float, mrp
         band_scale = _scale_table(t, "band_scale", table.coefficients, len(bands) + 1)
         if band_scale and not bands:
             raise t.error("band_scale", "'mach_bands' (band edges) with 'band_scale'", found="no mach_bands")
+        stages = _contribution_stages(t, n_stages)
         t.close()
         out.append(
             AeroContribution(
@@ -537,9 +544,24 @@ def _aero_contributions(top: _Table, file: Path, l_ref: float, a_ref: float, mrp
                 coefficient_scale=coef_scale,
                 mach_bands=bands,
                 band_scale=band_scale,
+                stages=stages,
             )
         )
     return tuple(out)
+
+
+def _contribution_stages(t: _Table, n_stages: int) -> tuple[int, ...]:
+    """An [[aero]] contribution's ``stages`` (issue 14): a non-empty list of distinct stage
+    numbers 1..S; () where the key is absent (every stage)."""
+    expected = f"a non-empty list of distinct stage numbers 1..{n_stages} (integers; the k-th [[stage]])"
+    value = t.raw("stages", expected, None)
+    if value is None:
+        return ()
+    ok = isinstance(value, list) and len(value) > 0
+    ok = ok and all(isinstance(k, int) and not isinstance(k, bool) and 1 <= k <= n_stages for k in value)
+    if not ok or len(set(value)) != len(value):
+        raise t.error("stages", expected, found=_show(value))
+    return tuple(sorted(int(k) for k in value))
 
 
 def _scale_table(t: _Table, key: str, coefficients, n_bands) -> dict:
@@ -738,7 +760,8 @@ def _stage_aero(t: _Table, k: int, has_nd: bool) -> dict:
     if has_nd:
         raise t.error(
             given[0],
-            "no per-stage aero keys with [[aero]] contributions (per-stage configurations: the sparse aero_table)",
+            "no per-stage aero keys with [[aero]] contributions (those select their stages with the [[aero]] key "
+            "'stages'; per-stage keys are for the sparse aero_table)",
             found="given",
         )
     out: dict = {}

@@ -252,7 +252,9 @@ class ContributionSpec(NamedTuple):
     convention's coefficients, 6-8 C_lp, C_mq, C_nr) of each table component; the runtime
     constants (names in a built spec, positions after :func:`resolve`): k_a_ref, k_l_ref,
     k_mrp (3,), k_scale (the contribution's scale), k_coef (per component), k_edges (Mach band
-    edges, n_bands - 1), k_band (per component: one factor per band).
+    edges, n_bands - 1), k_band (per component: one factor per band); stages (issue 14): the
+    1-based stages during which the contribution acts (force, moment and clamp flag), () for
+    every stage.
     """
 
     name: str
@@ -267,16 +269,22 @@ class ContributionSpec(NamedTuple):
     k_coef: tuple
     k_edges: tuple
     k_band: tuple
+    stages: tuple = ()
 
 
 class ModelSpec(NamedTuple):
     """Host-only. Compile-time layout of the aero model: axes (flow, variable index, points) per row of
     ``axes_tab``; flow_points: for local flow k >= 1 the contribution whose reference point it
-    is at (index ``flow_points[k - 1]``); contributions (ContributionSpec)."""
+    is at (index ``flow_points[k - 1]``); contributions (ContributionSpec); axis_stages: per row
+    of ``axes_tab`` the stages during which some contribution that looks it up acts (the union
+    of their ``stages``; () for every stage, also when some user acts in every stage, and for a
+    spec built without it), so a grid edge reached by an inactive contribution only is no
+    clamp (issue 14)."""
 
     axes: tuple
     flow_points: tuple
     contributions: tuple
+    axis_stages: tuple = ()
 
 
 class AeroModel(NamedTuple):
@@ -351,6 +359,7 @@ def build_model(contributions) -> AeroModel:
                 k_coef=tuple(p + f"scale_{n}" for n in names),
                 k_edges=tuple(p + f"mach_edge{j}" for j in range(n_bands - 1)),
                 k_band=tuple(band[n] for n in names),
+                stages=tuple(int(k) for k in getattr(c, "stages", ())),
             )
         )
         values.append(np.ascontiguousarray(c.table.values, dtype=np.float64))
@@ -358,7 +367,14 @@ def build_model(contributions) -> AeroModel:
     axes_tab = np.full((max(len(grids), 1), width), np.nan)
     for a, g in enumerate(grids):
         axes_tab[a, : g.size] = g
-    spec = ModelSpec(axes=tuple(axes), flow_points=tuple(flow_points), contributions=tuple(specs))
+    axis_stages = []
+    for a in range(len(axes)):
+        users = [c.stages for c in specs if a in c.axis_ids]
+        every = not users or any(not st for st in users)
+        axis_stages.append(() if every else tuple(sorted(set().union(*users))))
+    spec = ModelSpec(
+        axes=tuple(axes), flow_points=tuple(flow_points), contributions=tuple(specs), axis_stages=tuple(axis_stages)
+    )
     return AeroModel(spec=spec, axes_tab=axes_tab, values=tuple(values), constants=consts)
 
 
@@ -386,7 +402,7 @@ def resolve(spec: ModelSpec, names) -> ModelSpec:
     return spec._replace(contributions=tuple(out))
 
 
-def model_loads(spec, axes_tab, values, consts, v_rel_B, w_air_B, a, rho, h, r_cm_B, cx_scale, cn_scale):
+def model_loads(spec, axes_tab, values, consts, v_rel_B, w_air_B, a, rho, h, r_cm_B, cx_scale, cn_scale, stage):
     """Force and moment of the aero model's contributions, body axes, about the centre of mass.
 
     spec: a :func:`resolve`-d ModelSpec; axes_tab (n_axes, G), values (tuple of
@@ -394,20 +410,24 @@ def model_loads(spec, axes_tab, values, consts, v_rel_B, w_air_B, a, rho, h, r_c
     (system.runtime_constants order); v_rel_B: (N, 3) [m/s] airflow at the centre of mass
     (gusts included); w_air_B: (N, 3) [rad/s] body rates relative to the air; a, rho, h: (N,)
     [m/s, kg/m^3, m]; r_cm_B: (N, 3) [m]; cx_scale, cn_scale: (N,) the per-member scales of
-    the axial and of the other five body-axis coefficients.
+    the axial and of the other five body-axis coefficients; stage: (N,) int, each member's
+    current stage (1-based; all ones for a vehicle without [[stage]]).
 
     Per contribution c: the table's components interpolated at the flow variables of its
     flow (its own point's airflow when it has a local flow), times scale_c scale_c,k
     band_c,k(M) (M the centre-of-mass Mach number, band b where mach_edge_{b-1} <= M <
     mach_edge_b), put in their slots, turned to body axes (:func:`body_coefficients`), plus
     :func:`rate_damping` in cl, cm, cn, times (cx_scale, cn_scale, ...), then
-    :func:`aero_loads` with the contribution's q_dyn, A_ref, l_ref and reference point.
+    :func:`aero_loads` with the contribution's q_dyn, A_ref, l_ref and reference point. A
+    contribution with ``stages`` adds its loads only where ``stage`` is one of them (issue 14).
     Returns F_B (N, 3) [N], M_B (N, 3) [N m], clamped (N,) int: bit v set where variable v
-    (inputs.aero_csv.VARIABLES) left the grid of some axis (n >= 2) it was looked up on.
+    (inputs.aero_csv.VARIABLES) left the grid of some axis (n >= 2) it was looked up on, for an
+    axis some contribution acting in the member's stage looks up (ModelSpec.axis_stages).
     """
     v_rel_B = np.asarray(v_rel_B, dtype=np.float64)
     consts = np.asarray(consts, dtype=np.float64)
     n = v_rel_B.shape[0]
+    stage = np.broadcast_to(np.asarray(stage), (n,))
 
     def par(k):
         return np.broadcast_to(consts[..., k], (n,))
@@ -423,6 +443,8 @@ def model_loads(spec, axes_tab, values, consts, v_rel_B, w_air_B, a, rho, h, r_c
     brackets = []
     for row, (flow, var, n_pts) in enumerate(spec.axes):
         i, i1, w, clamped = table.bracket(axes_tab, n_pts, flows[flow][1][:, var], row)
+        if spec.axis_stages and spec.axis_stages[row]:  # looked up only by stage-selected contributions
+            clamped = clamped & np.isin(stage, spec.axis_stages[row])
         mask |= clamped.astype(np.int64) << var
         brackets.append((i, i1, w))
     mach = flows[0][1][:, 0]
@@ -449,5 +471,8 @@ def model_loads(spec, axes_tab, values, consts, v_rel_B, w_air_B, a, rho, h, r_c
         Cb[:, 3:6] = Cb[:, 3:6] + rate_damping(C[:, 6:9], w_air_B, V, l_ref)
         Cb = Cb * member
         Fc, Mc = aero_loads(Cb, 0.5 * rho * V * V, par(c.k_a_ref), l_ref[:, None], point(ci), r_cm_B)
+        if c.stages:  # issue 14: only while the member's stage is one of the contribution's
+            on = np.isin(stage, c.stages)[:, None]
+            Fc, Mc = np.where(on, Fc, 0.0), np.where(on, Mc, 0.0)
         F, M = F + Fc, M + Mc
     return F, M, mask

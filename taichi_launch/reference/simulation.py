@@ -258,9 +258,11 @@ def evaluate(
     if ae.nd:  # the N-dimensional contributions (issue 13), body rates relative to the air
         w_air_B = quaternion.rotate_i2b(q, w_I - np.array([0.0, 0.0, sys.earth.omega_e]))
         spec, consts = S.aero_model(sys, members)
+        # issue 14: the current stage selects the contributions with `stages` (1: no [[stage]])
+        stage = staging_state[0] if staging_state is not None else np.ones(r_I.shape[0], dtype=np.int64)
         F_nd, M_nd, clamped = aero.model_loads(
             spec, ae.axes_tab, ae.model.values, consts, v_rel_B, w_air_B, env["a"], env["rho"], env["h"], r_cm_B,
-            members.cx_scale, members.cn_scale,
+            members.cx_scale, members.cn_scale, stage,
         )  # fmt: skip
         F_aero_B, M_aero_B = F_aero_B + F_nd, M_aero_B + M_nd
         aero_flag = aero_flag | (clamped != 0)
