@@ -237,21 +237,26 @@ def campaign_bench(name: str, members: int | None, repeats: int, numpy_repeats: 
 
 def roofline_lines(df: pd.DataFrame) -> list[str]:
     """Host-only. The roofline summary of a profile() frame: flops per member-step, the
-    achieved GFLOP/s of the whole step on all cores, and its fraction of the float64 peaks."""
+    achieved GFLOP/s of the whole step on all cores, and its fraction of the float64 peaks.
+
+    The profile's ns per member-step are wall time of the kernel on all its threads (members in
+    parallel: elapsed time / (members x steps)), so the rate is 1e9 / ns on the whole machine
+    and one thread spends threads x ns on each of its member-steps."""
     from taichi_launch import roofline
 
     peak = roofline.peak_gflops()
     whole = df[df.part == "whole step"].iloc[0]
-    rate = 1e9 / whole.ns_per_member_step  # member-steps/s per thread
+    rate = 1e9 / whole.ns_per_member_step  # member-steps/s, all threads together
     threads = peak["cores"]
-    gflops = whole.flops_per_call * rate * threads / 1e9
+    gflops = whole.flops_per_call * rate / 1e9
     return [
         f"one member-step: {whole.flops_per_call:.0f} flops (static count, an upper bound), "
-        f"{whole.transcendental_per_call:.0f} libm calls, {whole.ns_per_member_step:.0f} ns on one thread",
+        f"{whole.transcendental_per_call:.0f} libm calls, {whole.ns_per_member_step:.0f} ns of wall time on "
+        f"{threads} threads ({threads * whole.ns_per_member_step:.0f} ns of one thread)",
         f"machine: {peak['cores']} cores x {peak['clock_ghz']:.2f} GHz x {peak['fma_units']} FMA units: "
         f"float64 peak {peak['scalar']:.1f} GFLOP/s scalar, {peak['vector']:.0f} GFLOP/s with "
         f"{peak['vector_lanes']}-lane vectors",
-        f"kernel: {rate * threads / 1e6:.2f} M member-steps/s on {threads} threads = {gflops:.2f} GFLOP/s, "
+        f"kernel: {rate / 1e6:.2f} M member-steps/s on {threads} threads = {gflops:.2f} GFLOP/s, "
         f"{100 * gflops / peak['scalar']:.1f} % of the scalar peak, {100 * gflops / peak['vector']:.2f} % of "
         "the vector peak",
     ]

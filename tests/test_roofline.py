@@ -48,3 +48,20 @@ def test_peak_formula():
     expected = p["cores"] * p["clock_ghz"] * 2 * p["fma_units"]
     assert math.isclose(p["scalar"], expected)
     assert math.isclose(p["vector"], expected * p["vector_lanes"])
+
+
+def test_roofline_summary_reads_the_profile_as_wall_time_on_all_threads():
+    """profile()'s ns per member-step are elapsed time / (members x steps) of a kernel running
+    the members on every core: 1000 ns is 1 M member-steps/s for the whole machine (not per
+    thread), and 2000 flops a member-step then make 2 GFLOP/s."""
+    import pandas as pd
+
+    from taichi_launch.bench import roofline_lines
+
+    df = pd.DataFrame([dict(part="whole step", ns_per_member_step=1000.0, flops_per_call=2000.0,
+                            transcendental_per_call=10.0)])  # fmt: skip
+    peak = roofline.peak_gflops()
+    lines = roofline_lines(df)
+    assert "1.00 M member-steps/s" in lines[2] and "= 2.00 GFLOP/s" in lines[2]
+    assert f"{100 * 2.0 / peak['scalar']:.1f} % of the scalar peak" in lines[2]
+    assert f"({peak['cores'] * 1000} ns of one thread)" in lines[0]
