@@ -22,10 +22,11 @@ def init(arch: str = "cpu", **kwargs) -> str:
 
     Floating point is strict (fast_math off: NaN checks and parity with numpy hold); the
     unrolling warning is off (the history record unrolls its 38 stores on purpose). Taichi's
-    own IR optimisation level is 0 (``opt_level``: it skips Taichi's whole-kernel CSE and CFG
-    passes, which LLVM's optimiser, still on, does again): the cold compile of the ensemble
-    kernel halves (26 -> 13 s CPU measured side by side) with bit-identical results and the
-    same run rate (docs/performance.md).
+    control-flow-graph optimisation of its own IR is off (``cfg_optimization``: store
+    forwarding and dead-store elimination over the whole kernel, which LLVM's optimiser does
+    again on the code it gets): the cold compile of the ensemble kernel drops from 17 to 9.5 s
+    with bit-identical results and the same run rate, measured side by side
+    (docs/performance.md; ``opt_level=0`` compiles in 7 s but runs 9 % slower).
 
     arch: "cpu" (default), "cuda", "vulkan", "metal", "opengl" or "gpu".
     Returns the arch name in use. Raises ValueError for an unknown arch and RuntimeError
@@ -52,7 +53,7 @@ def init(arch: str = "cpu", **kwargs) -> str:
             offline_cache=True,
             fast_math=False,
             unrolling_limit=0,
-            **{"opt_level": 0, **kwargs},
+            **{"cfg_optimization": False, **kwargs},
         )
     for line in printed.getvalue().splitlines():
         logging.getLogger(__name__).debug(line)
