@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import io
 import logging
+import os
 import warnings
 
 import taichi as ti
@@ -26,7 +27,9 @@ def init(arch: str = "cpu", **kwargs) -> str:
     forwarding and dead-store elimination over the whole kernel, which LLVM's optimiser does
     again on the code it gets): the cold compile of the ensemble kernel drops from 17 to 9.5 s
     with bit-identical results and the same run rate, measured side by side
-    (docs/performance.md; ``opt_level=0`` compiles in 7 s but runs 9 % slower).
+    (docs/performance.md; ``opt_level=0`` compiles in 7 s but runs 9 % slower). Taichi's own
+    environment variables still choose: ``TI_CFG_OPTIMIZATION=1`` turns the pass back on,
+    ``TI_OPT_LEVEL=0`` trades run speed for the fastest compile.
 
     arch: "cpu" (default), "cuda", "vulkan", "metal", "opengl" or "gpu".
     Returns the arch name in use. Raises ValueError for an unknown arch and RuntimeError
@@ -53,7 +56,8 @@ def init(arch: str = "cpu", **kwargs) -> str:
             offline_cache=True,
             fast_math=False,
             unrolling_limit=0,
-            **{"cfg_optimization": False, **kwargs},
+            **({} if "TI_CFG_OPTIMIZATION" in os.environ else {"cfg_optimization": False}),
+            **kwargs,
         )
     for line in printed.getvalue().splitlines():
         logging.getLogger(__name__).debug(line)
