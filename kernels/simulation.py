@@ -101,6 +101,22 @@ def _flat_index(I, off: ti.template(), strides: ti.template()):
     return k
 
 
+@ti.func
+def _move(f: ti.template(), I, comps: ti.template(), c: ti.template(), buf: ti.template(), k, put: ti.template()):
+    """One element of a packed transfer: component c (comps[c]; a scalar field when comps is
+    empty) of f[I] from buf[k] (put) or into it."""
+    if ti.static(put):
+        if ti.static(len(comps) == 0):
+            f[I] = buf[k]
+        else:
+            f[I][comps[c]] = buf[k]
+    else:
+        if ti.static(len(comps) == 0):
+            buf[k] = f[I]
+        else:
+            buf[k] = f[I][comps[c]]
+
+
 def _elem(f) -> tuple[int, ...]:
     """Host-only. The element shape of a Taichi field: () scalar, (k,) vector, (r, c) matrix."""
     return () if not hasattr(f, "n") else ((f.n,) if f.ndim == 1 else (f.n, f.m))
@@ -129,7 +145,7 @@ PACK_LIMIT = 512
 
 def transfer_layout(fields: dict) -> tuple[tuple, dict, tuple[int, int]]:
     """Host-only. The layout of fields (name -> float64 or int32 Taichi field) in two flat
-    buffers, float64 and int32, that one kernel copies in or out (``Ensemble._put`` / ``_get``):
+    buffers, float64 and int32, that one kernel copies in or out (``Ensemble._copy``):
     Taichi compiles a kernel of its own for every field's from_numpy / to_numpy (0.06 s each,
     120 of them were half of a cold compile), these are two.
 
@@ -371,52 +387,30 @@ class Ensemble:
             setattr(s, v.name, arr.astype(np.float64 if v.dtype == "f64" else np.int64))
 
     @ti.kernel
-    def _put(
+    def _copy(
         self,
         which: ti.template(),
+        put: ti.template(),
         f64: ti.types.ndarray(dtype=ti.f64, ndim=1),
         i32: ti.types.ndarray(dtype=ti.i32, ndim=1),
     ):
-        """Copy the flat buffers of :func:`pack` into the fields of layout ``which``."""
+        """put True: the flat buffers of :func:`pack` into the fields of layout ``which``;
+        False: those fields into the buffers (for :func:`unpack`)."""
         for j in ti.static(range(len(self._spec[which]))):
-            f, is_int, off, strides, elem = ti.static(self._spec[which][j])
+            f, is_int, off, strides, comps = ti.static(self._spec[which][j])
             for I in ti.grouped(f):
                 k = _flat_index(I, off, strides)
-                if ti.static(len(elem) == 0):
+                for c in ti.static(range(max(len(comps), 1))):
                     if ti.static(is_int):
-                        f[I] = i32[k]
+                        _move(f, I, comps, c, i32, k + c, put)
                     else:
-                        f[I] = f64[k]
-                else:
-                    for c in ti.static(range(len(elem))):
-                        if ti.static(is_int):
-                            f[I][elem[c]] = i32[k + c]
-                        else:
-                            f[I][elem[c]] = f64[k + c]
+                        _move(f, I, comps, c, f64, k + c, put)
 
-    @ti.kernel
-    def _get(
-        self,
-        which: ti.template(),
-        f64: ti.types.ndarray(dtype=ti.f64, ndim=1),
-        i32: ti.types.ndarray(dtype=ti.i32, ndim=1),
-    ):
-        """Copy the fields of layout ``which`` into the flat buffers (the inverse of ``_put``)."""
-        for j in ti.static(range(len(self._spec[which]))):
-            f, is_int, off, strides, elem = ti.static(self._spec[which][j])
-            for I in ti.grouped(f):
-                k = _flat_index(I, off, strides)
-                if ti.static(len(elem) == 0):
-                    if ti.static(is_int):
-                        i32[k] = f[I]
-                    else:
-                        f64[k] = f[I]
-                else:
-                    for c in ti.static(range(len(elem))):
-                        if ti.static(is_int):
-                            i32[k + c] = f[I][elem[c]]
-                        else:
-                            f64[k + c] = f[I][elem[c]]
+    def _put(self, which: str, f64: np.ndarray, i32: np.ndarray) -> None:
+        self._copy(which, True, f64, i32)
+
+    def _get(self, which: str, f64: np.ndarray, i32: np.ndarray) -> None:
+        self._copy(which, False, f64, i32)
 
     # ---- physics wiring (twins of reference.simulation) -----------------------------------
 
