@@ -1016,7 +1016,7 @@ class Ensemble:
             b = ti.static(self.jet_body[j])
             if self.attached[i][b] == 1:
                 due = staging.event_due(
-                    ti.static(self.jet_kind[j]), self.c[ti.static(self.k_jet[j])], t_next, h_next, qdyn1,
+                    ti.static(self.jet_kind[j]), self.mck(i, ti.static(self.k_jet[j])), t_next, h_next, qdyn1,
                     self.q_dyn_max[i], 1,
                 )  # fmt: skip
                 if due == 1:
@@ -1063,7 +1063,7 @@ class Ensemble:
         h_pad = self.mcst(i, "earth.h_pad")
         for d in ti.static(range(len(self.track_stage))):
             if self.deb_flying[i][d] == 1:
-                m, cda = self.deb_m[i][d], self.c[ti.static(self.k_cda[d])]
+                m, cda = self.deb_m[i][d], self.mck(i, ti.static(self.k_cda[d]))
                 r0 = vec3(self.deb_r[i, d, 0], self.deb_r[i, d, 1], self.deb_r[i, d, 2])
                 v0 = vec3(self.deb_v[i, d, 0], self.deb_v[i, d, 1], self.deb_v[i, d, 2])
                 a1 = self.debris_accel(r0, v0, m, cda)

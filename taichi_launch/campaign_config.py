@@ -440,11 +440,19 @@ def stage_paths(vehicle) -> dict[str, _Path]:
     event, not "burnout": ``stage<k>.sep_value``; t_s >= 0, pa > 0) and, where the sparse table
     is evaluated, the reference geometry a stage gives itself: ``reference_area_m2``
     (``stage<k>.a_ref``, > 0; with its reference_radius_m), ``reference_length_m``
-    (``stage<k>.l_ref``, > 0), ``moment_reference_point_m.<j>`` (``stage<k>.mrp_<x|y|z>``)."""
+    (``stage<k>.l_ref``, > 0), ``moment_reference_point_m.<j>`` (``stage<k>.mrp_<x|y|z>``); a
+    tracked stage's ``drag_area_m2`` (``stage<k>.drag_area``, >= 0); and for a body with a
+    ``jettison`` event (a fairing), ``vehicle.bodies.<name>.jettison.<t_s | m | pa>``
+    (``jettison<j>.value``, domains as for a separation)."""
     from taichi_launch.inputs.vehicle_toml import _EVENT_KEYS
 
     stages = getattr(vehicle, "stages", ())
     out: dict[str, _Path] = {}
+    jets = [b for b in getattr(vehicle, "bodies", ()) if getattr(b, "jettison", None) is not None]
+    for j, b in enumerate(jets):  # the order of system.Vehicle.jet_body
+        spec = _EVENT_KEYS[b.jettison.at]
+        assert spec is not None  # a jettison is never at "burnout"
+        out[f"vehicle.bodies.{b.name}.jettison.{spec[0]}"] = (f"jettison{j}.value", 1.0, _SEPARATION_DOMAINS[spec[0]])
     if len(stages) < 2:
         return out
     table = getattr(vehicle, "aero", None)
@@ -454,6 +462,8 @@ def stage_paths(vehicle) -> dict[str, _Path]:
         p = f"vehicle.stages.{st.name}."
         if k >= 2:
             out[p + "ignition_delay_s"] = (f"stage{k}.delay", 1.0, (0.0, True))
+        if getattr(st, "track_after_separation", False):
+            out[p + "drag_area_m2"] = (f"stage{k}.drag_area", 1.0, (0.0, True))
         if st.separation is not None and st.separation.at != "burnout":
             spec = _EVENT_KEYS[st.separation.at]
             assert spec is not None  # every kind but "burnout" has a value key

@@ -687,14 +687,18 @@ def stage_constants(sys: System) -> tuple[str, ...]:
     """Host-only. The dispersible constants of the stages (issue 14): each per-stage aero
     configuration's own geometry ``stage<k>.a_ref``, ``.l_ref``, ``.mrp_<x|y|z>`` (where the
     sparse table is evaluated), the coast delays ``stage<k>.delay`` (k = 2..S) and the
-    separation thresholds ``stage<k>.sep_value`` of the separations that have one (not "burnout")."""
+    separation thresholds ``stage<k>.sep_value`` of the separations that have one (not "burnout"),
+    the jettison thresholds ``jettison<j>.value`` (a fairing) and the tracked stages' C_D A
+    ``stage<k>.drag_area``."""
     veh = sys.vehicle
     if not veh.staged:
         return ()
     geometry = tuple(sys.aero.geometry) if sys.aero.legacy else ()
     delays = tuple(f"stage{k}.delay" for k in range(2, veh.n_stages + 1))
     seps = tuple(f"stage{k}.sep_value" for k in range(1, veh.n_stages) if veh.sep_kind[k - 1] != 0)
-    return geometry + delays + seps
+    jets = tuple(f"jettison{j}.value" for j in range(len(veh.jet_body)))
+    drag = tuple(f"stage{k}.drag_area" for k in veh.track_stage)
+    return geometry + delays + seps + jets + drag
 
 
 def check_stage_times(veh, members) -> None:

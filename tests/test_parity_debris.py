@@ -1,6 +1,7 @@
 """Tracked separated stages (issue 14): the booster of the two-stage test vehicle
 (tests/data/two_stage.toml) declared with ``track_after_separation = true`` flies on after its
-separation as an unpowered 3-DOF point mass (reference.debris) until ground impact:
+separation as an unpowered 3-DOF point mass (reference.debris) until ground impact, each member
+with its own C_D A (the dispersible ``stage1.drag_area``):
 
 * its impact time and point against scipy ``solve_ivp`` (DOP853, rtol 1e-12) on the same
   equations (gravity with J2 + drag with C_D A and the run's atmosphere table, co-rotating air)
@@ -20,6 +21,7 @@ from scipy.integrate import solve_ivp
 from test_parity_simulation import _close
 
 from taichi_launch import api, export
+from taichi_launch import setup as setup_mod
 from taichi_launch import system as S
 from taichi_launch.errors import InputError
 from taichi_launch.inputs.vehicle_toml import load_vehicle
@@ -33,6 +35,8 @@ TWO_STAGE = HERE / "data" / "two_stage.toml"
 AERO = HERE.parent / "data" / "aero" / "tiny.csv"
 SEP = 'separation = { at = "burnout" }'
 CDA = 0.05
+#: each member's C_D A [m^2] (issue 14: dispersible as vehicle.stages.<name>.drag_area_m2)
+CDAS = np.array([CDA, 2.0 * CDA, 4.0 * CDA])
 DURATION = 90.0
 
 
@@ -44,23 +48,20 @@ def _vehicle(tmp: Path, extra: str, name: str = "tracked") -> Path:
     return p
 
 
-def _setup(vehicle, n=3):
+def _setup(vehicle, n=3, constants=None):
+    members = setup_mod.make_members(
+        n, seed=np.arange(n, dtype=np.uint64) + 7, thrust_scale=np.linspace(0.95, 1.05, n), constants=constants
+    )
     return api.make_setup(
-        vehicle,
-        n_members=n,
-        seed=np.arange(n, dtype=np.uint64) + 7,
-        duration=DURATION,
-        turbulence="milspec",
-        thrust_scale=np.linspace(0.95, 1.05, n),
-        history_members=np.arange(n),
-        decimation=1,
+        vehicle, members=members, duration=DURATION, turbulence="milspec", history_members=np.arange(n), decimation=1
     )
 
 
 @pytest.fixture(scope="module")
 def runs(ti_cpu, tmp_path_factory):
     tmp = tmp_path_factory.mktemp("debris")
-    tracked = _setup(_vehicle(tmp, f"track_after_separation = true\ndrag_area_m2 = {CDA}"))
+    vehicle = _vehicle(tmp, f"track_after_separation = true\ndrag_area_m2 = {CDA}")
+    tracked = _setup(vehicle, constants={"stage1.drag_area": CDAS})
     plain = _setup(TWO_STAGE)
     return {
         "setup": tracked,
@@ -85,7 +86,7 @@ def test_impact_point_against_solve_ivp(runs):
         m = row["mass_tracked_1"]
         assert m == pytest.approx(60.0, abs=1e-6)  # the booster structure, its tank burnt empty
 
-        def f(_t, y, m=m):
+        def f(_t, y, m=m, cda=CDAS[i]):
             r, v = y[None, :3], y[None, 3:]
             alt = frames.altitude_ned(r, e.altitude_model, e.radius)[0]
             rho = atmosphere.lookup(sys.atm.rho, sys.atm.a, alt, sys.atm.dh, sys.atm.interpolate)[0]
@@ -96,7 +97,7 @@ def test_impact_point_against_solve_ivp(runs):
             s5 = 5 * z * z / rr**2  # point mass + J2 (eq. 5.63-5.65), written out independently
             g = -e.mu * r / rr**3
             g = g + 1.5 * e.j2 * e.mu * e.radius**2 / rr**5 * np.array([[x * (s5 - 1), y_ * (s5 - 1), z * (s5 - 3)]])
-            a = g - 0.5 * rho[0] * np.linalg.norm(v_rel) * v_rel * CDA / m
+            a = g - 0.5 * rho[0] * np.linalg.norm(v_rel) * v_rel * cda / m
             return np.r_[y[3:], a[0]]
 
         def ground(_t, y):

@@ -179,6 +179,7 @@ vehicle.stages.upper.reference_length_m = { dist = "uniform", min = 1.5, max = 2
 vehicle.stages.upper.moment_reference_point_m.0 = { dist = "uniform", min = 1.5, max = 2.5 }
 vehicle.stages.upper.ignition_delay_s = { dist = "uniform", min = 0.2, max = 1.2 }
 vehicle.stages.booster.separation.t_s = { dist = "uniform", min = 5.8, max = 6.4 }
+vehicle.bodies.fairing.jettison.m = { dist = "uniform", min = 150.0, max = 600.0 }
 thrust_scale = { dist = "uniform", min = 0.95, max = 1.05 }
 """
 
@@ -197,15 +198,23 @@ def test_dispersed_paths_map_onto_the_stage_constants(parity):
     c = camp.members().constants
     assert {"stage2.a_ref", "stage2.l_ref", "stage2.mrp_x", "stage2.delay", "stage1.sep_value"} <= set(c)
     assert np.ptp(c["stage2.delay"]) > 0.5 and (c["stage1.sep_value"] >= 5.8).all()
+    assert ((c["jettison0.value"] >= 150.0) & (c["jettison0.value"] <= 600.0)).all()  # the fairing
 
 
 def test_kernel_matches_numpy_with_per_stage_aero_and_dispersed_events(parity):
-    _, ref, ker = parity
+    camp, ref, ker = parity
     s, k = ref.summary, ker.summary
     assert list(k["status"]) == list(s["status"])
     for col in ("stage_end", "phase_end", "t_ignition_2", "t_burnout_2", "t_separation_1", "t_jettison_fairing"):
         np.testing.assert_array_equal(k[col].to_numpy(), s[col].to_numpy(), err_msg=col)
     assert (s["stage_end"] == 2).all() and s["t_separation_1"].nunique() > 1 and s["t_ignition_2"].nunique() > 1
+    # the dispersed fairing altitude (150-600 m) drives its jettison time far more than the
+    # thrust dispersion (+-5 %) does: later for a higher threshold (rank correlation)
+    value = camp.members().constants["jettison0.value"]
+    t_jet = s["t_jettison_fairing"].to_numpy()
+    assert np.isfinite(t_jet).all() and len(set(t_jet)) > 4
+    ranks = [np.argsort(np.argsort(x)) for x in (value, t_jet)]
+    assert np.corrcoef(*ranks)[0, 1] > 0.8
     for col in s.select_dtypes("number").columns:
         ok = _close(k[col], s[col])
         assert ok.all(), (col, k[col][~ok].head(), s[col][~ok].head())

@@ -635,8 +635,9 @@ def staging_events(sys: System, members, state: State, out1, t_next, h_next, liv
         ign = live & (state.stage == k) & lit & np.isnan(state.t_ignition[:, k - 1])
         state.t_ignition[:, k - 1] = np.where(ign, state.t_stage_start, state.t_ignition[:, k - 1])
     for j, b in enumerate(veh.jet_body):  # jettisons (a fairing)
+        value = mc(members, f"jettison{j}.value", veh.jet_value[j])  # per member where dispersed
         due = staging.event_due(
-            veh.jet_kind[j], veh.jet_value[j], t_next, h_next, out1["q_dyn"], state.q_dyn_max, np.ones(n, dtype=bool)
+            veh.jet_kind[j], value, t_next, h_next, out1["q_dyn"], state.q_dyn_max, np.ones(n, dtype=bool)
         )
         due = live & (state.attached[:, b] == 1) & due
         state.attached[:, b] = np.where(due, 0, state.attached[:, b])
@@ -697,7 +698,8 @@ def debris_step(sys: System, members, state: State, k: int) -> None:
         fly = state.deb_flying[:, d] == 1
         if not np.any(fly):
             continue
-        m, cda = state.deb_m[:, d], sys.vehicle.track_cda[d]
+        k_stage = sys.vehicle.track_stage[d]  # C_D A per member where dispersed
+        m, cda = state.deb_m[:, d], S.member_constant(members, f"stage{k_stage}.drag_area", sys.vehicle.track_cda[d])
         r0, v0 = state.deb_r[:, d], state.deb_v[:, d]
         a1 = debris_accel(sys, r0, v0, m, cda)
         r2, v2 = r0 + dt / 2 * v0, v0 + dt / 2 * a1
