@@ -15,13 +15,15 @@ from test_uq_parity import _setup as _parity_setup
 
 from taichi_launch import api
 from taichi_launch import system as S
+from taichi_launch.inputs.wind_csv import load_wind_csv
 from taichi_launch.setup import make_members
 
 N = 24
 WF = "dispersions.environment.wind_file"
 TESTS_DATA = Path(__file__).parent / "data"
-#: The profiles: the shipped moderate wind (161 rows), a 3-row test profile, calm (1 row).
+#: The profiles: the shipped moderate wind (ROWS rows), a 3-row test profile, calm (1 row).
 WINDS = (api.DEFAULT_WIND, TESTS_DATA / "wind_short_ned.csv", None)
+ROWS = load_wind_csv(api.DEFAULT_WIND).altitude_m.size
 
 
 def _constants(n, profiles=True):
@@ -59,7 +61,7 @@ def _numeric(df):
 def test_the_new_constants_are_dispersible_and_checked():
     sys = S.build_system(_setup(n=3, duration=1.0))
     assert sys.wind.n_profiles == 3 and sys.wind.names == ("moderate_ned.csv", "wind_short_ned.csv", "none")
-    assert tuple(sys.wind.p_n) == (161, 3, 1) and sys.wind.p_alt.shape == (3, 161)
+    assert tuple(sys.wind.p_n) == (ROWS, 3, 1) and sys.wind.p_alt.shape == (3, ROWS)
     assert set(_constants(3)) <= set(sys.disp.names) <= set(S.dispersible_constants(sys))
     assert ("wind", "n_profiles", 3) in S.structure_key(sys)
     one = S.build_system(_setup(WINDS[0], constants={}, n=3, duration=1.0))
@@ -210,7 +212,7 @@ def test_campaign_draws_profiles_with_their_weights_and_the_new_paths(tmp_path, 
     assert set(np.unique(p)) == {0.0, 1.0, 2.0}
     shares = np.bincount(p.astype(int)) / p.size
     np.testing.assert_allclose(shares, [0.5, 0.25, 0.25], atol=4 * np.sqrt(0.25 / p.size))
-    assert [w.altitude_m.size for w in c.winds] == [161, 3, 1]
+    assert [w.altitude_m.size for w in c.winds] == [ROWS, 3, 1]
     assert c.config["environment"]["wind_file"].endswith("a.csv")  # the resolved campaign names profile 0
     np.testing.assert_allclose(np.degrees(m["earth.azimuth"]).mean(), 90.0, atol=0.5)
     np.testing.assert_array_equal(m["earth.h_pad"], m["earth.h_site"])  # the ground follows the pad
@@ -266,7 +268,7 @@ def test_a_list_of_wind_files_is_a_sweep(tmp_path):
         overrides=[WF + '={dist="list", values=["winds/b.csv", "none", "winds/b.csv", "winds/a.csv"]}'],
     )
     np.testing.assert_array_equal(c.members().constants["wind.profile"], [0.0, 1.0, 0.0, 2.0])
-    assert [w.altitude_m.size for w in c.winds] == [3, 1, 161]
+    assert [w.altitude_m.size for w in c.winds] == [3, 1, ROWS]
 
 
 def test_site_height_leaves_a_given_ground_alone(tmp_path):
