@@ -573,19 +573,11 @@ class Ensemble:
         F_aero_B = vec3(0.0)
         M_aero_B = vec3(0.0)
         aero_flag = 0
-        if ti.static(self.opt["aero"] and self.opt["aero_legacy"] and self.n_conf == 1):  # the sparse table (§5.3.4)
-            C, aero_flag = aero.coefficients(*self.aero_tables, mach, alpha, beta, alpha_tot)
-            p = self.par[i]
-            C[0] *= p[P["cx_scale"]]
-            for j in ti.static(range(1, 6)):
-                C[j] *= p[P["cn_scale"]]
-            # the reference geometry, per member where dispersed (issue 15)
-            mrp = vec3(self.mcst(i, "aero.mrp_x"), self.mcst(i, "aero.mrp_y"), self.mcst(i, "aero.mrp_z"))
-            F_aero_B, M_aero_B = aero.aero_loads(
-                C, q_dyn, self.mcst(i, "aero.a_ref"), self.mcst(i, "aero.l_ref"), mrp, r_cm_B
-            )
-        elif ti.static(self.opt["aero"] and self.opt["aero_legacy"]):  # issue 14: the current stage's configuration
-            C, aero_flag, a_ref, l_ref, mrp = self.stage_coefficients(i, self.stage[i], mach, alpha, beta, alpha_tot)
+        stage = 1  # the current stage selects the aero configuration and contributions (issue 14)
+        if ti.static(self.opt["staged"]):
+            stage = self.stage[i]
+        if ti.static(self.opt["aero"] and self.opt["aero_legacy"]):  # the sparse table (§5.3.4)
+            C, aero_flag, a_ref, l_ref, mrp = self.stage_coefficients(i, stage, mach, alpha, beta, alpha_tot)
             p = self.par[i]
             C[0] *= p[P["cx_scale"]]
             for j in ti.static(range(1, 6)):
@@ -594,9 +586,6 @@ class Ensemble:
         if ti.static(self.opt["aero_nd"]):  # N-dimensional contributions (issue 13), air-relative rates
             w_air_B = quaternion.rotate_i2b(q, w_I - vec3(0.0, 0.0, self.cst("earth.omega_e")))
             p = self.par[i]
-            stage = 1  # issue 14: the current stage selects the contributions with `stages`
-            if ti.static(self.opt["staged"]):
-                stage = self.stage[i]
             F_nd, M_nd, clamped = aero.model_loads(
                 self.aero_spec, self.tab["aero_axes"], self.aero_nd, self, v_rel_B, w_air_B, env.a, env.rho, env.h,
                 r_cm_B, p[P["cx_scale"]], p[P["cn_scale"]], stage, i,

@@ -239,27 +239,15 @@ def evaluate(
     F_aero_B = np.zeros_like(r_I)
     M_aero_B = np.zeros_like(r_I)
     aero_flag = np.zeros(r_I.shape[0], dtype=bool)
-    if ae.on and ae.legacy and ae.n_conf == 1:  # the sparse table (thesis §5.3.4)
-        C, aero_flag = aero.coefficients(*ae.arrays(), mach, alpha, beta, alpha_tot)  # type: ignore[call-arg]
-        C = C * np.concatenate([members.cx_scale[:, None], np.repeat(members.cn_scale[:, None], 5, axis=1)], axis=1)
-        n = r_I.shape[0]
-        mc = S.member_constant  # the reference geometry, per member where dispersed (issue 15)
-        mrp = np.broadcast_to(ae.mrp_B, (n, 3)).copy()
-        for c, ax in enumerate("xyz"):
-            mrp[:, c] = mc(members, f"aero.mrp_{ax}", mrp[:, c])
-        a_ref, l_ref = mc(members, "aero.a_ref", ae.a_ref), mc(members, "aero.l_ref", ae.l_ref)
-        F_aero_B, M_aero_B = aero.aero_loads(C, q_dyn, a_ref, _column(l_ref), mrp, r_cm_B)
-    elif ae.on and ae.legacy:  # issue 14: the configuration of each member's current stage
-        C, aero_flag, a_ref, l_ref, mrp = stage_coefficients(
-            sys, members, staging_state[0], mach, alpha, beta, alpha_tot
-        )
+    # the current stage selects the aero configuration and contributions (issue 14; 1: no [[stage]])
+    stage = staging_state[0] if staging_state is not None else np.ones(r_I.shape[0], dtype=np.int64)
+    if ae.on and ae.legacy:  # the sparse table (thesis §5.3.4) of each member's configuration
+        C, aero_flag, a_ref, l_ref, mrp = stage_coefficients(sys, members, stage, mach, alpha, beta, alpha_tot)
         C = C * np.concatenate([members.cx_scale[:, None], np.repeat(members.cn_scale[:, None], 5, axis=1)], axis=1)
         F_aero_B, M_aero_B = aero.aero_loads(C, q_dyn, a_ref, l_ref[:, None], mrp, r_cm_B)
     if ae.nd:  # the N-dimensional contributions (issue 13), body rates relative to the air
         w_air_B = quaternion.rotate_i2b(q, w_I - np.array([0.0, 0.0, sys.earth.omega_e]))
         spec, consts = S.aero_model(sys, members)
-        # issue 14: the current stage selects the contributions with `stages` (1: no [[stage]])
-        stage = staging_state[0] if staging_state is not None else np.ones(r_I.shape[0], dtype=np.int64)
         F_nd, M_nd, clamped = aero.model_loads(
             spec, ae.axes_tab, ae.model.values, consts, v_rel_B, w_air_B, env["a"], env["rho"], env["h"], r_cm_B,
             members.cx_scale, members.cn_scale, stage,
@@ -298,7 +286,8 @@ def stage_coefficients(sys: System, members, stage, mach, alpha, beta, alpha_tot
     configuration (issue 14, system.Aero): the members flying configuration c (stage (N,)
     1-based -> Aero.stage_configuration) evaluate its six rows ``base .. base + 5`` of the
     stacked table (aero.coefficients) with its A_ref, l_ref, MRP constants (per member where
-    dispersed). mach, alpha, beta, alpha_tot: (N,) [-, rad]. Returns C (N, 6), flag (N,) bool,
+    dispersed; a vehicle without per-stage aero has the one configuration, the [vehicle] table
+    and ``aero.*`` geometry). mach, alpha, beta, alpha_tot: (N,) [-, rad]. Returns C (N, 6), flag (N,) bool,
     a_ref (N,) [m^2], l_ref (N,) [m], mrp (N, 3) [m]."""
     ae = sys.aero
     n = np.shape(mach)[0]
