@@ -14,6 +14,80 @@ import taichi as ti
 # (kernels/simulation.py); Taichi warns about every such call although it is what we mean.
 warnings.filterwarnings("ignore", message=r'.*Calling non-taichi function "getattr"', category=SyntaxWarning)
 
+_FRONTEND_ENV = "TAICHI_LAUNCH_FRONTEND_MEMO"  # "0": Taichi's front end as shipped (for measurements)
+
+
+def memoize_frontend() -> bool:
+    """Memoise two pure steps of Taichi's Python front end that it repeats for every inlined
+    call of a ``@ti.func`` (taichi 1.7): reading a function's source (``inspect.getsourcelines``,
+    which tokenises the whole function again at each call site) and formatting the source
+    position of each AST node (``ASTTransformerContext.get_pos_info``: a textwrap of the line and
+    its caret hint, ~58,000 times for the ensemble kernel, for the debug info of error messages).
+
+    Both give the same string for the same function and node position in a process, so each is
+    computed once, keyed on the function object and on (file, line offset, function name,
+    indent, node class and position); the kernels, their IR and the offline-cache keys are
+    unchanged (tests/test_runtime.py checks the strings against Taichi's own functions).
+    Measured in docs/performance.md. Applied once, by :func:`init`; returns False (nothing
+    patched) where Taichi's internals are not the ones this was written for, or where
+    ``TAICHI_LAUNCH_FRONTEND_MEMO=0``.
+    """
+    if os.environ.get(_FRONTEND_ENV, "1") == "0":
+        return False
+    try:
+        from taichi.lang import kernel_impl
+        from taichi.lang.ast import ast_transformer_utils as atu
+    except ImportError:  # pragma: no cover - another Taichi layout
+        return False
+    ctx = getattr(atu, "ASTTransformerContext", None)
+    if getattr(kernel_impl, "_tl_memo", False):
+        return True
+    if ctx is None or not hasattr(ctx, "get_pos_info") or not hasattr(kernel_impl, "getsourcelines"):
+        return False  # pragma: no cover
+    kernel_impl.getsourcelines = _memo_by_object(kernel_impl.getsourcelines)
+    kernel_impl.getsourcefile = _memo_by_object(kernel_impl.getsourcefile)
+    ctx.get_pos_info = _memo_pos_info(ctx.get_pos_info)
+    kernel_impl._tl_memo = True
+    return True
+
+
+def _memo_by_object(fn):
+    """fn(obj) computed once per obj (the source lines come back as a new list each call)."""
+    cache: dict = {}
+
+    def memo(obj):
+        try:
+            hit = cache[obj]
+        except KeyError:
+            hit = cache[obj] = fn(obj)
+        except TypeError:  # pragma: no cover - unhashable: not cached
+            return fn(obj)
+        return (list(hit[0]), hit[1]) if isinstance(hit, tuple) else hit
+
+    memo.__wrapped__ = fn
+    return memo
+
+
+def _memo_pos_info(fn):
+    """get_pos_info(self, node) computed once per function and node position."""
+    cache: dict[tuple, str] = {}
+
+    def get_pos_info(self, node):
+        key = (
+            self.file, self.lineno_offset, self.indent, getattr(self.func.func, "__qualname__", None),
+            self.func.func.__name__, type(node).__name__,
+            node.lineno, node.col_offset, getattr(node, "end_lineno", None), getattr(node, "end_col_offset", None),
+        )  # fmt: skip
+        try:
+            return cache[key]
+        except KeyError:
+            msg = cache[key] = fn(self, node)
+            return msg
+
+    get_pos_info.__wrapped__ = fn
+    return get_pos_info
+
+
 _ARCHS = {"cpu": "cpu", "cuda": "cuda", "vulkan": "vulkan", "metal": "metal", "gpu": "gpu", "opengl": "opengl"}
 _state: dict[str, str] = {}
 
@@ -47,6 +121,7 @@ def init(arch: str = "cpu", **kwargs) -> str:
         return _state["arch"]
     # ti.init prints "[Taichi] Starting on arch=..." to stdout: pass it to the log instead
     # (shown by `taichi-launch -v`), so that stdout carries results only.
+    memoize_frontend()
     printed = io.StringIO()
     with contextlib.redirect_stdout(printed):
         ti.init(
