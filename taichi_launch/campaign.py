@@ -1335,7 +1335,7 @@ def write_report(out_dir: Path, summary, history, manifest) -> tuple[Path, Path]
     (fsynced, renamed: atomic per file), the figures and tables first and report.md and
     report.html last, so a failure (a full disk) leaves the previous report's files whole and no
     truncated file. Call with the folder locked. Returns (html, md) paths."""
-    from taichi_launch import report
+    from taichi_launch import plots, report
 
     out_dir = Path(out_dir)
     info = {
@@ -1357,7 +1357,9 @@ def write_report(out_dir: Path, summary, history, manifest) -> tuple[Path, Path]
                 shutil.copyfile(out_dir / name, stage / name)
         epath = out_dir / "envelopes.parquet"
         envelopes = pd.read_parquet(epath) if epath.exists() else None
-        html, md = report.build_report(summary, history, info, stage, envelopes=envelopes)
+        html, md = report.build_report(
+            summary, history, info, stage, envelopes=envelopes, figure_workers=plots.default_workers()
+        )
         moves = [p for sub in ("figures", "tables") if (stage / sub).is_dir() for p in sorted((stage / sub).iterdir())]
         moves += [stage / Path(md).name, stage / Path(html).name]
         for p in moves:

@@ -1,7 +1,18 @@
-"""Figures (matplotlib, Agg): trajectory pages, boxplots, envelopes. Degrees at the edges."""
+"""Figures (matplotlib, Agg): trajectory pages, boxplots, envelopes. Degrees at the edges.
+
+Each public figure function takes its data (numpy arrays, pandas frames, plain values) and the
+PNG path, draws, writes and returns the path. Inside :func:`parallel` they are drawn in worker
+processes instead: the call returns the path at once and the block's end waits for every figure.
+"""
 
 from __future__ import annotations
 
+import contextlib
+import functools
+import inspect
+import multiprocessing
+import os
+from concurrent.futures import Future, ProcessPoolExecutor
 from pathlib import Path
 
 import matplotlib
@@ -9,6 +20,63 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+
+#: The figures of the open :func:`parallel` block: its pool and the futures submitted to it.
+_active: dict = {}
+
+
+def default_workers() -> int:
+    """Worker processes for a report's figures: 2 where the machine has 2 or more CPUs (drawing
+    is single-threaded; a 1,000-member report's 10 figures take ~3.4 s in one process), else 0
+    (draw in this process). ``TAICHI_LAUNCH_FIGURE_WORKERS`` overrides (0: in this process)."""
+    env = os.environ.get("TAICHI_LAUNCH_FIGURE_WORKERS")
+    if env is not None:
+        return max(int(env), 0)
+    return 2 if (os.cpu_count() or 1) >= 2 else 0
+
+
+@contextlib.contextmanager
+def parallel(workers: int):
+    """Draw the figures requested inside the block in ``workers`` spawned processes (0: in this
+    process, as outside any block). Each call returns its path at once; leaving the block waits
+    for all figures and raises the first figure's error. Nested blocks use the outer pool."""
+    if workers <= 0 or _active:
+        yield
+        return
+    ctx = multiprocessing.get_context("spawn")  # no fork of a process holding Taichi's threads
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        _active.update(pool=pool, futures=[])
+        try:
+            yield
+            for f in _active["futures"]:
+                f.result()
+        finally:
+            for f in _active["futures"]:
+                f.cancel()
+            _active.clear()
+
+
+def _draw(name: str, args: tuple, kwargs: dict) -> None:
+    """In a worker: draw figure function ``name`` of this module (the undecorated function)."""
+    globals()[name].__wrapped__(*args, **kwargs)
+
+
+def _figure(fn):
+    """Mark a figure function (its argument ``path``: the PNG it writes) as one :func:`parallel`
+    may draw in a worker."""
+    sig = inspect.signature(fn)
+
+    @functools.wraps(fn)
+    def call(*args, **kwargs):
+        if not _active:
+            return fn(*args, **kwargs)
+        path = Path(sig.bind(*args, **kwargs).arguments["path"])
+        fut: Future = _active["pool"].submit(_draw, fn.__name__, args, kwargs)
+        _active["futures"].append(fut)
+        return path
+
+    return call
+
 
 #: (column, label, scale) of the trajectory page panels.
 TRAJECTORY_PANELS = (
@@ -23,6 +91,7 @@ TRAJECTORY_PANELS = (
 )
 
 
+@_figure
 def trajectory_page(history, path: str | Path, title: str = "") -> Path:
     """Write a PNG page of the TRAJECTORY_PANELS against time, one line per member."""
     path = Path(path)
@@ -67,6 +136,7 @@ def _finish(fig, path, title: str, dpi: int = 100) -> Path:
     return path
 
 
+@_figure
 def boxplot_panels(panels, path: str | Path, title: str = "") -> Path:
     """Boxplots (median, IQR box, 1.5 IQR whiskers, outliers) of member peaks (Figs. 6.1–6.4).
 
@@ -82,6 +152,7 @@ def boxplot_panels(panels, path: str | Path, title: str = "") -> Path:
     return _finish(fig, path, title)
 
 
+@_figure
 def histogram_panels(panels, path: str | Path, title: str = "", bins: int = 40) -> Path:
     """Histograms of member peaks with vertical marker lines.
 
@@ -101,6 +172,7 @@ def histogram_panels(panels, path: str | Path, title: str = "", bins: int = 40) 
     return _finish(fig, path, title)
 
 
+@_figure
 def convergence_panels(panels, path: str | Path, title: str = "") -> Path:
     """Running mean and running percentile with its CI bounds (NaN: no bound) vs member count, log x.
 
@@ -121,6 +193,7 @@ def convergence_panels(panels, path: str | Path, title: str = "") -> Path:
     return _finish(fig, path, title)
 
 
+@_figure
 def scatter_grid(xs: dict, ys: dict, path: str | Path, title: str = "") -> Path:
     """Scatter of each y against each x (one row per y; a 2-column grid for one x).
 
@@ -137,6 +210,7 @@ def scatter_grid(xs: dict, ys: dict, path: str | Path, title: str = "") -> Path:
     return _finish(fig, path, title)
 
 
+@_figure
 def envelope_panels(panels, path: str | Path, title: str = "") -> Path:
     """Time-history envelopes: min/max lines, 5–95 and 25–75 percentile bands, median.
 
@@ -157,6 +231,7 @@ def envelope_panels(panels, path: str | Path, title: str = "") -> Path:
     return _finish(fig, path, title)
 
 
+@_figure
 def band_panels(panels, xlabel: str, path: str | Path, title: str = "", log_x: bool = False) -> Path:
     """Binned envelopes across members against one axis, one panel per quantity.
 
@@ -187,6 +262,7 @@ def band_panels(panels, xlabel: str, path: str | Path, title: str = "", log_x: b
     return _finish(fig, path, title)
 
 
+@_figure
 def overlay_panels(series, panels, path: str | Path, title: str = "") -> Path:
     """Time histories of a few cases overlaid, one line per case.
 
@@ -202,3 +278,22 @@ def overlay_panels(series, panels, path: str | Path, title: str = "") -> Path:
     if series and len(series) <= 12:
         axes[0].legend(fontsize=7)
     return _finish(fig, path, title)
+
+
+@_figure
+def prcc_heatmap(M, inputs, quantities, path: str | Path) -> Path:
+    """Heatmap of partial rank correlations M (len(inputs), len(quantities)) in [-1, 1], each cell
+    labelled with its value ("n/a" where NaN); inputs, quantities: the row and column labels."""
+    M = np.asarray(M, dtype=float)
+    fig, ax = plt.subplots(figsize=(1.6 + 1.3 * len(quantities), 1.2 + 0.6 * len(inputs)))
+    im = ax.imshow(M, cmap="RdBu_r", vmin=-1.0, vmax=1.0, aspect="auto")
+    ax.set_xticks(range(len(quantities)), quantities)
+    ax.set_yticks(range(len(inputs)), inputs)
+    for (r, c), v in np.ndenumerate(M):
+        ax.text(c, r, "n/a" if not np.isfinite(v) else f"{v:.2f}", ha="center", va="center", fontsize=9)
+    fig.colorbar(im, ax=ax, label="PRCC")
+    ax.set_title("PRCC: dispersed inputs x peaks")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return Path(path)

@@ -858,26 +858,11 @@ def _driver_blocks(summary, dispersed, qs, conf, statuses, fig_dir) -> list:
 
 
 def _driver_heatmap(d, path) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    """The PRCC heatmap (plots.prcc_heatmap) of a statistics.drivers frame ``d``."""
     inputs = list(dict.fromkeys(d["input"]))
     qs = list(dict.fromkeys(d["quantity"]))
     M = np.array([[d[(d["input"] == i) & (d["quantity"] == q)]["prcc"].iloc[0] for q in qs] for i in inputs])
-    fig, ax = plt.subplots(figsize=(1.6 + 1.3 * len(qs), 1.2 + 0.6 * len(inputs)))
-    im = ax.imshow(M, cmap="RdBu_r", vmin=-1.0, vmax=1.0, aspect="auto")
-    ax.set_xticks(range(len(qs)), [LABELS.get(q, q) for q in qs])
-    ax.set_yticks(range(len(inputs)), inputs)
-    for (r, c), v in np.ndenumerate(M):
-        ax.text(c, r, "n/a" if not np.isfinite(v) else f"{v:.2f}", ha="center", va="center", fontsize=9)
-    fig.colorbar(im, ax=ax, label="PRCC")
-    ax.set_title("PRCC: dispersed inputs x peaks")
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return plots.prcc_heatmap(M, inputs, [LABELS.get(q, q) for q in qs], path)
 
 
 def _tail_blocks(summary, dispersed, statuses) -> list:
@@ -1056,6 +1041,7 @@ def build_report(
     conf: float | None = None,
     levels=None,
     envelopes: pd.DataFrame | None = None,
+    figure_workers: int = 0,
 ) -> tuple[Path, Path]:
     """Host-only. Write ``out_dir/report.html`` and ``out_dir/report.md`` (same content).
 
@@ -1066,8 +1052,9 @@ def build_report(
     else 0.95 and statistics.DEFAULT_LEVELS. A provenance table is read from
     ``out_dir/manifest.json`` and ``campaign.toml`` (:func:`read_provenance`). envelopes: the binned
     envelopes (results.envelope_frame layout) of a Monte Carlo campaign, shown over all members
-    used. Figures go to ``out_dir/figures/*.png``, full-precision tables to ``out_dir/tables/*.csv``.
-    Returns (html_path, md_path).
+    used. Figures go to ``out_dir/figures/*.png``, full-precision tables to ``out_dir/tables/*.csv``;
+    figure_workers > 0 draws the figures in that many worker processes while the statistics are
+    computed here (plots.parallel; the same PNG bytes). Returns (html_path, md_path).
     """
     kind = _info_get(info, "kind")
     if kind not in KINDS:
@@ -1085,13 +1072,14 @@ def build_report(
     if conf is None:
         conf = float(cfg_stats.get("confidence", 0.95))
     probs = tuple(float(v) / 100.0 for v in levels)
-    blocks = _header_blocks(summary, info, kind, dispersed, statuses)
-    blocks[1:1] = _provenance_block(prov)
-    if kind == "sensitivity":
-        blocks += _sensitivity_blocks(summary, history, dispersed, fig_dir)
-    else:
-        blocks += _mc_blocks(summary, history, dispersed, statuses, conf, fig_dir, probs, envelopes)
-        blocks += _uq_blocks(summary, out_dir, fig_dir)  # issue 15: saltelli / morris designs only
+    with plots.parallel(figure_workers):
+        blocks = _header_blocks(summary, info, kind, dispersed, statuses)
+        blocks[1:1] = _provenance_block(prov)
+        if kind == "sensitivity":
+            blocks += _sensitivity_blocks(summary, history, dispersed, fig_dir)
+        else:
+            blocks += _mc_blocks(summary, history, dispersed, statuses, conf, fig_dir, probs, envelopes)
+            blocks += _uq_blocks(summary, out_dir, fig_dir)  # issue 15: saltelli / morris designs only
     for b in blocks:
         if isinstance(b, Table) and b.csv and b.data is not None:
             with storage.atomic_path(tab_dir / b.csv) as tmp:

@@ -708,7 +708,7 @@ def check_stage_times(veh, members) -> None:
     since (the loader's rule, vehicle_toml._stages, member by member); raises ValueError naming
     the constant and the first member that breaks it. veh: the Vehicle part (or the dict of
     :func:`stage_fields`, as attributes)."""
-    from taichi_launch.reference.staging import QDYN_EVENT, TIME_EVENT
+    from taichi_launch.reference.staging import QDYN_EVENT, late_time_separation
 
     if veh.n_stages < 2 or not getattr(members, "constants", {}):
         return
@@ -722,31 +722,26 @@ def check_stage_times(veh, members) -> None:
             f"per-member constant {name}: {expected} for every member, found {float(x[j])!r} for member {j}"
         )
 
-    earliest = np.zeros(members.n)
-    for k in range(1, veh.n_stages + 1):
-        if k >= 2:
-            d = values(f"stage{k}.delay", veh.stage_delay[k - 1])
-            if np.any(~(d >= 0.0)):
-                fail(f"stage{k}.delay", "a coast delay >= 0 s", d, ~(d >= 0.0))
-            earliest = earliest + d
-        if k == veh.n_stages:
-            break
-        kind, name = veh.sep_kind[k - 1], f"stage{k}.sep_value"
-        x = values(name, veh.sep_value[k - 1])
-        if kind == QDYN_EVENT and np.any(~(x > 0.0)):
-            fail(name, "a q_dyn_below threshold > 0 Pa", x, ~(x > 0.0))
-        if kind == TIME_EVENT:
-            late = ~(x > earliest)
-            if np.any(late):
-                j = int(np.flatnonzero(late)[0])
-                fail(
-                    name,
-                    f"a separation time > the previous time separation plus the coast delays since "
-                    f"({float(earliest[j])!r} s for member {j})",
-                    x,
-                    late,
-                )
-            earliest = x
+    delays = np.zeros((veh.n_stages, members.n))
+    for k in range(2, veh.n_stages + 1):
+        d = delays[k - 1] = values(f"stage{k}.delay", veh.stage_delay[k - 1])
+        if np.any(~(d >= 0.0)):
+            fail(f"stage{k}.delay", "a coast delay >= 0 s", d, ~(d >= 0.0))
+    seps = np.array([values(f"stage{k}.sep_value", veh.sep_value[k - 1]) for k in range(1, veh.n_stages)])
+    for k in range(1, veh.n_stages):
+        if veh.sep_kind[k - 1] == QDYN_EVENT and np.any(~(seps[k - 1] > 0.0)):
+            fail(f"stage{k}.sep_value", "a q_dyn_below threshold > 0 Pa", seps[k - 1], ~(seps[k - 1] > 0.0))
+    bad = late_time_separation(veh.sep_kind[: veh.n_stages - 1], seps, delays)
+    if bad is not None:
+        k, late, earliest = bad
+        j = int(np.flatnonzero(late)[0])
+        fail(
+            f"stage{k}.sep_value",
+            f"a separation time > the previous time separation plus the coast delays since "
+            f"({float(earliest[j])!r} s for member {j})",
+            seps[k - 1],
+            late,
+        )
 
 
 #: The sparse aero table's reference geometry, dispersible per member (issue 15).

@@ -2,10 +2,18 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
 import pytest
+
+# Reports built by the tests draw their figures in the test process: under `-n 2` both cores
+# already run tests, and spawning figure workers for each of the suite's many small reports
+# would cost more than it saves. The worker path (plots.parallel) is checked on its own
+# (tests/test_report.py: same PNG bytes as in-process), and the installed command in .ci/run
+# runs the default campaign with it.
+os.environ.setdefault("TAICHI_LAUNCH_FIGURE_WORKERS", "0")
 
 REPO = Path(__file__).resolve().parents[1]
 DATA = REPO / "data"

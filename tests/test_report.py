@@ -118,7 +118,16 @@ def mc(tmp_path_factory):
     n = 2500  # above the 2000 scatter points and the n >= 368 of a two-sided P99 interval
     members = make_members(n, seed=rng.integers(0, 2**40, n), k_sigma=np.clip(rng.normal(1, 0.15, n), 0.7, 1.3))
     res = synthetic(members, n_hist=30, samples=60)
-    info = {
+    info = _mc_info(n)
+    out = tmp_path_factory.mktemp("mc")
+    res.envelopes = synthetic_envelopes(members, rng)
+    html_path, md_path = report.build_report(res.summary, res.history, info, out, envelopes=res.envelopes)
+    return res, html_path, md_path, md_path.read_text(encoding="utf-8")
+
+
+def _mc_info(n: int = 2500) -> dict:
+    """The info dict of the ``mc`` fixture's report (n members)."""
+    return {
         "name": "MC seed + k_sigma",
         "kind": "montecarlo",
         "dispersed": ["seed", "k_sigma"],
@@ -129,10 +138,6 @@ def mc(tmp_path_factory):
         "duration_s": 30.0,
         "versions": {"numpy": "2.4", "taichi": "1.7.4"},
     }
-    out = tmp_path_factory.mktemp("mc")
-    res.envelopes = synthetic_envelopes(members, rng)
-    html_path, md_path = report.build_report(res.summary, res.history, info, out, envelopes=res.envelopes)
-    return res, html_path, md_path, md_path.read_text(encoding="utf-8")
 
 
 def synthetic_envelopes(members, rng) -> pd.DataFrame:
@@ -407,3 +412,30 @@ def test_sensitivity_peaks_per_case_table(tmp_path):
         for cell, v in zip(tab[col], s[f"{q}_max"] * f):
             assert cell == "n/a" if np.isnan(v) else close(cell, v)
     assert "Monte Carlo" not in md_path.read_text()
+
+
+def test_figures_drawn_in_workers_are_the_same_files(mc, tmp_path):
+    """figure_workers=2 (plots.parallel, spawned processes) writes the same PNG bytes and the
+    same report.md as drawing in this process."""
+    res, _, md_path, md = mc
+    html2, md2 = report.build_report(
+        res.summary, res.history, _mc_info(), tmp_path, envelopes=res.envelopes, figure_workers=2
+    )
+    ours = sorted(p.name for p in (md_path.parent / "figures").glob("*.png"))
+    theirs = sorted(p.name for p in (tmp_path / "figures").glob("*.png"))
+    assert ours == theirs and len(ours) >= 8
+    for name in ours:
+        assert (md_path.parent / "figures" / name).read_bytes() == (tmp_path / "figures" / name).read_bytes(), name
+    assert md2.read_text(encoding="utf-8") == md
+
+
+def test_a_figure_error_in_a_worker_is_raised(tmp_path):
+    """An error drawing a figure in a worker (here: its folder does not exist) leaves the block
+    as that error, with the path in the message."""
+    from taichi_launch import plots
+
+    missing = tmp_path / "no_such_dir" / "box.png"
+    with pytest.raises(FileNotFoundError, match="no_such_dir"):
+        with plots.parallel(1):
+            got = plots.boxplot_panels([("x", {"a": np.arange(5.0)})], missing)
+            assert got == missing  # returned at once; drawn in the worker

@@ -37,6 +37,7 @@ from taichi_launch.inputs.aero_csv import (
     load_aero_csv,
     load_aero_nd_csv,
 )
+from taichi_launch.reference.staging import EVENT_KINDS, late_time_separation
 
 __all__ = [
     "GUIDANCE_MODES",
@@ -62,8 +63,7 @@ TANK_MODELS = ("thesis", "liquid", "grain")
 _TANK_ALIASES = {"solid_cylinder": "thesis"}
 _SECTIONS = ("vehicle", "aero", "body", "tank", "thruster", "tvc", "guidance", "control", "stage")
 #: The kinds of separation / jettison events (``at``) and the key of each one's value
-#: (reference.staging.EVENT_KINDS has the same order); a jettison cannot be at "burnout".
-EVENT_KINDS = ("burnout", "time", "altitude_above", "q_dyn_below")
+#: (reference.staging's, in the order of the kernel's codes); a jettison cannot be at "burnout".
 _EVENT_KEYS = {"burnout": None, "time": ("t_s", "s"), "altitude_above": ("m", "m"), "q_dyn_below": ("pa", "Pa")}
 _REQUIRED = object()
 
@@ -689,7 +689,9 @@ def _stages(top: _Table, bodies, tanks, thrusters, has_nd: bool = False) -> tupl
                 found=th.stage,
             )
     out: list[Stage] = []
-    earliest = 0.0  # the earliest time the next separation can happen [s]
+    kinds: list[int] = []  # the separations so far, for staging.late_time_separation
+    values: list[list[float]] = []
+    delays: list[list[float]] = []
     for k in range(1, n + 1):
         t = tables[k - 1] if tables else _Table({}, "stage[0]", top.file)
         name = t.string("name", "a non-empty name", default=f"stage{k}")
@@ -704,7 +706,7 @@ def _stages(top: _Table, bodies, tanks, thrusters, has_nd: bool = False) -> tupl
             if k == 1:
                 raise t.error("ignition_delay_s", "no ignition delay on stage 1 (it ignites at t = 0)", found="given")
             delay = t.number("ignition_delay_s", "s", low=0.0, strict=False)
-        earliest += delay
+        delays.append([delay])
         sep = None
         if "separation" in t.data:
             if k == n:
@@ -714,14 +716,16 @@ def _stages(top: _Table, bodies, tanks, thrusters, has_nd: bool = False) -> tupl
             sep = Event(at="burnout")
         if sep is not None and sep.at == "burnout" and not any(th.stage == k for th in thrusters):
             raise t.error("separation", f"a [[thruster]] with stage = {k} to burn out (or another 'at')", found="none")
-        if sep is not None and sep.at == "time":
-            if not sep.value > earliest:
+        if sep is not None:
+            kinds.append(EVENT_KINDS.index(sep.at))
+            values.append([sep.value])
+            bad = late_time_separation(kinds, values, delays)
+            if bad is not None:
                 raise t.error(
                     "separation.t_s",
-                    f"a time > {earliest!r} s (after the previous separation and this stage's ignition delay)",
+                    f"a time > {float(bad[2][0])!r} s (after the previous separation and this stage's ignition delay)",
                     found=sep.value,
                 )
-            earliest = sep.value
         track = t.raw("track_after_separation", "true or false", False)
         if not isinstance(track, bool):
             raise t.error("track_after_separation", "true or false", found=_show(track))

@@ -22,11 +22,35 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["EVENT_KINDS", "burn_clock", "event_due", "burnt_out"]
+__all__ = ["EVENT_KINDS", "burn_clock", "event_due", "burnt_out", "late_time_separation"]
 
 #: The event kinds (``at``), in the order of their compile-time codes.
 EVENT_KINDS = ("burnout", "time", "altitude_above", "q_dyn_below")
 BURNOUT_EVENT, TIME_EVENT, ALTITUDE_EVENT, QDYN_EVENT = range(4)
+
+
+def late_time_separation(kinds, values, delays):
+    """The first time separation that the simulation cannot fly in order, or None.
+
+    A ``time`` separation of stage k must come after the previous time separation (or t = 0)
+    plus the ignition delays of the stages that ignited since, stage k's included: the rule of
+    vehicle files (docs/formats.md) and of dispersed members alike. kinds: (S-1,) event codes of
+    the separations of stages 1..S-1; values: (S-1, N) their values [s for time events];
+    delays: (S, N) ignition delays [s] of stages 1..S (stage 1's is 0). Returns (k, late,
+    earliest): k the 1-based stage, late (N,) bool the members at fault, earliest (N,) [s]
+    the bound each member's time had to exceed.
+    """
+    delays = np.asarray(delays, dtype=np.float64)
+    earliest = np.zeros(delays.shape[1:])
+    for k, kind in enumerate(kinds, start=1):
+        earliest = earliest + delays[k - 1]
+        if kind == TIME_EVENT:
+            x = np.asarray(values[k - 1], dtype=np.float64)
+            late = ~(x > earliest)
+            if np.any(late):
+                return k, late, earliest
+            earliest = x
+    return None
 
 
 def burn_clock(t, t_start):
