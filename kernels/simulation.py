@@ -35,6 +35,7 @@ from taichi_launch.kernels import (
     wind,
 )
 from taichi_launch.reference.mass import TANK_MODELS
+from taichi_launch.reference.staging import jettison_constant, separation_constant
 from taichi_launch.setup import MEMBER_SCALARS
 from taichi_launch.system import BURNOUT, DIVERGED, IMPACT, LIFTOFF_MARGIN_M, RUNNING
 
@@ -255,9 +256,9 @@ class Ensemble:
         self.tank_model = tuple(veh.tank_model)  # compile-time, per tank (reference.mass.TANK_MODELS)
         # positions in c of the stage constants (issue 14): separation thresholds of stages
         # 1..S-1, coast delays of stages 2..S, jettison thresholds
-        self.k_sep = [K[f"stage{k}.sep_value"] for k in range(1, veh.n_stages)]
+        self.k_sep = [K[separation_constant(k, veh.sep_kind[k - 1])] for k in range(1, veh.n_stages)]
         self.k_delay = [K[f"stage{k}.delay"] for k in range(2, veh.n_stages + 1)]
-        self.k_jet = [K[f"jettison{j}.value"] for j in range(len(veh.jet_body))]
+        self.k_jet = [K[jettison_constant(j, veh.jet_kind[j])] for j in range(len(veh.jet_body))]
         # tracked separated stages (compile-time stage numbers) and their C_D A positions in c
         self.track_stage = tuple(veh.track_stage)
         self.k_cda = [K[f"stage{k}.drag_area"] for k in self.track_stage]

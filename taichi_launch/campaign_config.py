@@ -437,14 +437,15 @@ def stage_paths(vehicle) -> dict[str, _Path]:
     """Host-only. The dispersible paths of a staged vehicle's stages (issue 14), <name> the
     stage's name: ``vehicle.stages.<name>.ignition_delay_s`` (stages 2..S, ``stage<k>.delay``,
     >= 0), ``vehicle.stages.<name>.separation.<t_s | m | pa>`` (the value key of its separation
-    event, not "burnout": ``stage<k>.sep_value``; t_s >= 0, pa > 0) and, where the sparse table
+    event, not "burnout": ``stage<k>.sep_<t_s | m | pa>``; t_s >= 0, pa > 0) and, where the sparse table
     is evaluated, the reference geometry a stage gives itself: ``reference_area_m2``
     (``stage<k>.a_ref``, > 0; with its reference_radius_m), ``reference_length_m``
     (``stage<k>.l_ref``, > 0), ``moment_reference_point_m.<j>`` (``stage<k>.mrp_<x|y|z>``); a
     tracked stage's ``drag_area_m2`` (``stage<k>.drag_area``, >= 0); and for a body with a
     ``jettison`` event (a fairing), ``vehicle.bodies.<name>.jettison.<t_s | m | pa>``
-    (``jettison<j>.value``, domains as for a separation)."""
+    (``jettison<j>.<t_s | m | pa>``, domains as for a separation)."""
     from taichi_launch.inputs.vehicle_toml import _EVENT_KEYS
+    from taichi_launch.reference.staging import EVENT_KINDS, jettison_constant, separation_constant
 
     stages = getattr(vehicle, "stages", ())
     out: dict[str, _Path] = {}
@@ -452,7 +453,11 @@ def stage_paths(vehicle) -> dict[str, _Path]:
     for j, b in enumerate(jets):  # the order of system.Vehicle.jet_body
         spec = _EVENT_KEYS[b.jettison.at]
         assert spec is not None  # a jettison is never at "burnout"
-        out[f"vehicle.bodies.{b.name}.jettison.{spec[0]}"] = (f"jettison{j}.value", 1.0, _SEPARATION_DOMAINS[spec[0]])
+        out[f"vehicle.bodies.{b.name}.jettison.{spec[0]}"] = (
+            jettison_constant(j, EVENT_KINDS.index(b.jettison.at)),
+            1.0,
+            _SEPARATION_DOMAINS[spec[0]],
+        )
     if len(stages) < 2:
         return out
     table = getattr(vehicle, "aero", None)
@@ -468,7 +473,11 @@ def stage_paths(vehicle) -> dict[str, _Path]:
             spec = _EVENT_KEYS[st.separation.at]
             assert spec is not None  # every kind but "burnout" has a value key
             key = spec[0]
-            out[p + f"separation.{key}"] = (f"stage{k}.sep_value", 1.0, _SEPARATION_DOMAINS[key])
+            out[p + f"separation.{key}"] = (
+                separation_constant(k, EVENT_KINDS.index(st.separation.at)),
+                1.0,
+                _SEPARATION_DOMAINS[key],
+            )
         if sparse and k >= 2:
             if getattr(st, "radius_ref_m", None) is not None:
                 out[p + "reference_area_m2"] = (f"stage{k}.a_ref", 1.0, (0.0, False))

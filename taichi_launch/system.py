@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from taichi_launch.reference import aero, airflow, frames, mass, thrust, turbulence
+from taichi_launch.reference.staging import EVENT_VALUE_KEYS, jettison_constant, separation_constant
 
 #: Lift-off is declared once the altitude exceeds the pad by this much [m]; afterwards an
 #: altitude below the pad is ground contact. Below the pad by more than this is contact at any time.
@@ -641,10 +642,10 @@ def runtime_constants(sys: System) -> dict[str, float]:
         out[f"thr{j}.mis_yaw"] = 0.0
     if veh.staged:  # issue 14: coast delays, separation and jettison thresholds
         for k in range(1, veh.n_stages):
-            out[f"stage{k}.sep_value"] = float(veh.sep_value[k - 1])
+            out[separation_constant(k, veh.sep_kind[k - 1])] = float(veh.sep_value[k - 1])
             out[f"stage{k + 1}.delay"] = float(veh.stage_delay[k])
         for j in range(len(veh.jet_body)):
-            out[f"jettison{j}.value"] = float(veh.jet_value[j])
+            out[jettison_constant(j, veh.jet_kind[j])] = float(veh.jet_value[j])
         for d, k in enumerate(veh.track_stage):
             out[f"stage{k}.drag_area"] = float(veh.track_cda[d])
     for j in range(veh.body_m.size):  # issue 15: per-member bodies (read on upload, not in the kernel)
@@ -687,16 +688,17 @@ def stage_constants(sys: System) -> tuple[str, ...]:
     """Host-only. The dispersible constants of the stages (issue 14): each per-stage aero
     configuration's own geometry ``stage<k>.a_ref``, ``.l_ref``, ``.mrp_<x|y|z>`` (where the
     sparse table is evaluated), the coast delays ``stage<k>.delay`` (k = 2..S) and the
-    separation thresholds ``stage<k>.sep_value`` of the separations that have one (not "burnout"),
-    the jettison thresholds ``jettison<j>.value`` (a fairing) and the tracked stages' C_D A
+    separation thresholds ``stage<k>.sep_<t_s | m | pa>`` of the separations that have one (not
+    "burnout"; reference.staging.separation_constant), the jettison thresholds
+    ``jettison<j>.<t_s | m | pa>`` (a fairing) and the tracked stages' C_D A
     ``stage<k>.drag_area``."""
     veh = sys.vehicle
     if not veh.staged:
         return ()
     geometry = tuple(sys.aero.geometry) if sys.aero.legacy else ()
     delays = tuple(f"stage{k}.delay" for k in range(2, veh.n_stages + 1))
-    seps = tuple(f"stage{k}.sep_value" for k in range(1, veh.n_stages) if veh.sep_kind[k - 1] != 0)
-    jets = tuple(f"jettison{j}.value" for j in range(len(veh.jet_body)))
+    seps = tuple(separation_constant(k, veh.sep_kind[k - 1]) for k in range(1, veh.n_stages) if veh.sep_kind[k - 1])
+    jets = tuple(jettison_constant(j, veh.jet_kind[j]) for j in range(len(veh.jet_body)))
     drag = tuple(f"stage{k}.drag_area" for k in veh.track_stage)
     return geometry + delays + seps + jets + drag
 
@@ -727,16 +729,17 @@ def check_stage_times(veh, members) -> None:
         d = delays[k - 1] = values(f"stage{k}.delay", veh.stage_delay[k - 1])
         if np.any(~(d >= 0.0)):
             fail(f"stage{k}.delay", "a coast delay >= 0 s", d, ~(d >= 0.0))
-    seps = np.array([values(f"stage{k}.sep_value", veh.sep_value[k - 1]) for k in range(1, veh.n_stages)])
+    names = [separation_constant(k, veh.sep_kind[k - 1]) for k in range(1, veh.n_stages)]
+    seps = np.array([values(names[k - 1], veh.sep_value[k - 1]) for k in range(1, veh.n_stages)])
     for k in range(1, veh.n_stages):
         if veh.sep_kind[k - 1] == QDYN_EVENT and np.any(~(seps[k - 1] > 0.0)):
-            fail(f"stage{k}.sep_value", "a q_dyn_below threshold > 0 Pa", seps[k - 1], ~(seps[k - 1] > 0.0))
+            fail(names[k - 1], "a q_dyn_below threshold > 0 Pa", seps[k - 1], ~(seps[k - 1] > 0.0))
     bad = late_time_separation(veh.sep_kind[: veh.n_stages - 1], seps, delays)
     if bad is not None:
         k, late, earliest = bad
         j = int(np.flatnonzero(late)[0])
         fail(
-            f"stage{k}.sep_value",
+            names[k - 1],
             f"a separation time > the previous time separation plus the coast delays since "
             f"({float(earliest[j])!r} s for member {j})",
             seps[k - 1],
@@ -803,9 +806,16 @@ def constant_unit(name: str) -> str | None:
         return _CONSTANT_UNITS.get(tail)
     if name in GEOMETRY_CONSTANTS + SITE_CONSTANTS + CATEGORICAL_CONSTANTS:
         return _CONSTANT_UNITS[tail]
-    if head.startswith("stage") and head[5:].isdigit():  # issue 14 (sep_value: s, m or Pa by its kind)
+    units = {key: unit for key, unit in filter(None, EVENT_VALUE_KEYS)}  # issue 14: by the event's kind
+    if head.startswith("stage") and head[5:].isdigit():
         if tail in ("a_ref", "l_ref", "mrp_x", "mrp_y", "mrp_z", "delay"):
             return _CONSTANT_UNITS[tail]
+        if tail == "drag_area":
+            return "m^2"
+        if tail.startswith("sep_") and tail[4:] in units:
+            return units[tail[4:]]
+    if head.startswith("jettison") and head[8:].isdigit() and tail in units:
+        return units[tail]
     return None
 
 

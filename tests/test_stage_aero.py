@@ -196,9 +196,15 @@ def parity(ti_cpu, vehicles, tmp_path_factory):
 def test_dispersed_paths_map_onto_the_stage_constants(parity):
     camp, _, _ = parity
     c = camp.members().constants
-    assert {"stage2.a_ref", "stage2.l_ref", "stage2.mrp_x", "stage2.delay", "stage1.sep_value"} <= set(c)
-    assert np.ptp(c["stage2.delay"]) > 0.5 and (c["stage1.sep_value"] >= 5.8).all()
-    assert ((c["jettison0.value"] >= 150.0) & (c["jettison0.value"] <= 600.0)).all()  # the fairing
+    assert {"stage2.a_ref", "stage2.l_ref", "stage2.mrp_x", "stage2.delay", "stage1.sep_t_s"} <= set(c)
+    assert np.ptp(c["stage2.delay"]) > 0.5 and (c["stage1.sep_t_s"] >= 5.8).all()
+    assert ((c["jettison0.m"] >= 150.0) & (c["jettison0.m"] <= 600.0)).all()  # the fairing
+    # each dispersed constant's column carries its unit, the event thresholds by their kind
+    from taichi_launch import export
+
+    units = {name: export.column_unit(name) for name in c}
+    assert "?" not in units.values(), units
+    assert (units["stage1.sep_t_s"], units["jettison0.m"], units["stage2.delay"]) == ("s", "m", "s")
 
 
 def test_kernel_matches_numpy_with_per_stage_aero_and_dispersed_events(parity):
@@ -210,7 +216,7 @@ def test_kernel_matches_numpy_with_per_stage_aero_and_dispersed_events(parity):
     assert (s["stage_end"] == 2).all() and s["t_separation_1"].nunique() > 1 and s["t_ignition_2"].nunique() > 1
     # the dispersed fairing altitude (150-600 m) drives its jettison time far more than the
     # thrust dispersion (+-5 %) does: later for a higher threshold (rank correlation)
-    value = camp.members().constants["jettison0.value"]
+    value = camp.members().constants["jettison0.m"]
     t_jet = s["t_jettison_fairing"].to_numpy()
     assert np.isfinite(t_jet).all() and len(set(t_jet)) > 4
     ranks = [np.argsort(np.argsort(x)) for x in (value, t_jet)]
@@ -337,5 +343,5 @@ def test_time_separations_out_of_order_per_member(tmp_path):
     path = _variant(tmp_path, "three", *edits)
     path.write_text(path.read_text() + '\n[[stage]]\nname = "third"\n')
     members = setup_mod.make_members(2, constants={"stage2.delay": np.array([0.7, 1.2])})
-    with pytest.raises(ValueError, match=r"stage2.sep_value: a separation time > .*6.2 s for member 1"):
+    with pytest.raises(ValueError, match=r"stage2.sep_t_s: a separation time > .*6.2 s for member 1"):
         S.build_system(api.make_setup(path, members=members, duration=1.0))

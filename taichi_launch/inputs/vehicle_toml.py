@@ -37,7 +37,7 @@ from taichi_launch.inputs.aero_csv import (
     load_aero_csv,
     load_aero_nd_csv,
 )
-from taichi_launch.reference.staging import EVENT_KINDS, late_time_separation
+from taichi_launch.reference.staging import EVENT_KINDS, EVENT_VALUE_KEYS, late_time_separation
 
 __all__ = [
     "GUIDANCE_MODES",
@@ -64,7 +64,7 @@ _TANK_ALIASES = {"solid_cylinder": "thesis"}
 _SECTIONS = ("vehicle", "aero", "body", "tank", "thruster", "tvc", "guidance", "control", "stage")
 #: The kinds of separation / jettison events (``at``) and the key of each one's value
 #: (reference.staging's, in the order of the kernel's codes); a jettison cannot be at "burnout".
-_EVENT_KEYS = {"burnout": None, "time": ("t_s", "s"), "altitude_above": ("m", "m"), "q_dyn_below": ("pa", "Pa")}
+_EVENT_KEYS = dict(zip(EVENT_KINDS, EVENT_VALUE_KEYS))
 _REQUIRED = object()
 
 

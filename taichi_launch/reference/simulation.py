@@ -603,7 +603,8 @@ def staging_events(sys: System, members, state: State, out1, t_next, h_next, liv
         state.t_burnout[:, k - 1] = np.where(first, t_next, state.t_burnout[:, k - 1])
     for k in range(1, veh.n_stages):  # the separation of stage k
         armed = ~np.isnan(state.t_burnout[:, k - 1])
-        sep_value = mc(members, f"stage{k}.sep_value", veh.sep_value[k - 1])  # per member where dispersed
+        name = staging.separation_constant(k, veh.sep_kind[k - 1])
+        sep_value = mc(members, name, veh.sep_value[k - 1])  # per member where dispersed
         due = staging.event_due(veh.sep_kind[k - 1], sep_value, t_next, h_next, out1["q_dyn"], state.q_dyn_max, armed)
         due = live & (cur == k) & due
         state.t_separation[:, k - 1] = np.where(due, t_next, state.t_separation[:, k - 1])
@@ -624,7 +625,8 @@ def staging_events(sys: System, members, state: State, out1, t_next, h_next, liv
         ign = live & (state.stage == k) & lit & np.isnan(state.t_ignition[:, k - 1])
         state.t_ignition[:, k - 1] = np.where(ign, state.t_stage_start, state.t_ignition[:, k - 1])
     for j, b in enumerate(veh.jet_body):  # jettisons (a fairing)
-        value = mc(members, f"jettison{j}.value", veh.jet_value[j])  # per member where dispersed
+        name = staging.jettison_constant(j, veh.jet_kind[j])
+        value = mc(members, name, veh.jet_value[j])  # per member where dispersed
         due = staging.event_due(
             veh.jet_kind[j], value, t_next, h_next, out1["q_dyn"], state.q_dyn_max, np.ones(n, dtype=bool)
         )

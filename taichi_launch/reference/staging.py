@@ -22,11 +22,36 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["EVENT_KINDS", "burn_clock", "event_due", "burnt_out", "late_time_separation"]
+__all__ = [
+    "EVENT_KINDS",
+    "EVENT_VALUE_KEYS",
+    "separation_constant",
+    "jettison_constant",
+    "burn_clock",
+    "event_due",
+    "burnt_out",
+    "late_time_separation",
+]
 
 #: The event kinds (``at``), in the order of their compile-time codes.
 EVENT_KINDS = ("burnout", "time", "altitude_above", "q_dyn_below")
 BURNOUT_EVENT, TIME_EVENT, ALTITUDE_EVENT, QDYN_EVENT = range(4)
+#: Per kind, the key of its value in a vehicle file and the value's unit ("burnout" has none).
+EVENT_VALUE_KEYS = (None, ("t_s", "s"), ("m", "m"), ("pa", "Pa"))
+
+
+def separation_constant(k: int, kind: int) -> str:
+    """The runtime constant of stage k's separation threshold, named by its kind so that a
+    dispersed column carries its unit: ``stage<k>.sep_t_s`` [s], ``sep_m`` [m], ``sep_pa`` [Pa]
+    (``stage<k>.sep_burnout`` for a burnout separation, which has no value)."""
+    spec = EVENT_VALUE_KEYS[kind]
+    return f"stage{k}.sep_{spec[0] if spec else 'burnout'}"
+
+
+def jettison_constant(j: int, kind: int) -> str:
+    """The runtime constant of jettison j's threshold: ``jettison<j>.<t_s | m | pa>``."""
+    spec = EVENT_VALUE_KEYS[kind]
+    return f"jettison{j}.{spec[0] if spec else 'burnout'}"
 
 
 def late_time_separation(kinds, values, delays):
