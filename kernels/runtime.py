@@ -100,10 +100,12 @@ def init(arch: str = "cpu", **kwargs) -> str:
     control-flow-graph optimisation of its own IR is off (``cfg_optimization``: store
     forwarding and dead-store elimination over the whole kernel, which LLVM's optimiser does
     again on the code it gets): the cold compile of the ensemble kernel drops from 17 to 9.5 s
-    with bit-identical results and the same run rate, measured side by side
-    (docs/performance.md; ``opt_level=0`` compiles in 7 s but runs 9 % slower). Taichi's own
-    environment variables still choose: ``TI_CFG_OPTIMIZATION=1`` turns the pass back on,
-    ``TI_OPT_LEVEL=0`` trades run speed for the fastest compile.
+    with bit-identical results and the same run rate, measured side by side; so is Taichi's
+    ``advanced_optimization`` (its further IR simplification passes; LLVM's -O3 pipeline does
+    the same work again): 8.9-10.8 -> 6.0-6.6 s, same bits, same run rate (docs/performance.md;
+    ``opt_level=0`` compiles in 7 s but runs 9 % slower). Taichi's own environment variables
+    still choose: ``TI_CFG_OPTIMIZATION=1`` / ``TI_ADVANCED_OPTIMIZATION=1`` turn the passes back
+    on, ``TI_OPT_LEVEL=0`` trades run speed for the fastest compile.
 
     arch: "cpu" (default), "cuda", "vulkan", "metal", "opengl" or "gpu".
     Returns the arch name in use. Raises ValueError for an unknown arch and RuntimeError
@@ -132,6 +134,7 @@ def init(arch: str = "cpu", **kwargs) -> str:
             fast_math=False,
             unrolling_limit=0,
             **({} if "TI_CFG_OPTIMIZATION" in os.environ else {"cfg_optimization": False}),
+            **({} if "TI_ADVANCED_OPTIMIZATION" in os.environ else {"advanced_optimization": False}),
             **kwargs,
         )
     for line in printed.getvalue().splitlines():
