@@ -764,7 +764,8 @@ def run_campaign(
     lock = storage.FolderLock(out_dir, f"campaign {campaign.name}")
     lock.acquire()  # refused: another run (which may have made the folder at the same moment) owns it
     try:
-        return _run_locked(campaign, out_dir, backend, arch, show_progress, build_report, force, t_start, executor)
+        with _figure_workers(build_report):
+            return _run_locked(campaign, out_dir, backend, arch, show_progress, build_report, force, t_start, executor)
     except BaseException:
         if created:
             _clear_if_unused(out_dir)
@@ -775,6 +776,17 @@ def run_campaign(
         if unused:
             with contextlib.suppress(OSError):
                 out_dir.rmdir()  # only when empty: a failed start leaves no folder behind
+
+
+def _figure_workers(build_report: bool):
+    """The report's figure workers (plots.parallel), started with the run when it ends with a
+    report: they load matplotlib while the kernel compiles on one core, then wait idle until the
+    report sends its figures. A null context without a report."""
+    if not build_report:
+        return contextlib.nullcontext()
+    from taichi_launch import plots
+
+    return plots.parallel(plots.default_workers())
 
 
 def _run_locked(campaign, out_dir, backend, arch, show_progress, build_report, force, t_start, executor=None):

@@ -10,9 +10,13 @@ from __future__ import annotations
 import contextlib
 import functools
 import inspect
-import multiprocessing
 import os
-from concurrent.futures import Future, ProcessPoolExecutor
+import pickle
+import queue
+import subprocess
+import sys
+import threading
+import traceback
 from pathlib import Path
 
 import matplotlib
@@ -21,8 +25,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-#: The figures of the open :func:`parallel` block: its pool and the futures submitted to it.
+#: The worker processes of the open :func:`parallel` block and the count of figures sent.
 _active: dict = {}
+_WORKER = "from taichi_launch.plots import _serve; _serve()"
 
 
 def default_workers() -> int:
@@ -37,28 +42,108 @@ def default_workers() -> int:
 
 @contextlib.contextmanager
 def parallel(workers: int):
-    """Draw the figures requested inside the block in ``workers`` spawned processes (0: in this
+    """Draw the figures requested inside the block in ``workers`` worker processes (0: in this
     process, as outside any block). Each call returns its path at once; leaving the block waits
-    for all figures and raises the first figure's error. Nested blocks use the outer pool."""
-    if workers <= 0 or _active:
-        yield
-        return
-    ctx = multiprocessing.get_context("spawn")  # no fork of a process holding Taichi's threads
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-        _active.update(pool=pool, futures=[])
+    for every figure requested so far and raises the first error of one. A nested block uses
+    the outer block's workers (and still waits for its figures at its end). The arguments of a
+    call are pickled later, in a feeder thread: do not change them after the call.
+
+    The workers are fresh interpreters running :func:`_serve` (``python -c``, this process's
+    sys.path), fed pickled calls round-robin over a pipe: unlike multiprocessing's spawn they
+    never import the caller's ``__main__`` (a user's script without a ``__main__`` guard would
+    run again), and unlike fork they copy nothing of a process holding Taichi's threads."""
+    if _active:
         try:
             yield
-            for f in _active["futures"]:
-                f.result()
         finally:
-            for f in _active["futures"]:
-                f.cancel()
-            _active.clear()
+            errors = _collect()
+        if errors:
+            raise errors[0]
+        return
+    if workers <= 0:
+        yield
+        return
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([p for p in sys.path if p] + [os.environ.get("PYTHONPATH", "")]))
+    procs = [
+        subprocess.Popen([sys.executable, "-c", _WORKER], stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)
+        for _ in range(workers)
+    ]
+    # one feeder thread per worker writes the pickled calls, so that a call never waits for a
+    # busy worker to drain its pipe; None ends the worker's input
+    jobs: list[queue.Queue] = [queue.Queue() for _ in procs]
+    feeders = [threading.Thread(target=_feed, args=(q, p.stdin), daemon=True) for q, p in zip(jobs, procs)]
+    for f in feeders:
+        f.start()
+    _active.update(procs=procs, jobs=jobs, sent=[0] * workers, done=[0] * workers, next=0)
+    try:
+        yield
+    finally:
+        errors = _collect()
+        for q in jobs:
+            q.put(None)
+        for f, p in zip(feeders, procs):
+            f.join()
+            p.wait()
+        _active.clear()
+    if errors:
+        raise errors[0]
 
 
-def _draw(name: str, args: tuple, kwargs: dict) -> None:
-    """In a worker: draw figure function ``name`` of this module (the undecorated function)."""
-    globals()[name].__wrapped__(*args, **kwargs)
+def _collect() -> list:
+    """Wait for the answer of every call sent to the workers of the open block; the errors."""
+    errors = []
+    for i, p in enumerate(_active["procs"]):
+        while _active["done"][i] < _active["sent"][i]:
+            try:
+                err = pickle.load(p.stdout)
+            except EOFError:
+                p.wait()
+                errors.append(RuntimeError(f"figure worker exited with status {p.returncode}"))
+                _active["done"][i] = _active["sent"][i]
+                break
+            _active["done"][i] += 1
+            if err is not None:
+                errors.append(err)
+    return errors
+
+
+def _feed(jobs: queue.Queue, pipe) -> None:
+    """Feeder thread of :func:`parallel`: pickle each queued call into a worker's stdin until
+    None, then close it (a worker that died stops being fed; :func:`_collect` reports it)."""
+    with contextlib.suppress(BrokenPipeError, OSError):
+        while (job := jobs.get()) is not None:
+            pickle.dump(job, pipe)
+            pipe.flush()
+    with contextlib.suppress(BrokenPipeError, OSError):
+        pipe.close()
+
+
+def _serve() -> None:
+    """A figure worker (:func:`parallel`): draws each pickled (name, args, kwargs) read from
+    stdin with this module's undecorated figure function until EOF, answering each on stdout
+    with a pickled None or the error raised (a RuntimeError with the traceback where the error
+    does not pickle). What the figures print goes to stderr; Ctrl-C is left to the caller."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C stops the caller, which ends the input
+    src, out = sys.stdin.buffer, sys.stdout.buffer
+    sys.stdout = sys.stderr
+    while True:
+        try:
+            name, args, kwargs = pickle.load(src)
+        except EOFError:
+            break
+        answer = None
+        try:
+            globals()[name].__wrapped__(*args, **kwargs)
+        except Exception as exc:  # noqa: BLE001 - sent back to the caller, raised there
+            answer = exc
+            try:
+                pickle.dumps(exc)
+            except Exception:  # noqa: BLE001
+                answer = RuntimeError(f"figure {name}: {traceback.format_exc()}")
+        out.write(pickle.dumps(answer))
+        out.flush()
 
 
 def _figure(fn):
@@ -71,8 +156,10 @@ def _figure(fn):
         if not _active:
             return fn(*args, **kwargs)
         path = Path(sig.bind(*args, **kwargs).arguments["path"])
-        fut: Future = _active["pool"].submit(_draw, fn.__name__, args, kwargs)
-        _active["futures"].append(fut)
+        i = _active["next"] % len(_active["jobs"])
+        _active["jobs"][i].put((fn.__name__, args, kwargs))
+        _active["sent"][i] += 1
+        _active["next"] += 1
         return path
 
     return call

@@ -439,3 +439,42 @@ def test_a_figure_error_in_a_worker_is_raised(tmp_path):
         with plots.parallel(1):
             got = plots.boxplot_panels([("x", {"a": np.arange(5.0)})], missing)
             assert got == missing  # returned at once; drawn in the worker
+
+
+def test_figure_workers_never_run_the_callers_script_again(tmp_path):
+    """A user's script without a ``__main__`` guard that draws figures in workers runs once
+    (the workers are fresh interpreters fed over a pipe, not multiprocessing's spawn, which
+    imports the caller's main module again)."""
+    import subprocess
+    import sys
+
+    log, png = tmp_path / "runs.txt", tmp_path / "box.png"
+    script = tmp_path / "user_script.py"
+    script.write_text(
+        "import numpy as np\n"
+        "from taichi_launch import plots\n"
+        f"open({str(log)!r}, 'a').write('run\\n')\n"
+        "with plots.parallel(2):\n"
+        f"    plots.boxplot_panels([('x', {{'a': np.arange(5.0)}})], {str(png)!r})\n"
+        f"    plots.histogram_panels([('x', np.arange(50.0), {{}})], {str(tmp_path / 'hist.png')!r})\n"
+    )
+    subprocess.run([sys.executable, str(script)], check=True, timeout=120, cwd=tmp_path)
+    assert log.read_text() == "run\n"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and (tmp_path / "hist.png").stat().st_size > 1000
+
+
+def test_a_nested_figure_block_waits_for_its_figures(tmp_path):
+    """The campaign keeps figure workers for its whole run and the report opens its own block
+    inside: the inner block's end waits for the figures sent in it (the report moves them next)."""
+    from taichi_launch import plots
+
+    png = tmp_path / "box.png"
+    with plots.parallel(1):
+        with plots.parallel(2):
+            plots.boxplot_panels([("x", {"a": np.arange(5.0)})], png)
+        assert png.read_bytes()[:4] == b"\x89PNG"
+        with pytest.raises(FileNotFoundError):
+            with plots.parallel(2):
+                plots.boxplot_panels([("x", {"a": np.arange(5.0)})], tmp_path / "missing" / "b.png")
+        plots.boxplot_panels([("x", {"a": np.arange(3.0)})], tmp_path / "after.png")  # the workers still serve
+    assert (tmp_path / "after.png").is_file()
