@@ -522,10 +522,12 @@ def envelope_band_tables(envelopes, members, p: float) -> dict[str, pd.DataFrame
     out = {}
     for axis, _, xs in ENVELOPE_FIGURES:
         parts = []
+        e = envelopes[envelopes["axis"] == axis]  # the axis and the members once, not per quantity
+        e = e[e["member"].isin(np.asarray(members))]
         for q in QUANTITIES:
             if f"{q}_max" not in envelopes.columns:
                 continue
-            b = st.binned_bands(envelopes, axis, q, p=p, members=members)
+            b = st.binned_bands(e, axis, q, p=p)
             f = st.display_value(q)[1]
             vals = [c for c in b.columns if c.startswith(("max", "min"))]
             b[vals] = b[vals] * f

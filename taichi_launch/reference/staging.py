@@ -41,7 +41,7 @@ EVENT_VALUE_KEYS = (None, ("t_s", "s"), ("m", "m"), ("pa", "Pa"))
 
 
 def separation_constant(k: int, kind: int) -> str:
-    """The runtime constant of stage k's separation threshold, named by its kind so that a
+    """Host-only. The runtime constant of stage k's separation threshold, named by its kind so that a
     dispersed column carries its unit: ``stage<k>.sep_t_s`` [s], ``sep_m`` [m], ``sep_pa`` [Pa]
     (``stage<k>.sep_burnout`` for a burnout separation, which has no value)."""
     spec = EVENT_VALUE_KEYS[kind]
@@ -49,13 +49,13 @@ def separation_constant(k: int, kind: int) -> str:
 
 
 def jettison_constant(j: int, kind: int) -> str:
-    """The runtime constant of jettison j's threshold: ``jettison<j>.<t_s | m | pa>``."""
+    """Host-only. The runtime constant of jettison j's threshold: ``jettison<j>.<t_s | m | pa>``."""
     spec = EVENT_VALUE_KEYS[kind]
     return f"jettison{j}.{spec[0] if spec else 'burnout'}"
 
 
 def late_time_separation(kinds, values, delays):
-    """The first time separation that the simulation cannot fly in order, or None.
+    """Host-only. The first time separation that the simulation cannot fly in order, or None.
 
     A ``time`` separation of stage k must come after the previous time separation (or t = 0)
     plus the ignition delays of the stages that ignited since, stage k's included: the rule of
