@@ -7,9 +7,11 @@ processes instead: the call returns the path at once and the block's end waits f
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import functools
 import inspect
+import logging
 import os
 import pickle
 import queue
@@ -51,7 +53,8 @@ def parallel(workers: int):
     The workers are fresh interpreters running :func:`_serve` (``python -c``, this process's
     sys.path), fed pickled calls round-robin over a pipe: unlike multiprocessing's spawn they
     never import the caller's ``__main__`` (a user's script without a ``__main__`` guard would
-    run again), and unlike fork they copy nothing of a process holding Taichi's threads."""
+    run again), and unlike fork they copy nothing of a process holding Taichi's threads. A
+    worker that cannot start or dies leaves its figures to this process (a logged warning)."""
     if _active:
         try:
             yield
@@ -64,17 +67,22 @@ def parallel(workers: int):
         yield
         return
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([p for p in sys.path if p] + [os.environ.get("PYTHONPATH", "")]))
-    procs = [
-        subprocess.Popen([sys.executable, "-c", _WORKER], stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)
-        for _ in range(workers)
-    ]
+    try:
+        procs = [
+            subprocess.Popen([sys.executable, "-c", _WORKER], stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)
+            for _ in range(workers)
+        ]
+    except OSError as exc:
+        logging.getLogger(__name__).warning("figure workers could not start (%s): drawing in this process", exc)
+        yield
+        return
     # one feeder thread per worker writes the pickled calls, so that a call never waits for a
     # busy worker to drain its pipe; None ends the worker's input
     jobs: list[queue.Queue] = [queue.Queue() for _ in procs]
     feeders = [threading.Thread(target=_feed, args=(q, p.stdin), daemon=True) for q, p in zip(jobs, procs)]
     for f in feeders:
         f.start()
-    _active.update(procs=procs, jobs=jobs, sent=[0] * workers, done=[0] * workers, next=0)
+    _active.update(procs=procs, jobs=jobs, pending=[collections.deque() for _ in procs], dead=set(), next=0)
     try:
         yield
     finally:
@@ -90,20 +98,38 @@ def parallel(workers: int):
 
 
 def _collect() -> list:
-    """Wait for the answer of every call sent to the workers of the open block; the errors."""
+    """Wait for the answer of every call sent to the workers of the open block; the errors.
+    The calls left with a worker that died are drawn here."""
     errors = []
     for i, p in enumerate(_active["procs"]):
-        while _active["done"][i] < _active["sent"][i]:
+        pending = _active["pending"][i]
+        while pending:
             try:
                 err = pickle.load(p.stdout)
-            except EOFError:
+            except (EOFError, pickle.UnpicklingError, OSError):
                 p.wait()
-                errors.append(RuntimeError(f"figure worker exited with status {p.returncode}"))
-                _active["done"][i] = _active["sent"][i]
+                _active["dead"].add(i)
+                logging.getLogger(__name__).warning(
+                    "figure worker %d exited with status %s: drawing its %d figure(s) in this process",
+                    i, p.returncode, len(pending),
+                )  # fmt: skip
+                errors += _draw_here(pending)
                 break
-            _active["done"][i] += 1
+            pending.popleft()
             if err is not None:
                 errors.append(err)
+    return errors
+
+
+def _draw_here(calls) -> list:
+    """Draw the (name, args, kwargs) calls in this process; the errors raised (all drawn)."""
+    errors = []
+    while calls:
+        name, args, kwargs = calls.popleft()
+        try:
+            globals()[name].__wrapped__(*args, **kwargs)
+        except Exception as exc:  # noqa: BLE001 - raised by parallel's end, as from a worker
+            errors.append(exc)
     return errors
 
 
@@ -157,9 +183,12 @@ def _figure(fn):
             return fn(*args, **kwargs)
         path = Path(sig.bind(*args, **kwargs).arguments["path"])
         i = _active["next"] % len(_active["jobs"])
-        _active["jobs"][i].put((fn.__name__, args, kwargs))
-        _active["sent"][i] += 1
         _active["next"] += 1
+        if i in _active["dead"]:
+            fn(*args, **kwargs)
+            return path
+        _active["jobs"][i].put((fn.__name__, args, kwargs))
+        _active["pending"][i].append((fn.__name__, args, kwargs))
         return path
 
     return call

@@ -478,3 +478,20 @@ def test_a_nested_figure_block_waits_for_its_figures(tmp_path):
                 plots.boxplot_panels([("x", {"a": np.arange(5.0)})], tmp_path / "missing" / "b.png")
         plots.boxplot_panels([("x", {"a": np.arange(3.0)})], tmp_path / "after.png")  # the workers still serve
     assert (tmp_path / "after.png").is_file()
+
+
+def test_figures_of_a_dead_worker_are_drawn_here(tmp_path, caplog):
+    """A figure worker that dies (killed here) leaves its figures to this process, with a
+    warning; the block still ends with every figure written."""
+    from taichi_launch import plots
+
+    pngs = [tmp_path / f"box{i}.png" for i in range(3)]
+    with caplog.at_level("WARNING", logger="taichi_launch.plots"):
+        with plots.parallel(1):
+            worker = plots._active["procs"][0]
+            worker.kill()
+            worker.wait()
+            for png in pngs:
+                plots.boxplot_panels([("x", {"a": np.arange(5.0)})], png)
+    assert all(p.read_bytes()[:4] == b"\x89PNG" for p in pngs)
+    assert "drawing its 3 figure(s) in this process" in caplog.text
