@@ -27,7 +27,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-#: The worker processes of the open :func:`parallel` block and the count of figures sent.
+#: The open :func:`parallel` block: its worker processes, their job queues, the calls each has
+#: not answered yet, the workers found dead, and the round-robin counter.
 _active: dict = {}
 _WORKER = "from taichi_launch.plots import _serve; _serve()"
 
@@ -135,12 +136,16 @@ def _draw_here(calls) -> list:
 
 def _feed(jobs: queue.Queue, pipe) -> None:
     """Feeder thread of :func:`parallel`: pickle each queued call into a worker's stdin until
-    None, then close it (a worker that died stops being fed; :func:`_collect` reports it)."""
-    with contextlib.suppress(BrokenPipeError, OSError):
+    None, then close it. A call that does not pickle, or a worker that died, also closes it:
+    the worker ends after its earlier calls and :func:`_collect` draws the rest here."""
+    try:
         while (job := jobs.get()) is not None:
-            pickle.dump(job, pipe)
+            data = pickle.dumps(job)
+            pipe.write(data)
             pipe.flush()
-    with contextlib.suppress(BrokenPipeError, OSError):
+    except Exception:  # noqa: BLE001 - the calls left are drawn by the caller
+        pass
+    with contextlib.suppress(OSError):
         pipe.close()
 
 

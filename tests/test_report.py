@@ -495,3 +495,24 @@ def test_figures_of_a_dead_worker_are_drawn_here(tmp_path, caplog):
                 plots.boxplot_panels([("x", {"a": np.arange(5.0)})], png)
     assert all(p.read_bytes()[:4] == b"\x89PNG" for p in pngs)
     assert "drawing its 3 figure(s) in this process" in caplog.text
+
+
+class _Unpicklable(dict):
+    """A figure argument that draws in-process but cannot be sent to a worker."""
+
+    def __reduce__(self):
+        raise TypeError("not picklable")
+
+
+def test_a_call_that_does_not_pickle_is_drawn_here(tmp_path, caplog):
+    """A figure whose arguments do not pickle is drawn by the calling process (the worker's
+    input is closed, the worker ends after its earlier figures), not left waiting forever."""
+    from taichi_launch import plots
+
+    first, odd, last = tmp_path / "first.png", tmp_path / "odd.png", tmp_path / "last.png"
+    with caplog.at_level("WARNING", logger="taichi_launch.plots"):
+        with plots.parallel(1):
+            plots.boxplot_panels([("x", {"a": np.arange(5.0)})], first)
+            plots.boxplot_panels([("x", _Unpicklable(a=np.arange(5.0)))], odd)
+            plots.boxplot_panels([("x", {"a": np.arange(4.0)})], last)
+    assert all(p.read_bytes()[:4] == b"\x89PNG" for p in (first, odd, last))
