@@ -383,9 +383,23 @@ class Ensemble:
         self._get("state", *bufs)
         arrays = unpack(where, bufs)
         for v in self.state_vars:
-            arr = arrays[v.name] if v.name in arrays else getattr(self, v.name).to_numpy()
-            arr = arr[:m].reshape((m, *S.var_shape(v, self.sys)))
-            setattr(s, v.name, arr.astype(np.float64 if v.dtype == "f64" else np.int64))
+            shape = (m, *S.var_shape(v, self.sys))
+            f = getattr(self, v.name)
+            if v.name not in arrays and v.dtype == "f64" and _elem(f) == () and f.shape[1:] == shape[1:]:
+                arr = np.empty(shape)  # a big variable: the active members' rows only, in place
+                self._rows(f, arr)
+                setattr(s, v.name, arr)
+                continue
+            arr = arrays[v.name] if v.name in arrays else f.to_numpy()
+            setattr(s, v.name, arr[:m].reshape(shape).astype(np.float64 if v.dtype == "f64" else np.int64))
+
+    @ti.kernel
+    def _rows(self, f: ti.template(), out: ti.types.ndarray(dtype=ti.f64)):
+        """The first out.shape[0] members' rows of the f64 field f into the ndarray out (shape
+        (m, *f.shape[1:])): a big state variable's download (the binned envelopes, 19 kB a
+        member) without the capacity's padding rows or a second copy."""
+        for I in ti.grouped(out):
+            out[I] = f[I]
 
     @ti.kernel
     def _copy(
