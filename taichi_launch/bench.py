@@ -235,6 +235,52 @@ def campaign_bench(name: str, members: int | None, repeats: int, numpy_repeats: 
     return pd.DataFrame(rows)
 
 
+def _machine() -> str:
+    """Host-only. The machine, in words: architecture, CPU count, platform."""
+    return f"{platform.machine()}, {os.cpu_count()} CPUs, {platform.platform()}"
+
+
+def end_to_end(name: str, members: int | None, rounds: int) -> pd.DataFrame:
+    """Host-only. A campaign as a user runs it: ``taichi-launch campaign NAME`` (its report
+    included) in a fresh interpreter on an empty Taichi offline cache ("cold"), then again on
+    the cache that run filled ("warm"), ``rounds`` times, each round with its own new cache.
+
+    Returns one row per run: round, cache, wall_s (the process, start to exit), chunks_s (the
+    chunks, from its manifest), build_s, first_window_s (the compile or the cached kernel's load,
+    with the first window), run_s (the chunks' kernel windows), other_s = wall_s - chunks_s
+    (interpreter start, set-up, combining the results, the report), members, machine.
+    """
+    rows = []
+    extra = ["--members", str(int(members))] if members else []
+    with tempfile.TemporaryDirectory() as tmp:
+        for r in range(rounds):
+            env = dict(os.environ, TI_OFFLINE_CACHE_FILE_PATH=str(Path(tmp) / f"cache{r}"))
+            for label in ("cold", "warm"):
+                folder = Path(tmp) / f"run{r}-{label}"
+                cmd = [sys.executable, "-m", "taichi_launch.cli", "campaign", name, "--out", str(folder), "-q"]
+                t0 = time.perf_counter()
+                subprocess.run(cmd + ["--no-progress", *extra], env=env, check=True, capture_output=True, text=True)
+                wall = time.perf_counter() - t0
+                manifest = json.loads((folder / "manifest.json").read_text())
+                chunks = list(manifest["chunks"].values())
+                rows.append(
+                    dict(
+                        campaign=manifest["campaign"],
+                        round=r,
+                        cache=label,
+                        wall_s=wall,
+                        chunks_s=float(manifest["wall_s_chunks"]),
+                        build_s=sum(c["build"] for c in chunks),
+                        first_window_s=sum(c["first_window"] for c in chunks),
+                        run_s=sum(c["run"] for c in chunks),
+                        other_s=wall - float(manifest["wall_s_chunks"]),
+                        members=sum(c["members"] for c in chunks),
+                        machine=_machine(),
+                    )
+                )
+    return pd.DataFrame(rows)
+
+
 def roofline_lines(df: pd.DataFrame) -> list[str]:
     """Host-only. The roofline summary of a profile() frame: flops per member-step, the
     achieved GFLOP/s of the whole step on all cores, and its fraction of the float64 peaks.
@@ -275,6 +321,17 @@ def main(args) -> int:
         if "numpy" in r:
             print(f"kernel / numpy: {r['taichi'] / r['numpy']:.3g}")
         print(f"written {out / ('campaign-' + df.campaign.iloc[0] + '.csv')}")
+        return 0
+    if getattr(args, "end_to_end", None):
+        out = Path(args.out) if args.out else Path.cwd() / "reports" / "bench"
+        out.mkdir(parents=True, exist_ok=True)
+        df = end_to_end(args.end_to_end, (args.members or [None])[0], args.repeats)
+        path = out / f"end-to-end-{df.campaign.iloc[0]}.csv"
+        df.to_csv(path, index=False)
+        print(df.drop(columns=["machine"]).to_string(index=False, float_format=lambda x: f"{x:.3g}"))
+        for label in ("cold", "warm"):
+            print(f"{label}: median wall {df[df.cache == label].wall_s.median():.1f} s")
+        print(f"written {path}")
         return 0
     if getattr(args, "profile", False):
         out = Path(args.out) if args.out else Path.cwd() / "reports" / "bench"
@@ -327,7 +384,7 @@ def main(args) -> int:
     out = Path(args.out) if args.out else Path.cwd() / "reports" / "bench"
     out.mkdir(parents=True, exist_ok=True)
     stamp = time.strftime("%Y%m%d-%H%M%S")
-    machine = f"{platform.machine()}, {os.cpu_count()} CPUs, {platform.platform()}"
+    machine = _machine()
     df["machine"] = machine
     df.to_csv(out / f"bench-{stamp}.csv", index=False)
     df.to_csv(out / "latest.csv", index=False)

@@ -740,6 +740,14 @@ def _add_bench(sub, common):
         "members/s and member-steps/s, campaign-<name>.csv",
     )
     p.add_argument(
+        "--end-to-end",
+        default=None,
+        metavar="NAME|FILE",
+        help="run `taichi-launch campaign NAME` (with its report) in fresh processes, on an empty "
+        "Taichi offline cache and again on the filled one, --repeats rounds alternating: process wall "
+        "time and the run's split, end-to-end-<name>.csv (the main job: default)",
+    )
+    p.add_argument(
         "--numpy-repeats",
         type=int,
         default=1,
