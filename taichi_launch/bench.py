@@ -257,23 +257,24 @@ def end_to_end(name: str, members: int | None, rounds: int) -> pd.DataFrame:
             env = dict(os.environ, TI_OFFLINE_CACHE_FILE_PATH=str(Path(tmp) / f"cache{r}"))
             for label in ("cold", "warm"):
                 folder = Path(tmp) / f"run{r}-{label}"
-                cmd = [sys.executable, "-m", "taichi_launch.cli", "campaign", name, "--out", str(folder), "-q"]
+                cmd = [sys.executable, "-m", "taichi_launch.cli", "campaign", name, "--out", str(folder)]
                 t0 = time.perf_counter()
-                subprocess.run(cmd + ["--no-progress", *extra], env=env, check=True, capture_output=True, text=True)
+                subprocess.run([*cmd, "-q", "--no-progress", *extra], env=env, check=True, capture_output=True)
                 wall = time.perf_counter() - t0
                 manifest = json.loads((folder / "manifest.json").read_text())
                 chunks = list(manifest["chunks"].values())
+                chunks_s = float(manifest["wall_s_chunks"])
                 rows.append(
                     dict(
                         campaign=manifest["campaign"],
                         round=r,
                         cache=label,
                         wall_s=wall,
-                        chunks_s=float(manifest["wall_s_chunks"]),
+                        chunks_s=chunks_s,
                         build_s=sum(c["build"] for c in chunks),
                         first_window_s=sum(c["first_window"] for c in chunks),
                         run_s=sum(c["run"] for c in chunks),
-                        other_s=wall - float(manifest["wall_s_chunks"]),
+                        other_s=wall - chunks_s,
                         members=sum(c["members"] for c in chunks),
                         machine=_machine(),
                     )

@@ -429,7 +429,7 @@ def vehicle_paths(vehicle) -> dict[str, _Path]:
     return out
 
 
-#: A stage's separation value key (vehicle_toml._EVENT_KEYS) -> its domain (as SCALAR_DOMAINS).
+#: A separation's or jettison's value key (reference.staging.EVENT_VALUE_KEYS) -> its domain (as SCALAR_DOMAINS).
 _SEPARATION_DOMAINS = {"t_s": (0.0, True), "m": None, "pa": (0.0, False)}
 
 
@@ -444,20 +444,17 @@ def stage_paths(vehicle) -> dict[str, _Path]:
     tracked stage's ``drag_area_m2`` (``stage<k>.drag_area``, >= 0); and for a body with a
     ``jettison`` event (a fairing), ``vehicle.bodies.<name>.jettison.<t_s | m | pa>``
     (``jettison<j>.<t_s | m | pa>``, domains as for a separation)."""
-    from taichi_launch.inputs.vehicle_toml import _EVENT_KEYS
-    from taichi_launch.reference.staging import EVENT_KINDS, jettison_constant, separation_constant
+    from taichi_launch.reference.staging import EVENT_KINDS, EVENT_VALUE_KEYS, jettison_constant, separation_constant
 
     stages = getattr(vehicle, "stages", ())
     out: dict[str, _Path] = {}
     jets = [b for b in getattr(vehicle, "bodies", ()) if getattr(b, "jettison", None) is not None]
     for j, b in enumerate(jets):  # the order of system.Vehicle.jet_body
-        spec = _EVENT_KEYS[b.jettison.at]
+        kind = EVENT_KINDS.index(b.jettison.at)
+        spec = EVENT_VALUE_KEYS[kind]
         assert spec is not None  # a jettison is never at "burnout"
-        out[f"vehicle.bodies.{b.name}.jettison.{spec[0]}"] = (
-            jettison_constant(j, EVENT_KINDS.index(b.jettison.at)),
-            1.0,
-            _SEPARATION_DOMAINS[spec[0]],
-        )
+        key = spec[0]
+        out[f"vehicle.bodies.{b.name}.jettison.{key}"] = (jettison_constant(j, kind), 1.0, _SEPARATION_DOMAINS[key])
     if len(stages) < 2:
         return out
     table = getattr(vehicle, "aero", None)
@@ -470,14 +467,11 @@ def stage_paths(vehicle) -> dict[str, _Path]:
         if getattr(st, "track_after_separation", False):
             out[p + "drag_area_m2"] = (f"stage{k}.drag_area", 1.0, (0.0, True))
         if st.separation is not None and st.separation.at != "burnout":
-            spec = _EVENT_KEYS[st.separation.at]
+            kind = EVENT_KINDS.index(st.separation.at)
+            spec = EVENT_VALUE_KEYS[kind]
             assert spec is not None  # every kind but "burnout" has a value key
             key = spec[0]
-            out[p + f"separation.{key}"] = (
-                separation_constant(k, EVENT_KINDS.index(st.separation.at)),
-                1.0,
-                _SEPARATION_DOMAINS[key],
-            )
+            out[p + f"separation.{key}"] = (separation_constant(k, kind), 1.0, _SEPARATION_DOMAINS[key])
         if sparse and k >= 2:
             if getattr(st, "radius_ref_m", None) is not None:
                 out[p + "reference_area_m2"] = (f"stage{k}.a_ref", 1.0, (0.0, False))

@@ -794,7 +794,10 @@ _CONSTANT_UNITS = {
     "h_pad": "m",
     "profile": "-",
     "delay": "s",
+    "drag_area": "m^2",
 }
+#: The unit of each event value key (issue 14: a threshold's constant is named by its kind).
+_EVENT_UNITS = dict(spec for spec in EVENT_VALUE_KEYS if spec)
 
 
 def constant_unit(name: str) -> str | None:
@@ -806,16 +809,13 @@ def constant_unit(name: str) -> str | None:
         return _CONSTANT_UNITS.get(tail)
     if name in GEOMETRY_CONSTANTS + SITE_CONSTANTS + CATEGORICAL_CONSTANTS:
         return _CONSTANT_UNITS[tail]
-    units = {key: unit for key, unit in filter(None, EVENT_VALUE_KEYS)}  # issue 14: by the event's kind
-    if head.startswith("stage") and head[5:].isdigit():
-        if tail in ("a_ref", "l_ref", "mrp_x", "mrp_y", "mrp_z", "delay"):
+    if head.startswith("stage") and head[5:].isdigit():  # issue 14
+        if tail in ("a_ref", "l_ref", "mrp_x", "mrp_y", "mrp_z", "delay", "drag_area"):
             return _CONSTANT_UNITS[tail]
-        if tail == "drag_area":
-            return "m^2"
-        if tail.startswith("sep_") and tail[4:] in units:
-            return units[tail[4:]]
-    if head.startswith("jettison") and head[8:].isdigit() and tail in units:
-        return units[tail]
+        if tail.startswith("sep_") and tail[4:] in _EVENT_UNITS:
+            return _EVENT_UNITS[tail[4:]]
+    if head.startswith("jettison") and head[8:].isdigit() and tail in _EVENT_UNITS:
+        return _EVENT_UNITS[tail]
     return None
 
 

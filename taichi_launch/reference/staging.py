@@ -40,18 +40,22 @@ BURNOUT_EVENT, TIME_EVENT, ALTITUDE_EVENT, QDYN_EVENT = range(4)
 EVENT_VALUE_KEYS = (None, ("t_s", "s"), ("m", "m"), ("pa", "Pa"))
 
 
+def _value_key(kind: int) -> str:
+    """The value key of event kind ``kind`` (EVENT_VALUE_KEYS), "burnout" for the kind without one."""
+    spec = EVENT_VALUE_KEYS[kind]
+    return spec[0] if spec else "burnout"
+
+
 def separation_constant(k: int, kind: int) -> str:
     """Host-only. The runtime constant of stage k's separation threshold, named by its kind so that a
     dispersed column carries its unit: ``stage<k>.sep_t_s`` [s], ``sep_m`` [m], ``sep_pa`` [Pa]
     (``stage<k>.sep_burnout`` for a burnout separation, which has no value)."""
-    spec = EVENT_VALUE_KEYS[kind]
-    return f"stage{k}.sep_{spec[0] if spec else 'burnout'}"
+    return f"stage{k}.sep_{_value_key(kind)}"
 
 
 def jettison_constant(j: int, kind: int) -> str:
     """Host-only. The runtime constant of jettison j's threshold: ``jettison<j>.<t_s | m | pa>``."""
-    spec = EVENT_VALUE_KEYS[kind]
-    return f"jettison{j}.{spec[0] if spec else 'burnout'}"
+    return f"jettison{j}.{_value_key(kind)}"
 
 
 def late_time_separation(kinds, values, delays):
