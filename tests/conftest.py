@@ -19,6 +19,16 @@ REPO = Path(__file__).resolve().parents[1]
 DATA = REPO / "data"
 
 
+def write_edited(path: Path, text: str, edits) -> Path:
+    """Write ``text`` with each (old, new) of ``edits`` replaced (every old must occur in it) to
+    ``path``; returns path. The vehicle variants of the staging tests."""
+    for old, new in edits:
+        assert old in text, old
+        text = text.replace(old, new)
+    path.write_text(text)
+    return path
+
+
 @pytest.fixture(scope="session")
 def ti_cpu():
     """Initialise Taichi (CPU, f64) once for the whole session; returns the taichi module."""

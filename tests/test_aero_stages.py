@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import taichi as ti
+from conftest import write_edited
 from test_parity_simulation import _close  # 1e-9 relative, or of the column's scale near zero
 
 from taichi_launch import api, campaign_config
@@ -59,12 +60,7 @@ def _vehicle(tmp: Path, name: str, contributions: str, edits=()) -> Path:
     text = TWO_STAGE.read_text()
     assert _SPARSE in text
     text = text.replace(_SPARSE, "").replace("\n[[stage]]", contributions + "\n[[stage]]", 1)
-    for old, new in edits:
-        assert old in text, old
-        text = text.replace(old, new)
-    p = tmp / f"{name}.toml"
-    p.write_text(text)
-    return p
+    return write_edited(tmp / f"{name}.toml", text, edits)
 
 
 #: fins on the booster, body on the upper stage

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from test_parity_simulation import _close  # 1e-9 relative, or of the column's scale near zero
+from test_staging import _variant  # the two-stage vehicle with text edits and an absolute aero path
 
 from taichi_launch import api, campaign_config
 from taichi_launch import setup as setup_mod
@@ -42,17 +43,6 @@ UPPER_AERO = (
     f'aero_table = "{UPPER}"\nreference_radius_m = {R2}\nreference_length_m = {L2}\n'
     f"moment_reference_point_m = [{MRP2[0]}, {MRP2[1]}, {MRP2[2]}]\n"
 )
-
-
-def _variant(tmp: Path, name: str, *edits) -> Path:
-    """A copy of the two-stage vehicle with text edits (old, new) and an absolute aero path."""
-    text = TWO_STAGE.read_text().replace('"../../data/aero/tiny.csv"', f'"{AERO}"')
-    for old, new in edits:
-        assert old in text, old
-        text = text.replace(old, new)
-    p = tmp / f"{name}.toml"
-    p.write_text(text)
-    return p
 
 
 _UPPER_EDIT = ('name = "upper"\nignition_delay_s = 0.7\n', 'name = "upper"\nignition_delay_s = 0.7\n' + UPPER_AERO)

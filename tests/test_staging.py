@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import write_edited
 from scipy.interpolate import CubicSpline
 from scipy.optimize import brentq
 
@@ -39,12 +40,7 @@ DT = 1.0 / 60.0
 def _variant(tmp: Path, name: str, *edits) -> Path:
     """A copy of the two-stage vehicle with text edits (old, new) and an absolute aero path."""
     text = TWO_STAGE.read_text().replace('"../../data/aero/tiny.csv"', f'"{AERO}"')
-    for old, new in edits:
-        assert old in text, old
-        text = text.replace(old, new)
-    p = tmp / f"{name}.toml"
-    p.write_text(text)
-    return p
+    return write_edited(tmp / f"{name}.toml", text, edits)
 
 
 #: extra history columns: each tank's propellant and each body's attached flag
