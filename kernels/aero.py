@@ -66,6 +66,7 @@ def coefficients(
     n_angle: ti.template(),
     mach_ref: ti.template(),
     angle_ref: ti.template(),
+    angle_below: ti.template(),
     mach,
     alpha,
     beta,
@@ -76,11 +77,13 @@ def coefficients(
 
     Tables: fields shaped as ``AeroTable`` (angle_kind (6,), mach_tab (6, M), n_mach (6,),
     angle_tab (6, M, A) [rad], value_tab (6, M, A), n_angle (6, M), mach_ref (6,),
-    angle_ref (6, M)); mach, alpha, beta, alpha_tot: f64 [-, rad]. Same algorithm and flag
-    rules as the numpy twin (table.bracket on each Mach grid and level angle grid, table.lerp).
-    A coefficient whose Mach grid (mach_ref) or level angle grid
+    angle_ref (6, M), angle_below (6, M)); mach, alpha, beta, alpha_tot: f64 [-, rad]. Same
+    algorithm and flag rules as the numpy twin (table.bracket on each Mach grid and level angle
+    grid, table.lerp). A coefficient whose Mach grid (mach_ref) or level angle grid
     (angle_ref) is an earlier coefficient's reuses that coefficient's bracket instead of
-    searching again (identical results, fewer searches). base (i32): the first of the six rows
+    searching again, and the upper of the two bracketing levels reuses the lower level's angle
+    bracket where its grid is the same (angle_below): identical results, fewer searches (the
+    reference launcher's table: 7 searches an evaluation to 4). base (i32): the first of the six rows
     read (issue 14: a stacked table of configurations, system.Aero; its grid references are
     offset by base, so ``ref - base`` is the coefficient within the same configuration).
     """
@@ -126,6 +129,8 @@ def coefficients(
                 rb = angle_ref[row, j + 1] - base
                 if rb < k:
                     ib[k], ib1[k], wb[k], cb[k] = ib[rb], ib1[rb], wb[rb], cb[rb]
+                elif angle_below[row, j + 1] != 0:
+                    ib[k], ib1[k], wb[k], cb[k] = ia[k], ia1[k], wa[k], ca[k]
                 else:
                     ib[k], ib1[k], wb[k], cb[k] = table.bracket(
                         angle_tab, n_angle[row, j + 1], theta, ti.Vector([row, j + 1])
@@ -344,7 +349,7 @@ def model_fields(model):
 
 
 class AeroFields(NamedTuple):
-    """The eight table fields, in the argument order of :func:`coefficients`."""
+    """The nine table fields, in the argument order of :func:`coefficients`."""
 
     angle_kind: object
     mach_tab: object
@@ -354,6 +359,7 @@ class AeroFields(NamedTuple):
     n_angle: object
     mach_ref: object
     angle_ref: object
+    angle_below: object
 
 
 def table_fields(table) -> AeroFields:

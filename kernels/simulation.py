@@ -270,7 +270,7 @@ class Ensemble:
             dt = ti.i32 if arr.dtype.kind == "i" else ti.f64
             shape = arr.shape[:-1] if width else arr.shape
             self.tab[name] = _field(dt, width, shape)
-        self.aero_tables = [self.tab[f"aero{j}"] for j in range(8)]
+        self.aero_tables = [self.tab[f"aero{j}"] for j in range(len(sys.aero.arrays()))]
         # the N-dimensional aero model (issue 13): its layout with constant positions, value fields
         self.aero_spec = S.aero_model(sys)[0]
         self.aero_nd = tuple(self.tab[f"aero_nd{j}"] for j in range(len(sys.aero.model.values)))

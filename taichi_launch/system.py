@@ -943,7 +943,8 @@ def _aero_part(v, o) -> Aero:
 def stack_tables(tables):
     """Host-only. T sparse tables (inputs.aero_csv.AeroTable) as one of 6 T coefficient rows:
     table t in rows 6 t .. 6 t + 5, padded to the largest M and A (NaN / 0, never read), its
-    grid references (mach_ref, angle_ref) offset by 6 t (padding levels refer to themselves)."""
+    grid references (mach_ref, angle_ref) offset by 6 t (padding levels refer to themselves;
+    angle_below 0 there)."""
     from taichi_launch.inputs.aero_csv import AeroTable
 
     n_lev = max(t.mach_tab.shape[1] for t in tables)
@@ -954,12 +955,13 @@ def stack_tables(tables):
     n_angle = np.zeros((rows, n_lev), dtype=np.int32)
     line_tab = np.zeros((rows, n_lev, n_ang), dtype=np.int64)
     angle_ref = np.tile(np.arange(rows, dtype=np.int32)[:, None], (1, n_lev))
+    angle_below = np.zeros((rows, n_lev), dtype=np.int32)
     for t, tab in enumerate(tables):
         r, m, a = slice(6 * t, 6 * t + 6), tab.mach_tab.shape[1], tab.angle_tab.shape[2]
         mach_tab[r, :m] = tab.mach_tab
         angle_tab[r, :m, :a], value_tab[r, :m, :a] = tab.angle_tab, tab.value_tab
         n_angle[r, :m], line_tab[r, :m, :a] = tab.n_angle, tab.line_tab
-        angle_ref[r, :m] = tab.angle_ref + 6 * t
+        angle_ref[r, :m], angle_below[r, :m] = tab.angle_ref + 6 * t, tab.angle_below
     return AeroTable(
         angle_kind=np.concatenate([t.angle_kind for t in tables]).astype(np.int32),
         mach_tab=mach_tab,
@@ -969,6 +971,7 @@ def stack_tables(tables):
         n_angle=n_angle,
         mach_ref=np.concatenate([t.mach_ref + 6 * j for j, t in enumerate(tables)]).astype(np.int32),
         angle_ref=angle_ref,
+        angle_below=angle_below,
         line_tab=line_tab,
         path=";".join(t.path for t in tables),
     )

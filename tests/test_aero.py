@@ -388,10 +388,31 @@ def test_grid_references_mark_exactly_the_shared_grids():
     # perturb one angle point of cm on level 3: that level no longer shares, the others do
     angle = t.angle_tab.copy()
     angle[4, 3, 5] += 1e-9
-    _, ref = grid_references(t.angle_kind, t.mach_tab, t.n_mach, angle, t.n_angle)
+    _, ref, below = grid_references(t.angle_kind, t.mach_tab, t.n_mach, angle, t.n_angle)
     assert ref[4, 3] == 4 and ref[4, 2] == 2 and ref[4, 4] == 2
+    # ... and neither level 3 nor level 4 of cm has the grid of the level below any more
+    assert below[4, 3] == 0 and below[4, 4] == 0 and below[4, 2] == 1 and below[4, 5] == 1
     # a different Mach grid shares nothing
     mach = t.mach_tab.copy()
     mach[5, 1] += 1e-6
-    mref, aref = grid_references(t.angle_kind, mach, t.n_mach, t.angle_tab, t.n_angle)
+    mref, aref, _ = grid_references(t.angle_kind, mach, t.n_mach, t.angle_tab, t.n_angle)
     assert mref[5] == 5 and np.all(aref[5, : t.n_mach[5]] == 5)
+
+
+def test_angle_below_marks_the_levels_with_the_grid_of_the_level_below():
+    """Reference launcher: every coefficient has the same angle points at all 16 Mach levels
+    (angle_below 1 on levels 1..15, 0 on level 0); a level with one point more, or one point
+    moved, is 0, and so is the level above it (the grid changed back)."""
+    from taichi_launch.inputs.aero_csv import grid_references
+
+    t = load_aero_csv(Path(__file__).parents[1] / "data" / "aero" / "reference_launcher.csv")
+    assert t.angle_below.shape == t.n_angle.shape and t.angle_below.dtype == np.int32
+    np.testing.assert_array_equal(t.angle_below[:, 0], 0)
+    np.testing.assert_array_equal(t.angle_below[:, 1:16], 1)
+    angle, n_angle = t.angle_tab.copy(), t.n_angle.copy()
+    angle[1, 6, 3] -= 1e-12  # cy, level 6: one point moved
+    n_angle[0, 9] -= 1  # cx, level 9: the last point dropped
+    _, _, below = grid_references(t.angle_kind, t.mach_tab, t.n_mach, angle, n_angle)
+    assert below[1, 6] == 0 and below[1, 7] == 0 and below[1, 5] == 1 and below[1, 8] == 1
+    assert below[0, 9] == 0 and below[0, 10] == 0 and below[0, 8] == 1 and below[0, 11] == 1
+    assert below.sum() == t.angle_below.sum() - 4

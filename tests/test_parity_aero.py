@@ -12,6 +12,7 @@ from taichi_launch.kernels import aero as ka
 from taichi_launch.reference import aero as ra
 
 DATA = Path(__file__).parent / "data"
+VEHICLE_DATA = Path(__file__).parents[1] / "data" / "aero"
 F1 = ti.types.ndarray(dtype=ti.f64, ndim=1)
 I1 = ti.types.ndarray(dtype=ti.i32, ndim=1)
 V3 = ti.types.ndarray(dtype=ti.math.vec3, ndim=1)
@@ -43,6 +44,7 @@ def probe_coefficients(
     n_angle: ti.template(),
     mach_ref: ti.template(),
     angle_ref: ti.template(),
+    angle_below: ti.template(),
     mach: F1,
     alpha: F1,
     beta: F1,
@@ -60,6 +62,7 @@ def probe_coefficients(
             n_angle,
             mach_ref,
             angle_ref,
+            angle_below,
             mach[i],
             alpha[i],
             beta[i],
@@ -123,6 +126,27 @@ def dense_table(path, rng):
     return path
 
 
+def levels_table(path, rng):
+    """A random table whose coefficients keep one angle grid over runs of Mach levels and
+    change it between runs (the upper level's bracket is reused from the lower one only where
+    the two grids are the same: ``angle_below``)."""
+    lines = ["mach,alpha_deg,beta_deg,alpha_tot_deg,cx,cy,cz,cl,cm,cn"]
+    machs = np.r_[0.0, 0.5, 0.8, 0.9, 1.0, 1.1, 1.3, 1.6, 2.0, 3.0]
+    for k in range(6):
+        kind = k % 3
+        lo, hi = (-30, 30) if kind < 2 else (0, 60)
+        pts = None
+        for m in machs:
+            if pts is None or rng.uniform() < 0.35:  # a new grid from this level on
+                pts = np.r_[lo, hi, rng.choice(np.arange(lo + 1, hi), int(rng.integers(1, 8)), replace=False)]
+            for ang in pts:
+                cells = [""] * 10
+                cells[0], cells[1 + kind], cells[4 + k] = str(m), str(ang), repr(rng.normal())
+                lines.append(",".join(cells))
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
 @pytest.fixture(scope="module")
 def tables(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("aero")
@@ -133,6 +157,8 @@ def tables(tmp_path_factory):
         DATA / "aero_sparse.csv",
         dense_table(tmp / "dense.csv", np.random.default_rng(7)),
         empty,
+        VEHICLE_DATA / "reference_launcher.csv",  # the same angle grid on every Mach level
+        levels_table(tmp / "levels.csv", np.random.default_rng(11)),
     ]
     return [load_aero_csv(p) for p in paths]
 
@@ -157,9 +183,15 @@ def conditions(table, rng, n):
     return mach, *th
 
 
-@pytest.mark.parametrize("which", ["table55", "sparse", "dense", "undefined"])
+TABLES = ["table55", "sparse", "dense", "undefined", "reference_launcher", "levels"]
+
+
+@pytest.mark.parametrize("which", TABLES)
 def test_coefficients_parity(ti_cpu, rng, tables, which):
-    table = tables[["table55", "sparse", "dense", "undefined"].index(which)]
+    table = tables[TABLES.index(which)]
+    if which == "levels":  # both kinds of level pairs are exercised
+        pairs = table.angle_below[:, 1:][np.arange(table.mach_tab.shape[1] - 1) < table.n_mach[:, None] - 1]
+        assert 0 < pairs.sum() < pairs.size
     fields = ka.table_fields(table)
     n = 2000
     cond = conditions(table, rng, n)

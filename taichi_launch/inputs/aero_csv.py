@@ -68,7 +68,8 @@ class AeroTable:
     value_tab: (6, M, A) float64, coefficient values at those points.
     n_angle: (6, M) int32, number of angle points of each level (0 in padding).
     mach_ref: (6,) int32 and angle_ref: (6, M) int32, which coefficients share a Mach grid
-        and, level by level, an angle grid (:func:`grid_references`; evaluators may reuse a
+        and, level by level, an angle grid; angle_below: (6, M) int32, 1 where a level's angle
+        grid is the level below's of the same coefficient (:func:`grid_references`; evaluators may reuse a
         bracket, with identical results).
     line_tab: (6, M, A) int64, the file line (1-based) each point came from (0 in padding).
     path: the file read.
@@ -85,6 +86,7 @@ class AeroTable:
     n_angle: np.ndarray
     mach_ref: np.ndarray
     angle_ref: np.ndarray
+    angle_below: np.ndarray
     line_tab: np.ndarray
     path: str
 
@@ -94,7 +96,7 @@ class AeroTable:
         return self.angle_kind >= 0
 
     def arrays(self) -> tuple[np.ndarray, ...]:
-        """The eight table arguments of ``coefficients``, in its argument order."""
+        """The nine table arguments of ``coefficients``, in its argument order."""
         return (
             self.angle_kind,
             self.mach_tab,
@@ -104,6 +106,7 @@ class AeroTable:
             self.n_angle,
             self.mach_ref,
             self.angle_ref,
+            self.angle_below,
         )
 
 
@@ -120,6 +123,7 @@ def empty_aero_table() -> AeroTable:
         n_angle=z1,
         mach_ref=np.arange(6, dtype=np.int32),
         angle_ref=np.tile(np.arange(6, dtype=np.int32)[:, None], (1, 1)),
+        angle_below=z1,
         line_tab=np.zeros((6, 1, 1), dtype=np.int64),
         path="",
     )
@@ -161,7 +165,7 @@ def load_aero_csv(path: str | Path) -> AeroTable:
             angle_tab[k, j, : len(deg)] = np.deg2rad(deg)
             value_tab[k, j, : len(deg)] = val
             line_tab[k, j, : len(deg)] = lines
-    mach_ref, angle_ref = grid_references(kind, mach_tab, n_mach, angle_tab, n_angle)
+    mach_ref, angle_ref, angle_below = grid_references(kind, mach_tab, n_mach, angle_tab, n_angle)
     return AeroTable(
         angle_kind=kind,
         mach_tab=mach_tab,
@@ -171,6 +175,7 @@ def load_aero_csv(path: str | Path) -> AeroTable:
         n_angle=n_angle,
         mach_ref=mach_ref,
         angle_ref=angle_ref,
+        angle_below=angle_below,
         line_tab=line_tab,
         path=t.path,
     )
@@ -182,7 +187,11 @@ def grid_references(angle_kind, mach_tab, n_mach, angle_tab, n_angle):
     mach_ref (6,) int32: the first coefficient k' <= k with the same Mach grid (count and
     values). angle_ref (6, M) int32: on level j, the first k' <= k with the same Mach grid,
     the same angle variable and the same angle grid at that level (k itself if none; padding
-    levels refer to themselves). Reusing k''s bracket for k is then exact.
+    levels refer to themselves). Reusing k''s bracket for k is then exact. angle_below (6, M)
+    int32: 1 where level j >= 1 of coefficient k has the angle grid (count and values) of its
+    level j - 1, so the bracket of the lower of two bracketing levels serves the upper one too
+    (the common table whose angle points are the same at every Mach number); 0 on level 0 and
+    in padding.
     """
     n_coef, n_lev = np.shape(mach_tab)
     mach_ref = np.arange(n_coef, dtype=np.int32)
@@ -203,7 +212,13 @@ def grid_references(angle_kind, mach_tab, n_mach, angle_tab, n_angle):
                 ):
                     angle_ref[k, j] = r
                     break
-    return mach_ref, angle_ref
+    angle_below = np.zeros((n_coef, n_lev), dtype=np.int32)
+    for k in range(n_coef):
+        for j in range(1, n_mach[k]):
+            n = n_angle[k, j]
+            same = n_angle[k, j - 1] == n and np.array_equal(angle_tab[k, j, :n], angle_tab[k, j - 1, :n])
+            angle_below[k, j] = int(same)
+    return mach_ref, angle_ref, angle_below
 
 
 def _check_ranges(t: CsvTable) -> None:

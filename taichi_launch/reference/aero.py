@@ -3,7 +3,7 @@
 numpy reference, vectorised over a leading member axis N; float64, SI units, radians.
 Body axes (design.md): x along the longitudinal axis towards the nose, pitch plane x-z.
 The coefficient tables come from :func:`taichi_launch.inputs.aero_csv.load_aero_csv`
-(``AeroTable.arrays()`` gives the six table arguments of :func:`coefficients`).
+(``AeroTable.arrays()`` gives the nine table arguments of :func:`coefficients`).
 
 Sign convention: ``F_B = -q A C_xyz`` (eq. 5.57), so ``C_x > 0`` is drag;
 ``M = q A l C_lmn`` (eq. 5.59) about the moment reference point of the vehicle file.
@@ -91,6 +91,7 @@ def coefficients(
     n_angle,
     mach_ref,
     angle_ref,
+    angle_below,
     mach,
     alpha,
     beta,
@@ -102,8 +103,9 @@ def coefficients(
     Table arguments (shared, no member axis; see ``AeroTable``): angle_kind (6,) int
     (0 alpha, 1 beta, 2 alpha_tot, -1 undefined -> coefficient 0); mach_tab (6, M);
     n_mach (6,); angle_tab (6, M, A) [rad]; value_tab (6, M, A); n_angle (6, M);
-    mach_ref (6,), angle_ref (6, M): which coefficients share grids (``grid_references``); the
-    Taichi twin reuses those brackets, this vectorised evaluation does not need them.
+    mach_ref (6,), angle_ref (6, M), angle_below (6, M): which coefficients and which Mach
+    levels share grids (``grid_references``); the Taichi twin reuses those brackets, this
+    vectorised evaluation does not need them.
     mach, alpha, beta, alpha_tot: (N,) flight condition [-, rad, rad, rad]. base: the first
     of the six rows to read (issue 14: a stacked table of several configurations, rows
     ``base .. base + 5``, system.Aero; 0 for a table of one).
