@@ -18,6 +18,7 @@ __all__ = [
     "aero_angles",
     "mach_qdyn",
     "coefficients",
+    "coefficients_hinted",
     "aero_loads",
     "AeroFields",
     "table_fields",
@@ -79,13 +80,47 @@ def coefficients(
     angle_tab (6, M, A) [rad], value_tab (6, M, A), n_angle (6, M), mach_ref (6,),
     angle_ref (6, M), angle_below (6, M)); mach, alpha, beta, alpha_tot: f64 [-, rad]. Same
     algorithm and flag rules as the numpy twin (table.bracket on each Mach grid and level angle
-    grid, table.lerp). A coefficient whose Mach grid (mach_ref) or level angle grid
-    (angle_ref) is an earlier coefficient's reuses that coefficient's bracket instead of
-    searching again, and the upper of the two bracketing levels reuses the lower level's angle
-    bracket where its grid is the same (angle_below): identical results, fewer searches (the
-    reference launcher's table: 7 searches an evaluation to 4). base (i32): the first of the six rows
-    read (issue 14: a stacked table of configurations, system.Aero; its grid references are
-    offset by base, so ``ref - base`` is the coefficient within the same configuration).
+    grid, table.lerp): :func:`coefficients_hinted` without a hint. base (i32): the first of the
+    six rows read (issue 14: a stacked table of configurations, system.Aero; its grid
+    references are offset by base, so ``ref - base`` is the coefficient within the same
+    configuration).
+    """
+    C, flag, _ = coefficients_hinted(
+        angle_kind, mach_tab, n_mach, angle_tab, value_tab, n_angle, mach_ref, angle_ref, angle_below,
+        mach, alpha, beta, alpha_tot, base, ti.Vector([-1] * 18, dt=ti.i32),
+    )  # fmt: skip
+    return C, flag
+
+
+@ti.func
+def coefficients_hinted(
+    angle_kind: ti.template(),
+    mach_tab: ti.template(),
+    n_mach: ti.template(),
+    angle_tab: ti.template(),
+    value_tab: ti.template(),
+    n_angle: ti.template(),
+    mach_ref: ti.template(),
+    angle_ref: ti.template(),
+    angle_below: ti.template(),
+    mach,
+    alpha,
+    beta,
+    alpha_tot,
+    base,
+    hint,
+):
+    """:func:`coefficients` (vec6, i32 flag) and the brackets it used (i32 vector of 18, the
+    numpy twin's layout: Mach bracket j of each coefficient, then its angle bracket on level j,
+    then on level j + 1; 0 where undefined or with one Mach level).
+
+    hint: brackets to try first (the same layout, e.g. the previous RK stage's; -1 none):
+    each search whose hint is the answer is skipped (table.bracket), so the results never
+    depend on it. A coefficient whose Mach grid (mach_ref) or level angle grid (angle_ref) is
+    an earlier coefficient's reuses that coefficient's bracket instead of searching again, and
+    the upper of the two bracketing levels reuses the lower level's angle bracket where its
+    grid is the same (angle_below): identical results, fewer searches (the reference
+    launcher's table: 7 searches an evaluation to 4, and to none where the hints hold).
     """
     C = vec6(0.0)
     flag = 0
@@ -114,14 +149,16 @@ def coefficients(
             if r < k:
                 jm[k], wm[k], cm[k] = jm[r], wm[r], cm[r]
             else:
-                jm[k], _, wm[k], cm[k] = table.bracket(mach_tab, nm, mach, row)
+                jm[k], _, wm[k], cm[k] = table.bracket(mach_tab, nm, mach, row, hint[k])
             j, w = jm[k], wm[k]
             flag |= cm[k]
             ra = angle_ref[row, j] - base
             if ra < k:
                 ia[k], ia1[k], wa[k], ca[k] = ia[ra], ia1[ra], wa[ra], ca[ra]
             else:
-                ia[k], ia1[k], wa[k], ca[k] = table.bracket(angle_tab, n_angle[row, j], theta, ti.Vector([row, j]))
+                ia[k], ia1[k], wa[k], ca[k] = table.bracket(
+                    angle_tab, n_angle[row, j], theta, ti.Vector([row, j]), hint[6 + k]
+                )
             c = table.lerp(value_tab[row, j, ia[k]], value_tab[row, j, ia1[k]], wa[k])
             if w < 1.0:
                 flag |= ca[k]
@@ -133,14 +170,17 @@ def coefficients(
                     ib[k], ib1[k], wb[k], cb[k] = ia[k], ia1[k], wa[k], ca[k]
                 else:
                     ib[k], ib1[k], wb[k], cb[k] = table.bracket(
-                        angle_tab, n_angle[row, j + 1], theta, ti.Vector([row, j + 1])
+                        angle_tab, n_angle[row, j + 1], theta, ti.Vector([row, j + 1]), hint[12 + k]
                     )
                 c_hi = table.lerp(value_tab[row, j + 1, ib[k]], value_tab[row, j + 1, ib1[k]], wb[k])
                 c = table.lerp(c, c_hi, w)
                 if w > 0.0:
                     flag |= cb[k]
             C[k] = c
-    return C, flag
+    brackets = ti.Vector([0] * 18, dt=ti.i32)
+    for k in ti.static(range(6)):
+        brackets[k], brackets[6 + k], brackets[12 + k] = jm[k], ia[k], ib[k]
+    return C, flag, brackets
 
 
 @ti.func

@@ -276,6 +276,9 @@ class Ensemble:
         self.aero_nd = tuple(self.tab[f"aero_nd{j}"] for j in range(len(sys.aero.model.values)))
         # per-member parameters and the mass-property workspace
         self.seed = ti.field(ti.u64, shape=n)
+        # the sparse table's brackets of each member's last evaluation: the next one tries them
+        # first (aero.coefficients_hinted; not state: the results never depend on them)
+        self.brackets = ti.Vector.field(18, ti.i32, shape=n)
         self.par = ti.Vector.field(len(MEMBER_SCALARS), ti.f64, shape=n)
         # per-member runtime constants (issue 15): the System's compile-time list of names
         self.KD = {name: j for j, name in enumerate(sys.disp.names)}
@@ -636,8 +639,10 @@ class Ensemble:
     def stage_coefficients(self, i, stage, mach, alpha, beta, alpha_tot):
         """Twin of reference stage_coefficients for member i flying stage ``stage`` (1-based):
         the row base and geometry constants of the stage's configuration (compile-time per
-        stage, picked by the runtime stage), then ONE coefficients call at that base. Returns
-        C vec6, flag i32, a_ref [m^2], l_ref [m], mrp vec3 [m]."""
+        stage, picked by the runtime stage), then ONE coefficients call at that base, hinted
+        with the brackets of the member's previous evaluation, which it then updates (the
+        results never depend on the hint). Returns C vec6, flag i32, a_ref [m^2], l_ref [m],
+        mrp vec3 [m]."""
         c0 = ti.static(self.aero_conf[0])
         base = 0
         a_ref = self.mcst(i, c0[1])
@@ -651,7 +656,9 @@ class Ensemble:
                     a_ref = self.mcst(i, c[1])
                     l_ref = self.mcst(i, c[2])
                     mrp = vec3(self.mcst(i, c[3][0]), self.mcst(i, c[3][1]), self.mcst(i, c[3][2]))
-        C, flag = aero.coefficients(*self.aero_tables, mach, alpha, beta, alpha_tot, base)
+        hint = self.brackets[i]  # the member's previous brackets (whole vectors: see docs/performance.md)
+        C, flag, brackets = aero.coefficients_hinted(*self.aero_tables, mach, alpha, beta, alpha_tot, base, hint)
+        self.brackets[i] = brackets
         return C, flag, a_ref, l_ref, mrp
 
     @ti.func

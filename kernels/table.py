@@ -42,29 +42,38 @@ def at(tab: ti.template(), k, row=0):
 
 
 @ti.func
-def bracket(grid: ti.template(), n, x, row=0):
+def bracket(grid: ti.template(), n, x, row=0, hint=-1):
     """Clamped linear bracket of x [grid unit] in the sorted first n >= 1 points of a row.
 
     Returns (i, i1, w, clamped): i in [0, max(n-2, 0)] the largest index with
     grid[i] <= clamp(x) (i32), i1 = min(i + 1, n - 1), w in [0, 1] the weight of point i1
     (0 for n = 1), clamped = 1 where x is outside [grid[0], grid[n-1]] or NaN (n >= 2).
+    hint (i32, Taichi only): an index to try first, e.g. the bracket of the previous RK stage.
+    Where it is the answer (grid[hint] <= clamp(x) < grid[hint + 1], or hint = n - 2 and
+    grid[hint] <= clamp(x)) the search is skipped; otherwise the search runs. The result never
+    depends on the hint; the default -1 (no hint) is folded away at compile time.
     """
     x0 = at(grid, 0, row)
     x1 = at(grid, n - 1, row)
     xc = ti.min(ti.max(x, x0), x1)
     i, hi = 0, n - 1
-    if ti.static(_width(grid) > 0):  # a field: unrolled, fixed halvings
-        for _ in ti.static(range(_halvings(_width(grid)))):
-            mid = (i + hi) // 2
-            below = at(grid, mid, row) <= xc
-            i = ti.select(below, mid, i)
-            hi = ti.select(below, hi, mid)
-    else:  # an ndarray (runtime shape): the same halvings
-        while hi - i > 1:
-            mid = (i + hi) // 2
-            below = at(grid, mid, row) <= xc
-            i = ti.select(below, mid, i)
-            hi = ti.select(below, hi, mid)
+    found = 0
+    if hint >= 0 and hint <= n - 2:
+        if at(grid, hint, row) <= xc and (hint == n - 2 or at(grid, hint + 1, row) > xc):
+            i, found = hint, 1
+    if found == 0:
+        if ti.static(_width(grid) > 0):  # a field: unrolled, fixed halvings
+            for _ in ti.static(range(_halvings(_width(grid)))):
+                mid = (i + hi) // 2
+                below = at(grid, mid, row) <= xc
+                i = ti.select(below, mid, i)
+                hi = ti.select(below, hi, mid)
+        else:  # an ndarray (runtime shape): the same halvings
+            while hi - i > 1:
+                mid = (i + hi) // 2
+                below = at(grid, mid, row) <= xc
+                i = ti.select(below, mid, i)
+                hi = ti.select(below, hi, mid)
     i1 = ti.min(i + 1, n - 1)
     w = 0.0
     clamped = 0

@@ -72,6 +72,19 @@ def probe_coefficients(
 
 
 @ti.kernel
+def probe_coefficients_hinted(
+    tabs: ti.template(), mach: F1, alpha: F1, beta: F1, alpha_tot: F1, hint: ti.types.ndarray(), C: V6, flag: I1,
+    brackets: ti.types.ndarray(),
+):  # fmt: skip
+    for i in range(mach.shape[0]):
+        h = ti.Vector([hint[i, k] for k in ti.static(range(18))], dt=ti.i32)
+        c, f, b = ka.coefficients_hinted(*tabs, mach[i], alpha[i], beta[i], alpha_tot[i], 0, h)
+        C[i], flag[i] = c, f
+        for k in ti.static(range(18)):
+            brackets[i, k] = b[k]
+
+
+@ti.kernel
 def probe_loads(C: V6, q_dyn: F1, A_ref: ti.f64, l_ref: ti.f64, r_mrp_B: ti.math.vec3, r_cm_B: V3, F_B: V3, M_B: V3):
     for i in range(C.shape[0]):
         f, m = ka.aero_loads(C[i], q_dyn[i], A_ref, l_ref, r_mrp_B, r_cm_B[i])
@@ -203,6 +216,31 @@ def test_coefficients_parity(ti_cpu, rng, tables, which):
     np.testing.assert_array_equal(flag, want_flag.astype(np.int32))
     if which != "undefined":
         assert 0 < want_flag.sum() < n  # both branches of the flag exercised
+
+
+@pytest.mark.parametrize("which", ["sparse", "dense", "reference_launcher", "levels"])
+def test_coefficients_hinted_brackets_and_hints(ti_cpu, rng, tables, which):
+    """coefficients_hinted gives numpy's brackets, and the same coefficients and flags bit for
+    bit as coefficients whatever the hint: the true brackets (what the next RK stage sees),
+    brackets one off, the previous query's brackets, random indices and none (-1)."""
+    table = tables[TABLES.index(which)]
+    fields = ka.table_fields(table)
+    n = 3000
+    cond = conditions(table, rng, n)
+    C0, flag0 = np.zeros((n, 6)), np.zeros(n, dtype=np.int32)
+    probe_coefficients(*fields, *cond, C0, flag0)
+    want_C, want_flag, want_b = ra.coefficients_hinted(*table.arrays(), *cond, 0, None)
+    hints = [want_b, want_b - 1, want_b + 1, np.roll(want_b, 1, axis=0), rng.integers(-2, 50, want_b.shape),
+             np.full(want_b.shape, -1)]  # fmt: skip
+    for hint in hints:
+        C, flag = np.zeros((n, 6)), np.zeros(n, dtype=np.int32)
+        b = np.zeros((n, 18), dtype=np.int32)
+        probe_coefficients_hinted(tuple(fields), *cond, hint.astype(np.int32), C, flag, b)
+        np.testing.assert_array_equal(C, C0)
+        np.testing.assert_array_equal(flag, flag0)
+        np.testing.assert_array_equal(b, want_b)
+    np.testing.assert_allclose(C0, want_C, rtol=RTOL, atol=ATOL)
+    np.testing.assert_array_equal(flag0, want_flag.astype(np.int32))
 
 
 def test_aero_loads_parity(ti_cpu, rng):

@@ -31,6 +31,14 @@ def _probe_bracket(grid: ti.template(), n: nd(), x: nd(), row: nd(), out_i: nd()
 
 
 @ti.kernel
+def _probe_bracket_hinted(grid: ti.template(), n: nd(), x: nd(), hint: nd(), out_i: nd(), out_w: nd()):
+    for q in range(x.shape[0]):
+        i, i1, w, c = kt.bracket(grid, n[q], x[q], q % grid.shape[0], hint[q])
+        out_i[q, 0], out_i[q, 1], out_i[q, 2] = i, i1, c
+        out_w[q] = w
+
+
+@ti.kernel
 def _probe_bracket_ndarray(grid: nd(dtype=ti.f64, ndim=1), x: nd(), out_i: nd(), out_w: nd()):
     for q in range(x.shape[0]):
         i, i1, w, c = kt.bracket(grid, grid.shape[0], x[q])
@@ -135,6 +143,28 @@ def test_bracket_rows_of_2d_and_3d_fields_with_padding(ti_cpu, rng):
     _assert_same(*_run(_probe_bracket, _field(flat2), n, x, r2, size=q), want2)
     for a, b in zip(want, want2):
         np.testing.assert_array_equal(a, b)
+
+
+def test_bracket_hint_never_changes_the_result(ti_cpu, rng):
+    """A hint is an index tried before the search: right ones (the answer, including n - 2 at
+    the last point and beyond), neighbours one off, far-off, negative and beyond the row give
+    exactly the bracket without a hint (numpy's, which has none), on rows of 1 to 9 points."""
+    width = 9
+    counts = np.arange(1, width + 1)
+    grid = np.full((width, width), np.nan)  # row r has counts[r] points, then NaN padding
+    for r in range(width):
+        grid[r, : counts[r]] = _grid(rng, counts[r])
+    q = 6000
+    row = np.arange(q) % width
+    n = counts[row].astype(np.int32)
+    x = rng.uniform(-6.0, 30.0, q)
+    x[::7] = grid[row[::7], 0]  # on the first point ...
+    x[3::7] = grid[row[3::7], n[3::7] - 1]  # ... and on the last
+    want = rt.bracket(grid, n, x, row)
+    i_true = want[0]
+    hints = [i_true, i_true - 1, i_true + 1, rng.integers(-3, width + 3, q), np.full(q, -1), np.full(q, width)]
+    for hint in hints:
+        _assert_same(*_run(_probe_bracket_hinted, _field(grid), n, x, hint.astype(np.int32), size=q), want)
 
 
 def test_bracket_nan_query_is_flagged(ti_cpu):

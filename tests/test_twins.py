@@ -48,6 +48,7 @@ ALLOWED_EXTRAS = {
     ("mass", "composite"): ("member",),
     ("thrust", "thrust_magnitude"): ("n_rows", "thruster"),
     ("aero", "model_loads"): ("member",),  # issue 13: the member whose runtime constants are read
+    ("table", "bracket"): ("hint",),  # issue 17: an index tried before the search (never changes the result)
 }
 #: The numpy wiring functions that must have an Ensemble method of the same name.
 WIRING_FUNCTIONS = (

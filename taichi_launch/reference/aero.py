@@ -31,6 +31,7 @@ __all__ = [
     "aero_angles",
     "mach_qdyn",
     "coefficients",
+    "coefficients_hinted",
     "aero_loads",
     "roll_angle",
     "flow_variables",
@@ -122,6 +123,39 @@ def coefficients(
     Vectorised over members and coefficients at once: the Mach bracket of every
     (member, coefficient), then the angle bracket on its two bracketing levels only.
     """
+    C, flag, _ = coefficients_hinted(
+        angle_kind, mach_tab, n_mach, angle_tab, value_tab, n_angle, mach_ref, angle_ref, angle_below,
+        mach, alpha, beta, alpha_tot, base, None,
+    )  # fmt: skip
+    return C, flag
+
+
+def coefficients_hinted(
+    angle_kind,
+    mach_tab,
+    n_mach,
+    angle_tab,
+    value_tab,
+    n_angle,
+    mach_ref,
+    angle_ref,
+    angle_below,
+    mach,
+    alpha,
+    beta,
+    alpha_tot,
+    base,
+    hint,
+):
+    """:func:`coefficients` (C (N, 6), flag (N,)) and the brackets it used, brackets (N, 18)
+    int32: the Mach bracket j of each coefficient (6), its angle bracket on level j (6), then on
+    level j + 1 (6); 0 for an undefined coefficient and for the upper level of a coefficient
+    with one Mach level (unspecified for a NaN query).
+
+    hint: brackets to try first, in the same layout (the Taichi twin skips each search whose
+    hint is the answer, e.g. the previous RK stage's brackets); a bracket is unique, so the
+    results do not depend on it and this evaluation ignores it (None is fine).
+    """
     if base or np.shape(angle_kind)[0] != 6:  # one configuration's six rows of a stacked table
         rows = slice(base, base + 6)
         angle_kind, mach_tab, n_mach, angle_tab, value_tab, n_angle = (
@@ -143,7 +177,11 @@ def coefficients(
     c = table.lerp(table.at(values, i, (row, level)), table.at(values, i1, (row, level)), wa)
     C = table.lerp(c[..., 0], c[..., 1], w)
     clamped = clamped_m | (clamped_a[..., 0] & (w < 1.0)) | (clamped_a[..., 1] & (w > 0.0))
-    return np.where(defined, C, 0.0), (clamped & defined).any(axis=-1)
+    multi = np.asarray(n_mach) > 1
+    brackets = np.concatenate(
+        [np.where(defined, j, 0), np.where(defined, i[..., 0], 0), np.where(defined & multi, i[..., 1], 0)], axis=-1
+    ).astype(np.int32)
+    return np.where(defined, C, 0.0), (clamped & defined).any(axis=-1), brackets
 
 
 def aero_loads(C, q_dyn, A_ref, l_ref, r_mrp_B, r_cm_B):
