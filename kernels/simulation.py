@@ -413,16 +413,21 @@ class Ensemble:
         i32: ti.types.ndarray(dtype=ti.i32, ndim=1),
     ):
         """put True: the flat buffers of :func:`pack` into the fields of layout ``which``;
-        False: those fields into the buffers (for :func:`unpack`)."""
-        for j in ti.static(range(len(self._spec[which]))):
-            f, is_int, off, strides, comps = ti.static(self._spec[which][j])
-            for I in ti.grouped(f):
-                k = _flat_index(I, off, strides)
-                for c in ti.static(range(max(len(comps), 1))):
-                    if ti.static(is_int):
-                        _move(f, I, comps, c, i32, k + c, put)
-                    else:
-                        _move(f, I, comps, c, f64, k + c, put)
+        False: those fields into the buffers (for :func:`unpack`).
+
+        One offloaded task with the field loops serial inside it: a top-level loop per field
+        made ~120 tasks, each an LLVM function of its own, 0.5-0.8 s of a cold compile per
+        layout; the copy itself (a few MB) takes milliseconds on one thread."""
+        for _ in range(1):
+            for j in ti.static(range(len(self._spec[which]))):
+                f, is_int, off, strides, comps = ti.static(self._spec[which][j])
+                for I in ti.grouped(ti.ndrange(*f.shape)):
+                    k = _flat_index(I, off, strides)
+                    for c in ti.static(range(max(len(comps), 1))):
+                        if ti.static(is_int):
+                            _move(f, I, comps, c, i32, k + c, put)
+                        else:
+                            _move(f, I, comps, c, f64, k + c, put)
 
     def _put(self, which: str, f64: np.ndarray, i32: np.ndarray) -> None:
         self._copy(which, True, f64, i32)
