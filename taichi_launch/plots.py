@@ -21,16 +21,24 @@ import threading
 import traceback
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import numpy as np
 
 #: The open :func:`parallel` block: its worker processes, their job queues, the calls each has
 #: not answered yet, the workers found dead, and the round-robin counter.
 _active: dict = {}
 _WORKER = "from taichi_launch.plots import _serve; _serve()"
+
+
+@functools.cache
+def _pyplot():
+    """matplotlib.pyplot on the Agg backend, imported by the first figure drawn in this process:
+    a campaign whose figures are drawn by worker processes does not load matplotlib (~0.4 s)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
 
 
 def default_workers() -> int:
@@ -157,6 +165,7 @@ def _serve() -> None:
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C stops the caller, which ends the input
+    _pyplot()  # loaded while the caller is still busy (the campaign starts its workers with the run)
     src, out = sys.stdin.buffer, sys.stdout.buffer
     sys.stdout = sys.stderr
     while True:
@@ -216,7 +225,7 @@ TRAJECTORY_PANELS = (
 def trajectory_page(history, path: str | Path, title: str = "") -> Path:
     """Write a PNG page of the TRAJECTORY_PANELS against time, one line per member."""
     path = Path(path)
-    fig, axes = plt.subplots(4, 2, figsize=(11, 12), sharex=True)
+    fig, axes = _pyplot().subplots(4, 2, figsize=(11, 12), sharex=True)
     for ax, (col, label, scale) in zip(axes.flat, TRAJECTORY_PANELS):
         for member, g in history.groupby("member"):
             ax.plot(g["t"], g[col] * scale, lw=0.9, label=f"member {member}")
@@ -229,7 +238,7 @@ def trajectory_page(history, path: str | Path, title: str = "") -> Path:
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _pyplot().close(fig)
     return path
 
 
@@ -240,7 +249,7 @@ def _grid(n_panels: int, ncols: int, panel_size=(4.6, 3.4)):
     """A figure with n_panels axes in rows of ncols (extra axes removed); returns fig, axes list."""
     ncols = max(1, min(ncols, n_panels))
     nrows = -(-n_panels // ncols)
-    fig, axes = plt.subplots(nrows, ncols, figsize=(panel_size[0] * ncols, panel_size[1] * nrows), squeeze=False)
+    fig, axes = _pyplot().subplots(nrows, ncols, figsize=(panel_size[0] * ncols, panel_size[1] * nrows), squeeze=False)
     flat = list(axes.flat)
     for ax in flat[n_panels:]:
         ax.remove()
@@ -253,7 +262,7 @@ def _finish(fig, path, title: str, dpi: int = 100) -> Path:
         fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=dpi)
-    plt.close(fig)
+    _pyplot().close(fig)
     return path
 
 
@@ -406,7 +415,7 @@ def prcc_heatmap(M, inputs, quantities, path: str | Path) -> Path:
     """Heatmap of partial rank correlations M (len(inputs), len(quantities)) in [-1, 1], each cell
     labelled with its value ("n/a" where NaN); inputs, quantities: the row and column labels."""
     M = np.asarray(M, dtype=float)
-    fig, ax = plt.subplots(figsize=(1.6 + 1.3 * len(quantities), 1.2 + 0.6 * len(inputs)))
+    fig, ax = _pyplot().subplots(figsize=(1.6 + 1.3 * len(quantities), 1.2 + 0.6 * len(inputs)))
     im = ax.imshow(M, cmap="RdBu_r", vmin=-1.0, vmax=1.0, aspect="auto")
     ax.set_xticks(range(len(quantities)), quantities)
     ax.set_yticks(range(len(inputs)), inputs)
@@ -416,5 +425,5 @@ def prcc_heatmap(M, inputs, quantities, path: str | Path) -> Path:
     ax.set_title("PRCC: dispersed inputs x peaks")
     fig.tight_layout()
     fig.savefig(path, dpi=100)
-    plt.close(fig)
+    _pyplot().close(fig)
     return Path(path)

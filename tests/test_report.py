@@ -444,7 +444,8 @@ def test_a_figure_error_in_a_worker_is_raised(tmp_path):
 def test_figure_workers_never_run_the_callers_script_again(tmp_path):
     """A user's script without a ``__main__`` guard that draws figures in workers runs once
     (the workers are fresh interpreters fed over a pipe, not multiprocessing's spawn, which
-    imports the caller's main module again)."""
+    imports the caller's main module again); the caller, whose figures all went to workers,
+    never loads matplotlib (plots imports it with the first figure drawn in a process)."""
     import subprocess
     import sys
 
@@ -457,6 +458,9 @@ def test_figure_workers_never_run_the_callers_script_again(tmp_path):
         "with plots.parallel(2):\n"
         f"    plots.boxplot_panels([('x', {{'a': np.arange(5.0)}})], {str(png)!r})\n"
         f"    plots.histogram_panels([('x', np.arange(50.0), {{}})], {str(tmp_path / 'hist.png')!r})\n"
+        "import sys\n"
+        "from taichi_launch import campaign, report\n"
+        "assert 'matplotlib' not in sys.modules, 'the caller loaded matplotlib'\n"
     )
     subprocess.run([sys.executable, str(script)], check=True, timeout=120, cwd=tmp_path)
     assert log.read_text() == "run\n"
