@@ -35,39 +35,10 @@ def probe_mach_qdyn(V: F1, rho: F1, a: F1, mach: F1, q_dyn: F1):
 
 
 @ti.kernel
-def probe_coefficients(
-    angle_kind: ti.template(),
-    mach_tab: ti.template(),
-    n_mach: ti.template(),
-    angle_tab: ti.template(),
-    value_tab: ti.template(),
-    n_angle: ti.template(),
-    mach_ref: ti.template(),
-    angle_ref: ti.template(),
-    angle_below: ti.template(),
-    mach: F1,
-    alpha: F1,
-    beta: F1,
-    alpha_tot: F1,
-    C: V6,
-    flag: I1,
-):
+def probe_coefficients(tabs: ti.template(), mach: F1, alpha: F1, beta: F1, alpha_tot: F1, C: V6, flag: I1):
+    """tabs: the nine table fields (AeroFields), in the argument order of coefficients."""
     for i in range(mach.shape[0]):
-        c, f = ka.coefficients(
-            angle_kind,
-            mach_tab,
-            n_mach,
-            angle_tab,
-            value_tab,
-            n_angle,
-            mach_ref,
-            angle_ref,
-            angle_below,
-            mach[i],
-            alpha[i],
-            beta[i],
-            alpha_tot[i],
-        )
+        c, f = ka.coefficients(*tabs, mach[i], alpha[i], beta[i], alpha_tot[i])
         C[i], flag[i] = c, f
 
 
@@ -210,7 +181,7 @@ def test_coefficients_parity(ti_cpu, rng, tables, which):
     cond = conditions(table, rng, n)
     C = np.zeros((n, 6))
     flag = np.zeros(n, dtype=np.int32)
-    probe_coefficients(*fields, *cond, C, flag)
+    probe_coefficients(tuple(fields), *cond, C, flag)
     want_C, want_flag = ra.coefficients(*table.arrays(), *cond)
     np.testing.assert_allclose(C, want_C, rtol=RTOL, atol=ATOL)
     np.testing.assert_array_equal(flag, want_flag.astype(np.int32))
@@ -228,7 +199,7 @@ def test_coefficients_hinted_brackets_and_hints(ti_cpu, rng, tables, which):
     n = 3000
     cond = conditions(table, rng, n)
     C0, flag0 = np.zeros((n, 6)), np.zeros(n, dtype=np.int32)
-    probe_coefficients(*fields, *cond, C0, flag0)
+    probe_coefficients(tuple(fields), *cond, C0, flag0)
     want_C, want_flag, want_b = ra.coefficients_hinted(*table.arrays(), *cond, 0, None)
     hints = [want_b, want_b - 1, want_b + 1, np.roll(want_b, 1, axis=0), rng.integers(-2, 50, want_b.shape),
              np.full(want_b.shape, -1)]  # fmt: skip
