@@ -5,3 +5,7 @@ same function names, same argument names, one member per call (``@ti.func``, inl
 into the ensemble kernel). Importing this package does not initialise Taichi; the
 backend does, once, through :func:`taichi_launch.kernels.runtime.init`.
 """
+
+from taichi_launch.kernels.runtime import fast_class_check
+
+fast_class_check()  # before the modules below define their @ti.func (see its docstring)

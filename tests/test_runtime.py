@@ -60,3 +60,46 @@ def test_source_lines_are_inspects():
     assert (lines, start) == (ref_lines, ref_start)
     again, _ = kernel_impl.getsourcelines(func)
     assert again == lines and again is not lines
+
+
+_CLASS_CHECK_PROBE = r"""
+import importlib, json, pkgutil, sys
+import taichi_launch.kernels  # applies runtime.fast_class_check
+from taichi.lang import kernel_impl
+
+fast = kernel_impl._inside_class
+original = fast.__wrapped__
+calls = []
+
+
+def spy(level_of_class_stackframe):
+    got = fast(level_of_class_stackframe + 1)
+    want = original(level_of_class_stackframe + 1)
+    calls.append((got, want, sys._getframe(level_of_class_stackframe).f_code.co_filename))
+    return got
+
+
+kernel_impl._inside_class = spy
+for m in pkgutil.iter_modules(taichi_launch.kernels.__path__):
+    importlib.import_module(f"taichi_launch.kernels.{m.name}")
+importlib.import_module("taichi_launch.profiling")
+print(json.dumps(calls))
+"""
+
+
+def test_class_check_answers_as_taichi_on_every_decoration_of_the_package():
+    """Importing every kernels module (and the profiling microkernels) in a fresh process, the
+    shortcut answers each @ti.func / @ti.kernel decoration exactly as Taichi's own check:
+    module-level functions (importlib's frames, answered at once) False, the Ensemble's and
+    Constants' methods True."""
+    import json
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", _CLASS_CHECK_PROBE], capture_output=True, text=True, check=True)
+    calls = json.loads(out.stdout.strip().splitlines()[-1])
+    assert len(calls) > 100
+    assert all(got == want for got, want, _ in calls), [c for c in calls if c[0] != c[1]]
+    frozen = [c for c in calls if c[2].startswith("<frozen ")]
+    assert len(frozen) > 50 and not any(c[0] for c in frozen)
+    assert sum(c[0] for c in calls) >= 20  # the methods of the data-oriented classes
