@@ -174,9 +174,16 @@ def us76(h):
     bad = ~((h >= 0.0) & (h <= H_TOP))
     if np.any(bad):
         raise ValueError(f"h: expected finite geometric altitudes in [0, {H_TOP:g}] m, found {h[bad].ravel()[0]!r}")
-    low, up = _lower(h), _upper(h)
-    above = h > _Z7
-    return tuple(np.where(above, u, lo) for lo, u in zip(low, up))
+    low, above = _lower(h), h > _Z7
+    if not np.any(above):
+        return tuple(np.asarray(x, dtype=np.float64) for x in low)
+    up = _upper(h[above])  # only where it is used: its quadrature is 24 points per altitude
+    out = []
+    for lo, u in zip(low, up):
+        r = np.array(lo, dtype=np.float64)
+        r[above] = u
+        out.append(r)
+    return tuple(out)
 
 
 @dataclass(frozen=True)
