@@ -37,15 +37,20 @@ _EXPM1_SERIES = 0.1
 def _expm1(x: ti.f64) -> ti.f64:
     """exp(x) - 1 without cancellation: Taylor series (Horner) for |x| < 0.1, else exp - 1.
 
-    Relative error about 1e-15 (exp - 1 branch: ~1e-16 / |x| <= 1e-15); Taichi has no
-    expm1 and Kahan's log trick is undone by fast-math (log(exp(x)) -> x).
+    Relative error about 1e-15 (exp - 1 branch: ~1e-16 / |x| <= 1e-15; the series within
+    1 ulp of np.expm1); Taichi has no expm1 and Kahan's log trick is undone by fast-math
+    (log(exp(x)) -> x). The series multiplies by the compile-time reciprocals 1/n: a chain
+    of 11 divisions made the milspec filter's ~11 calls a step 155 ns of a member-step
+    (issue 17, docs/performance.md); the same accuracy, 14 -> 5.5 ns a call.
     """
-    res = ti.exp(x) - 1.0
+    res = 0.0
     if ti.abs(x) < _EXPM1_SERIES:
         t = 1.0
         for n in ti.static(range(12, 1, -1)):
-            t = 1.0 + t * x / n
+            t = 1.0 + t * x * ti.static(1.0 / n)
         res = x * t
+    else:
+        res = ti.exp(x) - 1.0
     return res
 
 
