@@ -6,7 +6,6 @@ import contextlib
 import io
 import logging
 import os
-import sys
 import warnings
 
 import taichi as ti
@@ -49,43 +48,6 @@ def memoize_frontend() -> bool:
     kernel_impl.getsourcefile = _memo_by_object(kernel_impl.getsourcefile)
     ctx.get_pos_info = _memo_pos_info(ctx.get_pos_info)
     kernel_impl._tl_memo = True
-    return True
-
-
-def fast_class_check() -> bool:
-    """Answer Taichi's "is this ``@ti.func`` / ``@ti.kernel`` defined in a class body?" at once
-    for a function defined at module level (taichi 1.7).
-
-    At each decoration Taichi reads the source line of the frame ``level`` up
-    (``kernel_impl._inside_class``: ``inspect.getframeinfo``). For a module-level function
-    that frame is importlib's, ``<frozen importlib._bootstrap>``, whose source does not exist.
-    inspect then walks every loaded module twice looking for it before Taichi's check fails
-    and answers False: 2.5 ms a decoration, 121 of them, 0.3 s of every process that imports
-    the kernels. Those frames get False directly; every other frame gets Taichi's own check
-    (tests/test_runtime.py compares both on every decoration of the package). Applied by
-    ``taichi_launch.kernels`` before its modules are imported; off with
-    ``TAICHI_LAUNCH_FRONTEND_MEMO=0``. Returns whether the check is patched.
-    """
-    if os.environ.get(_FRONTEND_ENV, "1") == "0":
-        return False
-    from taichi.lang import kernel_impl
-
-    original = getattr(kernel_impl, "_inside_class", None)
-    if original is None or getattr(original, "_tl_fast", False):
-        return original is not None
-
-    def _inside_class(level_of_class_stackframe):
-        try:  # the frame Taichi's check reads (one level up from here, as from it)
-            name = sys._getframe(level_of_class_stackframe).f_code.co_filename
-        except ValueError:
-            name = ""
-        if name.startswith("<frozen "):
-            return False
-        return original(level_of_class_stackframe + 1)
-
-    _inside_class.__wrapped__ = original  # type: ignore[attr-defined]
-    _inside_class._tl_fast = True  # type: ignore[attr-defined]
-    kernel_impl._inside_class = _inside_class
     return True
 
 

@@ -301,14 +301,17 @@ class Ensemble:
         self.window_samples = max(int(window_samples), 1)
         self.hslot = ti.field(ti.i32, shape=n)
         self.hist = ti.field(ti.f64, shape=(self.n_hist, self.window_samples, len(self.history)))
-        # packed host transfers (transfer_layout): the tables and runtime scalars; the members'
-        # inputs and small state; the small state back
+        # packed host transfers (transfer_layout): in, the tables and runtime scalars with the
+        # members' inputs and small state (one copy kernel to compile, not two); out, the small
+        # state
         small = [v.name for v in self.state_vars if S.var_size(v, sys) <= PACK_LIMIT]
         self.big_vars = [v for v in self.state_vars if v.name not in small]
-        inputs = {k: getattr(self, k) for k in ("par", "mc", "m_bodies", "p_B", "I_bodies", "hslot")}
+        shared = {"c": self.c, **self.tab}
+        inputs = {k: getattr(self, k) for k in ("par", "mc", "m_bodies", "p_B", "I_bodies", "hslot", *small)}
+        if shared.keys() & inputs.keys():
+            raise ValueError(f"table and member field names clash: {sorted(shared.keys() & inputs.keys())}")
         self._layout = {
-            "tables": transfer_layout({"c": self.c, **self.tab}),
-            "members": transfer_layout({**inputs, **{k: getattr(self, k) for k in small}}),
+            "inputs": transfer_layout({**shared, **inputs}),
             "state": transfer_layout({k: getattr(self, k) for k in small}),
         }
         self._spec = {k: v[0] for k, v in self._layout.items()}
@@ -316,12 +319,13 @@ class Ensemble:
     # ---- host side: upload and download -------------------------------------------------
 
     def load(self, sys, members, state0, history_members) -> int:
-        """Host-only. Upload a batch of <= capacity members (parameters, masses, state, history
-        slots); returns the active member count. Slots beyond it are marked stopped."""
+        """Host-only. Upload the System's tables and runtime scalars with a batch of <= capacity
+        members (parameters, masses, state, history slots), in one packed copy; returns the
+        active member count. Slots beyond it are marked stopped."""
         m = members.n
         if m > self.n or np.asarray(history_members).size > self.n_hist:
             raise ValueError("batch larger than the Ensemble's capacity")
-        self.upload(sys)
+        values = self.table_values(sys)
 
         def pad(arr, fill=0):
             out = np.full((self.n,) + arr.shape[1:], fill, dtype=arr.dtype)
@@ -330,7 +334,7 @@ class Ensemble:
 
         veh = sys.vehicle
         self.seed.from_numpy(pad(members.seed.astype(np.uint64)))
-        values = {"par": pad(np.stack([getattr(members, k) for k in MEMBER_SCALARS], axis=1), 1.0)}
+        values["par"] = pad(np.stack([getattr(members, k) for k in MEMBER_SCALARS], axis=1), 1.0)
         shared = S.runtime_constants(sys)  # per-member runtime constants (padded slots: the shared values)
         mc = [pad(np.asarray(members.constants[k], dtype=np.float64), shared[k]) for k in self.KD]
         values["mc"] = np.stack(mc, axis=1) if mc else np.zeros((self.n, 1))
@@ -345,17 +349,18 @@ class Ensemble:
         slot[hm] = np.arange(hm.size, dtype=np.int32)
         values["hslot"] = slot
         values.update(self.state_values(state0, pad))
-        self._put("members", *pack(*self._layout["members"][1:], values))
+        self._put("inputs", *pack(*self._layout["inputs"][1:], values))
         return m
 
-    def upload(self, sys) -> None:
-        """Host-only. Copy the shared tables and runtime scalars of a System into the fields."""
+    def table_values(self, sys) -> dict[str, np.ndarray]:
+        """Host-only. The shared tables and runtime scalars of a System, for the packed upload
+        of :meth:`load` (the System's structure must be the compiled Ensemble's)."""
         if S.structure_key(sys) != self.key:
             raise ValueError("System structure differs from the compiled Ensemble's")
         self.sys = sys
         values = {name: arr for name, (arr, _) in tables(sys).items()}
         values["c"] = np.fromiter(S.runtime_constants(sys).values(), dtype=np.float64)
-        self._put("tables", *pack(*self._layout["tables"][1:], values))
+        return values
 
     def state_values(self, s, pad) -> dict[str, np.ndarray]:
         """Host-only. The padded arrays of a State's small variables (padded slots: stopped,

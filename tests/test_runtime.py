@@ -64,7 +64,7 @@ def test_source_lines_are_inspects():
 
 _CLASS_CHECK_PROBE = r"""
 import importlib, json, pkgutil, sys
-import taichi_launch.kernels  # applies runtime.fast_class_check
+import taichi_launch.kernels  # applies taichi_launch.kernels.fast_class_check
 from taichi.lang import kernel_impl
 
 fast = kernel_impl._inside_class
