@@ -433,6 +433,17 @@ def vehicle_paths(vehicle) -> dict[str, _Path]:
 _SEPARATION_DOMAINS = {"t_s": (0.0, True), "m": None, "pa": (0.0, False)}
 
 
+def _event_kind_key(at: str) -> tuple[int, str]:
+    """The kind (index in reference.staging.EVENT_KINDS) and the value key (EVENT_VALUE_KEYS) of
+    a separation or jettison event ``at``, one of the kinds with a value (not "burnout")."""
+    from taichi_launch.reference.staging import EVENT_KINDS, EVENT_VALUE_KEYS
+
+    kind = EVENT_KINDS.index(at)
+    spec = EVENT_VALUE_KEYS[kind]
+    assert spec is not None, at  # every kind but "burnout" has a value key
+    return kind, spec[0]
+
+
 def stage_paths(vehicle) -> dict[str, _Path]:
     """Host-only. The dispersible paths of a staged vehicle's stages (issue 14), <name> the
     stage's name: ``vehicle.stages.<name>.ignition_delay_s`` (stages 2..S, ``stage<k>.delay``,
@@ -444,16 +455,13 @@ def stage_paths(vehicle) -> dict[str, _Path]:
     tracked stage's ``drag_area_m2`` (``stage<k>.drag_area``, >= 0); and for a body with a
     ``jettison`` event (a fairing), ``vehicle.bodies.<name>.jettison.<t_s | m | pa>``
     (``jettison<j>.<t_s | m | pa>``, domains as for a separation)."""
-    from taichi_launch.reference.staging import EVENT_KINDS, EVENT_VALUE_KEYS, jettison_constant, separation_constant
+    from taichi_launch.reference.staging import jettison_constant, separation_constant
 
     stages = getattr(vehicle, "stages", ())
     out: dict[str, _Path] = {}
     jets = [b for b in getattr(vehicle, "bodies", ()) if getattr(b, "jettison", None) is not None]
     for j, b in enumerate(jets):  # the order of system.Vehicle.jet_body
-        kind = EVENT_KINDS.index(b.jettison.at)
-        spec = EVENT_VALUE_KEYS[kind]
-        assert spec is not None  # a jettison is never at "burnout"
-        key = spec[0]
+        kind, key = _event_kind_key(b.jettison.at)  # a jettison is never at "burnout"
         out[f"vehicle.bodies.{b.name}.jettison.{key}"] = (jettison_constant(j, kind), 1.0, _SEPARATION_DOMAINS[key])
     if len(stages) < 2:
         return out
@@ -467,10 +475,7 @@ def stage_paths(vehicle) -> dict[str, _Path]:
         if getattr(st, "track_after_separation", False):
             out[p + "drag_area_m2"] = (f"stage{k}.drag_area", 1.0, (0.0, True))
         if st.separation is not None and st.separation.at != "burnout":
-            kind = EVENT_KINDS.index(st.separation.at)
-            spec = EVENT_VALUE_KEYS[kind]
-            assert spec is not None  # every kind but "burnout" has a value key
-            key = spec[0]
+            kind, key = _event_kind_key(st.separation.at)
             out[p + f"separation.{key}"] = (separation_constant(k, kind), 1.0, _SEPARATION_DOMAINS[key])
         if sparse and k >= 2:
             if getattr(st, "radius_ref_m", None) is not None:
