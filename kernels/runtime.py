@@ -6,6 +6,7 @@ import contextlib
 import io
 import logging
 import os
+import textwrap
 import warnings
 
 import taichi as ti
@@ -23,6 +24,8 @@ def memoize_frontend() -> bool:
     which tokenises the whole function again at each call site) and formatting the source
     position of each AST node (``ASTTransformerContext.get_pos_info``: a textwrap of the line and
     its caret hint, ~58,000 times for the ensemble kernel, for the debug info of error messages).
+    The ~20,000 positions that are not repeats are formatted with :class:`FastWrapper`, which
+    gives textwrap's lines at once for a line that fits.
 
     Both give the same string for the same function and node position in a process, so each is
     computed once, keyed on the function object and on (file, line offset, function name,
@@ -47,8 +50,32 @@ def memoize_frontend() -> bool:
     kernel_impl.getsourcelines = _memo_by_object(kernel_impl.getsourcelines)
     kernel_impl.getsourcefile = _memo_by_object(kernel_impl.getsourcefile)
     ctx.get_pos_info = _memo_pos_info(ctx.get_pos_info)
+    if getattr(atu, "TextWrapper", None) is textwrap.TextWrapper:
+        atu.TextWrapper = FastWrapper
     kernel_impl._tl_memo = True
     return True
+
+
+class FastWrapper(textwrap.TextWrapper):
+    """textwrap.TextWrapper whose ``wrap`` answers at once for a text that fits on one line:
+    printable ASCII (no tab or other whitespace than the space, so nothing to expand or
+    replace), no longer than ``width``, no indent or line limit. textwrap then gives the text
+    without its trailing spaces, or no line for a text of spaces alone; anything else goes to
+    textwrap itself. Taichi's get_pos_info wraps every source line and caret hint at 80
+    columns, and ~60 % of its front end's time on a new position went to textwrap's chunking
+    (tests/test_runtime.py compares the two on every line of this package and on edge cases)."""
+
+    def wrap(self, text: str) -> list[str]:
+        if (
+            len(text) <= self.width
+            and text.isascii()
+            and text.isprintable()
+            and not self.initial_indent
+            and self.max_lines is None
+        ):
+            line = text.rstrip(" ")
+            return [line] if line else []
+        return super().wrap(text)
 
 
 def _memo_by_object(fn):

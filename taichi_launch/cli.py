@@ -885,7 +885,13 @@ def _on_sigterm(signum, frame):
 
 
 def main(argv=None) -> int:
-    """Entry point of the ``taichi-launch`` script; returns the exit status."""
+    """Entry point of the ``taichi-launch`` script; returns the exit status.
+
+    OpenBLAS runs on one thread unless OPENBLAS_NUM_THREADS says otherwise (set here, before
+    numpy is first imported): the host's BLAS calls are 3x3 products and small factorisations,
+    and OpenBLAS's idle worker threads spin against the kernel's threads (~0.15 s of a default
+    campaign on 2 cores, docs/performance.md)."""
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     parser = build_parser()
     argv = sys.argv[1:] if argv is None else list(argv)
     if not argv:

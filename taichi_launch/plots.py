@@ -245,22 +245,47 @@ def trajectory_page(history, path: str | Path, title: str = "") -> Path:
 # --- campaign report figures (taichi_launch.report). Inputs are already in display units. ---
 
 
+#: Margins of a panel grid in inches (left, right, bottom, top, top with a title, gap between
+#: columns, gap between rows): room for 10-point tick labels of up to 6 characters and an axis
+#: label on each side (the report's panels: units km, kPa, deg, kN, member counts).
+GRID_MARGINS_IN = (0.9, 0.2, 0.6, 0.2, 0.5, 0.95, 0.75)
+
+
 def _grid(n_panels: int, ncols: int, panel_size=(4.6, 3.4)):
-    """A figure with n_panels axes in rows of ncols (extra axes removed); returns fig, axes list."""
+    """A figure with n_panels axes in rows of ncols (extra axes removed); returns fig, axes list.
+    The figure is marked for :func:`_finish`'s fixed layout (GRID_MARGINS_IN)."""
     ncols = max(1, min(ncols, n_panels))
     nrows = -(-n_panels // ncols)
     fig, axes = _pyplot().subplots(nrows, ncols, figsize=(panel_size[0] * ncols, panel_size[1] * nrows), squeeze=False)
     flat = list(axes.flat)
     for ax in flat[n_panels:]:
         ax.remove()
+    fig._tl_grid = (nrows, ncols)
     return fig, flat[:n_panels]
+
+
+def _fixed_layout(fig, nrows: int, ncols: int, title: bool) -> None:
+    """Place a grid figure's panels with the fixed margins GRID_MARGINS_IN (inches). Unlike
+    tight_layout this does not lay every tick label out once more before the figure is drawn
+    (~27 % of drawing a report's figures)."""
+    w, h = fig.get_size_inches()
+    left, right, bottom, top, top_title, gap_x, gap_y = GRID_MARGINS_IN
+    top = top_title if title else top
+    ax_w = (w - left - right - (ncols - 1) * gap_x) / ncols
+    ax_h = (h - bottom - top - (nrows - 1) * gap_y) / nrows
+    fig.subplots_adjust(
+        left=left / w, right=1 - right / w, bottom=bottom / h, top=1 - top / h, wspace=gap_x / ax_w, hspace=gap_y / ax_h
+    )
 
 
 def _finish(fig, path, title: str, dpi: int = 100) -> Path:
     path = Path(path)
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
+    if hasattr(fig, "_tl_grid"):
+        _fixed_layout(fig, *fig._tl_grid, title=bool(title))
+    else:
+        fig.tight_layout()
     fig.savefig(path, dpi=dpi)
     _pyplot().close(fig)
     return path

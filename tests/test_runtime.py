@@ -103,3 +103,67 @@ def test_class_check_answers_as_taichi_on_every_decoration_of_the_package():
     frozen = [c for c in calls if c[2].startswith("<frozen ")]
     assert len(frozen) > 50 and not any(c[0] for c in frozen)
     assert sum(c[0] for c in calls) >= 20  # the methods of the data-oriented classes
+
+
+def _wrap_cases() -> list[str]:
+    """Source lines of this package with caret hints of several lengths, and edge cases."""
+    import random
+    from pathlib import Path
+
+    import taichi_launch
+
+    lines = []
+    for path in sorted(Path(taichi_launch.__file__).parent.rglob("*.py")):
+        for line in path.read_text(encoding="utf-8").splitlines():
+            lines += [line, " " * (len(line) // 3) + "^" * (len(line) - len(line) // 3), line + "   "]
+    edge = ["", " ", " " * 80, " " * 81, "x" * 80, "x" * 81, " " * 79 + "x", "a\tb", "\tx", "x\n", "a\x0bb"]
+    edge += ["\x1c", "x \x1c", "é", "ab é  ", "a-b-c " * 13, "a" * 79 + " ", "a" * 80 + " ", " " * 4 + "^" * 76 + "   "]
+    rng = random.Random(17)
+    alphabet = [" ", " ", "a", "b", "-", "^", "\t", "\x1c", "é", "\n", "x"]
+    edge += ["".join(rng.choice(alphabet) for _ in range(rng.randrange(0, 100))) for _ in range(3000)]
+    return lines + edge
+
+
+def test_fast_wrapper_is_textwrap():
+    """FastWrapper(width=80) wraps every line of this package, caret hints and edge cases (tabs,
+    control characters, non-ASCII, all spaces, 80/81 columns, random texts) into textwrap's lines."""
+    import textwrap
+
+    cases = _wrap_cases()
+    assert len(cases) > 10_000
+    for width in (80, 20):
+        fast, ref = runtime.FastWrapper(width=width), textwrap.TextWrapper(width=width)
+        assert all(fast.wrap(s) == ref.wrap(s) for s in cases)
+    indented = runtime.FastWrapper(width=80, initial_indent="> ")
+    assert all(indented.wrap(s) == textwrap.TextWrapper(width=80, initial_indent="> ").wrap(s) for s in cases[:2000])
+
+
+def test_pos_info_same_with_textwrap(monkeypatch):
+    """Taichi's get_pos_info gives the same strings with FastWrapper as with textwrap's wrapper,
+    for every node of a kernel."""
+    import textwrap
+
+    runtime.init("cpu")
+    assert atu.TextWrapper is runtime.FastWrapper
+    original = atu.ASTTransformerContext.get_pos_info.__wrapped__
+    pairs = []
+
+    def spy(self, node):
+        fast = original(self, node)
+        monkeypatch.setattr(atu, "TextWrapper", textwrap.TextWrapper)
+        ref = original(self, node)
+        monkeypatch.setattr(atu, "TextWrapper", runtime.FastWrapper)
+        pairs.append((fast, ref))
+        return fast
+
+    monkeypatch.setattr(atu.ASTTransformerContext, "get_pos_info", spy)
+    out = ti.field(ti.f64, shape=4)
+
+    @ti.kernel
+    def k():
+        for i in range(4):
+            out[i] = _twice(0.5 * i)  # a comment that makes this source line longer than eighty columns
+
+    k()
+    assert len(pairs) > 20 and all(a == b for a, b in pairs)
+    assert any("# a comment that makes this source line\n" in a for a, _ in pairs)  # wrapped by textwrap itself
