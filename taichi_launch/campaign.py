@@ -98,11 +98,20 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
     storage.atomic_write_bytes(path, data)
 
 
-def atomic_parquet(df: pd.DataFrame, path: Path, provenance: dict | None = None) -> None:
+def atomic_parquet(df, path: Path, provenance: dict | None = None) -> None:
     """Write a DataFrame as Parquet atomically and durably, with the units of its columns and
-    the campaign's provenance as schema metadata (export.write_parquet)."""
+    the campaign's provenance as schema metadata (export.write_parquet); or a pyarrow Table
+    that export.parquet_table made (provenance already in it: None here)."""
+    import pyarrow.parquet as pq
+
     from taichi_launch import export
 
+    if not isinstance(df, pd.DataFrame):
+        if provenance is not None:
+            raise ValueError("a Table carries its provenance already (export.parquet_table)")
+        with storage.atomic_path(path) as tmp:
+            pq.write_table(df, tmp)
+        return
     with storage.atomic_path(path) as tmp:
         export.write_parquet(df, tmp, provenance)
 
@@ -854,6 +863,9 @@ def _run_locked(campaign, out_dir, backend, arch, show_progress, build_report, f
     progress.skip(sum(b - a for _, a, b in done), len(done))
     n_run = 0
     n_used, stopped = len(chunks), None
+    # the last chunk's files and the combined ones are written while the report is built: the
+    # writes (pyarrow, fsync) release the GIL and overlap the report's statistics and figures
+    defer, held = build_report and rule is None and executor is None, None
     values: list[np.ndarray] = []  # the stopping rule's quantity of the chunks so far, in order
     try:
         for c, a, b in chunks:
@@ -878,7 +890,10 @@ def _run_locked(campaign, out_dir, backend, arch, show_progress, build_report, f
                 progress.update(_m * k / n_steps)
 
             res = run_chunk(campaign, c, backend, arch, progress=on_window)
-            _save_chunk(out_dir, res, manifest, records, fingerprint)
+            if defer and c == chunks[-1][0]:
+                held = res  # its files are written while the report is built (below)
+            else:
+                _save_chunk(out_dir, res, manifest, records, fingerprint)
             progress.end_chunk(res.timings["wall_s"])
             n_run += 1
             if rule is not None:
@@ -906,20 +921,35 @@ def _run_locked(campaign, out_dir, backend, arch, show_progress, build_report, f
                 log.warning("stopping rule not met with all %d members (campaign.members caps it): %s", members.n, why)
         manifest["stopped"] = stopped
     n_members = stopped["members"] if stopped else members.n
-    summary, history = combine(out_dir, n_used, provenance(manifest), n_members=n_members)
-    manifest["combined"] = {
-        name: {"bytes": (out_dir / name).stat().st_size, "sha256": storage.sha256_file(out_dir / name)}
-        for name in ("summary.parquet", "history.parquet")
-    }
+    summary, history, envelopes = combined_frames(
+        out_dir, n_used, n_members=n_members, held={held.index: held} if held else None
+    )
+    tables = combined_tables(summary, history, envelopes, provenance(manifest))
     manifest["wall_s_this_invocation"] = time.perf_counter() - t_start
     manifest["wall_s_chunks"] = sum(v.get("wall_s") or 0.0 for v in records.values())
+    manifest["wall_s_chunks"] += held.timings["wall_s"] if held else 0.0
     if rejected:
         manifest.setdefault("rejected_chunks", []).extend(
             {"chunk": c, "reason": r, "at": time.strftime("%Y-%m-%dT%H:%M:%S%z")} for c, r in rejected
         )
-    _write_manifest(out_dir, manifest)  # status still "running": the report is not written yet
-    if build_report:
-        write_report(out_dir, summary, history, manifest)
+
+    def write_files() -> dict:
+        if held is not None:
+            _save_chunk(out_dir, held, manifest, records, fingerprint)
+        return write_combined(out_dir, tables)
+
+    try:
+        if build_report:
+            import concurrent.futures as cf
+
+            with cf.ThreadPoolExecutor(1, thread_name_prefix="taichi-launch-write") as pool:
+                files = pool.submit(write_files)
+                write_report(out_dir, summary, history, manifest, envelopes=envelopes, before_moves=files.result)
+            manifest["combined"] = files.result()
+        else:
+            manifest["combined"] = write_files()
+    except storage.StorageError as exc:
+        raise _with_space_needed(exc, records, len(chunks)) from None
     manifest["status"] = "complete"
     manifest["report"] = bool(build_report)
     _write_manifest(out_dir, manifest)
@@ -1279,28 +1309,60 @@ def _verify_combined(out_dir: Path, manifest: dict) -> str | None:
     return None
 
 
-def combine(out_dir: Path, n_chunks: int, prov: dict | None = None, n_members: int | None = None):
-    """Concatenate the chunk files into summary.parquet and history.parquet (atomically).
+def combined_frames(out_dir: Path, n_chunks: int, n_members: int | None = None, held=None):
+    """The results of chunks 0..n_chunks-1 concatenated: (summary, history, envelopes), envelopes
+    None where a chunk of an older version has none. Each chunk's frames come from ``held``
+    (index -> ChunkResult computed here and not yet written) or from its files.
     n_members: the combined summary must hold members 0..n_members-1 in order, once each."""
-    parts = [pd.read_parquet(chunk_paths(out_dir, c)[0]) for c in range(n_chunks)]
-    summary = pd.concat(parts, ignore_index=True)
+    held = held or {}
+
+    def part(c: int, k: int):
+        if c in held:
+            return (held[c].summary, held[c].history, held[c].envelopes)[k]
+        path = (*chunk_paths(out_dir, c), envelope_path(out_dir, c))[k]
+        return pd.read_parquet(path) if k < 2 or path.exists() else None
+
+    summary = pd.concat([part(c, 0) for c in range(n_chunks)], ignore_index=True)
     if n_members is not None and not np.array_equal(summary["member"].to_numpy(), np.arange(n_members)):
         raise InputError(
             f"the chunks of {out_dir} to hold members 0..{n_members - 1} once each; run the same command "
             "again (it verifies and redoes chunks), or --force to start afresh",
             file=out_dir / "chunks",
         )
-    hparts = [pd.read_parquet(chunk_paths(out_dir, c)[1]) for c in range(n_chunks)]
-    hparts = [h for h in hparts if len(h)]
+    hparts = [h for h in (part(c, 1) for c in range(n_chunks)) if len(h)]
     history = pd.concat(hparts, ignore_index=True) if hparts else pd.DataFrame()
-    atomic_parquet(summary, out_dir / "summary.parquet", prov)
-    atomic_parquet(history, out_dir / "history.parquet", prov)
-    epaths = [envelope_path(out_dir, c) for c in range(n_chunks)]
-    if all(p.exists() for p in epaths):  # chunks of versions before the binned envelopes have none
-        eparts = [pd.read_parquet(p) for p in epaths]
-        atomic_parquet(pd.concat(eparts, ignore_index=True), out_dir / "envelopes.parquet", prov)
-    else:
+    eparts = [part(c, 2) for c in range(n_chunks)]
+    envelopes = pd.concat(eparts, ignore_index=True) if all(e is not None for e in eparts) else None
+    return summary, history, envelopes
+
+
+def combined_tables(summary, history, envelopes, prov: dict | None) -> dict:
+    """{file name: pyarrow Table} of the combined files (export.parquet_table: units and
+    provenance in their metadata); envelopes.parquet only where envelopes is not None."""
+    from taichi_launch import export
+
+    frames = {"summary.parquet": summary, "history.parquet": history, "envelopes.parquet": envelopes}
+    return {name: export.parquet_table(df, prov) for name, df in frames.items() if df is not None}
+
+
+def write_combined(out_dir: Path, tables: dict) -> dict:
+    """Write the combined files (combined_tables) atomically; returns the manifest's ``combined``
+    record: {name: {bytes, sha256}} of summary.parquet and history.parquet."""
+    for name, table in tables.items():
+        atomic_parquet(table, out_dir / name)
+    if "envelopes.parquet" not in tables:
         log.warning("%s: chunks without binned envelopes (an older version); the report shows none", out_dir)
+    return {
+        name: {"bytes": (out_dir / name).stat().st_size, "sha256": storage.sha256_file(out_dir / name)}
+        for name in ("summary.parquet", "history.parquet")
+    }
+
+
+def combine(out_dir: Path, n_chunks: int, prov: dict | None = None, n_members: int | None = None):
+    """Concatenate the chunk files into summary.parquet, history.parquet and envelopes.parquet
+    (atomically); returns (summary, history). n_members: as in :func:`combined_frames`."""
+    summary, history, envelopes = combined_frames(out_dir, n_chunks, n_members)
+    write_combined(out_dir, combined_tables(summary, history, envelopes, prov))
     return summary, history
 
 
@@ -1342,11 +1404,16 @@ def _read_parquet(path: Path) -> pd.DataFrame:
         ) from None
 
 
-def write_report(out_dir: Path, summary, history, manifest) -> tuple[Path, Path]:
+def write_report(out_dir: Path, summary, history, manifest, envelopes=..., before_moves=None) -> tuple[Path, Path]:
     """Build the report into a staging folder inside ``out_dir`` and move each file into place
     (fsynced, renamed: atomic per file), the figures and tables first and report.md and
     report.html last, so a failure (a full disk) leaves the previous report's files whole and no
-    truncated file. Call with the folder locked. Returns (html, md) paths."""
+    truncated file. Call with the folder locked. Returns (html, md) paths.
+
+    envelopes: the binned envelopes (None: none), by default read from envelopes.parquet;
+    before_moves: called once the report is built in its staging folder, before any of its
+    files is moved into place (the campaign waits there for its result files, written
+    meanwhile: a failure of theirs leaves no new report)."""
     from taichi_launch import plots, report
 
     out_dir = Path(out_dir)
@@ -1367,11 +1434,14 @@ def write_report(out_dir: Path, summary, history, manifest) -> tuple[Path, Path]
         for name in (MANIFEST, "campaign.toml"):  # the provenance the report reads
             if (out_dir / name).is_file():
                 shutil.copyfile(out_dir / name, stage / name)
-        epath = out_dir / "envelopes.parquet"
-        envelopes = pd.read_parquet(epath) if epath.exists() else None
+        if envelopes is ...:
+            epath = out_dir / "envelopes.parquet"
+            envelopes = pd.read_parquet(epath) if epath.exists() else None
         html, md = report.build_report(
             summary, history, info, stage, envelopes=envelopes, figure_workers=plots.default_workers()
         )
+        if before_moves is not None:
+            before_moves()
         moves = [p for sub in ("figures", "tables") if (stage / sub).is_dir() for p in sorted((stage / sub).iterdir())]
         moves += [stage / Path(md).name, stage / Path(html).name]
         for p in moves:

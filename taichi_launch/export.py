@@ -223,19 +223,28 @@ def read_csv(path) -> tuple[pd.DataFrame, dict[str, str]]:
 PROVENANCE_KEY = b"taichi_launch.provenance"
 
 
-def write_parquet(df: pd.DataFrame, path, provenance: dict | None = None) -> Path:
-    """Write ``df`` as Parquet with bare column names, {column: unit} in the schema metadata and,
-    when given, the provenance dict (JSON) under ``taichi_launch.provenance``."""
+def parquet_table(df: pd.DataFrame, provenance: dict | None = None):
+    """The pyarrow Table that :func:`write_parquet` writes: bare column names, {column: unit} in
+    the schema metadata and, when given, the provenance dict (JSON) under
+    ``taichi_launch.provenance``. The Table holds its own copy of the data."""
     import pyarrow as pa
-    import pyarrow.parquet as pq
 
-    path = Path(path)
     table = pa.Table.from_pandas(df, preserve_index=False)
     meta = dict(table.schema.metadata or {})
     meta[UNITS_KEY] = json.dumps({c: column_unit(c) for c in df.columns}).encode()
     if provenance is not None:
         meta[PROVENANCE_KEY] = json.dumps(provenance, sort_keys=True).encode()
-    pq.write_table(table.replace_schema_metadata(meta), path)
+    return table.replace_schema_metadata(meta)
+
+
+def write_parquet(df: pd.DataFrame, path, provenance: dict | None = None) -> Path:
+    """Write ``df`` as Parquet with bare column names, {column: unit} in the schema metadata and,
+    when given, the provenance dict (JSON) under ``taichi_launch.provenance``
+    (:func:`parquet_table`)."""
+    import pyarrow.parquet as pq
+
+    path = Path(path)
+    pq.write_table(parquet_table(df, provenance), path)
     return path
 
 

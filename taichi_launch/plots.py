@@ -283,7 +283,8 @@ def _finish(fig, path, title: str, dpi: int = 100) -> Path:
     if title:
         fig.suptitle(title)
     if hasattr(fig, "_tl_grid"):
-        _fixed_layout(fig, *fig._tl_grid, title=bool(title))
+        nrows, ncols = fig._tl_grid
+        _fixed_layout(fig, nrows, ncols, bool(title))
     else:
         fig.tight_layout()
     fig.savefig(path, dpi=dpi)

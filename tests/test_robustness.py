@@ -438,6 +438,41 @@ def test_sigint_says_how_to_resume_and_the_resume_is_identical(clean, tmp_path):
     _same_results(out, clean)
 
 
+def test_result_files_written_while_the_report_is_built(clean, tmp_path, monkeypatch):
+    """The last chunk's files and the combined ones are written in a thread while the report is
+    built: the same files as without a report; a full disk there leaves no new report, the last
+    chunk unrecorded and the manifest not complete, and the same command then completes."""
+    import errno
+    import threading
+
+    out = tmp_path / "r"
+    writers = []
+    real = camp.write_combined
+
+    def full(out_dir, tables):
+        writers.append(threading.current_thread().name)
+        raise storage.io_error(OSError(errno.ENOSPC, "No space left on device", str(out_dir / "history.parquet")))
+
+    monkeypatch.setattr(camp, "write_combined", full)
+    with pytest.raises(storage.StorageError, match="no space left"):
+        camp.run_campaign(_campaign(), out, backend="numpy")
+    assert writers and writers[0].startswith("taichi-launch-write")  # not the main thread
+    m = json.loads((out / "manifest.json").read_text())
+    assert m["status"] == "running" and "combined" not in m and sorted(m["chunks"]) == ["0", "1", "2"]
+    assert not (out / "report.html").exists() and not (out / "figures").exists()
+    monkeypatch.setattr(camp, "write_combined", real)
+    run = camp.run_campaign(_campaign(), out, backend="numpy")  # resumes: nothing to run again
+    assert run.chunks_run == 0 and (out / "report.html").is_file()
+    _same_results(out, clean)
+    fresh = tmp_path / "s"
+    run = camp.run_campaign(_campaign(), fresh, backend="numpy")  # the last chunk held, then written
+    assert run.chunks_run == 3 and json.loads((fresh / "manifest.json").read_text())["status"] == "complete"
+    _same_results(fresh, clean)
+    for c in range(3):
+        for a, b in zip(camp.chunk_paths(fresh, c), camp.chunk_paths(clean, c)):
+            assert pd.read_parquet(a).equals(pd.read_parquet(b))
+
+
 def _mount_tmpfs(where: Path, size: str) -> bool:
     where.mkdir(parents=True, exist_ok=True)
     if os.geteuid() != 0 or shutil.which("mount") is None:
