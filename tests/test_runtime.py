@@ -20,6 +20,20 @@ def _twice(x):
     return y
 
 
+def _pos_info_pairs(monkeypatch, pair, kernel) -> list[tuple[str, str]]:
+    """Compile and run ``kernel`` with Taichi's get_pos_info answering pair(self, node)[0]; the
+    (answer, reference) pairs of every node."""
+    pairs = []
+
+    def spy(self, node):
+        pairs.append(pair(self, node))
+        return pairs[-1][0]
+
+    monkeypatch.setattr(atu.ASTTransformerContext, "get_pos_info", spy)
+    kernel()
+    return pairs
+
+
 def test_pos_info_strings_are_taichis(monkeypatch):
     """Every debug string of a kernel that inlines one func at three call sites equals what
     Taichi's unpatched get_pos_info formats for the same node; the later call sites hit."""
@@ -27,14 +41,6 @@ def test_pos_info_strings_are_taichis(monkeypatch):
     assert runtime.memoize_frontend() is True
     memo = atu.ASTTransformerContext.get_pos_info
     original = memo.__wrapped__
-    pairs = []
-
-    def spy(self, node):
-        got = memo(self, node)
-        pairs.append((got, original(self, node)))
-        return got
-
-    monkeypatch.setattr(atu.ASTTransformerContext, "get_pos_info", spy)
     out = ti.field(ti.f64, shape=4)
 
     @ti.kernel
@@ -42,7 +48,7 @@ def test_pos_info_strings_are_taichis(monkeypatch):
         for i in range(4):
             out[i] = _twice(1.0 * i) + _twice(-1.0 * i) + _twice(2.0)
 
-    k()
+    pairs = _pos_info_pairs(monkeypatch, lambda self, node: (memo(self, node), original(self, node)), k)
     assert out.to_numpy()[3] == 3.0 + 6.0 + 2.0
     assert len(pairs) > 30
     assert all(a == b for a, b in pairs)
@@ -146,17 +152,14 @@ def test_pos_info_same_with_textwrap(monkeypatch):
     runtime.init("cpu")
     assert atu.TextWrapper is runtime.FastWrapper
     original = atu.ASTTransformerContext.get_pos_info.__wrapped__
-    pairs = []
 
-    def spy(self, node):
+    def both(self, node):
         fast = original(self, node)
         monkeypatch.setattr(atu, "TextWrapper", textwrap.TextWrapper)
         ref = original(self, node)
         monkeypatch.setattr(atu, "TextWrapper", runtime.FastWrapper)
-        pairs.append((fast, ref))
-        return fast
+        return fast, ref
 
-    monkeypatch.setattr(atu.ASTTransformerContext, "get_pos_info", spy)
     out = ti.field(ti.f64, shape=4)
 
     @ti.kernel
@@ -164,6 +167,6 @@ def test_pos_info_same_with_textwrap(monkeypatch):
         for i in range(4):
             out[i] = _twice(0.5 * i)  # a comment that makes this source line longer than eighty columns
 
-    k()
+    pairs = _pos_info_pairs(monkeypatch, both, k)
     assert len(pairs) > 20 and all(a == b for a, b in pairs)
     assert any("# a comment that makes this source line\n" in a for a, _ in pairs)  # wrapped by textwrap itself
