@@ -594,9 +594,9 @@ def compile_message() -> str:
     except Exception:  # noqa: BLE001 - the message only; never fail a run over it
         cache, cold = None, False
     if cold:
-        return "compiling the kernel (first run only, about 7 s)..."
+        return "compiling the kernel (first run only, about 5 s)..."
     return (
-        "compiling the kernel (about 7 s for a kernel structure run for the first time on "
+        "compiling the kernel (about 5 s for a kernel structure run for the first time on "
         f"this machine, a few seconds when Taichi's offline cache in {cache} holds it)..."
     )
 
