@@ -517,17 +517,13 @@ ENVELOPE_FIGURES = (("time", "time [s]", 1.0), ("altitude", "altitude [km]", 1e-
 
 def envelope_band_tables(envelopes, members, p: float) -> dict[str, pd.DataFrame]:
     """Host-only. {axis: the bands of every quantity per bin} in report units (the CSV
-    ``tables/envelope_bands_<axis>.csv``): statistics.binned_bands over the members used,
+    ``tables/envelope_bands_<axis>.csv``): statistics.binned_bands_many over the members used,
     one row per (quantity, bin)."""
     out = {}
     for axis, _, xs in ENVELOPE_FIGURES:
         parts = []
-        e = envelopes[envelopes["axis"] == axis]  # the axis and the members once, not per quantity
-        e = e[e["member"].isin(np.asarray(members))]
-        for q in QUANTITIES:
-            if f"{q}_max" not in envelopes.columns:
-                continue
-            b = st.binned_bands(e, axis, q, p=p)
+        present = [q for q in QUANTITIES if f"{q}_max" in envelopes.columns]
+        for q, b in st.binned_bands_many(envelopes, axis, present, p=p, members=members).items():
             f = st.display_value(q)[1]
             vals = [c for c in b.columns if c.startswith(("max", "min"))]
             b[vals] = b[vals] * f

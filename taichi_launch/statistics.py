@@ -61,6 +61,7 @@ __all__ = [
     "worst_members",
     "history_envelope",
     "binned_bands",
+    "binned_bands_many",
     "upper_bound_index",
     "upper_bounds",
     "fisher_ci",
@@ -369,22 +370,42 @@ def binned_bands(envelopes: pd.DataFrame, axis: str, quantity: str, p: float = 0
     least one member: ``bin``, ``lo``, ``hi``, ``n`` (members that reached the bin), ``max``,
     ``max_P<p>``, ``max_P50``, ``min_P50``, ``min_P<1-p>``, ``min`` (SI units of the quantity).
     """
+    return binned_bands_many(envelopes, axis, (quantity,), p, members)[quantity]
+
+
+def binned_bands_many(
+    envelopes: pd.DataFrame, axis: str, quantities, p: float = 0.999, members=None
+) -> dict[str, pd.DataFrame]:
+    """Host-only. :func:`binned_bands` of several quantities at once: {quantity: its bands}.
+
+    One grouping of the axis's rows by bin and one quantile pass over all the quantities'
+    columns for each side (pandas sorts every group in each quantile call): a 10,000-member
+    report's band tables took 1.5 s with four quantile calls per quantity."""
     p = _check_probs((p,))[0]
     e = envelopes[envelopes["axis"] == axis]
     if members is not None:
         e = e[e["member"].isin(np.asarray(members))]
-    hi, lo = f"{quantity}_max", f"{quantity}_min"
-    if hi not in e.columns:
-        raise ValueError(f"envelopes have no column {hi!r}")
+    his, los = [f"{q}_max" for q in quantities], [f"{q}_min" for q in quantities]
+    for hi in his:
+        if hi not in e.columns:
+            raise ValueError(f"envelopes have no column {hi!r}")
     g = e.groupby("bin")
-    out = pd.DataFrame({"lo": g["lo"].first(), "hi": g["hi"].first(), "n": g.size()})
-    out["max"] = g[hi].max()
-    out[f"max_{percentile_label(p)}"] = g[hi].quantile(p)
-    out["max_P50"] = g[hi].quantile(0.5)
-    out["min_P50"] = g[lo].quantile(0.5)
-    out[f"min_{percentile_label(1.0 - p)}"] = g[lo].quantile(1.0 - p)
-    out["min"] = g[lo].min()
-    return out.reset_index()
+    head = pd.DataFrame({"lo": g["lo"].first(), "hi": g["hi"].first(), "n": g.size()})
+    q_lo = 1.0 - p
+    upper = g[his].quantile([p, 0.5])  # index (bin, level)
+    lower = g[los].quantile([0.5, q_lo])
+    top, bottom = g[his].max(), g[los].min()
+    out = {}
+    for q, hi, lo in zip(quantities, his, los):
+        b = head.copy()
+        b["max"] = top[hi]
+        b[f"max_{percentile_label(p)}"] = upper[hi].xs(p, level=1)
+        b["max_P50"] = upper[hi].xs(0.5, level=1)
+        b["min_P50"] = lower[lo].xs(0.5, level=1)
+        b[f"min_{percentile_label(q_lo)}"] = lower[lo].xs(q_lo, level=1)
+        b["min"] = bottom[lo]
+        out[q] = b.reset_index()
+    return out
 
 
 def upper_bound_index(n: int, p: float, conf: float = 0.95) -> int | None:

@@ -394,3 +394,33 @@ def test_statistics_section_rejects_bad_values(tmp_path, text):
 
     with pytest.raises(InputError):
         _campaign_with(tmp_path, f"[statistics]\n{text}\n")
+
+
+def test_binned_bands_match_numpy_percentiles(rng):
+    """binned_bands_many (and binned_bands, one quantity) against np.percentile per bin of the
+    members kept: members reach different numbers of bins, two axes, a member filter."""
+    rows = []
+    for m in range(60):
+        for axis, n_bins in (("time", int(rng.integers(3, 9))), ("mach", 4)):
+            for b in range(n_bins):
+                hi = rng.normal(size=2)
+                rows.append(dict(member=m, axis=axis, bin=b, lo=2.0 * b, hi=2.0 * b + 2.0, alpha_max=hi[0] + 1.0,
+                                 alpha_min=hi[0] - 1.0, beta_max=hi[1] + 3.0, beta_min=hi[1] - 3.0))  # fmt: skip
+    env = pd.DataFrame(rows)
+    keep = np.arange(0, 60, 2)
+    got = st.binned_bands_many(env, "time", ["alpha", "beta"], p=0.9, members=keep)
+    assert set(got) == {"alpha", "beta"}
+    for q, bands in got.items():
+        pd.testing.assert_frame_equal(bands, st.binned_bands(env, "time", q, p=0.9, members=keep))
+        e = env[(env.axis == "time") & env.member.isin(keep)]
+        assert bands["bin"].tolist() == sorted(e["bin"].unique())
+        for _, row in bands.iterrows():
+            g = e[e["bin"] == row["bin"]]
+            assert row["n"] == len(g) and row["lo"] == 2.0 * row["bin"]
+            assert row["max"] == g[f"{q}_max"].max() and row["min"] == g[f"{q}_min"].min()
+            assert np.isclose(row["max_P90"], np.percentile(g[f"{q}_max"], 90.0), rtol=1e-14, atol=0)
+            assert np.isclose(row["max_P50"], np.percentile(g[f"{q}_max"], 50.0), rtol=1e-14, atol=0)
+            assert np.isclose(row["min_P50"], np.percentile(g[f"{q}_min"], 50.0), rtol=1e-14, atol=0)
+            assert np.isclose(row["min_P10"], np.percentile(g[f"{q}_min"], 10.0), rtol=1e-14, atol=0)
+    with pytest.raises(ValueError, match="gamma_max"):
+        st.binned_bands_many(env, "mach", ["alpha", "gamma"])
