@@ -1358,14 +1358,6 @@ def write_combined(out_dir: Path, tables: dict) -> dict:
     }
 
 
-def combine(out_dir: Path, n_chunks: int, prov: dict | None = None, n_members: int | None = None):
-    """Concatenate the chunk files into summary.parquet, history.parquet and envelopes.parquet
-    (atomically); returns (summary, history). n_members: as in :func:`combined_frames`."""
-    summary, history, envelopes = combined_frames(out_dir, n_chunks, n_members)
-    write_combined(out_dir, combined_tables(summary, history, envelopes, prov))
-    return summary, history
-
-
 REPORT_STAGE = ".report-stage-"
 
 
