@@ -252,22 +252,22 @@ GRID_MARGINS_IN = (0.9, 0.2, 0.6, 0.2, 0.5, 0.95, 0.75)
 
 
 def _grid(n_panels: int, ncols: int, panel_size=(4.6, 3.4)):
-    """A figure with n_panels axes in rows of ncols (extra axes removed); returns fig, axes list.
-    The figure is marked for :func:`_finish`'s fixed layout (GRID_MARGINS_IN)."""
+    """A figure with n_panels axes in rows of ncols (extra axes removed); returns fig, axes list
+    (:func:`_finish` lays it out with GRID_MARGINS_IN)."""
     ncols = max(1, min(ncols, n_panels))
     nrows = -(-n_panels // ncols)
     fig, axes = _pyplot().subplots(nrows, ncols, figsize=(panel_size[0] * ncols, panel_size[1] * nrows), squeeze=False)
     flat = list(axes.flat)
     for ax in flat[n_panels:]:
         ax.remove()
-    fig._tl_grid = (nrows, ncols)
     return fig, flat[:n_panels]
 
 
-def _fixed_layout(fig, nrows: int, ncols: int, title: bool) -> None:
-    """Place a grid figure's panels with the fixed margins GRID_MARGINS_IN (inches). Unlike
-    tight_layout this does not lay every tick label out once more before the figure is drawn
-    (~27 % of drawing a report's figures)."""
+def _fixed_layout(fig, title: bool) -> None:
+    """Place the panels of a :func:`_grid` figure with the fixed margins GRID_MARGINS_IN
+    (inches; rows and columns from its grid). Unlike tight_layout this does not lay every tick
+    label out once more before the figure is drawn (~27 % of drawing a report's figures)."""
+    nrows, ncols = fig.axes[0].get_subplotspec().get_gridspec().get_geometry()
     w, h = fig.get_size_inches()
     left, right, bottom, top, top_title, gap_x, gap_y = GRID_MARGINS_IN
     top = top_title if title else top
@@ -279,14 +279,11 @@ def _fixed_layout(fig, nrows: int, ncols: int, title: bool) -> None:
 
 
 def _finish(fig, path, title: str, dpi: int = 100) -> Path:
+    """Title, lay out (:func:`_fixed_layout`), write and close a :func:`_grid` figure."""
     path = Path(path)
     if title:
         fig.suptitle(title)
-    if hasattr(fig, "_tl_grid"):
-        nrows, ncols = fig._tl_grid
-        _fixed_layout(fig, nrows, ncols, bool(title))
-    else:
-        fig.tight_layout()
+    _fixed_layout(fig, bool(title))
     fig.savefig(path, dpi=dpi)
     _pyplot().close(fig)
     return path
