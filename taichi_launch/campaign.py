@@ -98,22 +98,21 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
     storage.atomic_write_bytes(path, data)
 
 
-def atomic_parquet(df, path: Path, provenance: dict | None = None) -> None:
+def atomic_parquet(df: pd.DataFrame, path: Path, provenance: dict | None = None) -> None:
     """Write a DataFrame as Parquet atomically and durably, with the units of its columns and
-    the campaign's provenance as schema metadata (export.write_parquet); or a pyarrow Table
-    that export.parquet_table made (provenance already in it: None here)."""
-    import pyarrow.parquet as pq
-
+    the campaign's provenance as schema metadata (export.parquet_table)."""
     from taichi_launch import export
 
-    if not isinstance(df, pd.DataFrame):
-        if provenance is not None:
-            raise ValueError("a Table carries its provenance already (export.parquet_table)")
-        with storage.atomic_path(path) as tmp:
-            pq.write_table(df, tmp)
-        return
+    atomic_table(export.parquet_table(df, provenance), path)
+
+
+def atomic_table(table, path: Path) -> None:
+    """Write a pyarrow Table (export.parquet_table: units and provenance in its metadata) as
+    Parquet atomically and durably."""
+    import pyarrow.parquet as pq
+
     with storage.atomic_path(path) as tmp:
-        export.write_parquet(df, tmp, provenance)
+        pq.write_table(table, tmp)
 
 
 def _write_manifest(out_dir: Path, manifest: dict) -> None:
@@ -1349,7 +1348,7 @@ def write_combined(out_dir: Path, tables: dict) -> dict:
     """Write the combined files (combined_tables) atomically; returns the manifest's ``combined``
     record: {name: {bytes, sha256}} of summary.parquet and history.parquet."""
     for name, table in tables.items():
-        atomic_parquet(table, out_dir / name)
+        atomic_table(table, out_dir / name)
     if "envelopes.parquet" not in tables:
         log.warning("%s: chunks without binned envelopes (an older version); the report shows none", out_dir)
     return {
