@@ -309,12 +309,19 @@ def roofline_lines(df: pd.DataFrame) -> list[str]:
     ]
 
 
+def _out_dir(args) -> Path:
+    """Host-only. The folder the bench writes its files to (made): --out, else reports/bench
+    under the current folder."""
+    out = Path(args.out) if args.out else Path.cwd() / "reports" / "bench"
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
 def main(args) -> int:
     from taichi_launch.kernels.backend import Session
 
     if getattr(args, "campaign", None):
-        out = Path(args.out) if args.out else Path.cwd() / "reports" / "bench"
-        out.mkdir(parents=True, exist_ok=True)
+        out = _out_dir(args)
         df = campaign_bench(args.campaign, (args.members or [None])[0], args.repeats, args.numpy_repeats)
         df.to_csv(out / f"campaign-{df.campaign.iloc[0]}.csv", index=False)
         print(df.to_string(index=False, float_format=lambda x: f"{x:.4g}"))
@@ -324,8 +331,7 @@ def main(args) -> int:
         print(f"written {out / ('campaign-' + df.campaign.iloc[0] + '.csv')}")
         return 0
     if getattr(args, "end_to_end", None):
-        out = Path(args.out) if args.out else Path.cwd() / "reports" / "bench"
-        out.mkdir(parents=True, exist_ok=True)
+        out = _out_dir(args)
         df = end_to_end(args.end_to_end, (args.members or [None])[0], args.repeats)
         path = out / f"end-to-end-{df.campaign.iloc[0]}.csv"
         df.to_csv(path, index=False)
@@ -335,8 +341,7 @@ def main(args) -> int:
         print(f"written {path}")
         return 0
     if getattr(args, "profile", False):
-        out = Path(args.out) if args.out else Path.cwd() / "reports" / "bench"
-        out.mkdir(parents=True, exist_ok=True)
+        out = _out_dir(args)
         df = profile((args.members or [4096])[0], 40.0, 200, args.repeats)
         df.to_csv(out / "profile.csv", index=False)
         print(df.to_string(index=False, float_format=lambda x: f"{x:.4g}"))
@@ -346,7 +351,7 @@ def main(args) -> int:
         print(f"written {out / 'profile.csv'} and {out / 'roofline.txt'}")
         return 0
     if getattr(args, "against", None):
-        out = Path(args.out) if args.out else Path("reports") / "bench"
+        out = _out_dir(args)
         df = compare_versions(args.against, (args.members or [10000])[0], args.steps, args.repeats, out)
         print(df.drop(columns=["runs_s"]).to_string(index=False))
         for name in VERSION_WORKLOADS:
@@ -382,8 +387,7 @@ def main(args) -> int:
     df["member_steps_per_s"] = df["members"] * df["steps"] / df["median_s"]
     mem = memory_per_member(session)
     comp = compile_times()
-    out = Path(args.out) if args.out else Path.cwd() / "reports" / "bench"
-    out.mkdir(parents=True, exist_ok=True)
+    out = _out_dir(args)
     stamp = time.strftime("%Y%m%d-%H%M%S")
     machine = _machine()
     df["machine"] = machine
