@@ -436,12 +436,12 @@ _SEPARATION_DOMAINS = {"t_s": (0.0, True), "m": None, "pa": (0.0, False)}
 def _event_kind_key(at: str) -> tuple[int, str]:
     """The kind (index in reference.staging.EVENT_KINDS) and the value key (EVENT_VALUE_KEYS) of
     a separation or jettison event ``at``, one of the kinds with a value (not "burnout")."""
-    from taichi_launch.reference.staging import EVENT_KINDS, EVENT_VALUE_KEYS
+    from taichi_launch.reference.staging import EVENT_KINDS, event_value_key
 
     kind = EVENT_KINDS.index(at)
-    spec = EVENT_VALUE_KEYS[kind]
-    assert spec is not None, at  # every kind but "burnout" has a value key
-    return kind, spec[0]
+    key = event_value_key(kind)
+    assert key is not None, at  # every kind but "burnout" has a value key
+    return kind, key
 
 
 def stage_paths(vehicle) -> dict[str, _Path]:

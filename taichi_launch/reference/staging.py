@@ -25,6 +25,7 @@ import numpy as np
 __all__ = [
     "EVENT_KINDS",
     "EVENT_VALUE_KEYS",
+    "event_value_key",
     "separation_constant",
     "jettison_constant",
     "burn_clock",
@@ -40,22 +41,23 @@ BURNOUT_EVENT, TIME_EVENT, ALTITUDE_EVENT, QDYN_EVENT = range(4)
 EVENT_VALUE_KEYS = (None, ("t_s", "s"), ("m", "m"), ("pa", "Pa"))
 
 
-def _value_key(kind: int) -> str:
-    """The value key of event kind ``kind`` (EVENT_VALUE_KEYS), "burnout" for the kind without one."""
+def event_value_key(kind: int) -> str | None:
+    """Host-only. The vehicle-file key of event kind ``kind``'s value (EVENT_VALUE_KEYS: "t_s",
+    "m", "pa"); None for "burnout", which has no value."""
     spec = EVENT_VALUE_KEYS[kind]
-    return spec[0] if spec else "burnout"
+    return spec[0] if spec else None
 
 
 def separation_constant(k: int, kind: int) -> str:
     """Host-only. The runtime constant of stage k's separation threshold, named by its kind so that a
     dispersed column carries its unit: ``stage<k>.sep_t_s`` [s], ``sep_m`` [m], ``sep_pa`` [Pa]
     (``stage<k>.sep_burnout`` for a burnout separation, which has no value)."""
-    return f"stage{k}.sep_{_value_key(kind)}"
+    return f"stage{k}.sep_{event_value_key(kind) or 'burnout'}"
 
 
 def jettison_constant(j: int, kind: int) -> str:
     """Host-only. The runtime constant of jettison j's threshold: ``jettison<j>.<t_s | m | pa>``."""
-    return f"jettison{j}.{_value_key(kind)}"
+    return f"jettison{j}.{event_value_key(kind) or 'burnout'}"
 
 
 def late_time_separation(kinds, values, delays):
