@@ -626,6 +626,8 @@ class Ensemble:
         M_I = quaternion.rotate_b2i(q, M_aero_B + M_T_B)
         a_I, dw_I = dynamics.rigid_body_derivatives(F_I, M_I, m, I_B, q, w_I)
         a_I = a_I + gravity.gravity_accel(r_I, self.cst("earth.mu"), self.cst("earth.j2"), self.cst("earth.radius"))
+        mrp = vec3(self.mcst(i, "aero.mrp_x"), self.mcst(i, "aero.mrp_y"), self.mcst(i, "aero.mrp_z"))
+        F_n, M_mrp_B, M_n, n_B, n_lat = dynamics.load_indicators(F_aero_B, M_aero_B, F_T_B, m, r_cm_B, mrp)
         return self.Eval(
             dv=a_I,
             dw=dw_I,
@@ -639,6 +641,11 @@ class Ensemble:
             q_alpha_tot=q_dyn * alpha_tot,
             F_aero_B=F_aero_B,
             M_aero_B=M_aero_B,
+            F_n=F_n,
+            M_mrp_B=M_mrp_B,
+            M_n=M_n,
+            n_B=n_B,
+            n_lat=n_lat,
             aero_flag=aero_flag,
             thrust=T_total,
             mdot=mdot,
@@ -755,7 +762,10 @@ class Ensemble:
         ):
             win = 1
         if win == 1 and (
-            t > self.cst("win.end_time") or out.mach > self.cst("win.end_mach") or env.h > self.cst("win.end_altitude")
+            t > self.cst("win.end_time")
+            or out.mach > self.cst("win.end_mach")
+            or env.h > self.cst("win.end_altitude")
+            or out.q_dyn < self.cst("win.end_q_dyn")
         ):
             win = 2
         self.win[i] = win
@@ -817,6 +827,8 @@ class Ensemble:
         if self.window_update(i, t, env, out) == 1:
             vals = self.quantities(out)
             self.envelope_update(i, t, env, out, vals)
+            if ti.abs(vals[ti.static(S.F_N_INDEX)]) > self.peak[i][ti.static(S.F_N_INDEX)]:  # its clock angle
+                self.clock_f_n[i] = ti.atan2(out.F_aero_B[1], out.F_aero_B[2])
             for j in range(self.n_q):
                 x = ti.abs(vals[j])
                 if x > self.peak[i][j]:

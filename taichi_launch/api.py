@@ -108,13 +108,14 @@ def make_setup(
     r0_m=None,
     r0_frame: str | None = None,
     atmosphere_file=None,
-    window_start_time_s: float = 0.0,
-    window_start_q_dyn_pa: float = 0.0,
-    window_start_mach: float = 0.0,
-    window_start_height_m: float = 0.0,
+    window_start_time_s: float = _opt("window_start_time_s"),
+    window_start_q_dyn_pa: float = _opt("window_start_q_dyn_pa"),
+    window_start_mach: float = _opt("window_start_mach"),
+    window_start_height_m: float = _opt("window_start_height_m"),
     window_end_time_s: float | None = None,
     window_end_mach: float | None = None,
     window_end_altitude_m: float | None = None,
+    window_end_q_dyn_pa: float = _opt("window_end_q_dyn_pa"),
     envelope_time_bins: int = _opt("envelope_time_bins"),
     envelope_time_max_s: float | None = None,
     envelope_altitude_bins: int = _opt("envelope_altitude_bins"),
@@ -222,6 +223,7 @@ def make_setup(
             window_end_time_s,
             window_end_mach,
             window_end_altitude_m,
+            window_end_q_dyn_pa,
         ),
         envelopes=EnvelopeBins(
             time_bins=envelope_time_bins,
@@ -235,7 +237,7 @@ def make_setup(
     )
 
 
-def _window(t0, q0, m0, h0, t1, m1, h1) -> AnalysisWindow:
+def _window(t0, q0, m0, h0, t1, m1, h1, q1) -> AnalysisWindow:
     """The AnalysisWindow of make_setup's window keywords (None: no end)."""
 
     def end(x):
@@ -249,6 +251,7 @@ def _window(t0, q0, m0, h0, t1, m1, h1) -> AnalysisWindow:
         end_time=end(t1),
         end_mach=end(m1),
         end_altitude=end(h1),
+        end_q_dyn=float(q1),
     )
 
 

@@ -230,20 +230,43 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+#: The peaks of the per-member table of simulate and replay: (quantity, header).
+MEMBER_TABLE = (
+    ("alpha", "alpha"),
+    ("beta", "beta"),
+    ("q_dyn", "q_max"),
+    ("q_alpha_tot", "q.alpha_tot"),
+    ("f_y", "F_y"),
+    ("f_z", "F_z"),
+    ("f_n", "F_n"),
+    ("m_n", "M_n,mrp"),
+    ("n_lat", "n_lat"),
+)
+
+
 def _print_member_table(s) -> None:
+    """The per-member peaks in display units (system.QUANTITY_DECL), the Mach number at max q,
+    and a '*' on every peak that sits on the analysis window's first or last step."""
     import numpy as np
 
-    deg = np.degrees(1.0)
-    print(
-        f"{'member':>6} {'seed':>6} {'status':>9} {'t_end[s]':>8} {'alpha_max[deg]':>14} "
-        f"{'beta_max[deg]':>13} {'q_max[kPa]':>10} {'Mach@qmax[-]':>12} {'Fy_max[kN]':>10}"
+    from taichi_launch import statistics
+
+    cols = [(q, f"{h}[{statistics.display_value(q)[0].replace(' ', '')}]") for q, h in MEMBER_TABLE]
+    widths = [max(len(h), 10) for _, h in cols]
+    head = f"{'member':>6} {'seed':>6} {'status':>9} {'t_end[s]':>8} " + " ".join(
+        f"{h:>{w}}" for (_, h), w in zip(cols, widths)
     )
+    print(head + f" {'Mach@qmax':>9}")
     for _, r in s.iterrows():
-        print(
-            f"{int(r.member):6d} {int(r.seed):6d} {r.status:>9} {r.t_end:8.2f} {r.alpha_max * deg:14.3f} "
-            f"{r.beta_max * deg:13.3f} {r.q_dyn_max / 1e3:10.2f} {r.q_dyn_mach_max:12.2f} "
-            f"{r.f_y_max / 1e3:10.2f}"
-        )
+        vals = []
+        for (q, _h), w in zip(cols, widths):
+            x = float(r.get(f"{q}_max", np.nan)) * statistics.display_value(q)[1]
+            edge = "*" if bool(r.get(f"{q}_on_edge", False)) else " "
+            vals.append(f"{x:{w - 1}.4g}{edge}")
+        line = f"{int(r.member):6d} {int(r.seed):6d} {r.status:>9} {r.t_end:8.2f} " + " ".join(vals)
+        print(line + f" {r.q_dyn_mach_max:9.2f}")
+    if any(bool(r.get(f"{q}_on_edge", False)) for _, r in s.iterrows() for q, _ in cols):
+        print("* the peak is on the first or last step of the analysis window: the window, not the flight, bounds it")
 
 
 # --------------------------------------------------------------------------- campaign

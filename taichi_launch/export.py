@@ -91,6 +91,7 @@ _FINAL = {
     "t_liftoff": ("s", "release from the pad's hold-down: first step with thrust > weight (NaN: not held)"),
     "t_tower": ("s", "the height above the pad first reached the tower height (site.tower_height_m)"),
     "tower_drift": ("m", "horizontal distance from the pad at t_tower"),
+    "f_n_clock": ("rad", "clock angle of the resultant normal force at its peak, atan2(F_y, F_z): 0 along body +z"),
 }
 
 

@@ -552,10 +552,11 @@ OPTIONS: tuple[Option, ...] = (
     ),
     Option(
         "window.start_q_dyn_pa",
-        0.0,
+        20000.0,
         _number(0.0),
         "Pa",
-        "window opens once q_dyn reaches this",
+        "window opens once q_dyn reaches this (default 20 kPa: aerodynamically established flight, "
+        "the lift-off transient left out; 0: from the airspeed gate, the thesis's whole flight)",
         kw="window_start_q_dyn_pa",
         flag="--window-start-q",
     ),
@@ -576,6 +577,17 @@ OPTIONS: tuple[Option, ...] = (
         "window opens once the height above the ground reaches this (tower clearance)",
         kw="window_start_height_m",
         flag="--window-start-height",
+    ),
+    Option(
+        "window.end_q_dyn_pa",
+        10000.0,
+        _number(0.0),
+        "Pa",
+        "window closes for good once q_dyn falls below this after it opened (default 10 kPa: leaving "
+        "the sensible atmosphere, or the descent of an unguided flight; half the start gate, a hysteresis "
+        "against gusts; 0: never)",
+        kw="window_end_q_dyn_pa",
+        flag="--window-end-q",
     ),
     Option(
         "window.end_time_s",

@@ -30,7 +30,7 @@ from taichi_launch import plots, storage
 from taichi_launch import statistics as st
 from taichi_launch.results import FLAG_COUNTERS, QUANTITIES, STATUS
 from taichi_launch.setup import MEMBER_SCALARS
-from taichi_launch.system import CATEGORICAL_CONSTANTS
+from taichi_launch.system import CATEGORICAL_CONSTANTS, QUANTITY_DECL
 
 __all__ = [
     "build_report",
@@ -55,20 +55,13 @@ SENSITIVITY_QUANTITIES = {
 # (every peak, q_alpha_tot included, is in the "Peaks per case" table above these)
 #: (history column, quantity whose label and display unit apply) of the time-history figures.
 HISTORY_PANELS = (("alpha", "alpha"), ("beta", "beta"), ("q_dyn", "q_dyn"), ("fa_y", "f_y"))
-#: Printed names of the quantities.
-LABELS = {
-    "alpha": "alpha",
-    "beta": "beta",
-    "q_dyn": "q_dyn",
-    "f_y": "F_y",
-    "f_z": "F_z",
-    "alpha_tot": "alpha_tot",
-    "q_alpha_tot": "q alpha_tot",
-}
+#: Printed names of the quantities (system.QUANTITY_DECL).
+LABELS = {q.name: q.label for q in QUANTITY_DECL}
 MAX_SCATTER = 2000
 TAIL_MEMBERS = 5
-#: Peaks shown wherever peaks are shown: the chapter-6 four and q * alpha_tot (when present).
-REPORT_QUANTITIES = (*st.PEAK_QUANTITIES, "q_alpha_tot")
+#: Peaks shown wherever peaks are shown: every declared quantity (system.QUANTITY_DECL: the
+#: chapter-6 four, F_z, alpha_tot, q * alpha_tot, the normal force, moments and load factors).
+REPORT_QUANTITIES = QUANTITIES
 
 
 def _quantities(summary) -> tuple:
@@ -278,6 +271,8 @@ def read_provenance(out_dir) -> dict:
     }
     if "statistics" in cfg:
         prov["statistics"] = cfg["statistics"]
+    if "window" in cfg:
+        prov["window"] = cfg["window"]
     return prov
 
 
@@ -295,7 +290,7 @@ def _provenance_block(prov) -> list:
 # --- header ---
 
 
-def _header_blocks(summary, info, kind, dispersed, statuses) -> list:
+def _header_blocks(summary, info, kind, dispersed, statuses, window=None) -> list:
     name = str(_info_get(info, "name", "campaign", default="(unnamed campaign)"))
     wall = _info_get(info, "wall_s", "wall_time_s", "wall_time")
     rows = [
@@ -350,6 +345,7 @@ def _header_blocks(summary, info, kind, dispersed, statuses) -> list:
         )
     mask, excluded = st.member_filter(summary, statuses)
     blocks += _window_edge_blocks(summary[mask])
+    blocks += _window_blocks(summary[mask], window)
     why = ", ".join(f"{s}: {c}" for s, c in excluded.items()) or "none"
     blocks.append(
         Text(
@@ -360,6 +356,71 @@ def _header_blocks(summary, info, kind, dispersed, statuses) -> list:
         )
     )
     return blocks
+
+
+def window_rule(window: dict | None) -> str:
+    """Host-only. The analysis window's rule in words from a campaign's [window] section (SI keys
+    of the option schema; missing keys take the schema's defaults), with why it is the default."""
+    from taichi_launch import options
+
+    keys = ("start_time_s", "start_q_dyn_pa", "start_mach", "start_height_m")
+    ends = ("end_time_s", "end_mach", "end_altitude_m", "end_q_dyn_pa")
+    w = {k: (window or {}).get(k, options.default(f"window_{k}")) for k in keys + ends}
+    opens = []
+    if w["start_time_s"]:
+        opens.append(f"t >= {_fmt(w['start_time_s'])} s")
+    if w["start_q_dyn_pa"]:
+        opens.append(f"q_dyn >= {_fmt(w['start_q_dyn_pa'] / 1e3)} kPa")
+    if w["start_mach"]:
+        opens.append(f"Mach >= {_fmt(w['start_mach'])}")
+    if w["start_height_m"]:
+        opens.append(f"height above the pad >= {_fmt(w['start_height_m'])} m")
+    closes = []
+    if w["end_q_dyn_pa"]:
+        closes.append(f"q_dyn falls below {_fmt(w['end_q_dyn_pa'] / 1e3)} kPa")
+    for k, text, scale, unit in (
+        ("end_time_s", "t >", 1.0, "s"),
+        ("end_mach", "Mach >", 1.0, ""),
+        ("end_altitude_m", "altitude >", 1e-3, "km"),
+    ):
+        if w[k] is not None:
+            closes.append(f"{text} {_fmt(w[k] * scale)} {unit}".rstrip())
+    rule = (
+        f"opens at the first step with {' and '.join(opens) or 'the airspeed gate'} (and the airspeed gate, "
+        f"off the pad, above the tower); closes for good when {' or '.join(closes) or 'the run ends'}"
+    )
+    default = all(w[k] == options.default(f"window_{k}") for k in keys + ends)
+    why = (
+        "the default loads window: aerodynamically established flight, from q_dyn = 20 kPa (the lift-off "
+        "transient, the angles of the wind over a low airspeed, left out) until the flight leaves the "
+        "sensible atmosphere or an unguided flight slows towards apogee (q_dyn < 10 kPa)"
+        if default
+        else (
+            "the thesis's whole flight above the airspeed gate (its alpha and beta peaks are mostly the "
+            "low-speed start)"
+            if not w["start_q_dyn_pa"] and not w["end_q_dyn_pa"] and not any(w[k] for k in keys)
+            else "set by the campaign ([window])"
+        )
+    )
+    return f"{rule}. Why: {why}."
+
+
+def _window_blocks(summary: pd.DataFrame, window: dict | None) -> list:
+    """The analysis window used (its rule and why) and where it opened and closed."""
+    t0 = summary["window_start_s"].to_numpy(dtype=float) if "window_start_s" in summary else np.array([])
+    t1 = summary["window_end_s"].to_numpy(dtype=float) if "window_end_s" in summary else np.array([])
+    ok = np.isfinite(t0)
+    where = ""
+    if ok.any():
+        where = (
+            f" Over the members used it opened at t = {_fmt(np.min(t0[ok]))}-{_fmt(np.max(t0[ok]))} s "
+            f"(median {_fmt(np.median(t0[ok]))} s) and its last step was at t = {_fmt(np.min(t1[ok]))}-"
+            f"{_fmt(np.max(t1[ok]))} s (median {_fmt(np.median(t1[ok]))} s)."
+        )
+    never = int((~ok).sum())
+    if never:
+        where += f" It never opened for {never} member(s): their peaks are n/a (left out of the statistics)."
+    return [Text(f"Analysis window of the peaks, RMS and envelopes: {window_rule(window)}{where}")]
 
 
 def window_edge_counts(summary: pd.DataFrame) -> pd.DataFrame:
@@ -498,7 +559,7 @@ def _mc_blocks(
         blocks.append(_input_table(used, [d for d in dispersed if d != "seed"]))
     blocks += _boxplot_blocks(peaks, fig_dir)
     blocks += _category_blocks(used, peaks, categories, fig_dir)
-    blocks += _stat_tables(disp, conf)
+    blocks += _stat_tables(disp, conf, used)
     blocks += _stage_blocks(used, qs)
     blocks += _upper_bound_blocks(summary, qs, probs, conf, statuses)
     blocks += _driver_blocks(summary, dispersed, qs, conf, statuses, fig_dir)
@@ -620,27 +681,40 @@ def _boxplot_blocks(peaks, fig_dir) -> list:
     )
     b = plots.boxplot_panels(
         [
-            (_unit_label("q_dyn", "peak "), {"q_dyn max": peaks["q_dyn"]}),
-            (_unit_label("f_y", "peak "), {"F_y max": peaks["f_y"]}),
-            *(
-                [(_unit_label("q_alpha_tot", "peak "), {"q alpha_tot max": peaks["q_alpha_tot"]})]
-                if "q_alpha_tot" in peaks
-                else []
-            ),
+            (_unit_label(q, "peak "), {f"{LABELS.get(q, q)} max": peaks[q]})
+            for q in ("q_dyn", "q_alpha_tot", "f_y", "f_z", "f_n")
+            if q in peaks
         ],
         fig_dir / "box_loads.png",
         "Peak aerodynamic loads",
+    )
+    c = plots.boxplot_panels(
+        [
+            (_unit_label(q, "peak "), {f"{LABELS.get(q, q)} max": peaks[q]})
+            for q in ("m_n", "n_x", "n_lat")
+            if q in peaks
+        ],
+        fig_dir / "box_moments.png",
+        "Peak aerodynamic moment and load factors",
     )
     return [
         Figure(
             f"figures/{a.name}",
             "Dispersion of peak aerodynamic angles (as Figs. 6.1/6.3)",
-            "one value per member, max |alpha| and max |beta| over the run. " + read,
+            "one value per member, max |alpha| and max |beta| over the analysis window. " + read,
         ),
         Figure(
             f"figures/{b.name}",
             "Dispersion of peak aerodynamic loads (as Figs. 6.2/6.4)",
-            "one value per member, max q_dyn and max |F_y| over the run. " + read,
+            "one value per member, max q_dyn, q alpha_tot, |F_y|, |F_z| and the resultant normal force F_n "
+            "over the analysis window. " + read,
+        ),
+        Figure(
+            f"figures/{c.name}",
+            "Dispersion of the peak aerodynamic moment and load factors",
+            "one value per member: the resultant pitch/yaw aerodynamic moment about the moment reference point "
+            "(M_n,mrp), the axial load factor n_x and the lateral load factor n_lat [g] over the analysis window. "
+            + read,
         ),
     ]
 
@@ -738,8 +812,25 @@ def _stage_blocks(used, qs) -> list:
     ]
 
 
-def _stat_tables(disp, conf) -> list:
+def edge_marks(used: pd.DataFrame, qs) -> list[str]:
+    """Host-only. For each quantity of ``qs``, the members of ``used`` whose peak is on the
+    analysis window's first or last step, as "k (x %)" ("0" when none, "" without the column)."""
+    out = []
+    for q in qs:
+        col = f"{q}_on_edge"
+        if col not in used:
+            out.append("")
+            continue
+        k = int(used[col].astype(bool).sum())
+        out.append(f"{k} ({100.0 * k / max(len(used), 1):.1f} %)" if k else "0")
+    return out
+
+
+def _stat_tables(disp, conf, used=None) -> list:
     name = [_unit_label(q, "peak ") for q in disp.index]
+    edges = edge_marks(used, disp.index) if used is not None else [""] * len(name)
+    # a quantity whose peak sits on a window edge for any member is marked in the table itself
+    name = [f"{n} (!)" if e not in ("", "0") else n for n, e in zip(name, edges)]
     basic = pd.DataFrame(
         {
             "quantity": name,
@@ -748,6 +839,7 @@ def _stat_tables(disp, conf) -> list:
             "std (ddof=1)": disp["std"],
             "min": disp["min"],
             "max": disp["max"],
+            "peaks on a window edge": edges,
         }
     )
     pct_cols = [c for c in disp.columns if c.startswith("P") and not c.endswith(("_lo", "_hi"))]
@@ -765,7 +857,9 @@ def _stat_tables(disp, conf) -> list:
         Table(
             "Statistics of the member peaks (Tables 6.4/6.5)",
             _formatted(basic),
-            "n: members used; std: sample standard deviation (ddof = 1).",
+            "n: members used; std: sample standard deviation (ddof = 1). Peaks on a window edge: members "
+            "whose peak is on the analysis window's first or last step, where the window and not the flight "
+            "bounds it; (!) marks such a quantity: read its peaks as bounds set by the window.",
             data=disp.reset_index(),
             csv="peak_statistics.csv",
         ),
@@ -1071,7 +1165,7 @@ def build_report(
         conf = float(cfg_stats.get("confidence", 0.95))
     probs = tuple(float(v) / 100.0 for v in levels)
     with plots.parallel(figure_workers):
-        blocks = _header_blocks(summary, info, kind, dispersed, statuses)
+        blocks = _header_blocks(summary, info, kind, dispersed, statuses, prov.get("window"))
         blocks[1:1] = _provenance_block(prov)
         if kind == "sensitivity":
             blocks += _sensitivity_blocks(summary, history, dispersed, fig_dir)

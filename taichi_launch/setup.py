@@ -219,18 +219,26 @@ class AnalysisWindow:
 
     It opens at the first step where every start condition holds - t >= start_time [s],
     q_dyn >= start_q_dyn [Pa], Mach >= start_mach, height above the ground >= start_height [m]
-    (and the airspeed gate) - and closes for good at the first step where t > end_time [s],
-    Mach > end_mach or altitude > end_altitude [m] (NO_END: never). A peak at the window's first
-    or last accumulated step is flagged ``<q>_on_edge`` in the summary.
+    and >= the site's tower height (tower clearance), and the airspeed gate - and closes for good
+    at the first step where t > end_time [s], Mach > end_mach, altitude > end_altitude [m]
+    (NO_END: never) or q_dyn < end_q_dyn [Pa] (0: never). A peak at the window's first or last
+    accumulated step is flagged ``<q>_on_edge`` in the summary.
+
+    The defaults (start_q_dyn 20 kPa, end_q_dyn 10 kPa) bound the loads to aerodynamically
+    established flight: the lift-off transient (angles of the wind over a low airspeed, decaying
+    from 90 deg) and the flight above the sensible atmosphere or after an unguided apogee are
+    left out (docs/campaigns.md, "The default window"). start_q_dyn = end_q_dyn = 0 is the
+    thesis's whole flight (above the airspeed gate).
     """
 
     start_time: float = 0.0
-    start_q_dyn: float = 0.0
+    start_q_dyn: float = 20_000.0
     start_mach: float = 0.0
     start_height: float = 0.0
     end_time: float = NO_END
     end_mach: float = NO_END
     end_altitude: float = NO_END
+    end_q_dyn: float = 10_000.0
 
 
 @dataclass(frozen=True)

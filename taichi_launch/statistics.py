@@ -43,9 +43,12 @@ import math
 import numpy as np
 import pandas as pd
 
+from taichi_launch.system import QUANTITY_DECL
+
 __all__ = [
     "DEFAULT_STATUSES",
     "PEAK_QUANTITIES",
+    "CHAPTER6_QUANTITIES",
     "DISPLAY_UNITS",
     "SI_UNITS",
     "percentile_label",
@@ -72,32 +75,19 @@ __all__ = [
 
 #: Member statuses used for statistics by default.
 DEFAULT_STATUSES = ("ok", "burnout")
-#: The quantities of the chapter-6 tables and figures, and q * alpha_tot (the loads index).
-PEAK_QUANTITIES = ("alpha", "beta", "q_dyn", "f_y")
+#: The peaks of every statistics table by default: every declared quantity (system.QUANTITY_DECL:
+#: the chapter-6 four alpha, beta, q_dyn, F_y, then F_z, alpha_tot, q * alpha_tot, the resultant
+#: normal force, the aerodynamic moments about the moment reference point, the load factors).
+PEAK_QUANTITIES = tuple(q.name for q in QUANTITY_DECL)
+#: The quantities of the thesis's chapter-6 tables and figures.
+CHAPTER6_QUANTITIES = ("alpha", "beta", "q_dyn", "f_y")
 #: Percentile levels (percent) of the report when a campaign does not set [statistics] levels;
 #: 99.865 is the one-sided 3-sigma level of a normal distribution.
 DEFAULT_LEVELS = (50.0, 90.0, 99.0, 99.865, 99.9)
-#: SI units of the summary quantities.
-SI_UNITS = {
-    "alpha": "rad",
-    "beta": "rad",
-    "alpha_tot": "rad",
-    "q_dyn": "Pa",
-    "f_y": "N",
-    "f_z": "N",
-    "q_alpha_tot": "Pa rad",
-}
-_DEG = math.degrees(1.0)
-#: Report units: quantity -> (unit, factor from SI to that unit).
-DISPLAY_UNITS = {
-    "alpha": ("deg", _DEG),
-    "beta": ("deg", _DEG),
-    "alpha_tot": ("deg", _DEG),
-    "q_dyn": ("kPa", 1e-3),
-    "f_y": ("kN", 1e-3),
-    "f_z": ("kN", 1e-3),
-    "q_alpha_tot": ("kPa deg", 1e-3 * _DEG),
-}
+#: SI units of the summary quantities (system.QUANTITY_DECL).
+SI_UNITS = {q.name: q.unit for q in QUANTITY_DECL}
+#: Report units: quantity -> (unit, factor from SI to that unit) (system.QUANTITY_DECL).
+DISPLAY_UNITS = {q.name: q.display for q in QUANTITY_DECL}
 
 
 def percentile_label(p: float) -> str:

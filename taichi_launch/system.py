@@ -81,6 +81,7 @@ STATE_VARS: tuple[Var, ...] = (
     Var("t_peak", "quantities", "f64", "s", "time of each peak"),
     Var("h_peak", "quantities", "f64", "m", "altitude of each peak"),
     Var("mach_peak", "quantities", "f64", "-", "Mach number at each peak"),
+    Var("clock_f_n", 0, "f64", "rad", "clock angle of the normal force at its peak: atan2(F_y, F_z)", np.nan),
     Var("sumsq", "quantities", "f64", "-", "sum of x^2 over the accumulated steps"),
     Var("count", 0, "i32", "-", "accumulated steps"),
     Var("flags", "flags", "i32", "-", "steps with each FLAG_COUNTER active"),
@@ -161,6 +162,11 @@ OUTPUTS = (
     ("q_alpha_tot", 0, "f64", "Pa rad"),
     ("F_aero_B", 3, "f64", "N"),
     ("M_aero_B", 3, "f64", "N m"),
+    ("F_n", 0, "f64", "N"),
+    ("M_mrp_B", 3, "f64", "N m"),
+    ("M_n", 0, "f64", "N m"),
+    ("n_B", 3, "f64", "g"),
+    ("n_lat", 0, "f64", "g"),
     ("aero_flag", 0, "i32", "-"),
     ("thrust", 0, "f64", "N"),
     ("mdot", "tanks", "f64", "kg/s"),
@@ -168,28 +174,50 @@ OUTPUTS = (
 )
 
 
+_DEG = float(np.degrees(1.0))
+
+
 @dataclass(frozen=True)
 class Quantity:
-    """A §6.2 accumulated quantity: max |x| with time, altitude, Mach, and RMS."""
+    """A §6.2 accumulated quantity: max |x| with time, altitude, Mach, and RMS.
+
+    source, component: the OUTPUTS field (and component) it is read from; unit: SI; label: its
+    printed name; display: (unit, factor from SI) of the report, CLI and compare."""
 
     name: str
     source: str
     component: int | None
     unit: str
+    label: str
+    display: tuple[str, float]
 
 
-#: The §6.2 quantities accumulated per member (order of the summary columns).
+_KN, _KNM, _G = ("kN", 1e-3), ("kN m", 1e-3), ("g", 1.0)
+
+#: The §6.2 quantities accumulated per member (order of the summary columns). Every table,
+#: figure, CLI line and comparison of peaks reads them from here.
 QUANTITY_DECL = (
-    Quantity("alpha", "alpha", None, "rad"),
-    Quantity("beta", "beta", None, "rad"),
-    Quantity("q_dyn", "q_dyn", None, "Pa"),
-    Quantity("f_y", "F_aero_B", 1, "N"),
-    Quantity("f_z", "F_aero_B", 2, "N"),
-    Quantity("alpha_tot", "alpha_tot", None, "rad"),
-    Quantity("q_alpha_tot", "q_alpha_tot", None, "Pa rad"),
+    Quantity("alpha", "alpha", None, "rad", "alpha", ("deg", _DEG)),
+    Quantity("beta", "beta", None, "rad", "beta", ("deg", _DEG)),
+    Quantity("q_dyn", "q_dyn", None, "Pa", "q_dyn", ("kPa", 1e-3)),
+    Quantity("f_y", "F_aero_B", 1, "N", "F_y", _KN),
+    Quantity("f_z", "F_aero_B", 2, "N", "F_z", _KN),
+    Quantity("alpha_tot", "alpha_tot", None, "rad", "alpha_tot", ("deg", _DEG)),
+    Quantity("q_alpha_tot", "q_alpha_tot", None, "Pa rad", "q alpha_tot", ("kPa deg", 1e-3 * _DEG)),
+    # the loads of a loads review (issue 26): resultant normal force, aerodynamic pitching and
+    # yawing moments about the vehicle's moment reference point and their resultant, axial and
+    # lateral load factors (non-gravitational specific force / g0, body axes)
+    Quantity("f_n", "F_n", None, "N", "F_n", _KN),
+    Quantity("m_y", "M_mrp_B", 1, "N m", "M_y,mrp", _KNM),
+    Quantity("m_z", "M_mrp_B", 2, "N m", "M_z,mrp", _KNM),
+    Quantity("m_n", "M_n", None, "N m", "M_n,mrp", _KNM),
+    Quantity("n_x", "n_B", 0, "g", "n_x", _G),
+    Quantity("n_lat", "n_lat", None, "g", "n_lat", _G),
 )
 QUANTITIES = tuple(q.name for q in QUANTITY_DECL)
 QUANTITY_UNITS = {q.name: q.unit for q in QUANTITY_DECL}
+#: Index of the resultant normal force in QUANTITIES: its clock angle is kept at its peak.
+F_N_INDEX = QUANTITIES.index("f_n")
 
 #: Per-member counters of flagged events (steps where a clamp or limit was active).
 FLAG_COUNTERS = ("n_atm_clamp", "n_wind_clamp", "n_aero_clamp", "n_tvc_saturated")
@@ -233,6 +261,9 @@ HISTORY: tuple[Column, ...] = (
     *_vec(("gimbal_pitch", "gimbal_yaw"), "state", "gimbal", "rad"),
     Column("thrust", "out", "thrust", None, "N"),
     Column("q_alpha_tot", "out", "q_alpha_tot", None, "Pa rad"),
+    Column("f_n", "out", "F_n", None, "N"),
+    *_vec(("m_mrp_x", "m_mrp_y", "m_mrp_z"), "out", "M_mrp_B", "N m"),
+    *_vec(("n_x", "n_y", "n_z"), "out", "n_B", "g"),
 )
 HISTORY_COLUMNS = tuple(c.name for c in HISTORY)
 HISTORY_INDEX = {name: i for i, name in enumerate(HISTORY_COLUMNS)}
@@ -262,6 +293,7 @@ FINAL_COLUMNS = (
     "t_liftoff",
     "t_tower",
     "tower_drift",
+    "f_n_clock",
 )
 FINAL_UNITS = dict(
     zip(
@@ -289,6 +321,7 @@ FINAL_UNITS = dict(
             "s",
             "s",
             "m",
+            "rad",
         ),
     )
 )
@@ -514,6 +547,7 @@ class Window:
     end_time: float
     end_mach: float
     end_altitude: float
+    end_q_dyn: float
 
 
 @dataclass(frozen=True)
@@ -1073,10 +1107,11 @@ def build_system(setup) -> System:
             start_time=float(w.start_time),
             start_q_dyn=float(w.start_q_dyn),
             start_mach=float(w.start_mach),
-            start_height=float(w.start_height),
+            start_height=max(float(w.start_height), float(setup.tower_height)),  # tower clearance
             end_time=float(w.end_time),
             end_mach=float(w.end_mach),
             end_altitude=float(w.end_altitude),
+            end_q_dyn=float(w.end_q_dyn),
         ),
         bins=_bins(setup.envelopes, setup.n_steps * setup.dt),
     )
@@ -1405,6 +1440,7 @@ def end_state_columns(sys: System, state: State, members) -> np.ndarray:
             state.t_liftoff,
             state.t_tower,
             state.tower_drift,
+            np.where(state.count > 0, state.clock_f_n, np.nan),
         ],
         axis=1,
     )

@@ -46,3 +46,37 @@ def test_rigid_body_derivatives_parity(ti_cpu, rng):
     err = np.linalg.norm(dw - dw_ref, axis=1)
     assert np.all(err <= 1e-12 * scale), (err / scale).max()
     np.testing.assert_array_equal(dw[:10][np.all(w[:10] == 0.0, axis=1)], 0.0)
+
+
+@ti.kernel
+def probe_loads(Fa: V3, Ma: V3, Ft: V3, m: S, r_cm: V3, r_mrp: V3, F_n: S, M_mrp: V3, M_n: S, n_B: V3, n_lat: S):
+    for i in range(m.shape[0]):
+        F_n[i], M_mrp[i], M_n[i], n_B[i], n_lat[i] = kd.load_indicators(Fa[i], Ma[i], Ft[i], m[i], r_cm[i], r_mrp[i])
+
+
+def test_load_indicators_parity_and_truth(ti_cpu, rng):
+    """The loads of a loads review: kernel = numpy, and both against an independent computation
+    (np.cross for the moment transfer, the 3-4-5 triangle, g0 from scipy.constants)."""
+    from scipy.constants import g as g0
+
+    n = 200
+    Fa = rng.normal(size=(n, 3)) * 1e5
+    Ma = rng.normal(size=(n, 3)) * 1e5
+    Ft = rng.normal(size=(n, 3)) * 1e6
+    m = 10.0 ** rng.uniform(2.0, 5.0, size=n)
+    r_cm = rng.normal(size=(n, 3)) * 5.0
+    r_mrp = rng.normal(size=(n, 3)) * 5.0
+    Fa[0] = (1e4, 3e3, 4e3)  # F_n = 5 kN exactly
+    ref = dy.load_indicators(Fa, Ma, Ft, m, r_cm, r_mrp)
+    got = [np.zeros(n), np.zeros((n, 3)), np.zeros(n), np.zeros((n, 3)), np.zeros(n)]
+    probe_loads(Fa, Ma, Ft, m, r_cm, r_mrp, *got)
+    for a, b in zip(got, ref):
+        np.testing.assert_allclose(a, b, rtol=1e-13, atol=1e-9)
+    F_n, M_mrp, M_n, n_B, n_lat = ref
+    assert F_n[0] == 5e3
+    np.testing.assert_allclose(F_n, np.hypot(Fa[:, 1], Fa[:, 2]), rtol=1e-15)
+    # the moment about the MRP: the same force system, so M_mrp = M_cm - (r_mrp - r_cm) x F
+    np.testing.assert_allclose(M_mrp, Ma - np.cross(r_mrp - r_cm, Fa), rtol=1e-12, atol=1e-6)
+    np.testing.assert_allclose(M_n, np.hypot(M_mrp[:, 1], M_mrp[:, 2]), rtol=1e-15)
+    np.testing.assert_allclose(n_B * m[:, None] * g0, Fa + Ft, rtol=1e-14)
+    np.testing.assert_allclose(n_lat, np.hypot(n_B[:, 1], n_B[:, 2]), rtol=1e-15)

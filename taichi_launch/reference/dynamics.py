@@ -13,9 +13,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from taichi_launch.constants import G0
 from taichi_launch.reference.quaternion import matvec, quat_to_dcm, stack_last
 
-__all__ = ["rigid_body_derivatives"]
+__all__ = ["rigid_body_derivatives", "load_indicators"]
 
 
 _I = np.arange(3)
@@ -70,3 +71,26 @@ def rigid_body_derivatives(F_I, M_I, m, I_B, q, w_I):
     I_I = R @ I_B @ Rt
     rhs_B = matvec(Rt, M_I - cross(w_I, matvec(I_I, w_I)))
     return F_I / m[..., None], matvec(R, matvec(inverse3(I_B), rhs_B))
+
+
+def load_indicators(F_aero_B, M_aero_B, F_T_B, m, r_cm_B, r_mrp_B):
+    """The loads of a loads review from one evaluation, body axes (issue 26).
+
+    F_aero_B, M_aero_B: (N, 3) [N, N m], the aerodynamic force and its moment about the centre of
+    mass (aero.aero_loads); F_T_B: (N, 3) [N], the thrust force; m: (N,) [kg]; r_cm_B: (N, 3)
+    [m], the centre of mass; r_mrp_B: (N, 3) or (3,) [m], the vehicle's moment reference point.
+    Returns F_n (N,) [N], the resultant normal force sqrt(F_y^2 + F_z^2); M_mrp_B (N, 3) [N m],
+    the aerodynamic moment about the moment reference point, M_cm + (r_cm - r_mrp) x F_aero;
+    M_n (N,) [N m], its resultant sqrt(M_y^2 + M_z^2) (pitch and yaw); n_B (N, 3) [g], the load
+    factors, the non-gravitational specific force (F_aero + F_T) / (m g0) (G0 = 9.80665 m/s^2;
+    n_x > 0 pushes the vehicle forward); n_lat (N,) [g], the lateral load factor
+    sqrt(n_y^2 + n_z^2).
+    """
+    F_aero_B = np.asarray(F_aero_B, dtype=np.float64)
+    F_n = np.sqrt(F_aero_B[..., 1] ** 2 + F_aero_B[..., 2] ** 2)
+    arm = np.asarray(r_cm_B, dtype=np.float64) - np.asarray(r_mrp_B, dtype=np.float64)
+    M_mrp_B = np.asarray(M_aero_B, dtype=np.float64) + cross(arm, F_aero_B)
+    M_n = np.sqrt(M_mrp_B[..., 1] ** 2 + M_mrp_B[..., 2] ** 2)
+    n_B = (F_aero_B + np.asarray(F_T_B, dtype=np.float64)) / (np.asarray(m, dtype=np.float64)[..., None] * G0)
+    n_lat = np.sqrt(n_B[..., 1] ** 2 + n_B[..., 2] ** 2)
+    return F_n, M_mrp_B, M_n, n_B, n_lat

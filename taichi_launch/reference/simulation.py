@@ -260,6 +260,8 @@ def evaluate(
     a_I, dw_I = dynamics.rigid_body_derivatives(F_I, M_I, m, I_B, q, w_I)
     e = sys.earth
     a_I = a_I + gravity.gravity_accel(r_I, e.mu, e.j2, e.radius)
+    mrp = np.stack([S.member_constant(members, f"aero.mrp_{c}", ae.mrp_B[j]) for j, c in enumerate("xyz")], axis=-1)
+    F_n, M_mrp_B, M_n, n_B, n_lat = dynamics.load_indicators(F_aero_B, M_aero_B, F_T_B, m, r_cm_B, mrp)
     return dict(
         dv=a_I,
         dw=dw_I,
@@ -274,6 +276,11 @@ def evaluate(
         q_alpha_tot=q_dyn * alpha_tot,
         F_aero_B=F_aero_B,
         M_aero_B=M_aero_B,
+        F_n=F_n,
+        M_mrp_B=M_mrp_B,
+        M_n=M_n,
+        n_B=n_B,
+        n_lat=n_lat,
         aero_flag=aero_flag,
         thrust=T_total,
         mdot=mdot,
@@ -358,7 +365,8 @@ def _component(x, j):
 def window_update(sys: System, members, state: State, out, t, run):
     """The analysis window (setup.AnalysisWindow) at the outputs of time t: opens when every
     start condition holds (the height above each member's ground, ``earth.h_pad``), closes for
-    good at the first end condition. Returns the members whose step at t is accumulated (window
+    good at the first end condition (time, Mach or altitude above, q_dyn below its end gate).
+    Returns the members whose step at t is accumulated (window
     open and airspeed at least the gate)."""
     w, h = sys.win, out["env"]["h"]
     opens = (
@@ -371,7 +379,7 @@ def window_update(sys: System, members, state: State, out, t, run):
         & (state.held == 0)  # never while held on the pad (the wind over a fixed body)
     )
     win = np.where(run & opens, 1, state.win)
-    ends = (t > w.end_time) | (out["mach"] > w.end_mach) | (h > w.end_altitude)
+    ends = (t > w.end_time) | (out["mach"] > w.end_mach) | (h > w.end_altitude) | (out["q_dyn"] < w.end_q_dyn)
     win = np.where(run & (win == 1) & ends, 2, win)
     state.win = win
     acc = run & (win == 1) & (out["V"] >= sys.num.gate_airspeed)
@@ -404,6 +412,8 @@ def _accumulate(sys: System, state: State, out, t, acc, run, dt):
     envelope_update(sys.bins, state, vals, (np.broadcast_to(t, acc.shape), out["env"]["h"], out["mach"]), acc)
     x = np.abs(vals)
     better = (x > state.peak) & acc[:, None]
+    fn = better[:, S.F_N_INDEX]  # the clock angle of the normal force at its peak
+    state.clock_f_n = np.where(fn, np.arctan2(out["F_aero_B"][:, 1], out["F_aero_B"][:, 2]), state.clock_f_n)
     state.peak = np.where(better, x, state.peak)
     state.t_peak = np.where(better, t, state.t_peak)
     state.h_peak = np.where(better, out["env"]["h"][:, None], state.h_peak)
