@@ -748,6 +748,21 @@ class Ensemble:
                 self.hist[slot, s, c] = x
 
     @ti.func
+    def stage_settling(self, i, t):
+        """Twin of reference stage_settling for member i at time t: 1 within win.stage_settle
+        after the separation that started its current stage or after that stage's ignition."""
+        settling = 0
+        if ti.static(self.opt["staged"]):
+            settle = self.cst("win.stage_settle")
+            stage = self.stage[i]
+            for k in ti.static(range(2, self.n_stages + 1)):
+                if stage == k:
+                    t0 = self.t_stage_start[i]
+                    if t - self.t_separation[i][k - 2] < settle or (t >= t0 and t - t0 < settle):
+                        settling = 1
+        return settling
+
+    @ti.func
     def window_update(self, i, t, env, out):
         """The analysis window at the outputs of time t; returns 1 when the step is accumulated."""
         win = self.win[i]
@@ -770,7 +785,7 @@ class Ensemble:
             win = 2
         self.win[i] = win
         acc = 0
-        if win == 1 and out.V >= self.cst("num.gate_airspeed"):
+        if win == 1 and out.V >= self.cst("num.gate_airspeed") and self.stage_settling(i, t) == 0:
             acc = 1
             if not (self.t_win_first[i] == self.t_win_first[i]):  # NaN: the first accumulated step
                 self.t_win_first[i] = t

@@ -115,7 +115,8 @@ def make_setup(
     window_end_time_s: float | None = None,
     window_end_mach: float | None = None,
     window_end_altitude_m: float | None = None,
-    window_end_q_dyn_pa: float = _opt("window_end_q_dyn_pa"),
+    window_end_q_dyn_pa: float | None = None,
+    window_stage_settle_s: float = _opt("window_stage_settle_s"),
     envelope_time_bins: int = _opt("envelope_time_bins"),
     envelope_time_max_s: float | None = None,
     envelope_altitude_bins: int = _opt("envelope_altitude_bins"),
@@ -145,7 +146,8 @@ def make_setup(
     each member chooses among (issue 15: member i flies profile
     ``members.constants["wind.profile"][i]``, profile 0 when the members carry no such index).
     atmosphere_file: a user atmosphere CSV (inputs.atmosphere_csv; default: US76).
-    window_*: the analysis window of the peaks and RMS (setup.AnalysisWindow; None: no end).
+    window_*: the analysis window of the peaks and RMS (setup.AnalysisWindow; None: no end;
+    window_end_q_dyn_pa None: half of window_start_q_dyn_pa).
     envelope_*: the bins of the per-member binned envelopes (setup.EnvelopeBins).
     """
     given = {k: v for k, v in locals().items() if k != "member_scalars"}  # every keyword as passed
@@ -224,6 +226,7 @@ def make_setup(
             window_end_mach,
             window_end_altitude_m,
             window_end_q_dyn_pa,
+            window_stage_settle_s,
         ),
         envelopes=EnvelopeBins(
             time_bins=envelope_time_bins,
@@ -237,7 +240,7 @@ def make_setup(
     )
 
 
-def _window(t0, q0, m0, h0, t1, m1, h1, q1) -> AnalysisWindow:
+def _window(t0, q0, m0, h0, t1, m1, h1, q1, settle) -> AnalysisWindow:
     """The AnalysisWindow of make_setup's window keywords (None: no end)."""
 
     def end(x):
@@ -251,7 +254,8 @@ def _window(t0, q0, m0, h0, t1, m1, h1, q1) -> AnalysisWindow:
         end_time=end(t1),
         end_mach=end(m1),
         end_altitude=end(h1),
-        end_q_dyn=float(q1),
+        end_q_dyn=0.5 * float(q0) if q1 is None else float(q1),
+        stage_settle=float(settle),
     )
 
 

@@ -580,14 +580,24 @@ OPTIONS: tuple[Option, ...] = (
     ),
     Option(
         "window.end_q_dyn_pa",
-        10000.0,
-        _number(0.0),
+        None,
+        _optional(_number(0.0)),
         "Pa",
-        "window closes for good once q_dyn falls below this after it opened (default 10 kPa: leaving "
-        "the sensible atmosphere, or the descent of an unguided flight; half the start gate, a hysteresis "
-        "against gusts; 0: never)",
+        "window closes for good once q_dyn falls below this after it opened (default: half the start "
+        "gate, 10 kPa: leaving the sensible atmosphere, or an unguided flight slowing towards apogee; "
+        "below the start gate, a hysteresis against gusts; 0: never)",
         kw="window_end_q_dyn_pa",
         flag="--window-end-q",
+    ),
+    Option(
+        "window.stage_settle_s",
+        2.0,
+        _number(0.0),
+        "s",
+        "a staged vehicle's steps this long after each separation and each upper-stage ignition are "
+        "left out of the window (their transients; default 2 s, a few time constants of the attitude loop)",
+        kw="window_stage_settle_s",
+        flag="--window-stage-settle",
     ),
     Option(
         "window.end_time_s",

@@ -221,8 +221,10 @@ class AnalysisWindow:
     q_dyn >= start_q_dyn [Pa], Mach >= start_mach, height above the ground >= start_height [m]
     and >= the site's tower height (tower clearance), and the airspeed gate - and closes for good
     at the first step where t > end_time [s], Mach > end_mach, altitude > end_altitude [m]
-    (NO_END: never) or q_dyn < end_q_dyn [Pa] (0: never). A peak at the window's first or last
-    accumulated step is flagged ``<q>_on_edge`` in the summary.
+    (NO_END: never) or q_dyn < end_q_dyn [Pa] (0: never). A staged vehicle's steps within
+    stage_settle [s] after each separation and each upper-stage ignition are not accumulated (the
+    transients of the event). A peak at the window's first or last accumulated step is flagged
+    ``<q>_on_edge`` in the summary.
 
     The defaults (start_q_dyn 20 kPa, end_q_dyn 10 kPa) bound the loads to aerodynamically
     established flight: the lift-off transient (angles of the wind over a low airspeed, decaying
@@ -239,6 +241,14 @@ class AnalysisWindow:
     end_mach: float = NO_END
     end_altitude: float = NO_END
     end_q_dyn: float = 10_000.0
+    stage_settle: float = 2.0
+
+    def __post_init__(self):
+        if self.end_q_dyn > 0.0 and not self.end_q_dyn < self.start_q_dyn:
+            raise ValueError(
+                f"window end_q_dyn ({self.end_q_dyn:g} Pa) must be below start_q_dyn ({self.start_q_dyn:g} Pa), "
+                "or 0 for no q_dyn end: the window would close at the step it opens"
+            )
 
 
 @dataclass(frozen=True)

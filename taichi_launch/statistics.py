@@ -49,6 +49,7 @@ __all__ = [
     "DEFAULT_STATUSES",
     "PEAK_QUANTITIES",
     "CHAPTER6_QUANTITIES",
+    "present_quantities",
     "DISPLAY_UNITS",
     "SI_UNITS",
     "percentile_label",
@@ -88,6 +89,15 @@ DEFAULT_LEVELS = (50.0, 90.0, 99.0, 99.865, 99.9)
 SI_UNITS = {q.name: q.unit for q in QUANTITY_DECL}
 #: Report units: quantity -> (unit, factor from SI to that unit) (system.QUANTITY_DECL).
 DISPLAY_UNITS = {q.name: q.display for q in QUANTITY_DECL}
+
+
+def present_quantities(summary: pd.DataFrame) -> tuple[str, ...]:
+    """Host-only. The PEAK_QUANTITIES whose peak column ``<q>_max`` the summary has (the
+    default quantities of the statistics functions); ValueError when it has none."""
+    qs = tuple(q for q in PEAK_QUANTITIES if f"{q}_max" in summary.columns)
+    if not qs:
+        raise ValueError(f"summary has no peak column; expected some of {[q + '_max' for q in PEAK_QUANTITIES]}")
+    return qs
 
 
 def percentile_label(p: float) -> str:
@@ -178,7 +188,7 @@ def percentile_ci(values, p: float, conf: float = 0.95) -> tuple[float, float, f
 
 def peak_statistics(
     summary: pd.DataFrame,
-    quantities=PEAK_QUANTITIES,
+    quantities=None,
     probs=(0.5, 0.9, 0.99, 0.999),
     conf: float = 0.95,
     statuses=DEFAULT_STATUSES,
@@ -194,6 +204,7 @@ def peak_statistics(
     probs = _check_probs(probs)
     mask, excluded = member_filter(summary, statuses)
     rows = {}
+    quantities = present_quantities(summary) if quantities is None else quantities
     for q in quantities:
         col = f"{q}_max"
         if col not in summary.columns:
@@ -416,7 +427,7 @@ def upper_bound_index(n: int, p: float, conf: float = 0.95) -> int | None:
 
 def upper_bounds(
     summary: pd.DataFrame,
-    quantities=PEAK_QUANTITIES,
+    quantities=None,
     probs=(0.99, 0.99865),
     conf: float = 0.95,
     statuses=DEFAULT_STATUSES,
@@ -431,6 +442,7 @@ def upper_bounds(
     probs = _check_probs(probs)
     mask, _ = member_filter(summary, statuses)
     rows = []
+    quantities = present_quantities(summary) if quantities is None else quantities
     for q in quantities:
         x = np.sort(summary.loc[mask, f"{q}_max"].to_numpy(dtype=np.float64))
         x = x[np.isfinite(x)]
@@ -505,7 +517,7 @@ def prcc(X, y) -> np.ndarray:
 
 
 def drivers(
-    summary: pd.DataFrame, inputs, quantities=PEAK_QUANTITIES, conf: float = 0.95, statuses=DEFAULT_STATUSES
+    summary: pd.DataFrame, inputs, quantities=None, conf: float = 0.95, statuses=DEFAULT_STATUSES
 ) -> pd.DataFrame:
     """Host-only. Which dispersed inputs drive which peaks: Spearman and PRCC with Fisher CIs.
 
@@ -534,6 +546,7 @@ def drivers(
         else:
             skipped.append(c)
     rows = []
+    quantities = present_quantities(summary) if quantities is None else quantities
     for q in quantities:
         y = used[f"{q}_max"].to_numpy(dtype=np.float64)
         X = used[names].to_numpy(dtype=np.float64) if names else np.empty((len(used), 0))

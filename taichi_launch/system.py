@@ -548,6 +548,7 @@ class Window:
     end_mach: float
     end_altitude: float
     end_q_dyn: float
+    stage_settle: float
 
 
 @dataclass(frozen=True)
@@ -1112,6 +1113,7 @@ def build_system(setup) -> System:
             end_mach=float(w.end_mach),
             end_altitude=float(w.end_altitude),
             end_q_dyn=float(w.end_q_dyn),
+            stage_settle=float(w.stage_settle),
         ),
         bins=_bins(setup.envelopes, setup.n_steps * setup.dt),
     )

@@ -10,7 +10,7 @@ from taichi_launch import statistics as st
 
 def _summary(values: dict, n: int) -> pd.DataFrame:
     df = pd.DataFrame({"member": np.arange(n), "status": ["ok"] * n})
-    for q in st.PEAK_QUANTITIES:
+    for q in st.CHAPTER6_QUANTITIES:
         df[f"{q}_max"] = values[q]
     return df
 

@@ -92,6 +92,8 @@ def _setup(vehicle, **kw):
         isp_scale=g.uniform(0.95, 1.05, n),
         history_members=np.arange(0, n, 3),
         decimation=1,
+        window_start_q_dyn_pa=0.0,  # the whole flight: the tiny vehicle never reaches 20 kPa
+        window_end_q_dyn_pa=0.0,
         **kw,
     )
 
@@ -152,3 +154,22 @@ def test_per_stage_loads_agree(pairs, name):
         assert ref_res.summary[col].notna().all(), col
         ok = _close(ker.summary[col], ref_res.summary[col])
         assert ok.all(), (col, ker.summary[col][~ok].head(), ref_res.summary[col][~ok].head())
+
+
+@pytest.mark.parametrize("name", ["A", "B"])
+def test_the_window_skips_the_settling_after_separation_and_ignition(pairs, name):
+    """window.stage_settle_s (2 s by default): no step within 2 s after the separation or the
+    upper stage's ignition is accumulated, found again in the full-rate histories."""
+    ref_res, _ = pairs[name]
+    s, h = ref_res.summary.set_index("member"), ref_res.history
+    for q in ("alpha", "q_dyn", "f_n"):
+        t = s[f"{q}_t_max_stage2"]
+        ok = t.notna()
+        assert ok.any()
+        assert (t[ok] >= s["t_separation_1"][ok] + 2.0 - 1e-9).all(), q
+    for member, hm in h.groupby("member"):
+        row = s.loc[member]
+        flying = hm[(hm.t >= row.window_start_s) & (hm.t <= row.window_end_s) & (hm.airspeed >= 10.0)]
+        t_sep, t_ign = row.t_separation_1, row.t_ignition_2
+        settling = ((flying.t >= t_sep) & (flying.t - t_sep < 2.0)) | ((flying.t >= t_ign) & (flying.t - t_ign < 2.0))
+        assert settling.sum() > 60 and row.n_steps == len(flying) - settling.sum()

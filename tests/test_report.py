@@ -29,7 +29,7 @@ def synthetic(members, n_hist=16, samples=151, seed=0):
     """Results in the results.assemble layout from made-up raw arrays (no simulation)."""
     rng = np.random.default_rng(seed)
     n, nq, nc = members.n, len(results.QUANTITIES), len(results.HISTORY_COLUMNS)
-    peak = rng.lognormal(0.0, 0.25, (n, nq)) * np.array([0.05, 0.02, 3e4, 4e5, 4e5, 0.06, 1e3])
+    peak = rng.lognormal(0.0, 0.25, (n, nq)) * np.array([0.05, 0.02, 3e4, 4e5, 4e5, 0.06, 1e3, 5e5, 1e6, 1e6, 1.4e6, 3.0, 0.05])
     status = rng.choice(4, n, p=[0.88, 0.06, 0.03, 0.03])
     status[:5] = [0, 1, 0, 2, 3][:n]  # every status present
     peak[status == 3] = np.nan
@@ -189,8 +189,8 @@ def test_mc_html_offline_and_images_exist(mc):
     imgs = check_offline_html(html_path, md_path)
     assert all(src.startswith("figures/") and src.endswith(".png") for src in imgs)
     assert (
-        len(imgs) == 10
-    )  # 2 boxplots, drivers, histograms, convergence, scatter, 3 binned envelopes, history envelopes
+        len(imgs) == 11
+    )  # 3 boxplots, drivers, histograms, convergence, scatter, 3 binned envelopes, history envelopes
     assert all((html_path.parent / s).stat().st_size > 1000 for s in imgs)
 
 
@@ -330,10 +330,15 @@ def test_mc_q_alpha_tot_upper_bounds_and_drivers_equal_recomputation(mc):
     ub = md_table(md, "One-sided upper 95 % confidence bounds of the peak percentiles")
     for _, r in ub.iterrows():
         q = next(
-            k
-            for k in (*QS, "q_alpha_tot")
-            if r["quantity"] == f"peak {NAME.get(k, 'q alpha_tot')} [{UNIT.get(k, ('kPa deg',))[0]}]"
+            (
+                k
+                for k in (*QS, "q_alpha_tot")
+                if r["quantity"] == f"peak {NAME.get(k, 'q alpha_tot')} [{UNIT.get(k, ('kPa deg',))[0]}]"
+            ),
+            None,
         )
+        if q is None:  # the other declared quantities (F_z, F_n, moments, load factors): test_loads
+            continue
         f = UNIT[q][1] if q in UNIT else 1e-3 * np.degrees(1.0)
         v = np.sort(kept[f"{q}_max"].dropna().to_numpy()) * f
         p, k = float(r["level [%]"]) / 100.0, np.arange(1, v.size + 1)
@@ -346,7 +351,7 @@ def test_mc_q_alpha_tot_upper_bounds_and_drivers_equal_recomputation(mc):
     drv = md_table(md, "Rank correlations of the dispersed inputs with the peaks")
     assert set(drv["input"]) == {"k_sigma"}  # the seed is not an input
     for _, r in drv.iterrows():
-        q = {v: k for k, v in NAME.items()}.get(r["peak"], "q_alpha_tot")
+        q = {v: k for k, v in report.LABELS.items()}[r["peak"]]
         sub = kept.dropna(subset=[f"{q}_max"])
         ref = sps.spearmanr(sub["k_sigma"], sub[f"{q}_max"]).statistic
         assert int(r["n"]) == len(sub) and close(r["Spearman r_s"], ref) and close(r["PRCC"], ref)

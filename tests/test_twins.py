@@ -53,6 +53,7 @@ ALLOWED_EXTRAS = {
 #: The numpy wiring functions that must have an Ensemble method of the same name.
 WIRING_FUNCTIONS = (
     "window_update",
+    "stage_settling",
     "environment",
     "evaluate",
     "thrust_directions",

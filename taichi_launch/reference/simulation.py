@@ -383,9 +383,23 @@ def window_update(sys: System, members, state: State, out, t, run):
     win = np.where(run & (win == 1) & ends, 2, win)
     state.win = win
     acc = run & (win == 1) & (out["V"] >= sys.num.gate_airspeed)
+    if sys.vehicle.staged:
+        acc = acc & ~stage_settling(state, t, w.stage_settle)
     state.t_win_first = np.where(acc & np.isnan(state.t_win_first), t, state.t_win_first)
     state.t_win_last = np.where(acc, t, state.t_win_last)
     return acc
+
+
+def stage_settling(state: State, t, settle):
+    """The members (N,) bool within ``settle`` [s] after the separation that started their
+    current stage (stage >= 2) or after its ignition (``t_stage_start``) at time t [s]: the
+    transients of the events, left out of the window."""
+    rows = np.arange(state.stage.shape[0])
+    upper = state.stage >= 2
+    t_sep = state.t_separation[rows, np.maximum(state.stage - 2, 0)]
+    after_sep = upper & (t - t_sep < settle)
+    after_ign = upper & (t >= state.t_stage_start) & (t - state.t_stage_start < settle)
+    return after_sep | after_ign
 
 
 def envelope_update(bins: S.Bins, state: State, vals, coords, acc) -> None:
@@ -762,6 +776,7 @@ def run(setup, progress=None, window: int = 600) -> S.RawResults:
 
 __all__ = [
     "window_update",
+    "stage_settling",
     "mass_properties",
     "era",
     "rotations",
