@@ -151,7 +151,7 @@ def provenance(manifest: dict) -> dict:
         "arch": ident.get("arch"),
         "members": ident.get("n_members"),
         "version": manifest.get("versions", {}).get("taichi_launch"),
-        "git_commit": manifest.get("git_commit"),
+        **({"git_commit": manifest["git_commit"]} if manifest.get("git_commit") else {}),  # only where known
         "command": manifest.get("command"),
         "created": manifest.get("created"),
         "source": manifest.get("source"),
@@ -320,11 +320,20 @@ def check_out_dir(campaign, out_dir: Path, backend: str, arch: str, locked: bool
 
 
 def _git_commit() -> str | None:
-    """HEAD of the checkout the package runs from (with "-dirty" for local changes); None outside git."""
+    """HEAD of the checkout the package runs from (with "-dirty" for local changes); None
+    outside git, and None where the package's files are not tracked by the repository around
+    them (a wheel installed into a virtual environment inside some checkout)."""
     import subprocess
 
     here = Path(__file__).resolve().parent
     try:
+        subprocess.run(
+            ["git", "ls-files", "--error-unmatch", Path(__file__).name],
+            cwd=here,
+            capture_output=True,
+            timeout=10,
+            check=True,
+        )
         head = subprocess.run(
             ["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True, timeout=10, check=True
         ).stdout.strip()
@@ -339,6 +348,21 @@ def _git_commit() -> str | None:
     except (OSError, subprocess.SubprocessError):
         return None
     return head + ("-dirty" if dirty else "") if head else None
+
+
+def _data_files(campaign) -> dict:
+    """{role: {"path", "sha256"}} of the data files a campaign reads (Campaign.data_files; the
+    fingerprint hashes their contents), so a reviewer can check the copies they rerun with."""
+    out = {}
+    for role, path in campaign.data_files().items():
+        if path is None:
+            continue
+        try:
+            digest = hashlib.sha256(Path(path).read_bytes()).hexdigest()
+        except OSError:
+            digest = None
+        out[role] = {"path": str(path), "sha256": digest}
+    return out
 
 
 def prepare(campaign, out_dir: Path, backend: str, arch: str) -> dict:
@@ -370,10 +394,16 @@ def prepare(campaign, out_dir: Path, backend: str, arch: str) -> dict:
         "source": str(campaign.source_path),
         "overrides": list(campaign.overrides),
         "command": list(sys.argv),
-        "git_commit": _git_commit(),
         # the physical setup as run (also in campaign.toml): recorded in every output file
         "setup": {k: campaign.config[k] for k in ("earth", "environment", "turbulence", "simulation", "window")},
+        # the structured definition as run (issue 26): campaign_config.campaign_from_definition
+        # rebuilds the campaign, with this fingerprint, from it; and the data files it read
+        "definition": campaign.definition(),
+        "data_files": _data_files(campaign),
     }
+    commit = _git_commit()
+    if commit:  # only where known: a wheel install has none
+        manifest["git_commit"] = commit
     atomic_write_bytes(out_dir / "campaign.toml", campaign.resolved_toml().encode())
     members = campaign.members()
     df = pd.DataFrame(members.to_dict())
@@ -1493,8 +1523,11 @@ class Replay:
     tolerance: float
 
 
-def replay_member(out_dir, member: int) -> Replay:
+def replay_member(out_dir, member: int, progress=None) -> Replay:
     """Re-run one member of a campaign folder alone on the numpy reference, recording its history.
+
+    progress: optional callable(steps_done, n_steps) (api.run's); a :class:`RunProgress` is
+    started (with the flight's duration) once the member is found, before it runs.
 
     The comparison covers every numeric summary column; the difference is relative to
     max(|saved|, 1e-300), with columns that are exactly equal counting 0. Tolerance: 0 for a
@@ -1538,7 +1571,9 @@ def replay_member(out_dir, member: int) -> Replay:
         )
     saved = rows.iloc[0]
     one = campaign.members().take(np.array([member]))
-    res = api.run(campaign.setup(one, np.array([0])), backend="numpy")
+    if isinstance(progress, RunProgress):
+        progress.start(campaign.config["simulation"]["duration_s"])
+    res = api.run(campaign.setup(one, np.array([0])), backend="numpy", progress=progress)
     new = res.summary.iloc[0].copy()  # the member keeps its global number
     history = res.history.copy()
     worst = 0.0
@@ -1714,3 +1749,90 @@ class Progress:
         """Close the bar (if any)."""
         if self._bar is not None:
             self._bar.close()
+
+
+class RunProgress:
+    """Progress of one run (``simulate``, ``replay``), in seconds of flight: a callable
+    ``(steps_done, n_steps)`` for ``api.run(progress=...)``, the campaign's mechanism for one run.
+
+    :meth:`start` logs what runs (``intro``) and starts the clock, once the inputs are checked
+    (so that a bad input ends with its one error line alone). Then a tqdm bar on stderr when
+    ``show`` (None: stderr is a terminal and INFO is logged, as :class:`Progress`); otherwise
+    each report is logged at INFO ("simulate: 10 of 120 s of flight (8 %), 2.4 s so far, about
+    26 s left"), at most one line per ``every_s`` seconds of wall time, plus the last; nothing
+    at all when INFO is not logged (``-q``). label: the lines' prefix; duration_s: the flight's
+    duration [s] (or given to start); clock: the time source [s].
+    """
+
+    def __init__(
+        self,
+        label: str,
+        duration_s: float | None = None,
+        intro: str = "",
+        show: bool | None = None,
+        every_s: float = 5.0,
+        clock=None,
+    ):
+        self.label, self.intro, self.every_s = label, intro, float(every_s)
+        self.duration_s = float("nan") if duration_s is None else float(duration_s)
+        self.clock = clock or time.perf_counter
+        self.t0 = self.clock()
+        self._show = show
+        self._last_log: float | None = None
+        self._bar = None
+        self.done_s = 0.0
+
+    def start(self, duration_s: float | None = None) -> None:
+        """The run starts: log the intro (``{duration}`` in it: the flight's duration [s]),
+        start the clock and the bar."""
+        if duration_s is not None:
+            self.duration_s = float(duration_s)
+        if self.intro:
+            log.info(self.intro.replace("{duration}", f"{self.duration_s:g}"))
+        self.t0 = self.clock()
+        show = self._show
+        if show is None:
+            show = sys.stderr.isatty() and log.isEnabledFor(logging.INFO)
+        if show and math.isfinite(self.duration_s):
+            from tqdm import tqdm
+
+            self._bar = tqdm(
+                total=self.duration_s,
+                desc=self.label,
+                unit="s",
+                dynamic_ncols=True,
+                file=sys.stderr,
+                bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} s of flight [{elapsed}<{remaining}]",
+            )
+
+    def __call__(self, steps_done: int, n_steps: int) -> None:
+        frac = steps_done / max(n_steps, 1)
+        self.done_s = self.duration_s * frac
+        if self._bar is not None:
+            self._bar.n = min(self.done_s, self.duration_s)
+            self._bar.refresh()
+            return
+        now = self.clock()
+        last = steps_done >= n_steps
+        if self._last_log is not None and now - self._last_log < self.every_s and not last:
+            return
+        self._last_log = now
+        wall = now - self.t0
+        left = "" if last or frac <= 0 else f", about {_fmt_duration(wall * (1 - frac) / frac)} left"
+        log.info(
+            "%s: %.4g of %g s of flight (%.0f %%), %.1f s so far%s",
+            self.label,
+            self.done_s,
+            self.duration_s,
+            100.0 * frac,
+            wall,
+            left,
+        )
+
+    def close(self, done: bool = True) -> None:
+        """Close the bar (if any); ``done``: the run finished, its wall time is logged."""
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
+        if done:
+            log.info("%s: done in %.1f s", self.label, self.clock() - self.t0)

@@ -41,7 +41,16 @@ from taichi_launch import api, uq
 from taichi_launch import setup as _setup
 from taichi_launch.errors import InputError
 
-__all__ = ["DISTRIBUTIONS", "KINDS", "SCALAR_DOMAINS", "Campaign", "load_campaign", "stream", "draw"]
+__all__ = [
+    "DISTRIBUTIONS",
+    "KINDS",
+    "SCALAR_DOMAINS",
+    "Campaign",
+    "load_campaign",
+    "campaign_from_definition",
+    "stream",
+    "draw",
+]
 
 KINDS = ("montecarlo", "sensitivity")
 #: dist name -> its parameters (required, then optional; uq.DISTRIBUTIONS plus the list sweep).
@@ -724,6 +733,29 @@ def _to_toml(cfg: dict) -> str:
     return "\n".join(lines)
 
 
+#: Keys a resolved config holds as defaults but a campaign file may not give together with
+#: another key (campaign_config._check_initial): left out of the campaign as written so that it
+#: loads again (their values are the defaults the loader fills in once more).
+_UNUSED_WITH = {
+    ("initial", "position_m"): ("site", ("lat_deg", "lon_deg", "h_m")),
+    ("initial", "quaternion"): ("initial", ("yaw_deg", "roll_deg", "elevation_deg")),
+}
+
+
+def _loadable(cfg: dict, keep_none: bool = False) -> dict:
+    """A copy of a resolved config that loads again: the keys of _UNUSED_WITH dropped where the
+    key that excludes them is set, and (unless ``keep_none``) the None values (a TOML file
+    cannot hold them; the loader fills the same defaults in)."""
+    out = {s: dict(t) for s, t in cfg.items()}
+    for (section, key), (other, names) in _UNUSED_WITH.items():
+        if out.get(section, {}).get(key) is not None and other in out:
+            for n in names:
+                out[other].pop(n, None)
+    if keep_none:
+        return out
+    return {s: {k: v for k, v in t.items() if v is not None} for s, t in out.items()}
+
+
 def _sha256_file(path: Path | None) -> str | None:
     return None if path is None else hashlib.sha256(path.read_bytes()).hexdigest()
 
@@ -869,7 +901,20 @@ class Campaign:
         """
         head = [f"# resolved from {self.source_path}"]
         head += [f"# --set {o}" for o in self.overrides]
-        return "\n".join(head) + "\n" + _to_toml(self.config)
+        return "\n".join(head) + "\n" + _to_toml(_loadable(self.config))
+
+    def definition(self) -> dict:
+        """The structured campaign definition as run, as plain data (JSON- and TOML-able):
+        section -> key -> value, the fully resolved config (overrides applied, every default
+        filled in, paths absolute, ``guidance`` / ``wind_frame`` resolved, each dispersion with
+        all its parameters, ``correlations`` and ``stopping`` when the campaign has them), the
+        same content as :meth:`resolved_toml`. Written to manifest.json ("definition") and the
+        report (tables/campaign_definition.json); :func:`campaign_from_definition` rebuilds the
+        same campaign, with the same fingerprint, from it (on a machine where the data files
+        are at the same paths with the same contents). Angles in deg, other values SI, as in a
+        campaign file (each key's unit: docs/options.md); null: no value (the key's default
+        none, e.g. a window that never closes on time)."""
+        return json.loads(json.dumps(_loadable(self.config, keep_none=True)))
 
     def fingerprint(self) -> str:
         """sha256 (hex) of the resolved config and the contents of the data files.
@@ -942,7 +987,28 @@ def load_campaign(path: str | Path, overrides=()) -> Campaign:
     data file; the vehicle and wind loaders raise their own InputErrors for bad data files.
     """
     path = Path(path).expanduser().resolve()
-    raw = _read_toml(path)
+    return _load_raw(_read_toml(path), path, overrides)
+
+
+def campaign_from_definition(definition: dict, source: str | Path | None = None) -> Campaign:
+    """Host-only. The Campaign of a structured definition (:meth:`Campaign.definition`, as in
+    manifest.json's "definition" or the report's tables/campaign_definition.json): validated,
+    its data files loaded and its members drawn exactly as :func:`load_campaign` does with a
+    file of the same content, so it has the same fingerprint as the campaign it came from.
+
+    definition: section -> key -> value (JSON nulls are defaults, as a missing key);
+    source: where it was read from (named in error messages and as the campaign's source_path;
+    a relative data path in it is relative to its folder; default: the working folder).
+    Raises InputError as load_campaign does."""
+    if not isinstance(definition, dict) or not all(isinstance(v, dict) for v in definition.values()):
+        raise InputError("a campaign definition: an object of sections, each an object of keys", file=source)
+    path = Path(source if source is not None else "campaign-definition.json").expanduser().resolve()
+    raw = {s: {k: v for k, v in t.items() if v is not None} for s, t in json.loads(json.dumps(definition)).items()}
+    return _load_raw(raw, path, ())
+
+
+def _load_raw(raw: dict, path: Path, overrides=()) -> Campaign:
+    """load_campaign of a parsed campaign file ``raw`` (read from ``path``)."""
     overrides = tuple(str(o) for o in overrides)
     ctx = _Ctx(path, _apply_overrides(raw, overrides, path))
     cfg = _validate_sections(raw, ctx)

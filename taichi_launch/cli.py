@@ -198,17 +198,27 @@ def cmd_simulate(args) -> int:
         from taichi_launch.campaign import compile_message
 
         log.info(compile_message())
-    res = api.simulate(
+    from taichi_launch.campaign import RunProgress
+
+    where = "the numpy reference" if args.backend == "numpy" else f"the Taichi kernel ({args.arch})"
+    setup = api.make_setup(  # checked before anything is said (a bad input: its one error line)
         args.vehicle or api.DEFAULT_VEHICLE,
         wind,
         seed=np.array(args.seed, dtype=np.uint64),
         k_sigma=args.k_sigma,
         k_n=args.k_north,
         k_e=args.k_east,
-        backend=args.backend,
-        arch=args.arch,
         **kw,
     )
+    intro = f"simulate: {len(args.seed)} member(s) x {{duration}} s of flight on {where}"
+    progress = RunProgress("simulate", setup.n_steps * setup.dt, intro)
+    progress.start()
+    try:
+        res = api.run(setup, backend=args.backend, arch=args.arch, progress=progress)
+    except BaseException:
+        progress.close(done=False)
+        raise
+    progress.close()
     turbulence = kw.get("turbulence", options.default("turbulence"))
     if out is None:
         out = _fresh_folder(_reports() / "simulate")
@@ -217,17 +227,74 @@ def cmd_simulate(args) -> int:
     export.write_csv(res.history, out / "history.csv")
     export.write_parquet(res.summary, out / "summary.parquet")
     export.write_csv(res.summary, out / "summary.csv")
+    rule = _window_rule_of(kw)
     fig = plots.trajectory_page(
         res.history,
         out / "trajectory.png",
-        title=f"taichi-launch simulate - seeds {args.seed}, turbulence {turbulence}",
+        title=f"taichi-launch simulate - seeds {args.seed}, turbulence {turbulence}\nanalysis window {rule}",
+        summary=res.summary,
     )
     _print_member_table(res.summary)
+    print(window_line(res.summary, rule))
     print(
         f"written to {out}: history.parquet/.csv, summary.parquet/.csv (SI, angles in rad, "
         f"units in the CSV headers), {fig.name}"
     )
     return 0
+
+
+def _window_rule_of(kw: dict) -> str:
+    """The analysis window's rule of a simulate run in words (its --window-* flags, else the
+    options' defaults; report.window_rule)."""
+    from taichi_launch import options
+    from taichi_launch.report import window_rule
+
+    window = {o.name: kw.get(o.kw, o.default) if o.kw else o.default for o in options.OPTIONS if o.section == "window"}
+    return window_rule(window, kw.get("gate_airspeed", options.default("gate_airspeed")))
+
+
+def window_line(summary, rule: str) -> str:
+    """ "window: t = 22.6-109.8 s (opened at q_dyn >= 20 kPa ...)": each member's analysis
+    window from the summary columns window_start_s / window_end_s (one span when they agree),
+    and its rule."""
+    import math
+
+    spans = []
+    for _, r in summary.iterrows():
+        a, b = float(r.get("window_start_s", math.nan)), float(r.get("window_end_s", math.nan))
+        spans.append((int(r["member"]), f"t = {a:.1f}-{b:.1f} s" if math.isfinite(a) else "never opened (no peaks)"))
+    texts = {t for _, t in spans}
+    shown = spans[0][1] if len(texts) == 1 else ", ".join(f"member {m} {t}" for m, t in spans)
+    return f"window: {shown} ({rule})"
+
+
+def print_peaks(row, heading: str) -> None:
+    """A member's §6.2 peaks (every quantity of system.QUANTITIES in the summary row, in the
+    report's units) with their time, altitude, Mach number and whether the peak is on an edge
+    of the analysis window."""
+    import math
+
+    from taichi_launch import statistics, system
+
+    print(heading)
+    print(f"  {'quantity':<12} {'peak':>10} {'unit':<8} {'t[s]':>7} {'h[km]':>7} {'Mach[-]':>7}  on window edge")
+    for q in system.QUANTITIES:
+        if f"{q}_max" not in row:
+            continue
+        unit, factor = statistics.display_value(q)
+        v = float(row[f"{q}_max"])
+
+        def get(suffix, f=1.0, digits=2, q=q):
+            x = float(row.get(f"{q}{suffix}", math.nan))
+            return f"{x * f:.{digits}f}" if math.isfinite(x) else "n/a"
+
+        edge = row.get(f"{q}_on_edge")
+        edge_text = "n/a" if edge is None else ("yes" if bool(edge) else "no")
+        value = f"{v * factor:.5g}" if math.isfinite(v) else "n/a"
+        print(
+            f"  {q:<12} {value:>10} {unit:<8} {get('_t_max'):>7} {get('_h_max', 1e-3, 3):>7} "
+            f"{get('_mach_max', 1.0, 3):>7}  {edge_text}"
+        )
 
 
 def _print_member_table(s) -> None:
@@ -638,14 +705,26 @@ def cmd_replay(args) -> int:
     import pandas as pd
 
     from taichi_launch import campaign as camp
+    from taichi_launch.report import read_provenance, window_rule
 
     dest = _writable_folder(Path(args.dest), args.force) if args.dest else None
-    r = camp.replay_member(Path(args.out), args.member)
+    intro = f"replay: member {args.member} of {args.out} alone, {{duration}} s of flight on the numpy reference"
+    progress = camp.RunProgress(f"replay member {args.member}", intro=intro)
+    try:
+        r = camp.replay_member(Path(args.out), args.member, progress=progress)
+    except BaseException:
+        progress.close(done=False)
+        raise
+    progress.close()
     print(
         f"member {args.member}: status saved {r.saved['status']}, replayed {r.new['status']}; "
         f"largest relative difference over the summary columns {r.worst:.3g} "
         f"(campaign backend {r.backend}, tolerance {r.tolerance:g})"
     )
+    definition = read_provenance(Path(args.out)).get("definition") or {}
+    rule = window_rule(definition.get("window", {}), definition.get("simulation", {}).get("gate_airspeed_mps"))
+    print(window_line(pd.DataFrame([r.new]), rule))
+    print_peaks(r.new, f"peaks of member {args.member} (replayed; max |x| inside the window):")
     if dest is not None:
         from taichi_launch import export, plots
 
@@ -655,7 +734,10 @@ def cmd_replay(args) -> int:
         rows.insert(0, "source", ["saved", "replayed"])
         export.write_csv(rows, dest / "summary.csv")
         fig = plots.trajectory_page(
-            r.history, dest / "trajectory.png", title=f"replay of member {args.member} of {Path(args.out).name}"
+            r.history,
+            dest / "trajectory.png",
+            title=f"replay of member {args.member} of {Path(args.out).name}\nanalysis window {rule}",
+            summary=pd.DataFrame([r.new]),
         )
         print(
             f"written to {dest}: history.parquet/.csv (SI, units in the CSV headers), summary.csv "

@@ -341,6 +341,8 @@ def campaign_dataset(summary: pd.DataFrame, history: pd.DataFrame, manifest: dic
         "dispersed": json.dumps(manifest.get("dispersed", [])),
         "versions": json.dumps(manifest.get("versions", {})),
         "campaign_toml": campaign_toml,
+        # the structured definition as run (issue 26; campaign_config.campaign_from_definition)
+        "campaign_definition": json.dumps(manifest.get("definition", {})),
         "units_note": "SI; angles in rad; '1' = dimensionless",
     }
     return xr.Dataset(data, coords=coords, attrs=attrs)

@@ -222,24 +222,146 @@ TRAJECTORY_PANELS = (
 
 
 @_figure
-def trajectory_page(history, path: str | Path, title: str = "") -> Path:
-    """Write a PNG page of the TRAJECTORY_PANELS against time, one line per member."""
+def trajectory_page(history, path: str | Path, title: str = "", summary=None) -> Path:
+    """Write a PNG page of the TRAJECTORY_PANELS against time, one line per member; with the
+    members' ``summary`` rows, the analysis window and the peaks marked (:func:`trajectory_figure`)."""
     path = Path(path)
-    fig, axes = _pyplot().subplots(4, 2, figsize=(11, 12), sharex=True)
-    for ax, (col, label, scale) in zip(axes.flat, TRAJECTORY_PANELS):
-        for member, g in history.groupby("member"):
-            ax.plot(g["t"], g[col] * scale, lw=0.9, label=f"member {member}")
-        ax.set_ylabel(label)
-        ax.grid(alpha=0.3)
-    for ax in axes[-1]:
-        ax.set_xlabel("time [s]")
-    if history["member"].nunique() <= 8:
-        axes.flat[0].legend(fontsize=7)
-    fig.suptitle(title)
-    fig.tight_layout()
+    fig, _ = trajectory_figure(history, summary, title)
     fig.savefig(path, dpi=110)
     _pyplot().close(fig)
     return path
+
+
+def _quantity_columns() -> dict:
+    """{history column: §6.2 quantity} for the quantities recorded in the history (the same
+    output and component: alpha -> alpha, fa_y -> f_y), from the system's declarations."""
+    from taichi_launch import system
+
+    out = {}
+    for q in system.QUANTITY_DECL:
+        for c in system.HISTORY:
+            if c.record == "out" and c.source == q.source and c.component == q.component:
+                out[c.name] = q.name
+    return out
+
+
+#: Margin around the window's data of an angle panel, as a fraction of its span (and at least
+#: ANGLE_MARGIN_DEG), so that the lift-off attitude (alpha near -90 deg at t = 0) does not
+#: set the axis.
+ANGLE_MARGIN = 0.15
+ANGLE_MARGIN_DEG = 0.5
+
+
+def _window_spans(summary) -> list[tuple[int, float, float]]:
+    """(member, first, last accumulated step [s]) of each member whose window opened."""
+    if summary is None or "window_start_s" not in summary or "window_end_s" not in summary:
+        return []
+    out = []
+    for _, r in summary.iterrows():
+        a, b = float(r["window_start_s"]), float(r["window_end_s"])
+        if np.isfinite(a) and np.isfinite(b):
+            out.append((int(r["member"]) if "member" in r else 0, a, b))
+    return out
+
+
+def trajectory_figure(history, summary=None, title: str = ""):
+    """Host-only. The trajectory page as a matplotlib Figure (not written, not closed) and what
+    it marks: ``(fig, marks)``.
+
+    history: long format (member, t, the TRAJECTORY_PANELS columns; SI). summary: the members'
+    summary rows (or None): each member's analysis window (``window_start_s`` ..
+    ``window_end_s``) is shaded on every panel, and each §6.2 quantity recorded in a panel
+    (system.QUANTITY_DECL -> history column: alpha, beta, q_dyn, fa_y ...) gets a marker at
+    ``<q>_t_max`` of height ``<q>_max`` (with the sign of the sample there). The y-limits of
+    an angle panel (deg) come from its samples inside the windows and the peaks, with a margin
+    (ANGLE_MARGIN); samples outside them (the lift-off attitude) are clipped and a note in the
+    panel gives their range. marks: {"windows": [(member, t0, t1)], "peaks": [(column,
+    quantity, member, t, value in the panel's unit)], "limits": {column: (lo, hi)},
+    "clipped": {column: (min, max) of the clipped samples}}.
+    """
+    plt = _pyplot()
+    fig, axes = plt.subplots(4, 2, figsize=(11, 12), sharex=True)
+    spans = _window_spans(summary)
+    qcols = _quantity_columns()
+    marks: dict = {"windows": spans, "peaks": [], "limits": {}, "clipped": {}}
+    groups = dict(tuple(history.groupby("member")))
+    for ax, (col, label, scale) in zip(axes.flat, TRAJECTORY_PANELS):
+        for member, g in groups.items():
+            ax.plot(g["t"], g[col] * scale, lw=0.9, label=f"member {member}")
+        for k, (_, a, b) in enumerate(spans):
+            ax.axvspan(a, b, color="tab:green", alpha=0.12, lw=0, label="analysis window" if k == 0 else None)
+        q = qcols.get(col)
+        if q is not None and summary is not None and f"{q}_max" in summary and f"{q}_t_max" in summary:
+            for _, r in summary.iterrows():
+                m, tp, peak = int(r.get("member", 0)), float(r[f"{q}_t_max"]), float(r[f"{q}_max"])
+                g = groups.get(m)
+                if g is None or not (np.isfinite(tp) and np.isfinite(peak)) or len(g) == 0:
+                    continue
+                t = g["t"].to_numpy()
+                near = g[col].to_numpy()[int(np.argmin(np.abs(t - tp)))]
+                y = (-peak if near < 0 else peak) * scale
+                first = not marks["peaks"] or marks["peaks"][-1][0] != col
+                style = dict(marker="o", ms=7, mfc="none", mec="k", mew=1.4, ls="none")
+                ax.plot([tp], [y], label="peak in the window" if first else None, **style)
+                if len(groups) == 1:  # the value, left of the marker near the right edge
+                    right = tp > 0.8 * float(history["t"].max())
+                    where = dict(xytext=(-8 if right else 6, 6), ha="right" if right else "left")
+                    ax.annotate(f"{y:.3g} at {tp:.1f} s", (tp, y), textcoords="offset points", fontsize=8, **where)
+                marks["peaks"].append((col, q, m, tp, y))
+        ax.set_ylabel(label)
+        if "[deg]" in label and spans:
+            _angle_limits(ax, groups, col, scale, spans, [p[4] for p in marks["peaks"] if p[0] == col], marks)
+        ax.grid(alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("time [s]")
+    if len(groups) <= 8 or spans:
+        axes.flat[0].legend(fontsize=7)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig, marks
+
+
+def _label_unit(ax) -> str:
+    """The unit in an axis' y label ("alpha [deg]" -> "deg"; "" without one)."""
+    text = ax.get_ylabel()
+    return text[text.rfind("[") + 1 : text.rfind("]")] if "[" in text else ""
+
+
+def _angle_limits(ax, groups, col, scale, spans, peaks, marks) -> None:
+    """Y-limits of an angle panel from its samples inside each member's window and its peaks,
+    with a margin; a note names the range of the samples left outside the limits."""
+    inside, every = list(peaks), []
+    windows = {m: (a, b) for m, a, b in spans}
+    for member, g in groups.items():
+        y = g[col].to_numpy() * scale
+        every.append(y[np.isfinite(y)])
+        if member in windows:
+            a, b = windows[member]
+            t = g["t"].to_numpy()
+            sel = (t >= a) & (t <= b) & np.isfinite(y)
+            inside.extend(y[sel].tolist())
+    if not inside:
+        return
+    lo, hi = min(inside), max(inside)
+    pad = max(ANGLE_MARGIN * (hi - lo), ANGLE_MARGIN_DEG)
+    lo, hi = lo - pad, hi + pad
+    ax.set_ylim(lo, hi)
+    marks["limits"][col] = (lo, hi)
+    y = np.concatenate(every) if every else np.zeros(0)
+    out = y[(y < lo) | (y > hi)]
+    if out.size:
+        marks["clipped"][col] = (float(out.min()), float(out.max()))
+        ax.text(
+            0.99,
+            0.02,
+            f"y-axis from the window's data: {out.size} samples off scale ({out.min():.3g} to {out.max():.3g} "
+            f"{_label_unit(ax)})",
+            transform=ax.transAxes,
+            ha="right",
+            va="bottom",
+            fontsize=7,
+            color="0.35",
+        )
 
 
 # --- campaign report figures (taichi_launch.report). Inputs are already in display units. ---

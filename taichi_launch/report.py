@@ -42,6 +42,9 @@ __all__ = [
     "HISTORY_PANELS",
     "REPORT_QUANTITIES",
     "read_provenance",
+    "format_value",
+    "window_rule",
+    "DEFINITION_FILE",
 ]
 
 KINDS = ("sensitivity", "montecarlo")
@@ -165,6 +168,59 @@ class Figure:
         )
 
 
+@dataclass
+class Code:
+    """A block of text to copy as it is (a fenced block in Markdown, <pre> in HTML)."""
+
+    caption: str
+    text: str
+    lang: str = ""
+
+    def markdown(self) -> str:
+        return f"**{self.caption}**\n\n```{self.lang}\n{self.text}\n```\n"
+
+    def html(self) -> str:
+        return f'<p><b>{_e(self.caption)}</b></p>\n<pre class="code"><code>{_e(self.text)}</code></pre>'
+
+
+def format_value(v, unit: str = "") -> str:
+    """Host-only. A provenance value for people: numbers in their shortest exact decimal form
+    (at most 10 significant digits; ``120.0`` -> "120 s"), a number that is a simple fraction
+    with a long decimal form as the fraction and its value (``1/60`` -> "1/60 s (0.01667 s)"),
+    else 6 significant digits; None -> "none"; booleans "true"/"false"; lists element by element
+    ("[0, 0, 0] deg/s"); tables as "key = value, ...". ``unit``: appended to numbers (not for
+    "-" or "")."""
+    import fractions
+
+    u = "" if unit in ("", "-", None) else f" {unit}"
+    if v is None:
+        return "none"
+    if isinstance(v, (bool, np.bool_)):
+        return "true" if v else "false"
+    if isinstance(v, (int, np.integer)):
+        return f"{int(v)}{u}"
+    if isinstance(v, (float, np.floating)):
+        x = float(v)
+        if not math.isfinite(x):
+            return "n/a" if math.isnan(x) else ("inf" if x > 0 else "-inf") + u
+        if x == int(x) and abs(x) < 1e15:  # the shorter exact form: 120, 6378137, 1e+12
+            g = f"{x:.10g}"
+            return (g if float(g) == x and len(g) < len(str(int(x))) else str(int(x))) + u
+        short = repr(x)
+        digits = len(short.lower().split("e")[0].replace("-", "").replace(".", "").lstrip("0"))
+        if digits <= 10:
+            return f"{short}{u}"
+        f = fractions.Fraction(x).limit_denominator(1000)
+        if f.denominator > 1 and abs(float(f) - x) <= 1e-12 * abs(x):
+            return f"{f.numerator}/{f.denominator}{u} ({x:.4g}{u})"
+        return f"{x:.6g}{u}"
+    if isinstance(v, (list, tuple, np.ndarray)):
+        return "[" + ", ".join(format_value(x) for x in list(v)) + "]" + u
+    if isinstance(v, dict):
+        return ", ".join(f"{k} = {format_value(x)}" for k, x in v.items()) or "none"
+    return str(v)
+
+
 def _fmt(v) -> str:
     """A number with 5 significant digits; NaN as 'n/a'; integers as they are."""
     if isinstance(v, (int, np.integer)):
@@ -187,7 +243,8 @@ _CSS = """body{font-family:sans-serif;max-width:1200px;margin:1em auto;padding:0
 table{border-collapse:collapse;margin:0.5em 0 1.2em 0;font-size:0.9em}
 th,td{border:1px solid #bbb;padding:3px 8px;text-align:right}th{background:#eee}
 td:first-child,th:first-child{text-align:left}caption{font-weight:bold;text-align:left;padding:4px 0}
-figure{margin:1em 0 2em 0}img{max-width:100%}figcaption{font-size:0.9em}.note{font-size:0.85em;color:#555}"""
+figure{margin:1em 0 2em 0}img{max-width:100%}figcaption{font-size:0.9em}.note{font-size:0.85em;color:#555}
+pre.code{background:#f6f6f6;border:1px solid #ddd;padding:6px 10px;font-size:0.8em;overflow:auto;max-height:30em}"""
 
 
 def render_html(blocks, title: str) -> str:
@@ -242,9 +299,13 @@ def read_provenance(out_dir) -> dict:
     """Host-only. Provenance of a campaign folder from its manifest.json and campaign.toml.
 
     Returns {} when neither exists (a report built from DataFrames alone). Keys: description,
-    vehicle, wind file, turbulence model, duration [s], dt [s], campaign seed, turbulence seed,
-    members, fingerprint, version, git commit, command, created, and ``statistics`` (the
-    [statistics] section: levels, confidence) when the campaign file has it.
+    vehicle, wind file, turbulence model, duration, dt, campaign seed, turbulence seed,
+    members, fingerprint, version, git commit, command, created (values formatted for people
+    by :func:`format_value`, units in the values: "1/60 s (0.01667 s)"; the git commit is
+    "not a git checkout" where the package did not run from one), ``statistics`` (the
+    [statistics] section: levels, confidence) when the campaign file has it, and
+    ``definition``: the structured campaign definition as run (manifest.json's, else the
+    sections of campaign.toml), plain data, or None.
     """
     import json
     import tomllib
@@ -260,35 +321,205 @@ def read_provenance(out_dir) -> dict:
         return {}
     c, sim = cfg.get("campaign", {}), cfg.get("simulation", {})
     ident, ver = man.get("identity", {}), man.get("versions", {})
+
+    def num(v, unit):
+        return "n/a" if v is None else format_value(v, unit)
+
     prov = {
         "description": c.get("description", "n/a"),
         "vehicle": cfg.get("vehicle", {}).get("file", "n/a"),
         "wind file": cfg.get("environment", {}).get("wind_file", "n/a"),
         "turbulence model": cfg.get("turbulence", {}).get("model", "n/a"),
-        "duration [s]": sim.get("duration_s", "n/a"),
-        "dt [s]": sim.get("dt_s", "n/a"),
-        "campaign seed": c.get("seed", "n/a"),
-        "turbulence seed": cfg.get("turbulence", {}).get("seed", "n/a"),
-        "members": ident.get("n_members", c.get("members", "n/a")),
+        "duration": num(sim.get("duration_s"), "s"),
+        "dt": num(sim.get("dt_s"), "s"),
+        "campaign seed": num(c.get("seed"), "-"),
+        "turbulence seed": num(cfg.get("turbulence", {}).get("seed"), "-"),
+        "members": num(ident.get("n_members", c.get("members")), "-"),
         "fingerprint": ident.get("fingerprint", "n/a"),
         "version": ver.get("taichi_launch", "n/a"),
-        "git commit": man.get("git_commit", "n/a"),
+        "git commit": man.get("git_commit") or ("not a git checkout" if man else "n/a"),
         "command": " ".join(man["command"]) if isinstance(man.get("command"), list) else man.get("command", "n/a"),
         "created": man.get("created", "n/a"),
     }
     if "statistics" in cfg:
         prov["statistics"] = cfg["statistics"]
+    prov["definition"] = man.get("definition") or (_toml_definition(cfg) if cfg else None)
     return prov
+
+
+def _toml_definition(cfg: dict) -> dict:
+    """The definition of a folder whose manifest has none (made before it was recorded): the
+    sections of its campaign.toml (the campaign as run), dispersions flattened to their names."""
+    from taichi_launch.campaign_config import _flatten_dispersions
+
+    out = {k: dict(v) for k, v in cfg.items() if isinstance(v, dict)}
+    if "dispersions" in out:
+        out["dispersions"] = _flatten_dispersions(out["dispersions"])
+    return out
 
 
 def _provenance_block(prov) -> list:
     if not prov:
         return [Text("Provenance: no manifest.json or campaign.toml in the report folder.")]
-    rows = [(k, str(v)) for k, v in prov.items() if k != "statistics"]
+    rows = [(k, str(v)) for k, v in prov.items() if k not in ("statistics", "definition")]
     return [
         Table(
             "Provenance (manifest.json and campaign.toml of this folder)", pd.DataFrame(rows, columns=["item", "value"])
         )
+    ]
+
+
+# --- the campaign definition (issue 26) ---
+
+#: The file of the report's tables folder that holds the structured definition (JSON).
+DEFINITION_FILE = "campaign_definition.json"
+#: Sections shown in tables of their own (the rest are in the table of every model choice).
+_OWN_TABLES = ("campaign", "dispersions", "correlations", "stopping", "window", "site")
+
+
+def _unit(section: str, key: str) -> str:
+    from taichi_launch import options
+
+    try:
+        return options.by_key(f"{section}.{key}").unit
+    except KeyError:
+        return ""
+
+
+def _kv_table(caption: str, section: str, table: dict, note: str = "") -> Table:
+    rows = [(k, format_value(v, _unit(section, k))) for k, v in table.items()]
+    return Table(caption, pd.DataFrame(rows, columns=["key", "value"]), note)
+
+
+def window_rule(window: dict, gate_airspeed_mps: float | None = None) -> str:
+    """Host-only. The analysis window's rule in words, from its campaign keys (``[window]``:
+    start_time_s, start_q_dyn_pa, start_mach, start_height_m, end_time_s, end_mach,
+    end_altitude_m; None or absent: no such condition) and the airspeed gate [m/s]:
+    "opened at q_dyn >= 20 kPa, airspeed >= 10 m/s; open to the end of the flight"."""
+    starts = []
+    for key, text in (
+        ("start_time_s", lambda v: f"t >= {format_value(v, 's')}"),
+        ("start_q_dyn_pa", lambda v: f"q_dyn >= {format_value(v / 1e3, 'kPa')}"),
+        ("start_mach", lambda v: f"Mach >= {format_value(v)}"),
+        ("start_height_m", lambda v: f"height above the ground >= {format_value(v, 'm')}"),
+    ):
+        v = window.get(key)
+        if v:
+            starts.append(text(v))
+    if gate_airspeed_mps:
+        starts.append(f"airspeed >= {format_value(gate_airspeed_mps, 'm/s')}")
+    ends = []
+    for key, text in (
+        ("end_time_s", lambda v: f"t > {format_value(v, 's')}"),
+        ("end_mach", lambda v: f"Mach > {format_value(v)}"),
+        ("end_altitude_m", lambda v: f"altitude > {format_value(v / 1e3, 'km')}"),
+    ):
+        v = window.get(key)
+        if v is not None:
+            ends.append(text(v))
+    known = {
+        "start_time_s",
+        "start_q_dyn_pa",
+        "start_mach",
+        "start_height_m",
+        "end_time_s",
+        "end_mach",
+        "end_altitude_m",
+    }
+    starts += [
+        f"{k} = {format_value(v)}" for k, v in window.items() if k not in known and v not in (None, 0, 0.0, False)
+    ]
+    opened = "opened at " + " and ".join(starts) if starts else "open from the first step"
+    closed = "closed at " + " or ".join(ends) if ends else "open to the end of the flight"
+    return f"{opened}; {closed}"
+
+
+def _dispersion_rows(disp: dict) -> pd.DataFrame:
+    rows = []
+    for name, spec in disp.items():
+        params = ", ".join(f"{k} = {format_value(v)}" for k, v in spec.items() if k != "dist")
+        rows.append((name, spec.get("dist", "?"), params))
+    return pd.DataFrame(rows, columns=["parameter", "distribution", "parameters (the parameter's unit)"])
+
+
+def _definition_blocks(definition: dict | None) -> list:
+    """The structured definition as run in readable tables: design and sampling, dispersions,
+    correlations, analysis window, site and azimuth, stopping rule (the model choices and the
+    data to copy are in the appendix, :func:`_definition_appendix`)."""
+    if not definition:
+        return [Text("Campaign definition: none recorded in this folder (no manifest.json or campaign.toml).")]
+    d = definition
+    camp = dict(d.get("campaign", {}))
+    camp.pop("description", None)
+    design = {**camp, "turbulence seed": d.get("turbulence", {}).get("seed", "n/a")}
+    blocks: list = [
+        Heading("Campaign definition (as run, every default filled in)"),
+        Text(
+            "The structured definition this campaign ran from (manifest.json 'definition'; the same as "
+            f"campaign.toml). The data to rebuild it are in tables/{DEFINITION_FILE} and in the appendix: "
+            "campaign_config.campaign_from_definition(data) gives the same campaign, with the same fingerprint."
+        ),
+        Table(
+            "Design and sampling",
+            pd.DataFrame([(k, format_value(v)) for k, v in design.items()], columns=["key", "value"]),
+        ),
+    ]
+    disp = d.get("dispersions") or {}
+    if disp:
+        blocks.append(
+            Table(
+                "Dispersions (each member's value drawn from the distribution; docs/uq.md)",
+                _dispersion_rows(disp),
+                "Units: those of the parameter's key (a scale factor: dimensionless; _deg: deg; _s: s; "
+                "_kg: kg). normal_clipped clips, truncated_normal truncates.",
+            )
+        )
+    else:
+        blocks.append(Text("Dispersions: none (every member has the same inputs but its turbulence seed)."))
+    corr = d.get("correlations")
+    if corr:
+        names = list(corr["names"])
+        frame = pd.DataFrame(
+            [[n, *(format_value(x) for x in row)] for n, row in zip(names, corr["matrix"])], columns=["", *names]
+        )
+        blocks.append(Table("Correlations (Gaussian copula over these dispersions)", frame))
+    else:
+        blocks.append(Text("Correlations: none (independent inputs)."))
+    win = d.get("window", {})
+    gate = d.get("simulation", {}).get("gate_airspeed_mps")
+    blocks.append(_kv_table("Analysis window: " + window_rule(win, gate), "window", win))
+    blocks.append(_kv_table("Site and launch azimuth", "site", d.get("site", {})))
+    stop = d.get("stopping")
+    if stop:
+        blocks.append(_kv_table("Stopping rule", "stopping", stop))
+    else:
+        blocks.append(Text("Stopping rule: none (all campaign.members are run)."))
+    return blocks
+
+
+def _definition_appendix(definition: dict | None) -> list:
+    """Every other model choice (one row per key, with its unit) and the definition as JSON."""
+    if not definition:
+        return []
+    import json
+
+    rows = []
+    for section, table in definition.items():
+        if section in _OWN_TABLES or not isinstance(table, dict):
+            continue
+        for k, v in table.items():
+            rows.append((f"{section}.{k}", format_value(v, _unit(section, k))))
+    return [
+        Heading("Appendix: the campaign definition as data"),
+        Table(
+            "Every model choice (the other sections of the definition)", pd.DataFrame(rows, columns=["key", "value"])
+        ),
+        Code(
+            "The campaign definition (JSON; units as in a campaign file: SI, angles in deg; also "
+            f"tables/{DEFINITION_FILE})",
+            json.dumps(definition, indent=2),
+            "json",
+        ),
     ]
 
 
@@ -1072,16 +1303,23 @@ def build_report(
     probs = tuple(float(v) / 100.0 for v in levels)
     with plots.parallel(figure_workers):
         blocks = _header_blocks(summary, info, kind, dispersed, statuses)
+        definition = prov.get("definition") if prov else None
         blocks[1:1] = _provenance_block(prov)
+        blocks += _definition_blocks(definition) if prov else []
         if kind == "sensitivity":
             blocks += _sensitivity_blocks(summary, history, dispersed, fig_dir)
         else:
             blocks += _mc_blocks(summary, history, dispersed, statuses, conf, fig_dir, probs, envelopes)
             blocks += _uq_blocks(summary, out_dir, fig_dir)  # issue 15: saltelli / morris designs only
+        blocks += _definition_appendix(definition)
     for b in blocks:
         if isinstance(b, Table) and b.csv and b.data is not None:
             with storage.atomic_path(tab_dir / b.csv) as tmp:
                 b.data.to_csv(tmp, index=False)
+    if definition:
+        import json
+
+        storage.atomic_write_text(tab_dir / DEFINITION_FILE, json.dumps(definition, indent=2) + "\n")
     md_path, html_path = out_dir / "report.md", out_dir / "report.html"
     storage.atomic_write_text(md_path, render_markdown(blocks))
     title = str(_info_get(info, "name", "campaign", default="campaign report"))

@@ -115,7 +115,7 @@ def test_every_parquet_file_carries_units_and_provenance(uninterrupted):
         units = json.loads(meta[b"taichi_launch.units"])
         assert prov["fingerprint"] == m["identity"]["fingerprint"] and prov["campaign"] == m["campaign"]
         assert prov["version"] == m["versions"]["taichi_launch"] and prov["command"] == m["command"]
-        assert prov["git_commit"] == m["git_commit"] and prov["created"] == m["created"]
+        assert prov.get("git_commit") == m.get("git_commit") and prov["created"] == m["created"]
         assert prov["setup"]["earth"]["j2"] == pytest.approx(1.08262668e-3)  # Earth options recorded
         assert prov["setup"]["turbulence"]["model"] == "thesis" and "window" in prov["setup"]
         if name.startswith(("summary", "chunks")):

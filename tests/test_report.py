@@ -385,7 +385,8 @@ def test_provenance_and_statistics_levels_from_folder(tmp_path):
     assert prov["description"] == "a test campaign" and prov["turbulence model"] == "vonkarman"
     assert prov["fingerprint"] == "abc123" and prov["git commit"] == "deadbeef"
     assert prov["command"] == "taichi-launch campaign x" and prov["members"] == str(n)
-    assert prov["wind file"] == "/x/wind.csv" and prov["duration [s]"] == "30.0"
+    assert prov["wind file"] == "/x/wind.csv" and prov["duration"] == "30 s"
+    assert prov["dt"] == "1/60 s (0.01667 s)"  # issue 26: not 0.016666666666666666
     pct = md_table(md, "Percentiles of the member peaks with 90 % distribution-free confidence intervals")
     assert [c for c in pct.columns if not c.endswith("CI")] == ["quantity", "P50", "P99.865"]
     kept = res.summary[res.summary["status"].isin(["ok", "burnout"])]
