@@ -487,7 +487,9 @@ def _definition_blocks(definition: dict | None) -> list:
         blocks.append(Text("Correlations: none (independent inputs)."))
     win = d.get("window", {})
     gate = d.get("simulation", {}).get("gate_airspeed_mps")
-    blocks.append(_kv_table("Analysis window: " + window_rule(win, gate), "window", win))
+    table = _kv_table("Analysis window (the peaks and RMS accumulate inside it)", "window", win)
+    table.frame = pd.concat([pd.DataFrame([("rule", window_rule(win, gate))], columns=["key", "value"]), table.frame])
+    blocks.append(table)
     blocks.append(_kv_table("Site and launch azimuth", "site", d.get("site", {})))
     stop = d.get("stopping")
     if stop:

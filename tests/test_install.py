@@ -2,6 +2,7 @@
 checkout (editable) layout and in a built wheel; the wheel runs from a folder outside the
 checkout. (.ci/run also installs the wheel with its dependencies in a fresh venv.)"""
 
+import json
 import os
 import subprocess
 import sys
@@ -154,6 +155,9 @@ def test_wheel_runs_from_outside_the_checkout(wheel, tmp_path):
     assert c.returncode == 0, c.stderr
     manifest = (work / "reports" / "mc_seed" / "manifest.json").read_text()
     assert str(target / "taichi_launch" / "campaigns" / "mc_seed.toml") in manifest
+    # issue 26: a wheel install knows no git commit; the report says so instead of "None"
+    assert "git_commit" not in json.loads(manifest)
+    assert "| git commit | not a git checkout |" in (work / "reports" / "mc_seed" / "report.md").read_text()
     assert (
         str(target / "taichi_launch" / "data" / "wind" / "moderate_ned.csv")
         in (work / "reports" / "mc_seed" / "campaign.toml").read_text()

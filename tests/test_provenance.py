@@ -38,9 +38,13 @@ model = "milspec"
 seed = "per_member"
 [simulation]
 duration_s = 2.0
+gate_airspeed_mps = 10.0
 [window]
+# every start key given: the test does not depend on the defaults (which may change)
 start_time_s = 1.0
 start_q_dyn_pa = 100.0
+start_mach = 0.0
+start_height_m = 0.0
 [dispersions]
 k_sigma = {{ dist = "truncated_normal", mean = 1.0, std = 0.15, min = 0.7, max = 1.3 }}
 thrust_scale = {{ dist = "uniform", min = 0.97, max = 1.03 }}
@@ -133,9 +137,13 @@ def test_report_shows_the_definition_in_tables_and_values_for_people(folder):
     assert row.iloc[1] == "mean = 1, std = 0.15, min = 0.7, max = 1.3"
     corr = md_table(md, "Correlations (Gaussian copula over these dispersions)")
     assert corr.iloc[0, 2] == "-0.6" and corr.iloc[1, 1] == "-0.6"
-    rule = "opened at t >= 1 s and q_dyn >= 0.1 kPa and airspeed >= 10 m/s; open to the end of the flight"
-    win = md_table(md, f"Analysis window: {rule}").set_index("key")["value"]
-    assert win["start_q_dyn_pa"] == "100 Pa" and win["end_time_s"] == "none"
+    rule = "opened at t >= 1 s and q_dyn >= 0.1 kPa and airspeed >= 10 m/s; "
+    win = md_table(md, "Analysis window (the peaks and RMS accumulate inside it)").set_index("key")["value"]
+    assert win["rule"].startswith(rule) and win["start_q_dyn_pa"] == "100 Pa" and win["start_mach"] == "0"
+    ends = {k: v for k, v in json.loads((folder / "manifest.json").read_text())["definition"]["window"].items()}
+    ends = {k: v for k, v in ends.items() if k.startswith("end_")}  # none given: the defaults
+    assert all(win[k] == "none" for k, v in ends.items() if v is None)
+    assert win["rule"].endswith("open to the end of the flight") == all(v is None for v in ends.values())
     site = md_table(md, "Site and launch azimuth").set_index("key")["value"]
     assert site["azimuth_deg"] == "30 deg"
     stop = md_table(md, "Stopping rule").set_index("key")["value"]

@@ -105,7 +105,9 @@ def test_figure_shades_the_window_marks_peaks_and_sets_angle_limits_from_the_win
 
 def test_simulate_prints_progress_on_stderr_and_the_window_with_its_table(tmp_path, capsys):
     out = tmp_path / "sim"
-    assert cli.main(["simulate", "--duration", "3", "--window-start-time", "1", "--out", str(out)]) == 0
+    window = ["--window-start-time", "1", "--window-start-q", "0", "--window-start-mach", "0"]
+    window += ["--window-start-height", "0", "--gate-airspeed", "10"]  # not the defaults, which may change
+    assert cli.main(["simulate", "--duration", "3", *window, "--out", str(out)]) == 0
     got = capsys.readouterr()
     assert "simulate: 1 member(s) x 3 s of flight on the numpy reference" in got.err
     assert re.search(r"simulate: 3 of 3 s of flight \(100 %\), [0-9.]+ s so far", got.err), got.err
@@ -114,9 +116,9 @@ def test_simulate_prints_progress_on_stderr_and_the_window_with_its_table(tmp_pa
     a, b = s["window_start_s"][0], s["window_end_s"][0]
     assert 1.0 <= a < b <= 3.0
     line = [ln for ln in got.out.splitlines() if ln.startswith("window:")]
-    assert line == [
-        f"window: t = {a:.1f}-{b:.1f} s (opened at t >= 1 s and airspeed >= 10 m/s; open to the end of the flight)"
-    ]
+    assert len(line) == 1 and line[0].startswith(
+        f"window: t = {a:.1f}-{b:.1f} s (opened at t >= 1 s and airspeed >= 10 m/s;"
+    )
     assert (out / "trajectory.png").stat().st_size > 10_000
     # -q: no progress, no messages
     assert cli.main(["simulate", "--duration", "1", "-q", "--out", str(tmp_path / "quiet")]) == 0
@@ -141,8 +143,12 @@ def folder(tmp_path_factory):
         model = "milspec"
         [simulation]
         duration_s = 2.5
+        gate_airspeed_mps = 10.0
         [window]
         start_time_s = 1.0
+        start_q_dyn_pa = 0.0
+        start_mach = 0.0
+        start_height_m = 0.0
         [outputs]
         decimation = 1
         """)
