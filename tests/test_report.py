@@ -29,7 +29,8 @@ def synthetic(members, n_hist=16, samples=151, seed=0):
     """Results in the results.assemble layout from made-up raw arrays (no simulation)."""
     rng = np.random.default_rng(seed)
     n, nq, nc = members.n, len(results.QUANTITIES), len(results.HISTORY_COLUMNS)
-    peak = rng.lognormal(0.0, 0.25, (n, nq)) * np.array([0.05, 0.02, 3e4, 4e5, 4e5, 0.06, 1e3, 5e5, 1e6, 1e6, 1.4e6, 3.0, 0.05])
+    scale = np.array([0.05, 0.02, 3e4, 4e5, 4e5, 0.06, 1e3, 5e5, 1e6, 1e6, 1.4e6, 3.0, 0.05])
+    peak = rng.lognormal(0.0, 0.25, (n, nq)) * scale
     status = rng.choice(4, n, p=[0.88, 0.06, 0.03, 0.03])
     status[:5] = [0, 1, 0, 2, 3][:n]  # every status present
     peak[status == 3] = np.nan
@@ -390,7 +391,8 @@ def test_provenance_and_statistics_levels_from_folder(tmp_path):
     assert prov["description"] == "a test campaign" and prov["turbulence model"] == "vonkarman"
     assert prov["fingerprint"] == "abc123" and prov["git commit"] == "deadbeef"
     assert prov["command"] == "taichi-launch campaign x" and prov["members"] == str(n)
-    assert prov["wind file"] == "/x/wind.csv" and prov["duration [s]"] == "30.0"
+    assert prov["wind file"] == "/x/wind.csv" and prov["duration"] == "30 s"
+    assert prov["dt"] == "1/60 s (0.01667 s)"  # issue 26: not 0.016666666666666666
     pct = md_table(md, "Percentiles of the member peaks with 90 % distribution-free confidence intervals")
     assert [c for c in pct.columns if not c.endswith("CI")] == ["quantity", "P50", "P99.865"]
     kept = res.summary[res.summary["status"].isin(["ok", "burnout"])]
