@@ -263,7 +263,9 @@ HISTORY: tuple[Column, ...] = (
     Column("q_alpha_tot", "out", "q_alpha_tot", None, "Pa rad"),
     Column("f_n", "out", "F_n", None, "N"),
     *_vec(("m_mrp_x", "m_mrp_y", "m_mrp_z"), "out", "M_mrp_B", "N m"),
+    Column("m_n", "out", "M_n", None, "N m"),
     *_vec(("n_x", "n_y", "n_z"), "out", "n_B", "g"),
+    Column("n_lat", "out", "n_lat", None, "g"),
 )
 HISTORY_COLUMNS = tuple(c.name for c in HISTORY)
 HISTORY_INDEX = {name: i for i, name in enumerate(HISTORY_COLUMNS)}

@@ -30,7 +30,9 @@ Q_COLUMN = {
     "f_n": "f_n",
     "m_y": "m_mrp_y",
     "m_z": "m_mrp_z",
+    "m_n": "m_n",
     "n_x": "n_x",
+    "n_lat": "n_lat",
 }
 
 

@@ -49,6 +49,7 @@ def _setup(vehicle, **kw):
         k_sigma=np.array([1.0, 1.3]),
         tower_height_m=TOWER,
         history_members=[0, 1],
+        window_start_q_dyn_pa=0.0,  # from the airspeed gate (and the tower): the 12 s stay below 20 kPa
         **kw,
     )
 

@@ -45,6 +45,7 @@ def _setup_a(n=N, duration=20.0):
         n_members=n,
         seed=g.integers(0, 2**63, n, dtype=np.uint64),
         duration=duration,
+        window_start_q_dyn_pa=0.0,  # the whole flight: these runs stay below 20 kPa
         turbulence="thesis",
         k_sigma=g.uniform(0.7, 1.3, n),
         k_n=g.uniform(0.5, 1.5, n),
@@ -64,6 +65,7 @@ def _setup_b(n=N, duration=20.0):
         n_members=n,
         seed=g.integers(0, 2**63, n, dtype=np.uint64),
         duration=duration,
+        window_start_q_dyn_pa=0.0,  # the whole flight: these runs stay below 20 kPa
         turbulence="milspec",
         altitude_model="wgs84",
         attitude_scheme="previous",
@@ -120,6 +122,7 @@ def _setup_d(n=16, duration=10.0):
         n_members=n,
         seed=g.integers(0, 2**63, n, dtype=np.uint64),
         duration=duration,
+        window_start_q_dyn_pa=0.0,  # the whole flight: these runs stay below 20 kPa
         h_m=5000.0,
         ground_m=0.0,
         w0_deg_s=g.normal(0, 20, (n, 3)),
@@ -156,6 +159,7 @@ def _setup_e(n=32, duration=12.0):
         DATA / "wind" / "jetstream_ned.csv",
         members=members,
         duration=duration,
+        window_start_q_dyn_pa=0.0,  # the whole flight: these runs stay below 20 kPa
         turbulence="milspec",
         elevation_deg=84.0,
         v0=(30.0, 0.0, 0.0),
@@ -175,6 +179,7 @@ def _setup_f(n=16, duration=6.0):
         n_members=n,
         seed=g.integers(0, 2**63, n, dtype=np.uint64),
         duration=duration,
+        window_start_q_dyn_pa=0.0,  # the whole flight: these runs stay below 20 kPa
         turbulence="thesis",
         w0_deg_s=g.normal(0, 2, (n, 3)),
         w0_frame="body",

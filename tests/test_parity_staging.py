@@ -13,6 +13,7 @@ import taichi as ti
 from test_parity_simulation import _close  # 1e-9 relative, or of the column's scale near zero
 
 from taichi_launch import api
+from taichi_launch import system as S
 from taichi_launch.kernels import staging as ks
 from taichi_launch.kernels.backend import Session
 from taichi_launch.reference import staging as ref
@@ -147,7 +148,7 @@ def test_per_stage_loads_agree(pairs, name):
     (1e-9 relative), the per-stage step counts identical."""
     ref_res, ker = pairs[name]
     cols = [c for c in ref_res.summary.columns if c.endswith(("_stage1", "_stage2"))]
-    assert len(cols) == 2 * 5 * 7 and cols == [c for c in ker.summary.columns if c.endswith(("_stage1", "_stage2"))]
+    assert len(cols) == 2 * 5 * len(S.QUANTITIES) and cols == [c for c in ker.summary.columns if c.endswith(("_stage1", "_stage2"))]
     np.testing.assert_array_equal(ker.raw.stage_loads["count"], ref_res.raw.stage_loads["count"])
     assert (ref_res.raw.stage_loads["count"] > 0).all()
     for col in cols:

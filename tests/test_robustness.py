@@ -289,7 +289,7 @@ def test_a_failed_start_leaves_no_folder(tmp_path):
 def test_diverging_member_has_nan_peaks_and_the_others_equal_a_run_without_it():
     from taichi_launch import api, statistics
 
-    kw = dict(duration=1.0, v0=(50.0, 0.0, 0.0))
+    kw = dict(duration=1.0, v0=(50.0, 0.0, 0.0), window_start_q_dyn_pa=0.0)  # the whole flight
     with_bad = api.run(api.make_setup(n_members=3, seed=[1, 2, 3], thrust_scale=np.array([1.0, 1e60, 1.0]), **kw))
     without = api.run(api.make_setup(n_members=2, seed=[1, 3], **kw))
     s = with_bad.summary

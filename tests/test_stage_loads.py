@@ -29,6 +29,7 @@ N = 4
 #: the history column of each QUANTITY
 SOURCE = {"alpha": "alpha", "beta": "beta", "q_dyn": "q_dyn", "f_y": "fa_y", "f_z": "fa_z"}
 SOURCE |= {"alpha_tot": "alpha_tot", "q_alpha_tot": "q_alpha_tot"}
+SOURCE |= {"f_n": "f_n", "m_y": "m_mrp_y", "m_z": "m_mrp_z", "m_n": "m_n", "n_x": "n_x", "n_lat": "n_lat"}
 
 
 @pytest.fixture(scope="module")
@@ -43,6 +44,9 @@ def flight():
         history_members=np.arange(N),
         decimation=1,
         stop_at_burnout=False,
+        window_start_q_dyn_pa=0.0,  # the whole flight (the tiny vehicle stays far below 20 kPa)
+        window_end_q_dyn_pa=0.0,
+        window_stage_settle_s=0.0,  # every step after the separation (the settling: test_parity_staging)
     )
     return setup, api.run(setup, backend="numpy")
 

@@ -53,6 +53,7 @@ def _setup(n=N, duration=12.0, constants=None, wind=api.DEFAULT_WIND):
         history_members=np.arange(0, n, 8),
         decimation=6,
         v0=(50.0, 0.0, 0.0),
+        window_start_q_dyn_pa=0.0,  # the whole flight: the 12 s stay below the default 20 kPa
     )
 
 

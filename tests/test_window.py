@@ -15,7 +15,7 @@ def _run(**kw):
 
 def test_a_peak_on_the_window_edge_is_flagged():
     """q_dyn grows all the way through a 6 s lift-off: its peak is the window's last step."""
-    res = _run()
+    res = _run(window_start_q_dyn_pa=0.0)  # the whole flight above the airspeed gate
     s, h = res.summary, res.history
     assert s["q_dyn_on_edge"].all()
     assert np.allclose(s["q_dyn_t_max"], s["window_end_s"]) and np.allclose(s["window_end_s"], 6.0)

@@ -260,7 +260,11 @@ def evaluate(
     a_I, dw_I = dynamics.rigid_body_derivatives(F_I, M_I, m, I_B, q, w_I)
     e = sys.earth
     a_I = a_I + gravity.gravity_accel(r_I, e.mu, e.j2, e.radius)
-    mrp = np.stack([S.member_constant(members, f"aero.mrp_{c}", ae.mrp_B[j]) for j, c in enumerate("xyz")], axis=-1)
+    n = r_I.shape[0]
+    mrp = np.stack(
+        [np.broadcast_to(S.member_constant(members, f"aero.mrp_{c}", ae.mrp_B[j]), (n,)) for j, c in enumerate("xyz")],
+        axis=-1,
+    )
     F_n, M_mrp_B, M_n, n_B, n_lat = dynamics.load_indicators(F_aero_B, M_aero_B, F_T_B, m, r_cm_B, mrp)
     return dict(
         dv=a_I,
