@@ -797,6 +797,33 @@ def _figure_workers(build_report: bool):
     return plots.parallel(plots.default_workers())
 
 
+def _rule_values(summary: pd.DataFrame, rule) -> np.ndarray:
+    """Host-only. The stopping rule's quantity (SI) of the members of a chunk's summary that the
+    report's statistics use (status in statistics.DEFAULT_STATUSES), in member order: the rule
+    decides on the members its numbers are then reported for."""
+    from taichi_launch import statistics
+
+    mask, _ = statistics.member_filter(summary, statistics.DEFAULT_STATUSES)
+    return summary[rule.quantity].to_numpy(float)[mask]
+
+
+def _stopped_record(state, after_chunks: int, members_run: int, chunks) -> dict:
+    """Host-only. The manifest's ``stopped`` entry: after_chunks (chunks run), members (members
+    run: whole chunks), met, reason (one line, display units), members_cap (campaign.members),
+    chunks (of the campaign) and chunk_size (members per chunk), and the rule's numbers
+    (uq.StoppingState.record, SI) under ``rule``."""
+    return {
+        "after_chunks": after_chunks,
+        "members": members_run,
+        "met": bool(state.met),
+        "reason": state.reason(),
+        "members_cap": chunks[-1][2] if chunks else 0,
+        "chunks": len(chunks),
+        "chunk_size": chunks[0][2] - chunks[0][1] if chunks else 0,
+        "rule": state.record(),
+    }
+
+
 def _run_locked(campaign, out_dir, backend, arch, show_progress, build_report, force, t_start, executor=None):
 
     for folder in (out_dir, out_dir / "chunks", *(out_dir / "chunks" / t for t in CHUNK_TABLES)):
@@ -869,14 +896,14 @@ def _run_locked(campaign, out_dir, backend, arch, show_progress, build_report, f
     try:
         for c, a, b in chunks:
             if rule is not None and c > 0:  # chunks run in order: decide on chunks 0 .. c-1 alone
-                met, why = uq.stopping_check(np.concatenate(values), rule)
-                if met:
-                    n_used, stopped = c, {"after_chunks": c, "members": a, "met": True, "reason": why}
-                    log.info("stopping rule met after %d chunk(s): %s", c, why)
+                state = uq.stopping_state(np.concatenate(values), rule)
+                if state.met:
+                    n_used, stopped = c, _stopped_record(state, c, a, chunks)
+                    log.info("stopping rule met after %d chunk(s): %s", c, stopped["reason"])
                     break
             if c in done_set:
                 if rule is not None:
-                    values.append(_read_parquet(chunk_paths(out_dir, c)[0])[rule.quantity].to_numpy(float))
+                    values.append(_rule_values(_read_parquet(chunk_paths(out_dir, c)[0]), rule))
                 continue
             if executor is not None:
                 continue  # submitted below
@@ -896,7 +923,7 @@ def _run_locked(campaign, out_dir, backend, arch, show_progress, build_report, f
             progress.end_chunk(res.timings["wall_s"])
             n_run += 1
             if rule is not None:
-                values.append(res.summary[rule.quantity].to_numpy(float))
+                values.append(_rule_values(res.summary, rule))
         if executor is not None:
             import concurrent.futures as cf
 
@@ -914,10 +941,14 @@ def _run_locked(campaign, out_dir, backend, arch, show_progress, build_report, f
         progress.close()
     if rule is not None:
         if stopped is None:  # every chunk ran: the member count capped the campaign
-            met, why = uq.stopping_check(np.concatenate(values), rule)
-            stopped = {"after_chunks": len(chunks), "members": members.n, "met": bool(met), "reason": why}
-            if not met:
-                log.warning("stopping rule not met with all %d members (campaign.members caps it): %s", members.n, why)
+            state = uq.stopping_state(np.concatenate(values), rule)
+            stopped = _stopped_record(state, len(chunks), members.n, chunks)
+            if not state.met:
+                log.warning(
+                    "stopping rule not met with all %d members (campaign.members caps it): %s",
+                    members.n,
+                    stopped["reason"],
+                )
         manifest["stopped"] = stopped
     n_members = stopped["members"] if stopped else members.n
     summary, history, envelopes = combined_frames(
@@ -1414,7 +1445,8 @@ def write_report(out_dir: Path, summary, history, manifest, envelopes=..., befor
         "dispersed": manifest.get("dispersed", []),
         "backend": manifest["identity"]["backend"],
         "arch": manifest["identity"]["arch"],
-        "n_members": manifest["identity"]["n_members"],
+        "n_members": (manifest.get("stopped") or {}).get("members", manifest["identity"]["n_members"]),
+        "stopped": manifest.get("stopped"),
         "wall_s": manifest.get("wall_s_chunks"),
         "versions": manifest.get("versions", {}),
     }
@@ -1422,9 +1454,10 @@ def write_report(out_dir: Path, summary, history, manifest, envelopes=..., befor
     try:
         shutil.rmtree(stage, ignore_errors=True)
         stage.mkdir()
-        for name in (MANIFEST, "campaign.toml"):  # the provenance the report reads
-            if (out_dir / name).is_file():
-                shutil.copyfile(out_dir / name, stage / name)
+        if (out_dir / "campaign.toml").is_file():  # the provenance the report reads
+            shutil.copyfile(out_dir / "campaign.toml", stage / "campaign.toml")
+        # the manifest as it stands now (a stopping rule's verdict is in it before it is on disk)
+        (stage / MANIFEST).write_text(json.dumps(manifest, indent=2), encoding="utf-8")
         if envelopes is ...:
             epath = out_dir / "envelopes.parquet"
             envelopes = pd.read_parquet(epath) if epath.exists() else None

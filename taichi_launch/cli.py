@@ -508,8 +508,10 @@ def _print_campaign_summary(run) -> None:
     m = run.manifest
     if m.get("stopped"):
         st = m["stopped"]
-        verdict = "stopping rule met" if st["met"] else "stopping rule NOT met, all members run"
-        print(f"{verdict} after {st['members']} members: {st['reason']}")
+        cap = st.get("members_cap")
+        ran = f"{st['members']} of at most {cap} members run" if cap else f"{st['members']} members run"
+        verdict = "stopping rule met, it ended the campaign" if st["met"] else "stopping rule NOT met, the cap ended it"
+        print(f"{verdict} ({ran}): {st['reason']}")
     if run.already_complete:
         print(
             f"complete since an earlier run (created {m.get('created', '?')}; its chunks took "

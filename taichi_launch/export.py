@@ -150,13 +150,13 @@ def _schema_unit(name: str) -> str | None:
     return None
 
 
-def column_unit(name: str) -> str:
+def column_unit(name: str, warn: bool = True) -> str:
     """The unit of a summary or history column ("-" dimensionless, counts, text).
 
     Looked up in this module's tables, then in the simulation's column declarations, then
     derived from the quantity names (``{q}``, ``{q}_max``/``_rms`` in the quantity's unit,
     ``_t_max`` s, ``_h_max`` m, ``_mach_max`` -). Unknown columns give "?" and a logged
-    warning (a column added to the results without a unit)."""
+    warning (a column added to the results without a unit; ``warn=False``: no warning)."""
     if name in _ALL:
         return _ALL[name][0]
     unit = _schema_unit(name)
@@ -175,7 +175,8 @@ def column_unit(name: str) -> str:
         unit = constant_unit(name)
     if unit is not None:
         return unit
-    log.warning("no unit known for column %r (taichi_launch.export); written as [?]", name)
+    if warn:
+        log.warning("no unit known for column %r (taichi_launch.export); written as [?]", name)
     return "?"
 
 

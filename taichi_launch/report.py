@@ -114,6 +114,8 @@ class Table:
     note: str = ""
     data: pd.DataFrame | None = None  # full-precision values, written to tables/<csv>
     csv: str = ""
+    muted: list[bool] | None = None  # rows whose cells are greyed (HTML): not valid estimates
+    muted_columns: tuple[str, ...] = ()  # the columns greyed in those rows; () = the whole row
 
     def markdown(self) -> str:
         cols = list(self.frame.columns)
@@ -136,9 +138,16 @@ class Table:
             + "".join(f"<th>{_e(str(c))}</th>" for c in self.frame.columns)
             + "</tr></thead><tbody>"
         ]
+        muted = self.muted or [False] * len(self.frame)
+        grey = [not self.muted_columns or c in self.muted_columns for c in self.frame.columns]
         out += [
-            "<tr>" + "".join(f"<td>{_e(str(v))}</td>" for v in row) + "</tr>"
-            for row in self.frame.itertuples(index=False)
+            "<tr>"
+            + "".join(
+                f'<td class="muted">{_e(str(v))}</td>' if m and g else f"<td>{_e(str(v))}</td>"
+                for v, g in zip(row, grey)
+            )
+            + "</tr>"
+            for row, m in zip(self.frame.itertuples(index=False), muted)
         ]
         out.append("</tbody></table>")
         if self.note:
@@ -147,6 +156,19 @@ class Table:
             link = _e(f"tables/{self.csv}")
             out.append(f'<p class="note">Full precision: <a href="{link}">{link}</a></p>')
         return "\n".join(out)
+
+
+@dataclass
+class Alert:
+    """A warning line: what in the next table or figure is not to be read as an estimate, and why."""
+
+    text: str
+
+    def markdown(self) -> str:
+        return f"> **Warning:** {self.text}\n"
+
+    def html(self) -> str:
+        return f'<p class="warning"><b>Warning:</b> {_e(self.text)}</p>'
 
 
 @dataclass
@@ -187,7 +209,9 @@ _CSS = """body{font-family:sans-serif;max-width:1200px;margin:1em auto;padding:0
 table{border-collapse:collapse;margin:0.5em 0 1.2em 0;font-size:0.9em}
 th,td{border:1px solid #bbb;padding:3px 8px;text-align:right}th{background:#eee}
 td:first-child,th:first-child{text-align:left}caption{font-weight:bold;text-align:left;padding:4px 0}
-figure{margin:1em 0 2em 0}img{max-width:100%}figcaption{font-size:0.9em}.note{font-size:0.85em;color:#555}"""
+figure{margin:1em 0 2em 0}img{max-width:100%}figcaption{font-size:0.9em}.note{font-size:0.85em;color:#555}
+td.muted{color:#999;background:#f2f2f2;font-style:italic}
+.warning{border-left:4px solid #c0392b;background:#fdf0ee;padding:6px 10px;margin:0.6em 0}"""
 
 
 def render_html(blocks, title: str) -> str:
@@ -269,7 +293,7 @@ def read_provenance(out_dir) -> dict:
         "dt [s]": sim.get("dt_s", "n/a"),
         "campaign seed": c.get("seed", "n/a"),
         "turbulence seed": cfg.get("turbulence", {}).get("seed", "n/a"),
-        "members": ident.get("n_members", c.get("members", "n/a")),
+        "members": _provenance_members(man, ident.get("n_members", c.get("members", "n/a"))),
         "fingerprint": ident.get("fingerprint", "n/a"),
         "version": ver.get("taichi_launch", "n/a"),
         "git commit": man.get("git_commit", "n/a"),
@@ -279,6 +303,14 @@ def read_provenance(out_dir) -> dict:
     if "statistics" in cfg:
         prov["statistics"] = cfg["statistics"]
     return prov
+
+
+def _provenance_members(man: dict, n) -> str:
+    stopped = man.get("stopped")
+    if not stopped:
+        return str(n)
+    how = "the stopping rule ended it" if stopped.get("met") else "the stopping rule was not met"
+    return f"{stopped.get('members', '?')} run of campaign.members = {n} ({how})"
 
 
 def _provenance_block(prov) -> list:
@@ -303,6 +335,7 @@ def _header_blocks(summary, info, kind, dispersed, statuses) -> list:
         ("kind", kind),
         ("members (summary rows)", len(summary)),
         ("members (info)", _info_get(info, "n_members", default="n/a")),
+        *_stopped_rows(info.get("stopped")),
         ("dispersed parameters", ", ".join(dispersed) or "none"),
         ("backend", _info_get(info, "backend", default="n/a")),
         ("wall time [s]", _fmt(float(wall)) if wall is not None else "n/a"),
@@ -318,6 +351,7 @@ def _header_blocks(summary, info, kind, dispersed, statuses) -> list:
         "wall_s",
         "wall_time_s",
         "wall_time",
+        "stopped",
     }
     for k, v in info.items():
         if k in known:
@@ -349,6 +383,7 @@ def _header_blocks(summary, info, kind, dispersed, statuses) -> list:
             )
         )
     mask, excluded = st.member_filter(summary, statuses)
+    blocks += stopping_blocks(info.get("stopped"), summary, statuses)
     blocks += _window_edge_blocks(summary[mask])
     why = ", ".join(f"{s}: {c}" for s, c in excluded.items()) or "none"
     blocks.append(
@@ -359,6 +394,89 @@ def _header_blocks(summary, info, kind, dispersed, statuses) -> list:
             "force kN."
         )
     )
+    return blocks
+
+
+def _stopped_rows(stopped) -> list:
+    """Header rows of a campaign a [stopping] rule ended (none without one)."""
+    if not stopped:
+        return []
+    verdict = "met" if stopped.get("met") else "not met: the member cap ended the campaign"
+    rows = [("stopping rule", f"{verdict} after {stopped.get('members', '?')} members")]
+    if "members_cap" in stopped:
+        rows.append(("members cap (campaign.members)", stopped["members_cap"]))
+    return rows
+
+
+def stopping_blocks(stopped, summary: pd.DataFrame, statuses=st.DEFAULT_STATUSES) -> list:
+    """Host-only. The "Stopping rule" section of a campaign run under a [stopping] rule (the
+    manifest's ``stopped`` entry; [] without one): when and why the campaign ended (chunks and
+    members run against the cap and the chunk size, the criterion with its numbers in display
+    units), and how the members run, the summary rows, the members of the statistics and the
+    members of the rule's interval relate."""
+    if not stopped:
+        return []
+    from taichi_launch import uq
+
+    rule = stopped.get("rule") or {}
+    run, cap = stopped.get("members"), stopped.get("members_cap")
+    chunks, size, after = stopped.get("chunks"), stopped.get("chunk_size"), stopped.get("after_chunks")
+    mask, excluded = st.member_filter(summary, statuses)
+    met = bool(stopped.get("met"))
+    rows = [
+        ("verdict", "met: the rule ended the campaign" if met else "NOT met: every member up to the cap ran"),
+        ("chunks run", f"{after} of {chunks}" if chunks else str(after)),
+        ("members run", f"{run}" + (f" ({after} chunks of {size})" if size else "")),
+        ("members cap (campaign.members)", str(cap) if cap is not None else "n/a"),
+        ("summary rows", str(len(summary))),
+        ("members in the statistics", f"{int(mask.sum())} (status {', '.join(statuses)})"),
+    ]
+    if rule:
+        desc, unit, f = st.column_display(rule["quantity"])
+        u = f" {unit}" if unit else ""
+
+        def val(v, fmt=".6g"):
+            return "not available yet" if v is None else f"{f * v:{fmt}}{u}"
+
+        def bound(v, upper: bool) -> str:
+            if v is not None:
+                return val(v)
+            need = uq.ci_members_needed(rule["quantile"], rule["confidence"], upper)
+            return f"{'upper' if upper else 'lower'} bound not available yet (needs at least {need} members)"
+
+        label = f"P{100 * rule['quantile']:g} of {rule['quantity']}" + (
+            "" if desc == rule["quantity"] else f" ({desc})"
+        )
+        rows += [
+            ("criterion", f"{100 * rule['confidence']:g} % CI of {label} narrower than {val(rule['target'], '.3g')}"),
+            ("members in the rule's interval", f"{rule['n']} (those of the statistics with a finite value)"),
+            ("estimate", val(rule["estimate"])),
+            ("CI", f"[{bound(rule['lower'], False)}, {bound(rule['upper'], True)}]"),
+            ("CI width", "not defined yet" if rule["width"] is None else val(rule["width"], ".3g")),
+        ]
+    if met:
+        why = (
+            f"The [stopping] rule ended this campaign after chunk {after}: {run} members ran, "
+            f"not the {cap} of campaign.members (the cap). The rule is checked between chunks, on the "
+            f"chunks already run, so the members run are a whole number of chunks"
+            + (f" of {size}" if size else "")
+            + ": the criterion was first met once those chunks had run."
+        )
+    else:
+        why = (
+            f"The [stopping] rule was not met: all {run} members of campaign.members ran and the "
+            "campaign ended at its cap; the interval below is wider than asked, or a bound of it is not "
+            "available yet."
+        )
+    if run is not None and len(summary) != run:
+        why += f" The summary holds {len(summary)} rows for {run} members run: the results are incomplete."
+    left = ", ".join(f"{k}: {v}" for k, v in excluded.items())
+    if left:
+        why += f" The statistics leave out the members with another status ({left})."
+    blocks: list = [Heading("Stopping rule", 3), Text(why)]
+    if not met:
+        blocks.append(Alert("the stopping rule's criterion was not met; " + str(stopped.get("reason", ""))))
+    blocks.append(Table("Stopping rule (manifest.json: stopped)", pd.DataFrame(rows, columns=["item", "value"])))
     return blocks
 
 
@@ -993,13 +1111,26 @@ def _uq_blocks(summary, out_dir, fig_dir) -> list:
     table, fig = uq_report.folder_sensitivity(out_dir, summary)
     if table is None:
         return []
+    return global_sensitivity_blocks(table, fig, fig_dir)
+
+
+def global_sensitivity_blocks(table: pd.DataFrame, fig, fig_dir) -> list:
+    """Host-only. The report's global-sensitivity section from a uq_report table (sobol_table,
+    saltelli_table or morris_table) and its figure (saved as ``fig_dir/sensitivity_indices.png``
+    and closed). A polynomial-chaos surrogate's indices appear beside its degree and
+    leave-one-out error; where that error is above uq.PCE_LOO_MAX a warning line above the table
+    says so and why, its cells read "not usable" (greyed in HTML) and the figure leaves them out;
+    a usable surrogate whose band misses the sampled interval is warned about too."""
     import matplotlib.pyplot as plt
 
-    path = fig_dir / "sensitivity_indices.png"
+    from taichi_launch import uq, uq_report
+
+    path = Path(fig_dir) / "sensitivity_indices.png"
     with storage.atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)
     sobol = "S1" in table
+    alerts: list = []
     if sobol:
         text = (
             "Variance-based indices of each peak over the design's inputs (Saltelli design; first order "
@@ -1007,25 +1138,77 @@ def _uq_blocks(summary, out_dir, fig_dir) -> list:
             "samples). S1: the share of the peak's variance the input explains alone; ST: with all its "
             "interactions; ST >> S1 means interactions; indices near 0 within their interval: no influence."
         )
+        checks = uq_report.pce_checks(table)
+        if len(checks):
+            text += (
+                " Beside them, the indices of a polynomial-chaos surrogate fitted to all members "
+                "(docs/uq.md): each with its worst-case band from the surrogate's leave-one-out error "
+                f"E_LOO (the share of the variance it misses on members it was not fitted to); with E_LOO > "
+                f"{uq.PCE_LOO_MAX:g} they are not usable. The sampled indices with their intervals are the estimates."
+            )
+            bad = checks[~checks["pce_usable"].astype(bool)]
+            if len(bad):
+                seed = (
+                    " (the turbulence seed is an input of this design: a peak that depends on the "
+                    "turbulence realisation is not a smooth function of the seed's coordinate, and no "
+                    "polynomial follows it)"
+                    if "seed" in set(table["input"])
+                    else ""
+                )
+                alerts.append(
+                    Alert(
+                        "the surrogate's indices are NOT USABLE for "
+                        + ", ".join(f"{r.quantity} (E_LOO {r.pce_loo:.2g})" for r in bad.itertuples())
+                        + f": their leave-one-out error is above {uq.PCE_LOO_MAX:g}, so the surrogate misses "
+                        f"more than {100 * uq.PCE_LOO_MAX:g} % of the peak's variance on members it was not "
+                        f'fitted to{seed}. They are not estimates: the table shows "not usable" in their '
+                        "place and the figure leaves them out; read the sampled S1 and ST with their intervals."
+                    )
+                )
+            off = checks[checks["disagree"].map(len) > 0]
+            if len(off):
+                alerts.append(
+                    Alert(
+                        "the surrogate's band and the sampled 95 % interval do not overlap for "
+                        + "; ".join(f"{r.quantity}: {', '.join(r.disagree)}" for r in off.itertuples())
+                        + ". One of the two is wrong there (too few base samples, or a surrogate that fits "
+                        "the members but not the function); neither is to be trusted without more members."
+                    )
+                )
+        shown, muted, grey = uq_report.display_table(table)
     else:
         text = (
             "Morris screening of each peak: mu* (mean |elementary effect|, per unit of the input's "
             "quantile scale) ranks the inputs; sigma large against mu* means non-linearity or interactions."
         )
+        shown, muted, grey = _formatted(table), None, ()
+    how = "one panel per peak quantity, one group of bars per input"
+    if sobol:
+        how += "; whiskers: the bootstrap intervals"
+        if "pce_loo" in table:
+            how += (
+                "; black diamonds: a usable surrogate's indices with their leave-one-out bands (a panel "
+                "whose surrogate is not usable says so and draws none)"
+            )
+        how += "; the axis covers every whisker end."
+    else:
+        how += "; whiskers: bootstrap interval of mu*."
     return [
         Heading("Global sensitivity (Sobol indices)" if sobol else "Global sensitivity (Morris screening)"),
         Text(text),
+        *alerts,
         Table(
             "Sobol indices per peak quantity" if sobol else "Morris screening per peak quantity",
-            _formatted(table),
+            shown,
             data=table,
             csv="sensitivity_indices.csv",
+            muted=muted,
+            muted_columns=grey,
         ),
         Figure(
             f"figures/{path.name}",
             "Sobol indices of the peaks" if sobol else "Morris screening of the peaks",
-            "one panel per peak quantity, one group of bars per input"
-            + ("; whiskers: the bootstrap intervals." if sobol else "; whiskers: bootstrap interval of mu*."),
+            how,
         ),
     ]
 

@@ -47,6 +47,7 @@ __all__ = [
     "DEFAULT_STATUSES",
     "PEAK_QUANTITIES",
     "DISPLAY_UNITS",
+    "column_display",
     "SI_UNITS",
     "percentile_label",
     "member_filter",
@@ -302,6 +303,33 @@ def sensitivity_table(
 def display_value(quantity: str) -> tuple[str, float]:
     """Host-only. (report unit, factor from SI) of a quantity; unknown ones stay in SI."""
     return DISPLAY_UNITS.get(quantity, (SI_UNITS.get(quantity, ""), 1.0))
+
+
+def column_display(column: str) -> tuple[str, str, float]:
+    """Host-only. (description, report unit, factor from SI) of a summary column.
+
+    ``<q>_max`` and ``<q>_rms`` of a quantity, and their per-stage ``<q>_max_stage<k>`` /
+    ``<q>_rms_stage<k>``, take the quantity's report unit (:data:`DISPLAY_UNITS`: deg, kPa, kN,
+    kPa deg); any other column keeps its SI unit (``taichi_launch.export.column_unit``, "" when
+    unknown) with factor 1. The description is the column's (``export.column_description``),
+    e.g. "max |alpha| over the run"; the column name when it has none."""
+    from taichi_launch import export
+
+    base, sep, k = column.rpartition("_stage")
+    name = base if sep and k.isdigit() else column
+    for suffix in ("_max", "_rms"):
+        q = name[: -len(suffix)] if name.endswith(suffix) else None
+        if q in DISPLAY_UNITS:
+            unit, factor = DISPLAY_UNITS[q]
+            desc = export.column_description(name)
+            if desc == name:
+                desc = column
+            elif name != column:
+                desc = desc.replace("over the run", f"during stage {k}")
+            return desc, unit, factor
+    unit = export.column_unit(column, warn=False)
+    desc = export.column_description(column)
+    return (column if desc == column else desc), ("" if unit == "?" else unit), 1.0
 
 
 def to_display(stats: pd.DataFrame) -> pd.DataFrame:

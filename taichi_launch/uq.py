@@ -58,11 +58,16 @@ __all__ = [
     "morris_indices",
     "quantile_ci",
     "stopping_check",
+    "stopping_state",
+    "ci_members_needed",
+    "StoppingState",
     "predicted_members",
     "StoppingRule",
     "PolynomialChaos",
     "fit_pce",
     "fit_pce_adaptive",
+    "PCE_LOO_MAX",
+    "pce_index_band",
 ]
 
 #: dist name -> (required parameters, optional parameters).
@@ -518,22 +523,125 @@ class StoppingRule:
     min_members: int = 100
 
 
-def stopping_check(x, rule: StoppingRule) -> tuple[bool, str]:
-    """Whether the members so far (``x``: the quantity per member) meet ``rule``, and why, as a
-    one-line reason to record (the CI found and the width asked for)."""
+def ci_members_needed(p: float, confidence: float, upper: bool) -> int:
+    """Host-only. The fewest members for which the order-statistic CI of quantile p has its upper (or
+    lower) bound: about ln(a) / ln(p) (ln(a) / ln(1 - p)), a = (1 - confidence) / 2."""
+    a = (1.0 - confidence) / 2
+    n = max(1, int(math.log(a) / math.log(p if upper else 1.0 - p)) - 1)
+    while True:
+        lo, hi = _ci_ranks(n, p, confidence)
+        if (hi <= n) if upper else (lo >= 1):
+            return n
+        n += 1
+
+
+@dataclass(frozen=True)
+class StoppingState:
+    """Host-only. Where a :class:`StoppingRule` stands on the members so far: ``n`` finite values
+    of the rule's quantity, the quantile ``estimate`` and its CI [``lower``, ``upper``] (-inf /
+    +inf: a bound the n members cannot give yet) and the ``target`` width, all in the column's
+    SI unit. :meth:`reason` says it in words and display units, :meth:`record` gives the numbers
+    for the manifest."""
+
+    rule: StoppingRule
+    n: int
+    estimate: float
+    lower: float
+    upper: float
+    target: float
+
+    @property
+    def width(self) -> float:
+        """CI width [SI unit of the quantity]; inf while a bound is missing."""
+        return self.upper - self.lower
+
+    @property
+    def met(self) -> bool:
+        """At least min_members and a finite CI narrower than the target."""
+        return self.n >= self.rule.min_members and math.isfinite(self.width) and self.width < self.target
+
+    def reason(self) -> str:
+        """One line: the quantity with its description, estimate, CI, width and the width asked,
+        in the report unit of the quantity (deg, kPa, kN, kPa deg: statistics.column_display);
+        a bound the members cannot give yet is said in words with the member count it needs."""
+        from taichi_launch.statistics import column_display
+
+        r = self.rule
+        desc, unit, f = column_display(r.quantity)
+        u = f" {unit}" if unit else ""
+        tag = f"P{100 * r.quantile:g} of {r.quantity}" + ("" if desc == r.quantity else f" ({desc})")
+        rel = f"{100 * r.relative_width:g} % of the estimate" if r.relative_width is not None else ""
+        if math.isfinite(self.target):
+            asked = f"asked < {f * self.target:.3g}{u}" + (f" = {rel}" if rel else "")
+        else:
+            asked = f"asked < {rel}"
+        conf = f"{100 * r.confidence:g} % CI"
+        if self.n == 0:
+            text = f"{tag}: no member with a finite value yet ({asked})"
+        elif math.isfinite(self.width):
+            text = (
+                f"{tag} = {f * self.estimate:.6g}{u}, {conf} [{f * self.lower:.6g}, {f * self.upper:.6g}]{u} "
+                f"(width {f * self.width:.3g}{u}, {asked}) after {self.n} members"
+            )
+        else:
+            parts = []
+            for side, v in (("lower", self.lower), ("upper", self.upper)):
+                if math.isfinite(v):
+                    parts.append(f"{side} bound {f * v:.6g}{u}")
+                else:
+                    need = ci_members_needed(r.quantile, r.confidence, side == "upper")
+                    parts.append(
+                        f"{side} bound not yet available ({self.n} members are too few for an "
+                        f"order-statistic bound at this level: it needs at least {need})"
+                    )
+            text = (
+                f"{tag} = {f * self.estimate:.6g}{u} after {self.n} members; {conf}: "
+                + "; ".join(parts)
+                + f"; its width is not defined yet ({asked})"
+            )
+        if self.n < r.min_members:
+            text += f" (fewer than min_members = {r.min_members})"
+        return text
+
+    def record(self) -> dict:
+        """The numbers for the manifest, SI: quantity, unit (SI), quantile, confidence, n,
+        estimate, lower, upper, width, target (None where not finite) and met."""
+        from taichi_launch.export import column_unit
+
+        def num(v: float) -> float | None:
+            return float(v) if math.isfinite(v) else None
+
+        return {
+            "quantity": self.rule.quantity,
+            "unit": column_unit(self.rule.quantity, warn=False).replace("?", ""),
+            "quantile": self.rule.quantile,
+            "confidence": self.rule.confidence,
+            "n": self.n,
+            "estimate": num(self.estimate),
+            "lower": num(self.lower),
+            "upper": num(self.upper),
+            "width": num(self.width),
+            "target": num(self.target),
+            "met": self.met,
+        }
+
+
+def stopping_state(x, rule: StoppingRule) -> StoppingState:
+    """Host-only. The :class:`StoppingState` of ``rule`` on the members so far (``x``: (n,) the
+    quantity per member in SI; non-finite values are left out)."""
     x = np.asarray(x, dtype=np.float64)
     n = int(np.isfinite(x).sum())
     est, lo, hi = quantile_ci(x, rule.quantile, rule.confidence)
-    width = hi - lo
     target = rule.width if rule.width is not None else abs(est) * float(rule.relative_width or 0.0)
-    tag = f"P{100 * rule.quantile:g} of {rule.quantity}"
-    text = (
-        f"{tag} = {est:.6g}, {100 * rule.confidence:g} % CI [{lo:.6g}, {hi:.6g}] "
-        f"(width {width:.3g}, asked < {target:.3g}) after {n} members"
-    )
-    if n < rule.min_members:
-        return False, text + f" (fewer than min_members = {rule.min_members})"
-    return bool(width < target), text
+    return StoppingState(rule, n, est, lo, hi, float(target))
+
+
+def stopping_check(x, rule: StoppingRule) -> tuple[bool, str]:
+    """Whether the members so far (``x``: the quantity per member) meet ``rule``, and why, as a
+    one-line reason to record (:meth:`StoppingState.reason`: the CI found and the width asked
+    for, in display units)."""
+    state = stopping_state(x, rule)
+    return state.met, state.reason()
 
 
 def predicted_members(p: float, width: float, density_at_quantile: float, confidence: float = 0.95) -> int:
@@ -611,6 +719,29 @@ class PolynomialChaos:
         s1 = np.array([c2[only[:, k]].sum() for k in range(active.shape[1])]) / var
         st = np.array([c2[active[:, k]].sum() for k in range(active.shape[1])]) / var
         return pd.DataFrame({"S1": s1, "ST": st}, index=pd.Index(list(self.names), name="input"))
+
+
+#: The largest leave-one-out error (E_LOO, relative to the output's variance; Q2 = 1 - E_LOO)
+#: at which a surrogate's Sobol indices are shown as estimates (docs/uq.md "When the surrogate
+#: is usable"): above it the surrogate misses more than a tenth of the variance on points it was
+#: not fitted to, and the worst-case band of :func:`pce_index_band` spans nearly [0, 1].
+PCE_LOO_MAX = 0.1
+
+
+def pce_index_band(index, loo_error: float) -> tuple[np.ndarray, np.ndarray]:
+    """Host-only. Worst-case band (lower, upper) of the true Sobol index S (first order or total)
+    of a function f given the index S_hat of a surrogate g whose relative mean-square error is
+    eps^2 = ``loo_error`` (E_LOO, an estimate of E[(f - g)^2] / Var f):
+    sqrt(S) in [sqrt(S_hat) (1 - eps) - eps, sqrt(S_hat) (1 + eps) + eps], within [0, 1].
+
+    The partial variance of a set of ANOVA terms is the squared norm of an orthogonal projection
+    P, so |sqrt(D(f)) - sqrt(D(g))| <= ||P (f - g)|| <= eps sd(f) and |sd(f) - sd(g)| <= eps sd(f)
+    (triangle inequality). ``index``: (k,) surrogate indices; returns two (k,) arrays."""
+    s = np.sqrt(np.clip(np.asarray(index, dtype=np.float64), 0.0, 1.0))
+    eps = math.sqrt(max(float(loo_error), 0.0))
+    lo = np.maximum(s * (1.0 - eps) - eps, 0.0) ** 2
+    hi = np.minimum(s * (1.0 + eps) + eps, 1.0) ** 2
+    return lo, hi
 
 
 def fit_pce(u, y, degree: int = 4, names: Sequence[str] | None = None) -> PolynomialChaos:
