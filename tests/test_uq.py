@@ -229,3 +229,32 @@ def test_pce_surrogate_on_ishigami():
     assert uq.fit_pce_adaptive(u[:200], y200, 8).loo_error < uq.fit_pce(u[:200], y200, 2).loo_error
     with pytest.raises(uq.SpecError):
         uq.fit_pce(u[:50], ishigami(x[:50]), 6)
+
+
+@pytest.mark.parametrize(
+    "n, degree",
+    [(100, 2), (100, 3), (200, 4), (400, 5), (400, 6), (1024, 8)],
+)
+def test_pce_loo_band_holds_the_analytic_ishigami_indices(n, degree):
+    # the worst-case band of a surrogate's index from its leave-one-out error (uq.pce_index_band)
+    # holds the analytic index for fits from useless (E_LOO ~ 1) to good (E_LOO ~ 1e-3)
+    u = uq.unit_design("sobol", n, ["a", "b", "c"], 3)
+    p = uq.fit_pce(u, ishigami(-math.pi + 2 * math.pi * u), degree, ["x1", "x2", "x3"])
+    idx = p.sobol()
+    for k, exact in zip(("S1", "ST"), ishigami_analytic()):
+        lo, hi = uq.pce_index_band(idx[k].to_numpy(), p.loo_error)
+        assert np.all((lo <= exact) & (exact <= hi)), (k, p.loo_error, lo, exact, hi)
+        assert np.all((0.0 <= lo) & (lo <= idx[k].to_numpy() + 1e-15) & (hi <= 1.0))
+        if p.loo_error > uq.PCE_LOO_MAX:  # above the threshold every band is wider than 0.1
+            assert np.all(hi - lo > uq.PCE_LOO_MAX)
+        if p.loo_error < 1e-3:
+            assert np.all(hi - lo < 0.15)
+
+
+def test_pce_loo_band_formula():
+    # eps = sqrt(E_LOO): sqrt(S) in [sqrt(S_hat)(1 - eps) - eps, sqrt(S_hat)(1 + eps) + eps]
+    lo, hi = uq.pce_index_band([0.5, 0.0, 1.0], 0.01)
+    np.testing.assert_allclose(lo, [(math.sqrt(0.5) * 0.9 - 0.1) ** 2, 0.0, 0.64], rtol=1e-12)
+    np.testing.assert_allclose(hi, [(math.sqrt(0.5) * 1.1 + 0.1) ** 2, 0.01, 1.0], rtol=1e-12)
+    lo, hi = uq.pce_index_band([0.5], uq.PCE_LOO_MAX)  # the threshold: S_hat = 0.5 says S in [0.03, 1]
+    assert lo[0] == pytest.approx(0.028, abs=1e-3) and hi[0] == 1.0

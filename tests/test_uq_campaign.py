@@ -4,6 +4,7 @@ stopping rules, their errors, chunk/resume invariance, and a Saltelli campaign e
 from __future__ import annotations
 
 import math
+import re
 import textwrap
 
 import numpy as np
@@ -260,7 +261,24 @@ def test_runner_stops_at_the_first_chunk_whose_ci_is_narrow_enough_and_resumes_c
     c = load_campaign(write(tmp_path, STOP + RULE.format(w=width), "stop.toml"))
     run = camp.run_campaign(c, tmp_path / "stop", backend="numpy", build_report=False)
     assert len(run.summary) == want and run.manifest["stopped"]["members"] == want
-    assert run.manifest["stopped"]["met"] and "P90 of alpha_max" in run.manifest["stopped"]["reason"]
+    stopped = run.manifest["stopped"]
+    assert stopped["met"] and "P90 of alpha_max" in stopped["reason"]
+    # the reason in display units (deg), the numbers in SI, the counts of the manifest
+    est, lo, hi = uq.quantile_ci(x[:want], 0.9)
+    assert (
+        f"= {math.degrees(est):.6g} deg, 95 % CI [{math.degrees(lo):.6g}, {math.degrees(hi):.6g}] deg"
+        in (stopped["reason"])
+    )
+    assert stopped["rule"]["n"] == want and stopped["rule"]["estimate"] == pytest.approx(est, rel=1e-15)
+    assert (stopped["members_cap"], stopped["chunks"], stopped["chunk_size"]) == (400, 8, 50)
+    assert stopped["after_chunks"] == want // 50
+    # the report says so, and its member counts agree with the summary
+    camp.write_report(tmp_path / "stop", run.summary, run.history, run.manifest)
+    md = (tmp_path / "stop" / "report.md").read_text()
+    assert f"| members | {want} run of campaign.members = 400 (the stopping rule ended it) |" in md
+    assert f"| members (summary rows) | {want} |" in md and f"| members (info) | {want} |" in md
+    assert f"| members run | {want} ({want // 50} chunks of 50) |" in md
+    assert f"ended this campaign after chunk {want // 50}: {want} members ran, not the 400" in md
     # the members it ran are those of the full campaign (same inputs and results)
     cols = [k for k in run.summary.columns if k not in ("window_start_s",)]
     np.testing.assert_array_equal(run.summary[cols].to_numpy(str), full.summary[cols].iloc[:want].to_numpy(str))
@@ -270,3 +288,4 @@ def test_runner_stops_at_the_first_chunk_whose_ci_is_narrow_enough_and_resumes_c
     c2 = load_campaign(write(tmp_path, STOP + RULE.format(w=1e-6), "cap.toml"))
     capped = camp.run_campaign(c2, tmp_path / "cap", backend="numpy", build_report=False)
     assert len(capped.summary) == 400 and capped.manifest["stopped"]["met"] is False
+    assert not re.search(r"\binf\b", capped.manifest["stopped"]["reason"])
