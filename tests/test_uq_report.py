@@ -227,3 +227,18 @@ def test_stopping_section_of_the_report():
     assert "> **Warning:** the stopping rule's criterion was not met" in md
     assert "upper bound not available yet (needs at least 3688 members)" in md
     assert not re.search(r"\b(inf|nan)\b", md, re.I)
+
+
+def test_usable_surrogate_contradicting_the_sampled_interval_is_warned_about(table, tmp_path):
+    t = table.copy()
+    sel = (t.quantity == "q_dyn") & (t.input == "thrust_scale")
+    band = float(t.loc[sel, "S1_pce_lo"].iloc[0])
+    t.loc[sel, ["S1", "S1_lo", "S1_hi"]] = [band / 3, band / 4, band / 2]  # below the surrogate's band
+    checks = uq_report.pce_checks(t).set_index("quantity")
+    assert checks.loc["q_dyn", "disagree"] == ["thrust_scale"]
+    assert checks.loc["alpha", "disagree"] == []  # an unusable surrogate is not compared
+    blocks = report.global_sensitivity_blocks(t, uq_report.sensitivity_figure(t), tmp_path)
+    alerts = [b.text for b in blocks if isinstance(b, report.Alert)]
+    assert any("do not overlap for q_dyn: thrust_scale" in a for a in alerts), alerts
+    assert not any("do not overlap" in b.text for b in report.global_sensitivity_blocks(
+        table, uq_report.sensitivity_figure(table), tmp_path) if isinstance(b, report.Alert))  # fmt: skip
