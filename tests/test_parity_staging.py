@@ -148,7 +148,8 @@ def test_per_stage_loads_agree(pairs, name):
     (1e-9 relative), the per-stage step counts identical."""
     ref_res, ker = pairs[name]
     cols = [c for c in ref_res.summary.columns if c.endswith(("_stage1", "_stage2"))]
-    assert len(cols) == 2 * 5 * len(S.QUANTITIES) and cols == [c for c in ker.summary.columns if c.endswith(("_stage1", "_stage2"))]
+    assert len(cols) == 2 * 5 * len(S.QUANTITIES)
+    assert cols == [c for c in ker.summary.columns if c.endswith(("_stage1", "_stage2"))]
     np.testing.assert_array_equal(ker.raw.stage_loads["count"], ref_res.raw.stage_loads["count"])
     assert (ref_res.raw.stage_loads["count"] > 0).all()
     for col in cols:
