@@ -28,6 +28,7 @@ from taichi_launch.kernels import (
     mass,
     pad,
     quaternion,
+    rail,
     rng,
     staging,
     thrust,
@@ -221,6 +222,7 @@ class Ensemble:
             "thrust": veh.thrust_on,
             "stop_at_burnout": sys.num.stop_at_burnout,
             "hold_down": sys.num.hold_down,
+            "rail": sys.num.rail,
             "wind_profiles": sys.wind.n_profiles,
             "staged": veh.staged,
         }
@@ -869,7 +871,7 @@ class Ensemble:
         k3r, k3v, k3w, k3q = k1r, k1v, k1w, k1q
         kr, kv, kw, kq = k1r, k1v, k1w, k1q
         # what the end of the step needs from the first evaluation
-        dw1, thrust1, mass1, qdyn1 = vec3(0.0), 0.0, 0.0, 0.0
+        dw1, thrust1, mass1, qdyn1, h1 = vec3(0.0), 0.0, 0.0, 0.0, 0.0
         mdot1 = ti.Vector([0.0 for _ in range(self.n_tanks)], dt=ti.f64)
         n_stages = 1
         if k < n_total:
@@ -908,26 +910,29 @@ class Ensemble:
                 dirs = self.thrust_directions(i, gimbal)
             o = self.evaluate(i, t + h, rs, vs, ws, qs, m_tank, gust_B, dirs, m, r_cm_B, I_B, env)
             kr, kv, kw, kq = vs, o.dv, o.dw, o.dq
+            if ti.static(self.opt["rail"]):  # issue 26: on the launch rail, along it only
+                kv, kw = self.rail_derivatives(i, o, rs, vs, env, kv, kw)
             if s == 0:
                 k1r, k1v, k1w, k1q = kr, kv, kw, kq
-                dw1, thrust1, mass1, mdot1, qdyn1 = o.dw, o.thrust, o.mass, o.mdot, o.q_dyn
+                dw1, thrust1, mass1, mdot1, qdyn1, h1 = o.dw, o.thrust, o.mass, o.mdot, o.q_dyn, env.h
                 # 6. history (state fields still at t_k), accumulators, flags
                 self.record(i, k, k0_sample, decimation, t, env, o)
                 self.accumulate(i, t, env, o, dt)
+                self.flight_accumulate(i, t, env, o)
                 self.flags[i] += ti.Vector([env.atm_flag, env.wind_flag, o.aero_flag, saturated], dt=ti.i32)
             elif s == 1:
                 k2r, k2v, k2w, k2q = kr, kv, kw, kq
             elif s == 2:
                 k3r, k3v, k3w, k3q = kr, kv, kw, kq
         if k < n_total:
-            self.finish_step(i, t, dt, cs_step, r_I, v_I, w_I, q, m_tank, dirs, dw1, thrust1, mass1, mdot1, qdyn1,
+            self.finish_step(i, t, dt, cs_step, r_I, v_I, w_I, q, m_tank, dirs, dw1, thrust1, mass1, mdot1, qdyn1, h1,
                              k1r, k1v, k1w, k1q, k2r, k2v, k2w, k2q, k3r, k3v, k3w, k3q, kr, kv, kw, kq)  # fmt: skip
 
     @ti.func
-    def finish_step(self, i, t, dt, cs_step, r_I, v_I, w_I, q, m_tank, dirs, dw1, thrust1, mass1, mdot1, qdyn1,
+    def finish_step(self, i, t, dt, cs_step, r_I, v_I, w_I, q, m_tank, dirs, dw1, thrust1, mass1, mdot1, qdyn1, h1,
                     k1r, k1v, k1w, k1q, k2r, k2v, k2w, k2q, k3r, k3v, k3w, k3q, k4r, k4v, k4w, k4q):  # fmt: skip
         """Steps 3-5 and 7 after the stages: the RK4 combination (4.9), the attitude, masses
-        (4.14), the pad and the events."""
+        (4.14), the pad, the launch rail and the events; h1: the altitude at t [m]."""
         full = ti.static(self.opt["scheme"] == "rk4")
         r_new = integrator.rk4_combine(r_I, k1r, k2r, k3r, k4r, dt)
         v_new = integrator.rk4_combine(v_I, k1v, k2v, k3v, k4v, dt)
@@ -963,6 +968,9 @@ class Ensemble:
                     self.held[i] = 0
                 else:
                     r_new, v_new, w_new, q_new = pad.earth_fixed_step(r_I, v_I, w_I, q, self.cst("earth.omega_e"), dt)
+        if ti.static(self.opt["rail"]):  # issue 26: the members on the launch rail stay on it
+            if finite == 1 and self.on_rail[i] == 1 and self.held[i] == 0:
+                r_new, v_new, w_new, q_new = self.rail_step(i, t, r_I, v_I, w_I, q, r_new, v_new, cs_step)
         if finite == 0:
             self.status[i] = DIVERGED
         else:
@@ -981,12 +989,66 @@ class Ensemble:
                 self.tower_drift[i] = pad.horizontal_drift(r_E, self.pad_E[i], self.up_E[i])
             if h_next < h_pad and (self.lifted[i] == 1 or h_next < h_pad - LIFTOFF_MARGIN_M):
                 self.status[i] = IMPACT
+                self.ground_impact(i, r_I, r_new, h1 - h_pad, h_next - h_pad, t, dt)
             elif ti.static(self.opt["staged"]):  # issue 14: burnouts, separations, ignitions, jettisons
                 self.staging_events(i, t_next, h_next, thrust1, qdyn1, dirs)
             elif ti.static(self.opt["stop_at_burnout"] and self.opt["thrust"]):
                 _F, _M, T_next, _md = self.thrust_state(i, t_next, m_new, dirs, vec3(0.0))
                 if self.burning[i] == 1 and T_next <= 0.0:
                     self.status[i] = BURNOUT
+
+    @ti.func
+    def flight_accumulate(self, i, t, env, out):
+        """Twin of reference flight_accumulate: apogee (altitude, time, ECI position at t) and
+        max Mach of member i, every running step."""
+        if not (env.h <= self.h_apogee[i]):  # NaN (nothing yet) compares False
+            self.h_apogee[i] = env.h
+            self.t_apogee[i] = t
+            self.r_apogee[i] = self.r_I[i]
+        if not (out.mach <= self.mach_flight_max[i]):
+            self.mach_flight_max[i] = out.mach
+
+    @ti.func
+    def rail_derivatives(self, i, o, r_I, v_I, env, kv, kw):
+        """Twin of reference rail_derivatives for member i at one RK4 stage: (dv, dw), the
+        rail-constrained acceleration and 0 while on the rail, else the stage's kv, kw."""
+        dv, dw = kv, kw
+        if self.on_rail[i] == 1:
+            u_I = env.R_EI @ self.rail_E[i]
+            dv = rail.rail_acceleration(o.dv, r_I, v_I, u_I, self.cst("earth.omega_e"))
+            dw = vec3(0.0)
+        return dv, dw
+
+    @ti.func
+    def rail_step(self, i, t, r_I, v_I, w_I, q, r_new, v_new, cs_step):
+        """Twin of reference rail_step for member i on the rail (a finite step, not held): the
+        state at t + dt on the rail, the Earth-fixed attitude; the rail exit. Returns
+        (r_new, v_new, w_new, q_new)."""
+        dt = self.cst("num.dt")
+        omega = self.cst("earth.omega_e")
+        R_IE = frames.r_theta_cs(cs_step[0], cs_step[1])
+        r_p, v_p, s1, sd1 = rail.rail_project(r_new, v_new, self.pad_E[i], self.rail_E[i], R_IE, omega)
+        _r, _v, w_f, q_f = pad.earth_fixed_step(r_I, v_I, w_I, q, omega, dt)
+        length = self.mcst(i, "earth.rail_length")
+        if s1 >= length:
+            s0, sd0 = self.s_rail[i], self.sd_rail[i]
+            f = rail.exit_fraction(s0, s1, sd0, sd1, length, dt)
+            self.t_rail_exit[i] = t + f * dt
+            self.v_rail_exit[i] = rail.hermite_speed(f, s0, s1, sd0, sd1, dt)
+            self.on_rail[i] = 0
+        self.s_rail[i] = s1
+        self.sd_rail[i] = sd1
+        return r_p, v_p, w_f, q_f
+
+    @ti.func
+    def ground_impact(self, i, r0, r1, h0, h1, t, dt):
+        """Twin of reference ground_impact for member i: time and ECI position where the
+        height above the ground (h0 at t, h1 < 0 at t + dt) crosses 0, linear in the height."""
+        f = 0.0
+        if h0 > 0.0:
+            f = debris.impact_fraction(h0, h1)
+        self.t_ground[i] = t + f * dt
+        self.r_ground[i] = r0 + f * (r1 - r0)
 
     @ti.func
     def staging_events(self, i, t_next, h_next, thrust1, qdyn1, dirs):

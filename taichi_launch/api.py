@@ -84,6 +84,7 @@ def make_setup(
     stop_at_burnout: bool = True,
     hold_down: bool = True,
     tower_height_m: float = 0.0,
+    rail_length_m: float = 0.0,
     lat_deg: float = _opt("lat_deg"),
     lon_deg: float = _opt("lon_deg"),
     h_m: float = _opt("h_m"),
@@ -140,6 +141,8 @@ def make_setup(
     inertial. Every initial-state array may carry a leading member axis.
     hold_down: a member at rest on the pad is held there until its thrust exceeds its weight;
     tower_height_m: the tower above the pad (its clearance time and drift in the summary).
+    rail_length_m: the launch rail (issue 26, reference.rail): a member starting at rest at the
+    pad moves along body x of t = 0 until it has travelled this far (0: no rail).
     wind: a wind CSV path, a WindProfile or None (calm); or a list / tuple of them, the profiles
     each member chooses among (issue 15: member i flies profile
     ``members.constants["wind.profile"][i]``, profile 0 when the members carry no such index).
@@ -204,6 +207,7 @@ def make_setup(
         gate_airspeed=gate_airspeed,
         ground_altitude=ground_m,
         tower_height=float(tower_height_m),
+        rail_length=float(rail_length_m),
         history_members=history_members,
         earth=EarthModel(omega_e=omega_e, radius=earth_radius_m, mu=mu, j2=j2),
         yaw=None if yaw_deg is None else np.radians(yaw_deg),

@@ -95,6 +95,7 @@ SITE_PATHS: dict[str, tuple[str, float]] = {
     "site.lon_deg": ("earth.lon", _DEG),
     "site.h_m": ("earth.h_site", 1.0),
     "site.azimuth_deg": ("earth.azimuth", _DEG),
+    "site.rail_length_m": ("earth.rail_length", 1.0),  # issue 26: the launch rail's travel
 }
 #: The per-member choice among several wind profiles (issue 15): the dispersed key and its
 #: runtime constant (each member's profile index).

@@ -143,7 +143,7 @@ def _schema_unit(name: str) -> str | None:
         from taichi_launch import system
     except ImportError:
         return None
-    for table in ("HISTORY_UNITS", "FINAL_UNITS"):
+    for table in ("HISTORY_UNITS", "FINAL_UNITS", "FLIGHT_UNITS"):
         units = getattr(system, table, None)
         if isinstance(units, dict) and name in units:
             return units[name]

@@ -363,6 +363,16 @@ OPTIONS: tuple[Option, ...] = (
         kw="tower_height_m",
         flag="--tower",
     ),
+    Option(
+        "site.rail_length_m",
+        0.0,
+        _number(0.0),
+        "m",
+        "launch rail: the travel along body x of t = 0 (initial.elevation_deg, yaw / site.azimuth_deg) "
+        "until the last rail button leaves the rail, from rest at the pad (0: no rail); dispersible",
+        kw="rail_length_m",
+        flag="--rail",
+    ),
     Option("site.epoch", _SITE["epoch"], _epoch, "-", "launch epoch, ISO-8601 UTC", kw="epoch", flag="--epoch"),
     # [initial]
     Option(

@@ -289,7 +289,9 @@ class Setup:
     pad, site.h); history_members: member indices whose decimated histories are recorded;
     wind_profiles: several WindProfiles to choose from per member (issue 15; member i flies
     profile ``members.constants["wind.profile"][i]``, 0 without it); () = the one ``wind``,
-    which is otherwise ``wind_profiles[0]``.
+    which is otherwise ``wind_profiles[0]``. rail_length [m]: the launch rail's travel until the
+    last rail button leaves it (issue 26; 0: no rail; per member: ``members.constants
+    ["earth.rail_length"]``), along body x at t = 0 (reference.rail).
     """
 
     vehicle: object
@@ -307,6 +309,7 @@ class Setup:
     gate_airspeed: float = 10.0
     ground_altitude: float | None = None
     tower_height: float = 0.0
+    rail_length: float = 0.0
     history_members: np.ndarray = field(default_factory=lambda: np.arange(0))
     earth: EarthModel = field(default_factory=EarthModel)
     yaw: float | None = None
@@ -346,6 +349,8 @@ class Setup:
                 or np.any(np.abs(np.linalg.norm(q0, axis=-1) - 1.0) > 1e-9)
             ):
                 raise ValueError(f"q0 must be unit quaternion(s) [w, x, y, z] (|q| = 1 within 1e-9), got {self.q0}")
+        if not (np.isfinite(self.rail_length) and self.rail_length >= 0.0):
+            raise ValueError(f"rail_length must be a finite number >= 0 m, got {self.rail_length}")
         hm = np.asarray(self.history_members, dtype=np.int64)
         if hm.size and (hm.min() < 0 or hm.max() >= self.members.n):
             raise ValueError("history_members must index existing members")

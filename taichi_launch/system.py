@@ -123,6 +123,22 @@ STATE_VARS: tuple[Var, ...] = (
     Var("deb_flying", "tracked", "i32", "-", "1 from the separation of a tracked stage to its ground impact"),
     Var("t_impact", "tracked", "f64", "s", "ground-impact time of each tracked stage", np.nan),
     Var("r_impact", ("tracked", 3), "f64", "m", "ground-impact position of each tracked stage, ECI", np.nan),
+    # ---- unguided flight products (issue 26 item 3): the launch rail (reference.rail; written
+    # only with Numerics.rail), the apogee and max Mach over the whole flight (every running
+    # step, not the analysis window: flight_accumulate) and the ground impact point (the step
+    # of ground contact, interpolated in height). Summary columns: flight_columns.
+    Var("on_rail", 0, "i32", "-", "1 while on the launch rail (from t = 0 until the last button leaves it)"),
+    Var("rail_E", 3, "f64", "-", "rail direction (body x at t = 0), ECEF unit vector"),
+    Var("s_rail", 0, "f64", "m", "travel along the rail at the last step end"),
+    Var("sd_rail", 0, "f64", "m/s", "Earth-relative speed along the rail at the last step end"),
+    Var("t_rail_exit", 0, "f64", "s", "time the travel reached the rail length (interpolated)", np.nan),
+    Var("v_rail_exit", 0, "f64", "m/s", "Earth-relative speed along the rail at rail exit", np.nan),
+    Var("h_apogee", 0, "f64", "m", "max altitude over the running steps", np.nan),
+    Var("t_apogee", 0, "f64", "s", "time of the max altitude", np.nan),
+    Var("r_apogee", 3, "f64", "m", "position at the max altitude, ECI", np.nan),
+    Var("mach_flight_max", 0, "f64", "-", "max Mach number over the running steps", np.nan),
+    Var("t_ground", 0, "f64", "s", "time of ground impact (status impact; interpolated in height)", np.nan),
+    Var("r_ground", 3, "f64", "m", "position at ground impact, ECI (interpolated in height)", np.nan),
 )
 
 #: The non-terminal flight phases of a staged vehicle (state ``phase``; with ``stage``: "stage k
@@ -320,6 +336,7 @@ class Earth:
     azimuth: float
     h_pad: float
     tower_height: float
+    rail_length: float  # issue 26: the launch rail's travel [m] (0: no rail), dispersible
     lat: float
     lon: float
     h_site: float
@@ -501,6 +518,7 @@ class Numerics:
     attitude_scheme: str = _static()
     stop_at_burnout: bool = _static()
     hold_down: bool = _static()
+    rail: bool = _static()  # issue 26: the launch rail is compiled (some member starts on one)
 
 
 @dataclass(frozen=True)
@@ -674,7 +692,7 @@ def dispersible_constants(sys: System) -> tuple[str, ...]:
     aero_factors = tuple(
         k for k in sys.aero.model.constants if k.rsplit(".", 1)[1].startswith(("scale", "band"))
     )  # fmt: skip
-    more = GEOMETRY_CONSTANTS + SITE_CONSTANTS + (("wind.profile",) if sys.wind.n_profiles > 1 else ())
+    more = GEOMETRY_CONSTANTS + SITE_CONSTANTS + RAIL_CONSTANTS + (("wind.profile",) if sys.wind.n_profiles > 1 else ())
     return (
         fixed
         + tuple(k for k in consts if k.startswith(prefixes) and k.split(".")[0][-1].isdigit())
@@ -753,6 +771,8 @@ GEOMETRY_CONSTANTS = ("aero.a_ref", "aero.l_ref", "aero.mrp_x", "aero.mrp_y", "a
 #: latitude and longitude [rad] and height [m] of the pad (initial state, host), launch azimuth
 #: [rad] (guidance plane and default yaw) and the ground altitude [m] (window, lift-off, impact).
 SITE_CONSTANTS = ("earth.lat", "earth.lon", "earth.h_site", "earth.azimuth", "earth.h_pad")
+#: The launch rail's travel [m] (issue 26), dispersible per member (campaign key site.rail_length_m).
+RAIL_CONSTANTS = ("earth.rail_length",)
 #: Per-member constants that are categories, not quantities: a profile index (the report
 #: groups by it instead of correlating with it).
 CATEGORICAL_CONSTANTS = ("wind.profile",)
@@ -792,6 +812,7 @@ _CONSTANT_UNITS = {
     "h_site": "m",
     "azimuth": "rad",
     "h_pad": "m",
+    "rail_length": "m",
     "profile": "-",
     "delay": "s",
     "drag_area": "m^2",
@@ -807,7 +828,7 @@ def constant_unit(name: str) -> str | None:
         return "-"  # the aero model's factors (issue 13)
     if head == "gnc" or (head[:-1].rstrip("0123456789") in ("body", "tank", "thr") and head[-1:].isdigit()):
         return _CONSTANT_UNITS.get(tail)
-    if name in GEOMETRY_CONSTANTS + SITE_CONSTANTS + CATEGORICAL_CONSTANTS:
+    if name in GEOMETRY_CONSTANTS + SITE_CONSTANTS + CATEGORICAL_CONSTANTS + RAIL_CONSTANTS:
         return _CONSTANT_UNITS[tail]
     if head.startswith("stage") and head[5:].isdigit():  # issue 14
         if tail in ("a_ref", "l_ref", "mrp_x", "mrp_y", "mrp_z", "delay", "drag_area"):
@@ -1012,6 +1033,7 @@ def build_system(setup) -> System:
             attitude_scheme=o.attitude_scheme,
             stop_at_burnout=bool(o.stop_at_burnout),
             hold_down=bool(o.hold_down),
+            rail=rail_compiled(setup),
         ),
         earth=Earth(
             jd_int=jd_int,
@@ -1024,6 +1046,7 @@ def build_system(setup) -> System:
             azimuth=float(setup.site.azimuth),
             h_pad=float(setup.site.h if setup.ground_altitude is None else setup.ground_altitude),
             tower_height=float(setup.tower_height),
+            rail_length=float(setup.rail_length),
             lat=float(setup.site.lat),
             lon=float(setup.site.lon),
             h_site=float(setup.site.h),
@@ -1302,7 +1325,54 @@ def initial_state(setup, sys: System) -> State:
     on_pad = np.abs(h0 - member_constant(m, "earth.h_pad", e.h_pad)) <= LIFTOFF_MARGIN_M  # not dropped from a height
     state.held = (at_rest & on_pad & bool(setup.earth_relative) & sys.num.hold_down).astype(np.int64)
     state.t_ignition[:, 0] = 0.0  # stage 1 ignites at t = 0 (issue 14)
+    initial_rail(setup, sys, state, at_rest & on_pad & bool(setup.earth_relative))
     return state
+
+
+def rail_compiled(setup) -> bool:
+    """Host-only. Whether the launch rail (issue 26, reference.rail) is compiled for a Setup:
+    its rail length is > 0, or some member carries its own ``earth.rail_length`` > 0."""
+    own = getattr(setup.members, "constants", {}).get("earth.rail_length")
+    return bool(setup.rail_length > 0.0 or (own is not None and np.any(np.asarray(own) > 0.0)))
+
+
+def initial_rail(setup, sys: System, state: State, at_pad) -> None:
+    """Host-only. The rail state at t = 0 (issue 26): the rail direction ``rail_E`` (body x of
+    the initial attitude, ECEF) of every member and ``on_rail`` = 1 for the members with a rail
+    length > 0 (their own ``earth.rail_length`` where dispersed). Such a member must start at
+    rest at the pad (at_pad (N,) bool: zero Earth-relative velocity and rates, on the ground
+    of ``earth.h_pad``): raises ValueError naming the first member that does not."""
+    from taichi_launch.reference import quaternion
+
+    n = setup.n
+    R_IE = frames.r_theta(np.full(n, sys.earth.theta0))
+    x_I = quaternion.rotate_b2i(state.q, np.broadcast_to(np.array([1.0, 0.0, 0.0]), (n, 3)))
+    state.rail_E = np.einsum("nij,nj->ni", R_IE, x_I)
+    if not sys.num.rail:
+        return
+    length = np.broadcast_to(member_constant(setup.members, "earth.rail_length", sys.earth.rail_length), (n,))
+    if np.any(~(np.isfinite(length) & (length >= 0.0))):
+        j = int(np.flatnonzero(~(np.isfinite(length) & (length >= 0.0)))[0])
+        raise ValueError(f"earth.rail_length: a rail length >= 0 m for every member, found {length[j]!r} for member {j}")
+    on = length > 0.0
+    bad = on & ~np.asarray(at_pad, dtype=bool)
+    if np.any(bad):
+        j = int(np.flatnonzero(bad)[0])
+        raise ValueError(
+            f"site.rail_length_m: a member on the launch rail starts at rest at the pad (initial velocity and "
+            f"rates 0 relative to the Earth, at the site on the ground), member {j} does not"
+        )
+    state.on_rail = on.astype(np.int64)
+
+
+def flight_kind(sys: System) -> str:
+    """Host-only. The kind of flight a System flies, which decides the products of the report
+    (report.build_report): ``"unguided"`` for a vehicle without guidance and thrust vector
+    control (guidance mode "off": a fixed nozzle, e.g. a fin-stabilised sounding rocket; the
+    report adds apogee, ground impact and its dispersion ellipse, rail exit and the static
+    margin, and counts ``impact`` members in the statistics), else ``"guided"`` (the loads
+    products alone)."""
+    return "unguided" if sys.gnc.mode == "off" else "guided"
 
 
 # --------------------------------------------------------------------------- after the run
@@ -1434,7 +1504,7 @@ def finalize(sys: System, members, state: State, history, history_members) -> Ra
         env_out=state.env_out,
         bins=sys.bins,
         labels=member_labels(sys, members),
-        events=event_columns(sys, state),
+        events={**event_columns(sys, state), **flight_columns(sys, state, members)},
         stage_loads=stage_load_arrays(sys, state),
     )
 
@@ -1533,6 +1603,95 @@ def impact_columns(sys: System, state: State) -> dict[str, np.ndarray]:
         out[f"lon_impact_{k}"] = np.where(np.isnan(t), np.nan, lon)
         out[f"downrange_impact_{k}"] = np.where(np.isnan(t), np.nan, e.radius * angle)
         out[f"mass_tracked_{k}"] = np.where(state.deb_flying[:, d] + np.isfinite(t) > 0, state.deb_m[:, d], np.nan)
+    return out
+
+
+#: The summary columns of the unguided flight products (issue 26, :func:`flight_columns`) and
+#: their units (read by export.column_unit through ``_schema_unit``).
+FLIGHT_UNITS = {
+    "t_rail_exit": "s",
+    "v_rail_exit": "m/s",
+    "altitude_apogee": "m",
+    "t_apogee": "s",
+    "range_apogee": "m",
+    "downrange_apogee": "m",
+    "crossrange_apogee": "m",
+    "mach_flight_max": "-",
+    "t_impact": "s",
+    "lat_impact": "rad",
+    "lon_impact": "rad",
+    "range_impact": "m",
+    "bearing_impact": "rad",
+    "downrange_impact": "m",
+    "crossrange_impact": "m",
+    "east_impact": "m",
+    "north_impact": "m",
+}
+
+
+def ground_track(sys: System, pad_E, r_I, t, azimuth) -> dict[str, np.ndarray]:
+    """Host-only. Where ECI positions r_I (N, 3) [m] at times t (N,) [s] lie relative to the
+    pad pad_E (N, 3, ECEF) and the launch azimuth (N,) [rad from north]: the WGS-84 geodetic
+    ``lat``, ``lon`` [rad] (of the ECEF position at t); on the sphere of ``earth.radius`` the
+    great-circle ``range`` [m] from the pad (geocentric directions) and the initial ``bearing``
+    [rad, from north towards east] of that great circle at the pad; ``downrange`` = range
+    cos(bearing - azimuth) and ``crossrange`` = range sin(bearing - azimuth) [m] (positive to
+    the right of the launch azimuth); ``east`` = range sin(bearing), ``north`` = range
+    cos(bearing) [m] (the azimuthal equidistant projection about the pad: the distance from the
+    pad exact). NaN where t is NaN."""
+    e = sys.earth
+    t = np.asarray(t, dtype=np.float64)
+    theta = e.theta0 + e.omega_e * np.where(np.isnan(t), 0.0, t)
+    r_E = np.einsum("nij,nj->ni", frames.r_theta(theta), r_I)
+    lat, lon, _ = frames.geodetic_from_ecef(r_E)
+    c = np.linalg.norm(np.cross(pad_E, r_E), axis=1)
+    angle = np.arctan2(c, np.einsum("ni,ni->n", pad_E, r_E))
+    lat1 = np.arctan2(pad_E[:, 2], np.hypot(pad_E[:, 0], pad_E[:, 1]))
+    lat2 = np.arctan2(r_E[:, 2], np.hypot(r_E[:, 0], r_E[:, 1]))
+    dlon = np.arctan2(r_E[:, 1], r_E[:, 0]) - np.arctan2(pad_E[:, 1], pad_E[:, 0])
+    bearing = np.arctan2(
+        np.sin(dlon) * np.cos(lat2), np.cos(lat1) * np.sin(lat2) - np.sin(lat1) * np.cos(lat2) * np.cos(dlon)
+    )
+    rng = e.radius * angle
+    off = bearing - np.asarray(azimuth, dtype=np.float64)
+    out = {
+        "lat": lat,
+        "lon": lon,
+        "range": rng,
+        "bearing": bearing,
+        "downrange": rng * np.cos(off),
+        "crossrange": rng * np.sin(off),
+        "east": rng * np.sin(bearing),
+        "north": rng * np.cos(bearing),
+    }
+    return {k: np.where(np.isnan(t), np.nan, v) for k, v in out.items()}
+
+
+def flight_columns(sys: System, state: State, members) -> dict[str, np.ndarray]:
+    """Host-only. The summary columns of the unguided flight products (issue 26, FLIGHT_UNITS),
+    for every run: the rail exit (``t_rail_exit`` [s], ``v_rail_exit`` [m/s], the
+    Earth-relative speed along the rail when the last button leaves it; NaN without a rail or
+    before the exit), the apogee (``altitude_apogee`` [m], the max altitude of the altitude
+    model over the running steps, ``t_apogee`` [s] and its ground track: ``range_apogee``,
+    ``downrange_apogee``, ``crossrange_apogee`` [m], :func:`ground_track`), ``mach_flight_max``
+    (max Mach over the running steps, not the analysis window) and the ground impact of a
+    member with status ``impact`` (``t_impact`` [s] and the point, interpolated linearly in the
+    height over the step of ground contact: ``lat_impact``, ``lon_impact``, ``bearing_impact``
+    [rad], ``range_impact``, ``downrange_impact``, ``crossrange_impact``, ``east_impact``,
+    ``north_impact`` [m]; NaN for the other members)."""
+    azimuth = np.broadcast_to(member_constant(members, "earth.azimuth", sys.earth.azimuth), state.t_end.shape)
+    apo = ground_track(sys, state.pad_E, state.r_apogee, state.t_apogee, azimuth)
+    hit = ground_track(sys, state.pad_E, state.r_ground, state.t_ground, azimuth)
+    out = {
+        "t_rail_exit": state.t_rail_exit,
+        "v_rail_exit": state.v_rail_exit,
+        "altitude_apogee": state.h_apogee,
+        "t_apogee": state.t_apogee,
+        **{f"{k}_apogee": apo[k] for k in ("range", "downrange", "crossrange")},
+        "mach_flight_max": state.mach_flight_max,
+        "t_impact": state.t_ground,
+        **{f"{k}_impact": hit[k] for k in ("lat", "lon", "range", "bearing", "downrange", "crossrange", "east", "north")},
+    }
     return out
 
 

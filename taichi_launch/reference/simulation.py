@@ -43,6 +43,7 @@ from taichi_launch.reference import (
     mass,
     pad,
     quaternion,
+    rail,
     rng,
     staging,
     thrust,
@@ -488,6 +489,7 @@ def step(sys: System, members, state: State, k: int, integrate: bool = True):
     )
     # 6. accumulators and flags from the first-stage evaluation at t_k
     _accumulate(sys, state, out1, t, window_update(sys, members, state, out1, t, run), run, dt)
+    flight_accumulate(state, out1, t, run)  # issue 26: apogee and max Mach over the whole flight
     flags = np.stack([env["atm_flag"], env["wind_flag"], out1["aero_flag"], saturated], axis=1)
     state.flags = state.flags + (flags & run[:, None])
     if not integrate:
@@ -511,9 +513,9 @@ def step(sys: System, members, state: State, k: int, integrate: bool = True):
             dirs=dirs,
             staging_state=sst,
         )
-        return _derivatives(o, x[1])
+        return rail_derivatives(sys, state, o, x[0], x[1], _derivatives(o, x[1]))
 
-    k1 = _derivatives(out1, state.v_I)
+    k1 = rail_derivatives(sys, state, out1, state.r_I, state.v_I, _derivatives(out1, state.v_I))
     k2 = deriv(t + dt / 2, _stage_state(x0, k1, dt / 2), cs_half)
     k3 = deriv(t + dt / 2, _stage_state(x0, k2, dt / 2), cs_half)
     k4 = deriv(t + dt, _stage_state(x0, k3, dt), cs_step)
@@ -546,6 +548,8 @@ def step(sys: System, members, state: State, k: int, integrate: bool = True):
         )
         state.t_liftoff = np.where(release, t, state.t_liftoff)
         state.held = np.where(release, 0, state.held)
+    if sys.num.rail:  # issue 26: the members on the launch rail stay on it (reference.rail)
+        r_new, v_new, w_new, q_new = rail_step(sys, members, state, t, ok, r_new, v_new, w_new, q_new, cs_step)
     state.r_I = np.where(ok[:, None], r_new, state.r_I)
     state.v_I = np.where(ok[:, None], v_new, state.v_I)
     state.w_I = np.where(ok[:, None], w_new, state.w_I)
@@ -564,6 +568,8 @@ def step(sys: System, members, state: State, k: int, integrate: bool = True):
         state.t_tower = np.where(clear, t_next, state.t_tower)
         state.tower_drift = np.where(clear, pad.horizontal_drift(r_E, state.pad_E, state.up_E), state.tower_drift)
     impact = ok & (h_next < h_pad) & ((state.lifted == 1) | (h_next < h_pad - LIFTOFF_MARGIN_M))
+    if np.any(impact):  # issue 26: the impact point, interpolated in the height over the step
+        ground_impact(state, at_tk.r_I, env["h"] - h_pad, h_next - h_pad, t, dt, impact)
     status = np.where(diverged, DIVERGED, state.status)
     status = np.where(impact, IMPACT, status)
     if staged:  # issue 14: burnouts, separations, ignitions, jettisons
@@ -574,6 +580,72 @@ def step(sys: System, members, state: State, k: int, integrate: bool = True):
         status = np.where(burnout, BURNOUT, status)
     state.status = status
     return out1, at_tk
+
+
+def flight_accumulate(state: State, out, t, run) -> None:
+    """Issue 26: the apogee (max altitude ``h_apogee`` [m] of the outputs' environment at t
+    [s], its time and ECI position, the state's r_I at t) and the max Mach number of the
+    running members ``run`` (N,) bool, every running step (not the analysis window)."""
+    h = out["env"]["h"]
+    up = run & ~(h <= state.h_apogee)  # NaN (nothing yet) compares False: the first step counts
+    state.h_apogee = np.where(up, h, state.h_apogee)
+    state.t_apogee = np.where(up, t, state.t_apogee)
+    state.r_apogee = np.where(up[:, None], state.r_I, state.r_apogee)
+    faster = run & ~(out["mach"] <= state.mach_flight_max)
+    state.mach_flight_max = np.where(faster, out["mach"], state.mach_flight_max)
+
+
+def rail_derivatives(sys: System, state: State, o, r_I, v_I, k):
+    """Issue 26: the RK4 stage derivatives k = (dr, dv, dw, dq) with, for the members on the
+    launch rail (state ``on_rail``), dv the rail-constrained acceleration
+    (rail.rail_acceleration of the stage's dv at its r_I, v_I (N, 3), the rail direction in ECI
+    at the stage's time from its environment o["env"]["R_EI"]) and dw = 0; unchanged without a
+    rail (Numerics.rail)."""
+    if not sys.num.rail:
+        return k
+    on = (state.on_rail == 1)[:, None]
+    u_I = np.einsum("nij,nj->ni", o["env"]["R_EI"], state.rail_E)
+    a = rail.rail_acceleration(o["dv"], r_I, v_I, u_I, sys.earth.omega_e)
+    return (k[0], np.where(on, a, k[1]), np.where(on, 0.0, k[2]), k[3])
+
+
+def rail_step(sys: System, members, state: State, t, ok, r_new, v_new, w_new, q_new, cs_step):
+    """Issue 26: the end of step t -> t + dt [s] for the members on the launch rail (``ok``
+    (N,) bool finite steps, on the rail, not held on the pad): the RK4 result (r_new, v_new)
+    put on the rail (rail.rail_project, the rail's foot included), the attitude and rates
+    those of the Earth-fixed rail (pad.earth_fixed_step of the state at t); the travel and
+    speed kept in ``s_rail``, ``sd_rail``; the rail exit once the travel reaches the member's
+    ``earth.rail_length``: its time and speed interpolated in the step (rail.exit_fraction,
+    rail.hermite_speed), ``on_rail`` = 0. cs_step: (cos, sin) of the Earth rotation angle at
+    t + dt. Returns (r_new, v_new, w_new, q_new)."""
+    e, dt = sys.earth, sys.num.dt
+    on = ok & (state.on_rail == 1) & (state.held == 0)
+    R_IE = _r_theta_at(sys, t + dt, r_new.shape[0], cs_step)
+    r_p, v_p, s1, sd1 = rail.rail_project(r_new, v_new, state.pad_E, state.rail_E, R_IE, e.omega_e)
+    _, _, w_f, q_f = pad.earth_fixed_step(state.r_I, state.v_I, state.w_I, state.q, e.omega_e, dt)
+    length = S.member_constant(members, "earth.rail_length", e.rail_length)
+    leave = on & (s1 >= length)
+    f = rail.exit_fraction(state.s_rail, s1, state.sd_rail, sd1, length, dt)
+    state.t_rail_exit = np.where(leave, t + f * dt, state.t_rail_exit)
+    state.v_rail_exit = np.where(
+        leave, rail.hermite_speed(f, state.s_rail, s1, state.sd_rail, sd1, dt), state.v_rail_exit
+    )
+    state.s_rail = np.where(on, s1, state.s_rail)
+    state.sd_rail = np.where(on, sd1, state.sd_rail)
+    state.on_rail = np.where(leave, 0, state.on_rail)
+    c = on[:, None]
+    return np.where(c, r_p, r_new), np.where(c, v_p, v_new), np.where(c, w_f, w_new), np.where(c, q_f, q_new)
+
+
+def ground_impact(state: State, r0, h0, h1, t, dt, impact) -> None:
+    """Issue 26: the ground impact of the members ``impact`` (N,) bool in the step t -> t + dt
+    [s]: the time ``t_ground`` and ECI position ``r_ground`` where the height above the ground
+    crosses 0, linear in the height between h0 (N,) at t (position r0 (N, 3)) and h1 < 0 (N,) at
+    t + dt (the new state.r_I) [m] (debris.impact_fraction); a member that was not above the
+    ground at t (before lift-off) at t itself."""
+    f = np.where(h0 > 0.0, debris.impact_fraction(np.maximum(h0, 0.0), h1), 0.0)
+    state.t_ground = np.where(impact, t + f * dt, state.t_ground)
+    state.r_ground = np.where(impact[:, None], r0 + f[:, None] * (state.r_I - r0), state.r_ground)
 
 
 def staging_events(sys: System, members, state: State, out1, t_next, h_next, live, status, dirs=None):
@@ -752,6 +824,10 @@ def run(setup, progress=None, window: int = 600) -> S.RawResults:
 
 __all__ = [
     "window_update",
+    "flight_accumulate",
+    "rail_derivatives",
+    "rail_step",
+    "ground_impact",
     "mass_properties",
     "era",
     "rotations",
