@@ -367,6 +367,7 @@ def prepare(campaign, out_dir: Path, backend: str, arch: str) -> dict:
         "status": "running",
         "chunks": {},
         "dispersed": list(campaign.dispersed()),
+        "flight_kind": campaign_flight_kind(campaign),  # issue 26 (system.flight_kind)
         "source": str(campaign.source_path),
         "overrides": list(campaign.overrides),
         "command": list(sys.argv),
@@ -1417,6 +1418,7 @@ def write_report(out_dir: Path, summary, history, manifest, envelopes=..., befor
         "n_members": manifest["identity"]["n_members"],
         "wall_s": manifest.get("wall_s_chunks"),
         "versions": manifest.get("versions", {}),
+        **flight_info(out_dir, history),  # issue 26: the kind of flight and its products
     }
     stage = out_dir / f"{REPORT_STAGE}{os.getpid()}"
     try:
@@ -1452,6 +1454,37 @@ def write_report(out_dir: Path, summary, history, manifest, envelopes=..., befor
     finally:
         shutil.rmtree(stage, ignore_errors=True)
     return out_dir / Path(html).name, out_dir / Path(md).name
+
+
+def campaign_flight_kind(campaign) -> str:
+    """system.flight_kind of a campaign's System (its nominal member)."""
+    from taichi_launch import setup as _setup
+    from taichi_launch import system as S
+
+    return S.flight_kind(S.build_system(campaign.setup(_setup.make_members(1), history_members=np.arange(0))))
+
+
+def flight_info(out_dir: Path, history) -> dict:
+    """The report's flight entries of a campaign folder (issue 26): ``flight_kind``
+    (system.flight_kind of the System of the folder's campaign.toml, nominal member) and, for an
+    unguided flight with saved histories, ``static_margin`` (stability.static_margin_history of
+    them; None for a staged vehicle). {} with a logged warning when the folder's campaign cannot
+    be loaded (data files moved): the report then shows the loads products alone."""
+    from taichi_launch import setup as _setup
+    from taichi_launch import stability
+    from taichi_launch import system as S
+
+    try:
+        camp = load_folder_campaign(out_dir)
+        sys_ = S.build_system(camp.setup(_setup.make_members(1), history_members=np.arange(0)))
+    except (InputError, OSError, ValueError) as exc:
+        log.warning("the flight products are left out of the report: the campaign of %s: %s", out_dir, exc)
+        return {}
+    kind = S.flight_kind(sys_)
+    margin = None
+    if kind == "unguided" and history is not None and len(history) and not sys_.vehicle.staged:
+        margin = stability.static_margin_history(sys_, history)
+    return {"flight_kind": kind, "static_margin": margin}
 
 
 def read_manifest(out_dir, complete: bool = False) -> dict:

@@ -477,7 +477,8 @@ def _print_campaign_summary(run) -> None:
     s = run.summary
     counts = s["status"].value_counts().to_dict()
     print("status: " + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())))
-    excluded = s[~s["status"].isin(statistics.DEFAULT_STATUSES)]
+    statuses = statistics.statuses_for(run.manifest.get("flight_kind"))  # issue 26: an unguided flight lands
+    excluded = s[~s["status"].isin(statuses)]
     if len(excluded):
         why = {"diverged": "the state became non-finite in the step ending at", "impact": "ground contact at"}
         parts = []
@@ -491,10 +492,16 @@ def _print_campaign_summary(run) -> None:
     if run.manifest.get("kind") == "sensitivity":
         _print_sensitivity(s, run.manifest.get("dispersed", []))
     else:
-        table = statistics.to_display(statistics.peak_statistics(s))
+        table = statistics.to_display(statistics.peak_statistics(s, statuses=statuses))
         table.index = [f"{q}_max" for q in table.index]
         cols = ["unit", "n", "mean", "std", "min", "max", "P50", "P99", "P99_lo", "P99_hi"]
         print(table[cols].to_string(float_format=lambda x: f"{x:.4g}"))
+        if run.manifest.get("flight_kind") == "unguided":  # issue 26: the flight products
+            from taichi_launch.report import FLIGHT_TABLE
+
+            used = s[s["status"].isin(statuses)]
+            flight = statistics.flight_statistics(used, FLIGHT_TABLE).set_index("quantity")
+            print(flight[["n", "mean", "std", "min", "median", "max"]].to_string(float_format=lambda x: f"{x:.4g}"))
     from taichi_launch.report import window_edge_counts
 
     edges = window_edge_counts(s)

@@ -450,3 +450,25 @@ def prcc_heatmap(M, inputs, quantities, path: str | Path) -> Path:
     fig.savefig(path, dpi=100)
     _pyplot().close(fig)
     return Path(path)
+
+
+@_figure
+def impact_scatter(east, north, ellipses, path: str | Path, title: str = "", centre=(0.0, 0.0)) -> Path:
+    """Ground impact points (issue 26) in local east / north [km] from the pad, with dispersion
+    ellipses and the pad at the origin.
+
+    east, north: (N,) [km]; ellipses: [(label, x (K,), y (K,))] closed curves [km]; centre: the
+    mean impact point [km], marked."""
+    fig, axes = _grid(1, 1, panel_size=(6.4, 6.0))
+    ax = axes[0]
+    ax.scatter(east, north, s=6 if np.size(east) > 500 else 12, alpha=0.6, lw=0, label="impact points")
+    for (label, x, y), ls in zip(ellipses, ("-", "--", ":", "-.")):
+        ax.plot(x, y, color="tab:red", lw=1.0, ls=ls, label=label)
+    ax.plot([0.0], [0.0], marker="^", color="k", ls="", label="pad")
+    ax.plot([centre[0]], [centre[1]], marker="+", color="tab:red", ms=10, ls="", label="mean impact")
+    ax.set_xlabel("east [km]")
+    ax.set_ylabel("north [km]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    return _finish(fig, path, title)

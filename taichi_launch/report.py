@@ -478,6 +478,145 @@ def _overlay_blocks(history, tab, p, fig_dir) -> list:
     ]
 
 
+# --- unguided flight (issue 26 item 3) ---
+
+#: The summary columns of the unguided flight table: (column, label with display unit, scale from SI).
+FLIGHT_TABLE = (
+    ("t_rail_exit", "rail exit time [s]", 1.0),
+    ("v_rail_exit", "rail exit speed [m/s]", 1.0),
+    ("altitude_apogee", "apogee altitude [km]", 1e-3),
+    ("t_apogee", "apogee time [s]", 1.0),
+    ("range_apogee", "ground range at apogee [km]", 1e-3),
+    ("mach_flight_max", "max Mach [-]", 1.0),
+    ("t_impact", "impact time [s]", 1.0),
+    ("range_impact", "impact range [km]", 1e-3),
+    ("downrange_impact", "impact downrange [km]", 1e-3),
+    ("crossrange_impact", "impact cross-range [km]", 1e-3),
+)
+#: The k of the k-sigma impact dispersion ellipses.
+ELLIPSE_SIGMAS = (1.0, 2.0, 3.0)
+
+
+def _unguided_blocks(summary, statuses, conf, fig_dir, margin=None) -> list:
+    mask, _ = st.member_filter(summary, statuses)
+    used = _member_order(summary[mask])
+    blocks: list = [
+        Heading("Flight: rail exit, apogee, impact, static margin (unguided flight)"),
+        Text(
+            "The kind of flight is decided from the vehicle (system.flight_kind: no guidance or thrust vector "
+            "control). Per member: the rail exit (the last rail button leaving the rail, interpolated in the "
+            "step; speed relative to the Earth along the rail), the apogee (max altitude of the altitude model "
+            "over every running step, not the analysis window, at the 1/60 s steps), the max Mach number over "
+            "the flight, and the ground impact point (the step of ground contact, interpolated linearly in the "
+            "height). Ranges are great-circle distances from the pad on the sphere of the Earth model's radius; "
+            "downrange along the launch azimuth, cross-range to its right; east / north the azimuthal "
+            "equidistant coordinates about the pad."
+        ),
+    ]
+    stats = st.flight_statistics(used, FLIGHT_TABLE, conf)
+    if len(stats):
+        show = stats.copy()
+        show.insert(3, f"{conf:.0%} CI of the mean", [f"[{_fmt(a)}, {_fmt(b)}]" for a, b in zip(stats.ci_lo, stats.ci_hi)])
+        show = show.drop(columns=["ci_lo", "ci_hi"])
+        blocks.append(
+            Table(
+                f"Flight statistics over the {len(used)} members used (n: members with a value)",
+                _formatted(show),
+                note="The mean's interval is Student's t over the members; n smaller than the members used: "
+                "members without that event (no rail, or still flying at the end of the run).",
+                data=stats,
+                csv="flight_statistics.csv",
+            )
+        )
+    blocks += _impact_blocks(used, fig_dir)
+    blocks += _static_margin_blocks(margin, fig_dir)
+    return blocks
+
+
+def _impact_blocks(used, fig_dir) -> list:
+    if "east_impact" not in used.columns:
+        return []
+    hit = used[np.isfinite(used["east_impact"].to_numpy(dtype=float))]
+    if len(hit) < 3:
+        return [Text(f"Impact dispersion: {len(hit)} member(s) reached the ground (at least 3 needed): none shown.")]
+    e, n = hit["east_impact"].to_numpy(dtype=float) * 1e-3, hit["north_impact"].to_numpy(dtype=float) * 1e-3
+    ells = [st.dispersion_ellipse(e, n, k) for k in ELLIPSE_SIGMAS]
+    path = plots.impact_scatter(
+        e,
+        n,
+        [(f"{k:g}-sigma ({el['normal_probability']:.1%} if normal)", el["x"], el["y"]) for k, el in zip(ELLIPSE_SIGMAS, ells)],
+        fig_dir / "impact_dispersion.png",
+        title=f"Ground impact points of {len(hit)} members",
+        centre=tuple(ells[0]["centre"]),
+    )
+    rows = [
+        {
+            "ellipse": f"{k:g}-sigma",
+            "centre east [km]": el["centre"][0],
+            "centre north [km]": el["centre"][1],
+            "semi-major [km]": el["a"],
+            "semi-minor [km]": el["b"],
+            "major axis azimuth [deg]": el["azimuth_deg"],
+            "normal probability": el["normal_probability"],
+            "members inside": el["inside"],
+        }
+        for k, el in zip(ELLIPSE_SIGMAS, ells)
+    ]
+    data = pd.DataFrame(rows)
+    return [
+        Figure(
+            f"figures/{path.name}",
+            "Impact dispersion",
+            "each dot is one member's ground impact in local east / north [km] from the pad (triangle); the "
+            "ellipses are the 1-, 2- and 3-sigma ellipses of the sample covariance of the points about their "
+            "mean (+): a bivariate normal puts 39.3 %, 86.5 % and 98.9 % of the impacts inside them; the table "
+            "gives the fraction of members actually inside (a check of the normal assumption).",
+        ),
+        Table(
+            f"Impact dispersion ellipses from the sample covariance of {len(hit)} impact points (east / north km)",
+            _formatted(data),
+            note="Azimuth of the major axis from north towards east (0-180 deg). With few members the covariance, "
+            "hence the ellipses, is uncertain: the semi-axes' relative standard error is about 1 / sqrt(2 (n - 1)).",
+            data=data,
+            csv="impact_ellipses.csv",
+        ),
+    ]
+
+
+def _static_margin_blocks(margin, fig_dir) -> list:
+    if margin is None or len(margin) == 0:
+        return [Text("Static margin: not computed (no saved histories, a staged vehicle, or the campaign's files "
+                     "could not be read back from this folder).")]
+    series = {f"member {m}": g for m, g in margin.groupby("member")}
+    panels = [("static_margin", "static margin [cal]", 1.0), ("mach", "Mach [-]", 1.0), ("x_cm", "x_cm [m]", 1.0),
+              ("x_cp", "x_cp [m]", 1.0)]  # fmt: skip
+    path = plots.overlay_panels(series, panels, fig_dir / "static_margin.png", title="Static margin of the saved members")
+    per = margin.loc[margin.groupby("member")["static_margin"].idxmin()]
+    data = per[["member", "t", "mach", "x_cm", "x_cp", "static_margin"]].rename(
+        columns={"t": "t [s]", "mach": "Mach", "x_cm": "x_cm [m]", "x_cp": "x_cp [m]", "static_margin": "min static margin [cal]"}
+    )
+    worst = data.loc[data["min static margin [cal]"].idxmin()]
+    return [
+        Figure(
+            f"figures/{path.name}",
+            "Static margin against time",
+            "one line per saved member: static margin = (x_cm - x_cp) / l_ref in calibres (reference lengths), "
+            "positive is statically stable; x_cp is the centre of pressure of the aero model at 0.5 deg angle of "
+            "attack at the member's Mach number (the C_N_alpha-weighted centre of pressure of the contributions), "
+            "x_cm the mass model's centre of mass at the member's recorded mass (body x from the base).",
+        ),
+        Table(
+            f"Minimum static margin per saved member (lowest: {_fmt(worst['min static margin [cal]'])} cal, member "
+            f"{int(worst['member'])} at {_fmt(worst['t [s]'])} s, Mach {_fmt(worst['Mach'])})",
+            _formatted(data),
+            note="Over the recorded samples (every history decimation step) of each saved member, from t = 0 to "
+            "its end; nominal aero model and body masses (stability module).",
+            data=data,
+            csv="static_margin_min.csv",
+        ),
+    ]
+
+
 # --- Monte Carlo ---
 
 
@@ -1035,7 +1174,7 @@ def build_report(
     history: pd.DataFrame,
     info: dict,
     out_dir,
-    statuses=st.DEFAULT_STATUSES,
+    statuses=None,
     conf: float | None = None,
     levels=None,
     envelopes: pd.DataFrame | None = None,
@@ -1044,7 +1183,11 @@ def build_report(
     """Host-only. Write ``out_dir/report.html`` and ``out_dir/report.md`` (same content).
 
     summary/history: the results tables (results.summary_frame / history_frame layouts);
-    info: campaign description (module docstring); statuses: member statuses used for statistics;
+    info: campaign description (module docstring; ``flight_kind``, system.flight_kind of the
+    campaign's System, "unguided" adds the flight products of :func:`_unguided_blocks`, with
+    ``static_margin`` a stability.static_margin_history frame or None); statuses: member
+    statuses used for statistics (default: statistics.UNGUIDED_STATUSES for an unguided flight,
+    whose members end at ground impact, else statistics.DEFAULT_STATUSES);
     conf: confidence level of the percentile intervals and upper bounds, levels: percentile
     levels in percent; both default to the [statistics] section of ``out_dir/campaign.toml``,
     else 0.95 and statistics.DEFAULT_LEVELS. A provenance table is read from
@@ -1062,6 +1205,9 @@ def build_report(
     fig_dir.mkdir(parents=True, exist_ok=True)
     tab_dir.mkdir(parents=True, exist_ok=True)
     dispersed = dispersed_parameters(summary, info)
+    flight = _info_get(info, "flight_kind", default="guided")
+    if statuses is None:
+        statuses = st.statuses_for(flight)
     statuses = tuple(statuses)
     prov = read_provenance(out_dir)
     cfg_stats = prov.get("statistics", {})
@@ -1076,6 +1222,8 @@ def build_report(
         if kind == "sensitivity":
             blocks += _sensitivity_blocks(summary, history, dispersed, fig_dir)
         else:
+            if flight == "unguided":  # issue 26: apogee, impact, rail exit, static margin first
+                blocks += _unguided_blocks(summary, statuses, conf, fig_dir, info.get("static_margin"))
             blocks += _mc_blocks(summary, history, dispersed, statuses, conf, fig_dir, probs, envelopes)
             blocks += _uq_blocks(summary, out_dir, fig_dir)  # issue 15: saltelli / morris designs only
     for b in blocks:

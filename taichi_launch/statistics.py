@@ -45,6 +45,10 @@ import pandas as pd
 
 __all__ = [
     "DEFAULT_STATUSES",
+    "UNGUIDED_STATUSES",
+    "statuses_for",
+    "dispersion_ellipse",
+    "flight_statistics",
     "PEAK_QUANTITIES",
     "DISPLAY_UNITS",
     "SI_UNITS",
@@ -72,6 +76,16 @@ __all__ = [
 
 #: Member statuses used for statistics by default.
 DEFAULT_STATUSES = ("ok", "burnout")
+#: Member statuses used for the statistics of an unguided flight (issue 26, system.flight_kind):
+#: its members fly to the ground, ``impact`` is how they end.
+UNGUIDED_STATUSES = ("ok", "burnout", "impact")
+
+
+def statuses_for(flight_kind: str | None) -> tuple[str, ...]:
+    """The member statuses of the statistics for a kind of flight (system.flight_kind; None:
+    unknown, e.g. a folder made by an older version): UNGUIDED_STATUSES for "unguided", else
+    DEFAULT_STATUSES."""
+    return UNGUIDED_STATUSES if flight_kind == "unguided" else DEFAULT_STATUSES
 #: The quantities of the chapter-6 tables and figures, and q * alpha_tot (the loads index).
 PEAK_QUANTITIES = ("alpha", "beta", "q_dyn", "f_y")
 #: Percentile levels (percent) of the report when a campaign does not set [statistics] levels;
@@ -590,3 +604,67 @@ def drivers(
     )
     out.attrs.update(conf=conf, skipped=skipped, inputs=names)
     return out
+
+
+def flight_statistics(summary: pd.DataFrame, columns, conf: float = 0.95) -> pd.DataFrame:
+    """Host-only. Statistics of summary columns (issue 26: apogee, impact, rail exit): one row per
+    (column, label, display scale) of ``columns`` with n (finite values), mean, the two-sided
+    ``conf`` confidence interval of the mean (Student t, mean +- t s / sqrt(n)), std (ddof 1),
+    min, median and max, all times the scale (display units)."""
+    from scipy import stats as sps
+
+    rows = []
+    for col, label, scale in columns:
+        if col not in summary.columns:
+            continue
+        x = summary[col].to_numpy(dtype=np.float64) * scale
+        x = x[np.isfinite(x)]
+        n = x.size
+        mean = float(x.mean()) if n else np.nan
+        sd = float(x.std(ddof=1)) if n > 1 else np.nan
+        half = float(sps.t.ppf(0.5 + conf / 2, n - 1) * sd / np.sqrt(n)) if n > 1 else np.nan
+        rows.append(
+            {
+                "quantity": label,
+                "n": n,
+                "mean": mean,
+                "ci_lo": mean - half,
+                "ci_hi": mean + half,
+                "std": sd,
+                "min": float(x.min()) if n else np.nan,
+                "median": float(np.median(x)) if n else np.nan,
+                "max": float(x.max()) if n else np.nan,
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def dispersion_ellipse(x, y, k: float = 1.0, n_points: int = 181) -> dict:
+    """Host-only. The k-sigma dispersion ellipse of points (x, y) (N,) (N >= 3): centre (the
+    mean), the sample covariance (ddof 1), semi-axes a >= b = k sqrt(eigenvalues), the azimuth
+    of the major axis [deg, from +y towards +x: from north towards east for (east, north)], the
+    probability a bivariate normal puts inside (1 - exp(-k^2 / 2)), the fraction of the points
+    inside ((p - c)^T C^-1 (p - c) <= k^2) and the closed curve (n_points,) x, y."""
+    x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+    if x.size < 3:
+        raise ValueError(f"a dispersion ellipse needs at least 3 points, got {x.size}")
+    c = np.array([x.mean(), y.mean()])
+    C = np.cov(np.stack([x, y]), ddof=1)
+    w, V = np.linalg.eigh(C)  # ascending
+    a, b = k * np.sqrt(max(w[1], 0.0)), k * np.sqrt(max(w[0], 0.0))
+    major = V[:, 1]
+    th = np.linspace(0.0, 2.0 * np.pi, n_points)
+    curve = c[:, None] + a * np.outer(major, np.cos(th)) + b * np.outer(V[:, 0], np.sin(th))
+    d = np.stack([x, y], axis=1) - c
+    m2 = np.einsum("ni,ij,nj->n", d, np.linalg.pinv(C), d)
+    return {
+        "centre": c,
+        "cov": C,
+        "a": float(a),
+        "b": float(b),
+        "azimuth_deg": float(np.degrees(np.arctan2(major[0], major[1])) % 180.0),
+        "normal_probability": float(1.0 - np.exp(-k * k / 2.0)),
+        "inside": float(np.mean(m2 <= k * k)),
+        "x": curve[0],
+        "y": curve[1],
+    }
