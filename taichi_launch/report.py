@@ -516,7 +516,9 @@ def _unguided_blocks(summary, statuses, conf, fig_dir, margin=None) -> list:
     stats = st.flight_statistics(used, FLIGHT_TABLE, conf)
     if len(stats):
         show = stats.copy()
-        show.insert(3, f"{conf:.0%} CI of the mean", [f"[{_fmt(a)}, {_fmt(b)}]" for a, b in zip(stats.ci_lo, stats.ci_hi)])
+        show.insert(
+            3, f"{conf:.0%} CI of the mean", [f"[{_fmt(a)}, {_fmt(b)}]" for a, b in zip(stats.ci_lo, stats.ci_hi)]
+        )
         show = show.drop(columns=["ci_lo", "ci_hi"])
         blocks.append(
             Table(
@@ -544,7 +546,10 @@ def _impact_blocks(used, fig_dir) -> list:
     path = plots.impact_scatter(
         e,
         n,
-        [(f"{k:g}-sigma ({el['normal_probability']:.1%} if normal)", el["x"], el["y"]) for k, el in zip(ELLIPSE_SIGMAS, ells)],
+        [
+            (f"{k:g}-sigma ({el['normal_probability']:.1%} if normal)", el["x"], el["y"])
+            for k, el in zip(ELLIPSE_SIGMAS, ells)
+        ],
         fig_dir / "impact_dispersion.png",
         title=f"Ground impact points of {len(hit)} members",
         centre=tuple(ells[0]["centre"]),
@@ -585,15 +590,27 @@ def _impact_blocks(used, fig_dir) -> list:
 
 def _static_margin_blocks(margin, fig_dir) -> list:
     if margin is None or len(margin) == 0:
-        return [Text("Static margin: not computed (no saved histories, a staged vehicle, or the campaign's files "
-                     "could not be read back from this folder).")]
+        return [
+            Text(
+                "Static margin: not computed (no saved histories, a staged vehicle, or the campaign's files "
+                "could not be read back from this folder)."
+            )
+        ]
     series = {f"member {m}": g for m, g in margin.groupby("member")}
     panels = [("static_margin", "static margin [cal]", 1.0), ("mach", "Mach [-]", 1.0), ("x_cm", "x_cm [m]", 1.0),
               ("x_cp", "x_cp [m]", 1.0)]  # fmt: skip
-    path = plots.overlay_panels(series, panels, fig_dir / "static_margin.png", title="Static margin of the saved members")
+    path = plots.overlay_panels(
+        series, panels, fig_dir / "static_margin.png", title="Static margin of the saved members"
+    )
     per = margin.loc[margin.groupby("member")["static_margin"].idxmin()]
     data = per[["member", "t", "mach", "x_cm", "x_cp", "static_margin"]].rename(
-        columns={"t": "t [s]", "mach": "Mach", "x_cm": "x_cm [m]", "x_cp": "x_cp [m]", "static_margin": "min static margin [cal]"}
+        columns={
+            "t": "t [s]",
+            "mach": "Mach",
+            "x_cm": "x_cm [m]",
+            "x_cp": "x_cp [m]",
+            "static_margin": "min static margin [cal]",
+        }
     )
     worst = data.loc[data["min static margin [cal]"].idxmin()]
     return [

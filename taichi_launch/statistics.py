@@ -86,6 +86,8 @@ def statuses_for(flight_kind: str | None) -> tuple[str, ...]:
     unknown, e.g. a folder made by an older version): UNGUIDED_STATUSES for "unguided", else
     DEFAULT_STATUSES."""
     return UNGUIDED_STATUSES if flight_kind == "unguided" else DEFAULT_STATUSES
+
+
 #: The quantities of the chapter-6 tables and figures, and q * alpha_tot (the loads index).
 PEAK_QUANTITIES = ("alpha", "beta", "q_dyn", "f_y")
 #: Percentile levels (percent) of the report when a campaign does not set [statistics] levels;

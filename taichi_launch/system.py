@@ -1353,7 +1353,9 @@ def initial_rail(setup, sys: System, state: State, at_pad) -> None:
     length = np.broadcast_to(member_constant(setup.members, "earth.rail_length", sys.earth.rail_length), (n,))
     if np.any(~(np.isfinite(length) & (length >= 0.0))):
         j = int(np.flatnonzero(~(np.isfinite(length) & (length >= 0.0)))[0])
-        raise ValueError(f"earth.rail_length: a rail length >= 0 m for every member, found {length[j]!r} for member {j}")
+        raise ValueError(
+            f"earth.rail_length: a rail length >= 0 m for every member, found {length[j]!r} for member {j}"
+        )
     on = length > 0.0
     bad = on & ~np.asarray(at_pad, dtype=bool)
     if np.any(bad):
@@ -1690,7 +1692,10 @@ def flight_columns(sys: System, state: State, members) -> dict[str, np.ndarray]:
         **{f"{k}_apogee": apo[k] for k in ("range", "downrange", "crossrange")},
         "mach_flight_max": state.mach_flight_max,
         "t_impact": state.t_ground,
-        **{f"{k}_impact": hit[k] for k in ("lat", "lon", "range", "bearing", "downrange", "crossrange", "east", "north")},
+        **{
+            f"{k}_impact": hit[k]
+            for k in ("lat", "lon", "range", "bearing", "downrange", "crossrange", "east", "north")
+        },
     }
     return out
 

@@ -71,11 +71,12 @@ def test_shipped_campaign_loads_with_thesis_common_setup(name):
         assert s.options.atmosphere_interpolate and s.options.stop_at_burnout
         assert s.n_steps * s.dt == pytest.approx(120.0) and np.all(s.v0 == 0.0) and c.n_members == 1000
         return
-    if name == "sounding_rocket.toml":  # issue 13: the unguided sounding rocket from rail exit, coasting
+    if name == "sounding_rocket.toml":  # issues 13, 26: the unguided sounding rocket from its rail to impact
         s = c.setup(c.members().take(slice(0, 1)), [])
         assert cfg["turbulence"]["model"] == "milspec" and not s.options.stop_at_burnout
         assert Path(cfg["vehicle"]["file"]).name == "sounding_rocket.toml" and s.vehicle.aero_contributions
-        np.testing.assert_array_equal(s.v0, [30.0, 0.0, 0.0])
+        np.testing.assert_array_equal(s.v0, [0.0, 0.0, 0.0])  # at rest at the foot of the rail
+        assert 10.0 <= s.rail_length <= 20.0 and s.n_steps * s.dt >= 350.0  # impact at ~305 s
         return
     if name == "whole_ascent.toml":  # issue 14: the Vega-class vehicle, pad to the last stage's burnout
         s = c.setup(c.members().take(slice(0, 1)), [])

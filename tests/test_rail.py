@@ -65,12 +65,15 @@ def test_exit_fraction_is_the_root_of_the_hermite_cubic(rng):
         s1 = s0 + dt * (sd0 + sd1) / 2 + rng.uniform(-1e-3, 1e-3)
         L = s0 + rng.uniform(0.02, 0.98) * (s1 - s0)
 
-        def p(f):  # the Hermite cubic, written out
-            return (2 * f**3 - 3 * f**2 + 1) * s0 + (f**3 - 2 * f**2 + f) * dt * sd0 + (-2 * f**3 + 3 * f**2) * s1 + (
-                f**3 - f**2
-            ) * dt * sd1
+        def p(f, s0=s0, s1=s1, sd0=sd0, sd1=sd1):  # the Hermite cubic, written out
+            return (
+                (2 * f**3 - 3 * f**2 + 1) * s0
+                + (f**3 - 2 * f**2 + f) * dt * sd0
+                + (-2 * f**3 + 3 * f**2) * s1
+                + (f**3 - f**2) * dt * sd1
+            )
 
-        want = brentq(lambda f: p(f) - L, 0.0, 1.0, xtol=1e-15)
+        want = brentq(lambda f, L=L: p(f) - L, 0.0, 1.0, xtol=1e-15)
         got = rail.exit_fraction(np.array([s0]), np.array([s1]), np.array([sd0]), np.array([sd1]), np.array([L]), dt)
         assert got[0] == pytest.approx(want, abs=1e-12)
         h = 1e-6  # the speed: the cubic's slope
@@ -107,7 +110,7 @@ def test_rail_exit_matches_the_analytic_rocket_on_an_inclined_rail(vacuum):
 
     s_ = vacuum.summary
     for j, L in enumerate((6.0, 18.0)):
-        t_exit = brentq(lambda t: s(t) - L, 1e-6, 5.0, xtol=1e-14)
+        t_exit = brentq(lambda t, L=L: s(t) - L, 1e-6, 5.0, xtol=1e-14)
         # the model holds the mass over each step (first order in dt): ~5e-5 of the speed here
         assert s_.t_rail_exit[j] == pytest.approx(t_exit, rel=2e-4)
         assert s_.v_rail_exit[j] == pytest.approx(v(t_exit), rel=2e-4)
