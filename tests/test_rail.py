@@ -111,7 +111,7 @@ def test_rail_exit_matches_the_analytic_rocket_on_an_inclined_rail(vacuum):
     s_ = vacuum.summary
     for j, L in enumerate((6.0, 18.0)):
         t_exit = brentq(lambda t, L=L: s(t) - L, 1e-6, 5.0, xtol=1e-14)
-        # the model holds the mass over each step (first order in dt): ~5e-5 of the speed here
+        # the model holds the mass over each step (first order in dt): measured 1.4e-4 of the speed
         assert s_.t_rail_exit[j] == pytest.approx(t_exit, rel=2e-4)
         assert s_.v_rail_exit[j] == pytest.approx(v(t_exit), rel=2e-4)
     assert s_.v_rail_exit[1] > s_.v_rail_exit[0] * np.sqrt(3) * 0.99  # v ~ sqrt(2 a L)

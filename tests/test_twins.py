@@ -62,6 +62,11 @@ WIRING_FUNCTIONS = (
     "era",
     "end_altitude",
     "step",
+    # issue 26: apogee / max Mach, the launch rail, the ground impact point
+    "flight_accumulate",
+    "rail_derivatives",
+    "rail_step",
+    "ground_impact",
 )
 
 
