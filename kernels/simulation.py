@@ -1005,8 +1005,8 @@ class Ensemble:
             self.h_apogee[i] = env.h
             self.t_apogee[i] = t
             self.r_apogee[i] = self.r_I[i]
-        if not (out.mach <= self.mach_flight_max[i]):
-            self.mach_flight_max[i] = out.mach
+        if not (out.mach <= self.max_mach[i]):
+            self.max_mach[i] = out.mach
 
     @ti.func
     def rail_derivatives(self, i, o, r_I, v_I, env, kv, kw):

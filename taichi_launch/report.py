@@ -487,7 +487,7 @@ FLIGHT_TABLE = (
     ("altitude_apogee", "apogee altitude [km]", 1e-3),
     ("t_apogee", "apogee time [s]", 1.0),
     ("range_apogee", "ground range at apogee [km]", 1e-3),
-    ("mach_flight_max", "max Mach [-]", 1.0),
+    ("max_mach", "max Mach [-]", 1.0),
     ("t_impact", "impact time [s]", 1.0),
     ("range_impact", "impact range [km]", 1e-3),
     ("downrange_impact", "impact downrange [km]", 1e-3),

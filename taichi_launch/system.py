@@ -136,7 +136,7 @@ STATE_VARS: tuple[Var, ...] = (
     Var("h_apogee", 0, "f64", "m", "max altitude over the running steps", np.nan),
     Var("t_apogee", 0, "f64", "s", "time of the max altitude", np.nan),
     Var("r_apogee", 3, "f64", "m", "position at the max altitude, ECI", np.nan),
-    Var("mach_flight_max", 0, "f64", "-", "max Mach number over the running steps", np.nan),
+    Var("max_mach", 0, "f64", "-", "max Mach number over the running steps", np.nan),
     Var("t_ground", 0, "f64", "s", "time of ground impact (status impact; interpolated in height)", np.nan),
     Var("r_ground", 3, "f64", "m", "position at ground impact, ECI (interpolated in height)", np.nan),
 )
@@ -1618,7 +1618,7 @@ FLIGHT_UNITS = {
     "range_apogee": "m",
     "downrange_apogee": "m",
     "crossrange_apogee": "m",
-    "mach_flight_max": "-",
+    "max_mach": "-",
     "t_impact": "s",
     "lat_impact": "rad",
     "lon_impact": "rad",
@@ -1675,7 +1675,7 @@ def flight_columns(sys: System, state: State, members) -> dict[str, np.ndarray]:
     Earth-relative speed along the rail when the last button leaves it; NaN without a rail or
     before the exit), the apogee (``altitude_apogee`` [m], the max altitude of the altitude
     model over the running steps, ``t_apogee`` [s] and its ground track: ``range_apogee``,
-    ``downrange_apogee``, ``crossrange_apogee`` [m], :func:`ground_track`), ``mach_flight_max``
+    ``downrange_apogee``, ``crossrange_apogee`` [m], :func:`ground_track`), ``max_mach``
     (max Mach over the running steps, not the analysis window) and the ground impact of a
     member with status ``impact`` (``t_impact`` [s] and the point, interpolated linearly in the
     height over the step of ground contact: ``lat_impact``, ``lon_impact``, ``bearing_impact``
@@ -1690,7 +1690,7 @@ def flight_columns(sys: System, state: State, members) -> dict[str, np.ndarray]:
         "altitude_apogee": state.h_apogee,
         "t_apogee": state.t_apogee,
         **{f"{k}_apogee": apo[k] for k in ("range", "downrange", "crossrange")},
-        "mach_flight_max": state.mach_flight_max,
+        "max_mach": state.max_mach,
         "t_impact": state.t_ground,
         **{
             f"{k}_impact": hit[k]

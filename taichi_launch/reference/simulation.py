@@ -591,8 +591,8 @@ def flight_accumulate(state: State, out, t, run) -> None:
     state.h_apogee = np.where(up, h, state.h_apogee)
     state.t_apogee = np.where(up, t, state.t_apogee)
     state.r_apogee = np.where(up[:, None], state.r_I, state.r_apogee)
-    faster = run & ~(out["mach"] <= state.mach_flight_max)
-    state.mach_flight_max = np.where(faster, out["mach"], state.mach_flight_max)
+    faster = run & ~(out["mach"] <= state.max_mach)
+    state.max_mach = np.where(faster, out["mach"], state.max_mach)
 
 
 def rail_derivatives(sys: System, state: State, o, r_I, v_I, k):
