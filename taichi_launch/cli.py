@@ -231,7 +231,8 @@ def cmd_simulate(args) -> int:
     fig = plots.trajectory_page(
         res.history,
         out / "trajectory.png",
-        title=f"taichi-launch simulate - seeds {args.seed}, turbulence {turbulence}\nanalysis window {rule}",
+        title=f"taichi-launch simulate - seeds {args.seed}, turbulence {turbulence}\nanalysis window "
+        + rule.replace("; closes", ";\ncloses"),
         summary=res.summary,
     )
     _print_member_table(res.summary)
@@ -264,7 +265,7 @@ def _window_rule_of(kw: dict) -> str:
     from taichi_launch.report import window_rule
 
     window = {o.name: kw.get(o.kw, o.default) if o.kw else o.default for o in options.OPTIONS if o.section == "window"}
-    return window_rule(window, kw.get("gate_airspeed", options.default("gate_airspeed")))
+    return window_rule(window, kw.get("gate_airspeed", options.default("gate_airspeed")), why=False)
 
 
 def window_line(summary, rule: str) -> str:
@@ -754,7 +755,9 @@ def cmd_replay(args) -> int:
         f"(campaign backend {r.backend}, tolerance {r.tolerance:g})"
     )
     definition = read_provenance(Path(args.out)).get("definition") or {}
-    rule = window_rule(definition.get("window", {}), definition.get("simulation", {}).get("gate_airspeed_mps"))
+    rule = window_rule(
+        definition.get("window", {}), definition.get("simulation", {}).get("gate_airspeed_mps"), why=False
+    )
     print(window_line(pd.DataFrame([r.new]), rule))
     print_peaks(r.new, f"peaks of member {args.member} (replayed; max |x| inside the window):")
     if dest is not None:
@@ -768,7 +771,8 @@ def cmd_replay(args) -> int:
         fig = plots.trajectory_page(
             r.history,
             dest / "trajectory.png",
-            title=f"replay of member {args.member} of {Path(args.out).name}\nanalysis window {rule}",
+            title=f"replay of member {args.member} of {Path(args.out).name}\nanalysis window "
+            + rule.replace("; closes", ";\ncloses"),
             summary=pd.DataFrame([r.new]),
         )
         print(

@@ -583,12 +583,12 @@ def _header_blocks(summary, info, kind, dispersed, statuses, window=None) -> lis
     return blocks
 
 
-def window_rule(window: dict | None, gate_airspeed_mps: float | None = None) -> str:
+def window_rule(window: dict | None, gate_airspeed_mps: float | None = None, why: bool = True) -> str:
     """Host-only. The analysis window's rule in words, from a campaign's [window] section (the
     option schema's keys, SI; a missing key takes its default, end_q_dyn_pa half the start gate)
     and the airspeed gate [m/s], with why it is the window used: "opens at the first step with
     q_dyn >= 20 kPa and airspeed >= 10 m/s (...); closes for good when q_dyn falls below
-    10 kPa. Why: the default loads window: ..."."""
+    10 kPa. Why: the default loads window: ..." (why=False: the rule alone)."""
     from taichi_launch import options
 
     keys = ("start_time_s", "start_q_dyn_pa", "start_mach", "start_height_m")
@@ -621,6 +621,8 @@ def window_rule(window: dict | None, gate_airspeed_mps: float | None = None) -> 
         f"opens at the first step with {' and '.join(opens) or 'the airspeed gate'} (off the pad, the tower "
         f"cleared); closes for good when {' or '.join(closes) or 'the run ends'}"
     )
+    if not why:
+        return rule
     default = all(w[k] == options.default(f"window_{k}") for k in keys + ends) and end_q is None
     if default:
         why = (
