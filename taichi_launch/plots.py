@@ -417,7 +417,8 @@ def boxplot_panels(panels, path: str | Path, title: str = "") -> Path:
 
     panels: [(ylabel, {box label: (N,) values})], one axis per panel, one box per entry.
     """
-    fig, axes = _grid(len(panels), len(panels), panel_size=(3.2 + 1.2 * max(len(b) for _, b in panels), 4.2))
+    cols = len(panels) if len(panels) <= 3 else 3  # at most three a row: readable labels
+    fig, axes = _grid(len(panels), cols, panel_size=(3.2 + 1.2 * max(len(b) for _, b in panels), 4.2))
     for ax, (ylabel, boxes) in zip(axes, panels):
         data = [np.asarray(v, dtype=float)[np.isfinite(v)] for v in boxes.values()]
         ax.boxplot(data, flierprops=dict(markersize=3, alpha=0.5))

@@ -388,7 +388,7 @@ def _provenance_members(man: dict, n) -> str:
 def _provenance_block(prov) -> list:
     if not prov:
         return [Text("Provenance: no manifest.json or campaign.toml in the report folder.")]
-    rows = [(k, str(v)) for k, v in prov.items() if k not in ("statistics", "definition")]
+    rows = [(k, str(v)) for k, v in prov.items() if k not in ("statistics", "definition", "window")]
     return [
         Table(
             "Provenance (manifest.json and campaign.toml of this folder)", pd.DataFrame(rows, columns=["item", "value"])
@@ -623,7 +623,9 @@ def window_rule(window: dict | None, gate_airspeed_mps: float | None = None, why
     )
     if not why:
         return rule
-    default = all(w[k] == options.default(f"window_{k}") for k in keys + ends) and end_q is None
+    default = all(w[k] == options.default(f"window_{k}") for k in keys + ends) and w["end_q_dyn_pa"] == 0.5 * float(
+        options.default("window_start_q_dyn_pa")
+    )
     if default:
         why = (
             "the default loads window: aerodynamically established flight, from q_dyn = 20 kPa (the lift-off "
@@ -645,9 +647,9 @@ def _window_blocks(summary: pd.DataFrame, window: dict | None) -> list:
     where = ""
     if ok.any():
         where = (
-            f" Over the members used it opened at t = {_fmt(np.min(t0[ok]))}-{_fmt(np.max(t0[ok]))} s "
-            f"(median {_fmt(np.median(t0[ok]))} s) and its last step was at t = {_fmt(np.min(t1[ok]))}-"
-            f"{_fmt(np.max(t1[ok]))} s (median {_fmt(np.median(t1[ok]))} s)."
+            f" Over the members used it opened at t = {np.min(t0[ok]):.4g}-{np.max(t0[ok]):.4g} s "
+            f"(median {np.median(t0[ok]):.4g} s) and its last step was at t = {np.min(t1[ok]):.4g}-"
+            f"{np.max(t1[ok]):.4g} s (median {np.median(t1[ok]):.4g} s)."
         )
     never = int((~ok).sum())
     if never:
