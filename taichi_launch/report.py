@@ -1033,6 +1033,7 @@ def _mc_blocks(
     blocks += _boxplot_blocks(peaks, fig_dir)
     blocks += _category_blocks(used, peaks, categories, fig_dir)
     blocks += _stat_tables(disp, conf, used)
+    blocks += _clock_blocks(used)
     blocks += _stage_blocks(used, qs)
     blocks += _upper_bound_blocks(summary, qs, probs, conf, statuses)
     blocks += _driver_blocks(summary, dispersed, qs, conf, statuses, fig_dir)
@@ -1281,6 +1282,42 @@ def _stage_blocks(used, qs) -> list:
             "the whole-flight peak is the max over the stages.",
             data=table,
             csv="stage_peaks.csv",
+        )
+    ]
+
+
+def clock_summary(clock) -> dict | None:
+    """Host-only. The clock angles (N,) [rad] of the normal force at its peak (summary column
+    ``f_n_clock``, atan2(F_y, F_z): 0 along body +z, +90 deg along +y): n, the circular mean
+    [deg] and mean resultant length R (1: all alike, 0: spread around the clock), and the share
+    of members within 45 deg of the mean; None when no member has one."""
+    x = np.asarray(clock, dtype=float)
+    x = x[np.isfinite(x)]
+    if not x.size:
+        return None
+    c, s_ = np.mean(np.cos(x)), np.mean(np.sin(x))
+    mean = math.atan2(s_, c)
+    near = np.abs(np.angle(np.exp(1j * (x - mean)))) <= math.radians(45.0)
+    return {
+        "n": int(x.size),
+        "mean_deg": math.degrees(mean),
+        "R": float(math.hypot(c, s_)),
+        "within_45": float(near.mean()),
+    }
+
+
+def _clock_blocks(used: pd.DataFrame) -> list:
+    if "f_n_clock" not in used:
+        return []
+    c = clock_summary(used["f_n_clock"])
+    if c is None:
+        return []
+    return [
+        Text(
+            f"Clock angle of the resultant normal force F_n at its peak (about body x from +z towards +y): "
+            f"circular mean {c['mean_deg']:.1f} deg over {c['n']} members, mean resultant length "
+            f"{c['R']:.2f} (1: every member peaks in the same direction, 0: spread around the clock); "
+            f"{100 * c['within_45']:.0f} % of the members within 45 deg of it (summary column f_n_clock)."
         )
     ]
 

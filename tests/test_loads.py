@@ -135,3 +135,14 @@ def test_the_window_closes_when_q_falls_below_its_end_gate(ti_cpu):
 def test_an_end_gate_above_the_start_gate_is_refused():
     with pytest.raises(ValueError, match="end_q_dyn .* must be below start_q_dyn"):
         api.make_setup(n_members=1, duration=1.0, window_start_q_dyn_pa=5000.0, window_end_q_dyn_pa=8000.0)
+
+
+def test_clock_summary_against_hand_cases():
+    from taichi_launch.report import clock_summary
+
+    c = clock_summary(np.radians([170.0, -170.0, 180.0, np.nan]))  # around +-180 deg: the mean is 180
+    assert c["n"] == 3 and abs(abs(c["mean_deg"]) - 180.0) < 1e-9 and c["within_45"] == 1.0
+    assert c["R"] == pytest.approx((1.0 + 2.0 * np.cos(np.radians(10.0))) / 3.0, rel=1e-12)
+    opposite = clock_summary(np.radians([0.0, 180.0]))
+    assert opposite["R"] == pytest.approx(0.0, abs=1e-12)
+    assert clock_summary([np.nan]) is None

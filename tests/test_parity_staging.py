@@ -174,4 +174,7 @@ def test_the_window_skips_the_settling_after_separation_and_ignition(pairs, name
         flying = hm[(hm.t >= row.window_start_s) & (hm.t <= row.window_end_s) & (hm.airspeed >= 10.0)]
         t_sep, t_ign = row.t_separation_1, row.t_ignition_2
         settling = ((flying.t >= t_sep) & (flying.t - t_sep < 2.0)) | ((flying.t >= t_ign) & (flying.t - t_ign < 2.0))
-        assert settling.sum() > 60 and row.n_steps == len(flying) - settling.sum()
+        # a step exactly 2 s after an event is on the boundary: t_k - t_event rounds either way
+        edge = (np.abs(flying.t - t_sep - 2.0) < 1e-9) | (np.abs(flying.t - t_ign - 2.0) < 1e-9)
+        assert settling.sum() > 60
+        assert len(flying) - settling.sum() - edge.sum() <= row.n_steps <= len(flying) - settling.sum()

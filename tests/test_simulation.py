@@ -153,7 +153,15 @@ def test_falling_sphere_matches_point_mass_solution():
 
 @pytest.mark.slow
 def test_peaks_and_rms_match_recomputation_from_histories():
-    res = api.simulate(turbulence="thesis", duration=12.0, seed=[3, 4], n_members=2, decimation=1, v0=(50.0, 0.0, 0.0))
+    res = api.simulate(
+        turbulence="thesis",
+        duration=12.0,
+        seed=[3, 4],
+        n_members=2,
+        decimation=1,
+        v0=(50.0, 0.0, 0.0),
+        window_start_q_dyn_pa=0.0,  # the whole flight: 12 s stay below 20 kPa
+    )
     h = res.history
     cols = {
         "alpha": h["alpha"],
