@@ -1026,14 +1026,17 @@ class Ensemble:
 
     @ti.func
     def flight_accumulate(self, i, t, env, out):
-        """Twin of reference flight_accumulate: apogee (altitude, time, ECI position at t) and
-        max Mach of member i, every running step."""
+        """Twin of reference flight_accumulate: apogee (altitude, time, ECI position at t),
+        max Mach and max axial load factor (and its time) of member i, every running step."""
         if not (env.h <= self.h_apogee[i]):  # NaN (nothing yet) compares False
             self.h_apogee[i] = env.h
             self.t_apogee[i] = t
             self.r_apogee[i] = self.r_I[i]
         if not (out.mach <= self.max_mach[i]):
             self.max_mach[i] = out.mach
+        if not (out.n_B[0] <= self.max_n_x[i]):
+            self.max_n_x[i] = out.n_B[0]
+            self.t_max_n_x[i] = t
 
     @ti.func
     def rail_derivatives(self, i, o, r_I, v_I, env, kv, kw):

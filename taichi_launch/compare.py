@@ -115,7 +115,7 @@ def _peaks_figures(sa, sb, la, lb, fig_dir: Path) -> list[Path]:
     for name, group, title in (
         ("box_angles.png", ("alpha", "beta"), "Peak aerodynamic angles"),
         ("box_loads.png", ("q_dyn", "q_alpha_tot", "f_y", "f_z", "f_n"), "Peak aerodynamic loads"),
-        ("box_moments.png", ("m_n", "n_x", "n_lat"), "Peak moments and load factors"),
+        ("box_moments.png", ("m_n", "n_lat"), "Peak moment and lateral load factor"),
     ):
         panels = []
         for q in group:

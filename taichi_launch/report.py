@@ -866,6 +866,7 @@ FLIGHT_TABLE = (
     ("t_apogee", "apogee time [s]", 1.0),
     ("range_apogee", "ground range at apogee [km]", 1e-3),
     ("max_mach", "max Mach [-]", 1.0),
+    ("max_n_x", "max axial load factor [g]", 1.0),
     ("t_impact", "impact time [s]", 1.0),
     ("range_impact", "impact range [km]", 1e-3),
     ("downrange_impact", "impact downrange [km]", 1e-3),
@@ -1163,11 +1164,7 @@ def _boxplot_blocks(peaks, fig_dir) -> list:
         "Peak aerodynamic loads",
     )
     c = plots.boxplot_panels(
-        [
-            (_unit_label(q, "peak "), {f"{LABELS.get(q, q)} max": peaks[q]})
-            for q in ("m_n", "n_x", "n_lat")
-            if q in peaks
-        ],
+        [(_unit_label(q, "peak "), {f"{LABELS.get(q, q)} max": peaks[q]}) for q in ("m_n", "n_lat") if q in peaks],
         fig_dir / "box_moments.png",
         "Peak aerodynamic moment and load factors",
     )
@@ -1187,8 +1184,8 @@ def _boxplot_blocks(peaks, fig_dir) -> list:
             f"figures/{c.name}",
             "Dispersion of the peak aerodynamic moment and load factors",
             "one value per member: the resultant pitch/yaw aerodynamic moment about the moment reference point "
-            "(M_n,mrp), the axial load factor n_x and the lateral load factor n_lat [g] over the analysis window. "
-            + read,
+            "(M_n,mrp) and the lateral load factor n_lat [g] over the analysis window (the axial load factor "
+            "peaks at burnout: its max over the flight, max_n_x, is in the summary). " + read,
         ),
     ]
 

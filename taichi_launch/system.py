@@ -138,6 +138,8 @@ STATE_VARS: tuple[Var, ...] = (
     Var("t_apogee", 0, "f64", "s", "time of the max altitude", np.nan),
     Var("r_apogee", 3, "f64", "m", "position at the max altitude, ECI", np.nan),
     Var("max_mach", 0, "f64", "-", "max Mach number over the running steps", np.nan),
+    Var("max_n_x", 0, "f64", "g", "max axial load factor over the running steps", np.nan),
+    Var("t_max_n_x", 0, "f64", "s", "time of the max axial load factor", np.nan),
     Var("t_ground", 0, "f64", "s", "time of ground impact (status impact; interpolated in height)", np.nan),
     Var("r_ground", 3, "f64", "m", "position at ground impact, ECI (interpolated in height)", np.nan),
 )
@@ -222,12 +224,12 @@ QUANTITY_DECL = (
     Quantity("q_alpha_tot", "q_alpha_tot", None, "Pa rad", "q alpha_tot", ("kPa deg", 1e-3 * _DEG)),
     # the loads of a loads review (issue 26): resultant normal force, aerodynamic pitching and
     # yawing moments about the vehicle's moment reference point and their resultant, axial and
-    # lateral load factors (non-gravitational specific force / g0, body axes)
+    # lateral load factor (non-gravitational specific force / g0, body axes; the axial one peaks at
+    # burnout, outside the aerodynamic window: its max over the flight is a flight product, max_n_x)
     Quantity("f_n", "F_n", None, "N", "F_n", _KN),
     Quantity("m_y", "M_mrp_B", 1, "N m", "M_y,mrp", _KNM),
     Quantity("m_z", "M_mrp_B", 2, "N m", "M_z,mrp", _KNM),
     Quantity("m_n", "M_n", None, "N m", "M_n,mrp", _KNM),
-    Quantity("n_x", "n_B", 0, "g", "n_x", _G),
     Quantity("n_lat", "n_lat", None, "g", "n_lat", _G),
 )
 QUANTITIES = tuple(q.name for q in QUANTITY_DECL)
@@ -1659,6 +1661,8 @@ FLIGHT_UNITS = {
     "downrange_apogee": "m",
     "crossrange_apogee": "m",
     "max_mach": "-",
+    "max_n_x": "g",
+    "t_max_n_x": "s",
     "t_impact": "s",
     "lat_impact": "rad",
     "lon_impact": "rad",
@@ -1716,7 +1720,9 @@ def flight_columns(sys: System, state: State, members) -> dict[str, np.ndarray]:
     before the exit), the apogee (``altitude_apogee`` [m], the max altitude of the altitude
     model over the running steps, ``t_apogee`` [s] and its ground track: ``range_apogee``,
     ``downrange_apogee``, ``crossrange_apogee`` [m], :func:`ground_track`), ``max_mach``
-    (max Mach over the running steps, not the analysis window) and the ground impact of a
+    (max Mach over the running steps, not the analysis window), ``max_n_x`` [g] and
+    ``t_max_n_x`` [s] (the max axial load factor over the running steps and its time: the
+    axial acceleration peaks at burnout, outside the aerodynamic window) and the ground impact of a
     member with status ``impact`` (``t_impact`` [s] and the point, interpolated linearly in the
     height over the step of ground contact: ``lat_impact``, ``lon_impact``, ``bearing_impact``
     [rad], ``range_impact``, ``downrange_impact``, ``crossrange_impact``, ``east_impact``,
@@ -1731,6 +1737,8 @@ def flight_columns(sys: System, state: State, members) -> dict[str, np.ndarray]:
         "t_apogee": state.t_apogee,
         **{f"{k}_apogee": apo[k] for k in ("range", "downrange", "crossrange")},
         "max_mach": state.max_mach,
+        "max_n_x": state.max_n_x,
+        "t_max_n_x": state.t_max_n_x,
         "t_impact": state.t_ground,
         **{
             f"{k}_impact": hit[k]

@@ -31,7 +31,6 @@ Q_COLUMN = {
     "m_y": "m_mrp_y",
     "m_z": "m_mrp_z",
     "m_n": "m_n",
-    "n_x": "n_x",
     "n_lat": "n_lat",
 }
 
@@ -87,6 +86,9 @@ def test_peaks_equal_a_recomputation_from_full_rate_histories(runs):
         at = w.iloc[int(np.argmax(w.f_n.to_numpy()))]
         assert row.f_n_clock == pytest.approx(np.arctan2(at.fa_y, at.fa_z), abs=1e-15)
         assert row.f_n_max >= max(row.f_y_max, row.f_z_max)
+        # the axial load factor over the whole flight (every running step, not the window)
+        running = h[h.t < row.t_end + 1e-9]
+        assert row.max_n_x == running.n_x.max() and row.t_max_n_x == running.t.to_numpy()[np.argmax(running.n_x)]
 
 
 def test_peaks_agree_with_the_binned_envelopes(runs):
@@ -107,6 +109,8 @@ def test_kernel_equals_numpy(runs):
             np.testing.assert_allclose(a[col], b[col], rtol=1e-9, atol=0, err_msg=col)
         np.testing.assert_allclose(a[f"{q}_t_max"], b[f"{q}_t_max"], rtol=0, atol=1e-12)
     np.testing.assert_allclose(a.f_n_clock, b.f_n_clock, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(a.max_n_x, b.max_n_x, rtol=1e-9)
+    np.testing.assert_array_equal(a.t_max_n_x, b.t_max_n_x)
     np.testing.assert_array_equal(a.window_start_s, b.window_start_s)
 
 

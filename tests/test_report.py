@@ -29,7 +29,7 @@ def synthetic(members, n_hist=16, samples=151, seed=0):
     """Results in the results.assemble layout from made-up raw arrays (no simulation)."""
     rng = np.random.default_rng(seed)
     n, nq, nc = members.n, len(results.QUANTITIES), len(results.HISTORY_COLUMNS)
-    scale = np.array([0.05, 0.02, 3e4, 4e5, 4e5, 0.06, 1e3, 5e5, 1e6, 1e6, 1.4e6, 3.0, 0.05])
+    scale = np.array([0.05, 0.02, 3e4, 4e5, 4e5, 0.06, 1e3, 5e5, 1e6, 1e6, 1.4e6, 0.05])
     peak = rng.lognormal(0.0, 0.25, (n, nq)) * scale
     status = rng.choice(4, n, p=[0.88, 0.06, 0.03, 0.03])
     status[:5] = [0, 1, 0, 2, 3][:n]  # every status present

@@ -25,7 +25,7 @@ from taichi_launch.resources import shipped_dir
 pytestmark = pytest.mark.slow
 
 CAMPAIGNS = sorted(shipped_dir("campaigns").glob("*.toml"))
-LOADS = ("q_dyn", "q_alpha_tot", "f_y", "f_z", "f_n", "m_y", "m_z", "m_n", "n_x", "n_lat")
+LOADS = ("q_dyn", "q_alpha_tot", "f_y", "f_z", "f_n", "m_y", "m_z", "m_n", "n_lat")
 
 
 def _window(path) -> dict:

@@ -171,6 +171,11 @@ def test_peaks_and_rms_match_recomputation_from_histories():
         "f_z": h["fa_z"],
         "alpha_tot": h["alpha_tot"],
         "q_alpha_tot": h["q_dyn"] * h["alpha_tot"],
+        "f_n": np.hypot(h["fa_y"], h["fa_z"]),
+        "m_y": h["m_mrp_y"],
+        "m_z": h["m_mrp_z"],
+        "m_n": np.hypot(h["m_mrp_y"], h["m_mrp_z"]),
+        "n_lat": np.hypot(h["n_y"], h["n_z"]),
     }
     for member, s in res.summary.set_index("member").iterrows():
         sel = (h["member"] == member) & (h["airspeed"] >= 10.0)

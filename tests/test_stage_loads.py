@@ -29,7 +29,7 @@ N = 4
 #: the history column of each QUANTITY
 SOURCE = {"alpha": "alpha", "beta": "beta", "q_dyn": "q_dyn", "f_y": "fa_y", "f_z": "fa_z"}
 SOURCE |= {"alpha_tot": "alpha_tot", "q_alpha_tot": "q_alpha_tot"}
-SOURCE |= {"f_n": "f_n", "m_y": "m_mrp_y", "m_z": "m_mrp_z", "m_n": "m_n", "n_x": "n_x", "n_lat": "n_lat"}
+SOURCE |= {"f_n": "f_n", "m_y": "m_mrp_y", "m_z": "m_mrp_z", "m_n": "m_n", "n_lat": "n_lat"}
 
 
 @pytest.fixture(scope="module")

@@ -612,8 +612,9 @@ def step(sys: System, members, state: State, k: int, integrate: bool = True):
 
 def flight_accumulate(state: State, out, t, run) -> None:
     """Issue 26: the apogee (max altitude ``h_apogee`` [m] of the outputs' environment at t
-    [s], its time and ECI position, the state's r_I at t) and the max Mach number of the
-    running members ``run`` (N,) bool, every running step (not the analysis window)."""
+    [s], its time and ECI position, the state's r_I at t), the max Mach number and the max
+    axial load factor (and its time) of the running members ``run`` (N,) bool, every running
+    step (not the analysis window)."""
     h = out["env"]["h"]
     up = run & ~(h <= state.h_apogee)  # NaN (nothing yet) compares False: the first step counts
     state.h_apogee = np.where(up, h, state.h_apogee)
@@ -621,6 +622,10 @@ def flight_accumulate(state: State, out, t, run) -> None:
     state.r_apogee = np.where(up[:, None], state.r_I, state.r_apogee)
     faster = run & ~(out["mach"] <= state.max_mach)
     state.max_mach = np.where(faster, out["mach"], state.max_mach)
+    n_x = out["n_B"][:, 0]
+    harder = run & ~(n_x <= state.max_n_x)
+    state.max_n_x = np.where(harder, n_x, state.max_n_x)
+    state.t_max_n_x = np.where(harder, t, state.t_max_n_x)
 
 
 def rail_derivatives(sys: System, state: State, o, r_I, v_I, k):
