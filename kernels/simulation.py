@@ -914,7 +914,13 @@ class Ensemble:
                 # 6. history (state fields still at t_k), accumulators, flags
                 self.record(i, k, k0_sample, decimation, t, env, o)
                 self.accumulate(i, t, env, o, dt)
-                self.flags[i] += ti.Vector([env.atm_flag, env.wind_flag, o.aero_flag, saturated], dt=ti.i32)
+                fl = ti.Vector([env.atm_flag, env.wind_flag, o.aero_flag, saturated], dt=ti.i32)
+                self.flags[i] += fl
+                for j in ti.static(range(4)):  # where each flag first acts
+                    if fl[j] != 0 and not (self.t_flag[i][j] == self.t_flag[i][j]):
+                        self.t_flag[i][j] = t
+                        self.h_flag[i][j] = env.h
+                        self.mach_flag[i][j] = o.mach
             elif s == 1:
                 k2r, k2v, k2w, k2q = kr, kv, kw, kq
             elif s == 2:

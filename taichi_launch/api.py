@@ -115,13 +115,13 @@ def make_setup(
     window_end_time_s: float | None = None,
     window_end_mach: float | None = None,
     window_end_altitude_m: float | None = None,
-    envelope_time_bins: int = _opt("envelope_time_bins"),
+    envelope_time_bins: int | None = _opt("envelope_time_bins"),
     envelope_time_max_s: float | None = None,
-    envelope_altitude_bins: int = _opt("envelope_altitude_bins"),
+    envelope_altitude_bins: int | None = _opt("envelope_altitude_bins"),
     envelope_altitude_min_m: float = _opt("envelope_altitude_min_m"),
-    envelope_altitude_max_m: float = _opt("envelope_altitude_max_m"),
-    envelope_mach_bins: int = _opt("envelope_mach_bins"),
-    envelope_mach_max: float = _opt("envelope_mach_max"),
+    envelope_altitude_max_m: float | None = _opt("envelope_altitude_max_m"),
+    envelope_mach_bins: int | None = _opt("envelope_mach_bins"),
+    envelope_mach_max: float | None = _opt("envelope_mach_max"),
     **member_scalars,
 ) -> Setup:
     """Build a validated Setup (SI inside; degrees only in these keyword names).
@@ -145,7 +145,8 @@ def make_setup(
     ``members.constants["wind.profile"][i]``, profile 0 when the members carry no such index).
     atmosphere_file: a user atmosphere CSV (inputs.atmosphere_csv; default: US76).
     window_*: the analysis window of the peaks and RMS (setup.AnalysisWindow; None: no end).
-    envelope_*: the bins of the per-member binned envelopes (setup.EnvelopeBins).
+    envelope_*: the bins of the per-member binned envelopes (setup.EnvelopeBins; None: the
+    default of the flight kind, system.ENVELOPE_DEFAULTS).
     """
     given = {k: v for k, v in locals().items() if k != "member_scalars"}  # every keyword as passed
     if atmosphere_file is not None:

@@ -128,8 +128,34 @@ def _summary_units() -> dict[str, tuple[str, str]]:
         unit = "deg/s" if "rates" in k else ("m/s" if "velocity" in k else "deg")
         out[k] = (unit, f"dispersed initial state: {k}")
     out.update({k: ("-", f"steps flagged: {k[2:].replace('_', ' ')}") for k in FLAG_COUNTERS})
+    for k in FLAG_COUNTERS:
+        what = k[2:].replace("_", " ")
+        out[f"{k[2:]}_t_first"] = ("s", f"time of the first step flagged: {what} (NaN: never)")
+        out[f"{k[2:]}_h_first"] = ("m", f"altitude at the first step flagged: {what}")
+        out[f"{k[2:]}_mach_first"] = ("-", f"Mach number at the first step flagged: {what}")
     out.update({k: _FINAL[k] for k in FINAL_COLUMNS if k in _FINAL})
+    out.update(_INSERTION)
     return out
+
+
+#: The insertion state and orbit of an orbital ascent (system.insertion_columns; SI, rad).
+_INSERTION = {
+    "insertion_cutoff": ("-", "the end state is the final cut-off (status burnout of the last stage)"),
+    **{f"insertion_r_{a}": ("m", f"insertion position, ECI {a}") for a in "xyz"},
+    **{f"insertion_v_{a}": ("m/s", f"insertion velocity (inertial), ECI {a}") for a in "xyz"},
+    "insertion_altitude": ("m", "insertion |r| minus the equatorial radius earth.radius"),
+    "insertion_speed": ("m/s", "insertion inertial speed |v_I|"),
+    "insertion_fpa": ("rad", "insertion inertial flight-path angle above the local horizontal"),
+    "orbit_a": ("m", "osculating semi-major axis (negative: hyperbola)"),
+    "orbit_e": ("-", "osculating eccentricity"),
+    "orbit_i": ("rad", "inclination to the ECI equator"),
+    "orbit_raan": ("rad", "right ascension of the ascending node (0 for an equatorial orbit)"),
+    "orbit_argp": ("rad", "argument of perigee (0 for a circular orbit)"),
+    "orbit_nu": ("rad", "true anomaly at insertion"),
+    "orbit_perigee_altitude": ("m", "perigee radius minus the equatorial radius earth.radius"),
+    "orbit_apogee_altitude": ("m", "apogee radius minus the equatorial radius earth.radius (inf: e >= 1)"),
+    "orbit_reached": ("-", "e < 1 and perigee altitude above system.ORBIT_PERIGEE_MIN_M (150 km)"),
+}
 
 
 SUMMARY_UNITS = _summary_units()

@@ -604,8 +604,15 @@ OPTIONS: tuple[Option, ...] = (
         kw="window_end_altitude_m",
         flag="--window-end-altitude",
     ),
-    # [envelopes] (the binned envelopes of every member, setup.EnvelopeBins)
-    Option("envelopes.time_bins", 60, _integer(1), "-", "time bins of the envelopes", kw="envelope_time_bins"),
+    # [envelopes] (the binned envelopes of every member, setup.EnvelopeBins; None: by flight kind)
+    Option(
+        "envelopes.time_bins",
+        None,
+        _optional(_integer(1)),
+        "-",
+        "time bins of the envelopes (default: by flight kind, system.ENVELOPE_DEFAULTS)",
+        kw="envelope_time_bins",
+    ),
     Option(
         "envelopes.time_max_s",
         None,
@@ -614,21 +621,40 @@ OPTIONS: tuple[Option, ...] = (
         "upper end of the time bins (default: the duration)",
         kw="envelope_time_max_s",
     ),
-    Option("envelopes.altitude_bins", 50, _integer(1), "-", "altitude bins", kw="envelope_altitude_bins"),
+    Option(
+        "envelopes.altitude_bins",
+        None,
+        _optional(_integer(1)),
+        "-",
+        "altitude bins (default: by flight kind)",
+        kw="envelope_altitude_bins",
+    ),
     Option(
         "envelopes.altitude_min_m", 0.0, _number(), "m", "lower end of the altitude bins", kw="envelope_altitude_min_m"
     ),
     Option(
         "envelopes.altitude_max_m",
-        100_000.0,
-        _number(),
+        None,
+        _optional(_number()),
         "m",
-        "upper end of the altitude bins",
+        "upper end of the altitude bins (default: by flight kind)",
         kw="envelope_altitude_max_m",
     ),
-    Option("envelopes.mach_bins", 60, _integer(1), "-", "Mach bins", kw="envelope_mach_bins"),
     Option(
-        "envelopes.mach_max", 6.0, _number(0.0, lo_open=True), "-", "upper end of the Mach bins", kw="envelope_mach_max"
+        "envelopes.mach_bins",
+        None,
+        _optional(_integer(1)),
+        "-",
+        "Mach bins (default: by flight kind)",
+        kw="envelope_mach_bins",
+    ),  # fmt: skip
+    Option(
+        "envelopes.mach_max",
+        None,
+        _optional(_number(0.0, lo_open=True)),
+        "-",
+        "upper end of the Mach bins (default: by flight kind)",
+        kw="envelope_mach_max",
     ),
     # [outputs]
     Option("outputs.decimation", 6, _integer(1), "-", "history every N steps", kw="decimation", flag="--decimation"),

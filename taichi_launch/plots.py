@@ -450,3 +450,33 @@ def prcc_heatmap(M, inputs, quantities, path: str | Path) -> Path:
     fig.savefig(path, dpi=100)
     _pyplot().close(fig)
     return Path(path)
+
+
+@_figure
+def orbit_scatter(perigee, apogee, inclination, reached, threshold, path: str | Path, title: str = "") -> Path:
+    """The insertion orbits of an orbital ascent: perigee against apogee altitude [km] and
+    inclination [deg] against perigee altitude, one dot per member (N,) each; reached (N,) bool
+    (filled dots) and the perigee threshold [km] (a dashed line); the dotted diagonal of the first
+    panel is a circular orbit. Non-finite values (an escape orbit's apogee) are left out."""
+    perigee, apogee, inclination = (np.asarray(x, dtype=float) for x in (perigee, apogee, inclination))
+    reached = np.asarray(reached, dtype=bool)
+    fig, axes = _grid(2, 2)
+    for ax, (x, y, ylabel) in zip(
+        axes, ((perigee, apogee, "apogee altitude [km]"), (perigee, inclination, "inclination [deg]"))
+    ):
+        ok = np.isfinite(x) & np.isfinite(y)
+        ax.scatter(x[ok & reached], y[ok & reached], s=14, color="tab:blue", label="reached orbit")
+        ax.scatter(
+            x[ok & ~reached], y[ok & ~reached], s=14, facecolors="none", edgecolors="tab:red", label="not reached"
+        )
+        ax.axvline(threshold, color="k", lw=0.8, ls="--", label=f"perigee {threshold:g} km")
+        ax.set_xlabel("perigee altitude [km]")
+        ax.set_ylabel(ylabel)
+        ax.ticklabel_format(axis="y", useOffset=False)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    ok = np.isfinite(perigee) & np.isfinite(apogee)
+    if ok.any():
+        lo, hi = float(min(perigee[ok].min(), threshold)), float(apogee[ok].max())
+        axes[0].plot([lo, hi], [lo, hi], color="k", lw=0.6, ls=":")
+    return _finish(fig, path, title)

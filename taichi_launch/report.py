@@ -340,14 +340,7 @@ def _header_blocks(summary, info, kind, dispersed, statuses) -> list:
             "contact after lift-off; diverged: NaN/Inf state.",
         )
     )
-    flags = [(f, int((summary[f] > 0).sum()), int(summary[f].sum())) for f in FLAG_COUNTERS if f in summary]
-    if flags:
-        blocks.append(
-            Table(
-                "Flag counters (steps where a clamp or limit was active)",
-                pd.DataFrame(flags, columns=["flag", "members flagged", "flagged steps (total)"]).astype(str),
-            )
-        )
+    blocks += _flag_blocks(summary)
     mask, excluded = st.member_filter(summary, statuses)
     blocks += _window_edge_blocks(summary[mask])
     why = ", ".join(f"{s}: {c}" for s, c in excluded.items()) or "none"
@@ -357,6 +350,212 @@ def _header_blocks(summary, info, kind, dispersed, statuses) -> list:
             f"of {len(summary)}; excluded: {why}. Per quantity, members with a non-finite "
             "value are also left out (column n_nonfinite). Units: angles deg, pressure kPa, "
             "force kN."
+        )
+    )
+    return blocks
+
+
+#: What each flag counter counts: the model that clamps, what it holds, where its limit is set.
+FLAG_MEANINGS = {
+    "n_atm_clamp": "atmosphere table: the altitude outside [0, the table's top] (the first flagged altitude is "
+    "that top); density and speed of sound held at the end row's values, so drag, q_dyn and Mach above "
+    "it use the top's air ([environment] atmosphere_file, or the US76 table)",
+    "n_wind_clamp": "mean-wind profile: the altitude outside the profile's rows; the end row's wind held "
+    "([environment] wind_file)",
+    "n_aero_clamp": "aero table: Mach or an angle outside the table's grid; the edge values held "
+    "(the vehicle's aero_table)",
+    "n_tvc_saturated": "TVC: the gimbal command at its angle or rate limit (the vehicle's [tvc])",
+}
+
+
+def _span(x: np.ndarray, scale: float = 1.0) -> str:
+    """'lo–hi' (or one value) of the finite entries of x times scale, 4 significant digits."""
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)] * scale
+    if x.size == 0:
+        return "n/a"
+    lo, hi = float(x.min()), float(x.max())
+    return f"{lo:.4g}" if f"{lo:.4g}" == f"{hi:.4g}" else f"{lo:.4g}–{hi:.4g}"
+
+
+def flag_table(summary: pd.DataFrame) -> pd.DataFrame:
+    """Host-only. The flag counters of a campaign explained: one row per counter of FLAG_COUNTERS
+    in the summary with the members flagged, the flagged steps (total and median per flagged
+    member) and, over the flagged members, the span of the time [s], altitude [km] and Mach
+    number of each one's first flagged step (``<flag>_t_first`` ... columns; n/a without them)."""
+    rows = []
+    for f in FLAG_COUNTERS:
+        if f not in summary:
+            continue
+        n = summary[f].to_numpy()
+        hit = n > 0
+        stem = f.removeprefix("n_")
+
+        def first(suffix, scale=1.0, stem=stem, hit=hit):
+            col = f"{stem}_{suffix}"
+            return _span(summary[col].to_numpy()[hit], scale) if col in summary and hit.any() else "n/a"
+
+        rows.append(
+            {
+                "flag": f,
+                "members flagged": int(hit.sum()),
+                "flagged steps (total)": int(n.sum()),
+                "median steps per flagged member": _fmt(float(np.median(n[hit]))) if hit.any() else "n/a",
+                "first flagged at t [s]": first("t_first"),
+                "altitude [km]": first("h_first", 1e-3),
+                "Mach": first("mach_first"),
+                "what clamps (and what is held)": FLAG_MEANINGS.get(f, ""),
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def _flag_blocks(summary: pd.DataFrame) -> list:
+    tab = flag_table(summary)
+    if tab.empty:
+        return []
+    blocks: list = [
+        Table(
+            "Flag counters: steps where a clamp or limit was active, and where each first acted",
+            tab.astype(str),
+            "Counted over every running step (not only the analysis window). The first flagged step's time, "
+            "altitude and Mach number span the flagged members; a clamp that starts at a table's edge and "
+            "stays on says the flight left that table there.",
+            data=tab,
+            csv="flags.csv",
+        )
+    ]
+    hit = tab[tab["members flagged"] > 0]
+    if len(hit):
+        blocks.append(
+            Text(
+                "Clamped models: "
+                + "; ".join(
+                    f"{r['flag']} in {r['members flagged']} of {len(summary)} members, "
+                    f"{r['flagged steps (total)']} steps, from t = {r['first flagged at t [s]']} s at "
+                    f"{r['altitude [km]']} km (Mach {r['Mach']})"
+                    for _, r in hit.iterrows()
+                )
+                + ". Results that depend on the clamped model past that point (drag and q_dyn above an "
+                "atmosphere table's top, the Mach number there, loads past an aero table's edge) hold "
+                "the edge's values, not physics."
+            )
+        )
+    return blocks
+
+
+#: The insertion and orbit columns of an orbital ascent shown by the report:
+#: (column, label, display unit, factor from SI).
+INSERTION_DISPLAY = (
+    ("t_end", "insertion time", "s", 1.0),
+    ("insertion_altitude", "insertion altitude (|r| - R_eq)", "km", 1e-3),
+    ("insertion_speed", "inertial speed", "km/s", 1e-3),
+    ("insertion_fpa", "flight-path angle", "deg", math.degrees(1.0)),
+    ("orbit_perigee_altitude", "perigee altitude (r_p - R_eq)", "km", 1e-3),
+    ("orbit_apogee_altitude", "apogee altitude (r_a - R_eq)", "km", 1e-3),
+    ("orbit_a", "semi-major axis", "km", 1e-3),
+    ("orbit_e", "eccentricity", "-", 1.0),
+    ("orbit_i", "inclination", "deg", math.degrees(1.0)),
+    ("orbit_raan", "RAAN", "deg", math.degrees(1.0)),
+    ("orbit_argp", "argument of perigee", "deg", math.degrees(1.0)),
+    ("orbit_nu", "true anomaly", "deg", math.degrees(1.0)),
+)
+#: Members listed one by one in the insertion table (all of them are in tables/insertion.csv).
+INSERTION_LISTED = 20
+
+
+def insertion_statistics(used: pd.DataFrame) -> pd.DataFrame:
+    """Host-only. Statistics of the insertion state and orbit (INSERTION_DISPLAY) over the members
+    ``used``, in display units: n (finite values), mean, std (ddof 1), min, P50, max."""
+    rows = []
+    for col, label, unit, f in INSERTION_DISPLAY:
+        if col not in used:
+            continue
+        x = used[col].to_numpy(dtype=float) * f
+        x = x[np.isfinite(x)]
+        rows.append(
+            {
+                "quantity": label,
+                "unit": unit,
+                "n": int(x.size),
+                "mean": float(x.mean()) if x.size else math.nan,
+                "std (ddof=1)": float(x.std(ddof=1)) if x.size > 1 else math.nan,
+                "min": float(x.min()) if x.size else math.nan,
+                "P50": float(np.median(x)) if x.size else math.nan,
+                "max": float(x.max()) if x.size else math.nan,
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def _insertion_blocks(used: pd.DataFrame, fig_dir) -> list:
+    """The insertion state and osculating orbit of an orbital ascent (system.insertion_columns);
+    nothing for another kind of flight (no ``orbit_*`` columns)."""
+    if "orbit_perigee_altitude" not in used or len(used) == 0:
+        return []
+    from taichi_launch.system import ORBIT_PERIGEE_MIN_M
+
+    n = len(used)
+    reached = used["orbit_reached"].astype(bool).to_numpy()
+    cutoff = used["insertion_cutoff"].astype(bool).to_numpy()
+    thr_km = ORBIT_PERIGEE_MIN_M / 1e3
+    stats = insertion_statistics(used)
+    per = pd.DataFrame(
+        {
+            "member": used["member"].to_numpy(),
+            "status": used["status"].astype(str).to_numpy(),
+            "at cut-off": np.where(cutoff, "yes", "no"),
+            **{f"{label} [{unit}]": used[col].to_numpy(dtype=float) * f for col, label, unit, f in INSERTION_DISPLAY},
+            "reached orbit": np.where(reached, "yes", "no"),
+        }
+    )
+    path = plots.orbit_scatter(
+        used["orbit_perigee_altitude"].to_numpy(dtype=float) * 1e-3,
+        used["orbit_apogee_altitude"].to_numpy(dtype=float) * 1e-3,
+        np.degrees(used["orbit_i"].to_numpy(dtype=float)),
+        reached,
+        thr_km,
+        fig_dir / "orbit_scatter.png",
+        "Insertion orbits",
+    )
+    blocks: list = [
+        Heading("Insertion state and orbit (an orbital ascent)"),
+        Text(
+            "The insertion state is each member's state at the end of its run: the final cut-off (the last "
+            "stage's burnout) where it stopped there (status burnout with the last stage on, 'at cut-off'), "
+            "else the end of the run. Its osculating two-body elements use the Earth model's mu (central "
+            "gravity; J2 and drag after insertion are not in them). Altitudes of the insertion point, "
+            "perigee and apogee are radii minus the equatorial radius R_eq = earth.radius (6,378.137 km by "
+            "default), not geodetic heights. Angles: inclination to the ECI equator of date, RAAN from ECI "
+            "x. "
+            f"At the final cut-off: {int(cutoff.sum())} of {n} members. Reached orbit (e < 1 and a perigee "
+            f"above {thr_km:g} km): {int(reached.sum())} of {n} members."
+        ),
+        Table(
+            f"Insertion state and orbit over the {n} members used",
+            _formatted(stats),
+            "std: sample standard deviation (ddof = 1); P50: median.",
+            data=stats,
+            csv="insertion_statistics.csv",
+        ),
+    ]
+    shown = per if n <= INSERTION_LISTED else per.iloc[0:0]
+    blocks.append(
+        Table(
+            "Insertion per member" if n <= INSERTION_LISTED else "Insertion per member: in the CSV",
+            _formatted(shown) if len(shown) else pd.DataFrame({"members": [str(n)]}),
+            "" if n <= INSERTION_LISTED else f"{n} members: one row each in the CSV.",
+            data=per,
+            csv="insertion.csv",
+        )
+    )
+    blocks.append(
+        Figure(
+            f"figures/{path.name}",
+            "Perigee against apogee altitude, and inclination, of the insertion orbits",
+            f"one dot per member (filled: reached orbit, perigee above {thr_km:g} km; open: not); the dashed "
+            "line is that threshold, the dotted diagonal a circular orbit (apogee = perigee). Altitudes over the "
+            "equatorial radius.",
         )
     )
     return blocks
@@ -539,6 +738,7 @@ def _binned_envelope_blocks(envelopes, used, p: float, fig_dir) -> list:
     if envelopes is None or len(envelopes) == 0:
         return [Text("No binned envelopes were saved in this folder (made by an older version): none shown.")]
     members = used["member"].to_numpy()
+    envelopes, cover = st.resize_envelopes(envelopes, members)
     tables = envelope_band_tables(envelopes, members, p)
     plab, qlab = st.percentile_label(p), st.percentile_label(1.0 - p)
     blocks: list = [
@@ -549,6 +749,7 @@ def _binned_envelope_blocks(envelopes, used, p: float, fig_dir) -> list:
             f"used (not only those with recorded histories); the bands are percentiles across the members "
             f"(type 7) of those bin maxima and minima. A bin only counts the members that reached it."
         ),
+        *_bin_coverage_blocks(cover, used),
     ]
     rows = []
     for axis, xlabel, _ in ENVELOPE_FIGURES:
@@ -599,6 +800,57 @@ def _binned_envelope_blocks(envelopes, used, p: float, fig_dir) -> list:
             csv="envelope_peaks.csv",
         ),
     )
+    return blocks
+
+
+#: (axis, display unit, factor from SI) of the envelope bin coverage table.
+_AXIS_UNITS = {"time": ("s", 1.0), "altitude": ("km", 1e-3), "mach": ("-", 1.0)}
+
+
+def _bin_coverage_blocks(cover: pd.DataFrame, used: pd.DataFrame) -> list:
+    """How the envelope bins cover the members' reach (statistics.resize_envelopes) and the
+    window steps that fell outside the accumulated grid (``n_outside_<axis>``)."""
+    rows = []
+    outside = []
+    for r in cover.itertuples(index=False):
+        unit, f = _AXIS_UNITS.get(r.axis, ("SI", 1.0))
+        col = f"n_outside_{r.axis}"
+        n_out = int(used[col].sum()) if col in used else 0
+        m_out = int((used[col] > 0).sum()) if col in used else 0
+        if n_out:
+            outside.append(f"{r.axis}: {n_out} steps of {m_out} members")
+        rows.append(
+            {
+                "axis": r.axis,
+                "unit": unit,
+                "reach (bins reached)": f"[{r.reach_lo * f:.4g}, {r.reach_hi * f:.4g}]",
+                "accumulated bin width": f"{r.grid_width * f:.4g}",
+                "accumulated bins in the reach": r.grid_bins_reached,
+                "merged": r.merge,
+                "bins shown": r.bins_shown,
+                "shown bin width": f"{r.grid_width * r.merge * f:.4g}",
+                "window steps outside the grid": n_out,
+            }
+        )
+    tab = pd.DataFrame(rows)
+    blocks: list = [
+        Table(
+            "Envelope bins: the accumulated grid, the members' reach and the bins shown",
+            tab.astype(str),
+            "The kernel accumulates on a grid fixed before the run (the same for every chunk and both backends: "
+            "[envelopes], else the defaults of the flight kind, system.ENVELOPE_DEFAULTS). The figures and "
+            "tables show the bins between the lowest and the highest any member used reached, merged "
+            f"'merged' at a time (max of the maxima, min of the minima: exact) to about {st.REPORT_BINS} bins.",
+        )
+    ]
+    if outside:
+        blocks.append(
+            Text(
+                "Warning: window steps fell outside the envelope grid and are in no bin ("
+                + "; ".join(outside)
+                + "): widen the grid ([envelopes] time_max_s, altitude_min_m/altitude_max_m, mach_max)."
+            )
+        )
     return blocks
 
 
@@ -1073,6 +1325,7 @@ def build_report(
     with plots.parallel(figure_workers):
         blocks = _header_blocks(summary, info, kind, dispersed, statuses)
         blocks[1:1] = _provenance_block(prov)
+        blocks += _insertion_blocks(summary[st.member_filter(summary, statuses)[0]], fig_dir)
         if kind == "sensitivity":
             blocks += _sensitivity_blocks(summary, history, dispersed, fig_dir)
         else:

@@ -87,6 +87,8 @@ def summary_frame(raw: RawResults, members) -> pd.DataFrame:
     cols["n_steps"] = raw.count
     for j, name in enumerate(FLAG_COUNTERS):
         cols[name] = raw.flags[:, j]
+    for name, arr in getattr(raw, "flag_first", {}).items():  # where each flag first acted
+        cols[name] = np.asarray(arr)
     for j, name in enumerate(FINAL_COLUMNS):
         cols[name] = raw.final[:, j]
     # a peak on the first or last accumulated step of the analysis window: flagged per quantity
@@ -110,6 +112,8 @@ def summary_frame(raw: RawResults, members) -> pd.DataFrame:
     for name, arr in raw.events.items():  # issue 14: stages and event times
         cols[name] = np.asarray(arr)
     cols.update(stage_load_columns(raw))
+    for name, arr in getattr(raw, "insertion", {}).items():  # an orbital ascent: insertion and orbit
+        cols[name] = np.asarray(arr)
     for name, arr in raw.extra.items():
         arr = np.asarray(arr)
         if arr.ndim == 1:

@@ -238,29 +238,34 @@ class EnvelopeBins:
     """The binned envelopes of every member (issue 10): per member, the max and min (signed) of
     every §6.2 quantity over the analysis window's steps in uniform bins of time [0, time_max)
     [s] (None: the duration), altitude [altitude_min, altitude_max) [m] and Mach [0, mach_max).
-    Steps outside an axis' range are counted (``env_out``), never folded into an edge bin."""
+    Steps outside an axis' range are counted (``env_out``), never folded into an edge bin.
+    A None bin count or upper end takes the default of the run's flight kind
+    (system.ENVELOPE_DEFAULTS, system.flight_kind): the grid is fixed before the run, the same for
+    every chunk and both backends; the report shows it trimmed to the members' reach."""
 
-    time_bins: int = 60
+    time_bins: int | None = None
     time_max: float | None = None
-    altitude_bins: int = 50
+    altitude_bins: int | None = None
     altitude_min: float = 0.0
-    altitude_max: float = 100_000.0
-    mach_bins: int = 60
-    mach_max: float = 6.0
+    altitude_max: float | None = None
+    mach_bins: int | None = None
+    mach_max: float | None = None
 
     def __post_init__(self):
         for name in ("time_bins", "altitude_bins", "mach_bins"):
-            if not (isinstance(getattr(self, name), (int, np.integer)) and getattr(self, name) >= 1):
-                raise ValueError(f"envelope {name} must be an integer >= 1, got {getattr(self, name)!r}")
+            v = getattr(self, name)
+            if v is not None and not (isinstance(v, (int, np.integer)) and v >= 1):
+                raise ValueError(f"envelope {name} must be an integer >= 1, got {v!r}")
         if self.time_max is not None and not (self.time_max > 0 and np.isfinite(self.time_max)):
             raise ValueError(f"envelope time_max must be > 0 s, got {self.time_max}")
-        if not (
-            np.isfinite(self.altitude_min) and self.altitude_max > self.altitude_min and np.isfinite(self.altitude_max)
+        if not np.isfinite(self.altitude_min) or (
+            self.altitude_max is not None
+            and not (self.altitude_max > self.altitude_min and np.isfinite(self.altitude_max))
         ):
             raise ValueError(
                 f"envelope altitude range must be increasing, got [{self.altitude_min}, {self.altitude_max}]"
             )
-        if not (self.mach_max > 0 and np.isfinite(self.mach_max)):
+        if self.mach_max is not None and not (self.mach_max > 0 and np.isfinite(self.mach_max)):
             raise ValueError(f"envelope mach_max must be > 0, got {self.mach_max}")
 
 

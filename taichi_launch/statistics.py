@@ -62,6 +62,8 @@ __all__ = [
     "history_envelope",
     "binned_bands",
     "binned_bands_many",
+    "resize_envelopes",
+    "REPORT_BINS",
     "upper_bound_index",
     "upper_bounds",
     "fisher_ci",
@@ -406,6 +408,65 @@ def binned_bands_many(
         b["min"] = bottom[lo]
         out[q] = b.reset_index()
     return out
+
+
+#: The report shows about this many bins per envelope axis (:func:`resize_envelopes`).
+REPORT_BINS = 60
+
+
+def resize_envelopes(
+    envelopes: pd.DataFrame, members=None, target: int = REPORT_BINS
+) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Host-only. The binned envelopes trimmed to the members' reach and merged to about ``target``
+    bins per axis, and a table of what was done.
+
+    envelopes: the long table of results.envelope_frame on the accumulated grid (uniform bins;
+    only the bins a member reached have rows); members: optional member ids to keep. Per axis:
+    the bins b_lo..b_hi between the lowest and the highest bin any kept member reached, n of
+    them, are merged g = max(1, round(n / target)) at a time: shown bin k holds the accumulated
+    bins b_lo + k g .. b_lo + (k + 1) g - 1, with per member the max of their ``<q>_max`` and the
+    min of their ``<q>_min`` (exactly the envelope that one bin of g times the width would have
+    accumulated: a max of maxima) and, for every member, the edges ``lo`` of its lowest and ``hi``
+    of its highest bin reached by any member (the last shown bin ends at the reach). Returns
+    (the merged table in the same layout, ``bin`` = k; a coverage table with one row per axis:
+    ``axis``, ``grid_width`` (the accumulated bins' width), ``reach_lo``, ``reach_hi`` (the edges
+    of the bins reached), ``grid_bins_reached`` n, ``merge`` g, ``bins_shown``), SI units."""
+    e = envelopes
+    if members is not None:
+        e = e[e["member"].isin(np.asarray(members))]
+    his = [c for c in e.columns if c.endswith("_max")]
+    los = [c for c in e.columns if c.endswith("_min")]
+    parts, cover = [], []
+    for axis in dict.fromkeys(e["axis"]):
+        a = e[e["axis"] == axis]
+        b_lo, b_hi = int(a["bin"].min()), int(a["bin"].max())
+        n = b_hi - b_lo + 1
+        g = max(1, int(round(n / max(int(target), 1))))
+        k = (a["bin"].to_numpy() - b_lo) // g
+        if g == 1:
+            m = a.assign(bin=k)
+        else:
+            agg = {"lo": "min", "hi": "max", **{c: "max" for c in his}, **{c: "min" for c in los}}
+            m = a.assign(bin=k).groupby(["member", "bin"], sort=True).agg(agg).reset_index()
+            m.insert(1, "axis", axis)
+            edges = m.groupby("bin").agg(lo=("lo", "min"), hi=("hi", "max"))
+            m["lo"] = m["bin"].map(edges["lo"]).to_numpy()
+            m["hi"] = m["bin"].map(edges["hi"]).to_numpy()
+        parts.append(m[list(e.columns)])
+        w = float((a["hi"] - a["lo"]).iloc[0])
+        cover.append(
+            {
+                "axis": axis,
+                "grid_width": w,
+                "reach_lo": float(a["lo"].min()),
+                "reach_hi": float(a["hi"].max()),
+                "grid_bins_reached": n,
+                "merge": g,
+                "bins_shown": int(k.max()) + 1,
+            }
+        )
+    merged = pd.concat(parts, ignore_index=True) if parts else e.iloc[0:0]
+    return merged, pd.DataFrame(cover)
 
 
 def upper_bound_index(n: int, p: float, conf: float = 0.95) -> int | None:

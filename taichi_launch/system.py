@@ -84,6 +84,9 @@ STATE_VARS: tuple[Var, ...] = (
     Var("sumsq", "quantities", "f64", "-", "sum of x^2 over the accumulated steps"),
     Var("count", 0, "i32", "-", "accumulated steps"),
     Var("flags", "flags", "i32", "-", "steps with each FLAG_COUNTER active"),
+    Var("t_flag", "flags", "f64", "s", "time of the first step with each FLAG_COUNTER active", np.nan),
+    Var("h_flag", "flags", "f64", "m", "altitude at the first step with each FLAG_COUNTER active", np.nan),
+    Var("mach_flag", "flags", "f64", "-", "Mach number at the first step with each FLAG_COUNTER active", np.nan),
     Var("win", 0, "i32", "-", "analysis window: 0 not yet open, 1 open, 2 closed"),
     Var("t_win_first", 0, "f64", "s", "time of the window's first accumulated step", init=np.nan),
     Var("t_win_last", 0, "f64", "s", "time of the window's last accumulated step", init=np.nan),
@@ -1080,6 +1083,8 @@ def build_system(setup) -> System:
         ),
         bins=_bins(setup.envelopes, setup.n_steps * setup.dt),
     )
+    # the envelope grid where the setup leaves it open: the flight kind's (needs the System)
+    sys = dataclasses.replace(sys, bins=_bins(setup.envelopes, setup.n_steps * setup.dt, envelope_defaults(sys)))
     names = tuple(getattr(setup.members, "constants", {}))
     if names:  # issue 15: per-member runtime constants
         allowed = dispersible_constants(sys)
@@ -1185,20 +1190,120 @@ def wind_profile_names(profiles) -> tuple[str, ...]:
     return tuple(nm if names.count(nm) == 1 or nm == "none" else x for nm, x in zip(names, paths))
 
 
-def _bins(b, duration: float) -> Bins:
-    """Host-only. The Bins of a setup.EnvelopeBins (time_max None: the run's duration)."""
+#: The envelope grid of each flight kind where the setup leaves it open (setup.EnvelopeBins
+#: None): bin counts over time [0, duration], altitude [altitude_min, altitude_max_m] and Mach
+#: [0, mach_max]. The grid is fixed before the run (the same for every chunk and both backends),
+#: finer than a figure needs and wide enough for the kind's reach; the report shows only the
+#: part the members reached, merged to about statistics.REPORT_BINS bins (docs/report.md).
+#: ascent: a first stage's loads ascent (the default campaign reaches ~66 km and Mach 5.9 at
+#: burnout): 1 km and Mach 0.05 bins. orbital: altitude to 1,000 km (LEO insertions, 5 km bins)
+#: and Mach to ``mach_max=None``: the speed no bound trajectory exceeds, the escape speed at
+#: the surface plus the rotation speed at 1,000 km, over the atmosphere table's smallest speed
+#: of sound (Mach ~43 with US76), see :func:`envelope_defaults`.
+ENVELOPE_DEFAULTS = {
+    "ascent": {"time_bins": 120, "altitude_bins": 100, "altitude_max": 100e3, "mach_bins": 160, "mach_max": 8.0},
+    "orbital": {"time_bins": 280, "altitude_bins": 200, "altitude_max": 1000e3, "mach_bins": 200, "mach_max": None},
+}
+
+
+def envelope_defaults(sys: System) -> dict:
+    """Host-only. The envelope grid defaults (ENVELOPE_DEFAULTS) of the System's flight kind, the
+    orbital Mach range worked out: ceil((sqrt(2 mu / R) + omega_e (R + altitude_max)) / min(a))."""
+    kind = flight_kind(sys)
+    d = dict(ENVELOPE_DEFAULTS.get(kind, ENVELOPE_DEFAULTS["ascent"]))
+    if d["mach_max"] is None:
+        e = sys.earth
+        v_max = np.sqrt(2.0 * e.mu / e.radius) + abs(e.omega_e) * (e.radius + d["altitude_max"])
+        d["mach_max"] = float(np.ceil(v_max / float(np.min(sys.atm.a))))
+    return d
+
+
+def _bins(b, duration: float, defaults: dict | None = None) -> Bins:
+    """Host-only. The Bins of a setup.EnvelopeBins (time_max None: the run's duration; another
+    None: its value in ``defaults``, envelope_defaults of the System, else the ascent kind's)."""
+    d = ENVELOPE_DEFAULTS["ascent"] if defaults is None else defaults
+
+    def pick(name):
+        v = getattr(b, name)
+        return d[name] if v is None else v
+
     t_max = duration if b.time_max is None else b.time_max
+    h_max = pick("altitude_max")
+    if not h_max > b.altitude_min:
+        raise ValueError(f"envelope altitude range must be increasing, got [{b.altitude_min}, {h_max}]")
     return Bins(
         t_lo=0.0,
-        t_inv=b.time_bins / t_max,
+        t_inv=pick("time_bins") / t_max,
         h_lo=float(b.altitude_min),
-        h_inv=b.altitude_bins / (b.altitude_max - b.altitude_min),
+        h_inv=pick("altitude_bins") / (h_max - b.altitude_min),
         m_lo=0.0,
-        m_inv=b.mach_bins / b.mach_max,
-        n_t=int(b.time_bins),
-        n_h=int(b.altitude_bins),
-        n_m=int(b.mach_bins),
+        m_inv=pick("mach_bins") / pick("mach_max"),
+        n_t=int(pick("time_bins")),
+        n_h=int(pick("altitude_bins")),
+        n_m=int(pick("mach_bins")),
     )
+
+
+# --------------------------------------------------------------------------- flight kind
+#: The kinds of flight :func:`flight_kind` tells apart (the envelope bins' defaults and the
+#: insertion columns follow the kind).
+FLIGHT_KINDS = ("ascent", "orbital")
+#: A member "reached orbit" when the perigee of its insertion orbit is above this altitude over
+#: the equatorial radius [m] (summary column ``orbit_reached``): below ~150 km a perigee passage
+#: decays the orbit within a revolution or two.
+ORBIT_PERIGEE_MIN_M = 150e3
+
+
+def stage_delta_v(sys: System) -> np.ndarray:
+    """Host-only. The ideal (Tsiolkovsky) velocity increment of each stage (S,) [m/s] with the
+    nominal masses: g0 Isp ln(m0 / (m0 - m_prop)), m0 every body and tank of this stage and
+    above at the stage's ignition (a jettisoned body counted to the end: a lower bound), Isp the
+    mean of the stage's thrusters (0 for a stage without thruster or propellant)."""
+    from taichi_launch.constants import G0
+
+    veh = sys.vehicle
+    S = veh.n_stages
+    b_stage = np.asarray(veh.body_stage or (1,) * veh.body_m.size, dtype=np.int64)
+    t_stage = np.asarray(veh.tank_stage, dtype=np.int64)
+    j_stage = np.asarray(veh.thr_stage or (1,) * veh.thr_isp.size, dtype=np.int64)
+    dv = np.zeros(S)
+    for k in range(1, S + 1):
+        m0 = veh.body_m[b_stage >= k].sum() + veh.tank_m0[t_stage >= k].sum()
+        m_prop = veh.tank_m0[t_stage == k].sum()
+        isp = veh.thr_isp[j_stage == k]
+        if veh.thrust_on and isp.size and 0.0 < m_prop < m0:
+            dv[k - 1] = G0 * float(isp.mean()) * np.log(m0 / (m0 - m_prop))
+    return dv
+
+
+def last_burnout_time(sys: System) -> float:
+    """Host-only. The nominal end of the last stage's burn [s]: each stage's coast delay plus the
+    end of its longest thrust curve, summed over the stages (an empty tank can end a burn sooner)."""
+    veh = sys.vehicle
+    j_stage = np.asarray(veh.thr_stage or (1,) * veh.thr_isp.size, dtype=np.int64)
+    ends = veh.thr_t[np.arange(veh.thr_n.size), np.maximum(veh.thr_n - 1, 0)] if veh.thr_n.size else np.zeros(0)
+    total = 0.0
+    for k in range(1, veh.n_stages + 1):
+        burn = ends[j_stage == k]
+        total += (float(veh.stage_delay[k - 1]) if k > 1 else 0.0) + (float(burn.max()) if burn.size else 0.0)
+    return total
+
+
+def flight_kind(sys: System) -> str:
+    """Host-only. The kind of flight a System describes, one of FLIGHT_KINDS, from the vehicle and
+    the run (not from a campaign's name): ``"orbital"`` where the vehicle is guided (guidance
+    mode not ``off``), its stages' ideal velocity increment (:func:`stage_delta_v`) reaches the
+    circular speed at the surface sqrt(mu / R) (7.9 km/s for the Earth), and the run lasts to the
+    nominal end of the last stage's burn (:func:`last_burnout_time`); ``"ascent"`` otherwise
+    (a first stage's loads ascent, a suborbital flight)."""
+    e = sys.earth
+    if sys.gnc.mode == "off" or not sys.vehicle.thrust_on:
+        return "ascent"
+    v_circ = float(np.sqrt(e.mu / e.radius))
+    duration = sys.num.n_steps * sys.num.dt
+    if stage_delta_v(sys).sum() >= v_circ and last_burnout_time(sys) <= duration:
+        return "orbital"
+    return "ascent"
 
 
 # --------------------------------------------------------------------------- state
@@ -1322,7 +1427,10 @@ class RawResults:
     events: {column: (N,)} the stage and event columns (:func:`event_columns`); stage_loads:
     for a staged vehicle, {"peak", "t_peak", "h_peak", "mach_peak", "sumsq": (N, S, Q),
     "count": (N, S)} the accumulators per stage (peak NaN where a stage accumulated no step),
-    {} otherwise (:func:`stage_load_arrays`).
+    {} otherwise (:func:`stage_load_arrays`); insertion: for an orbital flight
+    (:func:`flight_kind`), {column: (N,)} the insertion state and its osculating elements
+    (:func:`insertion_columns`), {} otherwise; flag_first: {column: (N,)} the time, altitude
+    and Mach number of each flag counter's first flagged step (:func:`flag_first_columns`).
     """
 
     peak: np.ndarray
@@ -1344,6 +1452,8 @@ class RawResults:
     labels: dict = field(default_factory=dict)
     events: dict = field(default_factory=dict)
     stage_loads: dict = field(default_factory=dict)
+    insertion: dict = field(default_factory=dict)
+    flag_first: dict = field(default_factory=dict)
 
 
 def n_samples(sys: System) -> int:
@@ -1436,7 +1546,101 @@ def finalize(sys: System, members, state: State, history, history_members) -> Ra
         labels=member_labels(sys, members),
         events=event_columns(sys, state),
         stage_loads=stage_load_arrays(sys, state),
+        insertion=insertion_columns(sys, state) if flight_kind(sys) == "orbital" else {},
+        flag_first=flag_first_columns(state),
     )
+
+
+#: The suffixes of the first-flagged-step columns ``<flag>_<suffix>`` (flag_first_columns) and units.
+FLAG_FIRST_SUFFIXES = (("t_first", "s"), ("h_first", "m"), ("mach_first", "-"))
+
+
+def flag_first_columns(state: State) -> dict[str, np.ndarray]:
+    """Host-only. Where each clamp or limit of FLAG_COUNTERS first acted, (N,) each: for a counter
+    ``n_<flag>``, ``<flag>_t_first`` [s], ``<flag>_h_first`` [m] and ``<flag>_mach_first`` [-], the
+    time, altitude and Mach number of the first running step it flagged (NaN: never flagged)."""
+    out = {}
+    for j, name in enumerate(FLAG_COUNTERS):
+        flag = name.removeprefix("n_")
+        for (suffix, _), arr in zip(FLAG_FIRST_SUFFIXES, (state.t_flag, state.h_flag, state.mach_flag)):
+            out[f"{flag}_{suffix}"] = arr[:, j]
+    return out
+
+
+def flag_first_unit(name: str) -> str | None:
+    """The unit of a column of :func:`flag_first_columns` (None for another name)."""
+    for counter in FLAG_COUNTERS:
+        for suffix, unit in FLAG_FIRST_SUFFIXES:
+            if name == f"{counter.removeprefix('n_')}_{suffix}":
+                return unit
+    return None
+
+
+#: The insertion columns of :func:`insertion_columns` with their units, in column order.
+INSERTION_UNITS = {
+    "insertion_cutoff": "-",
+    **{f"insertion_r_{a}": "m" for a in "xyz"},
+    **{f"insertion_v_{a}": "m/s" for a in "xyz"},
+    "insertion_altitude": "m",
+    "insertion_speed": "m/s",
+    "insertion_fpa": "rad",
+    "orbit_a": "m",
+    "orbit_e": "-",
+    "orbit_i": "rad",
+    "orbit_raan": "rad",
+    "orbit_argp": "rad",
+    "orbit_nu": "rad",
+    "orbit_perigee_altitude": "m",
+    "orbit_apogee_altitude": "m",
+    "orbit_reached": "-",
+}
+
+
+def insertion_columns(sys: System, state: State) -> dict[str, np.ndarray]:
+    """Host-only. The insertion state of an orbital ascent and its osculating two-body elements
+    (reference.gravity.orbital_elements with the System's ``earth.mu``), (N,) each, INSERTION_UNITS:
+
+    * ``insertion_cutoff``: whether the end state is the final cut-off (status ``burnout`` with
+      the last stage current): members stop at the last burnout by default
+      (``simulation.stop_at_burnout``); otherwise the end state is that of the run's end;
+    * ``insertion_r_x|y|z`` [m], ``insertion_v_x|y|z`` [m/s]: the ECI state at the end (t_end);
+    * ``insertion_altitude`` = |r| - R [m] and the perigee and apogee altitudes
+      ``orbit_perigee_altitude``, ``orbit_apogee_altitude`` = r_p - R, r_a - R [m] above the
+      sphere of the equatorial radius R = ``earth.radius`` (6,378,137 m by default; not the
+      geodetic height: an altitude over the equator's radius, as orbits are quoted);
+    * ``insertion_speed`` = |v_I| [m/s] (inertial), ``insertion_fpa`` [rad] the inertial
+      flight-path angle atan2(r . v, |r x v|) (above the local horizontal, > 0 climbing);
+    * ``orbit_a`` [m], ``orbit_e`` [-], ``orbit_i``, ``orbit_raan``, ``orbit_argp``, ``orbit_nu`` [rad];
+    * ``orbit_reached``: e < 1 and a perigee altitude above ORBIT_PERIGEE_MIN_M (150 km).
+    """
+    from taichi_launch.reference import gravity
+
+    e = sys.earth
+    r_I, v_I = state.r_I, state.v_I
+    el = gravity.orbital_elements(r_I, v_I, e.mu)
+    r = np.linalg.norm(r_I, axis=1)
+    fpa = np.arctan2(np.einsum("ni,ni->n", r_I, v_I), np.linalg.norm(np.cross(r_I, v_I), axis=1))
+    last = state.stage == sys.vehicle.n_stages if sys.vehicle.staged else np.ones(r.shape, dtype=bool)
+    perigee = el["r_perigee"] - e.radius
+    out = {
+        "insertion_cutoff": (state.status == BURNOUT) & last,
+        **{f"insertion_r_{a}": r_I[:, j] for j, a in enumerate("xyz")},
+        **{f"insertion_v_{a}": v_I[:, j] for j, a in enumerate("xyz")},
+        "insertion_altitude": r - e.radius,
+        "insertion_speed": np.linalg.norm(v_I, axis=1),
+        "insertion_fpa": fpa,
+        "orbit_a": el["a"],
+        "orbit_e": el["e"],
+        "orbit_i": el["i"],
+        "orbit_raan": el["raan"],
+        "orbit_argp": el["argp"],
+        "orbit_nu": el["nu"],
+        "orbit_perigee_altitude": perigee,
+        "orbit_apogee_altitude": el["r_apogee"] - e.radius,
+        "orbit_reached": (el["e"] < 1.0) & (perigee > ORBIT_PERIGEE_MIN_M),
+    }
+    assert tuple(out) == tuple(INSERTION_UNITS)
+    return out
 
 
 def stage_load_arrays(sys: System, state: State) -> dict[str, np.ndarray]:

@@ -490,6 +490,10 @@ def step(sys: System, members, state: State, k: int, integrate: bool = True):
     _accumulate(sys, state, out1, t, window_update(sys, members, state, out1, t, run), run, dt)
     flags = np.stack([env["atm_flag"], env["wind_flag"], out1["aero_flag"], saturated], axis=1)
     state.flags = state.flags + (flags & run[:, None])
+    first = (flags != 0) & run[:, None] & np.isnan(state.t_flag)  # where each flag first acts
+    state.t_flag = np.where(first, t, state.t_flag)
+    state.h_flag = np.where(first, env["h"][:, None], state.h_flag)
+    state.mach_flag = np.where(first, out1["mach"][:, None], state.mach_flag)
     if not integrate:
         return out1, at_tk
     # 3. RK4 on [r, v, w, q] (rk4) or on [r, v, w] with the attitude held
