@@ -70,6 +70,7 @@ def _integer(lo):
             raise ctx.error(key, f"an integer >= {lo}", v)
         return int(v)
 
+    check.integer = True  # type: ignore[attr-defined]  # check_keywords keeps ints for it
     return check
 
 
@@ -163,6 +164,7 @@ def _optional(check):
     def wrapped(v, key, ctx):
         return None if v is None else check(v, key, ctx)
 
+    wrapped.integer = getattr(check, "integer", False)  # type: ignore[attr-defined]
     return wrapped
 
 
@@ -718,7 +720,10 @@ def check_keywords(given: dict) -> None:
         per_member = o.per_member and isinstance(v, list) and len(v) > 0 and (isinstance(v[0], list) if o.n else True)
         for item in v if per_member else [v]:
             if isinstance(item, int) and not isinstance(item, bool) and o.check is not _boolean:
-                item = float(item) if not isinstance(o.default, int) or isinstance(o.default, bool) else item
+                integer = getattr(o.check, "integer", False) or (
+                    isinstance(o.default, int) and not isinstance(o.default, bool)
+                )
+                item = item if integer else float(item)
             o.check(item, kw, ctx)
     rates = np.asarray(given.get("w0_deg_s", 0.0), dtype=np.float64)
     if np.any(rates != 0.0) and given.get("w0_frame") is None:

@@ -1200,7 +1200,7 @@ def wind_profile_names(profiles) -> tuple[str, ...]:
 #: and Mach to ``mach_max=None``: the speed no bound trajectory exceeds, the escape speed at
 #: the surface plus the rotation speed at 1,000 km, over the atmosphere table's smallest speed
 #: of sound (Mach ~43 with US76), see :func:`envelope_defaults`.
-ENVELOPE_DEFAULTS = {
+ENVELOPE_DEFAULTS: dict[str, dict[str, Any]] = {
     "ascent": {"time_bins": 120, "altitude_bins": 100, "altitude_max": 100e3, "mach_bins": 160, "mach_max": 8.0},
     "orbital": {"time_bins": 280, "altitude_bins": 200, "altitude_max": 1000e3, "mach_bins": 200, "mach_max": None},
 }
