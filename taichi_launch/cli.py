@@ -471,6 +471,25 @@ def _print_chunks_run(part, campaign) -> None:
         print(part.note)
 
 
+def _insertion_line(s) -> str:
+    """One line on the insertion state and orbit of an orbital ascent's members (min-max, km, km/s,
+    deg) and how many reached orbit."""
+    import math
+
+    from taichi_launch.report import value_span
+    from taichi_launch.system import ORBIT_PERIGEE_MIN_M
+
+    deg = 180.0 / math.pi
+    return (
+        f"insertion ({int(s['insertion_cutoff'].sum())} of {len(s)} at the last burnout): "
+        f"{value_span(s['insertion_speed'], 1e-3)} km/s inertial at {value_span(s['insertion_altitude'], 1e-3)} km, "
+        f"flight-path angle {value_span(s['insertion_fpa'], deg)} deg; orbit: perigee "
+        f"{value_span(s['orbit_perigee_altitude'], 1e-3)} km, apogee {value_span(s['orbit_apogee_altitude'], 1e-3)} km "
+        f"(over the equatorial radius), inclination {value_span(s['orbit_i'], deg)} deg; reached orbit (perigee above "
+        f"{ORBIT_PERIGEE_MIN_M / 1e3:g} km): {int(s['orbit_reached'].sum())} of {len(s)}"
+    )
+
+
 def _print_campaign_summary(run) -> None:
     from taichi_launch import statistics
 
@@ -495,6 +514,8 @@ def _print_campaign_summary(run) -> None:
         table.index = [f"{q}_max" for q in table.index]
         cols = ["unit", "n", "mean", "std", "min", "max", "P50", "P99", "P99_lo", "P99_hi"]
         print(table[cols].to_string(float_format=lambda x: f"{x:.4g}"))
+    if "orbit_perigee_altitude" in s:  # an orbital ascent: where it ends
+        print(_insertion_line(s[s["status"].isin(statistics.DEFAULT_STATUSES)]))
     from taichi_launch.report import window_edge_counts
 
     edges = window_edge_counts(s)

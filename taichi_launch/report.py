@@ -368,7 +368,7 @@ FLAG_MEANINGS = {
 }
 
 
-def _span(x: np.ndarray, scale: float = 1.0) -> str:
+def value_span(x: np.ndarray, scale: float = 1.0) -> str:
     """'lo–hi' (or one value) of the finite entries of x times scale, 4 significant digits."""
     x = np.asarray(x, dtype=float)
     x = x[np.isfinite(x)] * scale
@@ -393,7 +393,7 @@ def flag_table(summary: pd.DataFrame) -> pd.DataFrame:
 
         def first(suffix, scale=1.0, stem=stem, hit=hit):
             col = f"{stem}_{suffix}"
-            return _span(summary[col].to_numpy()[hit], scale) if col in summary and hit.any() else "n/a"
+            return value_span(summary[col].to_numpy()[hit], scale) if col in summary and hit.any() else "n/a"
 
         rows.append(
             {
