@@ -42,7 +42,14 @@ def synthetic(members, n_hist=16, samples=151, seed=0):
         x[:, 1] = 0.0
         x[:, 2:5] = [6378137.0 + 10.0 * i, 0.0, 0.0]
         hist[i, :stop] = x
+    flags = rng.integers(0, 3, (n, len(results.FLAG_COUNTERS)))
+    first = {  # where each flag first acted: made up, NaN where never flagged
+        f"{name.removeprefix('n_')}_{suffix}": np.where(flags[:, j] > 0, rng.uniform(0, 30, n), np.nan)
+        for j, name in enumerate(results.FLAG_COUNTERS)
+        for suffix in ("t_first", "h_first", "mach_first")
+    }
     raw = results.RawResults(
+        flag_first=first,
         peak=peak,
         t_peak=rng.uniform(0, 30, (n, nq)),
         h_peak=rng.uniform(0, 1e4, (n, nq)),
@@ -50,7 +57,7 @@ def synthetic(members, n_hist=16, samples=151, seed=0):
         sumsq=peak**2 * rng.uniform(20, 80, (n, nq)),
         count=np.full(n, 100),
         status=status,
-        flags=rng.integers(0, 3, (n, len(results.FLAG_COUNTERS))),
+        flags=flags,
         final=rng.normal(size=(n, len(results.FINAL_COLUMNS))),
         history=hist,
         history_members=np.arange(n_hist),
@@ -211,10 +218,17 @@ def test_mc_header_counts(mc):
     assert run["versions"] == "numpy=2.4, taichi=1.7.4"
     status = md_table(md, "Member status").set_index("status")["members"].astype(int)
     assert status.to_dict() == s["status"].value_counts().reindex(results.STATUS, fill_value=0).to_dict()
-    flags = md_table(md, "Flag counters (steps where a clamp or limit was active)").set_index("flag")
+    flags = md_table(md, "Flag counters: steps where a clamp or limit was active, and where each first acted")
+    flags = flags.set_index("flag")
     for f in results.FLAG_COUNTERS:
         assert int(flags.loc[f, "members flagged"]) == (s[f] > 0).sum()
         assert int(flags.loc[f, "flagged steps (total)"]) == s[f].sum()
+        t = s.loc[s[f] > 0, f"{f.removeprefix('n_')}_t_first"]  # where it first acted: min-max
+        if len(t):
+            lo, hi = f"{t.min():.4g}", f"{t.max():.4g}"
+            assert flags.loc[f, "first flagged at t [s]"] == (lo if lo == hi else f"{lo}–{hi}")
+        else:
+            assert flags.loc[f, "first flagged at t [s]"] == "n/a"
     kept = s["status"].isin(["ok", "burnout"]).sum()
     assert f": {kept} of {len(s)}; excluded: " in md
 
