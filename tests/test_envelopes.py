@@ -106,15 +106,16 @@ def test_bin_edges_and_layout(runs):
     env = tk.envelopes
     assert list(env.columns[: len(ENVELOPE_KEYS)]) == list(ENVELOPE_KEYS)
     alt = env[env.axis == "altitude"]
-    w = (1500.0 - 300.0) / 50
+    w = (1500.0 - 300.0) / S.ENVELOPE_DEFAULTS["ascent"]["altitude_bins"]  # the kind's default count
     np.testing.assert_allclose(alt.lo, 300.0 + alt.bin * w, rtol=1e-13)
     np.testing.assert_allclose(alt.hi - alt.lo, w, rtol=1e-12)
     # signed quantities: the min never exceeds the max, and alpha takes both signs somewhere
     for q in Q_COLUMN:
         assert (env[f"{q}_min"] <= env[f"{q}_max"]).all()
-    # the time bins cover the duration, [0, 25] in 60 bins
+    # the time bins cover the duration, [0, 25] in the ascent kind's default count (120)
     t = env[env.axis == "time"]
-    np.testing.assert_allclose((t.hi - t.lo).iloc[0], 25.0 / 60, rtol=1e-12)
+    assert S.flight_kind(S.build_system(setup)) == "ascent"
+    np.testing.assert_allclose((t.hi - t.lo).iloc[0], 25.0 / S.ENVELOPE_DEFAULTS["ascent"]["time_bins"], rtol=1e-12)
 
 
 def test_kernel_and_numpy_envelopes_agree(runs):
