@@ -1081,7 +1081,7 @@ def build_system(setup) -> System:
             end_mach=float(w.end_mach),
             end_altitude=float(w.end_altitude),
         ),
-        bins=_bins(setup.envelopes, setup.n_steps * setup.dt),
+        bins=Bins(0.0, 1.0, 0.0, 1.0, 0.0, 1.0, 1, 1, 1),  # replaced below, once the kind is known
     )
     # the envelope grid where the setup leaves it open: the flight kind's (needs the System)
     sys = dataclasses.replace(sys, bins=_bins(setup.envelopes, setup.n_steps * setup.dt, envelope_defaults(sys)))
@@ -1230,7 +1230,8 @@ def _bins(b, duration: float, defaults: dict | None = None) -> Bins:
     t_max = duration if b.time_max is None else b.time_max
     h_max = pick("altitude_max")
     if not h_max > b.altitude_min:
-        raise ValueError(f"envelope altitude range must be increasing, got [{b.altitude_min}, {h_max}]")
+        where = "" if b.altitude_max is not None else " (the flight kind's default top: set envelopes.altitude_max_m)"
+        raise ValueError(f"envelope altitude range must be increasing, got [{b.altitude_min}, {h_max}]{where}")
     return Bins(
         t_lo=0.0,
         t_inv=pick("time_bins") / t_max,
