@@ -189,10 +189,18 @@ def test_whole_ascent_campaign_has_insertion_columns_and_report(tmp_path):
 
 @pytest.mark.slow
 def test_default_campaign_envelopes_cover_their_reach(tmp_path):
+    """The default campaign (16 members, taichi): no window step outside the ascent kind's grid, and
+    the bins shown (resized to the reach) all reached, the top third included; not orbital."""
     c = campaign_config.load_campaign(REPO / "campaigns" / "default.toml", overrides=["campaign.members=16"])
-    out = tmp_path / "default"
-    run = campaign.run_campaign(c, out, backend="taichi")
+    run = campaign.run_campaign(c, tmp_path / "default", backend="taichi", build_report=False)
     assert "orbit_e" not in run.summary  # not an orbital flight
-    _top_third_filled(out, run.summary)
-    md = (out / "report.md").read_text()
-    assert "Insertion state and orbit" not in md and "Envelope bins" in md
+    envelopes = pd.read_parquet(tmp_path / "default" / "envelopes.parquet")
+    merged, cover = st.resize_envelopes(envelopes, run.summary["member"])
+    for axis in ("time", "altitude", "mach"):
+        assert int(run.summary[f"n_outside_{axis}"].sum()) == 0
+        b = st.binned_bands(merged, axis, "q_dyn").sort_values("bin")
+        assert (b["n"] > 0).all() and list(b["bin"]) == list(range(len(b))) and len(b) >= 30
+        reach = envelopes[envelopes["axis"] == axis]
+        assert b["hi"].max() == reach["hi"].max() and b["lo"].min() == reach["lo"].min()
+    alt = cover.set_index("axis").loc["altitude"]
+    assert 60e3 < alt["reach_hi"] < 100e3  # the first stage's burnout altitude, inside the grid
