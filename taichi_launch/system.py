@@ -1214,7 +1214,9 @@ def envelope_defaults(sys: System) -> dict:
     if d["mach_max"] is None:
         e = sys.earth
         v_max = np.sqrt(2.0 * e.mu / e.radius) + abs(e.omega_e) * (e.radius + d["altitude_max"])
-        d["mach_max"] = float(np.ceil(v_max / float(np.min(sys.atm.a))))
+        a = np.asarray(sys.atm.a, dtype=np.float64)
+        a_min = float(np.min(a[np.isfinite(a) & (a > 0.0)]))  # the table's smallest speed of sound
+        d["mach_max"] = float(np.ceil(v_max / a_min))
     return d
 
 
