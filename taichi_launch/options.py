@@ -70,6 +70,7 @@ def _integer(lo):
             raise ctx.error(key, f"an integer >= {lo}", v)
         return int(v)
 
+    check.integer = True  # type: ignore[attr-defined]  # check_keywords keeps ints for it
     return check
 
 
@@ -163,6 +164,7 @@ def _optional(check):
     def wrapped(v, key, ctx):
         return None if v is None else check(v, key, ctx)
 
+    wrapped.integer = getattr(check, "integer", False)  # type: ignore[attr-defined]
     return wrapped
 
 
@@ -636,8 +638,15 @@ OPTIONS: tuple[Option, ...] = (
         kw="window_end_altitude_m",
         flag="--window-end-altitude",
     ),
-    # [envelopes] (the binned envelopes of every member, setup.EnvelopeBins)
-    Option("envelopes.time_bins", 60, _integer(1), "-", "time bins of the envelopes", kw="envelope_time_bins"),
+    # [envelopes] (the binned envelopes of every member, setup.EnvelopeBins; None: by flight kind)
+    Option(
+        "envelopes.time_bins",
+        None,
+        _optional(_integer(1)),
+        "-",
+        "time bins of the envelopes (default: by flight kind, system.ENVELOPE_DEFAULTS)",
+        kw="envelope_time_bins",
+    ),
     Option(
         "envelopes.time_max_s",
         None,
@@ -646,21 +655,40 @@ OPTIONS: tuple[Option, ...] = (
         "upper end of the time bins (default: the duration)",
         kw="envelope_time_max_s",
     ),
-    Option("envelopes.altitude_bins", 50, _integer(1), "-", "altitude bins", kw="envelope_altitude_bins"),
+    Option(
+        "envelopes.altitude_bins",
+        None,
+        _optional(_integer(1)),
+        "-",
+        "altitude bins (default: by flight kind)",
+        kw="envelope_altitude_bins",
+    ),
     Option(
         "envelopes.altitude_min_m", 0.0, _number(), "m", "lower end of the altitude bins", kw="envelope_altitude_min_m"
     ),
     Option(
         "envelopes.altitude_max_m",
-        100_000.0,
-        _number(),
+        None,
+        _optional(_number()),
         "m",
-        "upper end of the altitude bins",
+        "upper end of the altitude bins (default: by flight kind)",
         kw="envelope_altitude_max_m",
     ),
-    Option("envelopes.mach_bins", 60, _integer(1), "-", "Mach bins", kw="envelope_mach_bins"),
     Option(
-        "envelopes.mach_max", 6.0, _number(0.0, lo_open=True), "-", "upper end of the Mach bins", kw="envelope_mach_max"
+        "envelopes.mach_bins",
+        None,
+        _optional(_integer(1)),
+        "-",
+        "Mach bins (default: by flight kind)",
+        kw="envelope_mach_bins",
+    ),  # fmt: skip
+    Option(
+        "envelopes.mach_max",
+        None,
+        _optional(_number(0.0, lo_open=True)),
+        "-",
+        "upper end of the Mach bins (default: by flight kind)",
+        kw="envelope_mach_max",
     ),
     # [outputs]
     Option("outputs.decimation", 6, _integer(1), "-", "history every N steps", kw="decimation", flag="--decimation"),
@@ -724,7 +752,10 @@ def check_keywords(given: dict) -> None:
         per_member = o.per_member and isinstance(v, list) and len(v) > 0 and (isinstance(v[0], list) if o.n else True)
         for item in v if per_member else [v]:
             if isinstance(item, int) and not isinstance(item, bool) and o.check is not _boolean:
-                item = float(item) if not isinstance(o.default, int) or isinstance(o.default, bool) else item
+                integer = getattr(o.check, "integer", False) or (
+                    isinstance(o.default, int) and not isinstance(o.default, bool)
+                )
+                item = item if integer else float(item)
             o.check(item, kw, ctx)
     rates = np.asarray(given.get("w0_deg_s", 0.0), dtype=np.float64)
     if np.any(rates != 0.0) and given.get("w0_frame") is None:

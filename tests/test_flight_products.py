@@ -77,7 +77,7 @@ def test_static_margin_equals_a_hand_computation_from_the_tables():
 
 def test_the_sounding_rocket_is_unguided_and_the_reference_launcher_is_not():
     assert S.flight_kind(S.build_system(api.make_setup(VEH, None, n_members=1))) == "unguided"
-    assert S.flight_kind(S.build_system(api.make_setup(n_members=1))) == "guided"
+    assert S.flight_kind(S.build_system(api.make_setup(n_members=1))) == "ascent"
 
 
 def test_dispersion_ellipse_from_the_sample_covariance(rng):
