@@ -620,16 +620,16 @@ def window_rule(window: dict | None, gate_airspeed_mps: float | None = None, why
         options.default("window_start_q_dyn_pa")
     )
     if default:
-        why = (
+        reason = (
             "the default loads window: aerodynamically established flight, from q_dyn = 20 kPa (the lift-off "
             "transient, the angles of the wind over a low airspeed, left out) until the flight leaves the "
             "sensible atmosphere or an unguided flight slows towards apogee (q_dyn < 10 kPa)"
         )
     elif not w["start_q_dyn_pa"] and not w["end_q_dyn_pa"] and not any(w[k] for k in keys):
-        why = "the thesis's whole flight above the airspeed gate (its alpha and beta peaks mostly the low-speed start)"
+        reason = "the thesis's whole flight above the airspeed gate (its alpha and beta peaks mostly the low-speed start)"
     else:
-        why = "set by the campaign ([window])"
-    return f"{rule}. Why: {why}."
+        reason = "set by the campaign ([window])"
+    return f"{rule}. Why: {reason}."
 
 
 def _window_blocks(summary: pd.DataFrame, window: dict | None) -> list:
@@ -730,6 +730,7 @@ def stopping_blocks(stopped, summary: pd.DataFrame, statuses=st.DEFAULT_STATUSES
     if not met:
         blocks.append(Alert("the stopping rule's criterion was not met; " + str(stopped.get("reason", ""))))
     blocks.append(Table("Stopping rule (manifest.json: stopped)", pd.DataFrame(rows, columns=["item", "value"])))
+    return blocks
 
 
 #: What each flag counter counts: the model that clamps, what it holds, where its limit is set.
