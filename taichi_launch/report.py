@@ -626,7 +626,7 @@ def window_rule(window: dict | None, gate_airspeed_mps: float | None = None, why
             "sensible atmosphere or an unguided flight slows towards apogee (q_dyn < 10 kPa)"
         )
     elif not w["start_q_dyn_pa"] and not w["end_q_dyn_pa"] and not any(w[k] for k in keys):
-        reason = "the thesis's whole flight above the airspeed gate (its alpha and beta peaks mostly the low-speed start)"
+        reason = "the thesis's whole flight above the airspeed gate (its alpha and beta peaks: the low-speed start)"
     else:
         reason = "set by the campaign ([window])"
     return f"{rule}. Why: {reason}."

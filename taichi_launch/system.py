@@ -1272,8 +1272,12 @@ ENVELOPE_DEFAULTS: dict[str, dict[str, Any]] = {
 
 def envelope_defaults(sys: System) -> dict:
     """Host-only. The envelope grid defaults (ENVELOPE_DEFAULTS) of the System's flight kind, the
-    orbital Mach range worked out: ceil((sqrt(2 mu / R) + omega_e (R + altitude_max)) / min(a))."""
+    orbital Mach range worked out: ceil((sqrt(2 mu / R) + omega_e (R + altitude_max)) / min(a)).
+    A window that closes on q_dyn (the default: below 10 kPa) ends inside the sensible
+    atmosphere, where the envelopes are accumulated: the ascent grid then, whatever the kind."""
     kind = flight_kind(sys)
+    if sys.win.end_q_dyn > 0.0:
+        kind = "ascent"
     d = dict(ENVELOPE_DEFAULTS.get(kind, ENVELOPE_DEFAULTS["ascent"]))
     if d["mach_max"] is None:
         e = sys.earth

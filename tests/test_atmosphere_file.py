@@ -60,7 +60,7 @@ def test_bad_atmosphere_files_name_line_and_column(tmp_path, body, line, column)
 def test_simulation_reads_the_user_table(tmp_path):
     """US76 written to a file and read back flies the same trajectory as the built-in table."""
     _sounding(tmp_path / "atm.csv", step=100.0, top=5e3)
-    kw = dict(n_members=1, seed=1, duration=10.0, turbulence="off", history_members=[0])
+    kw = dict(n_members=1, seed=1, duration=10.0, turbulence="off", history_members=[0], window_start_q_dyn_pa=0.0)
     own = api.simulate(atmosphere_file=tmp_path / "atm.csv", **kw).summary.iloc[0]
     ref = api.simulate(**kw).summary.iloc[0]
     assert own["q_dyn_max"] == pytest.approx(ref["q_dyn_max"], rel=1e-4)

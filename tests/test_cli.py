@@ -92,7 +92,7 @@ def test_simulate_writes_a_fresh_folder_per_run_with_units_in_every_header(tmp_p
     runs = sorted((tmp_path / "reports" / "simulate").iterdir())
     assert len(runs) == 2, runs
     out = runs[0]
-    assert "q_max[kPa]" in p1.stdout and "alpha_max[deg]" in p1.stdout and str(out) in p1.stdout
+    assert "q_max[kPa]" in p1.stdout and "alpha[deg]" in p1.stdout and "F_n[kN]" in p1.stdout and str(out) in p1.stdout
     h = pd.read_parquet(out / "history.parquet")
     assert set(h["member"]) == {0, 1}
     from taichi_launch import export

@@ -38,7 +38,11 @@ def test_flight_kind_from_the_vehicle_and_the_run():
     assert S.flight_kind(_system("whole_ascent", "simulation.duration_s=120")) == "ascent"
     assert S.flight_kind(_system("default")) == "ascent"
     assert S.flight_kind(_system("sounding_rocket")) == "unguided"
-    # the orbital grid: 0-1000 km and Mach up to the bound of a bound orbit over US76's smallest a
+    # the default window closes in the sensible atmosphere (q_dyn < 10 kPa): the ascent grid
+    assert wa.bins.n_h / wa.bins.h_inv == pytest.approx(100e3)
+    # the whole flight's window: the orbital grid, 0-1000 km and Mach up to the bound of a bound
+    # orbit over US76's smallest speed of sound
+    wa = _system("whole_ascent", "window.start_q_dyn_pa=0", "window.end_q_dyn_pa=0")
     h_top = wa.bins.n_h / wa.bins.h_inv
     m_top = wa.bins.n_m / wa.bins.m_inv
     assert h_top == pytest.approx(1000e3)
@@ -102,6 +106,7 @@ def test_merged_envelopes_equal_a_direct_accumulation_on_the_coarse_grid():
     """resize_envelopes on 40 time bins merged 4 at a time gives exactly what the run accumulates
     on 10 bins of the same range (a max of maxima, a min of minima), and trims to the reach."""
     common = dict(n_members=3, duration=2.0, v0=(50.0, 0.0, 0.0), turbulence="milspec", envelope_time_max_s=2.0)
+    common["window_start_q_dyn_pa"] = 0.0  # the whole flight: 2 s stay below 20 kPa
     fine = api.run(api.make_setup(envelope_time_bins=40, **common), backend="numpy").envelopes
     coarse = api.run(api.make_setup(envelope_time_bins=10, **common), backend="numpy").envelopes
     merged, cover = st.resize_envelopes(fine, target=10)
@@ -134,7 +139,7 @@ def _top_third_filled(out_dir, summary):
         b = bands[bands["quantity"] == "q_dyn"].sort_values("bin")
         assert (b["n"] > 0).all()
         assert list(b["bin"]) == list(range(len(b)))  # contiguous, nothing empty
-        assert b["bin"].max() >= 10
+        assert b["bin"].max() >= 8  # whole_ascent: its 60 s window in 5.8 s bins of the 700 s run
         assert int(summary[f"n_outside_{axis}"].sum()) == 0
 
 
@@ -184,7 +189,8 @@ def test_whole_ascent_campaign_has_insertion_columns_and_report(tmp_path):
     assert "n_atm_clamp in 2 of 2 members" in md
     _top_third_filled(out, s)
     alt = pd.read_csv(out / "tables" / "envelope_bands_altitude.csv")
-    assert alt["hi"].max() > 400  # km: the envelopes reach the insertion altitude
+    # km: the default window closes once q_dyn < 10 kPa, in the first stage's flight (~30 km)
+    assert 20 < alt["hi"].max() < 60
 
 
 @pytest.mark.slow
@@ -199,8 +205,8 @@ def test_default_campaign_envelopes_cover_their_reach(tmp_path):
     for axis in ("time", "altitude", "mach"):
         assert int(run.summary[f"n_outside_{axis}"].sum()) == 0
         b = st.binned_bands(merged, axis, "q_dyn").sort_values("bin")
-        assert (b["n"] > 0).all() and list(b["bin"]) == list(range(len(b))) and len(b) >= 30
+        assert (b["n"] > 0).all() and list(b["bin"]) == list(range(len(b))) and len(b) >= 20
         reach = envelopes[envelopes["axis"] == axis]
         assert b["hi"].max() == reach["hi"].max() and b["lo"].min() == reach["lo"].min()
     alt = cover.set_index("axis").loc["altitude"]
-    assert 60e3 < alt["reach_hi"] < 100e3  # the first stage's burnout altitude, inside the grid
+    assert 20e3 < alt["reach_hi"] < 60e3  # where q_dyn falls below 10 kPa (the window's end), inside the grid

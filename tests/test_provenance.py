@@ -137,13 +137,15 @@ def test_report_shows_the_definition_in_tables_and_values_for_people(folder):
     assert row.iloc[1] == "mean = 1, std = 0.15, min = 0.7, max = 1.3"
     corr = md_table(md, "Correlations (Gaussian copula over these dispersions)")
     assert corr.iloc[0, 2] == "-0.6" and corr.iloc[1, 1] == "-0.6"
-    rule = "opened at t >= 1 s and q_dyn >= 0.1 kPa and airspeed >= 10 m/s; "
+    rule = "opens at the first step with t >= 1 s and q_dyn >= 0.1 kPa and airspeed >= 10 m/s (off the pad"
     win = md_table(md, "Analysis window (the peaks and RMS accumulate inside it)").set_index("key")["value"]
     assert win["rule"].startswith(rule) and win["start_q_dyn_pa"] == "100 Pa" and win["start_mach"] == "0"
     ends = {k: v for k, v in json.loads((folder / "manifest.json").read_text())["definition"]["window"].items()}
     ends = {k: v for k, v in ends.items() if k.startswith("end_")}  # none given: the defaults
     assert all(win[k] == "none" for k, v in ends.items() if v is None)
-    assert win["rule"].endswith("open to the end of the flight") == all(v is None for v in ends.values())
+    # the q_dyn end gate defaults to half the start gate: 0.05 kPa here
+    assert "closes for good when q_dyn falls below 0.05 kPa" in win["rule"]
+    assert win["rule"].endswith("Why: set by the campaign ([window]).")
     site = md_table(md, "Site and launch azimuth").set_index("key")["value"]
     assert site["azimuth_deg"] == "30 deg"
     stop = md_table(md, "Stopping rule").set_index("key")["value"]

@@ -117,7 +117,7 @@ def test_simulate_prints_progress_on_stderr_and_the_window_with_its_table(tmp_pa
     assert 1.0 <= a < b <= 3.0
     line = [ln for ln in got.out.splitlines() if ln.startswith("window:")]
     assert len(line) == 1 and line[0].startswith(
-        f"window: t = {a:.1f}-{b:.1f} s (opened at t >= 1 s and airspeed >= 10 m/s;"
+        f"window: t = {a:.1f}-{b:.1f} s (opens at the first step with t >= 1 s and airspeed >= 10 m/s"
     )
     assert (out / "trajectory.png").stat().st_size > 10_000
     # -q: no progress, no messages
@@ -166,7 +166,7 @@ def test_replay_prints_progress_the_window_and_every_peak(folder, tmp_path, caps
     row = pd.read_parquet(folder / "summary.parquet").set_index("member").loc[1]
     a, b = row["window_start_s"], row["window_end_s"]
     assert 1.0 <= a < b <= 2.5
-    assert f"window: t = {a:.1f}-{b:.1f} s (opened at t >= 1 s and airspeed >= 10 m/s;" in got.out
+    assert f"window: t = {a:.1f}-{b:.1f} s (opens at the first step with t >= 1 s and airspeed >= 10 m/s" in got.out
     lines = {ln.split()[0]: ln.split() for ln in got.out.splitlines() if ln.startswith("  ") and "quantity" not in ln}
     assert set(lines) == set(system.QUANTITIES)  # every declared quantity, none hard-coded
     for q in system.QUANTITIES:

@@ -14,6 +14,7 @@ from scipy import stats
 from taichi_launch import api, uq, uq_report
 from taichi_launch.campaign_config import load_campaign
 from taichi_launch.errors import InputError
+from taichi_launch.system import QUANTITIES
 
 BASE = """
 [campaign]
@@ -25,6 +26,9 @@ model = "milspec"
 seed = 1
 [simulation]
 duration_s = 12.0
+[window]
+start_q_dyn_pa = 0.0
+end_q_dyn_pa = 0.0
 [initial]
 velocity_mps = [50.0, 0.0, 0.0]
 [dispersions]
@@ -192,7 +196,7 @@ def test_saltelli_campaign_report_has_the_sobol_section(tmp_path):
     md = (out / "report.md").read_text()
     assert "Sobol indices per peak quantity" in md
     table = __import__("pandas").read_csv(out / "tables" / "sensitivity_indices.csv")
-    assert set(table["input"]) == {"k_sigma", "thrust_scale", "thr0.isp"} and len(table) == 3 * 7
+    assert set(table["input"]) == {"k_sigma", "thrust_scale", "thr0.isp"} and len(table) == 3 * len(QUANTITIES)
     assert (out / "figures" / "sensitivity_indices.png").stat().st_size > 1000
 
 
@@ -236,6 +240,9 @@ model = "milspec"
 seed = "per_member"
 [simulation]
 duration_s = 3.0
+[window]
+start_q_dyn_pa = 0.0
+end_q_dyn_pa = 0.0
 [initial]
 velocity_mps = [50.0, 0.0, 0.0]
 [dispersions]

@@ -35,6 +35,10 @@ __all__ = ["COLUMNS", "load_atmosphere_csv"]
 COLUMNS = ("altitude_m", "density_kg_m3", "speed_of_sound_mps")
 
 
+#: The highest altitude a user atmosphere may reach [m] (US76's extent, 1,000 km).
+MAX_TOP_M = 1_000_000.0
+
+
 def load_atmosphere_csv(path: str | Path, dh: float = 1.0) -> AtmosphereTable:
     """Host-only. Read and validate an atmosphere CSV; returns the resampled 1 m table.
 
@@ -69,6 +73,14 @@ def load_atmosphere_csv(path: str | Path, dh: float = 1.0) -> AtmosphereTable:
             raise InputError(
                 "a value > 0", file=path, row=int(table.lines[bad[0]]), column=col, found=float(c[col][bad[0]])
             )
+    if not c["altitude_m"][-1] <= MAX_TOP_M:  # the table is resampled every dh: bound its size
+        raise InputError(
+            f"a last altitude of at most {MAX_TOP_M:.0f} m (the atmosphere's extent; resampled every {dh:g} m)",
+            file=path,
+            row=int(table.lines[-1]),
+            column="altitude_m",
+            found=float(c["altitude_m"][-1]),
+        )
     top = math.floor(float(c["altitude_m"][-1]) / dh) * dh
     h = np.arange(round(top / dh) + 1) * dh
     rho = np.exp(np.interp(h, c["altitude_m"], np.log(c["density_kg_m3"])))
