@@ -484,7 +484,7 @@ def _mount_tmpfs(where: Path, size: str) -> bool:
 @pytest.fixture
 def tmpfs(tmp_path):
     mnt = tmp_path / "mnt"
-    if not _mount_tmpfs(mnt, "200k"):
+    if not _mount_tmpfs(mnt, "420k"):  # the inputs and a first chunk fit, the rest does not
         pytest.skip("cannot mount a tmpfs here (needs root and mount)")
     yield mnt
     subprocess.run(["umount", "-l", str(mnt)], capture_output=True)
