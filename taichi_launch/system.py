@@ -291,6 +291,10 @@ HISTORY: tuple[Column, ...] = (
 HISTORY_COLUMNS = tuple(c.name for c in HISTORY)
 HISTORY_INDEX = {name: i for i, name in enumerate(HISTORY_COLUMNS)}
 HISTORY_UNITS = {c.name: c.unit for c in HISTORY}
+#: The history column of each QUANTITY (the column of the same record field and component).
+QUANTITY_HISTORY = {
+    q.name: next(c.name for c in HISTORY if (c.source, c.component) == (q.source, q.component)) for q in QUANTITY_DECL
+}
 
 #: End-state columns of the summary, with units (computed by :func:`finalize`).
 FINAL_COLUMNS = (

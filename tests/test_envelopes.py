@@ -18,15 +18,7 @@ from taichi_launch.results import ENVELOPE_KEYS
 pytestmark = pytest.mark.slow
 
 #: history column of each quantity (signed) and of each envelope axis
-Q_COLUMN = {
-    "alpha": "alpha",
-    "beta": "beta",
-    "q_dyn": "q_dyn",
-    "f_y": "fa_y",
-    "f_z": "fa_z",
-    "alpha_tot": "alpha_tot",
-    "q_alpha_tot": "q_alpha_tot",
-}
+Q_COLUMN = S.QUANTITY_HISTORY
 AXIS_COLUMN = {"time": "t", "altitude": "altitude", "mach": "mach"}
 #: the default bin counts (the kernel is the default structure's: no compile of its own) over
 #: ranges that leave steps outside at both ends of altitude and above Mach 0.45

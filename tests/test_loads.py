@@ -19,20 +19,7 @@ from taichi_launch import system as S
 pytestmark = pytest.mark.slow
 
 #: history column (signed) of each quantity
-Q_COLUMN = {
-    "alpha": "alpha",
-    "beta": "beta",
-    "q_dyn": "q_dyn",
-    "f_y": "fa_y",
-    "f_z": "fa_z",
-    "alpha_tot": "alpha_tot",
-    "q_alpha_tot": "q_alpha_tot",
-    "f_n": "f_n",
-    "m_y": "m_mrp_y",
-    "m_z": "m_mrp_z",
-    "m_n": "m_n",
-    "n_lat": "n_lat",
-}
+Q_COLUMN = S.QUANTITY_HISTORY
 
 
 @pytest.fixture(scope="module")

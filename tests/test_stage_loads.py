@@ -27,9 +27,7 @@ TWO_STAGE = HERE / "data" / "two_stage.toml"
 N = 4
 
 #: the history column of each QUANTITY
-SOURCE = {"alpha": "alpha", "beta": "beta", "q_dyn": "q_dyn", "f_y": "fa_y", "f_z": "fa_z"}
-SOURCE |= {"alpha_tot": "alpha_tot", "q_alpha_tot": "q_alpha_tot"}
-SOURCE |= {"f_n": "f_n", "m_y": "m_mrp_y", "m_z": "m_mrp_z", "m_n": "m_n", "n_lat": "n_lat"}
+SOURCE = S.QUANTITY_HISTORY
 
 
 @pytest.fixture(scope="module")
@@ -51,8 +49,9 @@ def flight():
     return setup, api.run(setup, backend="numpy")
 
 
-def test_quantity_sources_cover_the_declarations():
-    assert set(SOURCE) == set(S.QUANTITIES)
+def test_every_quantity_has_a_history_column_of_its_unit():
+    assert list(SOURCE) == list(S.QUANTITIES)
+    assert all(S.HISTORY_UNITS[SOURCE[q]] == S.QUANTITY_UNITS[q] for q in S.QUANTITIES)
 
 
 def test_per_stage_loads_equal_the_history_split_at_the_separation(flight):
