@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from conftest import REPO
+from test_shipped_windows import check_loads_inside_the_window
 
 from taichi_launch import api, campaign, campaign_config, export, results
 from taichi_launch import statistics as st
@@ -159,6 +160,7 @@ def test_whole_ascent_campaign_has_insertion_columns_and_report(tmp_path):
         assert col in s and s[col].notna().all()
         assert export.column_unit(col) == S.INSERTION_UNITS[col]
     assert s["insertion_cutoff"].all() and (s["stage_end"] == 4).all()
+    check_loads_inside_the_window(s)  # issue 26: the shipped campaign's window
     r = s[["insertion_r_x", "insertion_r_y", "insertion_r_z"]].to_numpy()
     v = s[["insertion_v_x", "insertion_v_y", "insertion_v_z"]].to_numpy()
     rr, vv = np.linalg.norm(r, axis=1), np.linalg.norm(v, axis=1)
@@ -200,6 +202,7 @@ def test_default_campaign_envelopes_cover_their_reach(tmp_path):
     c = campaign_config.load_campaign(REPO / "campaigns" / "default.toml", overrides=["campaign.members=16"])
     run = campaign.run_campaign(c, tmp_path / "default", backend="taichi", build_report=False)
     assert "orbit_e" not in run.summary  # not an orbital flight
+    check_loads_inside_the_window(run.summary)  # issue 26: the shipped campaign's window
     envelopes = pd.read_parquet(tmp_path / "default" / "envelopes.parquet")
     merged, cover = st.resize_envelopes(envelopes, run.summary["member"])
     for axis in ("time", "altitude", "mach"):

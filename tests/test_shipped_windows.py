@@ -56,10 +56,27 @@ def session(ti_cpu):
     return Session("cpu")
 
 
-@pytest.mark.parametrize("path", [p for p in CAMPAIGNS if not _whole_flight(p)], ids=lambda p: p.stem)
+#: The default-window campaigns whose check runs inside another test's run of them (to fly each
+#: once in the suite): tests/test_orbital_ascent.py (default at 16 members, whole_ascent at 2).
+CHECKED_ELSEWHERE = ("default", "whole_ascent")
+
+
+def test_every_default_window_campaign_is_checked():
+    flown = {p.stem for p in CAMPAIGNS if not _whole_flight(p)}
+    assert set(CHECKED_ELSEWHERE) <= flown and "sounding_rocket" in flown
+
+
+@pytest.mark.parametrize(
+    "path", [p for p in CAMPAIGNS if not _whole_flight(p) and p.stem not in CHECKED_ELSEWHERE], ids=lambda p: p.stem
+)
 def test_shipped_campaign_loads_are_inside_the_window(path, session):
     c = load_campaign(path, overrides=["campaign.members=4", "campaign.chunk_size=4"])
-    s = camp.run_chunk(c, 0, "taichi", session=session).summary
+    check_loads_inside_the_window(camp.run_chunk(c, 0, "taichi", session=session).summary)
+
+
+def check_loads_inside_the_window(s) -> None:
+    """The window opened for every member of summary s, after tower and rail; no peak before it;
+    no load on a window edge; the report's edge marks of the angles say how many are."""
     start = s["window_start_s"].to_numpy()
     assert np.isfinite(start).all(), "the window opened for every member"
     after = np.fmax(s["t_tower"].fillna(0.0), s.get("t_rail_exit", s["t_tower"]).fillna(0.0))
