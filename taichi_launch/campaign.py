@@ -1519,12 +1519,19 @@ def write_report(out_dir: Path, summary, history, manifest, envelopes=..., befor
     return out_dir / Path(html).name, out_dir / Path(md).name
 
 
-def campaign_flight_kind(campaign) -> str:
-    """system.flight_kind of a campaign's System (its nominal member)."""
+def nominal_system(campaign):
+    """The System of a campaign's nominal member (one undispersed member, no history)."""
     from taichi_launch import setup as _setup
     from taichi_launch import system as S
 
-    return S.flight_kind(S.build_system(campaign.setup(_setup.make_members(1), history_members=np.arange(0))))
+    return S.build_system(campaign.setup(_setup.make_members(1), history_members=np.arange(0)))
+
+
+def campaign_flight_kind(campaign) -> str:
+    """system.flight_kind of a campaign's System (its nominal member)."""
+    from taichi_launch import system as S
+
+    return S.flight_kind(nominal_system(campaign))
 
 
 def flight_info(out_dir: Path, history) -> dict:
@@ -1533,13 +1540,11 @@ def flight_info(out_dir: Path, history) -> dict:
     unguided flight with saved histories, ``static_margin`` (stability.static_margin_history of
     them; None for a staged vehicle). {} with a logged warning when the folder's campaign cannot
     be loaded (data files moved): the report then shows the loads products alone."""
-    from taichi_launch import setup as _setup
     from taichi_launch import stability
     from taichi_launch import system as S
 
     try:
-        camp = load_folder_campaign(out_dir)
-        sys_ = S.build_system(camp.setup(_setup.make_members(1), history_members=np.arange(0)))
+        sys_ = nominal_system(load_folder_campaign(out_dir))
     except (InputError, OSError, ValueError) as exc:
         log.warning("the flight products are left out of the report: the campaign of %s: %s", out_dir, exc)
         return {}
@@ -1870,6 +1875,13 @@ class RunProgress:
                 file=sys.stderr,
                 bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} s of flight [{elapsed}<{remaining}]",
             )
+
+    def __enter__(self) -> RunProgress:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        """Closes the progress: done when the run ended without an exception."""
+        self.close(done=exc_type is None)
 
     def __call__(self, steps_done: int, n_steps: int) -> None:
         frac = steps_done / max(n_steps, 1)

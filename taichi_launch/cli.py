@@ -213,12 +213,8 @@ def cmd_simulate(args) -> int:
     intro = f"simulate: {len(args.seed)} member(s) x {{duration}} s of flight on {where}"
     progress = RunProgress("simulate", setup.n_steps * setup.dt, intro)
     progress.start()
-    try:
+    with progress:
         res = api.run(setup, backend=args.backend, arch=args.arch, progress=progress)
-    except BaseException:
-        progress.close(done=False)
-        raise
-    progress.close()
     turbulence = kw.get("turbulence", options.default("turbulence"))
     if out is None:
         out = _fresh_folder(_reports() / "simulate")
@@ -763,13 +759,8 @@ def cmd_replay(args) -> int:
 
     dest = _writable_folder(Path(args.dest), args.force) if args.dest else None
     intro = f"replay: member {args.member} of {args.out} alone, {{duration}} s of flight on the numpy reference"
-    progress = camp.RunProgress(f"replay member {args.member}", intro=intro)
-    try:
+    with camp.RunProgress(f"replay member {args.member}", intro=intro) as progress:
         r = camp.replay_member(Path(args.out), args.member, progress=progress)
-    except BaseException:
-        progress.close(done=False)
-        raise
-    progress.close()
     print(
         f"member {args.member}: status saved {r.saved['status']}, replayed {r.new['status']}; "
         f"largest relative difference over the summary columns {r.worst:.3g} "

@@ -237,12 +237,7 @@ def _quantity_columns() -> dict:
     output and component: alpha -> alpha, fa_y -> f_y), from the system's declarations."""
     from taichi_launch import system
 
-    out = {}
-    for q in system.QUANTITY_DECL:
-        for c in system.HISTORY:
-            if c.record == "out" and c.source == q.source and c.component == q.component:
-                out[c.name] = q.name
-    return out
+    return {col: q for q, col in system.QUANTITY_HISTORY.items()}
 
 
 #: Margin around the window's data of an angle panel, as a fraction of its span (and at least

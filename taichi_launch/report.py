@@ -640,9 +640,8 @@ def _window_blocks(summary: pd.DataFrame, window: dict | None) -> list:
     where = ""
     if ok.any():
         where = (
-            f" Over the members used it opened at t = {np.min(t0[ok]):.4g}-{np.max(t0[ok]):.4g} s "
-            f"(median {np.median(t0[ok]):.4g} s) and its last step was at t = {np.min(t1[ok]):.4g}-"
-            f"{np.max(t1[ok]):.4g} s (median {np.median(t1[ok]):.4g} s)."
+            f" Over the members used it opened at t = {value_span(t0)} s (median {np.median(t0[ok]):.4g} s) "
+            f"and its last step was at t = {value_span(t1)} s (median {np.median(t1[ok]):.4g} s)."
         )
     never = int((~ok).sum())
     if never:
@@ -845,25 +844,12 @@ INSERTION_LISTED = 20
 def insertion_statistics(used: pd.DataFrame) -> pd.DataFrame:
     """Host-only. Statistics of the insertion state and orbit (INSERTION_DISPLAY) over the members
     ``used``, in display units: n (finite values), mean, std (ddof 1), min, P50, max."""
-    rows = []
-    for col, label, unit, f in INSERTION_DISPLAY:
-        if col not in used:
-            continue
-        x = used[col].to_numpy(dtype=float) * f
-        x = x[np.isfinite(x)]
-        rows.append(
-            {
-                "quantity": label,
-                "unit": unit,
-                "n": int(x.size),
-                "mean": float(x.mean()) if x.size else math.nan,
-                "std (ddof=1)": float(x.std(ddof=1)) if x.size > 1 else math.nan,
-                "min": float(x.min()) if x.size else math.nan,
-                "P50": float(np.median(x)) if x.size else math.nan,
-                "max": float(x.max()) if x.size else math.nan,
-            }
-        )
-    return pd.DataFrame(rows)
+    shown = ["quantity", "unit", "n", "mean", "std (ddof=1)", "min", "P50", "max"]
+    t = st.flight_statistics(used, [(col, label, f) for col, label, _, f in INSERTION_DISPLAY])
+    if t.empty:
+        return pd.DataFrame(columns=shown)
+    t.insert(1, "unit", t["quantity"].map({label: unit for _, label, unit, _ in INSERTION_DISPLAY}))
+    return t.rename(columns={"std": "std (ddof=1)", "median": "P50"})[shown]
 
 
 def _insertion_blocks(used: pd.DataFrame, fig_dir) -> list:

@@ -1844,19 +1844,14 @@ def impact_columns(sys: System, state: State) -> dict[str, np.ndarray]:
     ``downrange_impact_<k>`` [m], the great-circle distance on the sphere of ``earth.radius``
     from the pad (state ``pad_E``) to it; NaN where the stage did not reach the ground in the run;
     ``mass_tracked_<k>`` [kg] its mass at the separation (NaN: not separated)."""
-    veh, e = sys.vehicle, sys.earth
     out: dict[str, np.ndarray] = {}
-    for d, k in enumerate(veh.track_stage):
+    for d, k in enumerate(sys.vehicle.track_stage):
         t = state.t_impact[:, d]
-        theta = e.theta0 + e.omega_e * np.where(np.isnan(t), 0.0, t)
-        r_E = np.einsum("nij,nj->ni", frames.r_theta(theta), state.r_impact[:, d])
-        lat, lon, _ = frames.geodetic_from_ecef(r_E)
-        c = np.linalg.norm(np.cross(state.pad_E, r_E), axis=1)
-        angle = np.arctan2(c, np.einsum("ni,ni->n", state.pad_E, r_E))
+        g = ground_track(sys, state.pad_E, state.r_impact[:, d], t, np.zeros_like(t))
         out[f"t_impact_{k}"] = t
-        out[f"lat_impact_{k}"] = np.where(np.isnan(t), np.nan, lat)
-        out[f"lon_impact_{k}"] = np.where(np.isnan(t), np.nan, lon)
-        out[f"downrange_impact_{k}"] = np.where(np.isnan(t), np.nan, e.radius * angle)
+        out[f"lat_impact_{k}"] = g["lat"]
+        out[f"lon_impact_{k}"] = g["lon"]
+        out[f"downrange_impact_{k}"] = g["range"]
         out[f"mass_tracked_{k}"] = np.where(state.deb_flying[:, d] + np.isfinite(t) > 0, state.deb_m[:, d], np.nan)
     return out
 
