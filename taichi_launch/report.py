@@ -977,12 +977,20 @@ def _sensitivity_blocks(summary, history, dispersed, fig_dir) -> list:
     for q in qs_all:
         unit, factor = st.display_value(q)
         peaks[f"{LABELS[q]} max [{unit}]"] = cases[f"{q}_max"].to_numpy(dtype=float) * factor
+    edge_cols = [q for q in qs_all if f"{q}_on_edge" in cases]
+    if edge_cols:  # the peaks a window edge bounds, marked in the table itself
+        on_edge = cases[[f"{q}_on_edge" for q in edge_cols]].astype(bool).to_numpy()
+        peaks["peaks on a window edge"] = [
+            ", ".join(LABELS[q] for q, e in zip(edge_cols, row) if e) or "none" for row in on_edge
+        ]
     blocks.append(
         Table(
             "Peaks per case (one row per case: the varied parameters and every peak)",
             _formatted(peaks),
             "A deterministic sensitivity study: each row is one case, not a "
-            "statistic over members; max |x| over the run.",
+            "statistic over members; max |x| over the analysis window. Peaks on a window edge: the "
+            "quantities whose peak is on the window's first or last step, bounds set by the window "
+            "rather than maxima of the flight.",
             data=peaks,
             csv="sensitivity_peaks.csv",
         )

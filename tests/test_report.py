@@ -432,6 +432,9 @@ def test_sensitivity_peaks_per_case_table(tmp_path):
     ):
         for cell, v in zip(tab[col], s[f"{q}_max"] * f):
             assert cell == "n/a" if np.isnan(v) else close(cell, v)
+    for cell, (_, row) in zip(tab["peaks on a window edge"], s.iterrows()):  # marked in the table itself
+        marked = [report.LABELS[q] for q in report.QUANTITIES if row[f"{q}_on_edge"]]
+        assert cell == (", ".join(marked) or "none")
     assert "Monte Carlo" not in md_path.read_text()
 
 
