@@ -567,3 +567,25 @@ def test_cli_weather_one_time_and_errors(tmp_path, capsys):
     with pytest.raises(SystemExit):
         cli.main(["weather", str(f), "--site", "95,0"])
     assert "expected LAT,LON[,H]" in capsys.readouterr().err
+
+
+def test_times_between_file_times_and_soundings_by_time(tmp_path):
+    f = write_era5(tmp_path / "e.nc")
+    done = import_weather(f, tmp_path / "r", lat_deg=3.3, lon_deg=301.7, times="2024-06-01T00/2024-06-01T18/9h")
+    assert [d.wind.name for d in done] == [
+        "wind_20240601T0000Z.csv",
+        "wind_20240601T0900Z.csv",
+        "wind_20240601T1800Z.csv",
+    ]
+    w = load_wind_csv(done[1].wind)  # 09:00, between the file's 06:00 and 12:00
+    np.testing.assert_allclose(w.wind_N[:, 0], v_true(ERA5_LEVELS[::-1], 3.3, -58.3, 9.0), rtol=1e-12, atol=1e-13)
+    assert "toml" not in done[0].wind.name and 'dist = "discrete"' in (tmp_path / "r" / "winds.toml").read_text()
+    within = import_weather(f, tmp_path / "s", lat_deg=3.3, lon_deg=301.7, times="2024-06-01T05/2024-06-01T13")
+    assert [d.time for d in within] == [T0 + np.timedelta64(6, "h"), T0 + np.timedelta64(12, "h")]
+    s = tmp_path / "soca.txt"
+    s.write_text(WYOMING + WYOMING.replace("240601/1200", "240602/0000"))
+    both = import_weather(s, tmp_path / "t", times="all")
+    assert [d.wind.name for d in both] == ["wind_20240601T1200Z.csv", "wind_20240602T0000Z.csv"]
+    assert load_atmosphere_csv(both[1].atmosphere).rho[0] > 1.1  # 0-9 m extended down, humid tropical air
+    with pytest.raises(InputError, match="not interpolated in time"):
+        import_weather(s, tmp_path / "u", times="2024-06-01/2024-06-03/6h")
