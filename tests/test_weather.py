@@ -416,7 +416,7 @@ def test_sounding_errors_and_rules(tmp_path):
     junk = list(lines)
     junk[i] = junk[i].replace("   20.8", "   2x.8")
     f.write_text("\n".join(junk))
-    with pytest.raises(InputError, match="a number or a blank") as err:
+    with pytest.raises(InputError, match="expected a number") as err:
         sounding.read_sounding(f)
     assert err.value.row == i + 1 and err.value.column == "TEMP"
     f.write_text("hello\n")

@@ -47,7 +47,13 @@ import numpy as np
 
 from taichi_launch.errors import InputError
 from taichi_launch.inputs.files import check_file
-from taichi_launch.inputs.weather import WeatherProfile, geometric_from_geopotential, parse_time, sha256
+from taichi_launch.inputs.weather import (
+    WeatherProfile,
+    first_not_increasing,
+    geometric_from_geopotential,
+    parse_time,
+    sha256,
+)
 from taichi_launch.reference.atmosphere import geometric_height
 
 __all__ = ["NAMES", "LEVEL_NAMES", "TIME_RULES", "open_pressure_levels", "PressureLevels", "read_reanalysis"]
@@ -322,9 +328,8 @@ def read_reanalysis(
     if order.size < 2:
         raise InputError("at least two levels with u, v, t and height at the site", file=path, found=order.size)
     z, p = z[order], pl.pressure_Pa[order]
-    bad = np.flatnonzero(np.diff(z) <= 0.0)
-    if bad.size:
-        k = bad[0] + 1
+    k = first_not_increasing(z)
+    if k is not None:
         raise InputError(
             f"heights increasing as the pressure falls (at {p[k - 1] / 100.0:g} hPa: {z[k - 1]:.2f} m)",
             file=path,

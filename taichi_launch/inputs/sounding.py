@@ -59,9 +59,16 @@ from pathlib import Path
 import numpy as np
 
 from taichi_launch.errors import InputError
-from taichi_launch.inputs.csvtable import read_lines
+from taichi_launch.inputs.csvtable import _parse_cell, read_lines  # the one cell parser (its errors)
 from taichi_launch.inputs.files import check_file
-from taichi_launch.inputs.weather import EPS, WeatherProfile, parse_time, sha256, wind_from_direction
+from taichi_launch.inputs.weather import (
+    EPS,
+    WeatherProfile,
+    first_not_increasing,
+    parse_time,
+    sha256,
+    wind_from_direction,
+)
 from taichi_launch.reference.atmosphere import geometric_height
 
 __all__ = [
@@ -139,16 +146,8 @@ def _wyoming_fields(header: str) -> dict[str, tuple[int, int]]:
 
 
 def _cell(text: str, sl: tuple[int, int], path, lineno: int, name: str) -> float:
-    cell = text[sl[0] : sl[1]].strip()
-    if not cell:
-        return math.nan
-    try:
-        v = float(cell)
-    except ValueError:
-        raise InputError("a number or a blank (missing)", file=path, row=lineno, column=name, found=cell) from None
-    if not math.isfinite(v):
-        raise InputError("a finite number or a blank (missing)", file=path, row=lineno, column=name, found=cell)
-    return v
+    """The number in a fixed-width field; a blank field is missing (NaN)."""
+    return _parse_cell(text[sl[0] : sl[1]], path, lineno, name, True)
 
 
 _META = {
@@ -393,9 +392,8 @@ def _profile(path: Path, s: Sounding, superadiabatic: str) -> WeatherProfile:
         raise InputError("at least one level with a height above the station", file=path, found="none")
     idx = np.flatnonzero(keep)
     gph, ln = s.gph_m[idx], s.lines[idx]
-    bad = np.flatnonzero(np.diff(gph) <= 0.0)
-    if bad.size:
-        k = bad[0] + 1
+    k = first_not_increasing(gph)
+    if k is not None:
         raise InputError(
             f"heights strictly increasing level by level (previous level: {gph[k - 1]:g} m, line {ln[k - 1]})",
             file=path,
@@ -415,8 +413,8 @@ def _profile(path: Path, s: Sounding, superadiabatic: str) -> WeatherProfile:
     has_air = np.isfinite(T) & np.isfinite(p)
     T[~has_air] = math.nan
     n_super, dropped = 0, 0
-    prev = None
-    for k in np.flatnonzero(has_air):
+    prev: int | None = None
+    for k in (int(j) for j in np.flatnonzero(has_air)):
         if prev is not None and _theta(T[k], p[k]) < _theta(T[prev], p[prev]) - SUPERADIABATIC_K:
             fall = _theta(T[prev], p[prev]) - _theta(T[k], p[k])
             if superadiabatic == "error":

@@ -76,6 +76,7 @@ __all__ = [
     "extend_down",
     "sha256",
     "parse_time",
+    "first_not_increasing",
     "write_wind_csv",
     "write_atmosphere_csv",
     "atmosphere_rows",
@@ -174,6 +175,12 @@ def extend_down(z0, z1, T0, T1, p0, z_to=0.0):
     if L == 0.0:
         return T, p0 * math.exp(-G0 * (H - H0) / (R_DRY * T0))
     return T, p0 * (T0 / T) ** (G0 / (R_DRY * L))
+
+
+def first_not_increasing(z) -> int | None:
+    """The first index k >= 1 with z[k] <= z[k - 1] (heights that do not strictly increase), or None."""
+    bad = np.flatnonzero(np.diff(np.asarray(z, dtype=np.float64)) <= 0.0)
+    return int(bad[0]) + 1 if bad.size else None
 
 
 def parse_time(value) -> np.datetime64:
