@@ -32,7 +32,7 @@ EPILOG = """examples:
   taichi-launch replay reports/default --member 7 --out reports/replay-7
   taichi-launch export reports/default --format netcdf
   taichi-launch compare reports/mc_seed reports/mc_seed_k_sigma
-  taichi-launch weather era5.nc --site 5.24,-52.77 --times all --out winds/   the file's winds as campaign profiles
+  taichi-launch weather era5.nc --site 5.24,-52.77 --times all --out winds/june
   taichi-launch help campaign               options of one command
 Outputs go to ./reports/ unless --out is given."""
 

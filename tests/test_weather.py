@@ -323,9 +323,9 @@ def test_reanalysis_errors_name_the_file_and_what_was_expected(tmp_path):
         reanalysis.read_reanalysis(tmp_path / "bad_z.nc", 2.0, 302.0, T0)
     (tmp_path / "text.nc").write_text("not netcdf")
     with pytest.raises(InputError, match=r"text\.nc.*a netCDF file xarray can read"):
-        reanalysis.open_pressure_levels(tmp_path / "text.nc")
+        reanalysis.open_pressure_levels(tmp_path / "text.nc", 0.0, 0.0)
     with pytest.raises(InputError, match="no such file"):
-        reanalysis.open_pressure_levels(tmp_path / "missing.nc")
+        reanalysis.open_pressure_levels(tmp_path / "missing.nc", 0.0, 0.0)
 
 
 # --------------------------------------------------------------------------- soundings

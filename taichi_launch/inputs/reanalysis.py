@@ -88,18 +88,22 @@ def _xarray():
 
 @dataclass(frozen=True)
 class PressureLevels:
-    """The fields of a pressure-level file on their grid, in one layout.
+    """The columns of a pressure-level file at one site, every time (only the four grid columns
+    around the site are read from the file: a season of a global file fits in memory).
 
-    fields: quantity -> (T, K, J, I) float64 array (time, level, latitude, longitude), the
-        quantities u, v, t, height (and q when present).
+    fields: quantity -> (T, K) float64 array (time, level) interpolated bilinearly to the site,
+        the quantities u, v, t, height (and q when present); NaN where a corner is missing.
+    site: (lat_deg, lon_deg) as asked; cell: the provenance text of the cell and its weights.
     height_kind: "phi" (geopotential, m^2 s^-2) or "gpm" (geopotential height, m).
-    pressure_Pa: (K,) level pressures [Pa]; lat_deg (J,), lon_deg (I,) as in the file;
+    pressure_Pa: (K,) level pressures [Pa]; lat_deg (J,), lon_deg (I,) the file's grid;
     times: (T,) datetime64[ns] valid times.
     names: quantity -> the file's variable name; coords: role -> the file's coordinate name.
     path: the file; kind: "ERA5" or "GFS" (from the variable names); sha256: of the file.
     """
 
     fields: dict[str, np.ndarray]
+    site: tuple[float, float]
+    cell: str
     height_kind: str
     pressure_Pa: np.ndarray
     lat_deg: np.ndarray
@@ -133,12 +137,14 @@ def _level_pa(ds, name: str, path: Path) -> np.ndarray:
     raise InputError(f"pressure-level units hPa or Pa on '{name}'", file=path, column=name, found=units)
 
 
-def open_pressure_levels(path: str | Path) -> PressureLevels:
-    """Host-only. Read the fields of an ERA5 or GFS pressure-level netCDF file (module docstring).
+def open_pressure_levels(path: str | Path, lat_deg: float, lon_deg: float) -> PressureLevels:
+    """Host-only. Read the columns of an ERA5 or GFS pressure-level netCDF file at a site
+    [deg] (module docstring), every time, bilinear in latitude and longitude.
 
     Raises InputError naming the file for: a file that is not netCDF, a missing variable or
     coordinate, a variable without the level/latitude/longitude dimensions, an extra dimension of
-    size > 1, pressure units other than hPa/Pa, and a grid or time axis that is not 1-D.
+    size > 1, pressure units other than hPa/Pa, a grid or time axis that is not 1-D, and a site
+    outside the grid.
     """
     path = check_file(path, "an existing netCDF file (ERA5 or GFS pressure levels)")
     xr = _xarray()
@@ -155,6 +161,12 @@ def open_pressure_levels(path: str | Path) -> PressureLevels:
             "lon": _first(ds, LON_NAMES, "longitude coordinate", path),
         }
         t_name = _first(ds, TIME_NAMES, "time coordinate", path, required=False)
+        lat = np.asarray(ds[coords["lat"]].values, dtype=np.float64).ravel()
+        lon = np.asarray(ds[coords["lon"]].values, dtype=np.float64).ravel()
+        j0, j1, wj = _bracket(lat, float(lat_deg), "site latitude", path, "lat_deg")
+        i0, i1, wi = _lon_bracket(lon, float(lon_deg), path, "lon_deg")
+        corners = [(j0, i0, (1.0 - wj) * (1.0 - wi)), (j0, i1, (1.0 - wj) * wi), (j1, i0, wj * (1.0 - wi))]
+        corners.append((j1, i1, wj * wi))
         fields = {}
         t_dim = None
         for q, name in names.items():
@@ -185,12 +197,12 @@ def open_pressure_levels(path: str | Path) -> PressureLevels:
             da = da.squeeze([d for d in rest if d not in tdims])
             if tdims:
                 t_dim = tdims[0]
-                da = da.transpose(t_dim, role_dims["level"], role_dims["lat"], role_dims["lon"])
-                arr = np.asarray(da.values, dtype=np.float64)
-            else:
-                da = da.transpose(role_dims["level"], role_dims["lat"], role_dims["lon"])
-                arr = np.asarray(da.values, dtype=np.float64)[None]
-            fields[q] = arr
+            order = ([t_dim] if tdims else []) + [role_dims["level"]]
+            arr = 0.0
+            for j, i, w in corners:  # one grid column at a time: only these are read from the file
+                col = da.isel({role_dims["lat"]: j, role_dims["lon"]: i}).transpose(*order)
+                arr = arr + w * np.asarray(col.values, dtype=np.float64)
+            fields[q] = np.asarray(arr) if tdims else np.asarray(arr)[None]
         sizes = {q: a.shape[0] for q, a in fields.items()}
         if len(set(sizes.values())) != 1:
             raise InputError("the same times in every variable", file=path, found=sizes)
@@ -202,11 +214,15 @@ def open_pressure_levels(path: str | Path) -> PressureLevels:
             raise InputError("a scalar time or a time dimension of the variables", file=path, column=t_name)
         coords["time"] = t_name
         levels = _level_pa(ds, coords["level"], path)
-        lat = np.asarray(ds[coords["lat"]].values, dtype=np.float64).ravel()
-        lon = np.asarray(ds[coords["lon"]].values, dtype=np.float64).ravel()
+    cell = (
+        f"bilinear in lat/lon: lat {lat[j0]:g}/{lat[j1]:g} x {1 - wj:.6g}/{wj:.6g}, "
+        f"lon {lon[i0]:g}/{lon[i1]:g} x {1 - wi:.6g}/{wi:.6g}"
+    )
     kind = "ERA5" if names["height"] == "z" else "GFS"
     return PressureLevels(
         fields=fields,
+        site=(float(lat_deg), float(lon_deg)),
+        cell=cell,
         height_kind=kinds[names["height"]],
         pressure_Pa=levels,
         lat_deg=lat,
@@ -276,13 +292,11 @@ def _time_weights(times: np.ndarray, when: np.datetime64, rule: str, path: Path,
     return [(i0, 1.0 - w), (i1, w)] if w > 0.0 and i1 != i0 else [(i0, 1.0)]
 
 
-def _site(f: np.ndarray, tw, jw, iw) -> np.ndarray:
-    """(K,) a (T, K, J, I) field at the site: sum over the time, latitude and longitude weights."""
+def _at_time(f: np.ndarray, tw) -> np.ndarray:
+    """(K,) a (T, K) column at the time: the sum over the time weights."""
     out = np.zeros(f.shape[1])
     for ti, wt in tw:
-        for j, wj in jw:
-            for i, wi in iw:
-                out = out + (wt * wj * wi) * f[ti, :, j, i]
+        out = out + wt * f[ti]
     return out
 
 
@@ -296,7 +310,8 @@ def read_reanalysis(
 ) -> WeatherProfile:
     """Host-only. The profile of an ERA5/GFS pressure-level file at a site and time.
 
-    source: the file, or what :func:`open_pressure_levels` read from it (to read many times once).
+    source: the file, or what :func:`open_pressure_levels` read from it at this site (to read
+    many times from one reading).
     lat_deg, lon_deg: the site [deg]; time: a datetime64 / ISO text (None: the file's only time);
     time_rule: "linear" or "nearest"; site_h_m: the site's height [m] (provenance only: the
     levels below it are counted).
@@ -304,8 +319,10 @@ def read_reanalysis(
     InputError naming the file for a site or time outside the file, altitudes that do not
     increase with falling pressure, or fewer than two complete levels.
     """
-    pl = source if isinstance(source, PressureLevels) else open_pressure_levels(source)
+    pl = source if isinstance(source, PressureLevels) else open_pressure_levels(source, lat_deg, lon_deg)
     path = pl.path
+    if pl.site != (float(lat_deg), float(lon_deg)):
+        raise ValueError(f"the columns were read at {pl.site}, not at ({lat_deg}, {lon_deg})")
     if time is None:
         if pl.times.size != 1:
             raise InputError(
@@ -315,10 +332,7 @@ def read_reanalysis(
     else:
         when = parse_time(time)
     tw = _time_weights(pl.times, when, time_rule, path, "time")
-    j0, j1, wj = _bracket(pl.lat_deg, float(lat_deg), "site latitude", path, "lat_deg")
-    i0, i1, wi = _lon_bracket(pl.lon_deg, float(lon_deg), path, "lon_deg")
-    jw, iw = [(j0, 1.0 - wj), (j1, wj)], [(i0, 1.0 - wi), (i1, wi)]
-    at = {q: _site(f, tw, jw, iw) for q, f in pl.fields.items()}
+    at = {q: _at_time(f, tw) for q, f in pl.fields.items()}
     height = at["height"]
     z = geometric_from_geopotential(height) if pl.height_kind == "phi" else geometric_height(height)
     order = np.argsort(-pl.pressure_Pa, kind="stable")  # highest pressure (lowest level) first
@@ -338,7 +352,7 @@ def read_reanalysis(
         )
     wind = np.stack([at["v"][order], at["u"][order], np.zeros(order.size)], axis=1)
     q = at["q"][order] if "q" in at else None
-    times = ", ".join(f"{pl.times[i]} x {w:.6g}" for i, w in tw)
+    times = ", ".join(f"{np.datetime_as_string(pl.times[i], unit='s')} x {w:.6g}" for i, w in tw)
     prov = {
         "source": f"{pl.path.name} ({pl.kind} pressure levels, netCDF)",
         "sha256": pl.sha256,
@@ -346,10 +360,7 @@ def read_reanalysis(
         + ("" if site_h_m is None else f", h {float(site_h_m):.6g} m"),
         "time": f"{np.datetime_as_string(when, unit='s')} UTC ({time_rule} in time: {times})",
         "variables": ", ".join(f"{q}={n}" for q, n in pl.names.items()) + f", level={pl.coords['level']}",
-        "interpolation": (
-            f"bilinear in lat/lon: lat {pl.lat_deg[j0]:g}/{pl.lat_deg[j1]:g} x {1 - wj:.6g}/{wj:.6g}, "
-            f"lon {pl.lon_deg[i0]:g}/{pl.lon_deg[i1]:g} x {1 - wi:.6g}/{wi:.6g}"
-        ),
+        "interpolation": pl.cell,
         "altitude": (
             ("geopotential z / g0" if pl.height_kind == "phi" else "geopotential height (gpm)")
             + " to geometric above MSL, z = r0 H / (r0 - H), r0 = 6356766 m (US76)"

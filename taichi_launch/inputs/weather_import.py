@@ -109,7 +109,7 @@ def profiles(
     if kind == "netcdf":
         if lat_deg is None or lon_deg is None:
             raise InputError("a site LAT,LON for a netCDF file", file=path, column="--site", found="none")
-        pl = reanalysis.open_pressure_levels(path)
+        pl = reanalysis.open_pressure_levels(path, lat_deg, lon_deg)
         if mode == "one":
             wanted = [None if time is None else parse_time(time)]
         elif mode == "all":
