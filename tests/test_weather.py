@@ -285,8 +285,10 @@ def test_gfs_cfgrib_and_nomads_names(tmp_path):
         },
         coords={"time": [when], "lev": ("lev", levels, {"units": "millibar"}), "lat": lat, "lon": lon},
     )
+    ds["time"].encoding["units"] = "days since 1-1-1 00:00:0.0"  # as NOMADS writes it
     ds["spfhprs"].encoding["_FillValue"] = 9.999e20
-    ds.to_netcdf(tmp_path / "gfs_nomads.nc")
+    with pytest.warns(xr.SerializationWarning, match="Ambiguous reference date"):  # xarray writing it
+        ds.to_netcdf(tmp_path / "gfs_nomads.nc")
     b = reanalysis.read_reanalysis(tmp_path / "gfs_nomads.nc", *site, when)
     np.testing.assert_allclose(b.wind_N, a.wind_N, rtol=1e-12)
     assert np.isnan(b.specific_humidity[-2:]).all() and np.isfinite(b.specific_humidity[:-2]).all()

@@ -40,6 +40,7 @@ counted in the provenance; a missing humidity counts as dry air.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -125,6 +126,17 @@ def _first(ds, names, what, path, required=True):
     return None
 
 
+def _datetimes(values: np.ndarray, path: Path, name: str) -> np.ndarray:
+    """datetime64[ns] of decoded times (cftime objects, as xarray gives for calendars numpy lacks,
+    through their ISO text)."""
+    if np.issubdtype(values.dtype, np.datetime64):
+        return values.astype("datetime64[ns]")
+    try:
+        return np.array([np.datetime64(v.isoformat(), "ns") for v in values])
+    except (AttributeError, ValueError, TypeError):
+        raise InputError("times xarray decodes to dates (CF units 'hours since ...')", file=path, column=name) from None
+
+
 def _level_pa(ds, name: str, path: Path) -> np.ndarray:
     values = np.asarray(ds[name].values, dtype=np.float64).ravel()
     units = str(ds[name].attrs.get("units", "")).strip().lower()
@@ -148,6 +160,13 @@ def open_pressure_levels(path: str | Path, lat_deg: float, lon_deg: float) -> Pr
     """
     path = check_file(path, "an existing netCDF file (ERA5 or GFS pressure levels)")
     xr = _xarray()
+    with warnings.catch_warnings():  # NOMADS' "days since 1-1-1": xarray pads the year and says so
+        warnings.simplefilter("ignore", xr.SerializationWarning)
+        return _read_columns(xr, path, lat_deg, lon_deg)
+
+
+def _read_columns(xr, path: Path, lat_deg: float, lon_deg: float) -> PressureLevels:
+    """open_pressure_levels' work (its warnings filtered by it)."""
     try:
         ds = xr.open_dataset(path)
     except Exception as exc:  # noqa: BLE001 - any reader failure is a bad file, said in one line
@@ -209,7 +228,7 @@ def open_pressure_levels(path: str | Path, lat_deg: float, lon_deg: float) -> Pr
         if t_name is None:
             raise InputError(f"a time coordinate named one of {list(TIME_NAMES)}", file=path, found="none")
         tv = ds[t_name]
-        times = np.asarray(tv.values).ravel().astype("datetime64[ns]")
+        times = _datetimes(np.asarray(tv.values).ravel(), path, t_name)
         if t_dim is None and times.size != 1:
             raise InputError("a scalar time or a time dimension of the variables", file=path, column=t_name)
         coords["time"] = t_name
