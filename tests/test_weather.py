@@ -591,3 +591,22 @@ def test_times_between_file_times_and_soundings_by_time(tmp_path):
     assert load_atmosphere_csv(both[1].atmosphere).rho[0] > 1.1  # 0-9 m extended down, humid tropical air
     with pytest.raises(InputError, match="not interpolated in time"):
         import_weather(s, tmp_path / "u", times="2024-06-01/2024-06-03/6h")
+
+
+def test_cli_weather_options_and_a_sounding(tmp_path, capsys):
+    f = write_era5(tmp_path / "e.nc")
+    out = tmp_path / "enu"
+    argv = ["weather", str(f), "--site", "4,-58", "--times", "all", "--frame", "ENU", "--calm-above", "100000"]
+    rc = cli.main([*argv, "--no-atmosphere", "--out", str(out), "-q"])
+    assert rc == 0 and "4 profile(s)" in capsys.readouterr().out
+    assert sorted(p.name for p in out.glob("atmosphere_*")) == []
+    w = load_wind_csv(out / "wind_20240601T1800Z.csv")
+    assert w.frame_in == "ENU" and w.altitude_m[-1] == 100e3 and np.all(w.wind_N[-1] == 0.0)
+    np.testing.assert_allclose(w.wind_N[:-1, 1], u_true(ERA5_LEVELS[::-1], 4.0, -58.0, 18.0), rtol=1e-12)
+    assert "# outside the rows: below" in (out / "wind_20240601T1800Z.csv").read_text()
+    s = tmp_path / "soca.html"
+    s.write_text(WYOMING)
+    rc = cli.main(["weather", str(s), "--above", "hold", "--out", str(tmp_path / "soca")])
+    assert rc == 0 and "7 wind levels" in capsys.readouterr().out
+    atm = load_atmosphere_csv(tmp_path / "soca" / "atmosphere_20240601T1200Z.csv")
+    assert atm.h_max == math.floor(6356766.0 * 16650.0 / (6356766.0 - 16650.0))  # held above the top
