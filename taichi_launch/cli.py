@@ -828,6 +828,8 @@ def cmd_weather(args) -> int:
         ok = np.all(np.isfinite(p.wind_N), axis=1)
         top = float(np.max(np.linalg.norm(p.wind_N[ok], axis=1))) if ok.any() else float("nan")
         when = "untimed" if np.isnat(d.time) else np.datetime_as_string(d.time, unit="m")
+        for key, value in p.provenance.items():  # -v: where each profile came from
+            log.debug("%s %s: %s", when, key, value)
         print(
             f"{when}: {d.wind}{'' if d.atmosphere is None else ' ' + str(d.atmosphere)} "
             f"({int(ok.sum())} wind levels {p.altitude_m[0]:.0f}-{p.altitude_m[-1]:.0f} m, max wind {top:.1f} m/s)"

@@ -280,7 +280,7 @@ def _lon_bracket(lon: np.ndarray, x: float, path: Path, column: str):
     g = lon[order]
     lo = g[0]
     xm = lo + (x - lo) % 360.0
-    if g.size >= 2 and xm <= g[-1]:
+    if g.size == 1 or xm <= g[-1]:
         return _bracket(lon, float(xm), "site longitude", path, column)
     step = np.diff(g)
     gap = lo + 360.0 - g[-1]
