@@ -610,3 +610,33 @@ def test_cli_weather_options_and_a_sounding(tmp_path, capsys):
     assert rc == 0 and "7 wind levels" in capsys.readouterr().out
     atm = load_atmosphere_csv(tmp_path / "soca" / "atmosphere_20240601T1200Z.csv")
     assert atm.h_max == math.floor(6356766.0 * 16650.0 / (6356766.0 - 16650.0))  # held above the top
+
+
+@pytest.mark.slow
+def test_a_season_flies_the_same_on_both_backends(tmp_path, ti_cpu):
+    """The four imported profiles flown one per member (dist = "list"), with the 06:00 atmosphere:
+    the Taichi kernel matches the numpy reference (1e-9, the project's parity rule)."""
+    from taichi_launch.campaign_config import load_campaign
+    from taichi_launch.kernels.backend import Session
+
+    out = tmp_path / "season"
+    import_weather(write_era5(tmp_path / "e.nc"), out, lat_deg=5.24, lon_deg=-57.77, times="all")
+    snippet = (out / "winds.toml").read_text().replace('dist = "discrete"', 'dist = "list"')
+    snippet = snippet.replace(
+        '# atmosphere_file = "atmosphere_20240601T0000Z.csv"', 'atmosphere_file = "atmosphere_20240601T0600Z.csv"'
+    )
+    (out / "c.toml").write_text(
+        '[campaign]\nname = "season"\nkind = "montecarlo"\nmembers = 4\nseed = 5\n'
+        '[vehicle]\nfile = "shipped:vehicles/reference_launcher.toml"\n'
+        '[turbulence]\nmodel = "off"\n[simulation]\nduration_s = 3.0\n' + snippet
+    )
+    c = load_campaign(out / "c.toml")
+    np.testing.assert_array_equal(c.members().constants["wind.profile"], [0.0, 1.0, 2.0, 3.0])
+    setup = c.chunk_setup(slice(0, 4))
+    ref = api.run(setup, backend="numpy").summary
+    ker = api.run(setup, backend="taichi", session=Session("cpu")).summary
+    cols = [k for k in ref.select_dtypes("number").columns if k in ker.columns]
+    a, b = ref[cols].to_numpy(dtype=float), ker[cols].to_numpy(dtype=float)
+    scale = np.maximum(np.abs(a), 1e-6)
+    assert np.nanmax(np.abs(a - b) / scale) < 1e-9
+    assert len(np.unique(ref["altitude_end"].round(6))) == 4  # four winds, four flights
