@@ -640,3 +640,23 @@ def test_a_season_flies_the_same_on_both_backends(tmp_path, ti_cpu):
     scale = np.maximum(np.abs(a), 1e-6)
     assert np.nanmax(np.abs(a - b) / scale) < 1e-9
     assert len(np.unique(ref["altitude_end"].round(6))) == 4  # four winds, four flights
+
+
+def test_relative_humidity_gives_the_specific_humidity(tmp_path):
+    # saturation over water at 20 C and over ice at -30 C: 2339 Pa and 38.0 Pa (WMO-No. 8 / Murphy
+    # & Koop 2005, QJRMS 131, eqs. 10 and 7: 2338.8 and 37.98 Pa); at 273.16 K both are 611.21 Pa
+    es = weather.saturation_vapour_pressure(np.array([293.15, 243.15, 273.16]))
+    # Tetens' fit: 1.3e-3 low at 20 C, within 3e-3 over ice at -30 C
+    assert es[0] == pytest.approx(2338.8, rel=2e-3) and es[1] == pytest.approx(37.98, rel=3e-3)
+    assert es[2] == pytest.approx(611.21, rel=1e-15)
+    f = write_era5(tmp_path / "q.nc", humidity=False)
+    with xr.open_dataset(f) as opened:
+        ds = opened.load()
+    ds["r"] = xr.full_like(ds["t"], 50.0)
+    ds.to_netcdf(tmp_path / "r.nc")
+    prof = reanalysis.read_reanalysis(tmp_path / "r.nc", 2.0, 302.0, T0)
+    e = 0.5 * weather.saturation_vapour_pressure(prof.temperature_K)
+    np.testing.assert_allclose(prof.specific_humidity, weather.EPS * e / (prof.pressure_Pa - (1 - weather.EPS) * e))
+    assert prof.specific_humidity[0] > 1e-4 and "r=r" in prof.provenance["variables"]
+    with_q = reanalysis.read_reanalysis(write_era5(tmp_path / "both.nc"), 2.0, 302.0, T0)
+    assert "r=" not in with_q.provenance["variables"]  # q preferred (the file has no r here)

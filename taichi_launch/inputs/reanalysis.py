@@ -11,7 +11,9 @@ northward wind v    ``v``, ``VGRD``, ``vgrdprs`` [m/s]
 temperature         ``t``, ``TMP``, ``tmpprs`` [K]
 height              ``z`` geopotential [m^2 s^-2] (ERA5); or geopotential height [gpm]
                     ``gh`` (cfgrib GFS), ``HGT``, ``hgtprs``
-specific humidity   optional: ``q``, ``SPFH``, ``spfhprs`` [kg/kg] (rho with T_v)
+specific humidity   optional: ``q``, ``SPFH``, ``spfhprs`` [kg/kg] (rho with T_v); without it
+                    the relative humidity ``r``, ``RH``, ``rhprs`` [%] gives it
+                    (``weather.specific_humidity_from_rh``, ECMWF's mixed-phase saturation)
 pressure level      ``pressure_level`` (new CDS), ``level`` (old CDS), ``isobaricInhPa``
                     (cfgrib), ``lev`` (NOMADS), ``plev``, ``isobaric``; hPa unless the
                     coordinate's ``units`` say Pa (``plev`` without units: Pa, CF's habit)
@@ -22,7 +24,7 @@ time                ``valid_time`` (new CDS; cfgrib's valid time), else ``time``
 ==================  =====================================================================
 
 Every other dimension must have size 1 (an ensemble ``number`` or ERA5's ``expver`` of size > 1
-is an error: select one first). Relative humidity (``r``, ``RH``) is not used.
+is an error: select one first).
 
 Interpolation, both exact for fields linear in each coordinate:
 
@@ -54,6 +56,7 @@ from taichi_launch.inputs.weather import (
     geometric_from_geopotential,
     parse_time,
     sha256,
+    specific_humidity_from_rh,
 )
 from taichi_launch.reference.atmosphere import geometric_height
 
@@ -66,6 +69,7 @@ NAMES: dict[str, tuple[tuple[str, str], ...]] = {
     "t": (("t", ""), ("TMP", ""), ("tmpprs", "")),
     "height": (("z", "phi"), ("gh", "gpm"), ("HGT", "gpm"), ("hgtprs", "gpm")),
     "q": (("q", ""), ("SPFH", ""), ("spfhprs", "")),
+    "r": (("r", ""), ("RH", ""), ("rhprs", "")),
 }
 LEVEL_NAMES = ("pressure_level", "level", "isobaricInhPa", "lev", "plev", "isobaric")
 LAT_NAMES = ("latitude", "lat")
@@ -172,7 +176,9 @@ def _read_columns(xr, path: Path, lat_deg: float, lon_deg: float) -> PressureLev
     except Exception as exc:  # noqa: BLE001 - any reader failure is a bad file, said in one line
         raise InputError(f"a netCDF file xarray can read ({type(exc).__name__}: {exc})", file=path) from None
     with ds:
-        names = {q: _first(ds, [n for n, _ in NAMES[q]], f"{q} variable", path, q != "q") for q in NAMES}
+        names = {q: _first(ds, [n for n, _ in NAMES[q]], f"{q} variable", path, q not in "qr") for q in NAMES}
+        if names["q"] is not None:
+            names["r"] = None  # the specific humidity when both are given
         kinds = {n: k for n, k in NAMES["height"]}
         coords = {
             "level": _first(ds, LEVEL_NAMES, "pressure-level coordinate", path),
@@ -370,7 +376,12 @@ def read_reanalysis(
             found=f"{z[k]:.2f} m at {p[k] / 100.0:g} hPa",
         )
     wind = np.stack([at["v"][order], at["u"][order], np.zeros(order.size)], axis=1)
-    q = at["q"][order] if "q" in at else None
+    if "q" in at:
+        q = at["q"][order]
+    elif "r" in at:
+        q = specific_humidity_from_rh(at["r"][order], at["t"][order], pl.pressure_Pa[order])
+    else:
+        q = None
     times = ", ".join(f"{np.datetime_as_string(pl.times[i], unit='s')} x {w:.6g}" for i, w in tw)
     prov = {
         "source": f"{pl.path.name} ({pl.kind} pressure levels, netCDF)",

@@ -77,6 +77,8 @@ __all__ = [
     "sha256",
     "parse_time",
     "first_not_increasing",
+    "saturation_vapour_pressure",
+    "specific_humidity_from_rh",
     "write_wind_csv",
     "write_atmosphere_csv",
     "atmosphere_rows",
@@ -162,6 +164,28 @@ def air_density(p_Pa, T_K, q=None):
 def sound_speed(T_K, q=None):
     """a = sqrt(gamma R_d T_v) [m/s], gamma = 1.4 (as air_density). Shape-preserving."""
     return np.sqrt(GAMMA * R_DRY * _virtual(T_K, q))
+
+
+def saturation_vapour_pressure(T_K):
+    """Saturation vapour pressure [Pa] as the ECMWF IFS defines it for its relative humidity
+    (ERA5's ``r``; IFS documentation, Part IV: Physical Processes, the moist physics' saturation
+    vapour pressure): Tetens' form
+    e = a1 exp(a3 (T - T0) / (T - a4)), a1 = 611.21 Pa, T0 = 273.16 K, over water (a3 = 17.502,
+    a4 = 32.19 K) and ice (a3 = 22.587, a4 = -0.7 K), mixed below T0 with the weight
+    ((T - Ti) / (T0 - Ti))^2 of water, Ti = 250.16 K (all ice below Ti). Shape-preserving."""
+    T = np.asarray(T_K, dtype=np.float64)
+    t0, ti = 273.16, 250.16
+    water = 611.21 * np.exp(17.502 * (T - t0) / (T - 32.19))
+    ice = 611.21 * np.exp(22.587 * (T - t0) / (T + 0.7))
+    alpha = np.clip((T - ti) / (t0 - ti), 0.0, 1.0) ** 2  # the phase weight, not a clamp of data
+    return alpha * water + (1.0 - alpha) * ice
+
+
+def specific_humidity_from_rh(rh_percent, T_K, p_Pa):
+    """Specific humidity [kg/kg] from relative humidity [%], T [K] and p [Pa]: e = rh/100 e_s(T)
+    (:func:`saturation_vapour_pressure`), q = eps e / (p - (1 - eps) e). Shape-preserving."""
+    e = np.asarray(rh_percent, dtype=np.float64) / 100.0 * saturation_vapour_pressure(T_K)
+    return EPS * e / (np.asarray(p_Pa, dtype=np.float64) - (1.0 - EPS) * e)
 
 
 def extend_down(z0, z1, T0, T1, p0, z_to=0.0):
