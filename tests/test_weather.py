@@ -257,7 +257,7 @@ def test_gfs_cfgrib_and_nomads_names(tmp_path):
         {"u": (dims3, f["u"][0]), "v": (dims3, f["v"][0]), "t": (dims3, f["t"][0]), "gh": (dims3, gh[0])},
         coords={
             "isobaricInhPa": ("isobaricInhPa", levels, {"units": "hPa"}),
-            "latitude": lat[::-1] * 0 + lat,
+            "latitude": lat,
             "longitude": lon,
             "time": T0,
             "step": np.timedelta64(3, "h"),
@@ -496,7 +496,8 @@ def test_parse_times():
 def test_a_season_of_winds_flies_in_a_campaign(tmp_path):
     """Four times of a synthetic ERA5 file become four wind profiles; a campaign chooses among them
     with the written lines; a member flown on numpy records the analytic wind and density."""
-    f = write_era5(tmp_path / "e.nc", humidity=False)
+    levels = np.append(ERA5_LEVELS, 1050.0)  # a level under the sea (as ERA5's 1000 hPa in a high)
+    f = write_era5(tmp_path / "e.nc", humidity=False, levels=levels)
     out = tmp_path / "winds"
     lat = 5.24
     done = import_weather(f, out, lat_deg=lat, lon_deg=-57.77, times="all")
@@ -517,13 +518,14 @@ def test_a_season_of_winds_flies_in_a_campaign(tmp_path):
     for d, w in zip(done, c.winds):
         np.testing.assert_array_equal(w.wind_N, d.profile.wind_N)
     assert set(np.unique(c.members().constants["wind.profile"])) <= {0.0, 1.0, 2.0, 3.0}
-    # fly the 12:00 profile with its atmosphere on numpy, 8 s from the pad
+    # fly the 12:00 profile with its atmosphere on numpy, 4 s from the pad (through the rows at
+    # about -250 m and 110 m)
     d = done[2]
     res = api.simulate(
         wind=d.wind,
         atmosphere_file=d.atmosphere,
         n_members=1,
-        duration=8.0,
+        duration=4.0,
         turbulence="off",
         history_members=[0],
         lat_deg=lat,
@@ -534,16 +536,17 @@ def test_a_season_of_winds_flies_in_a_campaign(tmp_path):
     alt = h["altitude"].to_numpy()
     assert alt.max() > alt.min() + 50.0  # it flew
     z = d.profile.altitude_m
-    p = ERA5_LEVELS[::-1]
+    p = np.sort(levels)[::-1]
+    assert z[0] < 0.0 <= alt.min() and alt.max() < z[1]
     expected_n = np.interp(alt, z, v_true(p, lat, -57.77, hours))
     expected_e = np.interp(alt, z, u_true(p, lat, -57.77, hours))
     np.testing.assert_allclose(h["wind_n"].to_numpy(), expected_n, rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(h["wind_e"].to_numpy(), expected_e, rtol=1e-9, atol=1e-9)
-    # the air: below the lowest level (~110 m) the hydrostatic extension, above it the levels
+    # the air: log-linear between the levels (the lowest is below 0 m: nothing extended)
     rho_levels = p * 100.0 / (R_D * t_true(p, lat, -57.77, hours))
-    above = alt > z[0] + 1.0
-    expected_rho = np.exp(np.interp(alt[above], z, np.log(rho_levels)))
-    np.testing.assert_allclose(h["rho"].to_numpy()[above], expected_rho, rtol=1e-6)  # the 1 m resampling
+    expected_rho = np.exp(np.interp(alt, z, np.log(rho_levels)))
+    np.testing.assert_allclose(h["rho"].to_numpy(), expected_rho, rtol=1e-6)  # the 1 m resampling
+    assert "none needed" in d.atmosphere.read_text()
     assert res.summary.iloc[0]["n_atm_clamp"] == 0
 
 
