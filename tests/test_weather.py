@@ -663,3 +663,11 @@ def test_relative_humidity_gives_the_specific_humidity(tmp_path):
     assert prof.specific_humidity[0] > 1e-4 and "r=r" in prof.provenance["variables"]
     with_q = reanalysis.read_reanalysis(write_era5(tmp_path / "both.nc"), 2.0, 302.0, T0)
     assert "r=" not in with_q.provenance["variables"]  # q preferred (the file has no r here)
+
+
+def test_a_site_given_for_a_sounding_is_said_unused(tmp_path, caplog):
+    s = tmp_path / "soca.html"
+    s.write_text(WYOMING)
+    with caplog.at_level("WARNING", logger="taichi_launch"):
+        (d,) = import_weather(s, tmp_path / "o", lat_deg=1.0, lon_deg=2.0)
+    assert "--site is not used for a sounding" in caplog.text and "lat 4.83" in d.profile.provenance["site"]

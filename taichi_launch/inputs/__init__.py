@@ -1,1 +1,2 @@
-"""Loaders for user files (CSV tables, TOML configs). Host-side only; no physics here."""
+"""Loaders for user files (CSV tables, TOML configs, weather files: netCDF and soundings). Host-side only;
+no simulation physics here."""

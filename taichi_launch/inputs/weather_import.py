@@ -16,6 +16,7 @@ the campaign lines that fly them, paths relative to the output folder:
 
 from __future__ import annotations
 
+import logging
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,6 +27,8 @@ from taichi_launch.errors import InputError
 from taichi_launch.inputs import reanalysis, sounding
 from taichi_launch.inputs.files import check_file
 from taichi_launch.inputs.weather import ABOVE_RULES, WeatherProfile, parse_time, write_atmosphere_csv, write_wind_csv
+
+log = logging.getLogger("taichi_launch")
 
 __all__ = ["KINDS", "Imported", "file_kind", "parse_times", "profiles", "import_weather"]
 
@@ -125,6 +128,8 @@ def profiles(
             prof = reanalysis.read_reanalysis(pl, lat_deg, lon_deg, t, time_rule, site_h_m)
             out.append((pl.times[0] if t is None else t, prof))
         return out
+    if lat_deg is not None or lon_deg is not None:
+        log.warning("--site is not used for a sounding: %s is at its station (named in the files)", Path(path).name)
     every = sounding.read_soundings(path, kind)
     if mode == "one":
         prof = sounding.read_sounding(path, time, kind, superadiabatic)
