@@ -190,6 +190,11 @@ def _read_columns(xr, path: Path, lat_deg: float, lon_deg: float) -> PressureLev
         lon = np.asarray(ds[coords["lon"]].values, dtype=np.float64).ravel()
         j0, j1, wj = _bracket(lat, float(lat_deg), "site latitude", path, "lat_deg")
         i0, i1, wi = _lon_bracket(lon, float(lon_deg), path, "lon_deg")
+        # the cell as one block read per variable (a chunked, compressed file inflates each chunk once):
+        # the two latitudes are neighbours in the file; the longitudes too unless the grid wraps
+        js, is_ = sorted({j0, j1}), sorted({i0, i1})
+        lat_sel = slice(js[0], js[-1] + 1)
+        lon_sel = slice(is_[0], is_[-1] + 1) if is_[-1] - is_[0] <= 1 else is_
         corners = [(j0, i0, (1.0 - wj) * (1.0 - wi)), (j0, i1, (1.0 - wj) * wi), (j1, i0, wj * (1.0 - wi))]
         corners.append((j1, i1, wj * wi))
         fields = {}
@@ -222,11 +227,12 @@ def _read_columns(xr, path: Path, lat_deg: float, lon_deg: float) -> PressureLev
             da = da.squeeze([d for d in rest if d not in tdims])
             if tdims:
                 t_dim = tdims[0]
-            order = ([t_dim] if tdims else []) + [role_dims["level"]]
+            order = ([t_dim] if tdims else []) + [role_dims["level"], role_dims["lat"], role_dims["lon"]]
+            block = da.isel({role_dims["lat"]: lat_sel, role_dims["lon"]: lon_sel}).transpose(*order)
+            values = np.asarray(block.values, dtype=np.float64)  # (T, K, 1|2, 1|2): only the cell is read
             arr = 0.0
-            for j, i, w in corners:  # one grid column at a time: only these are read from the file
-                col = da.isel({role_dims["lat"]: j, role_dims["lon"]: i}).transpose(*order)
-                arr = arr + w * np.asarray(col.values, dtype=np.float64)
+            for j, i, w in corners:
+                arr = arr + w * values[..., js.index(j), is_.index(i)]
             fields[q] = np.asarray(arr) if tdims else np.asarray(arr)[None]
         sizes = {q: a.shape[0] for q, a in fields.items()}
         if len(set(sizes.values())) != 1:
