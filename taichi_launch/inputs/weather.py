@@ -16,7 +16,7 @@ Conventions (docs/formats.md, "Real weather"):
 * altitude: geometric height above mean sea level [m]. Geopotential Phi [m^2 s^-2] becomes
   geopotential height H = Phi / g0 (g0 = 9.80665 m s^-2, the WMO/ECMWF constant) and then
   geometric height z = r0 H / (r0 - H) with r0 = 6,356,766 m, the US Standard Atmosphere 1976's
-  eq. 18 inverted (``reference.atmosphere.geometric_height``). The simulation's altitude is
+  H = r0 z / (r0 + z) inverted (``reference.atmosphere.geometric_height``). The simulation's altitude is
   measured from its reference surface (sphere or WGS-84 ellipsoid); the geoid undulation
   (within +-110 m) is not applied.
 * wind: the velocity the air moves WITH (towards), NED [north, east, down] m/s; reanalysis
@@ -134,7 +134,7 @@ class WeatherProfile:
 # --------------------------------------------------------------------------- conversions
 def geometric_from_geopotential(phi_m2_s2):
     """Geometric altitude z [m] of geopotential Phi [m^2 s^-2]: H = Phi / g0 (g0 = 9.80665),
-    then z = r0 H / (r0 - H), r0 = 6,356,766 m (US76, 1976, eq. 18 inverted). Shape-preserving."""
+    then z = r0 H / (r0 - H), r0 = 6,356,766 m (US76's H = r0 z / (r0 + z) inverted). Shape-preserving."""
     return geometric_height(np.asarray(phi_m2_s2, dtype=np.float64) / G0)
 
 
