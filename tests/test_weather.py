@@ -671,3 +671,23 @@ def test_a_site_given_for_a_sounding_is_said_unused(tmp_path, caplog):
     with caplog.at_level("WARNING", logger="taichi_launch"):
         (d,) = import_weather(s, tmp_path / "o", lat_deg=1.0, lon_deg=2.0)
     assert "--site is not used for a sounding" in caplog.text and "lat 4.83" in d.profile.provenance["site"]
+
+
+def test_a_level_missing_at_a_corner_is_left_out_and_named(tmp_path):
+    f = write_era5(tmp_path / "e.nc")
+    with xr.open_dataset(f) as opened:
+        ds = opened.load()
+    u = ds["u"].values.copy()
+    k500 = int(np.flatnonzero(ds["pressure_level"].values == 500.0)[0])
+    j = int(np.flatnonzero(ds["latitude"].values == 2.0)[0])
+    i = int(np.flatnonzero(ds["longitude"].values == 302.5)[0])
+    u[:, k500, j, i] = np.nan  # a fill value at one corner of the site's cell
+    ds["u"] = (ds["u"].dims, u)
+    ds.to_netcdf(tmp_path / "gap.nc")
+    prof = reanalysis.read_reanalysis(tmp_path / "gap.nc", 2.2, 302.3, T0)
+    assert prof.pressure_Pa.size == ERA5_LEVELS.size - 1 and 50000.0 not in prof.pressure_Pa
+    assert "left out, incomplete at the site: 500 hPa" in prof.provenance["levels"]
+    p = np.sort(ERA5_LEVELS[ERA5_LEVELS != 500.0])[::-1]
+    np.testing.assert_allclose(prof.wind_N[:, 1], u_true(p, 2.2, -57.7, 0.0), rtol=1e-12)
+    far = reanalysis.read_reanalysis(tmp_path / "gap.nc", 4.2, 304.3, T0)  # a cell without the gap
+    assert far.pressure_Pa.size == ERA5_LEVELS.size
