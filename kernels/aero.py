@@ -11,7 +11,7 @@ from typing import NamedTuple
 
 import taichi as ti
 
-from taichi_launch.kernels import table
+from taichi_launch.kernels import polymath, table
 
 __all__ = [
     "vec6",
@@ -45,9 +45,9 @@ def aero_angles(v_rel_B):
     V = ti.sqrt(u * u + v * v + w * w)
     alpha, beta, alpha_tot = 0.0, 0.0, 0.0
     if V != 0.0:
-        alpha = ti.atan2(w, u)
-        beta = ti.atan2(v, ti.sqrt(u * u + w * w))
-        alpha_tot = ti.atan2(ti.sqrt(v * v + w * w), u)
+        alpha = polymath.atan2(w, u)
+        beta = polymath.atan2(v, ti.sqrt(u * u + w * w))
+        alpha_tot = polymath.atan2(ti.sqrt(v * v + w * w), u)
     return V, alpha, beta, alpha_tot
 
 
@@ -201,7 +201,7 @@ def roll_angle(v_rel_B):
     """phi_a = atan2(v, w) [rad] in (-pi, pi]; 0 where v = w = 0 (numpy twin's docstring)."""
     phi = 0.0
     if v_rel_B[1] != 0.0 or v_rel_B[2] != 0.0:
-        phi = ti.atan2(v_rel_B[1], v_rel_B[2])
+        phi = polymath.atan2(v_rel_B[1], v_rel_B[2])
     return phi
 
 
@@ -226,13 +226,13 @@ def body_coefficients(C, axes: ti.template(), alpha, beta, phi_a):
     ("body", "wind", "missile"; compile-time), alpha, beta, phi_a [rad] (numpy twin)."""
     out = C
     if ti.static(axes == "wind"):
-        sa, ca, sb, cb = ti.sin(alpha), ti.cos(alpha), ti.sin(beta), ti.cos(beta)
+        sa, ca, sb, cb = polymath.sin(alpha), polymath.cos(alpha), polymath.sin(beta), polymath.cos(beta)
         d, y, lift = C[0], C[1], C[2]
         out[0] = d * (ca * cb) - y * (ca * sb) - lift * sa
         out[1] = d * sb + y * cb
         out[2] = d * (sa * cb) - y * (sa * sb) + lift * ca
     elif ti.static(axes == "missile"):
-        sp, cp = ti.sin(phi_a), ti.cos(phi_a)
+        sp, cp = polymath.sin(phi_a), polymath.cos(phi_a)
         for j, k in ti.static(((1, 2), (4, 5))):
             out[j] = C[j] * cp + C[k] * sp
             out[k] = -C[j] * sp + C[k] * cp

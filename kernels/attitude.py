@@ -6,6 +6,7 @@ simulation is a compile-time switch between ``attitude_improved`` and ``attitude
 
 import taichi as ti
 
+from taichi_launch.kernels import polymath
 from taichi_launch.kernels.quaternion import dcm_to_quat, quat_conj, quat_mul, quat_normalize, quat_to_dcm
 from taichi_launch.reference.attitude import THETA_SMALL
 
@@ -30,8 +31,8 @@ def attitude_improved(q, w_I, dw_I, dt):
     dq = ti.math.vec4(1.0, small[0], small[1], small[2])
     if theta > THETA_SMALL:
         half = 0.5 * theta
-        s = ti.sin(half) / n
-        dq = ti.math.vec4(ti.cos(half), w_mid[0] * s, w_mid[1] * s, w_mid[2] * s)
+        s = polymath.sin(half) / n
+        dq = ti.math.vec4(polymath.cos(half), w_mid[0] * s, w_mid[1] * s, w_mid[2] * s)
     return quat_normalize(quat_mul(dq, q))
 
 
@@ -57,4 +58,4 @@ def attitude_previous(q, w_I, dt):
 def attitude_error(q_ref, q):
     """Angular distance 2 acos(|(q_ref^-1 (x) q)_w|), rad, |.| clipped to 1 (eqs. 5.5-5.6)."""
     q_err = quat_mul(quat_conj(q_ref), q)
-    return 2.0 * ti.acos(ti.min(ti.abs(q_err[0]), 1.0))
+    return 2.0 * polymath.acos(ti.min(ti.abs(q_err[0]), 1.0))

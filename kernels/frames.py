@@ -10,6 +10,7 @@ of eq. 5.18 as printed), ``R_NE`` has columns [n, e, d], longitude 0 on the spin
 import taichi as ti
 
 from taichi_launch.constants import JD_J2000, OMEGA_E, R_EQ, WGS84_F
+from taichi_launch.kernels import polymath
 from taichi_launch.reference.frames import (
     ALTITUDE_MODELS,
     B_POLAR,
@@ -49,8 +50,8 @@ def earth_rotation_angle(jd_int: ti.f64, jd_frac: ti.f64, t: ti.f64) -> ti.f64:
 @ti.func
 def r_theta(theta: ti.f64) -> ti.math.mat3:
     """ECI -> ECEF matrix (eqs. 5.18–5.19, transposed as printed): r_E = R_theta r_I."""
-    c = ti.cos(theta)
-    s = ti.sin(theta)
+    c = polymath.cos(theta)
+    s = polymath.sin(theta)
     return ti.math.mat3([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
@@ -75,16 +76,16 @@ def corotation_velocity(r_I: ti.math.vec3, omega_e: ti.f64 = OMEGA_E) -> ti.math
 @ti.func
 def _longitude(x: ti.f64, y: ti.f64) -> ti.f64:
     """atan2(y, x) [rad], 0 on the spin axis."""
-    return ti.select((x == 0.0) & (y == 0.0), 0.0, ti.atan2(y, x))
+    return ti.select((x == 0.0) & (y == 0.0), 0.0, polymath.atan2(y, x))
 
 
 @ti.func
 def ned_to_ecef_wgs84(lat: ti.f64, lon: ti.f64) -> ti.math.mat3:
     """NED -> ECEF matrix [n, e, d] at latitude/longitude [rad] (geodetic normal for geodetic lat)."""
-    sp = ti.sin(lat)
-    cp = ti.cos(lat)
-    sl = ti.sin(lon)
-    cl = ti.cos(lon)
+    sp = polymath.sin(lat)
+    cp = polymath.cos(lat)
+    sl = polymath.sin(lon)
+    cl = polymath.cos(lon)
     return ti.math.mat3([[-sp * cl, -sl, -cp * cl], [-sp * sl, cl, -cp * sl], [cp, 0.0, -sp]])
 
 
@@ -114,26 +115,26 @@ def geodetic_from_ecef(r_E: ti.math.vec3):
     y = r_E[1]
     z = r_E[2]
     p = ti.sqrt(x * x + y * y)
-    beta = ti.atan2(z, (1.0 - WGS84_F) * p)
+    beta = polymath.atan2(z, (1.0 - WGS84_F) * p)
     lat = beta
     for _ in ti.static(range(BOWRING_ITERATIONS)):
-        sb = ti.sin(beta)
-        cb = ti.cos(beta)
-        lat = ti.atan2(z + EP2 * B_POLAR * sb * sb * sb, p - E2 * R_EQ * cb * cb * cb)
-        beta = ti.atan2((1.0 - WGS84_F) * ti.sin(lat), ti.cos(lat))
-    sp = ti.sin(lat)
-    h = p * ti.cos(lat) + z * sp - R_EQ * ti.sqrt(1.0 - E2 * sp * sp)
+        sb = polymath.sin(beta)
+        cb = polymath.cos(beta)
+        lat = polymath.atan2(z + EP2 * B_POLAR * sb * sb * sb, p - E2 * R_EQ * cb * cb * cb)
+        beta = polymath.atan2((1.0 - WGS84_F) * polymath.sin(lat), polymath.cos(lat))
+    sp = polymath.sin(lat)
+    h = p * polymath.cos(lat) + z * sp - R_EQ * ti.sqrt(1.0 - E2 * sp * sp)
     return lat, _longitude(x, y), h
 
 
 @ti.func
 def ecef_from_geodetic(lat: ti.f64, lon: ti.f64, h: ti.f64) -> ti.math.vec3:
     """ECEF position [m] of WGS-84 geodetic lat, lon [rad] and height h [m]."""
-    sp = ti.sin(lat)
-    cp = ti.cos(lat)
+    sp = polymath.sin(lat)
+    cp = polymath.cos(lat)
     n_r = R_EQ / ti.sqrt(1.0 - E2 * sp * sp)
     xy = (n_r + h) * cp
-    return ti.math.vec3(xy * ti.cos(lon), xy * ti.sin(lon), (n_r * (1.0 - E2) + h) * sp)
+    return ti.math.vec3(xy * polymath.cos(lon), xy * polymath.sin(lon), (n_r * (1.0 - E2) + h) * sp)
 
 
 @ti.func

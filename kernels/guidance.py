@@ -6,7 +6,7 @@ specification). Tables (the pitch program) are 1-D f64 fields.
 
 import taichi as ti
 
-from taichi_launch.kernels import table
+from taichi_launch.kernels import polymath, table
 from taichi_launch.kernels.quaternion import (
     dcm_to_quat,
     quat_conj,
@@ -47,8 +47,8 @@ def pitch_command(t, pitch_t: ti.template(), pitch_rad: ti.template()):
 @ti.func
 def ned_attitude(pitch, azimuth, R_NE, R_EI):
     """Quaternion of yaw = azimuth, pitch, roll 0 (3-2-1 from NED); R_NE NED->ECEF, R_EI ECEF->ECI."""
-    cp, sp = ti.cos(pitch), ti.sin(pitch)
-    ca, sa = ti.cos(azimuth), ti.sin(azimuth)
+    cp, sp = polymath.cos(pitch), polymath.sin(pitch)
+    ca, sa = polymath.cos(azimuth), polymath.sin(azimuth)
     R_NB = ti.math.mat3([[cp * ca, -sa, sp * ca], [cp * sa, ca, sp * sa], [-sp, 0.0, cp]])
     return quat_normalize(dcm_to_quat(R_EI @ R_NE @ R_NB))
 
@@ -57,8 +57,8 @@ def ned_attitude(pitch, azimuth, R_NE, R_EI):
 def velocity_pitch(v_E, R_NE, azimuth):
     """Elevation [rad] of the Earth-relative velocity v_E (ECEF) in the launch plane."""
     v_N = R_NE.transpose() @ v_E
-    along = v_N[0] * ti.cos(azimuth) + v_N[1] * ti.sin(azimuth)
-    return ti.atan2(-v_N[2], along)
+    along = v_N[0] * polymath.cos(azimuth) + v_N[1] * polymath.sin(azimuth)
+    return polymath.atan2(-v_N[2], along)
 
 
 @ti.func
@@ -67,7 +67,7 @@ def attitude_error_body(q, q_cmd):
     qe = quat_normalize(quat_mul(q_cmd, quat_conj(q)))
     vec = ti.math.vec3(qe[1], qe[2], qe[3])
     s = vec.norm()
-    angle = 2.0 * ti.atan2(s, qe[0])
+    angle = 2.0 * polymath.atan2(s, qe[0])
     scale = 2.0
     if s > 1e-300:
         scale = angle / s
@@ -103,7 +103,7 @@ def inclination_velocity(r_I, v_I, incl):
     hm = hv.norm()
     n = hv / hm
     r = r_I.norm()
-    i = ti.acos(n[2])
+    i = polymath.acos(n[2])
     node = ti.math.vec3(0.0, 0.0, 1.0).cross(n)
     node = node / node.norm()
     cos_u = r_I.dot(node) / r
@@ -113,7 +113,7 @@ def inclination_velocity(r_I, v_I, incl):
 @ti.func
 def thrust_integrals(T, tau, ve):
     """b0, b1, c0, c1 of (T2) over a burn of T [s]."""
-    b0 = -ve * ti.log(1.0 - T / tau)
+    b0 = -ve * polymath.log(1.0 - T / tau)
     b1 = b0 * tau - ve * T
     c0 = b0 * T - b1
     c1 = c0 * tau - 0.5 * ve * T * T
@@ -152,7 +152,7 @@ def _limit(f):
 def burn_time(dh, r, r_T, fh0, fhT, tau, ve):
     """The burn time of (T4)."""
     b0 = dh / (0.25 * (r + r_T) * (fh0 + fhT))
-    return tau * (1.0 - ti.exp(-b0 / ve))
+    return tau * (1.0 - polymath.exp(-b0 / ve))
 
 
 @ti.func
@@ -197,7 +197,7 @@ def apogee_steering(A0, r, rdot, h, v_n, T, tau, ve, a_T, mu, r_target):
 @ti.func
 def insertion_steering(T0, r, rdot, h, v_n, tau, ve, a_T, mu, r_target, h_target):
     """One cycle of the insertion law: (A, B, T, f_n, limited)."""
-    T = tau * (1.0 - ti.exp(-(ti.abs(h_target / r_target - h / r) + ti.abs(rdot)) / ve))
+    T = tau * (1.0 - polymath.exp(-(ti.abs(h_target / r_target - h / r) + ti.abs(rdot)) / ve))
     if T0 == T0:  # a finite T0 > 0 of the previous cycle (NaN compares false)
         if T0 > 0.0 and T0 < ti.math.inf:
             T = T0
@@ -226,8 +226,8 @@ def steering_attitude(r_I, n_T, f_r, f_n, R_NE, R_EI):
     f_h = horizontal_fraction(fr, fn)
     u_I = fr * r_hat + fn * n_T + f_h * n_T.cross(r_hat)
     u_N = R_NE.transpose() @ (R_EI.transpose() @ u_I)
-    pitch = ti.atan2(-u_N[2], ti.sqrt(u_N[0] ** 2 + u_N[1] ** 2))
-    azimuth = ti.atan2(u_N[1], u_N[0])
+    pitch = polymath.atan2(-u_N[2], ti.sqrt(u_N[0] ** 2 + u_N[1] ** 2))
+    azimuth = polymath.atan2(u_N[1], u_N[0])
     return ned_attitude(pitch, azimuth, R_NE, R_EI), lim_r | lim_n
 
 

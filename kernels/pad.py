@@ -2,7 +2,7 @@
 
 import taichi as ti
 
-from taichi_launch.kernels import quaternion
+from taichi_launch.kernels import polymath, quaternion
 
 __all__ = ["earth_fixed_step", "released", "flight_time", "horizontal_drift"]
 
@@ -12,9 +12,9 @@ def earth_fixed_step(r_I, v_I, w_I, q, omega_e: ti.f64, dt: ti.f64):
     """The Earth-fixed state one step dt [s] later (vectors rotated by omega_e dt about ECI z,
     the attitude composed with that rotation). Returns (r, v, w, q)."""
     a = omega_e * dt
-    c, s = ti.cos(a), ti.sin(a)
+    c, s = polymath.cos(a), polymath.sin(a)
     R = ti.math.mat3([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    qz = ti.math.vec4(ti.cos(a / 2), 0.0, 0.0, ti.sin(a / 2))
+    qz = ti.math.vec4(polymath.cos(a / 2), 0.0, 0.0, polymath.sin(a / 2))
     return R @ r_I, R @ v_I, R @ w_I, quaternion.quat_mul(qz, q)
 
 

@@ -8,6 +8,7 @@ numpy) and split into the key words (low 32 bits, high 32 bits) here.
 
 import taichi as ti
 
+from taichi_launch.kernels import polymath
 from taichi_launch.reference.rng import PHILOX_M0, PHILOX_M1, PHILOX_ROUNDS, PHILOX_W0, PHILOX_W1, TURBULENCE_STREAM
 
 __all__ = ["u32x4", "u32x2", "philox4x32_10", "uniforms", "box_muller", "turbulence_normals"]
@@ -56,11 +57,13 @@ def uniforms(x: u32x4) -> ti.math.vec4:
 @ti.func
 def box_muller(u: ti.math.vec4) -> ti.math.vec4:
     """Four standard normals from four uniforms in (0, 1): two Box-Muller pairs (u0, u1), (u2, u3)."""
-    rho01 = ti.sqrt(-2.0 * ti.log(u[0]))
-    rho23 = ti.sqrt(-2.0 * ti.log(u[2]))
+    rho01 = ti.sqrt(-2.0 * polymath.log(u[0]))
+    rho23 = ti.sqrt(-2.0 * polymath.log(u[2]))
     th01 = 2.0 * ti.math.pi * u[1]
     th23 = 2.0 * ti.math.pi * u[3]
-    return ti.math.vec4(rho01 * ti.cos(th01), rho01 * ti.sin(th01), rho23 * ti.cos(th23), rho23 * ti.sin(th23))
+    return ti.math.vec4(
+        rho01 * polymath.cos(th01), rho01 * polymath.sin(th01), rho23 * polymath.cos(th23), rho23 * polymath.sin(th23)
+    )
 
 
 @ti.func

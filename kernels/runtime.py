@@ -11,6 +11,8 @@ import warnings
 
 import taichi as ti
 
+from taichi_launch.kernels import polymath
+
 # The ensemble kernel reads declared record fields by name with getattr at compile time
 # (kernels/simulation.py); Taichi warns about every such call although it is what we mean.
 warnings.filterwarnings("ignore", message=r'.*Calling non-taichi function "getattr"', category=SyntaxWarning)
@@ -119,7 +121,24 @@ _ARCHS = {"cpu": "cpu", "cuda": "cuda", "vulkan": "vulkan", "metal": "metal", "g
 _state: dict[str, str] = {}
 
 
-def init(arch: str = "cpu", **kwargs) -> str:
+#: Archs whose code generators have no float64 sin, cos, exp, log, atan2, acos: they need the
+#: polynomial transcendentals (kernels/polymath.py).
+_POLY_ONLY = ("vulkan", "metal", "opengl")
+
+
+def math_mode(arch: str, math: str | None = None) -> str:
+    """The kernels' transcendentals for ``arch``: ``math`` if given, else the environment's
+    ``TL_KERNEL_MATH``, else "libm" on cpu/cuda/gpu and "poly" where libm has no float64.
+    Raises ValueError for an unknown mode or "libm" on an arch that has none."""
+    mode = math or os.environ.get("TL_KERNEL_MATH") or ("poly" if arch in _POLY_ONLY else "libm")
+    if mode not in polymath.MODES:
+        raise ValueError(f"unknown kernel math {mode!r}; expected one of {list(polymath.MODES)}")
+    if mode == "libm" and arch in _POLY_ONLY:
+        raise ValueError(f"Taichi's {arch} backend has no float64 libm functions; use math='poly'")
+    return mode
+
+
+def init(arch: str = "cpu", *, math: str | None = None, **kwargs) -> str:
     """Initialise Taichi once with float64 defaults; later calls must ask for the same arch.
 
     Floating point is strict (fast_math off: NaN checks and parity with numpy hold); the
@@ -135,19 +154,23 @@ def init(arch: str = "cpu", **kwargs) -> str:
     on, ``TI_OPT_LEVEL=0`` trades run speed for the fastest compile.
 
     arch: "cpu" (default), "cuda", "vulkan", "metal", "opengl" or "gpu".
+    math: the kernels' transcendentals, "libm" or "poly" (:func:`math_mode` gives the default;
+    chosen at compile time, so once per process like the arch).
     Returns the arch name in use. Raises ValueError for an unknown arch and RuntimeError
     when the requested arch is not available on this machine (Taichi would otherwise
     fall back to the CPU silently).
     """
     if arch not in _ARCHS:
         raise ValueError(f"unknown Taichi arch {arch!r}; expected one of {sorted(_ARCHS)}")
+    mode = math_mode(arch, math)
     if _state:
-        if _state["arch"] != arch:
+        if _state["arch"] != arch or _state["math"] != mode:
             raise RuntimeError(
-                f"Taichi already initialised with arch={_state['arch']!r}; "
-                f"cannot switch to {arch!r} in the same process"
+                f"Taichi already initialised with arch={_state['arch']!r}, math={_state['math']!r}; "
+                f"cannot switch to arch={arch!r}, math={mode!r} in the same process"
             )
         return _state["arch"]
+    polymath.MODE = mode
     # ti.init prints "[Taichi] Starting on arch=..." to stdout: pass it to the log instead
     # (shown by `taichi-launch -v`), so that stdout carries results only.
     memoize_frontend()
@@ -172,4 +195,5 @@ def init(arch: str = "cpu", **kwargs) -> str:
             f"Taichi arch {arch!r} is not available on this machine (Taichi fell back to the CPU); use --arch cpu"
         )
     _state["arch"] = arch
+    _state["math"] = mode
     return arch

@@ -27,6 +27,7 @@ from taichi_launch.kernels import (
     integrator,
     mass,
     pad,
+    polymath,
     quaternion,
     rail,
     rng,
@@ -491,7 +492,7 @@ class Ensemble:
         """Twin of reference rotations: [cos, sin] of the Earth rotation angle at t, t + dt/2
         and t + dt (one cos and one sin, then angle addition)."""
         theta = self.era(t)
-        cs0 = ti.math.vec2(ti.cos(theta), ti.sin(theta))
+        cs0 = ti.math.vec2(polymath.cos(theta), polymath.sin(theta))
         cs_half = frames.rotation_advance(cs0[0], cs0[1], self.cst("earth.cos_half"), self.cst("earth.sin_half"))
         cs_step = frames.rotation_advance(cs0[0], cs0[1], self.cst("earth.cos_step"), self.cst("earth.sin_step"))
         return cs0, cs_half, cs_step
@@ -792,8 +793,8 @@ class Ensemble:
                         for j in ti.static(range(self.n_tanks)):
                             if stage == ti.static(self.tank_stage[j]):
                                 m_prop += self.m_tank[i][j]
-                        dv_left = ve * ti.log(m / (m - m_prop))
-                        tau_a = T_b / (1.0 - ti.exp(-dv_left / ve))
+                        dv_left = ve * polymath.log(m / (m - m_prop))
+                        tau_a = T_b / (1.0 - polymath.exp(-dv_left / ve))
                         A0 = G[0]
                         if fresh:
                             A0 = ti.math.nan
@@ -967,7 +968,7 @@ class Ensemble:
             vals = self.quantities(out)
             self.envelope_update(i, t, env, out, vals)
             if ti.abs(vals[ti.static(S.F_N_INDEX)]) > self.peak[i][ti.static(S.F_N_INDEX)]:  # its clock angle
-                self.clock_f_n[i] = ti.atan2(out.F_aero_B[1], out.F_aero_B[2])
+                self.clock_f_n[i] = polymath.atan2(out.F_aero_B[1], out.F_aero_B[2])
             for j in range(self.n_q):
                 x = ti.abs(vals[j])
                 if x > self.peak[i][j]:
@@ -1193,8 +1194,8 @@ class Ensemble:
     def segment_rotations(self, tau, dt, cs0):
         """Twin of reference segment_rotations: [cos, sin] at s0 + tau/2 and s0 + tau from cs0 at s0."""
         a = self.cst("earth.omega_e") * tau
-        ch, sh = ti.cos(a / 2), ti.sin(a / 2)
-        cf, sf = ti.cos(a), ti.sin(a)
+        ch, sh = polymath.cos(a / 2), polymath.sin(a / 2)
+        cf, sf = polymath.cos(a), polymath.sin(a)
         if tau == dt:
             ch, sh = self.cst("earth.cos_half"), self.cst("earth.sin_half")
             cf, sf = self.cst("earth.cos_step"), self.cst("earth.sin_step")

@@ -11,7 +11,7 @@ arguments of ``thrust_magnitude`` (``thruster`` is ignored for 1-D tables; rows 
 import taichi as ti
 
 from taichi_launch.constants import G0
-from taichi_launch.kernels import table
+from taichi_launch.kernels import polymath, table
 
 
 @ti.func
@@ -37,8 +37,8 @@ def thrust_magnitude(
 @ti.func
 def thrust_direction(gimbal_pitch: ti.f64, gimbal_yaw: ti.f64) -> ti.math.vec3:
     """Unit thrust direction in body axes: [cos dp cos dy, -sin dy, sin dp cos dy]."""
-    cy = ti.cos(gimbal_yaw)
-    return ti.math.vec3(ti.cos(gimbal_pitch) * cy, -ti.sin(gimbal_yaw), ti.sin(gimbal_pitch) * cy)
+    cy = polymath.cos(gimbal_yaw)
+    return ti.math.vec3(polymath.cos(gimbal_pitch) * cy, -polymath.sin(gimbal_yaw), polymath.sin(gimbal_pitch) * cy)
 
 
 @ti.func

@@ -10,6 +10,7 @@ An unknown variant raises ValueError when the kernel compiles. ``dt > 0`` and
 
 import taichi as ti
 
+from taichi_launch.kernels import polymath
 from taichi_launch.reference.turbulence import (
     L_RATIO,
     SIGMA_RATIO,
@@ -50,7 +51,7 @@ def _expm1(x: ti.f64) -> ti.f64:
             t = 1.0 + t * x * ti.static(1.0 / n)
         res = x * t
     else:
-        res = ti.exp(x) - 1.0
+        res = polymath.exp(x) - 1.0
     return res
 
 
@@ -128,7 +129,7 @@ def _thesis_second_order(y1, y2, e1, e2, eta, sigma, L, V, dt):
 @ti.func
 def _arma21(a):
     """p, b, s of the sampled Dryden v/w process (formulas in the numpy reference)."""
-    p = ti.exp(-a)
+    p = polymath.exp(-a)
     one_m_p = -_expm1(-a)
     one_m_p2 = -_expm1(-2.0 * a)
     p2 = p * p
@@ -143,7 +144,7 @@ def _arma21(a):
 def _milspec_first_order(y1, eta, L, V, dt):
     """Unit-variance AR(1) of the sampled MIL-F-8785C u process."""
     a = V * dt / L
-    return ti.exp(-a) * y1 + ti.sqrt(-_expm1(-2.0 * a)) * eta
+    return polymath.exp(-a) * y1 + ti.sqrt(-_expm1(-2.0 * a)) * eta
 
 
 @ti.func
@@ -162,7 +163,7 @@ def _vk_arma(a, poles: ti.template(), weights: ti.template()):
     om = ti.Vector([0.0, 0.0, 0.0, 0.0], dt=ti.f64)
     w = ti.Vector([0.0, 0.0, 0.0, 0.0], dt=ti.f64)
     for i in ti.static(range(4)):
-        P[i] = ti.exp(-poles[i] * a)
+        P[i] = polymath.exp(-poles[i] * a)
         om[i] = -_expm1(-poles[i] * a)
         w[i] = weights[i] * -_expm1(-2.0 * poles[i] * a)
     A = om * om

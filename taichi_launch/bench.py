@@ -368,6 +368,14 @@ def main(args) -> int:
         print("\n".join(lines))
         print(f"written {out / 'profile.csv'} and {out / 'roofline.txt'}")
         return 0
+    if getattr(args, "math", False):
+        out = _out_dir(args)
+        df = compare_math((args.members or [10000])[0], args.steps, args.repeats, out)
+        print(df.drop(columns=["runs_s", "machine"]).to_string(index=False))
+        r = df.set_index("math")["member_steps_per_s"]
+        print(f"poly / libm member-steps/s = {r['poly'] / r['libm']:.3f}; machine: {df.machine.iloc[0]}")
+        print(f"written {out / 'math.csv'}")
+        return 0
     if getattr(args, "against", None):
         out = _out_dir(args)
         df = compare_versions(args.against, (args.members or [10000])[0], args.steps, args.repeats, out)
@@ -454,11 +462,12 @@ n, steps, workload = int(sys.argv[2]), int(sys.argv[3]), json.loads(sys.argv[4])
 def setup(k):
     return api.make_setup(n_members=n, seed=np.arange(n, dtype=np.uint64) + 1, duration=k / 60.0,
                           history_members=np.arange(0), **workload)
+t0 = time.perf_counter()
 s = Session("cpu")
 s.run(setup(60))                     # compile (or load from the offline cache)
-t0 = time.perf_counter()
+t1 = time.perf_counter()
 s.run(setup(steps))
-print(json.dumps({"run_s": time.perf_counter() - t0, "file": api.__file__}))
+print(json.dumps({"run_s": time.perf_counter() - t1, "first_s": t1 - t0, "file": api.__file__}))
 """
 
 VERSION_WORKLOADS = {
@@ -467,18 +476,63 @@ VERSION_WORKLOADS = {
 }
 
 
-def _time_version(root: Path, repo: Path, n: int, steps: int, workload: dict) -> float:
+def _child_run(root: Path, repo: Path, n: int, steps: int, workload: dict, env: dict | None = None) -> dict:
+    """One child process on the tree ``root``: {"run_s": the timed run, "first_s": Taichi's
+    start and the first (compiling or cache-loading) run}; ``env`` adds environment variables."""
     mode = "installed" if root == repo else "isolate"
     out = subprocess.run(
         [sys.executable, "-c", _VERSION_CHILD, str(root), str(n), str(steps), json.dumps(workload), mode],
         capture_output=True,
         text=True,
         check=True,
+        env={**os.environ, **(env or {})},
     )
     res = json.loads(out.stdout.strip().splitlines()[-1])
     if not res["file"].startswith(str(root)):
         raise RuntimeError(f"imported {res['file']}, expected a module under {root}")
-    return res["run_s"]
+    return res
+
+
+def _time_version(root: Path, repo: Path, n: int, steps: int, workload: dict) -> float:
+    return _child_run(root, repo, n, steps, workload)["run_s"]
+
+
+def compare_math(members: int, steps: int, rounds: int, out_dir: Path) -> pd.DataFrame:
+    """Host-only. The kernel with libm and with the polynomial transcendentals (kernels/polymath.py,
+    ``TL_KERNEL_MATH``) side by side: child processes alternate libm, poly ``rounds`` times on the
+    default workload; the first round of each starts from an empty offline cache (its ``first_s``
+    is the cold compile), the others load it. Writes ``math.csv`` (medians and every run)."""
+    repo = Path(__file__).resolve().parents[1]
+    times: dict[str, list[float]] = {"libm": [], "poly": []}
+    cold: dict[str, float] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for k in range(rounds):
+            for mode in times:
+                env = {"TL_KERNEL_MATH": mode, "TI_OFFLINE_CACHE_FILE_PATH": str(Path(tmp) / mode)}
+                res = _child_run(repo, repo, members, steps, {}, env)
+                times[mode].append(res["run_s"])
+                if k == 0:
+                    cold[mode] = res["first_s"]
+                print(f"{mode} {res['run_s']:.3f} s (first run {res['first_s']:.1f} s)", flush=True)
+    rows = []
+    for mode, ts in times.items():
+        med = float(np.median(ts))
+        rows.append(
+            dict(
+                math=mode,
+                members=members,
+                steps=steps,
+                median_run_s=med,
+                member_steps_per_s=members * steps / med,
+                cold_first_run_s=cold[mode],
+                runs_s=" ".join(f"{t:.3f}" for t in ts),
+                machine=_machine(),
+            )
+        )
+    df = pd.DataFrame(rows)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    df.to_csv(out_dir / "math.csv", index=False)
+    return df
 
 
 def compare_versions(old: str, members: int, steps: int, rounds: int, out_dir: Path) -> pd.DataFrame:

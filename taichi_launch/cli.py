@@ -936,6 +936,13 @@ def _add_bench(sub, common):
         "--repeats rounds at the first --members count (default 10000): compare.csv",
     )
     p.add_argument(
+        "--math",
+        action="store_true",
+        help="the kernel with libm and with the polynomial transcendentals (TL_KERNEL_MATH) side by side, "
+        "alternating, --repeats rounds at the first --members count (default 10000), the first round "
+        "from an empty cache (the cold compile): math.csv",
+    )
+    p.add_argument(
         "--profile",
         action="store_true",
         help="time each part of the step (microkernels on a flight at 40 s, the first --members count, "

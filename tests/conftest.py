@@ -31,10 +31,11 @@ def write_edited(path: Path, text: str, edits) -> Path:
 
 @pytest.fixture(scope="session")
 def ti_cpu():
-    """Initialise Taichi (CPU, f64) once for the whole session; returns the taichi module."""
+    """Initialise Taichi (CPU, f64) once for the whole session; returns the taichi module.
+    ``TL_TEST_ARCH`` (e.g. vulkan) runs the kernel tests on another arch (a check by hand)."""
     from taichi_launch.kernels import runtime
 
-    runtime.init("cpu")
+    runtime.init(os.environ.get("TL_TEST_ARCH", "cpu"))
     import taichi as ti
 
     return ti
