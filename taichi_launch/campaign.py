@@ -1324,7 +1324,7 @@ def worker_init(
             os.environ["TI_LOG_LEVEL"] = taichi_log
         from taichi_launch.kernels import runtime
 
-        kw: dict[str, int | str] = {"cpu_max_num_threads": int(threads)} if arch == "cpu" else {}
+        kw: dict[str, Any] = {"cpu_max_num_threads": int(threads)} if arch == "cpu" else {}
         if taichi_log:
             import taichi as ti
 
