@@ -9,6 +9,7 @@ import os
 import textwrap
 import warnings
 
+import numpy as np
 import taichi as ti
 
 from taichi_launch.kernels import polymath
@@ -124,6 +125,30 @@ _state: dict[str, str] = {}
 #: Archs whose code generators have no float64 sin, cos, exp, log, atan2, acos: they need the
 #: polynomial transcendentals (kernels/polymath.py).
 _POLY_ONLY = ("vulkan", "metal", "opengl")
+
+
+def current_arch() -> str | None:
+    """The arch Taichi was initialised on by :func:`init` (None before)."""
+    return _state.get("arch")
+
+
+def spirv() -> bool:
+    """True when Taichi runs on a SPIR-V backend (vulkan, metal, opengl)."""
+    return current_arch() in _POLY_ONLY
+
+
+def field(dtype, shape, k: int = 0):
+    """A Taichi field (k == 0) or vector field of k components; on SPIR-V backends a 4-byte
+    field of an odd element count is followed by a one-element pad, so that every float64
+    field after it starts 8-byte aligned: Taichi 1.7's gfx backends pack root fields without
+    padding and address an f64 at a 4 mod 8 offset one slot low, over the previous field's
+    last element (taichi-dev/taichi#8803, seen here on lavapipe: the thrust table's row count
+    overwritten)."""
+    f = ti.field(dtype, shape=shape) if k == 0 else ti.Vector.field(k, dtype, shape=shape)
+    count = int(np.prod(shape, dtype=np.int64)) * max(k, 1)
+    if spirv() and dtype in (ti.i32, ti.u32, ti.f32) and count % 2 == 1:
+        ti.field(ti.i32, shape=())
+    return f
 
 
 def math_mode(arch: str, math: str | None = None) -> str:

@@ -31,6 +31,7 @@ from taichi_launch.kernels import (
     quaternion,
     rail,
     rng,
+    runtime,
     staging,
     table,
     thrust,
@@ -145,7 +146,7 @@ def capacity_for(n: int, minimum: int = 64) -> int:
 
 
 def _field(dtype, k, shape):
-    return ti.field(dtype, shape=shape) if k == 0 else ti.Vector.field(k, dtype, shape=shape)
+    return runtime.field(dtype, shape, k)
 
 
 #: Fields of more elements a member than this keep transfers of their own (the binned envelopes,
@@ -298,7 +299,7 @@ class Ensemble:
         self.seed = ti.field(ti.u64, shape=n)
         # the sparse table's brackets of each member's last evaluation: the next one tries them
         # first (aero.coefficients_hinted; not state: the results never depend on them)
-        self.brackets = ti.Vector.field(18, ti.i32, shape=n)
+        self.brackets = runtime.field(ti.i32, n, 18)
         self.par = ti.Vector.field(len(MEMBER_SCALARS), ti.f64, shape=n)
         # per-member runtime constants (issue 15): the System's compile-time list of names
         self.KD = {name: j for j, name in enumerate(sys.disp.names)}
@@ -312,14 +313,14 @@ class Ensemble:
         for v in self.state_vars:
             shape = S.var_shape(v, sys)
             if len(shape) == 2:  # a 2-D array per member: a scalar field (N, a, b)
-                setattr(self, v.name, ti.field(_ti_dtype(v.dtype), shape=(n, *shape)))
+                setattr(self, v.name, runtime.field(_ti_dtype(v.dtype), (n, *shape)))
             else:
                 setattr(self, v.name, _field(_ti_dtype(v.dtype), S.var_size(v, sys), n))
         self.bin_spec = sys.bins.spec()
         # decimated histories of the selected members, one window at a time
         self.n_hist = max(int(history_capacity), 1)
         self.window_samples = max(int(window_samples), 1)
-        self.hslot = ti.field(ti.i32, shape=n)
+        self.hslot = runtime.field(ti.i32, n)
         self.hist = ti.field(ti.f64, shape=(self.n_hist, self.window_samples, len(self.history)))
         # packed host transfers (transfer_layout): in, the tables and runtime scalars with the
         # members' inputs and small state (one copy kernel to compile, not two); out, the small
@@ -455,10 +456,23 @@ class Ensemble:
                             _move(f, I, comps, c, f64, k + c, put)
 
     def _put(self, which: str, f64: np.ndarray, i32: np.ndarray) -> None:
-        self._copy(which, True, f64, i32)
+        if not runtime.spirv():
+            self._copy(which, True, f64, i32)
+            return
+        spec, where, _ = self._layout[which]
+        for (f, *_), arr in zip(spec, unpack(where, (f64, i32)).values()):
+            f.from_numpy(np.ascontiguousarray(arr))
 
     def _get(self, which: str, f64: np.ndarray, i32: np.ndarray) -> None:
-        self._copy(which, False, f64, i32)
+        """On SPIR-V backends (vulkan, metal, opengl) each field by Taichi's own copy: the
+        packed copy kernel reads and writes only the buffers' first ~65,500 elements there
+        (found on lavapipe: every table past that offset arrived as zeros)."""
+        if not runtime.spirv():
+            self._copy(which, False, f64, i32)
+            return
+        spec, where, sizes = self._layout[which]
+        got = pack(where, sizes, {name: f.to_numpy() for name, (f, *_) in zip(where, spec)})
+        f64[:], i32[:] = got
 
     # ---- physics wiring (twins of reference.simulation) -----------------------------------
 
