@@ -8,6 +8,7 @@
 
 from __future__ import annotations
 
+import inspect
 import logging
 
 import numpy as np
@@ -18,6 +19,7 @@ from taichi_launch import results as _results
 from taichi_launch.constants import G0
 from taichi_launch.errors import InputError
 from taichi_launch.setup import (
+    MEMBER_SCALARS,
     NO_END,
     AnalysisWindow,
     EarthModel,
@@ -49,11 +51,11 @@ def calm_wind():
 
 
 def load_wind(wind, wind_frame=None):
-    """A WindProfile from a path (or ``shipped:wind/<file>``, resources.shipped_path), None
-    (calm), or an existing WindProfile."""
+    """A WindProfile from a path (or ``shipped:wind/<file>``, resources.shipped_path), None or
+    ``"none"`` (calm), or an existing WindProfile."""
     from taichi_launch.inputs.wind_csv import WindProfile, load_wind_csv
 
-    if wind is None:
+    if wind is None or (isinstance(wind, str) and wind.strip().lower() == "none"):
         return calm_wind()
     if isinstance(wind, WindProfile):
         return wind
@@ -94,7 +96,116 @@ def _target(perigee_m, apogee_m, incl_deg, bias_m=0.0):
     return TargetOrbit(float(perigee_m), float(apogee_m), float(np.radians(incl_deg)), float(bias_m))
 
 
+_SCALARS = set(MEMBER_SCALARS)
+
+
 def make_setup(
+    vehicle=DEFAULT_VEHICLE, wind=DEFAULT_WIND, *, members: Members | None = None, seed=None, n_members=None, **keywords
+) -> Setup:
+    """Build a validated Setup from the campaign file's sections or their flat keywords.
+
+    The options are the campaign file's (docs/options.md, generated from the one schema in
+    ``taichi_launch.options``): a section is a keyword named after it, given as a dict of the
+    file's keys or as an :class:`~taichi_launch.options.Section`, so that ``[site] lat_deg = 10``,
+    ``--set site.lat_deg=10`` and ``make_setup(site={"lat_deg": 10})`` are the same option. Every
+    option with a flat keyword (the table's ``make_setup`` column: ``lat_deg``, ``duration``,
+    ``turbulence``, ...) may be given as that keyword instead; an option given both ways, an
+    unknown section or key is a ValueError naming it and the nearest valid name. Units: SI, angles
+    in degrees where the key says ``_deg`` (radians inside the Setup).
+
+    Parameters
+    ----------
+    vehicle : str, Path, Vehicle or dict
+        The vehicle TOML file (``shipped:vehicles/<file>`` for a shipped one) or a loaded
+        ``inputs.vehicle_toml.Vehicle``; a dict or Section is the ``[vehicle]`` section
+        (``file``, ``guidance``). Default: the reference launcher.
+    wind : str, Path, WindProfile, list or None
+        The mean-wind CSV (``"none"`` or None: calm), a loaded WindProfile, or a list of them
+        that each member chooses among (member i flies profile
+        ``members.constants["wind.profile"][i]``). Default: data/wind/moderate_ned.csv.
+    members : Members, optional
+        The per-member parameters; default: built from ``seed``, ``n_members`` and the member
+        scalars (``k_sigma``, ``thrust_scale``, ... of ``setup.MEMBER_SCALARS``) given here.
+    seed : int or (N,) ints, optional
+        The members' turbulence seeds (default 0..N-1; ``turbulence={"seed": s}`` gives all
+        members the one seed s, as the campaign key does).
+    n_members : int, optional
+        Member count (default: the length of the given per-member arrays, else 1).
+    **keywords
+        The sections ``vehicle``, ``environment``, ``earth``, ``turbulence``, ``site``,
+        ``initial``, ``simulation``, ``window``, ``envelopes``, ``target``, ``outputs``
+        (:data:`taichi_launch.options.SETUP_SECTIONS`), the flat keywords of the options and the
+        member scalars (``turbulence="off"`` is the flat keyword of ``turbulence.model``,
+        ``turbulence={...}`` the section). Per-member options (``initial`` velocity, attitude, rates, position)
+        take one value per member along a leading axis.
+
+    Returns
+    -------
+    Setup
+        The validated input of both backends (``duration`` rounded to whole steps of ``dt``).
+
+    Notes
+    -----
+    ``hold_down``: a member at rest on its ground (within 1 m of ``ground_m``, at zero
+    Earth-relative velocity and rates) is held there until its thrust exceeds its weight; a body
+    at rest above its ground (``h_m=9144, ground_m=0``: a drop test) falls. Without ``ground_m``
+    the ground is the site: a vehicle at rest there that cannot lift off is warned of (logger
+    ``taichi_launch.setup``). With aero off the vehicle needs no aerodynamic table.
+    ``history_members``: a count (the first N members) or member indices (default: the first 16).
+
+    Examples
+    --------
+    >>> from taichi_launch import api
+    >>> s = api.make_setup(site={"lat_deg": 10.0}, simulation={"duration_s": 1.0}, n_members=2)
+    >>> s.n, s.n_steps, round(float(s.site.lat), 6)
+    (2, 60, 0.174533)
+    """
+    # a section is its dict or Section; turbulence="off" is the flat keyword of turbulence.model
+    sections = {
+        name: keywords.pop(name)
+        for name in _options.SETUP_SECTIONS
+        if isinstance(keywords.get(name), dict | _options.Section)
+    }
+    if isinstance(vehicle, dict | _options.Section):  # the [vehicle] section given as the vehicle
+        sections["vehicle"], vehicle = vehicle, DEFAULT_VEHICLE
+    scalars = {k: keywords.pop(k) for k in list(keywords) if k in _SCALARS}
+    if vehicle is not DEFAULT_VEHICLE:
+        keywords["vehicle"] = vehicle
+    if wind is not DEFAULT_WIND:
+        keywords["wind"] = wind
+    kw = _options.api_keywords(sections, keywords)
+    vehicle, wind = kw.pop("vehicle", DEFAULT_VEHICLE), kw.pop("wind", DEFAULT_WIND)
+    tseed = kw.pop("turbulence_seed", "per_member")
+    if tseed != "per_member":
+        if members is not None or seed is not None:
+            raise ValueError("make_setup: turbulence.seed: give it or members / seed, not both")
+        seed = tseed
+    hm = kw.get("history_members")
+    if isinstance(hm, int | np.integer):  # a count, as the campaign key: the first hm members
+        n = members.n if members is not None else make_members(n_members, seed=seed, **scalars).n
+        kw["history_members"] = np.arange(min(int(hm), n))
+    return _make_setup(vehicle, wind, members=members, seed=seed, n_members=n_members, **kw, **scalars)
+
+
+def _signature() -> inspect.Signature:
+    """make_setup's signature as help() shows it: the sections and every flat keyword with its
+    schema default (generated from options.OPTIONS), then the member scalars."""
+    P = inspect.Parameter
+    params = [P("vehicle", P.POSITIONAL_OR_KEYWORD, default=DEFAULT_VEHICLE)]
+    params.append(P("wind", P.POSITIONAL_OR_KEYWORD, default=DEFAULT_WIND))
+    params += [P(k, P.KEYWORD_ONLY, default=None) for k in ("members", "seed", "n_members")]
+    flat = [o for o in _options.OPTIONS if o.kw and o.kw not in ("vehicle", "wind")]
+    names = {o.kw for o in flat} | {"vehicle"}  # turbulence: the model's flat keyword or the section
+    params += [P(name, P.KEYWORD_ONLY, default=None) for name in _options.SETUP_SECTIONS if name not in names]
+    params += [P(str(o.kw), P.KEYWORD_ONLY, default=o.default) for o in flat]
+    params.append(P("member_scalars", P.VAR_KEYWORD))
+    return inspect.Signature(params, return_annotation=Setup)
+
+
+make_setup.__signature__ = _signature()  # type: ignore[attr-defined]
+
+
+def _make_setup(
     vehicle=DEFAULT_VEHICLE,
     wind=DEFAULT_WIND,
     *,
@@ -165,41 +276,9 @@ def make_setup(
     target_coast_apogee_bias_m: float = 0.0,
     **member_scalars,
 ) -> Setup:
-    """Build a validated Setup (SI inside; degrees only in these keyword names).
-
-    members: a Members object, or built from seed / n_members / member_scalars (k_sigma, k_e, ...).
-    duration [s] is rounded to a whole number of steps dt [s]. history_members: indices whose
-    decimated histories are recorded (default: the first 16 members). ground_m [m]: altitude of
-    the ground for contact detection (default: the pad height h_m).
-    Earth: omega_e [rad/s] (0: non-rotating), earth_radius_m (spherical model and J2 radius),
-    mu [m^3/s^2], j2 (0: point-mass gravity).
-    Initial state: position at the site (lat_deg, lon_deg, h_m) or r0_m (3,)/(N, 3) [m] in
-    r0_frame "ecef" | "eci"; attitude yaw_deg (default azimuth_deg), elevation_deg (pitch),
-    roll_deg from the local NED frame, or q0 (4,)/(N, 4) unit quaternion body -> NED; velocity
-    v0 [m/s] in v0_frame "body" | "ned" | "ecef" | "eci"; rates w0_deg_s [deg/s] in w0_frame
-    "body" | "inertial"; earth_relative: v0 and w0 relative to the rotating Earth (default) or
-    inertial, the shorthand of v0_earth_relative and w0_earth_relative, which set each apart
-    (None: earth_relative's; e.g. v0_earth_relative=True, w0_earth_relative=False for an
-    Earth-relative velocity with inertial rates). Every initial-state array may carry a leading
-    member axis.
-    hold_down: a member at rest on its ground (within 1 m of ground_m, at zero Earth-relative
-    velocity and rates) is held there until its thrust exceeds its weight; a body at rest above
-    its ground (e.g. h_m=9144, ground_m=0: a drop test) is not held and falls. Without ground_m
-    the ground is the site: a vehicle at rest there whose thrust cannot lift it (or with thrust
-    off) would never move, and make_setup warns (logger taichi_launch.setup);
-    aero: with aero off the vehicle needs no aerodynamic table (with it on, ValueError without one);
-    tower_height_m: the tower above the pad (its clearance time and drift in the summary).
-    rail_length_m: the launch rail (issue 26, reference.rail): a member starting at rest at the
-    pad moves along body x of t = 0 until it has travelled this far (0: no rail).
-    wind: a wind CSV path, a WindProfile or None (calm); or a list / tuple of them, the profiles
-    each member chooses among (issue 15: member i flies profile
-    ``members.constants["wind.profile"][i]``, profile 0 when the members carry no such index).
-    atmosphere_file: a user atmosphere CSV (inputs.atmosphere_csv; default: US76).
-    window_*: the analysis window of the peaks and RMS (setup.AnalysisWindow; None: no end;
-    window_end_q_dyn_pa None: half of window_start_q_dyn_pa).
-    envelope_*: the bins of the per-member binned envelopes (setup.EnvelopeBins; None: the
-    default of the flight kind, system.ENVELOPE_DEFAULTS).
-    """
+    """make_setup with every option as its flat keyword (defaults: the schema's)."""
+    if isinstance(atmosphere_file, str) and atmosphere_file.strip().lower() == "none":
+        atmosphere_file = None  # the campaign key's "none": the default US76
     given = {k: v for k, v in locals().items() if k != "member_scalars"}  # every keyword as passed
     if atmosphere_file is not None:
         given["atmosphere_file"] = str(atmosphere_file)

@@ -231,7 +231,7 @@ def _validate_sections(raw: dict, ctx: _Ctx) -> dict:
     """Every key checked and every default filled in (dispersions checked separately)."""
     unknown = sorted(set(raw) - set(SECTIONS))
     if unknown:
-        raise ctx.error(unknown[0], f"one of the sections {list(SECTIONS)}", unknown[0])
+        raise ctx.error(unknown[0], _options.unknown_section(unknown[0], SECTIONS), unknown[0])
     cfg = {}
     for section, keys in SCHEMA.items():
         given = raw.get(section, {})
@@ -239,7 +239,7 @@ def _validate_sections(raw: dict, ctx: _Ctx) -> dict:
             raise ctx.error(section, "a table [" + section + "]", given)
         extra = sorted(set(given) - set(keys))
         if extra:
-            raise ctx.error(f"{section}.{extra[0]}", f"one of the keys {list(keys)}", extra[0])
+            raise ctx.error(f"{section}.{extra[0]}", _options.unknown_key(section, extra[0]), extra[0])
         cfg[section] = {
             k: (check(given[k], f"{section}.{k}", ctx) if k in given else default)
             for k, (default, check) in keys.items()

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import math
+import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -38,6 +39,9 @@ __all__ = [
     "default",
     "check_keywords",
     "setup_keywords",
+    "Section",
+    "SETUP_SECTIONS",
+    "api_keywords",
     "add_cli_flags",
     "cli_keywords",
     "markdown_table",
@@ -205,6 +209,11 @@ def _history_members(v, key, ctx):
     raise ctx.error(key, "a count >= 0 (the first N members) or a list of distinct member indices >= 0", v)
 
 
+# check_keywords keeps an API integer an integer for these (a seed, member indices)
+_turbulence_seed.integer = True  # type: ignore[attr-defined]
+_history_members.integer = True  # type: ignore[attr-defined]
+
+
 def _optional(check):
     def wrapped(v, key, ctx):
         return None if v is None else check(v, key, ctx)
@@ -232,8 +241,9 @@ def _quaternion(v, key, ctx):
 @dataclass(frozen=True)
 class Option:
     """One option: campaign key ``section.name``, default, checker, unit, help; ``kw`` the
-    api.make_setup keyword (None: campaign-only); ``flag`` the simulate CLI flag (None: none);
-    ``per_member``: the API also takes one value per member (a leading member axis)."""
+    api.make_setup flat keyword (None: campaign-only); ``flag`` the simulate CLI flag (None: none);
+    ``per_member``: the API also takes one value per member (a leading member axis);
+    ``campaign_only``: why make_setup's section of this key does not take it ("" when it does)."""
 
     key: str
     default: Any
@@ -244,6 +254,8 @@ class Option:
     flag: str | None = None
     per_member: bool = False
     n: int = 0  # components of a vector value (CLI: nargs)
+    #: why api.make_setup does not take this key of a Setup section ("": it does)
+    campaign_only: str = ""
 
     @property
     def section(self) -> str:
@@ -281,7 +293,7 @@ OPTIONS: tuple[Option, ...] = (
         "Saltelli (Sobol indices) or Morris screening (docs/uq.md)",
     ),
     # [vehicle]
-    Option("vehicle.file", None, _path_or_none, "-", "vehicle TOML (default: the reference launcher)"),
+    Option("vehicle.file", None, _path_or_none, "-", "vehicle TOML (default: the reference launcher)", kw="vehicle"),
     Option(
         "vehicle.guidance",
         None,
@@ -292,7 +304,7 @@ OPTIONS: tuple[Option, ...] = (
         flag="--guidance",
     ),
     # [environment]
-    Option("environment.wind_file", None, _path_or_none, "-", 'mean-wind CSV, or "none" (calm)'),
+    Option("environment.wind_file", None, _path_or_none, "-", 'mean-wind CSV, or "none" (calm)', kw="wind"),
     Option(
         "environment.wind_frame",
         None,
@@ -384,6 +396,7 @@ OPTIONS: tuple[Option, ...] = (
         _turbulence_seed,
         "-",
         '"per_member" (one realisation each) or one seed for all members',
+        kw="turbulence_seed",
     ),
     # [site]
     Option(
@@ -573,6 +586,8 @@ OPTIONS: tuple[Option, ...] = (
         _boolean,
         "-",
         "accept a time step above 0.1 s (not resolved by the TVC loop, attitude and turbulence models)",
+        campaign_only="make_setup runs any time step > 0; campaign files and simulate refuse one above 0.1 s "
+        "without this key",
     ),
     Option(
         "simulation.attitude_scheme",
@@ -811,6 +826,7 @@ OPTIONS: tuple[Option, ...] = (
         _history_members,
         "-",
         "members whose histories are saved: a count or a list (default: min(members, 16))",
+        kw="history_members",
     ),
     # [statistics] (report settings only: not part of the fingerprint)
     Option("statistics.levels", [50.0, 90.0, 99.0, 99.865, 99.9], _levels, "%", "percentile levels"),
@@ -852,16 +868,24 @@ def _plain(v):
     return v
 
 
-def check_keywords(given: dict) -> None:
-    """Check make_setup keywords with their options' checkers (ValueError naming the keyword).
+def check_keywords(given: dict, names: dict | None = None, together: bool = True) -> None:
+    """Check make_setup keywords with their options' checkers (ValueError naming the keyword,
+    or ``names[keyword]``: the campaign key of a section's value).
 
-    Per-member options may carry a leading member axis: each member's value is checked."""
+    Per-member options may carry a leading member axis: each member's value is checked. A file
+    option (vehicle, wind) given as an object (a loaded Vehicle, WindProfile, a list) is not a
+    path to check. together: also the checks of keywords together (rates need their frame)."""
     ctx = _ApiCtx()
     for kw, v in given.items():
         o = _BY_KW.get(kw)
         if o is None or v is None:
             continue
+        if o.check is _path_or_none:
+            if not isinstance(v, str | os.PathLike):
+                continue
+            v = str(v)
         v = _plain(v)
+        kw = (names or {}).get(kw, kw)
         per_member = o.per_member and isinstance(v, list) and len(v) > 0 and (isinstance(v[0], list) if o.n else True)
         for item in v if per_member else [v]:
             if isinstance(item, int) and not isinstance(item, bool) and o.check is not _boolean:
@@ -870,6 +894,8 @@ def check_keywords(given: dict) -> None:
                 )
                 item = item if integer else float(item)
             o.check(item, kw, ctx)
+    if not together:
+        return
     rates = np.asarray(given.get("w0_deg_s", 0.0), dtype=np.float64)
     if np.any(rates != 0.0) and given.get("w0_frame") is None:
         raise ValueError(
@@ -879,14 +905,128 @@ def check_keywords(given: dict) -> None:
         raise ValueError("make_setup: r0_frame: expected 'ecef' or 'eci' with a Cartesian r0_m")
 
 
+#: make_setup keywords a campaign resolves itself (files relative to the campaign file, the
+#: members' seeds from campaign.seed, a chunk's own history members): not in setup_keywords.
+CAMPAIGN_RESOLVED = ("vehicle", "wind", "turbulence_seed", "history_members")
+
+
 def setup_keywords(cfg: dict) -> dict:
-    """make_setup keywords of a validated campaign config (every option with a keyword)."""
+    """make_setup keywords of a validated campaign config (every option with a keyword but
+    those of CAMPAIGN_RESOLVED)."""
+    return {o.kw: cfg[o.section][o.name] for o in OPTIONS if o.kw and o.kw not in CAMPAIGN_RESOLVED}
+
+
+# --------------------------------------------------------------------------- the API's sections
+#: Sections of the campaign file that set how a campaign runs and is reported, not a Setup.
+CAMPAIGN_ONLY_SECTIONS = ("campaign", "statistics")
+#: The sections of a Setup: api.make_setup takes each as a dict or a :class:`Section`
+#: (``site={"lat_deg": 5.2}``), with the campaign file's keys, units and checks.
+SETUP_SECTIONS = tuple(s for s in SCHEMA if s not in CAMPAIGN_ONLY_SECTIONS)
+
+
+def nearest(name: str, candidates) -> str:
+    """The candidate closest to ``name`` (difflib's ratio; the first candidate when none is close)."""
+    import difflib
+
+    candidates = list(candidates)
+    close = difflib.get_close_matches(name, candidates, n=1, cutoff=0.0)
+    return close[0] if close else candidates[0]
+
+
+def unknown_key(section: str, name: str) -> str:
+    """What a campaign file, a --set or an API section with the unknown key ``section.name``
+    expected: the nearest key of the section and, when the name is a key of another section,
+    that one."""
+    elsewhere = [o.key for o in OPTIONS if o.name == name and o.section != section]
+    also = f"; {name} is a key of [{elsewhere[0].split('.')[0]}]" if elsewhere else ""
+    return f"a key of [{section}]: nearest {section}.{nearest(name, SCHEMA[section])}{also} (all: docs/options.md)"
+
+
+def unknown_section(name: str, sections) -> str:
+    """What a campaign file or the API expected of an unknown section ``name``."""
+    return f"a section of the campaign file: nearest [{nearest(name, sections)}] (all: {', '.join(sections)})"
+
+
+class Section:
+    """One section of the campaign file as a record: ``Section("site", lat_deg=5.2, h_m=10.0)``.
+
+    The keys, units and checks are the campaign file's (docs/options.md): each value is checked
+    when the record is made (ValueError naming ``section.key``; an unknown key names the nearest
+    one). ``api.make_setup(site=...)`` takes a Section or the same keys as a plain dict.
+
+    Parameters
+    ----------
+    name : str
+        A section of :data:`SETUP_SECTIONS` (``"site"``, ``"initial"``, ``"earth"``, ...).
+    **values
+        The keys set; the others keep their defaults (:meth:`as_dict`).
+    """
+
+    def __init__(self, name: str, **values):
+        if name not in SETUP_SECTIONS:
+            raise ValueError(f"make_setup: [{name}]: expected {unknown_section(name, SETUP_SECTIONS)}")
+        self.name = name
+        self.values = dict(values)
+        section_keywords(name, self.values)  # checks every key and value
+
+    def as_dict(self) -> dict:
+        """Every key of the section: the values set, the others' defaults."""
+        return {k: self.values.get(k, default) for k, (default, _) in SCHEMA[self.name].items()}
+
+    def __getattr__(self, key: str):
+        if key in ("name", "values") or key.startswith("__"):
+            raise AttributeError(key)
+        if key not in SCHEMA[self.name]:
+            raise AttributeError(f"{self.name}.{key}: expected {unknown_key(self.name, key)}")
+        return self.as_dict()[key]
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, Section) and self.name == other.name and self.as_dict() == other.as_dict()
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def __repr__(self) -> str:
+        return f"Section({self.name!r}, " + ", ".join(f"{k}={v!r}" for k, v in self.values.items()) + ")"
+
+
+def section_keywords(name: str, values) -> dict:
+    """The make_setup keywords of one section's values ({key: value} or a :class:`Section`),
+    each checked by its option's checker. ValueError for an unknown key (naming the nearest)
+    or a key make_setup does not take (saying why)."""
+    if isinstance(values, Section):
+        if values.name != name:
+            raise ValueError(f"make_setup: {name}=: expected a Section({name!r}, ...), found Section({values.name!r})")
+        values = values.values
+    if not isinstance(values, dict):
+        raise ValueError(f"make_setup: {name}=: expected a dict or a Section of [{name}], found {values!r}")
     out = {}
-    for o in OPTIONS:
-        if o.kw is None:
-            continue
-        v = cfg[o.section][o.name]
+    for key, v in values.items():
+        o = _BY_KEY.get(f"{name}.{key}")
+        if o is None:
+            raise ValueError(f"make_setup: {name}.{key}: expected {unknown_key(name, key)}")
+        if o.campaign_only or o.kw is None:
+            raise ValueError(f"make_setup: {o.key}: a campaign-file key only ({o.campaign_only})")
         out[o.kw] = v
+    check_keywords(out, names={o.kw: o.key for o in OPTIONS if o.kw}, together=False)
+    return out
+
+
+def api_keywords(sections: dict, flat: dict) -> dict:
+    """The make_setup keywords given as sections (``{section: dict | Section}``) and as flat
+    keywords, merged: ValueError for an unknown keyword (naming the nearest keyword or
+    section) and for an option given twice (a section key and its flat keyword)."""
+    out = dict(flat)
+    unknown = sorted(set(flat) - set(_BY_KW))
+    if unknown:
+        k = unknown[0]
+        near = nearest(k, [*_BY_KW, *SETUP_SECTIONS])
+        where = f"[{near}] (a section)" if near in SETUP_SECTIONS else f"{near!r} (campaign key {_BY_KW[near].key})"
+        raise ValueError(f"make_setup: unknown keyword {k!r}: nearest {where}; all: docs/options.md")
+    for name, values in sections.items():
+        for kw, v in section_keywords(name, values).items():
+            if kw in out:
+                raise ValueError(f"make_setup: {_BY_KW[kw].key} given twice: as {name}= and as the keyword {kw}")
+            out[kw] = v
     return out
 
 

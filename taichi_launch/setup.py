@@ -445,3 +445,36 @@ class Setup:
 def default_atmosphere():
     """The US76 table (cached): 1 m to 100 km, 10 m to 1,000 km (atmosphere.build_table)."""
     return atmosphere.build_table()
+
+
+def differences(a, b, where: str = "setup") -> list[str]:
+    """Where two records differ: the dotted paths of the fields (of nested dataclasses, dicts,
+    tuples and arrays, compared exactly: same shape, same values, NaN equal to NaN) whose
+    values are not equal; [] when ``a`` and ``b`` are the same Setup (or any record).
+
+    Used to check that the same option given as a campaign-file key, a ``--set`` key and an
+    API section gives the same Setup (a Setup holds arrays, which ``==`` does not compare)."""
+    if a is b:
+        return []
+    if dataclasses.is_dataclass(a) and not isinstance(a, type):
+        if type(a) is not type(b):
+            return [f"{where}: {type(a).__name__} vs {type(b).__name__}"]
+        out = []
+        for f in dataclasses.fields(a):
+            out += differences(getattr(a, f.name), getattr(b, f.name), f"{where}.{f.name}")
+        return out
+    if isinstance(a, dict) and isinstance(b, dict):
+        if set(a) != set(b):
+            return [f"{where}: keys {sorted(map(str, set(a) ^ set(b)))}"]
+        return [d for k in a for d in differences(a[k], b[k], f"{where}[{k!r}]")]
+    if isinstance(a, list | tuple) and isinstance(b, list | tuple):
+        if len(a) != len(b):
+            return [f"{where}: {len(a)} vs {len(b)} items"]
+        return [d for i, (x, y) in enumerate(zip(a, b)) for d in differences(x, y, f"{where}[{i}]")]
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        x, y = np.asarray(a), np.asarray(b)
+        same = x.shape == y.shape and (np.array_equal(x, y, equal_nan=x.dtype.kind in "fc" and y.dtype.kind in "fc"))
+        return [] if same else [f"{where}: {x!r} vs {y!r}"]
+    if isinstance(a, float) and isinstance(b, float) and np.isnan(a) and np.isnan(b):
+        return []
+    return [] if a == b else [f"{where}: {a!r} vs {b!r}"]
