@@ -1,9 +1,12 @@
-"""The Python API: build a Setup from files and options, run it on a backend.
+"""The Python API: build a Setup from the campaign file's sections, run it on a backend.
 
+Examples
+--------
 >>> from taichi_launch import api
->>> res = api.simulate(duration=30.0, seed=1, turbulence="thesis")   # doctest: +SKIP
->>> res.summary[["alpha_max", "q_dyn_max", "status"]]                # doctest: +SKIP
->>> res.history.plot(x="t", y="q_dyn")                               # doctest: +SKIP
+>>> res = api.simulate(simulation={"duration_s": 30.0}, seed=1, turbulence="thesis")  # doctest: +SKIP
+>>> res.summary[["alpha_max", "q_dyn_max", "status"]]  # doctest: +SKIP
+>>> for member, h in res.history.groupby("member"):  # doctest: +SKIP
+...     h.plot(x="t", y="q_dyn")
 """
 
 from __future__ import annotations
@@ -106,7 +109,7 @@ def make_setup(
 
     The options are the campaign file's (docs/options.md, generated from the one schema in
     ``taichi_launch.options``): a section is a keyword named after it, given as a dict of the
-    file's keys or as an :class:`~taichi_launch.options.Section`, so that ``[site] lat_deg = 10``,
+    file's keys or as an [Section][taichi_launch.options.Section] record, so that ``[site] lat_deg = 10``,
     ``--set site.lat_deg=10`` and ``make_setup(site={"lat_deg": 10})`` are the same option. Every
     option with a flat keyword (the table's ``make_setup`` column: ``lat_deg``, ``duration``,
     ``turbulence``, ...) may be given as that keyword instead; an option given both ways, an
@@ -134,7 +137,7 @@ def make_setup(
     **keywords
         The sections ``vehicle``, ``environment``, ``earth``, ``turbulence``, ``site``,
         ``initial``, ``simulation``, ``window``, ``envelopes``, ``target``, ``outputs``
-        (:data:`taichi_launch.options.SETUP_SECTIONS`), the flat keywords of the options and the
+        (``options.SETUP_SECTIONS``), the flat keywords of the options and the
         member scalars (``turbulence="off"`` is the flat keyword of ``turbulence.model``,
         ``turbulence={...}`` the section). Per-member options (``initial`` velocity, attitude, rates, position)
         take one value per member along a leading axis.
@@ -413,10 +416,26 @@ def _window(t0, q0, m0, h0, t1, m1, h1, q1, settle) -> AnalysisWindow:
 
 
 def run(setup: Setup, backend: str = "numpy", arch: str = "cpu", progress=None, session=None) -> _results.Results:
-    """Run a Setup on a backend ("numpy" reference or "taichi" kernel); same inputs, same outputs.
+    """Run a Setup on a backend: the same inputs give the same outputs on both (parity 1e-9).
 
-    session: an optional ``taichi_launch.kernels.backend.Session`` that keeps the compiled kernel
-    between calls (campaign chunks); ignored by the numpy backend.
+    Parameters
+    ----------
+    setup : Setup
+        The validated input (:func:`make_setup`).
+    backend : {"numpy", "taichi"}
+        The numpy reference (``taichi_launch.reference.simulation``) or the Taichi kernel.
+    arch : str
+        The Taichi architecture ("cpu", "cuda", ...); ignored by numpy.
+    progress : callable, optional
+        Called with the simulated time [s] as the run advances (``campaign.RunProgress``).
+    session : taichi_launch.kernels.backend.Session, optional
+        Keeps the compiled kernel between calls (campaign chunks); ignored by numpy.
+
+    Returns
+    -------
+    Results
+        ``summary`` (one row per member), ``history`` (one row per member and sample),
+        ``envelopes`` and ``raw``; every column with its unit and frame: docs/columns.md.
     """
     if backend == "numpy":
         from taichi_launch.reference import simulation
@@ -434,5 +453,20 @@ def run(setup: Setup, backend: str = "numpy", arch: str = "cpu", progress=None, 
 def simulate(
     vehicle=DEFAULT_VEHICLE, wind=DEFAULT_WIND, *, backend: str = "numpy", arch: str = "cpu", progress=None, **kwargs
 ) -> _results.Results:
-    """Build a setup (see make_setup) and run it: one trajectory or a few seeds in a few lines."""
+    """Build a Setup and run it: one trajectory or a few seeds in a few lines.
+
+    Parameters
+    ----------
+    vehicle, wind
+        As :func:`make_setup`'s.
+    backend, arch, progress
+        As :func:`run`'s.
+    **kwargs
+        :func:`make_setup`'s sections, flat keywords and member parameters.
+
+    Returns
+    -------
+    Results
+        As :func:`run`'s.
+    """
     return run(make_setup(vehicle, wind, **kwargs), backend=backend, arch=arch, progress=progress)

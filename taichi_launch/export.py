@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from taichi_launch import system as S
 from taichi_launch.errors import InputError
 from taichi_launch.results import FINAL_COLUMNS, FLAG_COUNTERS, QUANTITIES, QUANTITY_UNITS
 from taichi_launch.setup import INITIAL_DISPERSIBLE, MEMBER_SCALARS
@@ -53,58 +54,14 @@ FORMATS = ("csv", "netcdf")
 #: Parquet schema-metadata key holding {column: unit} as JSON.
 UNITS_KEY = b"taichi_launch.units"
 
-#: Units and descriptions of the history columns (results.HISTORY_COLUMNS + geodetic).
+#: Units and descriptions of the history columns: the declarations (system.HISTORY, the
+#: geodetic and the host-derived columns), each description with its frame.
 HISTORY_UNITS = {
     "member": ("-", "member index in the run"),
-    "t": ("s", "time since lift-off command"),
-    "theta_era": ("rad", "Earth rotation angle"),
-    **{f"r_{a}": ("m", f"position, ECI {a}") for a in "xyz"},
-    **{f"v_{a}": ("m/s", f"velocity, ECI {a}") for a in "xyz"},
-    **{f"q_{a}": ("-", f"attitude quaternion body -> ECI, {a} component") for a in "wxyz"},
-    **{f"w_{a}": ("rad/s", f"angular velocity, ECI {a}") for a in "xyz"},
-    "altitude": ("m", "altitude above the reference surface"),
-    "mach": ("-", "Mach number"),
-    "q_dyn": ("Pa", "dynamic pressure"),
-    "airspeed": ("m/s", "airspeed"),
-    "alpha": ("rad", "angle of attack"),
-    "beta": ("rad", "sideslip angle"),
-    "alpha_tot": ("rad", "total angle of attack"),
-    **{f"fa_{a}": ("N", f"aerodynamic force, body {a}") for a in "xyz"},
-    **{f"ma_{a}": ("N m", f"aerodynamic moment about the centre of mass, body {a}") for a in "xyz"},
-    **{f"gust_{a}": ("m/s", f"turbulence gust, body {a}") for a in "uvw"},
-    **{f"wind_{a}": ("m/s", f"mean wind, NED {a}") for a in ("n", "e", "d")},
-    "mass": ("kg", "total mass"),
-    "gimbal_pitch": ("rad", "TVC gimbal angle, pitch"),
-    "gimbal_yaw": ("rad", "TVC gimbal angle, yaw"),
-    "thrust": ("N", "total thrust"),
-    "lat": ("rad", "geodetic latitude (WGS-84)"),
-    "lon": ("rad", "longitude"),
-    "h_geodetic": ("m", "height above the WGS-84 ellipsoid"),
-    "q_alpha_tot": ("Pa rad", "dynamic pressure times total angle of attack"),
-    # the host-derived columns (system.HISTORY_DERIVED)
-    **{
-        f"v_{a}": ("m/s", f"velocity relative to the Earth, local NED {a} (altitude model's NED)")
-        for a in ("north", "east", "down")
-    },
-    "yaw": ("rad", "3-2-1 Euler yaw of the body w.r.t. local NED (from north towards east)"),
-    "pitch": ("rad", "3-2-1 Euler pitch of the body w.r.t. local NED (nose above the horizontal)"),
-    "roll": ("rad", "3-2-1 Euler roll of the body w.r.t. local NED"),
-    **{k: ("rad/s", f"inertial angular velocity, body {a} component") for k, a in zip("pqr", "xyz")},
-    "rho": ("kg/m^3", "air density at the altitude (the run's atmosphere)"),
-    "sound_speed": ("m/s", "speed of sound at the altitude (the run's atmosphere)"),
+    **{c.name: (c.unit, S.describe(c)) for c in (*S.HISTORY, *S.HISTORY_GEODETIC, *S.HISTORY_DERIVED)},
 }
 
-_FINAL = {
-    "t_end": ("s", "time at the end of the run or at the member's stop"),
-    "altitude_end": ("m", "altitude at the end"),
-    "speed_rel_end": ("m/s", "airspeed at the end"),
-    "mach_end": ("-", "Mach number at the end"),
-    "mass_end": ("kg", "mass at the end"),
-    "t_liftoff": ("s", "release from the pad's hold-down: first step with thrust > weight (NaN: not held)"),
-    "t_tower": ("s", "the height above the pad first reached the tower height (site.tower_height_m)"),
-    "tower_drift": ("m", "horizontal distance from the pad at t_tower"),
-    "f_n_clock": ("rad", "clock angle of the resultant normal force at its peak, atan2(F_y, F_z): 0 along body +z"),
-}
+_FINAL = {c.name: (c.unit, S.describe(c)) for c in S.FINAL}
 
 
 def _summary_units() -> dict[str, tuple[str, str]]:

@@ -57,7 +57,24 @@ def __getattr__(name):
 
 @dataclass
 class Results:
-    """Results of a run: ``summary`` (one row per member) and ``history`` (long format)."""
+    """Results of a run (:func:`assemble`; every column with its unit and frame: docs/columns.md).
+
+    Attributes
+    ----------
+    summary : pandas.DataFrame
+        One row per member (N rows): the member's inputs, status, the peaks and RMS of every
+        §6.2 quantity over the analysis window, flags, the end state and the flight products.
+    history : pandas.DataFrame
+        Long format, one row per recorded member and sample (every ``decimation`` steps from
+        t = 0, none after a member stopped), sorted by member then time: ``member``, the
+        recorded columns (ECI state, air data, loads), the geodetic position and the derived
+        NED velocity, Euler angles, body rates, density and speed of sound. Plot one line per
+        member: ``for m, h in res.history.groupby("member"): ax.plot(h["t"], h["q_dyn"])``.
+    raw : RawResults
+        The backends' arrays the tables are made from.
+    envelopes : pandas.DataFrame or None
+        The binned envelopes (one row per member, axis and bin reached), None without bins.
+    """
 
     summary: pd.DataFrame
     history: pd.DataFrame
@@ -158,7 +175,7 @@ def history_frame(raw: RawResults, members=None) -> pd.DataFrame:
     (system.HISTORY_DERIVED: NED velocity, Euler angles, body rates p, q, r, density, speed
     of sound) where the run computed them."""
     if raw.history.size == 0:  # typed like a full one: chunk files of one schema (a Parquet dataset)
-        names = (*S.HISTORY_COLUMNS, "lat", "lon", "h_geodetic", *S.HISTORY_DERIVED_COLUMNS)
+        names = (*S.HISTORY_COLUMNS, *(c.name for c in S.HISTORY_GEODETIC), *S.HISTORY_DERIVED_COLUMNS)
         empty = {c: np.zeros(0, np.float64) for c in names}
         return pd.DataFrame({"member": np.zeros(0, np.int64), **empty})
     h, s, c = raw.history.shape
@@ -171,7 +188,8 @@ def history_frame(raw: RawResults, members=None) -> pd.DataFrame:
     r_I = flat[:, 2:5]
     r_E = np.einsum("nij,nj->ni", frames.r_theta(flat[:, 1]), r_I)
     lat, lon, hg = frames.geodetic_from_ecef(r_E)
-    df["lat"], df["lon"], df["h_geodetic"] = lat, lon, hg
+    for c, values in zip(S.HISTORY_GEODETIC, (lat, lon, hg)):
+        df[c.name] = values
     derived = getattr(raw, "history_derived", None)
     if derived is not None and derived.shape[:2] == (h, s):
         for j, name in enumerate(S.HISTORY_DERIVED_COLUMNS):

@@ -231,6 +231,7 @@ class Quantity:
     unit: str
     label: str
     display: tuple[str, float]
+    frame: str = ""  # the axes of a component or resultant ("": a scalar without one)
 
 
 _KN, _KNM, _G = ("kN", 1e-3), ("kN m", 1e-3), ("g", 1.0)
@@ -238,22 +239,22 @@ _KN, _KNM, _G = ("kN", 1e-3), ("kN m", 1e-3), ("g", 1.0)
 #: The §6.2 quantities accumulated per member (order of the summary columns). Every table,
 #: figure, CLI line and comparison of peaks reads them from here.
 QUANTITY_DECL = (
-    Quantity("alpha", "alpha", None, "rad", "alpha", ("deg", _DEG)),
-    Quantity("beta", "beta", None, "rad", "beta", ("deg", _DEG)),
+    Quantity("alpha", "alpha", None, "rad", "alpha", ("deg", _DEG), "body"),
+    Quantity("beta", "beta", None, "rad", "beta", ("deg", _DEG), "body"),
     Quantity("q_dyn", "q_dyn", None, "Pa", "q_dyn", ("kPa", 1e-3)),
-    Quantity("f_y", "F_aero_B", 1, "N", "F_y", _KN),
-    Quantity("f_z", "F_aero_B", 2, "N", "F_z", _KN),
-    Quantity("alpha_tot", "alpha_tot", None, "rad", "alpha_tot", ("deg", _DEG)),
+    Quantity("f_y", "F_aero_B", 1, "N", "F_y", _KN, "body"),
+    Quantity("f_z", "F_aero_B", 2, "N", "F_z", _KN, "body"),
+    Quantity("alpha_tot", "alpha_tot", None, "rad", "alpha_tot", ("deg", _DEG), "body"),
     Quantity("q_alpha_tot", "q_alpha_tot", None, "Pa rad", "q alpha_tot", ("kPa deg", 1e-3 * _DEG)),
     # the loads of a loads review (issue 26): resultant normal force, aerodynamic pitching and
     # yawing moments about the vehicle's moment reference point and their resultant, axial and
     # lateral load factor (non-gravitational specific force / g0, body axes; the axial one peaks at
     # burnout, outside the aerodynamic window: its max over the flight is a flight product, max_n_x)
-    Quantity("f_n", "F_n", None, "N", "F_n", _KN),
-    Quantity("m_y", "M_mrp_B", 1, "N m", "M_y,mrp", _KNM),
-    Quantity("m_z", "M_mrp_B", 2, "N m", "M_z,mrp", _KNM),
-    Quantity("m_n", "M_n", None, "N m", "M_n,mrp", _KNM),
-    Quantity("n_lat", "n_lat", None, "g", "n_lat", _G),
+    Quantity("f_n", "F_n", None, "N", "F_n", _KN, "body"),
+    Quantity("m_y", "M_mrp_B", 1, "N m", "M_y,mrp", _KNM, "body"),
+    Quantity("m_z", "M_mrp_B", 2, "N m", "M_z,mrp", _KNM, "body"),
+    Quantity("m_n", "M_n", None, "N m", "M_n,mrp", _KNM, "body"),
+    Quantity("n_lat", "n_lat", None, "g", "n_lat", _G, "body"),
 )
 QUANTITIES = tuple(q.name for q in QUANTITY_DECL)
 QUANTITY_UNITS = {q.name: q.unit for q in QUANTITY_DECL}
@@ -266,51 +267,79 @@ FLAG_COUNTERS = ("n_atm_clamp", "n_wind_clamp", "n_aero_clamp", "n_tvc_saturated
 
 @dataclass(frozen=True)
 class Column:
-    """One history column: record ("time", "state", "env" or "out"), field, component, unit."""
+    """One output column: record ("time", "state", "env", "out"; "host" for one derived after the
+    run; "final" for an end-state column of the summary), field, component, unit (SI), frame (the
+    axes or reference of the value, "" for a scalar without one) and doc (what it is)."""
 
     name: str
     record: str
     source: str
     component: int | None
     unit: str
+    frame: str = ""
+    doc: str = ""
 
 
-def _vec(names, record, source, unit):
-    return tuple(Column(n, record, source, j, unit) for j, n in enumerate(names))
+def _vec(names, record, source, unit, frame="", doc=""):
+    """The columns of a vector's components; ``{c}`` in doc is the component's name suffix."""
+    return tuple(
+        Column(n, record, source, j, unit, frame, doc.format(c=n.rsplit("_", 1)[-1])) for j, n in enumerate(names)
+    )
 
+
+#: ECI: the ECEF frame rotated back by the Earth rotation angle theta_era (a frame of the date
+#: like CIRS, not J2000; docs/models/frames.md); NED: the local north-east-down frame of the
+#: altitude model (spherical or WGS-84).
+_ECI = "ECI"
+_NED = "local NED of the altitude model"
 
 #: The history sample, in column order (both backends write exactly these).
 HISTORY: tuple[Column, ...] = (
-    Column("t", "time", "t", None, "s"),
-    Column("theta_era", "env", "theta", None, "rad"),
-    *_vec(("r_x", "r_y", "r_z"), "state", "r_I", "m"),
-    *_vec(("v_x", "v_y", "v_z"), "state", "v_I", "m/s"),
-    *_vec(("q_w", "q_x", "q_y", "q_z"), "state", "q", "-"),
-    *_vec(("w_x", "w_y", "w_z"), "state", "w_I", "rad/s"),
-    Column("altitude", "env", "h", None, "m"),
-    Column("mach", "out", "mach", None, "-"),
-    Column("q_dyn", "out", "q_dyn", None, "Pa"),
-    Column("airspeed", "out", "V", None, "m/s"),
-    Column("alpha", "out", "alpha", None, "rad"),
-    Column("beta", "out", "beta", None, "rad"),
-    Column("alpha_tot", "out", "alpha_tot", None, "rad"),
-    *_vec(("fa_x", "fa_y", "fa_z"), "out", "F_aero_B", "N"),
-    *_vec(("ma_x", "ma_y", "ma_z"), "out", "M_aero_B", "N m"),
-    *_vec(("gust_u", "gust_v", "gust_w"), "state", "gust_B", "m/s"),
-    *_vec(("wind_n", "wind_e", "wind_d"), "env", "wind_N", "m/s"),
-    Column("mass", "out", "mass", None, "kg"),
-    *_vec(("gimbal_pitch", "gimbal_yaw"), "state", "gimbal", "rad"),
-    Column("thrust", "out", "thrust", None, "N"),
-    Column("q_alpha_tot", "out", "q_alpha_tot", None, "Pa rad"),
-    Column("f_n", "out", "F_n", None, "N"),
-    *_vec(("m_mrp_x", "m_mrp_y", "m_mrp_z"), "out", "M_mrp_B", "N m"),
-    Column("m_n", "out", "M_n", None, "N m"),
-    *_vec(("n_x", "n_y", "n_z"), "out", "n_B", "g"),
-    Column("n_lat", "out", "n_lat", None, "g"),
+    Column("t", "time", "t", None, "s", "", "time since the lift-off command (t = 0)"),
+    Column("theta_era", "env", "theta", None, "rad", "", "Earth rotation angle (ECEF = R3(theta_era) ECI)"),
+    *_vec(("r_x", "r_y", "r_z"), "state", "r_I", "m", _ECI, "position, {c} component"),
+    *_vec(("v_x", "v_y", "v_z"), "state", "v_I", "m/s", _ECI, "inertial velocity, {c} component"),
+    *_vec(("q_w", "q_x", "q_y", "q_z"), "state", "q", "-", "body -> ECI", "attitude quaternion, {c} component"),
+    *_vec(("w_x", "w_y", "w_z"), "state", "w_I", "rad/s", _ECI, "inertial angular velocity, {c} component"),
+    Column("altitude", "env", "h", None, "m", "altitude model", "altitude above the reference surface"),
+    Column("mach", "out", "mach", None, "-", "air-relative", "Mach number"),
+    Column("q_dyn", "out", "q_dyn", None, "Pa", "air-relative", "dynamic pressure"),
+    Column("airspeed", "out", "V", None, "m/s", "air-relative", "airspeed |v_air|"),
+    Column("alpha", "out", "alpha", None, "rad", "body", "angle of attack"),
+    Column("beta", "out", "beta", None, "rad", "body", "sideslip angle"),
+    Column("alpha_tot", "out", "alpha_tot", None, "rad", "body", "total angle of attack"),
+    *_vec(("fa_x", "fa_y", "fa_z"), "out", "F_aero_B", "N", "body", "aerodynamic force, {c} component"),
+    *_vec(
+        ("ma_x", "ma_y", "ma_z"), "out", "M_aero_B", "N m", "body", "aerodynamic moment about the CoM, {c} component"
+    ),
+    *_vec(("gust_u", "gust_v", "gust_w"), "state", "gust_B", "m/s", "body", "turbulence gust, {c} component"),
+    *_vec(("wind_n", "wind_e", "wind_d"), "env", "wind_N", "m/s", _NED, "mean wind, {c} component"),
+    Column("mass", "out", "mass", None, "kg", "", "total mass"),
+    *_vec(("gimbal_pitch", "gimbal_yaw"), "state", "gimbal", "rad", "body", "TVC gimbal angle, {c}"),
+    Column("thrust", "out", "thrust", None, "N", "", "total thrust magnitude"),
+    Column("q_alpha_tot", "out", "q_alpha_tot", None, "Pa rad", "body", "dynamic pressure times total angle of attack"),
+    Column("f_n", "out", "F_n", None, "N", "body", "resultant normal force |(F_y, F_z)|"),
+    *_vec(
+        ("m_mrp_x", "m_mrp_y", "m_mrp_z"),
+        "out",
+        "M_mrp_B",
+        "N m",
+        "body",
+        "aerodynamic moment about the moment reference point, {c} component",
+    ),
+    Column("m_n", "out", "M_n", None, "N m", "body", "resultant aerodynamic moment (m_y, m_z) at the reference point"),
+    *_vec(("n_x", "n_y", "n_z"), "out", "n_B", "g", "body", "load factor (non-gravitational specific force / g0), {c}"),
+    Column("n_lat", "out", "n_lat", None, "g", "body", "lateral load factor |(n_y, n_z)|"),
 )
 HISTORY_COLUMNS = tuple(c.name for c in HISTORY)
 HISTORY_INDEX = {name: i for i, name in enumerate(HISTORY_COLUMNS)}
 HISTORY_UNITS = {c.name: c.unit for c in HISTORY}
+#: The geodetic position of each history sample (results.history_frame, from r and theta_era).
+HISTORY_GEODETIC: tuple[Column, ...] = (
+    Column("lat", "host", "lat", None, "rad", "WGS-84", "geodetic latitude"),
+    Column("lon", "host", "lon", None, "rad", "WGS-84", "longitude (east positive)"),
+    Column("h_geodetic", "host", "h", None, "m", "WGS-84", "height above the ellipsoid"),
+)
 #: History columns users plot, derived on the host after the run from the recorded HISTORY
 #: columns (:func:`derived_history`; record "host"): the Earth-relative velocity in the local
 #: NED frame of the altitude model [m/s], the 3-2-1 Euler angles yaw, pitch, roll of the body
@@ -318,11 +347,16 @@ HISTORY_UNITS = {c.name: c.unit for c in HISTORY}
 #: velocity [rad/s] (the rates the gyros measure), and the atmosphere's density [kg/m^3] and
 #: speed of sound [m/s] at the recorded altitude (the run's atmosphere table).
 HISTORY_DERIVED: tuple[Column, ...] = (
-    *_vec(("v_north", "v_east", "v_down"), "host", "v_N", "m/s"),
-    *_vec(("yaw", "pitch", "roll"), "host", "euler_NB", "rad"),
-    *_vec(("p", "q", "r"), "host", "w_B", "rad/s"),
-    Column("rho", "host", "rho", None, "kg/m^3"),
-    Column("sound_speed", "host", "a", None, "m/s"),
+    *_vec(("v_north", "v_east", "v_down"), "host", "v_N", "m/s", _NED, "velocity relative to the Earth, {c}"),
+    Column("yaw", "host", "euler_NB", 0, "rad", "body w.r.t. " + _NED, "3-2-1 Euler yaw (from north towards east)"),
+    Column("pitch", "host", "euler_NB", 1, "rad", "body w.r.t. " + _NED, "3-2-1 Euler pitch (nose above horizontal)"),
+    Column("roll", "host", "euler_NB", 2, "rad", "body w.r.t. " + _NED, "3-2-1 Euler roll"),
+    *(
+        Column(n, "host", "w_B", j, "rad/s", "body", f"inertial angular velocity, body {a} (gyro rate)")
+        for j, (n, a) in enumerate(zip("pqr", "xyz"))
+    ),
+    Column("rho", "host", "rho", None, "kg/m^3", "", "air density at the altitude (the run's atmosphere)"),
+    Column("sound_speed", "host", "a", None, "m/s", "", "speed of sound at the altitude (the run's atmosphere)"),
 )
 HISTORY_DERIVED_COLUMNS = tuple(c.name for c in HISTORY_DERIVED)
 HISTORY_DERIVED_UNITS = {c.name: c.unit for c in HISTORY_DERIVED}
@@ -331,62 +365,46 @@ QUANTITY_HISTORY = {
     q.name: next(c.name for c in HISTORY if (c.source, c.component) == (q.source, q.component)) for q in QUANTITY_DECL
 }
 
-#: End-state columns of the summary, with units (computed by :func:`finalize`).
-FINAL_COLUMNS = (
-    "window_start_s",
-    "window_end_s",
-    "t_end",
-    "altitude_end",
-    "speed_rel_end",
-    "mach_end",
-    "mass_end",
-    "lat_end",
-    "lon_end",
-    "h_geodetic_end",
-    "v_north_end",
-    "v_east_end",
-    "v_down_end",
-    "yaw_end",
-    "pitch_end",
-    "roll_end",
-    "p_end",
-    "q_end",
-    "r_end",
-    "t_liftoff",
-    "t_tower",
-    "tower_drift",
-    "f_n_clock",
+#: End-state columns of the summary (computed by :func:`finalize`), in order.
+FINAL: tuple[Column, ...] = (
+    Column("window_start_s", "final", "t_win_first", None, "s", "", "time of the analysis window's first step"),
+    Column("window_end_s", "final", "t_win_last", None, "s", "", "time of the analysis window's last step"),
+    Column("t_end", "final", "t_end", None, "s", "", "time at the end of the run or at the member's stop"),
+    Column("altitude_end", "final", "h", None, "m", "altitude model", "altitude at the end"),
+    Column("speed_rel_end", "final", "V", None, "m/s", "air-relative", "airspeed at the end"),
+    Column("mach_end", "final", "mach", None, "-", "air-relative", "Mach number at the end"),
+    Column("mass_end", "final", "mass", None, "kg", "", "mass at the end"),
+    Column("lat_end", "final", "lat", None, "rad", "WGS-84", "geodetic latitude at the end"),
+    Column("lon_end", "final", "lon", None, "rad", "WGS-84", "longitude at the end"),
+    Column("h_geodetic_end", "final", "h_geodetic", None, "m", "WGS-84", "height above the ellipsoid at the end"),
+    *(
+        Column(f"v_{a}_end", "final", "v_N", j, "m/s", _NED, f"velocity relative to the Earth, {a}, at the end")
+        for j, a in enumerate(("north", "east", "down"))
+    ),
+    Column("yaw_end", "final", "euler_NB", 0, "rad", "body w.r.t. " + _NED, "3-2-1 Euler yaw at the end"),
+    Column("pitch_end", "final", "euler_NB", 1, "rad", "body w.r.t. " + _NED, "3-2-1 Euler pitch at the end"),
+    Column("roll_end", "final", "euler_NB", 2, "rad", "body w.r.t. " + _NED, "3-2-1 Euler roll at the end"),
+    *(
+        Column(f"{n}_end", "final", "w_B", j, "rad/s", "body", f"inertial angular velocity, body {a}, at the end")
+        for j, (n, a) in enumerate(zip("pqr", "xyz"))
+    ),
+    Column(
+        "t_liftoff", "final", "t_liftoff", None, "s", "", "release from the hold-down: first step with thrust > weight"
+    ),
+    Column("t_tower", "final", "t_tower", None, "s", "", "the height above the pad first reached the tower height"),
+    Column("tower_drift", "final", "tower_drift", None, "m", "local horizontal", "distance from the pad at t_tower"),
+    Column(
+        "f_n_clock",
+        "final",
+        "clock_f_n",
+        None,
+        "rad",
+        "body",
+        "clock angle of the resultant normal force at its peak, atan2(F_y, F_z): 0 along body +z",
+    ),
 )
-FINAL_UNITS = dict(
-    zip(
-        FINAL_COLUMNS,
-        (
-            "s",
-            "s",
-            "s",
-            "m",
-            "m/s",
-            "-",
-            "kg",
-            "rad",
-            "rad",
-            "m",
-            "m/s",
-            "m/s",
-            "m/s",
-            "rad",
-            "rad",
-            "rad",
-            "rad/s",
-            "rad/s",
-            "rad/s",
-            "s",
-            "s",
-            "m",
-            "rad",
-        ),
-    )
-)
+FINAL_COLUMNS = tuple(c.name for c in FINAL)
+FINAL_UNITS = {c.name: c.unit for c in FINAL}
 
 
 # --------------------------------------------------------------------------- the static system
@@ -2191,3 +2209,8 @@ def extended(state_vars: tuple = (), history: tuple = ()):
         yield
     finally:
         STATE_VARS, HISTORY, HISTORY_COLUMNS, HISTORY_INDEX, HISTORY_UNITS = saved
+
+
+def describe(c: Column) -> str:
+    """A column's one-line description: its doc and, where it has one, its frame."""
+    return f"{c.doc} ({c.frame})" if c.frame else c.doc

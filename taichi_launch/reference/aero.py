@@ -218,7 +218,7 @@ def roll_angle(v_rel_B):
 
 def flow_variables(v_rel_B, a, h):
     """Airspeed and the table variables of a flow: V (N,) [m/s], x (N, 6) = [Mach, alpha,
-    beta, alpha_tot, phi_a, altitude] [-, rad, rad, rad, rad, m] (inputs.aero_csv.VARIABLES).
+    beta, alpha_tot, phi_a, altitude], units [-, rad, rad, rad, rad, m] (inputs.aero_csv.VARIABLES).
 
     v_rel_B: (N, 3) [m/s]; a: (N,) [m/s] speed of sound; h: (N,) [m] altitude.
     """
@@ -275,7 +275,7 @@ def body_coefficients(C, axes, alpha, beta, phi_a):
 def rate_damping(D, w_air_B, V, l_ref):
     """Moment coefficients of rate damping [C_lp p^, C_mq q^, C_nr r^] (N, 3).
 
-    D: (N, 3) [C_lp, C_mq, C_nr] [1/rad]; w_air_B: (N, 3) [rad/s] body rates (p, q, r)
+    D: (N, 3) [C_lp, C_mq, C_nr], in 1/rad; w_air_B: (N, 3) [rad/s] body rates (p, q, r)
     relative to the air; V: (N,) [m/s]; l_ref [m]. The rates are made non-dimensional as
     p^ = p l_ref / (2 V) (the DATCOM / JSBSim convention); V = 0 gives 0.
     """

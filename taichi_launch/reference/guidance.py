@@ -140,7 +140,7 @@ def tvc_command(e_B, w_B, gimbal_prev, kp, kd, max_angle, max_rate, dt):
     """PD gimbal command with rate and angle limits.
 
     e_B (N,3) attitude error [rad] body axes; w_B (N,3) body rate [rad/s]; gimbal_prev (N,2)
-    [pitch, yaw] [rad]; kp [rad/rad], kd [rad/(rad/s)] (N,); max_angle [rad]; max_rate [rad/s];
+    [pitch, yaw], in rad; kp [rad/rad], kd [rad/(rad/s)] (N,); max_angle [rad]; max_rate [rad/s];
     dt [s]. Pitch gimbal acts about body y, yaw gimbal about body z (thrust.thrust_direction's signs:
     a positive angle gives a positive moment for a thruster aft of the centre of mass).
     Returns (gimbal (N,2), saturated (N,) bool: a rate or angle limit was active).

@@ -1010,7 +1010,7 @@ def rail_derivatives(sys: System, state: State, o, r_I, v_I, k):
     """Issue 26: the RK4 stage derivatives k = (dr, dv, dw, dq) with, for the members on the
     launch rail (state ``on_rail``), dv the rail-constrained acceleration
     (rail.rail_acceleration of the stage's dv at its r_I, v_I (N, 3), the rail direction in ECI
-    at the stage's time from its environment o["env"]["R_EI"]) and dw = 0; unchanged without a
+    at the stage's time from its environment `o["env"]["R_EI"]`) and dw = 0; unchanged without a
     rail (Numerics.rail)."""
     if not sys.num.rail:
         return k
