@@ -1,7 +1,7 @@
 """Write docs/columns.md: every output column (history, summary, end state, envelopes) with its
 unit and frame, generated from the declarations in taichi_launch/system.py (HISTORY,
 HISTORY_GEODETIC, HISTORY_DERIVED, QUANTITY_DECL, FINAL, STATE_VARS, FLAG_COUNTERS,
-FLIGHT_UNITS, the event and stage-load patterns) and the descriptions of taichi_launch/export.py.
+FLIGHT, the event and stage-load patterns) and the descriptions of taichi_launch/export.py.
 
     python scripts/make_column_docs.py            # writes docs/columns.md
     python scripts/make_column_docs.py --check    # exit 1 when docs/columns.md is not current
@@ -110,9 +110,9 @@ def page() -> str:
         *_columns(S.FINAL),
         *(["### End values of the state (`system.STATE_VARS`, `summary=True`)", ""] if ends else []),
         *(_table(("column", "unit", "meaning"), ((f"`{v.name}_end`", v.unit, v.doc) for v in ends)) if ends else []),
-        "### Flight products (`system.FLIGHT_UNITS`)",
+        "### Flight products (`system.FLIGHT`)",
         "",
-        *_table(("column", "unit"), ((f"`{k}`", u) for k, u in S.FLIGHT_UNITS.items())),
+        *_columns(S.FLIGHT),
         "### Stages and events (a staged vehicle; `system.event_unit`)",
         "",
         *_table(

@@ -19,6 +19,7 @@ a ValueError naming the keyword for the API).
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import math
 import os
@@ -46,6 +47,7 @@ __all__ = [
     "cli_keywords",
     "markdown_table",
     "by_key",
+    "extended",
 ]
 
 
@@ -840,6 +842,30 @@ _BY_KW = {o.kw: o for o in OPTIONS if o.kw}
 SCHEMA: dict[str, dict[str, tuple[Any, Callable]]] = {}
 for _o in OPTIONS:
     SCHEMA.setdefault(_o.section, {})[_o.name] = (_o.default, _o.check)
+
+
+@contextlib.contextmanager
+def extended(*extra: Option):
+    """Temporarily add options to the schema (as if declared in :data:`OPTIONS`): the campaign
+    validation, ``--set``, the sections of make_setup, the CLI flags and the docs table see them
+    (a new contributor's check that one declaration reaches every door; tests/test_api_sections.py)."""
+    global OPTIONS
+    saved = OPTIONS
+    OPTIONS = (*OPTIONS, *extra)
+    for o in extra:
+        _BY_KEY[o.key] = o
+        if o.kw:
+            _BY_KW[o.kw] = o
+        SCHEMA.setdefault(o.section, {})[o.name] = (o.default, o.check)
+    try:
+        yield
+    finally:
+        OPTIONS = saved
+        for o in extra:
+            _BY_KEY.pop(o.key)
+            if o.kw:
+                _BY_KW.pop(o.kw)
+            SCHEMA[o.section].pop(o.name)
 
 
 def by_key(key: str) -> Option:

@@ -2069,30 +2069,33 @@ def impact_columns(sys: System, state: State) -> dict[str, np.ndarray]:
     return out
 
 
-#: The summary columns of the unguided flight products (issue 26, :func:`flight_columns`) and
-#: their units (read by export.column_unit through ``_schema_unit``).
-FLIGHT_UNITS = {
-    "t_rail_exit": "s",
-    "v_rail_exit": "m/s",
-    "altitude_apogee": "m",
-    "t_apogee": "s",
-    "range_apogee": "m",
-    "downrange_apogee": "m",
-    "crossrange_apogee": "m",
-    "max_mach": "-",
-    "max_n_x": "g",
-    "t_max_n_x": "s",
-    "t_impact": "s",
-    "lat_impact": "rad",
-    "lon_impact": "rad",
-    "range_impact": "m",
-    "bearing_impact": "rad",
-    "downrange_impact": "m",
-    "crossrange_impact": "m",
-    "east_impact": "m",
-    "north_impact": "m",
-    "propellant_left": "kg",
-}
+#: The summary columns of the unguided flight products (issue 26, :func:`flight_columns`), with
+#: unit, frame and meaning; FLIGHT_UNITS (read by export.column_unit through ``_schema_unit``).
+_TRACK = "great circle from the pad (sphere of earth.radius)"
+_ALONG = "downrange along the launch azimuth, crossrange to its right"
+FLIGHT: tuple[Column, ...] = (
+    Column("t_rail_exit", "final", "t_rail_exit", None, "s", "", "the last rail button leaves the rail (NaN: no rail)"),
+    Column("v_rail_exit", "final", "v_rail_exit", None, "m/s", "Earth-relative", "speed along the rail at its exit"),
+    Column("altitude_apogee", "final", "h", None, "m", "altitude model", "max altitude over the running steps"),
+    Column("t_apogee", "final", "t", None, "s", "", "time of the apogee"),
+    Column("range_apogee", "final", "range", None, "m", _TRACK, "ground distance of the apogee from the pad"),
+    Column("downrange_apogee", "final", "downrange", None, "m", _ALONG, "downrange of the apogee"),
+    Column("crossrange_apogee", "final", "crossrange", None, "m", _ALONG, "crossrange of the apogee"),
+    Column("max_mach", "final", "mach", None, "-", "air-relative", "max Mach number over the running steps"),
+    Column("max_n_x", "final", "n_B", 0, "g", "body", "max axial load factor over the running steps"),
+    Column("t_max_n_x", "final", "t", None, "s", "", "time of max_n_x"),
+    Column("t_impact", "final", "t", None, "s", "", "time of ground contact (status impact; NaN otherwise)"),
+    Column("lat_impact", "final", "lat", None, "rad", "WGS-84", "geodetic latitude of the impact point"),
+    Column("lon_impact", "final", "lon", None, "rad", "WGS-84", "longitude of the impact point"),
+    Column("range_impact", "final", "range", None, "m", _TRACK, "ground distance of the impact from the pad"),
+    Column("bearing_impact", "final", "bearing", None, "rad", "from north towards east", "bearing of the impact"),
+    Column("downrange_impact", "final", "downrange", None, "m", _ALONG, "downrange of the impact"),
+    Column("crossrange_impact", "final", "crossrange", None, "m", _ALONG, "crossrange of the impact"),
+    Column("east_impact", "final", "east", None, "m", "azimuthal equidistant about the pad", "east of the impact"),
+    Column("north_impact", "final", "north", None, "m", "azimuthal equidistant about the pad", "north of the impact"),
+    Column("propellant_left", "final", "m_tank", None, "kg", "", "propellant still in the tanks at the end"),
+)
+FLIGHT_UNITS = {c.name: c.unit for c in FLIGHT}
 
 
 def ground_track(sys: System, pad_E, r_I, t, azimuth) -> dict[str, np.ndarray]:

@@ -196,35 +196,30 @@ def _typo(name: str) -> str:
     return name + name[-1]
 
 
-@pytest.mark.parametrize("key", API_KEYS)
-def test_an_unknown_key_names_the_section_key_and_nearest(key, tmp_path):
-    section, name = key.split(".", 1)
-    bad = f"{section}.{_typo(name)}"
+def _errors(tmp_path, section: str, name: str) -> list[str]:
+    """The error texts of ``[section] name = 1`` in a campaign file, as ``--set section.name=1``
+    and as ``make_setup(section={name: 1})``."""
     f = tmp_path / "typo.toml"
-    f.write_text(f"[{section}]\n{_typo(name)} = 1\n")
+    f.write_text(f"[{section}]\n{name} = 1\n")
     with pytest.raises(InputError) as toml_err:
         load_campaign(f)
     with pytest.raises(InputError) as set_err:
-        load_campaign(_base(tmp_path), overrides=[f"{bad}=1"])
+        load_campaign(_base(tmp_path), overrides=[f"{section}.{name}=1"])
     with pytest.raises(ValueError) as api_err:
-        api.make_setup(**{section: {_typo(name): 1}})
-    for err in (toml_err, set_err, api_err):
-        text = str(err.value)
-        assert "\n" not in text and bad in text and f"nearest {key}" in text, text
+        api.make_setup(**{section: {name: 1}})
+    return [str(e.value) for e in (toml_err, set_err, api_err)]
+
+
+@pytest.mark.parametrize("key", API_KEYS)
+def test_an_unknown_key_names_the_section_key_and_nearest(key, tmp_path):
+    section, name = key.split(".", 1)
+    for text in _errors(tmp_path, section, _typo(name)):
+        assert "\n" not in text and f"{section}.{_typo(name)}" in text and f"nearest {key}" in text, text
 
 
 @pytest.mark.parametrize("section", options.SETUP_SECTIONS)
 def test_an_unknown_section_names_the_nearest(section, tmp_path):
-    f = tmp_path / "typo.toml"
-    f.write_text(f"[{_typo(section)}]\nx = 1\n")
-    with pytest.raises(InputError) as toml_err:
-        load_campaign(f)
-    with pytest.raises(InputError) as set_err:
-        load_campaign(_base(tmp_path), overrides=[f"{_typo(section)}.x=1"])
-    with pytest.raises(ValueError) as api_err:
-        api.make_setup(**{_typo(section): {"x": 1}})
-    for err in (toml_err, set_err, api_err):
-        text = str(err.value)
+    for text in _errors(tmp_path, _typo(section), "x"):
         assert "\n" not in text and _typo(section) in text and f"nearest [{section}]" in text, text
     with pytest.raises(ValueError, match=rf"\[{_typo(section)}\].*nearest \[{section}\]"):
         options.Section(_typo(section))
@@ -248,3 +243,36 @@ def test_a_section_record_reads_like_the_file():
     assert rec.as_dict().keys() == options.SCHEMA["site"].keys()
     with pytest.raises(AttributeError, match="nearest site.lat_deg"):
         rec.lat  # noqa: B018
+
+
+def test_a_new_option_declared_once_reaches_every_door(tmp_path):
+    """A fabricated option, declared once in the schema (options.extended), is a key of the API's
+    section records, of the campaign validation and of --set, a keyword of make_setup's
+    signature, a flag of simulate with its help and a row of the docs table; only the physics
+    that reads it would be another edit."""
+    from taichi_launch import cli
+
+    new = options.Option(
+        "site.fabricated_m", 1.5, options._number(0.0), "m", "a fabricated option", kw="fabricated_m", flag="--fab"
+    )
+    with options.extended(new):
+        rec = options.Section("site", fabricated_m=2.0)
+        assert rec.fabricated_m == 2.0 and options.Section("site").fabricated_m == 1.5
+        assert options.api_keywords({"site": rec}, {}) == {"fabricated_m": 2.0}
+        with pytest.raises(ValueError, match=r"site.fabricated_m: expected a number >= 0.0, found -1.0"):
+            options.Section("site", fabricated_m=-1.0)
+        f = tmp_path / "fab.toml"
+        f.write_text("[site]\nfabricated_m = -1.0\n")
+        with pytest.raises(InputError, match="a number >= 0.0") as err:
+            load_campaign(f)
+        assert err.value.column == "site.fabricated_m"
+        with pytest.raises(InputError, match=r"a number >= 0.0 \(value from --set site.fabricated_m=-2\)"):
+            load_campaign(_base(tmp_path), overrides=["site.fabricated_m=-2"])
+        assert "fabricated_m" in api._signature().parameters
+        simulate = cli.build_parser()._subparsers._group_actions[0].choices["simulate"]
+        shown = " ".join(simulate.format_help().split())
+        assert "--fab X a fabricated option [m] (default 1.5); campaign key site.fabricated_m" in shown
+        assert "| `site.fabricated_m` | m | `1.5` | `fabricated_m` | `--fab` | a fabricated option |" in (
+            options.docs_page()
+        )
+    assert "fabricated_m" not in options.SCHEMA["site"] and "fabricated_m" not in api._signature().parameters

@@ -86,7 +86,7 @@ def test_every_returned_column_is_documented_with_a_unit(runs):
 
 def test_the_declared_frames_reach_the_page():
     text = (REPO / "docs" / "columns.md").read_text()
-    for c in (*system.HISTORY, *system.HISTORY_DERIVED, *system.FINAL):
+    for c in (*system.HISTORY, *system.HISTORY_DERIVED, *system.FINAL, *system.FLIGHT):
         assert f"| `{c.name}` | {c.unit} | {c.frame} | {c.doc.replace('|', chr(92) + '|')} |" in text, c.name
     assert sum(bool(c.frame) for c in system.HISTORY) >= 30
 
