@@ -4,6 +4,7 @@ a one-stage and a staged vehicle) is on it with a unit; the site's docstring che
 public function without a docstring; mkdocs.yml keeps every page in the nav, offline."""
 
 import importlib.util
+import os
 import re
 import sys
 from pathlib import Path
@@ -150,3 +151,33 @@ def test_mkdocs_config_keeps_every_page_and_works_offline():
     assert pages == in_nav
     assert re.search(r"^\s+font: false", config, re.M)  # no Google fonts
     assert "--strict" in (REPO / ".ci" / "run").read_text()
+
+
+def test_mkdocs_build_strict_fails_on_a_missing_docstring(tmp_path):
+    """A site with this repository's hooks and mkdocstrings settings, whose reference page renders
+    the fabricated module: ``mkdocs build --strict`` builds it with the docstring and fails
+    without (exit status 1, the hook's message naming the function)."""
+    import subprocess
+
+    (tmp_path / "docs" / "reference").mkdir(parents=True)
+    (tmp_path / "docs" / "index.md").write_text("# fake\n")
+    (tmp_path / "docs" / "reference" / "fake.md").write_text("# fake\n\n::: fabricated_docs_mod\n")
+    config = (REPO / "mkdocs.yml").read_text().split("\nnav:", 1)[0]
+    config = config.replace("scripts/docs_hooks.py", str(REPO / "scripts" / "docs_hooks.py"))
+    (tmp_path / "mkdocs.yml").write_text(config + "\nnav:\n  - index.md\n  - reference/fake.md\n")
+    mkdocs = Path(sys.executable).with_name("mkdocs")
+
+    def build(source: str):
+        (tmp_path / "fabricated_docs_mod.py").write_text(source)
+        env = {**os.environ, "PYTHONPATH": str(tmp_path), "NO_MKDOCS_2_WARNING": "1"}
+        return subprocess.run(
+            [str(mkdocs), "build", "--strict"], cwd=tmp_path, capture_output=True, text=True, env=env, timeout=600
+        )
+
+    good = build(FAKE.replace("    return x\n", '    """Itself."""\n    return x\n', 1).replace(
+        "    def method(self):\n", '    def method(self):\n        """One."""\n'
+    ))  # fmt: skip
+    assert good.returncode == 0, good.stderr[-2000:]
+    assert "Twice x" in (tmp_path / "site" / "reference" / "fake" / "index.html").read_text()
+    bad = build(FAKE)
+    assert bad.returncode == 1 and "fabricated_docs_mod.undocumented" in bad.stderr, bad.stderr[-2000:]
