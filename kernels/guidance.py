@@ -21,6 +21,7 @@ __all__ = [
     "velocity_pitch",
     "attitude_error_body",
     "tvc_command",
+    "load_relief",
     "inclination_velocity",
     "thrust_integrals",
     "linear_tangent_coefficients",
@@ -75,9 +76,10 @@ def attitude_error_body(q, q_cmd):
 
 
 @ti.func
-def tvc_command(e_B, w_B, gimbal_prev, kp, kd, max_angle, max_rate, dt):
-    """PD gimbal command [pitch, yaw] (vec2) with rate and angle limits, and a saturation flag."""
-    raw = ti.math.vec2(kp * e_B[1] - kd * w_B[1], kp * e_B[2] - kd * w_B[2])
+def tvc_command(e_B, w_B, gimbal_prev, kp, kd, max_angle, max_rate, dt, relief):
+    """PD gimbal command [pitch, yaw] (vec2) plus the load-relief term relief (vec2) (G1), with
+    rate and angle limits, and a saturation flag."""
+    raw = ti.math.vec2(kp * e_B[1] - kd * w_B[1], kp * e_B[2] - kd * w_B[2]) + relief
     step = max_rate * dt
     out = ti.math.vec2(0.0)
     saturated = 0
@@ -87,6 +89,21 @@ def tvc_command(e_B, w_B, gimbal_prev, kp, kd, max_angle, max_rate, dt):
         if out[j] != raw[j]:
             saturated = 1
     return out, saturated
+
+
+@ti.func
+def load_relief(v_rel_B, v_gnd_B, rho, k_alpha, q_full):
+    """The load-relief term (vec2) [rad] of (G1): the gain k_alpha scheduled on the dynamic
+    pressure (full from q_full [Pa]) times the pitch and yaw components of the rotation vector
+    that takes the Earth-relative velocity v_gnd_B onto the air-relative one v_rel_B (G2)."""
+    c = v_gnd_B.cross(v_rel_B)
+    s = c.norm()
+    q_dyn = 0.5 * rho * v_rel_B.dot(v_rel_B)
+    k = k_alpha * ti.min(q_dyn / q_full, 1.0)
+    f = 0.0
+    if s > 0.0:
+        f = ti.atan2(s, v_gnd_B.dot(v_rel_B)) / s * k
+    return ti.math.vec2(f * c[1], f * c[2])
 
 
 # --------------------------------------------------------------------------- closed loop (issue 27)

@@ -15,6 +15,7 @@ import taichi as ti
 
 from taichi_launch import system as S
 from taichi_launch.kernels import (
+    actuator,
     aero,
     airflow,
     atmosphere,
@@ -223,6 +224,8 @@ class Ensemble:
             "scheme": sys.num.attitude_scheme,
             "atm_interp": sys.atm.interpolate,
             "guidance": sys.gnc.mode,
+            "load_relief": sys.gnc.load_relief,  # issue 28
+            "actuator": sys.gnc.actuator,
             "gravity_turn": sys.gnc.gravity_turn,
             "closed_loop": sys.gnc.closed_loop_stage,
             "aero": sys.aero.on,
@@ -724,18 +727,50 @@ class Ensemble:
             e_B = guidance.attitude_error_body(q, q_cmd)
             w_B = quaternion.rotate_i2b(q, w_I)
             p = self.par[i]
+            relief = ti.math.vec2(0.0)
+            if ti.static(self.opt["load_relief"]):  # issue 28: angle-of-attack feedback
+                v_rel = env.v_air_B - self.gust_B[i]
+                v_gnd = env.v_air_B + env.wind_B  # the Earth-relative velocity, body axes
+                relief = guidance.load_relief(
+                    v_rel, v_gnd, env.rho, self.mcst(i, "gnc.k_alpha"), self.cst("gnc.lr_q")
+                )  # fmt: skip
             gimbal, saturated = guidance.tvc_command(
                 e_B,
                 w_B,
-                gimbal_prev,
+                self.gimbal_cmd[i],
                 self.mcst(i, "gnc.kp") * p[P["kp_scale"]],
                 self.mcst(i, "gnc.kd") * p[P["kd_scale"]],
                 self.mcst(i, "gnc.max_angle"),
                 self.mcst(i, "gnc.max_rate"),
                 self.cst("gnc.period"),
+                relief,
             )
             saturated = saturated | limited
         return gimbal, saturated
+
+    @ti.func
+    def actuator_update(self, i, dt):
+        """Twin of reference actuator_update for member i: the gimbal held over the step from
+        t_k (the command, or the second-order actuator's angle at t_k) and the actuator's
+        advance over dt [s]. Returns the limit-hit flag (i32)."""
+        hit = 0
+        if ti.static(self.opt["actuator"]):
+            a = self.act[i]
+            self.gimbal[i] = ti.math.vec2(a[0], a[1])
+            delta, rate, hit = actuator.second_order_step(
+                ti.math.vec2(a[0], a[1]),
+                ti.math.vec2(a[2], a[3]),
+                self.gimbal_cmd[i],
+                self.mcst(i, "gnc.act_wn"),
+                self.mcst(i, "gnc.act_zeta"),
+                self.mcst(i, "gnc.act_max_angle"),
+                self.mcst(i, "gnc.act_max_rate"),
+                dt,
+            )
+            self.act[i] = ti.Vector([delta[0], delta[1], rate[0], rate[1]], dt=ti.f64)
+        else:
+            self.gimbal[i] = self.gimbal_cmd[i]
+        return hit
 
     @ti.func
     def closed_loop_command(self, i, t, r_I, v_I, q, gimbal_prev, env, m, r_cm_B, q_open):
@@ -1055,6 +1090,7 @@ class Ensemble:
             env = self.environment(i, s0 + h, rs, vs, q_rot, cs)
             mp_m, mp_r, mp_I = self.mass_properties(i, ti.max(ms, 0.0))
             saturated = 0
+            act_hit = 0
             if first == 1:
                 # 1. turbulence (once per step, held over the stages)
                 if ti.static(self.opt["turbulence"] != "off"):
@@ -1070,7 +1106,8 @@ class Ensemble:
                     gimbal, saturated = self.guidance_command(
                         i, t, r0, v0, w0, q0, self.gimbal[i], env, mp_m, mp_r
                     )  # fmt: skip
-                    self.gimbal[i] = gimbal
+                    self.gimbal_cmd[i] = gimbal
+                act_hit = self.actuator_update(i, dt)  # issue 28: the gimbal held over the step
                 dirs = self.thrust_directions(i, self.gimbal[i])
             o = self.evaluate(i, s0 + h, rs, vs, ws, qs, m0, self.gust_B[i], dirs, mp_m, mp_r, mp_I, env, s0 + tol)
             kr, kv, kw, kq = vs, o.dv, o.dw, o.dq
@@ -1085,9 +1122,9 @@ class Ensemble:
                 self.record(i, k, k0_sample, decimation, t, env, o)
                 self.accumulate(i, t, env, o, dt)
                 self.flight_accumulate(i, t, env, o)
-                fl = ti.Vector([env.atm_flag, env.wind_flag, o.aero_flag, saturated], dt=ti.i32)
+                fl = ti.Vector([env.atm_flag, env.wind_flag, o.aero_flag, saturated, act_hit], dt=ti.i32)
                 self.flags[i] += fl
-                for j in ti.static(range(4)):  # where each flag first acts
+                for j in ti.static(range(len(S.FLAG_COUNTERS))):  # where each flag first acts
                     if fl[j] != 0 and not (self.t_flag[i][j] == self.t_flag[i][j]):
                         self.t_flag[i][j] = t
                         self.h_flag[i][j] = env.h

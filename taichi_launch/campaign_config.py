@@ -89,6 +89,16 @@ _VEHICLE_SCALARS: dict[str, _Path] = {
     "vehicle.control.kd": ("gnc.kd", 1.0, (0.0, True)),
     "vehicle.tvc.max_angle_deg": ("gnc.max_angle", _DEG, (0.0, False, 90.0)),  # (0, 90) deg, as in the file
     "vehicle.tvc.max_rate_deg_s": ("gnc.max_rate", _DEG, (0.0, True)),
+    # issue 28: the load-relief gain (a dispersion of it compiles the load relief in, the
+    # vehicle file's value 0 when it has none)
+    "vehicle.control.load_relief_k_alpha": ("gnc.k_alpha", 1.0, (0.0, True)),
+}
+#: Issue 28: the second-order actuator's parameters (a vehicle with [tvc] actuator = "second_order").
+_ACTUATOR_PATHS: dict[str, _Path] = {
+    "vehicle.tvc.actuator_wn_rad_s": ("gnc.act_wn", 1.0, (0.0, False)),
+    "vehicle.tvc.actuator_zeta": ("gnc.act_zeta", 1.0, (0.0, True)),
+    "vehicle.tvc.actuator_max_angle_deg": ("gnc.act_max_angle", _DEG, (0.0, False, 90.0)),
+    "vehicle.tvc.actuator_max_rate_deg_s": ("gnc.act_max_rate", _DEG, (0.0, True)),
 }
 _PREFIX = {"bodies": "body", "tanks": "tank", "thrusters": "thr"}
 #: The sparse aero table's reference geometry (issue 15), vehicle-file units: path -> as above.
@@ -421,7 +431,9 @@ def vehicle_paths(vehicle) -> dict[str, _Path]:
     ``vehicle.tanks.<name>.radius_m | length_m | density_kg_m3`` (density: liquid and grain
     tanks, issue 14), ``vehicle.thrusters.<name>.isp_s (or isp) |
     thrust_scale | misalignment_pitch_deg | misalignment_yaw_deg | position_m.<k>``,
-    ``vehicle.control.kp | kd``, ``vehicle.tvc.max_angle_deg | max_rate_deg_s``; <name> is the
+    ``vehicle.control.kp | kd | load_relief_k_alpha`` (issue 28), ``vehicle.tvc.max_angle_deg |
+    max_rate_deg_s`` and, for a second-order actuator (issue 28), ``vehicle.tvc.actuator_wn_rad_s |
+    actuator_zeta | actuator_max_angle_deg | actuator_max_rate_deg_s``; <name> is the
     body's, tank's or thruster's name in the vehicle file; and the factors of the N-dimensional
     aero model (issue 13), ``vehicle.aero.<contribution>.scale | scale_<coef> | band<b>_<coef>``
     (dimensionless, >= 0; runtime constants ``aero.<contribution>.*``); for a vehicle with the
@@ -429,6 +441,8 @@ def vehicle_paths(vehicle) -> dict[str, _Path]:
     reference_length_m | moment_reference_point_m.<k>`` (``aero.a_ref``, ``aero.l_ref``,
     ``aero.mrp_<x|y|z>``; area and length > 0)."""
     out = dict(_VEHICLE_SCALARS)
+    if getattr(vehicle.tvc, "actuator", "ideal") == "second_order":
+        out.update(_ACTUATOR_PATHS)
     table = getattr(vehicle, "aero", None)
     if table is not None and bool(np.any(table.angle_kind >= 0)):  # the sparse table is evaluated
         out.update(_AERO_GEOMETRY)

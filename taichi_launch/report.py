@@ -747,6 +747,7 @@ FLAG_MEANINGS = {
     "n_aero_clamp": "aero table: Mach or an angle outside the table's grid; the edge values held "
     "(the vehicle's aero_table)",
     "n_tvc_saturated": "TVC: the gimbal command at its angle or rate limit (the vehicle's [tvc])",
+    "n_actuator_limited": "TVC actuator: the gimbal at its position or rate limit (the vehicle's [tvc] actuator_*)",
 }
 
 

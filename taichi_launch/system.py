@@ -80,6 +80,8 @@ STATE_VARS: tuple[Var, ...] = (
     Var("q", 4, "f64", "-", "attitude quaternion body -> ECI [w, x, y, z]", init=np.nan),
     Var("m_tank", "tanks", "f64", "kg", "propellant mass per tank"),
     Var("gimbal", 2, "f64", "rad", "TVC gimbal angles [pitch, yaw] held over the step"),
+    Var("gimbal_cmd", 2, "f64", "rad", "TVC gimbal command [pitch, yaw] (held between controller samples)"),
+    Var("act", 4, "f64", "rad, rad/s", "actuator [angle pitch, yaw, rate pitch, yaw] at the end of the step"),
     Var("turb", "turb", "f64", "-", "Dryden filter states"),
     Var("gust_B", 3, "f64", "m/s", "turbulence velocity, body axes, held over the step"),
     Var("status", 0, "i32", "-", "RUNNING or the stop reason (STATUS index)"),
@@ -261,7 +263,7 @@ QUANTITY_UNITS = {q.name: q.unit for q in QUANTITY_DECL}
 F_N_INDEX = QUANTITIES.index("f_n")
 
 #: Per-member counters of flagged events (steps where a clamp or limit was active).
-FLAG_COUNTERS = ("n_atm_clamp", "n_wind_clamp", "n_aero_clamp", "n_tvc_saturated")
+FLAG_COUNTERS = ("n_atm_clamp", "n_wind_clamp", "n_aero_clamp", "n_tvc_saturated", "n_actuator_limited")
 
 
 @dataclass(frozen=True)
@@ -591,7 +593,11 @@ class Gnc:
     last aim at (target_rp plus the target's coast_apogee_bias); freeze_time, apogee_freeze_time [s]
     the burn time left below which the insertion and the apogee law hold their solution; burn_end
     (S,) [s] the end of each
-    stage's longest thrust curve on its burn clock."""
+    stage's longest thrust curve on its burn clock. Issue 28: k_alpha [rad/rad] the load-relief
+    gain (compiled in where load_relief), full from the dynamic pressure lr_q [Pa] on; the
+    second-order actuator (compiled in where actuator) of natural frequency act_wn [rad/s], damping
+    act_zeta [-], position and rate
+    limits act_max_angle [rad], act_max_rate [rad/s] (reference.actuator)."""
 
     pitch_t: np.ndarray
     pitch_rad: np.ndarray
@@ -608,9 +614,17 @@ class Gnc:
     freeze_time: float
     apogee_freeze_time: float
     burn_end: np.ndarray
+    k_alpha: float
+    lr_q: float
+    act_wn: float
+    act_zeta: float
+    act_max_angle: float
+    act_max_rate: float
     mode: str = _static()
     gravity_turn: bool = _static()
     closed_loop_stage: int = _static()
+    load_relief: bool = _static()
+    actuator: bool = _static()
 
 
 @dataclass(frozen=True)
@@ -810,7 +824,7 @@ def dispersible_constants(sys: System) -> tuple[str, ...]:
     ``earth.azimuth`` (guidance plane) and ``earth.h_pad`` (the ground); and, when the System
     holds several wind profiles, ``wind.profile`` (each member's profile index)."""
     consts = runtime_constants(sys)
-    fixed = ("gnc.kp", "gnc.kd", "gnc.max_angle", "gnc.max_rate")
+    fixed = ("gnc.kp", "gnc.kd", "gnc.max_angle", "gnc.max_rate") + relief_actuator_constants(sys)
     prefixes = ("tank", "thr", "body")
     aero_factors = tuple(
         k for k in sys.aero.model.constants if k.rsplit(".", 1)[1].startswith(("scale", "band"))
@@ -823,6 +837,15 @@ def dispersible_constants(sys: System) -> tuple[str, ...]:
         + more
         + stage_constants(sys)
     )
+
+
+def relief_actuator_constants(sys: System) -> tuple[str, ...]:
+    """Host-only. The dispersible constants of issue 28 that the System compiles in: the
+    load-relief gain ``gnc.k_alpha`` where Gnc.load_relief, the actuator's ``gnc.act_wn``,
+    ``gnc.act_zeta``, ``gnc.act_max_angle``, ``gnc.act_max_rate`` where Gnc.actuator."""
+    g = sys.gnc
+    relief = ("gnc.k_alpha",) if g.load_relief else ()
+    return relief + (("gnc.act_wn", "gnc.act_zeta", "gnc.act_max_angle", "gnc.act_max_rate") if g.actuator else ())
 
 
 def stage_constants(sys: System) -> tuple[str, ...]:
@@ -925,6 +948,11 @@ _CONSTANT_UNITS = {
     "kd": "s",
     "max_angle": "rad",
     "max_rate": "rad/s",
+    "k_alpha": "rad/rad",
+    "act_wn": "rad/s",
+    "act_zeta": "-",
+    "act_max_angle": "rad",
+    "act_max_rate": "rad/s",
     "a_ref": "m^2",
     "l_ref": "m",
     "mrp_x": "m",
@@ -1040,6 +1068,31 @@ def _atmosphere_part(tab, interpolate: bool) -> Atmosphere:
         dh_coarse=float(dh_coarse),
         hold_top=float(hold_top),
         interpolate=interpolate,
+    )
+
+
+#: The dynamic pressure [Pa] from which the load relief has its full gain, where the vehicle file
+#: does not say ([control] load_relief_q_pa; issue 28): the default loads window's start.
+LOAD_RELIEF_Q_PA = 20000.0
+
+
+def _relief_actuator_fields(v, dispersed: tuple) -> dict:
+    """Host-only. The load-relief and actuator fields of Gnc (issue 28) from the vehicle's
+    [control] load_relief_k_alpha and [tvc] actuator keys (absent: off, the results of before);
+    the load relief is compiled in also where the members disperse ``gnc.k_alpha`` (dispersed:
+    the members' runtime-constant names)."""
+    k_alpha = getattr(v.control, "load_relief_k_alpha", None)
+    tvc = v.tvc
+    actuator = getattr(tvc, "actuator", "ideal") == "second_order"
+    return dict(
+        k_alpha=0.0 if k_alpha is None else float(k_alpha),
+        lr_q=float(getattr(v.control, "load_relief_q_pa", LOAD_RELIEF_Q_PA)),
+        act_wn=float(getattr(tvc, "actuator_wn_rad_s", 0.0)),
+        act_zeta=float(getattr(tvc, "actuator_zeta", 0.0)),
+        act_max_angle=float(getattr(tvc, "actuator_max_angle_rad", 0.0)),
+        act_max_rate=float(getattr(tvc, "actuator_max_rate_rad_s", 0.0)),
+        load_relief=k_alpha is not None or "gnc.k_alpha" in dispersed,
+        actuator=actuator,
     )
 
 
@@ -1268,6 +1321,7 @@ def build_system(setup) -> System:
             mode=o.guidance,
             gravity_turn=g.gravity_turn_start_s is not None,
             **_closed_loop_fields(setup, v),
+            **_relief_actuator_fields(v, tuple(getattr(setup.members, "constants", {}))),
         ),
         win=Window(
             start_time=float(w.start_time),

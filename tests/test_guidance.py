@@ -74,7 +74,7 @@ def test_tvc_command_pd_law_with_rate_and_angle_limits():
     e_B = np.array([[0, 1e-3, -2e-3], [0, 0.5, -0.5], [0, 0.5, 0.0], [0, 0.0, 0.0]])
     w_B = np.array([[0, 1e-4, 0], [0, 0, 0], [0, 0, 0], [0, 0, 0]])
     prev = np.array([[6e-4, -1.4e-3], [0, 0], [0.1, 0.0], [0.2, -0.2]])
-    g, sat = guidance.tvc_command(e_B, w_B, prev, kp, kd, max_angle, max_rate, dt)
+    g, sat = guidance.tvc_command(e_B, w_B, prev, kp, kd, max_angle, max_rate, dt, np.zeros((4, 2)))
     step = max_rate * dt
     # member 0: inside every limit -> the PD law itself
     assert np.allclose(g[0], [kp * 1e-3 - kd * 1e-4, kp * -2e-3], rtol=1e-15) and not sat[0]

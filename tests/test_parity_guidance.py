@@ -54,6 +54,7 @@ def _probe_control(
     amax: ti.f64,
     rmax: ti.f64,
     dt: ti.f64,
+    rel: ti.types.ndarray(),
     e: ti.types.ndarray(),
     g: ti.types.ndarray(),
     sat: ti.types.ndarray(),
@@ -63,7 +64,9 @@ def _probe_control(
         qci = ti.math.vec4(qc[i, 0], qc[i, 1], qc[i, 2], qc[i, 3])
         ee = kg.attitude_error_body(qi, qci)
         wi = ti.math.vec3(w[i, 0], w[i, 1], w[i, 2])
-        gg, s = kg.tvc_command(ee, wi, ti.math.vec2(prev[i, 0], prev[i, 1]), kp, kd, amax, rmax, dt)
+        gg, s = kg.tvc_command(
+            ee, wi, ti.math.vec2(prev[i, 0], prev[i, 1]), kp, kd, amax, rmax, dt, ti.math.vec2(rel[i, 0], rel[i, 1])
+        )
         for j in ti.static(range(3)):
             e[i, j] = ee[j]
         g[i, 0], g[i, 1] = gg[0], gg[1]
@@ -108,9 +111,11 @@ def test_attitude_error_and_tvc_command(ti_cpu, rng):
     prev = rng.uniform(-0.12, 0.12, (n, 2))
     args = (0.7, 0.6, np.radians(6.0), np.radians(20.0), 1 / 60)
     e, g, sat = np.zeros((n, 3)), np.zeros((n, 2)), np.zeros(n, dtype=np.int32)
-    _probe_control(q, qc, w, prev, *args, e, g, sat)
+    rel = rng.normal(0, 0.02, (n, 2))  # a load-relief term (issue 28)
+    rel[:5] = 0.0
+    _probe_control(q, qc, w, prev, *args, rel, e, g, sat)
     e_ref = rg.attitude_error_body(q, qc)
-    g_ref, sat_ref = rg.tvc_command(e_ref, w, prev, *args)  # w plays the body rate w_B
+    g_ref, sat_ref = rg.tvc_command(e_ref, w, prev, *args, rel)  # w plays the body rate w_B
     assert np.allclose(e, e_ref, rtol=RTOL, atol=1e-15)
     assert np.allclose(g, g_ref, rtol=RTOL, atol=1e-15)
     assert np.array_equal(sat.astype(bool), sat_ref)

@@ -62,6 +62,8 @@ GUIDANCE_MODES = ("pitch_program", "gravity_turn", "off")
 #: also write "solid_cylinder" for "thesis".
 TANK_MODELS = ("thesis", "liquid", "grain")
 _TANK_ALIASES = {"solid_cylinder": "thesis"}
+#: The TVC actuator models (issue 28): the ideal gimbal (the command) or a second-order actuator.
+ACTUATOR_MODELS = ("ideal", "second_order")
 _SECTIONS = ("vehicle", "aero", "body", "tank", "thruster", "tvc", "guidance", "control", "stage")
 #: The kinds of separation / jettison events (``at``) and the key of each one's value
 #: (reference.staging's, in the order of the kernel's codes); a jettison cannot be at "burnout".
@@ -188,10 +190,20 @@ class Thruster:
 
 @dataclass(frozen=True)
 class Tvc:
-    """Gimbal limits: max_angle_rad [rad] about each gimbal axis, max_rate_rad_s [rad/s]."""
+    """Gimbal limits: max_angle_rad [rad] about each gimbal axis, max_rate_rad_s [rad/s] (the
+    command's limits). Issue 28: the actuator between command and gimbal, ``actuator`` in
+    ACTUATOR_MODELS ("ideal": the gimbal is the command, as before; "second_order": natural
+    frequency actuator_wn_rad_s [rad/s], damping actuator_zeta [-], position and rate limits
+    actuator_max_angle_rad [rad], actuator_max_rate_rad_s [rad/s], by default the command's;
+    reference.actuator)."""
 
     max_angle_rad: float
     max_rate_rad_s: float
+    actuator: str = "ideal"
+    actuator_wn_rad_s: float = 0.0
+    actuator_zeta: float = 0.0
+    actuator_max_angle_rad: float = 0.0
+    actuator_max_rate_rad_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -217,11 +229,16 @@ class Guidance:
 class Control:
     """PD gains: kp [rad of gimbal per rad of attitude error], kd [rad per rad/s of rate];
     period_s [s]: the controller's sample period (issue 27: guidance and TVC sampled every
-    period_s, the command held between samples), None: once per time step."""
+    period_s, the command held between samples), None: once per time step. Issue 28:
+    load_relief_k_alpha [rad of gimbal per rad of air-relative angle] the load-relief gain
+    (reference.guidance.load_relief), None: no load relief; load_relief_q_pa [Pa] the dynamic
+    pressure from which its gain is full (the gain ramps in linearly with q_dyn below it)."""
 
     kp: float
     kd: float
     period_s: float | None = None
+    load_relief_k_alpha: float | None = None
+    load_relief_q_pa: float = 20000.0
 
 
 @dataclass(frozen=True)
@@ -1047,10 +1064,20 @@ def _tvc(t: _Table | None, top: _Table, active: bool) -> Tvc:
         if active:
             raise top.error("tvc", "a table [tvc] (required unless guidance.mode = 'off')", found="missing")
         return Tvc(max_angle_rad=0.0, max_rate_rad_s=0.0)
-    tvc = Tvc(
-        max_angle_rad=math.radians(t.number("max_angle_deg", "deg", low=0.0, high=90.0)),
-        max_rate_rad_s=math.radians(t.number("max_rate_deg_s", "deg/s", low=0.0)),
-    )
+    max_angle = t.number("max_angle_deg", "deg", low=0.0, high=90.0)
+    max_rate = t.number("max_rate_deg_s", "deg/s", low=0.0)
+    model = t.string("actuator", f"one of {list(ACTUATOR_MODELS)}", "ideal", ACTUATOR_MODELS)
+    act = {}
+    if model == "second_order":  # issue 28: reference.actuator
+        act = dict(
+            actuator_wn_rad_s=t.number("actuator_wn_rad_s", "rad/s", low=0.0),
+            actuator_zeta=t.number("actuator_zeta", "-", low=0.0, strict=False),
+            actuator_max_angle_rad=math.radians(
+                t.number("actuator_max_angle_deg", "deg", max_angle, low=0.0, high=90.0)
+            ),
+            actuator_max_rate_rad_s=math.radians(t.number("actuator_max_rate_deg_s", "deg/s", max_rate, low=0.0)),
+        )
+    tvc = Tvc(max_angle_rad=math.radians(max_angle), max_rate_rad_s=math.radians(max_rate), actuator=model, **act)
     t.close()
     return tvc
 
@@ -1065,6 +1092,12 @@ def _control(t: _Table | None, top: _Table, active: bool) -> Control:
         kp=t.number("kp", "rad/rad", low=0.0, strict=False),
         kd=t.number("kd", "rad/(rad/s) = s", low=0.0, strict=False),
         period_s=None if period is None else float(period),
+        load_relief_k_alpha=(
+            t.number("load_relief_k_alpha", "rad/rad", low=0.0, strict=False)
+            if "load_relief_k_alpha" in t.data
+            else None
+        ),
+        load_relief_q_pa=t.number("load_relief_q_pa", "Pa", 20000.0, low=0.0),
     )
     t.close()
     return control

@@ -65,6 +65,7 @@ __all__ = [
     "velocity_pitch",
     "attitude_error_body",
     "tvc_command",
+    "load_relief",
     "inclination_velocity",
     "thrust_integrals",
     "linear_tangent_coefficients",
@@ -136,21 +137,56 @@ def attitude_error_body(q, q_cmd):
     return quaternion.rotate_i2b(q, e_I)
 
 
-def tvc_command(e_B, w_B, gimbal_prev, kp, kd, max_angle, max_rate, dt):
-    """PD gimbal command with rate and angle limits.
+def tvc_command(e_B, w_B, gimbal_prev, kp, kd, max_angle, max_rate, dt, relief):
+    """PD gimbal command with rate and angle limits, plus the load-relief term.
 
     e_B (N,3) attitude error [rad] body axes; w_B (N,3) body rate [rad/s]; gimbal_prev (N,2)
-    [pitch, yaw] [rad]; kp [rad/rad], kd [rad/(rad/s)] (N,); max_angle [rad]; max_rate [rad/s];
-    dt [s]. Pitch gimbal acts about body y, yaw gimbal about body z (thrust.thrust_direction's signs:
-    a positive angle gives a positive moment for a thruster aft of the centre of mass).
+    [pitch, yaw] [rad] the previous command; kp [rad/rad], kd [rad/(rad/s)] (N,); max_angle [rad];
+    max_rate [rad/s]; dt [s]; relief (N,2) [rad] the load-relief term added to the PD command
+    (load_relief; zeros without it). Pitch gimbal acts about body y, yaw gimbal about body z
+    (thrust.thrust_direction's signs: a positive angle gives a positive moment for a thruster
+    aft of the centre of mass):
+
+        delta = kp e_B - kd w_B + relief     (y and z components)                   (G1)
+
     Returns (gimbal (N,2), saturated (N,) bool: a rate or angle limit was active).
     """
-    raw = quaternion.stack_last(kp * e_B[:, 1] - kd * w_B[:, 1], kp * e_B[:, 2] - kd * w_B[:, 2])
+    raw = quaternion.stack_last(kp * e_B[:, 1] - kd * w_B[:, 1], kp * e_B[:, 2] - kd * w_B[:, 2]) + relief
     step = max_rate * dt
     limited = np.minimum(np.maximum(raw, gimbal_prev - step), gimbal_prev + step)
     out = np.minimum(np.maximum(limited, -max_angle), max_angle)
     saturated = (out != raw).any(axis=1)
     return out, saturated
+
+
+def load_relief(v_rel_B, v_gnd_B, rho, k_alpha, q_full):
+    """The load-relief term (N,2) [rad] of (G1) (issue 28): feedback of the wind's angle of
+    attack, turning body x with the air-relative velocity away from the Earth-relative one, so
+    that the vehicle turns into the wind and the aerodynamic normal load through max q drops;
+    its gain scheduled on the dynamic pressure:
+
+        relief = k [e_w,y, e_w,z],   k = k_alpha min(q_dyn / q_full, 1),   q_dyn = rho |v_rel|^2 / 2
+        e_w = atan2(|c|, v_gnd . v_rel) c / |c|,   c = v_gnd x v_rel                      (G2)
+
+    e_w (body axes) is the rotation vector that takes the Earth-relative velocity v_gnd_B
+    (N,3) [m/s] onto the air-relative one v_rel_B (N,3) [m/s] (gusts included: what the
+    aerodynamic load sees): the part of the angle of attack that the wind makes. Fed back
+    with the attitude error, it moves the attitude by the wind's angle while the guidance keeps
+    its trajectory (a feedback of the whole angle of attack, the rotation of body x onto v_rel,
+    would also fight the pitch program's own angle and loft the trajectory instead). Its pitch
+    component is -alpha_wind (small angles), its yaw component beta_wind; a positive pitch
+    gimbal turns the nose towards -z_B, so the term drives the wind's alpha out. The schedule
+    is the design's, not a limit: the full gain from q_full [Pa] on (the high-q region), none
+    at lift-off, where the wind over a low airspeed gives angles up to 90 deg that the vehicle
+    must not turn into. rho (N,) [kg/m^3]; k_alpha [rad of gimbal per rad] (N,) or scalar;
+    0 where the two velocities are parallel."""
+    c = np.cross(v_gnd_B, v_rel_B)
+    s = np.linalg.norm(c, axis=1)
+    dot = np.sum(v_gnd_B * v_rel_B, axis=1)
+    q_dyn = 0.5 * rho * np.sum(v_rel_B * v_rel_B, axis=1)
+    k = k_alpha * np.minimum(q_dyn / q_full, 1.0)
+    f = np.where(s > 0.0, np.arctan2(s, dot) / np.where(s > 0.0, s, 1.0), 0.0) * k
+    return quaternion.stack_last(f * c[:, 1], f * c[:, 2])
 
 
 # --------------------------------------------------------------------------- closed loop (issue 27)

@@ -36,6 +36,7 @@ import numpy as np
 
 from taichi_launch import system as S
 from taichi_launch.reference import (
+    actuator,
     aero,
     airflow,
     atmosphere,
@@ -369,17 +370,50 @@ def guidance_command(sys: System, members, t, state: State, env):
     e_B = guidance.attitude_error_body(state.q, q_cmd)
     w_B = quaternion.rotate_i2b(state.q, state.w_I)
     mc = S.member_constant  # per-member gains and limits where dispersed (issue 15)
+    relief = np.zeros((n, 2))
+    if g.load_relief:  # issue 28: angle-of-attack feedback on the air-relative velocity (gusts included)
+        v_rel = env["v_air_B"] - state.gust_B
+        v_gnd = env["v_air_B"] + env["wind_B"]  # the Earth-relative velocity, body axes
+        relief = guidance.load_relief(v_rel, v_gnd, env["rho"], mc(members, "gnc.k_alpha", g.k_alpha), g.lr_q)
     gimbal, saturated = guidance.tvc_command(
         e_B,
         w_B,
-        state.gimbal,
+        state.gimbal_cmd,
         mc(members, "gnc.kp", g.kp) * members.kp_scale,
         mc(members, "gnc.kd", g.kd) * members.kd_scale,
         _column(mc(members, "gnc.max_angle", g.max_angle)),
         _column(mc(members, "gnc.max_rate", g.max_rate)),
         g.period,
+        relief,
     )
     return gimbal, saturated | limited
+
+
+def actuator_update(sys: System, members, state: State, dt, run):
+    """Issue 28: the gimbal that the thrust sees over the step from t_k, and the actuator's
+    advance to t_k + dt (in place, for the running members run (N,) bool). Ideal actuator: the
+    gimbal is the command (state ``gimbal_cmd``). Second order (reference.actuator): the gimbal
+    is the actuator's angle at t_k (state ``act``, advanced over the previous step), held over
+    the step as the command is; then ``act`` is advanced over dt [s] with the step's command
+    held. Returns the limit-hit flag (N,) bool."""
+    g = sys.gnc
+    if not g.actuator:
+        state.gimbal = np.where(run[:, None], state.gimbal_cmd, state.gimbal)
+        return np.zeros(run.shape[0], dtype=bool)
+    mc = S.member_constant
+    state.gimbal = np.where(run[:, None], state.act[:, :2], state.gimbal)
+    delta, rate, hit = actuator.second_order_step(
+        state.act[:, :2],
+        state.act[:, 2:],
+        state.gimbal_cmd,
+        mc(members, "gnc.act_wn", g.act_wn),
+        mc(members, "gnc.act_zeta", g.act_zeta),
+        mc(members, "gnc.act_max_angle", g.act_max_angle),
+        mc(members, "gnc.act_max_rate", g.act_max_rate),
+        dt,
+    )
+    state.act = np.where(run[:, None], np.concatenate([delta, rate], axis=1), state.act)
+    return hit & run
 
 
 def closed_loop_command(sys: System, members, t, state: State, env, q_open):
@@ -628,7 +662,8 @@ def step(sys: System, members, state: State, k: int, integrate: bool = True):
     saturated = np.zeros(run.shape[0], dtype=bool)
     if k % sys.num.control_every == 0:
         gimbal, saturated = guidance_command(sys, members, t, state, env)
-        state.gimbal = np.where(run[:, None], gimbal, state.gimbal)
+        state.gimbal_cmd = np.where(run[:, None], gimbal, state.gimbal_cmd)
+    act_hit = actuator_update(sys, members, state, dt, run)  # issue 28: the gimbal held over the step
     at_tk = State(**state.as_dict())
     staged = sys.vehicle.staged
     mp = mass_properties(sys, members, state.m_tank, state.attached if staged else None)
@@ -642,7 +677,7 @@ def step(sys: System, members, state: State, k: int, integrate: bool = True):
     # 6. accumulators and flags from the first-stage evaluation at t_k
     _accumulate(sys, state, out1, t, window_update(sys, members, state, out1, t, run), run, dt)
     flight_accumulate(state, out1, t, run)  # issue 26: apogee and max Mach over the whole flight
-    flags = np.stack([env["atm_flag"], env["wind_flag"], out1["aero_flag"], saturated], axis=1)
+    flags = np.stack([env["atm_flag"], env["wind_flag"], out1["aero_flag"], saturated, act_hit], axis=1)
     state.flags = state.flags + (flags & run[:, None])
     first = (flags != 0) & run[:, None] & np.isnan(state.t_flag)  # where each flag first acts
     state.t_flag = np.where(first, t, state.t_flag)
