@@ -92,17 +92,17 @@ def tvc_command(e_B, w_B, gimbal_prev, kp, kd, max_angle, max_rate, dt, relief):
 
 
 @ti.func
-def load_relief(v_rel_B, v_gnd_B, rho, k_alpha, q_full):
+def load_relief(v_rel_B, ref_B, rho, k_alpha, q_on, q_full):
     """The load-relief term (vec2) [rad] of (G1): the gain k_alpha scheduled on the dynamic
-    pressure (full from q_full [Pa]) times the pitch and yaw components of the rotation vector
-    that takes the Earth-relative velocity v_gnd_B onto the air-relative one v_rel_B (G2)."""
-    c = v_gnd_B.cross(v_rel_B)
+    pressure (none below q_on, full from q_full [Pa]) times the pitch and yaw components of the rotation vector
+    that takes the direction ref_B onto the air-relative velocity v_rel_B (G2)."""
+    c = ref_B.cross(v_rel_B)
     s = c.norm()
     q_dyn = 0.5 * rho * v_rel_B.dot(v_rel_B)
-    k = k_alpha * ti.min(q_dyn / q_full, 1.0)
+    k = k_alpha * ti.min(ti.max((q_dyn - q_on) / (q_full - q_on), 0.0), 1.0)
     f = 0.0
     if s > 0.0:
-        f = ti.atan2(s, v_gnd_B.dot(v_rel_B)) / s * k
+        f = ti.atan2(s, ref_B.dot(v_rel_B)) / s * k
     return ti.math.vec2(f * c[1], f * c[2])
 
 

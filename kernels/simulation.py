@@ -728,12 +728,15 @@ class Ensemble:
             w_B = quaternion.rotate_i2b(q, w_I)
             p = self.par[i]
             relief = ti.math.vec2(0.0)
-            if ti.static(self.opt["load_relief"]):  # issue 28: angle-of-attack feedback
+            if ti.static(self.opt["load_relief"] != "off"):  # issue 28: angle-of-attack feedback
                 v_rel = env.v_air_B - self.gust_B[i]
-                v_gnd = env.v_air_B + env.wind_B  # the Earth-relative velocity, body axes
+                ref = vec3(1.0, 0.0, 0.0)  # "total": from body x
+                if ti.static(self.opt["load_relief"] == "wind"):  # from the Earth-relative velocity
+                    ref = env.v_air_B + env.wind_B
+                k_alpha = self.mcst(i, "gnc.k_alpha")
                 relief = guidance.load_relief(
-                    v_rel, v_gnd, env.rho, self.mcst(i, "gnc.k_alpha"), self.cst("gnc.lr_q")
-                )  # fmt: skip
+                    v_rel, ref, env.rho, k_alpha, self.mcst(i, "gnc.lr_q_on"), self.mcst(i, "gnc.lr_q")
+                )
             gimbal, saturated = guidance.tvc_command(
                 e_B,
                 w_B,

@@ -92,6 +92,8 @@ _VEHICLE_SCALARS: dict[str, _Path] = {
     # issue 28: the load-relief gain (a dispersion of it compiles the load relief in, the
     # vehicle file's value 0 when it has none)
     "vehicle.control.load_relief_k_alpha": ("gnc.k_alpha", 1.0, (0.0, True)),
+    "vehicle.control.load_relief_q_on_pa": ("gnc.lr_q_on", 1.0, (0.0, True)),
+    "vehicle.control.load_relief_q_pa": ("gnc.lr_q", 1.0, (0.0, False)),
 }
 #: Issue 28: the second-order actuator's parameters (a vehicle with [tvc] actuator = "second_order").
 _ACTUATOR_PATHS: dict[str, _Path] = {
@@ -431,7 +433,8 @@ def vehicle_paths(vehicle) -> dict[str, _Path]:
     ``vehicle.tanks.<name>.radius_m | length_m | density_kg_m3`` (density: liquid and grain
     tanks, issue 14), ``vehicle.thrusters.<name>.isp_s (or isp) |
     thrust_scale | misalignment_pitch_deg | misalignment_yaw_deg | position_m.<k>``,
-    ``vehicle.control.kp | kd | load_relief_k_alpha`` (issue 28), ``vehicle.tvc.max_angle_deg |
+    ``vehicle.control.kp | kd | load_relief_k_alpha | load_relief_q_on_pa | load_relief_q_pa``
+    (issue 28), ``vehicle.tvc.max_angle_deg |
     max_rate_deg_s`` and, for a second-order actuator (issue 28), ``vehicle.tvc.actuator_wn_rad_s |
     actuator_zeta | actuator_max_angle_deg | actuator_max_rate_deg_s``; <name> is the
     body's, tank's or thruster's name in the vehicle file; and the factors of the N-dimensional

@@ -594,7 +594,8 @@ class Gnc:
     the burn time left below which the insertion and the apogee law hold their solution; burn_end
     (S,) [s] the end of each
     stage's longest thrust curve on its burn clock. Issue 28: k_alpha [rad/rad] the load-relief
-    gain (compiled in where load_relief), full from the dynamic pressure lr_q [Pa] on; the
+    gain (compiled in where load_relief), none below the dynamic pressure lr_q_on [Pa], full from
+    lr_q [Pa] on; the
     second-order actuator (compiled in where actuator) of natural frequency act_wn [rad/s], damping
     act_zeta [-], position and rate
     limits act_max_angle [rad], act_max_rate [rad/s] (reference.actuator)."""
@@ -615,6 +616,7 @@ class Gnc:
     apogee_freeze_time: float
     burn_end: np.ndarray
     k_alpha: float
+    lr_q_on: float
     lr_q: float
     act_wn: float
     act_zeta: float
@@ -623,7 +625,7 @@ class Gnc:
     mode: str = _static()
     gravity_turn: bool = _static()
     closed_loop_stage: int = _static()
-    load_relief: bool = _static()
+    load_relief: str = _static()
     actuator: bool = _static()
 
 
@@ -841,10 +843,11 @@ def dispersible_constants(sys: System) -> tuple[str, ...]:
 
 def relief_actuator_constants(sys: System) -> tuple[str, ...]:
     """Host-only. The dispersible constants of issue 28 that the System compiles in: the
-    load-relief gain ``gnc.k_alpha`` where Gnc.load_relief, the actuator's ``gnc.act_wn``,
+    load-relief gain ``gnc.k_alpha`` and its schedule ``gnc.lr_q_on``, ``gnc.lr_q`` where
+    Gnc.load_relief, the actuator's ``gnc.act_wn``,
     ``gnc.act_zeta``, ``gnc.act_max_angle``, ``gnc.act_max_rate`` where Gnc.actuator."""
     g = sys.gnc
-    relief = ("gnc.k_alpha",) if g.load_relief else ()
+    relief = ("gnc.k_alpha", "gnc.lr_q_on", "gnc.lr_q") if g.load_relief != "off" else ()
     return relief + (("gnc.act_wn", "gnc.act_zeta", "gnc.act_max_angle", "gnc.act_max_rate") if g.actuator else ())
 
 
@@ -949,6 +952,8 @@ _CONSTANT_UNITS = {
     "max_angle": "rad",
     "max_rate": "rad/s",
     "k_alpha": "rad/rad",
+    "lr_q_on": "Pa",
+    "lr_q": "Pa",
     "act_wn": "rad/s",
     "act_zeta": "-",
     "act_max_angle": "rad",
@@ -1076,6 +1081,23 @@ def _atmosphere_part(tab, interpolate: bool) -> Atmosphere:
 LOAD_RELIEF_Q_PA = 20000.0
 
 
+def _check_relief_schedule(sys: System, members) -> None:
+    """Host-only. Issue 28: every member's load-relief schedule ramps up, lr_q_on < lr_q (a
+    one-line error naming the first member that does not)."""
+    g = sys.gnc
+    if g.load_relief == "off":
+        return
+    q_on = np.broadcast_to(member_constant(members, "gnc.lr_q_on", g.lr_q_on), (members.n,))
+    q = np.broadcast_to(member_constant(members, "gnc.lr_q", g.lr_q), (members.n,))
+    bad = np.flatnonzero(~(q_on < q))
+    if bad.size:
+        j = int(bad[0])
+        raise ValueError(
+            f"load relief (vehicle.control.load_relief_q_on_pa, load_relief_q_pa): q_on below q for every "
+            f"member, found {float(q_on[j])!r} >= {float(q[j])!r} Pa for member {j}"
+        )
+
+
 def _relief_actuator_fields(v, dispersed: tuple) -> dict:
     """Host-only. The load-relief and actuator fields of Gnc (issue 28) from the vehicle's
     [control] load_relief_k_alpha and [tvc] actuator keys (absent: off, the results of before);
@@ -1086,12 +1108,17 @@ def _relief_actuator_fields(v, dispersed: tuple) -> dict:
     actuator = getattr(tvc, "actuator", "ideal") == "second_order"
     return dict(
         k_alpha=0.0 if k_alpha is None else float(k_alpha),
+        lr_q_on=float(getattr(v.control, "load_relief_q_on_pa", 0.0)),
         lr_q=float(getattr(v.control, "load_relief_q_pa", LOAD_RELIEF_Q_PA)),
         act_wn=float(getattr(tvc, "actuator_wn_rad_s", 0.0)),
         act_zeta=float(getattr(tvc, "actuator_zeta", 0.0)),
         act_max_angle=float(getattr(tvc, "actuator_max_angle_rad", 0.0)),
         act_max_rate=float(getattr(tvc, "actuator_max_rate_rad_s", 0.0)),
-        load_relief=k_alpha is not None or "gnc.k_alpha" in dispersed,
+        load_relief=(
+            getattr(v.control, "load_relief_angle", "total")
+            if k_alpha is not None or "gnc.k_alpha" in dispersed
+            else "off"
+        ),
         actuator=actuator,
     )
 
@@ -1353,6 +1380,7 @@ def build_system(setup) -> System:
                     f"for every member, found {float(p[bad[0]])!r} for member {int(bad[0])}"
                 )
         sys = dataclasses.replace(sys, disp=Dispersed(names=names))
+        _check_relief_schedule(sys, setup.members)
         _check_tank_capacity(sys, setup.members)
         check_stage_times(sys.vehicle, setup.members)
     return sys

@@ -64,6 +64,10 @@ TANK_MODELS = ("thesis", "liquid", "grain")
 _TANK_ALIASES = {"solid_cylinder": "thesis"}
 #: The TVC actuator models (issue 28): the ideal gimbal (the command) or a second-order actuator.
 ACTUATOR_MODELS = ("ideal", "second_order")
+#: The angle the load relief feeds back (issue 28, reference.guidance.load_relief): the whole
+#: angle of attack (body x to the air-relative velocity) or the wind's part of it (the
+#: Earth-relative velocity to the air-relative one).
+LOAD_RELIEF_ANGLES = ("total", "wind")
 _SECTIONS = ("vehicle", "aero", "body", "tank", "thruster", "tvc", "guidance", "control", "stage")
 #: The kinds of separation / jettison events (``at``) and the key of each one's value
 #: (reference.staging's, in the order of the kernel's codes); a jettison cannot be at "burnout".
@@ -232,13 +236,17 @@ class Control:
     period_s, the command held between samples), None: once per time step. Issue 28:
     load_relief_k_alpha [rad of gimbal per rad of air-relative angle] the load-relief gain
     (reference.guidance.load_relief), None: no load relief; load_relief_q_pa [Pa] the dynamic
-    pressure from which its gain is full (the gain ramps in linearly with q_dyn below it)."""
+    pressure from which its gain is full, load_relief_q_on_pa [Pa] < it the one below which it
+    is 0 (the gain ramps in linearly with q_dyn between them);
+    load_relief_angle in LOAD_RELIEF_ANGLES, the angle fed back."""
 
     kp: float
     kd: float
     period_s: float | None = None
     load_relief_k_alpha: float | None = None
     load_relief_q_pa: float = 20000.0
+    load_relief_q_on_pa: float = 0.0
+    load_relief_angle: str = "total"
 
 
 @dataclass(frozen=True)
@@ -1098,6 +1106,15 @@ def _control(t: _Table | None, top: _Table, active: bool) -> Control:
             else None
         ),
         load_relief_q_pa=t.number("load_relief_q_pa", "Pa", 20000.0, low=0.0),
+        load_relief_q_on_pa=t.number("load_relief_q_on_pa", "Pa", 0.0, low=0.0, strict=False),
+        load_relief_angle=t.string(
+            "load_relief_angle", f"one of {list(LOAD_RELIEF_ANGLES)}", "total", LOAD_RELIEF_ANGLES
+        ),
     )
+    if control.load_relief_q_on_pa >= control.load_relief_q_pa:
+        raise t.error(
+            "load_relief_q_on_pa", f"a dynamic pressure below load_relief_q_pa ({control.load_relief_q_pa!r} Pa)",
+            found=control.load_relief_q_on_pa,
+        )  # fmt: skip
     t.close()
     return control

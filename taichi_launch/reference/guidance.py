@@ -159,32 +159,32 @@ def tvc_command(e_B, w_B, gimbal_prev, kp, kd, max_angle, max_rate, dt, relief):
     return out, saturated
 
 
-def load_relief(v_rel_B, v_gnd_B, rho, k_alpha, q_full):
-    """The load-relief term (N,2) [rad] of (G1) (issue 28): feedback of the wind's angle of
-    attack, turning body x with the air-relative velocity away from the Earth-relative one, so
-    that the vehicle turns into the wind and the aerodynamic normal load through max q drops;
-    its gain scheduled on the dynamic pressure:
+def load_relief(v_rel_B, ref_B, rho, k_alpha, q_on, q_full):
+    """The load-relief term (N,2) [rad] of (G1) (issue 28): angle-of-attack feedback that turns
+    body x towards the air-relative velocity, so that the vehicle turns into the wind and the
+    aerodynamic normal load through max q drops; its gain scheduled on the dynamic pressure:
 
-        relief = k [e_w,y, e_w,z],   k = k_alpha min(q_dyn / q_full, 1),   q_dyn = rho |v_rel|^2 / 2
-        e_w = atan2(|c|, v_gnd . v_rel) c / |c|,   c = v_gnd x v_rel                      (G2)
+        relief = k [e_y, e_z],   k = k_alpha clip((q_dyn - q_on) / (q_full - q_on), 0, 1),
+        q_dyn = rho |v_rel|^2 / 2
+        e = atan2(|c|, ref . v_rel) c / |c|,   c = ref x v_rel                             (G2)
 
-    e_w (body axes) is the rotation vector that takes the Earth-relative velocity v_gnd_B
-    (N,3) [m/s] onto the air-relative one v_rel_B (N,3) [m/s] (gusts included: what the
-    aerodynamic load sees): the part of the angle of attack that the wind makes. Fed back
-    with the attitude error, it moves the attitude by the wind's angle while the guidance keeps
-    its trajectory (a feedback of the whole angle of attack, the rotation of body x onto v_rel,
-    would also fight the pitch program's own angle and loft the trajectory instead). Its pitch
-    component is -alpha_wind (small angles), its yaw component beta_wind; a positive pitch
-    gimbal turns the nose towards -z_B, so the term drives the wind's alpha out. The schedule
-    is the design's, not a limit: the full gain from q_full [Pa] on (the high-q region), none
-    at lift-off, where the wind over a low airspeed gives angles up to 90 deg that the vehicle
-    must not turn into. rho (N,) [kg/m^3]; k_alpha [rad of gimbal per rad] (N,) or scalar;
-    0 where the two velocities are parallel."""
-    c = np.cross(v_gnd_B, v_rel_B)
+    e (body axes) is the rotation vector that takes the direction ref_B (N,3) onto the
+    air-relative velocity v_rel_B (N,3) [m/s] (the vehicle's velocity through the air, gusts
+    included: what the aerodynamic load sees). With ref = body x ([control]
+    load_relief_angle = "total") e is the whole angle of attack, alpha_tot about the axis
+    x_B x v_rel: its pitch component is -alpha (small angles), its yaw component beta. With
+    ref = the Earth-relative velocity ("wind") it is the wind's part of the angle of attack
+    alone, so that the pitch program's own angle is not fed back. A positive pitch gimbal
+    turns the nose towards -z_B, so the term drives the angle out. The schedule is the
+    design's, not a limit: none below q_on [Pa], the full gain from q_full [Pa] > q_on on (the
+    high-q region), linear between; none at lift-off, where the wind over a low airspeed gives
+    angles up to 90 deg that the vehicle must not turn into. rho (N,) [kg/m^3]; k_alpha [rad of
+    gimbal per rad] (N,) or scalar; 0 where ref and v_rel are parallel."""
+    c = np.cross(ref_B, v_rel_B)
     s = np.linalg.norm(c, axis=1)
-    dot = np.sum(v_gnd_B * v_rel_B, axis=1)
+    dot = np.sum(ref_B * v_rel_B, axis=1)
     q_dyn = 0.5 * rho * np.sum(v_rel_B * v_rel_B, axis=1)
-    k = k_alpha * np.minimum(q_dyn / q_full, 1.0)
+    k = k_alpha * np.minimum(np.maximum((q_dyn - q_on) / (q_full - q_on), 0.0), 1.0)
     f = np.where(s > 0.0, np.arctan2(s, dot) / np.where(s > 0.0, s, 1.0), 0.0) * k
     return quaternion.stack_last(f * c[:, 1], f * c[:, 2])
 

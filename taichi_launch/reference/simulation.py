@@ -371,10 +371,14 @@ def guidance_command(sys: System, members, t, state: State, env):
     w_B = quaternion.rotate_i2b(state.q, state.w_I)
     mc = S.member_constant  # per-member gains and limits where dispersed (issue 15)
     relief = np.zeros((n, 2))
-    if g.load_relief:  # issue 28: angle-of-attack feedback on the air-relative velocity (gusts included)
+    if g.load_relief != "off":  # issue 28: angle-of-attack feedback (the air-relative velocity, gusts included)
         v_rel = env["v_air_B"] - state.gust_B
-        v_gnd = env["v_air_B"] + env["wind_B"]  # the Earth-relative velocity, body axes
-        relief = guidance.load_relief(v_rel, v_gnd, env["rho"], mc(members, "gnc.k_alpha", g.k_alpha), g.lr_q)
+        ref = np.broadcast_to([1.0, 0.0, 0.0], v_rel.shape)  # "total": from body x
+        if g.load_relief == "wind":  # the wind's angle: from the Earth-relative velocity, body axes
+            ref = env["v_air_B"] + env["wind_B"]
+        k_alpha = mc(members, "gnc.k_alpha", g.k_alpha)
+        q_on, q_full = mc(members, "gnc.lr_q_on", g.lr_q_on), mc(members, "gnc.lr_q", g.lr_q)
+        relief = guidance.load_relief(v_rel, ref, env["rho"], k_alpha, q_on, q_full)
     gimbal, saturated = guidance.tvc_command(
         e_B,
         w_B,
