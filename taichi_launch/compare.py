@@ -28,7 +28,7 @@ from taichi_launch import statistics as st
 
 log = logging.getLogger("taichi_launch.compare")
 
-__all__ = ["Comparison", "compare", "side_by_side", "per_campaign", "CI_PROB"]
+__all__ = ["Comparison", "compare", "side_by_side", "per_campaign", "trajectory_deviation", "CI_PROB"]
 
 #: The percentile whose confidence intervals are compared.
 CI_PROB = 0.99
@@ -162,6 +162,53 @@ def _envelopes_figure(ha, hb, ua, ub, la, lb, path: Path) -> Path | None:
     return plots._finish(fig, path, f"Time-history envelopes: {la} vs {lb}")
 
 
+#: The mean Earth radius [m] of the ground distance between the two campaigns' end points.
+_R_MEAN = 6371008.8
+
+
+def _end_state(summary: pd.DataFrame) -> pd.DataFrame:
+    """Per member: the run's end altitude [km], Earth-relative speed [m/s], flight-path angle and
+    heading [deg] (from the NED velocity), latitude and longitude [rad], indexed by member."""
+    vn, ve, vd = (summary[f"v_{c}_end"].to_numpy() for c in ("north", "east", "down"))
+    horizontal = np.hypot(vn, ve)
+    return pd.DataFrame(
+        {
+            "altitude_end [km]": summary["altitude_end"].to_numpy() / 1e3,
+            "speed_end [m/s]": np.sqrt(horizontal**2 + vd**2),
+            "flight_path_angle_end [deg]": np.degrees(np.arctan2(-vd, horizontal)),
+            "heading_end [deg]": np.degrees(np.arctan2(ve, vn)),
+            "lat": summary["lat_end"].to_numpy(),
+            "lon": summary["lon_end"].to_numpy(),
+        },
+        index=summary["member"].to_numpy(),
+    )
+
+
+def trajectory_deviation(sa: pd.DataFrame, sb: pd.DataFrame, la: str, lb: str) -> pd.DataFrame:
+    """Issue 28: what campaign B's trajectory deviates from A's at the runs' end (a design change
+    such as load relief costs trajectory): per quantity the medians of A and B, their difference
+    and, over the members both campaigns fly (same member numbers: the same draws where the
+    campaigns share seed and dispersions), the largest |B - A| member by member. The ground
+    distance between the end points is the haversine distance on the mean Earth radius [km]
+    (between the median end points, and member by member). sa, sb: the summaries' used members."""
+    a, b = _end_state(sa), _end_state(sb)
+    common = a.index.intersection(b.index)
+    rows = []
+    for q in [c for c in a.columns if c not in ("lat", "lon")]:
+        d = (b.loc[common, q] - a.loc[common, q]).abs()
+        rows.append([q, float(a[q].median()), float(b[q].median()), float(b[q].median() - a[q].median()), d.max()])
+
+    def dist(lat1, lon1, lat2, lon2):
+        h = np.sin((lat2 - lat1) / 2) ** 2 + np.cos(lat1) * np.cos(lat2) * np.sin((lon2 - lon1) / 2) ** 2
+        return 2 * _R_MEAN * np.arcsin(np.sqrt(h)) / 1e3
+
+    med = dist(a["lat"].median(), a["lon"].median(), b["lat"].median(), b["lon"].median())
+    pair = dist(a.loc[common, "lat"], a.loc[common, "lon"], b.loc[common, "lat"], b.loc[common, "lon"])
+    rows.append(["end point distance [km]", np.nan, np.nan, float(med), float(np.max(pair)) if len(common) else np.nan])
+    cols = ["quantity", f"{la} median", f"{lb} median", f"{lb} - {la} (medians)", "max |B - A| per member"]
+    return pd.DataFrame(rows, columns=cols)
+
+
 def compare(dir_a, dir_b, out_dir) -> Comparison:
     """Compare two complete campaign folders; write the page into ``out_dir``.
 
@@ -213,6 +260,15 @@ def compare(dir_a, dir_b, out_dir) -> Comparison:
             "'no': the two campaigns' percentiles differ at the 95 % level of each "
             "interval (a conservative check); 'yes': no difference shown; n/a: a CI "
             "bound is missing.",
+        ),
+        rp.Heading("Trajectory deviation at the end of the runs"),
+        rp.Table(
+            f"Where {lb} ends against {la}: altitude, Earth-relative speed, flight-path angle and "
+            "heading at each run's end, and the ground distance between the end points",
+            rp._formatted(trajectory_deviation(ua, ub, la, lb)),
+            "Medians over each campaign's members; max |B - A|: member by member over the member "
+            "numbers both campaigns fly (the same draws where they share seed and dispersions). "
+            "The cost in trajectory of a change to the vehicle or its control (e.g. load relief).",
         ),
         rp.Heading("Dispersion of the peaks"),
     ]
