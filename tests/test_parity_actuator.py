@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import taichi as ti
 from test_actuator import ACTUATOR, _vehicle, analytic_step
-from test_parity_simulation import _close
+from test_parity_simulation import assert_runs_agree
 
 from taichi_launch import api
 from taichi_launch.kernels import actuator as ka
@@ -155,15 +155,8 @@ def pair(ti_cpu, tmp_path_factory):
 
 
 def test_simulation_with_relief_and_actuator_agrees(pair):
-    setup, ref, ker = pair
-    assert list(ker.summary["status"]) == list(ref.summary["status"])
-    for col in ref.summary.select_dtypes("number").columns:
-        ok = _close(ker.summary[col], ref.summary[col])
-        assert ok.all(), (col, ker.summary[col][~ok].head(), ref.summary[col][~ok].head())
-    assert len(ker.history) == len(ref.history) > 0
-    for col in ref.history.select_dtypes("number").columns:
-        ok = _close(ker.history[col], ref.history[col])
-        assert ok.all(), (col, ker.history[col][~ok].head(), ref.history[col][~ok].head())
+    _, ref, ker = pair
+    assert_runs_agree(ref, ker)
     # the limits really act, and are counted (with where they first acted)
     assert (ref.summary["n_actuator_limited"] > 0).all()
     assert np.isfinite(ref.summary["actuator_limited_t_first"]).all()

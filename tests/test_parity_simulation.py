@@ -216,6 +216,19 @@ def _close(a, b, rel=1e-9):
     return both_nan | (np.abs(a - b) <= rel * np.maximum(np.abs(b), scale))
 
 
+def assert_runs_agree(ref, ker):
+    """Statuses identical, every numeric summary value and history sample of the kernel's run
+    ``ker`` within _close of the numpy run ``ref`` (used by other parity tests too)."""
+    assert list(ker.summary["status"]) == list(ref.summary["status"])
+    for col in ref.summary.select_dtypes("number").columns:
+        ok = _close(ker.summary[col], ref.summary[col])
+        assert ok.all(), (col, ker.summary[col][~ok].head(), ref.summary[col][~ok].head())
+    assert len(ker.history) == len(ref.history) > 0
+    for col in ref.history.select_dtypes("number").columns:
+        ok = _close(ker.history[col], ref.history[col])
+        assert ok.all(), (col, ker.history[col][~ok].head(), ref.history[col][~ok].head())
+
+
 def test_statuses_identical(pair):
     name, setup, ref, ker = pair
     assert list(ker.summary["status"]) == list(ref.summary["status"])
