@@ -65,8 +65,12 @@ def test_all_expected_campaigns_are_shipped():
 def test_shipped_campaign_loads_with_thesis_common_setup(name):
     c = load_campaign(CAMPAIGNS / name)
     cfg = c.config
-    if name == "default.toml":  # the README's loads campaign: physical defaults, lift-off to burnout
-        s = c.setup(c.members().take(slice(0, 1)), [])
+    if name in ("default.toml", "default_load_relief.toml"):  # the README's loads campaign (issue 28: with load relief)
+        m = c.members().take(slice(0, 1))
+        s = c.setup(m, [])
+        relief = {k: float(v[0]) for k, v in m.constants.items() if k.startswith(("gnc.k_alpha", "gnc.lr_q"))}
+        expected = {"gnc.k_alpha": 1.0, "gnc.lr_q_on": 24e3, "gnc.lr_q": 28e3} if "relief" in name else {}
+        assert relief == expected
         assert cfg["turbulence"]["model"] == "milspec" and s.options.attitude_scheme == "rk4"
         assert s.options.atmosphere_interpolate and s.options.stop_at_burnout
         assert s.n_steps * s.dt == pytest.approx(120.0) and np.all(s.v0 == 0.0) and c.n_members == 1000
