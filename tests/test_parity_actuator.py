@@ -3,6 +3,8 @@ the numpy reference, the kernel's step response against the analytic one, and th
 simulation with load relief and the second-order actuator on (dispersed gains and actuator
 parameters, limits hit): every summary value and history sample to 1e-9."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import taichi as ti
@@ -18,6 +20,7 @@ from taichi_launch.reference import guidance as rg
 from taichi_launch.setup import make_members
 
 RTOL = 1e-12
+CAMPAIGNS = Path(__file__).resolve().parents[1] / "campaigns"
 
 
 @ti.kernel
@@ -118,15 +121,19 @@ def test_load_relief_matches_numpy(ti_cpu, rng):
 
 
 @pytest.fixture(scope="module")
-def pair(ti_cpu, tmp_path_factory):
-    """The reference launcher with load relief (wind angle; gain dispersed) and a second-order
+def session(ti_cpu):
+    return Session("cpu")
+
+
+@pytest.fixture(scope="module", params=["wind", "total"])
+def pair(request, session, tmp_path_factory):
+    """The reference launcher with load relief (either angle; gain dispersed) and a second-order
     actuator (wn, zeta dispersed; 3 deg/s: its rate limit acts), from 30 m/s along its axis
     through 8 s of wind and milspec turbulence."""
     tmp = tmp_path_factory.mktemp("act")
     tvc = ACTUATOR + "actuator_max_rate_deg_s = 3.0\n"
-    p = _vehicle(
-        tmp, control='load_relief_k_alpha = 0.6\nload_relief_q_pa = 300.0\nload_relief_angle = "wind"\n', tvc=tvc
-    )
+    control = f'load_relief_k_alpha = 0.6\nload_relief_q_pa = 300.0\nload_relief_angle = "{request.param}"\n'
+    p = _vehicle(tmp, control=control, tvc=tvc)
     n = 16
     g = np.random.default_rng(11)
     members = make_members(
@@ -151,7 +158,7 @@ def pair(ti_cpu, tmp_path_factory):
         history_members=np.arange(0, n, 3),
         decimation=3,
     )
-    return setup, api.run(setup, backend="numpy"), api.run(setup, backend="taichi", session=Session("cpu"))
+    return setup, api.run(setup, backend="numpy"), api.run(setup, backend="taichi", session=session)
 
 
 def test_simulation_with_relief_and_actuator_agrees(pair):
@@ -160,3 +167,22 @@ def test_simulation_with_relief_and_actuator_agrees(pair):
     # the limits really act, and are counted (with where they first acted)
     assert (ref.summary["n_actuator_limited"] > 0).all()
     assert np.isfinite(ref.summary["actuator_limited_t_first"]).all()
+
+
+@pytest.mark.slow
+def test_load_relief_lowers_q_alpha_on_the_default_campaign(session):
+    """Acceptance (issue 28): the shipped default_load_relief campaign against default, the same
+    4 members (seeds, k_sigma) through the jet stream to 60 s: every member's peak q alpha_tot
+    lower by more than 8 % (measured at 500 members: P99 -14.7 %, docs/models/guidance.md),
+    and the trajectory deviates (the altitude at 60 s higher: the relief lofts it)."""
+    from taichi_launch import campaign as camp
+    from taichi_launch.campaign_config import load_campaign
+
+    over = ["campaign.members=4", "campaign.chunk_size=4", "simulation.duration_s=60"]
+    base, relief = (
+        camp.run_chunk(load_campaign(CAMPAIGNS / f"{n}.toml", overrides=over), 0, "taichi", session=session).summary
+        for n in ("default", "default_load_relief")
+    )
+    ratio = relief["q_alpha_tot_max"].to_numpy() / base["q_alpha_tot_max"].to_numpy()
+    assert (ratio < 0.92).all(), ratio
+    assert (relief["altitude_end"].to_numpy() > base["altitude_end"].to_numpy()).all()
