@@ -45,3 +45,32 @@ def test_same_distribution_overlaps_and_small_campaigns_say_n_a():
     t = compare.side_by_side(a, small, "A", "S")
     assert set(t["P99 CIs overlap"]) == {"n/a"}
     assert set(t["P50 CIs overlap"]) == {"yes"}  # the median has a CI at n = 50
+
+
+def test_trajectory_deviation_of_known_end_states():
+    """Issue 28: the end-state table against hand values: +1 km of altitude, a flight-path
+    angle of 45 deg against 0, and 0.001 rad of latitude apart (6371.0088 m on the mean radius)."""
+    import numpy as np
+    import pandas as pd
+
+    from taichi_launch.compare import trajectory_deviation
+
+    def summary(alt, vd, lat):
+        return pd.DataFrame(
+            {
+                "member": [0, 1],
+                "altitude_end": [alt, alt],
+                "v_north_end": [100.0, 100.0],
+                "v_east_end": [0.0, 0.0],
+                "v_down_end": [vd, vd],
+                "lat_end": [lat, lat],
+                "lon_end": [0.2, 0.2],
+            }
+        )
+
+    t = trajectory_deviation(summary(60e3, 0.0, 0.5), summary(61e3, -100.0, 0.501), "A", "B").set_index("quantity")
+    d = t["B - A (medians)"]
+    assert d["altitude_end [km]"] == 1.0 and d["flight_path_angle_end [deg]"] == 45.0
+    assert np.isclose(d["speed_end [m/s]"], 100.0 * (np.sqrt(2.0) - 1.0), rtol=1e-14)
+    assert np.isclose(d["end point distance [km]"], 6.3710088, rtol=1e-9)
+    assert np.isclose(t.loc["end point distance [km]", "max |B - A| per member"], 6.3710088, rtol=1e-9)
