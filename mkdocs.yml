@@ -67,6 +67,7 @@ nav:
       - loaders: reference/inputs.md
       - models: reference/models.md
   - Models:
+      - models/actuator.md
       - models/aero.md
       - models/airflow.md
       - models/atmosphere.md
