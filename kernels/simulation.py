@@ -25,6 +25,7 @@ from taichi_launch.kernels import (
     gravity,
     guidance,
     integrator,
+    loads,
     mass,
     pad,
     quaternion,
@@ -99,6 +100,11 @@ def tables(sys) -> dict[str, tuple[np.ndarray, int]]:
     out["aero_axes"] = (sys.aero.axes_tab, 0)  # issue 13: the N-D tables' axis grids and values
     for j, v in enumerate(sys.aero.model.values):
         out[f"aero_nd{j}"] = (v, v.shape[-1])
+    ld = sys.loads
+    if ld.on:  # issue 28: the station model
+        names = ("x_b", "mid", "body_frac", "body_long", "body_L2", "aero_frac", "aero_x", "aero_X", "axial_frac")
+        for name in names:
+            out[f"lds_{name}"] = (np.ascontiguousarray(getattr(ld, name), dtype=np.float64), 0)
     return out
 
 
@@ -234,7 +240,11 @@ class Ensemble:
             "rail": sys.num.rail,
             "wind_profiles": sys.wind.n_profiles,
             "staged": veh.staged,
+            "loads": sys.loads.on,  # issue 28: the running loads
         }
+        # the running loads' station model (issue 28, compile-time layout)
+        self.n_seg = int(sys.loads.mid.size)
+        self.lds_parts, self.lds_thr = sys.loads.stage_parts, sys.loads.stage_thruster
         # stages (issue 14, compile-time): S, each item's stage, separation and jettison kinds
         self.n_stages = veh.n_stages
         self.body_stage, self.tank_stage, self.thr_stage = veh.body_stage, veh.tank_stage, veh.thr_stage
@@ -677,6 +687,8 @@ class Ensemble:
             thrust=T_total,
             mdot=mdot,
             mass=m,
+            V_base=ti.math.vec2(ti.math.nan),  # issue 28: set by running_loads_update where computed
+            M_base=ti.math.vec2(ti.math.nan),
         )
 
     @ti.func
@@ -962,8 +974,10 @@ class Ensemble:
     @ti.func
     def accumulate(self, i, t, env, out, dt):
         """The §6.2 peaks/RMS and binned envelopes of the declared QUANTITIES and the declared
-        integrals (quantities in a runtime loop, as in envelope_update)."""
-        if self.window_update(i, t, env, out) == 1:
+        integrals (quantities in a runtime loop, as in envelope_update). Returns 1 when the step
+        is accumulated (window_update)."""
+        acc = self.window_update(i, t, env, out)
+        if acc == 1:
             vals = self.quantities(out)
             self.envelope_update(i, t, env, out, vals)
             if ti.abs(vals[ti.static(S.F_N_INDEX)]) > self.peak[i][ti.static(S.F_N_INDEX)]:  # its clock angle
@@ -982,6 +996,122 @@ class Ensemble:
         for j in ti.static(range(len(self.i_spec))):
             name, src = ti.static(self.i_spec[j])
             getattr(self, name)[i] += dt * getattr(out, src)
+        return acc
+
+    @ti.func
+    def running_loads_update(self, i, t, env, out, acc, m_tank, dirs, r_cm_B):
+        """Twin of reference running_loads_update (issue 28): the section loads of member i at t
+        from the step's first evaluation ``out``, station by station from the nose (the pieces of
+        reference.loads.running_loads in the same order), into the per-station accumulators;
+        returns (V_base, M_base) vec2 [N, N m] at the base station (NaN where not computed)."""
+        V0 = ti.math.vec2(ti.math.nan)
+        M0 = ti.math.vec2(ti.math.nan)
+        held = 0
+        if ti.static(self.opt["hold_down"]):
+            held = self.held[i]
+        if ti.static(self.opt["rail"]):
+            held = held + self.on_rail[i]
+        if acc == 1 and held == 0:
+            F_T, M_T, _T, _md = self.thrust_state(i, t, m_tank, dirs, r_cm_B, t + ti.static(S.EVENT_TOL_S))
+            stage = 1
+            if ti.static(self.opt["staged"]):
+                stage = self.stage[i]
+            x_T = 0.0
+            for k in ti.static(range(len(self.lds_thr))):
+                if ti.static(self.lds_thr[k] >= 0):
+                    if stage == k + 1:
+                        x_T = self.mck(i, self.k_thr[self.lds_thr[k]][0])
+            q = self.q[i]
+            g_I = gravity.gravity_accel(
+                self.r_I[i], self.cst("earth.mu"), self.cst("earth.j2"), self.cst("earth.radius")
+            )
+            g_B = quaternion.rotate_i2b(q, g_I)
+            a_B = quaternion.rotate_i2b(q, out.dv)
+            w_B = quaternion.rotate_i2b(q, self.w_I[i])
+            dw_B = quaternion.rotate_i2b(q, out.dw)
+            F1, F2 = vec3(0.0), vec3(0.0)
+            p1, p2 = 0, 0
+            for k in ti.static(range(len(self.lds_parts))):
+                if stage == k + 1:
+                    pa, pb = ti.static(self.lds_parts[k])
+                    F1, F2 = loads.aero_split(
+                        out.F_aero_B, out.M_aero_B, r_cm_B, self.tab["lds_aero_X"][pa], self.tab["lds_aero_X"][pb]
+                    )
+                    p1, p2 = pa, pb
+            c_T = M_T - (vec3(x_T, 0.0, 0.0) - r_cm_B).cross(F_T)
+            P = mat3([[0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+            S_ = ti.static(self.n_seg)
+            F_sec, M_sec = vec3(0.0), vec3(0.0)
+            self.loads_accumulate(i, S_, F_sec, M_sec, t, env.h, out.mach)
+            for jj in range(S_):
+                j = S_ - 1 - jj
+                lo, hi = self.tab["lds_x_b"][j], self.tab["lds_x_b"][j + 1]
+                mid = self.tab["lds_mid"][j]
+                F_seg, C_seg = vec3(0.0), vec3(0.0)
+                for b in ti.static(range(self.n_bodies)):  # each body's share, at the segment's middle
+                    frac, mb = self.tab["lds_body_frac"][b, j], self.m_bodies[i, b]
+                    Jb = self.I_bodies[i, b] - (mb * self.tab["lds_body_L2"][b]) * P
+                    J = frac * Jb + (mb * self.tab["lds_body_long"][b, j]) * P
+                    f, c = loads.piece_loads(mb * frac, mid, J, r_cm_B, a_B, g_B, w_B, dw_B)
+                    F_seg += f
+                    C_seg += loads.transfer(f, c, mid - lo)
+                for tk in ti.static(range(self.n_tanks)):  # the propellant, by the tank's model
+                    kt = ti.static(self.k_tank[tk])
+                    radius, length, density = self.mck(i, kt[0]), self.mck(i, kt[1]), self.mck(i, kt[2])
+                    cx = self.tab["tank_center"][tk][0]
+                    mass_, xp, j_long, k_rot, k_ax = loads.tank_piece(
+                        m_tank[tk], cx, length, radius, density, ti.static(self.tank_model[tk]), lo, hi
+                    )
+                    if ti.static(self.tank_model[tk] == LIQUID):
+                        k_ax = k_ax * self.mck(i, kt[3])
+                    jt = mass_ * k_rot + j_long
+                    J = mat3([[mass_ * k_ax, 0.0, 0.0], [0.0, jt, 0.0], [0.0, 0.0, jt]])
+                    f, c = loads.piece_loads(mass_, xp, J, r_cm_B, a_B, g_B, w_B, dw_B)
+                    F_seg += f
+                    C_seg += loads.transfer(f, c, xp - lo)
+                for pp in ti.static(range(2)):  # the stage's two aero parts (L4)
+                    p = p1
+                    Fp = F1
+                    if ti.static(pp == 1):
+                        p, Fp = p2, F2
+                    f = self.tab["lds_aero_frac"][p, j] * Fp
+                    F_seg += f
+                    C_seg += loads.transfer(f, vec3(0.0), self.tab["lds_aero_x"][p, j] - lo)
+                f_ax = vec3(out.F_aero_B[0] * self.tab["lds_axial_frac"][j], 0.0, 0.0)
+                F_seg += f_ax
+                C_seg += loads.transfer(f_ax, vec3(0.0), mid - lo)
+                if (x_T >= lo or j == 0) and (x_T < hi or j == S_ - 1):  # the thrust point (L5)
+                    F_seg += F_T
+                    C_seg += loads.transfer(F_T, c_T, x_T - lo)
+                M_new = loads.transfer(F_sec, M_sec, hi - lo) + C_seg
+                F_sec = F_sec + F_seg
+                M_sec = M_new
+                if j > 0:  # the base is a free end: its load is 0 (the computed one, V0 and M0, the residual)
+                    self.loads_accumulate(i, j, F_sec, M_sec, t, env.h, out.mach)
+            self.loads_accumulate(i, 0, vec3(0.0), vec3(0.0), t, env.h, out.mach)
+            V0 = ti.math.vec2(F_sec[1], F_sec[2])
+            M0 = ti.math.vec2(M_sec[1], M_sec[2])
+        return V0, M0
+
+    @ti.func
+    def loads_accumulate(self, i, j, F, M, t, h, mach):
+        """Twin of reference loads_accumulate for member i at station j: the peaks of |M| and |V|
+        with their time, altitude and Mach, the signed min/max of N, V_y, V_z, M_y, M_z."""
+        x = ti.math.vec2(ti.sqrt(M[1] * M[1] + M[2] * M[2]), ti.sqrt(F[1] * F[1] + F[2] * F[2]))
+        for c in ti.static(range(2)):
+            if x[c] > self.lds_peak[i, j, c]:
+                self.lds_peak[i, j, c] = x[c]
+                self.lds_t[i, j, c] = t
+                self.lds_h[i, j, c] = h
+                self.lds_mach[i, j, c] = mach
+        v = ti.Vector([F[0], F[1], F[2], M[1], M[2]], dt=ti.f64)
+        for c in ti.static(range(5)):
+            hi = self.lds_max[i, j, c]
+            if not (hi == hi) or v[c] > hi:
+                self.lds_max[i, j, c] = v[c]
+            lo = self.lds_min[i, j, c]
+            if not (lo == lo) or v[c] < lo:
+                self.lds_min[i, j, c] = v[c]
 
     @ti.func
     def stage_accumulate(self, i, t, env, out, vals):
@@ -1081,9 +1211,11 @@ class Ensemble:
             if first == 1:
                 first = 0
                 thrust1, qdyn1 = o.thrust, o.q_dyn
-                # 6. history (state fields still at t_k), accumulators, flags
+                # 6. accumulators, running loads (issue 28), history (state fields still at t_k), flags
+                acc = self.accumulate(i, t, env, o, dt)
+                if ti.static(self.opt["loads"]):
+                    o.V_base, o.M_base = self.running_loads_update(i, t, env, o, acc, m0, dirs, mp_r)
                 self.record(i, k, k0_sample, decimation, t, env, o)
-                self.accumulate(i, t, env, o, dt)
                 self.flight_accumulate(i, t, env, o)
                 fl = ti.Vector([env.atm_flag, env.wind_flag, o.aero_flag, saturated], dt=ti.i32)
                 self.flags[i] += fl

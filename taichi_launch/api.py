@@ -115,6 +115,7 @@ def make_setup(
     earth_rotation: bool = True,
     stop_at_burnout: bool = True,
     hold_down: bool = True,
+    running_loads: bool = True,
     tower_height_m: float = 0.0,
     rail_length_m: float = 0.0,
     lat_deg: float = _opt("lat_deg"),
@@ -188,6 +189,7 @@ def make_setup(
     the ground is the site: a vehicle at rest there whose thrust cannot lift it (or with thrust
     off) would never move, and make_setup warns (logger taichi_launch.setup);
     aero: with aero off the vehicle needs no aerodynamic table (with it on, ValueError without one);
+    running_loads: the running loads at the vehicle file's [stations] (issue 28; nothing without them);
     tower_height_m: the tower above the pad (its clearance time and drift in the summary).
     rail_length_m: the launch rail (issue 26, reference.rail): a member starting at rest at the
     pad moves along body x of t = 0 until it has travelled this far (0: no rail).
@@ -225,6 +227,7 @@ def make_setup(
         earth_rotation=earth_rotation,
         stop_at_burnout=stop_at_burnout,
         hold_down=hold_down,
+        running_loads=running_loads,
     )
     site = Site(
         lat=np.radians(lat_deg), lon=np.radians(lon_deg), h=float(h_m), azimuth=np.radians(azimuth_deg), epoch=epoch

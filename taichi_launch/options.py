@@ -602,6 +602,15 @@ OPTIONS: tuple[Option, ...] = (
         kw="hold_down",
         flag="--hold-down",
     ),
+    Option(
+        "simulation.running_loads",
+        True,
+        _boolean,
+        "-",
+        "running loads N(x), V(x), M(x) at the vehicle file's [stations] in the analysis window (issue 28)",
+        kw="running_loads",
+        flag="--running-loads",
+    ),
     Option("simulation.aero", True, _boolean, "-", "aerodynamic forces on", kw="aero", flag="--aero"),
     Option("simulation.thrust", True, _boolean, "-", "thrust on", kw="thrust", flag="--thrust"),
     Option(

@@ -43,6 +43,8 @@ __all__ = [
     "Results",
     "summary_frame",
     "stage_load_columns",
+    "running_load_columns",
+    "station_columns",
     "history_frame",
     "assemble",
 ]
@@ -112,6 +114,7 @@ def summary_frame(raw: RawResults, members) -> pd.DataFrame:
     for name, arr in raw.events.items():  # issue 14: stages and event times
         cols[name] = np.asarray(arr)
     cols.update(stage_load_columns(raw))
+    cols.update(running_load_columns(raw))
     for name, arr in getattr(raw, "insertion", {}).items():  # an orbital ascent: insertion and orbit
         cols[name] = np.asarray(arr)
     for name, arr in raw.extra.items():
@@ -149,6 +152,46 @@ def stage_load_columns(raw: RawResults) -> dict[str, np.ndarray]:
                 ("_rms", rms),
             ):
                 cols[f"{q}{suffix}_stage{k + 1}"] = np.where(none, np.nan, arr)
+    return cols
+
+
+def station_columns(summary, kind: str) -> list[str]:
+    """The summary's columns of one running-load kind (e.g. ``M_max``, ``x``, ``V_allow``) in
+    station order (running_load_columns); [] without running loads."""
+    pre = f"lds_{kind}_s"
+    cols = [c for c in summary.columns if c.startswith(pre) and c[len(pre) :].isdigit()]
+    return sorted(cols, key=lambda c: int(c[len(pre) :]))
+
+
+def running_load_columns(raw: RawResults) -> dict[str, np.ndarray]:
+    """The running loads of a run as summary columns (issue 28; {} without them), per station
+    j = 0..S (suffix ``_s<jj>``, two digits): ``lds_x`` [m] (the station, every row alike);
+    ``lds_M_max`` [N m] and ``lds_V_max`` [N], the member's peak resultant bending moment and
+    shear, with ``_t_max`` [s], ``_h_max`` [m], ``_mach_max`` [-] at the peak; ``lds_<c>_env_max``
+    and ``lds_<c>_env_min`` for c in N, V_y, V_z, M_y, M_z (reference.loads.SECTION_COMPONENTS,
+    signed, SI); ``lds_M_allow``, ``lds_V_allow`` where the vehicle file gives allowables."""
+    from taichi_launch.reference.loads import SECTION_COMPONENTS
+
+    rl = getattr(raw, "running_loads", {})
+    if not rl:
+        return {}
+    n = rl["peak"].shape[0]
+    cols: dict[str, np.ndarray] = {}
+    for j, x in enumerate(rl["x"]):
+        s = f"_s{j:02d}"
+        cols[f"lds_x{s}"] = np.full(n, float(x))
+        for k, q in enumerate(("M", "V")):
+            cols[f"lds_{q}_max{s}"] = rl["peak"][:, j, k]
+            cols[f"lds_{q}_t_max{s}"] = rl["t"][:, j, k]
+            cols[f"lds_{q}_h_max{s}"] = rl["h"][:, j, k]
+            cols[f"lds_{q}_mach_max{s}"] = rl["mach"][:, j, k]
+        for k, c in enumerate(SECTION_COMPONENTS):
+            cols[f"lds_{c}_env_max{s}"] = rl["max"][:, j, k]
+            cols[f"lds_{c}_env_min{s}"] = rl["min"][:, j, k]
+        for q in ("M", "V"):
+            a = rl[f"{q}_allow"]
+            if np.isfinite(a[j]):
+                cols[f"lds_{q}_allow{s}"] = np.full(n, float(a[j]))
     return cols
 
 

@@ -177,6 +177,7 @@ class Options:
     earth_rotation: bool = True
     stop_at_burnout: bool = True
     hold_down: bool = True
+    running_loads: bool = True  # issue 28: the running loads where the vehicle file has [stations]
 
     def __post_init__(self):
         for name, allowed in (

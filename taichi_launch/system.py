@@ -165,6 +165,15 @@ STATE_VARS: tuple[Var, ...] = (
         np.nan,
     ),
     Var("cutoff", 0, "i32", "-", "1 once guidance has cut the last stage's engine off (target energy reached)"),
+    # ---- running loads (issue 28, reference.loads; accumulated only with Loads.on): per station
+    # [|M|, |V|] the resultant bending moment [N m] and shear [N] peaks with their time, altitude
+    # and Mach number, and the signed envelopes of the SECTION_COMPONENTS [N, N, N, N m, N m]
+    Var("lds_peak", ("stations", 2), "f64", "-", "max |M| [N m] and |V| [N] at each station", init=-1.0),
+    Var("lds_t", ("stations", 2), "f64", "s", "time of each station peak", np.nan),
+    Var("lds_h", ("stations", 2), "f64", "m", "altitude of each station peak", np.nan),
+    Var("lds_mach", ("stations", 2), "f64", "-", "Mach number at each station peak", np.nan),
+    Var("lds_max", ("stations", "sections"), "f64", "-", "max of N, V_y, V_z, M_y, M_z at each station", np.nan),
+    Var("lds_min", ("stations", "sections"), "f64", "-", "min of N, V_y, V_z, M_y, M_z at each station", np.nan),
 )
 
 #: The non-terminal flight phases of a staged vehicle (state ``phase``; with ``stage``: "stage k
@@ -212,6 +221,10 @@ OUTPUTS = (
     ("thrust", 0, "f64", "N"),
     ("mdot", "tanks", "f64", "kg/s"),
     ("mass", 0, "f64", "kg"),
+    # issue 28: the section loads at the base station x_0 [V_y, V_z] and [M_y, M_z] (reference.loads),
+    # set after the step's first evaluation where the running loads are computed, NaN elsewhere
+    ("V_base", 2, "f64", "N"),
+    ("M_base", 2, "f64", "N m"),
 )
 
 
@@ -307,6 +320,8 @@ HISTORY: tuple[Column, ...] = (
     Column("m_n", "out", "M_n", None, "N m"),
     *_vec(("n_x", "n_y", "n_z"), "out", "n_B", "g"),
     Column("n_lat", "out", "n_lat", None, "g"),
+    *_vec(("V_base_y", "V_base_z"), "out", "V_base", "N"),
+    *_vec(("M_base_y", "M_base_z"), "out", "M_base", "N m"),
 )
 HISTORY_COLUMNS = tuple(c.name for c in HISTORY)
 HISTORY_INDEX = {name: i for i, name in enumerate(HISTORY_COLUMNS)}
@@ -686,6 +701,78 @@ class Dispersed:
 
 
 @dataclass(frozen=True)
+class Loads:
+    """The station model of the running loads (issue 28, inputs.stations, reference.loads):
+    stations x_b (S+1,) [m], segment middles mid (S,) [m]; per body (B' = max(B, 1) rows) its
+    mass fraction per segment body_frac (B', S), its pieces' own second moment along x per unit
+    body mass body_long (B', S) [m^2] and its total one about its centre body_L2 (B',) [m^2]; the
+    aero parts' fractions aero_frac (P, S), where each share acts aero_x (P, S) [m] and the
+    parts' centroids aero_X (P,) [m]; axial_frac (S,); allowables M_allow, V_allow (S+1,) [N m, N]
+    (NaN: none).
+    Compile-time: on (computed at all), stage_parts ((p1, p2) per stage), stage_thruster (per
+    stage the thruster whose position is the thrust point; -1: none)."""
+
+    x_b: np.ndarray = field(default_factory=lambda: np.array([0.0, 1.0]))
+    mid: np.ndarray = field(default_factory=lambda: np.array([0.5]))
+    body_frac: np.ndarray = field(default_factory=lambda: np.zeros((1, 1)))
+    body_long: np.ndarray = field(default_factory=lambda: np.zeros((1, 1)))
+    body_L2: np.ndarray = field(default_factory=lambda: np.zeros(1))
+    aero_frac: np.ndarray = field(default_factory=lambda: np.ones((2, 1)))
+    aero_x: np.ndarray = field(default_factory=lambda: np.full((2, 1), 0.5))
+    aero_X: np.ndarray = field(default_factory=lambda: np.array([0.0, 1.0]))
+    axial_frac: np.ndarray = field(default_factory=lambda: np.ones(1))
+    M_allow: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))
+    V_allow: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))
+    on: bool = field(default=False, metadata={"static": True})
+    stage_parts: tuple = field(default=((0, 1),), metadata={"static": True})
+    stage_thruster: tuple = field(default=(-1,), metadata={"static": True})
+
+
+def loads_part(v, enabled: bool) -> Loads:
+    """Host-only. The Loads part of a vehicle (vehicle_toml.Vehicle) with stations; off without
+    them or when the running loads are not requested."""
+    st = getattr(v, "stations", None)
+    if st is None or not enabled:
+        return Loads()
+    mid, seg = st.mid, st.length
+    nb = len(v.bodies)
+    frac = np.zeros((max(nb, 1), mid.size))
+    long_ = np.zeros_like(frac)
+    L2 = np.zeros(frac.shape[0])
+    for b, body in enumerate(v.bodies):
+        if body.mass_kg > 0.0:
+            frac[b] = st.body_mass_kg[b] / body.mass_kg
+            long_[b] = frac[b] * seg * seg / 12.0
+            L2[b] = float(np.sum(frac[b] * (mid - body.com_B[0]) ** 2 + long_[b]))
+    parts = st.parts
+    aero_frac = np.array([p.fraction / np.sum(p.fraction) for p in parts])
+    aero_x = np.array([mid if p.x_m is None else p.x_m for p in parts])
+    aero_X = np.sum(aero_frac * aero_x, axis=1)
+    stage_parts, stage_thr = [], []
+    for k in range(1, v.n_stages + 1):
+        use = [i for i, p in enumerate(parts) if not p.stages or k in p.stages]
+        stage_parts.append((use[0], use[1]))
+        thr = [j for j, th in enumerate(v.thrusters) if getattr(th, "stage", 1) == k]
+        stage_thr.append(thr[0] if thr else -1)
+    return Loads(
+        x_b=np.array(st.x_m),
+        mid=np.array(mid),
+        body_frac=frac,
+        body_long=long_,
+        body_L2=L2,
+        aero_frac=aero_frac,
+        aero_x=aero_x,
+        aero_X=aero_X,
+        axial_frac=np.array(st.axial_fraction) / np.sum(st.axial_fraction),
+        M_allow=np.full(mid.size + 1, np.nan) if st.M_allow_Nm is None else np.array(st.M_allow_Nm),
+        V_allow=np.full(mid.size + 1, np.nan) if st.V_allow_N is None else np.array(st.V_allow_N),
+        on=True,
+        stage_parts=tuple(stage_parts),
+        stage_thruster=tuple(stage_thr),
+    )
+
+
+@dataclass(frozen=True)
 class System:
     """Static data shared by all members, nested by part (host arrays, built once per setup)."""
 
@@ -699,6 +786,7 @@ class System:
     win: Window
     bins: Bins
     disp: Dispersed = field(default_factory=lambda: Dispersed(names=()))
+    loads: Loads = field(default_factory=Loads)
 
     @property
     def parts(self) -> dict[str, Any]:
@@ -717,6 +805,8 @@ def sizes(sys: System) -> dict[str, int]:
         "jettisons": max(len(sys.vehicle.jet_body), 1),
         "bodies": max(int(sys.vehicle.body_m.size), 1),
         "tracked": max(len(sys.vehicle.track_stage), 1),
+        "stations": int(sys.loads.x_b.size) if sys.loads.on else 1,
+        "sections": 5,
     }
 
 
@@ -1281,6 +1371,7 @@ def build_system(setup) -> System:
             stage_settle=float(w.stage_settle),
         ),
         bins=Bins(0.0, 1.0, 0.0, 1.0, 0.0, 1.0, 1, 1, 1),  # replaced below, once the kind is known
+        loads=loads_part(v, bool(getattr(o, "running_loads", True))),
     )
     # the envelope grid where the setup leaves it open: the flight kind's (needs the System)
     sys = dataclasses.replace(sys, bins=_bins(setup.envelopes, setup.n_steps * setup.dt, envelope_defaults(sys)))
@@ -1714,6 +1805,7 @@ class RawResults:
     insertion: dict = field(default_factory=dict)
     flag_first: dict = field(default_factory=dict)
     history_derived: np.ndarray | None = None
+    running_loads: dict = field(default_factory=dict)
 
 
 def n_samples(sys: System) -> int:
@@ -1814,6 +1906,29 @@ def derived_history(sys: System, history: np.ndarray) -> np.ndarray:
     return out.reshape(h_, s_, len(HISTORY_DERIVED))
 
 
+def running_load_arrays(sys: System, state: State) -> dict[str, np.ndarray]:
+    """Host-only. The running loads of a finished run (issue 28; {} without them): ``x`` (S+1,)
+    the stations [m]; ``peak`` (N, S+1, 2) max [|M| N m, |V| N] (NaN where no step was
+    accumulated), ``t``, ``h``, ``mach`` (N, S+1, 2) at each peak; ``max``, ``min`` (N, S+1, 5)
+    the signed envelopes of reference.loads.SECTION_COMPONENTS; ``M_allow``, ``V_allow`` (S+1,)
+    the allowables (NaN without)."""
+    ld = sys.loads
+    if not ld.on:
+        return {}
+    none = (state.lds_peak < 0.0) | (state.status == DIVERGED)[:, None, None]
+    return {
+        "x": np.array(ld.x_b),
+        "peak": np.where(none, np.nan, state.lds_peak),
+        "t": np.where(none, np.nan, state.lds_t),
+        "h": np.where(none, np.nan, state.lds_h),
+        "mach": np.where(none, np.nan, state.lds_mach),
+        "max": np.where(none[..., :1], np.nan, state.lds_max),
+        "min": np.where(none[..., :1], np.nan, state.lds_min),
+        "M_allow": np.array(ld.M_allow),
+        "V_allow": np.array(ld.V_allow),
+    }
+
+
 def finalize(sys: System, members, state: State, history, history_members) -> RawResults:
     """Host-only. The RawResults of a finished run (the end-state columns and the derived
     history columns computed here)."""
@@ -1845,6 +1960,7 @@ def finalize(sys: System, members, state: State, history, history_members) -> Ra
         insertion=insertion_columns(sys, state) if flight_kind(sys) == "orbital" else {},
         flag_first=flag_first_columns(state),
         history_derived=derived,
+        running_loads=running_load_arrays(sys, state),
     )
 
 

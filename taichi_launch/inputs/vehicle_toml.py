@@ -38,6 +38,7 @@ from taichi_launch.inputs.aero_csv import (
     load_aero_csv,
     load_aero_nd_csv,
 )
+from taichi_launch.inputs.stations import AeroPart, Stations, load_stations
 from taichi_launch.reference.staging import EVENT_KINDS, EVENT_VALUE_KEYS, late_time_separation
 
 __all__ = [
@@ -53,6 +54,8 @@ __all__ = [
     "Guidance",
     "Control",
     "AeroContribution",
+    "AeroPart",
+    "Stations",
     "Vehicle",
     "load_vehicle",
 ]
@@ -62,7 +65,7 @@ GUIDANCE_MODES = ("pitch_program", "gravity_turn", "off")
 #: also write "solid_cylinder" for "thesis".
 TANK_MODELS = ("thesis", "liquid", "grain")
 _TANK_ALIASES = {"solid_cylinder": "thesis"}
-_SECTIONS = ("vehicle", "aero", "body", "tank", "thruster", "tvc", "guidance", "control", "stage")
+_SECTIONS = ("vehicle", "aero", "body", "tank", "thruster", "tvc", "guidance", "control", "stage", "stations")
 #: The kinds of separation / jettison events (``at``) and the key of each one's value
 #: (reference.staging's, in the order of the kernel's codes); a jettison cannot be at "burnout".
 _EVENT_KEYS = dict(zip(EVENT_KINDS, EVENT_VALUE_KEYS))
@@ -272,6 +275,7 @@ class Vehicle:
     control: Control
     aero_contributions: tuple[AeroContribution, ...] = ()
     stages: tuple[Stage, ...] = (Stage(name="stage1", separation=None, ignition_delay_s=0.0),)
+    stations: Stations | None = None  # issue 28: the station model of the running loads
 
     @property
     def n_stages(self) -> int:
@@ -499,6 +503,9 @@ def load_vehicle(path: str | Path) -> Vehicle:
     tvc = _tvc(top.table("tvc"), top, active)
     control = _control(top.table("control"), top, active)
     aero = load_aero_csv(aero_path) if aero_path is not None else empty_aero_table()
+    stations = None
+    if "stations" in top.data:  # issue 28 (inputs/stations.py: the model and its checks)
+        stations = load_stations(top.table("stations"), bodies, tanks, thrusters, stages, aero, l_ref, mrp)
     vehicle = Vehicle(
         name=name,
         path=str(file),
@@ -516,6 +523,7 @@ def load_vehicle(path: str | Path) -> Vehicle:
         guidance=guidance,
         control=control,
         stages=stages,
+        stations=stations,
     )
     log.debug(
         "vehicle %s (%s): %d stage(s), %d bodies, %d tanks, %d thrusters, lift-off mass %.1f kg, aero %s",

@@ -46,6 +46,7 @@ from taichi_launch.reference import (
     gravity,
     guidance,
     integrator,
+    loads,
     mass,
     pad,
     quaternion,
@@ -310,6 +311,8 @@ def evaluate(
         thrust=T_total,
         mdot=mdot,
         mass=m,
+        V_base=np.full((n, 2), np.nan),  # issue 28: set by running_loads_update where computed
+        M_base=np.full((n, 2), np.nan),
     )
 
 
@@ -566,6 +569,71 @@ def _accumulate(sys: System, state: State, out, t, acc, run, dt):
             setattr(state, v.name, old + np.where(run.reshape((-1,) + (1,) * (old.ndim - 1)), inc, 0.0))
 
 
+def running_loads_update(sys: System, members, state: State, out, t, acc, mp, dirs, staging_state) -> None:
+    """The running loads (issue 28, reference.loads) at t from the step's first evaluation
+    ``out`` (its accelerations dv, dw and aerodynamic loads), the mass properties mp held over the
+    step and the thrust of the step's gimbal (thrust_state as in evaluate), for the accumulated
+    members ``acc`` off the pad and the rail (elsewhere the pad or the rail carries a load the
+    station model does not have): out["V_base"], out["M_base"] (the base station's section loads;
+    NaN for the others) and the per-station accumulators (loads_accumulate)."""
+    ld, veh = sys.loads, sys.vehicle
+    sel = acc & (state.held == 0) & (state.on_rail == 0)
+    if not np.any(sel):
+        return
+    n = state.q.shape[0]
+    m, r_cm_B, _ = mp
+    m_b, _, I_b = S.member_bodies(sys, members)
+    if veh.staged:  # the bodies that left the vehicle weigh nothing (as mass_properties)
+        off = state.attached[:, : m_b.shape[1]] == 0
+        m_b, I_b = np.where(off, 0.0, m_b), np.where(off[:, :, None, None], 0.0, I_b)
+    if m_b.shape[1] == 0:
+        m_b, I_b = np.zeros((n, 1)), np.zeros((n, 1, 3, 3))
+    mc = S.member_constant
+    tanks = []
+    for j, model in enumerate(veh.tank_model):
+        geo = [np.broadcast_to(mc(members, f"tank{j}.{k}", getattr(veh, f"tank_{k}")[j]), (n,)) for k in
+               ("radius", "length", "density", "roll")]  # fmt: skip
+        cx = np.broadcast_to(veh.tank_center[j, 0], (n,))
+        tanks.append((state.m_tank[:, j], cx, geo[1], geo[0], geo[2], geo[3], model))
+    F_T_B, M_T_B, _, _ = thrust_state(sys, members, t, state.m_tank, state.gimbal, r_cm_B, dirs, staging_state,
+                                      t + S.EVENT_TOL_S)  # fmt: skip
+    stage = state.stage if veh.staged else np.ones(n, dtype=np.int64)
+    x_T = np.zeros(n)
+    for k, j in enumerate(ld.stage_thruster):
+        if j >= 0:
+            x_T = np.where(stage == k + 1, np.broadcast_to(mc(members, f"thr{j}.x", veh.thr_pos[j, 0]), (n,)), x_T)
+    e = sys.earth
+    q = state.q
+    g_B = quaternion.rotate_i2b(q, gravity.gravity_accel(state.r_I, e.mu, e.j2, e.radius))
+    a_B, w_B, dw_B = (quaternion.rotate_i2b(q, v) for v in (out["dv"], state.w_I, out["dw"]))
+    F_sec, M_sec = loads.running_loads(
+        ld, m_b, I_b, tanks, out["F_aero_B"], out["M_aero_B"], F_T_B, M_T_B, x_T, stage, r_cm_B, a_B, g_B, w_B, dw_B
+    )
+    out["V_base"] = np.where(sel[:, None], F_sec[:, 0, 1:3], np.nan)
+    out["M_base"] = np.where(sel[:, None], M_sec[:, 0, 1:3], np.nan)
+    F_sec[:, 0], M_sec[:, 0] = 0.0, 0.0  # the base is a free end: its load is 0 (the computed one: V_base, M_base)
+    loads_accumulate(state, F_sec, M_sec, t, out["env"]["h"], out["mach"], sel)
+
+
+def loads_accumulate(state: State, F_sec, M_sec, t, h, mach, sel) -> None:
+    """The per-station accumulators (issue 28) of the members ``sel`` (N,) bool from the section
+    loads F_sec, M_sec (N, S+1, 3) at time t [s], altitude h and Mach (N,): the peaks of the
+    resultants |M| = sqrt(M_y^2 + M_z^2), |V| = sqrt(V_y^2 + V_z^2) (strict >, as the §6.2 peaks)
+    with their time, altitude and Mach, and the signed min/max of N, V_y, V_z, M_y, M_z."""
+    M_y, M_z, V_y, V_z = M_sec[..., 1], M_sec[..., 2], F_sec[..., 1], F_sec[..., 2]
+    x = np.stack([np.sqrt(M_y * M_y + M_z * M_z), np.sqrt(V_y * V_y + V_z * V_z)], axis=-1)
+    better = (x > state.lds_peak) & sel[:, None, None]
+    state.lds_peak = np.where(better, x, state.lds_peak)
+    state.lds_t = np.where(better, t, state.lds_t)
+    state.lds_h = np.where(better, h[:, None, None], state.lds_h)
+    state.lds_mach = np.where(better, mach[:, None, None], state.lds_mach)
+    v = np.concatenate([F_sec, M_sec[..., 1:3]], axis=-1)  # N, V_y, V_z, M_y, M_z
+    s = sel[:, None, None]
+    hi, lo = state.lds_max, state.lds_min
+    state.lds_max = np.where(s & (np.isnan(hi) | (v > hi)), v, hi)
+    state.lds_min = np.where(s & (np.isnan(lo) | (v < lo)), v, lo)
+
+
 def stage_accumulate(state: State, x, t, h, mach, acc) -> None:
     """The per-stage peaks/RMS (issue 14): |QUANTITIES| x (N, Q) at time t [s], altitude h (N,)
     [m] and Mach (N,) into the row ``stage - 1`` of the ``*_stage`` accumulators (N, S, Q) of the
@@ -640,7 +708,10 @@ def step(sys: System, members, state: State, k: int, integrate: bool = True):
         t_piece=t + S.EVENT_TOL_S,
     )  # fmt: skip
     # 6. accumulators and flags from the first-stage evaluation at t_k
-    _accumulate(sys, state, out1, t, window_update(sys, members, state, out1, t, run), run, dt)
+    acc = window_update(sys, members, state, out1, t, run)
+    _accumulate(sys, state, out1, t, acc, run, dt)
+    if sys.loads.on:  # issue 28: the running loads, once per step, from this evaluation (never in RK4)
+        running_loads_update(sys, members, state, out1, t, acc, mp, dirs, sst)
     flight_accumulate(state, out1, t, run)  # issue 26: apogee and max Mach over the whole flight
     flags = np.stack([env["atm_flag"], env["wind_flag"], out1["aero_flag"], saturated], axis=1)
     state.flags = state.flags + (flags & run[:, None])
@@ -1212,6 +1283,8 @@ __all__ = [
     "window_update",
     "stage_settling",
     "flight_accumulate",
+    "running_loads_update",
+    "loads_accumulate",
     "rail_derivatives",
     "integrate_step",
     "propagate",
