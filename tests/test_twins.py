@@ -74,6 +74,9 @@ WIRING_FUNCTIONS = (
     "segment_end",
     "q_dyn_at",
     "debris_advance",
+    # issue 28: the running loads
+    "running_loads_update",
+    "loads_accumulate",
 )
 
 
