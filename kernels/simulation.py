@@ -884,6 +884,20 @@ class Ensemble:
                 self.hist[slot, s, c] = x
 
     @ti.func
+    def record_base(self, i, k, k0_sample, decimation, V0, M0):
+        """The history's V_base, M_base columns of member i at step k (issue 28: computed after
+        the sample of record, from the running loads of the step)."""
+        slot = self.hslot[i]
+        if slot >= 0 and k % decimation == 0:
+            s = k // decimation - k0_sample
+            for c in ti.static(range(len(self.h_spec))):
+                rec, src, comp = ti.static(self.h_spec[c])
+                if ti.static(rec == "out" and src == "V_base"):
+                    self.hist[slot, s, c] = V0[comp]
+                elif ti.static(rec == "out" and src == "M_base"):
+                    self.hist[slot, s, c] = M0[comp]
+
+    @ti.func
     def stage_settling(self, i, t):
         """Twin of reference stage_settling for member i at time t: 1 within win.stage_settle
         after the separation that started its current stage or after that stage's ignition."""
@@ -1211,11 +1225,12 @@ class Ensemble:
             if first == 1:
                 first = 0
                 thrust1, qdyn1 = o.thrust, o.q_dyn
-                # 6. accumulators, running loads (issue 28), history (state fields still at t_k), flags
+                # 6. history (state fields still at t_k), accumulators, running loads (issue 28), flags
+                self.record(i, k, k0_sample, decimation, t, env, o)
                 acc = self.accumulate(i, t, env, o, dt)
                 if ti.static(self.opt["loads"]):
-                    o.V_base, o.M_base = self.running_loads_update(i, t, env, o, acc, m0, dirs, mp_r)
-                self.record(i, k, k0_sample, decimation, t, env, o)
+                    V0, M0 = self.running_loads_update(i, t, env, o, acc, m0, dirs, mp_r)
+                    self.record_base(i, k, k0_sample, decimation, V0, M0)
                 self.flight_accumulate(i, t, env, o)
                 fl = ti.Vector([env.atm_flag, env.wind_flag, o.aero_flag, saturated], dt=ti.i32)
                 self.flags[i] += fl
