@@ -27,7 +27,7 @@ import pandas as pd
 WORKLOAD: dict[str, Any] = dict(turbulence="thesis", k_sigma=1.0)
 
 
-def _setup(n: int, steps: int, dt: float = 1.0 / 60.0):
+def _setup(n: int, steps: int, dt: float = 1.0 / 60.0, **kw):
     from taichi_launch import api
 
     return api.make_setup(
@@ -37,7 +37,27 @@ def _setup(n: int, steps: int, dt: float = 1.0 / 60.0):
         dt=dt,
         history_members=np.arange(0),
         **WORKLOAD,
+        **kw,
     )
+
+
+#: The running-loads rows (issue 28): the workload with the analysis window open from lift-off
+#: (every flying step accumulates, the running loads at the reference launcher's 21 stations
+#: computed at each), with and without the running loads, in the same run and session.
+LOADS_ROWS = (("taichi, window open, running loads", True), ("taichi, window open, no running loads", False))
+
+
+def time_running_loads(n: int, steps: int, repeats: int, session) -> list[dict]:
+    """Rows (backend, members, steps, median_s, runs) of the kernel with and without the running
+    loads (LOADS_ROWS); compile excluded by a warm-up run of each."""
+    rows = []
+    for label, on in LOADS_ROWS:
+        kw = dict(window_start_q_dyn_pa=0.0, window_end_q_dyn_pa=0.0, running_loads=on)
+        setup = _setup(n, steps, **kw)
+        session.run(_setup(n, min(steps, 60), **kw))
+        t = _timed(lambda setup=setup: session.run(setup), repeats)
+        rows.append(dict(backend=label, members=n, steps=steps, median_s=float(np.median(t)), runs=repeats))
+    return rows
 
 
 def _timed(run, repeats: int) -> list[float]:
@@ -390,6 +410,7 @@ def main(args) -> int:
         if n <= numpy_max:
             tn = time_numpy(n, steps, reps)
             rows.append(dict(backend="numpy", members=n, steps=steps, median_s=float(np.median(tn)), runs=reps))
+    rows += time_running_loads(min(sizes[-1], 10000), steps, reps, session)  # issue 28
     n_scalar = 2 if args.quick else 3
     ts = time_scalar(n_scalar, steps, max(1, min(reps, 2)))
     rows.append(
@@ -433,6 +454,9 @@ def _ratios(df: pd.DataFrame) -> dict:
     for n in sorted({m for b, m in rate if b == "taichi"}):
         if ("numpy", n) in rate:
             out[f"kernel / numpy at {n} members"] = rate[("taichi", n)] / rate[("numpy", n)]
+    on, off = (next((v for (b, _), v in rate.items() if b == label), None) for label, _ in LOADS_ROWS)
+    if on is not None and off is not None:
+        out["running loads: with / without (member-steps/s)"] = on / off
     scal = [v for (b, _), v in rate.items() if b == "scalar-loop"]
     if scal:
         best = max(v for (b, _), v in rate.items() if b == "taichi")

@@ -212,11 +212,13 @@ def column_unit(name: str, warn: bool = True) -> str:
         derived = {q: u, f"{q}_max": u, f"{q}_rms": u, f"{q}_t_max": "s", f"{q}_h_max": "m", f"{q}_mach_max": "-"}
         if name in derived:
             return derived[name]
-    from taichi_launch.system import constant_unit, event_unit, stage_load_unit  # issues 14, 15
+    from taichi_launch.system import constant_unit, event_unit, running_load_unit, stage_load_unit  # 14, 15, 28
 
     unit = event_unit(name)
     if unit is None:
         unit = stage_load_unit(name)
+    if unit is None:
+        unit = running_load_unit(name)
     if unit is None:
         unit = constant_unit(name)
     if unit is not None:

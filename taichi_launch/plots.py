@@ -620,3 +620,35 @@ def orbit_scatter(perigee, apogee, inclination, reached, threshold, path: str | 
         lo, hi = float(min(perigee[ok].min(), threshold)), float(apogee[ok].max())
         axes[0].plot([lo, hi], [lo, hi], color="k", lw=0.6, ls=":")
     return _finish(fig, path, title)
+
+
+@_figure
+def running_load_panels(panels, path: str | Path, title: str = "") -> Path:
+    """Running-load envelopes against the station (issue 28), one panel per load.
+
+    panels: [(ylabel, table)] with the table of report.running_load_table for one load in
+    display units: columns ``x_m`` (station [m]), ``P50``, ``P99``, ``P99_lo``, ``P99_hi``,
+    ``P99.865``, ``P99.865_lo``, ``P99.865_hi``, ``extreme`` (the extreme member's peaks) and,
+    where given, ``allowable``. Drawn against x: the median member (nominal), the P99 and
+    P99.865 design lines with their confidence bands (an open bound drawn to the sample max),
+    the extreme member dotted, the allowable dashed.
+    """
+    fig, axes = _grid(len(panels), 1, panel_size=(9.0, 3.6))
+    for ax, (ylabel, t) in zip(axes, panels):
+        x = t["x_m"].to_numpy()
+        ax.plot(x, t["P50"], color="tab:blue", lw=1.2, label="P50 (nominal: the median member)")
+        for lab, color in (("P99", "tab:orange"), ("P99.865", "tab:red")):
+            lo = t[f"{lab}_lo"].to_numpy()
+            hi = np.where(np.isfinite(t[f"{lab}_hi"]), t[f"{lab}_hi"], t["extreme"])
+            ax.fill_between(x, lo, hi, color=color, alpha=0.18, lw=0)
+            ax.plot(x, t[lab], color=color, lw=1.4, label=f"{lab} design line (95 % CI band)")
+        ax.plot(x, t["extreme"], color="k", lw=0.8, ls=":", marker=".", ms=3, label="extreme member")
+        if "allowable" in t:
+            ax.plot(x, t["allowable"], color="tab:green", lw=1.0, ls="--", label="allowable")
+        ax.set_xlabel("station x [m] (body axes, from the base; nose at the right)")
+        ax.set_ylabel(ylabel)
+        ax.set_xlim(x.min(), x.max())
+        ax.set_ylim(bottom=0.0)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper left")
+    return _finish(fig, path, title)

@@ -1301,7 +1301,168 @@ def _mc_blocks(
     blocks += _convergence_blocks(peaks, conf, fig_dir)
     blocks += _scatter_blocks(used, peaks, dispersed, fig_dir)
     blocks += _binned_envelope_blocks(envelopes, used, max(probs), fig_dir)
+    blocks += running_load_blocks(used, conf, fig_dir)
     blocks += _envelope_blocks(history, used, fig_dir)
+    return blocks
+
+
+#: The running loads' design levels (issue 28) and their display (unit, factor from SI).
+RUNNING_LOAD_LEVELS = (0.99, 0.99865)
+RUNNING_LOAD_UNITS = {"M": ("kN m", 1e-3), "V": ("kN", 1e-3), "N": ("kN", 1e-3)}
+
+
+def running_load_table(used: pd.DataFrame, load: str, conf: float = 0.95) -> pd.DataFrame:
+    """Host-only. The design values of one running load (``M`` bending moment or ``V`` shear, the
+    resultants of issue 28) per station over the members ``used``, display units
+    (RUNNING_LOAD_UNITS): x_m, n, P50 (the median member: the nominal line), for each level of
+    RUNNING_LOAD_LEVELS its percentile (type 7) with its distribution-free order-statistic CI at
+    ``conf`` (statistics.percentile_ci; NaN where n is too small for a bound), the extreme member
+    (its peak, number, and the time, Mach and altitude of its peak), the driver of the highest
+    level (the member with the smallest peak at or above it: its number, time, Mach, altitude),
+    and where the vehicle file gives one the allowable and the design value's share of it
+    (margin consumption). Empty without running-load columns."""
+    from taichi_launch.results import station_columns
+
+    cols = station_columns(used, f"{load}_max")
+    if not cols:
+        return pd.DataFrame()
+    unit, f = RUNNING_LOAD_UNITS[load]
+    xs = station_columns(used, "x")
+    allow = station_columns(used, f"{load}_allow")
+    top = RUNNING_LOAD_LEVELS[-1]
+    members = used["member"].to_numpy()
+    rows = []
+    for j, col in enumerate(cols):
+        v = used[col].to_numpy(dtype=float)
+        ok = np.isfinite(v)
+        row: dict = {"station": j, "x_m": float(used[xs[j]].iloc[0]) if len(used) else np.nan, "n": int(ok.sum())}
+        row["P50"] = st.percentile_ci(v[ok], 0.5, conf)[0] * f
+        for p in RUNNING_LOAD_LEVELS:
+            lab = st.percentile_label(p)
+            val, lo, hi, _ = st.percentile_ci(v[ok], p, conf)
+            row[lab], row[f"{lab}_lo"], row[f"{lab}_hi"] = val * f, lo * f, hi * f
+        suffix = col[len(f"lds_{load}_max") :]
+        for key, sel in (("extreme", None), ("driver", top)):
+            if not ok.any():
+                row.update({key: np.nan, f"{key} member": -1})
+                continue
+            if sel is None:
+                k = int(np.nanargmax(np.where(ok, v, -np.inf)))
+            else:
+                design = st.percentile_ci(v[ok], sel, conf)[0]
+                k = int(np.nanargmin(np.where(ok & (v >= design), v, np.inf)))
+            row[key if sel is None else f"{key} peak"] = v[k] * f
+            row[f"{key} member"] = int(members[k])
+            for what, name in (("t", "t [s]"), ("mach", "Mach"), ("h", "h [km]")):
+                x = float(used[f"lds_{load}_{what}_max{suffix}"].iloc[k])
+                if v[k] == 0.0:  # a free end (base, nose): no load, no driver
+                    x = np.nan
+                row[f"{key} {name}"] = x * (1e-3 if what == "h" else 1.0)
+        if allow:
+            a = float(used[allow[j]].iloc[0]) * f
+            row["allowable"] = a
+            row["consumption"] = row[st.percentile_label(top)] / a
+        rows.append(row)
+    out = pd.DataFrame(rows)
+    out.attrs["unit"] = unit
+    return out
+
+
+def running_load_envelope_table(used: pd.DataFrame) -> pd.DataFrame:
+    """Host-only. The signed running-load envelopes per station over the members ``used``
+    (issue 28, display units): the smallest member minimum and the largest member maximum of the
+    axial force N (tension > 0), the pitch-plane shear V_z and moment M_y and the yaw-plane V_y,
+    M_z (docs/models/loads.md: the net load forward of the cut, body axes)."""
+    from taichi_launch.results import station_columns
+
+    xs = station_columns(used, "x")
+    rows = []
+    for j, xc in enumerate(xs):
+        s = xc[len("lds_x") :]
+        row = {"station": j, "x_m": float(used[xc].iloc[0])}
+        for c in ("N", "V_y", "V_z", "M_y", "M_z"):
+            f = RUNNING_LOAD_UNITS[c[0]][1]
+            row[f"{c} min"] = float(np.nanmin(used[f"lds_{c}_env_min{s}"].to_numpy(dtype=float), initial=np.inf)) * f
+            row[f"{c} max"] = float(np.nanmax(used[f"lds_{c}_env_max{s}"].to_numpy(dtype=float), initial=-np.inf)) * f
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def running_load_blocks(used: pd.DataFrame, conf: float, fig_dir) -> list:
+    """The running-load section of a report (issue 28; [] without running-load columns): the
+    envelope figure of |M| and |V| against the station, the design-value tables with their
+    drivers, the signed envelopes and, with allowables, the station of the largest margin
+    consumption."""
+    tables = {k: running_load_table(used, k, conf) for k in ("M", "V")}
+    if tables["M"].empty:
+        return []
+    n = int(tables["M"]["n"].max())
+    hi = st.percentile_label(RUNNING_LOAD_LEVELS[-1])
+    blocks: list = [
+        Heading("Running loads along the vehicle"),
+        Text(
+            f"Quasi-static running loads at the vehicle file's stations (issue 28, docs/models/loads.md), once per "
+            f"step of the analysis window, from the distributed aerodynamic load, the thrust and gimbal side force at "
+            f"the gimbal, gravity and the inertial relief of the rigid body's linear and angular accelerations. At a "
+            f"station the loads are the net load forward of the cut (nose side), body axes: the resultant bending "
+            f"moment M = sqrt(M_y^2 + M_z^2) and shear V = sqrt(V_y^2 + V_z^2) (both planes); per member its peak "
+            f"over the window at each station; the design lines are percentiles across the {n} members (type 7) with "
+            f"distribution-free 95 % confidence bounds (a bound needs enough members: none is shown where n is too "
+            f"small). Both free ends (base, nose) carry no load."
+        ),
+    ]
+    panels = []
+    for k, label in (("M", "bending moment M"), ("V", "shear V")):
+        t = tables[k]
+        panels.append((f"{label} [{t.attrs['unit']}]", t))
+    path = plots.running_load_panels(panels, fig_dir / "running_loads.png", "Running loads against the station")
+    blocks.append(
+        Figure(
+            f"figures/{path.name}",
+            f"Running-load envelopes: the resultant bending moment and shear against the station ({n} members)",
+            f"blue: the median member (nominal); orange/red: the P99 and {hi} design lines with their 95 % "
+            "confidence bands (an upper bound that needs more members drawn to the sample max); dotted: the extreme "
+            "member at each station; dashed green: the allowable where the vehicle file gives one.",
+        )
+    )
+    for k, what in (("M", "resultant bending moment"), ("V", "resultant shear")):
+        t = tables[k]
+        unit = t.attrs["unit"]
+        show = t.drop(columns=[c for c in t.columns if c.endswith("member") and c.startswith("extreme")])
+        blocks.append(
+            Table(
+                f"Design values of the {what} per station [{unit}]; driver: the member with the smallest peak at or "
+                f"above the {hi} value (its time, Mach and altitude at that peak)",
+                _formatted(show),
+                f"P.._lo / P.._hi: the 95 % confidence bounds of each percentile; extreme: the largest member peak "
+                f"(member {int(t['extreme member'].iloc[int(np.nanargmax(t['extreme'].to_numpy()))])} at the station "
+                f"of the largest one).",
+                data=t,
+                csv=f"running_loads_{k}.csv",
+            )
+        )
+    env = running_load_envelope_table(used)
+    blocks.append(
+        Table(
+            "Signed running-load envelopes per station (smallest member minimum, largest member maximum) [kN, kN m]",
+            _formatted(env),
+            "N: axial force, tension > 0 (compression < 0); V_z, M_y: the pitch plane (a +z load forward of the cut "
+            "gives M_y < 0); V_y, M_z: the yaw plane.",
+            data=env,
+            csv="running_loads_signed.csv",
+        )
+    )
+    for k, what in (("M", "bending moment"), ("V", "shear")):
+        t = tables[k]
+        if "consumption" in t and np.isfinite(t["consumption"]).any():
+            j = int(np.nanargmax(t["consumption"].to_numpy()))
+            r = t.iloc[j]
+            text = (
+                f"Largest {what} margin consumption: station {int(r['station'])} (x = {r['x_m']:.4g} m), the {hi} "
+                f"design value {r[hi]:.4g} {t.attrs['unit']} is {100 * r['consumption']:.1f} % of the allowable "
+                f"{r['allowable']:.4g} {t.attrs['unit']} (margin of safety {1 / r['consumption'] - 1:+.3f})."
+            )
+            blocks.append(Alert(text) if r["consumption"] > 1.0 else Text(text))
     return blocks
 
 

@@ -2110,6 +2110,23 @@ def stage_load_unit(name: str) -> str | None:
     return None
 
 
+def running_load_unit(name: str) -> str | None:
+    """The unit of a running-load summary column ``lds_<kind>_s<jj>`` (results.running_load_columns;
+    issue 28), None for another name: x [m]; M and M_y, M_z values [N m]; V, V_y, V_z, N [N]; the
+    peaks' times [s], altitudes [m], Mach numbers [-]."""
+    base, sep, j = name.rpartition("_s")
+    if not base.startswith("lds_") or not sep or not j.isdigit():
+        return None
+    kind = base[4:]
+    for suffix, unit in (("_t_max", "s"), ("_h_max", "m"), ("_mach_max", "-")):
+        if kind.endswith(suffix):
+            return unit
+    if kind == "x":
+        return "m"
+    load = kind.split("_env")[0].split("_max")[0].split("_allow")[0]
+    return {"M": "N m", "M_y": "N m", "M_z": "N m", "V": "N", "V_y": "N", "V_z": "N", "N": "N"}.get(load)
+
+
 #: The prefixes of the event-time columns of event_columns (all in s).
 EVENT_TIME_PREFIXES = ("t_ignition_", "t_burnout_", "t_separation_", "t_jettison_", "t_impact_")
 

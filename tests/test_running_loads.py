@@ -247,3 +247,47 @@ def test_a_centre_of_pressure_mismatch_is_refused(tmp_path):
         load_vehicle(p)
     msg = str(e.value)
     assert "stations.aero[0].cp_m" in msg and "centroid" in msg and "mismatch" in msg and "\n" not in msg
+
+
+# --------------------------------------------------------------------------- the report's tables
+def test_the_design_value_table_and_the_margin_consumption(tmp_path):
+    """report.running_load_table on a fabricated summary (2 stations, 500 members): the P50, P99
+    and P99.865 are numpy's type-7 percentiles, the extreme and driver members and their times are
+    the rows of the summary, the consumption is the P99.865 over the allowable; the section names
+    the station of the largest consumption and draws its figure."""
+    from taichi_launch import report
+
+    rng = np.random.default_rng(5)
+    n = 500
+    cols = {"member": np.arange(n) + 100, "status": np.array(["ok"] * n)}
+    M = np.stack([rng.gamma(9.0, 1e4, n), rng.gamma(9.0, 3e4, n)], axis=1)
+    for j in range(2):
+        s = f"_s{j:02d}"
+        cols[f"lds_x{s}"] = np.full(n, 3.0 * j)
+        for k, v in (("M", M[:, j]), ("V", M[:, j] / 10.0)):
+            cols[f"lds_{k}_max{s}"] = v
+            cols[f"lds_{k}_t_max{s}"] = np.arange(n) * 0.1 + j
+            cols[f"lds_{k}_h_max{s}"] = np.arange(n) * 10.0
+            cols[f"lds_{k}_mach_max{s}"] = np.arange(n) * 1e-3
+        for c in ("N", "V_y", "V_z", "M_y", "M_z"):
+            cols[f"lds_{c}_env_max{s}"], cols[f"lds_{c}_env_min{s}"] = M[:, j], -M[:, j]
+        cols[f"lds_M_allow{s}"] = np.full(n, 4e5 if j == 0 else 6e5)
+    used = __import__("pandas").DataFrame(cols)
+    t = report.running_load_table(used, "M")
+    for j in range(2):
+        r = t.iloc[j]
+        assert r["P50"] == pytest.approx(np.percentile(M[:, j], 50) * 1e-3, rel=1e-12)
+        assert r["P99"] == pytest.approx(np.percentile(M[:, j], 99) * 1e-3, rel=1e-12)
+        assert r["P99.865"] == pytest.approx(np.percentile(M[:, j], 99.865) * 1e-3, rel=1e-12)
+        k = int(np.argmax(M[:, j]))
+        assert r["extreme member"] == 100 + k and r["extreme t [s]"] == pytest.approx(k * 0.1 + j)
+        above = np.where(M[:, j] >= np.percentile(M[:, j], 99.865), M[:, j], np.inf)
+        assert r["driver member"] == 100 + int(np.argmin(above))
+        assert r["consumption"] == pytest.approx(r["P99.865"] / (r["allowable"]), rel=1e-12)
+    fig = tmp_path / "figures"
+    fig.mkdir()
+    blocks = report.running_load_blocks(used, 0.95, fig)
+    text = " ".join(getattr(b, "text", "") for b in blocks)
+    j = int(np.argmax(t["consumption"]))
+    assert f"station {j} (x = {3.0 * j:.4g} m)" in text
+    assert (fig / "running_loads.png").stat().st_size > 10_000
