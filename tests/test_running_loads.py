@@ -175,11 +175,11 @@ def flight(ti_cpu):
     return setup, api.run(setup, backend="numpy"), api.run(setup, backend="taichi")
 
 
-@pytest.mark.parametrize("backend", [1, 2])
-def test_the_loads_balance_at_every_recorded_step(flight, backend):
-    h = flight[backend].history
+def _check_balance(h, length: float, min_rows: float = 0.8):
+    """At every recorded step with running loads: V_base = side force + aero + inertial (1e-9),
+    M_base = 0 (1e-9 of the force scale times the length)."""
     rows = h[np.isfinite(h.V_base_z)]
-    assert len(rows) > 0.8 * len(h)  # the window from the first steps off the pad
+    assert len(rows) > min_rows * len(h)  # the window from the first steps off the pad
     T, dp, dy = rows.thrust.values, rows.gimbal_pitch.values, rows.gimbal_yaw.values
     side = np.stack([-T * np.sin(dy), T * np.sin(dp) * np.cos(dy)], axis=1)  # thrust.thrust_direction
     aero = rows[["fa_y", "fa_z"]].values
@@ -188,7 +188,13 @@ def test_the_loads_balance_at_every_recorded_step(flight, backend):
     scale = np.abs(side) + np.abs(aero) + np.abs(inertial)
     assert np.all(scale > 0.0)
     assert np.all(np.abs(base - (side + aero + inertial)) <= 1e-9 * scale)
-    assert np.all(np.abs(rows[["M_base_y", "M_base_z"]].values) <= 1e-9 * scale * 30.0)
+    assert np.all(np.abs(rows[["M_base_y", "M_base_z"]].values) <= 1e-9 * scale * length)
+    return aero, side
+
+
+@pytest.mark.parametrize("backend", [1, 2])
+def test_the_loads_balance_at_every_recorded_step(flight, backend):
+    aero, side = _check_balance(flight[backend].history, 30.0)
     assert np.max(np.abs(aero)) > 1e3 and np.max(np.abs(side)) > 1e3  # both terms act
 
 
@@ -291,3 +297,47 @@ def test_the_design_value_table_and_the_margin_consumption(tmp_path):
     j = int(np.argmax(t["consumption"]))
     assert f"station {j} (x = {3.0 * j:.4g} m)" in text
     assert (fig / "running_loads.png").stat().st_size > 10_000
+
+
+# --------------------------------------------------------------------------- a staged vehicle
+TWO_STAGE = ROOT / "tests" / "data" / "two_stage.toml"
+#: stations for tests/data/two_stage.toml: each body in one 0.1 m segment centred on its com_m
+TWO_STAGE_X = [0.0, 0.2, 0.4, 0.95, 1.05, 1.6, 2.2, 2.3, 2.75, 2.85, 2.9, 3.45, 3.55, 3.65, 4.0]
+TWO_STAGE_BODIES = {"booster_structure": (3, 60.0), "upper_structure": (8, 20.0), "payload": (11, 10.0),
+                    "fairing": (12, 5.0)}  # fmt: skip
+
+
+def _two_stage_with_stations(tmp_path) -> Path:
+    S_ = len(TWO_STAGE_X) - 1
+    text = TWO_STAGE.read_text().replace('"../../data/aero/tiny.csv"', f'"{(ROOT / "data/aero/tiny.csv").as_posix()}"')
+    lines = ["", "[stations]", f"x_m = {TWO_STAGE_X}", f"axial_fraction = {[1.0 / S_] * S_}",
+             "[stations.body_mass_kg]"]  # fmt: skip
+    for name, (seg, m) in TWO_STAGE_BODIES.items():
+        lines.append(f"{name} = {[m if j == seg else 0.0 for j in range(S_)]}")
+    lines += ["[[stations.aero]]", 'name = "spread"', f"fraction = {[1.0 / S_] * S_}"]
+    lines += ["[[stations.aero]]", 'name = "tip"', f"fraction = {[0.0] * (S_ - 1) + [1.0]}"]
+    p = tmp_path / "two_stage_stations.toml"
+    p.write_text(text + "\n".join(lines) + "\n")
+    return p
+
+
+def test_a_staged_vehicle_balances_and_the_kernel_equals_numpy(tmp_path, ti_cpu):
+    """tests/data/two_stage.toml with stations: through the booster's burnout, the separation,
+    the coast, the upper stage's burn and the fairing's jettison (9 s, every step, the whole
+    flight in the window): the loads balance at every step on both backends (the separated and
+    jettisoned bodies leave the stations, the upper stage's thruster is the thrust point) and the
+    kernel's per-station columns equal numpy's to 1e-9."""
+    setup = api.make_setup(
+        _two_stage_with_stations(tmp_path), n_members=2, seed=np.array([5, 6], dtype=np.uint64), duration=9.0,
+        turbulence="milspec", history_members=[0, 1], decimation=1, stop_at_burnout=False,
+        window_start_q_dyn_pa=0.0, window_end_q_dyn_pa=0.0, window_stage_settle_s=0.0,
+    )  # fmt: skip
+    rn, rk = api.run(setup, backend="numpy"), api.run(setup, backend="taichi")
+    assert (rn.summary["t_separation_1"] < 8.0).all() and np.isfinite(rn.summary["t_jettison_fairing"]).all()
+    for r in (rn, rk):
+        _check_balance(r.history, 4.0, min_rows=0.5)
+    cols = [c for c in rn.summary.columns if c.startswith("lds_")]
+    a, b = rk.summary[cols].to_numpy(float), rn.summary[cols].to_numpy(float)
+    assert np.array_equal(np.isnan(a), np.isnan(b))
+    scale = np.nanmax(np.abs(b), axis=0, initial=0.0)
+    assert np.all(np.abs(np.nan_to_num(a - b)) <= 1e-9 * np.maximum(scale, 1e-300))
