@@ -1062,13 +1062,15 @@ class Ensemble:
                 lo, hi = self.tab["lds_x_b"][j], self.tab["lds_x_b"][j + 1]
                 mid = self.tab["lds_mid"][j]
                 F_seg, C_seg = vec3(0.0), vec3(0.0)
+                # a piece of zero mass or load adds exactly 0 (numpy adds it): skipped here
                 for b in ti.static(range(self.n_bodies)):  # each body's share, at the segment's middle
                     frac, mb = self.tab["lds_body_frac"][b, j], self.m_bodies[i, b]
-                    Jb = self.I_bodies[i, b] - (mb * self.tab["lds_body_L2"][b]) * P
-                    J = frac * Jb + (mb * self.tab["lds_body_long"][b, j]) * P
-                    f, c = loads.piece_loads(mb * frac, mid, J, r_cm_B, a_B, g_B, w_B, dw_B)
-                    F_seg += f
-                    C_seg += loads.transfer(f, c, mid - lo)
+                    if frac * mb != 0.0:
+                        Jb = self.I_bodies[i, b] - (mb * self.tab["lds_body_L2"][b]) * P
+                        J = frac * Jb + (mb * self.tab["lds_body_long"][b, j]) * P
+                        f, c = loads.piece_loads(mb * frac, mid, J, r_cm_B, a_B, g_B, w_B, dw_B)
+                        F_seg += f
+                        C_seg += loads.transfer(f, c, mid - lo)
                 for tk in ti.static(range(self.n_tanks)):  # the propellant, by the tank's model
                     kt = ti.static(self.k_tank[tk])
                     radius, length, density = self.mck(i, kt[0]), self.mck(i, kt[1]), self.mck(i, kt[2])
@@ -1076,21 +1078,24 @@ class Ensemble:
                     mass_, xp, j_long, k_rot, k_ax = loads.tank_piece(
                         m_tank[tk], cx, length, radius, density, ti.static(self.tank_model[tk]), lo, hi
                     )
-                    if ti.static(self.tank_model[tk] == LIQUID):
-                        k_ax = k_ax * self.mck(i, kt[3])
-                    jt = mass_ * k_rot + j_long
-                    J = mat3([[mass_ * k_ax, 0.0, 0.0], [0.0, jt, 0.0], [0.0, 0.0, jt]])
-                    f, c = loads.piece_loads(mass_, xp, J, r_cm_B, a_B, g_B, w_B, dw_B)
-                    F_seg += f
-                    C_seg += loads.transfer(f, c, xp - lo)
+                    if mass_ != 0.0:
+                        if ti.static(self.tank_model[tk] == LIQUID):
+                            k_ax = k_ax * self.mck(i, kt[3])
+                        jt = mass_ * k_rot + j_long
+                        J = mat3([[mass_ * k_ax, 0.0, 0.0], [0.0, jt, 0.0], [0.0, 0.0, jt]])
+                        f, c = loads.piece_loads(mass_, xp, J, r_cm_B, a_B, g_B, w_B, dw_B)
+                        F_seg += f
+                        C_seg += loads.transfer(f, c, xp - lo)
                 for pp in ti.static(range(2)):  # the stage's two aero parts (L4)
                     p = p1
                     Fp = F1
                     if ti.static(pp == 1):
                         p, Fp = p2, F2
-                    f = self.tab["lds_aero_frac"][p, j] * Fp
-                    F_seg += f
-                    C_seg += loads.transfer(f, vec3(0.0), self.tab["lds_aero_x"][p, j] - lo)
+                    fr = self.tab["lds_aero_frac"][p, j]
+                    if fr != 0.0:
+                        f = fr * Fp
+                        F_seg += f
+                        C_seg += loads.transfer(f, vec3(0.0), self.tab["lds_aero_x"][p, j] - lo)
                 f_ax = vec3(out.F_aero_B[0] * self.tab["lds_axial_frac"][j], 0.0, 0.0)
                 F_seg += f_ax
                 C_seg += loads.transfer(f_ax, vec3(0.0), mid - lo)
