@@ -235,7 +235,17 @@ def test_every_history_sample_agrees(pair):
     _, setup, ref, ker = pair
     assert len(ker.history) == len(ref.history) > 0
     assert set(ker.history["member"]) == set(setup.history_members)
+    # the base station's section loads (issue 28) are the loads-balance residual, zero up to the
+    # rounding of sums of the size of the thrust: compared on that scale (the running loads' own
+    # parity and balance: tests/test_running_loads.py)
+    force = float(np.nanmax(np.abs(ref.history["thrust"]))) + float(np.nanmax(np.abs(ref.history["fa_x"])))
+    residual = {"V_base_y": force, "V_base_z": force, "M_base_y": force * 30.0, "M_base_z": force * 30.0}
     for col in ref.history.select_dtypes("number").columns:
+        if col in residual:
+            a, b = ker.history[col].to_numpy(float), ref.history[col].to_numpy(float)
+            assert np.array_equal(np.isnan(a), np.isnan(b)), col
+            assert np.all(np.abs(np.nan_to_num(a - b)) <= 1e-9 * residual[col]), col
+            continue
         ok = _close(ker.history[col], ref.history[col])
         assert ok.all(), (col, ker.history[col][~ok].head(), ref.history[col][~ok].head())
 
