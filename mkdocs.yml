@@ -77,6 +77,7 @@ nav:
       - models/frames.md
       - models/gravity.md
       - models/guidance.md
+      - models/loads.md
       - models/mass.md
       - models/quaternion.md
       - models/rail.md

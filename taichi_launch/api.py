@@ -229,6 +229,7 @@ def _make_setup(
     earth_rotation: bool = True,
     stop_at_burnout: bool = True,
     hold_down: bool = True,
+    running_loads: bool = True,
     tower_height_m: float = 0.0,
     rail_length_m: float = 0.0,
     lat_deg: float = _opt("lat_deg"),
@@ -307,6 +308,7 @@ def _make_setup(
         earth_rotation=earth_rotation,
         stop_at_burnout=stop_at_burnout,
         hold_down=hold_down,
+        running_loads=running_loads,
     )
     site = Site(
         lat=np.radians(lat_deg), lon=np.radians(lon_deg), h=float(h_m), azimuth=np.radians(azimuth_deg), epoch=epoch
