@@ -37,6 +37,24 @@ def _described(names) -> list[str]:
     return _table(("column", "unit", "meaning"), rows)
 
 
+def _running_load_rows() -> list[tuple[str, str, str]]:
+    """The running-load summary columns (results.running_load_columns) by kind, with units."""
+    from taichi_launch.reference.loads import SECTION_COMPONENTS
+
+    rows = [("x", "the station's body x")]
+    for q, what in (("M", "bending moment |(M_y, M_z)|"), ("V", "shear |(V_y, V_z)|")):
+        rows += [
+            (f"{q}_max", f"the member's peak resultant {what}"),
+            (f"{q}_t_max", f"time of the peak {q}"),
+            (f"{q}_h_max", f"altitude at the peak {q}"),
+            (f"{q}_mach_max", f"Mach number at the peak {q}"),
+        ]
+    for c in SECTION_COMPONENTS:
+        rows += [(f"{c}_env_max", f"signed max of {c}"), (f"{c}_env_min", f"signed min of {c}")]
+    rows += [("M_allow", "allowable bending moment (vehicle file)"), ("V_allow", "allowable shear (vehicle file)")]
+    return [(f"`lds_{k}_s<k>`", S.running_load_unit(f"lds_{k}_s00") or "-", what) for k, what in rows]
+
+
 def page() -> str:
     """The whole of docs/columns.md."""
     q_rows = [(f"`{q.name}`", q.unit, q.frame, f"`{q.source}`" + ("" if q.component is None else f"[{q.component}]"))
@@ -118,6 +136,12 @@ def page() -> str:
         *_table(
             ("column", "unit"), ((f"`{e}`", S.event_unit(e.replace("<k>", "1").replace("<body>", "b"))) for e in events)
         ),  # fmt: skip
+        "### Running loads (a vehicle file with `[stations]`; `system.running_load_unit`)",
+        "",
+        "Per station j = 0..S (`_s<k>`: two digits, j from the base; body x, section loads of the",
+        "part forward of the station: N > 0 tension; docs/models/loads.md).",
+        "",
+        *_table(("column", "unit", "meaning"), _running_load_rows()),
         "### Insertion and orbit (an orbital ascent)",
         "",
         *_described(export._INSERTION),

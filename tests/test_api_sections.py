@@ -87,6 +87,7 @@ CASES = {
     "simulation.hold_down": (False, {}),
     "simulation.aero": (False, {}),
     "simulation.thrust": (False, {}),
+    "simulation.running_loads": (False, {}),
     "simulation.gate_airspeed_mps": (5.0, {}),
     "simulation.ground_altitude_m": (-10.0, {}),
     "window.start_time_s": (1.0, {}),

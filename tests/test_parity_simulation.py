@@ -223,10 +223,25 @@ def assert_runs_agree(ref, ker):
     for col in ref.summary.select_dtypes("number").columns:
         ok = _close(ker.summary[col], ref.summary[col])
         assert ok.all(), (col, ker.summary[col][~ok].head(), ref.summary[col][~ok].head())
-    assert len(ker.history) == len(ref.history) > 0
-    for col in ref.history.select_dtypes("number").columns:
-        ok = _close(ker.history[col], ref.history[col])
-        assert ok.all(), (col, ker.history[col][~ok].head(), ref.history[col][~ok].head())
+    assert_histories_agree(ref.history, ker.history)
+
+
+def assert_histories_agree(ref, ker):
+    """Every numeric history sample of ``ker`` within _close of ``ref`` (DataFrames). The base
+    station's section loads (issue 28) are the loads-balance residual, zero up to the rounding of
+    sums of the size of the thrust: compared on that scale (the running loads' own parity and
+    balance: tests/test_running_loads.py)."""
+    assert len(ker) == len(ref) > 0
+    force = float(np.nanmax(np.abs(ref["thrust"]))) + float(np.nanmax(np.abs(ref["fa_x"])))
+    residual = {"V_base_y": force, "V_base_z": force, "M_base_y": force * 30.0, "M_base_z": force * 30.0}
+    for col in ref.select_dtypes("number").columns:
+        if col in residual:
+            a, b = ker[col].to_numpy(float), ref[col].to_numpy(float)
+            assert np.array_equal(np.isnan(a), np.isnan(b)), col
+            assert np.all(np.abs(np.nan_to_num(a - b)) <= 1e-9 * residual[col]), col
+            continue
+        ok = _close(ker[col], ref[col])
+        assert ok.all(), (col, ker[col][~ok].head(), ref[col][~ok].head())
 
 
 def test_statuses_identical(pair):
@@ -248,19 +263,7 @@ def test_every_history_sample_agrees(pair):
     _, setup, ref, ker = pair
     assert len(ker.history) == len(ref.history) > 0
     assert set(ker.history["member"]) == set(setup.history_members)
-    # the base station's section loads (issue 28) are the loads-balance residual, zero up to the
-    # rounding of sums of the size of the thrust: compared on that scale (the running loads' own
-    # parity and balance: tests/test_running_loads.py)
-    force = float(np.nanmax(np.abs(ref.history["thrust"]))) + float(np.nanmax(np.abs(ref.history["fa_x"])))
-    residual = {"V_base_y": force, "V_base_z": force, "M_base_y": force * 30.0, "M_base_z": force * 30.0}
-    for col in ref.history.select_dtypes("number").columns:
-        if col in residual:
-            a, b = ker.history[col].to_numpy(float), ref.history[col].to_numpy(float)
-            assert np.array_equal(np.isnan(a), np.isnan(b)), col
-            assert np.all(np.abs(np.nan_to_num(a - b)) <= 1e-9 * residual[col]), col
-            continue
-        ok = _close(ker.history[col], ref.history[col])
-        assert ok.all(), (col, ker.history[col][~ok].head(), ref.history[col][~ok].head())
+    assert_histories_agree(ref.history, ker.history)
 
 
 def test_results_do_not_depend_on_batch_split_or_window(session):

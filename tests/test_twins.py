@@ -4,7 +4,8 @@ The contract (docs/architecture.md, "Rules for a model module"):
 
 * every module ``taichi_launch/reference/<m>.py`` except ``simulation`` has a module
   ``kernels/<m>.py`` (``taichi_launch.kernels.<m>``), and every kernels module except the
-  infrastructure (``runtime``, ``backend``) and ``simulation`` has a reference module;
+  infrastructure (``runtime``, ``backend``, ``polymath``: the kernels' transcendentals, where
+  the numpy twin calls numpy's libm) and ``simulation`` has a reference module;
 * every function or class in a reference module's ``__all__`` whose docstring does not start
   with "Host-only" exists in the kernels module as a ``@ti.func`` with the SAME argument names
   in the same order; the only trailing extras allowed are those listed in ``ALLOWED_EXTRAS``;
@@ -39,7 +40,7 @@ KERNELS_DIR = REPO / "kernels"
 TESTS_DIR = REPO / "tests"
 
 #: Kernels modules that are infrastructure, not models (no numpy twin).
-KERNEL_INFRASTRUCTURE = ("runtime", "backend")
+KERNEL_INFRASTRUCTURE = ("runtime", "backend", "polymath")
 #: The wiring module: its twin is the Ensemble class, checked by name (check_wiring).
 WIRING = "simulation"
 #: (module, function) -> the extra trailing arguments its Taichi twin may take. Anything else
