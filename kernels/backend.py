@@ -65,12 +65,14 @@ class Session:
         spw = self.window_samples * num.decimation
         first = None
         last = num.n_steps + 1  # steps 0 .. n_steps (the last one only records)
-        for k0 in range(0, last, spw):
+        if num.schedule:  # issue 27 item 4: the per-phase grid, one step per launch
+            first = _scheduled(ens, num, n_active, hm.size, history, n_total, spw, self.window_samples, progress, t1)
+        for k0 in range(0, last if not num.schedule else 0, spw):
             n = min(spw, last - k0)
             s0 = k0 // num.decimation
             if hm.size:
                 ens.hist.fill(np.nan)
-            ens.advance(k0, n, s0, num.decimation, n_active, num.n_steps)
+            ens.advance(k0, n, k0, 1, s0, num.decimation, n_active, num.n_steps)
             if hm.size:
                 s1 = min(s0 + self.window_samples, n_total)
                 history[:, s0:s1] = ens.hist.to_numpy()[: hm.size, : s1 - s0]
@@ -84,6 +86,42 @@ class Session:
         ens.store_state(state)
         self.timings = dict(build=t1 - t0, first_window=first or 0.0, run=t2 - t1, compiled=float(built))
         return S.finalize(sys, setup.members, state, history, hm)
+
+
+def _scheduled(ens, num, n_active, n_hist, history, n_total, spw, window_samples, progress, t1):
+    """Issue 27 item 4, twin of reference simulation.run's loop on the per-phase grid: per step,
+    the kernel's reduction over the running members (Ensemble.schedule), the step's end tick
+    (system.next_tick, on the host) and one launch of that step; the history window copied out
+    every ``spw`` steps. Returns the seconds to the first step's end (the compile included)."""
+    first = None
+    tick, k = 0, 0
+    while tick <= num.n_steps:
+        if k % spw == 0 and n_hist:
+            ens.hist.fill(np.nan)
+        nxt = tick + 1
+        ens.schedule(n_active, tick)
+        m, t_ign, live, flying = ens.sched.to_numpy()
+        if live == 0 and flying == 0:
+            break
+        if tick < num.n_steps and live > 0:
+            nxt = S.next_tick(tick, int(m), S.ignition_tick(float(t_ign), num.dt), num.n_steps)
+        ens.advance(k, 1, tick, nxt - tick, (k // spw) * (spw // num.decimation), num.decimation, n_active, num.n_steps)
+        if first is None:
+            _sync()
+            first = time.perf_counter() - t1
+        k += 1
+        if n_hist and (k % spw == 0 or nxt > num.n_steps):
+            s0 = ((k - 1) // spw) * (spw // num.decimation)
+            s1 = min(s0 + window_samples, n_total)
+            history[:, s0:s1] = ens.hist.to_numpy()[:n_hist, : s1 - s0]
+        if progress is not None and tick < num.n_steps and (nxt // spw > tick // spw or nxt >= num.n_steps):
+            progress(min(nxt, num.n_steps), num.n_steps)
+        tick = nxt
+    if n_hist and k % spw:  # the last, partial window (a break before the end)
+        s0 = (k // spw) * (spw // num.decimation)
+        s1 = min(s0 + window_samples, n_total)
+        history[:, s0:s1] = ens.hist.to_numpy()[:n_hist, : s1 - s0]
+    return first
 
 
 def run(setup, arch: str = "cpu", progress=None, session: Session | None = None):

@@ -319,6 +319,10 @@ class Ensemble:
         self.n_hist = max(int(history_capacity), 1)
         self.window_samples = max(int(window_samples), 1)
         self.hslot = ti.field(ti.i32, shape=n)
+        # issue 27 item 4: the per-phase steps (static) and the reduction over the live members
+        # that schedule() writes: [min phase ticks, earliest ignition to come [s], live, debris flying]
+        self.schedule_spec = tuple(sys.num.schedule)
+        self.sched = ti.field(ti.f64, shape=4)
         self.hist = ti.field(ti.f64, shape=(self.n_hist, self.window_samples, len(self.history)))
         # packed host transfers (transfer_layout): in, the tables and runtime scalars with the
         # members' inputs and small state (one copy kernel to compile, not two); out, the small
@@ -962,7 +966,8 @@ class Ensemble:
     @ti.func
     def accumulate(self, i, t, env, out, dt):
         """The §6.2 peaks/RMS and binned envelopes of the declared QUANTITIES and the declared
-        integrals (quantities in a runtime loop, as in envelope_update)."""
+        integrals (quantities in a runtime loop, as in envelope_update); the RMS sums weighted
+        by the step dt [s] (twin of reference _accumulate)."""
         if self.window_update(i, t, env, out) == 1:
             vals = self.quantities(out)
             self.envelope_update(i, t, env, out, vals)
@@ -975,16 +980,17 @@ class Ensemble:
                     self.t_peak[i][j] = t
                     self.h_peak[i][j] = env.h
                     self.mach_peak[i][j] = out.mach
-                self.sumsq[i][j] += x * x
+                self.sumsq[i][j] += x * x * dt
             self.count[i] += 1
+            self.t_acc[i] += dt
             if ti.static(self.opt["staged"]):  # issue 14: the same per stage (the current one)
-                self.stage_accumulate(i, t, env, out, vals)
+                self.stage_accumulate(i, t, env, out, vals, dt)
         for j in ti.static(range(len(self.i_spec))):
             name, src = ti.static(self.i_spec[j])
             getattr(self, name)[i] += dt * getattr(out, src)
 
     @ti.func
-    def stage_accumulate(self, i, t, env, out, vals):
+    def stage_accumulate(self, i, t, env, out, vals, dt):
         """The per-stage peaks/RMS (twin of reference stage_accumulate): row ``stage - 1``."""
         s = self.stage[i] - 1
         for j in range(self.n_q):
@@ -994,20 +1000,24 @@ class Ensemble:
                 self.t_peak_stage[i, s, j] = t
                 self.h_peak_stage[i, s, j] = env.h
                 self.mach_peak_stage[i, s, j] = out.mach
-            self.sumsq_stage[i, s, j] += x * x
+            self.sumsq_stage[i, s, j] += x * x * dt
         self.count_stage[i][s] += 1
+        self.t_acc_stage[i][s] += dt
 
     @ti.func
-    def step(self, i, k, k0_sample, decimation, n_total):
+    def step(self, i, k, tick, mult, k0_sample, decimation, n_total):
         """One time step of member i (design.md "One time step"), twin of reference step and
         integrate_step. ONE inlined copy of the environment and the evaluation serves every
         derivative evaluation of the step, in a runtime loop: the first (at t_k: turbulence, TVC
         command, history, accumulators, flags), then the RK4 stages of each segment attempt
         (a segment from s0 to the next known time or the step's end; when a state event is due at
         its end, its length bisected down to EVENT_TOL_S), each later segment with its own first
-        stage at s0. Step n_total (t = duration) only evaluates and records."""
-        dt = self.cst("num.dt")
-        t = k * dt
+        stage at s0. The step starts at tick ``tick`` (t = tick Numerics.dt; issue 27 item 4) and
+        lasts ``mult`` base steps; k is its index (the history sample counter). The step at
+        tick n_total (t = duration) only evaluates and records."""
+        dt0 = self.cst("num.dt")
+        t = tick * dt0
+        dt = mult * dt0
         t_stop = t + dt
         tol = ti.static(S.EVENT_TOL_S)
         full = ti.static(self.opt["scheme"] == "rk4")
@@ -1058,7 +1068,7 @@ class Ensemble:
             if first == 1:
                 # 1. turbulence (once per step, held over the stages)
                 if ti.static(self.opt["turbulence"] != "off"):
-                    eta = rng.turbulence_normals(self.seed[i], k)
+                    eta = rng.turbulence_normals(self.seed[i], tick)
                     turb, gust, _ = turbulence.dryden_step(
                         self.turb[i], eta, env.h, ti.abs(env.v_air_B[0]), self.par[i][P["k_sigma"]], dt,
                         self.opt["turbulence"],
@@ -1066,7 +1076,7 @@ class Ensemble:
                     self.turb[i] = turb
                     self.gust_B[i] = gust
                 # 2. guidance and control, sampled every control_every steps (held between samples)
-                if k % ti.cast(self.cst("num.control_every"), ti.i32) == 0:
+                if tick % ti.cast(self.cst("num.control_every"), ti.i32) == 0:
                     gimbal, saturated = self.guidance_command(
                         i, t, r0, v0, w0, q0, self.gimbal[i], env, mp_m, mp_r
                     )  # fmt: skip
@@ -1092,16 +1102,17 @@ class Ensemble:
                         self.t_flag[i][j] = t
                         self.h_flag[i][j] = env.h
                         self.mach_flag[i][j] = o.mach
-                if k >= n_total:
+                if tick >= n_total:
                     done = 1
                 else:
+                    self.member_steps[i] += 1
                     self.step_start(i, t, o)
                     H = self.segment_length(self.next_breakpoint(i, s0), s0, t_stop)
                     tau = H
             if done == 0:
                 if stage_i == 0:
                     k1r, k1v, k1w, k1q, k1m = kr, kv, kw, kq, km
-                    cs_half, cs_end = self.segment_rotations(tau, dt, cs_s0)
+                    cs_half, cs_end = self.segment_rotations(tau, dt0, cs_s0)
                     stage_i = 1
                 elif stage_i == 1:
                     k2r, k2v, k2w, k2q, k2m = kr, kv, kw, kq, km
@@ -1162,7 +1173,7 @@ class Ensemble:
                                 stage_i = 0
                         else:
                             tau = 0.5 * (lo + hi)
-                            cs_half, cs_end = self.segment_rotations(tau, dt, cs_s0)
+                            cs_half, cs_end = self.segment_rotations(tau, dt0, cs_s0)
                             kr, kv, kw, kq, km = k1r, k1v, k1w, k1q, k1m
                             stage_i = 1
 
@@ -1509,12 +1520,13 @@ class Ensemble:
         )  # fmt: skip
 
     @ti.func
-    def debris_step(self, i, k):
-        """Twin of reference debris_step for member i: the flying tracked stages from t_k to t_k+1."""
-        dt = self.cst("num.dt")
+    def debris_step(self, i, tick, mult):
+        """Twin of reference debris_step for member i: the flying tracked stages over the step
+        from tick ``tick`` of ``mult`` base steps."""
+        dt0 = self.cst("num.dt")
         for d in ti.static(range(len(self.track_stage))):
             if self.deb_flying[i][d] == 1:
-                self.debris_advance(i, d, k * dt, dt)
+                self.debris_advance(i, d, tick * dt0, mult * dt0)
 
     @ti.func
     def debris_advance(self, i, d_sel, t0, h):
@@ -1553,20 +1565,83 @@ class Ensemble:
 
     @ti.kernel
     def advance(
-        self, k0: ti.i32, n_steps: ti.i32, k0_sample: ti.i32, decimation: ti.i32, n_active: ti.i32, n_total: ti.i32
-    ):
-        """Advance every running member over steps k0 .. k0 + n_steps - 1 (parallel over members);
-        step n_total (t = duration) only evaluates and records the outputs.
+        self, k0: ti.i32, n_steps: ti.i32, tick0: ti.i32, mult: ti.i32, k0_sample: ti.i32, decimation: ti.i32,
+        n_active: ti.i32, n_total: ti.i32,
+    ):  # fmt: skip
+        """Advance every running member over steps k0 .. k0 + n_steps - 1 (parallel over members),
+        step k0 + j from tick tick0 + j mult over mult base steps (issue 27 item 4: the uniform
+        grid is tick0 = k0, mult = 1; the per-phase grid one step per launch); the step at tick
+        n_total (t = duration) only evaluates and records the outputs.
 
         Only the first n_active slots hold members (the rest is capacity padding); looping over
         them alone keeps the threads' shares of real work equal."""
         for i in range(n_active):
-            for k in range(k0, k0 + n_steps):
+            for j in range(n_steps):
+                k, tick = k0 + j, tick0 + j * mult
                 if ti.static(len(self.track_stage) > 0):  # issue 14: the separated stages fly on
-                    if k < n_total:
-                        self.debris_step(i, k)
+                    if tick < n_total:
+                        self.debris_step(i, tick, mult)
                 if self.status[i] == RUNNING:
-                    self.step(i, k, k0_sample, decimation, n_total)
+                    self.step(i, k, tick, mult, k0_sample, decimation, n_total)
+
+    @ti.func
+    def phase_ticks(self, i, t):
+        """Twin of reference member_phase and system.phase_ticks for member i at t [s]: (the
+        step in ticks its phase asks for, its next ignition still to come [s] or inf)."""
+        stage = 1
+        coast = 0
+        ign = ti.math.inf
+        if ti.static(self.opt["staged"]):
+            stage = self.stage[i]
+            unlit = t < self.t_stage_start[i]
+            tb = self.t_burnout[i][stage - 1]
+            if unlit or tb == tb or self.cutoff[i] == 1:  # tb == tb: a burnout recorded
+                coast = 1
+            if unlit:
+                ign = self.t_stage_start[i]
+        else:
+            coast = 1
+            if ti.static(self.opt["thrust"]):
+                for j in ti.static(range(self.n_tanks)):
+                    if self.m_tank[i][j] > 0.0:
+                        coast = 0
+        h = self.end_altitude(t, self.r_I[i], self.rotations(t)[0])
+        m = 1
+        for e in ti.static(range(len(self.schedule_spec))):
+            st, co, above, n = ti.static(self.schedule_spec[e])
+            hold = 1
+            if ti.static(st != 0):
+                if stage != st:
+                    hold = 0
+            if ti.static(co >= 0):
+                if coast != co:
+                    hold = 0
+            if ti.static(np.isfinite(above)):
+                if not h > above:
+                    hold = 0
+            if hold == 1:
+                m = ti.max(m, n)
+        return m, ign
+
+    @ti.kernel
+    def schedule(self, n_active: ti.i32, tick: ti.i32):
+        """Issue 27 item 4: the reduction over the running members at tick ``tick`` into
+        ``sched``: [min phase_ticks, earliest ignition to come [s], running count, members with a
+        tracked stage flying] (the host's system.next_tick makes the step from it)."""
+        self.sched[0] = 2.0**62
+        self.sched[1] = ti.math.inf
+        self.sched[2] = 0.0
+        self.sched[3] = 0.0
+        for i in range(n_active):
+            if self.status[i] == RUNNING:
+                m, ign = self.phase_ticks(i, tick * self.cst("num.dt"))
+                ti.atomic_min(self.sched[0], ti.cast(m, ti.f64))
+                ti.atomic_min(self.sched[1], ign)
+                ti.atomic_add(self.sched[2], 1.0)
+            if ti.static(len(self.track_stage) > 0):
+                for d in ti.static(range(len(self.track_stage))):
+                    if self.deb_flying[i][d] == 1:
+                        ti.atomic_add(self.sched[3], 1.0)
 
 
 __all__ = ["Ensemble"]

@@ -11,6 +11,7 @@ files in reports/bench/.
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import platform
@@ -42,12 +43,17 @@ def _setup(n: int, steps: int, dt: float = 1.0 / 60.0):
 
 def _timed(run, repeats: int) -> list[float]:
     """Wall seconds of ``repeats`` calls of run()."""
-    out = []
+    return _timed_last(run, repeats)[0]
+
+
+def _timed_last(run, repeats: int):
+    """(wall seconds of ``repeats`` calls of run(), the last call's result)."""
+    out, res = [], None
     for _ in range(repeats):
         t0 = time.perf_counter()
-        run()
+        res = run()
         out.append(time.perf_counter() - t0)
-    return out
+    return out, res
 
 
 def time_taichi(n: int, steps: int, repeats: int, session) -> list[float]:
@@ -142,7 +148,7 @@ def profile(n: int, t_state: float, reps: int, repeats: int, with_ops: bool = Tr
     steps = []
     for _ in range(repeats):  # the whole step, continuing the flight from t_state
         t0 = time.perf_counter()
-        ens.advance(k_state, reps, 0, 1, n, k_state + 10 * reps * repeats)
+        ens.advance(k_state, reps, k_state, 1, 0, 1, n, k_state + 10 * reps * repeats)
         ti.sync()
         steps.append(time.perf_counter() - t0)
         k_state += reps
@@ -187,14 +193,21 @@ def profile(n: int, t_state: float, reps: int, repeats: int, with_ops: bool = Tr
     return pd.DataFrame(rows)
 
 
-def campaign_bench(name: str, members: int | None, repeats: int, numpy_repeats: int, overrides=()) -> pd.DataFrame:
+def campaign_bench(
+    name: str, members: int | None, repeats: int, numpy_repeats: int, overrides=(), numpy_duration: float | None = None
+) -> pd.DataFrame:
     """Host-only. A shipped campaign (or campaign file) on the kernel and on the numpy reference.
 
     All its members (``members`` overrides campaign.members) in one Setup without history, as
     a campaign chunk runs them; the kernel after a warm-up run (compile, or the offline cache),
-    ``repeats`` times, numpy ``numpy_repeats`` times. Member-steps are the steps the members
-    flew (sum of t_end / dt: members stop at burnout or impact). Returns one row per backend:
-    members, member_steps, median_s, members_per_s, member_steps_per_s, runs.
+    ``repeats`` times, numpy ``numpy_repeats`` times (over the first ``numpy_duration`` [s] of
+    the flight when given: a whole ascent takes numpy tens of minutes). Member-steps are the
+    steps the members flew (the state ``member_steps``: members stop at burnout or impact). A
+    campaign with a per-phase schedule (``simulation.dt_schedule``, issue 27 item 4) is run on
+    it (grid "schedule") and on the uniform base step (grid "uniform", the schedule emptied), so
+    one run reports both. Returns one row per grid and backend: grid, members, duration_s,
+    member_steps, median_s, members_per_s, member_steps_per_s, runs, t_end_s (the members' mean
+    end time).
     """
     from taichi_launch import resources
     from taichi_launch import system as S
@@ -207,31 +220,39 @@ def campaign_bench(name: str, members: int | None, repeats: int, numpy_repeats: 
         over.append(f"campaign.members={int(members)}")
         over.append(f"campaign.chunk_size={int(members)}")
     camp = load_campaign(resources.campaign_file(name), over)
-    setup = camp.chunk_setup(slice(0, camp.n_members))
-    session = Session("cpu")
-    raw = session.run(setup)  # warm-up: compile or load the kernel
-    t_end = raw.final[:, list(S.FINAL_COLUMNS).index("t_end")]
-    steps = float(np.sum(np.round(t_end / setup.dt)))
+    grids = [("schedule" if camp.config["simulation"].get("dt_schedule") else "uniform", over)]
+    if grids[0][0] == "schedule":
+        grids.append(("uniform", over + ["simulation.dt_schedule=[]"]))
     rows = []
-    for backend, reps, run in (
-        ("taichi", repeats, lambda: session.run(setup)),
-        ("numpy", numpy_repeats, lambda: simulation.run(setup)),
-    ):
-        if reps <= 0:
-            continue
-        med = float(np.median(_timed(run, reps)))
-        rows.append(
-            dict(
-                campaign=camp.name,
-                backend=backend,
-                members=setup.n,
-                member_steps=steps,
-                median_s=med,
-                members_per_s=setup.n / med,
-                member_steps_per_s=steps / med,
-                runs=reps,
+    session = Session("cpu")
+    for grid, sets in grids:
+        for backend, reps in (("taichi", repeats), ("numpy", numpy_repeats)):
+            if reps <= 0:
+                continue
+            cut = [f"simulation.duration_s={numpy_duration!r}"] if backend == "numpy" and numpy_duration else []
+            camp = load_campaign(resources.campaign_file(name), sets + cut)
+            setup = camp.chunk_setup(slice(0, camp.n_members))
+            if backend == "taichi":
+                session.run(setup)  # warm-up: compile or load the kernel
+            run = functools.partial(session.run if backend == "taichi" else simulation.run, setup)
+            times, raw = _timed_last(run, reps)
+            med = float(np.median(times))
+            steps = float(np.sum(raw.extra["member_steps"]))
+            rows.append(
+                dict(
+                    campaign=camp.name,
+                    grid=grid,
+                    backend=backend,
+                    members=setup.n,
+                    duration_s=float(camp.config["simulation"]["duration_s"]),
+                    member_steps=steps,
+                    median_s=med,
+                    members_per_s=setup.n / med,
+                    member_steps_per_s=steps / med,
+                    runs=reps,
+                    t_end_s=float(np.mean(raw.final[:, list(S.FINAL_COLUMNS).index("t_end")])),
+                )
             )
-        )
     return pd.DataFrame(rows)
 
 
@@ -339,12 +360,19 @@ def main(args) -> int:
 
     if getattr(args, "campaign", None):
         out = _out_dir(args)
-        df = campaign_bench(args.campaign, (args.members or [None])[0], args.repeats, args.numpy_repeats)
+        df = campaign_bench(
+            args.campaign, (args.members or [None])[0], args.repeats, args.numpy_repeats,
+            numpy_duration=getattr(args, "numpy_duration", None),
+        )  # fmt: skip
         df.to_csv(out / f"campaign-{df.campaign.iloc[0]}.csv", index=False)
         print(df.to_string(index=False, float_format=lambda x: f"{x:.4g}"))
-        r = df.set_index("backend").member_steps_per_s
-        if "numpy" in r:
-            print(f"kernel / numpy: {r['taichi'] / r['numpy']:.3g}")
+        for grid, g in df.groupby("grid", sort=False):
+            r = g.set_index("backend").member_steps_per_s
+            if "numpy" in r and "taichi" in r:
+                print(f"{grid}: kernel / numpy: {r['taichi'] / r['numpy']:.3g}")
+        if df.grid.nunique() == 2:
+            u, s_ = (df[df.grid == g].groupby("backend").member_steps.first() for g in ("uniform", "schedule"))
+            print(f"member-steps uniform / schedule: {float(u.iloc[0] / s_.iloc[0]):.3g}")
         print(f"written {out / ('campaign-' + df.campaign.iloc[0] + '.csv')}")
         return 0
     if getattr(args, "end_to_end", None):

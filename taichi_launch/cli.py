@@ -963,6 +963,13 @@ def _add_bench(sub, common):
         metavar="R",
         help="numpy runs with --campaign [-] (default 1; 0 skips numpy)",
     )
+    p.add_argument(
+        "--numpy-duration",
+        type=float,
+        default=None,
+        metavar="S",
+        help="with --campaign, numpy flies only the first S seconds (a whole ascent takes numpy tens of minutes)",
+    )
     h = p.add_argument_group("the host of --profile's roofline (each one not given is detected)")
     h.add_argument(
         "--isa",

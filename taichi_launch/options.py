@@ -205,6 +205,21 @@ def _history_members(v, key, ctx):
     raise ctx.error(key, "a count >= 0 (the first N members) or a list of distinct member indices >= 0", v)
 
 
+def _dt_schedule(v, key, ctx):
+    """A list of tables {dt_s > 0, stage (int >= 1), coast (bool), above_m (number)} (issue 27)."""
+    ok = isinstance(v, list) and all(isinstance(e, dict) for e in v)
+    for e in v if ok else ():
+        ok = ok and set(e) <= {"dt_s", "stage", "coast", "above_m"} and _is_number(e.get("dt_s")) and e["dt_s"] > 0
+        ok = ok and (
+            ("stage" not in e) or (isinstance(e["stage"], int) and not isinstance(e["stage"], bool) and e["stage"] >= 1)
+        )
+        ok = ok and (("coast" not in e) or isinstance(e["coast"], bool))
+        ok = ok and (("above_m" not in e) or _is_number(e["above_m"]))
+    if not ok:
+        raise ctx.error(key, "a list of tables {dt_s > 0, stage >= 1, coast = true|false, above_m}", _short(v))
+    return [dict(e) for e in v]
+
+
 def _optional(check):
     def wrapped(v, key, ctx):
         return None if v is None else check(v, key, ctx)
@@ -567,6 +582,16 @@ OPTIONS: tuple[Option, ...] = (
         flag="--duration",
     ),
     Option("simulation.dt_s", 1.0 / 60.0, _number(0.0, lo_open=True), "s", "time step", kw="dt", flag="--dt"),
+    Option(
+        "simulation.dt_schedule",
+        [],
+        _dt_schedule,
+        "-",
+        "per-phase time steps (issue 27): a list of {dt_s, stage, coast, above_m} tables, each dt_s a whole "
+        "number of dt_s; a member flies the largest dt_s whose conditions hold at the step's start, the campaign "
+        "the smallest over its members (docs/models/events.md)",
+        kw="dt_schedule",
+    ),
     Option(
         "simulation.allow_coarse_dt",
         False,

@@ -331,6 +331,8 @@ class Setup:
 
     vehicle: taichi_launch.inputs.vehicle_toml.Vehicle; wind: WindProfile; atm: AtmosphereTable;
     dt [s]; n_steps: steps to run (duration = n_steps dt); decimation: history every k-th step;
+    dt_schedule: the per-phase steps (issue 27 item 4; dicts of system.SCHEDULE_KEYS, each dt_s
+    a whole number of dt; () a uniform step dt; n_steps then counts base steps of dt);
     v0 (3,) Earth-relative initial velocity [m/s] in ``v0_frame`` ("body" | "ned");
     elevation [rad] of body x above the horizontal at t = 0; gate_airspeed [m/s]: the §6.2
     peaks and RMS accumulate only over steps whose airspeed is at least this (aerodynamic angles
@@ -356,6 +358,7 @@ class Setup:
     members: Members
     dt: float = 1.0 / 60.0
     n_steps: int = 7200
+    dt_schedule: tuple = ()
     decimation: int = 6
     v0: np.ndarray = field(default_factory=lambda: np.zeros(3))
     v0_frame: str = "body"

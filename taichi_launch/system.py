@@ -91,8 +91,10 @@ STATE_VARS: tuple[Var, ...] = (
     Var("h_peak", "quantities", "f64", "m", "altitude of each peak"),
     Var("mach_peak", "quantities", "f64", "-", "Mach number at each peak"),
     Var("clock_f_n", 0, "f64", "rad", "clock angle of the normal force at its peak: atan2(F_y, F_z)", np.nan),
-    Var("sumsq", "quantities", "f64", "-", "sum of x^2 over the accumulated steps"),
+    Var("sumsq", "quantities", "f64", "-", "sum of x^2 dt over the accumulated steps [unit^2 s]"),
     Var("count", 0, "i32", "-", "accumulated steps"),
+    Var("t_acc", 0, "f64", "s", "accumulated time: the sum of the accumulated steps' lengths (RMS weight)"),
+    Var("member_steps", 0, "i32", "-", "time steps integrated (issue 27: per-phase steps)", summary=True),
     Var("flags", "flags", "i32", "-", "steps with each FLAG_COUNTER active"),
     Var("t_flag", "flags", "f64", "s", "time of the first step with each FLAG_COUNTER active", np.nan),
     Var("h_flag", "flags", "f64", "m", "altitude at the first step with each FLAG_COUNTER active", np.nan),
@@ -126,8 +128,9 @@ STATE_VARS: tuple[Var, ...] = (
     Var("t_peak_stage", ("stages", "quantities"), "f64", "s", "time of each per-stage peak"),
     Var("h_peak_stage", ("stages", "quantities"), "f64", "m", "altitude of each per-stage peak"),
     Var("mach_peak_stage", ("stages", "quantities"), "f64", "-", "Mach number at each per-stage peak"),
-    Var("sumsq_stage", ("stages", "quantities"), "f64", "-", "sum of x^2 over each stage's accumulated steps"),
+    Var("sumsq_stage", ("stages", "quantities"), "f64", "-", "sum of x^2 dt over each stage's accumulated steps"),
     Var("count_stage", "stages", "i32", "-", "accumulated steps per stage"),
+    Var("t_acc_stage", "stages", "f64", "s", "accumulated time per stage (RMS weight)"),
     # tracked separated stages (issue 14; Vehicle.track_stage): 3-DOF unpowered point masses
     Var("deb_r", ("tracked", 3), "f64", "m", "position of each tracked separated stage, ECI", np.nan),
     Var("deb_v", ("tracked", 3), "f64", "m/s", "velocity of each tracked separated stage, ECI", np.nan),
@@ -615,13 +618,19 @@ class Gnc:
 
 @dataclass(frozen=True)
 class Numerics:
-    """Time step dt [s], steps, history decimation, §6.2 airspeed gate [m/s], attitude scheme."""
+    """Time step dt [s], steps, history decimation, §6.2 airspeed gate [m/s], attitude scheme.
+
+    Issue 27 item 4: dt is the base step (a *tick*) and n_steps the run's length in ticks; the
+    time grid t_k = n_k dt has whole ticks n_k, each step n_k -> n_k+1 of the length that the
+    phases of the live members ask for (``schedule``, :func:`next_tick`; () a uniform grid,
+    n_k = k). ``schedule``: tuples (stage, coast, above_m, ticks) (:func:`dt_schedule`)."""
 
     dt: float
     n_steps: int
     decimation: int
     gate_airspeed: float
-    control_every: int  # issue 27: guidance and TVC sampled every control_every steps (Gnc.period)
+    control_every: int  # issue 27: guidance and TVC sampled at the ticks that are multiples of it (Gnc.period)
+    schedule: tuple = _static()  # issue 27 item 4: the per-phase steps (dt_schedule), () uniform
     attitude_scheme: str = _static()
     stop_at_burnout: bool = _static()
     hold_down: bool = _static()
@@ -750,6 +759,72 @@ def control_every(period_s, dt: float) -> int:
             f"control.period_s: expected a whole number of time steps (dt = {dt!r} s) >= 1, found {period_s!r} s"
         )
     return int(round(n))
+
+
+#: The keys of one entry of ``simulation.dt_schedule`` (issue 27 item 4): the step ``dt_s`` [s]
+#: and the conditions on the member's phase at the step's start (each optional, all must hold):
+#: ``stage`` (the current stage, 1-based), ``coast`` (true: not thrusting, false: thrusting),
+#: ``above_m`` (altitude above, m).
+SCHEDULE_KEYS = ("dt_s", "stage", "coast", "above_m")
+
+
+def dt_schedule(entries, dt: float, control_every: int) -> tuple:
+    """Host-only. The per-phase steps (issue 27 item 4) as Numerics.schedule: one tuple
+    (stage (0: any), coast (-1 any, 0 thrusting, 1 coasting), above_m [m] (-inf: any), ticks)
+    per entry of ``simulation.dt_schedule`` (dicts of SCHEDULE_KEYS). Each dt_s must be a whole
+    number of base steps dt [s] (within 1e-9) whose tick count divides the controller period
+    in ticks ``control_every`` or is a multiple of it (so the controller's sample times stay the
+    multiples of its period); else ValueError naming the entry and key."""
+    out = []
+    for j, e in enumerate(entries or ()):
+        where = f"simulation.dt_schedule[{j}]"
+        bad = set(e) - set(SCHEDULE_KEYS)
+        if bad or "dt_s" not in e:
+            raise ValueError(f"{where}: expected the keys {SCHEDULE_KEYS} with dt_s, found {sorted(e)}")
+        m = float(e["dt_s"]) / dt
+        if not (np.isfinite(m) and m >= 1.0 - 1e-9 and abs(m - round(m)) <= 1e-9 * max(m, 1.0)):
+            raise ValueError(
+                f"{where}.dt_s: expected a whole number >= 1 of simulation.dt_s = {dt!r} s, found {e['dt_s']!r}"
+            )
+        n = int(round(m))
+        c = int(control_every)
+        if n % c and c % n:
+            raise ValueError(
+                f"{where}.dt_s: expected a divisor or a multiple of the controller period ({c} steps of {dt!r} s), "
+                f"found {n} steps"
+            )
+        stage = int(e.get("stage", 0))
+        coast = -1 if e.get("coast") is None else int(bool(e["coast"]))
+        above = float(e.get("above_m", -np.inf))
+        out.append((stage, coast, above, n))
+    return tuple(out)
+
+
+def phase_ticks(schedule: tuple, stage, coast, h):
+    """The step in ticks (N,) int that each member's phase asks for (issue 27 item 4): the
+    largest ``ticks`` of the schedule entries whose conditions hold for its current stage (N,)
+    int, coast (N,) bool (not thrusting) and altitude h (N,) [m], 1 where none holds."""
+    m = np.ones(np.shape(h), dtype=np.int64)
+    for st, co, above, n in schedule:
+        hold = ((st == 0) | (stage == st)) & ((co < 0) | (coast == bool(co))) & (h > above)
+        m = np.where(hold & (n > m), n, m)
+    return m
+
+
+def next_tick(n: int, m: int, n_ignition: int, n_total: int) -> int:
+    """Host-only. The end tick of the step that starts at tick n (issue 27 item 4): the next
+    multiple of m (the campaign's step in ticks, the minimum over the live members' phase_ticks),
+    at most n_ignition (the first tick at or after the earliest ignition still to come of a live
+    member, so that a coarse coast step never flies a stage's first thrust) and n_total (the
+    run's end). Multiples of m keep the grid on the controller's sample times (dt_schedule)."""
+    return max(n + 1, min((n // m + 1) * m, n_ignition, n_total))
+
+
+def ignition_tick(t_ignition: float, dt: float) -> int:
+    """Host-only. The first tick at or after time t_ignition [s] (inf: a huge tick)."""
+    if not np.isfinite(t_ignition):
+        return 2**62
+    return int(np.ceil(t_ignition / dt - 1e-9))
 
 
 def runtime_constants(sys: System) -> dict[str, float]:
@@ -1207,6 +1282,9 @@ def build_system(setup) -> System:
             decimation=int(setup.decimation),
             gate_airspeed=float(setup.gate_airspeed),
             control_every=control_every(v.control.period_s, float(setup.dt)),
+            schedule=dt_schedule(
+                setup.dt_schedule, float(setup.dt), control_every(v.control.period_s, float(setup.dt))
+            ),
             attitude_scheme=o.attitude_scheme,
             stop_at_burnout=bool(o.stop_at_burnout),
             hold_down=bool(o.hold_down),
@@ -1673,7 +1751,10 @@ class RawResults:
     """What a backend returns, in SI units.
 
     peak, t_peak, h_peak, mach_peak, sumsq: (N, Q) float64 over QUANTITIES; count (N,) steps
-    accumulated; status (N,) int (STATUS index); flags (N, len(FLAG_COUNTERS)) int;
+    accumulated; sumsq is count times the time-weighted mean of x^2 (issue 27 item 4: each
+    sample weighted by its step, :func:`count_weighted`), so sqrt(sumsq / count) is the RMS in
+    time on any grid (on a uniform one, the plain sum of x^2); status (N,) int (STATUS index);
+    flags (N, len(FLAG_COUNTERS)) int;
     final (N, len(FINAL_COLUMNS)); extra: {name: (N,) or (N, k)} end values of the state
     variables declared with summary=True; history (H, S, len(HISTORY_COLUMNS)) for the members
     history_members (H,), S samples each (NaN after a member stopped); env_max, env_min
@@ -1781,6 +1862,15 @@ def end_state_columns(sys: System, state: State, members) -> np.ndarray:
     )
 
 
+def count_weighted(sumsq_dt, t_acc, count):
+    """Host-only. The time-weighted sums of squares (..., Q) [unit^2 s] over the accumulated
+    time t_acc (...) [s] as ``count`` (...) times their time mean (issue 27 item 4), so that
+    sqrt(result / count) = sqrt(sum x_k^2 dt_k / sum dt_k); 0 where nothing accumulated."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = np.where(t_acc[..., None] > 0, sumsq_dt / t_acc[..., None], 0.0)
+    return mean * count[..., None]
+
+
 def derived_history(sys: System, history: np.ndarray) -> np.ndarray:
     """Host-only. The HISTORY_DERIVED columns (H, S, D) of a recorded history (H, S, C) in the
     HISTORY layout (rows after a member stopped are NaN and stay NaN): from theta_era, r, v, q,
@@ -1827,7 +1917,7 @@ def finalize(sys: System, members, state: State, history, history_members) -> Ra
         t_peak=state.t_peak,
         h_peak=state.h_peak,
         mach_peak=state.mach_peak,
-        sumsq=state.sumsq,
+        sumsq=count_weighted(state.sumsq, state.t_acc, state.count),
         count=state.count,
         status=state.status,
         flags=state.flags,
@@ -1972,7 +2062,7 @@ def stage_load_arrays(sys: System, state: State) -> dict[str, np.ndarray]:
         "t_peak": state.t_peak_stage,
         "h_peak": state.h_peak_stage,
         "mach_peak": state.mach_peak_stage,
-        "sumsq": state.sumsq_stage,
+        "sumsq": count_weighted(state.sumsq_stage, state.t_acc_stage, count),
         "count": count,
     }
 

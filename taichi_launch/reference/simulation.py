@@ -544,7 +544,9 @@ def envelope_update(bins: S.Bins, state: State, vals, coords, acc) -> None:
 
 def _accumulate(sys: System, state: State, out, t, acc, run, dt):
     """The §6.2 peaks/RMS of QUANTITIES and the binned envelopes over the accumulated members
-    ``acc`` and the declared integrals over the running ones, from the outputs at t."""
+    ``acc`` and the declared integrals over the running ones, from the outputs at t. The RMS
+    sums are weighted by the step dt [s] that the sample at t starts (issue 27 item 4: the
+    sample holds over its step; RMS = sqrt(sumsq / t_acc), a left Riemann sum in time)."""
     vals = np.stack([_component(out[q.source], q.component) for q in S.QUANTITY_DECL], axis=1)
     envelope_update(sys.bins, state, vals, (np.broadcast_to(t, acc.shape), out["env"]["h"], out["mach"]), acc)
     x = np.abs(vals)
@@ -555,10 +557,11 @@ def _accumulate(sys: System, state: State, out, t, acc, run, dt):
     state.t_peak = np.where(better, t, state.t_peak)
     state.h_peak = np.where(better, out["env"]["h"][:, None], state.h_peak)
     state.mach_peak = np.where(better, out["mach"][:, None], state.mach_peak)
-    state.sumsq = state.sumsq + np.where(acc[:, None], x * x, 0.0)
+    state.sumsq = state.sumsq + np.where(acc[:, None], x * x * dt, 0.0)
     state.count = state.count + acc
+    state.t_acc = state.t_acc + np.where(acc, dt, 0.0)
     if sys.vehicle.staged:  # issue 14: the same accumulators per stage (the current one)
-        stage_accumulate(state, x, t, out["env"]["h"], out["mach"], acc)
+        stage_accumulate(state, x, t, out["env"]["h"], out["mach"], acc, dt)
     for v in S.STATE_VARS:
         if v.integral_of is not None:
             inc = dt * np.asarray(out[v.integral_of], dtype=np.float64)
@@ -566,14 +569,22 @@ def _accumulate(sys: System, state: State, out, t, acc, run, dt):
             setattr(state, v.name, old + np.where(run.reshape((-1,) + (1,) * (old.ndim - 1)), inc, 0.0))
 
 
-def stage_accumulate(state: State, x, t, h, mach, acc) -> None:
+def stage_accumulate(state: State, x, t, h, mach, acc, dt) -> None:
     """The per-stage peaks/RMS (issue 14): |QUANTITIES| x (N, Q) at time t [s], altitude h (N,)
     [m] and Mach (N,) into the row ``stage - 1`` of the ``*_stage`` accumulators (N, S, Q) of the
     accumulated members ``acc`` (N,) bool; the same strict ``>`` as the whole-flight peaks, so
-    the whole-flight peak is the max over the stages."""
+    the whole-flight peak is the max over the stages; the RMS sums weighted by the step dt [s]."""
     rows = np.arange(x.shape[0])
     s = state.stage - 1
-    names = ("peak_stage", "t_peak_stage", "h_peak_stage", "mach_peak_stage", "sumsq_stage", "count_stage")
+    names = (
+        "peak_stage",
+        "t_peak_stage",
+        "h_peak_stage",
+        "mach_peak_stage",
+        "sumsq_stage",
+        "count_stage",
+        "t_acc_stage",
+    )
     for name in names:
         setattr(state, name, getattr(state, name).copy())  # the state at t_k keeps its own
     better = (x > state.peak_stage[rows, s]) & acc[:, None]
@@ -581,8 +592,9 @@ def stage_accumulate(state: State, x, t, h, mach, acc) -> None:
         arr = getattr(state, name)
         v = np.broadcast_to(np.reshape(v, (-1, 1)) if np.ndim(v) == 1 else v, x.shape)  # h, Mach (N,); t scalar
         arr[rows, s] = np.where(better, v, arr[rows, s])
-    state.sumsq_stage[rows, s] += np.where(acc[:, None], x * x, 0.0)
+    state.sumsq_stage[rows, s] += np.where(acc[:, None], x * x * dt, 0.0)
     state.count_stage[rows, s] += acc
+    state.t_acc_stage[rows, s] += np.where(acc, dt, 0.0)
 
 
 def history_sample(t, state: State, out) -> np.ndarray:
@@ -603,21 +615,26 @@ def _derivatives(o, v):
     return (v, o["dv"], o["dw"], o["dq"])
 
 
-def step(sys: System, members, state: State, k: int, integrate: bool = True):
+def step(sys: System, members, state: State, k: int, integrate: bool = True, tick=None, dt=None):
     """Advance every running member from t_k to t_k+1 (in place; the module docstring gives the
     order). Returns the first evaluation's outputs at t_k and the state at t_k (with the step's
     gusts and gimbal) for the history sample.
 
-    integrate=False (k = n_steps): only the outputs at t_k (turbulence, guidance, accumulators).
+    integrate=False (the run's end): only the outputs at t_k (turbulence, guidance, accumulators).
+    tick: the step's start in base steps (issue 27 item 4: t_k = tick Numerics.dt; None: k, the
+    uniform grid); dt: the step's length [s] (None: Numerics.dt). The turbulence normals are
+    those of the tick (rng counter), the controller samples at the ticks that are multiples of
+    control_every.
     """
-    dt = sys.num.dt
-    t = k * dt
+    tick = k if tick is None else tick
+    t = tick * sys.num.dt
+    dt = sys.num.dt if dt is None else dt
     run = state.status == RUNNING
     cs0, cs_half, cs_step = rotations(sys, t)
     # 1. environment and turbulence (gusts held over the step)
     env = environment(sys, members, t, state.r_I, state.v_I, state.q, cs0)
     if sys.wind.turbulence != "off":
-        eta = rng.turbulence_normals(members.seed, k)
+        eta = rng.turbulence_normals(members.seed, tick)
         turb, gust, _ = turbulence.dryden_step(
             state.turb, eta, env["h"], np.abs(env["v_air_B"][:, 0]), members.k_sigma, dt, sys.wind.turbulence
         )
@@ -626,7 +643,7 @@ def step(sys: System, members, state: State, k: int, integrate: bool = True):
     # 2. guidance and control, sampled every control_every steps (the controller's period,
     # issue 27): the command held over the steps between samples (a zero-order hold)
     saturated = np.zeros(run.shape[0], dtype=bool)
-    if k % sys.num.control_every == 0:
+    if tick % sys.num.control_every == 0:
         gimbal, saturated = guidance_command(sys, members, t, state, env)
         state.gimbal = np.where(run[:, None], gimbal, state.gimbal)
     at_tk = State(**state.as_dict())
@@ -658,6 +675,7 @@ def step(sys: System, members, state: State, k: int, integrate: bool = True):
         state.t_liftoff = np.where(now, t, state.t_liftoff)
         state.held = np.where(now, 0, state.held)
     state.burning = state.burning | (run & (out1["thrust"] > 0.0))
+    state.member_steps = state.member_steps + run
     k1 = rail_derivatives(sys, state, out1, state.r_I, state.v_I, _derivatives(out1, state.v_I)) + (out1["mdot"],)
     integrate_step(sys, members, state, t, dt, k1, out1, dirs, cs0, run)
     return out1, at_tk
@@ -1128,16 +1146,16 @@ def debris_accel(sys: System, r_I, v_I, m, cda):
     return debris.acceleration(r_I, v_I, rho, m, cda, e.mu, e.j2, e.radius, e.omega_e)
 
 
-def debris_step(sys: System, members, state: State, k: int) -> None:
-    """Advance the flying tracked stages from t_k to t_k+1 (debris_advance over the whole step,
-    whatever the vehicle's status)."""
+def debris_step(sys: System, members, state: State, t, dt) -> None:
+    """Advance the flying tracked stages from t_k = t to t_k+1 = t + dt [s] (debris_advance over
+    the whole step, whatever the vehicle's status)."""
     for name in DEBRIS_VARS:
         setattr(state, name, getattr(state, name).copy())
     n = state.deb_flying.shape[0]
     for d in range(len(sys.vehicle.track_stage)):
         fly = state.deb_flying[:, d] == 1
         if np.any(fly):
-            debris_advance(sys, members, state, d, np.full(n, k * sys.num.dt), np.full(n, sys.num.dt), fly)
+            debris_advance(sys, members, state, d, np.full(n, t), np.full(n, dt), fly)
 
 
 def debris_advance(sys: System, members, state: State, d: int, t0, h, fly) -> None:
@@ -1189,23 +1207,65 @@ def run(setup, progress=None, window: int = 600) -> S.RawResults:
     num = sys.num
     history = np.full((hm.size, S.n_samples(sys), len(S.HISTORY)), np.nan)
     tracked = len(sys.vehicle.track_stage) > 0
+    tick, k = 0, 0  # the step's start in base steps and its index (the history's sample counter)
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        for k in range(num.n_steps + 1):
-            if tracked and k < num.n_steps:  # issue 14: the separated stages fly on (before step k releases)
-                debris_step(sys, members, state, k)
+        while tick <= num.n_steps:
             running = state.status == RUNNING
+            nxt = schedule_tick(sys, members, state, tick, running) if tick < num.n_steps else tick + 1
+            dt = (nxt - tick) * num.dt if num.schedule else num.dt
+            if tracked and tick < num.n_steps:  # issue 14: the separated stages fly on (before step k releases)
+                debris_step(sys, members, state, tick * num.dt, dt)
             if not np.any(running):
                 if tracked and np.any(state.deb_flying == 1):
+                    tick, k = nxt, k + 1
                     continue
                 break
-            out, at_tk = step(sys, members, state, k, integrate=k < num.n_steps)
+            out, at_tk = step(sys, members, state, k, integrate=tick < num.n_steps, tick=tick, dt=dt)
             if hm.size and k % num.decimation == 0:
-                sample = history_sample(k * num.dt, at_tk, out)[hm]
+                sample = history_sample(tick * num.dt, at_tk, out)[hm]
                 sample[~running[hm]] = np.nan
                 history[:, k // num.decimation] = sample
-            if progress is not None and k < num.n_steps and ((k + 1) % window == 0 or k + 1 == num.n_steps):
-                progress(k + 1, num.n_steps)
+            if progress is not None and tick < num.n_steps and (nxt // window > tick // window or nxt >= num.n_steps):
+                progress(min(nxt, num.n_steps), num.n_steps)
+            tick, k = nxt, k + 1
         return S.finalize(sys, members, state, history, hm)
+
+
+def member_phase(sys: System, state: State, t):
+    """Issue 27 item 4: each member's phase at its step's start t [s]: (stage (N,) int, coast
+    (N,) bool, altitude (N,) [m], the next ignition (N,) [s] still to come, inf where none).
+    Coasting: a staged vehicle's current stage not lit yet (t < t_stage_start), burnt out or cut
+    off; an unstaged one with every tank dry (or no thrust)."""
+    veh = sys.vehicle
+    n = state.status.shape[0]
+    h = end_altitude(sys, t, state.r_I)
+    ign = np.full(n, np.inf)
+    if veh.staged:
+        stage = state.stage
+        burnt = ~np.isnan(state.t_burnout[np.arange(n), stage - 1])
+        unlit = t < state.t_stage_start
+        coast = unlit | burnt | (state.cutoff == 1)
+        ign = np.where(unlit, state.t_stage_start, ign)
+    else:
+        stage = np.ones(n, dtype=np.int64)
+        coast = np.all(state.m_tank <= 0.0, axis=1) | (not veh.thrust_on)
+    return stage, coast, h, ign
+
+
+def schedule_tick(sys: System, members, state: State, tick: int, live) -> int:
+    """Issue 27 item 4: the end tick of the step from ``tick`` on the campaign's common grid:
+    the smallest step in ticks that the phases of the live members (N,) bool ask for
+    (system.phase_ticks of member_phase), clipped at the next ignition and the run's end
+    (system.next_tick); tick + 1 for a uniform grid (no schedule)."""
+    num = sys.num
+    if not num.schedule:
+        return tick + 1
+    m, t_ign = 1, np.inf
+    if np.any(live):
+        stage, coast, h, ign = member_phase(sys, state, tick * num.dt)
+        m = int(np.min(S.phase_ticks(num.schedule, stage, coast, h)[live]))
+        t_ign = float(np.min(ign[live]))
+    return S.next_tick(tick, m, S.ignition_tick(t_ign, num.dt), num.n_steps)
 
 
 __all__ = [
@@ -1237,6 +1297,8 @@ __all__ = [
     "debris_release",
     "debris_accel",
     "debris_step",
+    "member_phase",
+    "schedule_tick",
     "guidance_command",
     "closed_loop_command",
     "step",
