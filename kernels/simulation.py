@@ -967,8 +967,9 @@ class Ensemble:
     def accumulate(self, i, t, env, out, dt):
         """The §6.2 peaks/RMS and binned envelopes of the declared QUANTITIES and the declared
         integrals (quantities in a runtime loop, as in envelope_update); the RMS sums weighted
-        by the step dt [s] (twin of reference _accumulate)."""
+        by the step in base steps, w = dt / Numerics.dt (twin of reference _accumulate)."""
         if self.window_update(i, t, env, out) == 1:
+            w = dt / self.cst("num.dt")
             vals = self.quantities(out)
             self.envelope_update(i, t, env, out, vals)
             if ti.abs(vals[ti.static(S.F_N_INDEX)]) > self.peak[i][ti.static(S.F_N_INDEX)]:  # its clock angle
@@ -980,17 +981,17 @@ class Ensemble:
                     self.t_peak[i][j] = t
                     self.h_peak[i][j] = env.h
                     self.mach_peak[i][j] = out.mach
-                self.sumsq[i][j] += x * x * dt
+                self.sumsq[i][j] += x * x * w
             self.count[i] += 1
-            self.t_acc[i] += dt
+            self.w_acc[i] += w
             if ti.static(self.opt["staged"]):  # issue 14: the same per stage (the current one)
-                self.stage_accumulate(i, t, env, out, vals, dt)
+                self.stage_accumulate(i, t, env, out, vals, w)
         for j in ti.static(range(len(self.i_spec))):
             name, src = ti.static(self.i_spec[j])
             getattr(self, name)[i] += dt * getattr(out, src)
 
     @ti.func
-    def stage_accumulate(self, i, t, env, out, vals, dt):
+    def stage_accumulate(self, i, t, env, out, vals, w):
         """The per-stage peaks/RMS (twin of reference stage_accumulate): row ``stage - 1``."""
         s = self.stage[i] - 1
         for j in range(self.n_q):
@@ -1000,9 +1001,9 @@ class Ensemble:
                 self.t_peak_stage[i, s, j] = t
                 self.h_peak_stage[i, s, j] = env.h
                 self.mach_peak_stage[i, s, j] = out.mach
-            self.sumsq_stage[i, s, j] += x * x * dt
+            self.sumsq_stage[i, s, j] += x * x * w
         self.count_stage[i][s] += 1
-        self.t_acc_stage[i][s] += dt
+        self.w_acc_stage[i][s] += w
 
     @ti.func
     def step(self, i, k, tick, mult, k0_sample, decimation, n_total):
@@ -1585,9 +1586,9 @@ class Ensemble:
                     self.step(i, k, tick, mult, k0_sample, decimation, n_total)
 
     @ti.func
-    def phase_ticks(self, i, t):
-        """Twin of reference member_phase and system.phase_ticks for member i at t [s]: (the
-        step in ticks its phase asks for, its next ignition still to come [s] or inf)."""
+    def member_phase(self, i, t):
+        """Twin of reference member_phase for member i at t [s]: (stage, coast (1: not
+        thrusting), altitude [m], the next ignition still to come [s] or inf)."""
         stage = 1
         coast = 0
         ign = ti.math.inf
@@ -1606,6 +1607,12 @@ class Ensemble:
                     if self.m_tank[i][j] > 0.0:
                         coast = 0
         h = self.end_altitude(t, self.r_I[i], self.rotations(t)[0])
+        return stage, coast, h, ign
+
+    @ti.func
+    def phase_ticks(self, stage, coast, h):
+        """Twin of system.phase_ticks for one member: the largest ticks of the schedule entries
+        (static) whose conditions hold for its stage, coast (1/0) and altitude h [m], else 1."""
         m = 1
         for e in ti.static(range(len(self.schedule_spec))):
             st, co, above, n = ti.static(self.schedule_spec[e])
@@ -1621,12 +1628,12 @@ class Ensemble:
                     hold = 0
             if hold == 1:
                 m = ti.max(m, n)
-        return m, ign
+        return m
 
     @ti.kernel
     def schedule(self, n_active: ti.i32, tick: ti.i32):
-        """Issue 27 item 4: the reduction over the running members at tick ``tick`` into
-        ``sched``: [min phase_ticks, earliest ignition to come [s], running count, members with a
+        """Issue 27 item 4, twin of reference schedule_tick's reduction: over the running members
+        at tick ``tick`` into ``sched``: [min phase_ticks, earliest ignition to come [s], running count, members with a
         tracked stage flying] (the host's system.next_tick makes the step from it)."""
         self.sched[0] = 2.0**62
         self.sched[1] = ti.math.inf
@@ -1634,7 +1641,8 @@ class Ensemble:
         self.sched[3] = 0.0
         for i in range(n_active):
             if self.status[i] == RUNNING:
-                m, ign = self.phase_ticks(i, tick * self.cst("num.dt"))
+                stage, coast, h, ign = self.member_phase(i, tick * self.cst("num.dt"))
+                m = self.phase_ticks(stage, coast, h)
                 ti.atomic_min(self.sched[0], ti.cast(m, ti.f64))
                 ti.atomic_min(self.sched[1], ign)
                 ti.atomic_add(self.sched[2], 1.0)

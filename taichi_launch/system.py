@@ -91,9 +91,9 @@ STATE_VARS: tuple[Var, ...] = (
     Var("h_peak", "quantities", "f64", "m", "altitude of each peak"),
     Var("mach_peak", "quantities", "f64", "-", "Mach number at each peak"),
     Var("clock_f_n", 0, "f64", "rad", "clock angle of the normal force at its peak: atan2(F_y, F_z)", np.nan),
-    Var("sumsq", "quantities", "f64", "-", "sum of x^2 dt over the accumulated steps [unit^2 s]"),
+    Var("sumsq", "quantities", "f64", "-", "sum of x^2 w over the accumulated steps (w: the step in base steps)"),
     Var("count", 0, "i32", "-", "accumulated steps"),
-    Var("t_acc", 0, "f64", "s", "accumulated time: the sum of the accumulated steps' lengths (RMS weight)"),
+    Var("w_acc", 0, "f64", "-", "RMS weight: the accumulated steps' lengths in base steps dt (issue 27)"),
     Var("member_steps", 0, "i32", "-", "time steps integrated (issue 27: per-phase steps)", summary=True),
     Var("flags", "flags", "i32", "-", "steps with each FLAG_COUNTER active"),
     Var("t_flag", "flags", "f64", "s", "time of the first step with each FLAG_COUNTER active", np.nan),
@@ -128,9 +128,9 @@ STATE_VARS: tuple[Var, ...] = (
     Var("t_peak_stage", ("stages", "quantities"), "f64", "s", "time of each per-stage peak"),
     Var("h_peak_stage", ("stages", "quantities"), "f64", "m", "altitude of each per-stage peak"),
     Var("mach_peak_stage", ("stages", "quantities"), "f64", "-", "Mach number at each per-stage peak"),
-    Var("sumsq_stage", ("stages", "quantities"), "f64", "-", "sum of x^2 dt over each stage's accumulated steps"),
+    Var("sumsq_stage", ("stages", "quantities"), "f64", "-", "sum of x^2 w over each stage's accumulated steps"),
     Var("count_stage", "stages", "i32", "-", "accumulated steps per stage"),
-    Var("t_acc_stage", "stages", "f64", "s", "accumulated time per stage (RMS weight)"),
+    Var("w_acc_stage", "stages", "f64", "-", "RMS weight per stage: its accumulated steps' lengths in base steps"),
     # tracked separated stages (issue 14; Vehicle.track_stage): 3-DOF unpowered point masses
     Var("deb_r", ("tracked", 3), "f64", "m", "position of each tracked separated stage, ECI", np.nan),
     Var("deb_v", ("tracked", 3), "f64", "m/s", "velocity of each tracked separated stage, ECI", np.nan),
@@ -1862,12 +1862,13 @@ def end_state_columns(sys: System, state: State, members) -> np.ndarray:
     )
 
 
-def count_weighted(sumsq_dt, t_acc, count):
-    """Host-only. The time-weighted sums of squares (..., Q) [unit^2 s] over the accumulated
-    time t_acc (...) [s] as ``count`` (...) times their time mean (issue 27 item 4), so that
-    sqrt(result / count) = sqrt(sum x_k^2 dt_k / sum dt_k); 0 where nothing accumulated."""
+def count_weighted(sumsq_w, w_acc, count):
+    """Host-only. The step-weighted sums of squares (..., Q) (each sample's x^2 times its step
+    w_k = dt_k / dt in base steps) over their weight w_acc (...) as ``count`` (...) times their
+    time mean (issue 27 item 4), so that sqrt(result / count) = sqrt(sum x_k^2 dt_k / sum dt_k);
+    0 where nothing accumulated. On a uniform grid w_k = 1 exactly: the plain sum of x^2."""
     with np.errstate(invalid="ignore", divide="ignore"):
-        mean = np.where(t_acc[..., None] > 0, sumsq_dt / t_acc[..., None], 0.0)
+        mean = np.where(w_acc[..., None] > 0, sumsq_w / w_acc[..., None], 0.0)
     return mean * count[..., None]
 
 
@@ -1917,7 +1918,7 @@ def finalize(sys: System, members, state: State, history, history_members) -> Ra
         t_peak=state.t_peak,
         h_peak=state.h_peak,
         mach_peak=state.mach_peak,
-        sumsq=count_weighted(state.sumsq, state.t_acc, state.count),
+        sumsq=count_weighted(state.sumsq, state.w_acc, state.count),
         count=state.count,
         status=state.status,
         flags=state.flags,
@@ -2062,7 +2063,7 @@ def stage_load_arrays(sys: System, state: State) -> dict[str, np.ndarray]:
         "t_peak": state.t_peak_stage,
         "h_peak": state.h_peak_stage,
         "mach_peak": state.mach_peak_stage,
-        "sumsq": count_weighted(state.sumsq_stage, state.t_acc_stage, count),
+        "sumsq": count_weighted(state.sumsq_stage, state.w_acc_stage, count),
         "count": count,
     }
 

@@ -80,13 +80,13 @@ def _thrust(curve, t):
     return float(np.interp(t, c[:, 0], c[:, 1], left=0.0, right=0.0))
 
 
-def _run(text, tmp_path, duration, dt=1.0 / 60.0, backend="numpy"):
+def _run(text, tmp_path, duration, dt=1.0 / 60.0, backend="numpy", **kw):
     path = tmp_path / "events.toml"
     path.write_text(text)
     setup = api.make_setup(
         str(path), None, n_members=1, duration=duration, dt=dt, decimation=1, turbulence="off", aero=False,
         omega_e=0.0, j2=0.0, r0_m=R0, r0_frame="eci", v0=(0.0, 0.0, 0.0), v0_frame="eci", earth_relative=False,
-        q0=(1.0, 0.0, 0.0, 0.0), hold_down=False, guidance="off", history_members=[0], stop_at_burnout=True,
+        q0=(1.0, 0.0, 0.0, 0.0), hold_down=False, guidance="off", history_members=[0], stop_at_burnout=True, **kw,
     )  # fmt: skip
     return setup, api.run(setup, backend=backend)
 

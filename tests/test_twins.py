@@ -74,6 +74,8 @@ WIRING_FUNCTIONS = (
     "segment_end",
     "q_dyn_at",
     "debris_advance",
+    # issue 27 item 4: the per-phase steps
+    "member_phase",
 )
 
 

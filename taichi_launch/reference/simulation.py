@@ -545,8 +545,9 @@ def envelope_update(bins: S.Bins, state: State, vals, coords, acc) -> None:
 def _accumulate(sys: System, state: State, out, t, acc, run, dt):
     """The §6.2 peaks/RMS of QUANTITIES and the binned envelopes over the accumulated members
     ``acc`` and the declared integrals over the running ones, from the outputs at t. The RMS
-    sums are weighted by the step dt [s] that the sample at t starts (issue 27 item 4: the
-    sample holds over its step; RMS = sqrt(sumsq / t_acc), a left Riemann sum in time)."""
+    sums are weighted by the step that the sample at t starts, w = dt / Numerics.dt in base
+    steps (issue 27 item 4: the sample holds over its step; RMS = sqrt(sumsq / w_acc), a left
+    Riemann sum in time; w = 1 exactly on a uniform grid)."""
     vals = np.stack([_component(out[q.source], q.component) for q in S.QUANTITY_DECL], axis=1)
     envelope_update(sys.bins, state, vals, (np.broadcast_to(t, acc.shape), out["env"]["h"], out["mach"]), acc)
     x = np.abs(vals)
@@ -557,11 +558,12 @@ def _accumulate(sys: System, state: State, out, t, acc, run, dt):
     state.t_peak = np.where(better, t, state.t_peak)
     state.h_peak = np.where(better, out["env"]["h"][:, None], state.h_peak)
     state.mach_peak = np.where(better, out["mach"][:, None], state.mach_peak)
-    state.sumsq = state.sumsq + np.where(acc[:, None], x * x * dt, 0.0)
+    w = dt / sys.num.dt
+    state.sumsq = state.sumsq + np.where(acc[:, None], x * x * w, 0.0)
     state.count = state.count + acc
-    state.t_acc = state.t_acc + np.where(acc, dt, 0.0)
+    state.w_acc = state.w_acc + np.where(acc, w, 0.0)
     if sys.vehicle.staged:  # issue 14: the same accumulators per stage (the current one)
-        stage_accumulate(state, x, t, out["env"]["h"], out["mach"], acc, dt)
+        stage_accumulate(state, x, t, out["env"]["h"], out["mach"], acc, w)
     for v in S.STATE_VARS:
         if v.integral_of is not None:
             inc = dt * np.asarray(out[v.integral_of], dtype=np.float64)
@@ -569,11 +571,12 @@ def _accumulate(sys: System, state: State, out, t, acc, run, dt):
             setattr(state, v.name, old + np.where(run.reshape((-1,) + (1,) * (old.ndim - 1)), inc, 0.0))
 
 
-def stage_accumulate(state: State, x, t, h, mach, acc, dt) -> None:
+def stage_accumulate(state: State, x, t, h, mach, acc, w) -> None:
     """The per-stage peaks/RMS (issue 14): |QUANTITIES| x (N, Q) at time t [s], altitude h (N,)
     [m] and Mach (N,) into the row ``stage - 1`` of the ``*_stage`` accumulators (N, S, Q) of the
     accumulated members ``acc`` (N,) bool; the same strict ``>`` as the whole-flight peaks, so
-    the whole-flight peak is the max over the stages; the RMS sums weighted by the step dt [s]."""
+    the whole-flight peak is the max over the stages; the RMS sums weighted by the step w in
+    base steps."""
     rows = np.arange(x.shape[0])
     s = state.stage - 1
     names = (
@@ -583,7 +586,7 @@ def stage_accumulate(state: State, x, t, h, mach, acc, dt) -> None:
         "mach_peak_stage",
         "sumsq_stage",
         "count_stage",
-        "t_acc_stage",
+        "w_acc_stage",
     )
     for name in names:
         setattr(state, name, getattr(state, name).copy())  # the state at t_k keeps its own
@@ -592,9 +595,9 @@ def stage_accumulate(state: State, x, t, h, mach, acc, dt) -> None:
         arr = getattr(state, name)
         v = np.broadcast_to(np.reshape(v, (-1, 1)) if np.ndim(v) == 1 else v, x.shape)  # h, Mach (N,); t scalar
         arr[rows, s] = np.where(better, v, arr[rows, s])
-    state.sumsq_stage[rows, s] += np.where(acc[:, None], x * x * dt, 0.0)
+    state.sumsq_stage[rows, s] += np.where(acc[:, None], x * x * w, 0.0)
     state.count_stage[rows, s] += acc
-    state.t_acc_stage[rows, s] += np.where(acc, dt, 0.0)
+    state.w_acc_stage[rows, s] += np.where(acc, w, 0.0)
 
 
 def history_sample(t, state: State, out) -> np.ndarray:
