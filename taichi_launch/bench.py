@@ -232,8 +232,8 @@ def campaign_bench(
             cut = [f"simulation.duration_s={numpy_duration!r}"] if backend == "numpy" and numpy_duration else []
             camp = load_campaign(resources.campaign_file(name), sets + cut)
             setup = camp.chunk_setup(slice(0, camp.n_members))
-            if backend == "taichi":
-                session.run(setup)  # warm-up: compile or load the kernel
+            if backend == "taichi":  # warm-up: compile or load the kernel (a short flight of the same structure)
+                session.run(_warm_up(load_campaign, resources.campaign_file(name), sets, setup))
             run = functools.partial(session.run if backend == "taichi" else simulation.run, setup)
             times, raw = _timed_last(run, reps)
             med = float(np.median(times))
@@ -254,6 +254,16 @@ def campaign_bench(
                 )
             )
     return pd.DataFrame(rows)
+
+
+def _warm_up(load_campaign, path, sets, setup):
+    """Host-only. A setup of the campaign over 10 s when it compiles to the same kernel as
+    ``setup`` (system.structure_key), else ``setup`` itself."""
+    from taichi_launch import system as S
+
+    short = load_campaign(path, [*sets, "simulation.duration_s=10.0"])
+    s = short.chunk_setup(slice(0, short.n_members))
+    return s if S.structure_key(S.build_system(s)) == S.structure_key(S.build_system(setup)) else setup
 
 
 def _machine() -> str:

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_parity_simulation import _close  # 1e-9 relative, or of the column's scale near zero
+from test_parity_simulation import assert_results_close  # 1e-9 relative, or of the column's scale near zero
 
 from taichi_launch import api
 from taichi_launch import system as S
@@ -64,13 +64,7 @@ def test_the_schedule_is_the_same_in_both_twins(pair):
 
 def test_every_summary_value_and_history_sample_agrees(pair):
     ref, ker = pair
-    for col in ref.summary.select_dtypes("number").columns:
-        ok = _close(ker.summary[col], ref.summary[col])
-        assert ok.all(), (col, ker.summary[col][~ok].head(), ref.summary[col][~ok].head())
-    assert len(ker.history) == len(ref.history) > 0
-    for col in ref.history.select_dtypes("number").columns:
-        ok = _close(ker.history[col], ref.history[col])
-        assert ok.all(), (col, ker.history[col][~ok].head(), ref.history[col][~ok].head())
+    assert_results_close(ker, ref)
     np.testing.assert_allclose(ker.raw.env_max, ref.raw.env_max, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(ker.raw.env_min, ref.raw.env_min, rtol=1e-9, atol=1e-12)
 

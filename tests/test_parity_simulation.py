@@ -203,6 +203,18 @@ def pair(request, session):
     return (request.param, setup, api.run(setup, backend="numpy"), api.run(setup, backend="taichi", session=session))
 
 
+def assert_results_close(ker, ref) -> None:
+    """Every numeric summary column and history column of two Results within _close (1e-9),
+    the histories of the same length and not empty."""
+    for col in ref.summary.select_dtypes("number").columns:
+        ok = _close(ker.summary[col], ref.summary[col])
+        assert ok.all(), (col, ker.summary[col][~ok].head(), ref.summary[col][~ok].head())
+    assert len(ker.history) == len(ref.history) > 0
+    for col in ref.history.select_dtypes("number").columns:
+        ok = _close(ker.history[col], ref.history[col])
+        assert ok.all(), (col, ker.history[col][~ok].head(), ref.history[col][~ok].head())
+
+
 def _close(a, b, rel=1e-9):
     """|a - b| <= 1e-9 |b|, or 1e-9 of the column's largest |b| where b is near zero.
 

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import taichi as ti
-from test_parity_simulation import _close  # 1e-9 relative, or of the column's scale near zero
+from test_parity_simulation import _close, assert_results_close  # 1e-9 relative, or of the column's scale near zero
 
 from taichi_launch import api
 from taichi_launch import system as S
@@ -133,13 +133,7 @@ def test_statuses_stages_and_event_times_identical(pairs, name):
 @pytest.mark.parametrize("name", ["A", "B"])
 def test_every_summary_value_and_history_sample_agrees(pairs, name):
     ref_res, ker = pairs[name]
-    for col in ref_res.summary.select_dtypes("number").columns:
-        ok = _close(ker.summary[col], ref_res.summary[col])
-        assert ok.all(), (col, ker.summary[col][~ok].head(), ref_res.summary[col][~ok].head())
-    assert len(ker.history) == len(ref_res.history) > 0
-    for col in ref_res.history.select_dtypes("number").columns:
-        ok = _close(ker.history[col], ref_res.history[col])
-        assert ok.all(), (col, ker.history[col][~ok].head(), ref_res.history[col][~ok].head())
+    assert_results_close(ker, ref_res)
 
 
 @pytest.mark.parametrize("name", ["A", "B"])
