@@ -13,3 +13,18 @@ def test_end_to_end_runs_the_campaign_cold_then_warm():
     assert cold.first_window_s > warm.first_window_s + 0.5, df
     assert (df.wall_s > df.chunks_s).all() and (df.chunks_s >= df.run_s).all() and (df.run_s > 0).all(), df
     assert ((df.other_s - (df.wall_s - df.chunks_s)).abs() < 1e-9).all()
+
+
+def test_campaign_bench_reports_the_schedule_and_the_uniform_grid():
+    """bench --campaign on a campaign with a per-phase schedule (issue 27 item 4): one run gives
+    rows for both grids and both backends, the member-steps the members flew (every step at
+    2 base steps: half the uniform grid's), the same on the kernel and on numpy."""
+    from taichi_launch.bench import campaign_bench
+
+    sets = ["simulation.duration_s=1.0", "simulation.dt_schedule=[{dt_s = 0.03333333333333333}]"]
+    df = campaign_bench("mc_seed", 2, 1, 1, overrides=sets)
+    assert list(zip(df.grid, df.backend)) == [(g, b) for g in ("schedule", "uniform") for b in ("taichi", "numpy")]
+    steps = df.set_index(["grid", "backend"]).member_steps
+    assert steps["uniform", "taichi"] == steps["uniform", "numpy"] == 2 * 60
+    assert steps["schedule", "taichi"] == steps["schedule", "numpy"] == 2 * 30
+    assert (df.median_s > 0).all() and (df.members == 2).all()
