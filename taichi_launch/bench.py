@@ -381,8 +381,9 @@ def main(args) -> int:
             if "numpy" in r and "taichi" in r:
                 print(f"{grid}: kernel / numpy: {r['taichi'] / r['numpy']:.3g}")
         if df.grid.nunique() == 2:
-            u, s_ = (df[df.grid == g].groupby("backend").member_steps.first() for g in ("uniform", "schedule"))
-            print(f"member-steps uniform / schedule: {float(u.iloc[0] / s_.iloc[0]):.3g}")
+            steps = df.set_index(["backend", "grid"]).member_steps
+            for b in dict.fromkeys(df.backend):  # each backend's own flights (numpy's may be cut short)
+                print(f"{b}: member-steps uniform / schedule: {steps[b, 'uniform'] / steps[b, 'schedule']:.3g}")
         print(f"written {out / ('campaign-' + df.campaign.iloc[0] + '.csv')}")
         return 0
     if getattr(args, "end_to_end", None):
