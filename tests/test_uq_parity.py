@@ -8,6 +8,7 @@ every summary value and history sample of the kernel agrees with the numpy refer
 
 import numpy as np
 import pytest
+from test_parity_simulation import assert_results_close  # 1e-9 relative, or of the column's scale
 
 from taichi_launch import api
 from taichi_launch import system as S
@@ -86,13 +87,6 @@ def test_numpy_reads_the_member_values():
     assert disp["mass_end"].iloc[1] != plain["mass_end"].iloc[1]
 
 
-def _close(a, b, rel=1e-9):
-    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    both_nan = np.isnan(a) & np.isnan(b)
-    scale = np.nanmax(np.abs(b)) if np.isfinite(b).any() else 0.0
-    return both_nan | (np.abs(a - b) <= rel * np.maximum(np.abs(b), scale))
-
-
 @pytest.fixture(scope="module")
 def pair(ti_cpu):
     from taichi_launch.kernels.backend import Session
@@ -105,12 +99,6 @@ def pair(ti_cpu):
 def test_kernel_matches_numpy_with_dispersed_constants(pair):
     setup, ref, ker = pair
     assert list(ker.summary["status"]) == list(ref.summary["status"])
-    for col in ref.summary.select_dtypes("number").columns:
-        ok = _close(ker.summary[col], ref.summary[col])
-        assert ok.all(), (col, ker.summary[col][~ok].head(), ref.summary[col][~ok].head())
-    assert len(ker.history) == len(ref.history) > 0
-    for col in ref.history.select_dtypes("number").columns:
-        ok = _close(ker.history[col], ref.history[col])
-        assert ok.all(), col
+    assert_results_close(ker, ref)
     # the dispersion matters: the spread of the peaks is real
     assert ref.summary["q_alpha_tot_max"].std() > 0 and ref.summary["mass_end"].std() > 0
