@@ -88,6 +88,7 @@ CASES = {
     "simulation.aero": (False, {}),
     "simulation.thrust": (False, {}),
     "simulation.running_loads": (False, {}),
+    "simulation.dt_schedule": ([{"dt_s": 1 / 30, "coast": True}], {}),
     "simulation.gate_airspeed_mps": (5.0, {}),
     "simulation.ground_altitude_m": (-10.0, {}),
     "window.start_time_s": (1.0, {}),

@@ -78,6 +78,8 @@ WIRING_FUNCTIONS = (
     # issue 28: the running loads
     "running_loads_update",
     "loads_accumulate",
+    # issue 27 item 4: the per-phase steps
+    "member_phase",
 )
 
 
