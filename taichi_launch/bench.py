@@ -392,7 +392,7 @@ def main(args) -> int:
         out = _out_dir(args)
         df = campaign_bench(
             args.campaign, (args.members or [None])[0], args.repeats, args.numpy_repeats,
-            numpy_duration=getattr(args, "numpy_duration", None),
+            overrides=getattr(args, "overrides", None) or (), numpy_duration=getattr(args, "numpy_duration", None),
         )  # fmt: skip
         df.to_csv(out / f"campaign-{df.campaign.iloc[0]}.csv", index=False)
         print(df.to_string(index=False, float_format=lambda x: f"{x:.4g}"))

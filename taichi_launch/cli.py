@@ -1080,6 +1080,15 @@ def _add_bench(sub, common):
         help="numpy runs with --campaign [-] (default 1; 0 skips numpy)",
     )
     p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="with --campaign, override a campaign key (repeatable), e.g. "
+        "--set 'simulation.dt_schedule=[{dt_s = 2.0, coast = true}]'",
+    )
+    p.add_argument(
         "--numpy-duration",
         type=float,
         default=None,
