@@ -69,7 +69,7 @@ def test_shipped_campaign_loads_with_thesis_common_setup(name):
         m = c.members().take(slice(0, 1))
         s = c.setup(m, [])
         relief = {k: float(v[0]) for k, v in m.constants.items() if k.startswith(("gnc.k_alpha", "gnc.lr_q"))}
-        expected = {"gnc.k_alpha": 1.0, "gnc.lr_q_on": 24e3, "gnc.lr_q": 28e3} if "relief" in name else {}
+        expected = {"gnc.k_alpha": 2.0, "gnc.lr_q_on": 16e3, "gnc.lr_q": 22e3} if "relief" in name else {}
         assert relief == expected
         assert cfg["turbulence"]["model"] == "milspec" and s.options.attitude_scheme == "rk4"
         assert s.options.atmosphere_interpolate and s.options.stop_at_burnout

@@ -173,8 +173,9 @@ def test_simulation_with_relief_and_actuator_agrees(pair):
 def test_load_relief_lowers_q_alpha_on_the_default_campaign(session):
     """Acceptance (issue 28): the shipped default_load_relief campaign against default, the same
     4 members (seeds, k_sigma) through the jet stream to 60 s: every member's peak q alpha_tot
-    lower by more than 8 % (measured at 500 members: P99 -14.7 %, docs/models/guidance.md),
-    and the trajectory deviates (the altitude at 60 s higher: the relief lofts it)."""
+    lower by more than 8 % and its peak running bending moment lower (measured at 500 members:
+    P99 -14.7 % and -17.6 %, docs/models/guidance.md), and the trajectory deviates (the altitude
+    at 60 s higher: the relief lofts it)."""
     from taichi_launch import campaign as camp
     from taichi_launch.campaign_config import load_campaign
 
@@ -185,4 +186,8 @@ def test_load_relief_lowers_q_alpha_on_the_default_campaign(session):
     )
     ratio = relief["q_alpha_tot_max"].to_numpy() / base["q_alpha_tot_max"].to_numpy()
     assert (ratio < 0.92).all(), ratio
+    peak_m = [
+        df[[c for c in df.columns if c.startswith("lds_M_max_s")]].max(axis=1).to_numpy() for df in (base, relief)
+    ]
+    assert peak_m[0].size and (peak_m[1] < peak_m[0]).all(), peak_m
     assert (relief["altitude_end"].to_numpy() > base["altitude_end"].to_numpy()).all()
