@@ -11,7 +11,7 @@ from typing import NamedTuple
 
 import taichi as ti
 
-from taichi_launch.kernels import polymath, runtime, table
+from taichi_launch.kernels import polymath, table
 
 __all__ = [
     "vec6",
@@ -407,7 +407,7 @@ def table_fields(table) -> AeroFields:
     fields = []
     for arr in table.arrays():
         dtype = ti.i32 if arr.dtype.kind == "i" else ti.f64
-        f = runtime.field(dtype, arr.shape)
+        f = ti.field(dtype, shape=arr.shape)
         f.from_numpy(arr.astype("int32" if dtype == ti.i32 else "float64"))
         fields.append(f)
     return AeroFields(*fields)

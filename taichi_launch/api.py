@@ -176,7 +176,7 @@ def make_setup(
         keywords["vehicle"] = vehicle
     if wind is not DEFAULT_WIND:
         keywords["wind"] = wind
-    kw = _options.api_keywords(sections, keywords)
+    kw = _options.api_keywords(sections, keywords, MEMBER_SCALARS)
     vehicle, wind = kw.pop("vehicle", DEFAULT_VEHICLE), kw.pop("wind", DEFAULT_WIND)
     tseed = kw.pop("turbulence_seed", "per_member")
     if tseed != "per_member":

@@ -1093,7 +1093,7 @@ def _add_bench(sub, common):
         type=float,
         default=None,
         metavar="S",
-        help="with --campaign, numpy flies only the first S seconds (a whole ascent takes numpy tens of minutes)",
+        help="with --campaign, numpy flies only the first S seconds [s] (a whole ascent takes numpy tens of minutes)",
     )
     h = p.add_argument_group("the host of --profile's roofline (each one not given is detected)")
     h.add_argument(

@@ -104,6 +104,7 @@ def _summary_units() -> dict[str, tuple[str, str]]:
         out[f"{k[2:]}_h_first"] = ("m", f"altitude at the first step flagged: {what}")
         out[f"{k[2:]}_mach_first"] = ("-", f"Mach number at the first step flagged: {what}")
     out.update({k: _FINAL[k] for k in FINAL_COLUMNS if k in _FINAL})
+    out.update({f"{v.name}_end": (v.unit, v.doc) for v in S.STATE_VARS if v.summary})  # e.g. member_steps_end
     out.update({c.name: (c.unit, S.describe(c)) for c in S.FLIGHT})
     out.update(_INSERTION)
     return out

@@ -1071,16 +1071,22 @@ def section_keywords(name: str, values) -> dict:
     return out
 
 
-def api_keywords(sections: dict, flat: dict) -> dict:
+def api_keywords(sections: dict, flat: dict, member_params=()) -> dict:
     """The make_setup keywords given as sections (``{section: dict | Section}``) and as flat
-    keywords, merged: ValueError for an unknown keyword (naming the nearest keyword or
-    section) and for an option given twice (a section key and its flat keyword)."""
+    keywords, merged: ValueError for an unknown keyword (naming the nearest keyword, member
+    parameter (``member_params``, setup.MEMBER_SCALARS) or section) and for an option given
+    twice (a section key and its flat keyword)."""
     out = dict(flat)
     unknown = sorted(set(flat) - set(_BY_KW))
     if unknown:
         k = unknown[0]
-        near = nearest(k, [*_BY_KW, *SETUP_SECTIONS])
-        where = f"[{near}] (a section)" if near in SETUP_SECTIONS else f"{near!r} (campaign key {_BY_KW[near].key})"
+        near = nearest(k, [*_BY_KW, *member_params, *SETUP_SECTIONS])
+        if near in SETUP_SECTIONS:
+            where = f"[{near}] (a section)"
+        elif near in member_params:
+            where = f"{near!r} (a member parameter)"
+        else:
+            where = f"{near!r} (campaign key {_BY_KW[near].key})"
         raise ValueError(f"make_setup: unknown keyword {k!r}: nearest {where}; all: docs/options.md")
     for name, values in sections.items():
         for kw, v in section_keywords(name, values).items():

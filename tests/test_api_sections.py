@@ -131,9 +131,17 @@ def _sections(keys: dict) -> dict:
     return out
 
 
+def _value(v) -> str:
+    """A TOML value: JSON's strings, numbers, booleans and arrays are TOML's; a dict an inline table."""
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{k} = {_value(x)}" for k, x in v.items()) + "}"
+    if isinstance(v, list):
+        return "[" + ", ".join(_value(x) for x in v) + "]"
+    return json.dumps(v)
+
+
 def _toml(sections: dict) -> str:
-    # JSON's strings, numbers, booleans and arrays are TOML's
-    lines = [f"[{s}]\n" + "".join(f"{k} = {json.dumps(v)}\n" for k, v in kv.items()) for s, kv in sections.items()]
+    lines = [f"[{s}]\n" + "".join(f"{k} = {_value(v)}\n" for k, v in kv.items()) for s, kv in sections.items()]
     return "".join(lines)
 
 
@@ -160,7 +168,7 @@ def test_toml_section_set_key_and_api_section_give_the_same_setup(key, tmp_path)
     f.write_text(_toml(merged))
     camp = load_campaign(f)
     from_toml = camp.setup()
-    from_set = load_campaign(_base(tmp_path), overrides=[f"{k}={json.dumps(v)}" for k, v in keys.items()]).setup()
+    from_set = load_campaign(_base(tmp_path), overrides=[f"{k}={_value(v)}" for k, v in keys.items()]).setup()
     api_sections = {s: kv for s, kv in merged.items() if s != "campaign"}
     # the members are the campaign's (drawn from campaign.seed); turbulence.seed sets them itself
     members = {"n_members": 2} if key == "turbulence.seed" else {"members": camp.members()}

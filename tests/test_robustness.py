@@ -488,7 +488,8 @@ def _mount_tmpfs(where: Path, size: str) -> bool:
 @pytest.fixture
 def tmpfs(tmp_path):
     mnt = tmp_path / "mnt"
-    if not _mount_tmpfs(mnt, "420k"):  # the inputs and a first chunk fit, the rest does not
+    # the inputs and a first chunk (~490 kB: a summary of ~1,000 columns with the running loads) fit, the rest does not
+    if not _mount_tmpfs(mnt, "900k"):
         pytest.skip("cannot mount a tmpfs here (needs root and mount)")
     yield mnt
     subprocess.run(["umount", "-l", str(mnt)], capture_output=True)

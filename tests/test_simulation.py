@@ -199,5 +199,5 @@ def test_bad_options_are_rejected_before_running():
         api.make_setup(duration=-1.0)
     with pytest.raises(ValueError, match="k_sigma"):
         api.make_setup(k_sigma=-0.5)
-    with pytest.raises(ValueError, match="unknown member parameter"):
+    with pytest.raises(ValueError, match="unknown keyword 'k_sigmaa': nearest 'k_sigma' \\(a member parameter\\)"):
         api.make_setup(k_sigmaa=1.0)

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_uq_parity import _close
+from test_parity_simulation import _close
 from test_uq_parity import _setup as _parity_setup
 
 from taichi_launch import api
