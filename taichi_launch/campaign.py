@@ -902,14 +902,17 @@ def _make_folder(out_dir: Path) -> bool:
 
 
 def output_estimate(campaign) -> int:
-    """Bytes a campaign folder will hold, roughly: the summary rows (~1.5 kB per member) and the
-    saved histories (44 float64 per sample), twice (the chunks and the combined files), plus
-    ~100 kB of Parquet schema and provenance per chunk and ~200 kB for the other files."""
+    """Bytes a campaign folder will hold, roughly: the summary rows (~1.5 kB per member, plus 19
+    float64 a station with the running loads, issue 28) and the saved histories (48 float64 per
+    sample), twice (the chunks and the combined files), plus per chunk ~100 kB of Parquet schema
+    and provenance (and ~380 B a running-load column) and ~200 kB for the other files."""
     sim = campaign.config["simulation"]
     n_steps = max(1, int(round(sim["duration_s"] / sim["dt_s"])))
     n_samples = n_steps // int(campaign.config["outputs"]["decimation"]) + 1
-    data = campaign.n_members * 1500 + campaign.history_members().size * n_samples * 44 * 8
-    return int(2 * data + 100_000 * len(campaign.chunks()) + 200_000)
+    stations = getattr(campaign.vehicle, "stations", None)
+    load_cols = 19 * len(stations.x_m) if stations is not None and sim.get("running_loads", True) else 0
+    data = campaign.n_members * (1500 + 8 * load_cols) + campaign.history_members().size * n_samples * 48 * 8
+    return int(2 * data + (100_000 + 380 * load_cols) * len(campaign.chunks()) + 200_000)
 
 
 def _warn_if_disk_small(campaign, out_dir: Path) -> None:

@@ -1397,6 +1397,14 @@ def running_load_blocks(used: pd.DataFrame, conf: float, fig_dir) -> list:
     tables = {k: running_load_table(used, k, conf) for k in ("M", "V")}
     if tables["M"].empty:
         return []
+    if not np.isfinite(tables["M"]["extreme"].to_numpy(dtype=float)).any():
+        return [
+            Heading("Running loads along the vehicle"),
+            Text(
+                "The vehicle file has stations, but no member accumulated a step of the analysis window off the pad "
+                "and the rail, so there are no running loads to show (a flight shorter than the window's start?)."
+            ),
+        ]
     n = int(tables["M"]["n"].max())
     hi = st.percentile_label(RUNNING_LOAD_LEVELS[-1])
     blocks: list = [

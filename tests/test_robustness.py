@@ -488,8 +488,9 @@ def _mount_tmpfs(where: Path, size: str) -> bool:
 @pytest.fixture
 def tmpfs(tmp_path):
     mnt = tmp_path / "mnt"
-    # the inputs and a first chunk (~490 kB: a summary of ~1,000 columns with the running loads) fit, the rest does not
-    if not _mount_tmpfs(mnt, "900k"):
+    # the inputs and a first chunk (~490 kB: a summary of ~1,000 columns with the running loads) fit, the
+    # rest does not, and the estimate before the run (~1 MB, output_estimate) exceeds it
+    if not _mount_tmpfs(mnt, "600k"):
         pytest.skip("cannot mount a tmpfs here (needs root and mount)")
     yield mnt
     subprocess.run(["umount", "-l", str(mnt)], capture_output=True)

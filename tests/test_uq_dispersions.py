@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_parity_simulation import _close
+from test_parity_simulation import _close, assert_histories_agree
 from test_uq_parity import _setup as _parity_setup
 
 from taichi_launch import api
@@ -133,9 +133,7 @@ def test_kernel_matches_numpy_with_wind_profiles_geometry_and_site(runs):
         a, b = ker.summary[col].to_numpy(float), ref.summary[col].to_numpy(float)
         fin = np.isfinite(b) & (b != 0)
         worst = max(worst, float(np.max(np.abs(a[fin] - b[fin]) / np.abs(b[fin]), initial=0.0)))
-    assert len(ker.history) == len(ref.history) > 0
-    for col in _numeric(ref.history):
-        assert _close(ker.history[col], ref.history[col]).all(), col
+    assert_histories_agree(ref.history, ker.history)
     print(f"worst summary relative difference kernel vs numpy: {worst:.2e}")
     # each member flew its own profile: the names, and the spread is real
     s = ref.summary
