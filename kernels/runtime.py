@@ -163,6 +163,32 @@ def math_mode(arch: str, math: str | None = None) -> str:
     return mode
 
 
+#: Seconds after which Taichi's offline-cache lock file is taken as left by a killed process.
+STALE_LOCK_S = 600.0
+
+
+def clear_stale_cache_lock(now: float | None = None) -> bool:
+    """Remove Taichi's offline-cache lock (``<cache>/ticache.lock``; the cache folder from
+    ``TI_OFFLINE_CACHE_FILE_PATH``, else ``~/.cache/taichi/ticache``) when it is older than
+    STALE_LOCK_S. Taichi holds that file only while it writes the cache (well under a second);
+    a process killed meanwhile leaves it behind, and every later run then prints "[W ...] Lock
+    .../ticache.lock failed" and never writes its cache. Returns True when one was removed."""
+    import time
+    from pathlib import Path
+
+    folder = Path(os.environ.get("TI_OFFLINE_CACHE_FILE_PATH") or Path.home() / ".cache" / "taichi" / "ticache")
+    lock = folder / "ticache.lock"
+    try:
+        age = (time.time() if now is None else now) - lock.stat().st_mtime
+        if age > STALE_LOCK_S:
+            lock.unlink()
+            logging.getLogger(__name__).info("removed a stale Taichi cache lock %s (%.0f s old)", lock, age)
+            return True
+    except OSError:
+        pass
+    return False
+
+
 def init(arch: str = "cpu", *, math: str | None = None, **kwargs) -> str:
     """Initialise Taichi once with float64 defaults; later calls must ask for the same arch.
 
@@ -196,6 +222,7 @@ def init(arch: str = "cpu", *, math: str | None = None, **kwargs) -> str:
             )
         return _state["arch"]
     polymath.MODE = mode
+    clear_stale_cache_lock()
     # ti.init prints "[Taichi] Starting on arch=..." to stdout: pass it to the log instead
     # (shown by `taichi-launch -v`), so that stdout carries results only.
     memoize_frontend()

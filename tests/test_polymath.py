@@ -124,3 +124,20 @@ def test_math_mode_choice(monkeypatch):
         runtime.math_mode("cpu", "fast")
     with pytest.raises(ValueError, match="vulkan backend has no float64 libm"):
         runtime.math_mode("vulkan", "libm")
+
+
+def test_a_stale_cache_lock_is_removed_and_a_fresh_one_kept(tmp_path, monkeypatch):
+    """Taichi's offline-cache lock left by a killed process (older than STALE_LOCK_S) is removed
+    before the next run; a lock of a run writing its cache now is left alone."""
+    import os
+
+    from taichi_launch.kernels import runtime
+
+    monkeypatch.setenv("TI_OFFLINE_CACHE_FILE_PATH", str(tmp_path))
+    lock = tmp_path / "ticache.lock"
+    lock.write_text("")
+    assert not runtime.clear_stale_cache_lock() and lock.exists()
+    old = lock.stat().st_mtime - runtime.STALE_LOCK_S - 1.0
+    os.utime(lock, (old, old))
+    assert runtime.clear_stale_cache_lock() and not lock.exists()
+    assert not runtime.clear_stale_cache_lock()  # none there: nothing to do
