@@ -377,13 +377,9 @@ def _add_campaign(sub, common):
         "--arch", choices=ARCHS, default="cpu", help="Taichi arch: cpu (default), cuda, vulkan, metal, opengl, gpu"
     )
     p.add_argument("--out", default=None, metavar="DIR", help="output folder (default reports/<campaign name>/)")
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override any campaign key in its units, e.g. --set turbulence.model=milspec, "
+    _add_overrides(
+        p,
+        "override any campaign key in its units, e.g. --set turbulence.model=milspec, "
         "--set simulation.duration_s=5 [s] (repeatable)",
     )
     p.add_argument("--force", action="store_true", help="delete the output folder's results and start afresh")
@@ -1009,6 +1005,11 @@ def cmd_compare(args) -> int:
     return 0
 
 
+def _add_overrides(p, help_text: str) -> None:
+    """The repeatable ``--set KEY=VALUE`` campaign-key overrides (into ``args.overrides``)."""
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help=help_text)
+
+
 # --------------------------------------------------------------------------- bench, help
 def _add_bench(sub, common):
     p = sub.add_parser(
@@ -1079,13 +1080,9 @@ def _add_bench(sub, common):
         metavar="R",
         help="numpy runs with --campaign [-] (default 1; 0 skips numpy)",
     )
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="with --campaign, override a campaign key (repeatable), e.g. "
+    _add_overrides(
+        p,
+        "with --campaign, override a campaign key (repeatable), e.g. "
         "--set 'simulation.dt_schedule=[{dt_s = 2.0, coast = true}]'",
     )
     p.add_argument(
