@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Bootstrap-and-run: creates .venv (Python 3.11+) with the project and its test extra
+# Bootstrap-and-run: creates .venv (Python 3.11+) with the project and its test and docs extras (the docs site is tested too)
 # on first use (again whenever pyproject.toml changes), then runs the command in it.
 #   ./tl                        the usage of taichi-launch
 #   ./tl test [pytest args]     run the test suite
@@ -12,7 +12,7 @@ if [ ! -f "$stamp" ]; then
     echo "tl: installing taichi-launch into $venv (first run only)..." >&2
     python3 -m venv "$venv"
     "$venv/bin/python" -m pip install -q --upgrade pip
-    "$venv/bin/python" -m pip install -q -e "$here[test]"
+    "$venv/bin/python" -m pip install -q -e "$here[test,docs]"
     touch "$stamp"
 fi
 case "${1:-}" in

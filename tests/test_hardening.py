@@ -335,6 +335,14 @@ def _children(pid: int) -> list[int]:
     return [int(a) for a, b in (line.split() for line in out.splitlines()) if int(b) == pid]
 
 
+def _cmdline(pid: int) -> str:
+    """The process's command line; empty when it exited between `ps` and the read (a short-lived child)."""
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_text()
+    except OSError:
+        return ""
+
+
 def _alive(pid: int) -> bool:
     try:
         return Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"
@@ -346,7 +354,7 @@ def _start(out: Path) -> tuple[subprocess.Popen, list[int]]:
     p = subprocess.Popen([*WORKERS, "--workers", "2", "--out", str(out)], cwd=REPO, stderr=subprocess.PIPE)
     deadline = time.time() + 60
     while time.time() < deadline:  # both workers started and running chunks
-        kids = [k for k in _children(p.pid) if "resource_tracker" not in Path(f"/proc/{k}/cmdline").read_text()]
+        kids = [k for k in _children(p.pid) if _cmdline(k) and "resource_tracker" not in _cmdline(k)]
         if len(kids) >= 2 and (out / "manifest.json").exists():
             return p, _children(p.pid)
         time.sleep(0.2)
@@ -367,7 +375,7 @@ def test_sigkill_of_the_parent_leaves_no_process_of_the_run(tmp_path):
 @pytest.mark.slow
 def test_sigkill_of_a_worker_the_run_completes_identical_to_a_serial_run(tmp_path):
     p, kids = _start(tmp_path / "out")
-    worker = next(k for k in kids if "resource_tracker" not in Path(f"/proc/{k}/cmdline").read_text())
+    worker = next(k for k in kids if _cmdline(k) and "resource_tracker" not in _cmdline(k))
     os.kill(worker, signal.SIGKILL)
     _, err = p.communicate(timeout=600)
     assert p.returncode == 0, err.decode()[-2000:]
