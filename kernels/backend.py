@@ -65,14 +65,14 @@ class Session:
         spw = self.window_samples * num.decimation
         first = None
         last = num.n_steps + 1  # steps 0 .. n_steps (the last one only records)
-        if num.schedule:  # issue 27 item 4: the per-phase grid, one step per launch
+        if num.schedule:  # issue 27 item 4: the per-phase grid, one launch per step
             first = _scheduled(ens, num, n_active, hm.size, history, n_total, spw, self.window_samples, progress, t1)
         for k0 in range(0, last if not num.schedule else 0, spw):
             n = min(spw, last - k0)
             s0 = k0 // num.decimation
             if hm.size:
                 ens.hist.fill(np.nan)
-            ens.advance(k0, n, k0, 1, s0, num.decimation, n_active, num.n_steps)
+            ens.advance(k0, n, s0, num.decimation, n_active, num.n_steps)
             if hm.size:
                 s1 = min(s0 + self.window_samples, n_total)
                 history[:, s0:s1] = ens.hist.to_numpy()[: hm.size, : s1 - s0]
@@ -89,39 +89,36 @@ class Session:
 
 
 def _scheduled(ens, num, n_active, n_hist, history, n_total, spw, window_samples, progress, t1):
-    """Issue 27 item 4, twin of reference simulation.run's loop on the per-phase grid: per step,
-    the kernel's reduction over the running members (Ensemble.schedule), the step's end tick
-    (system.next_tick, on the host) and one launch of that step; the history window copied out
-    every ``spw`` steps. Returns the seconds to the first step's end (the compile included)."""
+    """Issue 27 item 4, twin of reference simulation.run's loop on the per-phase grid: one
+    launch per step (Ensemble.scheduled_step: the reduction over the running members, the
+    step's end tick and every member's step, the grid carried in ``ens.sched`` on the device),
+    the grid read back and the history window copied out every ``window_samples`` steps (a
+    divisor of ``spw``, so every window is copied before the next one starts; the launches
+    after the run's end, at most window_samples - 1, do nothing). Returns the seconds to the
+    first step's end (the compile included)."""
     first = None
-    tick, k = 0, 0
-    while tick <= num.n_steps:
+    ens.sched.fill(0.0)
+    k = 0
+    while True:
         if k % spw == 0 and n_hist:
             ens.hist.fill(np.nan)
-        nxt = tick + 1
-        ens.schedule(n_active, tick)
-        m, t_ign, live, flying = ens.sched.to_numpy()
-        if live == 0 and flying == 0:
-            break
-        if tick < num.n_steps and live > 0:
-            nxt = S.next_tick(tick, int(m), S.ignition_tick(float(t_ign), num.dt), num.n_steps)
-        ens.advance(k, 1, tick, nxt - tick, (k // spw) * (spw // num.decimation), num.decimation, n_active, num.n_steps)
+        ens.scheduled_step(k, (k // spw) * (spw // num.decimation), num.decimation, n_active, num.n_steps)
         if first is None:
             _sync()
             first = time.perf_counter() - t1
         k += 1
-        if n_hist and (k % spw == 0 or nxt > num.n_steps):
+        if k % window_samples:
+            continue
+        sched = ens.sched.to_numpy()
+        tick, over = int(sched[4]), sched[5] == 1.0
+        if n_hist and (k % spw == 0 or over):
             s0 = ((k - 1) // spw) * (spw // num.decimation)
             s1 = min(s0 + window_samples, n_total)
             history[:, s0:s1] = ens.hist.to_numpy()[:n_hist, : s1 - s0]
-        if progress is not None and tick < num.n_steps and (nxt // spw > tick // spw or nxt >= num.n_steps):
-            progress(min(nxt, num.n_steps), num.n_steps)
-        tick = nxt
-    if n_hist and k % spw:  # the last, partial window (a break before the end)
-        s0 = (k // spw) * (spw // num.decimation)
-        s1 = min(s0 + window_samples, n_total)
-        history[:, s0:s1] = ens.hist.to_numpy()[:n_hist, : s1 - s0]
-    return first
+        if progress is not None:
+            progress(min(tick, num.n_steps), num.n_steps)
+        if over:
+            return first
 
 
 def run(setup, arch: str = "cpu", progress=None, session: Session | None = None):

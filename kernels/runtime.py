@@ -128,8 +128,16 @@ _POLY_ONLY = ("vulkan", "metal", "opengl")
 
 
 def current_arch() -> str | None:
-    """The arch Taichi was initialised on by :func:`init` (None before)."""
+    """The arch Taichi runs on since :func:`init` (None before): the one asked for, or for
+    "gpu" the one Taichi chose (cuda, vulkan, metal or opengl)."""
     return _state.get("arch")
+
+
+def resolved_arch(asked: str, chosen: str) -> str:
+    """The arch that runs when ``asked`` was requested and Taichi initialised ``chosen`` (the
+    name of ``ti.lang.impl.current_cfg().arch``): ``asked``, except "gpu", which is whatever
+    Taichi chose. The kernels' math mode and the SPIR-V workarounds follow this arch."""
+    return chosen if asked == "gpu" else asked
 
 
 def spirv() -> bool:
@@ -207,15 +215,17 @@ def init(arch: str = "cpu", *, math: str | None = None, **kwargs) -> str:
     arch: "cpu" (default), "cuda", "vulkan", "metal", "opengl" or "gpu".
     math: the kernels' transcendentals, "libm" or "poly" (:func:`math_mode` gives the default;
     chosen at compile time, so once per process like the arch).
-    Returns the arch name in use. Raises ValueError for an unknown arch and RuntimeError
-    when the requested arch is not available on this machine (Taichi would otherwise
-    fall back to the CPU silently).
+    Returns the arch name in use ("gpu": the one Taichi chose; the math mode follows it).
+    Raises ValueError for an unknown arch and RuntimeError when the requested arch is not
+    available on this machine (Taichi would otherwise fall back to the CPU silently).
     """
     if arch not in _ARCHS:
         raise ValueError(f"unknown Taichi arch {arch!r}; expected one of {sorted(_ARCHS)}")
     mode = math_mode(arch, math)
     if _state:
-        if _state["arch"] != arch or _state["math"] != mode:
+        if arch == _state["asked"]:
+            mode = math_mode(_state["arch"], math)
+        if _state["asked"] != arch or _state["math"] != mode:
             raise RuntimeError(
                 f"Taichi already initialised with arch={_state['arch']!r}, math={_state['math']!r}; "
                 f"cannot switch to arch={arch!r}, math={mode!r} in the same process"
@@ -246,6 +256,8 @@ def init(arch: str = "cpu", *, math: str | None = None, **kwargs) -> str:
         raise RuntimeError(
             f"Taichi arch {arch!r} is not available on this machine (Taichi fell back to the CPU); use --arch cpu"
         )
-    _state["arch"] = arch
-    _state["math"] = mode
-    return arch
+    runs = resolved_arch(arch, getattr(got, "name", str(got)))
+    if runs != arch:  # "gpu" became vulkan, metal or opengl: no float64 libm there (math_mode)
+        mode = polymath.MODE = math_mode(runs, math)
+    _state.update(asked=arch, arch=runs, math=mode)
+    return runs

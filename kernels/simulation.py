@@ -335,9 +335,10 @@ class Ensemble:
         self.window_samples = max(int(window_samples), 1)
         self.hslot = runtime.field(ti.i32, n)
         # issue 27 item 4: the per-phase steps (static) and the reduction over the live members
-        # that schedule() writes: [min phase ticks, earliest ignition to come [s], live, debris flying]
+        # that scheduled_step() carries: [min phase ticks, earliest ignition to come [s], live,
+        # debris flying, the step's start tick, run over (1), the step's end tick]
         self.schedule_spec = tuple(sys.num.schedule)
-        self.sched = ti.field(ti.f64, shape=4)
+        self.sched = ti.field(ti.f64, shape=7)
         self.hist = ti.field(ti.f64, shape=(self.n_hist, self.window_samples, len(self.history)))
         # packed host transfers (transfer_layout): in, the tables and runtime scalars with the
         # members' inputs and small state (one copy kernel to compile, not two); out, the small
@@ -1771,26 +1772,56 @@ class Ensemble:
                     self.deb_v[i, d, c] = v1[c]
                 self.deb_h[i][d] = h1
 
+    @ti.func
+    def member_step(self, i, k, tick, mult, k0_sample, decimation, n_total):
+        """Member i's step k from tick ``tick`` over ``mult`` base steps: its separated stages fly
+        on (issue 14), then its own step when it is running; the step at tick n_total (t =
+        duration) only evaluates and records the outputs."""
+        if ti.static(len(self.track_stage) > 0):  # issue 14: the separated stages fly on
+            if tick < n_total:
+                self.debris_step(i, tick, mult)
+        if self.status[i] == RUNNING:
+            self.step(i, k, tick, mult, k0_sample, decimation, n_total)
+
     @ti.kernel
     def advance(
-        self, k0: ti.i32, n_steps: ti.i32, tick0: ti.i32, mult: ti.i32, k0_sample: ti.i32, decimation: ti.i32,
-        n_active: ti.i32, n_total: ti.i32,
-    ):  # fmt: skip
-        """Advance every running member over steps k0 .. k0 + n_steps - 1 (parallel over members),
-        step k0 + j from tick tick0 + j mult over mult base steps (issue 27 item 4: the uniform
-        grid is tick0 = k0, mult = 1; the per-phase grid one step per launch); the step at tick
-        n_total (t = duration) only evaluates and records the outputs.
+        self, k0: ti.i32, n_steps: ti.i32, k0_sample: ti.i32, decimation: ti.i32, n_active: ti.i32, n_total: ti.i32
+    ):
+        """Advance every running member over steps k0 .. k0 + n_steps - 1 of the uniform grid
+        (step k from tick k over one base step; parallel over members).
 
         Only the first n_active slots hold members (the rest is capacity padding); looping over
         them alone keeps the threads' shares of real work equal."""
         for i in range(n_active):
             for j in range(n_steps):
-                k, tick = k0 + j, tick0 + j * mult
-                if ti.static(len(self.track_stage) > 0):  # issue 14: the separated stages fly on
-                    if tick < n_total:
-                        self.debris_step(i, tick, mult)
-                if self.status[i] == RUNNING:
-                    self.step(i, k, tick, mult, k0_sample, decimation, n_total)
+                self.member_step(i, k0 + j, k0 + j, 1, k0_sample, decimation, n_total)
+
+    @ti.kernel
+    def scheduled_step(self, k: ti.i32, k0_sample: ti.i32, decimation: ti.i32, n_active: ti.i32, n_total: ti.i32):
+        """Issue 27 item 4: step k of the per-phase grid in one launch, twin of reference run's
+        loop with schedule_tick. ``sched`` carries the grid between launches: [0:4] the
+        reduction over the members running at the step's start tick sched[4] (min phase ticks,
+        earliest ignition to come [s], running count, members with a tracked stage flying), then
+        the step's end tick sched[6] (system.next_tick of system.ignition_tick), every member's
+        step, and sched[4] = sched[6]; sched[5] = 1 once the run is over (nothing running or
+        flying, or the step at tick n_total done), after which a launch does nothing. The host
+        sets sched to 0 before the first step and reads it every window."""
+        self.sched[0] = 2.0**62
+        self.sched[1] = ti.math.inf
+        self.sched[2] = 0.0
+        self.sched[3] = 0.0
+        for i in range(n_active):
+            if self.sched[5] == 0.0:
+                self.schedule_member(i, ti.cast(self.sched[4], ti.i32))
+        self.next_scheduled_tick(n_total)
+        for i in range(n_active):
+            if self.sched[5] == 0.0:
+                tick = ti.cast(self.sched[4], ti.i32)
+                self.member_step(i, k, tick, ti.cast(self.sched[6], ti.i32) - tick, k0_sample, decimation, n_total)
+        if self.sched[5] == 0.0:
+            self.sched[4] = self.sched[6]
+            if self.sched[6] > n_total:
+                self.sched[5] = 1.0
 
     @ti.func
     def member_phase(self, i, t):
@@ -1837,26 +1868,42 @@ class Ensemble:
                 m = ti.max(m, n)
         return m
 
-    @ti.kernel
-    def schedule(self, n_active: ti.i32, tick: ti.i32):
-        """Issue 27 item 4, twin of reference schedule_tick's reduction: over the running members
-        at tick ``tick`` into ``sched``: [min phase_ticks, earliest ignition to come [s], running count, members with a
-        tracked stage flying] (the host's system.next_tick makes the step from it)."""
-        self.sched[0] = 2.0**62
-        self.sched[1] = ti.math.inf
-        self.sched[2] = 0.0
-        self.sched[3] = 0.0
-        for i in range(n_active):
-            if self.status[i] == RUNNING:
-                stage, coast, h, ign = self.member_phase(i, tick * self.cst("num.dt"))
-                m = self.phase_ticks(stage, coast, h)
-                ti.atomic_min(self.sched[0], ti.cast(m, ti.f64))
-                ti.atomic_min(self.sched[1], ign)
-                ti.atomic_add(self.sched[2], 1.0)
-            if ti.static(len(self.track_stage) > 0):
-                for d in ti.static(range(len(self.track_stage))):
-                    if self.deb_flying[i][d] == 1:
-                        ti.atomic_add(self.sched[3], 1.0)
+    @ti.func
+    def schedule_member(self, i, tick):
+        """Member i's share of the reduction over the members in ``sched`` at tick ``tick``
+        (twin of reference schedule_tick's): its phase ticks and next ignition when running, its
+        tracked stages flying."""
+        if self.status[i] == RUNNING:
+            stage, coast, h, ign = self.member_phase(i, tick * self.cst("num.dt"))
+            m = self.phase_ticks(stage, coast, h)
+            ti.atomic_min(self.sched[0], ti.cast(m, ti.f64))
+            ti.atomic_min(self.sched[1], ign)
+            ti.atomic_add(self.sched[2], 1.0)
+        if ti.static(len(self.track_stage) > 0):
+            for d in ti.static(range(len(self.track_stage))):
+                if self.deb_flying[i][d] == 1:
+                    ti.atomic_add(self.sched[3], 1.0)
+
+    @ti.func
+    def next_scheduled_tick(self, n_total):
+        """Twin of the host's end tick of a scheduled step (reference schedule_tick):
+        sched[6] = system.next_tick(tick, m, system.ignition_tick(t_ign, dt), n_total) from the
+        reduction in sched[0:4] at tick sched[4] when a member runs, tick + 1 otherwise (only
+        separated stages flying, or the last step at n_total); sched[5] = 1 when nothing runs
+        or flies. Serial (one thread)."""
+        if self.sched[5] == 0.0:
+            tick = ti.cast(self.sched[4], ti.i32)
+            nxt = tick + 1
+            if self.sched[2] == 0.0 and self.sched[3] == 0.0:
+                self.sched[5] = 1.0
+            elif tick < n_total and self.sched[2] > 0.0:
+                m = ti.cast(self.sched[0], ti.i32)
+                n_ign = ti.cast(n_total, ti.f64)
+                t_ign = self.sched[1]
+                if ti.abs(t_ign) < ti.math.inf:
+                    n_ign = ti.min(ti.ceil(t_ign / self.cst("num.dt") - 1e-9), n_ign)
+                nxt = ti.max(tick + 1, ti.min((tick // m + 1) * m, ti.cast(n_ign, ti.i32), n_total))
+            self.sched[6] = ti.cast(nxt, ti.f64)
 
 
 __all__ = ["Ensemble"]

@@ -168,7 +168,7 @@ def profile(n: int, t_state: float, reps: int, repeats: int, with_ops: bool = Tr
     steps = []
     for _ in range(repeats):  # the whole step, continuing the flight from t_state
         t0 = time.perf_counter()
-        ens.advance(k_state, reps, k_state, 1, 0, 1, n, k_state + 10 * reps * repeats)
+        ens.advance(k_state, reps, 0, 1, n, k_state + 10 * reps * repeats)
         ti.sync()
         steps.append(time.perf_counter() - t0)
         k_state += reps

@@ -126,6 +126,20 @@ def test_math_mode_choice(monkeypatch):
         runtime.math_mode("vulkan", "libm")
 
 
+def test_gpu_takes_the_math_of_the_arch_taichi_chose(monkeypatch):
+    """init("gpu") runs on whatever Taichi chose; the math mode (and the SPIR-V workarounds)
+    follow that arch: poly where "gpu" became vulkan, an explicit libm there refused."""
+    from taichi_launch.kernels import runtime
+
+    monkeypatch.delenv("TL_KERNEL_MATH", raising=False)
+    assert runtime.resolved_arch("gpu", "vulkan") == "vulkan" and runtime.resolved_arch("gpu", "cuda") == "cuda"
+    assert runtime.resolved_arch("cpu", "x64") == "cpu" and runtime.resolved_arch("vulkan", "vulkan") == "vulkan"
+    assert runtime.math_mode(runtime.resolved_arch("gpu", "vulkan")) == "poly"
+    assert runtime.math_mode(runtime.resolved_arch("gpu", "cuda")) == "libm"
+    with pytest.raises(ValueError, match="vulkan backend has no float64 libm"):
+        runtime.math_mode(runtime.resolved_arch("gpu", "vulkan"), "libm")
+
+
 def test_a_stale_cache_lock_is_removed_and_a_fresh_one_kept(tmp_path, monkeypatch):
     """Taichi's offline-cache lock left by a killed process (older than STALE_LOCK_S) is removed
     before the next run; a lock of a run writing its cache now is left alone."""
