@@ -29,6 +29,26 @@ def write_edited(path: Path, text: str, edits) -> Path:
     return path
 
 
+#: The suite's heaviest files (CPU seconds of a whole `./tl test --durations=150` run on the
+#: project's 2-core host, 2026-12-24, heaviest first). Under ``--dist loadfile`` each worker takes
+#: the next file in collection order; collected alphabetically, the heaviest ones came last and
+#: one worker ran them alone while the other idled. They are collected first, in this order
+#: (longest-processing-time-first scheduling); every other file keeps its place after them.
+HEAVY_FIRST = (
+    "test_cli_campaign.py", "test_parity_simulation.py", "test_campaign.py", "test_simulation.py",
+    "test_parity_actuator.py", "test_no_traps.py", "test_running_loads.py", "test_closed_loop_guidance.py",
+    "test_parity_staging.py", "test_job_arrays.py", "test_uq_campaign.py", "test_bench.py", "test_loads.py",
+    "test_aero_stages.py", "test_6dof.py", "test_scaleout.py", "test_parity_debris.py", "test_stage_aero.py",
+    "test_orbital_ascent.py", "test_robustness.py",
+)  # fmt: skip
+
+
+def pytest_collection_modifyitems(config, items):
+    """Collect HEAVY_FIRST's files first (see there); a stable sort, the same in every worker."""
+    rank = {name: i for i, name in enumerate(HEAVY_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
+
+
 @pytest.fixture(scope="session")
 def ti_cpu():
     """Initialise Taichi (CPU, f64) once for the whole session; returns the taichi module.
