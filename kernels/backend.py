@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from taichi_launch import system as S
+from taichi_launch.core import system as S
 from taichi_launch.kernels import runtime
 
 #: History samples per window at most (the history field's length; a window is

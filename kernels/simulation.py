@@ -5,7 +5,7 @@ shared read-only tables, and the ONE kernel that advances time: ``advance(k0, n,
 members in parallel (outer loop) over a window of n steps (serial inner loop), in the order of
 design.md "One time step" - the same order as :mod:`taichi_launch.reference.simulation`, whose
 docstrings are the specification. Fields, records and the history layout come from the
-declarations of :mod:`taichi_launch.system` (state variables, outputs, quantities, history
+declarations of :mod:`taichi_launch.core.system` (state variables, outputs, quantities, history
 columns, runtime constants); compile-time options (the System's static fields: turbulence
 variant, altitude model, attitude scheme, guidance mode, switches) are ``ti.static``.
 """
@@ -13,7 +13,9 @@ variant, altitude model, attitude scheme, guidance mode, switches) are ``ti.stat
 import numpy as np
 import taichi as ti
 
-from taichi_launch import system as S
+from taichi_launch.core import system as S
+from taichi_launch.core.setup import MEMBER_SCALARS
+from taichi_launch.core.system import BURNOUT, DIVERGED, IMPACT, LIFTOFF_MARGIN_M, RUNNING
 from taichi_launch.kernels import (
     actuator,
     aero,
@@ -48,8 +50,6 @@ from taichi_launch.reference.staging import (
     jettison_constant,
     separation_constant,
 )
-from taichi_launch.setup import MEMBER_SCALARS
-from taichi_launch.system import BURNOUT, DIVERGED, IMPACT, LIFTOFF_MARGIN_M, RUNNING
 
 vec3 = ti.math.vec3
 mat3 = ti.math.mat3
@@ -211,7 +211,7 @@ def unpack(where: dict, bufs: tuple[np.ndarray, np.ndarray]) -> dict[str, np.nda
 class Ensemble:
     """Fields and kernel for one System structure (built on the host after runtime.init).
 
-    sys: the host System (taichi_launch.system); capacity: members; history_capacity:
+    sys: the host System (taichi_launch.core.system); capacity: members; history_capacity:
     recorded members; window_samples: history samples per window.
     """
 

@@ -1,5 +1,5 @@
 """Cost of each aero option of issue 13 on the kernel, measured side by side with the machinery
-of ``taichi-launch bench`` (taichi_launch.bench: its workload, warm-up and timing).
+of ``taichi-launch bench`` (taichi_launch.tools.bench: its workload, warm-up and timing).
 
 Run ``python scripts/bench_aero.py [--members N] [--steps S] [--repeats R]``. Every configuration
 is the bench workload (reference launcher from the pad, moderate wind, `thesis` turbulence, TVC,
@@ -90,8 +90,8 @@ def main(argv=None) -> int:
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--out", type=Path, default=ROOT / "reports" / "bench")
     args = p.parse_args(argv)
-    from taichi_launch import bench
     from taichi_launch.kernels.backend import Session
+    from taichi_launch.tools import bench
 
     base = dict(bench.WORKLOAD)
     with tempfile.TemporaryDirectory() as tmp:

@@ -36,7 +36,7 @@ RC, VC = ["r_x", "r_y", "r_z"], ["v_x", "v_y", "v_z"]
 
 def _vehicle_copy(path: str, period: float) -> Path:
     """A copy of the campaign's vehicle file with ``[control] period_s`` set (absolute paths)."""
-    from taichi_launch.campaign_config import load_campaign
+    from taichi_launch.batch.config import load_campaign
 
     vehicle = Path(load_campaign(path).config["vehicle"]["file"])
     text = vehicle.read_text()
@@ -51,8 +51,8 @@ def _vehicle_copy(path: str, period: float) -> Path:
 def _fly(path, sets, backend):
     """One member without dispersions, history every step: (summary row, last history row, wall s)."""
     from taichi_launch import api
-    from taichi_launch import setup as _setup
-    from taichi_launch.campaign_config import load_campaign
+    from taichi_launch.batch.config import load_campaign
+    from taichi_launch.core import setup as _setup
 
     camp = load_campaign(path, overrides=sets)
     setup = camp.setup(_setup.make_members(1), history_members=[0])
@@ -80,7 +80,7 @@ def _errors(df: pd.DataFrame, ref: pd.Series, tag: str) -> None:
 
 def schedule_study(path: str, name: str, a) -> pd.DataFrame:
     """The --schedule study (module docstring)."""
-    from taichi_launch.campaign_config import load_campaign
+    from taichi_launch.batch.config import load_campaign
 
     sim = load_campaign(path).config["simulation"]
     base, sched = float(sim["dt_s"]), list(sim["dt_schedule"])

@@ -13,7 +13,7 @@ import os
 import numpy as np
 import pandas as pd
 
-from taichi_launch import statistics as st
+from taichi_launch.analysis import statistics as st
 
 R = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "reports")
 OUT = f"{R}/chapter6"

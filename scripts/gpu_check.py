@@ -9,7 +9,7 @@ Ready to run on a machine with an NVIDIA GPU (the ``device`` tool's machines):
 What it writes under ``--out`` (default ``reports/gpu/<date-time>/``):
 
 - ``device.json``: the GPU (``nvidia-smi``'s name, driver, memory), Taichi's version, the host;
-- ``bench-cuda.csv``: per member count, the bench workload (``taichi_launch.bench``: reference
+- ``bench-cuda.csv``: per member count, the bench workload (``taichi_launch.tools.bench``: reference
   launcher, moderate wind, thesis turbulence, TVC, 600 steps of 1/60 s from the pad) on the
   kernel on ``cuda``: median seconds of ``--repeats`` runs after a warm-up run (the compile is
   timed apart, ``compile_s``), member-steps/s;
@@ -70,8 +70,8 @@ def bench_rows(members: list[int], steps: int, repeats: int) -> list[dict]:
     """The bench workload on cuda at each member count: compile (first run) and median run."""
     import numpy as np
 
-    from taichi_launch import bench
     from taichi_launch.kernels.backend import Session
+    from taichi_launch.tools import bench
 
     session = Session("cuda")
     rows = []

@@ -1,7 +1,7 @@
 """Write docs/columns.md: every output column (history, summary, end state, envelopes) with its
-unit and frame, generated from the declarations in taichi_launch/system.py (HISTORY,
+unit and frame, generated from the declarations in taichi_launch/core/system.py (HISTORY,
 HISTORY_GEODETIC, HISTORY_DERIVED, QUANTITY_DECL, FINAL, STATE_VARS, FLAG_COUNTERS,
-FLIGHT, the event and stage-load patterns) and the descriptions of taichi_launch/export.py.
+FLIGHT, the event and stage-load patterns) and the descriptions of taichi_launch/analysis/export.py.
 
     python scripts/make_column_docs.py            # writes docs/columns.md
     python scripts/make_column_docs.py --check    # exit 1 when docs/columns.md is not current
@@ -14,10 +14,10 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from taichi_launch import export
-from taichi_launch import system as S
+from taichi_launch.analysis import export
+from taichi_launch.core import system as S
+from taichi_launch.core.setup import INITIAL_DISPERSIBLE, MEMBER_SCALARS
 from taichi_launch.results import ENVELOPE_KEYS
-from taichi_launch.setup import INITIAL_DISPERSIBLE, MEMBER_SCALARS
 
 PAGE = Path(__file__).resolve().parents[1] / "docs" / "columns.md"
 
@@ -80,7 +80,7 @@ def page() -> str:
     lines = [
         "# Output columns",
         "",
-        "Every column of a run's results, GENERATED from the declarations in `taichi_launch/system.py`",
+        "Every column of a run's results, GENERATED from the declarations in `taichi_launch/core/system.py`",
         "by `scripts/make_column_docs.py` (`tests/test_docs_site.py` fails when this page and the",
         "declarations differ). Units are SI, angles in radians (degrees only in option names ending",
         "`_deg`). Frames: ECI is the ECEF frame rotated back by the Earth rotation angle `theta_era` (a",

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from taichi_launch import api
-from taichi_launch import system as S
+from taichi_launch.core import system as S
 from taichi_launch.reference import simulation as sim
 from taichi_launch.reference import thrust
 

@@ -16,12 +16,11 @@ import logging
 
 import numpy as np
 
-from taichi_launch import options as _options
 from taichi_launch import resources as _resources
 from taichi_launch import results as _results
 from taichi_launch.constants import G0
-from taichi_launch.errors import InputError
-from taichi_launch.setup import (
+from taichi_launch.core import options as _options
+from taichi_launch.core.setup import (
     MEMBER_SCALARS,
     NO_END,
     AnalysisWindow,
@@ -35,6 +34,7 @@ from taichi_launch.setup import (
     default_atmosphere,
     make_members,
 )
+from taichi_launch.errors import InputError
 
 #: The shipped data folder (installed package data or the checkout's data/, see resources).
 REPO_DATA = _resources.shipped_dir("data")
@@ -108,8 +108,8 @@ def make_setup(
     """Build a validated Setup from the campaign file's sections or their flat keywords.
 
     The options are the campaign file's (docs/options.md, generated from the one schema in
-    ``taichi_launch.options``): a section is a keyword named after it, given as a dict of the
-    file's keys or as an [Section][taichi_launch.options.Section] record, so that ``[site] lat_deg = 10``,
+    ``taichi_launch.core.options``): a section is a keyword named after it, given as a dict of the
+    file's keys or as an [Section][taichi_launch.core.options.Section] record, so that ``[site] lat_deg = 10``,
     ``--set site.lat_deg=10`` and ``make_setup(site={"lat_deg": 10})`` are the same option. Every
     option with a flat keyword (the table's ``make_setup`` column: ``lat_deg``, ``duration``,
     ``turbulence``, ...) may be given as that keyword instead; an option given both ways, an
@@ -153,7 +153,7 @@ def make_setup(
     Earth-relative velocity and rates) is held there until its thrust exceeds its weight; a body
     at rest above its ground (``h_m=9144, ground_m=0``: a drop test) falls. Without ``ground_m``
     the ground is the site: a vehicle at rest there that cannot lift off is warned of (logger
-    ``taichi_launch.setup``). With aero off the vehicle needs no aerodynamic table.
+    ``taichi_launch.core.setup``). With aero off the vehicle needs no aerodynamic table.
     ``history_members``: a count (the first N members) or member indices (default: the first 16).
 
     Examples

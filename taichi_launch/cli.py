@@ -97,7 +97,7 @@ def _writable_folder(out: Path, force: bool, option: str = "--out", create: bool
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        from taichi_launch import storage
+        from taichi_launch.batch import storage
 
         raise storage.io_error(exc, out, resume=False) from None
     return out
@@ -150,8 +150,8 @@ def _add_simulate(sub, common):
     )
     p.add_argument("--k-north", type=FLOAT, default=1.0, metavar="X", help="north mean-wind scale [-] (default 1)")
     p.add_argument("--k-east", type=FLOAT, default=1.0, metavar="X", help="east mean-wind scale [-] (default 1)")
-    # every simulation option of the one schema (taichi_launch/options.py, docs/options.md)
-    from taichi_launch import options
+    # every simulation option of the one schema (taichi_launch/core/options.py, docs/options.md)
+    from taichi_launch.core import options
 
     options.add_cli_flags(p)
     p.add_argument(
@@ -179,7 +179,10 @@ def cmd_simulate(args) -> int:
     """Run the trajectories, write the files, print the summary table (deg, kPa, kN)."""
     import numpy as np
 
-    from taichi_launch import api, export, limits, options, plots
+    from taichi_launch import api
+    from taichi_launch.analysis import export, plots
+    from taichi_launch.batch import limits
+    from taichi_launch.core import options
 
     kw = options.cli_keywords(args)
     wind = api.DEFAULT_WIND if args.wind is None else (None if args.wind.lower() == "none" else args.wind)
@@ -196,10 +199,10 @@ def cmd_simulate(args) -> int:
     out = _writable_folder(Path(args.out), args.force, create=False) if args.out else None
     log.debug("simulate: %d member(s) x %g s on %s", len(args.seed), duration, args.backend)
     if args.backend == "taichi":
-        from taichi_launch.campaign import compile_message
+        from taichi_launch.batch.run import compile_message
 
         log.info(compile_message())
-    from taichi_launch.campaign import RunProgress
+    from taichi_launch.batch.run import RunProgress
 
     where = "the numpy reference" if args.backend == "numpy" else f"the Taichi kernel ({args.arch})"
     setup = api.make_setup(  # checked before anything is said (a bad input: its one error line)
@@ -258,8 +261,8 @@ MEMBER_TABLE = (
 def _window_rule_of(kw: dict) -> str:
     """The analysis window's rule of a simulate run in words (its --window-* flags, else the
     options' defaults; report.window_rule)."""
-    from taichi_launch import options
-    from taichi_launch.report import window_rule
+    from taichi_launch.analysis.report import window_rule
+    from taichi_launch.core import options
 
     window = {o.name: kw.get(o.kw, o.default) if o.kw else o.default for o in options.OPTIONS if o.section == "window"}
     return window_rule(window, kw.get("gate_airspeed", options.default("gate_airspeed")), why=False)
@@ -286,7 +289,8 @@ def print_peaks(row, heading: str) -> None:
     of the analysis window."""
     import math
 
-    from taichi_launch import statistics, system
+    from taichi_launch.analysis import statistics
+    from taichi_launch.core import system
 
     print(heading)
     print(f"  {'quantity':<12} {'peak':>10} {'unit':<8} {'t[s]':>7} {'h[km]':>7} {'Mach[-]':>7}  on window edge")
@@ -314,7 +318,7 @@ def _print_member_table(s) -> None:
     and a '*' on every peak that sits on the analysis window's first or last step."""
     import numpy as np
 
-    from taichi_launch import statistics
+    from taichi_launch.analysis import statistics
 
     cols = [(q, f"{h}[{statistics.display_value(q)[0].replace(' ', '')}]") for q, h in MEMBER_TABLE]
     widths = [max(len(h), 10) for _, h in cols]
@@ -426,7 +430,7 @@ def _list_campaigns() -> int:
     import tomllib
 
     from taichi_launch import resources
-    from taichi_launch.campaign_config import load_campaign
+    from taichi_launch.batch.config import load_campaign
 
     rows = []
     for name, path in resources.shipped_campaigns().items():
@@ -452,9 +456,9 @@ def _list_campaigns() -> int:
 
 def cmd_campaign(args) -> int:
     """Run or resume the campaign, print its statistics and the report's path."""
-    from taichi_launch import campaign as camp
     from taichi_launch import resources
-    from taichi_launch.campaign_config import load_campaign
+    from taichi_launch.batch import run as camp
+    from taichi_launch.batch.config import load_campaign
 
     if args.list:
         return _list_campaigns()
@@ -546,7 +550,7 @@ def cmd_campaign(args) -> int:
 @contextlib.contextmanager
 def _executor(args):
     """The executor of --workers N (local processes) or --scheduler ADDRESS (a Dask cluster)."""
-    from taichi_launch import campaign as camp
+    from taichi_launch.batch import run as camp
 
     if args.scheduler is None:
         with camp.local_executor(args.workers, args.backend, args.arch) as ex:
@@ -567,7 +571,7 @@ def _executor(args):
 
 def _print_chunks_run(part, campaign) -> None:
     """What a --chunks run did, and what the folder still lacks."""
-    from taichi_launch.campaign import format_chunks
+    from taichi_launch.batch.run import format_chunks
 
     n = len(campaign.chunks())
     done = []
@@ -591,8 +595,8 @@ def _insertion_line(s) -> str:
     deg) and how many reached orbit."""
     import math
 
-    from taichi_launch.report import value_span
-    from taichi_launch.system import ORBIT_PERIGEE_MIN_M
+    from taichi_launch.analysis.report import value_span
+    from taichi_launch.core.system import ORBIT_PERIGEE_MIN_M
 
     deg = 180.0 / math.pi
     return (
@@ -606,7 +610,7 @@ def _insertion_line(s) -> str:
 
 
 def _print_campaign_summary(run) -> None:
-    from taichi_launch import statistics
+    from taichi_launch.analysis import statistics
 
     s = run.summary
     counts = s["status"].value_counts().to_dict()
@@ -631,14 +635,14 @@ def _print_campaign_summary(run) -> None:
         cols = ["unit", "n", "mean", "std", "min", "max", "P50", "P99", "P99_lo", "P99_hi"]
         print(table[cols].to_string(float_format=lambda x: f"{x:.4g}"))
         if run.manifest.get("flight_kind") == "unguided":  # issue 26: the flight products
-            from taichi_launch.report import FLIGHT_TABLE
+            from taichi_launch.analysis.report import FLIGHT_TABLE
 
             used = s[s["status"].isin(statuses)]
             flight = statistics.flight_statistics(used, FLIGHT_TABLE).set_index("quantity")
             print(flight[["n", "mean", "std", "min", "median", "max"]].to_string(float_format=lambda x: f"{x:.4g}"))
     if "orbit_perigee_altitude" in s:  # an orbital ascent: where it ends
         print(_insertion_line(s[s["status"].isin(statistics.DEFAULT_STATUSES)]))
-    from taichi_launch.report import window_edge_counts
+    from taichi_launch.analysis.report import window_edge_counts
 
     edges = window_edge_counts(s)
     edges = edges[edges.iloc[:, 1] > 0]
@@ -675,7 +679,7 @@ def _print_left_out(s, manifest: dict) -> None:
     envelopes' bins (``n_outside_<axis>``), as warnings."""
     import numpy as np
 
-    from taichi_launch.report import window_rule
+    from taichi_launch.analysis.report import window_rule
 
     if "window_start_s" in s:
         never = ~np.isfinite(s["window_start_s"].to_numpy(dtype=float))
@@ -718,7 +722,7 @@ def _print_left_out(s, manifest: dict) -> None:
 
 def _print_sensitivity(summary, dispersed) -> None:
     """A sensitivity campaign's Tables 6.1–6.3 (one row per case), not Monte Carlo statistics."""
-    from taichi_launch.report import sensitivity_tables
+    from taichi_launch.analysis.report import sensitivity_tables
 
     params = [p for p in dispersed if p != "seed" and p in summary.columns] or ["member"]
     for p, _, shown, held in sensitivity_tables(summary, params):
@@ -924,8 +928,8 @@ def _add_folder_commands(sub, common):
 
 def cmd_report(args) -> int:
     """Rebuild the report (and the one-file copy with --single-file)."""
-    from taichi_launch import campaign as camp
-    from taichi_launch import report
+    from taichi_launch.analysis import report
+    from taichi_launch.batch import run as camp
 
     html, md = camp.make_report(Path(args.out))
     print(f"report: {html} (and {md.name})")
@@ -938,8 +942,8 @@ def cmd_replay(args) -> int:
     """Replay one member; with --out write its history, summaries and figure."""
     import pandas as pd
 
-    from taichi_launch import campaign as camp
-    from taichi_launch.report import read_provenance, window_rule
+    from taichi_launch.analysis.report import read_provenance, window_rule
+    from taichi_launch.batch import run as camp
 
     dest = _writable_folder(Path(args.dest), args.force) if args.dest else None
     intro = f"replay: member {args.member} of {args.out} alone, {{duration}} s of flight on the numpy reference"
@@ -957,7 +961,7 @@ def cmd_replay(args) -> int:
     print(window_line(pd.DataFrame([r.new]), rule))
     print_peaks(r.new, f"peaks of member {args.member} (replayed; max |x| inside the window):")
     if dest is not None:
-        from taichi_launch import export, plots
+        from taichi_launch.analysis import export, plots
 
         export.write_parquet(r.history, dest / "history.parquet")
         export.write_csv(r.history, dest / "history.csv")
@@ -980,7 +984,7 @@ def cmd_replay(args) -> int:
 
 def cmd_export(args) -> int:
     """Export a campaign folder."""
-    from taichi_launch import export
+    from taichi_launch.analysis import export
 
     paths = export.export_campaign(Path(args.out), args.format, args.dest)
     for p in paths:
@@ -990,7 +994,7 @@ def cmd_export(args) -> int:
 
 def cmd_compare(args) -> int:
     """Compare two campaign folders; print the side-by-side table and the page's path."""
-    from taichi_launch import compare, report
+    from taichi_launch.analysis import compare, report
 
     a, b = Path(args.out_a), Path(args.out_b)
     dest = Path(args.dest) if args.dest else _reports() / f"compare-{a.name}-vs-{b.name}"
@@ -1127,8 +1131,8 @@ def _add_bench(sub, common):
 
 
 def cmd_bench(args) -> int:
-    """Run the benchmark (taichi_launch.bench)."""
-    from taichi_launch import bench
+    """Run the benchmark (taichi_launch.tools.bench)."""
+    from taichi_launch.tools import bench
 
     return bench.main(args)
 
@@ -1232,7 +1236,7 @@ def fail(exc: BaseException) -> int:
     """The one error exit: one line on stderr, status 2 (an OSError is worded by
     storage.io_error: the file, what happened, what to do)."""
     if isinstance(exc, OSError):
-        from taichi_launch import storage
+        from taichi_launch.batch import storage
 
         exc = storage.io_error(exc, resume=False)
     elif isinstance(exc, MemoryError):

@@ -12,9 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from taichi_launch import system as S
-from taichi_launch.reference import frames
-from taichi_launch.system import (
+from taichi_launch.core import system as S
+from taichi_launch.core.system import (
     BURNOUT,
     DIVERGED,
     FINAL_COLUMNS,
@@ -27,6 +26,7 @@ from taichi_launch.system import (
     STATUS,
     RawResults,
 )
+from taichi_launch.reference import frames
 
 __all__ = [
     "QUANTITIES",
@@ -51,7 +51,7 @@ __all__ = [
 
 
 def __getattr__(name):
-    # HISTORY_COLUMNS / HISTORY_INDEX follow the (extensible) declaration in taichi_launch.system
+    # HISTORY_COLUMNS / HISTORY_INDEX follow the (extensible) declaration in taichi_launch.core.system
     if name in ("HISTORY_COLUMNS", "HISTORY_INDEX", "HISTORY_UNITS"):
         return getattr(S, name)
     raise AttributeError(name)

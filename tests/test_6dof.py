@@ -285,7 +285,7 @@ def test_initial_attitude_rates_and_velocity_frames():
         v0_frame="ned",
         history_members=[0, 1],
     )
-    from taichi_launch import system
+    from taichi_launch.core import system
 
     sys = system.build_system(setup)
     st = system.initial_state(setup, sys)

@@ -19,7 +19,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import curve_fit
 
 from taichi_launch import api
-from taichi_launch import system as S
+from taichi_launch.core import system as S
 from taichi_launch.reference import simulation as rsim
 
 CM_ALPHA = -2.0  # 1/rad

@@ -16,7 +16,7 @@ from scipy.interpolate import RegularGridInterpolator
 from scipy.spatial.transform import Rotation
 
 from taichi_launch import api
-from taichi_launch import system as S
+from taichi_launch.core import system as S
 from taichi_launch.errors import InputError
 from taichi_launch.inputs.aero_csv import VARIABLES, load_aero_csv, load_aero_nd_csv
 from taichi_launch.inputs.vehicle_toml import load_vehicle
@@ -455,8 +455,8 @@ def test_generated_tables_equal_their_generator():
 def test_aero_factors_disperse_per_member(tmp_path):
     """The contributions' factors are dispersible runtime constants (issue 15's mechanism): a
     member with aero.<name>.scale = 2 gets twice the aero force of one with 1, same state."""
+    from taichi_launch.core.setup import make_members
     from taichi_launch.reference import simulation as rsim
-    from taichi_launch.setup import make_members
 
     _vehicle(
         tmp_path, '[[aero]]\nname = "s"\naxes = "wind"\ntable = "s.csv"\n', {"s.csv": f"mach,cd\n0,{CD}\n6,{CD}\n"}
@@ -508,7 +508,7 @@ def test_sounding_rocket_is_statically_stable_and_flies_stable(tmp_path):
 def test_campaign_fingerprint_covers_the_contribution_tables(tmp_path):
     """A campaign resumed after an N-D table changed must not mix results: the fingerprint hashes
     every contribution's table (campaign_config.data_files)."""
-    from taichi_launch.campaign_config import load_campaign
+    from taichi_launch.batch.config import load_campaign
 
     _vehicle(
         tmp_path, '[[aero]]\nname = "s"\naxes = "wind"\ntable = "s.csv"\n', {"s.csv": f"mach,cd\n0,{CD}\n6,{CD}\n"}

@@ -27,8 +27,9 @@ import taichi as ti
 from conftest import write_edited
 from test_parity_simulation import _close  # 1e-9 relative, or of the column's scale near zero
 
-from taichi_launch import api, campaign_config
-from taichi_launch import system as S
+from taichi_launch import api
+from taichi_launch.batch import config as campaign_config
+from taichi_launch.core import system as S
 from taichi_launch.errors import InputError
 from taichi_launch.inputs.aero_csv import VARIABLES
 from taichi_launch.inputs.vehicle_toml import load_vehicle

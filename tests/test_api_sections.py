@@ -9,10 +9,11 @@ import json
 import numpy as np
 import pytest
 
-from taichi_launch import api, options
-from taichi_launch.campaign_config import load_campaign
+from taichi_launch import api
+from taichi_launch.batch.config import load_campaign
+from taichi_launch.core import options
+from taichi_launch.core.setup import differences
 from taichi_launch.errors import InputError
-from taichi_launch.setup import differences
 
 #: The campaign every case starts from (two members, a short flight); a case's keys replace these.
 BASE = {"campaign": {"members": 2}, "simulation": {"duration_s": 0.5}}

@@ -149,7 +149,7 @@ def test_atmosphere_loader_never_tracebacks(tree):
 
 
 def test_campaign_loader_never_tracebacks(tree):
-    from taichi_launch.campaign_config import load_campaign
+    from taichi_launch.batch.config import load_campaign
 
     _sweep(tree, "campaigns/mc_seed.toml", lambda p: load_campaign(p, ["campaign.members=2"]))
 
@@ -161,8 +161,8 @@ def folders(tmp_path_factory):
     one with a damaged manifest, and a plain file."""
     import pandas as pd
 
-    from taichi_launch import campaign as camp
-    from taichi_launch.campaign_config import load_campaign
+    from taichi_launch.batch import run as camp
+    from taichi_launch.batch.config import load_campaign
 
     root = tmp_path_factory.mktemp("cli")
     c = load_campaign(

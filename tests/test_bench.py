@@ -1,6 +1,6 @@
 """taichi-launch bench --end-to-end: a campaign as a user runs it, cold and warm cache."""
 
-from taichi_launch import bench
+from taichi_launch.tools import bench
 
 
 def test_end_to_end_runs_the_campaign_cold_then_warm():
@@ -19,7 +19,7 @@ def test_campaign_bench_reports_the_schedule_and_the_uniform_grid():
     """bench --campaign on a campaign with a per-phase schedule (issue 27 item 4): one run gives
     rows for both grids and both backends, the member-steps the members flew (every step at
     2 base steps: half the uniform grid's), the same on the kernel and on numpy."""
-    from taichi_launch.bench import campaign_bench
+    from taichi_launch.tools.bench import campaign_bench
 
     sets = ["simulation.duration_s=1.0", "simulation.dt_schedule=[{dt_s = 0.03333333333333333}]"]
     df = campaign_bench("mc_seed", 2, 1, 1, overrides=sets)

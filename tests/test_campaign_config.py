@@ -13,9 +13,9 @@ import pytest
 from scipy import stats
 
 from taichi_launch import api
-from taichi_launch.campaign_config import load_campaign
+from taichi_launch.batch.config import load_campaign
+from taichi_launch.core.setup import MEMBER_SCALARS
 from taichi_launch.errors import InputError
-from taichi_launch.setup import MEMBER_SCALARS
 
 REPO = Path(__file__).resolve().parents[1]
 CAMPAIGNS = REPO / "campaigns"

@@ -95,7 +95,7 @@ def test_simulate_writes_a_fresh_folder_per_run_with_units_in_every_header(tmp_p
     assert "q_max[kPa]" in p1.stdout and "alpha[deg]" in p1.stdout and "F_n[kN]" in p1.stdout and str(out) in p1.stdout
     h = pd.read_parquet(out / "history.parquet")
     assert set(h["member"]) == {0, 1}
-    from taichi_launch import export
+    from taichi_launch.analysis import export
 
     assert export.parquet_units(out / "history.parquet")["alpha"] == "rad"
     for name in ("history.csv", "summary.csv"):

@@ -140,7 +140,7 @@ def test_replay_out_writes_the_members_history_with_units_and_its_figure(work):
     p = run_cli(["replay", str(out), "--member", "4", "--out", str(dest)], work)
     assert p.returncode == 0, p.stdout + p.stderr
     assert "largest relative difference over the summary columns 0 " in p.stdout
-    from taichi_launch import export
+    from taichi_launch.analysis import export
 
     h, units = export.read_csv(dest / "history.csv")
     assert set(h["member"]) == {4} and units["alpha"] == "rad" and units["t"] == "s"
@@ -162,7 +162,7 @@ def test_export_csv_and_netcdf_round_trip_with_units(work):
     out = work / "reports" / "mc_seed"
     p = run_cli(["export", str(out), "--format", "csv"], work)
     assert p.returncode == 0, p.stderr
-    from taichi_launch import export
+    from taichi_launch.analysis import export
 
     s, units = export.read_csv(out / "export" / "summary.csv")
     ref = pd.read_parquet(out / "summary.parquet")
@@ -226,7 +226,7 @@ class _Clock:
 
 
 def test_progress_rate_excludes_the_compile():
-    from taichi_launch.campaign import Progress
+    from taichi_launch.batch.run import Progress
 
     clock = _Clock()
     p = Progress("x", n_members=4000, n_chunks=4, show=False, clock=clock)
@@ -252,7 +252,7 @@ def test_progress_rate_excludes_the_compile():
 
 
 def test_progress_counts_resumed_chunks_as_done_but_not_in_the_rate():
-    from taichi_launch.campaign import Progress
+    from taichi_launch.batch.run import Progress
 
     clock = _Clock()
     p = Progress("x", n_members=300, n_chunks=3, show=False, clock=clock)

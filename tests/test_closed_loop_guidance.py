@@ -18,8 +18,9 @@ import pytest
 from conftest import DATA, REPO, write_edited
 from scipy.integrate import quad, solve_ivp
 
-from taichi_launch import api, campaign_config
-from taichi_launch import system as S
+from taichi_launch import api
+from taichi_launch.batch import config as campaign_config
+from taichi_launch.core import system as S
 from taichi_launch.reference import guidance as rg
 
 MU = 3.986004418e14
@@ -162,7 +163,7 @@ def test_whole_ascent_nominal_insertion_within_tolerance(ti_cpu):
     Taichi kernel (~1,500 s of flight at 60 Hz) is cut off at the target energy and inserts
     within 1 km in perigee and apogee altitude and 0.05 deg in inclination of its target, the
     errors recomputed here from the insertion state with vis-viva and h = r x v."""
-    from taichi_launch.setup import make_members
+    from taichi_launch.core.setup import make_members
 
     c = campaign_config.load_campaign(
         REPO / "campaigns" / "whole_ascent.toml", overrides=["campaign.members=1", "turbulence.model=off"]

@@ -4,8 +4,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from taichi_launch import compare
-from taichi_launch import statistics as st
+from taichi_launch.analysis import compare
+from taichi_launch.analysis import statistics as st
 
 
 def _summary(values: dict, n: int) -> pd.DataFrame:
@@ -53,7 +53,7 @@ def test_trajectory_deviation_of_known_end_states():
     import numpy as np
     import pandas as pd
 
-    from taichi_launch.compare import trajectory_deviation
+    from taichi_launch.analysis.compare import trajectory_deviation
 
     def summary(alt, vd, lat):
         return pd.DataFrame(

@@ -1,4 +1,4 @@
-"""The data declarations of taichi_launch.system drive both backends (issue 8).
+"""The data declarations of taichi_launch.core.system drive both backends (issue 8).
 
 A fabricated state variable (the time integral of q_dyn) and a fabricated history column are
 declared through ``system.extended`` alone - no code in either backend - and appear, filled
@@ -9,8 +9,9 @@ full-rate history.
 import numpy as np
 import pytest
 
-from taichi_launch import api, system
-from taichi_launch.system import Column, Var
+from taichi_launch import api
+from taichi_launch.core import system
+from taichi_launch.core.system import Column, Var
 
 pytestmark = pytest.mark.slow  # compiles a whole-simulation kernel
 

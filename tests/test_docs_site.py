@@ -11,7 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from taichi_launch import api, system
+from taichi_launch import api
+from taichi_launch.core import system
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -20,7 +20,7 @@ import pytest
 from test_parity_simulation import assert_runs_agree  # 1e-9 relative, or of the column's scale
 
 from taichi_launch import api
-from taichi_launch import system as S
+from taichi_launch.core import system as S
 from taichi_launch.kernels.backend import Session
 from taichi_launch.reference import simulation as sim
 

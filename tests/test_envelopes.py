@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 
 from taichi_launch import api
-from taichi_launch import system as S
+from taichi_launch.core import system as S
 from taichi_launch.results import ENVELOPE_KEYS
 
 pytestmark = pytest.mark.slow

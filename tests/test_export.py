@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from taichi_launch import export
+from taichi_launch.analysis import export
 from taichi_launch.errors import InputError
 
 
@@ -87,7 +87,7 @@ def test_export_refuses_an_unknown_format_and_a_folder_without_results(tmp_path)
 
 
 def test_single_file_html_embeds_local_files_and_refuses_external_ones(tmp_path):
-    from taichi_launch import report
+    from taichi_launch.analysis import report
 
     (tmp_path / "figures").mkdir()
     png = b"\x89PNG\r\n\x1a\n" + b"0" * 20

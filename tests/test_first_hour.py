@@ -67,7 +67,7 @@ def test_a_user_campaign_names_shipped_data_by_prefix(tmp_path):
     """`shipped:<folder>/<file>` in a user's campaign file (any folder) names a shipped vehicle
     and wind; a shipped name that does not exist is a one-line InputError naming it."""
     from taichi_launch import resources
-    from taichi_launch.campaign_config import load_campaign
+    from taichi_launch.batch.config import load_campaign
     from taichi_launch.errors import InputError
 
     f = tmp_path / "mine.toml"
@@ -95,7 +95,7 @@ def test_a_user_campaign_names_shipped_data_by_prefix(tmp_path):
 
 
 def test_the_compile_message_gives_the_measured_range():
-    from taichi_launch import campaign
+    from taichi_launch.batch import run as campaign
 
     assert re.fullmatch(r"\d+-\d+ s", campaign.COLD_COMPILE_RANGE)
     assert campaign.COLD_COMPILE_RANGE in campaign.compile_message()
@@ -124,7 +124,7 @@ def test_parallel_workers_hide_taichis_cache_lock_warning(caplog):
     so in one line (Taichi's raw "[W ...] Lock .../ticache.lock failed" is not shown)."""
     import logging
 
-    from taichi_launch import campaign
+    from taichi_launch.batch import run as campaign
 
     with caplog.at_level(logging.INFO, logger="taichi_launch.campaign"):
         with campaign.local_executor(2, "numpy", "cpu") as ex:

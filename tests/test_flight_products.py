@@ -31,12 +31,13 @@ import pytest
 from conftest import DATA
 from scipy.integrate import solve_ivp
 
-from taichi_launch import api, report, stability
-from taichi_launch import statistics as st
-from taichi_launch import system as S
+from taichi_launch import api
+from taichi_launch.analysis import report, stability
+from taichi_launch.analysis import statistics as st
 from taichi_launch.constants import G0, MU_E, R_EQ
+from taichi_launch.core import system as S
+from taichi_launch.core.setup import make_members
 from taichi_launch.reference import atmosphere
-from taichi_launch.setup import make_members
 
 VEH = DATA / "vehicles" / "sounding_rocket.toml"
 T, ISP, M_PROP, M_DRY, A_REF = 40000.0, 240.0, 320.0, 250.0, np.pi * 0.18**2

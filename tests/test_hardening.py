@@ -24,8 +24,8 @@ import pandas as pd
 import pytest
 from conftest import REPO
 
-from taichi_launch import campaign as camp
 from taichi_launch import cli
+from taichi_launch.batch import run as camp
 
 CAMP = REPO / "campaigns" / "mc_seed_k_sigma.toml"
 VEH = REPO / "data" / "vehicles" / "reference_launcher.toml"
@@ -229,7 +229,7 @@ def test_force_deletes_only_the_files_it_wrote(tmp_path, capsys):
 
 
 def test_the_netcdf_export_stays_inside_the_folder(tmp_path, complete):
-    from taichi_launch import export
+    from taichi_launch.analysis import export
     from taichi_launch.errors import InputError
 
     out = tmp_path / "deep" / "out"
@@ -402,7 +402,7 @@ def test_the_cli_says_what_was_left_out(tmp_path, capsys):
 def test_the_full_disk_message_names_the_folder_and_its_own_free_space(tmp_path):
     import errno
 
-    from taichi_launch import storage
+    from taichi_launch.batch import storage
 
     exc = OSError(errno.ENOSPC, "No space left on device")  # as matplotlib raises it: no file name
     text = str(storage.io_error(exc, tmp_path / "report"))

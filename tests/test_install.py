@@ -43,7 +43,7 @@ def test_resolver_finds_the_checkout_folders_in_the_editable_layout():
 
 def test_every_shipped_campaign_loads_by_name():
     from taichi_launch import resources
-    from taichi_launch.campaign_config import load_campaign
+    from taichi_launch.batch.config import load_campaign
 
     for name in resources.shipped_campaigns():
         c = load_campaign(resources.campaign_file(name))

@@ -17,8 +17,8 @@ import pytest
 from conftest import REPO
 from test_scaleout import TABLES, _campaign
 
-from taichi_launch import campaign as camp
-from taichi_launch import storage
+from taichi_launch.batch import run as camp
+from taichi_launch.batch import storage
 
 
 @pytest.fixture(scope="module")

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from taichi_launch import api
-from taichi_launch import system as S
+from taichi_launch.core import system as S
 
 pytestmark = pytest.mark.slow
 
@@ -129,7 +129,7 @@ def test_an_end_gate_above_the_start_gate_is_refused():
 
 
 def test_clock_summary_against_hand_cases():
-    from taichi_launch.report import clock_summary
+    from taichi_launch.analysis.report import clock_summary
 
     c = clock_summary(np.radians([170.0, -170.0, 180.0, np.nan]))  # around +-180 deg: the mean is 180
     assert c["n"] == 3 and abs(abs(c["mean_deg"]) - 180.0) < 1e-9 and c["within_45"] == 1.0

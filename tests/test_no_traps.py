@@ -20,8 +20,8 @@ from scipy.integrate import solve_ivp
 from scipy.spatial.transform import Rotation
 
 from taichi_launch import api
-from taichi_launch import options as opts
-from taichi_launch import system as S
+from taichi_launch.core import options as opts
+from taichi_launch.core import system as S
 from taichi_launch.inputs.vehicle_toml import load_vehicle
 
 MU = 3.986004418e14  # m^3/s^2, the project's gravity (EGM/WGS-84 GM)
@@ -190,7 +190,7 @@ def test_derived_columns_are_declared_once_with_units():
         "v_north", "v_east", "v_down", "yaw", "pitch", "roll", "p", "q", "r", "rho", "sound_speed",
     )  # fmt: skip
     assert S.HISTORY_DERIVED_UNITS["rho"] == "kg/m^3" and S.HISTORY_DERIVED_UNITS["p"] == "rad/s"
-    from taichi_launch.export import HISTORY_UNITS
+    from taichi_launch.analysis.export import HISTORY_UNITS
 
     assert all(HISTORY_UNITS[c][0] == S.HISTORY_DERIVED_UNITS[c] for c in S.HISTORY_DERIVED_COLUMNS)
 

@@ -1,4 +1,4 @@
-"""The one option schema (taichi_launch/options.py) drives campaign files, make_setup, the CLI
+"""The one option schema (taichi_launch/core/options.py) drives campaign files, make_setup, the CLI
 and the docs; the 6-DOF options of issue 9 are refused with a one-line error naming the key."""
 
 import inspect
@@ -9,8 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from taichi_launch import api, options
-from taichi_launch.campaign_config import load_campaign
+from taichi_launch import api
+from taichi_launch.batch.config import load_campaign
+from taichi_launch.core import options
 from taichi_launch.errors import InputError
 
 REPO = Path(__file__).resolve().parents[1]
@@ -161,7 +162,7 @@ def test_campaign_disperses_the_initial_state_per_member(tmp_path):
     inputs and in the state at t = 0 (pitch 60 deg: away from the Euler singularity at 90)."""
     from scipy.spatial.transform import Rotation
 
-    from taichi_launch import system
+    from taichi_launch.core import system
 
     f = tmp_path / "c.toml"
     f.write_text(

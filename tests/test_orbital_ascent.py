@@ -18,10 +18,13 @@ import pytest
 from conftest import REPO
 from test_shipped_windows import check_loads_inside_the_window
 
-from taichi_launch import api, campaign, campaign_config, export, results
-from taichi_launch import statistics as st
-from taichi_launch import system as S
+from taichi_launch import api, results
+from taichi_launch.analysis import export
+from taichi_launch.analysis import statistics as st
+from taichi_launch.batch import config as campaign_config
+from taichi_launch.batch import run as campaign
 from taichi_launch.constants import G0, MU_E, R_EQ
+from taichi_launch.core import system as S
 
 DATA = REPO / "data"
 

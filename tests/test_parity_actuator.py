@@ -12,12 +12,12 @@ from test_actuator import ACTUATOR, _vehicle, analytic_step
 from test_parity_simulation import assert_runs_agree
 
 from taichi_launch import api
+from taichi_launch.core.setup import make_members
 from taichi_launch.kernels import actuator as ka
 from taichi_launch.kernels import guidance as kg
 from taichi_launch.kernels.backend import Session
 from taichi_launch.reference import actuator as ra
 from taichi_launch.reference import guidance as rg
-from taichi_launch.setup import make_members
 
 RTOL = 1e-12
 CAMPAIGNS = Path(__file__).resolve().parents[1] / "campaigns"
@@ -176,8 +176,8 @@ def test_load_relief_lowers_q_alpha_on_the_default_campaign(session):
     lower by more than 8 % and its peak running bending moment lower (measured at 500 members:
     P99 -14.7 % and -17.6 %, docs/models/guidance.md), and the trajectory deviates (the altitude
     at 60 s higher: the relief lofts it)."""
-    from taichi_launch import campaign as camp
-    from taichi_launch.campaign_config import load_campaign
+    from taichi_launch.batch import run as camp
+    from taichi_launch.batch.config import load_campaign
 
     over = ["campaign.members=4", "campaign.chunk_size=4", "simulation.duration_s=60"]
     base, relief = (

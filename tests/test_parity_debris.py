@@ -22,9 +22,10 @@ import taichi as ti
 from scipy.integrate import solve_ivp
 from test_parity_simulation import _close
 
-from taichi_launch import api, export
-from taichi_launch import setup as setup_mod
-from taichi_launch import system as S
+from taichi_launch import api
+from taichi_launch.analysis import export
+from taichi_launch.core import setup as setup_mod
+from taichi_launch.core import system as S
 from taichi_launch.errors import InputError
 from taichi_launch.inputs.vehicle_toml import load_vehicle
 from taichi_launch.kernels import debris as kd

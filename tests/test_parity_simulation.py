@@ -139,7 +139,7 @@ def _setup_e(n=32, duration=12.0):
     """Issue 13: the unguided sounding rocket from rail exit - N-D missile-convention body with
     Mach bands and damping, fins at their own (local) airflow with roll damping, a wind-axis
     drag increment - through transonic; milspec turbulence, cx/cn scales dispersed."""
-    from taichi_launch.setup import make_members
+    from taichi_launch.core.setup import make_members
 
     g = np.random.default_rng(5)
     members = make_members(

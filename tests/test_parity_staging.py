@@ -16,7 +16,7 @@ from test_parity_simulation import (
 )  # statuses; 1e-9 relative, or of the column's scale near zero
 
 from taichi_launch import api
-from taichi_launch import system as S
+from taichi_launch.core import system as S
 from taichi_launch.kernels import staging as ks
 from taichi_launch.kernels.backend import Session
 from taichi_launch.reference import staging as ref

@@ -28,12 +28,12 @@ import pytest
 from scipy.integrate import tplquad
 
 from taichi_launch import api
-from taichi_launch import system as S
+from taichi_launch.core import system as S
+from taichi_launch.core.setup import make_members
 from taichi_launch.errors import InputError
 from taichi_launch.inputs.vehicle_toml import load_vehicle
 from taichi_launch.reference import mass
 from taichi_launch.reference import simulation as sim
-from taichi_launch.setup import make_members
 
 HERE = Path(__file__).parent
 VEHICLE = HERE / "data" / "propellant_tanks.toml"
@@ -284,7 +284,7 @@ def test_a_dispersed_tank_too_small_for_its_propellant_is_refused():
 
 
 def test_density_is_a_campaign_path_of_liquid_and_grain_tanks_only(vehicle):
-    from taichi_launch.campaign_config import vehicle_paths
+    from taichi_launch.batch.config import vehicle_paths
 
     paths = vehicle_paths(vehicle)
     assert paths["vehicle.tanks.lox.density_kg_m3"][0] == "tank1.density"

@@ -13,9 +13,9 @@ import textwrap
 import pytest
 from conftest import REPO
 
-from taichi_launch import campaign as camp
-from taichi_launch import report
-from taichi_launch.campaign_config import campaign_from_definition, load_campaign
+from taichi_launch.analysis import report
+from taichi_launch.batch import run as camp
+from taichi_launch.batch.config import campaign_from_definition, load_campaign
 
 #: A campaign with every part of a definition: a sobol design, dispersions of three kinds (a
 #: member scalar, a vehicle path), a correlation, a window, a site azimuth and a stopping rule.

@@ -25,8 +25,8 @@ from scipy.optimize import brentq
 
 from taichi_launch import api
 from taichi_launch.constants import G0, MU_E, OMEGA_E, R_EQ
+from taichi_launch.core.setup import make_members
 from taichi_launch.reference import atmosphere, frames, rail
-from taichi_launch.setup import make_members
 
 VEH = DATA / "vehicles" / "sounding_rocket.toml"
 T, ISP, M0, A_REF = 40000.0, 240.0, 570.0, np.pi * 0.18**2

@@ -1,4 +1,4 @@
-"""Tests of taichi_launch.report: every number shown is recomputed here with numpy/pandas/scipy
+"""Tests of taichi_launch.analysis.report: every number shown is recomputed here with numpy/pandas/scipy
 from the same DataFrames; the HTML parses, is offline and its images exist; the Markdown matches."""
 
 from __future__ import annotations
@@ -12,8 +12,9 @@ import pandas as pd
 import pytest
 from scipy import stats as sps
 
-from taichi_launch import report, results
-from taichi_launch.setup import make_members
+from taichi_launch import results
+from taichi_launch.analysis import report
+from taichi_launch.core.setup import make_members
 
 QS = ("alpha", "beta", "q_dyn", "f_y")
 UNIT = {
@@ -456,7 +457,7 @@ def test_figures_drawn_in_workers_are_the_same_files(mc, tmp_path):
 def test_a_figure_error_in_a_worker_is_raised(tmp_path):
     """An error drawing a figure in a worker (here: its folder does not exist) leaves the block
     as that error, with the path in the message."""
-    from taichi_launch import plots
+    from taichi_launch.analysis import plots
 
     missing = tmp_path / "no_such_dir" / "box.png"
     with pytest.raises(FileNotFoundError, match="no_such_dir"):
@@ -494,7 +495,7 @@ def test_figure_workers_never_run_the_callers_script_again(tmp_path):
 def test_a_nested_figure_block_waits_for_its_figures(tmp_path):
     """The campaign keeps figure workers for its whole run and the report opens its own block
     inside: the inner block's end waits for the figures sent in it (the report moves them next)."""
-    from taichi_launch import plots
+    from taichi_launch.analysis import plots
 
     png = tmp_path / "box.png"
     with plots.parallel(1):
@@ -511,10 +512,10 @@ def test_a_nested_figure_block_waits_for_its_figures(tmp_path):
 def test_figures_of_a_dead_worker_are_drawn_here(tmp_path, caplog):
     """A figure worker that dies (killed here) leaves its figures to this process, with a
     warning; the block still ends with every figure written."""
-    from taichi_launch import plots
+    from taichi_launch.analysis import plots
 
     pngs = [tmp_path / f"box{i}.png" for i in range(3)]
-    with caplog.at_level("WARNING", logger="taichi_launch.plots"):
+    with caplog.at_level("WARNING", logger="taichi_launch.analysis.plots"):
         with plots.parallel(1):
             worker = plots._active["procs"][0]
             worker.kill()
@@ -535,10 +536,10 @@ class _Unpicklable(dict):
 def test_a_call_that_does_not_pickle_is_drawn_here(tmp_path, caplog):
     """A figure whose arguments do not pickle is drawn by the calling process (the worker's
     input is closed, the worker ends after its earlier figures), not left waiting forever."""
-    from taichi_launch import plots
+    from taichi_launch.analysis import plots
 
     first, odd, last = tmp_path / "first.png", tmp_path / "odd.png", tmp_path / "last.png"
-    with caplog.at_level("WARNING", logger="taichi_launch.plots"):
+    with caplog.at_level("WARNING", logger="taichi_launch.analysis.plots"):
         with plots.parallel(1):
             plots.boxplot_panels([("x", {"a": np.arange(5.0)})], first)
             plots.boxplot_panels([("x", _Unpicklable(a=np.arange(5.0)))], odd)

@@ -24,9 +24,9 @@ import pandas as pd
 import pytest
 from conftest import REPO
 
-from taichi_launch import campaign as camp
-from taichi_launch import storage
-from taichi_launch.campaign_config import load_campaign
+from taichi_launch.batch import run as camp
+from taichi_launch.batch import storage
+from taichi_launch.batch.config import load_campaign
 from taichi_launch.errors import InputError
 
 FILE = REPO / "campaigns" / "mc_seed_k_sigma.toml"
@@ -160,7 +160,7 @@ def test_a_folder_from_before_the_checksums_is_verified_by_content_and_stays_com
 
 
 def test_chunk_metadata_names_range_rows_and_fingerprint(clean):
-    from taichi_launch import export
+    from taichi_launch.analysis import export
 
     m = json.loads((clean / "manifest.json").read_text())
     for c, (a, b) in enumerate([(0, 2), (2, 4), (4, 6)]):
@@ -188,7 +188,7 @@ def test_damaged_combined_file_is_rebuilt_from_the_chunks(clean, tmp_path):
 def test_a_report_that_fails_leaves_no_partial_file_and_the_manifest_not_complete(clean, tmp_path, monkeypatch):
     import errno
 
-    from taichi_launch import report
+    from taichi_launch.analysis import report
 
     out = tmp_path / "f"
     shutil.copytree(clean, out)
@@ -237,7 +237,7 @@ def test_lock_refuses_a_second_holder_naming_it_and_takes_a_dead_ones(tmp_path):
         [
             sys.executable,
             "-c",
-            "import sys,time; from taichi_launch.storage import FolderLock; "
+            "import sys,time; from taichi_launch.batch.storage import FolderLock; "
             f"FolderLock({str(tmp_path)!r}).acquire(); print('held', flush=True); time.sleep(60)",
         ],
         stdout=subprocess.PIPE,
@@ -287,7 +287,8 @@ def test_a_failed_start_leaves_no_folder(tmp_path):
 
 
 def test_diverging_member_has_nan_peaks_and_the_others_equal_a_run_without_it():
-    from taichi_launch import api, statistics
+    from taichi_launch import api
+    from taichi_launch.analysis import statistics
 
     kw = dict(duration=1.0, v0=(50.0, 0.0, 0.0), window_start_q_dyn_pa=0.0)  # the whole flight
     with_bad = api.run(api.make_setup(n_members=3, seed=[1, 2, 3], thrust_scale=np.array([1.0, 1e60, 1.0]), **kw))
@@ -305,7 +306,8 @@ def test_diverging_member_has_nan_peaks_and_the_others_equal_a_run_without_it():
 
 
 def test_a_campaign_with_a_diverging_member_lists_it_and_keeps_it_out_of_the_statistics(tmp_path, capsys, monkeypatch):
-    from taichi_launch import campaign_config, cli
+    from taichi_launch import cli
+    from taichi_launch.batch import config as campaign_config
 
     # a thrust scale of 1e60 is refused as input (issue 31: scales of magnitude <= 1e6); allowed
     # here, it stands for a member that diverges in flight
@@ -404,7 +406,7 @@ def test_a_locked_folder_is_refused_naming_the_holder(tmp_path, capsys):
     out = tmp_path / "held"
     out.mkdir()
     code = (
-        "import time; from taichi_launch.storage import FolderLock; "
+        "import time; from taichi_launch.batch.storage import FolderLock; "
         f"FolderLock({str(out)!r}).acquire(); print('held', flush=True); time.sleep(60)"
     )
     holder = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True, cwd=REPO)

@@ -5,7 +5,7 @@ import math
 
 import pytest
 
-from taichi_launch import roofline
+from taichi_launch.tools import roofline
 
 IR = """
 define void @k_c80_0_kernel_0_range_for(%struct.RuntimeContext.7* %context) {
@@ -59,7 +59,7 @@ def test_roofline_summary_reads_the_profile_as_wall_time_on_all_threads():
     thread), and 2000 flops a member-step then make 2 GFLOP/s."""
     import pandas as pd
 
-    from taichi_launch.bench import roofline_lines
+    from taichi_launch.tools.bench import roofline_lines
 
     df = pd.DataFrame([dict(part="whole step", ns_per_member_step=1000.0, flops_per_call=2000.0,
                             transcendental_per_call=10.0)])  # fmt: skip
@@ -192,8 +192,8 @@ def test_stated_figures_replace_the_detected_ones():
 
 
 def test_bench_cli_states_the_host():
-    from taichi_launch import bench
     from taichi_launch.cli import build_parser
+    from taichi_launch.tools import bench
 
     args = build_parser().parse_args(
         ["bench", "--profile", "--isa", "sse2", "--no-fma", "--clock-ghz", "3", "--cores", "5"]

@@ -23,8 +23,8 @@ import numpy as np
 import pytest
 
 from taichi_launch import api, resources
-from taichi_launch import system as S
 from taichi_launch.constants import G0
+from taichi_launch.core import system as S
 from taichi_launch.errors import InputError
 from taichi_launch.inputs.vehicle_toml import load_vehicle
 from taichi_launch.reference import loads, mass
@@ -261,7 +261,7 @@ def test_the_design_value_table_and_the_margin_consumption(tmp_path):
     and P99.865 are numpy's type-7 percentiles, the extreme and driver members and their times are
     the rows of the summary, the consumption is the P99.865 over the allowable; the section names
     the station of the largest consumption and draws its figure."""
-    from taichi_launch import report
+    from taichi_launch.analysis import report
 
     rng = np.random.default_rng(5)
     n = 500

@@ -88,7 +88,7 @@ def spy(level_of_class_stackframe):
 kernel_impl._inside_class = spy
 for m in pkgutil.iter_modules(taichi_launch.kernels.__path__):
     importlib.import_module(f"taichi_launch.kernels.{m.name}")
-importlib.import_module("taichi_launch.profiling")
+importlib.import_module("taichi_launch.tools.profiling")
 print(json.dumps(calls))
 """
 

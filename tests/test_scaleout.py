@@ -10,8 +10,8 @@ import textwrap
 import pandas as pd
 import pytest
 
-from taichi_launch import campaign as camp
-from taichi_launch.campaign_config import load_campaign
+from taichi_launch.batch import run as camp
+from taichi_launch.batch.config import load_campaign
 from taichi_launch.errors import InputError
 
 TEXT = """

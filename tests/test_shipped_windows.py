@@ -17,9 +17,9 @@ import tomllib
 import numpy as np
 import pytest
 
-from taichi_launch import campaign as camp
-from taichi_launch import report
-from taichi_launch.campaign_config import load_campaign
+from taichi_launch.analysis import report
+from taichi_launch.batch import run as camp
+from taichi_launch.batch.config import load_campaign
 from taichi_launch.resources import shipped_dir
 
 pytestmark = pytest.mark.slow

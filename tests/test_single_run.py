@@ -13,9 +13,11 @@ import pandas as pd
 import pytest
 from conftest import REPO
 
-from taichi_launch import campaign as camp
-from taichi_launch import cli, plots, statistics, system
-from taichi_launch.campaign_config import load_campaign
+from taichi_launch import cli
+from taichi_launch.analysis import plots, statistics
+from taichi_launch.batch import run as camp
+from taichi_launch.batch.config import load_campaign
+from taichi_launch.core import system
 
 DEG = math.degrees(1.0)
 

@@ -24,9 +24,10 @@ import pytest
 from test_parity_simulation import _close  # 1e-9 relative, or of the column's scale near zero
 from test_staging import _variant  # the two-stage vehicle with text edits and an absolute aero path
 
-from taichi_launch import api, campaign_config
-from taichi_launch import setup as setup_mod
-from taichi_launch import system as S
+from taichi_launch import api
+from taichi_launch.batch import config as campaign_config
+from taichi_launch.core import setup as setup_mod
+from taichi_launch.core import system as S
 from taichi_launch.errors import InputError
 from taichi_launch.inputs.aero_csv import load_aero_csv
 from taichi_launch.inputs.vehicle_toml import load_vehicle
@@ -190,7 +191,7 @@ def test_dispersed_paths_map_onto_the_stage_constants(parity):
     assert np.ptp(c["stage2.delay"]) > 0.5 and (c["stage1.sep_t_s"] >= 5.8).all()
     assert ((c["jettison0.m"] >= 150.0) & (c["jettison0.m"] <= 600.0)).all()  # the fairing
     # each dispersed constant's column carries its unit, the event thresholds by their kind
-    from taichi_launch import export
+    from taichi_launch.analysis import export
 
     units = {name: export.column_unit(name) for name in c}
     assert "?" not in units.values(), units

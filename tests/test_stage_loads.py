@@ -19,8 +19,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from taichi_launch import api, export
-from taichi_launch import system as S
+from taichi_launch import api
+from taichi_launch.analysis import export
+from taichi_launch.core import system as S
 
 HERE = Path(__file__).parent
 TWO_STAGE = HERE / "data" / "two_stage.toml"
@@ -117,8 +118,8 @@ def test_units_of_the_per_stage_columns():
 
 
 def test_report_stage_peak_table_equals_recomputation(flight):
-    from taichi_launch import report
-    from taichi_launch import statistics as st
+    from taichi_launch.analysis import report
+    from taichi_launch.analysis import statistics as st
 
     _, res = flight
     s = res.summary

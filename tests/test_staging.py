@@ -25,8 +25,8 @@ from scipy.interpolate import CubicSpline
 from scipy.optimize import brentq
 
 from taichi_launch import api
-from taichi_launch import system as S
 from taichi_launch.constants import G0
+from taichi_launch.core import system as S
 from taichi_launch.errors import InputError
 from taichi_launch.inputs.vehicle_toml import load_vehicle
 from taichi_launch.reference import simulation

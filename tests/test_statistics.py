@@ -1,4 +1,4 @@
-"""Truth tests of taichi_launch.statistics against independent numpy/pandas/scipy computations."""
+"""Truth tests of taichi_launch.analysis.statistics against independent numpy/pandas/scipy computations."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 from scipy import stats as sps
 
-from taichi_launch import statistics as st
+from taichi_launch.analysis import statistics as st
 
 QS = ("alpha", "beta", "q_dyn", "f_y")
 PROBS = (0.5, 0.9, 0.99, 0.999)
@@ -359,7 +359,7 @@ def test_upper_bound_covers_true_quantile():
 def _campaign_with(tmp_path, text):
     from pathlib import Path
 
-    from taichi_launch import campaign_config
+    from taichi_launch.batch import config as campaign_config
 
     src = Path(__file__).resolve().parents[1] / "campaigns" / "mc_seed.toml"
     body = src.read_text().replace('"../data/', f'"{src.parent.parent}/data/')

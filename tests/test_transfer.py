@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from taichi_launch import api
-from taichi_launch import system as S
+from taichi_launch.core import system as S
 
 TWO_STAGE = Path(__file__).parent / "data" / "two_stage.toml"
 

@@ -1,4 +1,4 @@
-"""taichi_launch.uq (issue 15): distributions, designs, copula, Sobol / Morris, stopping rule.
+"""taichi_launch.batch.uq (issue 15): distributions, designs, copula, Sobol / Morris, stopping rule.
 
 No simulation: the Ishigami function is written here, the analytic indices from Ishigami &
 Homma (1990) / Sobol' & Levitan (1999); SALib (the test extra) is an independent check of the
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from taichi_launch import uq
+from taichi_launch.batch import uq
 
 A, B = 7.0, 0.1
 

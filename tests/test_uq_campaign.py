@@ -11,10 +11,12 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from taichi_launch import api, uq, uq_report
-from taichi_launch.campaign_config import load_campaign
+from taichi_launch import api
+from taichi_launch.analysis import uq_report
+from taichi_launch.batch import uq
+from taichi_launch.batch.config import load_campaign
+from taichi_launch.core.system import QUANTITIES
 from taichi_launch.errors import InputError
-from taichi_launch.system import QUANTITIES
 
 BASE = """
 [campaign]
@@ -101,7 +103,7 @@ def test_inputs_do_not_depend_on_chunking_resume_or_key_order(tmp_path, design):
 
 def test_legacy_mc_draws_unchanged(tmp_path):
     # normal / normal_clipped / uniform under design mc without correlation: the documented stream
-    from taichi_launch.campaign_config import stream
+    from taichi_launch.batch.config import stream
 
     c = _load(tmp_path, members=100, design="mc", extra="")
     np.testing.assert_array_equal(c.members().thrust_scale, stream(15, "thrust_scale").uniform(0.97, 1.03, 100))
@@ -187,7 +189,7 @@ def test_saltelli_campaign_indices_sum_sensibly_and_follow_rank_correlations(tmp
 @pytest.mark.slow
 def test_saltelli_campaign_report_has_the_sobol_section(tmp_path):
     # run through the campaign runner (numpy, two chunks) and the report: table, CSV and figure
-    from taichi_launch.campaign import run_campaign
+    from taichi_launch.batch.run import run_campaign
 
     c = _load(tmp_path, members=5 * 8, design="saltelli", extra="", overrides=["simulation.duration_s=4.0",
               "campaign.chunk_size=15"])  # fmt: skip
@@ -204,7 +206,7 @@ def test_aero_model_factors_by_path(tmp_path):
     # the N-dimensional aero model's factors (issue 13) disperse by path like any vehicle scalar
     from pathlib import Path
 
-    from taichi_launch.system import constant_unit
+    from taichi_launch.core.system import constant_unit
 
     veh = Path(__file__).resolve().parents[1] / "data" / "vehicles" / "sounding_rocket.toml"
     text = f"""
@@ -252,7 +254,7 @@ RULE = '\n[stopping]\nquantity = "alpha_max"\nquantile = 0.9\nrelative_width = {
 
 
 def test_runner_stops_at_the_first_chunk_whose_ci_is_narrow_enough_and_resumes_complete(tmp_path):
-    from taichi_launch import campaign as camp
+    from taichi_launch.batch import run as camp
 
     full = camp.run_campaign(load_campaign(write(tmp_path, STOP, "full.toml")), tmp_path / "full", backend="numpy",
                              build_report=False)  # fmt: skip

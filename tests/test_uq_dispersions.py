@@ -14,9 +14,9 @@ from test_parity_simulation import _close, assert_histories_agree
 from test_uq_parity import _setup as _parity_setup
 
 from taichi_launch import api
-from taichi_launch import system as S
+from taichi_launch.core import system as S
+from taichi_launch.core.setup import make_members
 from taichi_launch.inputs.wind_csv import load_wind_csv
-from taichi_launch.setup import make_members
 
 N = 24
 WF = "dispersions.environment.wind_file"
@@ -190,7 +190,7 @@ vehicle.aero.moment_reference_point_m.0 = {{ dist = "uniform", min = 29.5, max =
 def _campaign(tmp_path, members=2000, design="sobol", chunk=500, duration=12.0, extra="", overrides=(), folder="c"):
     import shutil
 
-    from taichi_launch.campaign_config import load_campaign
+    from taichi_launch.batch.config import load_campaign
 
     d = tmp_path / folder
     if not (d / "winds").is_dir():
@@ -226,7 +226,7 @@ def test_campaign_draws_profiles_with_their_weights_and_the_new_paths(tmp_path, 
 def test_campaign_inputs_do_not_depend_on_chunking_resume_or_folder(tmp_path):
     import shutil
 
-    from taichi_launch.campaign_config import load_campaign
+    from taichi_launch.batch.config import load_campaign
 
     a = _campaign(tmp_path, members=300)
     b = _campaign(tmp_path, members=300, overrides=["campaign.chunk_size=37"])
@@ -320,7 +320,7 @@ def test_campaign_runs_and_reports_the_profiles(tmp_path):
     profile, the report shows the peaks by profile and the drivers leave the category out."""
     import pandas as pd
 
-    from taichi_launch.campaign import run_campaign
+    from taichi_launch.batch.run import run_campaign
 
     c = _campaign(tmp_path, members=8, design="mc", chunk=4, duration=3.0)
     out = tmp_path / "out"

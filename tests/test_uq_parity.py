@@ -11,8 +11,8 @@ import pytest
 from test_parity_simulation import assert_runs_agree
 
 from taichi_launch import api
-from taichi_launch import system as S
-from taichi_launch.setup import make_members
+from taichi_launch.core import system as S
+from taichi_launch.core.setup import make_members
 
 N = 32
 

@@ -19,7 +19,8 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 import pytest  # noqa: E402
 
-from taichi_launch import report, uq, uq_report  # noqa: E402
+from taichi_launch.analysis import report, uq_report  # noqa: E402
+from taichi_launch.batch import uq  # noqa: E402
 
 INPUTS = ["k_sigma", "seed", "thrust_scale"]
 N_BASE = 64
@@ -211,7 +212,7 @@ def test_stopping_section_of_the_report():
     x = 0.07 * (1.0 + 0.01 * np.random.default_rng(6).standard_normal(384))
     rule = uq.StoppingRule("alpha_max", 0.99, relative_width=0.3)
     state = uq.stopping_state(x, rule)
-    from taichi_launch.campaign import _stopped_record
+    from taichi_launch.batch.run import _stopped_record
 
     chunks = [(c, 128 * c, 128 * (c + 1)) for c in range(4)]
     stopped = _stopped_record(state, 3, 384, chunks)

@@ -511,7 +511,7 @@ def test_a_season_of_winds_flies_in_a_campaign(tmp_path):
         '[vehicle]\nfile = "shipped:vehicles/reference_launcher.toml"\n'
         "[simulation]\nduration_s = 1.0\n" + snippet.replace("[environment]\n", "[environment]\n", 1)
     )
-    from taichi_launch.campaign_config import load_campaign
+    from taichi_launch.batch.config import load_campaign
 
     c = load_campaign(campaign)
     assert len(c.winds) == 4
@@ -619,7 +619,7 @@ def test_cli_weather_options_and_a_sounding(tmp_path, capsys):
 def test_a_season_flies_the_same_on_both_backends(tmp_path, ti_cpu):
     """The four imported profiles flown one per member (dist = "list"), with the 06:00 atmosphere:
     the Taichi kernel matches the numpy reference (1e-9, the project's parity rule)."""
-    from taichi_launch.campaign_config import load_campaign
+    from taichi_launch.batch.config import load_campaign
     from taichi_launch.kernels.backend import Session
 
     out = tmp_path / "season"

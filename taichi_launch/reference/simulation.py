@@ -3,7 +3,7 @@
 This is the ONE place where the numpy reference models are wired together; its twin is
 ``taichi_launch.kernels.simulation``. The static System, the declarations of state, outputs
 and history, the initial state and the finalisation are backend-neutral
-(:mod:`taichi_launch.system`). Both backends follow the same order:
+(:mod:`taichi_launch.core.system`). Both backends follow the same order:
 
 At step k, from the state at t_k:
 1. environment at t_k (altitude, atmosphere, wind) and the gust-free relative airflow;
@@ -34,7 +34,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from taichi_launch import system as S
+from taichi_launch.core import system as S
+from taichi_launch.core.system import BURNOUT, DIVERGED, IMPACT, LIFTOFF_MARGIN_M, RUNNING, State, System
 from taichi_launch.reference import (
     actuator,
     aero,
@@ -59,7 +60,6 @@ from taichi_launch.reference import (
     turbulence,
     wind,
 )
-from taichi_launch.system import BURNOUT, DIVERGED, IMPACT, LIFTOFF_MARGIN_M, RUNNING, State, System
 
 
 def mass_properties(sys: System, members, m_tank, attached=None):

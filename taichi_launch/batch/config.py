@@ -37,8 +37,9 @@ from typing import Any
 
 import numpy as np
 
-from taichi_launch import api, resources, uq
-from taichi_launch import setup as _setup
+from taichi_launch import api, resources
+from taichi_launch.batch import uq
+from taichi_launch.core import setup as _setup
 from taichi_launch.errors import InputError
 from taichi_launch.inputs import files as _files
 
@@ -163,8 +164,8 @@ class _Ctx:
         return InputError(expected, file=self.path, column=key, found=found)
 
 
-from taichi_launch import options as _options  # noqa: E402
-from taichi_launch.options import (  # noqa: F401,E402
+from taichi_launch.core import options as _options  # noqa: E402
+from taichi_launch.core.options import (  # noqa: F401,E402
     SCHEMA,
     _boolean,
     _choice,
@@ -528,7 +529,7 @@ def stage_paths(vehicle) -> dict[str, _Path]:
 def _check_stage_order(members: _setup.Members, vehicle, paths: dict, ctx: _Ctx) -> None:
     """Every member's dispersed stage events in an order the simulation handles (issue 14,
     system.check_stage_times): an InputError naming the dispersion of the constant at fault."""
-    from taichi_launch import system as _system
+    from taichi_launch.core import system as _system
 
     consts = members.constants
     if not any(k.startswith("stage") for k in consts):
@@ -996,8 +997,8 @@ def _aero_path(vehicle) -> Path | None:
 
 def _check_limits(cfg: dict, n: int, ctx: _Ctx) -> None:
     """The time step against what the models resolve and the memory the campaign needs
-    (taichi_launch.limits), before anything is drawn or allocated."""
-    from taichi_launch import limits
+    (taichi_launch.batch.limits), before anything is drawn or allocated."""
+    from taichi_launch.batch import limits
 
     sim = cfg["simulation"]
     limits.check_dt(sim["dt_s"], sim["allow_coarse_dt"], lambda exp, found: ctx.error("simulation.dt_s", exp, found))
@@ -1200,7 +1201,7 @@ def _check_members(camp: Campaign, ctx: _Ctx) -> None:
     announce. An InputError names the dispersions involved and the member."""
     import warnings
 
-    from taichi_launch import system as S
+    from taichi_launch.core import system as S
 
     cfg, members, path = camp.config, camp.members(), ctx.path
     where: str | None = None

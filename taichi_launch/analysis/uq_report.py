@@ -1,15 +1,15 @@
 """Host-only. Global sensitivity of a campaign's peak quantities (issue 15): tables and a figure.
 
-The hook for the report (``taichi_launch.report``) and the CLI::
+The hook for the report (``taichi_launch.analysis.report``) and the CLI::
 
-    from taichi_launch import uq_report
+    from taichi_launch.analysis import uq_report
     table, fig = uq_report.campaign_sensitivity(campaign, summary)   # (None, None) for mc/lhs/sobol
 
 ``table`` is a long DataFrame (one row per peak quantity and input; for a Saltelli design also
 the polynomial-chaos surrogate's indices S1_pce, ST_pce with their leave-one-out bands, its
 degree and leave-one-out error, and whether it is usable: pce_loo <= uq.PCE_LOO_MAX) and ``fig`` a matplotlib
 Figure (one panel per quantity: S1 and ST bars with their bootstrap CIs, or Morris mu* with
-its CI). Both come from :mod:`taichi_launch.uq` on the summary's ``<quantity>_max`` columns in
+its CI). Both come from :mod:`taichi_launch.batch.uq` on the summary's ``<quantity>_max`` columns in
 member order; members with a NaN peak drop their Saltelli block / Morris trajectory.
 """
 
@@ -20,8 +20,8 @@ import math
 import numpy as np
 import pandas as pd
 
-from taichi_launch import uq
-from taichi_launch.system import QUANTITIES
+from taichi_launch.batch import uq
+from taichi_launch.core.system import QUANTITIES
 
 __all__ = [
     "sobol_table",
@@ -271,7 +271,7 @@ def folder_sensitivity(out_dir, summary: pd.DataFrame, quantities=None):
     import tomllib
     from pathlib import Path
 
-    from taichi_launch.campaign_config import load_campaign
+    from taichi_launch.batch.config import load_campaign
     from taichi_launch.errors import InputError
 
     path = Path(out_dir) / "campaign.toml"

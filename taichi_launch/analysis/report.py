@@ -1,6 +1,6 @@
 """Host-only campaign report (thesis ch. 6, §7.5): HTML + Markdown from saved campaign results.
 
-    >>> from taichi_launch import report
+    >>> from taichi_launch.analysis import report
     >>> html, md = report.build_report(summary, history, info, "reports/mc_seed")   # doctest: +SKIP
 
 ``summary`` and ``history`` follow :mod:`taichi_launch.results`; ``info`` describes the run:
@@ -28,11 +28,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from taichi_launch import plots, storage
-from taichi_launch import statistics as st
+from taichi_launch.analysis import plots
+from taichi_launch.analysis import statistics as st
+from taichi_launch.batch import storage
+from taichi_launch.core.setup import MEMBER_SCALARS
+from taichi_launch.core.system import CATEGORICAL_CONSTANTS, QUANTITY_DECL
 from taichi_launch.results import FLAG_COUNTERS, QUANTITIES, STATUS
-from taichi_launch.setup import MEMBER_SCALARS
-from taichi_launch.system import CATEGORICAL_CONSTANTS, QUANTITY_DECL
 
 log = logging.getLogger("taichi_launch.report")  # debug: what the report is built from, each part's time
 
@@ -373,7 +374,7 @@ def read_provenance(out_dir) -> dict:
 def _toml_definition(cfg: dict) -> dict:
     """The definition of a folder whose manifest has none (made before it was recorded): the
     sections of its campaign.toml (the campaign as run), dispersions flattened to their names."""
-    from taichi_launch.campaign_config import _flatten_dispersions
+    from taichi_launch.batch.config import _flatten_dispersions
 
     out = {k: dict(v) for k, v in cfg.items() if isinstance(v, dict)}
     if "dispersions" in out:
@@ -409,7 +410,7 @@ _OWN_TABLES = ("campaign", "dispersions", "correlations", "stopping", "window", 
 
 
 def _unit(section: str, key: str) -> str:
-    from taichi_launch import options
+    from taichi_launch.core import options
 
     try:
         return options.by_key(f"{section}.{key}").unit
@@ -586,7 +587,7 @@ def window_rule(window: dict | None, gate_airspeed_mps: float | None = None, why
     and the airspeed gate [m/s], with why it is the window used: "opens at the first step with
     q_dyn >= 20 kPa and airspeed >= 10 m/s (...); closes for good when q_dyn falls below
     10 kPa. Why: the default loads window: ..." (why=False: the rule alone)."""
-    from taichi_launch import options
+    from taichi_launch.core import options
 
     keys = ("start_time_s", "start_q_dyn_pa", "start_mach", "start_height_m")
     ends = ("end_time_s", "end_mach", "end_altitude_m")
@@ -672,7 +673,7 @@ def stopping_blocks(stopped, summary: pd.DataFrame, statuses=st.DEFAULT_STATUSES
     members of the rule's interval relate."""
     if not stopped:
         return []
-    from taichi_launch import uq
+    from taichi_launch.batch import uq
 
     rule = stopped.get("rule") or {}
     run, cap = stopped.get("members"), stopped.get("members_cap")
@@ -922,7 +923,7 @@ def _insertion_blocks(used: pd.DataFrame, fig_dir) -> list:
     nothing for another kind of flight (no ``orbit_*`` columns)."""
     if "orbit_perigee_altitude" not in used or len(used) == 0:
         return []
-    from taichi_launch.system import ORBIT_PERIGEE_MIN_M
+    from taichi_launch.core.system import ORBIT_PERIGEE_MIN_M
 
     n = len(used)
     reached = used["orbit_reached"].astype(bool).to_numpy()
@@ -2066,11 +2067,11 @@ def _envelope_blocks(history, used, fig_dir) -> list:
 
 
 # --- global sensitivity (issue 15): Sobol indices / Morris screening of saltelli and morris ---
-# --- designs, from taichi_launch.uq_report; nothing for the other designs ----------------------
+# --- designs, from taichi_launch.analysis.uq_report; nothing for the other designs ----------------------
 
 
 def _uq_blocks(summary, out_dir, fig_dir) -> list:
-    from taichi_launch import uq_report
+    from taichi_launch.analysis import uq_report
 
     table, fig = uq_report.folder_sensitivity(out_dir, summary)
     if table is None:
@@ -2087,7 +2088,8 @@ def global_sensitivity_blocks(table: pd.DataFrame, fig, fig_dir) -> list:
     a usable surrogate whose band misses the sampled interval is warned about too."""
     import matplotlib.pyplot as plt
 
-    from taichi_launch import uq, uq_report
+    from taichi_launch.analysis import uq_report
+    from taichi_launch.batch import uq
 
     path = Path(fig_dir) / "sensitivity_indices.png"
     with storage.atomic_path(path) as tmp:

@@ -1,7 +1,7 @@
 """Host-only uncertainty quantification beyond plain Monte Carlo (issue 15). No simulation here.
 
 Pure functions on numpy arrays (scipy.stats / scipy.stats.qmc underneath); the campaign layer
-(:mod:`taichi_launch.campaign_config`) maps campaign files onto them. docs/uq.md is the user page.
+(:mod:`taichi_launch.batch.config`) maps campaign files onto them. docs/uq.md is the user page.
 
 * **Distributions** (:func:`make_distribution`): ``normal``, ``normal_clipped`` (a draw beyond a
   bound IS the bound: the bounds carry the tail mass), ``truncated_normal`` (the normal
@@ -596,7 +596,7 @@ class StoppingState:
         """One line: the quantity with its description, estimate, CI, width and the width asked,
         in the report unit of the quantity (deg, kPa, kN, kPa deg: statistics.column_display);
         a bound the members cannot give yet is said in words with the member count it needs."""
-        from taichi_launch.statistics import column_display
+        from taichi_launch.analysis.statistics import column_display
 
         r = self.rule
         desc, unit, f = column_display(r.quantity)
@@ -638,7 +638,7 @@ class StoppingState:
     def record(self) -> dict:
         """The numbers for the manifest, SI: quantity, unit (SI), quantile, confidence, n,
         estimate, lower, upper, width, target (None where not finite) and met."""
-        from taichi_launch.export import column_unit
+        from taichi_launch.analysis.export import column_unit
 
         def num(v: float) -> float | None:
             return float(v) if math.isfinite(v) else None

@@ -51,7 +51,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from taichi_launch import __version__, storage
+from taichi_launch import __version__
+from taichi_launch.batch import storage
 from taichi_launch.errors import InputError
 
 MANIFEST = "manifest.json"
@@ -107,7 +108,7 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
 def atomic_parquet(df: pd.DataFrame, path: Path, provenance: dict | None = None) -> None:
     """Write a DataFrame as Parquet atomically and durably, with the units of its columns and
     the campaign's provenance as schema metadata (export.parquet_table)."""
-    from taichi_launch import export
+    from taichi_launch.analysis import export
 
     atomic_table(export.parquet_table(df, provenance), path)
 
@@ -746,7 +747,7 @@ def _check_chunk_content(out_dir: Path, c: int, a: int, b: int, fingerprint: str
     history rows)."""
     import pyarrow.parquet as pq
 
-    from taichi_launch import export
+    from taichi_launch.analysis import export
 
     spath, hpath = chunk_paths(out_dir, c)
     try:
@@ -922,7 +923,7 @@ def _warn_if_disk_small(campaign, out_dir: Path) -> None:
         return
     free, need = st.f_bavail * st.f_frsize, output_estimate(campaign)
     if need > free:
-        from taichi_launch.limits import fmt_bytes
+        from taichi_launch.batch.limits import fmt_bytes
 
         log.warning(
             "%s: the results need about %s and its disk has %s free; a full disk stops the run "
@@ -1064,7 +1065,7 @@ def _figure_workers(build_report: bool):
     report sends its figures. A null context without a report."""
     if not build_report:
         return contextlib.nullcontext()
-    from taichi_launch import plots
+    from taichi_launch.analysis import plots
 
     return plots.parallel(plots.default_workers())
 
@@ -1073,7 +1074,7 @@ def _rule_values(summary: pd.DataFrame, rule) -> np.ndarray:
     """Host-only. The stopping rule's quantity (SI) of the members of a chunk's summary that the
     report's statistics use (status in statistics.DEFAULT_STATUSES), in member order: the rule
     decides on the members its numbers are then reported for."""
-    from taichi_launch import statistics
+    from taichi_launch.analysis import statistics
 
     mask, _ = statistics.member_filter(summary, statistics.DEFAULT_STATUSES)
     return summary[rule.quantity].to_numpy(float)[mask]
@@ -1125,7 +1126,7 @@ def _run_locked(campaign, out_dir, backend, arch, show_progress, build_report, f
         _write_manifest(out_dir, manifest)
     rule = campaign.stopping_rule() if hasattr(campaign, "stopping_rule") else None
     if rule is not None:
-        from taichi_launch import uq
+        from taichi_launch.batch import uq
     if manifest.get("status") == "complete":
         problem = _verify_combined(out_dir, manifest)
         n_needed = manifest.get("stopped", {}).get("after_chunks", len(chunks)) if rule else len(chunks)
@@ -1714,7 +1715,7 @@ def _with_space_needed(exc: storage.StorageError, records: dict, n_chunks: int) 
         return exc
     sizes = [r.get("summary_bytes", 0) + r.get("history_bytes", 0) for r in records.values()]
     need = sum(sizes) / len(sizes) * (n_chunks - len(records)) + sum(sizes) / len(sizes) * n_chunks
-    from taichi_launch.limits import fmt_bytes
+    from taichi_launch.batch.limits import fmt_bytes
 
     more = f": the rest of the campaign needs about {fmt_bytes(need)}; free some space"
     text = str(exc).replace(": free some space", more, 1)
@@ -1765,7 +1766,7 @@ def combined_frames(out_dir: Path, n_chunks: int, n_members: int | None = None, 
 def combined_tables(summary, history, envelopes, prov: dict | None) -> dict:
     """{file name: pyarrow Table} of the combined files (export.parquet_table: units and
     provenance in their metadata); envelopes.parquet only where envelopes is not None."""
-    from taichi_launch import export
+    from taichi_launch.analysis import export
 
     frames = {"summary.parquet": summary, "history.parquet": history, "envelopes.parquet": envelopes}
     return {name: export.parquet_table(df, prov) for name, df in frames.items() if df is not None}
@@ -1850,7 +1851,7 @@ def write_report(out_dir: Path, summary, history, manifest, envelopes=..., befor
     before_moves: called once the report is built in its staging folder, before any of its
     files is moved into place (the campaign waits there for its result files, written
     meanwhile: a failure of theirs leaves no new report)."""
-    from taichi_launch import plots, report
+    from taichi_launch.analysis import plots, report
 
     out_dir = Path(out_dir)
     info = {
@@ -1904,15 +1905,15 @@ def write_report(out_dir: Path, summary, history, manifest, envelopes=..., befor
 
 def nominal_system(campaign):
     """The System of a campaign's nominal member (one undispersed member, no history)."""
-    from taichi_launch import setup as _setup
-    from taichi_launch import system as S
+    from taichi_launch.core import setup as _setup
+    from taichi_launch.core import system as S
 
     return S.build_system(campaign.setup(_setup.make_members(1), history_members=np.arange(0)))
 
 
 def campaign_flight_kind(campaign) -> str:
     """system.flight_kind of a campaign's System (its nominal member)."""
-    from taichi_launch import system as S
+    from taichi_launch.core import system as S
 
     return S.flight_kind(nominal_system(campaign))
 
@@ -1923,8 +1924,8 @@ def flight_info(out_dir: Path, history) -> dict:
     unguided flight with saved histories, ``static_margin`` (stability.static_margin_history of
     them; None for a staged vehicle). {} with a logged warning when the folder's campaign cannot
     be loaded (data files moved): the report then shows the loads products alone."""
-    from taichi_launch import stability
-    from taichi_launch import system as S
+    from taichi_launch.analysis import stability
+    from taichi_launch.core import system as S
 
     try:
         sys_ = nominal_system(load_folder_campaign(out_dir))
@@ -1970,7 +1971,7 @@ def load_folder_campaign(out_dir: Path):
     """The Campaign saved in a result folder: its campaign.toml (as run) when it is as the
     manifest recorded it; otherwise (edited, truncated, deleted; issue 31) the manifest's
     structured definition, with a warning."""
-    from taichi_launch.campaign_config import campaign_from_definition, load_campaign
+    from taichi_launch.batch.config import campaign_from_definition, load_campaign
 
     out_dir = Path(out_dir)
     toml = out_dir / "campaign.toml"

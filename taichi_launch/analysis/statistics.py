@@ -43,7 +43,7 @@ import math
 import numpy as np
 import pandas as pd
 
-from taichi_launch.system import QUANTITY_DECL
+from taichi_launch.core.system import QUANTITY_DECL
 
 __all__ = [
     "DEFAULT_STATUSES",
@@ -329,10 +329,10 @@ def column_display(column: str) -> tuple[str, str, float]:
 
     ``<q>_max`` and ``<q>_rms`` of a quantity, and their per-stage ``<q>_max_stage<k>`` /
     ``<q>_rms_stage<k>``, take the quantity's report unit (:data:`DISPLAY_UNITS`: deg, kPa, kN,
-    kPa deg); any other column keeps its SI unit (``taichi_launch.export.column_unit``, "" when
+    kPa deg); any other column keeps its SI unit (``taichi_launch.analysis.export.column_unit``, "" when
     unknown) with factor 1. The description is the column's (``export.column_description``),
     e.g. "max |alpha| over the run"; the column name when it has none."""
-    from taichi_launch import export
+    from taichi_launch.analysis import export
 
     base, sep, k = column.rpartition("_stage")
     name = base if sep and k.isdigit() else column

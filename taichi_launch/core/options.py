@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from taichi_launch import constants
-from taichi_launch import setup as _setup
+from taichi_launch.core import setup as _setup
 from taichi_launch.errors import InputError
 
 __all__ = [
@@ -1176,11 +1176,11 @@ def markdown_table() -> str:
 
 
 def docs_page() -> str:
-    """The whole of docs/options.md (regenerate: ``python -m taichi_launch.options docs/options.md``)."""
+    """The whole of docs/options.md (regenerate: ``python -m taichi_launch.core.options docs/options.md``)."""
     return (
         "# Options\n\n"
         "Every option of a simulation or campaign, generated from the one schema in\n"
-        "`taichi_launch/options.py` (`python -m taichi_launch.options docs/options.md`;\n"
+        "`taichi_launch/core/options.py` (`python -m taichi_launch.core.options docs/options.md`;\n"
         "`tests/test_options.py` fails when this page and the schema differ). The same option is a\n"
         "campaign-file key (`[section] name = value`, or `taichi-launch campaign ... --set section.name=value`),\n"
         "a keyword of `api.make_setup` and a flag of `taichi-launch simulate` where those columns say so.\n"

@@ -116,7 +116,7 @@ def memory_per_member(session) -> float:
 _COMPILE_PROBE = r"""
 import json, time, numpy as np
 t0 = time.perf_counter()
-from taichi_launch.bench import _setup
+from taichi_launch.tools.bench import _setup
 from taichi_launch.kernels.backend import Session
 s = Session("cpu")
 t1 = time.perf_counter()
@@ -143,7 +143,7 @@ def compile_times() -> dict:
 
 
 def profile(n: int, t_state: float, reps: int, repeats: int, with_ops: bool = True) -> pd.DataFrame:
-    """Host-only. Per-part profile of one member-step of the bench workload (taichi_launch.profiling).
+    """Host-only. Per-part profile of one member-step of the bench workload (taichi_launch.tools.profiling).
 
     Flies n members to t_state [s] on the kernel, then times each part's microkernel on that
     state (``reps`` calls per member, median of ``repeats``) and the whole step
@@ -155,9 +155,9 @@ def profile(n: int, t_state: float, reps: int, repeats: int, with_ops: bool = Tr
     """
     import taichi as ti
 
-    from taichi_launch import profiling as kp
-    from taichi_launch import roofline
     from taichi_launch.kernels.backend import Session
+    from taichi_launch.tools import profiling as kp
+    from taichi_launch.tools import roofline
 
     session = Session("cpu")
     k_state = int(round(t_state * 60))
@@ -230,8 +230,8 @@ def campaign_bench(
     end time).
     """
     from taichi_launch import resources
-    from taichi_launch import system as S
-    from taichi_launch.campaign_config import load_campaign
+    from taichi_launch.batch.config import load_campaign
+    from taichi_launch.core import system as S
     from taichi_launch.kernels.backend import Session
     from taichi_launch.reference import simulation
 
@@ -279,7 +279,7 @@ def campaign_bench(
 def _warm_up(load_campaign, path, sets, setup):
     """Host-only. A setup of the campaign over 10 s when it compiles to the same kernel as
     ``setup`` (system.structure_key), else ``setup`` itself."""
-    from taichi_launch import system as S
+    from taichi_launch.core import system as S
 
     short = load_campaign(path, [*sets, "simulation.duration_s=10.0"])
     s = short.chunk_setup(slice(0, short.n_members))
@@ -288,7 +288,7 @@ def _warm_up(load_campaign, path, sets, setup):
 
 def _machine() -> str:
     """Host-only. The machine, in words: CPU model, architecture, CPU count, platform."""
-    from taichi_launch import roofline
+    from taichi_launch.tools import roofline
 
     return f"{roofline.detect_host().name}, {platform.machine()}, {os.cpu_count()} CPUs, {platform.platform()}"
 
@@ -344,7 +344,7 @@ def roofline_lines(df: pd.DataFrame, host=None) -> list[str]:
     The profile's ns per member-step are wall time of the kernel on all its threads (members in
     parallel: elapsed time / (members x steps)), so the rate is 1e9 / ns on the whole machine
     and one thread spends threads x ns on each of its member-steps."""
-    from taichi_launch import roofline
+    from taichi_launch.tools import roofline
 
     h = roofline.detect_host() if host is None else host
     whole = df[df.part == "whole step"].iloc[0]
@@ -365,7 +365,7 @@ def roofline_lines(df: pd.DataFrame, host=None) -> list[str]:
 def host_of(args):
     """Host-only. This machine's roofline.Host with the figures stated on the command line
     (--isa, --fma/--no-fma, --clock-ghz, --cores, --fma-units; each absent one detected)."""
-    from taichi_launch import roofline
+    from taichi_launch.tools import roofline
 
     return roofline.stated_host(
         roofline.detect_host(),
@@ -565,7 +565,7 @@ def compare_math(members: int, steps: int, rounds: int, out_dir: Path) -> pd.Dat
     ``TL_KERNEL_MATH``) side by side: child processes alternate libm, poly ``rounds`` times on the
     default workload; the first round of each starts from an empty offline cache (its ``first_s``
     is the cold compile), the others load it. Writes ``math.csv`` (medians and every run)."""
-    repo = Path(__file__).resolve().parents[1]
+    repo = Path(__file__).resolve().parents[2]
     times: dict[str, list[float]] = {"libm": [], "poly": []}
     cold: dict[str, float] = {}
     with tempfile.TemporaryDirectory() as tmp:
@@ -610,7 +610,7 @@ def compare_versions(old: str, members: int, steps: int, rounds: int, out_dir: P
     import subprocess
     import tempfile
 
-    repo = Path(__file__).resolve().parents[1]
+    repo = Path(__file__).resolve().parents[2]
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         old_tree = Path(tmp) / "old"

@@ -1,7 +1,7 @@
 """Floating-point work of one member-step, the machine's float64 peak, and the fraction reached.
 
 Host-only, for ``taichi-launch bench --profile``. The operations are counted in the optimised
-LLVM IR that Taichi generates for the profile microkernels (:mod:`taichi_launch.profiling`)
+LLVM IR that Taichi generates for the profile microkernels (:mod:`taichi_launch.tools.profiling`)
 compiled with one call per member: every ``fadd``/``fsub``/``fmul``/``fdiv``/``fneg`` counts
 one flop per double lane, ``llvm.fma``/``llvm.fmuladd`` two, ``llvm.sqrt`` one (it is listed
 apart too), and calls of libm functions (sin, cos, atan2, ...) are counted as transcendental
@@ -91,8 +91,8 @@ _CHILD = r"""
 import json, sys
 from taichi_launch.kernels import runtime
 runtime.init("cpu", print_kernel_llvm_ir_optimized=True)
-from taichi_launch import bench
-from taichi_launch import profiling as profile
+from taichi_launch.tools import bench
+from taichi_launch.tools import profiling as profile
 from taichi_launch.kernels.backend import Session
 s = Session("cpu")
 s.run(bench._setup(64, 60))
@@ -110,7 +110,7 @@ def microkernel_ops() -> dict[str, dict]:
     loop of one trip and of none leave no loop; the setup, kept alive in both, cancels),
     compiled in a subprocess with an empty offline cache; and "advance": the whole kernel's
     static count. Returns {part: counts}; a part whose difference is not positive gets NaN."""
-    from taichi_launch import profiling as profile
+    from taichi_launch.tools import profiling as profile
 
     with tempfile.TemporaryDirectory() as tmp:
         env = dict(os.environ, TI_OFFLINE_CACHE_FILE_PATH=str(Path(tmp) / "cache"))

@@ -1,6 +1,6 @@
 """Host-only comparison of two complete campaign folders (``taichi-launch compare A B``).
 
-Writes ``compare.html`` and ``compare.md`` (same blocks, rendered by taichi_launch.report),
+Writes ``compare.html`` and ``compare.md`` (same blocks, rendered by taichi_launch.analysis.report),
 ``figures/box_angles.png`` and ``figures/box_loads.png`` (the per-member peaks of both
 campaigns side by side),
 ``figures/envelopes.png`` (the time-history envelopes of both overlaid) and
@@ -8,7 +8,7 @@ campaigns side by side),
 precision) into the output folder. Statistics use each campaign's members whose status is in
 statistics.DEFAULT_STATUSES; units are the report's (deg, kPa, kN).
 
-    >>> from taichi_launch import compare
+    >>> from taichi_launch.analysis import compare
     >>> res = compare.compare("reports/mc_seed", "reports/mc_seed-1a2b3c4d", "reports/cmp")  # doctest: +SKIP
     >>> res.table                                                                          # doctest: +SKIP
 """
@@ -22,9 +22,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from taichi_launch import plots  # noqa: F401  (selects the Agg backend before pyplot)
-from taichi_launch import report as rp
-from taichi_launch import statistics as st
+from taichi_launch.analysis import plots  # noqa: F401  (selects the Agg backend before pyplot)
+from taichi_launch.analysis import report as rp
+from taichi_launch.analysis import statistics as st
 
 log = logging.getLogger("taichi_launch.compare")
 
@@ -47,7 +47,7 @@ class Comparison:
 
 
 def _load(out_dir: Path):
-    from taichi_launch import campaign as camp
+    from taichi_launch.batch import run as camp
 
     manifest = camp.read_manifest(out_dir, complete=True)
     camp.check_verified(out_dir, manifest)  # compared only from verified files (issue 31)

@@ -26,7 +26,7 @@ import numpy as np
 #: The open :func:`parallel` block: its worker processes, their job queues, the calls each has
 #: not answered yet, the workers found dead, and the round-robin counter.
 _active: dict = {}
-_WORKER = "from taichi_launch.plots import _serve; _serve()"
+_WORKER = "from taichi_launch.analysis.plots import _serve; _serve()"
 
 
 @functools.cache
@@ -235,7 +235,7 @@ def trajectory_page(history, path: str | Path, title: str = "", summary=None) ->
 def _quantity_columns() -> dict:
     """{history column: §6.2 quantity} for the quantities recorded in the history (the same
     output and component: alpha -> alpha, fa_y -> f_y), from the system's declarations."""
-    from taichi_launch import system
+    from taichi_launch.core import system
 
     return {col: q for q, col in system.QUANTITY_HISTORY.items()}
 
@@ -359,7 +359,7 @@ def _angle_limits(ax, groups, col, scale, spans, peaks, marks) -> None:
         )
 
 
-# --- campaign report figures (taichi_launch.report). Inputs are already in display units. ---
+# --- campaign report figures (taichi_launch.analysis.report). Inputs are already in display units. ---
 
 
 #: Margins of a panel grid in inches (left, right, bottom, top, top with a title, gap between

@@ -9,7 +9,7 @@ metadata key ``taichi_launch.units``. netCDF files (``export --format netcdf``, 
 xarray) give each variable ``units`` (UDUNITS spelling, ``"1"`` for dimensionless) and
 ``long_name`` attributes, and the campaign's provenance as global attributes.
 
-    >>> from taichi_launch import export
+    >>> from taichi_launch.analysis import export
     >>> export.column_unit("alpha_max"), export.column_unit("alpha_t_max")
     ('rad', 's')
     >>> export.unit_header("q_dyn")
@@ -27,11 +27,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from taichi_launch import system as S
+from taichi_launch.core import system as S
+from taichi_launch.core.setup import INITIAL_DISPERSIBLE, MEMBER_SCALARS
+from taichi_launch.core.system import ENVELOPE_AXES
 from taichi_launch.errors import InputError
 from taichi_launch.results import FINAL_COLUMNS, FLAG_COUNTERS, QUANTITIES, QUANTITY_UNITS
-from taichi_launch.setup import INITIAL_DISPERSIBLE, MEMBER_SCALARS
-from taichi_launch.system import ENVELOPE_AXES
 
 __all__ = [
     "FORMATS",
@@ -142,10 +142,10 @@ _ALL = {**HISTORY_UNITS, **SUMMARY_UNITS}
 
 
 def _schema_unit(name: str) -> str | None:
-    """The unit the simulation's own column declarations give (taichi_launch.system, when that
+    """The unit the simulation's own column declarations give (taichi_launch.core.system, when that
     module declares them), else None."""
     try:
-        from taichi_launch import system
+        from taichi_launch.core import system
     except ImportError:
         return None
     for table in ("HISTORY_UNITS", "FINAL_UNITS", "FLIGHT_UNITS"):
@@ -171,7 +171,7 @@ def column_unit(name: str, warn: bool = True) -> str:
         derived = {q: u, f"{q}_max": u, f"{q}_rms": u, f"{q}_t_max": "s", f"{q}_h_max": "m", f"{q}_mach_max": "-"}
         if name in derived:
             return derived[name]
-    from taichi_launch.system import constant_unit, event_unit, running_load_unit, stage_load_unit  # 14, 15, 28
+    from taichi_launch.core.system import constant_unit, event_unit, running_load_unit, stage_load_unit  # 14, 15, 28
 
     unit = event_unit(name)
     if unit is None:
@@ -183,7 +183,7 @@ def column_unit(name: str, warn: bool = True) -> str:
     if unit is not None:
         return unit
     if warn:
-        log.warning("no unit known for column %r (taichi_launch.export); written as [?]", name)
+        log.warning("no unit known for column %r (taichi_launch.analysis.export); written as [?]", name)
     return "?"
 
 
@@ -365,7 +365,7 @@ def export_campaign(out_dir, fmt: str, dest=None) -> list[Path]:
     Returns the written paths. Raises InputError for an unknown format, a folder that is not a
     complete campaign, or a missing netCDF backend.
     """
-    from taichi_launch import campaign as camp
+    from taichi_launch.batch import run as camp
 
     out_dir = Path(out_dir)
     if fmt not in FORMATS:
@@ -388,7 +388,7 @@ def export_campaign(out_dir, fmt: str, dest=None) -> list[Path]:
             dest / "provenance.json",
         ]
     if not dest:  # the campaign's name as a file name inside the folder (issue 31: never a path)
-        from taichi_launch.options import campaign_name_problem
+        from taichi_launch.core.options import campaign_name_problem
 
         name = manifest.get("campaign")
         if not isinstance(name, str) or campaign_name_problem(name) is not None:

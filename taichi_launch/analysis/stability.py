@@ -31,7 +31,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from taichi_launch import system as S
+from taichi_launch.core import system as S
 
 __all__ = ["centre_of_pressure", "centre_of_mass", "static_margin_history", "SMALL_ALPHA"]
 
@@ -43,9 +43,9 @@ def centre_of_pressure(sys: S.System, mach, alpha: float = SMALL_ALPHA, h=0.0) -
     """Host-only. The centre of pressure x_cp (M,) [m, body x] of the System's aero model at the
     Mach numbers ``mach`` (M,), angle of attack ``alpha`` [rad] (beta 0, no rates), altitude h
     [m] (for tables with an altitude axis): x_ref - M_y / F_z with the loads about x_ref = 0."""
+    from taichi_launch.core.setup import make_members
     from taichi_launch.reference import aero
     from taichi_launch.reference import simulation as rsim
-    from taichi_launch.setup import make_members
 
     mach = np.atleast_1d(np.asarray(mach, dtype=np.float64))
     n = mach.size
@@ -77,8 +77,8 @@ def centre_of_mass(sys: S.System, mass) -> np.ndarray:
     """Host-only. The centre of mass x (K,) [m, body x] of the System's vehicle at total masses
     ``mass`` (K,) [kg] (history samples): propellant = mass - the nominal bodies' mass, shared
     among the tanks in proportion to their lift-off loads (reference.simulation.mass_properties)."""
+    from taichi_launch.core.setup import make_members
     from taichi_launch.reference import simulation as rsim
-    from taichi_launch.setup import make_members
 
     veh = sys.vehicle
     mass = np.atleast_1d(np.asarray(mass, dtype=np.float64))

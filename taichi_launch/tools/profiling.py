@@ -7,7 +7,7 @@ every input nudged by ``1e-9 * j`` at repetition j so that the compiler cannot h
 out of the loop, and sums a few outputs into a sink field so it cannot drop it. What a part
 needs from other parts (the environment, mass properties) is computed once before the loop
 and also summed into the sink, so that the microkernel with 0 calls keeps it: the operations
-of one call are the 1-call kernel's minus the 0-call kernel's (taichi_launch.roofline). The parts are
+of one call are the 1-call kernel's minus the 0-call kernel's (taichi_launch.tools.roofline). The parts are
 the Ensemble's own ``@ti.func`` (the same inlined code as in the kernel), so a part's time per
 call times its calls per step is its share of a member-step; what the parts do not cover (the
 RK4 combination, events, loop overhead) is the difference from the whole step, timed by
