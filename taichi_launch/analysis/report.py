@@ -14,15 +14,21 @@
 Both files carry the same blocks (headings, text, tables, figures) rendered twice; figures are
 PNG files in ``out_dir/figures/`` referenced by relative paths, and the full-precision tables
 are CSV files in ``out_dir/tables/``. Units: deg, kPa, kN (statistics.DISPLAY_UNITS).
+
+The report's jobs live in modules of their own (issue 30), whose names this module re-exports:
+:mod:`taichi_launch.analysis.report_render` (the blocks and their Markdown and HTML, value
+formatting, the one-file HTML), :mod:`taichi_launch.analysis.report_flight` (flags, orbit
+insertion, window edges, unguided flights), :mod:`taichi_launch.analysis.report_loads`
+(running loads, binned envelopes, stage peaks); here: the inputs, provenance and campaign
+definition, the header, the sensitivity, Monte Carlo and global-sensitivity sections and
+:func:`build_report`.
 """
 
 from __future__ import annotations
 
-import html
 import logging
 import math
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -30,10 +36,56 @@ import pandas as pd
 
 from taichi_launch.analysis import plots
 from taichi_launch.analysis import statistics as st
+from taichi_launch.analysis.report_flight import (  # noqa: F401 (re-exported: the module's names before the split)
+    ELLIPSE_SIGMAS,
+    FLAG_MEANINGS,
+    FLIGHT_TABLE,
+    INSERTION_DISPLAY,
+    INSERTION_LISTED,
+    TARGET_ERRORS,
+    _flag_blocks,
+    _insertion_blocks,
+    _unguided_blocks,
+    _window_edge_blocks,
+    flag_table,
+    insertion_statistics,
+    target_error_statistics,
+    value_span,
+    window_edge_counts,
+)
+from taichi_launch.analysis.report_loads import (  # noqa: F401 (re-exported: the module's names before the split)
+    ENVELOPE_FIGURES,
+    RUNNING_LOAD_LEVELS,
+    RUNNING_LOAD_UNITS,
+    _binned_envelope_blocks,
+    _stage_blocks,
+    envelope_band_tables,
+    running_load_blocks,
+    running_load_envelope_table,
+    running_load_table,
+    stage_peak_table,
+)
+from taichi_launch.analysis.report_render import (  # noqa: F401 (re-exported: the module's names before the split)
+    LABELS,
+    Alert,
+    Code,
+    Figure,
+    Heading,
+    Table,
+    Text,
+    _fmt,
+    _formatted,
+    _member_order,
+    _unit_label,
+    format_value,
+    render_html,
+    render_markdown,
+    single_file_html,
+)
 from taichi_launch.batch import storage
 from taichi_launch.core.setup import MEMBER_SCALARS
-from taichi_launch.core.system import CATEGORICAL_CONSTANTS, QUANTITY_DECL
-from taichi_launch.results import FLAG_COUNTERS, QUANTITIES, STATUS
+from taichi_launch.core.system import CATEGORICAL_CONSTANTS
+from taichi_launch.results import QUANTITIES, STATUS
 
 log = logging.getLogger("taichi_launch.report")  # debug: what the report is built from, each part's time
 
@@ -63,8 +115,6 @@ SENSITIVITY_QUANTITIES = {
 # (every peak, q_alpha_tot included, is in the "Peaks per case" table above these)
 #: (history column, quantity whose label and display unit apply) of the time-history figures.
 HISTORY_PANELS = (("alpha", "alpha"), ("beta", "beta"), ("q_dyn", "q_dyn"), ("fa_y", "f_y"))
-#: Printed names of the quantities (system.QUANTITY_DECL).
-LABELS = {q.name: q.label for q in QUANTITY_DECL}
 MAX_SCATTER = 2000
 TAIL_MEMBERS = 5
 #: Peaks shown wherever peaks are shown: every declared quantity (system.QUANTITY_DECL: the
@@ -74,214 +124,6 @@ REPORT_QUANTITIES = QUANTITIES
 
 def _quantities(summary) -> tuple:
     return tuple(q for q in REPORT_QUANTITIES if f"{q}_max" in summary.columns)
-
-
-# --- blocks: one list, each block renders itself to Markdown and to HTML ---
-
-_e = html.escape
-
-
-def _md_cell(s) -> str:
-    return str(s).replace("|", "\\|").replace("\n", " ")
-
-
-@dataclass
-class Heading:
-    text: str
-    level: int = 2
-
-    def markdown(self) -> str:
-        return f"{'#' * self.level} {self.text}\n"
-
-    def html(self) -> str:
-        return f"<h{self.level}>{_e(self.text)}</h{self.level}>"
-
-
-@dataclass
-class Text:
-    text: str
-
-    def markdown(self) -> str:
-        return f"{self.text}\n"
-
-    def html(self) -> str:
-        return f"<p>{_e(self.text)}</p>"
-
-
-@dataclass
-class Table:
-    caption: str
-    frame: pd.DataFrame  # cells already formatted as strings
-    note: str = ""
-    data: pd.DataFrame | None = None  # full-precision values, written to tables/<csv>
-    csv: str = ""
-    muted: list[bool] | None = None  # rows whose cells are greyed (HTML): not valid estimates
-    muted_columns: tuple[str, ...] = ()  # the columns greyed in those rows; () = the whole row
-
-    def markdown(self) -> str:
-        cols = list(self.frame.columns)
-        lines = [
-            f"**{self.caption}**",
-            "",
-            "| " + " | ".join(_md_cell(c) for c in cols) + " |",
-            "| " + " | ".join("---" for _ in cols) + " |",
-        ]
-        lines += ["| " + " | ".join(_md_cell(v) for v in row) + " |" for row in self.frame.itertuples(index=False)]
-        if self.note:
-            lines += ["", f"*{self.note}*"]
-        if self.csv:
-            lines += ["", f"Full precision: [tables/{self.csv}](tables/{self.csv})"]
-        return "\n".join(lines) + "\n"
-
-    def html(self) -> str:
-        out = [
-            f"<table><caption>{_e(self.caption)}</caption><thead><tr>"
-            + "".join(f"<th>{_e(str(c))}</th>" for c in self.frame.columns)
-            + "</tr></thead><tbody>"
-        ]
-        muted = self.muted or [False] * len(self.frame)
-        grey = [not self.muted_columns or c in self.muted_columns for c in self.frame.columns]
-        out += [
-            "<tr>"
-            + "".join(
-                f'<td class="muted">{_e(str(v))}</td>' if m and g else f"<td>{_e(str(v))}</td>"
-                for v, g in zip(row, grey)
-            )
-            + "</tr>"
-            for row, m in zip(self.frame.itertuples(index=False), muted)
-        ]
-        out.append("</tbody></table>")
-        if self.note:
-            out.append(f'<p class="note">{_e(self.note)}</p>')
-        if self.csv:
-            link = _e(f"tables/{self.csv}")
-            out.append(f'<p class="note">Full precision: <a href="{link}">{link}</a></p>')
-        return "\n".join(out)
-
-
-@dataclass
-class Alert:
-    """A warning line: what in the next table or figure is not to be read as an estimate, and why."""
-
-    text: str
-
-    def markdown(self) -> str:
-        return f"> **Warning:** {self.text}\n"
-
-    def html(self) -> str:
-        return f'<p class="warning"><b>Warning:</b> {_e(self.text)}</p>'
-
-
-@dataclass
-class Figure:
-    src: str  # relative to the report folder
-    caption: str
-    how_to_read: str
-
-    def markdown(self) -> str:
-        return f"![{self.caption}]({self.src})\n\n**{self.caption}.** *How to read:* {self.how_to_read}\n"
-
-    def html(self) -> str:
-        return (
-            f'<figure><img src="{_e(self.src)}" alt="{_e(self.caption)}"><figcaption>'
-            f"<b>{_e(self.caption)}.</b> <i>How to read:</i> {_e(self.how_to_read)}</figcaption></figure>"
-        )
-
-
-@dataclass
-class Code:
-    """A block of text to copy as it is (a fenced block in Markdown, <pre> in HTML)."""
-
-    caption: str
-    text: str
-    lang: str = ""
-
-    def markdown(self) -> str:
-        return f"**{self.caption}**\n\n```{self.lang}\n{self.text}\n```\n"
-
-    def html(self) -> str:
-        return f'<p><b>{_e(self.caption)}</b></p>\n<pre class="code"><code>{_e(self.text)}</code></pre>'
-
-
-def format_value(v, unit: str = "") -> str:
-    """Host-only. A provenance value for people: numbers in their shortest exact decimal form
-    (at most 10 significant digits; ``120.0`` -> "120 s"), a number that is a simple fraction
-    with a long decimal form as the fraction and its value (``1/60`` -> "1/60 s (0.01667 s)"),
-    else 6 significant digits; None -> "none"; booleans "true"/"false"; lists element by element
-    ("[0, 0, 0] deg/s"); tables as "key = value, ...". ``unit``: appended to numbers (not for
-    "-" or "")."""
-    import fractions
-
-    u = "" if unit in ("", "-", None) else f" {unit}"
-    if v is None:
-        return "none"
-    if isinstance(v, (bool, np.bool_)):
-        return "true" if v else "false"
-    if isinstance(v, (int, np.integer)):
-        return f"{int(v)}{u}"
-    if isinstance(v, (float, np.floating)):
-        x = float(v)
-        if not math.isfinite(x):
-            return "n/a" if math.isnan(x) else ("inf" if x > 0 else "-inf") + u
-        if x == int(x) and abs(x) < 1e15:  # the shorter exact form: 120, 6378137, 1e+12
-            g = f"{x:.10g}"
-            return (g if float(g) == x and len(g) < len(str(int(x))) else str(int(x))) + u
-        short = repr(x)
-        digits = len(short.lower().split("e")[0].replace("-", "").replace(".", "").lstrip("0"))
-        if digits <= 10:
-            return f"{short}{u}"
-        f = fractions.Fraction(x).limit_denominator(1000)
-        if f.denominator > 1 and abs(float(f) - x) <= 1e-12 * abs(x):
-            return f"{f.numerator}/{f.denominator}{u} ({x:.4g}{u})"
-        return f"{x:.6g}{u}"
-    if isinstance(v, (list, tuple, np.ndarray)):
-        return "[" + ", ".join(format_value(x) for x in list(v)) + "]" + u
-    if isinstance(v, dict):
-        return ", ".join(f"{k} = {format_value(x)}" for k, x in v.items()) or "none"
-    return str(v)
-
-
-def _fmt(v) -> str:
-    """A number with 5 significant digits; NaN as 'n/a'; integers as they are."""
-    if isinstance(v, (int, np.integer)):
-        return str(int(v))
-    if isinstance(v, (float, np.floating)):
-        return "n/a" if not math.isfinite(v) else f"{float(v):.5g}"
-    return str(v)
-
-
-def _formatted(frame: pd.DataFrame) -> pd.DataFrame:
-    return pd.DataFrame({c: [_fmt(v) for v in frame[c].tolist()] for c in frame.columns})
-
-
-def render_markdown(blocks) -> str:
-    """The report as Markdown (one block after the other)."""
-    return "\n".join(b.markdown() for b in blocks)
-
-
-_CSS = """body{font-family:sans-serif;max-width:1200px;margin:1em auto;padding:0 1em;color:#222}
-table{border-collapse:collapse;margin:0.5em 0 1.2em 0;font-size:0.9em}
-th,td{border:1px solid #bbb;padding:3px 8px;text-align:right}th{background:#eee}
-td:first-child,th:first-child{text-align:left}caption{font-weight:bold;text-align:left;padding:4px 0}
-figure{margin:1em 0 2em 0}img{max-width:100%}figcaption{font-size:0.9em}.note{font-size:0.85em;color:#555}
-pre.code{background:#f6f6f6;border:1px solid #ddd;padding:6px 10px;font-size:0.8em;overflow:auto;max-height:30em}
-td.muted{color:#999;background:#f2f2f2;font-style:italic}
-.warning{border-left:4px solid #c0392b;background:#fdf0ee;padding:6px 10px;margin:0.6em 0}"""
-
-
-def render_html(blocks, title: str) -> str:
-    """The report as one self-contained HTML page (inline CSS, no scripts, relative image paths)."""
-    head = [
-        "<!DOCTYPE html>",
-        '<html lang="en">',
-        "<head>",
-        '<meta charset="utf-8">',
-        f"<title>{_e(title)}</title>",
-        f"<style>{_CSS}</style>",
-        "</head>",
-        "<body>",
-    ]
-    return "\n".join([*head, *(b.html() for b in blocks), "</body>", "</html>"]) + "\n"
 
 
 # --- inputs ---
@@ -304,14 +146,6 @@ def dispersed_parameters(summary: pd.DataFrame, info: dict) -> list[str]:
     if missing:
         raise ValueError(f"info['dispersed'] names {missing}, which the summary does not have")
     return names
-
-
-def _unit_label(q: str, prefix: str = "") -> str:
-    return f"{prefix}{LABELS.get(q, q)} [{st.display_value(q)[0]}]"
-
-
-def _member_order(summary: pd.DataFrame) -> pd.DataFrame:
-    return summary.sort_values("member", kind="stable") if "member" in summary.columns else summary
 
 
 # --- provenance ---
@@ -737,295 +571,6 @@ def stopping_blocks(stopped, summary: pd.DataFrame, statuses=st.DEFAULT_STATUSES
     return blocks
 
 
-#: What each flag counter counts: the model that clamps, what it holds, where its limit is set.
-FLAG_MEANINGS = {
-    "n_atm_clamp": "atmosphere table: the altitude outside [0, the table's top] (the first flagged altitude is "
-    "that top: 1,000 km for US76, the last row of an [environment] atmosphere_file); below 0 m the sea-level "
-    "row is held; above the top of US76 the density is 0 (US76 ends there) and the speed of sound the top's, "
-    "above a user table's top its top row's air is held (drag, q_dyn and Mach use it)",
-    "n_wind_clamp": "mean-wind profile: the altitude outside the profile's rows; the end row's wind held "
-    "([environment] wind_file)",
-    "n_aero_clamp": "aero table: Mach or an angle outside the table's grid; the edge values held "
-    "(the vehicle's aero_table)",
-    "n_tvc_saturated": "TVC: the gimbal command at its angle or rate limit (the vehicle's [tvc])",
-    "n_actuator_limited": "TVC actuator: the gimbal at its position or rate limit (the vehicle's [tvc] actuator_*)",
-}
-
-
-def value_span(x: np.ndarray, scale: float = 1.0) -> str:
-    """'lo–hi' (or one value) of the finite entries of x times scale, 4 significant digits."""
-    x = np.asarray(x, dtype=float)
-    x = x[np.isfinite(x)] * scale
-    if x.size == 0:
-        return "n/a"
-    lo, hi = float(x.min()), float(x.max())
-    return f"{lo:.4g}" if f"{lo:.4g}" == f"{hi:.4g}" else f"{lo:.4g}–{hi:.4g}"
-
-
-def flag_table(summary: pd.DataFrame) -> pd.DataFrame:
-    """Host-only. The flag counters of a campaign explained: one row per counter of FLAG_COUNTERS
-    in the summary with the members flagged, the flagged steps (total and median per flagged
-    member) and, over the flagged members, the span of the time [s], altitude [km] and Mach
-    number of each one's first flagged step (``<flag>_t_first`` ... columns; n/a without them)."""
-    rows = []
-    for f in FLAG_COUNTERS:
-        if f not in summary:
-            continue
-        n = summary[f].to_numpy()
-        hit = n > 0
-        stem = f.removeprefix("n_")
-
-        def first(suffix, scale=1.0, stem=stem, hit=hit):
-            col = f"{stem}_{suffix}"
-            return value_span(summary[col].to_numpy()[hit], scale) if col in summary and hit.any() else "n/a"
-
-        rows.append(
-            {
-                "flag": f,
-                "members flagged": int(hit.sum()),
-                "flagged steps (total)": int(n.sum()),
-                "median steps per flagged member": _fmt(float(np.median(n[hit]))) if hit.any() else "n/a",
-                "first flagged at t [s]": first("t_first"),
-                "altitude [km]": first("h_first", 1e-3),
-                "Mach": first("mach_first"),
-                "what clamps (and what is held)": FLAG_MEANINGS.get(f, ""),
-            }
-        )
-    return pd.DataFrame(rows)
-
-
-def _flag_blocks(summary: pd.DataFrame) -> list:
-    tab = flag_table(summary)
-    if tab.empty:
-        return []
-    blocks: list = [
-        Table(
-            "Flag counters: steps where a clamp or limit was active, and where each first acted",
-            tab.astype(str),
-            "Counted over every running step (not only the analysis window). The first flagged step's time, "
-            "altitude and Mach number span the flagged members; a clamp that starts at a table's edge and "
-            "stays on says the flight left that table there.",
-            data=tab,
-            csv="flags.csv",
-        )
-    ]
-    hit = tab[tab["members flagged"] > 0]
-    if len(hit):
-        blocks.append(
-            Text(
-                "Clamped models: "
-                + "; ".join(
-                    f"{r['flag']} in {r['members flagged']} of {len(summary)} members, "
-                    f"{r['flagged steps (total)']} steps, from t = {r['first flagged at t [s]']} s at "
-                    f"{r['altitude [km]']} km (Mach {r['Mach']})"
-                    for _, r in hit.iterrows()
-                )
-                + ". Results that depend on the clamped model past that point (drag and q_dyn above an "
-                "atmosphere table's top, the Mach number there, loads past an aero table's edge) hold "
-                "the edge's values, not physics."
-            )
-        )
-    return blocks
-
-
-#: The insertion and orbit columns of an orbital ascent shown by the report:
-#: (column, label, display unit, factor from SI).
-INSERTION_DISPLAY = (
-    ("t_end", "insertion time", "s", 1.0),
-    ("insertion_altitude", "insertion altitude (|r| - R_eq)", "km", 1e-3),
-    ("insertion_speed", "inertial speed", "km/s", 1e-3),
-    ("insertion_fpa", "flight-path angle", "deg", math.degrees(1.0)),
-    ("orbit_perigee_altitude", "perigee altitude (r_p - R_eq)", "km", 1e-3),
-    ("orbit_apogee_altitude", "apogee altitude (r_a - R_eq)", "km", 1e-3),
-    ("orbit_a", "semi-major axis", "km", 1e-3),
-    ("orbit_e", "eccentricity", "-", 1.0),
-    ("orbit_i", "inclination", "deg", math.degrees(1.0)),
-    ("orbit_raan", "RAAN", "deg", math.degrees(1.0)),
-    ("orbit_argp", "argument of perigee", "deg", math.degrees(1.0)),
-    ("orbit_nu", "true anomaly", "deg", math.degrees(1.0)),
-)
-#: Members listed one by one in the insertion table (all of them are in tables/insertion.csv).
-INSERTION_LISTED = 20
-
-
-def insertion_statistics(used: pd.DataFrame) -> pd.DataFrame:
-    """Host-only. Statistics of the insertion state and orbit (INSERTION_DISPLAY) over the members
-    ``used``, in display units: n (finite values), mean, std (ddof 1), min, P50, max."""
-    shown = ["quantity", "unit", "n", "mean", "std (ddof=1)", "min", "P50", "max"]
-    t = st.flight_statistics(used, [(col, label, f) for col, label, _, f in INSERTION_DISPLAY])
-    if t.empty:
-        return pd.DataFrame(columns=shown)
-    t.insert(1, "unit", t["quantity"].map({label: unit for _, label, unit, _ in INSERTION_DISPLAY}))
-    return t.rename(columns={"std": "std (ddof=1)", "median": "P50"})[shown]
-
-
-#: Issue 27: the insertion errors against the target orbit: (column, label, unit, display factor).
-TARGET_ERRORS = (
-    ("insertion_perigee_error", "perigee altitude error", "km", 1e-3),
-    ("insertion_apogee_error", "apogee altitude error", "km", 1e-3),
-    ("insertion_inclination_error", "inclination error", "deg", math.degrees(1.0)),
-)
-
-
-def target_error_statistics(used: pd.DataFrame, p: float = 0.99, conf: float = 0.95) -> pd.DataFrame:
-    """Host-only. Issue 27: per insertion error of TARGET_ERRORS over the members ``used``, in
-    display units: n, mean and max of the signed error, and the P``p`` of |error| with its
-    ``conf`` order-statistic confidence interval (statistics.percentile_ci; a bound that n
-    members cannot give is NaN, and the note says why)."""
-    rows = []
-    for col, label, unit, f in TARGET_ERRORS:
-        x = used[col].to_numpy(dtype=float) * f
-        x = x[np.isfinite(x)]
-        xp, lo, hi, note = st.percentile_ci(np.abs(x), p, conf)
-        rows.append(
-            {
-                "quantity": label,
-                "unit": unit,
-                "n": x.size,
-                "mean": float(x.mean()) if x.size else np.nan,
-                "max |error|": float(np.abs(x).max()) if x.size else np.nan,
-                f"{st.percentile_label(p)} |error|": xp,
-                "CI lo": lo,
-                "CI hi": hi,
-                "note": note,
-            }
-        )
-    return pd.DataFrame(rows)
-
-
-def _target_blocks(used: pd.DataFrame) -> list:
-    """Issue 27: the target orbit and the insertion errors against it (nothing without a target)."""
-    if "target_perigee_altitude" not in used or not np.isfinite(used["target_perigee_altitude"].to_numpy(float)).any():
-        return []
-    row = used.iloc[0]
-    reached = int(used["orbit_reached"].astype(bool).sum())
-    tab = target_error_statistics(used)
-    return [
-        Text(
-            f"Target orbit (closed-loop upper-stage guidance, campaign [target]): perigee "
-            f"{row['target_perigee_altitude'] * 1e-3:.1f} km, apogee {row['target_apogee_altitude'] * 1e-3:.1f} km "
-            f"(over R_eq), inclination {math.degrees(row['target_inclination']):.3f} deg. Members reaching orbit: "
-            f"{reached} of {len(used)}. Errors are the osculating orbit at the end of the run less the target."
-        ),
-        Table(
-            f"Insertion errors against the target over the {len(used)} members used",
-            _formatted(tab),
-            "P99 of |error| with its 95 % order-statistic confidence interval (statistics.percentile_ci; "
-            "n/a where the members are too few for that bound, the note says how many it needs).",
-            data=tab,
-            csv="insertion_errors.csv",
-        ),
-    ]
-
-
-def _insertion_blocks(used: pd.DataFrame, fig_dir) -> list:
-    """The insertion state and osculating orbit of an orbital ascent (system.insertion_columns);
-    nothing for another kind of flight (no ``orbit_*`` columns)."""
-    if "orbit_perigee_altitude" not in used or len(used) == 0:
-        return []
-    from taichi_launch.core.system import ORBIT_PERIGEE_MIN_M
-
-    n = len(used)
-    reached = used["orbit_reached"].astype(bool).to_numpy()
-    cutoff = used["insertion_cutoff"].astype(bool).to_numpy()
-    thr_km = ORBIT_PERIGEE_MIN_M / 1e3
-    stats = insertion_statistics(used)
-    per = pd.DataFrame(
-        {
-            "member": used["member"].to_numpy(),
-            "status": used["status"].astype(str).to_numpy(),
-            "at cut-off": np.where(cutoff, "yes", "no"),
-            **{f"{label} [{unit}]": used[col].to_numpy(dtype=float) * f for col, label, unit, f in INSERTION_DISPLAY},
-            "reached orbit": np.where(reached, "yes", "no"),
-        }
-    )
-    path = plots.orbit_scatter(
-        used["orbit_perigee_altitude"].to_numpy(dtype=float) * 1e-3,
-        used["orbit_apogee_altitude"].to_numpy(dtype=float) * 1e-3,
-        np.degrees(used["orbit_i"].to_numpy(dtype=float)),
-        reached,
-        thr_km,
-        fig_dir / "orbit_scatter.png",
-        "Insertion orbits",
-    )
-    blocks: list = [
-        Heading("Insertion state and orbit (an orbital ascent)"),
-        Text(
-            "The insertion state is each member's state at the end of its run: the final cut-off (the last "
-            "stage's burnout) where it stopped there (status burnout with the last stage on, 'at cut-off'), "
-            "else the end of the run. Its osculating two-body elements use the Earth model's mu (central "
-            "gravity; J2 and drag after insertion are not in them). Altitudes of the insertion point, "
-            "perigee and apogee are radii minus the equatorial radius R_eq = earth.radius (6,378.137 km by "
-            "default), not geodetic heights. Angles: inclination to the ECI equator of date, RAAN from ECI "
-            "x. "
-            f"At the final cut-off: {int(cutoff.sum())} of {n} members. Reached orbit (e < 1 and a perigee "
-            f"above {thr_km:g} km): {int(reached.sum())} of {n} members."
-        ),
-        Table(
-            f"Insertion state and orbit over the {n} members used",
-            _formatted(stats),
-            "std: sample standard deviation (ddof = 1); P50: median.",
-            data=stats,
-            csv="insertion_statistics.csv",
-        ),
-    ]
-    blocks += _target_blocks(used)
-    shown = per if n <= INSERTION_LISTED else per.iloc[0:0]
-    blocks.append(
-        Table(
-            "Insertion per member" if n <= INSERTION_LISTED else "Insertion per member: in the CSV",
-            _formatted(shown) if len(shown) else pd.DataFrame({"members": [str(n)]}),
-            "" if n <= INSERTION_LISTED else f"{n} members: one row each in the CSV.",
-            data=per,
-            csv="insertion.csv",
-        )
-    )
-    blocks.append(
-        Figure(
-            f"figures/{path.name}",
-            "Perigee against apogee altitude, and inclination, of the insertion orbits",
-            f"one dot per member (filled: reached orbit, perigee above {thr_km:g} km; open: not); the dashed "
-            "line is that threshold, the dotted diagonal a circular orbit (apogee = perigee). Altitudes over the "
-            "equatorial radius.",
-        )
-    )
-    return blocks
-
-
-def window_edge_counts(summary: pd.DataFrame) -> pd.DataFrame:
-    """Members whose peak of each quantity falls on the first or last step of the analysis
-    window (``<q>_on_edge`` columns): quantity, members, percent of the members given."""
-    rows = []
-    for q in QUANTITIES:
-        col = f"{q}_on_edge"
-        if col in summary:
-            k = int(summary[col].astype(bool).sum())
-            rows.append((LABELS.get(q, q), k, 100.0 * k / max(len(summary), 1)))
-    return pd.DataFrame(rows, columns=["quantity", "members with the peak on a window edge", "percent"])
-
-
-def _window_edge_blocks(summary: pd.DataFrame) -> list:
-    tab = window_edge_counts(summary)
-    if tab.empty:
-        return []
-    blocks: list = [
-        Table(
-            "Peaks on the edge of the analysis window (first or last accumulated step)",
-            tab.assign(percent=tab["percent"].map(lambda x: f"{x:.1f}")).astype(str),
-        )
-    ]
-    worst = tab[tab.iloc[:, 1] > 0]
-    if len(worst):
-        blocks.append(
-            Text(
-                "Warning: a peak on a window edge is where the window starts or ends, not a "
-                "maximum of the flight; widen the window (campaign keys [window]) or read these "
-                "peaks as bounds: " + ", ".join(f"{r.quantity} {r.percent:.1f} %" for r in worst.itertuples())
-            )
-        )
-    return blocks
-
-
 # --- sensitivity ---
 
 
@@ -1116,163 +661,6 @@ def _overlay_blocks(history, tab, p, fig_dir) -> list:
     ]
 
 
-# --- unguided flight (issue 26 item 3) ---
-
-#: The summary columns of the unguided flight table: (column, label with display unit, scale from SI).
-FLIGHT_TABLE = (
-    ("t_rail_exit", "rail exit time [s]", 1.0),
-    ("v_rail_exit", "rail exit speed [m/s]", 1.0),
-    ("altitude_apogee", "apogee altitude [km]", 1e-3),
-    ("t_apogee", "apogee time [s]", 1.0),
-    ("range_apogee", "ground range at apogee [km]", 1e-3),
-    ("max_mach", "max Mach [-]", 1.0),
-    ("max_n_x", "max axial load factor [g]", 1.0),
-    ("t_impact", "impact time [s]", 1.0),
-    ("range_impact", "impact range [km]", 1e-3),
-    ("downrange_impact", "impact downrange [km]", 1e-3),
-    ("crossrange_impact", "impact cross-range [km]", 1e-3),
-)
-#: The k of the k-sigma impact dispersion ellipses.
-ELLIPSE_SIGMAS = (1.0, 2.0, 3.0)
-
-
-def _unguided_blocks(summary, statuses, conf, fig_dir, margin=None) -> list:
-    mask, _ = st.member_filter(summary, statuses)
-    used = _member_order(summary[mask])
-    blocks: list = [
-        Heading("Flight: rail exit, apogee, impact, static margin (unguided flight)"),
-        Text(
-            "The kind of flight is decided from the vehicle (system.flight_kind: no guidance or thrust vector "
-            "control). Per member: the rail exit (the last rail button leaving the rail, interpolated in the "
-            "step; speed relative to the Earth along the rail), the apogee (max altitude of the altitude model "
-            "over every running step, not the analysis window, at the 1/60 s steps), the max Mach number over "
-            "the flight, and the ground impact point (the step of ground contact, interpolated linearly in the "
-            "height). Ranges are great-circle distances from the pad on the sphere of the Earth model's radius; "
-            "downrange along the launch azimuth, cross-range to its right; east / north the azimuthal "
-            "equidistant coordinates about the pad."
-        ),
-    ]
-    stats = st.flight_statistics(used, FLIGHT_TABLE, conf)
-    if len(stats):
-        show = stats.copy()
-        show.insert(
-            3, f"{conf:.0%} CI of the mean", [f"[{_fmt(a)}, {_fmt(b)}]" for a, b in zip(stats.ci_lo, stats.ci_hi)]
-        )
-        show = show.drop(columns=["ci_lo", "ci_hi"])
-        blocks.append(
-            Table(
-                f"Flight statistics over the {len(used)} members used (n: members with a value)",
-                _formatted(show),
-                note="The mean's interval is Student's t over the members; n smaller than the members used: "
-                "members without that event (no rail, or still flying at the end of the run).",
-                data=stats,
-                csv="flight_statistics.csv",
-            )
-        )
-    blocks += _impact_blocks(used, fig_dir)
-    blocks += _static_margin_blocks(margin, fig_dir)
-    return blocks
-
-
-def _impact_blocks(used, fig_dir) -> list:
-    if "east_impact" not in used.columns:
-        return []
-    hit = used[np.isfinite(used["east_impact"].to_numpy(dtype=float))]
-    if len(hit) < 3:
-        return [Text(f"Impact dispersion: {len(hit)} member(s) reached the ground (at least 3 needed): none shown.")]
-    e, n = hit["east_impact"].to_numpy(dtype=float) * 1e-3, hit["north_impact"].to_numpy(dtype=float) * 1e-3
-    ells = [st.dispersion_ellipse(e, n, k) for k in ELLIPSE_SIGMAS]
-    path = plots.impact_scatter(
-        e,
-        n,
-        [
-            (f"{k:g}-sigma ({el['normal_probability']:.1%} if normal)", el["x"], el["y"])
-            for k, el in zip(ELLIPSE_SIGMAS, ells)
-        ],
-        fig_dir / "impact_dispersion.png",
-        title=f"Ground impact points of {len(hit)} members",
-        centre=tuple(ells[0]["centre"]),
-    )
-    rows = [
-        {
-            "ellipse": f"{k:g}-sigma",
-            "centre east [km]": el["centre"][0],
-            "centre north [km]": el["centre"][1],
-            "semi-major [km]": el["a"],
-            "semi-minor [km]": el["b"],
-            "major axis azimuth [deg]": el["azimuth_deg"],
-            "normal probability": el["normal_probability"],
-            "members inside": el["inside"],
-        }
-        for k, el in zip(ELLIPSE_SIGMAS, ells)
-    ]
-    data = pd.DataFrame(rows)
-    return [
-        Figure(
-            f"figures/{path.name}",
-            "Impact dispersion",
-            "each dot is one member's ground impact in local east / north [km] from the pad (triangle); the "
-            "ellipses are the 1-, 2- and 3-sigma ellipses of the sample covariance of the points about their "
-            "mean (+): a bivariate normal puts 39.3 %, 86.5 % and 98.9 % of the impacts inside them; the table "
-            "gives the fraction of members actually inside (a check of the normal assumption).",
-        ),
-        Table(
-            f"Impact dispersion ellipses from the sample covariance of {len(hit)} impact points (east / north km)",
-            _formatted(data),
-            note="Azimuth of the major axis from north towards east (0-180 deg). With few members the covariance, "
-            "hence the ellipses, is uncertain: the semi-axes' relative standard error is about 1 / sqrt(2 (n - 1)).",
-            data=data,
-            csv="impact_ellipses.csv",
-        ),
-    ]
-
-
-def _static_margin_blocks(margin, fig_dir) -> list:
-    if margin is None or len(margin) == 0:
-        return [
-            Text(
-                "Static margin: not computed (no saved histories, a staged vehicle, or the campaign's files "
-                "could not be read back from this folder)."
-            )
-        ]
-    series = {f"member {m}": g for m, g in margin.groupby("member")}
-    panels = [("static_margin", "static margin [cal]", 1.0), ("mach", "Mach [-]", 1.0), ("x_cm", "x_cm [m]", 1.0),
-              ("x_cp", "x_cp [m]", 1.0)]  # fmt: skip
-    path = plots.overlay_panels(
-        series, panels, fig_dir / "static_margin.png", title="Static margin of the saved members"
-    )
-    per = margin.loc[margin.groupby("member")["static_margin"].idxmin()]
-    data = per[["member", "t", "mach", "x_cm", "x_cp", "static_margin"]].rename(
-        columns={
-            "t": "t [s]",
-            "mach": "Mach",
-            "x_cm": "x_cm [m]",
-            "x_cp": "x_cp [m]",
-            "static_margin": "min static margin [cal]",
-        }
-    )
-    worst = data.loc[data["min static margin [cal]"].idxmin()]
-    return [
-        Figure(
-            f"figures/{path.name}",
-            "Static margin against time",
-            "one line per saved member: static margin = (x_cm - x_cp) / l_ref in calibres (reference lengths), "
-            "positive is statically stable; x_cp is the centre of pressure of the aero model at 0.5 deg angle of "
-            "attack at the member's Mach number (the C_N_alpha-weighted centre of pressure of the contributions), "
-            "x_cm the mass model's centre of mass at the member's recorded mass (body x from the base).",
-        ),
-        Table(
-            f"Minimum static margin per saved member (lowest: {_fmt(worst['min static margin [cal]'])} cal, member "
-            f"{int(worst['member'])} at {_fmt(worst['t [s]'])} s, Mach {_fmt(worst['Mach'])})",
-            _formatted(data),
-            note="Over the recorded samples (every history decimation step) of each saved member, from t = 0 to "
-            "its end; nominal aero model and body masses (stability module).",
-            data=data,
-            csv="static_margin_min.csv",
-        ),
-    ]
-
-
 # --- Monte Carlo ---
 
 
@@ -1305,318 +693,6 @@ def _mc_blocks(
     blocks += _binned_envelope_blocks(envelopes, used, max(probs), fig_dir)
     blocks += running_load_blocks(used, conf, fig_dir)
     blocks += _envelope_blocks(history, used, fig_dir)
-    return blocks
-
-
-#: The running loads' design levels (issue 28) and their display (unit, factor from SI).
-RUNNING_LOAD_LEVELS = (0.99, 0.99865)
-RUNNING_LOAD_UNITS = {"M": ("kN m", 1e-3), "V": ("kN", 1e-3), "N": ("kN", 1e-3)}
-
-
-def running_load_table(used: pd.DataFrame, load: str, conf: float = 0.95) -> pd.DataFrame:
-    """Host-only. The design values of one running load (``M`` bending moment or ``V`` shear, the
-    resultants of issue 28) per station over the members ``used``, display units
-    (RUNNING_LOAD_UNITS): x_m, n, P50 (the median member: the nominal line), for each level of
-    RUNNING_LOAD_LEVELS its percentile (type 7) with its distribution-free order-statistic CI at
-    ``conf`` (statistics.percentile_ci; NaN where n is too small for a bound), the extreme member
-    (its peak, number, and the time, Mach and altitude of its peak), the driver of the highest
-    level (the member with the smallest peak at or above it: its number, time, Mach, altitude),
-    and where the vehicle file gives one the allowable and the design value's share of it
-    (margin consumption). Empty without running-load columns."""
-    from taichi_launch.results import station_columns
-
-    cols = station_columns(used, f"{load}_max")
-    if not cols:
-        return pd.DataFrame()
-    unit, f = RUNNING_LOAD_UNITS[load]
-    xs = station_columns(used, "x")
-    allow = station_columns(used, f"{load}_allow")
-    top = RUNNING_LOAD_LEVELS[-1]
-    members = used["member"].to_numpy()
-    rows = []
-    for j, col in enumerate(cols):
-        v = used[col].to_numpy(dtype=float)
-        ok = np.isfinite(v)
-        row: dict = {"station": j, "x_m": float(used[xs[j]].iloc[0]) if len(used) else np.nan, "n": int(ok.sum())}
-        row["P50"] = st.percentile_ci(v[ok], 0.5, conf)[0] * f
-        for p in RUNNING_LOAD_LEVELS:
-            lab = st.percentile_label(p)
-            val, lo, hi, _ = st.percentile_ci(v[ok], p, conf)
-            row[lab], row[f"{lab}_lo"], row[f"{lab}_hi"] = val * f, lo * f, hi * f
-        suffix = col[len(f"lds_{load}_max") :]
-        for key, sel in (("extreme", None), ("driver", top)):
-            if not ok.any():
-                row.update({key: np.nan, f"{key} member": -1})
-                continue
-            if sel is None:
-                k = int(np.nanargmax(np.where(ok, v, -np.inf)))
-            else:
-                design = st.percentile_ci(v[ok], sel, conf)[0]
-                k = int(np.nanargmin(np.where(ok & (v >= design), v, np.inf)))
-            row[key if sel is None else f"{key} peak"] = v[k] * f
-            row[f"{key} member"] = int(members[k])
-            for what, name in (("t", "t [s]"), ("mach", "Mach"), ("h", "h [km]")):
-                x = float(used[f"lds_{load}_{what}_max{suffix}"].iloc[k])
-                if v[k] == 0.0:  # a free end (base, nose): no load, no driver
-                    x = np.nan
-                row[f"{key} {name}"] = x * (1e-3 if what == "h" else 1.0)
-        if allow:
-            a = float(used[allow[j]].iloc[0]) * f
-            row["allowable"] = a
-            row["consumption"] = row[st.percentile_label(top)] / a
-        rows.append(row)
-    out = pd.DataFrame(rows)
-    out.attrs["unit"] = unit
-    return out
-
-
-def running_load_envelope_table(used: pd.DataFrame) -> pd.DataFrame:
-    """Host-only. The signed running-load envelopes per station over the members ``used``
-    (issue 28, display units): the smallest member minimum and the largest member maximum of the
-    axial force N (tension > 0), the pitch-plane shear V_z and moment M_y and the yaw-plane V_y,
-    M_z (docs/models/loads.md: the net load forward of the cut, body axes)."""
-    from taichi_launch.results import station_columns
-
-    xs = station_columns(used, "x")
-    rows = []
-    for j, xc in enumerate(xs):
-        s = xc[len("lds_x") :]
-        row = {"station": j, "x_m": float(used[xc].iloc[0])}
-        for c in ("N", "V_y", "V_z", "M_y", "M_z"):
-            f = RUNNING_LOAD_UNITS[c[0]][1]
-            row[f"{c} min"] = float(np.nanmin(used[f"lds_{c}_env_min{s}"].to_numpy(dtype=float), initial=np.inf)) * f
-            row[f"{c} max"] = float(np.nanmax(used[f"lds_{c}_env_max{s}"].to_numpy(dtype=float), initial=-np.inf)) * f
-        rows.append(row)
-    return pd.DataFrame(rows)
-
-
-def running_load_blocks(used: pd.DataFrame, conf: float, fig_dir) -> list:
-    """The running-load section of a report (issue 28; [] without running-load columns): the
-    envelope figure of |M| and |V| against the station, the design-value tables with their
-    drivers, the signed envelopes and, with allowables, the station of the largest margin
-    consumption."""
-    tables = {k: running_load_table(used, k, conf) for k in ("M", "V")}
-    if tables["M"].empty:
-        return []
-    if not np.isfinite(tables["M"]["extreme"].to_numpy(dtype=float)).any():
-        return [
-            Heading("Running loads along the vehicle"),
-            Text(
-                "The vehicle file has stations, but no member accumulated a step of the analysis window off the pad "
-                "and the rail, so there are no running loads to show (a flight shorter than the window's start?)."
-            ),
-        ]
-    n = int(tables["M"]["n"].max())
-    hi = st.percentile_label(RUNNING_LOAD_LEVELS[-1])
-    blocks: list = [
-        Heading("Running loads along the vehicle"),
-        Text(
-            f"Quasi-static running loads at the vehicle file's stations (issue 28, docs/models/loads.md), once per "
-            f"step of the analysis window, from the distributed aerodynamic load, the thrust and gimbal side force at "
-            f"the gimbal, gravity and the inertial relief of the rigid body's linear and angular accelerations. At a "
-            f"station the loads are the net load forward of the cut (nose side), body axes: the resultant bending "
-            f"moment M = sqrt(M_y^2 + M_z^2) and shear V = sqrt(V_y^2 + V_z^2) (both planes); per member its peak "
-            f"over the window at each station; the design lines are percentiles across the {n} members (type 7) with "
-            f"distribution-free 95 % confidence bounds (a bound needs enough members: none is shown where n is too "
-            f"small). Both free ends (base, nose) carry no load."
-        ),
-    ]
-    panels = []
-    for k, label in (("M", "bending moment M"), ("V", "shear V")):
-        t = tables[k]
-        panels.append((f"{label} [{t.attrs['unit']}]", t))
-    path = plots.running_load_panels(panels, fig_dir / "running_loads.png", "Running loads against the station")
-    blocks.append(
-        Figure(
-            f"figures/{path.name}",
-            f"Running-load envelopes: the resultant bending moment and shear against the station ({n} members)",
-            f"blue: the median member (nominal); orange/red: the P99 and {hi} design lines with their 95 % "
-            "confidence bands (an upper bound that needs more members drawn to the sample max); dotted: the extreme "
-            "member at each station; dashed green: the allowable where the vehicle file gives one.",
-        )
-    )
-    for k, what in (("M", "resultant bending moment"), ("V", "resultant shear")):
-        t = tables[k]
-        unit = t.attrs["unit"]
-        show = t.drop(columns=[c for c in t.columns if c.endswith("member") and c.startswith("extreme")])
-        blocks.append(
-            Table(
-                f"Design values of the {what} per station [{unit}]; driver: the member with the smallest peak at or "
-                f"above the {hi} value (its time, Mach and altitude at that peak)",
-                _formatted(show),
-                f"P.._lo / P.._hi: the 95 % confidence bounds of each percentile; extreme: the largest member peak "
-                f"(member {int(t['extreme member'].iloc[int(np.nanargmax(t['extreme'].to_numpy()))])} at the station "
-                f"of the largest one).",
-                data=t,
-                csv=f"running_loads_{k}.csv",
-            )
-        )
-    env = running_load_envelope_table(used)
-    blocks.append(
-        Table(
-            "Signed running-load envelopes per station (smallest member minimum, largest member maximum) [kN, kN m]",
-            _formatted(env),
-            "N: axial force, tension > 0 (compression < 0); V_z, M_y: the pitch plane (a +z load forward of the cut "
-            "gives M_y < 0); V_y, M_z: the yaw plane.",
-            data=env,
-            csv="running_loads_signed.csv",
-        )
-    )
-    for k, what in (("M", "bending moment"), ("V", "shear")):
-        t = tables[k]
-        if "consumption" in t and np.isfinite(t["consumption"]).any():
-            j = int(np.nanargmax(t["consumption"].to_numpy()))
-            r = t.iloc[j]
-            text = (
-                f"Largest {what} margin consumption: station {int(r['station'])} (x = {r['x_m']:.4g} m), the {hi} "
-                f"design value {r[hi]:.4g} {t.attrs['unit']} is {100 * r['consumption']:.1f} % of the allowable "
-                f"{r['allowable']:.4g} {t.attrs['unit']} (margin of safety {1 / r['consumption'] - 1:+.3f})."
-            )
-            blocks.append(Alert(text) if r["consumption"] > 1.0 else Text(text))
-    return blocks
-
-
-#: The axes of the binned-envelope figures: (axis, x label, x scale from SI).
-ENVELOPE_FIGURES = (("time", "time [s]", 1.0), ("altitude", "altitude [km]", 1e-3), ("mach", "Mach", 1.0))
-
-
-def envelope_band_tables(envelopes, members, p: float) -> dict[str, pd.DataFrame]:
-    """Host-only. {axis: the bands of every quantity per bin} in report units (the CSV
-    ``tables/envelope_bands_<axis>.csv``): statistics.binned_bands_many over the members used,
-    one row per (quantity, bin)."""
-    out = {}
-    for axis, _, xs in ENVELOPE_FIGURES:
-        parts = []
-        present = [q for q in QUANTITIES if f"{q}_max" in envelopes.columns]
-        for q, b in st.binned_bands_many(envelopes, axis, present, p=p, members=members).items():
-            f = st.display_value(q)[1]
-            vals = [c for c in b.columns if c.startswith(("max", "min"))]
-            b[vals] = b[vals] * f
-            b[["lo", "hi"]] = b[["lo", "hi"]] * xs
-            b.insert(0, "quantity", q)
-            b.insert(1, "unit", st.display_value(q)[0])
-            parts.append(b)
-        out[axis] = pd.concat(parts, ignore_index=True)
-    return out
-
-
-def _binned_envelope_blocks(envelopes, used, p: float, fig_dir) -> list:
-    if envelopes is None or len(envelopes) == 0:
-        return [Text("No binned envelopes were saved in this folder (made by an older version): none shown.")]
-    members = used["member"].to_numpy()
-    envelopes, cover = st.resize_envelopes(envelopes, members)
-    tables = envelope_band_tables(envelopes, members, p)
-    plab, qlab = st.percentile_label(p), st.percentile_label(1.0 - p)
-    blocks: list = [
-        Heading("Envelopes over all members"),
-        Text(
-            f"Per member, the kernel keeps the largest and smallest (signed) value of every quantity in each "
-            f"bin of time, altitude and Mach over the analysis window's steps, for all {len(members)} members "
-            f"used (not only those with recorded histories); the bands are percentiles across the members "
-            f"(type 7) of those bin maxima and minima. A bin only counts the members that reached it."
-        ),
-        *_bin_coverage_blocks(cover, used),
-    ]
-    rows = []
-    for axis, xlabel, _ in ENVELOPE_FIGURES:
-        t = tables[axis]
-        panels = []
-        for q in QUANTITIES:
-            b = t[t.quantity == q]
-            if len(b):
-                panels.append((_unit_label(q), b, plab, qlab))
-                i_hi, i_lo = b[f"max_{plab}"].idxmax(), b[f"min_{qlab}"].idxmin()
-                rows.append(
-                    {
-                        "quantity": LABELS.get(q, q),
-                        "unit": b.unit.iloc[0],
-                        "axis": axis,
-                        f"largest {plab} of max": b.loc[i_hi, f"max_{plab}"],
-                        "in bin": f"[{b.loc[i_hi, 'lo']:.4g}, {b.loc[i_hi, 'hi']:.4g})",
-                        f"smallest {qlab} of min": b.loc[i_lo, f"min_{qlab}"],
-                        "in bin ": f"[{b.loc[i_lo, 'lo']:.4g}, {b.loc[i_lo, 'hi']:.4g})",
-                    }
-                )
-        path = plots.band_panels(panels, xlabel, fig_dir / f"envelopes_{axis}.png", f"Binned envelopes against {axis}")
-        blocks.append(
-            Figure(
-                f"figures/{path.name}",
-                f"Binned envelopes against {axis} ({len(members)} members)",
-                f"per bin: light band = {qlab} of the members' minima to {plab} of their maxima, dark band = "
-                "median minimum to median maximum, dotted = the extreme member; signed values.",
-            )
-        )
-        tab_dir = fig_dir.parent / "tables"
-        tab_dir.mkdir(parents=True, exist_ok=True)
-        t.to_csv(tab_dir / f"envelope_bands_{axis}.csv", index=False)
-    blocks.append(
-        Text(
-            "Every band of every bin, full precision: tables/envelope_bands_time.csv, envelope_bands_altitude.csv "
-            "and envelope_bands_mach.csv (bin edges lo/hi in s, km and Mach; values in the units above)."
-        )
-    )
-    peaks = pd.DataFrame(rows)
-    blocks.insert(
-        2,
-        Table(
-            f"Where the envelopes peak: the bin with the largest {plab} of the members' maxima and the one with "
-            f"the smallest {qlab} of their minima, per quantity and axis",
-            _formatted(peaks),
-            data=peaks,
-            csv="envelope_peaks.csv",
-        ),
-    )
-    return blocks
-
-
-#: (axis, display unit, factor from SI) of the envelope bin coverage table.
-_AXIS_UNITS = {"time": ("s", 1.0), "altitude": ("km", 1e-3), "mach": ("-", 1.0)}
-
-
-def _bin_coverage_blocks(cover: pd.DataFrame, used: pd.DataFrame) -> list:
-    """How the envelope bins cover the members' reach (statistics.resize_envelopes) and the
-    window steps that fell outside the accumulated grid (``n_outside_<axis>``)."""
-    rows = []
-    outside = []
-    for r in cover.itertuples(index=False):
-        unit, f = _AXIS_UNITS.get(r.axis, ("SI", 1.0))
-        col = f"n_outside_{r.axis}"
-        n_out = int(used[col].sum()) if col in used else 0
-        m_out = int((used[col] > 0).sum()) if col in used else 0
-        if n_out:
-            outside.append(f"{r.axis}: {n_out} steps of {m_out} members")
-        rows.append(
-            {
-                "axis": r.axis,
-                "unit": unit,
-                "reach (bins reached)": f"[{r.reach_lo * f:.4g}, {r.reach_hi * f:.4g}]",
-                "accumulated bin width": f"{r.grid_width * f:.4g}",
-                "accumulated bins in the reach": r.grid_bins_reached,
-                "merged": r.merge,
-                "bins shown": r.bins_shown,
-                "shown bin width": f"{r.grid_width * r.merge * f:.4g}",
-                "window steps outside the grid": n_out,
-            }
-        )
-    tab = pd.DataFrame(rows)
-    blocks: list = [
-        Table(
-            "Envelope bins: the accumulated grid, the members' reach and the bins shown",
-            tab.astype(str),
-            "The kernel accumulates on a grid fixed before the run (the same for every chunk and both backends: "
-            "[envelopes], else the defaults of the flight kind, system.ENVELOPE_DEFAULTS). The figures and "
-            "tables show the bins between the lowest and the highest any member used reached, merged "
-            f"'merged' at a time (max of the maxima, min of the minima: exact) to about {st.REPORT_BINS} bins.",
-        )
-    ]
-    if outside:
-        blocks.append(
-            Text(
-                "Warning: window steps fell outside the envelope grid and are in no bin ("
-                + "; ".join(outside)
-                + "): widen the grid ([envelopes] time_max_s, altitude_min_m/altitude_max_m, mach_max)."
-            )
-        )
     return blocks
 
 
@@ -1714,55 +790,6 @@ def _category_blocks(used, peaks, categories, fig_dir) -> list:
             ),
         ]
     return blocks
-
-
-def stage_peak_table(used: pd.DataFrame, qs) -> pd.DataFrame:
-    """Host-only. The loads per stage of a staged campaign (issue 14; an empty frame when the
-    summary has no ``<q>_max_stage<k>`` columns), over the members ``used``, in report units:
-    one row per (stage, quantity) with the members with a finite peak (n), the median and max of
-    the members' peaks, the median time [s] and Mach number of the peak and the median RMS."""
-    rows = []
-    k = 1
-    while qs and f"{qs[0]}_max_stage{k}" in used.columns:
-        for q in qs:
-            factor = st.display_value(q)[1]
-            x = used[f"{q}_max_stage{k}"].to_numpy(dtype=float)
-            ok = np.isfinite(x)
-
-            def med(col: str, ok=ok) -> float:
-                return float(np.median(used[col].to_numpy(dtype=float)[ok])) if ok.any() else np.nan
-
-            rows.append(
-                {
-                    "stage": k,
-                    "quantity": _unit_label(q, "peak "),
-                    "n": int(ok.sum()),
-                    "median": med(f"{q}_max_stage{k}") * factor,
-                    "max": float(x[ok].max()) * factor if ok.any() else np.nan,
-                    "median t of peak [s]": med(f"{q}_t_max_stage{k}"),
-                    "median Mach at peak": med(f"{q}_mach_max_stage{k}"),
-                    "median RMS": med(f"{q}_rms_stage{k}") * factor,
-                }
-            )
-        k += 1
-    return pd.DataFrame(rows)
-
-
-def _stage_blocks(used, qs) -> list:
-    table = stage_peak_table(used, qs)
-    if table.empty:
-        return []
-    return [
-        Table(
-            "Loads per stage (the steps flown with each stage as the current one)",
-            _formatted(table),
-            "Stage k: from its ignition (stage 1: t = 0) to its separation; the coast before an ignition "
-            "counts with the stage that is attached. n: members with an accumulated step in that stage; "
-            "the whole-flight peak is the max over the stages.",
-            data=table,
-            csv="stage_peaks.csv",
-        )
-    ]
 
 
 def clock_summary(clock) -> dict | None:
@@ -2266,43 +1293,3 @@ def build_report(
     log.debug("report: written %s, %s and the tables' CSV in %s (%.2f s in all)", html_path, md_path.name, tab_dir,
               time.perf_counter() - t_start)  # fmt: skip
     return html_path, md_path
-
-
-# --- one-file report (taichi-launch report OUT --single-file) ---
-
-
-def single_file_html(html_path, dest=None) -> Path:
-    """Host-only. A copy of a written HTML page with every local reference embedded.
-
-    Reads ``html_path`` (e.g. report.html), replaces each ``src="..."`` and ``href="..."`` that
-    names a file relative to the page (figures/*.png, tables/*.csv) by a ``data:`` URI (base64,
-    MIME type from the file name), leaves in-page anchors (``#...``) as they are, and writes
-    ``dest`` (default: ``<stem>-single.html`` next to it). Raises ValueError for a reference
-    to another site (http:, //...) or to a missing file, so the result has no external
-    reference. Returns the written path.
-    """
-    import base64
-    import mimetypes
-    import re
-
-    html_path = Path(html_path)
-    dest = Path(dest) if dest else html_path.with_name(f"{html_path.stem}-single.html")
-    text = html_path.read_text(encoding="utf-8")
-    pattern = re.compile(r'(?P<attr>\b(?:src|href))="(?P<url>[^"]*)"')
-
-    def embed(m):
-        url = html.unescape(m["url"])
-        if url.startswith(("#", "data:")):
-            return m[0]
-        if re.match(r"^[a-zA-Z][a-zA-Z0-9+.-]*:|^//", url):
-            raise ValueError(f"{html_path}: external reference {url!r} cannot be embedded")
-        target = html_path.parent / url
-        if not target.is_file():
-            raise ValueError(f"{html_path}: referenced file {url!r} is missing")
-        mime = mimetypes.guess_type(target.name)[0] or "application/octet-stream"
-        data = base64.b64encode(target.read_bytes()).decode("ascii")
-        extra = f' download="{_e(target.name)}"' if m["attr"] == "href" else ""
-        return f'{m["attr"]}="data:{mime};base64,{data}"{extra}'
-
-    storage.atomic_write_text(dest, pattern.sub(embed, text))
-    return dest
