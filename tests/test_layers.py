@@ -225,3 +225,13 @@ def test_tests_and_scripts_import_the_new_paths():
         if old_path(i)
     ]
     assert bad == []
+
+
+def test_every_folder_is_a_package_of_the_wheel():
+    """pyproject's packages list every folder of taichi_launch/ (a folder missing there is left out
+    of the wheel, and the installed package fails to import it)."""
+    import tomllib
+
+    packages = set(tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    folders = {f"taichi_launch.{init.parent.name}" for init in (REPO / "taichi_launch").glob("*/__init__.py")}
+    assert folders <= packages, folders - packages
