@@ -29,7 +29,7 @@ def write_edited(path: Path, text: str, edits) -> Path:
     return path
 
 
-#: The suite's heaviest files (CPU seconds of a whole `./tl test --durations=150` run on the
+#: The suite's 36 heaviest files (CPU seconds of a whole `./tl test --durations=150` run on the
 #: project's 2-core host, 2026-12-24, heaviest first). Under ``--dist loadfile`` each worker takes
 #: the next file in collection order; collected alphabetically, the heaviest ones came last and
 #: one worker ran them alone while the other idled. They are collected first, in this order
@@ -39,7 +39,10 @@ HEAVY_FIRST = (
     "test_parity_actuator.py", "test_no_traps.py", "test_running_loads.py", "test_closed_loop_guidance.py",
     "test_parity_staging.py", "test_job_arrays.py", "test_uq_campaign.py", "test_bench.py", "test_loads.py",
     "test_aero_stages.py", "test_6dof.py", "test_scaleout.py", "test_parity_debris.py", "test_stage_aero.py",
-    "test_orbital_ascent.py", "test_robustness.py",
+    "test_orbital_ascent.py", "test_robustness.py", "test_first_hour.py", "test_uq_dispersions.py",
+    "test_uq_parity.py", "test_hardening.py", "test_flight_products.py", "test_dt_schedule.py", "test_weather.py",
+    "test_propellant.py", "test_report.py", "test_pad.py", "test_shipped_windows.py", "test_turbulence.py",
+    "test_envelopes.py", "test_staging.py", "test_atmosphere_file.py", "test_single_run.py",
 )  # fmt: skip
 
 
