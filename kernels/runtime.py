@@ -257,7 +257,7 @@ def init(arch: str = "cpu", *, math: str | None = None, **kwargs) -> str:
             f"Taichi arch {arch!r} is not available on this machine (Taichi fell back to the CPU); use --arch cpu"
         )
     runs = resolved_arch(arch, getattr(got, "name", str(got)))
-    if runs != arch:  # "gpu" became vulkan, metal or opengl: no float64 libm there (math_mode)
+    if runs != arch:  # "gpu" became cuda (libm) or vulkan, metal, opengl (poly only): its own math mode
         mode = polymath.MODE = math_mode(runs, math)
     _state.update(asked=arch, arch=runs, math=mode)
     return runs

@@ -954,7 +954,8 @@ def next_tick(n: int, m: int, n_ignition: int, n_total: int) -> int:
     multiple of m (the campaign's step in ticks, the minimum over the live members' phase_ticks),
     at most n_ignition (the first tick at or after the earliest ignition still to come of a live
     member, so that a coarse coast step never flies a stage's first thrust) and n_total (the
-    run's end). Multiples of m keep the grid on the controller's sample times (dt_schedule)."""
+    run's end). Multiples of m keep the grid on the controller's sample times (dt_schedule).
+    Its kernel twin: Ensemble.next_scheduled_tick."""
     return max(n + 1, min((n // m + 1) * m, n_ignition, n_total))
 
 
