@@ -3,7 +3,7 @@ burnout) at dt = base / 2^j with the controller period held fixed, turbulence of
 without dispersions; prints and writes the errors against the finest run and their ratios.
 
     python scripts/dt_study.py [CAMPAIGN] [--period S] [--dts 30 60 120 240] [--backend taichi]
-        [--out reports/bench/dt-study-<name>.csv]
+        [--set KEY=VALUE ...] [--out reports/bench/dt-study-<name>.csv]
     python scripts/dt_study.py whole_ascent --schedule [--halvings 3] [--reference 120]
         [--out reports/bench/dt-study-<name>-schedule.csv]
 
@@ -32,6 +32,7 @@ import numpy as np
 import pandas as pd
 
 RC, VC = ["r_x", "r_y", "r_z"], ["v_x", "v_y", "v_z"]
+IC, IV = [f"insertion_r_{a}" for a in "xyz"], [f"insertion_v_{a}" for a in "xyz"]
 
 
 def _vehicle_copy(path: str, period: float) -> Path:
@@ -64,7 +65,8 @@ def _fly(path, sets, backend):
 
 
 def _row(label, dt, s, last, wall) -> dict:
-    cols = ("insertion_perigee_error", "insertion_apogee_error", "insertion_inclination_error", "member_steps_end")
+    cols = ("insertion_perigee_error", "insertion_apogee_error", "insertion_inclination_error", "member_steps_end",
+            *IC, *IV)  # fmt: skip
     extra = {c: s[c] for c in cols if c in s.index}
     return dict(
         grid=label, dt=dt, t_end=s.t_end, status=s.status, wall_s=wall, t_last=last.t,
@@ -73,9 +75,16 @@ def _row(label, dt, s, last, wall) -> dict:
 
 
 def _errors(df: pd.DataFrame, ref: pd.Series, tag: str) -> None:
-    for name, cols in ((f"err_r_m_{tag}", RC), (f"err_v_m_s_{tag}", VC)):
+    """Errors against ref of the last history sample (err_r_m_, err_v_m_s_) and, for an orbital
+    flight, of the insertion state at t_end (ins_err_r_m_, ins_err_v_m_s_: the located cut-off,
+    the same event on every grid), with the difference of t_end (dt_end_)."""
+    pairs = [(f"err_r_m_{tag}", RC), (f"err_v_m_s_{tag}", VC)]
+    if IC[0] in df:
+        pairs += [(f"ins_err_r_m_{tag}", IC), (f"ins_err_v_m_s_{tag}", IV)]
+    for name, cols in pairs:
         df[name] = np.linalg.norm(df[cols].to_numpy(float) - ref[cols].to_numpy(float), axis=1)
     df[f"dt_last_{tag}"] = df["t_last"] - ref["t_last"]
+    df[f"dt_end_{tag}"] = df["t_end"] - ref["t_end"]
 
 
 def schedule_study(path: str, name: str, a) -> pd.DataFrame:
@@ -87,7 +96,7 @@ def schedule_study(path: str, name: str, a) -> pd.DataFrame:
     if not sched:
         raise SystemExit(f"{path}: simulation.dt_schedule is empty: nothing to study")
     tmp = _vehicle_copy(path, a.period) if a.period else None
-    common = ['turbulence.model="off"', "outputs.decimation=1"] + ([f'vehicle.file="{tmp}"'] if tmp else [])
+    common = ['turbulence.model="off"', "outputs.decimation=1", *a.set] + ([f'vehicle.file="{tmp}"'] if tmp else [])
     runs = [("uniform", 1.0 / a.reference, []), ("uniform", base, [])]
     for j in range(a.halvings):
         runs.append((f"schedule/{2**j}", base / 2**j, [{**e, "dt_s": e["dt_s"] / 2**j} for e in sched]))
@@ -118,7 +127,7 @@ def uniform_study(path: str, name: str, a) -> pd.DataFrame:
     rows = []
     for per_s in a.dts:
         sets = [f'vehicle.file="{tmp}"', f"simulation.dt_s={1.0 / per_s!r}", 'turbulence.model="off"',
-                f"outputs.decimation={per_s // min(a.dts)}", "simulation.dt_schedule=[]"]  # fmt: skip
+                f"outputs.decimation={per_s // min(a.dts)}", "simulation.dt_schedule=[]", *a.set]  # fmt: skip
         s, last, wall = _fly(path, sets, a.backend)
         rows.append(dict(steps_per_s=per_s, **_row("uniform", 1.0 / per_s, s, last, wall)))
         print(f"dt = 1/{per_s} s: t_end {s.t_end:.9f} s, {s.status}, {wall:.1f} s", flush=True)
@@ -127,6 +136,9 @@ def uniform_study(path: str, name: str, a) -> pd.DataFrame:
     _errors(df, ref, "finest")
     df["ratio_r"] = df["err_r_m_finest"] / df["err_r_m_finest"].shift(-1)
     df["ratio_v"] = df["err_v_m_s_finest"] / df["err_v_m_s_finest"].shift(-1)
+    if "ins_err_r_m_finest" in df:
+        df["ins_ratio_r"] = df["ins_err_r_m_finest"] / df["ins_err_r_m_finest"].shift(-1)
+        df["ins_ratio_v"] = df["ins_err_v_m_s_finest"] / df["ins_err_v_m_s_finest"].shift(-1)
     return df
 
 
@@ -139,6 +151,7 @@ def main(argv=None) -> int:
     ap.add_argument("--halvings", type=int, default=3, help="--schedule: the schedule at dt / 2^j, j < this")
     ap.add_argument("--reference", type=int, default=120, help="--schedule: the uniform reference, steps per second")
     ap.add_argument("--backend", default="taichi")
+    ap.add_argument("--set", action="append", default=[], help="a campaign override KEY=VALUE (repeatable)")
     ap.add_argument("--out", default=None)
     a = ap.parse_args(argv)
     name = Path(a.campaign).stem
@@ -151,6 +164,7 @@ def main(argv=None) -> int:
         a.period = a.period or 1.0 / 30.0
         df = uniform_study(path, name, a)
         show = ["steps_per_s", "t_end", "t_last", "err_r_m_finest", "err_v_m_s_finest", "ratio_r", "ratio_v", "wall_s"]
+        show += [c for c in ("ins_err_r_m_finest", "ins_err_v_m_s_finest", "ins_ratio_r", "ins_ratio_v") if c in df]
     print(df[show].to_string())
     out = Path(a.out or f"reports/bench/dt-study-{name}{'-schedule' if a.schedule else ''}.csv")
     out.parent.mkdir(parents=True, exist_ok=True)
