@@ -16,7 +16,8 @@ divided by 2^j), and the uniform grids at the base dt (today's) and at 1/``--ref
 acceptance's reference); the insertion state is the last history sample (the step that the
 guidance's cut-off starts: the same time on every grid, a multiple of the controller period),
 its errors against the uniform reference and against the finest schedule, with the members'
-steps (``member_steps``) and the insertion orbit.
+steps (``member_steps``) and the insertion orbit; for an orbital flight also the insertion
+state at t_end (the located cut-off) against the uniform reference (``ins_err_*``).
 """
 
 from __future__ import annotations
@@ -160,6 +161,7 @@ def main(argv=None) -> int:
         df = schedule_study(path, name, a)
         show = ["grid", "dt", "member_steps_end", "t_last", "err_r_m_uniform_ref", "err_v_m_s_uniform_ref",
                 "err_r_m_finest_schedule", "err_v_m_s_finest_schedule", "ratio_r", "wall_s"]  # fmt: skip
+        show += [c for c in ("ins_err_r_m_uniform_ref", "ins_err_v_m_s_uniform_ref", "dt_end_uniform_ref") if c in df]
     else:
         a.period = a.period or 1.0 / 30.0
         df = uniform_study(path, name, a)
