@@ -1470,7 +1470,7 @@ class Ensemble:
     def events_due(self, i, s, r, v, q, m, s_rail, cs, dirs, s0):
         """Twin of reference events_due for member i: 1 when a state event happened between the
         segment's start (the state fields) and the trial state (r, v, q, m, rail travel s_rail)
-        at s [s] (cs: the Earth rotation there)."""
+        at s [s] (cs: the Earth rotation there), the guidance's cut-off included."""
         due = 0
         for j in ti.static(range(self.n_tanks)):
             if self.m_tank[i][j] > 0.0 and m[j] <= 0.0:
@@ -1490,6 +1490,12 @@ class Ensemble:
             due = 1
         if h < 0.0 and (self.lifted[i] == 1 or h < -LIFTOFF_MARGIN_M):
             due = 1
+        if ti.static(self.opt["staged"] and self.opt["closed_loop"] > 0):  # the located cut-off (issue 27)
+            if self.cutoff_armed(i) == 1:
+                mu, e_T = self.cst("earth.mu"), self.target_energy()
+                if guidance.cutoff_due(self.r_I[i], self.v_I[i], mu, e_T) == 0:
+                    if guidance.cutoff_due(r, v, mu, e_T) == 1:
+                        due = 1
         if ti.static(self.opt["staged"] and (len(self.located_sep) > 0 or len(self.located_jet) > 0)):
             q_dyn = 0.0
             if ti.static(self.has_qdyn):
@@ -1511,6 +1517,22 @@ class Ensemble:
                                          q_dyn, self.q_dyn_max[i], 1) == 1:  # fmt: skip
                         due = 1
         return due
+
+    @ti.func
+    def target_energy(self):
+        """Twin of reference target_energy: -mu / (r_p + r_a) [J/kg]."""
+        return -self.cst("earth.mu") / (self.cst("gnc.target_rp") + self.cst("gnc.target_ra"))
+
+    @ti.func
+    def cutoff_armed(self, i):
+        """Twin of reference cutoff_armed for member i: 1 where the guided last stage burns and
+        is not cut off yet."""
+        armed = 0
+        st = self.stage[i]
+        if st == ti.static(self.n_stages) and st >= ti.static(self.opt["closed_loop"]):
+            if self.burning[i] == 1 and self.cutoff[i] == 0 and self.held[i] == 0:
+                armed = 1
+        return armed
 
     @ti.func
     def q_dyn_at(self, i, s, r, v, q, cs):
@@ -1559,13 +1581,16 @@ class Ensemble:
     @ti.func
     def segment_end(self, i, s, r, v, w, q, m, s_rail, sd_rail, cs, thrust1, qdyn1, dirs, t_stop):
         """Twin of reference segment_end for member i at the end s [s] of a segment: the state
-        written (a tank at or below 0 set to 0), release, rail exit, t_end, lift-off, tower,
-        ground contact, then staging_events or the burnout."""
+        written (a tank at or below 0 set to 0), the cut-off, release, rail exit, t_end, lift-off,
+        tower, ground contact, then staging_events or the burnout."""
         mm = m
         for j in ti.static(range(self.n_tanks)):
             if mm[j] <= 0.0:
                 mm[j] = 0.0
         self.r_I[i], self.v_I[i], self.w_I[i], self.q[i], self.m_tank[i] = r, v, w, q, mm
+        if ti.static(self.opt["staged"] and self.opt["closed_loop"] > 0):  # the located cut-off
+            if self.cutoff_armed(i) == 1 and guidance.cutoff_due(r, v, self.cst("earth.mu"), self.target_energy()) == 1:
+                self.cutoff[i] = 1
         T = 0.0
         if ti.static(self.opt["thrust"]):
             _F, _M, T_, _md = self.thrust_state(i, s, mm, dirs, vec3(0.0), s - ti.static(S.EVENT_TOL_S))

@@ -6,6 +6,8 @@
 * the law against outside references: the thrust integrals against scipy quadrature of the
   ideal rocket, the linear-sine solution's end state against a numerical integration of the
   steered flight (scipy solve_ivp), the inclination command against the orbital elements;
+* the cut-off: a state event located inside the step at the target energy (vis-viva), and its
+  kernel twin;
 * acceptance: the nominal whole_ascent (no dispersion, no turbulence) on the kernel inserts within
   1 km in perigee and apogee and 0.05 deg in inclination of its target;
 * the inputs: one-line errors naming the key.
@@ -52,6 +54,63 @@ def _short_setup(tmp_path, n=3, duration=8.0):
                    "outputs.history_members=3", "simulation.stop_at_burnout=false"],
     )  # fmt: skip
     return c.setup()
+
+
+#: the located cut-off's case: the shortened vehicle started in orbit at 300 km (7.7 km/s east,
+#: inertial, body x horizontal), its target orbit's energy reached within 0.1 s of the AVUM's
+#: ignition at 5.5 s; 1,100 s of duration make it an orbital flight (insertion columns)
+CUTOFF_ENERGY = -29.8204e6  # J/kg
+
+
+def _cutoff_setup(tmp_path, dt=1.0 / 60.0):
+    text = (DATA / "vehicles" / "vega_class.toml").read_text()
+    veh = write_edited(tmp_path / "vega_short.toml", text, SHORT_EDITS)
+    alt = MU / (-2.0 * CUTOFF_ENERGY) - R_EQ  # a circular target of that energy
+    c = campaign_config.load_campaign(
+        REPO / "campaigns" / "whole_ascent.toml",
+        overrides=[f"vehicle.file={veh.as_posix()}", "campaign.members=1", "simulation.duration_s=1100.0",
+                   "outputs.history_members=1", "outputs.decimation=1", 'turbulence.model="off"',
+                   "simulation.dt_schedule=[]", f"simulation.dt_s={dt!r}", "site.h_m=300000.0",
+                   "initial.velocity_mps=[0.0, 7700.0, 0.0]", 'initial.velocity_frame="ned"',
+                   "initial.elevation_deg=0.0", "initial.earth_relative=false",
+                   f"target.perigee_altitude_m={alt!r}", f"target.apogee_altitude_m={alt!r}"],
+    )  # fmt: skip
+    return c.setup()
+
+
+def _energy(r, v):
+    """Specific orbital energy [J/kg] by vis-viva, of (.., 3) positions and velocities."""
+    return 0.5 * np.sum(np.square(v), axis=-1) - MU / np.linalg.norm(r, axis=-1)
+
+
+def test_cutoff_is_located_inside_the_step_at_the_target_energy(tmp_path):
+    """The guidance's cut-off is a state event located inside the step (issue 27): the run ends
+    off the step grid (and off the 1/30 s controller samples) where the energy recomputed here
+    by vis-viva from the insertion state equals the target's to the event tolerance (1e-12 s at
+    ~4 kJ/kg/s), every earlier sample below it, the engine off from there."""
+    dt = 1.0 / 60.0
+    res = api.run(_cutoff_setup(tmp_path, dt), backend="numpy")
+    s = res.summary.iloc[0]
+    assert s["status"] == "burnout" and bool(s["insertion_cutoff"])
+    assert 5.5 < s["t_end"] < 5.5 + 0.1
+    steps = s["t_end"] / dt
+    assert abs(steps - round(steps)) > 1e-3, "the cut-off fell on the step grid: not located"
+    r = np.array([s[f"insertion_r_{a}"] for a in "xyz"])
+    v = np.array([s[f"insertion_v_{a}"] for a in "xyz"])
+    assert abs(_energy(r, v) - CUTOFF_ENERGY) < 1e-6
+    h = res.history.dropna(subset=["r_x"])
+    e_hist = _energy(h[["r_x", "r_y", "r_z"]].to_numpy(), h[["v_x", "v_y", "v_z"]].to_numpy())
+    assert (e_hist < CUTOFF_ENERGY).all() and (h["t"] < s["t_end"]).all()
+
+
+@pytest.mark.slow
+def test_located_cutoff_kernel_matches_numpy(tmp_path, ti_cpu):
+    setup = _cutoff_setup(tmp_path)
+    ref = api.run(setup, backend="numpy").summary
+    ker = api.run(setup, backend="taichi").summary
+    assert ref["status"].iloc[0] == "burnout" and list(ker["status"]) == list(ref["status"])
+    for col in ("t_end", *[f"insertion_{x}_{a}" for x in "rv" for a in "xyz"], "insertion_perigee_error"):
+        assert _close(ker[col], ref[col]).all(), (col, ker[col].iloc[0], ref[col].iloc[0])
 
 
 def _close(a, b, rel=1e-9):

@@ -36,8 +36,10 @@ inclination error (:func:`inclination_velocity`, T5). Two laws use these pieces:
 
 * ``insertion`` (the last stage, a liquid stage that can stop): (T3) for r_T = the target
   perigee radius and rdot_T = 0 with the burn time from (T4), iterated from the previous
-  cycle's T; the engine is cut off (the state's ``cutoff`` flag, honoured by thrust_state at
-  the next step) once the specific orbital energy reaches the target's, -mu / (r_p + r_a);
+  cycle's T; the engine is cut off (the state's ``cutoff`` flag, honoured by thrust_state)
+  where the specific orbital energy reaches the target's, -mu / (r_p + r_a): a state event
+  located inside the step (reference.simulation.events_due, to system.EVENT_TOL_S), with the
+  check at each controller sample kept as a fallback;
 * ``apogee`` (a solid stage before it, whose burn time and impulse are fixed): B = 0 and A
   solved (Newton) so that the orbit at the end of the remaining burn has its apogee at the
   target perigee radius, where the last stage then inserts after a coast. The remaining

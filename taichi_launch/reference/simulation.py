@@ -18,10 +18,11 @@ At step k, from the state at t_k:
    the next known time where the derivatives jump (a thrust-curve node, an ignition, a time
    threshold; ``next_breakpoint``) or at the step's end; when a state event is due at a
    segment's end (a tank running dry, release from the pad, rail exit, tower clearance, ground
-   contact, an altitude or q_dyn threshold; ``events_due``), the segment's length is bisected
+   contact, an altitude or q_dyn threshold, the guidance's cut-off at the target energy;
+   ``events_due``), the segment's length is bisected
    down to system.EVENT_TOL_S and the segment ends there. At each segment's end the events are
-   applied (``segment_end``: tanks emptied, release, rail exit, impact, burnouts, separations,
-   ignitions, jettisons); NaN/Inf -> diverged (state kept at the segment's start). Within a
+   applied (``segment_end``: tanks emptied, the cut-off, release, rail exit, impact, burnouts,
+   separations, ignitions, jettisons); NaN/Inf -> diverged (state kept at the segment's start). Within a
    segment the tanks' emptiness, the stage, the attachments, gusts and commands are held, and
    each thrust curve is read on the piece where the segment starts. Stopped members are frozen.
 At k = n_steps (t = duration) steps 1, 2 and 6 run once more without integration, so the
@@ -910,7 +911,8 @@ def events_due(sys: System, members, state: State, s, x, rail_sd, cs, dirs, s0):
     start is dry (m <= 0); a held member's thrust exceeds its weight; the rail travel reached the
     rail length; the height above the ground reached the tower (once) or fell below 0 after
     lift-off; the current stage's armed
-    altitude or q_dyn separation, or an attached body's altitude or q_dyn jettison, is due. Time
+    altitude or q_dyn separation, or an attached body's altitude or q_dyn jettison, is due; the
+    guided last stage (cutoff_armed) reached the target orbit's energy (target_energy). Time
     events are known times (next_breakpoint), not located."""
     from taichi_launch.reference.staging import ALTITUDE_EVENT, QDYN_EVENT
 
@@ -931,6 +933,11 @@ def events_due(sys: System, members, state: State, s, x, rail_sd, cs, dirs, s0):
     h = end_altitude(sys, s, r, cs) - mc(members, "earth.h_pad", e.h_pad)
     due |= np.isnan(state.t_tower) & (h >= max(e.tower_height, LIFTOFF_MARGIN_M))
     due |= (h < 0.0) & ((state.lifted == 1) | (h < -LIFTOFF_MARGIN_M))
+    if sys.gnc.closed_loop_stage > 0 and veh.staged:  # the guidance's cut-off, located (issue 27)
+        armed = cutoff_armed(sys, state)
+        if np.any(armed):
+            was = guidance.cutoff_due(state.r_I, state.v_I, e.mu, np.full(r.shape[0], target_energy(sys)))
+            due |= armed & ~was & guidance.cutoff_due(r, v, e.mu, np.full(r.shape[0], target_energy(sys)))
     if veh.staged:
         kinds = [(k, veh.sep_kind[k - 1]) for k in range(1, veh.n_stages)]
         located = [kd for kd in kinds if kd[1] in (ALTITUDE_EVENT, QDYN_EVENT)]
@@ -947,6 +954,19 @@ def events_due(sys: System, members, state: State, s, x, rail_sd, cs, dirs, s0):
                 ok = state.attached[:, veh.jet_body[j]] == 1
                 due |= ok & staging.event_due(veh.jet_kind[j], value, s, h_abs, q_dyn, state.q_dyn_max, ok)
     return due
+
+
+def target_energy(sys: System) -> float:
+    """The specific orbital energy of the target orbit, -mu / (r_p + r_a) [J/kg] (issue 27)."""
+    return -sys.earth.mu / (sys.gnc.target_rp + sys.gnc.target_ra)
+
+
+def cutoff_armed(sys: System, state: State):
+    """(N,) bool: the members whose guided last stage burns and is not cut off yet, i.e. whose
+    cut-off (the target energy reached) is a state event of the segment (issue 27)."""
+    g, veh = sys.gnc, sys.vehicle
+    last = (state.stage == veh.n_stages) & (state.stage >= g.closed_loop_stage)
+    return last & (state.burning == 1) & (state.cutoff == 0) & (state.held == 0)
 
 
 def next_breakpoint(sys: System, members, state: State, s0):
@@ -1069,6 +1089,7 @@ def segment_end(sys: System, members, state: State, s, x, rail_sd, cs, sel, out1
     """The events at the end s (N,) [s] of a segment of the members ``sel`` (N,) bool, with their
     integrated state x there (as propagate; cs: the Earth rotation there; rail_sd: the rail
     travel and speed): the state written; a tank at or below 0 (the located emptying) set to 0;
+    the guidance's cut-off (state ``cutoff``) where the armed last stage reached the target energy;
     release from the pad (thrust > weight); the rail exit (its time and speed); the time ``t_end``;
     lift-off, tower clearance (time and drift) and ground contact (status impact, its time and
     position); then for a staged vehicle staging_events (burnouts, separations, ignitions,
@@ -1077,6 +1098,9 @@ def segment_end(sys: System, members, state: State, s, x, rail_sd, cs, sel, out1
     e, veh, mc = sys.earth, sys.vehicle, S.member_constant
     r, v, w, q, m = x
     _put_x(state, (r, v, w, q, np.where(m <= 0.0, 0.0, m)), sel)
+    if sys.gnc.closed_loop_stage > 0 and veh.staged:  # the located cut-off: no thrust after s
+        reached = guidance.cutoff_due(state.r_I, state.v_I, e.mu, np.full(sel.shape[0], target_energy(sys)))
+        state.cutoff = np.where(sel & cutoff_armed(sys, state) & reached, 1, state.cutoff)
     sst = (state.stage, state.t_stage_start, state.cutoff) if veh.staged else None
     T = np.zeros(sel.shape[0])
     if veh.thrust_on:
