@@ -46,8 +46,27 @@ HEAVY_FIRST = (
 )  # fmt: skip
 
 
+def _measured_tiers() -> tuple[frozenset, frozenset]:
+    """(slow test node ids, slow 'file::fixture' names) of tests/tiers.toml: the fast tier by
+    measurement (scripts/tier_tests.py; empty with TL_NO_TIERS=1, as that script collects)."""
+    path = REPO / "tests" / "tiers.toml"
+    if os.environ.get("TL_NO_TIERS") == "1" or not path.is_file():
+        return frozenset(), frozenset()
+    import tomllib
+
+    t = tomllib.loads(path.read_text())
+    return frozenset(t.get("slow_tests", ())), frozenset(t.get("slow_fixtures", ()))
+
+
 def pytest_collection_modifyitems(config, items):
-    """Collect HEAVY_FIRST's files first (see there); a stable sort, the same in every worker."""
+    """Mark slow the tests that tests/tiers.toml names (measured at >= its threshold, with their
+    fixtures: _measured_tiers), then collect HEAVY_FIRST's files first (see there); a stable
+    sort, the same in every worker."""
+    tests, fixtures = _measured_tiers()
+    for item in items:
+        f = item.path.name
+        if item.nodeid in tests or any(f"{f}::{x}" in fixtures for x in item.fixturenames):
+            item.add_marker(pytest.mark.slow)
     rank = {name: i for i, name in enumerate(HEAVY_FIRST)}
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
 

@@ -83,6 +83,7 @@ def _energy(r, v):
     return 0.5 * np.sum(np.square(v), axis=-1) - MU / np.linalg.norm(r, axis=-1)
 
 
+@pytest.mark.slow  # about 8 s of numpy
 def test_cutoff_is_located_inside_the_step_at_the_target_energy(tmp_path):
     """The guidance's cut-off is a state event located inside the step (issue 27): the run ends
     off the step grid (and off the 1/30 s controller samples) where the energy recomputed here

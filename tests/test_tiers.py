@@ -1,0 +1,46 @@
+"""The fast tier by measurement (issue 30): scripts/tier_tests.py's rule and tests/tiers.toml."""
+
+from __future__ import annotations
+
+import importlib.util
+import tomllib
+
+import pytest
+from conftest import REPO
+
+_spec = importlib.util.spec_from_file_location("tier_tests", REPO / "scripts" / "tier_tests.py")
+tier_tests = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(tier_tests)
+
+
+def test_a_slow_call_or_fixture_sends_the_test_and_the_fixtures_users_to_the_slow_tier(tmp_path):
+    log = tmp_path / "durations.log"
+    log.write_text(
+        "============ slowest durations ============\n"
+        "3.10s setup    tests/test_a.py::test_one[x]\n"
+        "1.90s call     tests/test_a.py::test_two\n"
+        "2.50s call     tests/test_b.py::test_three\n"
+        "0.20s teardown tests/test_b.py::test_three\n"
+    )
+    rows = tier_tests.measured(log)
+    assert rows[0] == (3.10, "setup", "tests/test_a.py::test_one[x]") and len(rows) == 4
+    tests, heavy = tier_tests.tiers(rows, {"tests/test_a.py::test_one[x]": ["flight"]}, 2.0)
+    assert tests == ["tests/test_a.py::test_one[x]", "tests/test_b.py::test_three"]
+    assert heavy == ["test_a.py::flight"]  # every test of test_a.py using `flight` goes slow
+    assert tier_tests.tiers(rows, {}, 5.0) == ([], [])
+
+
+def test_a_log_without_durations_is_refused_in_one_line(tmp_path):
+    log = tmp_path / "empty.log"
+    log.write_text("1261 passed in 95.2s\n")
+    with pytest.raises(SystemExit, match="no '--durations' lines"):
+        tier_tests.measured(log)
+
+
+def test_the_shipped_tiers_name_existing_files_and_were_measured():
+    t = tomllib.loads((REPO / "tests" / "tiers.toml").read_text())
+    assert t["threshold_s"] > 0 and t["host"] and t["date"]
+    for node in t["slow_tests"]:
+        assert (REPO / node.split("::")[0]).is_file(), node
+    for name in t["slow_fixtures"]:
+        assert (REPO / "tests" / name.split("::")[0]).is_file(), name
