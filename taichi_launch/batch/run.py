@@ -141,8 +141,9 @@ class CampaignRun:
 #: kernels and the first window's compile), as measured on 2-core hosts: 14, 21 and 32 s in three
 #: fresh-cache runs of `campaign default --members 64` on the Zen 3 VM at load 3.6-4.9
 #: (23 Dec 2026), 11-25 s reported on a loaded machine (issue 30), 4-7 s on a quiet AVX-512 VM
-#: (docs/performance.md).
-COLD_COMPILE_RANGE = "5-30 s"
+#: (docs/performance.md); 42.6 s for whole_ascent's larger kernel (staging, closed-loop guidance,
+#: the per-phase step) on the quiet Zen 3 VM (24 Dec 2026).
+COLD_COMPILE_RANGE = "5-45 s"
 
 
 def compile_message() -> str:
