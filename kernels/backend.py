@@ -3,8 +3,9 @@
 Host-only. Taichi is initialised here (through runtime.init), once per process. During a run
 the state and accumulators live in the Ensemble's fields; between windows of steps the host
 copies out the decimated histories of the recorded members and reports progress. A
-:class:`Session` keeps one compiled Ensemble per static system (vehicle, tables, options) and
-capacity, so the chunks of a campaign compile once; capacities are powers of two and every
+:class:`Session` runs on the process's compiled Ensemble of the static system (vehicle, tables,
+options) and capacity, one per structure shared by every Session (``_ENSEMBLES``), so the
+chunks of a campaign, and repeated runs of one structure, compile once; capacities are powers of two and every
 value that is not a shape or an option is uploaded at run time, so Taichi's offline cache
 serves later processes with setups of the same structure.
 """
@@ -21,6 +22,22 @@ from taichi_launch.kernels import runtime
 #: History samples per window at most (the history field's length; a window is
 #: window_samples * decimation steps, window_samples <= WINDOW_SAMPLES).
 WINDOW_SAMPLES = 100
+
+
+#: The Ensembles built in this process, by :func:`ensemble_key`: every Session of the process
+#: reuses the one built for the same structure (rebuilt only for a larger capacity). Building
+#: one re-traces every kernel, about 20 s a run on this project's 2-core host even with Taichi's
+#: offline cache warm; its fields are Taichi root fields, which live as long as the process
+#: anyway. Runs share it one after the other (a run uploads everything it reads: load).
+_ENSEMBLES: dict[tuple, object] = {}
+
+
+def ensemble_key(arch: str, sys) -> tuple:
+    """Host-only. What an Ensemble's fields and kernels are built from: the arch, the System's
+    structure (system.structure_key: the static fields and every array shape), the names of its
+    runtime and per-member constants, the state and history declarations."""
+    return (arch, S.structure_key(sys), tuple(S.runtime_constants(sys)), tuple(sys.disp.names), S.STATE_VARS,
+            S.HISTORY)  # fmt: skip
 
 
 class Session:
@@ -43,13 +60,13 @@ class Session:
     def _ensemble(self, sys, n, n_hist):
         from taichi_launch.kernels.simulation import Ensemble, capacity_for
 
-        key = (S.structure_key(sys), S.STATE_VARS, S.HISTORY)
-        e = self._ens
-        if e is None or key != self._key or e.n < n or e.n_hist < max(n_hist, 1):
-            self._ens = Ensemble(sys, capacity_for(n), capacity_for(n_hist, 16), WINDOW_SAMPLES)
-            self._key = key
-            return self._ens, True
-        return e, False
+        key = ensemble_key(self.arch, sys)
+        e = _ENSEMBLES.get(key)
+        built = e is None or e.n < n or e.n_hist < max(n_hist, 1)
+        if built:
+            e = _ENSEMBLES[key] = Ensemble(sys, capacity_for(n), capacity_for(n_hist, 16), WINDOW_SAMPLES)
+        self._ens, self._key = e, key
+        return e, built
 
     def run(self, setup, progress=None) -> S.RawResults:
         t0 = time.perf_counter()

@@ -85,3 +85,25 @@ def test_a_field_of_another_type_is_refused(ti_cpu):
 
     with pytest.raises(TypeError, match="u64"):
         transfer_layout({"seed": ti.field(ti.u64, shape=4)})
+
+
+@pytest.mark.slow
+def test_sessions_share_one_ensemble_per_structure_and_a_reused_one_flies_like_numpy(ti_cpu):
+    """The process's Ensembles by structure (kernels.backend._ENSEMBLES): a second Session and a
+    setup of the same structure with other values (site, turbulence model's seed, members)
+    reuse the built Ensemble (no new build), and that run equals the numpy reference (1e-9);
+    a larger capacity builds a new one."""
+    from test_parity_simulation import assert_runs_agree
+
+    from taichi_launch.kernels.backend import Session
+
+    first = api.make_setup(duration=2.0, n_members=5, seed=9)
+    other = api.make_setup(duration=2.0, n_members=3, seed=5, lat_deg=10.0)
+    s1, s2 = Session("cpu"), Session("cpu")
+    api.run(first, backend="taichi", session=s1)
+    ker = api.run(other, backend="taichi", session=s2)
+    assert s2.timings["compiled"] == 0.0 and s2._ens is s1._ens
+    assert_runs_agree(api.run(other, backend="numpy"), ker)
+    big = api.make_setup(duration=0.5, n_members=s1._ens.n + 1, seed=9)
+    api.run(big, backend="taichi", session=s2)
+    assert s2.timings["compiled"] == 1.0 and s2._ens.n > s1._ens.n
