@@ -183,3 +183,29 @@ def test_replay_prints_progress_the_window_and_every_peak(folder, tmp_path, caps
     assert (dest / "trajectory.png").stat().st_size > 10_000
     assert cli.main(["replay", str(folder), "--member", "0", "-q"]) == 0
     assert capsys.readouterr().err == ""
+
+
+def test_the_time_left_excludes_the_compile_before_the_first_report(caplog):
+    """RunProgress's estimate: a fake clock where the first window (with the kernel's compile)
+    takes 20 s and every later 10 % of the flight 1 s; the line after the first says the time
+    left at the later rate (8 windows of 1 s: 8 s), not the first window's (20 s x 8 = 160 s)."""
+    import logging
+
+    from taichi_launch.batch.progress import RunProgress
+
+    now = [0.0]
+    p = RunProgress("simulate", 100.0, show=False, every_s=0.0, clock=lambda: now[0])
+    with caplog.at_level(logging.INFO, logger="taichi_launch"):
+        p.start()
+        now[0] = 20.0
+        p(10, 100)  # the first window: compile and 10 % of the flight
+        now[0] = 21.0
+        p(20, 100)
+        now[0] = 29.0
+        p(100, 100)
+        p(100, 100)  # the run's final recording step reports the same count: not logged again
+    lines = [r.getMessage() for r in caplog.records if "of flight" in r.getMessage()]
+    assert len(lines) == 3, lines
+    assert "measuring the rate" in lines[0]
+    assert lines[1].endswith("about 8 s left"), lines[1]
+    assert "left" not in lines[2] and "rate" not in lines[2]

@@ -165,7 +165,9 @@ class RunProgress:
     (so that a bad input ends with its one error line alone). Then a tqdm bar on stderr when
     ``show`` (None: stderr is a terminal and INFO is logged, as :class:`Progress`); otherwise
     each report is logged at INFO ("simulate: 10 of 120 s of flight (8 %), 2.4 s so far, about
-    26 s left"), at most one line per ``every_s`` seconds of wall time, plus the last; nothing
+    26 s left": the time left at the rate since the first report, which comes after the first
+    window and so after the kernel's compile; "measuring the rate" before a second report), at
+    most one line per ``every_s`` seconds of wall time, plus the last; nothing
     at all when INFO is not logged (``-q``). label: the lines' prefix; duration_s: the flight's
     duration [s] (or given to start); clock: the time source [s].
     """
@@ -185,6 +187,8 @@ class RunProgress:
         self.t0 = self.clock()
         self._show = show
         self._last_log: float | None = None
+        self._first: tuple[float, float] | None = None  # (clock, fraction) of the first report
+        self._last_steps: int | None = None
         self._bar = None
         self.done_s = 0.0
 
@@ -225,13 +229,22 @@ class RunProgress:
             self._bar.n = min(self.done_s, self.duration_s)
             self._bar.refresh()
             return
+        if steps_done == self._last_steps:  # the same report again (the run's final recording step)
+            return
+        self._last_steps = steps_done
         now = self.clock()
         last = steps_done >= n_steps
+        if self._first is None:  # the first report comes after the first window: the compile
+            self._first = (now, frac)
         if self._last_log is not None and now - self._last_log < self.every_s and not last:
             return
         self._last_log = now
         wall = now - self.t0
-        left = "" if last or frac <= 0 else f", about {_fmt_duration(wall * (1 - frac) / frac)} left"
+        t1, f1 = self._first  # the rate since the first report, so the compile is not extrapolated
+        left = ""
+        if not last:
+            rate = (frac - f1) / (now - t1) if frac > f1 and now > t1 else None
+            left = ", measuring the rate" if rate is None else f", about {_fmt_duration((1 - frac) / rate)} left"
         log.info(
             "%s: %.4g of %g s of flight (%.0f %%), %.1f s so far%s",
             self.label,
