@@ -54,7 +54,6 @@ class Session:
         self.arch = runtime.init(arch)
         self.window_samples = window_samples
         self._ens = None
-        self._key = None
         self.timings: dict[str, float] = {}
 
     def _ensemble(self, sys, n, n_hist):
@@ -65,7 +64,7 @@ class Session:
         built = e is None or e.n < n or e.n_hist < max(n_hist, 1)
         if built:
             e = _ENSEMBLES[key] = Ensemble(sys, capacity_for(n), capacity_for(n_hist, 16), WINDOW_SAMPLES)
-        self._ens, self._key = e, key
+        self._ens = e
         return e, built
 
     def run(self, setup, progress=None) -> S.RawResults:

@@ -895,8 +895,7 @@ class Ensemble:
                     limited = 1
                 limited = limited | (solve & lim)
                 if stage == ti.static(self.n_stages):
-                    e_T = -mu / (r_T + self.cst("gnc.target_ra"))
-                    if guidance.cutoff_due(r_I, v_I, mu, e_T) == 1:
+                    if guidance.cutoff_due(r_I, v_I, mu, self.target_energy()) == 1:
                         self.cutoff[i] = 1
         return q_cmd, limited
 

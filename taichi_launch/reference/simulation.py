@@ -509,8 +509,7 @@ def closed_loop_command(sys: System, members, t, state: State, env, q_open):
         q_cl, lim_s = guidance.steering_attitude(r_I, n_T, f_r, G[:, 4], env["R_NE"], env["R_EI"])
         q_cl = np.where(solved[:, None], q_cl, q_open)
         lim_s = (lim_s & solved) | (solve & ~valid)
-        e_T = -mu / (g.target_rp + g.target_ra)
-        cut = run & thrusting & last & guidance.cutoff_due(r_I, v_I, mu, np.broadcast_to(e_T, (n,)))
+        cut = run & thrusting & last & guidance.cutoff_due(r_I, v_I, mu, np.full(n, target_energy(sys)))
     state.guid = np.where(run[:, None], G, state.guid)
     state.cutoff = np.where(cut, 1, state.cutoff)
     q = np.where(thrusting[:, None], q_cl, np.where((stage >= g.closed_loop_stage)[:, None], state.q, q_open))
@@ -936,8 +935,8 @@ def events_due(sys: System, members, state: State, s, x, rail_sd, cs, dirs, s0):
     if sys.gnc.closed_loop_stage > 0 and veh.staged:  # the guidance's cut-off, located (issue 27)
         armed = cutoff_armed(sys, state)
         if np.any(armed):
-            was = guidance.cutoff_due(state.r_I, state.v_I, e.mu, np.full(r.shape[0], target_energy(sys)))
-            due |= armed & ~was & guidance.cutoff_due(r, v, e.mu, np.full(r.shape[0], target_energy(sys)))
+            e_T = np.full(r.shape[0], target_energy(sys))
+            due |= armed & ~guidance.cutoff_due(state.r_I, state.v_I, e.mu, e_T) & guidance.cutoff_due(r, v, e.mu, e_T)
     if veh.staged:
         kinds = [(k, veh.sep_kind[k - 1]) for k in range(1, veh.n_stages)]
         located = [kd for kd in kinds if kd[1] in (ALTITUDE_EVENT, QDYN_EVENT)]
