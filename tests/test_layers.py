@@ -11,7 +11,7 @@ top, a module may import only from its own layer or below:
    ``kernels.runtime``;
 4. ``results``, ``api``;
 5. ``batch/*`` (campaigns), ``analysis/*`` (statistics, report, export, compare), ``tools/*``
-   (bench, profiling, roofline) and ``cli``.
+   (bench, profiling, roofline) and ``cli/*`` (the command, a module per subcommand).
 
 A module in no layer (a new flat module or folder) is a violation until it is given one here.
 And the contracts of issue 8: the numpy reference imports no Taichi; the kernels import no
@@ -68,8 +68,8 @@ BACKENDS = ("taichi_launch.reference.simulation", "taichi_launch.kernels.simulat
 
 
 #: the layer of each folder of taichi_launch/ (kernels/: its Taichi twins) and of each flat module
-FOLDER_LAYERS = {"reference": 1, "kernels": 1, "inputs": 1, "core": 2, "batch": 5, "analysis": 5, "tools": 5}
-FLAT_LAYERS = {"taichi_launch": 0, "constants": 0, "errors": 0, "resources": 0, "results": 4, "api": 4, "cli": 5}
+FOLDER_LAYERS = {"reference": 1, "kernels": 1, "inputs": 1, "core": 2, "batch": 5, "analysis": 5, "tools": 5, "cli": 5}
+FLAT_LAYERS = {"taichi_launch": 0, "constants": 0, "errors": 0, "resources": 0, "results": 4, "api": 4}
 
 
 def layer(module: str) -> int | None:
