@@ -197,6 +197,13 @@ def clear_stale_cache_lock(now: float | None = None) -> bool:
     return False
 
 
+#: The offline cache's size limit [bytes] (Taichi's default is 100 MB; its "lru" cleaning
+#: then removes a quarter of the files): 1 GiB (Taichi keeps the limit in a 32-bit int) holds the kernels of every shipped campaign and of
+#: the whole test suite, so that a second run finds each one compiled (:func:`init`).
+CACHE_MAX_BYTES = 1 << 30
+CACHE_SIZE_ENV = "TI_OFFLINE_CACHE_MAX_SIZE_OF_FILES"
+
+
 def init(arch: str = "cpu", *, math: str | None = None, **kwargs) -> str:
     """Initialise Taichi once with float64 defaults; later calls must ask for the same arch.
 
@@ -210,7 +217,10 @@ def init(arch: str = "cpu", *, math: str | None = None, **kwargs) -> str:
     the same work again): 8.9-10.8 -> 6.0-6.6 s, same bits, same run rate (docs/performance.md;
     ``opt_level=0`` compiles in 7 s but runs 9 % slower). Taichi's own environment variables
     still choose: ``TI_CFG_OPTIMIZATION=1`` / ``TI_ADVANCED_OPTIMIZATION=1`` turn the passes back
-    on, ``TI_OPT_LEVEL=0`` trades run speed for the fastest compile.
+    on, ``TI_OPT_LEVEL=0`` trades run speed for the fastest compile. The offline cache may grow
+    to :data:`CACHE_MAX_BYTES` (Taichi's own limit, 100 MB, is less than the suite's or a few
+    campaigns' kernels: it then evicts the least recently used and a warm run compiles again);
+    ``TI_OFFLINE_CACHE_MAX_SIZE_OF_FILES`` (bytes) chooses another.
 
     arch: "cpu" (default), "cuda", "vulkan", "metal", "opengl" or "gpu".
     math: the kernels' transcendentals, "libm" or "poly" (:func:`math_mode` gives the default;
@@ -247,6 +257,7 @@ def init(arch: str = "cpu", *, math: str | None = None, **kwargs) -> str:
             unrolling_limit=0,
             **({} if "TI_CFG_OPTIMIZATION" in os.environ else {"cfg_optimization": False}),
             **({} if "TI_ADVANCED_OPTIMIZATION" in os.environ else {"advanced_optimization": False}),
+            **({} if CACHE_SIZE_ENV in os.environ else {"offline_cache_max_size_of_files": CACHE_MAX_BYTES}),
             **kwargs,
         )
     for line in printed.getvalue().splitlines():

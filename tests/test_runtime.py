@@ -170,3 +170,17 @@ def test_pos_info_same_with_textwrap(monkeypatch):
     pairs = _pos_info_pairs(monkeypatch, both, k)
     assert len(pairs) > 20 and all(a == b for a, b in pairs)
     assert any("# a comment that makes this source line\n" in a for a, _ in pairs)  # wrapped by textwrap itself
+
+
+def test_the_offline_cache_may_hold_the_suites_kernels(ti_cpu):
+    """Taichi's own 100 MB limit evicted kernels between two runs of the suite (a warm run
+    compiled again: ~40 s for a staged vehicle's kernel instead of ~8 s); init raises it."""
+    import os
+
+    from taichi_launch.kernels import runtime
+
+    cfg = ti_cpu.lang.impl.current_cfg()
+    assert cfg.offline_cache
+    want = int(os.environ.get(runtime.CACHE_SIZE_ENV, runtime.CACHE_MAX_BYTES))
+    assert cfg.offline_cache_max_size_of_files == want
+    assert runtime.CACHE_MAX_BYTES >= 1 << 30 > 100 * 1024 * 1024
