@@ -121,6 +121,25 @@ def _flat_index(I, off: ti.template(), strides: ti.template()):
 
 
 @ti.func
+def _move_all(
+    f: ti.template(),
+    I,
+    comps: ti.template(),
+    is_int: ti.template(),
+    f64: ti.template(),
+    i32: ti.template(),
+    k,
+    put: ti.template(),
+):
+    """Every component of f[I] from the packed buffer at k, k + 1, ... (put) or into it."""
+    for c in ti.static(range(max(len(comps), 1))):
+        if ti.static(is_int):
+            _move(f, I, comps, c, i32, k + c, put)
+        else:
+            _move(f, I, comps, c, f64, k + c, put)
+
+
+@ti.func
 def _move(f: ti.template(), I, comps: ti.template(), c: ti.template(), buf: ti.template(), k, put: ti.template()):
     """One element of a packed transfer: component c (comps[c]; a scalar field when comps is
     empty) of f[I] from buf[k] (put) or into it."""
@@ -162,17 +181,20 @@ def _field(dtype, k, shape):
 PACK_LIMIT = 512
 
 
-def transfer_layout(fields: dict) -> tuple[tuple, dict, tuple[int, int]]:
+def transfer_layout(fields: dict, per_member=()) -> tuple[tuple, dict, tuple[int, int]]:
     """Host-only. The layout of fields (name -> float64 or int32 Taichi field) in two flat
     buffers, float64 and int32, that one kernel copies in or out (``Ensemble._copy``):
     Taichi compiles a kernel of its own for every field's from_numpy / to_numpy (0.06 s each,
     120 of them were half of a cold compile), these are two.
 
-    Returns spec ((field, is_int, offset, strides, comps), ...) for the kernels: strides per field
-    index [buffer elements], comps the element indices in C order (() for a scalar field, (0,),
-    (1,), ... of a vector, (0, 0), (0, 1), ... of a matrix); where {name: (is_int,
-    offset, shape)} with shape the field's to_numpy() shape (C order in the buffer); sizes
-    (float64 elements, int32 elements) with at least one each.
+    per_member: the names of fields whose first axis is the member (the copy kernel moves them
+    in one loop over the members, see ``Ensemble._copy``); the others are shared tables.
+    Returns spec ((field, is_int, offset, strides, comps, member), ...) for the kernels:
+    strides per field index [buffer elements], comps the element indices in C order (() for a
+    scalar field, (0,), (1,), ... of a vector, (0, 0), (0, 1), ... of a matrix), member True for
+    a per-member field; where {name: (is_int, offset, shape)} with shape the field's to_numpy()
+    shape (C order in the buffer); sizes (float64 elements, int32 elements) with at least one
+    each.
     """
     spec, where, used = [], {}, [0, 0]
     for name, f in fields.items():
@@ -184,7 +206,7 @@ def transfer_layout(fields: dict) -> tuple[tuple, dict, tuple[int, int]]:
         strides = tuple(int(np.prod(shape[d + 1 :])) for d in range(len(f.shape)))
         k = int(is_int)
         comps = tuple(np.ndindex(*elem)) if elem else ()
-        spec.append((f, bool(is_int), used[k], strides, comps))
+        spec.append((f, bool(is_int), used[k], strides, comps, name in per_member))
         where[name] = (bool(is_int), used[k], shape)
         used[k] += int(np.prod(shape))
     return tuple(spec), where, (max(used[0], 1), max(used[1], 1))
@@ -350,8 +372,8 @@ class Ensemble:
         if shared.keys() & inputs.keys():
             raise ValueError(f"table and member field names clash: {sorted(shared.keys() & inputs.keys())}")
         self._layout = {
-            "inputs": transfer_layout({**shared, **inputs}),
-            "state": transfer_layout({k: getattr(self, k) for k in small}),
+            "inputs": transfer_layout({**shared, **inputs}, per_member=inputs),
+            "state": transfer_layout({k: getattr(self, k) for k in small}, per_member=small),
         }
         self._spec = {k: v[0] for k, v in self._layout.items()}
 
@@ -459,19 +481,33 @@ class Ensemble:
         """put True: the flat buffers of :func:`pack` into the fields of layout ``which``;
         False: those fields into the buffers (for :func:`unpack`).
 
-        One offloaded task with the field loops serial inside it: a top-level loop per field
-        made ~120 tasks, each an LLVM function of its own, 0.5-0.8 s of a cold compile per
-        layout; the copy itself (a few MB) takes milliseconds on one thread."""
+        The shared tables in one serial task, a loop per table; the per-member fields in one
+        loop over the members, each member's elements moved one after another (straight-line
+        code; a field of more than one axis per member keeps a loop over them). A loop per
+        field (~200 in the two layouts of the default vehicle, in one function) took 16-17 s
+        of a cold compile, more than the step kernel; this form takes 7-9.5 s (the 2-core host,
+        docs/performance.md): Taichi's IR passes grow faster than linearly with the loops of one
+        function. The copy itself (a few MB) takes milliseconds."""
+        spec = ti.static(self._spec[which])
         for _ in range(1):
-            for j in ti.static(range(len(self._spec[which]))):
-                f, is_int, off, strides, comps = ti.static(self._spec[which][j])
-                for I in ti.grouped(ti.ndrange(*f.shape)):
-                    k = _flat_index(I, off, strides)
-                    for c in ti.static(range(max(len(comps), 1))):
-                        if ti.static(is_int):
-                            _move(f, I, comps, c, i32, k + c, put)
-                        else:
-                            _move(f, I, comps, c, f64, k + c, put)
+            for j in ti.static(range(len(spec))):
+                f, is_int, off, strides, comps, member = ti.static(spec[j])
+                if ti.static(not member):
+                    for I in ti.grouped(ti.ndrange(*f.shape)):
+                        _move_all(f, I, comps, is_int, f64, i32, _flat_index(I, off, strides), put)
+        for m in range(self.n):
+            for j in ti.static(range(len(spec))):
+                f, is_int, off, strides, comps, member = ti.static(spec[j])
+                if ti.static(member and len(f.shape) == 1):
+                    _move_all(f, m, comps, is_int, f64, i32, off + m * strides[0], put)
+                elif ti.static(member and len(f.shape) == 2):
+                    for a in range(f.shape[1]):
+                        I = ti.Vector([m, a])
+                        _move_all(f, I, comps, is_int, f64, i32, _flat_index(I, off, strides), put)
+                elif ti.static(member):
+                    for a, b in ti.ndrange(f.shape[1], f.shape[2]):
+                        I = ti.Vector([m, a, b])
+                        _move_all(f, I, comps, is_int, f64, i32, _flat_index(I, off, strides), put)
 
     def _put(self, which: str, f64: np.ndarray, i32: np.ndarray) -> None:
         if not runtime.spirv():
