@@ -54,7 +54,11 @@ def uninterrupted(tmp_path_factory):
 def test_killed_campaign_resumes_to_the_identical_result(uninterrupted, tmp_path):
     out = tmp_path / "killed"
     proc = subprocess.Popen(
-        _campaign(out), cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True
+        _campaign(out, "--no-report"),
+        cwd=REPO,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
     )
     deadline = time.time() + 600
     while time.time() < deadline:
@@ -67,7 +71,7 @@ def test_killed_campaign_resumes_to_the_identical_result(uninterrupted, tmp_path
     n_before = len(list((out / "chunks" / "summary").glob("part-*.parquet")))
     assert 2 <= n_before < 6, "the kill should land mid-campaign"
     assert not (out / "summary.parquet").exists()
-    p = _run(_campaign(out))
+    p = _run(_campaign(out, "--no-report"))  # the results, not the report (test_folder_holds_...)
     assert p.returncode == 0, p.stderr
     a = pd.read_parquet(out / "summary.parquet")
     b = pd.read_parquet(uninterrupted / "summary.parquet")
@@ -77,7 +81,7 @@ def test_killed_campaign_resumes_to_the_identical_result(uninterrupted, tmp_path
 
 
 def test_chunk_size_does_not_change_results(uninterrupted, tmp_path):
-    p = _run(_campaign(tmp_path / "one_chunk", chunk=24))
+    p = _run(_campaign(tmp_path / "one_chunk", "--no-report", chunk=24))
     assert p.returncode == 0, p.stderr
     a = pd.read_parquet(tmp_path / "one_chunk" / "summary.parquet")
     assert a.equals(pd.read_parquet(uninterrupted / "summary.parquet"))
@@ -149,9 +153,9 @@ def test_replay_reproduces_a_numpy_member_bit_for_bit(uninterrupted):
 
 
 def test_taichi_campaign_chunks_equal_one_batch_and_replay_within_tolerance(tmp_path):
-    a = _run(_campaign(tmp_path / "t4", backend="taichi", members=12, chunk=5))
+    a = _run(_campaign(tmp_path / "t4", "--no-report", backend="taichi", members=12, chunk=5))
     assert a.returncode == 0, a.stderr
-    b = _run(_campaign(tmp_path / "t12", backend="taichi", members=12, chunk=12))
+    b = _run(_campaign(tmp_path / "t12", "--no-report", backend="taichi", members=12, chunk=12))
     assert b.returncode == 0, b.stderr
     sa = pd.read_parquet(tmp_path / "t4" / "summary.parquet")
     assert sa.equals(pd.read_parquet(tmp_path / "t12" / "summary.parquet"))

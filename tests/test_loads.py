@@ -108,6 +108,7 @@ def test_the_window_closes_when_q_falls_below_its_end_gate(ti_cpu):
         n_members=1,
         seed=3,
         duration=40.0,
+        dt=0.05,  # the window's logic, not the step's accuracy: 800 numpy steps, not 2,400
         decimation=1,
         turbulence="off",
         thrust=False,

@@ -107,9 +107,8 @@ def test_dask_local_cluster_is_bit_identical_and_survives_a_killed_worker(serial
     for name in TABLES:
         pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "dask" / name), pd.read_parquet(out / name))
     # a real SIGKILL of one worker process while its chunks run: Dask runs them elsewhere
+    # (the serial run's members, a chunk each: ~1 s of numpy per chunk)
     c6 = _campaign(tmp_path, members=12, chunk=1, extra="")
-    c6 = load_campaign(c6.source_path, ["simulation.duration_s=6.0"])
-    ref = camp.run_campaign(c6, tmp_path / "ref", backend="numpy", build_report=False)
     pids = list(dask_client.run(os.getpid).values())
     seen = {}
 
@@ -129,4 +128,4 @@ def test_dask_local_cluster_is_bit_identical_and_survives_a_killed_worker(serial
     assert pids[0] not in dask_client.run(os.getpid).values()  # that worker did die (and was replaced)
     assert got.chunks_run == 12
     for name in TABLES:
-        pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "kill" / name), pd.read_parquet(ref.out_dir / name))
+        pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "kill" / name), pd.read_parquet(out / name))

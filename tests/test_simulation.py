@@ -23,9 +23,10 @@ MU, J2, RE = 3.986004418e14, 1.08262668e-3, 6378137.0
 
 
 @pytest.fixture(scope="module")
-def nominal():
-    """The reference launcher, moderate wind, no turbulence, 120 s from rest (numpy)."""
-    return api.simulate(turbulence="off", duration=120.0, seed=1, decimation=6)
+def nominal(ti_cpu):
+    """The reference launcher, moderate wind, no turbulence, 120 s from rest (on the kernel:
+    7,200 steps take numpy ~90 s; the kernel equals numpy to 1e-9, test_parity_simulation)."""
+    return api.simulate(turbulence="off", duration=120.0, seed=1, decimation=6, backend="taichi")
 
 
 @pytest.mark.slow
@@ -92,13 +93,14 @@ def test_energy_is_conserved_with_thrust_and_aero_off():
         aero=False,
         guidance="off",
         duration=120.0,
+        dt=0.25,  # the conservation of the equations of motion, not of a step: 480 steps, not 7,200
         seed=1,
         h_m=300e3,
         lat_deg=35.0,
         elevation_deg=0.0,
         v0=(7000.0, 0.0, 300.0),
         ground_m=0.0,
-        decimation=60,
+        decimation=4,
     )
     h = res.history
     r = h[["r_x", "r_y", "r_z"]].to_numpy()

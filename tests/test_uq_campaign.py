@@ -241,7 +241,7 @@ seed = 15
 model = "milspec"
 seed = "per_member"
 [simulation]
-duration_s = 3.0
+duration_s = 1.0
 [window]
 start_q_dyn_pa = 0.0
 end_q_dyn_pa = 0.0
@@ -256,8 +256,12 @@ RULE = '\n[stopping]\nquantity = "alpha_max"\nquantile = 0.9\nrelative_width = {
 def test_runner_stops_at_the_first_chunk_whose_ci_is_narrow_enough_and_resumes_complete(tmp_path):
     from taichi_launch.batch import run as camp
 
-    full = camp.run_campaign(load_campaign(write(tmp_path, STOP, "full.toml")), tmp_path / "full", backend="numpy",
-                             build_report=False)  # fmt: skip
+    # a rule the cap reaches first: every member runs and the manifest says it was not met; its
+    # members are the whole campaign's (a rule only decides where to stop)
+    c2 = load_campaign(write(tmp_path, STOP + RULE.format(w=1e-6), "cap.toml"))
+    full = camp.run_campaign(c2, tmp_path / "cap", backend="numpy", build_report=False)
+    assert len(full.summary) == 400 and full.manifest["stopped"]["met"] is False
+    assert not re.search(r"\binf\b", full.manifest["stopped"]["reason"])
     x = full.summary.alpha_max.to_numpy()
     width = 0.15
 
@@ -293,8 +297,3 @@ def test_runner_stops_at_the_first_chunk_whose_ci_is_narrow_enough_and_resumes_c
     np.testing.assert_array_equal(run.summary[cols].to_numpy(str), full.summary[cols].iloc[:want].to_numpy(str))
     again = camp.run_campaign(c, tmp_path / "stop", backend="numpy", build_report=False)
     assert again.already_complete and len(again.summary) == want
-    # a rule the cap reaches first: every member runs and the manifest says it was not met
-    c2 = load_campaign(write(tmp_path, STOP + RULE.format(w=1e-6), "cap.toml"))
-    capped = camp.run_campaign(c2, tmp_path / "cap", backend="numpy", build_report=False)
-    assert len(capped.summary) == 400 and capped.manifest["stopped"]["met"] is False
-    assert not re.search(r"\binf\b", capped.manifest["stopped"]["reason"])
