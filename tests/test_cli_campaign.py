@@ -87,9 +87,10 @@ def test_other_options_go_to_their_own_folder_or_are_refused(work):
 
 def test_force_starts_the_folder_afresh(work):
     out = work / "reports" / "forced"
-    p = run_cli(["campaign", "mc_seed", *SMALL, "--out", str(out)], work)
+    quick = [*SMALL, "--no-report"]  # the folder's records, not its report
+    p = run_cli(["campaign", "mc_seed", *quick, "--out", str(out)], work)
     assert p.returncode == 0, p.stderr
-    p = run_cli(["campaign", "mc_seed", *SMALL, "--set", "turbulence.model=off", "--out", str(out), "--force"], work)
+    p = run_cli(["campaign", "mc_seed", *quick, "--set", "turbulence.model=off", "--out", str(out), "--force"], work)
     assert p.returncode == 0, p.stderr
     assert "chunk 2/2" in p.stderr
     assert "turbulence.model=off" in json.loads((out / "manifest.json").read_text())["overrides"]

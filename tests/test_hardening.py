@@ -324,7 +324,7 @@ WORKERS = [
     "--chunk-size",
     "2",
     "--set",
-    "simulation.duration_s=4",
+    "simulation.duration_s=2",
     "--no-report",
     "-q",
 ]
