@@ -16,6 +16,7 @@ import time
 
 import numpy as np
 
+from taichi_launch.core import finalize as F
 from taichi_launch.core import system as S
 from taichi_launch.kernels import runtime
 
@@ -67,7 +68,7 @@ class Session:
         self._ens = e
         return e, built
 
-    def run(self, setup, progress=None) -> S.RawResults:
+    def run(self, setup, progress=None) -> F.RawResults:
         t0 = time.perf_counter()
         sys = S.build_system(setup)
         state = S.initial_state(setup, sys)
@@ -75,7 +76,7 @@ class Session:
         ens, built = self._ensemble(sys, setup.n, hm.size)
         n_active = ens.load(sys, setup.members, state, hm)
         t1 = time.perf_counter()
-        n_total = S.n_samples(sys)
+        n_total = F.n_samples(sys)
         num = sys.num
         history = np.full((hm.size, n_total, len(S.HISTORY)), np.nan)
         spw = self.window_samples * num.decimation
@@ -101,7 +102,7 @@ class Session:
         t2 = time.perf_counter()
         ens.store_state(state)
         self.timings = dict(build=t1 - t0, first_window=first or 0.0, run=t2 - t1, compiled=float(built))
-        return S.finalize(sys, setup.members, state, history, hm)
+        return F.finalize(sys, setup.members, state, history, hm)
 
 
 def _scheduled(ens, num, n_active, n_hist, history, n_total, spw, window_samples, progress, t1):

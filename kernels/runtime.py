@@ -197,9 +197,9 @@ def clear_stale_cache_lock(now: float | None = None) -> bool:
     return False
 
 
-#: The offline cache's size limit [bytes] (Taichi's default is 100 MB; its "lru" cleaning
-#: then removes a quarter of the files): 1 GiB (Taichi keeps the limit in a 32-bit int) holds the kernels of every shipped campaign and of
-#: the whole test suite, so that a second run finds each one compiled (:func:`init`).
+#: The offline cache's size limit [bytes]: Taichi's default is 100 MB, beyond which its "lru"
+#: cleaning removes a quarter of the files, and the suite's kernels (or a few campaigns') outgrow
+#: it, so a second run compiled again; 1 GiB (Taichi keeps the limit in a 32-bit int) (:func:`init`).
 CACHE_MAX_BYTES = 1 << 30
 CACHE_SIZE_ENV = "TI_OFFLINE_CACHE_MAX_SIZE_OF_FILES"
 

@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 from taichi_launch.analysis import export
+from taichi_launch.core import finalize as F
 from taichi_launch.core import system as S
 from taichi_launch.core.setup import INITIAL_DISPERSIBLE, MEMBER_SCALARS
 from taichi_launch.results import ENVELOPE_KEYS
@@ -52,7 +53,7 @@ def _running_load_rows() -> list[tuple[str, str, str]]:
     for c in SECTION_COMPONENTS:
         rows += [(f"{c}_env_max", f"signed max of {c}"), (f"{c}_env_min", f"signed min of {c}")]
     rows += [("M_allow", "allowable bending moment (vehicle file)"), ("V_allow", "allowable shear (vehicle file)")]
-    return [(f"`lds_{k}_s<k>`", S.running_load_unit(f"lds_{k}_s00") or "-", what) for k, what in rows]
+    return [(f"`lds_{k}_s<k>`", F.running_load_unit(f"lds_{k}_s00") or "-", what) for k, what in rows]
 
 
 def page() -> str:
@@ -62,7 +63,7 @@ def page() -> str:
     suffix_rows = [
         (f"`<q>{sfx}`", "unit of q" if unit is None else unit, what)
         for (sfx, unit), what in zip(
-            S.STAGE_LOAD_SUFFIXES,
+            F.STAGE_LOAD_SUFFIXES,
             (
                 "max |q| over the analysis window",
                 "time of the peak",
@@ -130,11 +131,11 @@ def page() -> str:
         *(_table(("column", "unit", "meaning"), ((f"`{v.name}_end`", v.unit, v.doc) for v in ends)) if ends else []),
         "### Flight products (`system.FLIGHT`)",
         "",
-        *_columns(S.FLIGHT),
+        *_columns(F.FLIGHT),
         "### Stages and events (a staged vehicle; `system.event_unit`)",
         "",
         *_table(
-            ("column", "unit"), ((f"`{e}`", S.event_unit(e.replace("<k>", "1").replace("<body>", "b"))) for e in events)
+            ("column", "unit"), ((f"`{e}`", F.event_unit(e.replace("<k>", "1").replace("<body>", "b"))) for e in events)
         ),  # fmt: skip
         "### Running loads (a vehicle file with `[stations]`; `system.running_load_unit`)",
         "",

@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 
 from taichi_launch.core import system as S
+from taichi_launch.core.finalize import RawResults
 from taichi_launch.core.system import (
     BURNOUT,
     DIVERGED,
@@ -24,7 +25,6 @@ from taichi_launch.core.system import (
     QUANTITY_UNITS,
     RUNNING,
     STATUS,
-    RawResults,
 )
 from taichi_launch.reference import frames
 

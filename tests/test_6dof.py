@@ -285,11 +285,11 @@ def test_initial_attitude_rates_and_velocity_frames():
         v0_frame="ned",
         history_members=[0, 1],
     )
-    from taichi_launch.core import system
+    from taichi_launch.core import finalize, system
 
     sys = system.build_system(setup)
     st = system.initial_state(setup, sys)
-    cols = system.end_state_columns(sys, st, setup.members)  # t_end = 0: the start
+    cols = finalize.end_state_columns(sys, st, setup.members)  # t_end = 0: the start
     idx = {c: i for i, c in enumerate(system.FINAL_COLUMNS)}
     np.testing.assert_allclose(np.degrees(cols[:, idx["yaw_end"]]), [30.0, -60.0], atol=1e-9)
     np.testing.assert_allclose(np.degrees(cols[:, idx["pitch_end"]]), [80.0, 80.0], atol=1e-9)

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from taichi_launch import api
-from taichi_launch.core import system
+from taichi_launch.core import finalize, system
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -88,7 +88,7 @@ def test_every_returned_column_is_documented_with_a_unit(runs):
 
 def test_the_declared_frames_reach_the_page():
     text = (REPO / "docs" / "columns.md").read_text()
-    for c in (*system.HISTORY, *system.HISTORY_DERIVED, *system.FINAL, *system.FLIGHT):
+    for c in (*system.HISTORY, *system.HISTORY_DERIVED, *system.FINAL, *finalize.FLIGHT):
         assert f"| `{c.name}` | {c.unit} | {c.frame} | {c.doc.replace('|', chr(92) + '|')} |" in text, c.name
     assert sum(bool(c.frame) for c in system.HISTORY) >= 30
 

@@ -20,6 +20,7 @@ import pytest
 from test_parity_simulation import assert_runs_agree  # 1e-9 relative, or of the column's scale
 
 from taichi_launch import api
+from taichi_launch.core import finalize as F
 from taichi_launch.core import system as S
 from taichi_launch.kernels.backend import Session
 from taichi_launch.reference import simulation as sim
@@ -104,7 +105,7 @@ def test_time_weighted_rms_and_envelopes_of_a_known_signal():
         out = {q.source: np.zeros(1) if q.component is None else np.zeros((1, 3)) for q in S.QUANTITY_DECL}
         out.update(q_dyn=np.array([x]), mach=np.zeros(1), env={"h": np.zeros(1)})
         sim._accumulate(sys, state, out, tk, on, on, dk)
-    raw = S.count_weighted(state.sumsq, state.w_acc, state.count)
+    raw = F.count_weighted(state.sumsq, state.w_acc, state.count)
     rms = np.sqrt(raw[0, j] / state.count[0])
     assert state.count[0] == 140 and state.w_acc[0] * sys.num.dt == pytest.approx(3.0, abs=1e-12)
     assert rms == pytest.approx(np.sqrt(1.5), rel=1e-12)

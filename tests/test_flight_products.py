@@ -35,6 +35,7 @@ from taichi_launch import api
 from taichi_launch.analysis import report, stability
 from taichi_launch.analysis import statistics as st
 from taichi_launch.constants import G0, MU_E, R_EQ
+from taichi_launch.core import finalize as F
 from taichi_launch.core import system as S
 from taichi_launch.core.setup import make_members
 from taichi_launch.reference import atmosphere
@@ -122,7 +123,7 @@ def parity(ti_cpu):
     return setup, api.run(setup, backend="numpy"), api.run(setup, backend="taichi")
 
 
-NEW_COLUMNS = tuple(S.FLIGHT_UNITS)
+NEW_COLUMNS = tuple(F.FLIGHT_UNITS)
 
 
 @pytest.mark.slow

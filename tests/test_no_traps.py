@@ -235,7 +235,7 @@ def test_density_and_speed_of_sound_against_ussa1976(flight):
 
 
 def test_the_kernel_history_has_the_same_derived_columns():
-    """Both backends go through system.finalize: the kernel's derived columns match numpy's
+    """Both backends go through finalize.finalize: the kernel's derived columns match numpy's
     within the parity tolerance."""
     kw = dict(duration=5.0, seed=[1, 2])
     a = api.simulate(**kw).history

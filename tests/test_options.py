@@ -162,7 +162,7 @@ def test_campaign_disperses_the_initial_state_per_member(tmp_path):
     inputs and in the state at t = 0 (pitch 60 deg: away from the Euler singularity at 90)."""
     from scipy.spatial.transform import Rotation
 
-    from taichi_launch.core import system
+    from taichi_launch.core import finalize, system
 
     f = tmp_path / "c.toml"
     f.write_text(
@@ -180,7 +180,7 @@ def test_campaign_disperses_the_initial_state_per_member(tmp_path):
     setup = c.chunk_setup(slice(2, 5))
     roll = c.members().initial["initial.roll_deg"][2:5]
     st = system.initial_state(setup, system.build_system(setup))
-    cols = system.end_state_columns(system.build_system(setup), st, setup.members)
+    cols = finalize.end_state_columns(system.build_system(setup), st, setup.members)
     idx = {k: i for i, k in enumerate(system.FINAL_COLUMNS)}
     np.testing.assert_allclose(np.degrees(cols[:, idx["roll_end"]]), roll, atol=1e-9)
     R = Rotation.from_quat(st.q[:, [1, 2, 3, 0]]).as_matrix()

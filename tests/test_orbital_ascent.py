@@ -24,6 +24,7 @@ from taichi_launch.analysis import statistics as st
 from taichi_launch.batch import config as campaign_config
 from taichi_launch.batch import run as campaign
 from taichi_launch.constants import G0, MU_E, R_EQ
+from taichi_launch.core import finalize as F
 from taichi_launch.core import system as S
 
 DATA = REPO / "data"
@@ -161,9 +162,9 @@ def test_whole_ascent_campaign_has_insertion_columns_and_report(tmp_path):
     run = campaign.run_campaign(c, out, backend="taichi")
     s = run.summary
     assert len(s) == 2 and (s["status"] == "burnout").all()
-    for col in S.INSERTION_UNITS:
+    for col in F.INSERTION_UNITS:
         assert col in s and s[col].notna().all()
-        assert export.column_unit(col) == S.INSERTION_UNITS[col]
+        assert export.column_unit(col) == F.INSERTION_UNITS[col]
     assert s["insertion_cutoff"].all() and (s["stage_end"] == 4).all()
     check_loads_inside_the_window(s)  # issue 26: the shipped campaign's window
     r = s[["insertion_r_x", "insertion_r_y", "insertion_r_z"]].to_numpy()

@@ -21,6 +21,7 @@ import pytest
 
 from taichi_launch import api
 from taichi_launch.analysis import export
+from taichi_launch.core import finalize as F
 from taichi_launch.core import system as S
 
 HERE = Path(__file__).parent
@@ -114,7 +115,7 @@ def test_units_of_the_per_stage_columns():
     assert export.column_unit("f_y_t_max_stage3") == "s"
     assert export.column_unit("beta_h_max_stage1") == "m"
     assert export.column_unit("q_alpha_tot_mach_max_stage2") == "-"
-    assert S.stage_load_unit("q_dyn_max_stagex") is None and S.stage_load_unit("mass_max_stage1") is None
+    assert F.stage_load_unit("q_dyn_max_stagex") is None and F.stage_load_unit("mass_max_stage1") is None
 
 
 def test_report_stage_peak_table_equals_recomputation(flight):

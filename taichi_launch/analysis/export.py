@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from taichi_launch.core import finalize as F
 from taichi_launch.core import system as S
 from taichi_launch.core.setup import INITIAL_DISPERSIBLE, MEMBER_SCALARS
 from taichi_launch.core.system import ENVELOPE_AXES
@@ -105,12 +106,12 @@ def _summary_units() -> dict[str, tuple[str, str]]:
         out[f"{k[2:]}_mach_first"] = ("-", f"Mach number at the first step flagged: {what}")
     out.update({k: _FINAL[k] for k in FINAL_COLUMNS if k in _FINAL})
     out.update({f"{v.name}_end": (v.unit, v.doc) for v in S.STATE_VARS if v.summary})  # e.g. member_steps_end
-    out.update({c.name: (c.unit, S.describe(c)) for c in S.FLIGHT})
+    out.update({c.name: (c.unit, S.describe(c)) for c in F.FLIGHT})
     out.update(_INSERTION)
     return out
 
 
-#: The insertion state and orbit of an orbital ascent (system.insertion_columns; SI, rad).
+#: The insertion state and orbit of an orbital ascent (finalize.insertion_columns; SI, rad).
 _INSERTION = {
     "insertion_cutoff": ("-", "the end state is the final cut-off (status burnout of the last stage)"),
     **{f"insertion_r_{a}": ("m", f"insertion position, ECI {a}") for a in "xyz"},
@@ -171,7 +172,8 @@ def column_unit(name: str, warn: bool = True) -> str:
         derived = {q: u, f"{q}_max": u, f"{q}_rms": u, f"{q}_t_max": "s", f"{q}_h_max": "m", f"{q}_mach_max": "-"}
         if name in derived:
             return derived[name]
-    from taichi_launch.core.system import constant_unit, event_unit, running_load_unit, stage_load_unit  # 14, 15, 28
+    from taichi_launch.core.finalize import event_unit, running_load_unit, stage_load_unit  # 15, 28
+    from taichi_launch.core.system import constant_unit  # 14
 
     unit = event_unit(name)
     if unit is None:

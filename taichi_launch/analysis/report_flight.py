@@ -208,7 +208,7 @@ def _target_blocks(used: pd.DataFrame) -> list:
 
 
 def _insertion_blocks(used: pd.DataFrame, fig_dir) -> list:
-    """The insertion state and osculating orbit of an orbital ascent (system.insertion_columns);
+    """The insertion state and osculating orbit of an orbital ascent (finalize.insertion_columns);
     nothing for another kind of flight (no ``orbit_*`` columns)."""
     if "orbit_perigee_altitude" not in used or len(used) == 0:
         return []

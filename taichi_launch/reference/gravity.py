@@ -6,7 +6,7 @@ radius, 6378137 m: J2 is defined with it; the thesis's "mean radius" would chang
 by about 0.2 %). The geocentric latitude theta enters through sin(theta) = z / r.
 The Taichi twin is :mod:`taichi_launch.kernels.gravity` (same names, one member).
 :func:`orbital_elements` (host-only, no twin) turns an ECI state into osculating two-body
-elements (the insertion orbit of an orbital ascent, system.insertion_columns).
+elements (the insertion orbit of an orbital ascent, finalize.insertion_columns).
 """
 
 from __future__ import annotations

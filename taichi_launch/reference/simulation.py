@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from taichi_launch.core import finalize as F
 from taichi_launch.core import system as S
 from taichi_launch.core.system import BURNOUT, DIVERGED, IMPACT, LIFTOFF_MARGIN_M, RUNNING, State, System
 from taichi_launch.reference import (
@@ -1331,7 +1332,7 @@ def end_altitude(sys: System, t, r_I, cs=None):
     return frames.altitude_ned(r_E, sys.earth.altitude_model, sys.earth.radius)[0]
 
 
-def run(setup, progress=None, window: int = 600) -> S.RawResults:
+def run(setup, progress=None, window: int = 600) -> F.RawResults:
     """Run all members of a Setup on the numpy reference; returns RawResults.
 
     progress: optional callable(steps_done, n_steps) called after each window of steps.
@@ -1341,7 +1342,7 @@ def run(setup, progress=None, window: int = 600) -> S.RawResults:
     state = S.initial_state(setup, sys)
     hm = setup.history_members
     num = sys.num
-    history = np.full((hm.size, S.n_samples(sys), len(S.HISTORY)), np.nan)
+    history = np.full((hm.size, F.n_samples(sys), len(S.HISTORY)), np.nan)
     tracked = len(sys.vehicle.track_stage) > 0
     tick, k = 0, 0  # the step's start in base steps and its index (the history's sample counter)
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
@@ -1364,7 +1365,7 @@ def run(setup, progress=None, window: int = 600) -> S.RawResults:
             if progress is not None and tick < num.n_steps and (nxt // window > tick // window or nxt >= num.n_steps):
                 progress(min(nxt, num.n_steps), num.n_steps)
             tick, k = nxt, k + 1
-        return S.finalize(sys, members, state, history, hm)
+        return F.finalize(sys, members, state, history, hm)
 
 
 def member_phase(sys: System, state: State, t):
