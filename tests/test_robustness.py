@@ -308,10 +308,11 @@ def test_diverging_member_has_nan_peaks_and_the_others_equal_a_run_without_it():
 def test_a_campaign_with_a_diverging_member_lists_it_and_keeps_it_out_of_the_statistics(tmp_path, capsys, monkeypatch):
     from taichi_launch import cli
     from taichi_launch.batch import config as campaign_config
+    from taichi_launch.batch import sampling
 
     # a thrust scale of 1e60 is refused as input (issue 31: scales of magnitude <= 1e6); allowed
     # here, it stands for a member that diverges in flight
-    monkeypatch.setattr(campaign_config, "SCALAR_MAX", 1e300)
+    monkeypatch.setattr(sampling, "SCALAR_MAX", 1e300)
     monkeypatch.setattr(campaign_config, "_check_first_steps", lambda camp, ctx: None)  # it diverges in them
     out = tmp_path / "div"
     disp = 'dispersions.thrust_scale={dist="list", values=[1.0, 1e60, 1.0]}'
