@@ -15,6 +15,16 @@ import pytest
 # runs the default campaign with it.
 os.environ.setdefault("TAICHI_LAUNCH_FIGURE_WORKERS", "0")
 
+# Taichi writes the kernels a process compiled to its offline cache when the process ends, under
+# a lock; when the two xdist workers end together one of them fails to take it ("Lock
+# .../ticache.lock failed") and every kernel it compiled is lost, so the next run compiles them
+# again (a whole ascent's kernel: ~96 s instead of ~28 s). Each worker keeps a cache folder of its
+# own (its CLI subprocesses inherit it); TI_OFFLINE_CACHE_FILE_PATH set by the caller wins.
+if os.environ.get("PYTEST_XDIST_WORKER") and "TI_OFFLINE_CACHE_FILE_PATH" not in os.environ:
+    os.environ["TI_OFFLINE_CACHE_FILE_PATH"] = str(
+        Path.home() / ".cache" / "taichi" / f"ticache-{os.environ['PYTEST_XDIST_WORKER']}"
+    )
+
 REPO = Path(__file__).resolve().parents[1]
 DATA = REPO / "data"
 
