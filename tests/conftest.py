@@ -40,7 +40,7 @@ def write_edited(path: Path, text: str, edits) -> Path:
 
 
 #: The suite's 36 heaviest files (CPU seconds of a whole `./tl test --durations=150` run on the
-#: project's 2-core host, 2026-12-24, heaviest first). Under ``--dist loadfile`` each worker takes
+#: project's 2-core host, 2026-12-24, heaviest first). Under ``--dist loadgroup`` each worker takes
 #: the next file in collection order; collected alphabetically, the heaviest ones came last and
 #: one worker ran them alone while the other idled. They are collected first, in this order
 #: (longest-processing-time-first scheduling); every other file keeps its place after them.
@@ -54,6 +54,16 @@ HEAVY_FIRST = (
     "test_propellant.py", "test_report.py", "test_pad.py", "test_shipped_windows.py", "test_turbulence.py",
     "test_envelopes.py", "test_staging.py", "test_atmosphere_file.py", "test_single_run.py",
 )  # fmt: skip
+
+
+#: Files that fly the same compiled structures (system.structure_key), run by one xdist worker
+#: (``--dist loadgroup``; every other file is a group of its own, as under ``--dist loadfile``): a
+#: worker builds each structure's kernels once (kernels.backend's shared Ensembles), where two
+#: workers would each pay its compile (a whole ascent's: ~30-70 s even from the offline cache,
+#: which keeps LLVM IR that every process optimises again).
+SHARED_STRUCTURES = {
+    "test_orbital_ascent.py": "whole_ascent", "test_closed_loop_guidance.py": "whole_ascent",
+}  # fmt: skip
 
 
 def _measured_tiers() -> tuple[frozenset, frozenset]:
@@ -70,13 +80,15 @@ def _measured_tiers() -> tuple[frozenset, frozenset]:
 
 def pytest_collection_modifyitems(config, items):
     """Mark slow the tests that tests/tiers.toml names (measured at >= its threshold, with their
-    fixtures: _measured_tiers), then collect HEAVY_FIRST's files first (see there); a stable
-    sort, the same in every worker."""
+    fixtures: _measured_tiers), give each test its file's xdist group (SHARED_STRUCTURES' or the
+    file's own name), then collect HEAVY_FIRST's files first (see there); a stable sort, the same
+    in every worker."""
     tests, fixtures = _measured_tiers()
     for item in items:
         f = item.path.name
         if item.nodeid in tests or any(f"{f}::{x}" in fixtures for x in item.fixturenames):
             item.add_marker(pytest.mark.slow)
+        item.add_marker(pytest.mark.xdist_group(SHARED_STRUCTURES.get(f, f)))
     rank = {name: i for i, name in enumerate(HEAVY_FIRST)}
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
 

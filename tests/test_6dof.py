@@ -120,10 +120,11 @@ def test_tumbling_body_conserves_momentum_and_energy(tumble_60):
 
 
 @pytest.mark.slow
-def test_attitude_scheme_orders(tumble_60):
-    """rk4: error ratio 14-18 when dt is halved; the thesis's held-attitude schemes: about 2."""
-    e1 = _errors(tumble_60)[2]
-    e2 = _errors(_tumble(1.0 / 120.0))[2]
+def test_attitude_scheme_orders():
+    """rk4: error ratio 14-18 when dt is halved (over 10 s, whose largest error is 94 % of the
+    30 s run's; measured 15.6); the thesis's held-attitude schemes: about 2."""
+    e1 = _errors(_tumble(1.0 / 60.0, duration=10.0))[2]
+    e2 = _errors(_tumble(1.0 / 120.0, duration=10.0))[2]
     assert 14.0 <= e1 / e2 <= 18.0, e1 / e2
     for scheme in ("improved", "previous"):
         a = _errors(_tumble(1.0 / 60.0, duration=5.0, scheme=scheme))[2]

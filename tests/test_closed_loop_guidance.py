@@ -45,13 +45,18 @@ SHORT_EDITS = [
 ]
 
 
+#: the shortened case's and the located cut-off's options that are compiled into the kernel: both
+#: fly one structure (turbulence off, the uniform 1/60 s grid), which a test session compiles once
+SHORT_STRUCTURE = ['turbulence.model="off"', "simulation.dt_schedule=[]"]
+
+
 def _short_setup(tmp_path, n=3, duration=8.0):
     text = (DATA / "vehicles" / "vega_class.toml").read_text()
     veh = write_edited(tmp_path / "vega_short.toml", text, SHORT_EDITS)
     c = campaign_config.load_campaign(
         REPO / "campaigns" / "whole_ascent.toml",
         overrides=[f"vehicle.file={veh.as_posix()}", f"campaign.members={n}", f"simulation.duration_s={duration}",
-                   "outputs.history_members=3", "simulation.stop_at_burnout=false"],
+                   "outputs.history_members=3", *SHORT_STRUCTURE],
     )  # fmt: skip
     return c.setup()
 
@@ -69,8 +74,8 @@ def _cutoff_setup(tmp_path, dt=1.0 / 60.0):
     c = campaign_config.load_campaign(
         REPO / "campaigns" / "whole_ascent.toml",
         overrides=[f"vehicle.file={veh.as_posix()}", "campaign.members=1", "simulation.duration_s=1100.0",
-                   "outputs.history_members=1", "outputs.decimation=1", 'turbulence.model="off"',
-                   "simulation.dt_schedule=[]", f"simulation.dt_s={dt!r}", "site.h_m=300000.0",
+                   "outputs.history_members=1", "outputs.decimation=1", *SHORT_STRUCTURE,
+                   f"simulation.dt_s={dt!r}", "site.h_m=300000.0",
                    "initial.velocity_mps=[0.0, 7700.0, 0.0]", 'initial.velocity_frame="ned"',
                    "initial.elevation_deg=0.0", "initial.earth_relative=false",
                    f"target.perigee_altitude_m={alt!r}", f"target.apogee_altitude_m={alt!r}"],
@@ -219,16 +224,17 @@ def test_target_errors_name_the_key():
 
 @pytest.mark.slow
 def test_whole_ascent_nominal_insertion_within_tolerance(ti_cpu):
-    """Acceptance (issue 27): whole_ascent's nominal member (no dispersion, turbulence off) on the
+    """Acceptance (issue 27): whole_ascent's nominal member (no dispersion, no turbulence) on the
     Taichi kernel (~1,500 s of flight at 60 Hz) is cut off at the target energy and inserts
     within 1 km in perigee and apogee altitude and 0.05 deg in inclination of its target, the
     errors recomputed here from the insertion state with vis-viva and h = r x v."""
     from taichi_launch.core.setup import make_members
 
-    c = campaign_config.load_campaign(
-        REPO / "campaigns" / "whole_ascent.toml", overrides=["campaign.members=1", "turbulence.model=off"]
-    )
-    s = api.run(c.setup(members=make_members(1), history_members=np.arange(0)), backend="taichi").summary.iloc[0]
+    c = campaign_config.load_campaign(REPO / "campaigns" / "whole_ascent.toml", overrides=["campaign.members=1"])
+    # turbulence of zero intensity (k_sigma = 0: no gust) rather than model "off", so that this
+    # flight is the campaign's compiled structure (tests/test_orbital_ascent.py flies it too)
+    nominal = make_members(1, k_sigma=0.0)
+    s = api.run(c.setup(members=nominal, history_members=np.arange(0)), backend="taichi").summary.iloc[0]
     assert s["status"] == "burnout" and bool(s["insertion_cutoff"])
     r = np.array([s[f"insertion_r_{a}"] for a in "xyz"])
     v = np.array([s[f"insertion_v_{a}"] for a in "xyz"])

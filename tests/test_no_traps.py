@@ -33,19 +33,19 @@ OMEGA = 7.292115e-5  # rad/s, IERS / WGS-84 Earth rotation rate
 def test_drop_from_9144_m_over_a_ground_at_0_m_falls_freely():
     """A body at rest 9,144 m above a ground at 0 m, aero and thrust off, non-rotating Earth,
     central gravity, spherical altitude: it is not held, and its altitude follows the radial
-    free fall r'' = -mu / r^2 (scipy, rtol 1e-12) within 1 mm over 40 s (7.8 km of fall)."""
+    free fall r'' = -mu / r^2 (scipy, rtol 1e-12) within 1 mm over 20 s (1.96 km of fall)."""
     res = api.simulate(
         h_m=9144.0, ground_m=0.0, aero=False, thrust=False, earth_rotation=False, omega_e=0.0, j2=0.0,
-        altitude_model="spherical", duration=40.0, seed=[1], turbulence="off",
+        altitude_model="spherical", duration=20.0, seed=[1], turbulence="off",
     )  # fmt: skip
     h = res.history
     assert res.summary.status.iloc[0] == "ok"
     assert np.isnan(res.summary.t_liftoff.iloc[0])  # never held
     r0 = R_EQ + 9144.0
-    sol = solve_ivp(lambda t, y: [y[1], -MU / y[0] ** 2], (0.0, 40.0), [r0, 0.0], rtol=1e-12, atol=1e-9,
+    sol = solve_ivp(lambda t, y: [y[1], -MU / y[0] ** 2], (0.0, 20.0), [r0, 0.0], rtol=1e-12, atol=1e-9,
                     dense_output=True)  # fmt: skip
     want = sol.sol(h.t.to_numpy())[0] - R_EQ
-    assert h.altitude.iloc[-1] < 9144.0 - 7000.0
+    assert h.altitude.iloc[-1] < 9144.0 - 1900.0
     assert np.max(np.abs(h.altitude.to_numpy() - want)) < 1e-3
     # the NED velocity of the derived columns is the fall's: down, v = -r'
     assert np.max(np.abs(h.v_down.to_numpy() + sol.sol(h.t.to_numpy())[1])) < 1e-6

@@ -22,7 +22,7 @@ def stack_last(*cols):
     Helper of the reference modules (not a model function). cols: arrays or scalars that
     broadcast together, shape (...). Returns (..., len(cols)) float64.
     """
-    shapes = {np.shape(c) for c in cols} - {()}
+    shapes = {getattr(c, "shape", ()) for c in cols} - {()}  # floats have none: ()
     shape = shapes.pop() if len(shapes) == 1 else np.broadcast_shapes((), *shapes)
     out = np.empty(shape + (len(cols),))
     for k, c in enumerate(cols):

@@ -74,24 +74,30 @@ def bracket(grid, n, x, row=None):
     Returns i (...) int64 in [0, max(n - 2, 0)], i1 (...) int64 = min(i + 1, n - 1),
     w (...) float64 in [0, 1] the weight of grid point i1 (NaN for a NaN x), and
     clamped (...) bool: x outside [grid[0], grid[n-1]] or NaN, n >= 2.
-    Search: branch-free binary search by bits, highest first (log2 L gathers).
+    Search: np.searchsorted for one grid and one n (the common case), else a count of the grid
+    points at or below the query in its row; for a sorted grid both give the Taichi twin's
+    binary search by bits exactly (the largest such index; a NaN query ends at n - 1).
     """
     grid = np.asarray(grid, dtype=np.float64)
     x = np.asarray(x, dtype=np.float64)
     n = np.asarray(n, dtype=np.int64)
     width = grid.shape[-1]
-    flat = grid.ravel()
-    at0 = 0 if row is None else _row_index(grid.shape[:-1], row) * width
-    x0 = flat[at0]
-    x1 = flat[at0 + n - 1]
-    xc = np.minimum(np.maximum(x, x0), x1)
-    # pos: the largest index with grid[pos] <= xc (-1 if none; NaN counts as above every
-    # point, as np.searchsorted orders it), built bit by bit over the first n points
-    pos = np.full(np.broadcast_shapes(np.shape(xc), np.shape(at0), n.shape), -1, np.int64)
-    for bit in reversed(range(width.bit_length())):
-        step = pos + (1 << bit)
-        below = (step < n) & ~(xc < flat[at0 + np.minimum(step, width - 1)])
-        pos = np.where(below, step, pos)
+    if row is None and n.ndim == 0:
+        g = grid[: int(n)]
+        x0, x1 = g[0], g[-1]
+        xc = np.minimum(np.maximum(x, x0), x1)
+        pos = np.searchsorted(g, xc, side="right") - 1  # NaN sorts last: n - 1
+        flat, at0 = g, 0
+    else:
+        flat = grid.ravel()
+        at0 = 0 if row is None else _row_index(grid.shape[:-1], row) * width
+        x0 = flat[at0]
+        x1 = flat[at0 + n - 1]
+        xc = np.minimum(np.maximum(x, x0), x1)
+        k = np.arange(width)
+        points = flat[np.expand_dims(at0, -1) + k]  # (..., L): each query's row
+        at_or_below = (k < n[..., None]) & (points <= xc[..., None])
+        pos = np.where(np.isnan(xc), n - 1, np.sum(at_or_below, axis=-1) - 1)
     i = np.maximum(np.minimum(pos, n - 2), 0)
     i1 = np.minimum(i + 1, n - 1)
     lo = flat[at0 + i]
