@@ -63,6 +63,7 @@ HEAVY_FIRST = (
 #: which keeps LLVM IR that every process optimises again).
 SHARED_STRUCTURES = {
     "test_orbital_ascent.py": "whole_ascent", "test_closed_loop_guidance.py": "whole_ascent",
+    "test_parity_actuator.py": "load_relief", "test_shipped_windows.py": "load_relief",
 }  # fmt: skip
 
 

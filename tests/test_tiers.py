@@ -44,3 +44,19 @@ def test_the_shipped_tiers_name_existing_files_and_were_measured():
         assert (REPO / node.split("::")[0]).is_file(), node
     for name in t["slow_fixtures"]:
         assert (REPO / "tests" / name.split("::")[0]).is_file(), name
+
+
+def test_files_that_share_structures_run_on_one_worker(request):
+    """conftest.SHARED_STRUCTURES names existing files, each group at least two of them; the
+    suite schedules by xdist group (pyproject's addopts), and a test carries its file's group."""
+    import conftest
+
+    groups: dict[str, list[str]] = {}
+    for name, group in conftest.SHARED_STRUCTURES.items():
+        assert (REPO / "tests" / name).is_file(), name
+        groups.setdefault(group, []).append(name)
+    assert groups and all(len(files) >= 2 for files in groups.values()), groups
+    addopts = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["pytest"]["ini_options"]["addopts"]
+    assert "--dist loadgroup" in addopts
+    marks = [m.args[0] for m in request.node.iter_markers("xdist_group")]
+    assert marks == ["test_tiers.py"]  # a file of no group is a group of its own
