@@ -231,8 +231,9 @@ def test_whole_ascent_nominal_insertion_within_tolerance(ti_cpu):
     from taichi_launch.core.setup import make_members
 
     c = campaign_config.load_campaign(REPO / "campaigns" / "whole_ascent.toml", overrides=["campaign.members=1"])
-    # turbulence of zero intensity (k_sigma = 0: no gust) rather than model "off", so that this
-    # flight is the campaign's compiled structure (tests/test_orbital_ascent.py flies it too)
+    # turbulence of zero intensity (k_sigma = 0: every gust 0.0, the history bit for bit that of
+    # model "off" on the default vehicle) rather than model "off", so that this flight is the
+    # campaign's compiled structure (tests/test_orbital_ascent.py flies it too)
     nominal = make_members(1, k_sigma=0.0)
     s = api.run(c.setup(members=nominal, history_members=np.arange(0)), backend="taichi").summary.iloc[0]
     assert s["status"] == "burnout" and bool(s["insertion_cutoff"])
