@@ -59,7 +59,7 @@ HEAVY_FIRST = (
 #: Files that fly the same compiled structures (system.structure_key), run by one xdist worker
 #: (``--dist loadgroup``; every other file is a group of its own, as under ``--dist loadfile``): a
 #: worker builds each structure's kernels once (kernels.backend's shared Ensembles), where two
-#: workers would each pay its compile (a whole ascent's: ~30-70 s even from the offline cache,
+#: workers would each pay its compile (a whole ascent's: 60-80 s even from the offline cache,
 #: which keeps LLVM IR that every process optimises again).
 SHARED_STRUCTURES = {
     "test_orbital_ascent.py": "whole_ascent", "test_closed_loop_guidance.py": "whole_ascent",

@@ -203,8 +203,8 @@ def test_compare_two_campaigns(work, by_file):
 
 
 def test_kernel_campaign_says_it_compiles_and_counts_members_and_chunks(tmp_path):
-    args = ["campaign", "mc_seed", "--members", "4", "--chunk-size", "2", "--set", "simulation.duration_s=2",
-            "--no-report"]  # the progress lines, not the report  # fmt: skip
+    quick = ["--set", "simulation.duration_s=2", "--no-report"]  # the progress lines, not the report
+    args = ["campaign", "mc_seed", "--members", "4", "--chunk-size", "2", *quick]
     p = run_cli(args, tmp_path)
     assert p.returncode == 0, p.stderr
     assert "compiling the kernel" in p.stderr
