@@ -1200,6 +1200,18 @@ def member_constant(members, name: str, shared):
     return getattr(members, "constants", {}).get(name, shared)
 
 
+def per_member(x, n: int):
+    """Host-only helper of the numpy twin: x as (n,) values, one per member. x itself when it
+    already is an (n,) array, a filled (n,) array for a scalar, else np.broadcast_to(x, (n,)).
+    Read it, never write it (it may be x or a broadcast view). The hot path's np.broadcast_to
+    costs about 10 us a call; this about 1 us."""
+    if type(x) is np.ndarray and x.shape == (n,):
+        return x
+    if np.ndim(x) == 0:
+        return np.full(n, x)
+    return np.broadcast_to(x, (n,))
+
+
 def wind_profile_index(sys: System, members) -> np.ndarray:
     """Host-only. Each member's wind profile (N,) int64 in [0, P): its ``wind.profile``
     constant where the members carry one, else profile 0."""
@@ -1224,6 +1236,9 @@ def member_bodies(sys: System, members) -> tuple[np.ndarray, np.ndarray, np.ndar
     """Host-only. Per-member body masses (N, B) [kg], centres of mass (N, B, 3) [m] and inertias
     (N, B, 3, 3) [kg m^2]: the vehicle's, with the dispersed ``body<j>.m``, ``body<j>.com_<x|y|z>``
     and ``body<j>.I<xx|yy|zz>`` of each member, masses and inertias times body_mass_scale."""
+    last = _LAST_BODIES
+    if last and last[0] is sys and last[1] is members:
+        return last[2]
     veh = sys.vehicle
     n, nb = members.n, veh.body_m.size
     m = np.broadcast_to(veh.body_m, (n, nb)).copy()
@@ -1239,7 +1254,17 @@ def member_bodies(sys: System, members) -> tuple[np.ndarray, np.ndarray, np.ndar
             if f"body{j}.I{ax}{ax}" in c:
                 inertia[:, j, k, k] = c[f"body{j}.I{ax}{ax}"]
     scale = members.body_mass_scale
-    return m * scale[:, None], p, inertia * scale[:, None, None, None]
+    out = (m * scale[:, None], p, inertia * scale[:, None, None, None])
+    for a in out:
+        a.setflags(write=False)  # shared by every later call with this sys and members
+    _LAST_BODIES[:] = (sys, members, out)
+    return out
+
+
+#: member_bodies' last (sys, members, result): a run asks for the same members' bodies at every
+#: derivative evaluation, so the last answer is kept (read-only) and returned while both are the
+#: same objects.
+_LAST_BODIES: list = []
 
 
 def aero_model(sys: System, members=None):

@@ -22,6 +22,11 @@ def stack_last(*cols):
     Helper of the reference modules (not a model function). cols: arrays or scalars that
     broadcast together, shape (...). Returns (..., len(cols)) float64.
     """
+    first = cols[0]
+    if type(first) is np.ndarray and first.ndim == 1:  # the common case: (N,) float columns
+        shape = first.shape
+        if all(type(c) is np.ndarray and c.shape == shape and c.dtype == np.float64 for c in cols):
+            return np.array(cols).T  # (N, K): the same values, in column-major order
     shapes = {getattr(c, "shape", ()) for c in cols} - {()}  # floats have none: ()
     shape = shapes.pop() if len(shapes) == 1 else np.broadcast_shapes((), *shapes)
     out = np.empty(shape + (len(cols),))
@@ -73,6 +78,9 @@ def quat_to_dcm(q):
     q: (N, 4) unit quaternion. Returns (N, 3, 3).
     """
     q = np.asarray(q, dtype=np.float64)
+    key = (q.shape, q.tobytes())
+    if _LAST_DCM and _LAST_DCM[0] == key:  # the same q again (a derivative evaluation rotates 5 times)
+        return _LAST_DCM[1]
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     xx, yy, zz = x * x, y * y, z * z
     xy, xz, yz = x * y, x * z, y * z
@@ -88,7 +96,15 @@ def quat_to_dcm(q):
         2.0 * (yz + xw),
         1.0 - 2.0 * (xx + yy),
     )
-    return r.reshape(q.shape[:-1] + (3, 3))
+    dcm = r.reshape(q.shape[:-1] + (3, 3))
+    dcm.setflags(write=False)  # shared with the next call of the same q
+    _LAST_DCM[:] = (key, dcm)
+    return dcm
+
+
+#: quat_to_dcm's last (key, matrix), key = (shape, bytes) of q: the matrix of the same values is
+#: returned (read-only) instead of computed again.
+_LAST_DCM: list = []
 
 
 def matvec(m, v):

@@ -131,8 +131,8 @@ def _r_theta_at(sys: System, t, n: int, cs=None):
     """ECI -> ECEF rotation (n, 3, 3) at time t: from cs = (cos, sin) of the Earth rotation
     angle (one of rotations()) when given, else frames.r_theta of era(t)."""
     if cs is None:
-        return frames.r_theta(np.broadcast_to(era(sys, t), (n,)))
-    return frames.r_theta_cs(np.broadcast_to(cs[0], (n,)), np.broadcast_to(cs[1], (n,)))
+        return frames.r_theta(S.per_member(era(sys, t), n))
+    return frames.r_theta_cs(S.per_member(cs[0], n), S.per_member(cs[1], n))
 
 
 def environment(sys: System, members, t, r_I, v_I, q, cs=None):
@@ -146,7 +146,7 @@ def environment(sys: System, members, t, r_I, v_I, q, cs=None):
     """
     n = r_I.shape[0]
     e = sys.earth
-    theta = np.broadcast_to(era(sys, t), (n,))
+    theta = S.per_member(era(sys, t), n)
     R_IE_T = _r_theta_at(sys, t, n, cs)
     r_E = np.einsum("nij,nj->ni", R_IE_T, r_I)
     h, R_NE = frames.altitude_ned(r_E, e.altitude_model, e.radius)
@@ -211,12 +211,13 @@ def thrust_state(
         return F, M, total, mdot
     if dirs is None:
         dirs = thrust_directions(sys, members, gimbal)
-    t_arr = np.broadcast_to(t, (n,))
+    t_arr = S.per_member(t, n)
     mc = S.member_constant
+    constants = getattr(members, "constants", {})
     for j, tank in enumerate(veh.thr_tank):
         k = veh.thr_n[j]
         empty = m_tank[:, tank] <= 0.0
-        t_j, t_p = t_arr, t_arr if t_piece is None else np.broadcast_to(t_piece, (n,))
+        t_j, t_p = t_arr, t_arr if t_piece is None else S.per_member(t_piece, n)
         if staging_state is not None:
             t_j, _ = staging.burn_clock(t_arr, staging_state[1])
             t_p, lit = staging.burn_clock(t_p, staging_state[1])
@@ -225,9 +226,11 @@ def thrust_state(
             empty = empty | (cutoff == 1)
         T = thrust.thrust_magnitude(t_j, veh.thr_t[j, :k], veh.thr_thrust[j, :k], empty, t_p)
         T = T * members.thrust_scale * mc(members, f"thr{j}.scale", 1.0)
-        pos = np.broadcast_to(veh.thr_pos[j], (n, 3)).copy()
-        for c, ax in enumerate("xyz"):
-            pos[:, c] = mc(members, f"thr{j}.{ax}", pos[:, c])
+        pos = veh.thr_pos[j]  # (3,), or (N, 3) where the members disperse it
+        if any(f"thr{j}.{ax}" in constants for ax in "xyz"):
+            pos = np.broadcast_to(pos, (n, 3)).copy()
+            for c, ax in enumerate("xyz"):
+                pos[:, c] = mc(members, f"thr{j}.{ax}", pos[:, c])
         Fj, Mj = thrust.thrust_loads(T, dirs[:, j], pos, r_cm_B)
         F, M, total = F + Fj, M + Mj, total + T
         mdot[:, tank] += thrust.mass_flow(T, mc(members, f"thr{j}.isp", veh.thr_isp[j]) * members.isp_scale)
@@ -287,7 +290,7 @@ def evaluate(
     a_I = a_I + gravity.gravity_accel(r_I, e.mu, e.j2, e.radius)
     n = r_I.shape[0]
     mrp = np.stack(
-        [np.broadcast_to(S.member_constant(members, f"aero.mrp_{c}", ae.mrp_B[j]), (n,)) for j, c in enumerate("xyz")],
+        [S.per_member(S.member_constant(members, f"aero.mrp_{c}", ae.mrp_B[j]), n) for j, c in enumerate("xyz")],
         axis=-1,
     )
     F_n, M_mrp_B, M_n, n_B, n_lat = dynamics.load_indicators(F_aero_B, M_aero_B, F_T_B, m, r_cm_B, mrp)
@@ -334,6 +337,12 @@ def stage_coefficients(sys: System, members, stage, mach, alpha, beta, alpha_tot
     C, flag = np.zeros((n, 6)), np.zeros(n, dtype=bool)
     a_ref, l_ref, mrp = np.zeros(n), np.zeros(n), np.zeros((n, 3))
     arrays = ae.arrays()
+    if len(ae.conf) == 1:  # one configuration: every member, no selection (the same values)
+        base, k_a, k_l, k_mrp = ae.conf[0]
+        C, flag = aero.coefficients(*arrays, mach, alpha, beta, alpha_tot, base)  # type: ignore[call-arg]
+        mrp = quaternion.stack_last(*(_member_value(members, name, shared, n) for name in k_mrp))
+        a_ref, l_ref = (np.asarray(_member_value(members, k, shared, n), dtype=np.float64) for k in (k_a, k_l))
+        return C, flag, a_ref, l_ref, mrp
     for c, (base, k_a, k_l, k_mrp) in enumerate(ae.conf):
         sel = conf == c
         if not np.any(sel):
@@ -351,7 +360,7 @@ def stage_coefficients(sys: System, members, stage, mach, alpha, beta, alpha_tot
 
 def _member_value(members, name: str, shared: dict, n: int):
     """Runtime constant ``name`` for the members (n,): their own values where dispersed, else shared[name]."""
-    return np.broadcast_to(S.member_constant(members, name, shared[name]), (n,))
+    return S.per_member(S.member_constant(members, name, shared[name]), n)
 
 
 def guidance_command(sys: System, members, t, state: State, env):
@@ -362,7 +371,7 @@ def guidance_command(sys: System, members, t, state: State, env):
         return np.zeros((n, 2)), np.zeros(n, dtype=bool)
     t_g = pad.flight_time(t, state.held, state.t_liftoff)  # the clock starts at lift-off
     pitch = guidance.pitch_command(t_g, g.pitch_t, g.pitch_rad)
-    azimuth = np.broadcast_to(S.member_constant(members, "earth.azimuth", e.azimuth), (n,))  # issue 15
+    azimuth = S.per_member(S.member_constant(members, "earth.azimuth", e.azimuth), n)  # issue 15
     turn = t_g >= g.gravity_turn_start
     if g.mode == "gravity_turn" and np.any(turn):
         v_E = np.einsum("nji,nj->ni", env["R_EI"], state.v_I - frames.corotation_velocity(state.r_I, e.omega_e))
@@ -459,7 +468,7 @@ def closed_loop_command(sys: System, members, t, state: State, env, q_open):
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         a_T, ve = T / m, T / flow
         r_I, v_I = state.r_I, state.v_I
-        incl = np.broadcast_to(g.target_incl, (n,))
+        incl = S.per_member(g.target_incl, n)
         n_T, v_n = guidance.inclination_velocity(r_I, v_I, incl)
         r = np.linalg.norm(r_I, axis=1)
         r_hat = r_I / r[:, None]
@@ -471,7 +480,7 @@ def closed_loop_command(sys: System, members, t, state: State, env, q_open):
         fresh = G[:, 5] != stage  # a new stage starts its own solution
         left = G[:, 3] - (t - G[:, 2])  # the burn time left by the stored solution
         # the insertion law (the last stage): perigee of the target, rdot = 0, its angular momentum
-        r_T = np.broadcast_to(g.target_rp, (n,))
+        r_T = S.per_member(g.target_rp, n)
         a_tgt = 0.5 * (g.target_rp + g.target_ra)
         h_T = r_T * np.sqrt(mu * (2.0 / r_T - 1.0 / a_tgt))
         tau_i = m / flow
@@ -486,7 +495,7 @@ def closed_loop_command(sys: System, members, t, state: State, env, q_open):
             m_prop = m_prop + np.where(stage == st, state.m_tank[:, j], 0.0)
         dv_left = ve * np.log(m / (m - m_prop))
         tau_a = T_b / (1.0 - np.exp(-dv_left / ve))
-        r_coast = np.broadcast_to(g.coast_apogee, (n,))
+        r_coast = S.per_member(g.coast_apogee, n)
         Aa, fna, lim_a = guidance.apogee_steering(
             np.where(fresh, np.nan, G[:, 0]), r, rdot, h, v_n, T_b, tau_a, ve, a_T, mu, r_coast
         )
@@ -495,7 +504,7 @@ def closed_loop_command(sys: System, members, t, state: State, env, q_open):
             [
                 np.where(last, Ai, Aa),
                 np.where(last, Bi, 0.0),
-                np.broadcast_to(t, (n,)),
+                S.per_member(t, n),
                 np.where(last, Ti, T_b),
                 np.where(last, fni, fna),
                 stage.astype(np.float64),

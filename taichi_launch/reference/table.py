@@ -40,6 +40,8 @@ __all__ = ["bracket", "bracket_uniform", "lerp", "interp_nd", "at", "next_point"
 def _row_index(shape, row):
     """Flat row number of the (multi-)index ``row`` into the leading axes ``shape``."""
     if not isinstance(row, tuple):
+        if len(shape) == 1:  # one row axis (the common case): the row itself
+            return np.asarray(row, dtype=np.int64)
         row = (row,)
     if len(row) != len(shape):
         raise ValueError(f"row: expected {len(shape)} indices for grid rows of shape {shape}, found {len(row)}")
@@ -83,11 +85,19 @@ def bracket(grid, n, x, row=None):
     n = np.asarray(n, dtype=np.int64)
     width = grid.shape[-1]
     if row is None and n.ndim == 0:
-        g = grid[: int(n)]
+        m = int(n)
+        g = grid[:m]
         x0, x1 = g[0], g[-1]
+        clamped = ~((x >= x0) & (x <= x1))
+        if m == 1:
+            zero = np.zeros(np.shape(x), dtype=np.int64)
+            return zero, zero, np.zeros(np.shape(x)), clamped & False
         xc = np.minimum(np.maximum(x, x0), x1)
-        pos = np.searchsorted(g, xc, side="right") - 1  # NaN sorts last: n - 1
-        flat, at0 = g, 0
+        # xc in [g[0], g[m-1]] or NaN: searchsorted - 1 is in [0, m - 1] (NaN sorts last: m - 1)
+        i = np.minimum(np.searchsorted(g, xc, side="right") - 1, m - 2)
+        i1 = i + 1
+        lo = g[i]
+        return i, i1, (xc - lo) / (g[i1] - lo), clamped
     else:
         flat = grid.ravel()
         at0 = 0 if row is None else _row_index(grid.shape[:-1], row) * width

@@ -103,7 +103,7 @@ def mass_flow(T: np.ndarray, isp: np.ndarray) -> np.ndarray:
 def thrust_loads(T: np.ndarray, d_B: np.ndarray, r_T_B: np.ndarray, r_cm_B: np.ndarray):
     """Thrust force and its moment about the current centre of mass, body axes.
 
-    T: (N,) [N]; d_B: (N, 3) unit direction; r_T_B: (N, 3) application point [m];
+    T: (N,) [N]; d_B: (N, 3) unit direction; r_T_B: (N, 3) or (3,) application point [m];
     r_cm_B: (N, 3) centre of mass [m]. Returns F_B = T d_B (eq. 4.16), (N, 3) [N], and
     M_B = (r_T_B - r_cm_B) x F_B, (N, 3) [N m].
     """
