@@ -37,6 +37,9 @@ import numpy as np
 __all__ = ["bracket", "bracket_uniform", "lerp", "interp_nd", "at", "next_point"]
 
 
+_ARANGE = np.arange(1024)  # bracket's point numbers 0 .. L-1 of a row, for L <= 1024
+
+
 def _row_index(shape, row):
     """Flat row number of the (multi-)index ``row`` into the leading axes ``shape``."""
     if not isinstance(row, tuple):
@@ -45,8 +48,8 @@ def _row_index(shape, row):
         row = (row,)
     if len(row) != len(shape):
         raise ValueError(f"row: expected {len(shape)} indices for grid rows of shape {shape}, found {len(row)}")
-    r = np.zeros((), dtype=np.int64)
-    for size, idx in zip(shape, row):
+    r = np.asarray(row[0], dtype=np.int64)
+    for size, idx in zip(shape[1:], row[1:]):
         r = r * size + np.asarray(idx, dtype=np.int64)
     return r
 
@@ -100,14 +103,14 @@ def bracket(grid, n, x, row=None):
         return i, i1, (xc - lo) / (g[i1] - lo), clamped
     else:
         flat = grid.ravel()
-        at0 = 0 if row is None else _row_index(grid.shape[:-1], row) * width
+        at0 = np.zeros((), dtype=np.int64) if row is None else _row_index(grid.shape[:-1], row) * width
         x0 = flat[at0]
         x1 = flat[at0 + n - 1]
         xc = np.minimum(np.maximum(x, x0), x1)
-        k = np.arange(width)
-        points = flat[np.expand_dims(at0, -1) + k]  # (..., L): each query's row
+        k = _ARANGE[:width] if width <= _ARANGE.size else np.arange(width)
+        points = flat[at0[..., None] + k]  # (..., L): each query's row
         at_or_below = (k < n[..., None]) & (points <= xc[..., None])
-        pos = np.where(np.isnan(xc), n - 1, np.sum(at_or_below, axis=-1) - 1)
+        pos = np.where(np.isnan(xc), n - 1, at_or_below.sum(axis=-1) - 1)
     i = np.maximum(np.minimum(pos, n - 2), 0)
     i1 = np.minimum(i + 1, n - 1)
     lo = flat[at0 + i]
