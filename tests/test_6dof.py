@@ -121,14 +121,15 @@ def test_tumbling_body_conserves_momentum_and_energy(tumble_60):
 
 @pytest.mark.slow
 def test_attitude_scheme_orders():
-    """rk4: error ratio 14-18 when dt is halved (over 10 s, whose largest error is 94 % of the
-    30 s run's; measured 15.6); the thesis's held-attitude schemes: about 2."""
-    e1 = _errors(_tumble(1.0 / 60.0, duration=10.0))[2]
-    e2 = _errors(_tumble(1.0 / 120.0, duration=10.0))[2]
+    """rk4: error ratio 14-18 when dt is halved from 1/30 s to 1/60 s over 10 s (measured
+    15.99; from 1/60 to 1/120 s it was 15.6, the same order at twice the steps); the thesis's
+    held-attitude schemes: about 2 (measured 2.004 and 2.001)."""
+    e1 = _errors(_tumble(1.0 / 30.0, duration=10.0))[2]
+    e2 = _errors(_tumble(1.0 / 60.0, duration=10.0))[2]
     assert 14.0 <= e1 / e2 <= 18.0, e1 / e2
     for scheme in ("improved", "previous"):
-        a = _errors(_tumble(1.0 / 60.0, duration=5.0, scheme=scheme))[2]
-        b = _errors(_tumble(1.0 / 120.0, duration=5.0, scheme=scheme))[2]
+        a = _errors(_tumble(1.0 / 30.0, duration=5.0, scheme=scheme))[2]
+        b = _errors(_tumble(1.0 / 60.0, duration=5.0, scheme=scheme))[2]
         assert 1.6 <= a / b <= 2.4, (scheme, a / b)
         assert a > 1e3 * e1  # first order: orders of magnitude worse than rk4
 
@@ -205,7 +206,7 @@ def test_vacuum_projectile_follows_the_kepler_ellipse():
     r0 = (R_EQ + 10.0) * up
     east = np.array([0.0, 1.0, 0.0])
     v0 = 3000.0 * (np.cos(np.radians(45.0)) * east + np.sin(np.radians(45.0)) * up)
-    h = _free_flight(r0, v0, duration=300.0, dt=0.1, j2=0.0)
+    h = _free_flight(r0, v0, duration=300.0, dt=0.2, j2=0.0)  # error 1.8e-8 m (2.1e-8 at dt 0.1): rounding
     t = h["t"].to_numpy()
     ref = _kepler_position(r0, v0, t, MU_E)
     err = np.linalg.norm(h[["r_x", "r_y", "r_z"]].to_numpy() - ref, axis=1)

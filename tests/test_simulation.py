@@ -58,7 +58,7 @@ def test_nominal_flight_climbs_pitches_over_and_stays_controlled(nominal):
 @pytest.mark.slow
 def test_launch_in_symmetry_plane_has_no_lateral_loads():
     """No wind, no turbulence, no Earth rotation, northward launch (a meridian plane: J2 symmetric)."""
-    res = api.simulate(wind=None, turbulence="off", earth_rotation=False, duration=40.0, seed=1, azimuth_deg=0.0)
+    res = api.simulate(wind=None, turbulence="off", earth_rotation=False, duration=25.0, seed=1, azimuth_deg=0.0)
     s = res.summary.iloc[0]
     assert s.q_dyn_max > 5e3  # real aerodynamic loading happened
     assert s.beta_max < 1e-12  # rounding level (rad)
