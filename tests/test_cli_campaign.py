@@ -38,7 +38,7 @@ def by_file(work):
         shutil.copytree(REPO / "data" / sub, d / "data" / sub)
     text = (REPO / "campaigns" / "mc_seed_k_sigma.toml").read_text().replace("../data/", "data/")
     (d / "gusty.toml").write_text(text)
-    p = run_cli(["campaign", "mine/gusty.toml", *SMALL, "--set", "turbulence.model=milspec"], work)
+    p = run_cli(["campaign", "mine/gusty.toml", *SMALL, "--no-report", "--set", "turbulence.model=milspec"], work)
     assert p.returncode == 0, p.stderr
     return work / "reports" / "mc_seed_k_sigma"
 
@@ -72,12 +72,12 @@ def test_rerun_of_a_complete_folder_says_so_and_rebuilds_the_report(work):
 
 
 def test_other_options_go_to_their_own_folder_or_are_refused(work):
-    p = run_cli(["campaign", "mc_seed", *SMALL, "--set", "turbulence.model=off"], work)
+    p = run_cli(["campaign", "mc_seed", *SMALL, "--no-report", "--set", "turbulence.model=off"], work)
     assert p.returncode == 0, p.stderr
     auto = [d.name for d in (work / "reports").iterdir() if re.fullmatch(r"mc_seed-[0-9a-f]{8}", d.name)]
     assert len(auto) == 1 and auto[0] in p.stderr
-    again = run_cli(["campaign", "mc_seed", *SMALL, "--set", "turbulence.model=off"], work)
-    assert "rebuilding the report" in again.stderr and auto[0] in again.stdout  # same folder
+    again = run_cli(["campaign", "mc_seed", *SMALL, "--no-report", "--set", "turbulence.model=off"], work)
+    assert "finished earlier), no report (--no-report)" in again.stderr and auto[0] in again.stdout  # same folder
     out = work / "reports" / "mc_seed"
     p = run_cli(["campaign", "mc_seed", *SMALL, "--set", "turbulence.model=off", "--out", str(out)], work)
     assert p.returncode == 2

@@ -431,7 +431,8 @@ def _run_locked(campaign, out_dir, backend, arch, show_progress, build_report, f
         elif problem is None and rejected:
             problem = f"{len(rejected)} damaged chunk(s)"
         if problem is None:
-            log.info("%s: complete (%d members, finished earlier), rebuilding the report", out_dir, members.n)
+            then = "rebuilding the report" if build_report else "no report (--no-report)"
+            log.info("%s: complete (%d members, finished earlier), %s", out_dir, members.n, then)
             summary = _read_parquet(out_dir / "summary.parquet")
             history = _read_parquet(out_dir / "history.parquet")
             if build_report:
