@@ -337,8 +337,9 @@ def stage_coefficients(sys: System, members, stage, mach, alpha, beta, alpha_tot
     C, flag = np.zeros((n, 6)), np.zeros(n, dtype=bool)
     a_ref, l_ref, mrp = np.zeros(n), np.zeros(n), np.zeros((n, 3))
     arrays = ae.arrays()
-    if len(ae.conf) == 1:  # one configuration: every member, no selection (the same values)
-        base, k_a, k_l, k_mrp = ae.conf[0]
+    only = np.unique(conf) if len(ae.conf) > 1 else (0,)
+    if len(only) == 1:  # every member flies one configuration: no selection (the same values)
+        base, k_a, k_l, k_mrp = ae.conf[int(only[0])]
         C, flag = aero.coefficients(*arrays, mach, alpha, beta, alpha_tot, base)  # type: ignore[call-arg]
         mrp = quaternion.stack_last(*(_member_value(members, name, shared, n) for name in k_mrp))
         a_ref, l_ref = (np.asarray(_member_value(members, k, shared, n), dtype=np.float64) for k in (k_a, k_l))
