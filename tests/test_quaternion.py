@@ -127,3 +127,38 @@ def test_broadcast_single_quaternion_over_vectors(rng):
     q = Rotation.random(random_state=1)
     x = rng.normal(size=(7, 3))
     np.testing.assert_allclose(qm.rotate_b2i(from_scipy(q), x), q.apply(x), atol=1e-14)
+
+
+def test_the_kept_matrix_follows_the_values_of_q(quats):
+    """quat_to_dcm keeps its last matrix (issue 30): the same q again gives it, read-only; a q
+    changed in place, or another q, gives its own matrix (scipy's), never the kept one."""
+    q = quats[:8].copy()
+    first = qm.quat_to_dcm(q)
+    assert qm.quat_to_dcm(q) is first and not first.flags.writeable
+    np.testing.assert_allclose(first, to_scipy(q).as_matrix(), atol=1e-15)
+    q[3] = quats[20]  # the same array object, other values
+    np.testing.assert_allclose(qm.quat_to_dcm(q), to_scipy(q).as_matrix(), atol=1e-15)
+    other = quats[8:16]
+    np.testing.assert_allclose(qm.quat_to_dcm(other), to_scipy(other).as_matrix(), atol=1e-15)
+    with pytest.raises(ValueError):
+        first[0, 0, 0] = 2.0  # a caller cannot corrupt the kept matrix
+
+
+def test_the_kept_matrix_is_consistent_across_threads(quats):
+    """Two threads rotating different quaternions at once each get their own q's matrix."""
+    import threading
+
+    want = [to_scipy(quats[k::2]).as_matrix() for k in range(2)]
+    bad = []
+
+    def work(k):
+        for _ in range(300):
+            if not np.allclose(qm.quat_to_dcm(quats[k::2]), want[k], atol=1e-15):
+                bad.append(k)
+
+    threads = [threading.Thread(target=work, args=(k,)) for k in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert not bad

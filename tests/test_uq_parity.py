@@ -101,3 +101,17 @@ def test_kernel_matches_numpy_with_dispersed_constants(pair):
     assert_runs_agree(ref, ker)
     # the dispersion matters: the spread of the peaks is real
     assert ref.summary["q_alpha_tot_max"].std() > 0 and ref.summary["mass_end"].std() > 0
+
+
+def test_member_bodies_are_each_members_own_and_read_only():
+    """member_bodies keeps its last answer (issue 30): asked again for the same System and
+    members it gives the same arrays, read-only; for other members (another body0.m) their own."""
+    setup = _setup(n=2, duration=1.0, constants={"body0.m": np.array([7000.0, 7800.0])})
+    sys = S.build_system(setup)
+    m, _, _ = S.member_bodies(sys, setup.members)
+    assert S.member_bodies(sys, setup.members)[0] is m and not m.flags.writeable
+    np.testing.assert_array_equal(m[:, 0], np.array([7000.0, 7800.0]) * setup.members.body_mass_scale)
+    other = _setup(n=2, duration=1.0, constants={"body0.m": np.array([6000.0, 6500.0])})
+    m2 = S.member_bodies(sys, other.members)[0]
+    np.testing.assert_array_equal(m2[:, 0], np.array([6000.0, 6500.0]) * other.members.body_mass_scale)
+    np.testing.assert_array_equal(S.member_bodies(sys, setup.members)[0], m)  # back to the first

@@ -1236,8 +1236,8 @@ def member_bodies(sys: System, members) -> tuple[np.ndarray, np.ndarray, np.ndar
     """Host-only. Per-member body masses (N, B) [kg], centres of mass (N, B, 3) [m] and inertias
     (N, B, 3, 3) [kg m^2]: the vehicle's, with the dispersed ``body<j>.m``, ``body<j>.com_<x|y|z>``
     and ``body<j>.I<xx|yy|zz>`` of each member, masses and inertias times body_mass_scale."""
-    last = _LAST_BODIES
-    if last and last[0] is sys and last[1] is members:
+    last = _LAST_BODIES[0]  # one read of an immutable triple: safe with threads
+    if last is not None and last[0] is sys and last[1] is members:
         return last[2]
     veh = sys.vehicle
     n, nb = members.n, veh.body_m.size
@@ -1257,14 +1257,14 @@ def member_bodies(sys: System, members) -> tuple[np.ndarray, np.ndarray, np.ndar
     out = (m * scale[:, None], p, inertia * scale[:, None, None, None])
     for a in out:
         a.setflags(write=False)  # shared by every later call with this sys and members
-    _LAST_BODIES[:] = (sys, members, out)
+    _LAST_BODIES[0] = (sys, members, out)
     return out
 
 
 #: member_bodies' last (sys, members, result): a run asks for the same members' bodies at every
 #: derivative evaluation, so the last answer is kept (read-only) and returned while both are the
-#: same objects.
-_LAST_BODIES: list = []
+#: same objects. One slot holding one tuple, read and replaced whole (threads see a consistent one).
+_LAST_BODIES: list = [None]
 
 
 def aero_model(sys: System, members=None):

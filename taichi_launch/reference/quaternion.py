@@ -79,8 +79,9 @@ def quat_to_dcm(q):
     """
     q = np.asarray(q, dtype=np.float64)
     key = (q.shape, q.tobytes())
-    if _LAST_DCM and _LAST_DCM[0] == key:  # the same q again (a derivative evaluation rotates 5 times)
-        return _LAST_DCM[1]
+    last = _LAST_DCM[0]  # one read of an immutable pair: safe with threads
+    if last is not None and last[0] == key:  # the same q again (an evaluation rotates 5 times)
+        return last[1]
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     xx, yy, zz = x * x, y * y, z * z
     xy, xz, yz = x * y, x * z, y * z
@@ -98,13 +99,14 @@ def quat_to_dcm(q):
     )
     dcm = r.reshape(q.shape[:-1] + (3, 3))
     dcm.setflags(write=False)  # shared with the next call of the same q
-    _LAST_DCM[:] = (key, dcm)
+    _LAST_DCM[0] = (key, dcm)
     return dcm
 
 
-#: quat_to_dcm's last (key, matrix), key = (shape, bytes) of q: the matrix of the same values is
-#: returned (read-only) instead of computed again.
-_LAST_DCM: list = []
+#: quat_to_dcm's last (key, matrix) pair, key = (shape, bytes) of q: the matrix of the same
+#: values is returned (read-only) instead of computed again. One slot holding one tuple, read
+#: and replaced whole, so that threads never see a key with another call's matrix.
+_LAST_DCM: list = [None]
 
 
 def matvec(m, v):
