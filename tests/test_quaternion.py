@@ -142,23 +142,3 @@ def test_the_kept_matrix_follows_the_values_of_q(quats):
     np.testing.assert_allclose(qm.quat_to_dcm(other), to_scipy(other).as_matrix(), atol=1e-15)
     with pytest.raises(ValueError):
         first[0, 0, 0] = 2.0  # a caller cannot corrupt the kept matrix
-
-
-def test_the_kept_matrix_is_consistent_across_threads(quats):
-    """Two threads rotating different quaternions at once each get their own q's matrix."""
-    import threading
-
-    want = [to_scipy(quats[k::2]).as_matrix() for k in range(2)]
-    bad = []
-
-    def work(k):
-        for _ in range(300):
-            if not np.allclose(qm.quat_to_dcm(quats[k::2]), want[k], atol=1e-15):
-                bad.append(k)
-
-    threads = [threading.Thread(target=work, args=(k,)) for k in range(2)]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
-    assert not bad

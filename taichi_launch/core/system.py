@@ -1235,7 +1235,9 @@ def member_wind(sys: System, members, h):
 def member_bodies(sys: System, members) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Host-only. Per-member body masses (N, B) [kg], centres of mass (N, B, 3) [m] and inertias
     (N, B, 3, 3) [kg m^2]: the vehicle's, with the dispersed ``body<j>.m``, ``body<j>.com_<x|y|z>``
-    and ``body<j>.I<xx|yy|zz>`` of each member, masses and inertias times body_mass_scale."""
+    and ``body<j>.I<xx|yy|zz>`` of each member, masses and inertias times body_mass_scale.
+    The arrays are read-only: the last answer is kept and returned again for the same System and
+    members objects (_LAST_BODIES, both frozen dataclasses), so callers must not write into them."""
     last = _LAST_BODIES[0]  # one read of an immutable triple: safe with threads
     if last is not None and last[0] is sys and last[1] is members:
         return last[2]

@@ -20,13 +20,14 @@ def stack_last(*cols):
     """``np.stack(np.broadcast_arrays(*cols), axis=-1)`` as float64, with less call overhead.
 
     Helper of the reference modules (not a model function). cols: arrays or scalars that
-    broadcast together, shape (...). Returns (..., len(cols)) float64.
+    broadcast together, shape (...). Returns (..., len(cols)) float64, C-contiguous (as
+    np.stack: some numpy reductions, einsum's among them, round differently on other layouts).
     """
     first = cols[0]
     if type(first) is np.ndarray and first.ndim == 1:  # the common case: (N,) float columns
         shape = first.shape
         if all(type(c) is np.ndarray and c.shape == shape and c.dtype == np.float64 for c in cols):
-            return np.array(cols).T  # (N, K): the same values, in column-major order
+            return np.array(cols).T.copy()  # (N, K), row-major like np.stack
     shapes = {getattr(c, "shape", ()) for c in cols} - {()}  # floats have none: ()
     shape = shapes.pop() if len(shapes) == 1 else np.broadcast_shapes((), *shapes)
     out = np.empty(shape + (len(cols),))
@@ -75,7 +76,8 @@ def quat_normalize(q):
 def quat_to_dcm(q):
     """Rotation matrix ``R(q)`` of eq. 5.1 (body -> inertial: ``x_I = R(q) x_B``).
 
-    q: (N, 4) unit quaternion. Returns (N, 3, 3).
+    q: (N, 4) unit quaternion. Returns (N, 3, 3), read-only: the last matrix is kept and
+    returned again for a q of the same values (_LAST_DCM), so callers must not write into it.
     """
     q = np.asarray(q, dtype=np.float64)
     key = (q.shape, q.tobytes())

@@ -94,7 +94,7 @@ def bracket(grid, n, x, row=None):
         clamped = ~((x >= x0) & (x <= x1))
         if m == 1:
             zero = np.zeros(np.shape(x), dtype=np.int64)
-            return zero, zero, np.zeros(np.shape(x)), clamped & False
+            return zero, zero.copy(), np.zeros(np.shape(x)), clamped & False
         xc = np.minimum(np.maximum(x, x0), x1)
         # xc in [g[0], g[m-1]] or NaN: searchsorted - 1 is in [0, m - 1] (NaN sorts last: m - 1)
         i = np.minimum(np.searchsorted(g, xc, side="right") - 1, m - 2)
