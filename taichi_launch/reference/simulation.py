@@ -334,8 +334,6 @@ def stage_coefficients(sys: System, members, stage, mach, alpha, beta, alpha_tot
     n = np.shape(mach)[0]
     shared = {"aero.a_ref": ae.a_ref, "aero.l_ref": ae.l_ref, **dict(zip(S._CONF1[2], ae.mrp_B)), **ae.geometry}
     conf = ae.stage_configuration(stage)
-    C, flag = np.zeros((n, 6)), np.zeros(n, dtype=bool)
-    a_ref, l_ref, mrp = np.zeros(n), np.zeros(n), np.zeros((n, 3))
     arrays = ae.arrays()
     only = np.unique(conf) if len(ae.conf) > 1 else (0,)
     if len(only) == 1:  # every member flies one configuration: no selection (the same values)
@@ -344,6 +342,8 @@ def stage_coefficients(sys: System, members, stage, mach, alpha, beta, alpha_tot
         mrp = quaternion.stack_last(*(_member_value(members, name, shared, n) for name in k_mrp))
         a_ref, l_ref = (np.asarray(_member_value(members, k, shared, n), dtype=np.float64) for k in (k_a, k_l))
         return C, flag, a_ref, l_ref, mrp
+    C, flag = np.zeros((n, 6)), np.zeros(n, dtype=bool)
+    a_ref, l_ref, mrp = np.zeros(n), np.zeros(n), np.zeros((n, 3))
     for c, (base, k_a, k_l, k_mrp) in enumerate(ae.conf):
         sel = conf == c
         if not np.any(sel):

@@ -90,11 +90,11 @@ def bracket(grid, n, x, row=None):
     if row is None and n.ndim == 0:
         m = int(n)
         g = grid[:m]
+        if m == 1:  # a constant: i = i1 = 0, w = 0, never clamped
+            zero = np.zeros(np.shape(x), dtype=np.int64)
+            return zero, zero.copy(), np.zeros(np.shape(x)), np.zeros(np.shape(x), dtype=bool)
         x0, x1 = g[0], g[-1]
         clamped = ~((x >= x0) & (x <= x1))
-        if m == 1:
-            zero = np.zeros(np.shape(x), dtype=np.int64)
-            return zero, zero.copy(), np.zeros(np.shape(x)), clamped & False
         xc = np.minimum(np.maximum(x, x0), x1)
         # xc in [g[0], g[m-1]] or NaN: searchsorted - 1 is in [0, m - 1] (NaN sorts last: m - 1)
         i = np.minimum(np.searchsorted(g, xc, side="right") - 1, m - 2)
