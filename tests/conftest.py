@@ -3,10 +3,35 @@
 from __future__ import annotations
 
 import os
+import sys
+from importlib.metadata import version
 from pathlib import Path
 
-import numpy as np
-import pytest
+#: numpy's AVX-512 dispatch targets, by numpy version: on a host with AVX-512 numpy computes
+#: float64 exp, log, arctan, arctan2, power, log1p and expm1 with routines of its own, which differ
+#: from the C library's (the kernel's libm) by an ulp or so: ill-conditioned steps amplify that
+#: (the closed-loop guidance's secant iteration, the located cutoff: seen as 2e-5 relative and 8 ms
+#: on a Zen 5 host) beyond the parity tolerances. The suite turns them off so that both twins call
+#: the same libm (docs/testing.md, "Parity and the C library"; tests/test_numpy_libm.py checks it).
+NUMPY_AVX512_TARGETS = {
+    (2, 4): "X86_V4 AVX512_ICL AVX512_SPR",
+    (0, 0): "AVX512F AVX512CD AVX512_KNL AVX512_KNM AVX512_SKX AVX512_CLX AVX512_CNL AVX512_ICL",
+}
+
+
+def _numpy_on_the_c_library() -> None:
+    """Set NPY_DISABLE_CPU_FEATURES (unless the caller did) to numpy's AVX-512 targets before
+    numpy is first imported; the variable reaches xdist workers and CLI subprocesses."""
+    if "NPY_DISABLE_CPU_FEATURES" in os.environ or "numpy" in sys.modules:
+        return  # the caller's choice, or too late: tests/test_numpy_libm.py says which
+    have = tuple(int(p) for p in version("numpy").split(".")[:2])
+    os.environ["NPY_DISABLE_CPU_FEATURES"] = next(v for k, v in NUMPY_AVX512_TARGETS.items() if have >= k)
+
+
+_numpy_on_the_c_library()
+
+import numpy as np  # noqa: E402  (after NPY_DISABLE_CPU_FEATURES)
+import pytest  # noqa: E402
 
 # Reports built by the tests draw their figures in the test process: under `-n 2` both cores
 # already run tests, and spawning figure workers for each of the suite's many small reports
