@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import shutil
 import textwrap
+import tracemalloc
 import zlib
 from pathlib import Path
 
@@ -195,7 +196,15 @@ def test_statistics_of_1e5_draws(tmp_path):
         k_sigma = {{ dist = "normal_clipped", mean = {mu}, std = {sd}, min = {lo}, max = {hi} }}
     """,
     )
-    m = load_campaign(path).members()
+    tracemalloc.start()
+    try:
+        m = load_campaign(path).members()
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    # the members' check builds their initial states without the envelope bins (78 kB a member):
+    # 0.19 GB measured, where the whole State of 10^5 members is 7.8 GB (10^6: 1.7 GB, not 78)
+    assert peak < 1e9, peak
     x = m.thrust_scale  # normal: mean, std within 5 standard errors, and a KS test
     assert abs(x.mean() - 2.0) < 5 * 0.05 / np.sqrt(n)
     assert abs(x.std(ddof=1) / 0.05 - 1) < 5 / np.sqrt(2 * n)

@@ -851,7 +851,7 @@ def _check_members(camp: Campaign, ctx: _Ctx) -> None:
             _check_member_inertias(camp, sys_, inertia, ctx)
             _check_member_tanks(camp, sys_, ctx)
             where = "the initial state"
-            state = S.initial_state(setup, sys_)
+            state = S.initial_state(setup, sys_, S.INITIAL_STATE_VARS)  # O(N) memory: no envelope bins
             for k in ("r_I", "v_I", "q", "w_I"):
                 if not np.all(np.isfinite(getattr(state, k))):
                     bad = int(np.flatnonzero(~np.all(np.isfinite(getattr(state, k)).reshape(members.n, -1), axis=1))[0])

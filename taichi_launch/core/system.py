@@ -1848,13 +1848,18 @@ class State:
         raise AttributeError(f"State has no variable {name!r}; declared: {[v.name for v in STATE_VARS]}")
 
 
-def empty_state(n: int, sys: System) -> State:
-    """Host-only. State arrays of n members filled with each variable's declared init value."""
-    arrays = {}
+def empty_state(n: int, sys: System, names: tuple[str, ...] | None = None) -> State:
+    """Host-only. State arrays of n members filled with each variable's declared init value.
+
+    names: the variables to allocate (default: every one); the others are left out of the State
+    (reading one raises AttributeError): see :data:`INITIAL_STATE_VARS`.
+    """
+    state = State.__new__(State)
     for v in STATE_VARS:
-        shape = (n, *var_shape(v, sys))
-        arrays[v.name] = np.full(shape, v.init, dtype=np.float64 if v.dtype == "f64" else np.int64)
-    return State(**arrays)
+        if names is None or v.name in names:
+            shape = (n, *var_shape(v, sys))
+            setattr(state, v.name, np.full(shape, v.init, dtype=np.float64 if v.dtype == "f64" else np.int64))
+    return state
 
 
 def initial_conditions_of(setup) -> dict[str, np.ndarray]:
@@ -1889,13 +1894,26 @@ def initial_conditions_of(setup) -> dict[str, np.ndarray]:
     return out
 
 
-def initial_state(setup, sys: System) -> State:
+#: The variables :func:`initial_state` sets from the setup (the others keep their declared init
+#: values). A State of only these is what a check of the members' initial states needs
+#: (batch.config._check_members): 0.2 kB a member for the default vehicle, where the whole State
+#: is 78 kB (the envelopes' bins): 7.8 GB for a campaign of 10^5 members, 78 GB for 10^6.
+INITIAL_STATE_VARS = (
+    "r_I", "v_I", "q", "w_I", "m_tank", "status", "pad_E", "up_E", "held", "t_ignition", "rail_E", "on_rail",
+)  # fmt: skip
+
+
+def initial_state(setup, sys: System, names: tuple[str, ...] | None = None) -> State:
     """Host-only. State at t = 0 from the setup's initial conditions (airflow.initial_conditions),
     with the per-member initial values of ``members.initial`` where a campaign disperses them
     and each member's site (``earth.lat``, ``earth.lon``, ``earth.h_site``) and ground
-    (``earth.h_pad``) where it carries its own (issue 15)."""
+    (``earth.h_pad``) where it carries its own (issue 15).
+
+    names: the variables of the State (default: every one; :data:`INITIAL_STATE_VARS` for a
+    check of the initial conditions alone, see :func:`empty_state`).
+    """
     n = setup.n
-    state = empty_state(n, sys)
+    state = empty_state(n, sys, names)
     e = sys.earth
     c = initial_conditions_of(setup)
     m = setup.members
