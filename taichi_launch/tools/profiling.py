@@ -149,11 +149,14 @@ def _turbulence(ens: ti.template(), sink: ti.template(), n: ti.i32, reps: ti.tem
 def _guidance(ens: ti.template(), sink: ti.template(), n: ti.i32, reps: ti.template(), t: ti.f64):
     for i in range(n):
         env = ens.environment(i, t, ens.r_I[i], ens.v_I[i], ens.q[i], ens.rotations(t)[0])
-        acc = env.R_NE[0, 0] + env.R_EI[0, 1] + env.R_NE[2, 2] + env.R_EI[1, 0]  # the setup
+        m, r_cm_B, _ = ens.mass_properties(i, ens.m_tank[i])  # load relief's moment arm (issue 28)
+        acc = env.R_NE[0, 0] + env.R_EI[0, 1] + env.R_NE[2, 2] + env.R_EI[1, 0] + m + r_cm_B[0]  # the setup
         for j in range(reps):
             e = 1e-9 * j
             w = ens.w_I[i] + e
-            g, sat = ens.guidance_command(i, t + e, ens.r_I[i], ens.v_I[i], w, ens.q[i], ens.gimbal[i], env)
+            g, sat = ens.guidance_command(
+                i, t + e, ens.r_I[i], ens.v_I[i], w, ens.q[i], ens.gimbal[i], env, m, r_cm_B
+            )  # fmt: skip
             acc += g[0] + g[1] + sat
         sink[i] += acc
 
