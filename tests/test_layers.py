@@ -21,6 +21,7 @@ the old paths give the same module objects as the new ones.
 """
 
 import ast
+import functools
 import subprocess
 import sys
 from pathlib import Path
@@ -42,16 +43,18 @@ def _module_name(path: Path) -> str:
     return ".".join(parts)
 
 
-def imports_of(source: str) -> set[str]:
-    """Absolute module names imported by a source text (``from x import y`` gives x and x.y)."""
-    out = set()
+@functools.cache
+def imports_of(source: str) -> frozenset[str]:
+    """Absolute module names imported by a source text (``from x import y`` gives x and x.y).
+    Cached by text: each fabricated violation re-reads every module, of which only one changed."""
+    out: set[str] = set()
     for node in ast.walk(ast.parse(source)):
         if isinstance(node, ast.Import):
             out.update(a.name for a in node.names)
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
             out.add(node.module)
             out.update(f"{node.module}.{a.name}" for a in node.names)
-    return out
+    return frozenset(out)
 
 
 def sources() -> dict[str, str]:
