@@ -561,3 +561,25 @@ def test_fingerprint_tracks_options_and_data_not_formatting(tmp_path):
     aero = Path(load_campaign(path).vehicle.aero_path)
     aero.write_text(aero.read_text(encoding="utf-8") + "\n", encoding="utf-8")
     assert load_campaign(path).fingerprint() != fp_vehicle
+
+
+@needs_data
+@pytest.mark.parametrize("campaign", ["default", "sounding_rocket", "whole_ascent"])
+def test_initial_state_vars_name_every_variable_the_initial_state_sets(campaign):
+    """The members' check builds only system.INITIAL_STATE_VARS: every other variable of the
+    whole initial State still holds its declared init value (pad, rail and a staged orbital
+    vehicle) (a variable set by initial_state
+    but left out of the list would be checked as its init value, or fail to be found)."""
+    from taichi_launch.core import system as S
+
+    setup = load_campaign(REPO / "campaigns" / f"{campaign}.toml", overrides=["campaign.members=3"]).setup()
+    sys_ = S.build_system(setup)
+    full, part = S.initial_state(setup, sys_), S.initial_state(setup, sys_, S.INITIAL_STATE_VARS)
+    for v in S.STATE_VARS:
+        a = getattr(full, v.name)
+        if v.name in S.INITIAL_STATE_VARS:
+            assert np.array_equal(a, getattr(part, v.name), equal_nan=True), v.name
+        else:
+            assert np.array_equal(a, np.full_like(a, v.init), equal_nan=True), v.name
+            with pytest.raises(AttributeError):
+                getattr(part, v.name)
