@@ -4,28 +4,39 @@ from __future__ import annotations
 
 import os
 import sys
-from importlib.metadata import version
 from pathlib import Path
-
-#: numpy's AVX-512 dispatch targets, by numpy version: on a host with AVX-512 numpy computes
-#: float64 exp, log, arctan, arctan2, power, log1p and expm1 with routines of its own, which differ
-#: from the C library's (the kernel's libm) by an ulp or so: ill-conditioned steps amplify that
-#: (the closed-loop guidance's secant iteration, the located cutoff: seen as 2e-5 relative and 8 ms
-#: on a Zen 5 host) beyond the parity tolerances. The suite turns them off so that both twins call
-#: the same libm (docs/testing.md, "Parity and the C library"; tests/test_numpy_libm.py checks it).
-NUMPY_AVX512_TARGETS = {
-    (2, 4): "X86_V4 AVX512_ICL AVX512_SPR",
-    (0, 0): "AVX512F AVX512CD AVX512_KNL AVX512_KNM AVX512_SKX AVX512_CLX AVX512_CNL AVX512_ICL",
-}
 
 
 def _numpy_on_the_c_library() -> None:
-    """Set NPY_DISABLE_CPU_FEATURES (unless the caller did) to numpy's AVX-512 targets before
-    numpy is first imported; the variable reaches xdist workers and CLI subprocesses."""
-    if "NPY_DISABLE_CPU_FEATURES" in os.environ or "numpy" in sys.modules:
-        return  # the caller's choice, or too late: tests/test_numpy_libm.py says which
-    have = tuple(int(p) for p in version("numpy").split(".")[:2])
-    os.environ["NPY_DISABLE_CPU_FEATURES"] = next(v for k, v in NUMPY_AVX512_TARGETS.items() if have >= k)
+    """Run numpy on the C library's float64 transcendentals (the kernel's libm).
+
+    On a host with AVX-512 numpy computes float64 exp, log, arctan, arctan2, power, log1p, expm1,
+    arcsin and arccos with routines of its own, which differ from the C library's by an ulp or so:
+    ill-conditioned steps amplify that (the closed-loop guidance's secant iteration, the located
+    cutoff: seen as 2e-5 relative and 8 ms on a Zen 5 host) beyond the parity tolerances. So,
+    unless the caller set it, NPY_DISABLE_CPU_FEATURES names numpy's AVX-512 dispatch targets
+    (as this numpy build lists them, read in a subprocess before numpy is imported here; its
+    baseline features cannot be disabled and are left out). The variable reaches xdist workers
+    and CLI subprocesses. docs/architecture.md, "Parity and the C library";
+    tests/test_numpy_libm.py checks the result.
+    """
+    import platform
+    import subprocess
+    import warnings
+
+    if "NPY_DISABLE_CPU_FEATURES" in os.environ or platform.machine().lower() not in ("x86_64", "amd64"):
+        return
+    code = (
+        "try:\n from numpy._core import _multiarray_umath as m\n"
+        "except ImportError:\n from numpy.core import _multiarray_umath as m\n"
+        "print(' '.join(f for f in m.__cpu_dispatch__ if f.startswith(('AVX512', 'X86_V4'))"
+        " and f not in m.__cpu_baseline__))"
+    )
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    if p.returncode == 0:  # else numpy's own routines stay on, and tests/test_numpy_libm.py fails here
+        os.environ["NPY_DISABLE_CPU_FEATURES"] = p.stdout.strip()
+    if "numpy" in sys.modules:  # too late for this process: tests/test_numpy_libm.py says so
+        warnings.warn("numpy was imported before tests/conftest.py set NPY_DISABLE_CPU_FEATURES", stacklevel=1)
 
 
 _numpy_on_the_c_library()

@@ -37,12 +37,13 @@ def test_campaign_bench_reports_the_schedule_and_the_uniform_grid():
 def test_profile_times_every_part_of_the_step(ti_cpu):
     """bench --profile's microkernels (tools.profiling) call the Ensemble's physics functions
     with their current signatures (a changed one broke the command once, found by running it):
-    every part is timed (a finite time per call, >= 0: at 16 members the launch overhead that is
-    subtracted can exceed a part's time), and the whole step too."""
+    every microkernel compiles and runs and gets a finite time per call (at 16 members the times
+    themselves mean little: the launch overhead subtracted from them can exceed a part's time,
+    and bench.profile clips at 0), and the whole step too."""
     from taichi_launch.tools import profiling
 
     df = bench.profile(16, 0.5, 2, 1, with_ops=False).set_index("part")
     assert set(profiling.KERNELS) <= set(df.index) and "whole step" in df.index
     timed = df.loc[list(profiling.KERNELS)]
-    assert (np.isfinite(timed.ns_per_call) & (timed.ns_per_call >= 0)).all(), timed
+    assert np.isfinite(timed.ns_per_call).all(), timed
     assert df.loc["whole step", "ns_per_member_step"] > 0

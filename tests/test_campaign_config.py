@@ -581,5 +581,9 @@ def test_initial_state_vars_name_every_variable_the_initial_state_sets(campaign)
             assert np.array_equal(a, getattr(part, v.name), equal_nan=True), v.name
         else:
             assert np.array_equal(a, np.full_like(a, v.init), equal_nan=True), v.name
-            with pytest.raises(AttributeError):
+            with pytest.raises(AttributeError, match="not allocated in this partial State"):
                 getattr(part, v.name)
+    with pytest.raises(ValueError, match="declared State variables"):
+        S.empty_state(2, sys_, ("r_I", "no_such_variable"))
+    with pytest.raises(ValueError, match="INITIAL_STATE_VARS"):
+        S.initial_state(setup, sys_, ("r_I", "v_I"))

@@ -102,14 +102,14 @@ class _Handler(logging.StreamHandler):
 
 class _OnceFilter(logging.Filter):
     """Each warning's text once per command: a file read twice in one run (a campaign's vehicle,
-    loaded to check the campaign and again to build its setup) warns once."""
+    loaded to check the campaign and again to build its setup) warns once. Other levels pass."""
 
     def __init__(self):
         super().__init__()
         self.seen: set[str] = set()
 
     def filter(self, record):
-        if record.levelno < logging.WARNING:
+        if record.levelno != logging.WARNING:
             return True
         text = record.getMessage()
         if text in self.seen:

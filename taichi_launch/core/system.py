@@ -1845,20 +1845,33 @@ class State:
 
     def __getattr__(self, name: str) -> np.ndarray:
         # only reached for names __init__ did not set: the declared variables are attributes
+        if any(v.name == name for v in STATE_VARS):
+            raise AttributeError(f"State variable {name!r} is not allocated in this partial State (empty_state names=)")
         raise AttributeError(f"State has no variable {name!r}; declared: {[v.name for v in STATE_VARS]}")
 
 
 def empty_state(n: int, sys: System, names: tuple[str, ...] | None = None) -> State:
     """Host-only. State arrays of n members filled with each variable's declared init value.
 
-    names: the variables to allocate (default: every one); the others are left out of the State
-    (reading one raises AttributeError): see :data:`INITIAL_STATE_VARS`.
+    names: the variables to allocate (default: every one), a tuple of declared names; the others
+    are left out of this partial State (reading one raises AttributeError): see
+    :data:`INITIAL_STATE_VARS`.
     """
-    state = State.__new__(State)
-    for v in STATE_VARS:
-        if names is None or v.name in names:
-            shape = (n, *var_shape(v, sys))
-            setattr(state, v.name, np.full(shape, v.init, dtype=np.float64 if v.dtype == "f64" else np.int64))
+    declared = [v.name for v in STATE_VARS]
+    if names is not None:
+        unknown = [names] if isinstance(names, str) else [x for x in names if x not in declared]
+        if unknown:
+            raise ValueError(f"empty_state: names must be declared State variables (a tuple), found {unknown!r}")
+    arrays = {
+        v.name: np.full((n, *var_shape(v, sys)), v.init, dtype=np.float64 if v.dtype == "f64" else np.int64)
+        for v in STATE_VARS
+        if names is None or v.name in names
+    }
+    if names is None:
+        return State(**arrays)
+    state = State.__new__(State)  # partial: only the named variables
+    for name, a in arrays.items():
+        setattr(state, name, a)
     return state
 
 
@@ -1912,6 +1925,8 @@ def initial_state(setup, sys: System, names: tuple[str, ...] | None = None) -> S
     names: the variables of the State (default: every one; :data:`INITIAL_STATE_VARS` for a
     check of the initial conditions alone, see :func:`empty_state`).
     """
+    if names is not None and not set(INITIAL_STATE_VARS) <= set(names):
+        raise ValueError(f"initial_state: names must include every INITIAL_STATE_VARS entry {INITIAL_STATE_VARS}")
     n = setup.n
     state = empty_state(n, sys, names)
     e = sys.earth
