@@ -567,9 +567,9 @@ def test_fingerprint_tracks_options_and_data_not_formatting(tmp_path):
 @pytest.mark.parametrize("campaign", ["default", "sounding_rocket", "whole_ascent"])
 def test_initial_state_vars_name_every_variable_the_initial_state_sets(campaign):
     """The members' check builds only system.INITIAL_STATE_VARS: every other variable of the
-    whole initial State still holds its declared init value (pad, rail and a staged orbital
-    vehicle) (a variable set by initial_state
-    but left out of the list would be checked as its init value, or fail to be found)."""
+    whole initial State still holds its declared init value, on the pad, on a rail and for a
+    staged orbital vehicle (a variable that initial_state sets but the list leaves out would be
+    checked as its init value, or not be found)."""
     from taichi_launch.core import system as S
 
     setup = load_campaign(REPO / "campaigns" / f"{campaign}.toml", overrides=["campaign.members=3"]).setup()

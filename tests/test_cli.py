@@ -169,31 +169,3 @@ def test_campaign_list_names_the_shipped_campaigns(tmp_path):
     assert members["sensitivity_k_sigma"] == "3" and members["default"] == "1,000"
     end = header.index("members") + len("members")
     assert all(ln[end - 1] != " " and ln[end] == " " for ln in rows)  # right-aligned under the header
-
-
-def test_a_warning_repeated_in_one_command_is_printed_once(capsys, monkeypatch):
-    """The CLI prints each warning's text once (a campaign's vehicle is read twice in one run:
-    its tank warning came out twice); other warnings and the INFO lines still print."""
-    import importlib
-    import logging
-
-    cli_main = importlib.import_module("taichi_launch.cli.main")  # the module (the package's main is the function)
-    for var in ("TI_LOG_LEVEL", "ENABLE_TAICHI_HEADER_PRINT"):  # setup_logging sets them: restored after
-        monkeypatch.delenv(var, raising=False)
-    root = logging.getLogger("taichi_launch")
-    saved = root.handlers[:], root.level, root.propagate
-    try:
-        cli_main.setup_logging(0)
-        log = logging.getLogger("taichi_launch.inputs")
-        for _ in range(2):
-            log.warning("v.toml: tank %r keeps %.1f kg of its propellant", "avum", 2.4)
-            log.info("a progress line")
-        log.warning("another warning")
-        log.error("an error line")
-        log.error("an error line")
-        err = capsys.readouterr().err
-    finally:
-        root.handlers[:], root.level, root.propagate = saved
-    assert err.count("tank 'avum' keeps 2.4 kg") == 1 and err.count("another warning") == 1
-    assert err.count("a progress line") == 2 and err.count("an error line") == 2  # other levels pass
-    assert "taichi-launch: warning: v.toml" in err

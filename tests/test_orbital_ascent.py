@@ -151,15 +151,21 @@ def _top_third_filled(out_dir, summary):
 
 
 @pytest.mark.slow
-def test_whole_ascent_campaign_has_insertion_columns_and_report(tmp_path):
+def test_whole_ascent_campaign_has_insertion_columns_and_report(tmp_path, monkeypatch):
     """whole_ascent at 2 members on the Taichi backend (~1,510 s, ~91,000 steps each): the insertion
     columns for every member, consistent with two-body formulas written here, the target errors,
-    the report's insertion block and orbit figure, envelopes covering the reach."""
+    the report's insertion block and orbit figure, envelopes covering the reach. The report's
+    flight products come from the run's own Campaign: the folder's is not loaded again (that
+    read the vehicle and checked the members a second time, and repeated the vehicle's warning)."""
     c = campaign_config.load_campaign(
         REPO / "campaigns" / "whole_ascent.toml", overrides=["campaign.members=2", "outputs.history_members=2"]
     )
     out = tmp_path / "wa"
+    reloads = []
+    real = campaign.load_folder_campaign
+    monkeypatch.setattr(campaign, "load_folder_campaign", lambda d: reloads.append(d) or real(d))
     run = campaign.run_campaign(c, out, backend="taichi")
+    assert reloads == []
     s = run.summary
     assert len(s) == 2 and (s["status"] == "burnout").all()
     for col in F.INSERTION_UNITS:

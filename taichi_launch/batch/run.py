@@ -436,7 +436,7 @@ def _run_locked(campaign, out_dir, backend, arch, show_progress, build_report, f
             summary = _read_parquet(out_dir / "summary.parquet")
             history = _read_parquet(out_dir / "history.parquet")
             if build_report:
-                write_report(out_dir, summary, history, manifest)
+                write_report(out_dir, summary, history, manifest, campaign=campaign)
             return CampaignRun(
                 out_dir=out_dir,
                 summary=summary,
@@ -542,7 +542,10 @@ def _run_locked(campaign, out_dir, backend, arch, show_progress, build_report, f
 
             with cf.ThreadPoolExecutor(1, thread_name_prefix="taichi-launch-write") as pool:
                 files = pool.submit(write_files)
-                write_report(out_dir, summary, history, manifest, envelopes=envelopes, before_moves=files.result)
+                write_report(
+                    out_dir, summary, history, manifest, envelopes=envelopes, before_moves=files.result,
+                    campaign=campaign,
+                )  # fmt: skip
             manifest["combined"] = files.result()
         else:
             manifest["combined"] = write_files()
@@ -1090,7 +1093,9 @@ def make_report(out_dir: Path, summary=None, history=None, manifest=None):
         return write_report(out_dir, summary, history, manifest)
 
 
-def write_report(out_dir: Path, summary, history, manifest, envelopes=..., before_moves=None) -> tuple[Path, Path]:
+def write_report(
+    out_dir: Path, summary, history, manifest, envelopes=..., before_moves=None, campaign=None
+) -> tuple[Path, Path]:
     """Build the report into a staging folder inside ``out_dir`` and move each file into place
     (fsynced, renamed: atomic per file), the figures and tables first and report.md and
     report.html last, so a failure (a full disk) leaves the previous report's files whole and no
@@ -1099,7 +1104,8 @@ def write_report(out_dir: Path, summary, history, manifest, envelopes=..., befor
     envelopes: the binned envelopes (None: none), by default read from envelopes.parquet;
     before_moves: called once the report is built in its staging folder, before any of its
     files is moved into place (the campaign waits there for its result files, written
-    meanwhile: a failure of theirs leaves no new report)."""
+    meanwhile: a failure of theirs leaves no new report); campaign: the folder's Campaign where
+    the caller holds it (a run), else flight_info loads it from the folder."""
     from taichi_launch.analysis import plots, report
 
     out_dir = Path(out_dir)
@@ -1113,7 +1119,7 @@ def write_report(out_dir: Path, summary, history, manifest, envelopes=..., befor
         "stopped": manifest.get("stopped"),
         "wall_s": manifest.get("wall_s_chunks"),
         "versions": manifest.get("versions", {}),
-        **flight_info(out_dir, history),  # issue 26: the kind of flight and its products
+        **flight_info(out_dir, history, campaign),  # issue 26: the kind of flight and its products
     }
     stage = out_dir / f"{REPORT_STAGE}{os.getpid()}"
     try:
@@ -1152,17 +1158,21 @@ def write_report(out_dir: Path, summary, history, manifest, envelopes=..., befor
     return out_dir / Path(html).name, out_dir / Path(md).name
 
 
-def flight_info(out_dir: Path, history) -> dict:
+def flight_info(out_dir: Path, history, campaign=None) -> dict:
     """The report's flight entries of a campaign folder (issue 26): ``flight_kind``
     (system.flight_kind of the System of the folder's campaign.toml, nominal member) and, for an
     unguided flight with saved histories, ``static_margin`` (stability.static_margin_history of
     them; None for a staged vehicle). {} with a logged warning when the folder's campaign cannot
-    be loaded (data files moved): the report then shows the loads products alone."""
+    be loaded (data files moved): the report then shows the loads products alone.
+
+    campaign: the folder's Campaign, where the caller holds it (a run: not loaded and checked
+    again, its vehicle read and its members checked a second time), else loaded from the folder.
+    """
     from taichi_launch.analysis import stability
     from taichi_launch.core import system as S
 
     try:
-        sys_ = nominal_system(load_folder_campaign(out_dir))
+        sys_ = nominal_system(campaign if campaign is not None else load_folder_campaign(out_dir))
     except (InputError, OSError, ValueError) as exc:
         log.warning("the flight products are left out of the report: the campaign of %s: %s", out_dir, exc)
         return {}

@@ -100,24 +100,6 @@ class _Handler(logging.StreamHandler):
             self.handleError(record)
 
 
-class _OnceFilter(logging.Filter):
-    """Each warning's text once per command: a file read twice in one run (a campaign's vehicle,
-    loaded to check the campaign and again to build its setup) warns once. Other levels pass."""
-
-    def __init__(self):
-        super().__init__()
-        self.seen: set[str] = set()
-
-    def filter(self, record):
-        if record.levelno != logging.WARNING:
-            return True
-        text = record.getMessage()
-        if text in self.seen:
-            return False
-        self.seen.add(text)
-        return True
-
-
 def setup_logging(verbosity: int) -> None:
     """Logging for the CLI (-1 quiet, 0 normal, 1 verbose) and Taichi's banner and log level.
 
@@ -131,7 +113,6 @@ def setup_logging(verbosity: int) -> None:
     handler = _Handler()
     fmt = "%(levelname)s %(name)s: %(message)s" if verbosity > 0 else "%(message)s"
     handler.setFormatter(_Formatter(fmt))
-    handler.addFilter(_OnceFilter())
     root.addHandler(handler)
     root.setLevel(level)
     root.propagate = False

@@ -1857,8 +1857,8 @@ def empty_state(n: int, sys: System, names: tuple[str, ...] | None = None) -> St
     are left out of this partial State (reading one raises AttributeError): see
     :data:`INITIAL_STATE_VARS`.
     """
-    declared = [v.name for v in STATE_VARS]
     if names is not None:
+        declared = {v.name for v in STATE_VARS}
         unknown = [names] if isinstance(names, str) else [x for x in names if x not in declared]
         if unknown:
             raise ValueError(f"empty_state: names must be declared State variables (a tuple), found {unknown!r}")
