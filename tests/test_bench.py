@@ -47,3 +47,25 @@ def test_profile_times_every_part_of_the_step(ti_cpu):
     timed = df.loc[list(profiling.KERNELS)]
     assert np.isfinite(timed.ns_per_call).all(), timed
     assert df.loc["whole step", "ns_per_member_step"] > 0
+
+
+@pytest.mark.slow  # a child process compiles the bench workload and two block kernels from an empty cache
+def test_bench_lanes_blocks_compute_each_members_own_derivative(tmp_path):
+    """bench --lanes end to end (its child process, the IR count, the CSV) on 12 members flown
+    5 s (off the pad, each in its own turbulence: 12 distinct sums), at a size that says nothing
+    about speed: the block kernel (tools.profiling.stage_blocks) with 2 members unrolled gives
+    every member the sum of the one-member form (lanes 1) to the last bits, so no member is left
+    out, counted twice or given its neighbour's slot; one row per lane count, every round's time
+    kept, and the 2-lane block's IR holds about twice the one-member kernel's flops. A lane count
+    that does not divide the members is refused."""
+    from taichi_launch.tools import profiling
+
+    df = bench.compare_lanes(12, 2, tmp_path, lanes=(1, 2), t_state=5.0, reps=3, modes=("libm",))
+    assert (tmp_path / "lanes.csv").is_file()
+    assert list(df.lanes) == [1, 2] and (df.math == "libm").all() and df.ratio_to_lanes_1.iloc[0] == 1.0
+    assert (df.members_distinct == 12).all() and df.max_rel_diff_to_lanes_1.iloc[1] < 1e-13, df
+    assert (df.ns_per_member_call > 0).all() and all(len(r.split()) == 2 for r in df.runs_ns)
+    f1, f2 = df.flops_per_block
+    assert 1.5 * f1 < f2 < 2.5 * f1, df
+    with pytest.raises(ValueError, match="multiple"):
+        profiling.time_lanes(None, 10, 5.0, 2, 2, lanes=(1, 4))

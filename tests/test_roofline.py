@@ -39,6 +39,7 @@ def test_count_ops_on_known_ir():
     # fadd 1 + fmul 1 + fsub 1 + fdiv 4 lanes + fma 2 + fmuladd 2x2 + sqrt 1 + fneg 1 (the
     # kernel wrapper's fadd is outside function_body and not counted; fcmp is no flop)
     assert c["flops"] == 1 + 1 + 1 + 4 + 2 + 4 + 1 + 1
+    assert c["vector_flops"] == 4 + 4  # the <4 x double> fdiv and the v2f64 fmuladd
     assert c["div"] == 4
     assert c["sqrt"] == 1
     assert c["transcendental"] == 2  # sin, atan2

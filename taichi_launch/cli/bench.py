@@ -58,6 +58,13 @@ def add_bench(sub, common):
         "default 4096) and count its flops: profile.csv and roofline.txt",
     )
     p.add_argument(
+        "--lanes",
+        action="store_true",
+        help="the lanes experiment: the kernel's stage derivative with one member a loop iteration and with "
+        "blocks of 4 and 8 members unrolled (for LLVM's SLP vectoriser), alternating, --repeats rounds "
+        "(at least 5) at the first --members count (default 10000), with libm and poly math: lanes.csv",
+    )
+    p.add_argument(
         "--campaign",
         default=None,
         metavar="NAME|FILE",

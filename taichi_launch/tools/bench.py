@@ -435,6 +435,12 @@ def main(args) -> int:
         print(f"poly / libm member-steps/s = {r['poly'] / r['libm']:.3f}; machine: {df.machine.iloc[0]}")
         print(f"written {out / 'math.csv'}")
         return 0
+    if getattr(args, "lanes", False):
+        out = _out_dir(args)
+        df = compare_lanes((args.members or [10000])[0], max(args.repeats, 5), out)
+        print(df.drop(columns=["runs_ns", "machine"]).to_string(index=False, float_format=lambda x: f"{x:.4g}"))
+        print(f"machine: {df.machine.iloc[0]}; written {out / 'lanes.csv'}")
+        return 0
     if getattr(args, "against", None):
         out = _out_dir(args)
         df = compare_versions(args.against, (args.members or [10000])[0], args.steps, args.repeats, out)
@@ -595,6 +601,93 @@ def compare_math(members: int, steps: int, rounds: int, out_dir: Path) -> pd.Dat
     df = pd.DataFrame(rows)
     out_dir.mkdir(parents=True, exist_ok=True)
     df.to_csv(out_dir / "math.csv", index=False)
+    return df
+
+
+_LANES_CHILD = r"""
+import json, re, sys, time
+from pathlib import Path
+n, t_state, reps, rounds = int(sys.argv[1]), float(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
+lanes = tuple(int(k) for k in sys.argv[5].split(","))
+from taichi_launch.kernels import polymath, runtime
+runtime.init("cpu", print_kernel_llvm_ir_optimized=True)
+from taichi_launch.kernels.backend import Session
+from taichi_launch.tools import bench, profiling, roofline
+s = Session("cpu")
+s.run(bench._setup(n, int(round(t_state * 60))))
+res = profiling.time_lanes(s._ens, n, t_state, reps, rounds, lanes)
+ops = []
+for f in sorted(Path(".").glob("*llvm_ir_optimized*.ll")):  # in compile order: the lane counts' order
+    ll = f.read_text()
+    names = re.findall(r"^define\s[^@]*@(\w+?)_c\d+_\d+_kernel", ll, flags=re.M)
+    if names and names[0] == "stage_blocks":
+        ops.append(roofline.count_ops(ll))
+print(json.dumps({"math": polymath.MODE, "res": {str(k): v for k, v in res.items()}, "ops": ops}))
+"""
+
+
+def compare_lanes(
+    members: int,
+    rounds: int,
+    out_dir: Path,
+    lanes=(1, 4, 8),
+    t_state: float = 30.0,
+    reps: int = 50,
+    modes=("libm", "poly"),
+):
+    """Host-only. The lanes experiment (issue 29 item 2): the kernel's stage derivative
+    (tools.profiling.stage_derivative: environment, mass properties, thrust directions and
+    evaluation, 4 of them a step) in tools.profiling.stage_blocks with each lane count of
+    ``lanes`` (1: one member a loop iteration, the scalar kernel's form; L: blocks of L members
+    unrolled in one iteration; the first count is the ratios' base), the counts alternating
+    ``rounds`` times in one child process per math mode of ``modes`` (libm and the polynomial
+    transcendentals, ``TL_KERNEL_MATH``), each on an empty offline cache, on ``members`` members
+    of the bench workload flown to ``t_state`` [s], ``reps`` calls per member per timing. The
+    optimised LLVM IR of each block kernel is counted (roofline.count_ops): ``vector_flops`` are
+    the flops in instructions of more than one double lane, what the vectorisers packed. Writes
+    ``lanes.csv``: one row per math mode and lane count, ns per member-call (median and every
+    round), member-calls/s, the ratio to the base of the same mode, the members' outputs'
+    largest relative difference from the base and how many of them differ (time_lanes),
+    compile s and the counts."""
+    rows = []
+    for mode in modes:
+        with tempfile.TemporaryDirectory() as tmp:
+            env = {**os.environ, "TL_KERNEL_MATH": mode, "TI_OFFLINE_CACHE_FILE_PATH": str(Path(tmp) / "cache")}
+            args = [str(members), str(t_state), str(reps), str(rounds), ",".join(str(k) for k in lanes)]
+            out = subprocess.run(
+                [sys.executable, "-c", _LANES_CHILD, *args], cwd=tmp, env=env, capture_output=True, text=True
+            )
+            if out.returncode != 0:
+                raise RuntimeError(f"the lanes child ({mode}) failed:\n{out.stderr[-2000:]}")
+            got = json.loads(out.stdout.strip().splitlines()[-1])
+        ops = got["ops"] if len(got["ops"]) == len(lanes) else [{}] * len(lanes)
+        base = got["res"][str(lanes[0])][0]
+        for k, o in zip(lanes, ops):
+            med, runs, compile_s, diff, distinct = got["res"][str(k)]
+            rows.append(
+                dict(
+                    math=got["math"],
+                    lanes=k,
+                    members=members,
+                    t_state_s=t_state,
+                    ns_per_member_call=med * 1e9,
+                    member_calls_per_s=1.0 / med,
+                    ratio_to_lanes_1=base / med,
+                    max_rel_diff_to_lanes_1=diff,
+                    members_distinct=distinct,
+                    compile_s=compile_s,
+                    flops_per_block=o.get("flops", np.nan),
+                    vector_flops_per_block=o.get("vector_flops", np.nan),
+                    transcendental_per_block=o.get("transcendental", np.nan),
+                    rounds=rounds,
+                    runs_ns=" ".join(f"{r * 1e9:.1f}" for r in runs),
+                    machine=_machine(),
+                )
+            )
+            print(f"{mode} lanes {k}: {med * 1e9:.1f} ns a member-call (compile {compile_s:.1f} s)", flush=True)
+    df = pd.DataFrame(rows)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    df.to_csv(out_dir / "lanes.csv", index=False)
     return df
 
 

@@ -196,6 +196,81 @@ def _empty(ens: ti.template(), sink: ti.template(), n: ti.i32, reps: ti.template
         sink[i] += acc
 
 
+@ti.func
+def stage_derivative(ens: ti.template(), i, t, e, cs):
+    """One RK4 stage's derivative of member i (the step's hot part: 4 of them a step): the
+    environment, the mass properties, the thrust directions and the evaluation, exactly the
+    Ensemble's own functions on its current state with every input nudged by e (see the module
+    docstring), at t [s] with the Earth rotation [cos, sin] cs. Returns a sum of outputs [-]."""
+    r = ens.r_I[i] + e
+    env = ens.environment(i, t + e, r, ens.v_I[i] + e, ens.q[i], cs)
+    m, r_cm_B, I_B = ens.mass_properties(i, ens.m_tank[i])
+    dirs = ens.thrust_directions(i, ens.gimbal[i])
+    o = ens.evaluate(
+        i, t + e, r, ens.v_I[i], ens.w_I[i], ens.q[i], ens.m_tank[i], ens.gust_B[i] + e, dirs, m, r_cm_B, I_B, env,
+        t + e,
+    )  # fmt: skip
+    return o.dv[0] + o.dw[1] + o.dq[2] + o.alpha + o.q_dyn + o.thrust + env.rho
+
+
+@ti.kernel
+def stage_blocks(
+    ens: ti.template(), sink: ti.template(), n: ti.i32, reps: ti.template(), t: ti.f64, lanes: ti.template()
+):
+    """The lanes experiment (issue 29 item 2; ``taichi-launch bench --lanes``): ``reps`` stage
+    derivatives (stage_derivative) of each of the first n members (n a multiple of lanes), one
+    parallel loop iteration per block of ``lanes`` consecutive members whose lanes are the
+    one-member function unrolled at compile time (``ti.static``), so that LLVM's SLP vectoriser
+    may pack the lanes' isomorphic operations into vector instructions. lanes = 1 is the scalar
+    kernel's form (one member an iteration)."""
+    for b in range(n // lanes):
+        cs = ens.rotations(t)[1]
+        acc = ti.Vector([0.0 for _ in range(lanes)], dt=ti.f64)
+        for j in range(reps):
+            e = 1e-9 * j
+            for k in ti.static(range(lanes)):
+                acc[k] += stage_derivative(ens, b * lanes + k, t, e, cs)
+        for k in ti.static(range(lanes)):
+            sink[b * lanes + k] += acc[k]
+
+
+def time_lanes(ens, n: int, t: float, reps: int, rounds: int, lanes=(1, 4, 8)) -> dict:
+    """Host-only. Seconds per stage derivative per member of stage_blocks at each lane count,
+    the lane counts alternating in each of ``rounds`` rounds after one compiling launch each:
+    {lanes: (median s per member-call, [every round's s per member-call], compile s, largest
+    relative difference of the members' sums from the first lane count's [-], distinct member
+    sums [-])}. ens: an
+    Ensemble whose first n members (n a multiple of every lane count) fly at t [s]. The
+    difference shows that a block computes each member's own derivative (the same inlined
+    function; a packed instruction may round or contract differently)."""
+    import numpy as np
+
+    if any(n % k for k in lanes):
+        raise ValueError(f"members {n} is not a multiple of every lane count {lanes}")
+    sink = ti.field(ti.f64, shape=ens.n)
+    first, sums = {}, {}
+    for k in lanes:
+        sink.fill(0.0)
+        t0 = time.perf_counter()
+        stage_blocks(ens, sink, n, reps, t, k)
+        ti.sync()
+        first[k] = time.perf_counter() - t0
+        sums[k] = sink.to_numpy()[:n]
+    ref = sums[lanes[0]]
+    diff = {k: float(np.max(np.abs(v - ref) / np.maximum(np.abs(ref), 1e-300))) for k, v in sums.items()}
+    runs: dict = {k: [] for k in lanes}
+    for _ in range(rounds):
+        for k in lanes:
+            t0 = time.perf_counter()
+            stage_blocks(ens, sink, n, reps, t, k)
+            ti.sync()
+            runs[k].append((time.perf_counter() - t0) / (n * reps))
+    return {
+        k: (float(np.median(r)), r, max(first[k] - float(np.median(r)) * n * reps, 0.0), diff[k], len(set(sums[k])))
+        for k, r in runs.items()
+    }
+
+
 KERNELS = {
     "environment": _environment,
     "evaluate": _evaluate,
@@ -238,4 +313,4 @@ def time_parts(ens, n: int, t: float, reps: int, repeats: int) -> dict:
     return out
 
 
-__all__ = ["CALLS_PER_STEP", "INSIDE", "KERNELS", "time_parts"]
+__all__ = ["CALLS_PER_STEP", "INSIDE", "KERNELS", "stage_blocks", "stage_derivative", "time_lanes", "time_parts"]

@@ -38,12 +38,13 @@ _LIBM |= {f + "f" for f in _LIBM}
 def count_ops(ll: str) -> dict:
     """Static operation counts of one LLVM IR module's kernel body functions.
 
-    ll: LLVM IR text. Returns {"flops", "div", "sqrt", "transcendental", "loops"}: flops per the
-    module docstring, divisions and square roots (also in flops), libm calls, and back-edges
+    ll: LLVM IR text. Returns {"flops", "vector_flops", "div", "sqrt", "transcendental", "loops"}:
+    flops per the module docstring, the part of them in instructions of more than one double lane
+    (what LLVM's vectorisers packed), divisions and square roots (also in flops), libm calls, and back-edges
     (a ``br`` to a label defined earlier in the same function) in the ``function_body``
     functions, i.e. loops whose bodies are counted once.
     """
-    out = {"flops": 0, "div": 0, "sqrt": 0, "transcendental": 0, "loops": 0}
+    out = {"flops": 0, "vector_flops": 0, "div": 0, "sqrt": 0, "transcendental": 0, "loops": 0}
     in_body = False
     labels: set[str] = set()
     for line in ll.splitlines():
@@ -64,6 +65,7 @@ def count_ops(ll: str) -> dict:
         if m:
             width = int(m.group(2) or 1)
             out["flops"] += width
+            out["vector_flops"] += width if width > 1 else 0
             if m.group(1) == "fdiv":
                 out["div"] += width
             continue
@@ -74,8 +76,10 @@ def count_ops(ll: str) -> dict:
             width = int(lanes.group(1)) if lanes else 1
             if name.startswith(("llvm.fma.", "llvm.fmuladd.")) and name.endswith("f64"):
                 out["flops"] += 2 * width
+                out["vector_flops"] += 2 * width if width > 1 else 0
             elif name.startswith("llvm.sqrt.") and name.endswith("f64"):
                 out["flops"] += width
+                out["vector_flops"] += width if width > 1 else 0
                 out["sqrt"] += width
             elif name in _LIBM:
                 out["transcendental"] += 1
