@@ -88,7 +88,8 @@ def campaign_file(name_or_path: str | Path | None) -> Path:
     """Resolve the campaign argument of ``taichi-launch campaign``.
 
     None -> the shipped ``default`` campaign; an existing file -> that file (relative to the
-    working folder); otherwise a shipped campaign name (``mc_seed`` or ``mc_seed.toml``).
+    working folder); otherwise a shipped campaign name (``mc_seed`` or ``mc_seed.toml``), also
+    where a folder of that name is in the working folder (a folder is no campaign file).
     Raises InputError naming the argument and the shipped names when it is neither.
     """
     shipped = shipped_campaigns()
@@ -97,10 +98,13 @@ def campaign_file(name_or_path: str | Path | None) -> Path:
     p = Path(name_or_path).expanduser()
     if p.is_file():
         return resolve(p)
+    name = p.name[:-5] if p.name.endswith(".toml") else p.name
+    bare = p.parent == Path(".") and name in shipped
+    if bare and p.is_dir():  # a folder is never a campaign file: the shipped name is meant
+        return shipped[name]
     if os.path.lexists(p):  # there, but not a readable file: a folder, a symlink loop
         raise InputError(f"a campaign file; {p} is {file_problem(p)}", column="campaign")
-    name = p.name[:-5] if p.name.endswith(".toml") else p.name
-    if p.parent == Path(".") and name in shipped:
+    if bare:
         return shipped[name]
     raise InputError(
         f"an existing campaign file or a shipped campaign name ({', '.join(shipped)})",

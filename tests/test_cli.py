@@ -32,6 +32,19 @@ def one_error_line(p) -> str:
     return lines[0]
 
 
+def test_a_command_that_draws_nothing_does_not_import_scipy_stats(tmp_path):
+    """scipy.stats takes about 0.8 s to import, which every command paid at start-up through the
+    campaign layer (batch.uq), doubling the time of a bad input's one-line error (2.1 -> 1.0 s
+    measured on the 2-core host). A campaign's load and its run modules now import it on first
+    use only; a design or a statistic still finds it (test_uq*)."""
+    code = (
+        "import sys, taichi_launch.cli.main, taichi_launch.batch.config, taichi_launch.batch.run, "
+        "taichi_launch.batch.uq; print(sorted(m for m in sys.modules if m.startswith('scipy.stats')))"
+    )
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, check=True)
+    assert p.stdout.strip() == "[]", p.stdout
+
+
 def test_bare_command_prints_usage_and_exits_0(tmp_path):
     p = run_cli([], tmp_path)
     assert p.returncode == 0, p.stderr

@@ -52,6 +52,26 @@ def test_every_shipped_campaign_loads_by_name():
     assert resources.campaign_file("mc_seed.toml") == REPO / "campaigns" / "mc_seed.toml"
 
 
+def test_a_folder_named_like_a_shipped_campaign_does_not_hide_it(tmp_path, monkeypatch):
+    """A folder ``whole_ascent/`` in the working folder (a user's own notes, an old output) made
+    ``taichi-launch campaign whole_ascent`` stop with "is a folder, not a file"; a folder is no
+    campaign file, so the shipped name is meant. A folder given as a path, or named like no
+    shipped campaign, is still refused, and a file of the name still wins."""
+    from taichi_launch import resources
+    from taichi_launch.errors import InputError
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "whole_ascent").mkdir()
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "sub" / "mc_seed").mkdir(parents=True)
+    assert resources.campaign_file("whole_ascent") == REPO / "campaigns" / "whole_ascent.toml"
+    for bad in ("mine", "sub/mc_seed"):
+        with pytest.raises(InputError, match="folder"):
+            resources.campaign_file(bad)
+    (tmp_path / "mc_seed.toml").write_text("[campaign]\n")
+    assert resources.campaign_file("mc_seed.toml") == tmp_path / "mc_seed.toml"
+
+
 def test_pyproject_declares_every_shipped_file_as_package_data():
     cfg = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]
     packages, globs = set(cfg["packages"]), cfg["package-data"]

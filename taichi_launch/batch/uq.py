@@ -36,8 +36,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import stats
-from scipy.stats import qmc
 
 __all__ = [
     "DISTRIBUTIONS",
@@ -100,6 +98,22 @@ class SpecError(ValueError):
         self.found = found
 
 
+def _stats():
+    """scipy.stats, imported on its first use: its import takes about 0.8 s, which every command
+    paid at start-up (this module is imported with the campaign layer), also the many that draw
+    nothing (a single run, a bad input's one-line error)."""
+    from scipy import stats
+
+    return stats
+
+
+def _qmc_module():
+    """scipy.stats.qmc, imported on its first use (see _stats)."""
+    from scipy.stats import qmc
+
+    return qmc
+
+
 def _num(spec: dict, p: str, lo: float | None = None, lo_open: bool = False) -> float:
     v = spec[p]
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
@@ -119,17 +133,17 @@ class Distribution:
     def _frozen(self):
         p = self.params
         if self.dist == "normal":
-            return stats.norm(p["mean"], p["std"])
+            return _stats().norm(p["mean"], p["std"])
         if self.dist == "truncated_normal":
             a, b = (p["min"] - p["mean"]) / p["std"], (p["max"] - p["mean"]) / p["std"]
-            return stats.truncnorm(a, b, loc=p["mean"], scale=p["std"])
+            return _stats().truncnorm(a, b, loc=p["mean"], scale=p["std"])
         if self.dist == "uniform":
-            return stats.uniform(p["min"], p["max"] - p["min"])
+            return _stats().uniform(p["min"], p["max"] - p["min"])
         if self.dist == "lognormal":
-            return stats.lognorm(p["sigma"], scale=math.exp(p["mu"]))
+            return _stats().lognorm(p["sigma"], scale=math.exp(p["mu"]))
         if self.dist == "triangular":
             w = p["max"] - p["min"]
-            return stats.triang((p["mode"] - p["min"]) / w, loc=p["min"], scale=w)
+            return _stats().triang((p["mode"] - p["min"]) / w, loc=p["min"], scale=w)
         return None
 
     def ppf(self, u) -> np.ndarray:
@@ -141,7 +155,7 @@ class Distribution:
         if d in ("normal", "normal_clipped", "truncated_normal") and p["std"] == 0.0:
             return np.full(u.shape, p["mean"])
         if d == "normal_clipped":
-            return np.clip(stats.norm.ppf(u, p["mean"], p["std"]), p["min"], p["max"])
+            return np.clip(_stats().norm.ppf(u, p["mean"], p["std"]), p["min"], p["max"])
         if d == "uniform" and p["min"] == p["max"]:
             return np.full(u.shape, p["min"])
         if d == "triangular" and p["min"] == p["max"]:
@@ -161,7 +175,7 @@ class Distribution:
             c = p.get("value", p.get("mean"))
             return (x >= c).astype(np.float64)
         if d == "normal_clipped":
-            inner = stats.norm.cdf(x, p["mean"], p["std"])
+            inner = _stats().norm.cdf(x, p["mean"], p["std"])
             return np.where(x < p["min"], 0.0, np.where(x >= p["max"], 1.0, inner))
         if d == "discrete":
             values = np.asarray(p["values"], dtype=np.float64)
@@ -185,8 +199,9 @@ class Distribution:
         if d == "normal_clipped":
             m, s, lo, hi = p["mean"], p["std"], p["min"], p["max"]
             a, b = (lo - m) / s, (hi - m) / s
-            inner = m * (stats.norm.cdf(b) - stats.norm.cdf(a)) + s * (stats.norm.pdf(a) - stats.norm.pdf(b))
-            return float(inner + lo * stats.norm.cdf(a) + hi * stats.norm.sf(b))
+            norm = _stats().norm
+            inner = m * (norm.cdf(b) - norm.cdf(a)) + s * (norm.pdf(a) - norm.pdf(b))
+            return float(inner + lo * norm.cdf(a) + hi * norm.sf(b))
         fr = self._frozen()
         return float(p["min"]) if fr is None else float(fr.mean())
 
@@ -280,7 +295,7 @@ def _qmc(cls, d: int, rng: np.random.Generator, **kw):
 
 
 def _sobol_points(d: int, n: int, rng: np.random.Generator) -> np.ndarray:
-    eng = _qmc(qmc.Sobol, d, rng, scramble=True)
+    eng = _qmc(_qmc_module().Sobol, d, rng, scramble=True)
     with warnings.catch_warnings():  # balance properties hold at powers of two; any n is valid
         warnings.simplefilter("ignore", UserWarning)
         return eng.random(n)
@@ -304,7 +319,7 @@ def unit_design(design: str, n: int, names: Sequence[str], seed: int) -> np.ndar
         return np.stack([design_stream(seed, nm).random(n) for nm in names], axis=1)
     order = np.argsort(np.asarray(names, dtype=object).astype(str), kind="stable")
     if design == "lhs":
-        pts = _qmc(qmc.LatinHypercube, d, design_stream(seed, "design.lhs")).random(n)
+        pts = _qmc(_qmc_module().LatinHypercube, d, design_stream(seed, "design.lhs")).random(n)
     elif design == "sobol":
         pts = _sobol_points(d, n, design_stream(seed, "design.sobol"))
     else:
@@ -351,9 +366,9 @@ def gaussian_copula(u: np.ndarray, corr: np.ndarray) -> np.ndarray:
     """(n, d) independent unit coordinates -> (n, d) unit coordinates whose normal scores have
     correlation ``corr`` (Gaussian copula: z = Phi^-1(u), z L^T with L L^T = corr, Phi(z L^T)).
     Each marginal stays uniform; rank correlations follow (Spearman rho_s = 6/pi asin(r/2))."""
-    z = stats.norm.ppf(np.clip(u, U_EPS, 1.0 - U_EPS))
+    z = _stats().norm.ppf(np.clip(u, U_EPS, 1.0 - U_EPS))
     L = np.linalg.cholesky(corr)
-    return np.asarray(stats.norm.cdf(z @ L.T), dtype=np.float64)
+    return np.asarray(_stats().norm.cdf(z @ L.T), dtype=np.float64)
 
 
 def sample(
@@ -521,8 +536,8 @@ def _ci_ranks(n: int, p: float, confidence: float) -> tuple[int, int]:
     """1-based ranks (l, u) with P(X_(l) <= x_p <= X_(u)) >= confidence (equal-tailed binomial);
     0 or n + 1 when the sample is too small to bound that side."""
     a = (1.0 - confidence) / 2
-    lo = int(stats.binom.ppf(a, n, p))  # P(B <= lo - 1) <= a  ->  X_(lo) is a lower bound
-    hi = int(stats.binom.isf(a, n, p)) + 1
+    lo = int(_stats().binom.ppf(a, n, p))  # P(B <= lo - 1) <= a  ->  X_(lo) is a lower bound
+    hi = int(_stats().binom.isf(a, n, p)) + 1
     return lo, hi
 
 
@@ -680,7 +695,7 @@ def predicted_members(p: float, width: float, density_at_quantile: float, confid
     """Asymptotic member count at which the order-statistic CI of quantile p is ``width`` wide:
     n = p (1 - p) (2 z / (width f(x_p)))^2, z the normal quantile of (1 + confidence) / 2 and f
     the density at the quantile (the CI half-width is z sqrt(p (1 - p) / n) / f(x_p))."""
-    z = stats.norm.ppf(0.5 + confidence / 2)
+    z = _stats().norm.ppf(0.5 + confidence / 2)
     return int(math.ceil(p * (1 - p) * (2 * z / (width * density_at_quantile)) ** 2))
 
 
