@@ -103,6 +103,63 @@ SHARED_STRUCTURES = {
 }  # fmt: skip
 
 
+#: The xdist group of each heavy file (12 s or more of test time) -> the worker that runs it
+#: when the suite runs on its default two workers (pytest_xdist_make_scheduler below). Each
+#: worker keeps its own Taichi cache (ticache-gw0, -gw1: concurrent writers of one cache lose
+#: its updates, Taichi's lock waits 0.25 s), so a group that xdist gave the other worker than
+#: in the run before compiled all its kernels again: the whole ascent's two structures took
+#: 41-42 s instead of 7-10 s, and whole runs on one host ranged 10 min 21 s to 14 min 6 s.
+#: A longest-first split of the groups' measured times (a profiled whole run on host C,
+#: 24 December 2026: 1,213 of its 1,351 s of test time; 601 and 612 s); the lighter groups go to
+#: whichever worker is free, as before, and a worker out of work takes the other's.
+PINNED_WORKER = {
+    **dict.fromkeys(
+        ("load_relief", "test_aero_stages.py", "test_bench.py", "test_campaign.py", "test_declarations.py",
+         "test_dt_schedule.py", "test_flight_products.py", "test_fuzz.py", "test_install.py", "test_job_arrays.py",
+         "test_parity_debris.py", "test_propellant.py", "test_report.py", "test_scaleout.py", "test_simulation.py",
+         "test_transfer.py", "test_uq_campaign.py", "test_uq_parity.py"),
+        0,
+    ),
+    **dict.fromkeys(
+        ("test_6dof.py", "test_api_sections.py", "test_campaign_config.py", "test_cli.py", "test_cli_campaign.py",
+         "test_docs.py", "test_first_hour.py", "test_hardening.py", "test_loads.py", "test_no_traps.py",
+         "test_parity_simulation.py", "test_parity_staging.py", "test_robustness.py", "test_running_loads.py",
+         "test_single_run.py", "test_stage_aero.py", "test_turbulence.py", "test_uq_dispersions.py", "whole_ascent"),
+        1,
+    ),
+}  # fmt: skip
+
+
+def pinned_order(queue, worker: int, pinned=PINNED_WORKER) -> str | None:
+    """The group a free worker (0, 1, ...) takes next from the queue of groups still to run (in
+    xdist's order): the first pinned to it, else the first pinned to no worker, else the first
+    (the other worker's: nothing else is left); None for an empty queue."""
+    for want in (lambda g: pinned.get(g) == worker, lambda g: g not in pinned, lambda g: True):
+        for group in queue:
+            if want(group):
+                return group
+    return None
+
+
+def pytest_xdist_make_scheduler(config, log):
+    """With ``--dist loadgroup`` on two workers (pyproject's addopts): xdist's group scheduling,
+    each free worker taking its pinned groups first (PINNED_WORKER, pinned_order); any other
+    worker count or mode: xdist's own (None)."""
+    if config.getvalue("dist") != "loadgroup" or config.getvalue("numprocesses") != 2:
+        return None
+    from xdist.scheduler import LoadGroupScheduling
+
+    class PinnedGroupScheduling(LoadGroupScheduling):
+        def _assign_work_unit(self, node):
+            worker = node.gateway.id
+            group = pinned_order(list(self.workqueue), int(worker[2:]) if worker[2:].isdigit() else -1)
+            if group is not None:
+                self.workqueue.move_to_end(group, last=False)  # xdist assigns the queue's head
+            super()._assign_work_unit(node)
+
+    return PinnedGroupScheduling(config, log)
+
+
 def _measured_tiers() -> tuple[frozenset, frozenset]:
     """(slow test node ids, slow 'file::fixture' names) of tests/tiers.toml: the fast tier by
     measurement (scripts/tier_tests.py; empty with TL_NO_TIERS=1, as that script collects)."""

@@ -60,3 +60,26 @@ def test_files_that_share_structures_run_on_one_worker(request):
     assert "--dist loadgroup" in addopts
     marks = [m.args[0] for m in request.node.iter_markers("xdist_group")]
     assert marks == ["test_tiers.py"]  # a file of no group is a group of its own
+
+
+def test_pinned_groups_exist_and_a_free_worker_takes_its_own_first():
+    """conftest.PINNED_WORKER names existing files or SHARED_STRUCTURES groups (a renamed file
+    would silently lose its pin), pins to the two workers only, and files of one shared group
+    are pinned by their group, not alone; pinned_order gives a free worker its own next group,
+    then an unpinned one, then the other worker's, in the queue's order."""
+    import conftest
+
+    groups = set(conftest.SHARED_STRUCTURES.values())
+    for group, worker in conftest.PINNED_WORKER.items():
+        assert group in groups or (REPO / "tests" / group).is_file(), group
+        assert group not in conftest.SHARED_STRUCTURES, group  # pinned through its group
+        assert worker in (0, 1), (group, worker)
+    assert set(conftest.PINNED_WORKER.values()) == {0, 1}
+    pins = {"a": 0, "b": 1, "c": 0}
+    queue = ["b", "x", "a", "y", "c"]
+    assert conftest.pinned_order(queue, 0, pins) == "a"
+    assert conftest.pinned_order(queue, 1, pins) == "b"
+    assert conftest.pinned_order(["b", "x"], 0, pins) == "x"  # unpinned before the other's
+    assert conftest.pinned_order(["b"], 0, pins) == "b"  # the other's when nothing else is left
+    assert conftest.pinned_order([], 0, pins) is None
+    assert conftest.pinned_order(["b", "x"], -1, pins) == "x"  # a replacement worker (gw2, ...)
