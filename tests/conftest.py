@@ -108,7 +108,7 @@ SHARED_STRUCTURES = {
 #: worker keeps its own Taichi cache (ticache-gw0, -gw1: concurrent writers of one cache lose
 #: its updates, Taichi's lock waits 0.25 s), so a group that xdist gave the other worker than
 #: in the run before compiled all its kernels again: the whole ascent's two structures took
-#: 41-42 s instead of 7-10 s, and whole runs on one host ranged 10 min 21 s to 14 min 6 s.
+#: 41-42 s instead of 7-10 s, and warm runs on one host and one day ranged 9 min 21 s to 14 min 6 s.
 #: A longest-first split of the groups' measured times (a profiled whole run on host C,
 #: 24 December 2026: 1,213 of its 1,351 s of test time; 601 and 612 s); the lighter groups go to
 #: whichever worker is free, as before, and a worker out of work takes the other's.
@@ -141,18 +141,26 @@ def pinned_order(queue, worker: int, pinned=PINNED_WORKER) -> str | None:
     return None
 
 
+def worker_index(gateway_id: str) -> int:
+    """The worker number of an xdist gateway id ("gw0" -> 0, "gw2" -> 2: a replacement of a
+    crashed worker, pinned to nothing); -1 for an id of another form."""
+    tail = gateway_id[2:] if gateway_id.startswith("gw") else ""
+    return int(tail) if tail.isdigit() else -1
+
+
 def pytest_xdist_make_scheduler(config, log):
     """With ``--dist loadgroup`` on two workers (pyproject's addopts): xdist's group scheduling,
     each free worker taking its pinned groups first (PINNED_WORKER, pinned_order); any other
-    worker count or mode: xdist's own (None)."""
-    if config.getvalue("dist") != "loadgroup" or config.getvalue("numprocesses") != 2:
+    worker count (``--tx``: ``-n`` after ``--maxprocesses``) or mode: xdist's own (None). It
+    reorders xdist's ``workqueue`` (an OrderedDict) before xdist's ``_assign_work_unit`` takes
+    its head: both xdist internals (pytest-xdist 3.9; tests/test_tiers.py checks they exist)."""
+    if config.getvalue("dist") != "loadgroup" or len(getattr(config.option, "tx", None) or ()) != 2:
         return None
     from xdist.scheduler import LoadGroupScheduling
 
     class PinnedGroupScheduling(LoadGroupScheduling):
         def _assign_work_unit(self, node):
-            worker = node.gateway.id
-            group = pinned_order(list(self.workqueue), int(worker[2:]) if worker[2:].isdigit() else -1)
+            group = pinned_order(list(self.workqueue), worker_index(node.gateway.id))
             if group is not None:
                 self.workqueue.move_to_end(group, last=False)  # xdist assigns the queue's head
             super()._assign_work_unit(node)

@@ -69,3 +69,19 @@ def test_bench_lanes_blocks_compute_each_members_own_derivative(tmp_path):
     assert 1.5 * f1 < f2 < 2.5 * f1, df
     with pytest.raises(ValueError, match="multiple"):
         profiling.time_lanes(None, 10, 5.0, 2, 2, lanes=(1, 4))
+
+
+def test_bench_lanes_refuses_a_member_count_the_blocks_do_not_divide_before_flying(tmp_path):
+    """A --members that is not a positive multiple of every lane count is refused in one line
+    before a child process flies the workload (it failed inside the child after the flight);
+    two bench modes at once are refused rather than one of them run silently."""
+    import argparse
+
+    from taichi_launch.errors import InputError
+
+    for bad in (100, 0):
+        with pytest.raises(InputError, match="multiple of every lane count"):
+            bench.compare_lanes(bad, 5, tmp_path)
+    assert not (tmp_path / "lanes.csv").exists()
+    with pytest.raises(InputError, match="--math, --lanes"):
+        bench.main(argparse.Namespace(math=True, lanes=True))

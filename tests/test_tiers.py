@@ -82,4 +82,37 @@ def test_pinned_groups_exist_and_a_free_worker_takes_its_own_first():
     assert conftest.pinned_order(["b", "x"], 0, pins) == "x"  # unpinned before the other's
     assert conftest.pinned_order(["b"], 0, pins) == "b"  # the other's when nothing else is left
     assert conftest.pinned_order([], 0, pins) is None
-    assert conftest.pinned_order(["b", "x"], -1, pins) == "x"  # a replacement worker (gw2, ...)
+    assert conftest.pinned_order(["b", "x"], 2, pins) == "x"  # a replacement worker (gw2) has no pins
+    assert [conftest.worker_index(g) for g in ("gw0", "gw1", "gw2", "main", "gwx")] == [0, 1, 2, -1, -1]
+
+
+def test_the_pinning_scheduler_reorders_xdists_queue(monkeypatch):
+    """The suite's scheduler (conftest.pytest_xdist_make_scheduler) builds on xdist internals:
+    LoadGroupScheduling's _assign_work_unit taking the head of an OrderedDict workqueue. With
+    two fake workers and three groups, each worker's first unit is its pinned group, and the
+    scheduler is used only for two workers (an upgrade of xdist that renames these fails here,
+    not silently)."""
+    from collections import OrderedDict
+    from types import SimpleNamespace
+
+    import conftest
+    from xdist.scheduler import LoadGroupScheduling
+
+    assert hasattr(LoadGroupScheduling, "_assign_work_unit")
+    opt = SimpleNamespace(dist="loadgroup", tx=["popen"] * 2, loadscopereorder=True, maxschedchunk=None)
+    config = SimpleNamespace(option=opt, getvalue=lambda name: getattr(opt, name))
+    sched = conftest.pytest_xdist_make_scheduler(config, None)
+    assert isinstance(sched, LoadGroupScheduling) and isinstance(sched.workqueue, OrderedDict)
+    one = SimpleNamespace(option=SimpleNamespace(dist="loadgroup", tx=["popen"]), getvalue=lambda n: "loadgroup")
+    assert conftest.pytest_xdist_make_scheduler(one, None) is None
+    a, b = "test_bench.py", "test_cli.py"
+    assert conftest.PINNED_WORKER[a] == 0 and conftest.PINNED_WORKER[b] == 1
+    taken = []
+    sched.workqueue.update({"free.py": {"x": False}, b: {"y": False}, a: {"z": False}})
+    # xdist's own assignment sends the queue's head to the node: recorded here instead
+    monkeypatch.setattr(
+        LoadGroupScheduling, "_assign_work_unit", lambda self, node: taken.append(self.workqueue.popitem(last=False)[0])
+    )
+    for gid in ("gw0", "gw1", "gw0"):
+        sched._assign_work_unit(SimpleNamespace(gateway=SimpleNamespace(id=gid)))
+    assert taken == [a, b, "free.py"]

@@ -388,6 +388,12 @@ def _out_dir(args) -> Path:
 def main(args) -> int:
     from taichi_launch.kernels.backend import Session
 
+    chosen = [f for f in ("profile", "math", "lanes", "against", "campaign", "end_to_end") if getattr(args, f, None)]
+    if len(chosen) > 1:
+        from taichi_launch.errors import InputError
+
+        flags = ", ".join("--" + f.replace("_", "-") for f in chosen)
+        raise InputError("one of --profile, --math, --lanes, --against, --campaign, --end-to-end", found=flags)
     if getattr(args, "campaign", None):
         out = _out_dir(args)
         df = campaign_bench(
@@ -647,8 +653,13 @@ def compare_lanes(
     the flops in instructions of more than one double lane, what the vectorisers packed. Writes
     ``lanes.csv``: one row per math mode and lane count, ns per member-call (median and every
     round), member-calls/s, the ratio to the base of the same mode, the members' outputs'
-    largest relative difference from the base and how many of them differ (time_lanes),
-    compile s and the counts."""
+    largest relative difference from the base and the number of distinct member outputs
+    (time_lanes), compile s and the counts. Raises InputError for members that are not a
+    positive multiple of every lane count, before any child starts."""
+    from taichi_launch.errors import InputError
+
+    if members <= 0 or any(members % k for k in lanes):
+        raise InputError(f"a positive multiple of every lane count {list(lanes)}", column="--members", found=members)
     rows = []
     for mode in modes:
         with tempfile.TemporaryDirectory() as tmp:

@@ -198,17 +198,20 @@ def _empty(ens: ti.template(), sink: ti.template(), n: ti.i32, reps: ti.template
 
 @ti.func
 def stage_derivative(ens: ti.template(), i, t, e, cs):
-    """One RK4 stage's derivative of member i (the step's hot part: 4 of them a step): the
+    """One RK4 stage's derivative of member i (the step's hot part: 4 evaluations a step; the
+    thrust directions are computed once a step there, here with each derivative): the
     environment, the mass properties, the thrust directions and the evaluation, exactly the
-    Ensemble's own functions on its current state with every input nudged by e (see the module
-    docstring), at t [s] with the Earth rotation [cos, sin] cs. Returns a sum of outputs [-]."""
+    Ensemble's own functions on its current state with every state input nudged by e (see the
+    module docstring; the attitude q is not, a nudged quaternion is no rotation), at t [s] with
+    the Earth rotation [cos, sin] cs. Returns a sum of outputs [-]."""
     r = ens.r_I[i] + e
-    env = ens.environment(i, t + e, r, ens.v_I[i] + e, ens.q[i], cs)
-    m, r_cm_B, I_B = ens.mass_properties(i, ens.m_tank[i])
-    dirs = ens.thrust_directions(i, ens.gimbal[i])
+    v = ens.v_I[i] + e
+    m_tank = ens.m_tank[i] + e
+    env = ens.environment(i, t + e, r, v, ens.q[i], cs)
+    m, r_cm_B, I_B = ens.mass_properties(i, m_tank)
+    dirs = ens.thrust_directions(i, ens.gimbal[i] + e)
     o = ens.evaluate(
-        i, t + e, r, ens.v_I[i], ens.w_I[i], ens.q[i], ens.m_tank[i], ens.gust_B[i] + e, dirs, m, r_cm_B, I_B, env,
-        t + e,
+        i, t + e, r, v, ens.w_I[i] + e, ens.q[i], m_tank, ens.gust_B[i] + e, dirs, m, r_cm_B, I_B, env, t + e,
     )  # fmt: skip
     return o.dv[0] + o.dw[1] + o.dq[2] + o.alpha + o.q_dyn + o.thrust + env.rho
 
