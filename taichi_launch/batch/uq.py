@@ -99,19 +99,12 @@ class SpecError(ValueError):
 
 
 def _stats():
-    """scipy.stats, imported on its first use: its import takes about 0.8 s, which every command
-    paid at start-up (this module is imported with the campaign layer), also the many that draw
-    nothing (a single run, a bad input's one-line error)."""
+    """scipy.stats (with its qmc), imported on its first use: its import takes about 0.8 s,
+    which every command paid at start-up (this module is imported with the campaign layer), also
+    the many that draw nothing (a single run, a bad input's one-line error)."""
     from scipy import stats
 
     return stats
-
-
-def _qmc_module():
-    """scipy.stats.qmc, imported on its first use (see _stats)."""
-    from scipy.stats import qmc
-
-    return qmc
 
 
 def _num(spec: dict, p: str, lo: float | None = None, lo_open: bool = False) -> float:
@@ -295,7 +288,7 @@ def _qmc(cls, d: int, rng: np.random.Generator, **kw):
 
 
 def _sobol_points(d: int, n: int, rng: np.random.Generator) -> np.ndarray:
-    eng = _qmc(_qmc_module().Sobol, d, rng, scramble=True)
+    eng = _qmc(_stats().qmc.Sobol, d, rng, scramble=True)
     with warnings.catch_warnings():  # balance properties hold at powers of two; any n is valid
         warnings.simplefilter("ignore", UserWarning)
         return eng.random(n)
@@ -319,7 +312,7 @@ def unit_design(design: str, n: int, names: Sequence[str], seed: int) -> np.ndar
         return np.stack([design_stream(seed, nm).random(n) for nm in names], axis=1)
     order = np.argsort(np.asarray(names, dtype=object).astype(str), kind="stable")
     if design == "lhs":
-        pts = _qmc(_qmc_module().LatinHypercube, d, design_stream(seed, "design.lhs")).random(n)
+        pts = _qmc(_stats().qmc.LatinHypercube, d, design_stream(seed, "design.lhs")).random(n)
     elif design == "sobol":
         pts = _sobol_points(d, n, design_stream(seed, "design.sobol"))
     else:

@@ -611,7 +611,7 @@ def compare_math(members: int, steps: int, rounds: int, out_dir: Path) -> pd.Dat
 
 
 _LANES_CHILD = r"""
-import json, re, sys, time
+import json, sys
 from pathlib import Path
 n, t_state, reps, rounds = int(sys.argv[1]), float(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
 lanes = tuple(int(k) for k in sys.argv[5].split(","))
@@ -625,8 +625,7 @@ res = profiling.time_lanes(s._ens, n, t_state, reps, rounds, lanes)
 ops = []
 for f in sorted(Path(".").glob("*llvm_ir_optimized*.ll")):  # in compile order: the lane counts' order
     ll = f.read_text()
-    names = re.findall(r"^define\s[^@]*@(\w+?)_c\d+_\d+_kernel", ll, flags=re.M)
-    if names and names[0] == "stage_blocks":
+    if roofline.kernel_name(ll) == "stage_blocks":
         ops.append(roofline.count_ops(ll))
 print(json.dumps({"math": polymath.MODE, "res": {str(k): v for k, v in res.items()}, "ops": ops}))
 """

@@ -242,9 +242,8 @@ def time_lanes(ens, n: int, t: float, reps: int, rounds: int, lanes=(1, 4, 8)) -
     the lane counts alternating in each of ``rounds`` rounds after one compiling launch each:
     {lanes: (median s per member-call, [every round's s per member-call], compile s, largest
     relative difference of the members' sums from the first lane count's [-], distinct member
-    sums [-])}. ens: an
-    Ensemble whose first n members (n a multiple of every lane count) fly at t [s]. The
-    difference shows that a block computes each member's own derivative (the same inlined
+    sums [-])}. ens: an Ensemble whose first n members (n a multiple of every lane count) fly at
+    t [s]. The difference shows that a block computes each member's own derivative (the same inlined
     function; a packed instruction may round or contract differently)."""
     import numpy as np
 

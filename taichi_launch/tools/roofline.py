@@ -45,6 +45,12 @@ def count_ops(ll: str) -> dict:
     functions, i.e. loops whose bodies are counted once.
     """
     out = {"flops": 0, "vector_flops": 0, "div": 0, "sqrt": 0, "transcendental": 0, "loops": 0}
+
+    def add_flops(flops: int, width: int) -> None:
+        out["flops"] += flops
+        if width > 1:
+            out["vector_flops"] += flops
+
     in_body = False
     labels: set[str] = set()
     for line in ll.splitlines():
@@ -64,8 +70,7 @@ def count_ops(ll: str) -> dict:
         m = _BINOP.search(line)
         if m:
             width = int(m.group(2) or 1)
-            out["flops"] += width
-            out["vector_flops"] += width if width > 1 else 0
+            add_flops(width, width)
             if m.group(1) == "fdiv":
                 out["div"] += width
             continue
@@ -75,11 +80,9 @@ def count_ops(ll: str) -> dict:
             lanes = re.search(r"\.v(\d+)f64", name)
             width = int(lanes.group(1)) if lanes else 1
             if name.startswith(("llvm.fma.", "llvm.fmuladd.")) and name.endswith("f64"):
-                out["flops"] += 2 * width
-                out["vector_flops"] += 2 * width if width > 1 else 0
+                add_flops(2 * width, width)
             elif name.startswith("llvm.sqrt.") and name.endswith("f64"):
-                out["flops"] += width
-                out["vector_flops"] += width if width > 1 else 0
+                add_flops(width, width)
                 out["sqrt"] += width
             elif name in _LIBM:
                 out["transcendental"] += 1
@@ -108,6 +111,13 @@ for name, kern in profile.KERNELS.items():
 """
 
 
+def kernel_name(ll: str) -> str | None:
+    """The Python name of the Taichi kernel whose optimised LLVM IR module ``ll`` is (its first
+    ``define ... @<name>_c<k>_<j>_kernel...``), None for a module of no kernel."""
+    names = re.findall(r"^define\s[^@]*@(\w+?)_c\d+_\d+_kernel", ll, flags=re.M)
+    return names[0] if names else None
+
+
 def microkernel_ops() -> dict[str, dict]:
     """Host-only. Operation counts (count_ops) of ONE call of each profile microkernel's part:
     the counts of the microkernel compiled with 1 call per member minus those with 0 calls (the
@@ -123,9 +133,9 @@ def microkernel_ops() -> dict[str, dict]:
         found: dict[str, list[dict]] = {}
         for f in sorted(Path(tmp).glob("*llvm_ir_optimized*.ll")):  # in compile order
             ll = f.read_text()
-            names = re.findall(r"^define\s[^@]*@(\w+?)_c\d+_\d+_kernel", ll, flags=re.M)
-            if names and (names[0] in by_name or names[0] == "advance"):
-                found.setdefault(by_name.get(names[0], "advance"), []).append(count_ops(ll))
+            name = kernel_name(ll)
+            if name in by_name or name == "advance":
+                found.setdefault(by_name.get(name, "advance"), []).append(count_ops(ll))
     out: dict[str, dict] = {"advance": found["advance"][0]}
     for part, counts in found.items():
         if part == "advance":
