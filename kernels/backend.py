@@ -71,9 +71,11 @@ class Session:
     def run(self, setup, progress=None) -> F.RawResults:
         t0 = time.perf_counter()
         sys = S.build_system(setup)
-        state = S.initial_state(setup, sys)
         hm = setup.history_members
         ens, built = self._ensemble(sys, setup.n, hm.size)
+        # the big variables (the binned envelopes, 73 kB a member) start at their declared value:
+        # filled on the device, never allocated on the host for the upload (Ensemble.state_values)
+        state = S.initial_state(setup, sys, tuple(v.name for v in S.STATE_VARS if v not in ens.big_vars))
         n_active = ens.load(sys, setup.members, state, hm)
         t1 = time.perf_counter()
         n_total = F.n_samples(sys)

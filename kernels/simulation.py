@@ -160,8 +160,20 @@ def _elem(f) -> tuple[int, ...]:
     return () if not hasattr(f, "n") else ((f.n,) if f.ndim == 1 else (f.n, f.m))
 
 
+@ti.func
+def _is_init(x, init):
+    """1 where x equals init (NaN matching NaN), else 0 (i32)."""
+    same = 0
+    if x == init or (not (x == x) and not (init == init)):
+        same = 1
+    return same
+
+
 def _all_init(arr: np.ndarray, init: float) -> bool:
-    """Host-only. Whether every element of arr equals init (NaN matching NaN)."""
+    """Host-only. Whether every element of arr equals init (NaN matching NaN); a broadcast of
+    one value (all strides 0, e.g. a big variable Ensemble.store_state left at init) by that one."""
+    if arr.size and not any(arr.strides):
+        arr = np.asarray(arr[(0,) * arr.ndim]).reshape(1)
     return bool(np.isnan(arr).all()) if np.isnan(init) else bool((arr == init).all())
 
 
@@ -426,16 +438,17 @@ class Ensemble:
     def state_values(self, s, pad) -> dict[str, np.ndarray]:
         """Host-only. The padded arrays of a State's small variables (padded slots: stopped,
         identity attitude), for the packed upload; the big ones (``big_vars``: the binned
-        envelopes) are copied here, or filled in place while still at their declared initial
-        value (~19 kB a member not uploaded)."""
+        envelopes) are copied here, or filled in place where the State leaves them out (a partial
+        State, system.empty_state) or they are still at their declared initial value (73 kB a
+        member not uploaded for the default envelopes)."""
         m = s.q.shape[0]
         out = {}
         for v in self.state_vars:
-            arr = getattr(s, v.name)
-            arr = arr.astype(np.float64 if v.dtype == "f64" else np.int32, copy=False)
-            if v in self.big_vars and _all_init(arr, v.init):
-                getattr(self, v.name).fill(v.init)
+            arr = getattr(s, v.name, None)
+            if v in self.big_vars and (arr is None or _all_init(arr, v.init)):
+                getattr(self, v.name).fill(v.init)  # left out of a partial State, or at its init value
                 continue
+            arr = arr.astype(np.float64 if v.dtype == "f64" else np.int32, copy=False)
             out[v.name] = pad(arr, BURNOUT) if v.name == "status" else pad(arr)
             if v.name == "q":
                 out[v.name][m:, 0] = 1.0
@@ -455,12 +468,33 @@ class Ensemble:
             shape = (m, *S.var_shape(v, self.sys))
             f = getattr(self, v.name)
             if v.name not in arrays and v.dtype == "f64" and _elem(f) == () and f.shape[1:] == shape[1:]:
-                arr = np.empty(shape)  # a big variable: the active members' rows only, in place
+                # a big variable: still at its init value on every active member (the window never
+                # opened), a read-only broadcast of that value; else the active rows, in place
+                if self._rows_at(f, m, v.init) == m:  # the slots beyond m are not stepped
+                    setattr(s, v.name, np.broadcast_to(np.float64(v.init), shape))
+                    continue
+                arr = np.empty(shape)
                 self._rows(f, arr)
                 setattr(s, v.name, arr)
                 continue
             arr = arrays[v.name] if v.name in arrays else f.to_numpy()
             setattr(s, v.name, arr[:m].reshape(shape).astype(np.float64 if v.dtype == "f64" else np.int64))
+
+    @ti.kernel
+    def _rows_at(self, f: ti.template(), m: ti.i32, init: ti.f64) -> ti.i32:
+        """How many of the first m members' rows of the f64 field f (first axis the member) hold
+        init in every element (NaN matching NaN)."""
+        count = 0
+        for i in range(m):
+            same = 1
+            if ti.static(len(f.shape) == 2):
+                for a in range(f.shape[1]):
+                    same &= _is_init(f[i, a], init)
+            else:
+                for a, b in ti.ndrange(f.shape[1], f.shape[2]):
+                    same &= _is_init(f[i, a, b], init)
+            count += same
+        return count
 
     @ti.kernel
     def _rows(self, f: ti.template(), out: ti.types.ndarray(dtype=ti.f64)):

@@ -78,6 +78,31 @@ def test_tables_constants_and_member_inputs_read_back_equal(loaded):
     np.testing.assert_array_equal(ens.hslot.to_numpy()[:2], [0, -1])
 
 
+def test_big_variables_left_out_start_at_init_and_untouched_ones_come_back_as_a_broadcast(loaded):
+    """The backend's upload leaves the binned envelopes (73 kB a member) out of its partial State
+    (kernels.backend.Session.run): the fields are filled with the declared value on the device,
+    also over what an earlier load left there (the fixture's random env_min), and store_state
+    returns a big variable still at that value on every member as a read-only broadcast (no
+    download), one that differs anywhere as the members' rows."""
+    sys, setup, state, ens, _ = loaded
+    big = {v.name for v in ens.big_vars}
+    assert np.isfinite(ens.env_min.to_numpy()[:5]).any()  # the earlier load's random values
+    partial = S.initial_state(setup, sys, tuple(v.name for v in S.STATE_VARS if v.name not in big))
+    ens.load(sys, setup.members, partial, np.arange(1))
+    back = S.empty_state(5, sys)
+    ens.store_state(back)
+    for name in big:
+        got = getattr(back, name)
+        assert got.shape == getattr(state, name).shape and np.isnan(got).all(), name
+        assert not got.flags.writeable and not any(got.strides), name  # a broadcast, not a download
+    touched = S.initial_state(setup, sys, tuple(v.name for v in S.STATE_VARS if v.name != "env_max"))
+    touched.env_min[3, 7, 2] = -1.5  # one element of one member off its init value
+    ens.load(sys, setup.members, touched, np.arange(1))
+    ens.store_state(back)
+    assert back.env_min.flags.writeable and back.env_min[3, 7, 2] == -1.5
+    assert np.isnan(np.delete(back.env_min.reshape(-1), np.ravel_multi_index((3, 7, 2), back.env_min.shape))).all()
+
+
 def test_a_field_of_another_type_is_refused(ti_cpu):
     import taichi as ti
 
