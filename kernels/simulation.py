@@ -464,13 +464,15 @@ class Ensemble:
         bufs = (np.empty(sizes[0], dtype=np.float64), np.empty(sizes[1], dtype=np.int32))
         self._get("state", *bufs)
         arrays = unpack(where, bufs)
+        # the big variables (the binned envelopes) still at their init value on every active
+        # member (no window opened): read-only broadcasts of it, no download
+        untouched = bool(self.big_vars) and self._untouched(m) == m
         for v in self.state_vars:
             shape = (m, *S.var_shape(v, self.sys))
             f = getattr(self, v.name)
             if v.name not in arrays and v.dtype == "f64" and _elem(f) == () and f.shape[1:] == shape[1:]:
-                # a big variable: still at its init value on every active member (the window never
-                # opened), a read-only broadcast of that value; else the active rows, in place
-                if self._rows_at(f, m, v.init) == m:  # the slots beyond m are not stepped
+                # a big variable: the active rows, in place (the slots beyond m are not stepped)
+                if untouched:
                     setattr(s, v.name, np.broadcast_to(np.float64(v.init), shape))
                     continue
                 arr = np.empty(shape)
@@ -481,18 +483,23 @@ class Ensemble:
             setattr(s, v.name, arr[:m].reshape(shape).astype(np.float64 if v.dtype == "f64" else np.int64))
 
     @ti.kernel
-    def _rows_at(self, f: ti.template(), m: ti.i32, init: ti.f64) -> ti.i32:
-        """How many of the first m members' rows of the f64 field f (first axis the member) hold
-        init in every element (NaN matching NaN)."""
+    def _untouched(self, m: ti.i32) -> ti.i32:
+        """How many of the first m members hold every big scalar variable's declared init value
+        in all its elements (NaN matching NaN): one kernel for all of them (one compile an
+        Ensemble, 0.09 s)."""
         count = 0
         for i in range(m):
             same = 1
-            if ti.static(len(f.shape) == 2):
-                for a in range(f.shape[1]):
-                    same &= _is_init(f[i, a], init)
-            else:
-                for a, b in ti.ndrange(f.shape[1], f.shape[2]):
-                    same &= _is_init(f[i, a, b], init)
+            for j in ti.static(range(len(self.big_vars))):
+                f, init = ti.static(getattr(self, self.big_vars[j].name), float(self.big_vars[j].init))
+                if ti.static(_elem(f) != ()):  # a vector field: never broadcast (store_state)
+                    pass
+                elif ti.static(len(f.shape) == 2):
+                    for a in range(f.shape[1]):
+                        same &= _is_init(f[i, a], init)
+                else:
+                    for a, b in ti.ndrange(f.shape[1], f.shape[2]):
+                        same &= _is_init(f[i, a, b], init)
             count += same
         return count
 
