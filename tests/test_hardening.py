@@ -397,6 +397,20 @@ def test_the_cli_says_what_was_left_out(tmp_path, capsys):
     rc, err, _ = _main(["campaign", CAMP, *SMALL, *outside, "--out", tmp_path / "outside"], capsys)
     assert rc == 0
     assert any("outside the envelopes' bins" in e and "altitude:" in e for e in err), err
+    # the reports: no empty box plots, histograms or scatter plots where no member has a peak, and
+    # no figure of an earlier report left in figures/
+    from taichi_launch.analysis.report import NO_PEAKS
+
+    peak_figures = {"box_angles.png", "box_loads.png", "box_moments.png", "histograms.png", "scatter.png"}
+    (tmp_path / "never" / "figures").mkdir()
+    (tmp_path / "never" / "figures" / "box_angles.png").write_bytes(b"an earlier report's")  # removed
+    for folder, opened in (("never", False), ("outside", True)):
+        rc, err, _ = _main(["report", tmp_path / folder, "-q"], capsys)
+        assert rc == 0, err
+        figures = {f.name for f in (tmp_path / folder / "figures").glob("*.png")}
+        said = NO_PEAKS in (tmp_path / folder / "report.html").read_text()
+        assert (figures >= peak_figures - {"scatter.png"}, said) == (opened, not opened), (folder, figures)
+        assert opened or not figures & peak_figures, figures
 
 
 def test_the_full_disk_message_names_the_folder_and_its_own_free_space(tmp_path):

@@ -679,21 +679,45 @@ def _mc_blocks(
     dispersed = [d for d in dispersed if d not in CATEGORICAL_CONSTANTS]
     if len(dispersed) > (1 if "seed" in dispersed else 0):
         blocks.append(_input_table(used, [d for d in dispersed if d != "seed"]))
-    blocks += _boxplot_blocks(peaks, fig_dir)
-    blocks += _category_blocks(used, peaks, categories, fig_dir)
+    drawn = any(np.isfinite(v).any() for v in peaks.values())  # else nothing to draw: no figure
+    if drawn:
+        blocks += _boxplot_blocks(peaks, fig_dir)
+        blocks += _category_blocks(used, peaks, categories, fig_dir)
+    else:
+        blocks.append(Text(NO_PEAKS))
     blocks += _stat_tables(disp, conf, used)
     blocks += _clock_blocks(used)
     blocks += _stage_blocks(used, qs)
     blocks += _upper_bound_blocks(summary, qs, probs, conf, statuses)
     blocks += _driver_blocks(summary, dispersed, qs, conf, statuses, fig_dir)
     blocks += _tail_blocks(summary, dispersed + [f"{c}_name" for c in categories], statuses)
-    blocks += _histogram_blocks(peaks, disp, fig_dir)
+    if drawn:
+        blocks += _histogram_blocks(peaks, disp, fig_dir)
     blocks += _convergence_blocks(peaks, conf, fig_dir)
-    blocks += _scatter_blocks(used, peaks, dispersed, fig_dir)
+    if drawn:
+        blocks += _scatter_blocks(used, peaks, dispersed, fig_dir)
     blocks += _binned_envelope_blocks(envelopes, used, max(probs), fig_dir)
     blocks += running_load_blocks(used, conf, fig_dir)
     blocks += _envelope_blocks(history, used, fig_dir)
     return blocks
+
+
+#: What the Monte Carlo section says instead of its box plots, histograms and scatter plots when no member used
+#: has a finite peak of any quantity (the analysis window never opened for them).
+NO_PEAKS = (
+    "No box plots, histograms or scatter plots: no member used has a finite peak of any quantity "
+    "(the analysis window never opened for them; its rule is stated with the statistics below and "
+    "in the campaign definition)."
+)
+
+
+def remove_stale_figures(fig_dir: Path, drawn: set[str]) -> None:
+    """Delete the PNG files of fig_dir whose names are not in ``drawn`` (an earlier report's
+    figures that this one does not draw, e.g. box plots of peaks that no member has now), so that
+    figures/ holds what the report shows."""
+    for stale in sorted(p for p in Path(fig_dir).glob("*.png") if p.name not in drawn):
+        stale.unlink()
+        log.debug("report: removed %s (an earlier report's figure, not drawn this time)", stale)
 
 
 def _input_table(used, params) -> Table:
@@ -1290,6 +1314,7 @@ def build_report(
     storage.atomic_write_text(md_path, render_markdown(blocks))
     title = str(_info_get(info, "name", "campaign", default="campaign report"))
     storage.atomic_write_text(html_path, render_html(blocks, title))
+    remove_stale_figures(fig_dir, {Path(b.src).name for b in blocks if isinstance(b, Figure)})
     log.debug("report: written %s, %s and the tables' CSV in %s (%.2f s in all)", html_path, md_path.name, tab_dir,
               time.perf_counter() - t_start)  # fmt: skip
     return html_path, md_path

@@ -1147,6 +1147,8 @@ def write_report(
             dest = out_dir / p.relative_to(stage)
             dest.parent.mkdir(exist_ok=True)
             os.replace(p, dest)
+        if (out_dir / "figures").is_dir():
+            report.remove_stale_figures(out_dir / "figures", {p.name for p in moves if p.parent.name == "figures"})
         for sub in ("figures", "tables"):
             if (out_dir / sub).is_dir():
                 storage.fsync_dir(out_dir / sub)
