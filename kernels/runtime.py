@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import functools
 import io
 import logging
 import os
@@ -24,7 +25,8 @@ _FRONTEND_ENV = "TAICHI_LAUNCH_FRONTEND_MEMO"  # "0": Taichi's front end as ship
 def memoize_frontend() -> bool:
     """Memoise two pure steps of Taichi's Python front end that it repeats for every inlined
     call of a ``@ti.func`` (taichi 1.7): reading a function's source (``inspect.getsourcelines``,
-    which tokenises the whole function again at each call site) and formatting the source
+    which tokenises the whole function again at each call site; then its lines' textwrap.fill
+    and the text's dedent, :class:`MemoTextwrap`) and formatting the source
     position of each AST node (``ASTTransformerContext.get_pos_info``: a textwrap of the line and
     its caret hint, ~58,000 times for the ensemble kernel, for the debug info of error messages).
     The ~20,000 positions that are not repeats are formatted with :class:`FastWrapper`, which
@@ -55,8 +57,21 @@ def memoize_frontend() -> bool:
     ctx.get_pos_info = _memo_pos_info(ctx.get_pos_info)
     if getattr(atu, "TextWrapper", None) is textwrap.TextWrapper:
         atu.TextWrapper = FastWrapper
+    if getattr(kernel_impl, "textwrap", None) is textwrap:
+        kernel_impl.textwrap = MemoTextwrap
     kernel_impl._tl_memo = True
     return True
+
+
+class MemoTextwrap:
+    """The two textwrap functions that Taichi's ``_get_tree_and_ctx`` calls each time it inlines
+    a ``@ti.func`` (taichi 1.7: ``textwrap.fill`` of every source line at width 9999, then
+    ``textwrap.dedent`` of the function's text, ~1,550 times for the ensemble kernel: 0.7 s of a
+    5 s warm build), each computed once per argument: pure functions of strings, so the same
+    strings (tests/test_runtime.py compares them with textwrap's on every line of this package)."""
+
+    fill = staticmethod(functools.lru_cache(maxsize=None)(textwrap.fill))
+    dedent = staticmethod(functools.lru_cache(maxsize=None)(textwrap.dedent))
 
 
 class FastWrapper(textwrap.TextWrapper):

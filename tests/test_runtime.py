@@ -144,6 +144,31 @@ def test_fast_wrapper_is_textwrap():
     assert all(indented.wrap(s) == textwrap.TextWrapper(width=80, initial_indent="> ").wrap(s) for s in cases[:2000])
 
 
+def test_memo_textwrap_gives_textwraps_strings():
+    """The memoised fill and dedent that Taichi's front end calls at each inlined call site
+    (runtime.MemoTextwrap, installed in taichi.lang.kernel_impl by init) give textwrap's own
+    strings for every line of this package and the edge cases (tabs, control characters,
+    non-ASCII), at Taichi's arguments and at others, twice (the second time from the cache),
+    and dedent gives textwrap's text for every source file of the package and its indented form."""
+    import textwrap
+    from pathlib import Path
+
+    from taichi.lang import kernel_impl
+
+    import taichi_launch
+
+    runtime.init("cpu")
+    assert kernel_impl.textwrap is runtime.MemoTextwrap
+    cases = _wrap_cases()
+    for _ in range(2):
+        assert all(runtime.MemoTextwrap.fill(s, tabsize=4, width=9999) == textwrap.fill(s, tabsize=4, width=9999)
+                   for s in cases)  # fmt: skip
+        assert all(runtime.MemoTextwrap.fill(s, width=30) == textwrap.fill(s, width=30) for s in cases[:3000])
+    texts = [p.read_text(encoding="utf-8") for p in sorted(Path(taichi_launch.__file__).parent.rglob("*.py"))]
+    texts += [textwrap.indent(t, "    ") for t in texts] + ["\t  x\n\t  y", "  a\n\n    b", ""]
+    assert all(runtime.MemoTextwrap.dedent(t) == textwrap.dedent(t) for t in texts)
+
+
 def test_pos_info_same_with_textwrap(monkeypatch):
     """Taichi's get_pos_info gives the same strings with FastWrapper as with textwrap's wrapper,
     for every node of a kernel."""
