@@ -211,6 +211,23 @@ def test_mc_subsamples_scatter_and_filters_envelopes(mc):
     assert f"Envelopes of the time histories ({used_hist} members with recorded histories)" in md
 
 
+def test_mc_without_a_member_used_draws_no_peak_figures(tmp_path):
+    """Every member diverged: no box plots, histograms or scatter plots of the peaks (they would
+    be empty axes), the line that says why instead, and no figure of an earlier report left in
+    figures/ (report.remove_stale_figures)."""
+    members = make_members(6, seed=np.arange(6, dtype=np.uint64), k_sigma=np.linspace(0.8, 1.2, 6))
+    res = synthetic(members, n_hist=2, samples=60)
+    res.summary["status"] = "diverged"
+    (tmp_path / "figures").mkdir()
+    (tmp_path / "figures" / "box_angles.png").write_bytes(b"an earlier report's")
+    _, md_path = report.build_report(res.summary, res.history, _mc_info(6), tmp_path)
+    md = md_path.read_text(encoding="utf-8")
+    assert report.NO_MEMBERS in md and report.NO_PEAKS not in md
+    figures = {p.name for p in (tmp_path / "figures").glob("*.png")}
+    assert not figures & {"box_angles.png", "box_loads.png", "box_moments.png", "histograms.png", "scatter.png"}
+    assert all(f"figures/{name}" in md for name in figures)  # what is left is what the report shows
+
+
 def test_mc_header_counts(mc):
     res, _, _, md = mc
     s = res.summary

@@ -684,7 +684,7 @@ def _mc_blocks(
         blocks += _boxplot_blocks(peaks, fig_dir)
         blocks += _category_blocks(used, peaks, categories, fig_dir)
     else:
-        blocks.append(Text(NO_PEAKS))
+        blocks.append(Text(NO_PEAKS if len(used) else NO_MEMBERS))
     blocks += _stat_tables(disp, conf, used)
     blocks += _clock_blocks(used)
     blocks += _stage_blocks(used, qs)
@@ -708,6 +708,11 @@ NO_PEAKS = (
     "No box plots, histograms or scatter plots: no member used has a finite peak of any quantity "
     "(the analysis window never opened for them; its rule is stated with the statistics below and "
     "in the campaign definition)."
+)
+#: ... and when no member is used for the statistics at all (every one excluded by its status).
+NO_MEMBERS = (
+    "No box plots, histograms or scatter plots: no member is used for the statistics (every member's "
+    "status excludes it; see the member status table)."
 )
 
 
