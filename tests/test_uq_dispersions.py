@@ -317,12 +317,14 @@ def test_bad_new_dispersions_name_the_key(tmp_path, override, key):
 @pytest.mark.slow
 def test_campaign_runs_and_reports_the_profiles(tmp_path):
     """numpy, two chunks, through the runner and the report: the summary records each member's
-    profile, the report shows the peaks by profile and the drivers leave the category out."""
+    profile, the report shows the peaks by profile (the window open from lift-off: 3 s of flight
+    never reach the default window's 20 kPa) and the drivers leave the category out."""
     import pandas as pd
 
     from taichi_launch.batch.run import run_campaign
 
-    c = _campaign(tmp_path, members=8, design="mc", chunk=4, duration=3.0)
+    lift_off = ["window.start_q_dyn_pa=0.0", "window.end_q_dyn_pa=0.0"]
+    c = _campaign(tmp_path, members=8, design="mc", chunk=4, duration=3.0, overrides=lift_off)
     out = tmp_path / "out"
     run_campaign(c, out, backend="numpy", show_progress=False)
     s = pd.read_parquet(out / "summary.parquet")

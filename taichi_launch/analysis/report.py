@@ -682,9 +682,9 @@ def _mc_blocks(
     drawn = any(np.isfinite(v).any() for v in peaks.values())  # else nothing to draw: no figure
     if drawn:
         blocks += _boxplot_blocks(peaks, fig_dir)
-        blocks += _category_blocks(used, peaks, categories, fig_dir)
     else:
         blocks.append(Text(NO_PEAKS if len(used) else NO_MEMBERS))
+    blocks += _category_blocks(used, peaks, categories, fig_dir, drawn)
     blocks += _stat_tables(disp, conf, used)
     blocks += _clock_blocks(used)
     blocks += _stage_blocks(used, qs)
@@ -777,10 +777,11 @@ def _boxplot_blocks(peaks, fig_dir) -> list:
     ]
 
 
-def _category_blocks(used, peaks, categories, fig_dir) -> list:
+def _category_blocks(used, peaks, categories, fig_dir, drawn: bool = True) -> list:
     """Per value of each categorical input (a wind profile: its ``<c>_name`` label where the
     summary has one): member counts and peak medians / maxima, and boxplots of the peaks by
-    category. ``peaks``: {quantity: (N,) display values of the members ``used``}."""
+    category (not where no member has a peak: ``drawn`` False). ``peaks``: {quantity: (N,)
+    display values of the members ``used``}."""
     blocks: list = []
     for c in categories:
         label = f"{c}_name" if f"{c}_name" in used else c
@@ -798,26 +799,30 @@ def _category_blocks(used, peaks, categories, fig_dir) -> list:
             rows.append(row)
         tab = pd.DataFrame(rows)
         stem = c.replace(".", "_")
-        qs = [q for q in ("q_dyn", "alpha_tot", "q_alpha_tot", "f_y") if q in peaks]
-        path = plots.boxplot_panels(
-            [(_unit_label(q, "peak "), {k: peaks[q][keys == k] for k in order}) for q in qs],
-            fig_dir / f"box_by_{stem}.png",
-            f"Peaks by {label}",
-        )
-        blocks += [
+        blocks.append(
             Table(
                 f"Peaks by {label} (a categorical input: grouped, not correlated)",
                 _formatted(tab),
                 "members: how many of the members used flew it; median and max of each peak over them.",
                 data=tab,
                 csv=f"peaks_by_{stem}.csv",
-            ),
+            )
+        )
+        if not drawn:
+            continue
+        qs = [q for q in ("q_dyn", "alpha_tot", "q_alpha_tot", "f_y") if q in peaks]
+        path = plots.boxplot_panels(
+            [(_unit_label(q, "peak "), {k: peaks[q][keys == k] for k in order}) for q in qs],
+            fig_dir / f"box_by_{stem}.png",
+            f"Peaks by {label}",
+        )
+        blocks.append(
             Figure(
                 f"figures/{path.name}",
                 f"Dispersion of the peaks for each {label}",
                 "one box per category over the members that flew it (box = IQR, line = median, whiskers = 1.5 IQR).",
-            ),
-        ]
+            )
+        )
     return blocks
 
 
