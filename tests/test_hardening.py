@@ -400,6 +400,7 @@ def test_the_cli_says_what_was_left_out(tmp_path, capsys):
     # the reports: no empty box plots, histograms or scatter plots where no member has a peak, and
     # no figure of an earlier report left in figures/
     from taichi_launch.analysis.report import NO_PEAKS
+    from taichi_launch.analysis.report_loads import NO_BINS
 
     peak_figures = {"box_angles.png", "box_loads.png", "box_moments.png", "histograms.png", "scatter.png"}
     (tmp_path / "never" / "figures").mkdir()
@@ -408,7 +409,9 @@ def test_the_cli_says_what_was_left_out(tmp_path, capsys):
         rc, err, _ = _main(["report", tmp_path / folder, "-q"], capsys)
         assert rc == 0, err
         figures = {f.name for f in (tmp_path / folder / "figures").glob("*.png")}
-        said = NO_PEAKS in (tmp_path / folder / "report.html").read_text()
+        page = (tmp_path / folder / "report.html").read_text()
+        said = NO_PEAKS in page
+        assert (NO_BINS in page) == (not opened) and "made by an older version" not in page, folder
         assert (figures >= peak_figures - {"scatter.png"}, said) == (opened, not opened), (folder, figures)
         assert opened or not figures & peak_figures, figures
 

@@ -207,9 +207,20 @@ def envelope_band_tables(envelopes, members, p: float) -> dict[str, pd.DataFrame
     return out
 
 
+#: The binned envelopes' line where the folder has them but no member reached a bin (each bin
+#: fills only with steps inside the analysis window).
+NO_BINS = (
+    "No binned envelopes: no member reached a bin (a bin fills with the steps inside the analysis "
+    "window that fall in its range: the window never opened, or every such step was outside the "
+    "ranges of the bins, [envelopes])."
+)
+
+
 def _binned_envelope_blocks(envelopes, used, p: float, fig_dir) -> list:
-    if envelopes is None or len(envelopes) == 0:
+    if envelopes is None:
         return [Text("No binned envelopes were saved in this folder (made by an older version): none shown.")]
+    if len(envelopes) == 0:
+        return [Text(NO_BINS)]
     members = used["member"].to_numpy()
     envelopes, cover = st.resize_envelopes(envelopes, members)
     tables = envelope_band_tables(envelopes, members, p)
