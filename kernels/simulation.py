@@ -486,20 +486,24 @@ class Ensemble:
     def _untouched(self, m: ti.i32) -> ti.i32:
         """How many of the first m members hold every big scalar variable's declared init value
         in all its elements (NaN matching NaN): one kernel for all of them (one compile an
-        Ensemble, 0.09 s)."""
+        Ensemble, 0.09 s). A member's scan stops at its first element off init, so a run whose
+        window opened does not read every row twice (here, then in the download)."""
         count = 0
         for i in range(m):
             same = 1
             for j in ti.static(range(len(self.big_vars))):
                 f, init = ti.static(getattr(self, self.big_vars[j].name), float(self.big_vars[j].init))
-                if ti.static(_elem(f) != ()):  # a vector field: never broadcast (store_state)
-                    pass
-                elif ti.static(len(f.shape) == 2):
+                if ti.static(_elem(f) == () and len(f.shape) in (2, 3)):  # vector fields: never broadcast
                     for a in range(f.shape[1]):
-                        same &= _is_init(f[i, a], init)
-                else:
-                    for a, b in ti.ndrange(f.shape[1], f.shape[2]):
-                        same &= _is_init(f[i, a, b], init)
+                        if ti.static(len(f.shape) == 2):
+                            same &= _is_init(f[i, a], init)
+                        else:
+                            for b in range(f.shape[2]):
+                                same &= _is_init(f[i, a, b], init)
+                                if same == 0:
+                                    break
+                        if same == 0:
+                            break
             count += same
         return count
 

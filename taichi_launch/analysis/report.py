@@ -706,8 +706,8 @@ def _mc_blocks(
 #: has a finite peak of any quantity (the analysis window never opened for them).
 NO_PEAKS = (
     "No box plots, histograms or scatter plots: no member used has a finite peak of any quantity "
-    "(the analysis window never opened for them; its rule is stated with the statistics below and "
-    "in the campaign definition)."
+    "(the analysis window never opened for them; its rule is stated in the header above and in "
+    "the campaign definition)."
 )
 #: ... and when no member is used for the statistics at all (every one excluded by its status).
 NO_MEMBERS = (
