@@ -7,13 +7,15 @@ from taichi_launch.tools import bench
 
 
 def test_end_to_end_runs_the_campaign_cold_then_warm():
-    """Two fresh processes of `taichi-launch campaign mc_seed` (4 members) on one new offline
-    cache: the cold run compiles, so its first window takes longer than the warm run's, which
-    loads the cached kernel; each process takes longer than its chunks."""
-    df = bench.end_to_end("mc_seed", members=4, rounds=1)
+    """Two fresh processes of `taichi-launch campaign mc_seed` (4 members flown 2 s, no report)
+    on one new offline cache: the cold run compiles its kernels into the cache, the warm run
+    finds every one of them there (it adds no kernel file); each process takes longer than its
+    chunks, and the rows carry what the command was given."""
+    sets = ["--set", "simulation.duration_s=2", "--no-report"]
+    df = bench.end_to_end("mc_seed", members=4, rounds=1, extra_args=sets)
     assert list(df.cache) == ["cold", "warm"] and (df.members == 4).all() and (df.campaign == "mc_seed").all()
     cold, warm = df.iloc[0], df.iloc[1]
-    assert cold.first_window_s > warm.first_window_s + 0.5, df
+    assert cold.kernels_compiled > 0 and warm.kernels_compiled == 0, df
     assert (df.wall_s > df.chunks_s).all() and (df.chunks_s >= df.run_s).all() and (df.run_s > 0).all(), df
     assert ((df.other_s - (df.wall_s - df.chunks_s)).abs() < 1e-9).all()
 

@@ -215,7 +215,9 @@ def _burn(dt, constants=None):
 
 @pytest.fixture(scope="module")
 def burns():
-    return _burn(1 / 60), _burn(1 / 120)
+    """The continuity check needs two steps a factor 2 apart; 1/30 and 1/60 s (the default) fly
+    the 13 s in 390 and 780 numpy steps (1/60 and 1/120 s took twice as long)."""
+    return _burn(1 / 30), _burn(1 / 60)
 
 
 def test_mass_non_increasing_and_every_tank_empties(burns):
@@ -230,7 +232,7 @@ def test_liquid_centre_moves_aft_and_the_empty_vehicle_is_its_structure(burns, v
     lox = vehicle.tanks[1]
     dx, _ = mass.liquid_column(tanks[:, 0, 1], lox.radius_m, lox.length_m, lox.density, 0.0)
     burning = tanks[1:, 0, 1] < tanks[:-1, 0, 1]
-    assert burning.sum() > 500 and np.all(np.diff(dx)[burning] < 0.0)
+    assert burning.sum() > 250 and np.all(np.diff(dx)[burning] < 0.0)
     assert dx[-1] == -lox.length_m / 2
     body = vehicle.bodies[0]
     np.testing.assert_allclose(r_cm[-1, 0], body.com_B, rtol=0, atol=1e-14)
@@ -252,19 +254,19 @@ def _jump_free(coarse, fine):
 
 
 def test_centre_of_mass_and_inertia_continuous_while_burning(burns):
-    (_, (m60, r60, I60)), (_, (m120, r120, I120)) = burns
-    for coarse, fine in ((m60, m120), (r60, r120), (I60, I120)):
+    (_, (m30, r30, I30)), (_, (m60, r60, I60)) = burns
+    for coarse, fine in ((m30, m60), (r30, r60), (I30, I60)):
         ratio = _jump_free(coarse, fine)
         assert ratio.size and np.all((ratio > 1.9) & (ratio < 2.1)), ratio
 
 
 def test_the_continuity_check_catches_a_jump(burns):
     """The same check on a series with a fabricated 1 mm step in the centre of mass fails."""
-    (_, (_, r60, _)), (_, (_, r120, _)) = burns
-    jump60, jump120 = r60.copy(), r120.copy()
+    (_, (_, r30, _)), (_, (_, r60, _)) = burns
+    jump30, jump60 = r30.copy(), r60.copy()
+    jump30[len(r30) // 2 :, :, 0] += 1e-3
     jump60[len(r60) // 2 :, :, 0] += 1e-3
-    jump120[len(r120) // 2 :, :, 0] += 1e-3
-    ratio = _jump_free(jump60, jump120)
+    ratio = _jump_free(jump30, jump60)
     assert not np.all((ratio > 1.9) & (ratio < 2.1))
 
 

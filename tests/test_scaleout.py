@@ -23,7 +23,7 @@ seed = 16
 model = "milspec"
 seed = "per_member"
 [simulation]
-duration_s = 2.0
+duration_s = 1.0
 [initial]
 velocity_mps = [50.0, 0.0, 0.0]
 [outputs]
@@ -107,7 +107,7 @@ def test_dask_local_cluster_is_bit_identical_and_survives_a_killed_worker(serial
     for name in TABLES:
         pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "dask" / name), pd.read_parquet(out / name))
     # a real SIGKILL of one worker process while its chunks run: Dask runs them elsewhere
-    # (the serial run's members, a chunk each: ~1 s of numpy per chunk)
+    # (the serial run's members, a chunk each: ~0.5 s of numpy per chunk)
     c6 = _campaign(tmp_path, members=12, chunk=1, extra="")
     pids = list(dask_client.run(os.getpid).values())
     seen = {}

@@ -293,27 +293,33 @@ def _machine() -> str:
     return f"{roofline.detect_host().name}, {platform.machine()}, {os.cpu_count()} CPUs, {platform.platform()}"
 
 
-def end_to_end(name: str, members: int | None, rounds: int) -> pd.DataFrame:
+def end_to_end(name: str, members: int | None, rounds: int, extra_args=()) -> pd.DataFrame:
     """Host-only. A campaign as a user runs it: ``taichi-launch campaign NAME`` (its report
     included) in a fresh interpreter on an empty Taichi offline cache ("cold"), then again on
     the cache that run filled ("warm"), ``rounds`` times, each round with its own new cache.
 
+    extra_args: more arguments of ``campaign`` (e.g. ``--set KEY=VALUE``, ``--no-report``).
     Returns one row per run: round, cache, wall_s (the process, start to exit), chunks_s (the
     chunks, from its manifest), build_s, first_window_s (the compile or the cached kernel's load,
     with the first window), run_s (the chunks' kernel windows), other_s = wall_s - chunks_s
-    (interpreter start, set-up, combining the results, the report), members, machine.
+    (interpreter start, set-up, combining the results, the report), kernels_compiled (the
+    kernels the run added to the offline cache: its ``*.tic`` files; 0 for a run that found
+    every kernel cached), members, machine.
     """
     rows = []
-    extra = ["--members", str(int(members))] if members else []
+    extra = (["--members", str(int(members))] if members else []) + [str(a) for a in extra_args]
     with tempfile.TemporaryDirectory() as tmp:
         for r in range(rounds):
             env = dict(os.environ, TI_OFFLINE_CACHE_FILE_PATH=str(Path(tmp) / f"cache{r}"))
             for label in ("cold", "warm"):
                 folder = Path(tmp) / f"run{r}-{label}"
                 cmd = [sys.executable, "-m", "taichi_launch.cli", "campaign", name, "--out", str(folder)]
+                cache = Path(env["TI_OFFLINE_CACHE_FILE_PATH"])
+                before = len(list(cache.glob("*.tic")))
                 t0 = time.perf_counter()
                 subprocess.run([*cmd, "-q", "--no-progress", *extra], env=env, check=True, capture_output=True)
                 wall = time.perf_counter() - t0
+                compiled = len(list(cache.glob("*.tic"))) - before
                 manifest = json.loads((folder / "manifest.json").read_text())
                 chunks = list(manifest["chunks"].values())
                 chunks_s = float(manifest["wall_s_chunks"])
@@ -328,6 +334,7 @@ def end_to_end(name: str, members: int | None, rounds: int) -> pd.DataFrame:
                         first_window_s=sum(c["first_window"] for c in chunks),
                         run_s=sum(c["run"] for c in chunks),
                         other_s=wall - chunks_s,
+                        kernels_compiled=compiled,
                         members=sum(c["members"] for c in chunks),
                         machine=_machine(),
                     )
