@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from scipy.interpolate import RegularGridInterpolator, interp1d
 
-from taichi_launch.reference.table import at, bracket, bracket_uniform, interp_nd, lerp
+from taichi_launch.reference.table import RowSearch, at, bracket, bracket_uniform, interp_nd, lerp
 
 
 def _grid(rng, n):
@@ -122,6 +122,43 @@ def test_bracket_rows_with_padding_and_counts(rng):
         assert all(np.asarray(a)[q] == b for a, b in zip(got, want))
     with pytest.raises(ValueError, match="row: expected 2 indices"):
         bracket(grid3, 5, 0.5, 1)
+
+
+def test_row_search_is_the_bracket_of_each_row(rng):
+    """RowSearch (one complex-key searchsorted for all rows) against numpy.searchsorted on each
+    row pulled out by hand, and bit for bit against bracket: rows of 7, 0, 5, 1 and 2 points
+    (0 counts as 1) with NaN padding, queries on, between and beyond the grid points, NaN."""
+    counts = np.array([7, 0, 5, 1, 2])  # a row of padding only between others (its NaN is no key)
+    grid = np.full((5, 7), np.nan)
+    for r, k in enumerate(counts):
+        grid[r, :k] = _grid(rng, k)
+    search = RowSearch(grid, counts)
+    row = np.concatenate([rng.integers(0, 5, 600), np.repeat(np.arange(5), 7)])
+    x = np.concatenate([rng.uniform(-6.0, 20.0, 600), grid.ravel()])
+    x[::97] = np.nan
+    got = search.bracket(row, x)
+    want = bracket(grid, np.maximum(counts, 1)[row], x, row)
+    for a, b in zip(got, want):
+        assert a.dtype == b.dtype and np.array_equal(a, b, equal_nan=True)
+    i, i1, w, clamped = got
+    for q in range(x.size):
+        k = max(counts[row[q]], 1)
+        g = grid[row[q], :k]
+        if k == 1:  # a constant: never clamped, weight 0
+            assert (i[q], i1[q], w[q], clamped[q]) == (0, 0, 0.0, False)
+            continue
+        if np.isnan(x[q]):
+            assert i[q] == k - 2 and np.isnan(w[q]) and clamped[q]
+            continue
+        xc = min(max(x[q], g[0]), g[-1])
+        assert i[q] == min(np.searchsorted(g, xc, side="right") - 1, k - 2) and i1[q] == i[q] + 1
+        assert w[q] == (xc - g[i[q]]) / (g[i1[q]] - g[i[q]]) and clamped[q] == (not g[0] <= x[q] <= g[-1])
+    # broadcasting rows against queries, as the aero lookup does ((N, 6) rows, (N, 1) queries)
+    two = search.bracket(np.array([0, 1, 2]), x[:10, None])
+    one = search.bracket(np.full(10, 1), x[:10])
+    assert two[0].shape == (10, 3) and np.array_equal(two[2][:, 1], one[2], equal_nan=True)
+    with pytest.raises(ValueError, match="expected n of shape"):
+        RowSearch(grid, counts[:3])
 
 
 @pytest.mark.parametrize("n", [2, 3, 101])

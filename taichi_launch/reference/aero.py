@@ -123,9 +123,9 @@ def coefficients(
     Vectorised over members and coefficients at once: the Mach bracket of every
     (member, coefficient), then the angle bracket on its two bracketing levels only.
     """
-    C, flag, _ = coefficients_hinted(
-        angle_kind, mach_tab, n_mach, angle_tab, value_tab, n_angle, mach_ref, angle_ref, angle_below,
-        mach, alpha, beta, alpha_tot, base, None,
+    C, flag, _ = _lookup(
+        angle_kind, mach_tab, n_mach, angle_tab, value_tab, n_angle, mach, alpha, beta, alpha_tot, base,
+        with_brackets=False,
     )  # fmt: skip
     return C, flag
 
@@ -155,33 +155,110 @@ def coefficients_hinted(
     hint: brackets to try first, in the same layout (the Taichi twin skips each search whose
     hint is the answer, e.g. the previous RK stage's brackets); a bracket is unique, so the
     results do not depend on it and this evaluation ignores it (None is fine).
+    The searches use the table's :class:`_Plan` (its rows prepared once, table.RowSearch).
     """
+    return _lookup(angle_kind, mach_tab, n_mach, angle_tab, value_tab, n_angle, mach, alpha, beta, alpha_tot, base)
+
+
+def _lookup(angle_kind, mach_tab, n_mach, angle_tab, value_tab, n_angle, mach, alpha, beta, alpha_tot, base,
+            with_brackets=True):  # fmt: skip
+    """:func:`coefficients_hinted`'s C, flag and brackets (None where with_brackets is False)."""
+    plan = _plan(angle_kind, mach_tab, n_mach, angle_tab, value_tab, n_angle, base)
+    mach = np.asarray(mach, dtype=np.float64)
+    # Mach bracket of each (member, coefficient) on the coefficient's own Mach grid: (..., 6)
+    if plan.mach_grid is not None:  # one Mach grid for every defined coefficient: one search
+        j, j1, w, clamped_m = (a[..., None] for a in table.bracket(plan.mach_grid, plan.mach_grid.size, mach))
+        j, j1 = np.broadcast_arrays(j, j1, plan.coef)[:2]
+    else:
+        j, j1, w, clamped_m = plan.mach.bracket(plan.coef, mach[..., None])
+    # angle bracket on the two bracketing levels j, j1 of each coefficient: (..., 6, 2), the
+    # row of (coefficient c, level) being c * M + level
+    level = np.stack([j, j1], axis=-1)
+    rows = plan.coef_rows + level
+    theta = stack_last(alpha, beta, alpha_tot)[..., plan.kind0]  # (..., 6)
+    i, i1, wa, clamped_a = plan.angle.bracket(rows, theta[..., None])
+    c = table.lerp(table.at(plan.values, i, rows), table.at(plan.values, i1, rows), wa)
+    C = table.lerp(c[..., 0], c[..., 1], w)
+    clamped = clamped_m | (clamped_a[..., 0] & (w < 1.0)) | (clamped_a[..., 1] & (w > 0.0))
+    defined = plan.defined
+    brackets = None
+    if with_brackets:
+        brackets = np.concatenate(
+            [np.where(defined, j, 0), np.where(defined, i[..., 0], 0), np.where(plan.upper, i[..., 1], 0)], axis=-1
+        ).astype(np.int32)
+    return np.where(defined, C, 0.0), (clamped & defined).any(axis=-1), brackets
+
+
+class _Plan(NamedTuple):
+    """One aero table's six rows prepared for :func:`coefficients_hinted` (numpy only).
+
+    coef: (6,) int, the rows; kind0: (6,) the angle each reads (0 where undefined);
+    defined: (6,) bool; upper: (6,) bool, defined with more than one Mach level (its upper
+    level's bracket is reported); coef_rows: (6, 1) c * M, the first angle row of each
+    coefficient; values: (6 M, A) the table values by angle row; mach_grid: (n,) the Mach grid
+    every defined coefficient shares (n >= 2), else None; mach: the Mach grids'
+    table.RowSearch (rows c); angle: the angle grids' (rows c * M + level)."""
+
+    coef: np.ndarray
+    kind0: np.ndarray
+    defined: np.ndarray
+    upper: np.ndarray
+    coef_rows: np.ndarray
+    values: np.ndarray
+    mach_grid: np.ndarray | None
+    mach: table.RowSearch
+    angle: table.RowSearch
+
+
+def _plan(angle_kind, mach_tab, n_mach, angle_tab, value_tab, n_angle, base) -> _Plan:
+    """The :class:`_Plan` of rows ``base .. base + 5`` of a (stacked) table, kept while the same
+    table arrays are passed again (_LAST_PLAN: the grids and values by identity, the small
+    index arrays by value: ``AeroTable.arrays()`` makes new int32 copies on every call)."""
+    key = (base, mach_tab, angle_tab, value_tab)
+    small = (np.asarray(angle_kind), np.asarray(n_mach), np.asarray(n_angle))
+    last = _LAST_PLAN[0]  # one read of an immutable pair: safe with threads
+    if (
+        last is not None
+        and all(a is b for a, b in zip(last[0], key))
+        and all(np.array_equal(a, b) for a, b in zip(last[1], small))
+    ):
+        return last[2]
     if base or np.shape(angle_kind)[0] != 6:  # one configuration's six rows of a stacked table
         rows = slice(base, base + 6)
         angle_kind, mach_tab, n_mach, angle_tab, value_tab, n_angle = (
             np.asarray(a)[rows] for a in (angle_kind, mach_tab, n_mach, angle_tab, value_tab, n_angle)
         )
-    mach = np.asarray(mach, dtype=np.float64)
     kind = np.asarray(angle_kind)
+    n_coef, n_lev, width = np.shape(angle_tab)
     defined = kind >= 0
-    coef = np.arange(np.shape(angle_tab)[0])
-    # Mach bracket of each (member, coefficient) on the coefficient's own Mach grid: (..., 6)
-    n_m = np.maximum(np.asarray(n_mach, dtype=np.int64), 1)  # >= 1: undefined too
-    j, j1, w, clamped_m = table.bracket(mach_tab, n_m, mach[..., None], coef)
-    # angle bracket on the two bracketing levels j, j1 of each coefficient: (..., 6, 2)
-    level, row = np.stack([j, j1], axis=-1), coef[:, None]
-    n_a = np.maximum(np.asarray(n_angle, dtype=np.int64), 1)[row, level]
-    theta = stack_last(alpha, beta, alpha_tot)[..., np.maximum(kind, 0)]  # (..., 6)
-    i, i1, wa, clamped_a = table.bracket(angle_tab, n_a, theta[..., None], (row, level))
-    values = np.asarray(value_tab, dtype=np.float64)
-    c = table.lerp(table.at(values, i, (row, level)), table.at(values, i1, (row, level)), wa)
-    C = table.lerp(c[..., 0], c[..., 1], w)
-    clamped = clamped_m | (clamped_a[..., 0] & (w < 1.0)) | (clamped_a[..., 1] & (w > 0.0))
-    multi = np.asarray(n_mach) > 1
-    brackets = np.concatenate(
-        [np.where(defined, j, 0), np.where(defined, i[..., 0], 0), np.where(defined & multi, i[..., 1], 0)], axis=-1
-    ).astype(np.int32)
-    return np.where(defined, C, 0.0), (clamped & defined).any(axis=-1), brackets
+    plan = _Plan(
+        coef=np.arange(n_coef),
+        kind0=np.maximum(kind, 0),
+        defined=defined,
+        upper=defined & (np.asarray(n_mach) > 1),
+        coef_rows=(np.arange(n_coef) * n_lev)[:, None],
+        mach_grid=_shared_grid(np.asarray(mach_tab), np.asarray(n_mach), defined),
+        values=np.asarray(value_tab, dtype=np.float64).reshape(n_coef * n_lev, width),
+        mach=table.RowSearch(mach_tab, n_mach),  # n = 0 (undefined) counts as 1
+        angle=table.RowSearch(np.asarray(angle_tab).reshape(n_coef * n_lev, width), n_angle),
+    )
+    _LAST_PLAN[0] = (key, small, plan)
+    return plan
+
+
+def _shared_grid(mach_tab, n_mach, defined):
+    """The one Mach grid (n,) of every defined row when they all have the same n >= 2 points
+    (the rows of an undefined coefficient are never read), else None."""
+    counts = set(n_mach[defined].tolist())
+    if len(counts) != 1 or counts == {1}:
+        return None
+    k = counts.pop()
+    grids = mach_tab[defined, :k]
+    return grids[0].copy() if (grids == grids[0]).all() else None
+
+
+#: _plan's last (key, small arrays, plan): one slot holding one tuple, read and replaced whole.
+_LAST_PLAN: list = [None]
 
 
 def aero_loads(C, q_dyn, A_ref, l_ref, r_mrp_B, r_cm_B):

@@ -7,6 +7,8 @@ model's table search is built from these, on both sides (the Taichi twin is
 
 * :func:`bracket` - a sorted grid of n points (binary search): wind profile, thrust curve,
   pitch program, the Mach and angle grids of the aero tables;
+* :class:`RowSearch` - the same bracket in a fixed stack of row grids, prepared once and
+  searched with one call for every query (numpy only: the aero table's rows, issue 30);
 * :func:`bracket_uniform` - a uniform grid x0 + k dx (index by arithmetic): the atmosphere;
 * :func:`lerp` - (1 - w) y0 + w y1, exact at both ends (w = 0 gives y0, w = 1 gives y1);
 * :func:`interp_nd` - multilinear interpolation in a dense D-dimensional table from one
@@ -34,7 +36,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["bracket", "bracket_uniform", "lerp", "interp_nd", "at", "next_point"]
+__all__ = ["bracket", "RowSearch", "bracket_uniform", "lerp", "interp_nd", "at", "next_point"]
 
 
 _ARANGE = np.arange(1024)  # bracket's point numbers 0 .. L-1 of a row, for L <= 1024
@@ -118,6 +120,50 @@ def bracket(grid, n, x, row=None):
     w = np.where(multi, (xc - lo) / np.where(multi, flat[at0 + i1] - lo, 1.0), 0.0)
     clamped = multi & ~((x >= x0) & (x <= x1))
     return i, i1, w, clamped
+
+
+class RowSearch:
+    """Host-only. :func:`bracket` in a fixed stack of row grids, prepared once (issue 30).
+
+    grid: (R, L) rows, each sorted strictly increasing in its first n[r] points (the padding
+    is never read); n: (R,) int, points of each row (0 counts as 1: a constant).
+    ``bracket(row, x)`` gives what ``bracket(grid, n[row], x, row)`` gives (the module's
+    contract, bit for bit) for rows (...) int and queries x (...), broadcasting, with one
+    ``np.searchsorted`` for every query instead of comparing each query with its whole row:
+    numpy orders complex numbers by their real part, then their imaginary part, so the keys
+    r + 1j g[r, k] of all rows' points form one sorted array, in which the query r + 1j x lands
+    after the points of row r at or below x. Costs about a third of :func:`bracket`'s row path
+    for the aero table's 12 rows a query (six coefficients, two Mach levels).
+    """
+
+    def __init__(self, grid, n):
+        grid = np.asarray(grid, dtype=np.float64)
+        rows = grid.reshape(-1, grid.shape[-1])
+        self.n = np.maximum(np.asarray(n, dtype=np.int64).reshape(-1), 1)
+        if self.n.shape != (rows.shape[0],):
+            raise ValueError(f"RowSearch: expected n of shape ({rows.shape[0]},), found {np.shape(n)}")
+        self.start = np.concatenate([[0], np.cumsum(self.n)[:-1]]).astype(np.int64)
+        # a row of 0 points (counted as 1) has only padding: 0.0 for it, as a NaN key would
+        # break the keys' order (its one point is never read: w = 0, never clamped)
+        self.points = np.concatenate([g[:k] if k > 1 or np.isfinite(g[0]) else [0.0] for g, k in zip(rows, self.n)])
+        self.keys = np.repeat(np.arange(rows.shape[0]), self.n) + 1j * self.points
+        self.first, self.last = self.points[self.start], self.points[self.start + self.n - 1]
+
+    def bracket(self, row, x):
+        """(i, i1, w, clamped) of :func:`bracket` for the queries x in the rows ``row``."""
+        row = np.asarray(row, dtype=np.int64)
+        x = np.asarray(x, dtype=np.float64)
+        n, at0, x0, x1 = self.n[row], self.start[row], self.first[row], self.last[row]
+        xc = np.minimum(np.maximum(x, x0), x1)
+        nan = np.isnan(xc)
+        pos = np.searchsorted(self.keys, row + 1j * np.where(nan, x0, xc), side="right") - at0 - 1
+        i = np.maximum(np.minimum(np.where(nan, n - 1, pos), n - 2), 0)
+        i1 = np.minimum(i + 1, n - 1)
+        lo = self.points[at0 + i]
+        multi = n > 1
+        w = np.where(multi, (xc - lo) / np.where(multi, self.points[at0 + i1] - lo, 1.0), 0.0)
+        clamped = multi & ~((x >= x0) & (x <= x1))
+        return i, i1, w, clamped
 
 
 def next_point(grid, n, x, row=None):
