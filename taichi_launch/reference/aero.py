@@ -212,17 +212,27 @@ class _Plan(NamedTuple):
 
 def _plan(angle_kind, mach_tab, n_mach, angle_tab, value_tab, n_angle, base) -> _Plan:
     """The :class:`_Plan` of rows ``base .. base + 5`` of a (stacked) table, kept while the same
-    table arrays are passed again (_LAST_PLAN: the grids and values by identity, the small
-    index arrays by value: ``AeroTable.arrays()`` makes new int32 copies on every call)."""
-    key = (base, mach_tab, angle_tab, value_tab)
+    table arrays are passed again (_LAST_PLAN: the grids and values by identity, so they must
+    not be written into in place; the small index arrays by value, as ``AeroTable.arrays()``
+    makes new int32 copies on every call), one plan per configuration's ``base``."""
+    key = (mach_tab, angle_tab, value_tab)
     small = (np.asarray(angle_kind), np.asarray(n_mach), np.asarray(n_angle))
-    last = _LAST_PLAN[0]  # one read of an immutable pair: safe with threads
-    if (
+    last = _LAST_PLAN[0]  # one read of an immutable triple: safe with threads
+    if not (
         last is not None
-        and all(a is b for a, b in zip(last[0], key))
-        and all(np.array_equal(a, b) for a, b in zip(last[1], small))
+        and all(x is y for x, y in zip(last[0], key))
+        and all(np.array_equal(x, y) for x, y in zip(last[1], small))
     ):
-        return last[2]
+        last = (key, small, {})
+        _LAST_PLAN[0] = last
+    plans, base = last[2], int(base)
+    if base not in plans:  # a plan is complete before it is stored
+        plans[base] = _build_plan(*small, mach_tab, angle_tab, value_tab, base)
+    return plans[base]
+
+
+def _build_plan(angle_kind, n_mach, n_angle, mach_tab, angle_tab, value_tab, base) -> _Plan:
+    """:func:`_plan`'s plan of rows ``base .. base + 5``, built."""
     if base or np.shape(angle_kind)[0] != 6:  # one configuration's six rows of a stacked table
         rows = slice(base, base + 6)
         angle_kind, mach_tab, n_mach, angle_tab, value_tab, n_angle = (
@@ -231,7 +241,7 @@ def _plan(angle_kind, mach_tab, n_mach, angle_tab, value_tab, n_angle, base) -> 
     kind = np.asarray(angle_kind)
     n_coef, n_lev, width = np.shape(angle_tab)
     defined = kind >= 0
-    plan = _Plan(
+    return _Plan(
         coef=np.arange(n_coef),
         kind0=np.maximum(kind, 0),
         defined=defined,
@@ -242,8 +252,6 @@ def _plan(angle_kind, mach_tab, n_mach, angle_tab, value_tab, n_angle, base) -> 
         mach=table.RowSearch(mach_tab, n_mach),  # n = 0 (undefined) counts as 1
         angle=table.RowSearch(np.asarray(angle_tab).reshape(n_coef * n_lev, width), n_angle),
     )
-    _LAST_PLAN[0] = (key, small, plan)
-    return plan
 
 
 def _shared_grid(mach_tab, n_mach, defined):
@@ -257,7 +265,8 @@ def _shared_grid(mach_tab, n_mach, defined):
     return grids[0].copy() if (grids == grids[0]).all() else None
 
 
-#: _plan's last (key, small arrays, plan): one slot holding one tuple, read and replaced whole.
+#: _plan's last (table arrays, small arrays, {base: plan}): one slot holding one tuple, read and
+#: replaced whole; a configuration's plan is added to its dict once built.
 _LAST_PLAN: list = [None]
 
 
