@@ -124,17 +124,21 @@ def test_bracket_rows_with_padding_and_counts(rng):
         bracket(grid3, 5, 0.5, 1)
 
 
+@pytest.mark.filterwarnings("ignore:invalid value:RuntimeWarning")  # inf - inf in the row with infinite ends
 def test_row_search_is_the_bracket_of_each_row(rng):
     """RowSearch (one complex-key searchsorted for all rows) against numpy.searchsorted on each
-    row pulled out by hand, and bit for bit against bracket: rows of 7, 0, 5, 1 and 2 points
-    (0 counts as 1) with NaN padding, queries on, between and beyond the grid points, NaN."""
-    counts = np.array([7, 0, 5, 1, 2])  # a row of padding only between others (its NaN is no key)
-    grid = np.full((5, 7), np.nan)
+    row pulled out by hand, and bit for bit against bracket: rows of 7, 0, 5, 1, 2 and 3 points
+    (0 counts as 1) with NaN or finite padding, a row with infinite end points, queries on,
+    between and beyond the grid points, NaN."""
+    counts = np.array([7, 0, 5, 1, 2, 3, 0])  # a row of padding only between others (its NaN is no key)
+    grid = np.full((7, 7), np.nan)
     for r, k in enumerate(counts):
         grid[r, :k] = _grid(rng, k)
+    grid[5, [0, 2]] = -np.inf, np.inf  # infinite end points (1j * inf would be nan + inf j)
+    grid[6] = 1.0  # finite padding of a row of 0 points
     search = RowSearch(grid, counts)
-    row = np.concatenate([rng.integers(0, 5, 600), np.repeat(np.arange(5), 7)])
-    x = np.concatenate([rng.uniform(-6.0, 20.0, 600), grid.ravel()])
+    row = np.concatenate([rng.integers(0, 7, 800), np.repeat(np.arange(7), 7)])
+    x = np.concatenate([rng.uniform(-6.0, 20.0, 800), grid.ravel()])
     x[::97] = np.nan
     got = search.bracket(row, x)
     want = bracket(grid, np.maximum(counts, 1)[row], x, row)
@@ -152,11 +156,14 @@ def test_row_search_is_the_bracket_of_each_row(rng):
             continue
         xc = min(max(x[q], g[0]), g[-1])
         assert i[q] == min(np.searchsorted(g, xc, side="right") - 1, k - 2) and i1[q] == i[q] + 1
-        assert w[q] == (xc - g[i[q]]) / (g[i1[q]] - g[i[q]]) and clamped[q] == (not g[0] <= x[q] <= g[-1])
+        assert clamped[q] == (not g[0] <= x[q] <= g[-1])
+        assert np.array_equal(w[q], (xc - g[i[q]]) / (g[i1[q]] - g[i[q]]), equal_nan=True)
     # broadcasting rows against queries, as the aero lookup does ((N, 6) rows, (N, 1) queries)
-    two = search.bracket(np.array([0, 1, 2]), x[:10, None])
-    one = search.bracket(np.full(10, 1), x[:10])
-    assert two[0].shape == (10, 3) and np.array_equal(two[2][:, 1], one[2], equal_nan=True)
+    rows3 = np.array([0, 2, 5])
+    two = search.bracket(rows3, x[:10, None])
+    assert two[0].shape == (10, 3)
+    for a, b in zip(two, bracket(grid, np.maximum(counts, 1)[rows3], x[:10, None], rows3)):
+        assert np.array_equal(a, b, equal_nan=True)
     with pytest.raises(ValueError, match="expected n of shape"):
         RowSearch(grid, counts[:3])
 

@@ -146,7 +146,7 @@ class RowSearch:
         # a row of 0 points (counted as 1) has only padding: 0.0 for it, as a NaN key would
         # break the keys' order (its one point is never read: w = 0, never clamped)
         self.points = np.concatenate([g[:k] if k > 1 or np.isfinite(g[0]) else [0.0] for g, k in zip(rows, self.n)])
-        self.keys = np.repeat(np.arange(rows.shape[0]), self.n) + 1j * self.points
+        self.keys = _complex(np.repeat(np.arange(rows.shape[0]), self.n), self.points)
         self.first, self.last = self.points[self.start], self.points[self.start + self.n - 1]
 
     def bracket(self, row, x):
@@ -156,7 +156,7 @@ class RowSearch:
         n, at0, x0, x1 = self.n[row], self.start[row], self.first[row], self.last[row]
         xc = np.minimum(np.maximum(x, x0), x1)
         nan = np.isnan(xc)
-        pos = np.searchsorted(self.keys, row + 1j * np.where(nan, x0, xc), side="right") - at0 - 1
+        pos = np.searchsorted(self.keys, _complex(row, np.where(nan, x0, xc)), side="right") - at0 - 1
         i = np.maximum(np.minimum(np.where(nan, n - 1, pos), n - 2), 0)
         i1 = np.minimum(i + 1, n - 1)
         lo = self.points[at0 + i]
@@ -164,6 +164,15 @@ class RowSearch:
         w = np.where(multi, (xc - lo) / np.where(multi, self.points[at0 + i1] - lo, 1.0), 0.0)
         clamped = multi & ~((x >= x0) & (x <= x1))
         return i, i1, w, clamped
+
+
+def _complex(real, imag):
+    """real + 1j imag, broadcast, with each part exactly as given (``1j * inf`` would be
+    nan + inf j: a grid point at +-inf would break RowSearch's key order)."""
+    real, imag = np.broadcast_arrays(real, imag)
+    out = np.empty(real.shape, dtype=np.complex128)
+    out.real, out.imag = real, imag
+    return out
 
 
 def next_point(grid, n, x, row=None):

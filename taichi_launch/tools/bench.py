@@ -303,8 +303,8 @@ def end_to_end(name: str, members: int | None, rounds: int, extra_args=()) -> pd
     chunks, from its manifest), build_s, first_window_s (the compile or the cached kernel's load,
     with the first window), run_s (the chunks' kernel windows), other_s = wall_s - chunks_s
     (interpreter start, set-up, combining the results, the report), kernels_compiled (the
-    kernels the run added to the offline cache: its ``*.tic`` files; 0 for a run that found
-    every kernel cached), members, machine.
+    kernel files, ``*.tic``, that the run added to the offline cache or wrote again; 0 for a run
+    that found every kernel cached), members, machine.
     """
     rows = []
     extra = (["--members", str(int(members))] if members else []) + [str(a) for a in extra_args]
@@ -315,11 +315,12 @@ def end_to_end(name: str, members: int | None, rounds: int, extra_args=()) -> pd
                 folder = Path(tmp) / f"run{r}-{label}"
                 cmd = [sys.executable, "-m", "taichi_launch.cli", "campaign", name, "--out", str(folder)]
                 cache = Path(env["TI_OFFLINE_CACHE_FILE_PATH"])
-                before = len(list(cache.glob("*.tic")))
+                before = _kernel_files(cache)
                 t0 = time.perf_counter()
                 subprocess.run([*cmd, "-q", "--no-progress", *extra], env=env, check=True, capture_output=True)
                 wall = time.perf_counter() - t0
-                compiled = len(list(cache.glob("*.tic"))) - before
+                after = _kernel_files(cache)
+                compiled = sum(1 for f, t in after.items() if before.get(f) != t)
                 manifest = json.loads((folder / "manifest.json").read_text())
                 chunks = list(manifest["chunks"].values())
                 chunks_s = float(manifest["wall_s_chunks"])
@@ -340,6 +341,12 @@ def end_to_end(name: str, members: int | None, rounds: int, extra_args=()) -> pd
                     )
                 )
     return pd.DataFrame(rows)
+
+
+def _kernel_files(cache: Path) -> dict:
+    """Host-only. {path: mtime_ns} of the compiled kernels (``*.tic``, Taichi 1.7's offline
+    cache files, in any subfolder) under ``cache``; empty where it does not exist."""
+    return {p: p.stat().st_mtime_ns for p in cache.rglob("*.tic")} if cache.is_dir() else {}
 
 
 def roofline_lines(df: pd.DataFrame, host=None) -> list[str]:
