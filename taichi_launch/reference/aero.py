@@ -217,14 +217,13 @@ def _plan(angle_kind, mach_tab, n_mach, angle_tab, value_tab, n_angle, base) -> 
     makes new int32 copies on every call), one plan per configuration's ``base``."""
     key = (mach_tab, angle_tab, value_tab)
     small = (np.asarray(angle_kind), np.asarray(n_mach), np.asarray(n_angle))
-    small_kept = tuple(np.array(a, copy=True) for a in small)  # a caller may change its own in place
     last = _LAST_PLAN[0]  # one read of an immutable triple: safe with threads
     if not (
         last is not None
         and all(x is y for x, y in zip(last[0], key))
         and all(np.array_equal(x, y) for x, y in zip(last[1], small))
     ):
-        last = (key, small_kept, {})
+        last = (key, tuple(np.array(a, copy=True) for a in small), {})  # a caller may change its own in place
         _LAST_PLAN[0] = last
     plans, base = last[2], int(base)
     if base not in plans:  # a plan is complete before it is stored

@@ -113,6 +113,14 @@ def bracket(grid, n, x, row=None):
         points = flat[at0[..., None] + k]  # (..., L): each query's row
         at_or_below = (k < n[..., None]) & (points <= xc[..., None])
         pos = np.where(np.isnan(xc), n - 1, at_or_below.sum(axis=-1) - 1)
+    return _row_bracket(flat, at0, n, pos, x, xc, x0, x1)
+
+
+def _row_bracket(flat, at0, n, pos, x, xc, x0, x1):
+    """The bracket (i, i1, w, clamped) from pos, the index of the last of a row's points at or
+    below the clamped query xc (n - 1 for a NaN): the row's points are flat[at0 .. at0 + n - 1],
+    x0 and x1 its first and last, x the query. Shared by :func:`bracket`'s row path and
+    :class:`RowSearch`."""
     i = np.maximum(np.minimum(pos, n - 2), 0)
     i1 = np.minimum(i + 1, n - 1)
     lo = flat[at0 + i]
@@ -157,13 +165,7 @@ class RowSearch:
         xc = np.minimum(np.maximum(x, x0), x1)
         nan = np.isnan(xc)
         pos = np.searchsorted(self.keys, _complex(row, np.where(nan, x0, xc)), side="right") - at0 - 1
-        i = np.maximum(np.minimum(np.where(nan, n - 1, pos), n - 2), 0)
-        i1 = np.minimum(i + 1, n - 1)
-        lo = self.points[at0 + i]
-        multi = n > 1
-        w = np.where(multi, (xc - lo) / np.where(multi, self.points[at0 + i1] - lo, 1.0), 0.0)
-        clamped = multi & ~((x >= x0) & (x <= x1))
-        return i, i1, w, clamped
+        return _row_bracket(self.points, at0, n, np.where(nan, n - 1, pos), x, xc, x0, x1)
 
 
 def _complex(real, imag):
