@@ -452,6 +452,18 @@ def test_result_files_written_while_the_report_is_built(clean, tmp_path, monkeyp
     import errno
     import threading
 
+    from taichi_launch.analysis import report
+
+    def small_report(summary, history, info, out_dir, **kw):  # the report's files, not its figures
+        built.append(threading.current_thread().name)
+        (Path(out_dir) / "figures").mkdir()
+        (Path(out_dir) / "figures" / "f.png").write_bytes(b"png")
+        for name in ("report.html", "report.md"):
+            (Path(out_dir) / name).write_text(f"{len(summary)} members", encoding="utf-8")
+        return Path(out_dir) / "report.html", Path(out_dir) / "report.md"
+
+    built: list[str] = []
+    monkeypatch.setattr(report, "build_report", small_report)  # the real one: test_report.py, 5 s a call
     out = tmp_path / "r"
     writers = []
     real = camp.write_combined
@@ -478,6 +490,7 @@ def test_result_files_written_while_the_report_is_built(clean, tmp_path, monkeyp
     for c in range(3):
         for a, b in zip(camp.chunk_paths(fresh, c), camp.chunk_paths(clean, c)):
             assert pd.read_parquet(a).equals(pd.read_parquet(b))
+    assert built == ["MainThread"] * 3 and (fresh / "figures" / "f.png").is_file()  # the files: main thread
 
 
 def _mount_tmpfs(where: Path, size: str) -> bool:

@@ -221,17 +221,18 @@ def _vk_arma(a, poles, weights):
     * partial fractions of prod_j (1 - q_j / z) / A(z): rho_i = prod_j (P_i - q_j) /
       prod_{j != i} (P_i - P_j), differences taken as (1 - q_j) - (1 - P_i) (expm1).
     """
-    a = np.asarray(a, dtype=np.float64)[..., None]
-    c = np.asarray(poles, dtype=np.float64)
+    a = np.asarray(a, dtype=np.float64)
+    # the modes on the first axis (4, ...): every per-mode slice below is contiguous
+    c = np.asarray(poles, dtype=np.float64).reshape((4,) + (1,) * a.ndim)
     P = np.exp(-c * a)
     om = -np.expm1(-c * a)  # 1 - P_i
     A = om * om  # (1 - P_i)^2
     B = 2.0 * P
-    w = np.asarray(weights, dtype=np.float64) * -np.expm1(-2.0 * c * a)  # r_i (1 - P_i^2)
+    w = np.asarray(weights, dtype=np.float64).reshape(c.shape) * -np.expm1(-2.0 * c * a)  # r_i (1 - P_i^2)
     g0 = g1 = g2 = g3 = 0.0
     for i in range(4):
         j, k, m = (n for n in range(4) if n != i)
-        Aj, Ak, Am, Bj, Bk, Bm, wi = A[..., j], A[..., k], A[..., m], B[..., j], B[..., k], B[..., m], w[..., i]
+        Aj, Ak, Am, Bj, Bk, Bm, wi = A[j], A[k], A[m], B[j], B[k], B[m], w[i]
         g0 = g0 + wi * Aj * Ak * Am
         g1 = g1 + wi * (Bj * Ak * Am + Aj * Bk * Am + Aj * Ak * Bm)
         g2 = g2 + wi * (Bj * Bk * Am + Bj * Ak * Bm + Aj * Bk * Bm)
@@ -244,19 +245,19 @@ def _vk_arma(a, poles, weights):
     p12 = g0 / (g3 * y3)
     s12 = (g1 / g3 - p12) / y3
     y2 = 0.5 * (s12 + np.sqrt(s12 * s12 - 4.0 * p12))
-    y = np.stack([p12 / y2, y2, y3], axis=-1)
+    y = np.stack([p12 / y2, y2, y3])
     root = np.sqrt(y * y + 2.0 * y)
     q = 1.0 / (1.0 + y + root)
     om_q = 2.0 * y / (root + y)  # 1 - q_j
-    s = np.sqrt(g3 / (8.0 * q[..., 0] * q[..., 1] * q[..., 2]))
+    s = np.sqrt(g3 / (8.0 * q[0] * q[1] * q[2]))
     rho = []
     for i in range(4):
-        r = (om_q[..., 0] - om[..., i]) * (om_q[..., 1] - om[..., i]) * (om_q[..., 2] - om[..., i])
+        r = (om_q[0] - om[i]) * (om_q[1] - om[i]) * (om_q[2] - om[i])
         for j in range(4):
             if j != i:
-                r = r / (om[..., j] - om[..., i])
+                r = r / (om[j] - om[i])
         rho.append(r)
-    return P, np.stack(rho, axis=-1), s
+    return np.moveaxis(P, 0, -1), np.stack(rho, axis=-1), s
 
 
 def _vonkarman_axis(modes, eta, L, V, dt, poles, weights):
