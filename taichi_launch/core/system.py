@@ -1274,7 +1274,12 @@ def aero_model(sys: System, members=None):
     :func:`runtime_constants` (reference.aero.resolve) and those constants as an array: (K,),
     or (N, K) when ``members`` carry their own values of some (``members.constants``, issue 15).
     What the numpy backend passes to ``aero.model_loads`` (the kernel reads the same positions
-    through the Ensemble's per-member lookup)."""
+    through the Ensemble's per-member lookup). The constants are read-only: the last answer is
+    kept and returned again for the same System and members objects (_LAST_AERO, as
+    member_bodies), so callers must not write into them."""
+    last = _LAST_AERO[0]  # one read of an immutable triple: safe with threads
+    if last is not None and last[0] is sys and last[1] is members:
+        return last[2]
     consts = runtime_constants(sys)
     names = tuple(consts)
     values = np.fromiter(consts.values(), dtype=np.float64)
@@ -1284,7 +1289,16 @@ def aero_model(sys: System, members=None):
         values = np.broadcast_to(values, (members.n, values.size)).copy()
         for j, v in hits:
             values[:, j] = v
-    return aero.resolve(sys.aero.spec, names), values
+    values.setflags(write=False)  # shared by every later call with this sys and members
+    out = (aero.resolve(sys.aero.spec, names), values)
+    _LAST_AERO[0] = (sys, members, out)
+    return out
+
+
+#: aero_model's last (sys, members, result): the numpy twin asks for it at every derivative
+#: evaluation of a vehicle with [[aero]] contributions (runtime_constants and resolve took about
+#: a sixth of such an evaluation); one slot holding one tuple, read and replaced whole.
+_LAST_AERO: list = [None]
 
 
 def _atmosphere_part(tab, interpolate: bool) -> Atmosphere:

@@ -554,9 +554,10 @@ def model_loads(spec, axes_tab, values, consts, v_rel_B, w_air_B, a, rho, h, r_c
     consts = np.asarray(consts, dtype=np.float64)
     n = v_rel_B.shape[0]
     stage = np.broadcast_to(np.asarray(stage), (n,))
+    cols = np.broadcast_to(consts.T if consts.ndim == 2 else consts[:, None], (consts.shape[-1], n))
 
-    def par(k):
-        return np.broadcast_to(consts[..., k], (n,))
+    def par(k):  # constant k of each member (N,): a view, as np.broadcast_to(consts[..., k], (n,))
+        return cols[k]
 
     def point(ci):
         c = spec.contributions[ci]

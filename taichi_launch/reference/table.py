@@ -81,14 +81,17 @@ def bracket(grid, n, x, row=None):
     Returns i (...) int64 in [0, max(n - 2, 0)], i1 (...) int64 = min(i + 1, n - 1),
     w (...) float64 in [0, 1] the weight of grid point i1 (NaN for a NaN x), and
     clamped (...) bool: x outside [grid[0], grid[n-1]] or NaN, n >= 2.
-    Search: np.searchsorted for one grid and one n (the common case), else a count of the grid
-    points at or below the query in its row; for a sorted grid both give the Taichi twin's
-    binary search by bits exactly (the largest such index; a NaN query ends at n - 1).
+    Search: np.searchsorted for one grid (or one row for every query) and one n (the common
+    case), else a count of the grid points at or below the query in its row; for a sorted grid
+    both give the Taichi twin's binary search by bits exactly (the largest such index; a NaN
+    query ends at n - 1).
     """
     grid = np.asarray(grid, dtype=np.float64)
     x = np.asarray(x, dtype=np.float64)
     n = np.asarray(n, dtype=np.int64)
     width = grid.shape[-1]
+    if row is not None and n.ndim == 0 and grid.ndim == 2 and not isinstance(row, tuple) and np.ndim(row) == 0:
+        grid, row = grid[int(row)], None  # one row for every query: its 1-D search (the same answer)
     if row is None and n.ndim == 0:
         m = int(n)
         g = grid[:m]
