@@ -115,3 +115,25 @@ def test_member_bodies_are_each_members_own_and_read_only():
     m2 = S.member_bodies(sys, other.members)[0]
     np.testing.assert_array_equal(m2[:, 0], np.array([6000.0, 6500.0]) * other.members.body_mass_scale)
     np.testing.assert_array_equal(S.member_bodies(sys, setup.members)[0], m)  # back to the first
+
+
+def test_aero_model_constants_are_each_members_own_and_read_only():
+    """aero_model keeps its last answer (issue 30, as member_bodies): the same System and
+    members give the same read-only constants; other members (another aero.mrp_x) their own,
+    and the first members theirs again. Each member's column is the value it was given."""
+
+    def setup(mrp_x):
+        members = make_members(2, constants={"aero.mrp_x": np.asarray(mrp_x, dtype=float)})
+        return api.make_setup(members=members, duration=1.0)
+
+    first = setup([10.0, 11.0])
+    sys = S.build_system(first)
+    spec, consts = S.aero_model(sys, first.members)
+    j = list(S.runtime_constants(sys)).index("aero.mrp_x")
+    assert S.aero_model(sys, first.members)[1] is consts and not consts.flags.writeable
+    np.testing.assert_array_equal(consts[:, j], [10.0, 11.0])
+    other = setup([12.0, 13.0])
+    np.testing.assert_array_equal(S.aero_model(sys, other.members)[1][:, j], [12.0, 13.0])
+    np.testing.assert_array_equal(S.aero_model(sys, first.members)[1][:, j], [10.0, 11.0])
+    shared = S.aero_model(sys)[1]  # no members: the System's values, (K,)
+    assert shared.shape == (len(S.runtime_constants(sys)),) and shared[j] == sys.aero.mrp_B[0]
