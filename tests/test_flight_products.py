@@ -82,6 +82,56 @@ def test_the_sounding_rocket_is_unguided_and_the_reference_launcher_is_not():
     assert S.flight_kind(S.build_system(api.make_setup(n_members=1))) == "ascent"
 
 
+def test_simulate_flies_an_unguided_vehicle_past_burnout_and_a_guided_one_to_burnout(tmp_path, capsys):
+    """simulate's defaults by the kind of flight: the sounding rocket (guidance off) past burnout
+    for UNGUIDED_DURATION_S (to its ground impact, where it stops: the parity test below flies
+    that), the reference launcher with the schema's (stopped at burnout, 120 s), --guidance off
+    making it unguided; a flag given wins; the command says what it chose in one line."""
+    from taichi_launch import cli
+    from taichi_launch.cli.simulate import UNGUIDED_DURATION_S, unguided_defaults
+    from taichi_launch.core import options
+
+    kw, note = unguided_defaults(VEH, {})
+    assert kw == {"stop_at_burnout": False, "duration": UNGUIDED_DURATION_S} and "ground impact" in note
+    assert options.default("stop_at_burnout") is True and options.default("duration") < UNGUIDED_DURATION_S
+    assert unguided_defaults(VEH, {"duration": 5.0})[0] == {"duration": 5.0, "stop_at_burnout": False}
+    assert unguided_defaults(VEH, {"stop_at_burnout": True}) == ({"stop_at_burnout": True}, "")
+    assert unguided_defaults(VEH, {"stop_at_burnout": False, "duration": 5.0})[1] == ""
+    assert unguided_defaults(api.DEFAULT_VEHICLE, {}) == ({}, "")
+    assert unguided_defaults(api.DEFAULT_VEHICLE, {"guidance": "off"})[0]["stop_at_burnout"] is False
+    assert cli.main(["simulate", str(VEH), "--duration", "0.5", "--out", str(tmp_path / "s")]) == 0
+    got = capsys.readouterr()
+    assert "an unguided vehicle (guidance off): flown past burnout (--stop-at-burnout true to change)" in got.err
+    assert "member 0: no apogee: still climbing at the end (" in got.out  # its products: not reached
+    assert cli.main(["simulate", "--duration", "0.5", "--out", str(tmp_path / "g")]) == 0
+    got = capsys.readouterr()  # the reference launcher: guided, no unguided products, nothing chosen
+    assert "unguided" not in got.err and "apogee" not in got.out
+
+
+def test_simulate_flight_lines_say_the_apogee_and_impact_of_each_member():
+    from taichi_launch.cli.simulate import flight_lines
+
+    s = pd.DataFrame(
+        {
+            "member": [0, 1],
+            "t_rail_exit": [0.63, 0.64],
+            "v_rail_exit": [38.2, 37.9],
+            "altitude_apogee": [102_200.0, 5_000.0],
+            "t_apogee": [155.8, 30.0],
+            "v_down_end": [803.0, -20.0],
+            "t_impact": [305.7, np.nan],
+            "range_impact": [54_300.0, np.nan],
+            "downrange_impact": [-18_600.0, np.nan],
+            "crossrange_impact": [-50_900.0, np.nan],
+        }
+    )
+    assert flight_lines(s) == [
+        "member 0: rail exit at 0.63 s, 38.2 m/s; apogee 102.2 km at 155.8 s; impact at 305.7 s, 54.3 km from the "
+        "pad (downrange -18.6 km, crossrange -50.9 km)",
+        "member 1: rail exit at 0.64 s, 37.9 m/s; no apogee: still climbing at the end (5 km at 30.0 s)",
+    ]
+
+
 def test_dispersion_ellipse_from_the_sample_covariance(rng):
     C = np.array([[4.0, 1.5], [1.5, 1.0]])
     p = rng.multivariate_normal([3.0, -2.0], C, 20000)

@@ -207,5 +207,14 @@ def test_the_time_left_excludes_the_compile_before_the_first_report(caplog):
     lines = [r.getMessage() for r in caplog.records if "of flight" in r.getMessage()]
     assert len(lines) == 3, lines
     assert "measuring the rate" in lines[0]
-    assert lines[1].endswith("about 8 s left"), lines[1]
+    assert lines[1].endswith(", about 8 s left"), lines[1]
     assert "left" not in lines[2] and "rate" not in lines[2]
+    bound = RunProgress("simulate", 100.0, show=False, every_s=0.0, clock=lambda: now[0], bound=True)
+    caplog.clear()
+    with caplog.at_level(logging.INFO, logger="taichi_launch"):
+        bound.start()  # a duration that is an upper bound (a flight to its ground impact)
+        now[0] = 40.0
+        bound(10, 100)
+        now[0] = 41.0
+        bound(20, 100)
+    assert caplog.records[-1].getMessage().endswith(", at most about 8 s left"), caplog.records[-1].getMessage()

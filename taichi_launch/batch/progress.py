@@ -169,7 +169,8 @@ class RunProgress:
     window and so after the kernel's compile; "measuring the rate" before a second report), at
     most one line per ``every_s`` seconds of wall time, plus the last; nothing
     at all when INFO is not logged (``-q``). label: the lines' prefix; duration_s: the flight's
-    duration [s] (or given to start); clock: the time source [s].
+    duration [s] (or given to start); bound: the duration is an upper bound (a flight that ends
+    at its ground impact), so the time left is "at most about ..."; clock: the time source [s].
     """
 
     def __init__(
@@ -180,8 +181,9 @@ class RunProgress:
         show: bool | None = None,
         every_s: float = 5.0,
         clock=None,
+        bound: bool = False,
     ):
-        self.label, self.intro, self.every_s = label, intro, float(every_s)
+        self.label, self.intro, self.every_s, self.bound = label, intro, float(every_s), bool(bound)
         self.duration_s = float("nan") if duration_s is None else float(duration_s)
         self.clock = clock or time.perf_counter
         self.t0 = self.clock()
@@ -244,7 +246,8 @@ class RunProgress:
         left = ""
         if not last:
             rate = (frac - f1) / (now - t1) if frac > f1 and now > t1 else None
-            left = ", measuring the rate" if rate is None else f", about {_fmt_duration((1 - frac) / rate)} left"
+            about = "at most about" if self.bound else "about"
+            left = ", measuring the rate" if rate is None else f", {about} {_fmt_duration((1 - frac) / rate)} left"
         log.info(
             "%s: %.4g of %g s of flight (%.0f %%), %.1f s so far%s",
             self.label,

@@ -86,6 +86,11 @@ def cmd_simulate(args) -> int:
     from taichi_launch.core import options
 
     kw = options.cli_keywords(args)
+    given_duration = "duration" in kw
+    kw, note = unguided_defaults(args.vehicle or api.DEFAULT_VEHICLE, kw)
+    to_impact = not given_duration and "duration" in kw  # an upper bound: it ends at ground impact
+    if note:
+        log.info(note)
     wind = api.DEFAULT_WIND if args.wind is None else (None if args.wind.lower() == "none" else args.wind)
     duration = kw.get("duration", options.default("duration"))
     dt = kw.get("dt", options.default("dt"))
@@ -115,8 +120,9 @@ def cmd_simulate(args) -> int:
         k_e=args.k_east,
         **kw,
     )
-    intro = f"simulate: {len(args.seed)} member(s) x {{duration}} s of flight on {where}"
-    progress = RunProgress("simulate", setup.n_steps * setup.dt, intro)
+    at_most = "at most " if to_impact else ""
+    intro = f"simulate: {len(args.seed)} member(s) x {at_most}{{duration}} s of flight on {where}"
+    progress = RunProgress("simulate", setup.n_steps * setup.dt, intro, bound=to_impact)
     progress.start()
     with progress:
         res = api.run(setup, backend=args.backend, arch=args.arch, progress=progress)
@@ -138,11 +144,47 @@ def cmd_simulate(args) -> int:
     )
     _print_member_table(res.summary)
     print(window_line(res.summary, rule))
+    from taichi_launch.core import system
+
+    if system.flight_kind(system.build_system(setup)) == "unguided":  # its products (issue 26)
+        for line in flight_lines(res.summary):
+            print(line)
     print(
         f"written to {out}: history.parquet/.csv, summary.parquet/.csv (SI, angles in rad, "
         f"units in the CSV headers), {fig.name}"
     )
     return 0
+
+
+#: simulate's flight time for an unguided vehicle when --duration is not given [s]: to ground
+#: impact (a member that lands stops there; the sounding rocket lands at about 305 s).
+UNGUIDED_DURATION_S = 1800.0
+
+
+def unguided_defaults(vehicle, kw: dict) -> tuple[dict, str]:
+    """simulate's defaults by the kind of flight: an unguided vehicle (guidance "off", from its
+    file or --guidance: system.flight_kind "unguided", whose products are the apogee and the
+    ground impact) flies past burnout (stop_at_burnout false) unless --stop-at-burnout says
+    otherwise, and then for UNGUIDED_DURATION_S unless --duration is given. vehicle: a path or
+    Vehicle; kw: the make_setup keywords of the command line. Returns (keywords, a one-line
+    note of what was chosen; "" when nothing was). A guided vehicle keeps the schema's defaults
+    (stopped at burnout, 120 s)."""
+    from taichi_launch import api
+
+    mode = kw.get("guidance") or api.load_vehicle(vehicle).guidance.mode
+    if mode != "off" or kw.get("stop_at_burnout", False):
+        return kw, ""
+    chosen: dict[str, bool | float] = {} if "stop_at_burnout" in kw else {"stop_at_burnout": False}
+    if "duration" not in kw:
+        chosen["duration"] = UNGUIDED_DURATION_S
+    if not chosen:
+        return kw, ""
+    how = "flown past burnout" if "stop_at_burnout" in chosen else "flown"
+    if "duration" in chosen:
+        how += f" to its ground impact, where a member stops, for at most {UNGUIDED_DURATION_S:g} s"
+    hints = [h for k, h in (("duration", "--duration S"), ("stop_at_burnout", "--stop-at-burnout true")) if k in chosen]
+    how += f" ({' or '.join(hints)} to change)"
+    return {**kw, **chosen}, f"simulate: an unguided vehicle (guidance off): {how}"
 
 
 #: The peaks of the per-member table of simulate and replay: (quantity, header).
@@ -167,6 +209,41 @@ def _window_rule_of(kw: dict) -> str:
 
     window = {o.name: kw.get(o.kw, o.default) if o.kw else o.default for o in options.OPTIONS if o.section == "window"}
     return window_rule(window, kw.get("gate_airspeed", options.default("gate_airspeed")), why=False)
+
+
+def flight_lines(summary) -> list[str]:
+    """The flight products of an unguided flight (issue 26's columns), one line per member that
+    has any: "member 0: rail exit at 0.63 s, 38.2 m/s; apogee 102.3 km at 155.4 s; impact at
+    305.7 s, 12.1 km from the pad (downrange 11.9 km, crossrange 1.8 km)". A product the member
+    did not reach is left out (a flight that ends while climbing says so). simulate prints them
+    for an unguided flight (system.flight_kind), whose products they are."""
+    import math
+
+    def val(row, col):
+        v = row.get(col, float("nan"))
+        return float(v) if v is not None and math.isfinite(float(v)) else None
+
+    lines = []
+    for _, row in summary.iterrows():
+        parts = []
+        if (t := val(row, "t_rail_exit")) is not None:
+            v = val(row, "v_rail_exit")
+            parts.append(f"rail exit at {t:.2f} s" + (f", {v:.1f} m/s" if v is not None else ""))
+        if (h := val(row, "altitude_apogee")) is not None and (t := val(row, "t_apogee")) is not None:
+            v_down = val(row, "v_down_end")  # Earth-relative, NED [m/s]
+            if v_down is not None and v_down < 0.0 and val(row, "t_impact") is None:  # still climbing
+                parts.append(f"no apogee: still climbing at the end ({h / 1e3:.4g} km at {t:.1f} s)")
+            else:
+                parts.append(f"apogee {h / 1e3:.4g} km at {t:.1f} s")
+        if (t := val(row, "t_impact")) is not None:
+            r, d, c = (val(row, k) for k in ("range_impact", "downrange_impact", "crossrange_impact"))
+            where = f", {r / 1e3:.1f} km from the pad" if r is not None else ""
+            if d is not None and c is not None:
+                where += f" (downrange {d / 1e3:.1f} km, crossrange {c / 1e3:.1f} km)"
+            parts.append(f"impact at {t:.1f} s{where}")
+        if parts:
+            lines.append(f"member {int(row['member'])}: " + "; ".join(parts))
+    return lines
 
 
 def window_line(summary, rule: str) -> str:
