@@ -97,6 +97,9 @@ def test_simulate_flies_an_unguided_vehicle_past_burnout_and_a_guided_one_to_bur
     assert unguided_defaults(VEH, {"duration": 5.0})[0] == {"duration": 5.0, "stop_at_burnout": False}
     assert unguided_defaults(VEH, {"stop_at_burnout": True}) == ({"stop_at_burnout": True}, "")
     assert unguided_defaults(VEH, {"stop_at_burnout": False, "duration": 5.0})[1] == ""
+    assert (
+        "without a launch rail (--rail M" in note and "rail" not in unguided_defaults(VEH, {"rail_length_m": 12.0})[1]
+    )
     assert unguided_defaults(api.DEFAULT_VEHICLE, {}) == ({}, "")
     assert unguided_defaults(api.DEFAULT_VEHICLE, {"guidance": "off"})[0]["stop_at_burnout"] is False
     assert cli.main(["simulate", str(VEH), "--duration", "0.5", "--out", str(tmp_path / "s")]) == 0

@@ -184,6 +184,8 @@ def unguided_defaults(vehicle, kw: dict) -> tuple[dict, str]:
         how += f" to its ground impact, where a member stops, for at most {UNGUIDED_DURATION_S:g} s"
     hints = [h for k, h in (("duration", "--duration S"), ("stop_at_burnout", "--stop-at-burnout true")) if k in chosen]
     how += f" ({' or '.join(hints)} to change)"
+    if not kw.get("rail_length_m"):  # a fin-stabilised rocket leaves a rail at speed; from the pad it weathercocks
+        how += "; from the pad without a launch rail (--rail M to give one)"
     return {**kw, **chosen}, f"simulate: an unguided vehicle (guidance off): {how}"
 
 
