@@ -100,11 +100,23 @@ class Session:
                 first = time.perf_counter() - t1
             if progress is not None:
                 progress(min(k0 + n, num.n_steps), num.n_steps)
+            if not _flying(ens, n_active, len(sys.vehicle.track_stage) > 0):
+                break  # as the numpy twin's loop: nothing runs or flies, the later windows would record nothing
         _sync()
         t2 = time.perf_counter()
         ens.store_state(state)
         self.timings = dict(build=t1 - t0, first_window=first or 0.0, run=t2 - t1, compiled=float(built))
         return F.finalize(sys, setup.members, state, history, hm)
+
+
+def _flying(ens, n_active: int, tracked: bool) -> bool:
+    """Host-only. Whether one of the first n_active members still runs, or (tracked: the
+    vehicle tracks separated stages) one of its separated stages still flies: the numpy twin's
+    loop (reference.simulation.run) ends where neither holds, and so does the kernel's (the
+    history rows after it stay NaN in both; a member that stopped records nothing)."""
+    if (ens.status.to_numpy()[:n_active] == S.RUNNING).any():
+        return True
+    return tracked and bool((ens.deb_flying.to_numpy()[:n_active] == 1).any())
 
 
 def _scheduled(ens, num, n_active, n_hist, history, n_total, spw, window_samples, progress, t1):

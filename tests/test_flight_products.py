@@ -106,6 +106,8 @@ def test_simulate_flies_an_unguided_vehicle_past_burnout_and_a_guided_one_to_bur
     got = capsys.readouterr()
     assert "an unguided vehicle (guidance off): flown past burnout (--stop-at-burnout true to change)" in got.err
     assert "member 0: no apogee: still climbing at the end (" in got.out  # its products: not reached
+    assert cli.main(["simulate", str(VEH), "--wind", str(tmp_path / "none.csv"), "--out", str(tmp_path / "b")]) == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1  # a bad input: its one error line, no note
     assert cli.main(["simulate", "--duration", "0.5", "--out", str(tmp_path / "g")]) == 0
     got = capsys.readouterr()  # the reference launcher: guided, no unguided products, nothing chosen
     assert "unguided" not in got.err and "apogee" not in got.out
@@ -116,22 +118,24 @@ def test_simulate_flight_lines_say_the_apogee_and_impact_of_each_member():
 
     s = pd.DataFrame(
         {
-            "member": [0, 1],
-            "t_rail_exit": [0.63, 0.64],
-            "v_rail_exit": [38.2, 37.9],
-            "altitude_apogee": [102_200.0, 5_000.0],
-            "t_apogee": [155.8, 30.0],
-            "v_down_end": [803.0, -20.0],
-            "t_impact": [305.7, np.nan],
-            "range_impact": [54_300.0, np.nan],
-            "downrange_impact": [-18_600.0, np.nan],
-            "crossrange_impact": [-50_900.0, np.nan],
+            "member": [0, 1, 2, 3],
+            "t_rail_exit": [0.63, 0.64, np.nan, np.nan],
+            "v_rail_exit": [38.2, 37.9, np.nan, np.nan],
+            "altitude_apogee": [102_200.0, 5_000.0, 80_000.0, 90_000.0],
+            "t_apogee": [155.8, 30.0, 140.0, 150.0],
+            "v_down_end": [803.0, -20.0, 300.0, np.nan],  # 2: descending, not landed; 3: unknown
+            "t_impact": [305.7, np.nan, np.nan, np.nan],
+            "range_impact": [54_300.0, np.nan, np.nan, np.nan],
+            "downrange_impact": [-18_600.0, np.nan, np.nan, np.nan],
+            "crossrange_impact": [-50_900.0, np.nan, np.nan, np.nan],
         }
     )
     assert flight_lines(s) == [
         "member 0: rail exit at 0.63 s, 38.2 m/s; apogee 102.2 km at 155.8 s; impact at 305.7 s, 54.3 km from the "
         "pad (downrange -18.6 km, crossrange -50.9 km)",
         "member 1: rail exit at 0.64 s, 37.9 m/s; no apogee: still climbing at the end (5 km at 30.0 s)",
+        "member 2: apogee 80 km at 140.0 s",
+        "member 3: highest 90 km at 150.0 s (no apogee known: no vertical speed at the end)",
     ]
 
 
@@ -154,18 +158,18 @@ def test_dispersion_ellipse_from_the_sample_covariance(rng):
 pytestmark_slow = pytest.mark.slow
 
 
-def _parity_setup():
+def _parity_setup(isp_scale=(1.0, 0.05, 0.05, 0.05), duration=21.0):
     n = 4
     g = np.random.default_rng(26)
     members = make_members(
         n,
         seed=g.integers(0, 2**63, n, dtype=np.uint64),
         k_sigma=g.uniform(0.7, 1.3, n),
-        isp_scale=np.array([1.0, 0.05, 0.05, 0.05]),  # three burn out in ~0.9 s and fall back
+        isp_scale=np.array(isp_scale),  # 0.05: burns out in ~0.9 s and falls back
         constants={"earth.rail_length": np.array([12.0, 8.0, 16.0, 12.0])},
     )
     return api.make_setup(
-        VEH, DATA / "wind" / "moderate_ned.csv", members=members, duration=21.0, elevation_deg=84.0,
+        VEH, DATA / "wind" / "moderate_ned.csv", members=members, duration=duration, elevation_deg=84.0,
         turbulence="milspec", stop_at_burnout=False, history_members=[0, 1, 2, 3], decimation=3,
     )  # fmt: skip
 
@@ -177,6 +181,28 @@ def parity(ti_cpu):
 
 
 NEW_COLUMNS = tuple(F.FLIGHT_UNITS)
+
+
+@pytest.mark.slow
+def test_the_kernel_stops_its_windows_once_every_member_has_landed(parity):
+    """Every member falls back (isp_scale 0.05: impact at about 19.5 s) in a 60 s run: the kernel's
+    host loop ends after the window in which the last one landed, as the numpy twin's loop
+    does, with the same results (summary and history, NaN after the end in both)."""
+    from test_parity_simulation import assert_runs_agree
+
+    from taichi_launch.kernels.backend import Session
+
+    setup = _parity_setup(isp_scale=(0.05,) * 4, duration=60.0)  # the parity fixture's kernel
+    calls: list[tuple[int, int]] = []
+    ker = api.run(
+        setup, backend="taichi", session=Session("cpu", window_samples=20), progress=lambda d, n: calls.append((d, n))
+    )
+    ref = api.run(setup, backend="numpy")
+    assert (ref.summary["status"] == "impact").all() and ref.summary["t_end"].max() < 25.0
+    assert_runs_agree(ref, ker)
+    done, total = calls[-1]
+    landed = int(np.ceil(ref.summary["t_end"].max() / setup.dt))
+    assert landed <= done <= landed + 20 * 3 and done < total / 2, (done, total, landed)  # 60-step windows
 
 
 @pytest.mark.slow

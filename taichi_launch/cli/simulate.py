@@ -87,10 +87,9 @@ def cmd_simulate(args) -> int:
 
     kw = options.cli_keywords(args)
     given_duration = "duration" in kw
-    kw, note = unguided_defaults(args.vehicle or api.DEFAULT_VEHICLE, kw)
+    vehicle = api.load_vehicle(args.vehicle or api.DEFAULT_VEHICLE)  # read once: both calls take it
+    kw, note = unguided_defaults(vehicle, kw)
     to_impact = not given_duration and "duration" in kw  # an upper bound: it ends at ground impact
-    if note:
-        log.info(note)
     wind = api.DEFAULT_WIND if args.wind is None else (None if args.wind.lower() == "none" else args.wind)
     duration = kw.get("duration", options.default("duration"))
     dt = kw.get("dt", options.default("dt"))
@@ -99,7 +98,10 @@ def cmd_simulate(args) -> int:
     if dt > 0 and duration > 0 and decimation >= 1:  # otherwise make_setup says what is wrong
         n_samples = max(1, int(round(duration / dt))) // int(decimation) + 1
         n = len(args.seed)
-        limits.check_memory(n, n, n, n, n_samples, column="--duration", advice="lower --duration or raise --decimation")
+        advice = (
+            "give a shorter --duration or raise --decimation" if to_impact else "lower --duration or raise --decimation"
+        )
+        limits.check_memory(n, n, n, n, n_samples, column="--duration", advice=advice)
     if args.backend == "taichi":
         init_taichi(args.arch)
     out = writable_folder(Path(args.out), args.force, create=False) if args.out else None
@@ -112,7 +114,7 @@ def cmd_simulate(args) -> int:
 
     where = "the numpy reference" if args.backend == "numpy" else f"the Taichi kernel ({args.arch})"
     setup = api.make_setup(  # checked before anything is said (a bad input: its one error line)
-        args.vehicle or api.DEFAULT_VEHICLE,
+        vehicle,
         wind,
         seed=np.array(args.seed, dtype=np.uint64),
         k_sigma=args.k_sigma,
@@ -120,6 +122,8 @@ def cmd_simulate(args) -> int:
         k_e=args.k_east,
         **kw,
     )
+    if note:
+        log.info(note)
     at_most = "at most " if to_impact else ""
     intro = f"simulate: {len(args.seed)} member(s) x {at_most}{{duration}} s of flight on {where}"
     progress = RunProgress("simulate", setup.n_steps * setup.dt, intro, bound=to_impact)
@@ -157,8 +161,9 @@ def cmd_simulate(args) -> int:
 
 
 #: simulate's flight time for an unguided vehicle when --duration is not given [s]: to ground
-#: impact (a member that lands stops there; the sounding rocket lands at about 305 s).
-UNGUIDED_DURATION_S = 1800.0
+#: impact (a member that lands stops there; the sounding rocket lands at about 305 s, 320 s at
+#: most over its campaign's 500 members; a ballistic flight of 900 s reaches about 1,000 km).
+UNGUIDED_DURATION_S = 900.0
 
 
 def unguided_defaults(vehicle, kw: dict) -> tuple[dict, str]:
@@ -232,8 +237,10 @@ def flight_lines(summary) -> list[str]:
             v = val(row, "v_rail_exit")
             parts.append(f"rail exit at {t:.2f} s" + (f", {v:.1f} m/s" if v is not None else ""))
         if (h := val(row, "altitude_apogee")) is not None and (t := val(row, "t_apogee")) is not None:
-            v_down = val(row, "v_down_end")  # Earth-relative, NED [m/s]
-            if v_down is not None and v_down < 0.0 and val(row, "t_impact") is None:  # still climbing
+            v_down = val(row, "v_down_end")  # Earth-relative, NED [m/s]; unknown: not called an apogee
+            if val(row, "t_impact") is None and v_down is None:
+                parts.append(f"highest {h / 1e3:.4g} km at {t:.1f} s (no apogee known: no vertical speed at the end)")
+            elif val(row, "t_impact") is None and v_down < 0.0:  # still climbing
                 parts.append(f"no apogee: still climbing at the end ({h / 1e3:.4g} km at {t:.1f} s)")
             else:
                 parts.append(f"apogee {h / 1e3:.4g} km at {t:.1f} s")

@@ -91,7 +91,7 @@ def bracket(grid, n, x, row=None):
     n = np.asarray(n, dtype=np.int64)
     width = grid.shape[-1]
     if row is not None and n.ndim == 0 and grid.ndim == 2 and not isinstance(row, tuple) and np.ndim(row) == 0:
-        grid, row = grid[int(row)], None  # one row for every query: its 1-D search (the same answer)
+        grid, row = grid[int(row)], None  # one row for every query: its 1-D search (the same answer by the contract)
     if row is None and n.ndim == 0:
         m = int(n)
         g = grid[:m]
