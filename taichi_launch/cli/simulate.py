@@ -236,20 +236,21 @@ def flight_lines(summary) -> list[str]:
         if (t := val(row, "t_rail_exit")) is not None:
             v = val(row, "v_rail_exit")
             parts.append(f"rail exit at {t:.2f} s" + (f", {v:.1f} m/s" if v is not None else ""))
+        t_impact = val(row, "t_impact")
         if (h := val(row, "altitude_apogee")) is not None and (t := val(row, "t_apogee")) is not None:
             v_down = val(row, "v_down_end")  # Earth-relative, NED [m/s]; unknown: not called an apogee
-            if val(row, "t_impact") is None and v_down is None:
-                parts.append(f"highest {h / 1e3:.4g} km at {t:.1f} s (no apogee known: no vertical speed at the end)")
-            elif val(row, "t_impact") is None and v_down < 0.0:  # still climbing
-                parts.append(f"no apogee: still climbing at the end ({h / 1e3:.4g} km at {t:.1f} s)")
-            else:
+            if t_impact is not None or (v_down is not None and v_down >= 0.0):
                 parts.append(f"apogee {h / 1e3:.4g} km at {t:.1f} s")
-        if (t := val(row, "t_impact")) is not None:
+            elif v_down is None:
+                parts.append(f"highest {h / 1e3:.4g} km at {t:.1f} s (no apogee known: no vertical speed at the end)")
+            else:  # still climbing
+                parts.append(f"no apogee: still climbing at the end ({h / 1e3:.4g} km at {t:.1f} s)")
+        if t_impact is not None:
             r, d, c = (val(row, k) for k in ("range_impact", "downrange_impact", "crossrange_impact"))
             where = f", {r / 1e3:.1f} km from the pad" if r is not None else ""
             if d is not None and c is not None:
                 where += f" (downrange {d / 1e3:.1f} km, crossrange {c / 1e3:.1f} km)"
-            parts.append(f"impact at {t:.1f} s{where}")
+            parts.append(f"impact at {t_impact:.1f} s{where}")
         if parts:
             lines.append(f"member {int(row['member'])}: " + "; ".join(parts))
     return lines
